@@ -1,0 +1,101 @@
+"""Safe YAML loading that remembers where each value came from.
+
+PyYAML's SafeLoader already refuses Python tags. On top of it this loader refuses
+aliases (so alias bombs cannot expand), caps the file size, and returns
+:class:`Node`-annotated mappings so that errors can name the YAML line.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import SpecError
+
+MAX_BYTES = 1_000_000
+
+
+class LineDict(dict):
+    """A dict that also records the 1-based YAML line of each key."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.lines: dict[Any, int] = {}
+        self.line: int | None = None
+
+
+class LineList(list):
+    """A list that records the 1-based YAML line of each item."""
+
+    def __init__(self, *args: Any) -> None:
+        super().__init__(*args)
+        self.lines: list[int] = []
+        self.line: int | None = None
+
+
+class _Loader(yaml.SafeLoader):
+    def compose_node(self, parent, index):  # noqa: ANN001 - PyYAML's signature
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise SpecError("YAML aliases (*name) are not allowed in a spec; write the value out",
+                            line=event.start_mark.line + 1)
+        return super().compose_node(parent, index)
+
+
+def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> LineDict:
+    out = LineDict()
+    out.line = node.start_mark.line + 1
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            hash(key)
+        except TypeError:
+            raise SpecError("mapping keys must be plain scalars", line=key_node.start_mark.line + 1) from None
+        if key in out:
+            raise SpecError(f"duplicate key {key!r}", line=key_node.start_mark.line + 1)
+        out[key] = loader.construct_object(value_node, deep=True)
+        out.lines[key] = key_node.start_mark.line + 1
+    return out
+
+
+def _construct_sequence(loader: _Loader, node: yaml.SequenceNode) -> LineList:
+    out = LineList(loader.construct_object(child, deep=True) for child in node.value)
+    out.lines = [child.start_mark.line + 1 for child in node.value]
+    out.line = node.start_mark.line + 1
+    return out
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
+
+
+def load_yaml(path: str | Path) -> tuple[Any, bytes]:
+    """Load one YAML document; return it with the raw bytes (for the spec digest)."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise SpecError(f"cannot read the spec file: {exc.strerror}", path=str(p)) from None
+    return loads_yaml(raw, str(p)), raw
+
+
+def loads_yaml(raw: bytes, name: str) -> Any:
+    if len(raw) > MAX_BYTES:
+        raise SpecError(f"spec is {len(raw)} bytes; the limit is {MAX_BYTES}", path=name)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SpecError("spec is not UTF-8 text", path=name) from None
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+    except SpecError as exc:
+        raise SpecError(exc.reason, path=name, line=exc.line) from None
+    except yaml.MarkedYAMLError as exc:
+        line = exc.problem_mark.line + 1 if exc.problem_mark else None
+        raise SpecError(f"malformed YAML: {exc.problem or exc.context}", path=name, line=line) from None
+    except yaml.YAMLError as exc:
+        raise SpecError(f"malformed YAML: {exc}", path=name) from None
+    except RecursionError:
+        raise SpecError("YAML nests too deeply", path=name) from None
