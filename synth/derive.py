@@ -64,7 +64,10 @@ class AgentLaw:
 
 @dataclass(frozen=True)
 class DerivedLaw:
-    """The whole network's law at order n: the hand-off to code generation."""
+    """The whole network's law at order n: the hand-off to code generation.
+
+    Agents may share Function objects (kernels): compare ``AgentLaw.control.name()``.
+    """
     design: Design
     agents: tuple[AgentLaw, ...]
 
@@ -78,18 +81,24 @@ def derive(spec: PlantSpec | Design, order: int | None = None) -> DerivedLaw:
     design = spec if isinstance(spec, Design) else spec.at_order(order)
     if isinstance(spec, Design) and order is not None and order != spec.n:
         raise ValueError(f"this Design is at order {spec.n}, not {order}")
-    cache: dict[tuple, tuple[ca.Function, ca.Function]] = {}
+    # Agents with the same regressors and gains share one control kernel, and agents with the
+    # same in-weights, pinning and filter gain share one filter kernel: one C function each,
+    # which keeps large networks cheap to derive and to compile.
+    controls: dict[tuple, tuple[ca.Function, ca.Function]] = {}
+    filters: dict[tuple, ca.Function] = {}
     agents = []
     for a in design.agents:
-        # Agents with the same regressors and gains share one law (and one C kernel).
-        key = (a.phi_source, a.c, a.gamma)
-        if key not in cache:
-            cache[key] = _control_functions(design, a)
-        control_raw, control = cache[key]
+        ckey = (a.d, a.phi_source, a.c, a.gamma)
+        if ckey not in controls:
+            controls[ckey] = _control_functions(design, a, f"control_k{len(controls)}")
+        weights = tuple(w for _, w in a.neighbors)
+        fkey = (weights, a.b, a.filter_c)
+        if fkey not in filters:
+            filters[fkey] = _filter_function(design, a, f"filter_k{len(filters)}")
+        control_raw, control = controls[ckey]
         agents.append(AgentLaw(index=a.index, name=a.name, n=design.n, d=a.d,
-                               neighbors=tuple(j for j, _ in a.neighbors),
-                               weights=tuple(w for _, w in a.neighbors), b=a.b, c=a.c, gamma=a.gamma,
-                               filter=_filter_function(design, a), control=control,
+                               neighbors=tuple(j for j, _ in a.neighbors), weights=weights, b=a.b,
+                               c=a.c, gamma=a.gamma, filter=filters[fkey], control=control,
                                control_raw=control_raw))
     return DerivedLaw(design=design, agents=tuple(agents))
 
@@ -193,18 +202,18 @@ def performance_derivatives(t: ca.SX, p0: float, pinf: float, iota: float, count
     return ca.vertcat(*[decay * (-iota) ** j + (pinf if j == 0 else 0) for j in range(count)])
 
 
-def _control_functions(design: Design, a: Agent) -> tuple[ca.Function, ca.Function]:
+def _control_functions(design: Design, a: Agent, name: str) -> tuple[ca.Function, ca.Function]:
     n = design.n
     law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum)
     s = law.sym
     outs = [law.u, law.ubar, law.chi_dot, law.theta_hat_dot, ca.vertcat(*law.e),
             ca.vertcat(*law.alpha) if law.alpha else ca.SX(0, 1), law.zeta]
-    raw = ca.Function(f"{a.name}_control_raw", [s.x, s.yhat, s.nu, s.beta, s.theta_hat, s.chi], outs,
+    raw = ca.Function(f"{name}_raw", [s.x, s.yhat, s.nu, s.beta, s.theta_hat, s.chi], outs,
                       list(RAW_INPUTS), list(CONTROL_OUTPUTS))
     t = ca.SX.sym("t")
     beta_t = performance_derivatives(t, design.beta2.p0, design.beta2.pinf, design.iota, n + 1)
     res = raw(s.x, s.yhat, s.nu, beta_t, s.theta_hat, s.chi)
-    control = ca.Function(f"{a.name}_control", [t, s.x, s.yhat, s.theta_hat, s.chi, s.nu], list(res),
+    control = ca.Function(name, [t, s.x, s.yhat, s.theta_hat, s.chi, s.nu], list(res),
                           list(CONTROL_INPUTS), list(CONTROL_OUTPUTS))
     return raw, control
 
@@ -219,7 +228,7 @@ def leader_derivatives_casadi(t: ca.SX, y0: ex.Expr, count: int) -> list:
     return out
 
 
-def _filter_function(design: Design, a: Agent) -> ca.Function:
+def _filter_function(design: Design, a: Agent, name: str) -> ca.Function:
     """The distributed filter input nu_i (eqs. 3, 4, 7)."""
     n = design.n
     t = ca.SX.sym("t")
@@ -239,7 +248,7 @@ def _filter_function(design: Design, a: Agent) -> ca.Function:
     rho = performance_derivatives(t, design.rho.p0, design.rho.pinf, design.iota, 1)[0]
     zf = zbar / rho
     nu = -(a.filter_c / rho) * (1 - zf ** 2) * ca.log((1 + zf) / (1 - zf))
-    return ca.Function(f"{a.name}_filter", [t, yh, ynb], [nu, zbar, zf], list(FILTER_INPUTS),
+    return ca.Function(name, [t, yh, ynb], [nu, zbar, zf], list(FILTER_INPUTS),
                        list(FILTER_OUTPUTS))
 
 
