@@ -169,9 +169,9 @@ def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[floa
         for j in range(k - 1):
             om = om - da_dx[j] * phis[j]
         tau_k = tau[-1] + om * e_k
-        known = ca.dot(da_dx, x[1:k]) + ca.dot(da_db, beta[1:k + 1])
-        if k >= 3:
-            known = known + ca.dot(da_dy[: k - 2], yhat[1:k - 1])
+        # d/dt alpha_{k-1} minus its theta and thhat parts: x_j' -> x_{j+1},
+        # yhat^(j)' = yhat^(j+1), beta^(j)' = beta^(j+1).
+        known = ca.dot(da_dx, x[1:k]) + ca.dot(da_dy, yhat[1:k]) + ca.dot(da_db, beta[1:k + 1])
         couple = mu * e[0] if k == 2 else e[-1]
         G_om = ca.mtimes(G, om)
         cross = 0
