@@ -147,9 +147,11 @@ def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[floa
 
     # Step 1: the PPC transform of eps = x_1 - yhat.
     zeta = (x[0] - yhat[0]) / beta[0]
-    e = [ca.log((1 + zeta) / (1 - zeta))]
-    mu = 2 / (beta[0] * (1 - zeta ** 2))
-    alpha = [-c[0] * e[0] / mu - ca.dot(th, phis[0]) + zeta * beta[1]]
+    # ln((1+zeta)/(1-zeta)) and 1/mu written so that their gradients stay small.
+    e = [ca.log(1 + zeta) - ca.log(1 - zeta)]
+    inv_mu = 0.5 * beta[0] * (1 - zeta * zeta)
+    mu = 1 / inv_mu
+    alpha = [-c[0] * e[0] * inv_mu - ca.dot(th, phis[0]) + zeta * beta[1]]
     omega = [phis[0]]
     tau = [mu * e[0] * phis[0]]
     dalpha_dth: list = []          # d alpha_{j}/d thhat, j = 1..k-2, for the cross terms
