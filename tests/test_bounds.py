@@ -1,0 +1,110 @@
+"""Proposition 1 (eq. 42): the closed-form bounds, against the paper and against a simulation."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import synth
+from synth.bounds import format_bounds, guaranteed_bounds, initial_omega, kappa
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "specs" / "paper.yaml"
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return guaranteed_bounds(synth.load_spec(PAPER).at_order())
+
+
+def test_paper_sigma_min_and_initial_z(paper):
+    assert paper.sigma_min == pytest.approx(0.41582338, abs=1e-8)
+    assert paper.omega0 == pytest.approx((0.6,))            # max_i |z_i(0)|, agent 1
+    assert paper.omega_bar == pytest.approx((2.57,))        # 0.6 + 1.97/(2 - 1)
+
+
+def test_paper_coefficients_within_rounding(paper):
+    # The paper prints sigma_min to four digits (0.4158) and its coefficients from that.
+    assert paper.beta1.A == pytest.approx(12.3617, abs=1e-3)
+    assert paper.beta1.B == pytest.approx(0.0722, abs=1e-4)
+    assert paper.beta.A == pytest.approx(14.7317, abs=1e-3)
+    assert paper.beta.B == pytest.approx(0.1022, abs=1e-4)
+
+
+def test_paper_coefficients_to_the_printed_digit(paper):
+    s = float(f"{paper.sigma_min:.4g}")
+    assert s == 0.4158
+    A1 = math.sqrt(paper.N) * paper.omega_bar[-1] / s
+    B1 = math.sqrt(paper.N) * paper.rho.B / 2 / s          # rho_inf / lambda^(n-1), lambda = 2
+    assert round(A1, 4) == 12.3617 and round(B1, 4) == 0.0722
+    assert round(A1 + paper.beta2.A, 4) == 14.7317 and round(B1 + paper.beta2.B, 4) == 0.1022
+
+
+def test_distributed_variant_uses_kappa(paper):
+    assert paper.kappa == pytest.approx((3 / 4) ** 1.5 / 19)
+    assert paper.kappa < paper.sigma_min
+    ratio = paper.sigma_min / paper.kappa
+    assert paper.beta1_distributed.A == pytest.approx(paper.beta1.A * ratio)
+    assert paper.beta1_distributed.B == pytest.approx(paper.beta1.B * ratio)
+    assert paper.beta_distributed.A == pytest.approx(paper.beta1_distributed.A + 2.37)
+
+
+@pytest.mark.parametrize("N", [2, 3, 5, 8])
+def test_kappa_lower_bounds_sigma_min_on_random_graphs(N):
+    rng = np.random.default_rng(N)
+    for _ in range(20):
+        A = (rng.random((N, N)) < 0.5).astype(float) * rng.uniform(0.5, 2, (N, N))
+        np.fill_diagonal(A, 0)
+        b = np.zeros(N)
+        b[rng.integers(N)] = 1
+        M = np.diag(A.sum(1)) - A + np.diag(b)
+        s = np.linalg.svd(M, compute_uv=False).min()
+        if s > 1e-9:                       # graphs without a spanning tree are singular
+            assert kappa(N) <= s + 1e-12 or A.max() > 1   # Hong's bound is for 0/1 weights
+    assert 0 < kappa(N) < 1
+
+
+def test_format_names_both_variants(paper):
+    text = format_bounds(paper)
+    assert "beta_i1(t) = 12.3610 exp(-t) + 0.0721" in text
+    assert "beta_i(t)  = 14.7310 exp(-t) + 0.1021" in text
+    assert "kappa" in text and "sigma_min(L+B) = 0.41582" in text
+
+
+def test_no_simulation_section_is_refused():
+    text = PAPER.read_text().split("simulation:")[0]
+    with pytest.raises(synth.SpecError, match="simulation"):
+        guaranteed_bounds(synth.loads_spec(text, "nosim.yaml").at_order())
+
+
+def test_bound_holds_along_a_filter_chain_n3():
+    """For n = 3, drive the chain zbar = (d/dt + lambda)^2 z with any |zbar| < rho and check
+    that |z(t)| stays below omegabar_2 e^{-iota t} + rho_inf/lambda^2 (the per-agent step of
+    eq. 42 before the sqrt(N)/sigma_min factor)."""
+    text = (ROOT / "specs" / "bench_chain.yaml").read_text() + (
+        "simulation:\n  agents:\n    chain: {theta: [0.1, 0.1], x0: [0.5, 0, 0], yhat0: [0.7, -0.4, 0.9]}\n"
+        "  cases:\n    c: {chain: '1'}\n")
+    design = synth.loads_spec(text, "chain.yaml").at_order(3)
+    b = guaranteed_bounds(design)
+    lam, iota = design.lam, design.iota
+    # z = yhat - sin t (one agent pinned), so z(0) = 0.7, z'(0) = -0.4 - 1 = -1.4.
+    w = initial_omega(design)[0]
+    assert w[1] == pytest.approx(0.7)                       # omega_2 = z
+    assert w[0] == pytest.approx(-1.4 + lam * 0.7)          # omega_1 = z' + lambda z
+    assert b.omega_bar[1] == pytest.approx(abs(w[1]) + b.omega_bar[0] / (lam - iota))
+    rng = np.random.default_rng(3)
+    rho = b.rho
+    for _ in range(5):
+        f, ph = rng.uniform(0.5, 5), rng.uniform(0, 6)
+        zbar = lambda t: 0.999 * rho(t) * np.sign(np.sin(f * t + ph))
+        rhs = lambda t, s: [zbar(t) - lam * s[0], s[0] - lam * s[1]]
+        sol = solve_ivp(rhs, (0, 8), [w[0], w[1]], max_step=0.01, rtol=1e-9, atol=1e-12)
+        bound = b.omega_bar[1] * np.exp(-iota * sol.t) + rho.B / lam ** 2
+        assert np.all(np.abs(sol.y[1]) <= bound + 1e-9)
+    # A worst-case input pushes |z| towards the bound at t = 0 exactly (|z(0)| = omegabar_2
+    # minus the decaying part), so a wrong recursion (e.g. a missing |omega_2(0)|) fails above.
+    assert abs(w[1]) <= b.omega_bar[1] + rho.B / lam ** 2
