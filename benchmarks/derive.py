@@ -1,0 +1,95 @@
+"""Derivation cost of the backstepping law against the order n.
+
+Prints a Markdown table for specs/bench_chain.yaml at n = 2..10: derivation seconds,
+the operation count of ubar and its growth per order, for synth's CasADi derivation
+(one reverse-mode gradient per step on a shared graph). Beside it, for n = 2..4, the
+baseline users would otherwise write: SymPy with one diff call per variable, then cse.
+
+    python benchmarks/derive.py [--max-order 10] [--naive-max 4]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import sympy as sp
+
+import synth
+from synth import expr as ex
+from synth.derive import operation_count
+
+SPEC = Path(__file__).resolve().parents[1] / "specs" / "bench_chain.yaml"
+
+
+def naive_sympy(design: synth.Design) -> tuple[float, int]:
+    """The textbook derivation: sp.diff per variable, expanded symbols, cse at the end."""
+    t0 = time.perf_counter()
+    a = design.agents[0]
+    n, d = design.n, a.d
+    x = sp.symbols(f"x1:{n + 1}")
+    yh = sp.symbols(f"yh0:{n}")
+    be = sp.symbols(f"b0:{n + 1}")
+    th = sp.symbols(f"th1:{d + 1}")
+    nu = sp.Symbol("nu")
+    env = {f"x{k + 1}": x[k] for k in range(n)}
+    phi = [sp.Matrix([ex.to_sympy(p, env) for p in row]) for row in a.phi]
+    G = sp.Matrix(a.gamma)
+    thv = sp.Matrix(th)
+    zeta = (x[0] - yh[0]) / be[0]
+    e = [sp.log((1 + zeta) / (1 - zeta))]
+    mu = 2 / (be[0] * (1 - zeta ** 2))
+    alpha = [-a.c[0] * e[0] / mu - (thv.T * phi[0])[0] + zeta * be[1]]
+    tau = [mu * e[0] * phi[0]]
+    dth = []
+    for k in range(2, n + 1):
+        al = alpha[-1]
+        dx = [sp.diff(al, x[j]) for j in range(k - 1)]
+        dy = [sp.diff(al, yh[j]) for j in range(k - 1)]
+        db = [sp.diff(al, be[j]) for j in range(k)]
+        dt = sp.Matrix([sp.diff(al, th[j]) for j in range(d)])
+        ek = x[k - 1] - al - yh[k - 1]
+        om = phi[k - 1] - sum((dx[j] * phi[j] for j in range(k - 1)), sp.zeros(d, 1))
+        tk = tau[-1] + om * ek
+        known = sum(dx[j] * x[j + 1] for j in range(k - 1)) + sum(dy[j] * yh[j + 1] for j in range(k - 1)) \
+            + sum(db[j] * be[j + 1] for j in range(k))
+        couple = mu * e[0] if k == 2 else e[-1]
+        cross = sum(((dth[j - 2].T * G * om)[0] * e[j - 1] for j in range(2, k)), sp.Integer(0))
+        alpha.append(-a.c[k - 1] * ek - couple - (thv.T * om)[0] + known + (dt.T * G * tk)[0] + cross)
+        e.append(ek)
+        tau.append(tk)
+        dth.append(dt)
+    ubar = -alpha[-1] - nu
+    repl, red = sp.cse(ubar)
+    ops = sum(sp.count_ops(r) for _, r in repl) + sp.count_ops(red[0])
+    return time.perf_counter() - t0, int(ops)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--max-order", type=int, default=10)
+    ap.add_argument("--naive-max", type=int, default=4)
+    args = ap.parse_args()
+    spec = synth.load_spec(SPEC)
+    print(f"Derivation of the law for {SPEC.name} (d = 2), ubar operation counts\n")
+    print("| n | synth s | synth ops(ubar) | growth | naive SymPy s | naive ops(ubar) after cse | growth |")
+    print("|---|---|---|---|---|---|---|")
+    prev = prev_naive = None
+    for n in range(2, args.max_order + 1):
+        t0 = time.perf_counter()
+        law = synth.derive(spec, order=n)
+        secs = time.perf_counter() - t0
+        ops = operation_count(law.agents[0].control_raw, "ubar")
+        growth = f"{ops / prev:.2f}x" if prev else "-"
+        prev = ops
+        naive = ["", "", ""]
+        if n <= args.naive_max:
+            ns, nops = naive_sympy(law.design)
+            naive = [f"{ns:.2f}", str(nops), f"{nops / prev_naive:.2f}x" if prev_naive else "-"]
+            prev_naive = nops
+        print(f"| {n} | {secs:.3f} | {ops} | {growth} | " + " | ".join(naive) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
