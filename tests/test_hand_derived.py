@@ -309,8 +309,6 @@ def simple3_by_hand(x, yhat, beta, th, chi, nu, flip=None):
                 chi_dot=e3 * ubar, theta_hat_dot=G * tau3)
 
 
-
-
 def test_simple3_by_hand():
     design = loads_spec(SIMPLE3, "simple3.yaml").at_order()
     law = derive(design)
