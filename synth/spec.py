@@ -29,6 +29,7 @@ DEFAULT_NUSSBAUM = "exp(chi**2)*sin(pi*chi/2)"
 MAX_ORDER = 12
 MAX_AGENTS = 5000
 MAX_DIM = 32
+MAX_MAGNITUDE = 1e12        # any number in a spec; larger ones are typos, not designs
 
 _C_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")
 _C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern
@@ -150,6 +151,8 @@ class PlantSpec:
     u_max: float | None
     simulation: Any             # raw simulation data, checked by at_order
     sim_line: int | None
+    order_line: int | None = None
+    y0_line: int | None = None
 
     @property
     def agent_names(self) -> tuple[str, ...]:
@@ -192,13 +195,18 @@ class _Ctx:
             raise self.error(field, f"expected a number, got {_kind(value)}", line)
         if integer and (not isinstance(value, int)):
             raise self.error(field, f"expected an integer, got {value!r}", line)
-        if not math.isfinite(value):
-            raise self.error(field, "must be finite", line)
+        try:
+            finite = math.isfinite(value) and abs(float(value)) <= MAX_MAGNITUDE
+        except OverflowError:           # an integer beyond double precision
+            finite = False
+        if not finite:
+            raise self.error(field, f"must be a finite number of magnitude at most {MAX_MAGNITUDE:g}", line)
         if positive and value <= 0:
             raise self.error(field, f"must be positive, got {value!r}", line)
         return value
 
-    def vector(self, value: Any, field: str, line: int | None, *, length: int | None = None) -> tuple[float, ...]:
+    def vector(self, value: Any, field: str, line: int | None, *, length: int | None = None,
+               hint: str = "") -> tuple[float, ...]:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             value = [value]
         if not isinstance(value, list):
@@ -207,7 +215,8 @@ class _Ctx:
         out = tuple(float(self.number(v, f"{field}[{i}]", lines[i] if i < len(lines) else line))
                     for i, v in enumerate(value))
         if length is not None and len(out) != length:
-            raise self.error(field, f"has {len(out)} entries; it needs {length}", line)
+            raise self.error(field, f"has {len(out)} entries; it needs {length}" + (f" ({hint})" if hint else ""),
+                             line)
         return out
 
 
@@ -222,9 +231,11 @@ def _kind(value: Any) -> str:
 def check_c_identifier(name: Any, field: str, ctx: _Ctx, line: int | None) -> str:
     """Refuse any name that could not be pasted into C as an identifier."""
     if not isinstance(name, str) or not _C_IDENT.match(name) or name in _C_KEYWORDS \
-            or keyword.iskeyword(name) or name.startswith("__"):
-        raise ctx.error(field, f"{name!r} is not a valid C identifier; use letters, digits and "
-                               "underscores (at most 32, not starting with a digit), e.g. paper_4agents", line)
+            or keyword.iskeyword(name) or name.startswith("__") or re.match(r"^_[A-Z]", name):
+        shown = repr(name) if not isinstance(name, str) or len(name) <= 40 else repr(name[:40] + "...")
+        raise ctx.error(field, f"{shown} is not a valid C identifier; use letters, digits and "
+                               "underscores (at most 32, not starting with a digit, not a C or Python keyword, "
+                               "not starting with __ or _ and a capital), e.g. paper_4agents", line)
     return name
 
 
@@ -251,6 +262,9 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
     top = ctx.mapping(data, "(top level)")
     ctx.keys(top, "", _TOP_REQUIRED, _TOP_OPTIONAL)
     name = check_c_identifier(top["name"], "name", ctx, top.lines.get("name"))
+    if "description" in top and not isinstance(top["description"], str):
+        raise ctx.error("description", f"expected a string, got {_kind(top['description'])}",
+                        top.lines.get("description"))
 
     order = None
     if top.get("order") is not None:
@@ -268,9 +282,10 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
     beta2 = _performance(perf["beta2"], "performance.beta2", perf.lines.get("beta2"), ctx)
 
     y0 = ex.parse(top["leader"], allowed=lambda s: s == "t", field="leader", path=path,
-                  line=top.lines.get("leader"))
+                  line=top.lines.get("leader"), expected="the time t (the leader's y0(t))")
     nussbaum = ex.parse(top.get("nussbaum", DEFAULT_NUSSBAUM), allowed=lambda s: s == "chi",
-                        field="nussbaum", path=path, line=top.lines.get("nussbaum"))
+                        field="nussbaum", path=path, line=top.lines.get("nussbaum"),
+                        expected="chi only, as in exp(chi**2)*sin(pi*chi/2)")
     u_max = None
     if top.get("u_max") is not None:
         u_max = float(ctx.number(top["u_max"], "u_max", top.lines.get("u_max"), positive=True))
@@ -295,7 +310,8 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
     return PlantSpec(path=path, name=name, digest=hashlib.sha256(raw).hexdigest(), order=order,
                      agents=tuple(agents), neighbors=neighbors, b=b, y0=y0, rho=rho, beta2=beta2,
                      iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
-                     simulation=top.get("simulation"), sim_line=top.lines.get("simulation"))
+                     simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
+                     order_line=top.lines.get("order"), y0_line=top.lines.get("leader"))
 
 
 def _check_order(order: int, ctx: _Ctx, field: str, line: int | None) -> None:
@@ -348,14 +364,23 @@ def _agent(value: Any, i: int, line: int, order: int | None, ctx: _Ctx) -> _RawA
             raise ctx.error(kfield, f"has {len(items)} entries but d = {d}; give one expression per parameter",
                             kline)
         allowed = _phi_allowed(key)
-        phi[key] = tuple(ex.parse(v, allowed=allowed, field=f"{kfield}[{j}]", path=ctx.path, line=kline,
-                                  allow_indexed=generic) for j, v in enumerate(items))
+        expected = ("x1, x2, ..., x[k], x[k-1], ... and k" if generic
+                    else f"x1..x{key} (phi_{key} depends on the first {key} states)")
+        ilines = val.lines if isinstance(val, LineList) else []
+        phi[key] = tuple(ex.parse(v, allowed=allowed, field=f"{kfield}[{j}]", path=ctx.path,
+                                  line=ilines[j] if j < len(ilines) else kline, allow_indexed=generic,
+                                  expected=expected) for j, v in enumerate(items))
         if not generic:
             _check_strict_feedback(phi[key], key, kfield, kline, ctx)
-    if "k" not in phi and order is None:
-        missing = "every step"
-        raise ctx.error(f"{field}.phi", f"no 'order' is given, so phi needs a 'k' entry for {missing}",
+    if not phi:
+        raise ctx.error(f"{field}.phi", "is empty; give phi_k for k = 1..n, as in {1: [sin(x1)], 2: [x2]}",
                         m.lines.get("phi"))
+    if "k" not in phi and order is None:
+        raise ctx.error(f"{field}.phi", "the spec gives no 'order', so n comes from --order N and phi needs a "
+                        "generic 'k' entry for the steps it does not list; add one, as in "
+                        "k: [\"x[k]*x1\"], or set 'order'", m.lines.get("phi"))
+    if "k" in phi:
+        _check_generic_feedback(phi, order, f"{field}.phi.k", phi_m.lines.get("k"), ctx)
     if order is not None:
         for k in range(1, order + 1):
             if k not in phi and "k" not in phi:
@@ -381,19 +406,50 @@ def _phi_allowed(key: Any) -> Callable[[str], bool]:
     return allowed
 
 
-def _check_strict_feedback(items: tuple, k: int, field: str, line: int | None, ctx: _Ctx) -> None:
+def _check_generic_feedback(phi: dict, order: int | None, field: str, line: int | None, ctx: _Ctx) -> None:
+    """Check the generic entry at the first step it serves, before any order is chosen.
+
+    If phi_k = f(x[k+o], x_j) is strict-feedback at the smallest step k0 it applies to
+    (offsets o <= 0, j <= k0, k0 + o >= 1), it is strict-feedback at every later step too.
+    """
+    k0 = 1
+    while k0 in phi:
+        k0 += 1
+    if order is not None and k0 > order:
+        return                          # every step is listed; the generic entry is unused
+    for item in phi["k"]:
+        for sym in ex.free_symbols(item.tree):
+            if sym.startswith("x[k"):
+                offset = int(sym[3:-1])
+                if offset > 0:
+                    raise ctx.error(field, f"'{item.source}' uses {sym}, a state after x[k]; a strict-feedback "
+                                    "plant lets phi_k depend on x1..x[k] only", line)
+                if k0 + offset < 1:
+                    raise ctx.error(field, f"'{item.source}' uses {sym}, which at step k = {k0} is x{k0 + offset}, "
+                                    f"a state below x1; list phi_{k0} explicitly", line)
+    _check_strict_feedback(tuple(ex.substitute_k(p.tree, k0) for p in phi["k"]), k0,
+                           field, line, ctx, generic=True)
+
+
+def _check_strict_feedback(items: tuple, k: int, field: str, line: int | None, ctx: _Ctx,
+                           generic: bool = False) -> None:
     for item in items:
         tree = item.tree if isinstance(item, ex.ParsedExpr) else item
         for sym in ex.free_symbols(tree):
             mt = _X_NAME.match(sym)
             if mt and int(mt.group(1)) > k:
+                if generic:
+                    raise ctx.error(field, f"the generic entry serves step {k} and uses {sym}, but a strict-feedback "
+                                    f"plant lets phi_{k} depend on x1..x{k} only; list phi_{k}.. explicitly "
+                                    f"up to step {int(mt.group(1)) - 1} or drop {sym}", line)
                 raise ctx.error(field, f"phi_{k} uses {sym}, but a strict-feedback plant lets phi_{k} depend "
                                 f"on x1..x{k} only; move that term to a later step", line)
 
 
 def _gamma(value: Any, d: int, field: str, line: int | None, ctx: _Ctx) -> tuple[tuple[float, ...], ...]:
     if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
-        rows = [ctx.vector(r, f"{field}[{i}]", line, length=d) for i, r in enumerate(value)]
+        rows = [ctx.vector(r, f"{field}[{i}]", line, length=d, hint=f"a full Gamma is a {d}x{d} matrix")
+                for i, r in enumerate(value)]
         if len(rows) != d:
             raise ctx.error(field, f"is {len(rows)}x{d}; Gamma must be {d}x{d}", line)
         mat = np.array(rows)
@@ -456,8 +512,9 @@ def _graph(value: Any, index: dict[str, int], ctx: _Ctx, line: int | None):
     names = list(index)
     lost = [names[i] for i in range(N) if not reached[i]]
     if lost:
-        raise ctx.error("graph", f"agents {', '.join(lost)} have no directed path from the leader "
-                        "(Assumption 1); add edges to them or pin them in graph.leader", line)
+        who = f"agent {lost[0]} has" if len(lost) == 1 else f"agents {', '.join(lost)} have"
+        raise ctx.error("graph", f"{who} no directed path from the leader (Assumption 1); add edges "
+                        "that reach them or pin them in graph.leader", line)
     neighbors = tuple(tuple(sorted(inn[i].items())) for i in range(N))
     return neighbors, tuple(b)
 
@@ -473,13 +530,18 @@ def _agent_ref(name: Any, index: dict[str, int], field: str, line: int | None, c
 def _resolve(spec: PlantSpec, order: int | None) -> Design:
     ctx = _Ctx(spec.path)
     if order is not None:
+        if isinstance(order, bool) or not isinstance(order, (int, np.integer)):
+            raise ctx.error("--order", f"expected an integer order, got {order!r}", None)
+        order = int(order)
         _check_order(order, ctx, "--order", None)
         if spec.order is not None and order != spec.order:
             raise ctx.error("order", f"the spec fixes n = {spec.order} but --order {order} was given; "
-                            "drop --order or change the spec", None)
+                            f"drop --order (or pass --order {spec.order}) or change 'order' in the spec",
+                            spec.order_line)
     n = order if order is not None else spec.order
     if n is None:
-        raise ctx.error("order", "the spec leaves the order open; pass --order N", None)
+        raise ctx.error("order", "the spec leaves the order open (its regressors are generic in k); "
+                        "pass --order N", None)
 
     agents = []
     for i, ra in enumerate(spec.agents):
@@ -506,6 +568,7 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
         agents.append(Agent(index=i, name=ra.name, d=ra.d, phi=tuple(phi), phi_source=tuple(src), c=c,
                             gamma=ra.gamma, filter_c=ra.filter_c, neighbors=spec.neighbors[i], b=spec.b[i]))
     agents_t = tuple(agents)
+    _leader_at_zero(spec, n, ctx)
     sim = None
     if spec.simulation is not None:
         sim = _simulation(spec, agents_t, n, ctx)
@@ -526,6 +589,7 @@ def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx) -
         if key not in names:
             raise ctx.error(f"simulation.agents.{key}", f"{key!r} is not an agent name", am.lines.get(key))
     sims = []
+    lines: dict[str, tuple[int | None, int | None]] = {}
     for a in agents:
         f = f"simulation.agents.{a.name}"
         if a.name not in am:
@@ -533,12 +597,14 @@ def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx) -
         m = ctx.mapping(am[a.name], f, am.lines.get(a.name))
         ctx.keys(m, f, {"theta", "x0"}, {"yhat0", "theta_hat0", "chi0"})
         ln = m.lines.get
+        lines[a.name] = (ln("yhat0", am.lines.get(a.name)), ln("x0", am.lines.get(a.name)))
         sims.append(AgentSim(
-            theta=ctx.vector(m["theta"], f"{f}.theta", ln("theta"), length=a.d),
-            x0=ctx.vector(m["x0"], f"{f}.x0", ln("x0"), length=n),
-            yhat0=ctx.vector(m.get("yhat0", [0.0] * n), f"{f}.yhat0", ln("yhat0"), length=n),
+            theta=ctx.vector(m["theta"], f"{f}.theta", ln("theta"), length=a.d, hint=f"d = {a.d}"),
+            x0=ctx.vector(m["x0"], f"{f}.x0", ln("x0"), length=n, hint=f"x1(0)..x{n}(0) at n = {n}"),
+            yhat0=ctx.vector(m.get("yhat0", [0.0] * n), f"{f}.yhat0", ln("yhat0"), length=n,
+                             hint=f"yhat(0) and its first {n - 1} derivatives at n = {n}"),
             theta_hat0=ctx.vector(m.get("theta_hat0", [0.0] * a.d), f"{f}.theta_hat0", ln("theta_hat0"),
-                                  length=a.d),
+                                  length=a.d, hint=f"d = {a.d}"),
             chi0=float(ctx.number(m.get("chi0", 0.0), f"{f}.chi0", ln("chi0")))))
     cm = ctx.mapping(s["cases"], "simulation.cases", s.lines.get("cases"))
     if not cm:
@@ -552,10 +618,10 @@ def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx) -
         gm = ctx.mapping(cval, f, cm.lines.get(cname))
         ctx.keys(gm, f, set(names), set())
         g = tuple(ex.parse(gm[nm], allowed=lambda sym: sym in state_names, field=f"{f}.{nm}", path=ctx.path,
-                           line=gm.lines.get(nm)) for nm in names)
+                           line=gm.lines.get(nm), expected=f"x1..x{n} and t") for nm in names)
         cases.append(Case(name=cname, g=tuple(p.tree for p in g), g_source=tuple(p.source for p in g)))
     sim = Simulation(horizon=horizon, agents=tuple(sims), cases=tuple(cases))
-    _check_initial_funnels(spec, agents, sim, n, ctx)
+    _check_initial_funnels(spec, agents, sim, n, ctx, lines)
     return sim
 
 
@@ -590,9 +656,29 @@ def zbar_from_z(z: list[float], lam: float) -> float:
     return sum(comb(n - 1, k) * lam ** k * z[n - 1 - k] for k in range(n))
 
 
-def _check_initial_funnels(spec: PlantSpec, agents, sim: Simulation, n: int, ctx: _Ctx) -> None:
+def _leader_at_zero(spec: PlantSpec, n: int, ctx: _Ctx) -> list[float]:
+    """y0^(m)(0) for m = 0..n-1; the filter of a pinned agent needs them finite."""
     t, ders = leader_derivatives(spec.y0.tree, n)
-    y0d = [float(dv.subs(t, 0)) for dv in ders]
+    out = []
+    for m, dv in enumerate(ders):
+        try:
+            value = complex(dv.subs(t, 0).evalf())
+        except (TypeError, ValueError, OverflowError):
+            value = complex(math.nan)
+        if value.imag != 0 or not math.isfinite(value.real):
+            what = "y0(0)" if m == 0 else f"the derivative y0^({m})(0)"
+            raise ctx.error("leader", f"{what} of y0(t) = {spec.y0.source} is not a finite real number; the "
+                            f"leader's reference and its first {n - 1} derivatives must be smooth at t = 0",
+                            spec.y0_line)
+        out.append(value.real)
+    return out
+
+
+def _check_initial_funnels(spec: PlantSpec, agents, sim: Simulation, n: int, ctx: _Ctx,
+                           lines: dict[str, tuple[int | None, int | None]] | None = None) -> None:
+    """Theorems 1-2 need |zbar_i(0)| < rho(0) = rho.p0 and |eps_i(0)| < beta_2(0) = beta2.p0."""
+    lines = lines or {}
+    y0d = _leader_at_zero(spec, n, ctx)
     z = initial_z(agents, [a.yhat0 for a in sim.agents], y0d, n)
     for a, s, zi in zip(agents, sim.agents, z):
         zbar = zbar_from_z(zi, spec.lam)
@@ -600,10 +686,12 @@ def _check_initial_funnels(spec: PlantSpec, agents, sim: Simulation, n: int, ctx
             raise ctx.error(f"simulation.agents.{a.name}.yhat0",
                             f"agent {a.name} starts outside the filter funnel: |zbar(0)| = {abs(zbar):.6g} >= "
                             f"rho.p0 = {spec.rho.p0:g} (Theorem 1); raise performance.rho.p0 above "
-                            f"{abs(zbar):.6g} or move the initial filter states", spec.sim_line)
+                            f"{abs(zbar):.6g} (any p0 > {abs(zbar):.6g} will do) or move the initial filter states "
+                            "yhat0 of this agent or its neighbours", lines.get(a.name, (spec.sim_line,))[0])
         eps = s.x0[0] - s.yhat0[0]
         if abs(eps) >= spec.beta2.p0:
             raise ctx.error(f"simulation.agents.{a.name}.x0",
                             f"agent {a.name} starts outside the tracking funnel: |eps(0)| = |x1(0) - yhat(0)| = "
                             f"{abs(eps):.6g} >= beta2.p0 = {spec.beta2.p0:g} (Theorem 2); raise "
-                            f"performance.beta2.p0 above {abs(eps):.6g} or move x0", spec.sim_line)
+                            f"performance.beta2.p0 above {abs(eps):.6g} (any p0 > {abs(eps):.6g} will do) "
+                            "or move x0", lines.get(a.name, (None, spec.sim_line))[1])

@@ -43,6 +43,20 @@ class _Loader(yaml.SafeLoader):
                             line=event.start_mark.line + 1)
         return super().compose_node(parent, index)
 
+    def construct_object(self, node, deep=False):  # noqa: ANN001 - PyYAML's signature
+        try:
+            return super().construct_object(node, deep=deep)
+        except SpecError:
+            raise
+        except (ValueError, TypeError, OverflowError):
+            # PyYAML's scalar constructors raise these for values such as a
+            # 5000-digit integer or the date 2001-13-45.
+            text = node.value if isinstance(node.value, str) else ""
+            shown = text if len(text) <= 40 else text[:40] + "..."
+            raise SpecError(f"cannot read {shown!r} as a YAML {node.tag.rsplit(':', 1)[-1]}; write a plain "
+                            "number, string, list or mapping (quote the value to make it a string)",
+                            line=node.start_mark.line + 1) from None
+
 
 def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> LineDict:
     out = LineDict()
@@ -75,27 +89,33 @@ def load_yaml(path: str | Path) -> tuple[Any, bytes]:
     """Load one YAML document; return it with the raw bytes (for the spec digest)."""
     p = Path(path)
     try:
-        raw = p.read_bytes()
+        with p.open("rb") as fh:
+            # Read one byte past the limit so a huge file (or /dev/zero) is never slurped.
+            raw = fh.read(MAX_BYTES + 1)
     except OSError as exc:
-        raise SpecError(f"cannot read the spec file: {exc.strerror}", path=str(p)) from None
+        raise SpecError(f"cannot read the spec file: {exc.strerror or exc}", path=str(p)) from None
     return loads_yaml(raw, str(p)), raw
 
 
 def loads_yaml(raw: bytes, name: str) -> Any:
+    """Parse spec bytes with the safe, alias-free loader; every failure is a SpecError."""
     if len(raw) > MAX_BYTES:
-        raise SpecError(f"spec is {len(raw)} bytes; the limit is {MAX_BYTES}", path=name)
+        raise SpecError(f"spec is larger than {MAX_BYTES} bytes; a plant spec is a few kilobytes",
+                        path=name)
     try:
         text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise SpecError("spec is not UTF-8 text", path=name) from None
+    except UnicodeDecodeError as exc:
+        raise SpecError(f"spec is not UTF-8 text (bad byte at offset {exc.start}); save it as UTF-8",
+                        path=name) from None
     try:
         return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
     except SpecError as exc:
         raise SpecError(exc.reason, path=name, line=exc.line) from None
     except yaml.MarkedYAMLError as exc:
-        line = exc.problem_mark.line + 1 if exc.problem_mark else None
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark else None
         raise SpecError(f"malformed YAML: {exc.problem or exc.context}", path=name, line=line) from None
     except yaml.YAMLError as exc:
         raise SpecError(f"malformed YAML: {exc}", path=name) from None
     except RecursionError:
-        raise SpecError("YAML nests too deeply", path=name) from None
+        raise SpecError("YAML nests too deeply; a spec needs only a few levels", path=name) from None
