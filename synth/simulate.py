@@ -219,6 +219,12 @@ class _Run:
     failure: Failure | None
 
 
+def _edge(cl: ClosedLoop, t: float, s: np.ndarray) -> float:
+    """max over agents of |zeta_filter| and |zeta_track| (inf when not finite)."""
+    v = np.abs(np.concatenate([np.asarray(z).ravel() for z in cl.monitor(t, s)]))
+    return float(np.max(np.where(np.isfinite(v), v, np.inf)))
+
+
 def _funnel_failure(cl: ClosedLoop, names, t: float, s: np.ndarray, kind: str, prefix: str) -> Failure:
     zf, zt = (np.abs(np.asarray(v).ravel()) for v in cl.monitor(t, s))
     zf = np.where(np.isfinite(zf), zf, np.inf)
@@ -267,6 +273,11 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
             if solver.status == "failed":
                 failure = _funnel_failure(cl, names, solver.t, solver.y, "step size collapse",
                                           f"the solver's step size collapsed ({msg})")
+                if _edge(cl, solver.t, solver.y) > 0.999:
+                    # The law's log blows up at the funnel's edge: that is why the step collapsed.
+                    failure = _funnel_failure(cl, names, solver.t, solver.y, "funnel left",
+                                              "a performance funnel was left (the step size "
+                                              "collapsed at its edge)")
                 break
             steps += 1
             t, y = solver.t, solver.y

@@ -1,0 +1,131 @@
+"""Figures laid out like the paper's Figs. 3-5 (matplotlib, Agg backend, PNG).
+
+* filter figure (paper Fig. 3): (a) yhat_i against y0, (b) zbar_i within +-rho,
+  (c) delta_i within +-beta_i1, (d) nu_i;
+* controller figure (paper Figs. 4 and 5): (a) eps_i within +-beta_i2, (b) e_i within
+  +-beta_i, (c) chi_i, (d) u_i on a symlog axis (u spans decades when N(chi) is large).
+
+The bounds start far above the signals (beta_i1(0) is about 12 for the paper), so each
+bounded panel is scaled to its signals, with the bound drawn dashed and an inset that
+zooms on the tail where the bound is tight.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+          "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _agents(ax, t, Y, names, lw=1.3):
+    many = len(names) > len(COLORS)
+    for i, nm in enumerate(names):
+        ax.plot(t, Y[:, i], lw=0.6 if many else lw, color=None if many else COLORS[i],
+                label=None if many else nm)
+
+
+def _bounded(ax, t, Y, bound, names, label, blabel, zoom_from):
+    _agents(ax, t, Y, names)
+    (h,) = ax.plot(t, bound, "k--", lw=1.1)
+    ax.plot(t, -bound, "k--", lw=1.1)
+    ax.legend([h], [f"$\\pm${blabel}"], loc="upper right", fontsize=9)
+    finite = np.abs(Y[np.isfinite(Y)])
+    m = max(float(finite.max()) if finite.size else 1.0, float(bound[-1]))
+    ax.set_ylim(-1.25 * m, 1.25 * m)
+    ax.set_ylabel(label)
+    # Inset: the tail, where the bound has converged to its floor.
+    tail = t >= zoom_from
+    if tail.sum() > 10:
+        ins = ax.inset_axes([0.55, 0.08, 0.42, 0.32])
+        for i in range(Y.shape[1]):
+            ins.plot(t[tail], Y[tail, i], lw=0.9, color=COLORS[i % len(COLORS)])
+        ins.plot(t[tail], bound[tail], "k--", lw=0.9)
+        ins.plot(t[tail], -bound[tail], "k--", lw=0.9)
+        ins.set_ylim(-1.3 * bound[tail].max(), 1.3 * bound[tail].max())
+        ins.tick_params(labelsize=7)
+        ins.set_title(f"t $\\geq$ {zoom_from:g} s", fontsize=7, pad=2)
+
+
+def _early(ax, t, Y, until, symlog=None, where=(0.6, 0.6, 0.37, 0.33)):
+    """Inset on the first ``until`` seconds, where the Nussbaum gain does its search."""
+    head = t <= until
+    if head.sum() < 5:
+        return
+    ins = ax.inset_axes(list(where))
+    for i in range(Y.shape[1]):
+        ins.plot(t[head], Y[head, i], lw=0.9, color=COLORS[i % len(COLORS)])
+    if symlog:
+        ins.set_yscale("symlog", linthresh=symlog)
+    ins.tick_params(labelsize=7)
+    ins.set_title(f"t $\\leq$ {until:g} s", fontsize=7, pad=2)
+
+
+def _finish(fig, axes, t, title, path: Path, names):
+    for ax, letter in zip(axes.flat, "abcd"):
+        ax.grid(True, alpha=0.3)
+        ax.set_xlim(t[0], t[-1])
+        ax.set_title(f"({letter})", loc="left", fontsize=10)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    if len(names) <= len(COLORS):
+        fig.legend(handles[:len(names)], labels[:len(names)], loc="upper center",
+                   ncol=min(len(names), 6), frameon=False, bbox_to_anchor=(0.5, 0.955))
+    fig.suptitle(title, fontsize=12, y=0.995)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    fig.savefig(path, dpi=110)
+
+
+def filter_figure(case, names, path: Path) -> None:
+    """Paper Fig. 3: the distributed filter."""
+    plt = _plt()
+    tr = case.trajectory
+    t = tr.t
+    zoom = 0.5 * t[-1]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
+    ax = axes[0, 0]
+    _agents(ax, t, tr["yhat"], names)
+    ax.plot(t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
+    ax.set_ylabel("$\\hat y_i$ and $y_0$")
+    ax.legend(loc="lower left", fontsize=8, ncol=2)
+    _bounded(axes[0, 1], t, tr["zbar"], tr["rho"], names, "$\\bar z_i$", "$\\rho$", zoom)
+    _bounded(axes[1, 0], t, tr["delta"], tr["beta1"], names, "$\\delta_i = \\hat y_i - y_0$",
+             "$\\beta_{i1}$", zoom)
+    _agents(axes[1, 1], t, tr["nu"], names)
+    axes[1, 1].set_ylabel("$\\nu_i$")
+    _finish(fig, axes, t, f"Filter response, {case.case} (cf. paper Fig. 3)", path, names)
+    plt.close(fig)
+
+
+def controller_figure(case, names, path: Path) -> None:
+    """Paper Figs. 4/5: the tracking controllers."""
+    plt = _plt()
+    tr = case.trajectory
+    t = tr.t
+    zoom = 0.5 * t[-1]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
+    _bounded(axes[0, 0], t, tr["eps"], tr["beta2"], names, "$\\varepsilon_i = y_i - \\hat y_i$",
+             "$\\beta_{i2}$", zoom)
+    _bounded(axes[0, 1], t, tr["e"], tr["beta"], names, "$e_i = y_i - y_0$", "$\\beta_i$", zoom)
+    _agents(axes[1, 0], t, tr["chi"], names)
+    axes[1, 0].set_ylabel("$\\chi_i$")
+    _early(axes[1, 0], t, tr["chi"], 0.05 * t[-1], where=(0.6, 0.1, 0.37, 0.3))
+    ax = axes[1, 1]
+    _agents(ax, t, tr["u"], names)
+    u = np.abs(tr["u"][np.isfinite(tr["u"])])
+    lin = max(1.0, float(np.percentile(u, 50)) if u.size else 1.0)
+    ax.set_yscale("symlog", linthresh=lin)
+    _early(ax, t, tr["u"], 0.05 * t[-1], symlog=lin)
+    ax.set_ylabel("$u_i$ (symlog)")
+    _finish(fig, axes, t, f"Controller response, {case.case} (cf. paper Figs. 4-5)", path, names)
+    plt.close(fig)

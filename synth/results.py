@@ -1,0 +1,102 @@
+"""Writing a simulation's results: NPZ and CSV trajectories, figures, summary.json.
+
+Everything is written into a fresh temporary folder beside the target and renamed into
+place at the end, so an interrupted run leaves either the previous results or the new ones,
+never a half-written mix. A target folder that holds anything but a previous run's results
+(recognised by its summary.json) is refused.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from .errors import OutputError
+
+PER_AGENT = ("yhat", "zbar", "delta", "nu", "eps", "e", "chi", "u")
+COMMON = ("y0", "rho", "beta1", "beta2", "beta")
+
+
+def summary_dict(result) -> dict:
+    b = result.bounds
+    return {
+        "design": result.design,
+        "sample_period": result.sample_period,
+        "ok": result.ok,
+        "bounds": {"sigma_min": b.sigma_min, "kappa": b.kappa,
+                   "beta1": {"A": b.beta1.A, "B": b.beta1.B, "iota": b.beta1.iota},
+                   "beta": {"A": b.beta.A, "B": b.beta.B, "iota": b.beta.iota}},
+        "cases": {
+            c.case: {
+                "ok": c.ok,
+                "backend": c.backend,
+                "failure": asdict(c.failure) if c.failure else None,
+                "solver": asdict(c.stats),
+                "t_end": float(c.trajectory.t[-1]),
+                "agents": {a.agent: {k: v for k, v in asdict(a).items() if k != "agent"}
+                           for a in c.summary},
+            } for c in result.cases},
+    }
+
+
+def _write_case(case, agents, folder: Path) -> None:
+    tr = case.trajectory
+    arrays = {"t": tr.t, "on_grid": tr.on_grid, "agents": np.array(agents)}
+    arrays.update({k: v for k, v in tr.signals.items()})
+    np.savez_compressed(folder / f"{case.case}.npz", **arrays)
+    header = ["t", *COMMON]
+    cols = [tr.t] + [tr[k] for k in COMMON]
+    for key in PER_AGENT:
+        for i, nm in enumerate(agents):
+            header.append(f"{key}_{nm}")
+            cols.append(tr[key][:, i])
+    th = tr["thhat"]
+    for i, nm in enumerate(agents):
+        for k in range(th.shape[2]):
+            if np.any(np.isfinite(th[:, i, k])):
+                header.append(f"thhat{k + 1}_{nm}")
+                cols.append(th[:, i, k])
+    with open(folder / f"{case.case}.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for row in np.column_stack(cols):
+            w.writerow([f"{v:.10g}" for v in row])
+
+
+def write_results(result, out: Path, *, figures: bool = True) -> list[Path]:
+    """Write every case of ``result`` into ``out`` atomically; returns the files written."""
+    out = Path(out)
+    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / "summary.json").exists())):
+        raise OutputError(f"{out} exists and does not hold a previous simulation's results "
+                          "(no summary.json); choose another --out")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        for c in result.cases:
+            _write_case(c, result.agents, tmp)
+            if figures:
+                from .figures import controller_figure, filter_figure
+                filter_figure(c, result.agents, tmp / f"{c.case}_filter.png")
+                controller_figure(c, result.agents, tmp / f"{c.case}_controller.png")
+        with open(tmp / "summary.json", "w") as fh:
+            json.dump(summary_dict(result), fh, indent=2, allow_nan=True)
+            fh.write("\n")
+        os.chmod(tmp, 0o755)
+        old = None
+        if out.exists():
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.rename(out, old)
+        os.rename(tmp, out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return sorted(out.iterdir())
