@@ -1,0 +1,1 @@
+"""Code-generation backends: one folder per target language (``c``, ``python``)."""
