@@ -64,11 +64,15 @@ class Layout:
         return self.offset[i] + 2 * self.n + self.d[i]
 
     def index_arrays(self) -> dict[str, np.ndarray]:
-        """Integer index arrays (N x n, N x d_max, N) for vectorised slicing of trajectories."""
-        idx = {"x": np.array([np.arange(self.n) + o for o in self.offset]),
-               "yhat": np.array([np.arange(self.n) + o + self.n for o in self.offset]),
-               "chi": np.array([self.chi(i) for i in range(self.N)])}
-        return idx
+        """Index arrays that gather x, yhat (N x n), theta_hat (N x d_max; -1 pads agents
+        with d_i < d_max) and chi (N) out of a state vector."""
+        th = np.full((self.N, max(self.d)), -1, dtype=int)
+        for i in range(self.N):
+            th[i, :self.d[i]] = np.arange(self.theta_hat(i).start, self.theta_hat(i).stop)
+        return {"x": np.array([np.arange(self.n) + o for o in self.offset]),
+                "yhat": np.array([np.arange(self.n) + o + self.n for o in self.offset]),
+                "theta_hat": th,
+                "chi": np.array([self.chi(i) for i in range(self.N)])}
 
 
 @dataclass(frozen=True)

@@ -154,7 +154,13 @@ class _CasadiRhs:
 
 
 class _BackendRhs:
-    """The law from a backend agent by agent (the generated C), the plants from CasADi."""
+    """The law from a backend (the generated C), the plants from CasADi.
+
+    With a backend that offers ``network`` (the C: ``<name>_network_eval``) the whole law
+    is one call; otherwise it is called agent by agent. A non-OK status (a funnel left,
+    NaN or overflow; the C then returns u = 0) must not be integrated as if it were a
+    value, so the right-hand side turns into NaN and the solver rejects the step.
+    """
 
     def __init__(self, cl: ClosedLoop, law: DerivedLaw, backend: LawBackend) -> None:
         self.cl, self.law, self.backend = cl, law, backend
@@ -162,11 +168,20 @@ class _BackendRhs:
         self.sl = [(L.x(i), L.yhat(i), L.theta_hat(i), L.chi(i)) for i in range(L.N)]
         self.nbr = [np.concatenate([np.arange(L.yhat(j).start, L.yhat(j).stop) for j in a.neighbors])
                     if a.neighbors else np.zeros(0, dtype=int) for a in law.agents]
+        self.ix = L.index_arrays()
+        self.th_mask = self.ix["theta_hat"] >= 0
         self.plant = cl.plant
-        self.status: tuple[int, int, str] | None = None    # (agent, status, which) of the last call
+        self.network = getattr(backend, "network", None)
+        self.status: tuple[int, int] | None = None    # (agent, status) of the last failed call
+
+    def law_network(self, t: float, s: np.ndarray):
+        ix = self.ix
+        th = np.where(self.th_mask, s[ix["theta_hat"]], 0.0)
+        return self.network(t, s[ix["x"]], s[ix["yhat"]], th, s[ix["chi"]])
 
     def __call__(self, t: float, s: np.ndarray) -> np.ndarray:
-        n = self.cl.layout.n
+        if self.network is not None:
+            return self._network_rhs(t, s)
         u = np.zeros(len(self.sl))
         out = np.empty_like(s)
         self.status = None
@@ -174,11 +189,11 @@ class _BackendRhs:
             yh = s[sy]
             nu, _zbar, _zf, st = self.backend.filter(i, t, yh, s[self.nbr[i]])
             if st != OK:
-                self.status = (i, st, "filter")
-                return np.full_like(s, np.nan)      # makes the solver reject the step
+                self.status = (i, st)
+                return np.full_like(s, np.nan)
             c = self.backend.control(i, t, s[sx], yh, s[sth], s[sc], nu)
             if c.status != OK:
-                self.status = (i, c.status, "control")
+                self.status = (i, c.status)
                 return np.full_like(s, np.nan)
             u[i] = c.u
             out[sy.start:sy.stop - 1] = yh[1:]
@@ -188,7 +203,20 @@ class _BackendRhs:
         px = np.asarray(self.plant(t, s, u)).ravel()
         for sx, *_ in self.sl:
             out[sx] = px[sx]
-        del n
+        return out
+
+    def _network_rhs(self, t: float, s: np.ndarray) -> np.ndarray:
+        first, r = self.law_network(t, s)
+        if first != OK:
+            self.status = (int(np.flatnonzero(r.status != OK)[0]), int(first))
+            return np.full_like(s, np.nan)
+        ix = self.ix
+        out = np.asarray(self.plant(t, s, r.u)).ravel()      # fills the x rows, zeros elsewhere
+        yi = ix["yhat"]
+        out[yi[:, :-1]] = s[yi[:, 1:]]
+        out[yi[:, -1]] = r.nu
+        out[ix["theta_hat"][self.th_mask]] = r.theta_hat_dot[self.th_mask]
+        out[ix["chi"]] = r.chi_dot
         return out
 
 
@@ -330,6 +358,15 @@ def trajectory_signals(design: Design, law: DerivedLaw, cl: ClosedLoop, bounds: 
     y0 = np.asarray(_leader(design).map(T)(t)).ravel()
     if backend is None:
         nu, zbar, zf, u, ubar, chi_dot, zt = (np.asarray(v).T for v in cl.signals.map(T)(t, y.T))
+    elif hasattr(backend, "network"):
+        net = _BackendRhs(cl, law, backend)
+        nu, zbar, zf, u, ubar, chi_dot, zt = (np.full((T, N), np.nan) for _ in range(7))
+        for k in range(T):
+            _first, r = net.law_network(float(t[k]), y[k])
+            bad = r.status != OK
+            for arr, v in ((nu, r.nu), (zbar, r.zbar), (zf, r.zeta_filter), (u, r.u), (ubar, r.ubar),
+                           (chi_dot, r.chi_dot), (zt, r.zeta_track)):
+                arr[k] = np.where(bad, np.nan, v) if arr is not zbar and arr is not zf else v
     else:
         nu, zbar, zf, u, ubar, chi_dot, zt = (np.full((T, N), np.nan) for _ in range(7))
         nbr = [np.concatenate([np.arange(L.yhat(j).start, L.yhat(j).stop) for j in a.neighbors])
