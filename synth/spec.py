@@ -568,17 +568,18 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
         agents.append(Agent(index=i, name=ra.name, d=ra.d, phi=tuple(phi), phi_source=tuple(src), c=c,
                             gamma=ra.gamma, filter_c=ra.filter_c, neighbors=spec.neighbors[i], b=spec.b[i]))
     agents_t = tuple(agents)
-    _leader_at_zero(spec, n, ctx)
+    y0d = _leader_at_zero(spec, n, ctx)
     sim = None
     if spec.simulation is not None:
-        sim = _simulation(spec, agents_t, n, ctx)
+        sim = _simulation(spec, agents_t, n, ctx, y0d)
     return Design(name=spec.name, source=Path(spec.path).name, digest=spec.digest, n=n, agents=agents_t,
                   y0=spec.y0.tree, y0_source=spec.y0.source, rho=spec.rho, beta2=spec.beta2, iota=spec.iota,
                   lam=spec.lam, nussbaum=spec.nussbaum.tree, nussbaum_source=spec.nussbaum.source,
                   u_max=spec.u_max, simulation=sim)
 
 
-def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx) -> Simulation:
+def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx,
+                y0d: list[float] | None = None) -> Simulation:
     s = ctx.mapping(spec.simulation, "simulation", spec.sim_line)
     ctx.keys(s, "simulation", {"agents", "cases"}, {"horizon"})
     horizon = float(ctx.number(s.get("horizon", 20.0), "simulation.horizon", s.lines.get("horizon"),
@@ -621,7 +622,7 @@ def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx) -
                            line=gm.lines.get(nm), expected=f"x1..x{n} and t") for nm in names)
         cases.append(Case(name=cname, g=tuple(p.tree for p in g), g_source=tuple(p.source for p in g)))
     sim = Simulation(horizon=horizon, agents=tuple(sims), cases=tuple(cases))
-    _check_initial_funnels(spec, agents, sim, n, ctx, lines)
+    _check_initial_funnels(spec, agents, sim, n, ctx, lines, y0d)
     return sim
 
 
@@ -675,10 +676,11 @@ def _leader_at_zero(spec: PlantSpec, n: int, ctx: _Ctx) -> list[float]:
 
 
 def _check_initial_funnels(spec: PlantSpec, agents, sim: Simulation, n: int, ctx: _Ctx,
-                           lines: dict[str, tuple[int | None, int | None]] | None = None) -> None:
+                           lines: dict[str, tuple[int | None, int | None]] | None = None,
+                           y0d: list[float] | None = None) -> None:
     """Theorems 1-2 need |zbar_i(0)| < rho(0) = rho.p0 and |eps_i(0)| < beta_2(0) = beta2.p0."""
     lines = lines or {}
-    y0d = _leader_at_zero(spec, n, ctx)
+    y0d = y0d if y0d is not None else _leader_at_zero(spec, n, ctx)
     z = initial_z(agents, [a.yhat0 for a in sim.agents], y0d, n)
     for a, s, zi in zip(agents, sim.agents, z):
         zbar = zbar_from_z(zi, spec.lam)

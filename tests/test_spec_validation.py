@@ -645,3 +645,40 @@ def test_wrong_value_types(paper, write, path, value, field, needle):
     node[path[-1]] = value
     p = write(paper)
     expect(p, field, needle, line=yaml_line(p, *path), resolve=False)
+
+
+# ----------------------------------------------------------------------------- the CLI: exit 2, nothing written
+
+def _bad_specs(paper: dict) -> dict[str, object]:
+    out: dict[str, object] = {}
+    d = copy.deepcopy(paper)
+    d["agents"][0]["phi"][1] = ["sin(x1) + x2"]
+    out["strict_feedback"] = d
+    d = copy.deepcopy(paper)
+    d["graph"]["leader"] = {"agent4": 1}
+    out["graph"] = d
+    d = copy.deepcopy(paper)
+    d["simulation"]["agents"]["agent1"]["yhat0"] = [3, 0.6]
+    out["funnel"] = d
+    d = copy.deepcopy(paper)
+    d["agents"][0]["phi"][1] = ["__import__('os').system('touch PWNED')"]
+    out["hostile"] = d
+    out["malformed"] = "name: paper\nagents: [\n"
+    return out
+
+
+@pytest.mark.parametrize("case", ["strict_feedback", "graph", "funnel", "hostile", "malformed", "order"])
+@pytest.mark.parametrize("command", [[], ["simulate"]])
+def test_cli_exits_2_and_writes_nothing(paper, write, tmp_path, monkeypatch, capsys, case, command):
+    from synth import cli
+    monkeypatch.chdir(tmp_path)
+    if case == "order":
+        spec, extra = write(paper), ["--order", "3"]
+    else:
+        spec, extra = write(_bad_specs(paper)[case]), []
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code = cli.main([*command, "--plant", str(spec), *extra, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.startswith(f"synth: error: {spec}") and err.count("\n") == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before      # no out/, generated/ or results/
