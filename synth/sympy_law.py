@@ -62,7 +62,8 @@ class SympySymbols:
     beta: tuple[sp.Symbol, ...]
 
 
-def _symbols(n: int, d: int, m: int) -> SympySymbols:
+def make_symbols(n: int, d: int, m: int) -> SympySymbols:
+    """The base symbols of an agent of order n with d parameters and m in-neighbours."""
     real = {"real": True}
     return SympySymbols(
         t=sp.Symbol("t", **real),
@@ -240,7 +241,8 @@ def _raw_tracking(agent: Agent, n: int, s: SympySymbols) -> RawTracking:
                        tau=tuple(tau), ubar=ubar)
 
 
-def _filter(design: Design, agent: Agent, s: SympySymbols):
+def filter_law(design: Design, agent: Agent, s: SympySymbols):
+    """(y0^(m)(t), z^(m), rho(t), zbar, zbar/rho, nu) of eqs. 3, 4 and 7, in t, yhat and y_nbr."""
     n, t = design.n, s.t
     y0 = ex.to_sympy(design.y0, {"t": t})
     y0d = [y0]
@@ -262,7 +264,7 @@ def _filter(design: Design, agent: Agent, s: SympySymbols):
 
 def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     n, d = design.n, agent.d
-    s = _symbols(n, d, len(agent.neighbors))
+    s = make_symbols(n, d, len(agent.neighbors))
     raw = _raw_tracking(agent, n, s)
     beta_t = performance_t(design.beta2.p0, design.beta2.pinf, design.iota, s.t, n + 1)
     in_t = dict(zip(s.beta, beta_t))
@@ -279,7 +281,7 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     alpha = tuple(T(v) for v in raw.alpha[:-1])
     zeta = T(raw.zeta)
     u = N * ubar
-    y0d, z, rho, zbar, zf, nu = _filter(design, agent, s)
+    y0d, z, rho, zbar, zf, nu = filter_law(design, agent, s)
 
     fargs = [s.t, *s.yhat, *[v for row in s.y_nbr for v in row]]
     zf_num = sp.lambdify(fargs, [zbar, zf], modules="math")
@@ -346,6 +348,9 @@ class Definition:
     kind: str
     step: int
     latex_name: str
+    vector: str = ""            # LaTeX of the whole vector when this is one of its d components
+    component: int = 0          # 1-based component index within ``vector``
+    terms: tuple = ()           # the summands of expr in the paper's order, for printing
 
 
 @dataclass(frozen=True)
@@ -390,28 +395,37 @@ def _yhat_latex(i: int, m: int) -> str:
 class _ChainRule:
     """Total partial derivatives through named intermediate symbols, by the chain rule."""
 
-    def __init__(self) -> None:
+    def __init__(self, hook: Callable | None = None) -> None:
         self.defs: dict = {}
+        self.local: dict = {}       # q -> {symbol: d def(q)/d symbol}, written in named symbols
         self.cache: dict = {}
+        # hook(q, v, dq/dv) may replace a derivative by a named symbol (second partials)
+        self.hook = hook or (lambda q, v, expr: expr)
 
-    def name(self, sym: sp.Symbol, expr: sp.Expr) -> sp.Symbol:
+    def name(self, sym: sp.Symbol, expr: sp.Expr, local: dict | None = None) -> sp.Symbol:
         self.defs[sym] = expr
+        self.local[sym] = local or {}
         return sym
 
-    def d(self, F: sp.Expr, v: sp.Symbol) -> sp.Expr:
-        """dF/dv with every named symbol q in F contributing (dF/dq)(dq/dv)."""
-        out = sp.diff(F, v)
+    def d(self, F: sp.Expr, v: sp.Symbol, local: dict | None = None) -> sp.Expr:
+        """dF/dv with every named symbol q in F contributing (dF/dq)(dq/dv).
+
+        ``local`` overrides the explicit partials of F by shorter equal forms
+        (such as de_1/dzeta = beta mu), so that the printed law stays readable.
+        """
+        local = local or {}
+        out = local[v] if v in local else sp.diff(F, v)
         for q in F.free_symbols:
             if q in self.defs:
                 dq = self.dq(q, v)
                 if dq != 0:
-                    out += sp.diff(F, q) * dq
+                    out += (local[q] if q in local else sp.diff(F, q)) * dq
         return out
 
     def dq(self, q: sp.Symbol, v: sp.Symbol) -> sp.Expr:
         key = (q, v)
         if key not in self.cache:
-            self.cache[key] = self.d(self.defs[q], v)
+            self.cache[key] = self.hook(q, v, self.d(self.defs[q], v, self.local[q]))
         return self.cache[key]
 
 
@@ -424,36 +438,67 @@ def structured_law(design: Design, agent: Agent) -> StructuredLaw:
     """
     n, d, i = design.n, agent.d, agent.index + 1
     _check_order(n)
-    s = _symbols(n, d, len(agent.neighbors))
+    s = make_symbols(n, d, len(agent.neighbors))
     names = base_latex_names(s, i, [j for j, _ in agent.neighbors])
     phi = _phi(agent, s)
     c = [number(v) for v in agent.c]
     G = [[number(v) for v in row] for row in agent.gamma]
     x, yh, beta, th = s.x, s.yhat, s.beta, s.theta_hat
-    cr = _ChainRule()
     defs: list[Definition] = []
+    partial_of: dict = {}           # symbol of d alpha_j/d a -> (j, a)
+    second: dict = {}               # (j, {a, b}) -> symbol of d^2 alpha_j/(d a d b)
 
-    def named(label: str, latex: str, expr, kind: str, step: int) -> sp.Symbol:
+    def second_partial(q, v, expr):
+        """Name d^2 alpha_j/(d a d v) when the chain rule needs it, so step 3 stays readable."""
+        if q not in partial_of or expr == 0 or expr.is_Atom:
+            return expr
+        j, a_var = partial_of[q]
+        key = (j, frozenset((a_var, v)))
+        if key not in second:
+            an, va, vv = rf"\alpha_{{{i},{j}}}", names[a_var], names[v]
+            den = rf"\partial {va}^{{2}}" if a_var == v else rf"\partial {va} \, \partial {vv}"
+            second[key] = named(f"d2alpha_{j}_d{a_var.name}_d{v.name}",
+                                rf"\frac{{\partial^{{2}} {an}}}{{{den}}}", _tidy(expr), "partial2", j + 2)
+        return second[key]
+
+    cr = _ChainRule(second_partial)
+
+    def named(label: str, latex: str, expr, kind: str, step: int, local: dict | None = None,
+              vector: str = "", component: int = 0, terms: Sequence = ()) -> sp.Symbol:
         sym = sp.Symbol(label, real=True)
-        cr.name(sym, expr)
+        if terms:
+            terms = tuple(t for t in terms if t != 0)
+            expr = sp.Add(*terms)
+        cr.name(sym, expr, local)
         names[sym] = latex
-        defs.append(Definition(sym, expr, kind, step, latex))
+        defs.append(Definition(sym, expr, kind, step, latex, vector, component, tuple(terms)))
         return sym
 
-    def vec(label: str, latex: str, exprs, kind: str, step: int) -> tuple[sp.Symbol, ...]:
-        if d == 1:
-            return (named(label, latex, exprs[0], kind, step),)
-        return tuple(named(f"{label}_{l}", rf"{latex[:-1]},{l}}}" if latex.endswith("}") else f"{latex}_{l}",
-                           ex_, kind, step) for l, ex_ in enumerate(exprs, 1))
+    def vec(label: str, index: str, exprs, kind: str, step: int) -> tuple[sp.Symbol, ...]:
+        """A d-vector quantity such as omega_{i,k}: one symbol, or one per component.
 
-    zeta = named("zeta", rf"\zeta_{{{i}}}", (x[0] - yh[0]) / beta[0], "zeta", 1)
+        An entry of ``exprs`` may be a list of summands, kept in that order for printing."""
+        whole = rf"\{kind}_{{{index}}}"
+        parts = [(None, list(v)) if isinstance(v, list) else (v, ()) for v in exprs]
+        if d == 1:
+            return (named(label, whole, parts[0][0], kind, step, terms=parts[0][1]),)
+        return tuple(named(f"{label}_{l}", rf"\{kind}_{{{index},{l}}}", ex_, kind, step, vector=whole,
+                           component=l, terms=tm) for l, (ex_, tm) in enumerate(parts, 1))
+
+    b0 = beta[0]
+    zeta = named("zeta", rf"\zeta_{{{i}}}", (x[0] - yh[0]) / b0, "zeta", 1)
+    cr.local[zeta] = {b0: -zeta / b0}
+    # The PPC transform's derivatives in its own terms: de_1/dzeta = 2/(1-zeta^2) = beta mu,
+    # dmu/dzeta = 4 zeta/(beta (1-zeta^2)^2) = beta zeta mu^2 and dmu/dbeta = -mu/beta.
     e1 = named("e_1", rf"e_{{{i},1}}", sp.log((1 + zeta) / (1 - zeta)), "e", 1)
-    mu = named("mu", rf"\mu_{{{i}}}", 2 / (beta[0] * (1 - zeta ** 2)), "mu", 1)
+    mu = named("mu", rf"\mu_{{{i}}}", 2 / (b0 * (1 - zeta ** 2)), "mu", 1)
+    cr.local[e1] = {zeta: b0 * mu}
+    cr.local[mu] = {zeta: b0 * zeta * mu ** 2, b0: -mu / b0}
     e = [e1]
-    alpha = [named("alpha_1", rf"\alpha_{{{i},1}}", -c[0] * e1 / mu - _dot(th, phi[0]) + zeta * beta[1],
-                   "alpha", 1)]
+    alpha = [named("alpha_1", rf"\alpha_{{{i},1}}", None, "alpha", 1,
+                   terms=[-c[0] * e1 / mu, *[-p * q for p, q in zip(th, phi[0])], zeta * beta[1]])]
     omega = [tuple(phi[0])]
-    tau = [vec("tau_1", rf"\tau_{{{i},1}}", [mu * e1 * p for p in phi[0]], "tau", 1)]
+    tau = [vec("tau_1", f"{i},1", [mu * e1 * p for p in phi[0]], "tau", 1)]
     dth_syms: list[tuple[sp.Symbol, ...]] = []
     ubar_sym = None
     for k in range(2, n + 1):
@@ -461,36 +506,46 @@ def structured_law(design: Design, agent: Agent) -> StructuredLaw:
         an = rf"\alpha_{{{i},{k - 1}}}"
 
         def partial(v, vname):
-            return named(f"d{a.name}_d{v.name}", rf"\frac{{\partial {an}}}{{\partial {vname}}}",
-                         cr.d(cr.defs[a], v), "partial", k)
+            sym = named(f"d{a.name}_d{v.name}", rf"\frac{{\partial {an}}}{{\partial {vname}}}",
+                        _tidy(cr.d(cr.defs[a], v, cr.local[a])), "partial", k)
+            partial_of[sym] = (k - 1, v)
+            return sym
         wrt_x = [partial(x[j], names[x[j]]) for j in range(k - 1)]
         wrt_y = [partial(yh[j], names[yh[j]]) for j in range(k - 1)]
         wrt_b = [partial(beta[j], names[beta[j]]) for j in range(k)]
         wrt_th = [partial(v, names[v]) for v in th]
         dth_syms.append(tuple(wrt_th))
-        e_k = named(f"e_{k}", rf"e_{{{i},{k}}}", x[k - 1] - a - yh[k - 1], "e", k)
-        om = vec(f"omega_{k}", rf"\omega_{{{i},{k}}}",
-                 [phi[k - 1][l] - sp.Add(*[wrt_x[j] * phi[j][l] for j in range(k - 1)]) for l in range(d)],
+        e_k = named(f"e_{k}", rf"e_{{{i},{k}}}", None, "e", k, terms=[x[k - 1], -a, -yh[k - 1]])
+        om = vec(f"omega_{k}", f"{i},{k}",
+                 [[phi[k - 1][l], *[-wrt_x[j] * phi[j][l] for j in range(k - 1)]] for l in range(d)],
                  "omega", k)
-        tau_k = vec(f"tau_{k}", rf"\tau_{{{i},{k}}}", [tau[-1][l] + om[l] * e_k for l in range(d)], "tau", k)
-        known = _dot(wrt_x, x[1:k]) + _dot(wrt_y, yh[1:k]) + _dot(wrt_b, beta[1:k + 1])
+        tau_k = vec(f"tau_{k}", f"{i},{k}", [[tau[-1][l], om[l] * e_k] for l in range(d)], "tau", k)
+        known = [p * q for p, q in zip([*wrt_x, *wrt_y, *wrt_b], [*x[1:k], *yh[1:k], *beta[1:k + 1]])]
         couple = mu * e1 if k == 2 else e[-1]
         G_om = _matvec(G, om)
-        cross = sp.Add(*[_dot(dth_syms[j - 2], G_om) * e[j - 1] for j in range(2, k)])
-        adapt = _dot(wrt_th, _matvec(G, tau_k))
+        cross = [p * q * e[j - 1] for j in range(2, k) for p, q in zip(dth_syms[j - 2], G_om)]
+        adapt = [p * q for p, q in zip(wrt_th, _matvec(G, tau_k))]
+        th_om = [p * q for p, q in zip(th, om)]
         e.append(e_k)
         omega.append(om)
         tau.append(tau_k)
         if k < n:
-            alpha.append(named(f"alpha_{k}", rf"\alpha_{{{i},{k}}}",
-                               -c[k - 1] * e_k - couple - _dot(th, om) + known + adapt + cross, "alpha", k))
+            alpha.append(named(f"alpha_{k}", rf"\alpha_{{{i},{k}}}", None, "alpha", k,
+                               terms=[-c[k - 1] * e_k, -couple, *[-v for v in th_om], *known, *adapt, *cross]))
         else:
-            ubar_sym = named("ubar", rf"\bar{{u}}_{{{i}}}",
-                             c[k - 1] * e_k + couple + _dot(th, om) - known - adapt - cross - s.nu, "ubar", k)
+            ubar_sym = named("ubar", rf"\bar{{u}}_{{{i}}}", None, "ubar", k,
+                             terms=[c[k - 1] * e_k, couple, *th_om, *[-v for v in known],
+                                    *[-v for v in adapt], *[-v for v in cross], -s.nu])
     if n == 1:
-        ubar_sym = named("ubar", rf"\bar{{u}}_{{{i}}}", -alpha[0] - s.nu, "ubar", 1)
+        ubar_sym = named("ubar", rf"\bar{{u}}_{{{i}}}", None, "ubar", 1, terms=[-alpha[0], -s.nu])
     return StructuredLaw(agent=agent, n=n, symbols=s, definitions=tuple(defs), names=names,
                          ubar=ubar_sym, tau_n=tau[-1])
+
+
+def _tidy(expr: sp.Expr) -> sp.Expr:
+    """The shorter of an expression and its expansion (the chain rule leaves nested products)."""
+    expanded = sp.expand(expr)
+    return expanded if sp.count_ops(expanded) < sp.count_ops(expr) else expr
 
 
 def expand_structured(law: StructuredLaw, expr: sp.Expr) -> sp.Expr:
