@@ -166,8 +166,8 @@ def evaluate(spec: PlantSpec | Design, agent: int, point: str | Path | dict, *, 
     if backend == "casadi":
         impl: AgentBackend = _CasadiBackend(a)
     elif backend == "sympy":
-        from .sympy_law import derive_sympy
-        impl = derive_sympy(design)[agent - 1]
+        from .sympy_law import derive_sympy_agent
+        impl = derive_sympy_agent(design, agent - 1)
     else:
         from .backends.c.evaluate import c_agent_backend
         impl = c_agent_backend(design, agent - 1)

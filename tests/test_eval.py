@@ -135,3 +135,20 @@ def test_cli_order_contradiction_exits_2(tmp_path, capsys):
     p.write_text(json.dumps(POINT))
     rc, _, err = run_cli(capsys, "eval", "--plant", str(PAPER), "--order", "3", "--agent", "1", "--at", str(p))
     assert rc == 2 and "--order 3" in err
+
+
+def test_eval_backends_casadi_and_sympy_agree():
+    spec = synth.load_spec(PAPER)
+    a = evaluate(spec, 1, POINT, backend="casadi")
+    b = evaluate(spec, 1, POINT, backend="sympy")
+    assert a["status"] == b["status"] == "ok"
+    for key in KEYS[:-1]:
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-10, atol=1e-14)
+
+
+def test_report_cli_writes_markdown(tmp_path, capsys):
+    out = tmp_path / "r.md"
+    rc, _, err = run_cli(capsys, "report", "--plant", str(PAPER), "--out", str(out))
+    assert rc == 0, err
+    text = out.read_text()
+    assert text.startswith("# ") and "$$" in text and "agent4" in text
