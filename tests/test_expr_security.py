@@ -358,26 +358,70 @@ def test_unhashable_key(tmp_path):
 
 # ----------------------------------------------------------------------------- nothing is evaluated
 
-def test_loading_never_calls_eval_exec_or_a_string_parser(monkeypatch):
-    load_spec(SPECS / "paper.yaml").at_order()               # warm up imports (they exec modules)
-    calls = []
-    real_eval, real_exec = builtins.eval, builtins.exec
-    monkeypatch.setattr(builtins, "eval", lambda *a, **k: calls.append("eval") or real_eval(*a, **k))
-    monkeypatch.setattr(builtins, "exec", lambda *a, **k: calls.append("exec") or real_exec(*a, **k))
+@pytest.fixture
+def string_parsers(monkeypatch):
+    """Record every eval/exec of a *string* and every SymPy string parse (sympify(str) goes through it)."""
     import sympy.parsing.sympy_parser as parser
-    monkeypatch.setattr(parser, "parse_expr", lambda *a, **k: calls.append("parse_expr"))
+    calls = []
+    real_eval, real_exec, real_parse = builtins.eval, builtins.exec, parser.parse_expr
+
+    def spy(name, real):
+        def wrapper(*args, **kwargs):
+            if name == "parse_expr" or (args and isinstance(args[0], str)):
+                calls.append((name, str(args[0])[:80] if args else ""))
+            return real(*args, **kwargs)
+        return wrapper
+    monkeypatch.setattr(builtins, "eval", spy("eval", real_eval))
+    monkeypatch.setattr(builtins, "exec", spy("exec", real_exec))
+    monkeypatch.setattr(parser, "parse_expr", spy("parse_expr", real_parse))
+    return calls
+
+
+def test_the_string_spy_sees_sympify_and_eval(string_parsers):
+    sp.sympify("x + 1")                             # parse_expr, which itself exec/evals strings
+    assert string_parsers[0] == ("parse_expr", "x + 1")
+    string_parsers.clear()
+    eval("1 + 1")                                   # noqa: S307 - the spy's own self-check
+    assert string_parsers == [("eval", "1 + 1")]
+    sp.sympify(2) + sp.Symbol("y")                  # not strings: not recorded
+    assert len(string_parsers) == 1
+
+
+def test_loading_never_evaluates_a_string(string_parsers):
     load_spec(SPECS / "paper.yaml").at_order()
     load_spec(SPECS / "bench_chain.yaml").at_order(6)
-    assert calls == []
+    assert string_parsers == []
 
 
-FORBIDDEN_CALLS = {"eval", "exec", "__import__", "sympify", "parse_expr", "unsafe_load", "full_load",
+def _pipeline():
+    import importlib
+    import synth
+    design = load_spec(SPECS / "paper.yaml").at_order()
+    synth.derive(design)
+    importlib.import_module("synth.report").render_report(design, samples=5)
+    importlib.import_module("synth.emit").render(design)
+
+
+@pytest.fixture(scope="module")
+def warm_pipeline():
+    _pipeline()         # first imports exec module code (dataclasses build methods from strings)
+
+
+def test_the_pipeline_never_evaluates_a_string(warm_pipeline, string_parsers):
+    """Spec -> derive -> report -> rendered C never parses a spec string (Jinja's exec of its own
+    compiled code objects is not a string and is not recorded)."""
+    _pipeline()
+    assert string_parsers == []
+
+
+# sympify is left to the runtime check above: sympify(str) always reaches parse_expr.
+FORBIDDEN_CALLS = {"eval", "exec", "__import__", "parse_expr", "unsafe_load", "full_load",
                    "load_all", "unsafe_load_all"}
 
 
 def test_no_module_of_synth_evaluates_strings():
-    """Static guard for the team rule: no eval/exec/parse_expr, sympify only with strict=True (which
-    refuses strings), and YAML only through the safe, alias-free loader."""
+    """Static guard for the team rule: no eval/exec/__import__/parse_expr, and YAML only through the
+    safe, alias-free loader."""
     offenders = []
     for path in sorted((ROOT / "synth").rglob("*.py")):
         tree = ast.parse(path.read_text(), str(path))
@@ -385,10 +429,7 @@ def test_no_module_of_synth_evaluates_strings():
             if isinstance(node, ast.Call):
                 f = node.func
                 name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
-                strict = any(kw.arg == "strict" and getattr(kw.value, "value", None) is True
-                             for kw in node.keywords)
-                if name in FORBIDDEN_CALLS and not (name == "sympify" and strict):
-                    # sympify(..., strict=True) refuses strings, so it cannot parse a spec string
+                if name in FORBIDDEN_CALLS:
                     offenders.append(f"{path.relative_to(ROOT)}:{node.lineno}: {name}()")
                 if name == "load" and isinstance(f, ast.Attribute) and getattr(f.value, "id", "") == "yaml":
                     loader = {kw.arg: kw.value for kw in node.keywords}.get("Loader")
