@@ -86,12 +86,53 @@ def network_spec(N: int, seed: int = 1) -> tuple[str, int]:
     return "\n".join(lines) + "\n", len(edges)
 
 
+SWEEP = (1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 5e-3)
+
+
+def sampled_sweep(path: Path) -> None:
+    """Largest sample period Ts of SWEEP at which every bound of specs/paper.yaml holds."""
+    design = synth.load_spec(ROOT / "specs" / "paper.yaml").at_order()
+    law = synth.derive(design)
+    rows = ["| Ts [s] | case1 | case2 |", "|---:|:---|:---|"]
+    best = {}
+    for Ts in SWEEP:
+        cells = []
+        for case in ("case1", "case2"):
+            r = simulate(design, case=case, backend="c", quiet=True, sample_period=Ts, law=law)
+            c = r.cases[0]
+            worst = max(max(a.zbar_over_rho, a.delta_over_beta1, a.eps_over_beta2, a.e_over_beta)
+                        for a in c.summary)
+            if c.ok:
+                cells.append(f"holds (max ratio {worst:.3f}, peak u {max(a.peak_u for a in c.summary):.3g})")
+                best[case] = max(best.get(case, 0), Ts)
+            else:
+                why = c.failure.message.splitlines()[0][:110] if c.failure else f"max ratio {worst:.3g}"
+                cells.append(f"broken: {why.replace('|', '')}")
+            print(f"Ts = {Ts:g} {case}: {cells[-1]}  [{c.stats.wall_time:.1f} s]", flush=True)
+        rows.append(f"| {Ts:g} | {cells[0]} | {cells[1]} |")
+    text = ["# Sampled-data sweep (synth simulate --sample-period Ts), specs/paper.yaml, 20 s",
+            "", "Controllers: the generated C `<agent>_step(dt)` (RK4, x and neighbours held) at",
+            "period Ts with u held; plants integrated continuously (CVODES, rtol 1e-9).", "",
+            *rows, "",
+            "The loop's fastest closed-loop eigenvalue grows to about 9e3 1/s as beta_2 shrinks",
+            "(PPC gains scale like 1/beta, times N(chi) ~ e^5), so a held u needs Ts |lambda| < ~1.", "",
+            "Largest Ts of the sweep at which every prescribed bound holds: "
+            + ", ".join(f"{c}: {best[c]:g} s" if c in best else f"{c}: none" for c in ("case1", "case2")),
+            ""]
+    path.write_text("\n".join(text))
+    print("\n".join(text))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--budget", type=float, default=60.0, help="seconds for the baseline per case")
     ap.add_argument("--sizes", default="10,100,1000")
     ap.add_argument("--quick", action="store_true", help="budget 10 s, sizes 10,100")
+    ap.add_argument("--sampled", metavar="FILE", help="run only the sampled-data sweep; write it to FILE")
     args = ap.parse_args()
+    if args.sampled:
+        sampled_sweep(Path(args.sampled))
+        return
     if args.quick:
         args.budget, args.sizes = 10.0, "10,100"
     design = synth.load_spec(ROOT / "specs" / "paper.yaml").at_order()

@@ -22,7 +22,8 @@ from .derive import DerivedLaw
 
 OK = 0
 PERFORMANCE_VIOLATED = 1
-NONFINITE = 2
+NONFINITE = 2            # the generated C's NONFINITE_INPUT
+NONFINITE_OUTPUT = 3
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ class CasadiBackend:
         nu, zbar, zf = (float(v) for v in self.law.agents[i].filter(t, yhat, y_nbr))
         if not abs(zf) < 1:
             return 0.0, zbar, zf, PERFORMANCE_VIOLATED
-        return nu, zbar, zf, OK if math.isfinite(nu) else NONFINITE
+        return nu, zbar, zf, OK if math.isfinite(nu) else NONFINITE_OUTPUT
 
     def control(self, i, t, x, yhat, theta_hat, chi, nu):
         u, ubar, chid, thd, e, alpha, zt = self.law.agents[i].control(t, x, yhat, theta_hat, chi, nu)
@@ -71,5 +72,5 @@ class CasadiBackend:
         if not (math.isfinite(out.u) and math.isfinite(out.chi_dot)
                 and np.all(np.isfinite(out.theta_hat_dot))):
             return ControlOut(0.0, 0.0, 0.0, np.zeros_like(out.theta_hat_dot), out.e, out.alpha, zt,
-                              NONFINITE)
+                              NONFINITE_OUTPUT)
         return out

@@ -29,7 +29,7 @@ import scipy.sparse as sps
 from scipy.integrate import BDF, LSODA, Radau
 
 from . import expr as ex
-from .law_backends import OK, CasadiBackend, LawBackend
+from .law_backends import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED, CasadiBackend, LawBackend
 from .bounds import Bounds, guaranteed_bounds
 from .closed_loop import ClosedLoop, build_closed_loop
 from .derive import DerivedLaw, derive
@@ -172,7 +172,7 @@ class _BackendRhs:
         self.th_mask = self.ix["theta_hat"] >= 0
         self.plant = cl.plant
         self.network = getattr(backend, "network", None)
-        self.status: tuple[int, int] | None = None    # (agent, status) of the last failed call
+        self.status: tuple[int, int] | None = None    # (agent, status) of the last failed call (sticky)
 
     def law_network(self, t: float, s: np.ndarray):
         ix = self.ix
@@ -184,7 +184,6 @@ class _BackendRhs:
             return self._network_rhs(t, s)
         u = np.zeros(len(self.sl))
         out = np.empty_like(s)
-        self.status = None
         for i, (sx, sy, sth, sc) in enumerate(self.sl):
             yh = s[sy]
             nu, _zbar, _zf, st = self.backend.filter(i, t, yh, s[self.nbr[i]])
@@ -301,7 +300,18 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
             if solver.status == "failed":
                 failure = _funnel_failure(cl, names, solver.t, solver.y, "step size collapse",
                                           f"the solver's step size collapsed ({msg})")
-                if _edge(cl, solver.t, solver.y) > 0.999:
+                last = getattr(rhs, "status", None)     # the backend's last non-OK status
+                u_last = np.abs(np.asarray(cl.signals(solver.t, solver.y)[3]).ravel())
+                big = np.flatnonzero(~(u_last < 1e150))
+                if big.size or (last is not None and last[1] == NONFINITE_OUTPUT):
+                    i = int(big[0]) if big.size else last[0]
+                    chi_i = float(solver.y[cl.layout.chi(i)])
+                    failure = Failure("law overflow", names[i], float(solver.t), "u",
+                                      f"the control of agent {names[i]} overflowed at t = {solver.t:.6g} s: "
+                                      f"|u| = {u_last[i]:.3g} with chi = {chi_i:.4g} (the Nussbaum gain "
+                                      f"exp(chi^2) leaves double range); the step size collapsed there")
+                elif _edge(cl, solver.t, solver.y) > 0.999 or (
+                        last is not None and last[1] == PERFORMANCE_VIOLATED):
                     # The law's log blows up at the funnel's edge: that is why the step collapsed.
                     failure = _funnel_failure(cl, names, solver.t, solver.y, "funnel left",
                                               "a performance funnel was left (the step size "

@@ -1,0 +1,177 @@
+"""The closed-loop integrator and the paper's study (Section IV), through the generated C."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import synth
+from synth.errors import OutputError, SpecError
+from synth.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "specs" / "paper.yaml"
+RATIOS = ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta")
+
+
+@pytest.fixture(scope="module")
+def design():
+    return synth.load_spec(PAPER).at_order()
+
+
+@pytest.fixture(scope="module")
+def law(design):
+    return synth.derive(design)
+
+
+@pytest.fixture(scope="module")
+def study(design, law, tmp_path_factory):
+    """Both cases over 20 s through the generated C, with every output written."""
+    out = tmp_path_factory.mktemp("study") / "paper"
+    t0 = time.perf_counter()
+    r = simulate(design, out=out, quiet=True, law=law)
+    return r, out, time.perf_counter() - t0
+
+
+@pytest.fixture(scope="module")
+def reference(design, law):
+    return simulate(design, backend="casadi", quiet=True, law=law)
+
+
+def test_both_cases_keep_every_bound(study):
+    r, out, _ = study
+    assert r.ok and r.exit_status == 0 and r.messages() == []
+    assert [c.case for c in r.cases] == ["case1", "case2"]
+    for c in r.cases:
+        assert c.backend == "c" and c.failure is None
+        assert c.trajectory.t[-1] == pytest.approx(20.0)
+        for a in c.summary:
+            for k in RATIOS:
+                assert 0 < getattr(a, k) < 1, (c.case, a.agent, k)
+            assert a.final_e < 0.1022                    # beta_i(inf)
+            assert 0 < a.peak_chi < 10 and 0 < a.peak_u < 1e12
+
+
+def test_summary_json_matches_result(study):
+    r, out, _ = study
+    s = json.loads((out / "summary.json").read_text())
+    assert s["ok"] is True
+    assert s["bounds"]["beta1"]["A"] == pytest.approx(12.361, abs=1e-3)
+    for c in r.cases:
+        sc = s["cases"][c.case]
+        assert set(sc["solver"]) >= {"nfev", "njev", "nlu", "steps", "wall_time"}
+        assert sc["solver"]["njev"] > 0                  # an implicit method with the Jacobian
+        for a in c.summary:
+            got = sc["agents"][a.agent]
+            assert got["e_over_beta"] == pytest.approx(a.e_over_beta)
+            assert set(got) == set(RATIOS) | {"peak_u", "peak_chi", "final_e"}
+
+
+def test_outputs_written(study, design):
+    r, out, _ = study
+    names = {p.name for p in out.iterdir()}
+    for case in ("case1", "case2"):
+        assert {f"{case}.npz", f"{case}.csv", f"{case}_filter.png", f"{case}_controller.png"} <= names
+        with np.load(out / f"{case}.npz") as z:
+            for k in ("yhat", "zbar", "delta", "nu", "eps", "e", "chi", "thhat", "u",
+                      "rho", "beta1", "beta2", "beta", "t"):
+                assert k in z.files
+            assert z["yhat"].shape == (len(z["t"]), 4)
+            np.testing.assert_allclose(z["delta"], z["yhat"] - z["y0"][:, None])
+            np.testing.assert_allclose(z["e"], z["eps"] + z["delta"], atol=1e-12)
+            np.testing.assert_allclose(z["beta"], z["beta1"] + z["beta2"])
+        header = (out / f"{case}.csv").read_text().splitlines()[0].split(",")
+        assert header[:6] == ["t", "y0", "rho", "beta1", "beta2", "beta"]
+        assert "u_agent4" in header and "thhat1_agent1" in header
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]   # no temp dirs left
+
+
+def test_c_and_casadi_trajectories_agree(study, reference):
+    r, _, _ = study
+    for c, ref in zip(r.cases, reference.cases):
+        a, b = c.trajectory, ref.trajectory
+        assert a.on_grid.sum() == b.on_grid.sum() == 2001
+        for key in ("x", "yhat", "chi", "thhat", "nu", "u", "zbar", "eps"):
+            A, B = a[key][a.on_grid], b[key][b.on_grid]
+            scale = np.nanmax(np.abs(B))
+            assert np.nanmax(np.abs(A - B)) <= 1e-6 * scale, (c.case, key)
+
+
+def test_case1_is_fast(design, law):
+    simulate(design, case="case1", quiet=True, law=law, horizon=0.5)   # warm the C cache
+    t0 = time.perf_counter()
+    r = simulate(design, case="case1", quiet=True, law=law)
+    wall = time.perf_counter() - t0
+    assert r.ok
+    assert wall < 6.0           # target < 2 s on the reference machine; slack for CI load
+
+
+def _broken(g1: str, horizon: float, backend: str = "c"):
+    text = PAPER.read_text().replace("agent1: -0.5 - 0.1*sin(x1*x2)", f"agent1: {g1}")
+    d = synth.loads_spec(text, "broken.yaml").at_order()
+    return simulate(d, case="case1", quiet=True, horizon=horizon, backend=backend)
+
+
+@pytest.mark.parametrize("backend", ["c", "casadi"])
+def test_lost_actuator_is_reported(backend):
+    # Agent 1 loses its actuator (g = 0): the Nussbaum search runs away, chi grows until
+    # exp(chi^2) leaves double range, and the run must stop there with a clear message.
+    r = _broken("0", 3.0, backend)
+    c = r.cases[0]
+    assert not r.ok and r.exit_status != 0
+    f = c.failure
+    assert f is not None and f.agent == "agent1" and f.kind == "law overflow" and f.signal == "u"
+    assert 0.1 < f.time < 3.0 and "agent1" in f.message and "chi" in f.message
+    # The trajectory up to the failure is kept.
+    assert c.trajectory.t[-1] == pytest.approx(f.time, abs=1e-6)
+    assert len(c.trajectory.t) > 10
+    assert any("agent1" in m for m in r.messages())
+
+
+def test_sampled_data_c_step_matches_python_rk4(design, law):
+    """The generated step(dt) against the same RK4 on the CasADi law, short horizon."""
+    kw = dict(case="case2", quiet=True, law=law, horizon=1.0, sample_period=1e-3)
+    a = simulate(design, **kw).cases[0]
+    b = simulate(design, backend="casadi", **kw).cases[0]
+    assert a.failure is None and b.failure is None
+    np.testing.assert_allclose(a.trajectory["x"], b.trajectory["x"], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(a.trajectory["chi"], b.trajectory["chi"], rtol=1e-9, atol=1e-9)
+
+
+def test_sampled_data_too_slow_leaves_the_funnel(design, law):
+    # At Ts = 1 ms the held u of agent 4 in Case 1 is too coarse: its tracking funnel is left.
+    r = simulate(design, case="case1", quiet=True, law=law, horizon=6.0, sample_period=1e-3)
+    c = r.cases[0]
+    assert not r.ok and r.exit_status != 0
+    f = c.failure
+    assert f is not None and f.kind == "funnel left" and f.agent == "agent4"
+    assert f.signal.startswith("zeta_track") and 1.0 < f.time < 6.0
+    assert "agent4" in f.message and "sample period 0.001" in f.message
+    assert c.trajectory.t[-1] <= f.time + 1e-12
+
+
+def test_refuses_bad_requests(design, law, tmp_path):
+    with pytest.raises(SpecError, match="case3"):
+        simulate(design, case="case3", law=law, quiet=True)
+    nosim = synth.loads_spec(PAPER.read_text().split("simulation:")[0], "nosim.yaml").at_order()
+    with pytest.raises(SpecError, match="simulation"):
+        simulate(nosim, quiet=True)
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    with pytest.raises(OutputError):
+        simulate(design, case="case1", law=law, quiet=True, horizon=0.2, out=foreign)
+    assert (foreign / "notes.txt").read_text() == "keep me"
+
+
+def test_rewrite_replaces_previous_results(design, law, tmp_path):
+    out = tmp_path / "res"
+    simulate(design, case="case1", law=law, quiet=True, horizon=0.2, out=out, figures=False)
+    simulate(design, case="case2", law=law, quiet=True, horizon=0.2, out=out, figures=False)
+    names = {p.name for p in out.iterdir()}
+    assert "case2.npz" in names and "case1.npz" not in names
+    assert [p.name for p in tmp_path.iterdir()] == ["res"]
