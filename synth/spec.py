@@ -9,6 +9,7 @@ YAML line, and says what to change. See README.md for the format.
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import keyword
 import math
@@ -182,12 +183,14 @@ class _Ctx:
     def keys(self, m: LineDict, field: str, required: set[str], optional: set[str]) -> None:
         for key in m:
             if key not in required | optional:
-                known = ", ".join(sorted(required | optional))
+                known = sorted(required | optional)
+                close = difflib.get_close_matches(str(key), known, n=1)
+                guess = f"did you mean '{close[0]}'? " if close else ""
                 raise self.error(f"{field}.{key}" if field else str(key),
-                                 f"unknown key; expected one of: {known}", m.lines.get(key))
+                                 f"unknown key; {guess}expected one of: {', '.join(known)}", m.lines.get(key))
         for key in sorted(required):
             if key not in m:
-                raise self.error(f"{field}.{key}" if field else key, "is missing", m.line)
+                raise self.error(f"{field}.{key}" if field else key, "is missing; this key is required", m.line)
 
     def number(self, value: Any, field: str, line: int | None, *, positive: bool = False,
                integer: bool = False) -> float:
@@ -327,9 +330,11 @@ def _performance(value: Any, field: str, line: int | None, ctx: _Ctx) -> Perform
     p0 = float(ctx.number(m["p0"], f"{field}.p0", m.lines.get("p0")))
     pinf = float(ctx.number(m["pinf"], f"{field}.pinf", m.lines.get("pinf")))
     if pinf <= 0:
-        raise ctx.error(f"{field}.pinf", f"pinf = {pinf:g} must be positive", m.lines.get("pinf"))
+        raise ctx.error(f"{field}.pinf", f"pinf = {pinf:g} must be positive: the funnel may shrink but never "
+                        "close; use a small positive limit such as 0.03", m.lines.get("pinf"))
     if p0 <= pinf:
-        raise ctx.error(f"{field}.p0", f"p0 = {p0:g} must be larger than pinf = {pinf:g}", m.lines.get("p0"))
+        raise ctx.error(f"{field}.p0", f"p0 = {p0:g} must be larger than pinf = {pinf:g} (the funnel shrinks "
+                        "from p0 to pinf); raise p0 or lower pinf", m.lines.get("p0"))
     return Performance(p0, pinf)
 
 

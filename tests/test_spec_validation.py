@@ -282,7 +282,7 @@ def test_lambda_not_above_iota(paper, write, lam):
 def test_p0_not_above_pinf(paper, write, which, p0):
     paper["performance"][which]["p0"] = p0
     p = write(paper)
-    expect(p, f"performance.{which}.p0", rf"p0 = {p0:g} must be larger than pinf = 0.03",
+    expect(p, f"performance.{which}.p0", rf"p0 = {p0:g} must be larger than pinf = 0.03", r"raise p0 or lower pinf",
            line=yaml_line(p, "performance", which, "p0"), resolve=False)
 
 
@@ -291,7 +291,7 @@ def test_p0_not_above_pinf(paper, write, which, p0):
 def test_pinf_not_positive(paper, write, which, pinf):
     paper["performance"][which]["pinf"] = pinf
     p = write(paper)
-    expect(p, f"performance.{which}.pinf", rf"pinf = {pinf:g} must be positive",
+    expect(p, f"performance.{which}.pinf", rf"pinf = {pinf:g} must be positive", r"small positive limit",
            line=yaml_line(p, "performance", which, "pinf"), resolve=False)
 
 
@@ -602,29 +602,34 @@ def test_missing_file(tmp_path):
         load_spec(tmp_path / "nope.yaml")
 
 
-@pytest.mark.parametrize("where, key, field", [
-    ((), "oder", "oder"),
-    (("performance",), "gamma", "performance.gamma"),
-    (("agents", 0), "gama", "agents[0].gama"),
-    (("graph",), "edge", "graph.edge"),
-    (("graph", "edges", 0), "wieght", "graph.edges[0].wieght"),
-    (("performance", "rho"), "p_0", "performance.rho.p_0"),
-    (("simulation",), "horizont", "simulation.horizont"),
-    (("simulation", "agents", "agent1"), "x_0", "simulation.agents.agent1.x_0"),
+@pytest.mark.parametrize("where, key, field, guess", [
+    ((), "oder", "oder", "order"),
+    (("performance",), "gamma", "performance.gamma", None),
+    (("agents", 0), "gama", "agents[0].gama", "gamma"),
+    (("graph",), "edge", "graph.edge", "edges"),
+    (("graph", "edges", 0), "wieght", "graph.edges[0].wieght", "weight"),
+    (("performance", "rho"), "p_0", "performance.rho.p_0", "p0"),
+    (("simulation",), "horizont", "simulation.horizont", "horizon"),
+    (("simulation", "agents", "agent1"), "x_0", "simulation.agents.agent1.x_0", "x0"),
+    ((), "zzz", "zzz", None),
 ])
-def test_unknown_keys(paper, write, where, key, field):
+def test_unknown_keys(paper, write, where, key, field, guess):
     node = paper
     for w in where:
         node = node[w]
     node[key] = 1
     p = write(paper)
-    expect(p, field, r"unknown key; expected one of: ", line=yaml_line(p, *where, key))
+    err = expect(p, field, r"unknown key; (did you mean '\w+'\? )?expected one of: ", line=yaml_line(p, *where, key))
+    if guess:
+        assert f"did you mean '{guess}'?" in err.reason
+    elif key == "zzz":
+        assert "did you mean" not in err.reason
 
 
 @pytest.mark.parametrize("key", ["name", "agents", "graph", "leader", "performance"])
 def test_missing_required_key(paper, write, key):
     del paper[key]
-    expect(write(paper), key, r"is missing", resolve=False)
+    expect(write(paper), key, r"is missing; this key is required", resolve=False)
 
 
 @pytest.mark.parametrize("path, value, field, needle", [
