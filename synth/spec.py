@@ -4,7 +4,44 @@
 leave the system order n open. :meth:`PlantSpec.at_order` fixes n and returns a
 :class:`Design`, the typed hand-off to the derivation. Every check runs before
 anything is derived or written; each error names the file, the field and the
-YAML line, and says what to change. See README.md for the format.
+YAML line, and says what to change.
+
+The format (specs/paper.yaml is the full example)::
+
+    name: paper                # C identifier: the symbol prefix of the generated code
+    description: free text     # optional
+    order: 2                   # optional, 1..12; leave it out and pass --order N for a generic spec
+    leader: sin(t)             # y0(t); y0 .. y0^(n-1) must be finite at t = 0
+    nussbaum: exp(chi**2)*sin(pi*chi/2)   # optional; this is the default
+    u_max: 100                 # optional actuator limit |u| <= u_max
+    performance:               # p(t) = (p0 - pinf) exp(-iota t) + pinf, 0 < pinf < p0
+      rho:   {p0: 2.0, pinf: 0.03}
+      beta2: {p0: 2.4, pinf: 0.03}
+      iota: 1
+      lambda: 2                # lambda > iota (Proposition 1)
+    agents:
+      - name: agent1           # C identifier, unique
+        d: 1                   # parameter dimension d_i
+        phi:                   # phi_{i,k}: d expressions per step k, in x1..xk only
+          1: [sin(x1)]
+          2: [x2]
+          k: ["x[k]*x1"]       # generic entry for every step not listed: x[k], x[k-N], k, x1, ...
+        c: [1, 1]              # c_{i,1..n} > 0; one number applies to every step
+        gamma: 0.5             # Gamma_i: a number (times I), d diagonal entries, or a d x d SPD matrix
+        filter_c: 4            # the filter gain c_i
+    graph:
+      edges:                   # 'to' hears 'from' with weight a_ij (default 1)
+        - {from: agent3, to: agent1, weight: 1}
+      leader: {agent3: 1}      # b_i of the pinned agents; every agent needs a path from the leader
+    simulation:                # optional; checked by at_order (initial funnels: Theorems 1-2)
+      horizon: 20
+      agents:
+        agent1: {theta: [0.7], x0: [2, 0.6], yhat0: [1, 0.6], theta_hat0: [0], chi0: 0}
+      cases:
+        case1: {agent1: -0.5 - 0.1*sin(x1*x2), ...}   # g_i(x1..xn, t) for every agent
+
+Expressions follow :mod:`synth.expr` (numbers, names, + - * / **, unary minus and
+one-argument calls of a fixed table of math functions).
 """
 
 from __future__ import annotations
