@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from synth.errors import ExpressionError, SpecError
-from synth.spec import load_spec
+from synth.spec import load_spec, loads_spec
 
 derive_mod = importlib.import_module("synth.derive")    # the module; synth.derive is the function
 
@@ -687,3 +687,10 @@ def test_cli_exits_2_and_writes_nothing(paper, write, tmp_path, monkeypatch, cap
     assert code == 2, err
     assert err.startswith(f"synth: error: {spec}") and err.count("\n") == 1, err
     assert sorted(p.name for p in tmp_path.iterdir()) == before      # no out/, generated/ or results/
+
+
+def test_exponent_numbers_without_a_dot_are_numbers():
+    """YAML 1.1 would read `u_max: 1e6` as a string; the spec loader reads it as 1e6."""
+    text = (SPECS / "paper.yaml").read_text().replace("order: 2\n", "order: 2\nu_max: 1e6\n")
+    spec = loads_spec(text, "paper.yaml")
+    assert spec.u_max == 1e6
