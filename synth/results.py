@@ -100,3 +100,23 @@ def write_results(result, out: Path, *, figures: bool = True) -> list[Path]:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return sorted(out.iterdir())
+
+
+def format_result(result) -> str:
+    """A short human-readable account of a run, for ``synth simulate``."""
+    lines = []
+    for c in result.cases:
+        st = c.stats
+        lines.append(f"{c.case} ({c.backend}): {'ok' if c.ok else 'BOUND BROKEN'}; {st.method}: "
+                     f"{st.steps} steps, nfev {st.nfev}, njev {st.njev}, nlu {st.nlu}, {st.wall_time:.2f} s")
+        lines.append(f"  {'agent':10} {'|zbar|/rho':>10} {'|delta|/b1':>10} {'|eps|/b2':>10} {'|e|/beta':>10} "
+                     f"{'peak |u|':>10} {'peak chi':>9} {'final |e|':>10}")
+        for a in c.summary:
+            lines.append(f"  {a.agent:10} {a.zbar_over_rho:10.4f} {a.delta_over_beta1:10.4f} "
+                         f"{a.eps_over_beta2:10.4f} {a.e_over_beta:10.4f} {a.peak_u:10.4g} "
+                         f"{a.peak_chi:9.4f} {a.final_e:10.3g}")
+        if c.failure is not None:
+            lines.append(f"  stopped: {c.failure.message}")
+    if result.out is not None:
+        lines.append(f"results in {result.out}")
+    return "\n".join(lines) + "\n"
