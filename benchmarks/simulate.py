@@ -86,7 +86,7 @@ def network_spec(N: int, seed: int = 1) -> tuple[str, int]:
     return "\n".join(lines) + "\n", len(edges)
 
 
-SWEEP = (1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 5e-3)
+SWEEP = (2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3)
 
 
 def sampled_sweep(path: Path) -> None:
@@ -112,7 +112,7 @@ def sampled_sweep(path: Path) -> None:
         rows.append(f"| {Ts:g} | {cells[0]} | {cells[1]} |")
     text = ["# Sampled-data sweep (synth simulate --sample-period Ts), specs/paper.yaml, 20 s",
             "", "Controllers: the generated C `<agent>_step(dt)` (RK4, x and neighbours held) at",
-            "period Ts with u held; plants integrated continuously (CVODES, rtol 1e-9).", "",
+            "period Ts with u held; plants integrated continuously (RK4 substeps <= 1e-4 s).", "",
             *rows, "",
             "The loop's fastest closed-loop eigenvalue grows to about 9e3 1/s as beta_2 shrinks",
             "(PPC gains scale like 1/beta, times N(chi) ~ e^5), so a held u needs Ts |lambda| < ~1.", "",

@@ -97,6 +97,45 @@ class CBackend:
         """One controller sample (RK4 in C, x and y_nbr held): (status, StepResult)."""
         return self._agents[i].step_status(t, dt, x, y_nbr, yhat, theta_hat, chi)
 
+    # -- one sample of every agent's generated step, with preallocated ctypes arguments
+    def _prepare_steps(self) -> None:
+        import ctypes
+        m, lib = self.mod, self.mod.library()
+        N, n = m.N_AGENTS, m.N
+        self._sx = np.zeros((N, n))
+        self._sst = np.zeros(N, dtype=m.STATE_DTYPE)
+        self._sout = np.zeros(N, dtype=m.CONTROL_DTYPE)
+        self._snb = [np.zeros(len(a.neighbors) * n) for a in self._agents]
+        self._snb_rows = [np.asarray(a.neighbors, dtype=int) for a in self._agents]
+        p_real = ctypes.POINTER(m.real)
+        self._sargs = []
+        for i, a in enumerate(self._agents):
+            self._sargs.append((
+                getattr(lib, a.c_name + "_step"),
+                self._sx[i].ctypes.data_as(p_real),
+                self._snb[i].ctypes.data_as(p_real) if self._snb[i].size else None,
+                ctypes.cast(self._sst.ctypes.data + i * m.STATE_DTYPE.itemsize, ctypes.POINTER(m.State)),
+                ctypes.cast(self._sout.ctypes.data + i * m.CONTROL_DTYPE.itemsize, ctypes.POINTER(m.ControlOut))))
+
+    def step_network(self, t: float, dt: float, x, yhat, theta_hat, chi):
+        """Every agent's ``<name>_<agent>_step(t, dt, ...)`` on the network's states at t
+        (synchronous: all neighbour states are read before any agent advances).
+        Returns (status[N], u[N], yhat, theta_hat (N x d_max), chi, zeta_filter, zeta_track)."""
+        if not hasattr(self, "_sargs"):
+            self._prepare_steps()
+        self._sx[:] = x
+        st = self._sst
+        st["yhat"] = yhat
+        st["theta_hat"] = theta_hat
+        st["chi"] = chi
+        for buf, rows in zip(self._snb, self._snb_rows):
+            if buf.size:
+                buf[:] = yhat[rows].ravel()
+        status = np.array([fn(t, dt, xp, nb, sp, op) for fn, xp, nb, sp, op in self._sargs])
+        out = self._sout
+        return (status, out["u"].copy(), st["yhat"].copy(), st["theta_hat"].copy(), st["chi"].copy(),
+                out["zeta_filter"].copy(), out["zeta_track"].copy())
+
     # -- the whole network in one call
     def network(self, t: float, x: np.ndarray, yhat: np.ndarray, theta_hat: np.ndarray, chi: np.ndarray):
         """``<name>_network_eval``: x and yhat (N x n), theta_hat (N x d_max), chi (N).

@@ -6,7 +6,8 @@ At every sample t_k each agent's controller runs once through the generated
 step with the measured x_i(t_k) and the neighbours' filter states at t_k held. All agents
 read the network's states of the same instant t_k (a synchronous network). Between
 samples the plants x_i' = f_i(x_i) + g_i(x_i, t) u_i are integrated continuously with
-CVODES (CasADi) at tight tolerances, so the only approximation is the controller's.
+classical RK4 substeps of at most 1e-4 s (the plants alone, u held, are not stiff), so the
+only approximation that matters is the controller's.
 
 A backend without ``step`` (the CasADi reference) gets the same RK4 step here.
 """
@@ -26,18 +27,31 @@ _STATUS = {2: "a non-finite input", 3: "a non-finite output (the law overflowed)
 
 
 def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[ca.Function, np.ndarray]:
+    """The plants alone over one sample with u held: classical RK4 in substeps of at most
+    1e-4 s. With u held the plants are not stiff (the stiffness is the law's), and the
+    local error, O(h^5) per substep, stays far below the controller's own sampling error."""
     L = cl.layout
     xi = L.index_arrays()["x"].ravel()
     X = ca.SX.sym("X", len(xi))
-    tt = ca.SX.sym("t")
+    t0 = ca.SX.sym("t")
     u = ca.SX.sym("u", L.N)
+    tt = ca.SX.sym("tt")
+    Xs = ca.SX.sym("Xs", len(xi))
     s = ca.SX.zeros(L.size)
     for k, j in enumerate(xi):
-        s[int(j)] = X[k]
-    xdot = cl.plant(tt, s, u)[xi.tolist()]
-    dae = {"x": ca.vertcat(X, tt), "p": u, "ode": ca.vertcat(xdot, 1)}
-    F = ca.integrator("plant", "cvodes", dae, 0.0, Ts,
-                      {"abstol": 1e-10, "reltol": 1e-9, "max_num_steps": 100000})
+        s[int(j)] = Xs[k]
+    f = ca.Function("f", [tt, Xs, u], [cl.plant(tt, s, u)[xi.tolist()]])
+    m = max(1, int(np.ceil(Ts / 1e-4 - 1e-9)))
+    h = Ts / m
+    x, t = X, t0
+    for _ in range(m):
+        k1 = f(t, x, u)
+        k2 = f(t + h / 2, x + h / 2 * k1, u)
+        k3 = f(t + h / 2, x + h / 2 * k2, u)
+        k4 = f(t + h, x + h * k3, u)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        t = t + h
+    F = ca.Function("plant_sample", [X, t0, u], [x])
     return F, xi
 
 
@@ -73,6 +87,18 @@ def _rk4_step(be, i, t, dt, x, y_nbr, yhat, th, chi):
     return OK, c0.u, zf0, c0.zeta_track, q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+def _step_failure(name: str, st: int, t: float, Ts: float, zf: float, zt: float):
+    from .simulate import Failure
+
+    if st == PERFORMANCE_VIOLATED:
+        sig, v = (("zeta_filter = zbar/rho", zf) if not abs(zf) < 1 else ("zeta_track = eps/beta_2", zt))
+        return Failure("funnel left", name, t, sig, f"a performance funnel was left at t = {t:.6g} s: "
+                       f"agent {name}, |{sig}| = {abs(v):.6g} (sample period {Ts:g} s)")
+    what = _STATUS.get(st, f"status {st}")
+    return Failure("backend", name, t, what, f"the controller of agent {name} reported {what} at "
+                   f"t = {t:.6g} s (sample period {Ts:g} s)")
+
+
 def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
                       grid: np.ndarray, *, quiet: bool = True, desc: str = ""):
     """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`."""
@@ -95,12 +121,28 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     wall = time.perf_counter()
     calls = 0
     has_step = hasattr(be, "step")
+    fast = hasattr(be, "step_network")
+    ix = L.index_arrays()
+    th_mask = ix["theta_hat"] >= 0
     with tqdm(total=K, disable=quiet, unit="sample", desc=desc or None, leave=False) as bar:
         for k in range(K):
             t = k * Ts
             snap = s.copy()
             u = np.zeros(L.N)
-            for i in range(L.N):
+            if fast:
+                th = np.where(th_mask, snap[ix["theta_hat"]], 0.0)
+                st, u, yh, th, chi, zf, zt = be.step_network(t, Ts, snap[ix["x"]], snap[ix["yhat"]], th,
+                                                             snap[ix["chi"]])
+                calls += L.N
+                if np.all(st == OK):
+                    s[ix["yhat"]] = yh
+                    s[ix["theta_hat"][th_mask]] = th[th_mask]
+                    s[ix["chi"]] = chi
+                else:
+                    i = int(np.flatnonzero(st != OK)[0])
+                    failure = _step_failure(names[i], int(st[i]), t, Ts, zf[i], zt[i])
+                    break
+            for i in range(0 if not fast else L.N, L.N):
                 x, yh, th, chi = snap[L.x(i)], snap[L.yhat(i)], snap[L.theta_hat(i)], snap[L.chi(i)]
                 if has_step:
                     st, r = be.step(i, t, Ts, x, snap[nbr[i]], yh, th, chi)
@@ -111,17 +153,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                     st, ui, zf, zt, q = _rk4_step(be, i, t, Ts, x, snap[nbr[i]], yh, th, chi)
                 calls += 1
                 if st != OK:
-                    if st == PERFORMANCE_VIOLATED:
-                        sig, v = (("zeta_filter = zbar/rho", zf) if not abs(zf) < 1
-                                  else ("zeta_track = eps/beta_2", zt))
-                        failure = Failure("funnel left", names[i], t, sig,
-                                          f"a performance funnel was left at t = {t:.6g} s: agent "
-                                          f"{names[i]}, |{sig}| = {abs(v):.6g} (sample period {Ts:g} s)")
-                    else:
-                        what = _STATUS.get(st, f"status {st}")
-                        failure = Failure("backend", names[i], t, what,
-                                          f"the controller of agent {names[i]} reported {what} at "
-                                          f"t = {t:.6g} s (sample period {Ts:g} s)")
+                    failure = _step_failure(names[i], st, t, Ts, zf, zt)
                     break
                 u[i] = ui
                 s[L.yhat(i)] = q[:L.n]
@@ -129,13 +161,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                 s[L.chi(i)] = q[-1]
             if failure is not None:
                 break
-            try:
-                xf = np.asarray(F(x0=np.concatenate([snap[xi], [t]]), p=u)["xf"]).ravel()
-            except RuntimeError as exc:
-                failure = Failure("step size collapse", None, t, "plant",
-                                  f"the plant integration failed on [{t:.6g}, {t + Ts:.6g}] s: {exc}")
-                break
-            s[xi] = xf[:-1]
+            s[xi] = np.asarray(F(snap[xi], t, u)).ravel()
             if not np.all(np.isfinite(s)):
                 failure = Failure("non-finite state", None, t + Ts, "state",
                                   f"non-finite state at t = {t + Ts:.6g} s (sample period {Ts:g} s)")
@@ -144,8 +170,8 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                 ts.append((k + 1) * Ts)
                 ys.append(s.copy())
             bar.update(1)
-    stats = SolverStats(method=f"sampled Ts={Ts:g} (C step + CVODES plant)" if has_step
-                        else f"sampled Ts={Ts:g} (RK4 + CVODES plant)",
+    stats = SolverStats(method=f"sampled Ts={Ts:g} (C step + RK4 plant)" if has_step
+                        else f"sampled Ts={Ts:g} (RK4 law + RK4 plant)",
                         nfev=calls, njev=0, nlu=0, steps=K if failure is None else k,
                         wall_time=time.perf_counter() - wall)
     t_arr = np.array(ts)
