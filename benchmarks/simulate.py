@@ -159,7 +159,7 @@ def main() -> None:
                   f"{st.steps:6d} {base_s:>13} {base_n:14d} {('>' if not done else '') + f'{base_t / wall:.0f}x':>9}{ok}")
 
     print()
-    print("Scale: n = 2, random digraph with a spanning tree rooted at the leader, 20 s, CasADi closed loop")
+    print("Scale: n = 2, random digraph with a spanning tree rooted at the leader, 20 s, CasADi closed loop, BDF + sparse Jacobian")
     print(f"{'N':>6} {'edges':>6} {'states':>7} {'jac nnz':>8} {'derive+build [s]':>17} {'integrate [s]':>14} "
           f"{'steps':>6} {'nfev':>6} {'ms/step':>8} {'ok':>4}")
     for N in (int(v) for v in args.sizes.split(",")):
@@ -169,7 +169,7 @@ def main() -> None:
         lw = synth.derive(d)
         cl = build_closed_loop(lw, "case1")
         t_build = time.perf_counter() - t0
-        r = simulate(d, backend="casadi", quiet=True, law=lw, dt_out=0.05)
+        r = simulate(d, backend="casadi", quiet=True, law=lw, dt_out=0.05, method="BDF")
         st = r.cases[0].stats
         print(f"{N:6d} {n_edges:6d} {cl.layout.size:7d} {cl.jac.sparsity_out(0).nnz():8d} {t_build:17.2f} "
               f"{st.wall_time:14.2f} {st.steps:6d} {st.nfev:6d} {1e3 * st.wall_time / max(st.steps, 1):8.2f} "

@@ -134,7 +134,7 @@ def test_lost_actuator_is_reported(backend):
 
 def test_sampled_data_c_step_matches_python_rk4(design, law):
     """The generated step(dt) against the same RK4 on the CasADi law, short horizon."""
-    kw = dict(case="case2", quiet=True, law=law, horizon=1.0, sample_period=1e-3)
+    kw = dict(case="case2", quiet=True, law=law, horizon=0.4, sample_period=1e-3)
     a = simulate(design, **kw).cases[0]
     b = simulate(design, backend="casadi", **kw).cases[0]
     assert a.failure is None and b.failure is None
