@@ -106,7 +106,7 @@ def sampled_sweep(path: Path) -> None:
                 cells.append(f"holds (max ratio {worst:.3f}, peak u {max(a.peak_u for a in c.summary):.3g})")
                 best[case] = max(best.get(case, 0), Ts)
             else:
-                why = c.failure.message.splitlines()[0][:110] if c.failure else f"max ratio {worst:.3g}"
+                why = c.failure.message.splitlines()[0].split(" (sample period")[0] if c.failure else f"max ratio {worst:.3g}"
                 cells.append(f"broken: {why.replace('|', '')}")
             print(f"Ts = {Ts:g} {case}: {cells[-1]}  [{c.stats.wall_time:.1f} s]", flush=True)
         rows.append(f"| {Ts:g} | {cells[0]} | {cells[1]} |")
