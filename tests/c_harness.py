@@ -1,0 +1,121 @@
+"""Helpers for the tests that compile generated C: generate a package once per session and
+describe it to the C harnesses in tests/c/ through a generated ``harness_config.h``.
+
+Used by test_c_safety.py, test_cross_compile.py and test_float_precision.py.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+from synth.derive import derive
+from synth.emit import generate
+from synth.spec import load_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+C_DIR = Path(__file__).resolve().parent / "c"
+SPECS = ROOT / "specs"
+WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"]
+
+# Every C99 <math.h> function the generated code may call, in double and float.
+LIBM = frozenset(f + s for f in (
+    "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh",
+    "acosh", "atanh", "exp", "expm1", "log", "log1p", "log10", "sqrt", "cbrt", "fabs", "pow",
+    "fmin", "fmax", "floor", "ceil", "fmod", "erf", "hypot", "round", "trunc", "copysign",
+    "sincos", "exp2", "log2") for s in ("", "f"))
+
+
+@dataclass(frozen=True)
+class Package:
+    """A generated folder and what the harnesses need to know about it."""
+    dir: Path
+    prefix: str            # plant name = C prefix
+    precision: str
+    design: object
+    law: object            # DerivedLaw
+
+    @property
+    def source(self) -> Path:
+        return self.dir / f"{self.prefix}.c"
+
+    @property
+    def flags(self) -> list[str]:
+        return WARNINGS + (["-Wdouble-promotion"] if self.precision == "float" else [])
+
+
+def make_package(tmp: Path, plant: str, order: int | None, precision: str) -> Package:
+    out = tmp / f"{plant}_{order or 'spec'}_{precision}"
+    generate(SPECS / f"{plant}.yaml", order=order, out=out, precision=precision,
+             compile_check=False)
+    design = load_spec(SPECS / f"{plant}.yaml").at_order(order)
+    return Package(dir=out, prefix=design.name, precision=precision, design=design,
+                   law=derive(design))
+
+
+def cc() -> str | None:
+    return shutil.which("cc") or shutil.which("gcc")
+
+
+def run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
+    """Run a tool; on failure the assertion shows its whole output."""
+    r = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    assert r.returncode == 0, f"{' '.join(map(str, cmd))} -> {r.returncode}\n{r.stdout}\n{r.stderr}"
+    return r
+
+
+def harness_config(pkg: Package) -> str:
+    """harness_config.h for tests/c/fuzz_harness.c: types, sizes, constants, the agent table."""
+    p, P = pkg.prefix, pkg.prefix.upper()
+    d = pkg.design
+    is_float = pkg.precision == "float"
+    lines = [f'#include "{p}.h"',
+             f"typedef {p}_real real;",
+             f"typedef {p}_state state_t;",
+             f"typedef {p}_filter_out filter_out_t;",
+             f"typedef {p}_control_out control_out_t;",
+             f"#define H_N {P}_N", f"#define H_N_AGENTS {P}_N_AGENTS", f"#define H_D_MAX {P}_D_MAX",
+             f"#define H_ALPHA_LEN {P}_ALPHA_LEN", f"#define H_Y_NBR_MAX {P}_Y_NBR_MAX",
+             f"#define H_OK {P}_OK", f"#define H_PERF {P}_PERFORMANCE_VIOLATED",
+             f"#define H_NFI {P}_NONFINITE_INPUT", f"#define H_NFO {P}_NONFINITE_OUTPUT",
+             f"#define H_HUGE ((real){'1e38' if is_float else '1e300'})",
+             f"#define H_DENORMAL ((real){'1e-40' if is_float else '4.9406564584124654e-324'})",
+             f"#define H_NEXTAFTER {'nextafterf' if is_float else 'nextafter'}",
+             f"#define H_BETA_P0 {d.beta2.p0!r}", f"#define H_BETA_PINF {d.beta2.pinf!r}",
+             f"#define H_IOTA {float(d.iota)!r}", f"#define H_RHO_PINF {d.rho.pinf!r}",
+             f"#define H_HAS_U_MAX {0 if d.u_max is None else 1}",
+             f"#define H_U_MAX {P}_U_MAX" if d.u_max is not None else "#define H_U_MAX 0.0",
+             f"#define H_NETWORK {p}_network_eval",
+             "typedef struct {",
+             "    const char *name;",
+             "    int (*filter)(real, const real *, const real *, filter_out_t *);",
+             "    int (*control)(real, const real *, const state_t *, const filter_out_t *, control_out_t *);",
+             "    int (*step)(real, real, const real *, const real *, state_t *, control_out_t *);",
+             "    int d;",
+             "    int y_nbr_len;",
+             "    int unit_unpinned;   /* b = 0 and in-weights summing to exactly 1 */",
+             "} h_agent;",
+             "static const h_agent h_agents[H_N_AGENTS] = {"]
+    rows = []
+    for a in pkg.law.agents:
+        A = f"{P}_{a.name.upper()}"
+        unit = int(a.b == 0 and len(a.weights) > 0 and sum(a.weights) == 1.0)
+        rows.append(f'    {{"{a.name}", {p}_{a.name}_filter, {p}_{a.name}_control, {p}_{a.name}_step, '
+                    f"{A}_D, {A}_Y_NBR_LEN, {unit}}}")
+    lines.append(",\n".join(rows))
+    lines.append("};")
+    return "\n".join(lines) + "\n"
+
+
+def build_harness(pkg: Package, work: Path, harness: str, extra: list[str],
+                  config: str | None = None) -> Path:
+    """Compile tests/c/<harness> with the package's C into ``work``; returns the executable."""
+    work.mkdir(parents=True, exist_ok=True)
+    (work / "harness_config.h").write_text(config if config is not None else harness_config(pkg))
+    exe = work / harness.removesuffix(".c")
+    run([cc(), *pkg.flags, *extra, f"-I{work}", f"-I{pkg.dir}", str(C_DIR / harness),
+         str(pkg.source), "-o", str(exe), "-lm"])
+    return exe

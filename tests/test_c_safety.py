@@ -1,0 +1,135 @@
+"""The generated C is safe to link into firmware (issue 3, sections 2 and 8).
+
+* tests/c/fuzz_harness.c, linked with the generated sources of specs/paper.yaml and of
+  specs/bench_chain.yaml at n = 3 (double and float), runs clean under AddressSanitizer and
+  UndefinedBehaviorSanitizer with -fno-sanitize-recover=all, while it fuzzes filter,
+  control, step and the network evaluation with random and adversarial inputs (NaN, +-Inf,
+  huge, -0.0, denormals, |zeta| exactly 1 and just inside) and checks that no NaN or Inf
+  comes out, that every status is the right one, and that u = 0 and the state is unchanged
+  on every non-OK status (see the harness's header comment).
+* Everything compiles with -std=c99 -Wall -Wextra -Werror -pedantic (and
+  -Wdouble-promotion for float).
+* ``nm``: the objects need nothing beyond libm (no malloc, free or printf), export only the
+  documented API, and hold no writable static data (reentrancy).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+
+import pytest
+
+from c_harness import LIBM, SANITIZE, Package, build_harness, cc, make_package, run
+
+CASES = [("paper", None, "double"), ("paper", None, "float"),
+         ("bench_chain", 3, "double"), ("bench_chain", 3, "float")]
+ITERATIONS = 4000
+
+pytestmark = pytest.mark.skipif(cc() is None, reason="no C compiler (cc/gcc) on PATH")
+
+
+@pytest.fixture(scope="module", params=CASES, ids=lambda c: f"{c[0]}-n{c[1] or 'spec'}-{c[2]}")
+def package(request, tmp_path_factory) -> Package:
+    plant, order, precision = request.param
+    return make_package(tmp_path_factory.mktemp("pkg"), plant, order, precision)
+
+
+def _sanitizers_work(tmp_path) -> bool:
+    src = tmp_path / "probe.c"
+    src.write_text("int main(void) { return 0; }\n")
+    r = subprocess.run([cc(), *SANITIZE, str(src), "-o", str(tmp_path / "probe")],
+                       capture_output=True, text=True)
+    return r.returncode == 0 and subprocess.run([str(tmp_path / "probe")]).returncode == 0
+
+
+def _counts(stdout: str) -> dict[str, list[int]]:
+    out = {}
+    for line in stdout.splitlines():
+        m = re.fullmatch(r"count (\w+) (\d+) (\d+) (\d+) (\d+)", line.strip())
+        if m:
+            out[m.group(1)] = [int(m.group(i)) for i in range(2, 6)]
+    return out
+
+
+def test_fuzz_under_sanitizers(package, tmp_path):
+    if not _sanitizers_work(tmp_path):
+        pytest.skip("this compiler cannot build and run -fsanitize=address,undefined programs")
+    exe = build_harness(package, tmp_path / "asan", "fuzz_harness.c", [*SANITIZE, "-O1", "-g"])
+    env = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:halt_on_error=1",
+           "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1", "PATH": "/usr/bin:/bin"}
+    r = subprocess.run([str(exe), "20240611", str(ITERATIONS)], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert r.returncode == 0, f"harness failed ({r.returncode}):\n{r.stdout}\n{r.stderr[-6000:]}"
+    assert "runtime error" not in r.stderr and "Sanitizer" not in r.stderr, r.stderr
+    counts = _counts(r.stdout)
+    assert set(counts) == {"filter", "control", "step", "network"}, r.stdout
+    ok, perf, nfi, nfo = counts["control"]
+    # The fuzzer reached every branch of the control's status logic.
+    assert ok > ITERATIONS // 10 and perf > ITERATIONS // 20 and nfi > ITERATIONS // 20, counts
+    assert nfo > 0, f"no input drove control to NONFINITE_OUTPUT: {counts}"
+    for entry in ("filter", "step"):
+        assert counts[entry][0] > 0 and counts[entry][1] > 0 and counts[entry][2] > 0, counts
+
+
+def test_harness_detects_a_broken_contract(package, tmp_path):
+    """The harness is not vacuous: a control that lets NaN through is caught."""
+    law = package.law.agents[0]
+    p = package.prefix
+    shim = tmp_path / "broken"
+    shim.mkdir()
+    # Wrap agent 0's control so that it returns OK with a NaN u on every call.
+    from c_harness import harness_config
+    config = harness_config(package).replace(
+        f"{p}_{law.name}_control,", "h_broken_control,", 1)
+    config = config.replace("static const h_agent h_agents", f"""
+static int h_broken_control(real t, const real *x, const state_t *s, const filter_out_t *f,
+                            control_out_t *o)
+{{
+    int status = {p}_{law.name}_control(t, x, s, f, o);
+    (void)status;
+    o->u = (real)NAN;
+    return H_OK;
+}}
+static const h_agent h_agents""", 1)
+    exe = build_harness(package, shim, "fuzz_harness.c", ["-O1"], config=config)
+    r = subprocess.run([str(exe), "1", "200"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "FAIL" in r.stderr and "control" in r.stderr, r.stderr
+
+
+def _nm(obj, *flags) -> list[tuple[str, str]]:
+    out = run(["nm", *flags, str(obj)]).stdout
+    rows = []
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) >= 2:
+            rows.append((parts[-2], parts[-1]))
+    return rows
+
+
+@pytest.mark.skipif(shutil.which("nm") is None or shutil.which("objdump") is None,
+                    reason="nm/objdump (binutils) not on PATH")
+@pytest.mark.parametrize("opt", ["-O0", "-O2"])
+def test_nm_only_libm_and_the_documented_api(package, tmp_path, opt):
+    obj = tmp_path / "pkg.o"
+    run([cc(), *package.flags, opt, "-c", str(package.source), "-o", str(obj)])
+    undefined = {name for kind, name in _nm(obj, "-u")}
+    assert undefined <= LIBM, f"undefined symbols beyond libm: {sorted(undefined - LIBM)}"
+    assert not undefined & {"malloc", "calloc", "realloc", "free", "printf", "puts", "abort"}
+    p = package.prefix
+    exported = {name for kind, name in _nm(obj, "-g", "--defined-only")}
+    api = {f"{p}_status_name", f"{p}_network_eval"} | {
+        f"{p}_{a.name}_{entry}" for a in package.law.agents for entry in ("filter", "control", "step")}
+    assert exported == api, f"exported symbols differ from the API: {sorted(exported ^ api)}"
+    # Reentrancy: no writable static data. Symbols in .data or .bss (or common) would be;
+    # .rodata and .data.rel.ro (const tables of function pointers in PIE code) are read-only.
+    writable = []
+    for line in run(["objdump", "-t", str(obj)]).stdout.splitlines():
+        parts = line.split()
+        if len(parts) >= 6 and "O" in parts[1:-3]:
+            section = parts[-3]
+            if section in (".data", ".bss", "*COM*") or (
+                    section.startswith((".data.", ".bss.")) and not section.startswith(".data.rel.ro")):
+                writable.append((section, parts[-1]))
+    assert not writable, f"mutable static state: {writable}"
