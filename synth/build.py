@@ -14,6 +14,7 @@ from pathlib import Path
 
 from .errors import GenerationError
 
+LARGE_SOURCE = 256 * 1024      # bytes of C
 WARNINGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wdouble-promotion")
 
 
@@ -34,7 +35,11 @@ def check_compiles(folder: Path, source: str) -> bool:
     cc = compiler()
     if cc is None:
         return False
-    cmd = [cc, *WARNINGS, "-O2", "-c", source, "-o", os.devnull]
+    # -O2 also runs the warnings that need the optimiser, but gcc's register allocator takes
+    # minutes on the single huge kernels of high orders (n = 8: about 2 MB of C); those are
+    # checked at -O0, and the Makefile's -O2 build remains the full check.
+    size = (Path(folder) / source).stat().st_size
+    cmd = [cc, *WARNINGS, "-O2" if size < LARGE_SOURCE else "-O0", "-c", source, "-o", os.devnull]
     proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
     if proc.returncode != 0:
         raise GenerationError(f"the generated C does not compile ({' '.join(cmd)}):\n"
