@@ -31,6 +31,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -128,14 +129,25 @@ def run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
     return r
 
 
-def build_driver(work: Path, adapter: str, points: str, sources: list[Path],
+def compile_object(src: Path, includes: list[Path], work: Path,
+                   flags: list[str] = CFLAGS) -> tuple[Path, float]:
+    """Compile one law source once (position independent, so both the timing driver and the
+    ctypes check library link the same object); returns the object and the compile seconds."""
+    work.mkdir(parents=True, exist_ok=True)
+    obj = work / (src.stem + ".o")
+    t0 = time.perf_counter()
+    run([CC, *flags, "-fPIC", *[f"-I{i}" for i in includes], "-c", str(src), "-o", str(obj)])
+    return obj, time.perf_counter() - t0
+
+
+def build_driver(work: Path, adapter: str, points: str, objects: list[Path],
                  includes: list[Path], flags: list[str] = CFLAGS) -> Path:
     work.mkdir(parents=True, exist_ok=True)
     (work / "bench_adapter.h").write_text(adapter)
     (work / "bench_points.c").write_text(points)
     exe = work / "driver"
     cmd = [CC, *flags, f"-I{work}", *[f"-I{i}" for i in includes], str(BENCH / "bench_driver.c"),
-           str(work / "bench_points.c"), *map(str, sources), "-o", str(exe), "-lm"]
+           str(work / "bench_points.c"), *map(str, objects), "-o", str(exe), "-lm"]
     run(cmd)
     return exe
 
@@ -161,7 +173,7 @@ def instructions_per_call(exe: Path, iters: int, work: Path) -> float:
             - callgrind_total(exe, "baseline", iters, work)) / iters
 
 
-def check_against_casadi(lib_sources: list[Path], includes: list[Path], caller: str,
+def check_against_casadi(objects: list[Path], includes: list[Path], caller: str,
                          law, points: np.ndarray, work: Path) -> float:
     """Largest relative error of u over ``points`` of a C law versus the CasADi Function.
 
@@ -172,7 +184,7 @@ def check_against_casadi(lib_sources: list[Path], includes: list[Path], caller: 
     src.write_text(caller)
     so = work / "libbench_eval.so"
     run([CC, *CFLAGS, "-fPIC", "-shared", *[f"-I{i}" for i in includes], str(src),
-         *map(str, lib_sources), "-o", str(so), "-lm"])
+         *map(str, objects), "-o", str(so), "-lm"])
     lib = ctypes.CDLL(str(so))
     lib.bench_eval.argtypes = [ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double)]
     n, d = law.n, law.d
@@ -256,13 +268,14 @@ def main(argv: list[str] | None = None) -> int:
         pkg = tmp / "paper"
         generate(ROOT / "specs" / "paper.yaml", order=None, out=pkg, precision="double")
         gen_ad = generated_adapter("paper", law.name, law.n, law.d)
-        hand_err = check_against_casadi([BENCH / "hand_law.c"], [BENCH], eval_caller(hand_adapter()),
+        hand_obj, _ = compile_object(BENCH / "hand_law.c", [BENCH], tmp / "hand")
+        gen_obj, _ = compile_object(pkg / "paper.c", [pkg], tmp / "gen")
+        hand_err = check_against_casadi([hand_obj], [BENCH], eval_caller(hand_adapter()),
                                         law, pts, tmp / "check_hand")
-        gen_err = check_against_casadi([pkg / "paper.c"], [pkg], eval_caller(gen_ad), law, pts,
+        gen_err = check_against_casadi([gen_obj], [pkg], eval_caller(gen_ad), law, pts,
                                        tmp / "check_gen")
-        hand_exe = build_driver(tmp / "hand", hand_adapter(), points_c(pts, 0),
-                                [BENCH / "hand_law.c"], [BENCH])
-        gen_exe = build_driver(tmp / "gen", gen_ad, points_c(pts, 2), [pkg / "paper.c"], [pkg])
+        hand_exe = build_driver(tmp / "hand", hand_adapter(), points_c(pts, 0), [hand_obj], [BENCH])
+        gen_exe = build_driver(tmp / "gen", gen_ad, points_c(pts, 2), [gen_obj], [pkg])
         # Interleave the runs so that a drift of the machine hits both alike.
         hand_ns, gen_ns = [], []
         for _ in range(3):
@@ -294,8 +307,9 @@ def main(argv: list[str] | None = None) -> int:
         # (b) bench_chain at n = 2..max_order.
         lines += ["### (b) specs/bench_chain.yaml, double",
                   "",
-                  "| n | ns/call | instr/call (callgrind) | C source (bytes) | ops in ubar |",
-                  "|---:|---:|---:|---:|---:|"]
+                  "| n | ns/call | instr/call (callgrind) | C source (bytes) | ops in ubar | "
+                  "gcc -O2 compile (s) |",
+                  "|---:|---:|---:|---:|---:|---:|"]
         from synth.derive import operation_count
         chain_spec = load_spec(ROOT / "specs" / "bench_chain.yaml")
         for n in range(2, args.max_order + 1):
@@ -305,18 +319,18 @@ def main(argv: list[str] | None = None) -> int:
             cpkg = tmp / f"chain{n}"
             generate(ROOT / "specs" / "bench_chain.yaml", order=n, out=cpkg, precision="double")
             ad = generated_adapter("bench_chain", claw.name, n, claw.d)
-            err = check_against_casadi([cpkg / "bench_chain.c"], [cpkg], eval_caller(ad), claw,
+            cobj, compile_s = compile_object(cpkg / "bench_chain.c", [cpkg], tmp / f"drv{n}")
+            err = check_against_casadi([cobj], [cpkg], eval_caller(ad), claw,
                                        cpts[:64], tmp / f"check_chain{n}")
             if err > 1e-9:
                 misses.append(f"bench_chain n = {n}: generated u differs from CasADi by {err:.1e}")
-            exe = build_driver(tmp / f"drv{n}", ad, points_c(cpts, 2), [cpkg / "bench_chain.c"],
-                               [cpkg])
+            exe = build_driver(tmp / f"drv{n}", ad, points_c(cpts, 2), [cobj], [cpkg])
             it = max(iters // (4 ** (n - 2)), 20_000)
             ns = time_ns(exe, it, repeats)
             ipc = (f"{instructions_per_call(exe, max(cg_iters // (3 ** (n - 2)), 200), tmp / f'drv{n}'):.0f}"
                    if have_valgrind else "n/a (no valgrind)")
             lines.append(f"| {n} | {ns:.1f} | {ipc} | {c_source_bytes(cpkg)} | "
-                         f"{operation_count(claw.control)} |")
+                         f"{operation_count(claw.control)} | {compile_s:.1f} |")
         lines.append("")
 
         # (c) Cortex-M4 float.
