@@ -94,11 +94,15 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from .results import format_result
     from .simulate import simulate
-    result = simulate(args.plant, case=args.case, order=args.order, out=args.out, rtol=args.rtol,
-                      atol=args.atol, quiet=args.quiet, sample_period=args.sample_period)
-    print(result.summary_text())
-    return 0 if result.ok else 1
+    tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol)) if v is not None}
+    result = simulate(args.plant, case=args.case, order=args.order, out=args.out, quiet=args.quiet,
+                      sample_period=args.sample_period, **tol)
+    print(format_result(result))
+    for line in result.messages():
+        print(f"synth: {line}", file=sys.stderr)
+    return result.exit_status
 
 
 def _bounds(args: argparse.Namespace) -> int:
