@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/synth --plant specs/paper.yaml --out results/paper/code --force
+	$(VENV)/bin/synth --plant specs/paper.yaml --out results/paper_code --force
 	$(VENV)/bin/synth bounds --plant specs/paper.yaml
 	$(VENV)/bin/synth simulate --plant specs/paper.yaml --case all --out results/paper
 
