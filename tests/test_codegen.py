@@ -1,0 +1,247 @@
+"""The generated C against the CasADi law, and the guarantees of synth.emit's writer.
+
+* The C computes the derived law: at 1000 seeded points per agent inside the funnels
+  (|zeta| < 0.95), double matches CasADi to 1e-12 relative; float to the bound below.
+* The output folder: byte-identical regeneration, no absolute paths or timestamps, the
+  banner in every file, refusal of foreign and edited files, --force, and a failed run
+  (bad spec, template error, failing compile) that leaves the previous output intact.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import jinja2
+import numpy as np
+import pytest
+
+import synth
+from synth import emit
+from synth.backends.python import load_wrapper
+from synth.errors import GenerationError, OutputError, SpecError
+
+sys.path.insert(0, str(Path(__file__).parent))
+from codegen_points import random_points  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "specs" / "paper.yaml"
+CHAIN = ROOT / "specs" / "bench_chain.yaml"
+POINTS = 1000
+# float C against the double CasADi law at |zeta| <= 0.9: measured worst elementwise error
+# 4e-3 relative (u of the paper agents, where N(chi) amplifies); asserted with margin.
+FLOAT_RTOL, FLOAT_ATOL = 1e-2, 1e-4
+
+
+def _flat(v) -> np.ndarray:
+    return np.asarray(v, dtype=float).ravel()
+
+
+def _compare(design, module, rtol, atol, zeta_max, seed):
+    law = synth.derive(design)
+    for a in law.agents:
+        agent = module.AGENTS[a.index]
+        for t, yhat, y_nbr, x, th, chi in random_points(design, a, POINTS, seed + a.index, zeta_max):
+            f = agent.filter(t, yhat, y_nbr)
+            ref_f = [float(v) for v in a.filter(t, yhat, y_nbr)]
+            c = agent.control(t, x, yhat, th, chi, f)
+            # The reference gets the reference nu: errors do not feed through.
+            ref_c = a.control(t, x, yhat, th, chi, ref_f[0])
+            got = np.concatenate([[f.nu, f.zbar, f.zeta_filter, c.u, c.ubar, c.chi_dot], c.theta_hat_dot,
+                                  c.e, c.alpha, [c.zeta_track]])
+            want = np.concatenate([ref_f, *[_flat(ref_c[k]) for k in range(7)]])
+            np.testing.assert_allclose(got, want, rtol=rtol, atol=atol,
+                                       err_msg=f"{design.name} agent {a.name} at t={t}")
+
+
+@pytest.fixture(scope="module")
+def paper_double(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper_double") / "paper"
+    emit.generate(PAPER, out=out)
+    return load_wrapper(out)
+
+
+def test_paper_double_matches_casadi(paper_double):
+    _compare(synth.load_spec(PAPER).at_order(None), paper_double, 1e-12, 0.0, 0.95, seed=10)
+
+
+@pytest.mark.parametrize("order", [1, 3])
+def test_chain_double_matches_casadi(tmp_path, order):
+    design = synth.load_spec(CHAIN).at_order(order)
+    emit.generate(design, out=tmp_path / "chain")
+    _compare(design, load_wrapper(tmp_path / "chain"), 1e-12, 0.0, 0.95, seed=20 + order)
+
+
+def test_paper_float_matches_casadi_to_measured_bound(tmp_path):
+    design = synth.load_spec(PAPER).at_order(None)
+    r = emit.generate(design, out=tmp_path / "paper_f", precision="float")
+    module = load_wrapper(r.out_dir)
+    assert module.PRECISION == "float"
+    _compare(design, module, FLOAT_RTOL, FLOAT_ATOL, 0.9, seed=30)
+
+
+def test_float_source_is_single_precision_throughout(tmp_path):
+    r = emit.generate(CHAIN, order=3, out=tmp_path / "c", precision="float")
+    c = (r.out_dir / "bench_chain.c").read_text()
+    assert "double" not in c and "double" not in (r.out_dir / "bench_chain.h").read_text()
+    # every floating literal carries the f suffix, every math call is the float variant
+    assert not re.findall(r"(?<![\w.])\d+\.\d*(?:e[+-]?\d+)?(?![\w.f])", c)
+    assert not re.findall(r"\b(sin|cos|exp|log|sqrt|fabs|pow)\(", c)
+    assert "sinf(" in c and "expf(" in c and "logf(" in c
+
+
+def test_kernels_are_deduplicated_and_static():
+    package = emit.render(synth.load_spec(PAPER).at_order(None))
+    c = package.files["paper.c"]
+    # agents 1, 2 and 4 share one filter kernel (same in-weights, not pinned); 3 is pinned
+    assert len(re.findall(r"^static int paper_k_filter_k\d+\(", c, re.M)) == 2
+    assert len(re.findall(r"^static int paper_k_control_k\d+\(", c, re.M)) == 4
+    exported = re.findall(r"^(?:int |const char \*)(\w+)\(", c, re.M)
+    assert sorted(exported) == sorted(["paper_status_name", "paper_network_eval"]
+                                      + [f"paper_agent{i}_{f}" for i in range(1, 5)
+                                         for f in ("filter", "control", "step")])
+    assert re.findall(r"#include <([^>]+)>", c) == ["math.h"]
+    assert "malloc" not in c and "casadi_" not in c.replace("paper_casadi_", "")
+
+
+# ----------------------------------------------------------------------------- the folder
+
+def test_every_file_carries_the_banner_and_no_machine_data(tmp_path):
+    r = emit.generate(PAPER, out=tmp_path / "p")
+    for name in r.files:
+        text = (r.out_dir / name).read_text()
+        first = text.split("\n", 1)[0] if name != "manifest.json" else json.loads(text)["generated_by"]
+        assert "generated by synth from paper.yaml; do not edit" in first, name
+        assert str(tmp_path) not in text and str(ROOT) not in text, name
+        assert not re.search(r"20\d\d-\d\d-\d\d", text), name
+    manifest = json.loads((r.out_dir / "manifest.json").read_text())
+    assert manifest["order"] == 2 and manifest["precision"] == "double"
+    assert manifest["spec_digest"] == synth.load_spec(PAPER).digest
+    assert set(manifest["files"]) == set(r.files) - {"manifest.json"}
+    assert manifest["sizes"]["n_agents"] == 4
+
+
+def test_regeneration_is_byte_identical(tmp_path):
+    a = emit.generate(PAPER, out=tmp_path / "a", compile_check=False)
+    b = emit.generate(PAPER, out=tmp_path / "elsewhere" / "b", compile_check=False)
+    for name in a.files:
+        assert (a.out_dir / name).read_bytes() == (b.out_dir / name).read_bytes(), name
+    emit.generate(PAPER, out=tmp_path / "a", compile_check=False)   # over its own output: no force
+    assert emit.render(synth.load_spec(PAPER).at_order(None)).files == emit.render(
+        synth.load_spec(PAPER).at_order(None)).files
+
+
+def test_default_output_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = emit.generate(PAPER, compile_check=False)
+    assert r.out_dir == Path("generated") / "paper" and (tmp_path / "generated/paper/paper.h").exists()
+
+
+def test_refuses_foreign_files_and_edits_without_force(tmp_path):
+    out = tmp_path / "p"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match="did not write"):
+        emit.generate(PAPER, out=out, compile_check=False)
+    assert (out / "notes.txt").read_text() == "mine"
+    (out / "notes.txt").unlink()
+    emit.generate(PAPER, out=out, compile_check=False)            # empty folder: fine
+    (out / "build").mkdir()                                       # build products are not foreign
+    (out / "build" / "libpaper.so").write_bytes(b"\0")
+    emit.generate(PAPER, out=out, compile_check=False)
+    (out / "extra.c").write_text("int x;\n")
+    with pytest.raises(OutputError, match="extra.c"):
+        emit.generate(PAPER, out=out, compile_check=False)
+    (out / "extra.c").unlink()
+    edited = (out / "paper.h").read_text() + "/* tuned */\n"
+    (out / "paper.h").write_text(edited)
+    with pytest.raises(OutputError, match="paper.h changed"):
+        emit.generate(PAPER, out=out, compile_check=False)
+    assert (out / "paper.h").read_text() == edited
+    emit.generate(PAPER, out=out, force=True, compile_check=False)
+    assert "tuned" not in (out / "paper.h").read_text()
+
+
+def test_refuses_a_file_the_current_folder_or_a_repository(tmp_path, monkeypatch):
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(OutputError, match="not a folder"):
+        emit.generate(PAPER, out=tmp_path / "f", force=True, compile_check=False)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(OutputError, match="current folder"):
+        emit.generate(PAPER, out=".", force=True, compile_check=False)
+    (tmp_path / "repo" / ".git").mkdir(parents=True)
+    with pytest.raises(OutputError, match="repository"):
+        emit.generate(PAPER, out=tmp_path / "repo", force=True, compile_check=False)
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def _no_leftovers(parent: Path) -> None:
+    assert not [p for p in parent.iterdir() if p.name.startswith(".") and "synth-" in p.name]
+
+
+def test_failed_runs_leave_the_previous_output_intact(tmp_path, monkeypatch):
+    out = tmp_path / "p"
+    emit.generate(PAPER, out=out, compile_check=False)
+    before = _snapshot(out)
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(PAPER.read_text().replace("lambda: 2", "lambda: 0.5"))   # lambda <= iota
+    with pytest.raises(SpecError):
+        emit.generate(bad, out=out, force=True)
+    assert _snapshot(out) == before
+
+    broken = jinja2.Environment(loader=jinja2.DictLoader({}), undefined=jinja2.StrictUndefined)
+    monkeypatch.setattr(emit, "_environment", lambda: broken)
+    with pytest.raises(GenerationError, match="template"):
+        emit.generate(PAPER, out=out, force=True)
+    monkeypatch.undo()
+    assert _snapshot(out) == before
+
+    strict = jinja2.Environment(loader=jinja2.DictLoader({"c/header.h.j2": "{{ no_such_value }}"}),
+                                undefined=jinja2.StrictUndefined)
+    real_env = emit._environment()
+    monkeypatch.setattr(emit, "_environment", lambda: jinja2.Environment(
+        loader=jinja2.ChoiceLoader([strict.loader, real_env.loader]), undefined=jinja2.StrictUndefined))
+    with pytest.raises(GenerationError, match="no_such_value"):
+        emit.generate(PAPER, out=out, force=True)
+    monkeypatch.undo()
+    assert _snapshot(out) == before
+
+    # A compiler that rejects everything: the compile check runs before the rename.
+    monkeypatch.setenv("CC", "false")
+    with pytest.raises(GenerationError, match="does not compile"):
+        emit.generate(CHAIN, order=2, out=out, force=True)
+    assert _snapshot(out) == before
+    _no_leftovers(tmp_path)
+
+
+def test_bad_precision_and_order_are_refused_before_writing(tmp_path):
+    with pytest.raises(GenerationError, match="precision"):
+        emit.generate(PAPER, out=tmp_path / "p", precision="half")
+    with pytest.raises(SpecError):
+        emit.generate(PAPER, order=3, out=tmp_path / "p")
+    assert not (tmp_path / "p").exists()
+
+
+def test_colliding_agent_names_are_refused(tmp_path):
+    text = PAPER.read_text().replace("name: agent4", "name: AGENT1").replace("agent4", "AGENT1")
+    spec = tmp_path / "clash.yaml"
+    spec.write_text(text)
+    with pytest.raises(GenerationError, match="PAPER_AGENT1"):
+        emit.generate(spec, out=tmp_path / "p")
+    assert not (tmp_path / "p").exists()
+
+
+def test_generated_makefile_builds_both_libraries(tmp_path):
+    from synth.build import make
+    r = emit.generate(CHAIN, order=2, out=tmp_path / "c")
+    make(r.out_dir, "all")
+    assert (r.out_dir / "build" / "libbench_chain.so").exists()
+    assert (r.out_dir / "build" / "libbench_chain.a").exists()
+    make(r.out_dir, "clean")
+    assert not (r.out_dir / "build").exists()
