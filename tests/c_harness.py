@@ -11,6 +11,8 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from synth.derive import derive
 from synth.emit import generate
 from synth.spec import load_spec
@@ -97,6 +99,7 @@ def harness_config(pkg: Package) -> str:
              "    int d;",
              "    int y_nbr_len;",
              "    int unit_unpinned;   /* b = 0 and in-weights summing to exactly 1 */",
+             "    int pinned;          /* b > 0: hears the leader */",
              "} h_agent;",
              "static const h_agent h_agents[H_N_AGENTS] = {"]
     rows = []
@@ -104,10 +107,27 @@ def harness_config(pkg: Package) -> str:
         A = f"{P}_{a.name.upper()}"
         unit = int(a.b == 0 and len(a.weights) > 0 and sum(a.weights) == 1.0)
         rows.append(f'    {{"{a.name}", {p}_{a.name}_filter, {p}_{a.name}_control, {p}_{a.name}_step, '
-                    f"{A}_D, {A}_Y_NBR_LEN, {unit}}}")
+                    f"{A}_D, {A}_Y_NBR_LEN, {unit}, {int(a.b > 0)}}}")
     lines.append(",\n".join(rows))
     lines.append("};")
+    # The leader's y0^(m)(t), m = 0..n-1, at a few times, so that the harness can put a
+    # pinned agent's filter states near the leader (inside the filter funnel).
+    times, y0 = leader_table(pkg.design)
+    lines.append(f"#define H_LEADER_K {len(times)}")
+    lines.append("static const double h_leader_t[H_LEADER_K] = {" + ", ".join(map(repr, times)) + "};")
+    lines.append("static const double h_leader[H_LEADER_K][H_N] = {"
+                 + ", ".join("{" + ", ".join(map(repr, row)) + "}" for row in y0) + "};")
     return "\n".join(lines) + "\n"
+
+
+def leader_table(design, count: int = 32, t_max: float = 8.0):
+    """(times, y0^(0..n-1) at each time) from the derivation's own leader derivatives."""
+    import casadi as ca
+    from synth.derive import leader_derivatives_casadi
+    t = ca.SX.sym("t")
+    f = ca.Function("y0", [t], [ca.vertcat(*leader_derivatives_casadi(t, design.y0, design.n))])
+    times = [t_max * k / count for k in range(count)]
+    return times, [[float(v) for v in np.array(f(tk)).ravel()] for tk in times]
 
 
 def build_harness(pkg: Package, work: Path, harness: str, extra: list[str],

@@ -32,6 +32,9 @@
 #ifndef H_FUZZ_FILTER_DIAG
 #define H_FUZZ_FILTER_DIAG 1    /* also put NaN/Inf into filter->zbar and filter->zeta_filter */
 #endif
+#ifndef H_STEP_OVERFLOW_IS_OUTPUT
+#define H_STEP_OVERFLOW_IS_OUTPUT 1 /* an RK4 stage that overflows is NONFINITE_OUTPUT */
+#endif
 #ifndef H_STEP_INPUTS_FIRST
 #define H_STEP_INPUTS_FIRST 1   /* step reports NONFINITE_INPUT before any other status */
 #endif
@@ -170,6 +173,13 @@ static void h_random_inputs(const h_agent *a, h_inputs *in, double p_adv)
     /* zbar and zeta_filter of the filter result are copied into the control result */
     in->filter.zbar = H_FUZZ_FILTER_DIAG ? h_value(0.1 * h_normal(), p_adv) : (real)0.0;
     in->filter.zeta_filter = H_FUZZ_FILTER_DIAG ? h_value(0.1 * h_normal(), p_adv) : (real)0.0;
+    if (a->pinned && h_chance(0.5)) {      /* near the leader: inside the filter funnel */
+        int j = (int)(h_next() % H_LEADER_K);
+        in->t = h_value(h_leader_t[j], p_adv);
+        for (k = 0; k < H_N; ++k) {
+            in->state.yhat[k] = h_value(h_leader[j][k] + 0.05 * h_normal(), p_adv);
+        }
+    }
     for (k = 0; k < a->y_nbr_len; ++k) {   /* neighbours near the own filter states */
         in->y_nbr[k] = h_value((double)in->state.yhat[k % H_N] * (h_finite(in->state.yhat[k % H_N]) ? 1.0 : 0.0)
                                + 0.1 * h_normal(), p_adv);
@@ -319,6 +329,7 @@ static int h_check_step(const h_agent *a, const h_inputs *in, int s, const state
     loose.zeta_class = -1;
     why = h_control_problem(a, finite_in, &loose, s, o);
     if (!H_STEP_INPUTS_FIRST && why && !finite_in && s != H_NFI && s != H_OK) why = NULL;
+    if (!H_STEP_OVERFLOW_IS_OUTPUT && why && finite_in && s == H_NFI) why = NULL;
     if (!why && in->zeta_class == 1 && s == H_OK) why = "OK step with |zeta_track| >= 1";
     if (!why && s != H_OK && memcmp(after, &in->state, sizeof *after) != 0)
         why = "state changed on a non-OK status";
