@@ -145,26 +145,35 @@ def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[floa
     env = {f"x{k + 1}": x[k] for k in range(n)}
     phis = [ca.vertcat(*[ex.to_casadi(p, env) for p in row]) for row in phi]
 
-    # Step 1: the PPC transform of eps = x_1 - yhat.
-    zeta = (x[0] - yhat[0]) / beta[0]
-    # ln((1+zeta)/(1-zeta)) and 1/mu written so that their gradients stay small.
-    e = [ca.log(1 + zeta) - ca.log(1 - zeta)]
-    inv_mu = 0.5 * beta[0] * (1 - zeta * zeta)
-    mu = 1 / inv_mu
-    alpha = [-c[0] * e[0] * inv_mu - ca.dot(th, phis[0]) + zeta * beta[1]]
+    # Step 1: the PPC transform of eps = x_1 - yhat. zeta, e_1 and mu enter the recursion as
+    # the symbols Z, E, M whose partials in (x_1, yhat, beta) are known in closed form:
+    # the gradients then never differentiate the logarithm, and one log and few divisions
+    # remain in the generated code. They are substituted back at the end.
+    Z, E, M = ca.SX.sym("zeta"), ca.SX.sym("e_1"), ca.SX.sym("mu")
+    inv_beta = 1 / beta[0]
+    e = [E]
+    alpha = [-c[0] * E / M - ca.dot(th, phis[0]) + Z * beta[1]]
     omega = [phis[0]]
-    tau = [mu * e[0] * phis[0]]
+    tau = [M * E * phis[0]]
     dalpha_dth: list = []          # d alpha_{j}/d thhat, j = 1..k-2, for the cross terms
 
     for k in range(2, n + 1):
         a = alpha[-1]
         # One reverse-mode gradient of alpha_{k-1} in all the variables it depends on.
-        wrt = ca.vertcat(x[: k - 1], yhat[: k - 1], beta[:k], th)
+        wrt = ca.vertcat(x[: k - 1], yhat[: k - 1], beta[:k], th, Z, E, M)
         grad = ca.gradient(a, wrt)
-        da_dx = grad[: k - 1]
-        da_dy = grad[k - 1: 2 * (k - 1)]
-        da_db = grad[2 * (k - 1): 2 * (k - 1) + k]
-        da_dth = grad[2 * (k - 1) + k:]
+        g_z, g_e, g_m = grad[-3], grad[-2], grad[-1]
+        # Chain rule through Z, E, M: dZ/dx_1 = 1/beta, dE/dx_1 = M, dM/dx_1 = M^2 Z, the
+        # yhat partials are their negatives, and d/dbeta = -Z d/dx_1 - (dM/dbeta|_Z = -M/beta).
+        s_x = g_z * inv_beta + g_e * M + g_m * M * M * Z
+        da_dx = [grad[j] for j in range(k - 1)]
+        da_dy = [grad[k - 1 + j] for j in range(k - 1)]
+        da_db = [grad[2 * (k - 1) + j] for j in range(k)]
+        da_dx[0] = da_dx[0] + s_x
+        da_dy[0] = da_dy[0] - s_x
+        da_db[0] = da_db[0] - Z * s_x - g_m * M * inv_beta
+        da_dx, da_dy, da_db = ca.vertcat(*da_dx), ca.vertcat(*da_dy), ca.vertcat(*da_db)
+        da_dth = grad[2 * (k - 1) + k: 2 * (k - 1) + k + d]
 
         e_k = x[k - 1] - a - yhat[k - 1]
         om = phis[k - 1]
@@ -174,7 +183,7 @@ def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[floa
         # d/dt alpha_{k-1} minus its theta and thhat parts: x_j' -> x_{j+1},
         # yhat^(j)' = yhat^(j+1), beta^(j)' = beta^(j+1).
         known = ca.dot(da_dx, x[1:k]) + ca.dot(da_dy, yhat[1:k]) + ca.dot(da_db, beta[1:k + 1])
-        couple = mu * e[0] if k == 2 else e[-1]
+        couple = M * E if k == 2 else e[-1]
         G_om = ca.mtimes(G, om)
         cross = 0
         for j in range(2, k):          # sum_{j=2}^{k-1} (d alpha_{j-1}/d thhat) Gamma omega_k e_j
@@ -191,10 +200,21 @@ def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[floa
     ubar = -alpha[-1] - nu
     N_chi = ex.to_casadi(nussbaum, {"chi": chi})
     u = N_chi * ubar
-    chi_dot = (mu * e[0] if n == 1 else e[-1]) * ubar
+    chi_dot = (M * E if n == 1 else e[-1]) * ubar
     theta_hat_dot = ca.mtimes(G, tau[-1])
+
+    zeta = (x[0] - yhat[0]) * inv_beta
+    values = [zeta, ca.log((1 + zeta) / (1 - zeta)), 2 / (beta[0] * (1 - zeta * zeta))]
+    flat = [Z, M, ubar, u, chi_dot, theta_hat_dot] + e + alpha[:-1] + omega + tau
+    flat = ca.substitute(flat, [Z, E, M], values)
+    zeta_s, mu_s, ubar, u, chi_dot, theta_hat_dot = flat[:6]
+    rest = flat[6:]
+    n_al = len(alpha) - 1
+    e_s, rest = rest[:n], rest[n:]
+    alpha_s, rest = rest[:n_al], rest[n_al:]
+    omega_s, tau_s = rest[:n], rest[n:]
     sym = Symbols(x=x, yhat=yhat, nu=nu, beta=beta, theta_hat=th, chi=chi)
-    return TrackingLaw(sym=sym, zeta=zeta, mu=mu, e=e, alpha=alpha[:-1], omega=omega, tau=tau,
+    return TrackingLaw(sym=sym, zeta=zeta_s, mu=mu_s, e=e_s, alpha=alpha_s, omega=omega_s, tau=tau_s,
                        ubar=ubar, u=u, chi_dot=chi_dot, theta_hat_dot=theta_hat_dot)
 
 
