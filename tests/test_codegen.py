@@ -245,3 +245,29 @@ def test_generated_makefile_builds_both_libraries(tmp_path):
     assert (r.out_dir / "build" / "libbench_chain.a").exists()
     make(r.out_dir, "clean")
     assert not (r.out_dir / "build").exists()
+
+
+def test_a_non_editable_install_ships_the_backends_and_templates():
+    """A `pip install .` copies only the packages and package data pyproject.toml names;
+    the templates are read with importlib.resources from the package synth.templates.
+    (Checked by hand too: wheel built, installed in a fresh venv, generate() run elsewhere.)"""
+    import fnmatch
+    import tomllib
+    from importlib import resources
+    conf = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    packages = conf.get("packages")
+    if isinstance(packages, list):
+        needed = sorted(".".join(p.relative_to(ROOT).parent.parts) for p in (ROOT / "synth").rglob("__init__.py")
+                        if "__pycache__" not in p.parts)
+        missing = [p for p in needed if p not in packages]
+        assert not missing, f"pyproject.toml [tool.setuptools] packages lacks {missing}"
+        assert "synth.templates" in packages and conf["package-dir"]["synth.templates"] == "templates"
+    globs = conf["package-data"]["synth.templates"]
+    for path in (ROOT / "templates").rglob("*.j2"):
+        rel = str(path.relative_to(ROOT / "templates"))
+        assert any(fnmatch.fnmatch(rel, g) for g in globs), f"{rel} is not package data"
+        parts = rel.split("/")
+        node = resources.files("synth.templates")
+        for part in parts:
+            node = node.joinpath(part)
+        assert node.read_text() == path.read_text()
