@@ -217,3 +217,15 @@ def test_evaluate_c_matches_the_casadi_backend(tmp_path, monkeypatch, change):
             np.testing.assert_allclose(got[k], want[k], rtol=1e-12, atol=0, err_msg=k)
     via_cli_path = evaluate(synth.load_spec(PAPER), 1, point, backend="c")
     assert via_cli_path["status"] == want["status"]
+
+
+def test_actuator_limit_saturates_u_only(tmp_path, paper):
+    spec = tmp_path / "limited.yaml"
+    spec.write_text(PAPER.read_text().replace("nussbaum:", "u_max: 0.5\nnussbaum:", 1))
+    r = emit.generate(spec, out=tmp_path / "limited")
+    assert "#define PAPER_U_MAX 0.5" in (r.out_dir / "paper.h").read_text()
+    limited = load_wrapper(r.out_dir)
+    args = (GOOD["t"], GOOD["x"], GOOD["yhat"], GOOD["theta_hat"], GOOD["chi"], 0.2)
+    free, capped = paper.paper_agent1_control(*args), limited.paper_agent1_control(*args)
+    assert abs(free.u) > 0.5 and capped.u == math.copysign(0.5, free.u)
+    assert capped.ubar == free.ubar and capped.chi_dot == free.chi_dot
