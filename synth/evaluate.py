@@ -124,10 +124,14 @@ def evaluate_with(backend: AgentBackend, law: AgentLaw, point: Point) -> dict[st
         out.update(zbar=clean(zbar), zeta_filter=clean(zf), zeta_track=clean(zt), status=status)
         return {k: out[k] for k in KEYS}
 
-    if not _finite(point.t, point.x, point.yhat, point.y_nbr, point.theta_hat, point.chi):
-        return record(STATUS_NONFINITE_INPUT)
+    filter_inputs_ok = _finite(point.t, point.yhat, point.y_nbr)
     with np.errstate(all="ignore"):
-        nu, zbar, zf = (float(_flat(v)[0]) for v in backend.filter(point.t, point.yhat, point.y_nbr))
+        if filter_inputs_ok:
+            nu, zbar, zf = (float(_flat(v)[0]) for v in backend.filter(point.t, point.yhat, point.y_nbr))
+    if not (filter_inputs_ok and _finite(point.x, point.theta_hat, point.chi)):
+        # As in the C: the filter's diagnostics survive a bad control input.
+        return record(STATUS_NONFINITE_INPUT, *((zbar, zf) if filter_inputs_ok else ()))
+    with np.errstate(all="ignore"):
         res = backend.control(point.t, point.x, point.yhat, point.theta_hat, point.chi,
                               nu if math.isfinite(nu) else 0.0)
     u, ubar, chi_dot, thd, e, alpha, zt = res
@@ -160,16 +164,17 @@ def evaluate(spec: PlantSpec | Design, agent: int, point: str | Path | dict, *, 
         raise SpecError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}", field="--backend")
     if not 1 <= agent <= design.N:
         raise SpecError(f"agent {agent} does not exist; use 1..{design.N}", field="--agent")
+    if backend == "c":
+        # The generated C decides its own status: the record is what firmware would see.
+        from .backends.c.evaluate import evaluate_c
+        return evaluate_c(design, None, agent, point)
     law = derive(design)
     a = law.agents[agent - 1]
     pt = load_point(point, a, where=str(point) if not isinstance(point, dict) else "point")
     if backend == "casadi":
         impl: AgentBackend = _CasadiBackend(a)
-    elif backend == "sympy":
+    else:
         from .sympy_law import derive_sympy_agent
         impl = derive_sympy_agent(design, agent - 1)
-    else:
-        from .backends.c.evaluate import c_agent_backend
-        impl = c_agent_backend(design, agent - 1)
     return evaluate_with(impl, a, pt)
 

@@ -152,3 +152,37 @@ def test_report_cli_writes_markdown(tmp_path, capsys):
     assert rc == 0, err
     text = out.read_text()
     assert text.startswith("# ") and "$$" in text and "agent4" in text
+
+
+@pytest.mark.parametrize("change", [{}, {"x": [5.0, 0.2]}, {"chi": float("inf")}, {"yhat": [5.0, 0.4]}])
+def test_eval_c_backend_matches_casadi(change):
+    spec = synth.load_spec(PAPER)
+    point = dict(POINT, **change)
+    a = evaluate(spec, 1, point, backend="casadi")
+    c = evaluate(spec, 1, point, backend="c")
+    assert tuple(c) == KEYS
+    assert a["status"] == c["status"]
+    for key in KEYS[:-1]:
+        np.testing.assert_allclose(c[key], a[key], rtol=1e-12, atol=1e-15)
+
+
+def test_eval_c_and_casadi_agree_on_random_points_inside_and_outside_the_funnels():
+    spec = synth.load_spec(PAPER)
+    rng = np.random.default_rng(3)
+    law = synth.derive(spec)
+    statuses = set()
+    for _ in range(60):
+        agent = int(rng.integers(1, 5))
+        point = {"t": float(rng.uniform(0, 3)), "x": rng.normal(0, 1.5, 2).tolist(),
+                 "yhat": rng.normal(0, 1, 2).tolist(), "theta_hat": rng.normal(0, 1, 1).tolist(),
+                 "chi": float(rng.uniform(-2, 2)),
+                 "neighbors": {"1": [0, 0], "2": rng.normal(0, 1, 2).tolist(), "3": rng.normal(0, 1, 2).tolist()}}
+        point["neighbors"] = {k: v for k, v in point["neighbors"].items()
+                              if int(k) - 1 in law.agents[agent - 1].neighbors}
+        a = evaluate(spec, agent, point, backend="casadi")
+        c = evaluate(spec, agent, point, backend="c")
+        assert a["status"] == c["status"], point
+        statuses.add(a["status"])
+        for key in KEYS[:-1]:
+            np.testing.assert_allclose(c[key], a[key], rtol=1e-12, atol=1e-12)
+    assert {"ok", "performance_violated"} <= statuses
