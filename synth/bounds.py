@@ -140,6 +140,19 @@ def guaranteed_bounds(design: Design | PlantSpec, order: int | None = None) -> B
                   beta1=beta1, beta=beta, beta1_distributed=beta1_d, beta_distributed=beta_d)
 
 
+def _rescaled(beta1: Exponential, sigma: float, plus: Exponential | None = None) -> Exponential:
+    """beta_i1 (plus beta_i2) recomputed with sigma_min rounded to four significant digits.
+
+    The paper's Section IV prints beta_i1 = 12.3617 e^-t + 0.0722: those digits follow from
+    sigma_min = 0.4158, the four-digit rounding of 0.41582.
+    """
+    f = sigma / float(f"{sigma:.4g}")
+    A, B = beta1.A * f, beta1.B * f
+    if plus is not None:
+        A, B = A + plus.A, B + plus.B
+    return Exponential(A, B, beta1.iota)
+
+
 def format_bounds(b: Bounds) -> str:
     """A human-readable account of Proposition 1 for ``synth bounds``."""
     lines = [f"Proposition 1 for {b.design_name}: N = {b.N} agents, order n = {b.n}",
@@ -151,6 +164,9 @@ def format_bounds(b: Bounds) -> str:
               f"With sigma_min(L+B) = {b.sigma_min:.5f} (needs the whole graph):",
               f"  beta_i1(t) = {b.beta1.format()}",
               f"  beta_i(t)  = {b.beta.format()}",
+              f"  (with sigma_min rounded to {float(f'{b.sigma_min:.4g}'):g}, as papers print it: "
+              f"beta_i1(t) = {_rescaled(b.beta1, b.sigma_min).format()}, "
+              f"beta_i(t) = {_rescaled(b.beta1, b.sigma_min, b.beta2).format()})",
               "",
               f"Fully distributed, kappa = ((N-1)/N)^((N-1)/2)/(N^2+N-1) = {b.kappa:.5f}:",
               f"  beta_i1(t) = {b.beta1_distributed.format()}",

@@ -108,3 +108,11 @@ def test_bound_holds_along_a_filter_chain_n3():
     # A worst-case input pushes |z| towards the bound at t = 0 exactly (|z(0)| = omegabar_2
     # minus the decaying part), so a wrong recursion (e.g. a missing |omega_2(0)|) fails above.
     assert abs(w[1]) <= b.omega_bar[1] + rho.B / lam ** 2
+
+
+def test_bounds_command_prints_the_papers_digits(capsys):
+    from synth.cli import main
+    assert main(["bounds", "--plant", str(PAPER)]) == 0
+    out = capsys.readouterr().out
+    assert "12.3610 exp(-t) + 0.0721" in out
+    assert "12.3617 exp(-t) + 0.0722" in out and "14.7317 exp(-t) + 0.1022" in out
