@@ -49,11 +49,18 @@ class Package:
         return WARNINGS + (["-Wdouble-promotion"] if self.precision == "float" else [])
 
 
-def make_package(tmp: Path, plant: str, order: int | None, precision: str) -> Package:
-    out = tmp / f"{plant}_{order or 'spec'}_{precision}"
-    generate(SPECS / f"{plant}.yaml", order=order, out=out, precision=precision,
-             compile_check=False)
-    design = load_spec(SPECS / f"{plant}.yaml").at_order(order)
+def make_package(tmp: Path, plant: str, order: int | None, precision: str,
+                 u_max: float | None = None) -> Package:
+    """Generate specs/<plant>.yaml (optionally with an actuator limit u_max) into ``tmp``."""
+    spec_path = SPECS / f"{plant}.yaml"
+    out = tmp / (f"{plant}_{order or 'spec'}_{precision}" + ("" if u_max is None else "_umax"))
+    if u_max is not None:
+        text = spec_path.read_text()
+        assert "\nu_max:" not in text
+        spec_path = tmp / f"{plant}_umax.yaml"
+        spec_path.write_text(text.replace("\nagents:", f"\nu_max: {u_max!r}\nagents:", 1))
+    generate(spec_path, order=order, out=out, precision=precision, compile_check=False)
+    design = load_spec(spec_path).at_order(order)
     return Package(dir=out, prefix=design.name, precision=precision, design=design,
                    law=derive(design))
 

@@ -23,17 +23,19 @@ import pytest
 
 from c_harness import LIBM, SANITIZE, Package, build_harness, cc, make_package, run
 
-CASES = [("paper", None, "double"), ("paper", None, "float"),
-         ("bench_chain", 3, "double"), ("bench_chain", 3, "float")]
+CASES = [("paper", None, "double", None), ("paper", None, "float", None),
+         ("bench_chain", 3, "double", None), ("bench_chain", 3, "float", None),
+         ("paper", None, "float", 0.5)]       # with an actuator limit |u| <= u_max
 ITERATIONS = 4000
 
 pytestmark = pytest.mark.skipif(cc() is None, reason="no C compiler (cc/gcc) on PATH")
 
 
-@pytest.fixture(scope="module", params=CASES, ids=lambda c: f"{c[0]}-n{c[1] or 'spec'}-{c[2]}")
+@pytest.fixture(scope="module", params=CASES,
+                ids=lambda c: f"{c[0]}-n{c[1] or 'spec'}-{c[2]}" + ("-umax" if c[3] else ""))
 def package(request, tmp_path_factory) -> Package:
-    plant, order, precision = request.param
-    return make_package(tmp_path_factory.mktemp("pkg"), plant, order, precision)
+    plant, order, precision, u_max = request.param
+    return make_package(tmp_path_factory.mktemp("pkg"), plant, order, precision, u_max=u_max)
 
 
 def _sanitizers_work(tmp_path) -> bool:
