@@ -50,6 +50,7 @@ CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 TEXT_TARGET = 16 * 1024
 STACK_TARGET = 2 * 1024
 RATIO_TARGET = 1.1
+ROUNDS = 5
 
 
 # ----------------------------------------------------------------------------- points
@@ -266,7 +267,8 @@ def main(argv: list[str] | None = None) -> int:
         law = derive(design).agents[0]
         pts = sample_points(design, law, 512, seed=1)
         pkg = tmp / "paper"
-        generate(ROOT / "specs" / "paper.yaml", order=None, out=pkg, precision="double")
+        generate(ROOT / "specs" / "paper.yaml", order=None, out=pkg, precision="double",
+                 compile_check=False)
         gen_ad = generated_adapter("paper", law.name, law.n, law.d)
         hand_obj, _ = compile_object(BENCH / "hand_law.c", [BENCH], tmp / "hand")
         gen_obj, _ = compile_object(pkg / "paper.c", [pkg], tmp / "gen")
@@ -277,15 +279,18 @@ def main(argv: list[str] | None = None) -> int:
         hand_exe = build_driver(tmp / "hand", hand_adapter(), points_c(pts, 0), [hand_obj], [BENCH])
         gen_exe = build_driver(tmp / "gen", gen_ad, points_c(pts, 2), [gen_obj], [pkg])
         # Interleave the runs so that a drift of the machine hits both alike.
+        # The ratio is the median of the per-round ratios, so that a load that comes and goes
+        # on a shared machine affects both sides of each pair alike.
         hand_ns, gen_ns = [], []
-        for _ in range(3):
+        for _ in range(ROUNDS):
             hand_ns.append(time_ns(hand_exe, iters, repeats))
             gen_ns.append(time_ns(gen_exe, iters, repeats))
         h, g = statistics.median(hand_ns), statistics.median(gen_ns)
+        ratio = statistics.median(gi / hi for gi, hi in zip(gen_ns, hand_ns))
         lines += ["### (a) paper agent1 control, n = 2, double",
                   "",
                   f"flags: `{CC} {' '.join(CFLAGS)}`; {len(pts)} points inside the funnel "
-                  f"(|zeta| <= 0.9), {iters} calls x {repeats} repeats, median (of 3 interleaved runs)",
+                  f"(|zeta| <= 0.9), {iters} calls x {repeats} repeats, median; {ROUNDS} interleaved rounds",
                   "",
                   "| implementation | ns/call | instr/call | max rel. err of u vs CasADi |",
                   "|---|---:|---:|---:|"]
@@ -297,12 +302,12 @@ def main(argv: list[str] | None = None) -> int:
         lines += [f"| hand-written (benchmarks/hand_law.c) | {h:.1f} | {fmt_i('hand')} | {hand_err:.1e} |",
                   f"| generated paper_agent1_control | {g:.1f} | {fmt_i('gen')} | {gen_err:.1e} |",
                   "",
-                  f"ratio generated / hand = {g / h:.2f} (time)"
+                  f"ratio generated / hand = {ratio:.2f} (time, median of the rounds' ratios)"
                   + (f", {ins['gen'] / ins['hand']:.2f} (instructions)" if have_valgrind else "")
-                  + f"; target <= {RATIO_TARGET}: {'met' if g / h <= RATIO_TARGET else 'MISSED'}",
+                  + f"; target <= {RATIO_TARGET}: {'met' if ratio <= RATIO_TARGET else 'MISSED'}",
                   ""]
-        if g / h > RATIO_TARGET:
-            misses.append(f"n = 2 time ratio {g / h:.2f} > {RATIO_TARGET}")
+        if ratio > RATIO_TARGET:
+            misses.append(f"n = 2 time ratio {ratio:.2f} > {RATIO_TARGET}")
 
         # (b) bench_chain at n = 2..max_order.
         lines += ["### (b) specs/bench_chain.yaml, double",
@@ -317,7 +322,8 @@ def main(argv: list[str] | None = None) -> int:
             claw = derive(d_).agents[0]
             cpts = sample_points(d_, claw, 256, seed=n, t_max=1.0, zeta_max=0.5, spread=0.3)
             cpkg = tmp / f"chain{n}"
-            generate(ROOT / "specs" / "bench_chain.yaml", order=n, out=cpkg, precision="double")
+            generate(ROOT / "specs" / "bench_chain.yaml", order=n, out=cpkg, precision="double",
+                     compile_check=False)
             ad = generated_adapter("bench_chain", claw.name, n, claw.d)
             cobj, compile_s = compile_object(cpkg / "bench_chain.c", [cpkg], tmp / f"drv{n}")
             err = check_against_casadi([cobj], [cpkg], eval_caller(ad), claw,
