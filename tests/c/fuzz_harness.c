@@ -307,6 +307,11 @@ static const char *h_control_problem(const h_agent *a, int finite_in, const h_in
 static int h_check_control(const h_agent *a, const h_inputs *in, int s, const control_out_t *o)
 {
     const char *why = h_control_problem(a, h_inputs_finite_control(a, in), in, s, o);
+    /* A non-finite filter->zbar or zeta_filter (copied into the result) may be refused as
+     * NONFINITE_INPUT or replaced; either way nothing non-finite may come out. */
+    if (why && s == H_NFI && h_inputs_finite_control(a, in)
+        && !(h_finite(in->filter.zbar) && h_finite(in->filter.zeta_filter))
+        && h_control_out_finite(o) && h_control_out_zero(o)) why = NULL;
     if (why) {
         h_fail(a->name, "control", why, s);
         h_dump(a, in);
