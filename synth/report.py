@@ -99,7 +99,7 @@ def _display(lhs: str, rhs_terms: list[str]) -> str:
 
 def _terms(expr, names: dict) -> list[str]:
     printer = LatexPrinter({"symbol_names": names, "ln_notation": True})
-    expr = sp.sympify(expr)
+    expr = sp.sympify(expr, strict=True)  # numbers to SymPy; strings are refused
     if expr.is_Add:
         return [printer.doprint(t) for t in printer._as_ordered_terms(expr)]
     return [printer.doprint(expr)]
