@@ -55,28 +55,13 @@ def _counts(stdout: str) -> dict[str, list[int]]:
     return out
 
 
-# Contract violations of the generated C found by this fuzzer and reported to the code generator
-# (see KNOWN_BUGS; each is a switch of tests/c/fuzz_harness.c). The "full" run checks the
-# whole contract and is expected to fail until they are fixed (strict: it turns into a failure
-# the day it passes, so that this marker gets removed); the other run switches off only those
-# three checks and must pass, so the sanitizers and everything else stay enforced meanwhile.
-KNOWN_BUGS = {
-    "H_FUZZ_FILTER_DIAG": "B2: control copies a NaN filter->zbar/zeta_filter into its result with OK",
-    "H_STEP_INPUTS_FIRST": "B3: step reports PERFORMANCE_VIOLATED for a NaN state->chi",
-    "H_STEP_OVERFLOW_IS_OUTPUT": "B4: step reports NONFINITE_INPUT when an RK4 stage overflows",
-}
-
-
-@pytest.mark.parametrize("contract", [
-    pytest.param("full", marks=pytest.mark.xfail(strict=True, raises=AssertionError,
-                                           reason="; ".join(KNOWN_BUGS.values()))),
-    "without-known-bugs"])
-def test_fuzz_under_sanitizers(package, tmp_path, contract):
+# The whole contract is enforced: the harness's switches (H_FUZZ_FILTER_DIAG,
+# H_STEP_INPUTS_FIRST, H_STEP_OVERFLOW_IS_OUTPUT) keep their default 1. They isolated the
+# bugs B2-B4 of the generated C, which are fixed.
+def test_fuzz_under_sanitizers(package, tmp_path):
     if not _sanitizers_work(tmp_path):
         pytest.skip("this compiler cannot build and run -fsanitize=address,undefined programs")
-    switches = [] if contract == "full" else [f"-D{k}=0" for k in KNOWN_BUGS]
-    exe = build_harness(package, tmp_path / "asan", "fuzz_harness.c",
-                        [*SANITIZE, "-O1", "-g", *switches])
+    exe = build_harness(package, tmp_path / "asan", "fuzz_harness.c", [*SANITIZE, "-O1", "-g"])
     env = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:halt_on_error=1",
            "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1", "PATH": "/usr/bin:/bin"}
     r = subprocess.run([str(exe), "20240611", str(ITERATIONS)], capture_output=True, text=True,

@@ -106,6 +106,30 @@ def test_kernels_are_deduplicated_and_static():
     assert "malloc" not in c and "casadi_" not in c.replace("paper_casadi_", "")
 
 
+def test_kernels_have_no_null_pointer_tests_and_read_no_empty_input():
+    """The API passes every argument, so CasADi's `arg[i] ? ... : 0` / `if (res[i]!=0)` are gone;
+    agent 3 hears no agent and passes y_nbr (an empty input) as a null pointer, never read."""
+    c = emit.render(synth.load_spec(PAPER).at_order(None)).files["paper.c"]
+    kernels = c[:c.index("API layer")]
+    assert re.search(r"arg\[\d+\]\[\d+\]", kernels) and re.search(r"res\[\d+\]\[\d+\]=", kernels)
+    assert "?" not in kernels and "!=0" not in kernels
+    bodies = re.findall(r"^static int paper_k_filter_k\d+\(.*?^}", kernels, re.M | re.S)
+    assert len(bodies) == 2 and sum("arg[2]" in b for b in bodies) == 1
+    assert "arg[2] = 0;" in c
+
+
+def test_sparse_kernel_outputs_are_refused():
+    """The API relies on the kernel writing every entry of every output."""
+    import casadi as ca
+    from synth.backends.c.config import precision
+    from synth.backends.c.kernels import print_kernels
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("control_k0", [x], [ca.vertcat(x[0], ca.SX(1, 1))])
+    assert not f.sparsity_out(0).is_dense()
+    with pytest.raises(GenerationError, match="not dense"):
+        print_kernels([f], "p", precision("double"))
+
+
 # ----------------------------------------------------------------------------- the folder
 
 def test_every_file_carries_the_banner_and_no_machine_data(tmp_path):

@@ -96,6 +96,37 @@ def test_control_statuses_raise_with_the_status(paper, case, status):
         assert c.zeta_track > 1       # the diagnostic says by how much
 
 
+@pytest.mark.parametrize("field", ["zbar", "zeta_filter"])
+def test_control_treats_the_filter_diagnostics_as_inputs(paper, field):
+    """B2: a NaN/Inf filter->zbar or zeta_filter is NONFINITE_INPUT, never copied out."""
+    args = (1.68, [-0.2344, 0.2614], [-0.4614, -1.3366], [-1.7386], 0.264)
+    good = paper.FilterResult(1.3957, 0.2, 0.141)
+    assert paper.paper_agent1_control_status(*args, good)[0] == paper.OK
+    for bad in (math.nan, math.inf):
+        status, c = paper.paper_agent1_control_status(*args, good._replace(**{field: bad}))
+        assert status == paper.NONFINITE_INPUT and c.u == 0.0
+        assert getattr(c, field) == 0.0 and all(math.isfinite(v) for v in (c.zbar, c.zeta_filter))
+
+
+def test_step_checks_every_input_before_the_filter(paper):
+    """B3: the filter point is outside its funnel, but a NaN/Inf state input is reported first."""
+    point = dict(t=7.2370, dt=-0.0, x=[-1.21486, -0.27636], y_nbr=[0.23517, 0.48592],
+                 yhat=[-1.21386, 0.40491])
+    assert paper.paper_agent1_step_status(theta_hat=[0.0], chi=0.0, **point)[0] == paper.PERFORMANCE_VIOLATED
+    for th, chi in (([0.0], math.nan), ([0.0], -math.inf), ([math.nan], 0.0)):
+        status, r = paper.paper_agent1_step_status(theta_hat=th, chi=chi, **point)
+        assert status == paper.NONFINITE_INPUT and r.control.u == 0.0
+        assert list(r.yhat) == point["yhat"]
+
+
+def test_step_overflow_from_finite_inputs_is_nonfinite_output(paper):
+    """B4: a huge finite dt overflows an intermediate RK4 state: the law's overflow, not an input."""
+    yhat, th, chi = [1e300, 0.2023], [-1.4097], 1.2313
+    status, r = paper.paper_agent2_step_status(2.3113, -1e300, [1e300, 1e6], [1e300, 0.1866], yhat, th, chi)
+    assert status == paper.NONFINITE_OUTPUT
+    assert list(r.yhat) == yhat and list(r.theta_hat) == th and r.chi == chi and r.control.u == 0.0
+
+
 def _rk4_reference(a, t, dt, x, y_nbr, yhat, th, chi):
     def f(tt, s):
         nu = float(a.filter(tt, s[:2], y_nbr)[0])

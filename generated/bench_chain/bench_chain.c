@@ -19,7 +19,7 @@ static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_rea
   bench_chain_real a0, a1, a2, a3, a4, a5, a6, a7;
   a0=4.;
   a1=1.9700000000000000e+00;
-  a2=arg[0]? arg[0][0] : 0;
+  a2=arg[0][0];
   a3=(-a2);
   a3=exp(a3);
   a1=(a1*a3);
@@ -27,15 +27,15 @@ static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_rea
   a1=(a1+a3);
   a3=(a0/a1);
   a4=1.;
-  a5=arg[1]? arg[1][2] : 0;
+  a5=arg[1][2];
   a6=sin(a2);
   a5=(a5+a6);
-  a6=arg[1]? arg[1][1] : 0;
+  a6=arg[1][1];
   a7=cos(a2);
   a6=(a6-a7);
   a6=(a0*a6);
   a5=(a5+a6);
-  a6=arg[1]? arg[1][0] : 0;
+  a6=arg[1][0];
   a2=sin(a2);
   a6=(a6-a2);
   a0=(a0*a6);
@@ -50,9 +50,9 @@ static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_rea
   a0=log(a0);
   a3=(a3*a0);
   a3=(-a3);
-  if (res[0]!=0) res[0][0]=a3;
-  if (res[1]!=0) res[1][0]=a5;
-  if (res[2]!=0) res[2][0]=a1;
+  res[0][0]=a3;
+  res[1][0]=a5;
+  res[2][0]=a1;
   return 0;
 }
 
@@ -62,7 +62,7 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   bench_chain_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   bench_chain_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   bench_chain_real a36, a37, a38, a39;
-  a00=arg[4]? arg[4][0] : 0;
+  a00=arg[4][0];
   a01=bench_chain_casadi_sq(a00);
   a01=exp(a01);
   a02=3.1415926535897931e+00;
@@ -71,11 +71,11 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   a02=(a02/a00);
   a02=sin(a02);
   a01=(a01*a02);
-  a02=arg[1]? arg[1][0] : 0;
+  a02=arg[1][0];
   a03=(2.*a02);
   a04=-1.;
   a05=2.3700000000000001e+00;
-  a06=arg[0]? arg[0][0] : 0;
+  a06=arg[0][0];
   a06=(-a06);
   a06=exp(a06);
   a05=(a05*a06);
@@ -84,7 +84,7 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   a07=(a05/a06);
   a08=(a04-a07);
   a09=1.;
-  a10=arg[2]? arg[2][0] : 0;
+  a10=arg[2][0];
   a10=(a02-a10);
   a10=(a10/a06);
   a11=(a09+a10);
@@ -94,14 +94,14 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   a12=(a11*a10);
   a08=(a08+a12);
   a12=(2.*a02);
-  a13=arg[3]? arg[3][1] : 0;
+  a13=arg[3][1];
   a14=(a12*a13);
   a15=cos(a02);
-  a16=arg[3]? arg[3][0] : 0;
+  a16=arg[3][0];
   a17=(a15*a16);
   a14=(a14+a17);
   a14=(a08-a14);
-  a17=arg[1]? arg[1][1] : 0;
+  a17=arg[1][1];
   a18=(a10*a05);
   a19=bench_chain_casadi_sq(a10);
   a09=(a09-a19);
@@ -116,7 +116,7 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   a20=(a09+a20);
   a18=(a18+a20);
   a20=(a17+a18);
-  a22=arg[2]? arg[2][1] : 0;
+  a22=arg[2][1];
   a20=(a20-a22);
   a23=(a20*a21);
   a23=(a23+a13);
@@ -209,12 +209,12 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   a34=(a34+a24);
   a34=(a04-a34);
   a34=(a34+a14);
-  a24=arg[1]? arg[1][2] : 0;
+  a24=arg[1][2];
   a23=(a34*a24);
   a35=(a35+a23);
   a23=(a29*a22);
   a37=(a04+a08);
-  a38=arg[2]? arg[2][2] : 0;
+  a38=arg[2][2];
   a37=(a37*a38);
   a23=(a23+a37);
   a35=(a35-a23);
@@ -298,44 +298,61 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   a19=(a19+a21);
   a19=(a19*a20);
   a35=(a35-a19);
-  a19=arg[5]? arg[5][0] : 0;
+  a19=arg[5][0];
   a35=(a35+a19);
   a01=(a01*a35);
   a01=(-a01);
-  if (res[0]!=0) res[0][0]=a01;
+  res[0][0]=a01;
   a01=(-a35);
-  if (res[1]!=0) res[1][0]=a01;
+  res[1][0]=a01;
   a35=(a00*a35);
   a35=(-a35);
-  if (res[2]!=0) res[2][0]=a35;
-  if (res[3]!=0) res[3][0]=a33;
-  if (res[3]!=0) res[3][1]=a26;
-  if (res[4]!=0) res[4][0]=a11;
-  if (res[4]!=0) res[4][1]=a20;
-  if (res[4]!=0) res[4][2]=a00;
+  res[2][0]=a35;
+  res[3][0]=a33;
+  res[3][1]=a26;
+  res[4][0]=a11;
+  res[4][1]=a20;
+  res[4][2]=a00;
   a18=(-a18);
-  if (res[5]!=0) res[5][0]=a18;
-  if (res[5]!=0) res[5][1]=a14;
-  if (res[6]!=0) res[6][0]=a10;
+  res[5][0]=a18;
+  res[5][1]=a14;
+  res[6][0]=a10;
   return 0;
 }
 
 /* ------------------------------------------------------------------ API layer */
+
+/* Every kernel is called with non-null argument and result pointers for all of its
+ * non-empty inputs and outputs, so synth has removed CasADi's null-pointer tests from the
+ * printed text (see synth/backends/c/kernels.py).
+ *
+ * Finiteness is tested as a sum of v - v terms: v - v is 0 for every finite v and NaN
+ * for NaN and +-Inf, so one comparison replaces a branch per value. Like isfinite(), this
+ * needs IEEE arithmetic (no -ffast-math / -ffinite-math-only). */
+
+/* The input checks stay out of line: inlined into an entry point, they let GCC hoist the
+ * kernel's loads and libm calls above the rest of the kernel (sincos first), which made
+ * the n = 2 control 15-20 % slower in benchmarks/codegen.py. */
+#if defined(__GNUC__)
+#define BENCH_CHAIN_NOINLINE __attribute__((noinline))
+#else
+#define BENCH_CHAIN_NOINLINE
+#endif
 
 typedef int (*bench_chain_filter_fn)(bench_chain_real t, const bench_chain_real *yhat, const bench_chain_real *y_nbr,
         bench_chain_filter_out *out);
 typedef int (*bench_chain_control_fn)(bench_chain_real t, const bench_chain_real *x, const bench_chain_state *state,
         const bench_chain_filter_out *filter, bench_chain_control_out *out);
 
-static int bench_chain_all_finite(const bench_chain_real *v, int len)
+/* The sum of v[k] - v[k]: 0 exactly when every entry is finite, NaN otherwise. */
+static bench_chain_real bench_chain_nonfinite_sum(const bench_chain_real *v, int len)
 {
+    bench_chain_real acc = 0;
     int k;
     for (k = 0; k < len; ++k) {
-        if (!isfinite(v[k])) {
-            return 0;
-        }
+        acc += v[k] - v[k];
     }
-    return 1;
+    return acc;
 }
 
 static bench_chain_real bench_chain_or_zero(bench_chain_real v)
@@ -343,13 +360,12 @@ static bench_chain_real bench_chain_or_zero(bench_chain_real v)
     return isfinite(v) ? v : 0;
 }
 
-/* The funnel test: NaN is an overflow, |zeta| >= 1 (infinity included) a violation. */
-static int bench_chain_funnel_status(bench_chain_real zeta)
+/* Why a result with a non-finite output or |zeta| >= 1 failed: NaN zeta, or a finite
+ * |zeta| < 1 with some other output non-finite, is an overflow; |zeta| >= 1 (infinity
+ * included) leaves the performance funnel. */
+static int bench_chain_failure_status(bench_chain_real zeta)
 {
-    if (isnan(zeta)) {
-        return BENCH_CHAIN_NONFINITE_OUTPUT;
-    }
-    return fabs(zeta) < 1 ? BENCH_CHAIN_OK : BENCH_CHAIN_PERFORMANCE_VIOLATED;
+    return (isnan(zeta) || fabs(zeta) < 1) ? BENCH_CHAIN_NONFINITE_OUTPUT : BENCH_CHAIN_PERFORMANCE_VIOLATED;
 }
 
 const char *bench_chain_status_name(int status)
@@ -368,7 +384,50 @@ const char *bench_chain_status_name(int status)
     }
 }
 
-static void bench_chain_control_zero(bench_chain_control_out *out)
+BENCH_CHAIN_NOINLINE static int bench_chain_filter_inputs_finite(bench_chain_real t, const bench_chain_real *yhat,
+        const bench_chain_real *y_nbr, int y_nbr_len)
+{
+    return (t - t) + bench_chain_nonfinite_sum(yhat, BENCH_CHAIN_N) + bench_chain_nonfinite_sum(y_nbr, y_nbr_len) == 0;
+}
+
+/* filter->zbar and filter->zeta_filter are inputs too: control copies them into its result. */
+BENCH_CHAIN_NOINLINE static int bench_chain_control_inputs_finite(bench_chain_real t, const bench_chain_real *x,
+        const bench_chain_state *state, int d, const bench_chain_filter_out *filter)
+{
+    return ((t - t) + (state->chi - state->chi)) + ((filter->nu - filter->nu) + (filter->zbar - filter->zbar))
+        + (filter->zeta_filter - filter->zeta_filter) + bench_chain_nonfinite_sum(x, BENCH_CHAIN_N)
+        + bench_chain_nonfinite_sum(state->yhat, BENCH_CHAIN_N) + bench_chain_nonfinite_sum(state->theta_hat, d) == 0;
+}
+
+BENCH_CHAIN_NOINLINE static int bench_chain_step_inputs_finite(bench_chain_real t, bench_chain_real dt, const bench_chain_real *x,
+        const bench_chain_real *y_nbr, int y_nbr_len, const bench_chain_state *state, int d)
+{
+    return ((t - t) + (dt - dt)) + (state->chi - state->chi) + bench_chain_nonfinite_sum(x, BENCH_CHAIN_N)
+        + bench_chain_nonfinite_sum(y_nbr, y_nbr_len) + bench_chain_nonfinite_sum(state->yhat, BENCH_CHAIN_N)
+        + bench_chain_nonfinite_sum(state->theta_hat, d) == 0;
+}
+
+static int bench_chain_filter_fail(bench_chain_filter_out *out, int status)
+{
+    out->nu = 0;
+    out->zbar = bench_chain_or_zero(out->zbar);
+    out->zeta_filter = bench_chain_or_zero(out->zeta_filter);
+    return status;
+}
+
+/* The filter's status from its outputs; on failure nu is withdrawn. */
+static int bench_chain_filter_finish(bench_chain_filter_out *out)
+{
+    bench_chain_real zeta = out->zeta_filter;
+    if (fabs(zeta) < 1 && (out->nu - out->nu) + (out->zbar - out->zbar) == 0) {
+        return BENCH_CHAIN_OK;
+    }
+    return bench_chain_filter_fail(out, bench_chain_failure_status(zeta));
+}
+
+/* A non-OK control result: actuation and derivatives 0, the finite diagnostics kept. */
+static int bench_chain_control_fail(bench_chain_control_out *out, bench_chain_real zbar, bench_chain_real zeta_filter,
+        bench_chain_real zeta_track, int status)
 {
     int k;
     out->u = 0;
@@ -383,67 +442,10 @@ static void bench_chain_control_zero(bench_chain_control_out *out)
     for (k = 0; k < BENCH_CHAIN_ALPHA_LEN; ++k) {
         out->alpha[k] = 0;
     }
-    out->zbar = 0;
-    out->zeta_filter = 0;
-    out->zeta_track = 0;
-}
-
-/* A non-OK result: actuation and derivatives 0, finite diagnostics kept. */
-static int bench_chain_control_fail(bench_chain_control_out *out, const bench_chain_filter_out *filter, int status)
-{
-    bench_chain_real zeta_track = bench_chain_or_zero(out->zeta_track);
-    bench_chain_control_zero(out);
-    out->zbar = bench_chain_or_zero(filter->zbar);
-    out->zeta_filter = bench_chain_or_zero(filter->zeta_filter);
-    out->zeta_track = zeta_track;
+    out->zbar = bench_chain_or_zero(zbar);
+    out->zeta_filter = bench_chain_or_zero(zeta_filter);
+    out->zeta_track = bench_chain_or_zero(zeta_track);
     return status;
-}
-
-static int bench_chain_filter_inputs_ok(bench_chain_real t, const bench_chain_real *yhat, const bench_chain_real *y_nbr,
-        int y_nbr_len, bench_chain_filter_out *out)
-{
-    out->nu = 0;
-    out->zbar = 0;
-    out->zeta_filter = 0;
-    return isfinite(t) && bench_chain_all_finite(yhat, BENCH_CHAIN_N) && (y_nbr_len == 0 || bench_chain_all_finite(y_nbr, y_nbr_len));
-}
-
-static int bench_chain_filter_finish(bench_chain_filter_out *out)
-{
-    int status = bench_chain_funnel_status(out->zeta_filter);
-    if (status == BENCH_CHAIN_OK && !(isfinite(out->nu) && isfinite(out->zbar))) {
-        status = BENCH_CHAIN_NONFINITE_OUTPUT;
-    }
-    if (status != BENCH_CHAIN_OK) {
-        out->nu = 0;
-        out->zbar = bench_chain_or_zero(out->zbar);
-        out->zeta_filter = bench_chain_or_zero(out->zeta_filter);
-    }
-    return status;
-}
-
-static int bench_chain_control_inputs_ok(bench_chain_real t, const bench_chain_real *x, const bench_chain_state *state, int d,
-        const bench_chain_filter_out *filter, bench_chain_control_out *out)
-{
-    bench_chain_control_zero(out);
-    return isfinite(t) && bench_chain_all_finite(x, BENCH_CHAIN_N) && bench_chain_all_finite(state->yhat, BENCH_CHAIN_N)
-        && bench_chain_all_finite(state->theta_hat, d) && isfinite(state->chi) && isfinite(filter->nu);
-}
-
-static int bench_chain_control_finish(int d, const bench_chain_filter_out *filter, bench_chain_control_out *out)
-{
-    int status = bench_chain_funnel_status(out->zeta_track);
-    if (status == BENCH_CHAIN_OK && !(isfinite(out->u) && isfinite(out->ubar) && isfinite(out->chi_dot)
-            && bench_chain_all_finite(out->theta_hat_dot, d) && bench_chain_all_finite(out->e, BENCH_CHAIN_N)
-            && bench_chain_all_finite(out->alpha, BENCH_CHAIN_N - 1))) {
-        status = BENCH_CHAIN_NONFINITE_OUTPUT;
-    }
-    if (status != BENCH_CHAIN_OK) {
-        return bench_chain_control_fail(out, filter, status);
-    }
-    out->zbar = filter->zbar;
-    out->zeta_filter = filter->zeta_filter;
-    return BENCH_CHAIN_OK;
 }
 
 /* The controller's state derivative: yhat^(k)' = yhat^(k+1), yhat^(n-1)' = nu,
@@ -456,8 +458,7 @@ static int bench_chain_derivative(bench_chain_filter_fn filter_fn, bench_chain_c
     int k;
     int status = filter_fn(t, s->yhat, y_nbr, &filter);
     if (status != BENCH_CHAIN_OK) {
-        bench_chain_control_zero(out);
-        return bench_chain_control_fail(out, &filter, status);
+        return bench_chain_control_fail(out, filter.zbar, filter.zeta_filter, 0, status);
     }
     status = control_fn(t, x, s, &filter, out);
     if (status != BENCH_CHAIN_OK) {
@@ -488,19 +489,22 @@ static void bench_chain_advance(const bench_chain_state *s, bench_chain_real h, 
     next->chi = s->chi + h * ds->chi;
 }
 
+/* step has checked its inputs, so a non-finite value inside an RK4 stage (an intermediate
+ * state s + h k that overflowed) is the law overflowing, not the caller's input. */
+static int bench_chain_stage_status(int status)
+{
+    return status == BENCH_CHAIN_NONFINITE_INPUT ? BENCH_CHAIN_NONFINITE_OUTPUT : status;
+}
+
 /* A stage after the first failed: u and the derivatives of the first stage are withdrawn. */
 static int bench_chain_step_fail(bench_chain_control_out *out, int status)
 {
-    bench_chain_filter_out filter;
-    filter.nu = 0;
-    filter.zbar = out->zbar;
-    filter.zeta_filter = out->zeta_filter;
-    return bench_chain_control_fail(out, &filter, status);
+    return bench_chain_control_fail(out, out->zbar, out->zeta_filter, out->zeta_track, bench_chain_stage_status(status));
 }
 
 /* Classical RK4 over one sample, with x and the neighbours' states held. */
-static int bench_chain_step(bench_chain_filter_fn filter_fn, bench_chain_control_fn control_fn, int d, bench_chain_real t,
-        bench_chain_real dt, const bench_chain_real *x, const bench_chain_real *y_nbr, bench_chain_state *state,
+static int bench_chain_step(bench_chain_filter_fn filter_fn, bench_chain_control_fn control_fn, int d, int y_nbr_len,
+        bench_chain_real t, bench_chain_real dt, const bench_chain_real *x, const bench_chain_real *y_nbr, bench_chain_state *state,
         bench_chain_control_out *out)
 {
     bench_chain_state k1, k2, k3, k4, tmp;
@@ -508,14 +512,14 @@ static int bench_chain_step(bench_chain_filter_fn filter_fn, bench_chain_control
     bench_chain_real half;
     int k;
     int status;
-    if (!isfinite(dt)) {
-        bench_chain_control_zero(out);
-        return BENCH_CHAIN_NONFINITE_INPUT;
+    /* Every input first, so that a non-finite one is never reported as anything else. */
+    if (!bench_chain_step_inputs_finite(t, dt, x, y_nbr, y_nbr_len, state, d)) {
+        return bench_chain_control_fail(out, 0, 0, 0, BENCH_CHAIN_NONFINITE_INPUT);
     }
     half = dt / 2;
     status = bench_chain_derivative(filter_fn, control_fn, d, t, x, y_nbr, state, &k1, out);
     if (status != BENCH_CHAIN_OK) {
-        return status;
+        return bench_chain_step_fail(out, status);
     }
     bench_chain_advance(state, half, &k1, d, &tmp);
     status = bench_chain_derivative(filter_fn, control_fn, d, t + half, x, y_nbr, &tmp, &k2, &stage);
@@ -541,7 +545,7 @@ static int bench_chain_step(bench_chain_filter_fn filter_fn, bench_chain_control
     }
     k1.chi += 2 * (k2.chi + k3.chi) + k4.chi;
     bench_chain_advance(state, dt / 6, &k1, d, &tmp);
-    if (!(bench_chain_all_finite(tmp.yhat, BENCH_CHAIN_N) && bench_chain_all_finite(tmp.theta_hat, d) && isfinite(tmp.chi))) {
+    if (!((tmp.chi - tmp.chi) + bench_chain_nonfinite_sum(tmp.yhat, BENCH_CHAIN_N) + bench_chain_nonfinite_sum(tmp.theta_hat, d) == 0)) {
         return bench_chain_step_fail(out, BENCH_CHAIN_NONFINITE_OUTPUT);
     }
     *state = tmp;
@@ -555,12 +559,15 @@ int bench_chain_chain_filter(bench_chain_real t, const bench_chain_real yhat[BEN
 {
     const bench_chain_real *arg[3];
     bench_chain_real *res[3];
-    if (!bench_chain_filter_inputs_ok(t, yhat, y_nbr, BENCH_CHAIN_CHAIN_Y_NBR_LEN, out)) {
+    if (!bench_chain_filter_inputs_finite(t, yhat, y_nbr, BENCH_CHAIN_CHAIN_Y_NBR_LEN)) {
+        out->nu = 0;
+        out->zbar = 0;
+        out->zeta_filter = 0;
         return BENCH_CHAIN_NONFINITE_INPUT;
     }
     arg[0] = &t;
     arg[1] = yhat;
-    arg[2] = 0;
+    arg[2] = 0;   /* y_nbr has no entries: never read */
     res[0] = &out->nu;
     res[1] = &out->zbar;
     res[2] = &out->zeta_filter;
@@ -573,8 +580,9 @@ int bench_chain_chain_control(bench_chain_real t, const bench_chain_real x[BENCH
 {
     const bench_chain_real *arg[6];
     bench_chain_real *res[7];
-    if (!bench_chain_control_inputs_ok(t, x, state, BENCH_CHAIN_CHAIN_D, filter, out)) {
-        return bench_chain_control_fail(out, filter, BENCH_CHAIN_NONFINITE_INPUT);
+    bench_chain_real zeta;
+    if (!bench_chain_control_inputs_finite(t, x, state, BENCH_CHAIN_CHAIN_D, filter)) {
+        return bench_chain_control_fail(out, filter->zbar, filter->zeta_filter, 0, BENCH_CHAIN_NONFINITE_INPUT);
     }
     arg[0] = &t;
     arg[1] = x;
@@ -590,13 +598,26 @@ int bench_chain_chain_control(bench_chain_real t, const bench_chain_real x[BENCH
     res[5] = out->alpha;
     res[6] = &out->zeta_track;
     (void)bench_chain_k_control_k0(arg, res, 0);
-    return bench_chain_control_finish(BENCH_CHAIN_CHAIN_D, filter, out);
+    /* the kernel has written every used entry; one test covers the funnel and all of them */
+    zeta = out->zeta_track;
+    if (!(fabs(zeta) < 1
+          && ((out->u - out->u) + (out->ubar - out->ubar))
+          + ((out->chi_dot - out->chi_dot) + (out->theta_hat_dot[0] - out->theta_hat_dot[0]))
+          + ((out->theta_hat_dot[1] - out->theta_hat_dot[1]) + (out->e[0] - out->e[0]))
+          + ((out->e[1] - out->e[1]) + (out->e[2] - out->e[2]))
+          + ((out->alpha[0] - out->alpha[0]) + (out->alpha[1] - out->alpha[1])) == 0)) {
+        return bench_chain_control_fail(out, filter->zbar, filter->zeta_filter, zeta, bench_chain_failure_status(zeta));
+    }
+    out->zbar = filter->zbar;
+    out->zeta_filter = filter->zeta_filter;
+    return BENCH_CHAIN_OK;
 }
 
 int bench_chain_chain_step(bench_chain_real t, bench_chain_real dt, const bench_chain_real x[BENCH_CHAIN_N],
         const bench_chain_real *y_nbr, bench_chain_state *state, bench_chain_control_out *out)
 {
-    return bench_chain_step(bench_chain_chain_filter, bench_chain_chain_control, BENCH_CHAIN_CHAIN_D, t, dt, x, y_nbr, state, out);
+    return bench_chain_step(bench_chain_chain_filter, bench_chain_chain_control, BENCH_CHAIN_CHAIN_D, BENCH_CHAIN_CHAIN_Y_NBR_LEN, t, dt, x,
+                       y_nbr, state, out);
 }
 
 /* ---- the whole network */
@@ -623,8 +644,7 @@ int bench_chain_network_eval(bench_chain_real t, const bench_chain_real x[BENCH_
         if (status[i] == BENCH_CHAIN_OK) {
             status[i] = bench_chain_controls[i](t, x + i * BENCH_CHAIN_N, &state[i], &filter[i], &control[i]);
         } else {
-            bench_chain_control_zero(&control[i]);
-            (void)bench_chain_control_fail(&control[i], &filter[i], status[i]);
+            (void)bench_chain_control_fail(&control[i], filter[i].zbar, filter[i].zeta_filter, 0, status[i]);
         }
         if (first == BENCH_CHAIN_OK) {
             first = status[i];

@@ -23,7 +23,7 @@ static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_rea
   paper_real a0, a1, a2, a3, a4, a5;
   a0=4.;
   a1=1.9700000000000000e+00;
-  a2=arg[0]? arg[0][0] : 0;
+  a2=arg[0][0];
   a2=(-a2);
   a2=exp(a2);
   a1=(a1*a2);
@@ -31,11 +31,11 @@ static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_rea
   a1=(a1+a2);
   a0=(a0/a1);
   a2=1.;
-  a3=arg[1]? arg[1][1] : 0;
-  a4=arg[2]? arg[2][1] : 0;
+  a3=arg[1][1];
+  a4=arg[2][1];
   a3=(a3-a4);
-  a4=arg[1]? arg[1][0] : 0;
-  a5=arg[2]? arg[2][0] : 0;
+  a4=arg[1][0];
+  a5=arg[2][0];
   a4=(a4-a5);
   a4=(2.*a4);
   a3=(a3+a4);
@@ -49,9 +49,9 @@ static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_rea
   a4=log(a4);
   a0=(a0*a4);
   a0=(-a0);
-  if (res[0]!=0) res[0][0]=a0;
-  if (res[1]!=0) res[1][0]=a3;
-  if (res[2]!=0) res[2][0]=a1;
+  res[0][0]=a0;
+  res[1][0]=a3;
+  res[2][0]=a1;
   return 0;
 }
 
@@ -59,7 +59,7 @@ static int paper_k_control_k0(const paper_real** arg, paper_real** res, paper_re
   (void)w;
   paper_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   paper_real a12, a13, a14, a15;
-  a00=arg[4]? arg[4][0] : 0;
+  a00=arg[4][0];
   a01=paper_casadi_sq(a00);
   a01=exp(a01);
   a02=3.1415926535897931e+00;
@@ -70,7 +70,7 @@ static int paper_k_control_k0(const paper_real** arg, paper_real** res, paper_re
   a01=(a01*a02);
   a02=-1.;
   a03=2.3700000000000001e+00;
-  a04=arg[0]? arg[0][0] : 0;
+  a04=arg[0][0];
   a04=(-a04);
   a04=exp(a04);
   a03=(a03*a04);
@@ -79,8 +79,8 @@ static int paper_k_control_k0(const paper_real** arg, paper_real** res, paper_re
   a05=(a03/a04);
   a02=(a02-a05);
   a05=1.;
-  a06=arg[1]? arg[1][0] : 0;
-  a07=arg[2]? arg[2][0] : 0;
+  a06=arg[1][0];
+  a07=arg[2][0];
   a07=(a06-a07);
   a07=(a07/a04);
   a08=(a05+a07);
@@ -90,12 +90,12 @@ static int paper_k_control_k0(const paper_real** arg, paper_real** res, paper_re
   a09=(a08*a07);
   a02=(a02+a09);
   a09=cos(a06);
-  a10=arg[3]? arg[3][0] : 0;
+  a10=arg[3][0];
   a09=(a09*a10);
   a09=(a02-a09);
-  a11=arg[1]? arg[1][1] : 0;
+  a11=arg[1][1];
   a12=(a09*a11);
-  a13=arg[2]? arg[2][1] : 0;
+  a13=arg[2][1];
   a14=(a02*a13);
   a12=(a12-a14);
   a14=(a07*a03);
@@ -132,23 +132,23 @@ static int paper_k_control_k0(const paper_real** arg, paper_real** res, paper_re
   a11=(a13*a00);
   a06=(a06*a11);
   a12=(a12-a06);
-  a06=arg[5]? arg[5][0] : 0;
+  a06=arg[5][0];
   a12=(a12+a06);
   a01=(a01*a12);
   a01=(-a01);
-  if (res[0]!=0) res[0][0]=a01;
+  res[0][0]=a01;
   a01=(-a12);
-  if (res[1]!=0) res[1][0]=a01;
+  res[1][0]=a01;
   a12=(a05*a12);
   a12=(-a12);
-  if (res[2]!=0) res[2][0]=a12;
+  res[2][0]=a12;
   a13=(a13*a00);
-  if (res[3]!=0) res[3][0]=a13;
-  if (res[4]!=0) res[4][0]=a08;
-  if (res[4]!=0) res[4][1]=a05;
+  res[3][0]=a13;
+  res[4][0]=a08;
+  res[4][1]=a05;
   a03=(-a03);
-  if (res[5]!=0) res[5][0]=a03;
-  if (res[6]!=0) res[6][0]=a07;
+  res[5][0]=a03;
+  res[6][0]=a07;
   return 0;
 }
 
@@ -156,7 +156,7 @@ static int paper_k_control_k1(const paper_real** arg, paper_real** res, paper_re
   (void)w;
   paper_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   paper_real a12, a13, a14, a15, a16, a17;
-  a00=arg[4]? arg[4][0] : 0;
+  a00=arg[4][0];
   a01=paper_casadi_sq(a00);
   a01=exp(a01);
   a02=3.1415926535897931e+00;
@@ -166,13 +166,13 @@ static int paper_k_control_k1(const paper_real** arg, paper_real** res, paper_re
   a02=sin(a02);
   a01=(a01*a02);
   a02=-2.;
-  a03=arg[1]? arg[1][1] : 0;
+  a03=arg[1][1];
   a04=1.;
-  a05=arg[1]? arg[1][0] : 0;
-  a06=arg[2]? arg[2][0] : 0;
+  a05=arg[1][0];
+  a06=arg[2][0];
   a06=(a05-a06);
   a07=2.3700000000000001e+00;
-  a08=arg[0]? arg[0][0] : 0;
+  a08=arg[0][0];
   a08=(-a08);
   a08=exp(a08);
   a07=(a07*a08);
@@ -189,14 +189,14 @@ static int paper_k_control_k1(const paper_real** arg, paper_real** res, paper_re
   a04=(a08*a04);
   a00=(a00/a04);
   a04=(a10/a00);
-  a11=arg[3]? arg[3][0] : 0;
+  a11=arg[3][0];
   a12=sin(a05);
   a13=(a11*a12);
   a13=(a04-a13);
   a14=(a06*a07);
   a13=(a13-a14);
   a14=(a03-a13);
-  a15=arg[2]? arg[2][1] : 0;
+  a15=arg[2][1];
   a14=(a14-a15);
   a16=(a02*a14);
   a17=(a00*a09);
@@ -231,22 +231,22 @@ static int paper_k_control_k1(const paper_real** arg, paper_real** res, paper_re
   a10=(a05*a00);
   a12=(a12*a10);
   a16=(a16-a12);
-  a12=arg[5]? arg[5][0] : 0;
+  a12=arg[5][0];
   a16=(a16+a12);
   a01=(a01*a16);
   a01=(-a01);
-  if (res[0]!=0) res[0][0]=a01;
+  res[0][0]=a01;
   a01=(-a16);
-  if (res[1]!=0) res[1][0]=a01;
+  res[1][0]=a01;
   a16=(a14*a16);
   a16=(-a16);
-  if (res[2]!=0) res[2][0]=a16;
+  res[2][0]=a16;
   a05=(a05*a00);
-  if (res[3]!=0) res[3][0]=a05;
-  if (res[4]!=0) res[4][0]=a09;
-  if (res[4]!=0) res[4][1]=a14;
-  if (res[5]!=0) res[5][0]=a13;
-  if (res[6]!=0) res[6][0]=a06;
+  res[3][0]=a05;
+  res[4][0]=a09;
+  res[4][1]=a14;
+  res[5][0]=a13;
+  res[6][0]=a06;
   return 0;
 }
 
@@ -255,7 +255,7 @@ static int paper_k_filter_k1(const paper_real** arg, paper_real** res, paper_rea
   paper_real a0, a1, a2, a3, a4, a5;
   a0=4.;
   a1=1.9700000000000000e+00;
-  a2=arg[0]? arg[0][0] : 0;
+  a2=arg[0][0];
   a3=(-a2);
   a3=exp(a3);
   a1=(a1*a3);
@@ -263,10 +263,10 @@ static int paper_k_filter_k1(const paper_real** arg, paper_real** res, paper_rea
   a1=(a1+a3);
   a0=(a0/a1);
   a3=1.;
-  a4=arg[1]? arg[1][1] : 0;
+  a4=arg[1][1];
   a5=cos(a2);
   a4=(a4-a5);
-  a5=arg[1]? arg[1][0] : 0;
+  a5=arg[1][0];
   a2=sin(a2);
   a5=(a5-a2);
   a5=(2.*a5);
@@ -281,9 +281,9 @@ static int paper_k_filter_k1(const paper_real** arg, paper_real** res, paper_rea
   a5=log(a5);
   a0=(a0*a5);
   a0=(-a0);
-  if (res[0]!=0) res[0][0]=a0;
-  if (res[1]!=0) res[1][0]=a4;
-  if (res[2]!=0) res[2][0]=a1;
+  res[0][0]=a0;
+  res[1][0]=a4;
+  res[2][0]=a1;
   return 0;
 }
 
@@ -291,7 +291,7 @@ static int paper_k_control_k2(const paper_real** arg, paper_real** res, paper_re
   (void)w;
   paper_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   paper_real a12, a13, a14, a15, a16, a17, a18;
-  a00=arg[4]? arg[4][0] : 0;
+  a00=arg[4][0];
   a01=paper_casadi_sq(a00);
   a01=exp(a01);
   a02=3.1415926535897931e+00;
@@ -301,13 +301,13 @@ static int paper_k_control_k2(const paper_real** arg, paper_real** res, paper_re
   a02=sin(a02);
   a01=(a01*a02);
   a02=-1.5000000000000000e+00;
-  a03=arg[1]? arg[1][1] : 0;
+  a03=arg[1][1];
   a04=1.;
-  a05=arg[1]? arg[1][0] : 0;
-  a06=arg[2]? arg[2][0] : 0;
+  a05=arg[1][0];
+  a06=arg[2][0];
   a06=(a05-a06);
   a07=2.3700000000000001e+00;
-  a08=arg[0]? arg[0][0] : 0;
+  a08=arg[0][0];
   a08=(-a08);
   a08=exp(a08);
   a07=(a07*a08);
@@ -324,14 +324,14 @@ static int paper_k_control_k2(const paper_real** arg, paper_real** res, paper_re
   a04=(a08*a04);
   a00=(a00/a04);
   a04=(a10/a00);
-  a11=arg[3]? arg[3][0] : 0;
+  a11=arg[3][0];
   a12=sin(a05);
   a13=(a11*a12);
   a13=(a04-a13);
   a14=(a06*a07);
   a13=(a13-a14);
   a14=(a03-a13);
-  a15=arg[2]? arg[2][1] : 0;
+  a15=arg[2][1];
   a14=(a14-a15);
   a16=(a02*a14);
   a17=(a00*a09);
@@ -366,22 +366,22 @@ static int paper_k_control_k2(const paper_real** arg, paper_real** res, paper_re
   a17=(2.*a00);
   a12=(a12*a17);
   a16=(a16-a12);
-  a12=arg[5]? arg[5][0] : 0;
+  a12=arg[5][0];
   a16=(a16+a12);
   a01=(a01*a16);
   a01=(-a01);
-  if (res[0]!=0) res[0][0]=a01;
+  res[0][0]=a01;
   a01=(-a16);
-  if (res[1]!=0) res[1][0]=a01;
+  res[1][0]=a01;
   a16=(a14*a16);
   a16=(-a16);
-  if (res[2]!=0) res[2][0]=a16;
+  res[2][0]=a16;
   a00=(2.*a00);
-  if (res[3]!=0) res[3][0]=a00;
-  if (res[4]!=0) res[4][0]=a09;
-  if (res[4]!=0) res[4][1]=a14;
-  if (res[5]!=0) res[5][0]=a13;
-  if (res[6]!=0) res[6][0]=a06;
+  res[3][0]=a00;
+  res[4][0]=a09;
+  res[4][1]=a14;
+  res[5][0]=a13;
+  res[6][0]=a06;
   return 0;
 }
 
@@ -389,7 +389,7 @@ static int paper_k_control_k3(const paper_real** arg, paper_real** res, paper_re
   (void)w;
   paper_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   paper_real a12, a13, a14, a15, a16, a17, a18;
-  a00=arg[4]? arg[4][0] : 0;
+  a00=arg[4][0];
   a01=paper_casadi_sq(a00);
   a01=exp(a01);
   a02=3.1415926535897931e+00;
@@ -399,13 +399,13 @@ static int paper_k_control_k3(const paper_real** arg, paper_real** res, paper_re
   a02=sin(a02);
   a01=(a01*a02);
   a02=-1.2000000000000000e+00;
-  a03=arg[1]? arg[1][1] : 0;
+  a03=arg[1][1];
   a04=1.;
-  a05=arg[1]? arg[1][0] : 0;
-  a06=arg[2]? arg[2][0] : 0;
+  a05=arg[1][0];
+  a06=arg[2][0];
   a06=(a05-a06);
   a07=2.3700000000000001e+00;
-  a08=arg[0]? arg[0][0] : 0;
+  a08=arg[0][0];
   a08=(-a08);
   a08=exp(a08);
   a07=(a07*a08);
@@ -422,14 +422,14 @@ static int paper_k_control_k3(const paper_real** arg, paper_real** res, paper_re
   a04=(a08*a04);
   a00=(a00/a04);
   a04=(a10/a00);
-  a11=arg[3]? arg[3][0] : 0;
+  a11=arg[3][0];
   a12=sin(a05);
   a13=(a11*a12);
   a13=(a04-a13);
   a14=(a06*a07);
   a13=(a13-a14);
   a14=(a03-a13);
-  a15=arg[2]? arg[2][1] : 0;
+  a15=arg[2][1];
   a14=(a14-a15);
   a16=(a02*a14);
   a17=(a00*a09);
@@ -465,41 +465,58 @@ static int paper_k_control_k3(const paper_real** arg, paper_real** res, paper_re
   a17=(a05*a00);
   a12=(a12*a17);
   a16=(a16-a12);
-  a12=arg[5]? arg[5][0] : 0;
+  a12=arg[5][0];
   a16=(a16+a12);
   a01=(a01*a16);
   a01=(-a01);
-  if (res[0]!=0) res[0][0]=a01;
+  res[0][0]=a01;
   a01=(-a16);
-  if (res[1]!=0) res[1][0]=a01;
+  res[1][0]=a01;
   a16=(a14*a16);
   a16=(-a16);
-  if (res[2]!=0) res[2][0]=a16;
+  res[2][0]=a16;
   a05=(a05*a00);
-  if (res[3]!=0) res[3][0]=a05;
-  if (res[4]!=0) res[4][0]=a09;
-  if (res[4]!=0) res[4][1]=a14;
-  if (res[5]!=0) res[5][0]=a13;
-  if (res[6]!=0) res[6][0]=a06;
+  res[3][0]=a05;
+  res[4][0]=a09;
+  res[4][1]=a14;
+  res[5][0]=a13;
+  res[6][0]=a06;
   return 0;
 }
 
 /* ------------------------------------------------------------------ API layer */
+
+/* Every kernel is called with non-null argument and result pointers for all of its
+ * non-empty inputs and outputs, so synth has removed CasADi's null-pointer tests from the
+ * printed text (see synth/backends/c/kernels.py).
+ *
+ * Finiteness is tested as a sum of v - v terms: v - v is 0 for every finite v and NaN
+ * for NaN and +-Inf, so one comparison replaces a branch per value. Like isfinite(), this
+ * needs IEEE arithmetic (no -ffast-math / -ffinite-math-only). */
+
+/* The input checks stay out of line: inlined into an entry point, they let GCC hoist the
+ * kernel's loads and libm calls above the rest of the kernel (sincos first), which made
+ * the n = 2 control 15-20 % slower in benchmarks/codegen.py. */
+#if defined(__GNUC__)
+#define PAPER_NOINLINE __attribute__((noinline))
+#else
+#define PAPER_NOINLINE
+#endif
 
 typedef int (*paper_filter_fn)(paper_real t, const paper_real *yhat, const paper_real *y_nbr,
         paper_filter_out *out);
 typedef int (*paper_control_fn)(paper_real t, const paper_real *x, const paper_state *state,
         const paper_filter_out *filter, paper_control_out *out);
 
-static int paper_all_finite(const paper_real *v, int len)
+/* The sum of v[k] - v[k]: 0 exactly when every entry is finite, NaN otherwise. */
+static paper_real paper_nonfinite_sum(const paper_real *v, int len)
 {
+    paper_real acc = 0;
     int k;
     for (k = 0; k < len; ++k) {
-        if (!isfinite(v[k])) {
-            return 0;
-        }
+        acc += v[k] - v[k];
     }
-    return 1;
+    return acc;
 }
 
 static paper_real paper_or_zero(paper_real v)
@@ -507,13 +524,12 @@ static paper_real paper_or_zero(paper_real v)
     return isfinite(v) ? v : 0;
 }
 
-/* The funnel test: NaN is an overflow, |zeta| >= 1 (infinity included) a violation. */
-static int paper_funnel_status(paper_real zeta)
+/* Why a result with a non-finite output or |zeta| >= 1 failed: NaN zeta, or a finite
+ * |zeta| < 1 with some other output non-finite, is an overflow; |zeta| >= 1 (infinity
+ * included) leaves the performance funnel. */
+static int paper_failure_status(paper_real zeta)
 {
-    if (isnan(zeta)) {
-        return PAPER_NONFINITE_OUTPUT;
-    }
-    return fabs(zeta) < 1 ? PAPER_OK : PAPER_PERFORMANCE_VIOLATED;
+    return (isnan(zeta) || fabs(zeta) < 1) ? PAPER_NONFINITE_OUTPUT : PAPER_PERFORMANCE_VIOLATED;
 }
 
 const char *paper_status_name(int status)
@@ -532,7 +548,50 @@ const char *paper_status_name(int status)
     }
 }
 
-static void paper_control_zero(paper_control_out *out)
+PAPER_NOINLINE static int paper_filter_inputs_finite(paper_real t, const paper_real *yhat,
+        const paper_real *y_nbr, int y_nbr_len)
+{
+    return (t - t) + paper_nonfinite_sum(yhat, PAPER_N) + paper_nonfinite_sum(y_nbr, y_nbr_len) == 0;
+}
+
+/* filter->zbar and filter->zeta_filter are inputs too: control copies them into its result. */
+PAPER_NOINLINE static int paper_control_inputs_finite(paper_real t, const paper_real *x,
+        const paper_state *state, int d, const paper_filter_out *filter)
+{
+    return ((t - t) + (state->chi - state->chi)) + ((filter->nu - filter->nu) + (filter->zbar - filter->zbar))
+        + (filter->zeta_filter - filter->zeta_filter) + paper_nonfinite_sum(x, PAPER_N)
+        + paper_nonfinite_sum(state->yhat, PAPER_N) + paper_nonfinite_sum(state->theta_hat, d) == 0;
+}
+
+PAPER_NOINLINE static int paper_step_inputs_finite(paper_real t, paper_real dt, const paper_real *x,
+        const paper_real *y_nbr, int y_nbr_len, const paper_state *state, int d)
+{
+    return ((t - t) + (dt - dt)) + (state->chi - state->chi) + paper_nonfinite_sum(x, PAPER_N)
+        + paper_nonfinite_sum(y_nbr, y_nbr_len) + paper_nonfinite_sum(state->yhat, PAPER_N)
+        + paper_nonfinite_sum(state->theta_hat, d) == 0;
+}
+
+static int paper_filter_fail(paper_filter_out *out, int status)
+{
+    out->nu = 0;
+    out->zbar = paper_or_zero(out->zbar);
+    out->zeta_filter = paper_or_zero(out->zeta_filter);
+    return status;
+}
+
+/* The filter's status from its outputs; on failure nu is withdrawn. */
+static int paper_filter_finish(paper_filter_out *out)
+{
+    paper_real zeta = out->zeta_filter;
+    if (fabs(zeta) < 1 && (out->nu - out->nu) + (out->zbar - out->zbar) == 0) {
+        return PAPER_OK;
+    }
+    return paper_filter_fail(out, paper_failure_status(zeta));
+}
+
+/* A non-OK control result: actuation and derivatives 0, the finite diagnostics kept. */
+static int paper_control_fail(paper_control_out *out, paper_real zbar, paper_real zeta_filter,
+        paper_real zeta_track, int status)
 {
     int k;
     out->u = 0;
@@ -547,67 +606,10 @@ static void paper_control_zero(paper_control_out *out)
     for (k = 0; k < PAPER_ALPHA_LEN; ++k) {
         out->alpha[k] = 0;
     }
-    out->zbar = 0;
-    out->zeta_filter = 0;
-    out->zeta_track = 0;
-}
-
-/* A non-OK result: actuation and derivatives 0, finite diagnostics kept. */
-static int paper_control_fail(paper_control_out *out, const paper_filter_out *filter, int status)
-{
-    paper_real zeta_track = paper_or_zero(out->zeta_track);
-    paper_control_zero(out);
-    out->zbar = paper_or_zero(filter->zbar);
-    out->zeta_filter = paper_or_zero(filter->zeta_filter);
-    out->zeta_track = zeta_track;
+    out->zbar = paper_or_zero(zbar);
+    out->zeta_filter = paper_or_zero(zeta_filter);
+    out->zeta_track = paper_or_zero(zeta_track);
     return status;
-}
-
-static int paper_filter_inputs_ok(paper_real t, const paper_real *yhat, const paper_real *y_nbr,
-        int y_nbr_len, paper_filter_out *out)
-{
-    out->nu = 0;
-    out->zbar = 0;
-    out->zeta_filter = 0;
-    return isfinite(t) && paper_all_finite(yhat, PAPER_N) && (y_nbr_len == 0 || paper_all_finite(y_nbr, y_nbr_len));
-}
-
-static int paper_filter_finish(paper_filter_out *out)
-{
-    int status = paper_funnel_status(out->zeta_filter);
-    if (status == PAPER_OK && !(isfinite(out->nu) && isfinite(out->zbar))) {
-        status = PAPER_NONFINITE_OUTPUT;
-    }
-    if (status != PAPER_OK) {
-        out->nu = 0;
-        out->zbar = paper_or_zero(out->zbar);
-        out->zeta_filter = paper_or_zero(out->zeta_filter);
-    }
-    return status;
-}
-
-static int paper_control_inputs_ok(paper_real t, const paper_real *x, const paper_state *state, int d,
-        const paper_filter_out *filter, paper_control_out *out)
-{
-    paper_control_zero(out);
-    return isfinite(t) && paper_all_finite(x, PAPER_N) && paper_all_finite(state->yhat, PAPER_N)
-        && paper_all_finite(state->theta_hat, d) && isfinite(state->chi) && isfinite(filter->nu);
-}
-
-static int paper_control_finish(int d, const paper_filter_out *filter, paper_control_out *out)
-{
-    int status = paper_funnel_status(out->zeta_track);
-    if (status == PAPER_OK && !(isfinite(out->u) && isfinite(out->ubar) && isfinite(out->chi_dot)
-            && paper_all_finite(out->theta_hat_dot, d) && paper_all_finite(out->e, PAPER_N)
-            && paper_all_finite(out->alpha, PAPER_N - 1))) {
-        status = PAPER_NONFINITE_OUTPUT;
-    }
-    if (status != PAPER_OK) {
-        return paper_control_fail(out, filter, status);
-    }
-    out->zbar = filter->zbar;
-    out->zeta_filter = filter->zeta_filter;
-    return PAPER_OK;
 }
 
 /* The controller's state derivative: yhat^(k)' = yhat^(k+1), yhat^(n-1)' = nu,
@@ -620,8 +622,7 @@ static int paper_derivative(paper_filter_fn filter_fn, paper_control_fn control_
     int k;
     int status = filter_fn(t, s->yhat, y_nbr, &filter);
     if (status != PAPER_OK) {
-        paper_control_zero(out);
-        return paper_control_fail(out, &filter, status);
+        return paper_control_fail(out, filter.zbar, filter.zeta_filter, 0, status);
     }
     status = control_fn(t, x, s, &filter, out);
     if (status != PAPER_OK) {
@@ -652,19 +653,22 @@ static void paper_advance(const paper_state *s, paper_real h, const paper_state 
     next->chi = s->chi + h * ds->chi;
 }
 
+/* step has checked its inputs, so a non-finite value inside an RK4 stage (an intermediate
+ * state s + h k that overflowed) is the law overflowing, not the caller's input. */
+static int paper_stage_status(int status)
+{
+    return status == PAPER_NONFINITE_INPUT ? PAPER_NONFINITE_OUTPUT : status;
+}
+
 /* A stage after the first failed: u and the derivatives of the first stage are withdrawn. */
 static int paper_step_fail(paper_control_out *out, int status)
 {
-    paper_filter_out filter;
-    filter.nu = 0;
-    filter.zbar = out->zbar;
-    filter.zeta_filter = out->zeta_filter;
-    return paper_control_fail(out, &filter, status);
+    return paper_control_fail(out, out->zbar, out->zeta_filter, out->zeta_track, paper_stage_status(status));
 }
 
 /* Classical RK4 over one sample, with x and the neighbours' states held. */
-static int paper_step(paper_filter_fn filter_fn, paper_control_fn control_fn, int d, paper_real t,
-        paper_real dt, const paper_real *x, const paper_real *y_nbr, paper_state *state,
+static int paper_step(paper_filter_fn filter_fn, paper_control_fn control_fn, int d, int y_nbr_len,
+        paper_real t, paper_real dt, const paper_real *x, const paper_real *y_nbr, paper_state *state,
         paper_control_out *out)
 {
     paper_state k1, k2, k3, k4, tmp;
@@ -672,14 +676,14 @@ static int paper_step(paper_filter_fn filter_fn, paper_control_fn control_fn, in
     paper_real half;
     int k;
     int status;
-    if (!isfinite(dt)) {
-        paper_control_zero(out);
-        return PAPER_NONFINITE_INPUT;
+    /* Every input first, so that a non-finite one is never reported as anything else. */
+    if (!paper_step_inputs_finite(t, dt, x, y_nbr, y_nbr_len, state, d)) {
+        return paper_control_fail(out, 0, 0, 0, PAPER_NONFINITE_INPUT);
     }
     half = dt / 2;
     status = paper_derivative(filter_fn, control_fn, d, t, x, y_nbr, state, &k1, out);
     if (status != PAPER_OK) {
-        return status;
+        return paper_step_fail(out, status);
     }
     paper_advance(state, half, &k1, d, &tmp);
     status = paper_derivative(filter_fn, control_fn, d, t + half, x, y_nbr, &tmp, &k2, &stage);
@@ -705,7 +709,7 @@ static int paper_step(paper_filter_fn filter_fn, paper_control_fn control_fn, in
     }
     k1.chi += 2 * (k2.chi + k3.chi) + k4.chi;
     paper_advance(state, dt / 6, &k1, d, &tmp);
-    if (!(paper_all_finite(tmp.yhat, PAPER_N) && paper_all_finite(tmp.theta_hat, d) && isfinite(tmp.chi))) {
+    if (!((tmp.chi - tmp.chi) + paper_nonfinite_sum(tmp.yhat, PAPER_N) + paper_nonfinite_sum(tmp.theta_hat, d) == 0)) {
         return paper_step_fail(out, PAPER_NONFINITE_OUTPUT);
     }
     *state = tmp;
@@ -719,7 +723,10 @@ int paper_agent1_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
 {
     const paper_real *arg[3];
     paper_real *res[3];
-    if (!paper_filter_inputs_ok(t, yhat, y_nbr, PAPER_AGENT1_Y_NBR_LEN, out)) {
+    if (!paper_filter_inputs_finite(t, yhat, y_nbr, PAPER_AGENT1_Y_NBR_LEN)) {
+        out->nu = 0;
+        out->zbar = 0;
+        out->zeta_filter = 0;
         return PAPER_NONFINITE_INPUT;
     }
     arg[0] = &t;
@@ -737,8 +744,9 @@ int paper_agent1_control(paper_real t, const paper_real x[PAPER_N], const paper_
 {
     const paper_real *arg[6];
     paper_real *res[7];
-    if (!paper_control_inputs_ok(t, x, state, PAPER_AGENT1_D, filter, out)) {
-        return paper_control_fail(out, filter, PAPER_NONFINITE_INPUT);
+    paper_real zeta;
+    if (!paper_control_inputs_finite(t, x, state, PAPER_AGENT1_D, filter)) {
+        return paper_control_fail(out, filter->zbar, filter->zeta_filter, 0, PAPER_NONFINITE_INPUT);
     }
     arg[0] = &t;
     arg[1] = x;
@@ -754,13 +762,25 @@ int paper_agent1_control(paper_real t, const paper_real x[PAPER_N], const paper_
     res[5] = out->alpha;
     res[6] = &out->zeta_track;
     (void)paper_k_control_k0(arg, res, 0);
-    return paper_control_finish(PAPER_AGENT1_D, filter, out);
+    /* the kernel has written every used entry; one test covers the funnel and all of them */
+    zeta = out->zeta_track;
+    if (!(fabs(zeta) < 1
+          && ((out->u - out->u) + (out->ubar - out->ubar))
+          + ((out->chi_dot - out->chi_dot) + (out->theta_hat_dot[0] - out->theta_hat_dot[0]))
+          + ((out->e[0] - out->e[0]) + (out->e[1] - out->e[1]))
+          + (out->alpha[0] - out->alpha[0]) == 0)) {
+        return paper_control_fail(out, filter->zbar, filter->zeta_filter, zeta, paper_failure_status(zeta));
+    }
+    out->zbar = filter->zbar;
+    out->zeta_filter = filter->zeta_filter;
+    return PAPER_OK;
 }
 
 int paper_agent1_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out)
 {
-    return paper_step(paper_agent1_filter, paper_agent1_control, PAPER_AGENT1_D, t, dt, x, y_nbr, state, out);
+    return paper_step(paper_agent1_filter, paper_agent1_control, PAPER_AGENT1_D, PAPER_AGENT1_Y_NBR_LEN, t, dt, x,
+                       y_nbr, state, out);
 }
 
 /* ---- agent 2: agent2 */
@@ -770,7 +790,10 @@ int paper_agent2_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
 {
     const paper_real *arg[3];
     paper_real *res[3];
-    if (!paper_filter_inputs_ok(t, yhat, y_nbr, PAPER_AGENT2_Y_NBR_LEN, out)) {
+    if (!paper_filter_inputs_finite(t, yhat, y_nbr, PAPER_AGENT2_Y_NBR_LEN)) {
+        out->nu = 0;
+        out->zbar = 0;
+        out->zeta_filter = 0;
         return PAPER_NONFINITE_INPUT;
     }
     arg[0] = &t;
@@ -788,8 +811,9 @@ int paper_agent2_control(paper_real t, const paper_real x[PAPER_N], const paper_
 {
     const paper_real *arg[6];
     paper_real *res[7];
-    if (!paper_control_inputs_ok(t, x, state, PAPER_AGENT2_D, filter, out)) {
-        return paper_control_fail(out, filter, PAPER_NONFINITE_INPUT);
+    paper_real zeta;
+    if (!paper_control_inputs_finite(t, x, state, PAPER_AGENT2_D, filter)) {
+        return paper_control_fail(out, filter->zbar, filter->zeta_filter, 0, PAPER_NONFINITE_INPUT);
     }
     arg[0] = &t;
     arg[1] = x;
@@ -805,13 +829,25 @@ int paper_agent2_control(paper_real t, const paper_real x[PAPER_N], const paper_
     res[5] = out->alpha;
     res[6] = &out->zeta_track;
     (void)paper_k_control_k1(arg, res, 0);
-    return paper_control_finish(PAPER_AGENT2_D, filter, out);
+    /* the kernel has written every used entry; one test covers the funnel and all of them */
+    zeta = out->zeta_track;
+    if (!(fabs(zeta) < 1
+          && ((out->u - out->u) + (out->ubar - out->ubar))
+          + ((out->chi_dot - out->chi_dot) + (out->theta_hat_dot[0] - out->theta_hat_dot[0]))
+          + ((out->e[0] - out->e[0]) + (out->e[1] - out->e[1]))
+          + (out->alpha[0] - out->alpha[0]) == 0)) {
+        return paper_control_fail(out, filter->zbar, filter->zeta_filter, zeta, paper_failure_status(zeta));
+    }
+    out->zbar = filter->zbar;
+    out->zeta_filter = filter->zeta_filter;
+    return PAPER_OK;
 }
 
 int paper_agent2_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out)
 {
-    return paper_step(paper_agent2_filter, paper_agent2_control, PAPER_AGENT2_D, t, dt, x, y_nbr, state, out);
+    return paper_step(paper_agent2_filter, paper_agent2_control, PAPER_AGENT2_D, PAPER_AGENT2_Y_NBR_LEN, t, dt, x,
+                       y_nbr, state, out);
 }
 
 /* ---- agent 3: agent3 */
@@ -821,12 +857,15 @@ int paper_agent3_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
 {
     const paper_real *arg[3];
     paper_real *res[3];
-    if (!paper_filter_inputs_ok(t, yhat, y_nbr, PAPER_AGENT3_Y_NBR_LEN, out)) {
+    if (!paper_filter_inputs_finite(t, yhat, y_nbr, PAPER_AGENT3_Y_NBR_LEN)) {
+        out->nu = 0;
+        out->zbar = 0;
+        out->zeta_filter = 0;
         return PAPER_NONFINITE_INPUT;
     }
     arg[0] = &t;
     arg[1] = yhat;
-    arg[2] = 0;
+    arg[2] = 0;   /* y_nbr has no entries: never read */
     res[0] = &out->nu;
     res[1] = &out->zbar;
     res[2] = &out->zeta_filter;
@@ -839,8 +878,9 @@ int paper_agent3_control(paper_real t, const paper_real x[PAPER_N], const paper_
 {
     const paper_real *arg[6];
     paper_real *res[7];
-    if (!paper_control_inputs_ok(t, x, state, PAPER_AGENT3_D, filter, out)) {
-        return paper_control_fail(out, filter, PAPER_NONFINITE_INPUT);
+    paper_real zeta;
+    if (!paper_control_inputs_finite(t, x, state, PAPER_AGENT3_D, filter)) {
+        return paper_control_fail(out, filter->zbar, filter->zeta_filter, 0, PAPER_NONFINITE_INPUT);
     }
     arg[0] = &t;
     arg[1] = x;
@@ -856,13 +896,25 @@ int paper_agent3_control(paper_real t, const paper_real x[PAPER_N], const paper_
     res[5] = out->alpha;
     res[6] = &out->zeta_track;
     (void)paper_k_control_k2(arg, res, 0);
-    return paper_control_finish(PAPER_AGENT3_D, filter, out);
+    /* the kernel has written every used entry; one test covers the funnel and all of them */
+    zeta = out->zeta_track;
+    if (!(fabs(zeta) < 1
+          && ((out->u - out->u) + (out->ubar - out->ubar))
+          + ((out->chi_dot - out->chi_dot) + (out->theta_hat_dot[0] - out->theta_hat_dot[0]))
+          + ((out->e[0] - out->e[0]) + (out->e[1] - out->e[1]))
+          + (out->alpha[0] - out->alpha[0]) == 0)) {
+        return paper_control_fail(out, filter->zbar, filter->zeta_filter, zeta, paper_failure_status(zeta));
+    }
+    out->zbar = filter->zbar;
+    out->zeta_filter = filter->zeta_filter;
+    return PAPER_OK;
 }
 
 int paper_agent3_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out)
 {
-    return paper_step(paper_agent3_filter, paper_agent3_control, PAPER_AGENT3_D, t, dt, x, y_nbr, state, out);
+    return paper_step(paper_agent3_filter, paper_agent3_control, PAPER_AGENT3_D, PAPER_AGENT3_Y_NBR_LEN, t, dt, x,
+                       y_nbr, state, out);
 }
 
 /* ---- agent 4: agent4 */
@@ -872,7 +924,10 @@ int paper_agent4_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
 {
     const paper_real *arg[3];
     paper_real *res[3];
-    if (!paper_filter_inputs_ok(t, yhat, y_nbr, PAPER_AGENT4_Y_NBR_LEN, out)) {
+    if (!paper_filter_inputs_finite(t, yhat, y_nbr, PAPER_AGENT4_Y_NBR_LEN)) {
+        out->nu = 0;
+        out->zbar = 0;
+        out->zeta_filter = 0;
         return PAPER_NONFINITE_INPUT;
     }
     arg[0] = &t;
@@ -890,8 +945,9 @@ int paper_agent4_control(paper_real t, const paper_real x[PAPER_N], const paper_
 {
     const paper_real *arg[6];
     paper_real *res[7];
-    if (!paper_control_inputs_ok(t, x, state, PAPER_AGENT4_D, filter, out)) {
-        return paper_control_fail(out, filter, PAPER_NONFINITE_INPUT);
+    paper_real zeta;
+    if (!paper_control_inputs_finite(t, x, state, PAPER_AGENT4_D, filter)) {
+        return paper_control_fail(out, filter->zbar, filter->zeta_filter, 0, PAPER_NONFINITE_INPUT);
     }
     arg[0] = &t;
     arg[1] = x;
@@ -907,13 +963,25 @@ int paper_agent4_control(paper_real t, const paper_real x[PAPER_N], const paper_
     res[5] = out->alpha;
     res[6] = &out->zeta_track;
     (void)paper_k_control_k3(arg, res, 0);
-    return paper_control_finish(PAPER_AGENT4_D, filter, out);
+    /* the kernel has written every used entry; one test covers the funnel and all of them */
+    zeta = out->zeta_track;
+    if (!(fabs(zeta) < 1
+          && ((out->u - out->u) + (out->ubar - out->ubar))
+          + ((out->chi_dot - out->chi_dot) + (out->theta_hat_dot[0] - out->theta_hat_dot[0]))
+          + ((out->e[0] - out->e[0]) + (out->e[1] - out->e[1]))
+          + (out->alpha[0] - out->alpha[0]) == 0)) {
+        return paper_control_fail(out, filter->zbar, filter->zeta_filter, zeta, paper_failure_status(zeta));
+    }
+    out->zbar = filter->zbar;
+    out->zeta_filter = filter->zeta_filter;
+    return PAPER_OK;
 }
 
 int paper_agent4_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out)
 {
-    return paper_step(paper_agent4_filter, paper_agent4_control, PAPER_AGENT4_D, t, dt, x, y_nbr, state, out);
+    return paper_step(paper_agent4_filter, paper_agent4_control, PAPER_AGENT4_D, PAPER_AGENT4_Y_NBR_LEN, t, dt, x,
+                       y_nbr, state, out);
 }
 
 /* ---- the whole network */
@@ -955,8 +1023,7 @@ int paper_network_eval(paper_real t, const paper_real x[PAPER_N_AGENTS * PAPER_N
         if (status[i] == PAPER_OK) {
             status[i] = paper_controls[i](t, x + i * PAPER_N, &state[i], &filter[i], &control[i]);
         } else {
-            paper_control_zero(&control[i]);
-            (void)paper_control_fail(&control[i], &filter[i], status[i]);
+            (void)paper_control_fail(&control[i], filter[i].zbar, filter[i].zeta_filter, 0, status[i]);
         }
         if (first == PAPER_OK) {
             first = status[i];

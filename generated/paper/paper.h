@@ -24,17 +24,26 @@
  * pointer argument must point to valid memory of the documented size (only y_nbr may be a
  * null pointer, for an agent without in-neighbours); inputs and outputs must not overlap.
  *
- * Status codes, returned by every entry point:
- *   PAPER_OK                    the outputs are valid;
+ * Status codes, returned by every entry point, decided in this order:
+ *   PAPER_NONFINITE_INPUT       an input is NaN or infinite. Every input is checked before
+ *                                anything is computed: filter: t, yhat, y_nbr; control: t, x,
+ *                                state->yhat, state->theta_hat[0..d-1], state->chi and all three
+ *                                members of *filter (nu, zbar, zeta_filter); step: t, dt, x,
+ *                                y_nbr, state->yhat, state->theta_hat[0..d-1], state->chi;
  *   PAPER_PERFORMANCE_VIOLATED  |zeta| >= 1 (zeta_filter = zbar/rho or zeta_track =
- *                                (x_1 - yhat)/beta_2): the point is outside the performance
- *                                funnel, where the law's logarithm is undefined;
- *   PAPER_NONFINITE_INPUT       an input is NaN or infinite;
- *   PAPER_NONFINITE_OUTPUT      the law overflowed (an output would be NaN or infinite).
+ *                                (x_1 - yhat)/beta_2; infinity included): the point is outside
+ *                                the performance funnel, where the law's logarithm is undefined;
+ *   PAPER_NONFINITE_OUTPUT      the law overflowed: zeta is NaN, or an output would be NaN or
+ *                                infinite. For step this includes an RK4 stage or the advanced
+ *                                state overflowing from finite inputs (e.g. a huge dt);
+ *   PAPER_OK                    otherwise: the outputs are valid.
  * On any status other than PAPER_OK every output is finite: u, ubar, chi_dot, theta_hat_dot,
  * e, alpha and nu are 0, the diagnostics zbar, zeta_filter and zeta_track keep their value
  * where it is finite (0 otherwise), and step leaves the state unchanged. NaN or Inf never
- * reaches an actuator.
+ * reaches an actuator. Unused entries (theta_hat_dot[d_i..], alpha for n = 1) are always 0.
+ *
+ * The checks rely on IEEE arithmetic: do not compile this code with -ffast-math or
+ * -ffinite-math-only (they let the compiler assume that no value is NaN or infinite).
  */
 #ifndef PAPER_H
 #define PAPER_H
@@ -110,7 +119,7 @@ int paper_agent1_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
  *   x       the measured plant state x_{i,1..n}, PAPER_N entries;
  *   state   the controller state (yhat, theta_hat[0..PAPER_AGENT1_D-1], chi);
  *   filter  this agent's filter result at (t, state->yhat): nu is used, zbar and
- *           zeta_filter are copied into out;
+ *           zeta_filter are copied into out (all three must be finite);
  *   out     the result (written on every status).
  */
 int paper_agent1_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,
@@ -150,7 +159,7 @@ int paper_agent2_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
  *   x       the measured plant state x_{i,1..n}, PAPER_N entries;
  *   state   the controller state (yhat, theta_hat[0..PAPER_AGENT2_D-1], chi);
  *   filter  this agent's filter result at (t, state->yhat): nu is used, zbar and
- *           zeta_filter are copied into out;
+ *           zeta_filter are copied into out (all three must be finite);
  *   out     the result (written on every status).
  */
 int paper_agent2_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,
@@ -190,7 +199,7 @@ int paper_agent3_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
  *   x       the measured plant state x_{i,1..n}, PAPER_N entries;
  *   state   the controller state (yhat, theta_hat[0..PAPER_AGENT3_D-1], chi);
  *   filter  this agent's filter result at (t, state->yhat): nu is used, zbar and
- *           zeta_filter are copied into out;
+ *           zeta_filter are copied into out (all three must be finite);
  *   out     the result (written on every status).
  */
 int paper_agent3_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,
@@ -230,7 +239,7 @@ int paper_agent4_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
  *   x       the measured plant state x_{i,1..n}, PAPER_N entries;
  *   state   the controller state (yhat, theta_hat[0..PAPER_AGENT4_D-1], chi);
  *   filter  this agent's filter result at (t, state->yhat): nu is used, zbar and
- *           zeta_filter are copied into out;
+ *           zeta_filter are copied into out (all three must be finite);
  *   out     the result (written on every status).
  */
 int paper_agent4_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,

@@ -25,6 +25,7 @@ class AgentApi:
     ident: str                      # C prefix of the agent's functions: <plant>_<agent>
     macro: str                      # macro prefix: <PLANT>_<AGENT>
     d: int
+    n: int                          # order of the plant
     neighbors: tuple[int, ...]      # 0-based in-neighbours, in y_nbr order
     neighbor_names: tuple[str, ...]
     weights: tuple[float, ...]
@@ -36,6 +37,14 @@ class AgentApi:
     @property
     def b_python(self) -> str:
         return repr(float(self.b))
+
+    @property
+    def control_checks(self) -> tuple[str, ...]:
+        """The control outputs the kernel writes, as C lvalues (unused slots excluded)."""
+        return (("out->u", "out->ubar", "out->chi_dot")
+                + tuple(f"out->theta_hat_dot[{k}]" for k in range(self.d))
+                + tuple(f"out->e[{k}]" for k in range(self.n))
+                + tuple(f"out->alpha[{k}]" for k in range(self.n - 1)))
 
 
 @dataclass(frozen=True)
@@ -90,7 +99,23 @@ class ApiModel:
             "nbr_start": self.nbr_start, "nbr_table": self.nbr_table, "u_max": self.u_max,
             "u_max_literal": p.literal(self.u_max) if self.u_max is not None else "",
             "u_max_python": repr(self.u_max) if self.u_max is not None else "None",
+            "finite_sum": finite_sum,
         }
+
+
+def finite_sum(values: tuple[str, ...], indent: int = 10) -> str:
+    """C text of the sum of ``v - v`` over ``values``: 0 when all are finite, NaN otherwise.
+
+    One pair of terms per line, the pairs summed in order: short dependency chains and a
+    readable listing.
+    """
+    terms = [f"({v} - {v})" for v in values]
+    if not terms:
+        return "0"
+    pairs = [" + ".join(terms[i:i + 2]) for i in range(0, len(terms), 2)]
+    if len(pairs) == 1:
+        return pairs[0]
+    return ("\n" + " " * indent + "+ ").join(f"({p})" if " + " in p else p for p in pairs)
 
 
 def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
@@ -107,21 +132,21 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
             macro=f"{prefix}_{a.name}".upper(), d=a.d, neighbors=tuple(a.neighbors),
             neighbor_names=tuple(names[j] for j in a.neighbors), weights=tuple(a.weights), b=a.b,
             y_nbr_len=len(a.neighbors) * design.n, filter_kernel=kernels[a.filter.name()],
-            control_kernel=kernels[a.control.name()]))
+            control_kernel=kernels[a.control.name()], n=design.n))
     model = ApiModel(prefix=prefix, macro=prefix.upper(), source=design.source, n=design.n,
                      precision=prec, agents=tuple(agents), kernels=kernels, u_max=design.u_max)
     _check_names(model)
     return model
 
 
-_GLOBAL_MACROS = ("H", "N", "N_AGENTS", "D_MAX", "ALPHA_LEN", "Y_NBR_MAX", "THETA_HAT_LEN", "U_MAX",
+_GLOBAL_MACROS = ("H", "NOINLINE", "N", "N_AGENTS", "D_MAX", "ALPHA_LEN", "Y_NBR_MAX", "THETA_HAT_LEN", "U_MAX",
                   "OK", "PERFORMANCE_VIOLATED", "NONFINITE_INPUT", "NONFINITE_OUTPUT")
 _AGENT_MACROS = ("INDEX", "D", "N_NBR", "Y_NBR_LEN")
 _GLOBAL_SYMBOLS = ("real", "state", "filter_out", "control_out", "status_name", "network_eval",
-                   "filter_fn", "control_fn", "all_finite", "or_zero", "funnel_status", "control_zero",
-                   "control_fail", "filter_inputs_ok", "filter_finish", "control_inputs_ok",
-                   "control_finish", "derivative", "advance", "step_fail", "step", "filters",
-                   "controls", "nbr_start", "nbr")
+                   "filter_fn", "control_fn", "nonfinite_sum", "or_zero", "failure_status",
+                   "filter_inputs_finite", "control_inputs_finite", "step_inputs_finite", "filter_fail",
+                   "filter_finish", "control_fail", "derivative", "advance", "stage_status", "step_fail",
+                   "step", "filters", "controls", "nbr_start", "nbr")
 _AGENT_SYMBOLS = ("filter", "control", "step")
 
 

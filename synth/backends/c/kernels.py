@@ -13,6 +13,13 @@ kept:
 Everything kept is renamed into the plant's prefix, retyped to ``<prefix>_real`` and,
 for float, converted by :class:`~synth.backends.c.config.Precision`. The kept text is
 then checked: no allocation, no I/O, no include, no mutable static state.
+
+CasADi guards every read of an argument and every write of a result with a null-pointer
+test (``arg[i] ? arg[i][k] : 0``, ``if (res[i]!=0) ...``), because its callers may omit
+any of them. synth's API layer always passes every non-empty argument and every result,
+so the tests are removed: they cost branches and duplicated code paths on the hot path
+(benchmarks/codegen.py). An empty input (``y_nbr`` of an agent without in-neighbours)
+may still be a null pointer; the kernel must not mention it, which is checked.
 """
 
 from __future__ import annotations
@@ -37,6 +44,8 @@ _WRAPPER = re.compile(r"^int (\w+)\(const casadi_real\*\* arg, casadi_real\*\* r
                       r"casadi_real\* w, int mem\)\{\n\s*return (casadi_f\d+)\(", re.M)
 _AUX_DEF = re.compile(r"^static (?:inline )?casadi_real (casadi_[a-z0-9_]+)\(")
 _TABLE_DEF = re.compile(r"^static const (?:casadi_int|casadi_real|int) (casadi_[a-z]\d+)\[")
+_ARG_TEST = re.compile(r"\barg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
+_RES_TEST = re.compile(r"\bif \(res\[(\d+)\]!=0\) (res\[\1\]\[\d+\]=)")
 _FORBIDDEN = re.compile(r"\b(malloc|calloc|realloc|free|alloca|printf|fprintf|sprintf|puts|exit|abort|"
                         r"setjmp|longjmp|goto|extern|volatile|rand|time)\b")
 
@@ -95,7 +104,8 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
             f = unique[fname]
             c_name = f"{prefix}_k_{fname}"
             rename[m.group(1)] = c_name
-            kept.append(_rewrite_kernel(item, fname))
+            _check_dense(f)
+            kept.append(_rewrite_kernel(item, f))
             kernels.append(Kernel(function=fname, c_name=c_name, n_in=f.n_in(), n_out=f.n_out(),
                                   sz_w=int(f.sz_w()) if _uses(item, "w") else 0,
                                   signature=_signature(f)))
@@ -134,8 +144,20 @@ def _uses(item: str, name: str) -> bool:
     return re.search(rf"\b{name}\b", body) is not None
 
 
-def _rewrite_kernel(item: str, fname: str) -> str:
-    """Drop the unused CasADi runtime parameters (iw, mem) and keep w only where used."""
+def _check_dense(f: ca.Function) -> None:
+    """The API passes and receives dense arrays and relies on the kernel writing every output entry."""
+    for i in range(f.n_in()):
+        if not f.sparsity_in(i).is_dense():
+            raise GenerationError(f"kernel {f.name()}: input {f.name_in(i)} is not dense")
+    for i in range(f.n_out()):
+        if not f.sparsity_out(i).is_dense():
+            raise GenerationError(f"kernel {f.name()}: output {f.name_out(i)} is not dense")
+
+
+def _rewrite_kernel(item: str, f: ca.Function) -> str:
+    """Drop the unused CasADi runtime parameters (iw, mem), keep w only where used, and remove
+    the null-pointer tests on arguments and results (see the module docstring)."""
+    fname = f.name()
     if _uses(item, "iw") or _uses(item, "mem"):
         raise GenerationError(f"kernel {fname} needs CasADi's integer work or memory objects, "
                               "which synth's C backend does not provide")
@@ -145,6 +167,11 @@ def _rewrite_kernel(item: str, fname: str) -> str:
     lines = [f"static int {name}({params}) {{"]
     if not _uses(item, "w"):
         lines.append("  (void)w;")
+    body = _RES_TEST.sub(r"\2", _ARG_TEST.sub(r"arg[\1][\2]", body))
+    for i in range(f.n_in()):
+        if f.nnz_in(i) == 0 and re.search(rf"\barg\[{i}\]", body):
+            raise GenerationError(f"kernel {fname} reads its empty input {f.name_in(i)}, "
+                                  "which the API passes as a null pointer")
     return "\n".join(lines) + "\n" + body
 
 
