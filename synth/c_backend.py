@@ -10,57 +10,20 @@ simulator takes from this backend goes through the wrapper's functions:
 * ``network``: ``<name>_network_eval``, every agent in one call, used by the right-hand
   side because one ctypes call per step costs far less than 2 N of them.
 
-The cache folder is ``$SYNTH_CACHE`` or ``<tmp>/synth-cache-<uid>``.
+The package comes from :mod:`synth.cache`.
 """
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .backends.python import load_wrapper
+from .cache import cached_folder
 from .derive import DerivedLaw
 from .errors import GenerationError
 from .law_backends import OK, ControlOut
-
-
-def _cache_root() -> Path:
-    env = os.environ.get("SYNTH_CACHE")
-    if env:
-        return Path(env)
-    uid = os.getuid() if hasattr(os, "getuid") else "user"
-    return Path(tempfile.gettempdir()) / f"synth-cache-{uid}"
-
-
-def ensure_package(law: DerivedLaw, precision: str = "double") -> Path:
-    """The folder holding the generated package of ``law.design`` (written if missing)."""
-    from .emit import render, write_package
-
-    package = render(law.design, precision)
-    h = hashlib.sha256()
-    for name in sorted(package.files):
-        h.update(name.encode() + b"\0" + package.files[name].encode() + b"\0")
-    folder = _cache_root() / f"{law.design.name}-n{law.n}-{precision}-{h.hexdigest()[:16]}"
-    if not (folder / f"{law.design.name}.py").exists():
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        write_package(package, folder, force=True)
-    return folder
-
-
-def load_wrapper(folder: Path, name: str):
-    """Import the generated wrapper ``<folder>/<name>.py`` under a name unique to the folder."""
-    path = Path(folder) / f"{name}.py"
-    if not path.exists():
-        raise GenerationError(f"{path} is missing; run `synth --plant <spec> --out {folder}`")
-    modname = f"_synth_generated_{name}_{hashlib.sha1(str(path.resolve()).encode()).hexdigest()[:10]}"
-    spec = importlib.util.spec_from_file_location(modname, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 class CBackend:
@@ -70,8 +33,8 @@ class CBackend:
     def __init__(self, law: DerivedLaw, package: str | Path | None = None,
                  precision: str = "double") -> None:
         self.law = law
-        self.folder = Path(package) if package is not None else ensure_package(law, precision)
-        self.mod = load_wrapper(self.folder, law.design.name)
+        self.folder = Path(package) if package is not None else cached_folder(law.design, precision)
+        self.mod = load_wrapper(self.folder)
         m = self.mod
         if m.N != law.n or m.N_AGENTS != len(law.agents):
             raise GenerationError(f"{self.folder} holds a package for n = {m.N} and {m.N_AGENTS} agents, "
@@ -147,4 +110,4 @@ class CBackend:
         return self._network(t, x, st)
 
 
-__all__ = ["CBackend", "ensure_package", "load_wrapper", "OK"]
+__all__ = ["CBackend", "OK"]

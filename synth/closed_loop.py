@@ -130,7 +130,7 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
     s = ca.SX.sym("s", L.size)
     uin = ca.SX.sym("u", L.N)
     rows, plant_rows = [None] * L.size, [ca.SX(0)] * L.size
-    zf_all, zt_all, sig = [], [], {k: [] for k in ("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt")}
+    sig = {k: [] for k in ("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt")}
     for i, a in enumerate(law.agents):
         x, yh, th, chi = s[L.x(i)], s[L.yhat(i)], s[L.theta_hat(i)], s[L.chi(i)]
         y_nbr = ca.vertcat(*[s[L.yhat(j)] for j in a.neighbors]) if a.neighbors else ca.SX(0, 1)

@@ -25,8 +25,7 @@ from . import expr as ex
 from .derive import derive, operation_count
 from .errors import OutputError
 from .spec import Agent, Design, PlantSpec
-from .sympy_law import (MAX_SYMPY_ORDER, Definition, base_latex_names, filter_law, make_symbols, number,
-                        performance_t, structured_law)
+from .sympy_law import MAX_SYMPY_ORDER, Definition, filter_law, number, performance_t, structured_law
 
 LINE_CHARS = 420          # LaTeX characters per line of a broken display
 WARN_MEDIAN_U = 1e6       # a median |u| above this is reported as a design warning

@@ -17,7 +17,6 @@ reference the C is tested against.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
