@@ -287,7 +287,7 @@ def load_spec(path: str | Path) -> PlantSpec:
     return _parse(data, raw, str(path))
 
 
-def loads_spec(text: str, name: str = "<string>") -> PlantSpec:
+def loads_spec(text: str, name: str = "spec.yaml") -> PlantSpec:
     """Validate a spec given as text (tests, tools)."""
     raw = text.encode("utf-8")
     return _parse(loads_yaml(raw, name), raw, name)
@@ -297,8 +297,16 @@ _TOP_REQUIRED = {"name", "agents", "graph", "leader", "performance"}
 _TOP_OPTIONAL = {"order", "nussbaum", "u_max", "simulation", "description"}
 
 
+# The spec's file name goes into the header line of every generated file.
+_SAFE_FILE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,127}$")
+
+
 def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
     ctx = _Ctx(path)
+    if not _SAFE_FILE_NAME.match(Path(path).name):
+        raise SpecError(f"the spec file name {Path(path).name!r} goes into every generated file, so it may "
+                        "use only letters, digits and . _ + - (at most 128); rename the file",
+                        path=repr(path), field="--plant")
     top = ctx.mapping(data, "(top level)")
     ctx.keys(top, "", _TOP_REQUIRED, _TOP_OPTIONAL)
     name = check_c_identifier(top["name"], "name", ctx, top.lines.get("name"))

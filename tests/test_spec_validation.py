@@ -694,3 +694,13 @@ def test_exponent_numbers_without_a_dot_are_numbers():
     text = (SPECS / "paper.yaml").read_text().replace("order: 2\n", "order: 2\nu_max: 1e6\n")
     spec = loads_spec(text, "paper.yaml")
     assert spec.u_max == 1e6
+
+
+@pytest.mark.parametrize("name", ["x\n$(shell touch PWNED)\n#.yaml", "a*b.yaml", "my spec.yaml", ".hidden.yaml",
+                                  "sp\u00e9c.yaml", "a;b.yaml"])
+def test_spec_file_name_must_be_safe_for_generated_headers(tmp_path, name):
+    """The file name is printed into every generated file: it must not be able to inject code."""
+    path = tmp_path / name
+    path.write_text((SPECS / "paper.yaml").read_text())
+    with pytest.raises(SpecError, match="rename the file"):
+        load_spec(path)
