@@ -97,7 +97,9 @@ def _simulate(args: argparse.Namespace) -> int:
     from .results import format_result
     from .simulate import simulate
     tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol)) if v is not None}
-    result = simulate(args.plant, case=args.case, order=args.order, out=args.out, quiet=args.quiet,
+    spec = _load(args)
+    out = args.out if args.out is not None else Path("results") / spec.name
+    result = simulate(spec, case=args.case, order=args.order, out=out, quiet=args.quiet,
                       sample_period=args.sample_period, **tol)
     print(format_result(result))
     for line in result.messages():
