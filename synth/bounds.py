@@ -164,9 +164,10 @@ def format_bounds(b: Bounds) -> str:
               f"With sigma_min(L+B) = {b.sigma_min:.5f} (needs the whole graph):",
               f"  beta_i1(t) = {b.beta1.format()}",
               f"  beta_i(t)  = {b.beta.format()}",
-              f"  (with sigma_min rounded to {float(f'{b.sigma_min:.4g}'):g}, as papers print it: "
-              f"beta_i1(t) = {_rescaled(b.beta1, b.sigma_min).format()}, "
-              f"beta_i(t) = {_rescaled(b.beta1, b.sigma_min, b.beta2).format()})",
+              f"With sigma_min rounded to four digits, {float(f'{b.sigma_min:.4g}'):g} (the paper's Section IV "
+              "rounds it so):",
+              f"  beta_i1(t) = {_rescaled(b.beta1, b.sigma_min).format()}",
+              f"  beta_i(t)  = {_rescaled(b.beta1, b.sigma_min, b.beta2).format()}",
               "",
               f"Fully distributed, kappa = ((N-1)/N)^((N-1)/2)/(N^2+N-1) = {b.kappa:.5f}:",
               f"  beta_i1(t) = {b.beta1_distributed.format()}",
