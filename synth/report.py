@@ -98,7 +98,8 @@ def _display(lhs: str, rhs_terms: list[str]) -> str:
 
 def _terms(expr, names: dict) -> list[str]:
     printer = LatexPrinter({"symbol_names": names, "ln_notation": True})
-    expr = sp.sympify(expr, strict=True)  # numbers to SymPy; strings are refused
+    if not isinstance(expr, sp.Basic):  # a plain number (never a string)
+        expr = sp.Integer(expr) if isinstance(expr, int) else sp.Float(expr)
     if expr.is_Add:
         return [printer.doprint(t) for t in printer._as_ordered_terms(expr)]
     return [printer.doprint(expr)]
