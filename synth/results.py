@@ -70,12 +70,20 @@ def _write_case(case, agents, folder: Path) -> None:
             w.writerow([f"{v:.10g}" for v in row])
 
 
-def write_results(result, out: Path, *, figures: bool = True) -> list[Path]:
-    """Write every case of ``result`` into ``out`` atomically; returns the files written."""
+def check_out(out: Path) -> None:
+    """Refuse a target that holds anything but a previous run's results (before any work)."""
     out = Path(out)
     if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / "summary.json").exists())):
         raise OutputError(f"{out} exists and does not hold a previous simulation's results "
                           "(no summary.json); choose another --out")
+    if out.parent.exists() and not out.parent.is_dir():
+        raise OutputError(f"{out.parent} is not a folder; choose another --out")
+
+
+def write_results(result, out: Path, *, figures: bool = True) -> list[Path]:
+    """Write every case of ``result`` into ``out`` atomically; returns the files written."""
+    out = Path(out)
+    check_out(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:

@@ -104,10 +104,9 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`."""
     from tqdm import tqdm
 
-    from .simulate import Failure, SolverStats, _Run
+    from .simulate import Failure, SolverStats, _Run, check_sample_period
 
-    if not Ts > 0:
-        raise ValueError("the sample period must be positive")
+    check_sample_period(Ts)
     be = be if be is not None else CasadiBackend(law)
     L = cl.layout
     F, xi = _plant_integrator(cl, Ts)

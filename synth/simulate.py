@@ -17,6 +17,7 @@ reference the C is tested against.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +29,7 @@ import scipy.sparse as sps
 from scipy.integrate import BDF, LSODA, Radau
 
 from . import expr as ex
-from .law_backends import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED, CasadiBackend, LawBackend
+from .law_backends import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED, LawBackend
 from .bounds import Bounds, guaranteed_bounds
 from .closed_loop import ClosedLoop, build_closed_loop
 from .derive import DerivedLaw, derive
@@ -270,8 +271,7 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
     """Step an implicit scipy solver over [0, t_end], checking every accepted step."""
     from tqdm import tqdm
 
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    check_method(method)
     size = cl.layout.size
     jac = _Jacobian(cl, sparse=size > DENSE_LIMIT and method != "LSODA")
     nfev = [0]
@@ -427,19 +427,42 @@ def _design_of(plant: str | Path | PlantSpec | Design, order: int | None) -> Des
     return spec.at_order(order)
 
 
+BACKENDS = ("c", "casadi")
+
+
+def check_method(method: str) -> None:
+    if method not in METHODS:
+        raise SpecError(f"unknown method {method!r}; use one of {', '.join(METHODS)}", field="method")
+
+
+def check_backend(name: str | LawBackend) -> None:
+    if isinstance(name, str) and name not in BACKENDS:
+        raise SpecError(f"unknown backend {name!r}; use one of {', '.join(BACKENDS)}", field="--backend")
+
+
+def check_sample_period(Ts: float) -> None:
+    """Ts must be a positive, finite number of seconds (the controllers' period)."""
+    if not (math.isfinite(Ts) and Ts > 0):
+        raise SpecError(f"the sample period must be a positive number of seconds, not {Ts!r}",
+                        field="--sample-period")
+
+
+def check_tolerances(rtol: float, atol: float) -> None:
+    for name, v in (("--rtol", rtol), ("--atol", atol)):
+        if not (math.isfinite(v) and v > 0):
+            raise SpecError(f"the solver tolerance must be a positive number, not {v!r}", field=name)
+
+
 def make_backend(name: str | LawBackend, law: DerivedLaw, **options: Any) -> LawBackend | None:
     """``"casadi"`` (None: the vectorised CasADi closed loop), ``"c"`` (the generated C) or an
     object implementing the backend protocol."""
     if not isinstance(name, str):
         return name
+    check_backend(name)
     if name == "casadi":
         return None
-    if name == "casadi-agents":
-        return CasadiBackend(law)
-    if name == "c":
-        from .c_backend import CBackend
-        return CBackend(law, **options)
-    raise ValueError(f"unknown backend {name!r}; use 'c' or 'casadi'")
+    from .c_backend import CBackend
+    return CBackend(law, **options)
 
 
 def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: int | None = None,
@@ -455,6 +478,15 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
     ``summary.json`` are written there atomically. ``sample_period`` switches to the
     sampled-data view (:mod:`synth.sampled`): controllers stepped at that period, u held.
     """
+    # Every argument is checked before the (slow) derivation and integration.
+    check_tolerances(rtol, atol)
+    if sample_period is not None:
+        check_sample_period(sample_period)
+    check_method(method)
+    check_backend(backend)
+    if out is not None:
+        from .results import check_out
+        check_out(Path(out))
     design = _design_of(plant, order)
     if design.simulation is None:
         raise SpecError("the spec has no 'simulation:' section; add true theta, g and initial "
@@ -466,8 +498,6 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
             raise SpecError(f"no simulation case {case!r}; the spec has {', '.join(cases)}",
                             path=design.source, field="--case")
         cases = [case]
-    if not (rtol > 0 and atol > 0):
-        raise ValueError("rtol and atol must be positive")
     law = law if law is not None else derive(design)
     bounds = guaranteed_bounds(design)
     be = make_backend(backend, law, **(backend_options or {}))

@@ -175,3 +175,57 @@ def test_rewrite_replaces_previous_results(design, law, tmp_path):
     names = {p.name for p in out.iterdir()}
     assert "case2.npz" in names and "case1.npz" not in names
     assert [p.name for p in tmp_path.iterdir()] == ["res"]
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["--rtol", "0"], "--rtol"),
+    (["--rtol=-1e-6"], "--rtol"),
+    (["--atol", "0"], "--atol"),
+    (["--atol", "nan"], "--atol"),
+    (["--sample-period", "0"], "--sample-period"),
+    (["--sample-period=-1e-3"], "--sample-period"),
+    (["--sample-period", "inf"], "--sample-period"),
+    (["--sample-period", "nan"], "--sample-period"),
+])
+def test_cli_refuses_bad_simulation_arguments_before_any_work(argv, field, monkeypatch, capsys):
+    from synth import cli
+    import synth.simulate as sim
+
+    def no_work(*a, **k):
+        raise AssertionError("derived or integrated before checking the arguments")
+
+    monkeypatch.setattr(sim, "derive", no_work)
+    monkeypatch.setattr(sim, "build_closed_loop", no_work)
+    rc = cli.main(["simulate", "--plant", str(PAPER), "--quiet", *argv])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and err.startswith("synth: error:")
+    assert f"'{field}'" in err
+
+
+def test_cli_refuses_a_foreign_out_folder_before_integrating(tmp_path, monkeypatch, capsys):
+    from synth import cli
+    import synth.simulate as sim
+
+    def no_work(*a, **k):
+        raise AssertionError("integrated before checking --out")
+
+    monkeypatch.setattr(sim, "derive", no_work)
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    rc = cli.main(["simulate", "--plant", str(PAPER), "--quiet", "--out", str(foreign)])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "--out" in err
+    assert (foreign / "notes.txt").read_text() == "keep me"
+
+
+@pytest.mark.parametrize("kw, field", [({"method": "Euler"}, "method"),
+                                       ({"backend": "fortran"}, "--backend")])
+def test_unknown_method_or_backend_is_a_spec_error_before_any_work(design, kw, field, monkeypatch):
+    import synth.simulate as sim
+
+    monkeypatch.setattr(sim, "derive", lambda *a, **k: pytest.fail("derived before checking"))
+    with pytest.raises(SpecError) as exc:
+        simulate(design, quiet=True, **kw)
+    assert exc.value.field == field and "\n" not in str(exc.value)
