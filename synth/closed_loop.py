@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from . import expr as ex
-from .derive import DerivedLaw
+from .derive import DerivedLaw, saturate
 from .errors import SpecError
 from .spec import Case
 
@@ -136,8 +136,7 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
         y_nbr = ca.vertcat(*[s[L.yhat(j)] for j in a.neighbors]) if a.neighbors else ca.SX(0, 1)
         nu, zbar, zf = a.filter(t, yh, y_nbr)
         u, ubar, chi_dot, th_dot, _e, _alpha, zt = a.control(t, x, yh, th, chi, nu)
-        if design.u_max is not None:       # the generated C saturates u (only u) to |u| <= u_max
-            u = ca.fmin(ca.fmax(u, -design.u_max), design.u_max)
+        u = saturate(u, design.u_max)      # as the generated C: u only, |u| <= u_max
         theta, g = sim.agents[i].theta, case.g[i]
         xr = _plant_rows(law, i, x, t, u, theta, g)
         pr = _plant_rows(law, i, x, t, uin[i], theta, g)

@@ -274,6 +274,18 @@ def _filter_function(design: Design, a: Agent, name: str) -> ca.Function:
                        list(FILTER_OUTPUTS))
 
 
+def saturate(u, u_max: float | None):
+    """The actuator limit ``|u| <= u_max`` (``None``: no limit), exactly as the generated C
+    applies it: on u only, after the law's checks; ubar, chi' and thhat' keep the law's
+    values (the adaptation sees the unsaturated law). ``u`` is a float or CasADi SX/MX/DM;
+    a NaN stays NaN."""
+    if u_max is None:
+        return u
+    if isinstance(u, (ca.SX, ca.MX, ca.DM)):
+        return ca.fmin(ca.fmax(u, -u_max), u_max)
+    return float(min(max(u, -u_max), u_max)) if u == u else u
+
+
 def operation_count(f: ca.Function, output: str = "ubar") -> int:
     """Number of elementary operations needed for one output of ``f``."""
     args = f.sx_in()

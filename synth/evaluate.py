@@ -17,7 +17,7 @@ from typing import Any, Protocol, Sequence
 
 import numpy as np
 
-from .derive import AgentLaw, derive
+from .derive import AgentLaw, derive, saturate
 from .errors import SpecError
 from .spec import Design, PlantSpec
 
@@ -111,8 +111,10 @@ def _finite(*values: Any) -> bool:
     return all(math.isfinite(v) for val in values for v in _flat(val))
 
 
-def evaluate_with(backend: AgentBackend, law: AgentLaw, point: Point) -> dict[str, Any]:
-    """Evaluate filter then control with ``backend`` and apply the status rules."""
+def evaluate_with(backend: AgentBackend, law: AgentLaw, point: Point, *,
+                  u_max: float | None = None) -> dict[str, Any]:
+    """Evaluate filter then control with ``backend`` and apply the status rules and the
+    actuator limit ``|u| <= u_max`` (the design's; None: none), as the generated C does."""
     n, d = law.n, law.d
     zero = {"nu": 0.0, "u": 0.0, "ubar": 0.0, "chi_dot": 0.0, "theta_hat_dot": [0.0] * d,
             "e": [0.0] * n, "alpha": [0.0] * (n - 1)}
@@ -142,6 +144,7 @@ def evaluate_with(backend: AgentBackend, law: AgentLaw, point: Point) -> dict[st
                 theta_hat_dot=_flat(thd), e=_flat(e), alpha=_flat(alpha))
     if not _finite(*outs.values(), zbar):
         return record(STATUS_NONFINITE_OUTPUT, zbar, zf, zt)
+    outs["u"] = saturate(outs["u"], u_max)
     return record(STATUS_OK, zbar, zf, zt, **outs)
 
 
@@ -176,5 +179,5 @@ def evaluate(spec: PlantSpec | Design, agent: int, point: str | Path | dict, *, 
     else:
         from .sympy_law import derive_sympy_agent
         impl = derive_sympy_agent(design, agent - 1)
-    return evaluate_with(impl, a, pt)
+    return evaluate_with(impl, a, pt, u_max=design.u_max)
 

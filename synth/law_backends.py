@@ -13,12 +13,12 @@ outputs must not be used. ``CasadiBackend`` evaluates the derived CasADi Functio
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
 
-from .derive import DerivedLaw
+from .derive import DerivedLaw, saturate
 
 OK = 0
 PERFORMANCE_VIOLATED = 1
@@ -73,4 +73,4 @@ class CasadiBackend:
                 and np.all(np.isfinite(out.theta_hat_dot))):
             return ControlOut(0.0, 0.0, 0.0, np.zeros_like(out.theta_hat_dot), out.e, out.alpha, zt,
                               NONFINITE_OUTPUT)
-        return out
+        return replace(out, u=saturate(out.u, self.law.design.u_max))

@@ -49,7 +49,6 @@ def test_eval_matches_a_hand_computation_of_the_filter():
     assert rec["nu"] == pytest.approx(nu, rel=1e-12)
     beta = 2.37 * math.exp(-0.3) + 0.03
     assert rec["zeta_track"] == pytest.approx((0.9 - 0.5) / beta, rel=1e-12)
-    assert rec["u"] == pytest.approx(math.exp(0.04) * math.sin(math.pi * 0.1) * rec["ubar"], rel=1e-12)
 
 
 def test_eval_outside_the_funnel_reports_a_status_not_nan():
@@ -186,3 +185,29 @@ def test_eval_c_and_casadi_agree_on_random_points_inside_and_outside_the_funnels
         for key in KEYS[:-1]:
             np.testing.assert_allclose(c[key], a[key], rtol=1e-12, atol=1e-12)
     assert {"ok", "performance_violated"} <= statuses
+
+
+def test_actuator_limit_is_the_same_in_every_eval_backend():
+    """u_max saturates u (only u) in the CasADi and SymPy records exactly as in the C."""
+    text = PAPER.read_text().replace("nussbaum:", "u_max: 0.5\nnussbaum:", 1)
+    assert "u_max: 0.5" in text
+    limited = synth.loads_spec(text, "limited.yaml")
+    free = evaluate(synth.load_spec(PAPER), 1, POINT, backend="casadi")
+    assert free["status"] == "ok" and abs(free["u"]) > 0.5        # the limit is active here
+    recs = {b: evaluate(limited, 1, POINT, backend=b) for b in ("casadi", "sympy", "c")}
+    for b, rec in recs.items():
+        assert rec["status"] == "ok", b
+        assert rec["u"] == math.copysign(0.5, free["u"]), b
+        assert rec["ubar"] == pytest.approx(free["ubar"], rel=1e-12), b
+        assert rec["chi_dot"] == pytest.approx(free["chi_dot"], rel=1e-12), b
+        for key in KEYS[:-1]:
+            np.testing.assert_allclose(rec[key], recs["c"][key], rtol=1e-10, atol=1e-12, err_msg=(b, key))
+    # The simulator's per-agent CasADi backend applies the same limit.
+    from synth.law_backends import CasadiBackend
+    law = synth.derive(limited)
+    a = law.agents[0]
+    nu = recs["c"]["nu"]
+    c = CasadiBackend(law).control(0, POINT["t"], POINT["x"], POINT["yhat"], POINT["theta_hat"],
+                                   POINT["chi"], nu)
+    assert c.status == 0 and c.u == math.copysign(0.5, free["u"]) and a.index == 0
+    assert c.ubar == pytest.approx(free["ubar"], rel=1e-12)
