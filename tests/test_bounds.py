@@ -53,19 +53,36 @@ def test_distributed_variant_uses_kappa(paper):
     assert paper.beta_distributed.A == pytest.approx(paper.beta1_distributed.A + 2.37)
 
 
+def _graph(A: np.ndarray, pinned: int) -> np.ndarray:
+    b = np.zeros(len(A))
+    b[pinned] = 1
+    return np.diag(A.sum(1)) - A + np.diag(b)
+
+
 @pytest.mark.parametrize("N", [2, 3, 5, 8])
-def test_kappa_lower_bounds_sigma_min_on_random_graphs(N):
+def test_kappa_lower_bounds_sigma_min_on_random_undirected_01_graphs(N):
+    """kappa(N) <= sigma_min(L + B) for 0/1 weights on undirected graphs with one pinned agent."""
     rng = np.random.default_rng(N)
-    for _ in range(20):
-        A = (rng.random((N, N)) < 0.5).astype(float) * rng.uniform(0.5, 2, (N, N))
-        np.fill_diagonal(A, 0)
-        b = np.zeros(N)
-        b[rng.integers(N)] = 1
-        M = np.diag(A.sum(1)) - A + np.diag(b)
-        s = np.linalg.svd(M, compute_uv=False).min()
-        if s > 1e-9:                       # graphs without a spanning tree are singular
-            assert kappa(N) <= s + 1e-12 or A.max() > 1   # Hong's bound is for 0/1 weights
+    tested = 0
+    for _ in range(200):
+        A = np.triu((rng.random((N, N)) < rng.uniform(0.2, 0.9)).astype(float), 1)
+        A = A + A.T
+        s = np.linalg.svd(_graph(A, int(rng.integers(N))), compute_uv=False).min()
+        if s > 1e-9:                       # a part not connected to the pinned agent is singular
+            tested += 1
+            assert kappa(N) <= s, (A, s)
+    assert tested >= 100
     assert 0 < kappa(N) < 1
+
+
+def test_kappa_is_not_a_lower_bound_on_every_directed_graph():
+    """The paper's remark cites kappa for any graph with a spanning tree; for directed 0/1
+    graphs it can exceed sigma_min (here N = 4, leader -> 1 -> 4 -> 2 -> 3), so the
+    distributed variant of the bounds is only guaranteed on undirected graphs."""
+    A = np.array([[0, 1, 1, 1], [0, 0, 1, 1], [0, 1, 0, 0], [1, 1, 1, 0]], dtype=float)
+    s = np.linalg.svd(_graph(A, 0), compute_uv=False).min()
+    assert s == pytest.approx(0.026912438, rel=1e-6)
+    assert s < kappa(4) == pytest.approx((3 / 4) ** 1.5 / 19)
 
 
 def test_format_names_both_variants(paper):
@@ -105,9 +122,9 @@ def test_bound_holds_along_a_filter_chain_n3():
         sol = solve_ivp(rhs, (0, 8), [w[0], w[1]], max_step=0.01, rtol=1e-9, atol=1e-12)
         bound = b.omega_bar[1] * np.exp(-iota * sol.t) + rho.B / lam ** 2
         assert np.all(np.abs(sol.y[1]) <= bound + 1e-9)
-    # A worst-case input pushes |z| towards the bound at t = 0 exactly (|z(0)| = omegabar_2
-    # minus the decaying part), so a wrong recursion (e.g. a missing |omega_2(0)|) fails above.
-    assert abs(w[1]) <= b.omega_bar[1] + rho.B / lam ** 2
+    # omegabar_1 from its own definition, independently of the module's recursion.
+    assert b.omega_bar[0] == pytest.approx(abs(w[0]) + (rho.A) / (lam - iota))
+    assert rho.A == pytest.approx(2.0 - 0.03)
 
 
 def test_bounds_command_prints_the_papers_digits(capsys):

@@ -25,14 +25,18 @@ from synth.errors import GenerationError, OutputError, SpecError
 
 sys.path.insert(0, str(Path(__file__).parent))
 from codegen_points import random_points  # noqa: E402
+from test_float_precision import BOUND_SCALED_MAX  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"
 CHAIN = ROOT / "specs" / "bench_chain.yaml"
 POINTS = 1000
-# float C against the double CasADi law at |zeta| <= 0.9: measured worst elementwise error
-# 4e-3 relative (u of the paper agents, where N(chi) amplifies); asserted with margin.
-FLOAT_RTOL, FLOAT_ATOL = 1e-2, 1e-4
+# float C against the double CasADi law at |zeta| <= 0.9, inputs rounded to float for both:
+# the scaled error |f - d| / max(|d|, 1) of u, nu, theta_hat_dot and chi_dot is held to the
+# bounds of tests/test_float_precision.py (twice its measured max); the other outputs to twice
+# their measured max here (ubar 1.3e-5, the diagnostics and e, alpha below 1e-6).
+FLOAT_SCALED_MAX = {**BOUND_SCALED_MAX, "ubar": 3e-5, "zbar": 2e-6, "zeta_filter": 2e-6,
+                    "e": 2e-6, "alpha": 2e-6, "zeta_track": 2e-6}
 
 
 def _flat(v) -> np.ndarray:
@@ -79,7 +83,28 @@ def test_paper_float_matches_casadi_to_measured_bound(tmp_path):
     r = emit.generate(design, out=tmp_path / "paper_f", precision="float")
     module = load_wrapper(r.out_dir)
     assert module.PRECISION == "float"
-    _compare(design, module, FLOAT_RTOL, FLOAT_ATOL, 0.9, seed=30)
+    f32 = lambda v: np.asarray(v, dtype=np.float32).astype(float)  # noqa: E731
+    law = synth.derive(design)
+    worst = dict.fromkeys(FLOAT_SCALED_MAX, 0.0)
+    for a in law.agents:
+        agent = module.AGENTS[a.index]
+        for point in random_points(design, a, POINTS, 30 + a.index, 0.9):
+            t, yhat, y_nbr, x, th, chi = (f32(v) for v in point)
+            t, chi = float(t), float(chi)
+            f = agent.filter(t, yhat, y_nbr)
+            ref_f = [float(v) for v in a.filter(t, yhat, y_nbr)]
+            c = agent.control(t, x, yhat, th, chi, f)
+            ref_c = dict(zip(("u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "zeta_track"),
+                             a.control(t, x, yhat, th, chi, ref_f[0])))
+            pairs = {"nu": (f.nu, ref_f[0]), "zbar": (f.zbar, ref_f[1]), "zeta_filter": (f.zeta_filter, ref_f[2]),
+                     **{k: (getattr(c, k), ref_c[k]) for k in ref_c}}
+            for k, (got, want) in pairs.items():
+                got, want = _flat(got), _flat(want)
+                err = np.abs(got - want) / np.maximum(np.abs(want), 1.0)
+                worst[k] = max(worst[k], float(err.max()) if err.size else 0.0)
+    for k, bound in FLOAT_SCALED_MAX.items():
+        assert worst[k] <= bound, (k, worst[k], bound)
+    assert worst["u"] > 1e-9                 # computed in float, not silently in double
 
 
 def test_float_source_is_single_precision_throughout(tmp_path):

@@ -81,9 +81,17 @@ def test_outputs_written(study, design):
                       "rho", "beta1", "beta2", "beta", "t"):
                 assert k in z.files
             assert z["yhat"].shape == (len(z["t"]), 4)
-            np.testing.assert_allclose(z["delta"], z["yhat"] - z["y0"][:, None])
-            np.testing.assert_allclose(z["e"], z["eps"] + z["delta"], atol=1e-12)
-            np.testing.assert_allclose(z["beta"], z["beta1"] + z["beta2"])
+            # The stored signals against the stored states and the closed forms (leader sin t).
+            t = z["t"]
+            np.testing.assert_allclose(z["y0"], np.sin(t), atol=1e-12)
+            np.testing.assert_allclose(z["delta"], z["yhat_d"][:, :, 0] - np.sin(t)[:, None], atol=1e-12)
+            np.testing.assert_allclose(z["e"], z["x"][:, :, 0] - np.sin(t)[:, None], atol=1e-12)
+            np.testing.assert_allclose(z["eps"], z["x"][:, :, 0] - z["yhat_d"][:, :, 0], atol=1e-12)
+            # Eq. 42 + beta_2: sqrt(N) (omegabar e^-t + rho_inf/lambda) / sigma_min + 2.37 e^-t + 0.03.
+            b = r.bounds
+            beta1 = 2 * (b.omega_bar[-1] * np.exp(-t) + 0.03 / 2) / b.sigma_min
+            np.testing.assert_allclose(z["beta1"], beta1, rtol=1e-12)
+            np.testing.assert_allclose(z["beta"], beta1 + 2.37 * np.exp(-t) + 0.03, rtol=1e-12)
         header = (out / f"{case}.csv").read_text().splitlines()[0].split(",")
         assert header[:6] == ["t", "y0", "rho", "beta1", "beta2", "beta"]
         assert "u_agent4" in header and "thhat1_agent1" in header
