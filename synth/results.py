@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -24,9 +25,25 @@ PER_AGENT = ("yhat", "zbar", "delta", "nu", "eps", "e", "chi", "u")
 COMMON = ("y0", "rho", "beta1", "beta2", "beta")
 
 
+def _json_safe(v):
+    """NaN and +-inf (a run that blew up) become null: summary.json stays strict JSON."""
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
+
+
 def summary_dict(result) -> dict:
+    """The run as plain JSON values (non-finite numbers as None)."""
     b = result.bounds
-    return {
+    return _json_safe({
         "design": result.design,
         "sample_period": result.sample_period,
         "ok": result.ok,
@@ -43,7 +60,7 @@ def summary_dict(result) -> dict:
                 "agents": {a.agent: {k: v for k, v in asdict(a).items() if k != "agent"}
                            for a in c.summary},
             } for c in result.cases},
-    }
+    })
 
 
 def _write_case(case, agents, folder: Path) -> None:
@@ -94,7 +111,7 @@ def write_results(result, out: Path, *, figures: bool = True) -> list[Path]:
                 filter_figure(c, result.agents, tmp / f"{c.case}_filter.png")
                 controller_figure(c, result.agents, tmp / f"{c.case}_controller.png")
         with open(tmp / "summary.json", "w") as fh:
-            json.dump(summary_dict(result), fh, indent=2, allow_nan=True)
+            json.dump(summary_dict(result), fh, indent=2, allow_nan=False)
             fh.write("\n")
         os.chmod(tmp, 0o755)
         old = None

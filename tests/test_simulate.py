@@ -237,3 +237,22 @@ def test_unknown_method_or_backend_is_a_spec_error_before_any_work(design, kw, f
     with pytest.raises(SpecError) as exc:
         simulate(design, quiet=True, **kw)
     assert exc.value.field == field and "\n" not in str(exc.value)
+
+
+def test_summary_json_of_a_failed_run_is_strict_json(tmp_path):
+    """A run whose law overflowed has an infinite peak |u|: summary.json writes it as null."""
+    text = PAPER.read_text().replace("agent1: -0.5 - 0.1*sin(x1*x2)", "agent1: 0")
+    d = synth.loads_spec(text, "broken.yaml").at_order()
+    r = simulate(d, case="case1", quiet=True, horizon=3.0, backend="casadi", out=tmp_path / "res",
+                 figures=False)
+    assert not r.ok
+    peaks = [a.peak_u for a in r.cases[0].summary]
+    assert not all(np.isfinite(peaks))                  # the run did produce a non-finite value
+
+    def refuse(token):
+        raise AssertionError(f"summary.json holds {token}")
+
+    s = json.loads((tmp_path / "res" / "summary.json").read_text(), parse_constant=refuse)
+    case = s["cases"]["case1"]
+    assert case["ok"] is False and case["failure"]["agent"] == "agent1"
+    assert None in [a["peak_u"] for a in case["agents"].values()]
