@@ -211,3 +211,13 @@ def test_actuator_limit_is_the_same_in_every_eval_backend():
                                    POINT["chi"], nu)
     assert c.status == 0 and c.u == math.copysign(0.5, free["u"]) and a.index == 0
     assert c.ubar == pytest.approx(free["ubar"], rel=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["casadi", "c"])
+def test_point_errors_name_the_file_in_every_backend(tmp_path, capsys, backend):
+    p = tmp_path / "bad_point.json"
+    p.write_text(json.dumps(dict(POINT, x=[0.9])))
+    rc, _, err = run_cli(capsys, "eval", "--plant", str(PAPER), "--agent", "1", "--at", str(p),
+                         "--backend", backend)
+    assert rc == 2 and len(err.strip().splitlines()) == 1
+    assert "bad_point.json" in err and "'x'" in err

@@ -39,7 +39,7 @@ def evaluate_c(plant: str | Path | PlantSpec | Design, order: int | None, agent_
     if not 1 <= agent_index <= design.N:
         raise SpecError(f"agent {agent_index} does not exist; use 1..{design.N}", field="--agent")
     law = derive(design).agents[agent_index - 1]
-    pt = load_point(point, law)
+    pt = load_point(point, law, where=str(point) if not isinstance(point, dict) else "point")
     module = cached_wrapper(design)
     agent = module.AGENTS[agent_index - 1]
     fstatus, f = agent.filter_status(pt.t, pt.yhat, pt.y_nbr)
