@@ -162,8 +162,11 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                 break
             s[xi] = np.asarray(F(snap[xi], t, u)).ravel()
             if not np.all(np.isfinite(s)):
-                failure = Failure("non-finite state", None, t + Ts, "state",
-                                  f"non-finite state at t = {t + Ts:.6g} s (sample period {Ts:g} s)")
+                bad = int(np.flatnonzero(~np.isfinite(s))[0])
+                i = int(np.searchsorted(np.asarray(L.offset), bad, side="right") - 1)
+                failure = Failure("non-finite state", names[i], t + Ts, f"state[{bad}]",
+                                  f"non-finite state at t = {t + Ts:.6g} s: agent {names[i]}, "
+                                  f"state[{bad}] (sample period {Ts:g} s)")
                 break
             if (k + 1) % every == 0 or k == K - 1:
                 ts.append((k + 1) * Ts)

@@ -256,3 +256,21 @@ def test_summary_json_of_a_failed_run_is_strict_json(tmp_path):
     case = s["cases"]["case1"]
     assert case["ok"] is False and case["failure"]["agent"] == "agent1"
     assert None in [a["peak_u"] for a in case["agents"].values()]
+
+
+def test_sampled_non_finite_state_names_the_agent(design, law):
+    """A backend whose agent 2 commands an absurd u: the plant of agent 2 leaves double range."""
+    from synth.law_backends import CasadiBackend
+
+    class Runaway(CasadiBackend):
+        name = "runaway"
+
+        def control(self, i, *args):
+            out = super().control(i, *args)
+            return out if i != 1 else type(out)(**{**out.__dict__, "u": 1e300})
+
+    r = simulate(design, case="case1", quiet=True, law=law, horizon=0.01, sample_period=1e-3,
+                 backend=Runaway(law))
+    f = r.cases[0].failure
+    assert f is not None and f.kind == "non-finite state"
+    assert f.agent == "agent2" and "agent2" in f.message and f.signal.startswith("state[")
