@@ -32,6 +32,7 @@ import jinja2
 from . import __version__
 from .backends.c.api import ApiModel, api_model
 from .backends.c.config import PRECISIONS, precision as get_precision
+from .atomic import swap_into_place
 from .build import check_compiles
 from .derive import derive
 from .errors import GenerationError, OutputError, SpecError
@@ -211,29 +212,13 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
                 fh.write(text)
         if compile_check:
             check_compiles(tmp, f"{package.name}.c")
-        _swap_into_place(tmp, target)
+        swap_into_place(tmp, target)
     except OSError as exc:
         raise OutputError(f"cannot write {target}: {exc}") from None
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return GenerationResult(out_dir=target, files=tuple(package.files), manifest=package.manifest)
-
-
-def _swap_into_place(tmp: Path, target: Path) -> None:
-    """Rename ``tmp`` to ``target``; an existing target is moved aside first and restored on failure."""
-    if not target.exists():
-        os.rename(tmp, target)
-        return
-    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.synth-old-", dir=target.parent))
-    os.rmdir(old)
-    os.rename(target, old)
-    try:
-        os.rename(tmp, target)
-    except OSError:
-        os.rename(old, target)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
 
 
 # ----------------------------------------------------------------------------- entry points
@@ -260,33 +245,3 @@ def generate(plant_path: str | Path | PlantSpec | Design, order: int | None = No
     package = render(design, precision)
     target = Path(out) if out is not None else Path("generated") / design.name
     return write_package(package, target, force=force, compile_check=compile_check)
-
-
-def refresh_golden(root: str | Path = ".") -> list[GenerationResult]:
-    """Regenerate the committed golden folders under ``root`` (``make generate``)."""
-    root = Path(root)
-    return [generate(root / spec, order=order, out=root / out, force=True) for spec, order, out in GOLDEN]
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m synth.emit --refresh-golden [ROOT]``."""
-    import argparse
-    import sys
-
-    from .errors import SynthError
-    ap = argparse.ArgumentParser(prog="python -m synth.emit")
-    ap.add_argument("--refresh-golden", action="store_true", required=True,
-                    help="regenerate generated/paper and generated/bench_chain")
-    ap.add_argument("root", nargs="?", default=".", help="the project folder (default: .)")
-    args = ap.parse_args(argv)
-    try:
-        for r in refresh_golden(args.root):
-            print(f"wrote {len(r.files)} files to {r.out_dir}")
-    except SynthError as exc:
-        print(f"synth: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import swap_into_place
 from .errors import OutputError
 
 PER_AGENT = ("yhat", "zbar", "delta", "nu", "eps", "e", "chi", "u")
@@ -114,13 +115,10 @@ def write_results(result, out: Path, *, figures: bool = True) -> list[Path]:
             json.dump(summary_dict(result), fh, indent=2, allow_nan=False)
             fh.write("\n")
         os.chmod(tmp, 0o755)
-        old = None
-        if out.exists():
-            old = out.with_name(f".{out.name}.old-{os.getpid()}")
-            os.rename(out, old)
-        os.rename(tmp, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        swap_into_place(tmp, out)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise OutputError(f"cannot write {out}: {exc}") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -1,7 +1,7 @@
 """generated/ holds the committed output for specs/paper.yaml (n = 2) and bench_chain (n = 3).
 
 Regenerate both into a temporary folder and fail with a unified diff when generated/ is
-stale. Refresh with `make generate` (python -m synth.emit --refresh-golden).
+stale. Refresh with `make generate` (the synth CLI with --force).
 """
 
 from __future__ import annotations

@@ -274,3 +274,26 @@ def test_sampled_non_finite_state_names_the_agent(design, law):
     f = r.cases[0].failure
     assert f is not None and f.kind == "non-finite state"
     assert f.agent == "agent2" and "agent2" in f.message and f.signal.startswith("state[")
+
+
+def test_failed_swap_keeps_the_previous_results(design, law, tmp_path, monkeypatch):
+    import synth.atomic as atomic
+
+    out = tmp_path / "res"
+    simulate(design, case="case1", law=law, quiet=True, horizon=0.2, out=out, figures=False)
+    real = atomic.os.rename
+    calls = []
+
+    def rename(src, dst):
+        calls.append((src, dst))
+        if len(calls) == 2:                       # the new folder into place
+            raise OSError(28, "No space left on device")
+        return real(src, dst)
+
+    monkeypatch.setattr(atomic.os, "rename", rename)
+    with pytest.raises(OutputError, match="No space left"):
+        simulate(design, case="case2", law=law, quiet=True, horizon=0.2, out=out, figures=False)
+    monkeypatch.setattr(atomic.os, "rename", real)
+    assert len(calls) == 3                        # aside, into place (failed), restored
+    assert {p.name for p in out.iterdir()} >= {"case1.npz", "summary.json"}
+    assert [p.name for p in tmp_path.iterdir()] == ["res"]
