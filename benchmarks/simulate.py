@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 import synth  # noqa: E402
 from synth.closed_loop import build_closed_loop  # noqa: E402
-from synth.law_backends import CasadiBackend  # noqa: E402
+from synth.backends.casadi_law import CasadiBackend  # noqa: E402
 from synth.simulate import _BackendRhs, simulate  # noqa: E402
 
 
@@ -138,7 +138,7 @@ def main() -> None:
     design = synth.load_spec(ROOT / "specs" / "paper.yaml").at_order()
     law = synth.derive(design)
     try:
-        from synth.c_backend import CBackend  # noqa: F401
+        from synth.backends.c.runtime import CBackend  # noqa: F401
         backends = ["c", "casadi"]
     except ImportError:
         backends = ["casadi"]

@@ -17,16 +17,17 @@ from typing import Any, Protocol, Sequence
 
 import numpy as np
 
+from . import status
 from .derive import AgentLaw, derive, saturate
 from .errors import SpecError
 from .spec import Design, PlantSpec
 
 KEYS = ("nu", "u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "zbar", "zeta_filter",
         "zeta_track", "status")
-STATUS_OK = "ok"
-STATUS_PERFORMANCE = "performance_violated"
-STATUS_NONFINITE_INPUT = "nonfinite_input"
-STATUS_NONFINITE_OUTPUT = "nonfinite_output"
+STATUS_OK = status.NAMES[status.OK]
+STATUS_PERFORMANCE = status.NAMES[status.PERFORMANCE_VIOLATED]
+STATUS_NONFINITE_INPUT = status.NAMES[status.NONFINITE_INPUT]
+STATUS_NONFINITE_OUTPUT = status.NAMES[status.NONFINITE_OUTPUT]
 BACKENDS = ("casadi", "sympy", "c")
 
 

@@ -19,11 +19,9 @@ import time
 import casadi as ca
 import numpy as np
 
+from .backends.casadi_law import CasadiBackend
 from .closed_loop import ClosedLoop
-from .law_backends import OK, PERFORMANCE_VIOLATED, CasadiBackend
-
-
-_STATUS = {2: "a non-finite input", 3: "a non-finite output (the law overflowed)"}
+from .status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
 
 
 def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[ca.Function, np.ndarray]:
@@ -94,7 +92,7 @@ def _step_failure(name: str, st: int, t: float, Ts: float, zf: float, zt: float)
         sig, v = (("zeta_filter = zbar/rho", zf) if not abs(zf) < 1 else ("zeta_track = eps/beta_2", zt))
         return Failure("funnel left", name, t, sig, f"a performance funnel was left at t = {t:.6g} s: "
                        f"agent {name}, |{sig}| = {abs(v):.6g} (sample period {Ts:g} s)")
-    what = _STATUS.get(st, f"status {st}")
+    what = DESCRIPTIONS.get(st, f"status {st}")
     return Failure("backend", name, t, what, f"the controller of agent {name} reported {what} at "
                    f"t = {t:.6g} s (sample period {Ts:g} s)")
 

@@ -29,12 +29,13 @@ import scipy.sparse as sps
 from scipy.integrate import BDF, LSODA, Radau
 
 from . import expr as ex
-from .law_backends import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED, LawBackend
+from .backends.casadi_law import LawBackend
 from .bounds import Bounds, guaranteed_bounds
 from .closed_loop import ClosedLoop, build_closed_loop
 from .derive import DerivedLaw, derive
 from .errors import SpecError
 from .spec import Design, PlantSpec, load_spec
+from .status import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED
 
 METHODS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
 DENSE_LIMIT = 200          # states; above this the Jacobian is handed to scipy as sparse
@@ -356,7 +357,7 @@ def trajectory_signals(design: Design, law: DerivedLaw, cl: ClosedLoop, bounds: 
                        t: np.ndarray, y: np.ndarray, backend: LawBackend | None) -> dict[str, np.ndarray]:
     """Every plotted and summarised signal at the given times, from the backend's law."""
     L = cl.layout
-    N, n, T = L.N, L.n, len(t)
+    N, T = L.N, len(t)
     x = np.stack([y[:, L.x(i)] for i in range(N)], axis=1)          # (T, N, n)
     yh = np.stack([y[:, L.yhat(i)] for i in range(N)], axis=1)
     dmax = max(L.d)
@@ -461,7 +462,7 @@ def make_backend(name: str | LawBackend, law: DerivedLaw, **options: Any) -> Law
     check_backend(name)
     if name == "casadi":
         return None
-    from .c_backend import CBackend
+    from .backends.c.runtime import CBackend
     return CBackend(law, **options)
 
 

@@ -364,9 +364,6 @@ class StructuredLaw:
     ubar: sp.Symbol
     tau_n: tuple[sp.Symbol, ...]
 
-    def by_symbol(self) -> dict:
-        return {df.symbol: df for df in self.definitions}
-
 
 def base_latex_names(s: SympySymbols, i: int, neighbors: Sequence[int]) -> dict:
     """LaTeX names of the base symbols of agent i (1-based), in the paper's notation."""

@@ -102,7 +102,7 @@ def test_bench_chain_reports(n):
     for k in range(1, n + 1):
         assert f"### Step {k}:" in text
     assert f"### Step {n + 1}:" not in text
-    assert rf"\bar{{u}}_{{1}} =" in text
+    assert r"\bar{u}_{1} =" in text
     if n == 1:
         assert r"\bar{u}_{1} = - \alpha_{1,1} - \nu_{1}" in text
         assert r"\dot\chi_{1} = \mu_{1} e_{1,1} \bar u_{1}" in text

@@ -260,7 +260,7 @@ def test_summary_json_of_a_failed_run_is_strict_json(tmp_path):
 
 def test_sampled_non_finite_state_names_the_agent(design, law):
     """A backend whose agent 2 commands an absurd u: the plant of agent 2 leaves double range."""
-    from synth.law_backends import CasadiBackend
+    from synth.backends.casadi_law import CasadiBackend
 
     class Runaway(CasadiBackend):
         name = "runaway"

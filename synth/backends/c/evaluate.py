@@ -13,8 +13,7 @@ from typing import Any
 from ...cache import cached_wrapper
 from ...errors import GenerationError
 from ...spec import Design, PlantSpec, load_spec
-
-STATUS = {0: "ok", 1: "performance_violated", 2: "nonfinite_input", 3: "nonfinite_output"}
+from ...status import NAMES as STATUS
 
 
 def _design(plant: str | Path | PlantSpec | Design, order: int | None) -> Design:

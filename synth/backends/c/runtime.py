@@ -19,11 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .backends.python import load_wrapper
-from .cache import cached_folder
-from .derive import DerivedLaw
-from .errors import GenerationError
-from .law_backends import OK, ControlOut
+from ...cache import cached_folder
+from ...derive import DerivedLaw
+from ...errors import GenerationError
+from ...status import OK
+from ..casadi_law import ControlOut
+from ..python import load_wrapper
 
 
 class CBackend:
@@ -47,7 +48,7 @@ class CBackend:
         self._state = np.zeros(m.N_AGENTS, dtype=m.STATE_DTYPE)
         self._network = getattr(m, f"{law.design.name}_network_eval_status")
 
-    # -- the per-agent protocol (synth.law_backends.LawBackend)
+    # -- the per-agent protocol (synth.backends.casadi_law.LawBackend)
     def filter(self, i, t, yhat, y_nbr):
         st, f = self._agents[i].filter_status(t, yhat, y_nbr)
         return f.nu, f.zbar, f.zeta_filter, st

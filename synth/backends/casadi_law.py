@@ -7,7 +7,7 @@ Per agent i, a backend offers exactly the generated C API's two calls:
 
 ``status`` is 0 when the law is defined (|zeta| < 1 and finite); anything else means the
 outputs must not be used. ``CasadiBackend`` evaluates the derived CasADi Functions;
-``CBackend`` (:mod:`synth.c_backend`) calls the generated C through the generated wrapper.
+``CBackend`` (:mod:`synth.backends.c.runtime`) calls the generated C through the generated wrapper.
 """
 
 from __future__ import annotations
@@ -18,12 +18,8 @@ from typing import Protocol
 
 import numpy as np
 
-from .derive import DerivedLaw, saturate
-
-OK = 0
-PERFORMANCE_VIOLATED = 1
-NONFINITE = 2            # the generated C's NONFINITE_INPUT
-NONFINITE_OUTPUT = 3
+from ..derive import DerivedLaw, saturate
+from ..status import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED
 
 
 @dataclass(frozen=True)
