@@ -172,4 +172,10 @@ def format_bounds(b: Bounds) -> str:
               f"Fully distributed, kappa = ((N-1)/N)^((N-1)/2)/(N^2+N-1) = {b.kappa:.5f}:",
               f"  beta_i1(t) = {b.beta1_distributed.format()}",
               f"  beta_i(t)  = {b.beta_distributed.format()}"]
+    # Hong and Pan's kappa bounds sigma_min for undirected graphs; on some digraphs it does not.
+    if b.kappa > b.sigma_min:
+        lines.append(f"  warning: kappa > sigma_min(L+B) = {b.sigma_min:.5f} for this directed graph, so "
+                     "these distributed bounds are NOT guaranteed here")
+    else:
+        lines.append("  (kappa <= sigma_min(L+B) holds for this graph, so these bounds hold too)")
     return "\n".join(lines) + "\n"

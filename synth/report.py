@@ -92,7 +92,7 @@ def _display(lhs: str, rhs_terms: list[str]) -> str:
             cur = ""
         cur = f"{cur} {p}".strip()
     lines.append(cur)
-    body = f" \\\\\n  &\\quad ".join(lines)
+    body = " \\\\\n  &\\quad ".join(lines)
     return f"$$\n\\begin{{aligned}}\n{lhs} = {{}} & {body}\n\\end{{aligned}}\n$$\n"
 
 

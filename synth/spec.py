@@ -192,10 +192,6 @@ class PlantSpec:
     order_line: int | None = None
     y0_line: int | None = None
 
-    @property
-    def agent_names(self) -> tuple[str, ...]:
-        return tuple(a.name for a in self.agents)
-
     def at_order(self, order: int | None = None) -> Design:
         """Fix the order n (from the spec or ``order``) and check everything that depends on it."""
         return _resolve(self, order)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -133,3 +134,22 @@ def test_bounds_command_prints_the_papers_digits(capsys):
     out = capsys.readouterr().out
     assert "12.3610 exp(-t) + 0.0721" in out
     assert "12.3617 exp(-t) + 0.0722" in out and "14.7317 exp(-t) + 0.1022" in out
+
+
+def test_bounds_warns_when_kappa_exceeds_sigma_min(capsys, tmp_path):
+    """On this digraph sigma_min(L+B) = 0.0269 < kappa = 0.0342: the distributed bound is not guaranteed."""
+    text = PAPER.read_text()
+    head, rest = text.split("graph:", 1)
+    tail = re.sub(r"yhat0: \[[^]]*\]", "yhat0: [0, 1]", rest[rest.index("simulation:"):])  # z_i(0) = 0
+    edges = [("agent2", "agent1"), ("agent3", "agent1"), ("agent4", "agent1"), ("agent3", "agent2"),
+             ("agent4", "agent2"), ("agent2", "agent3"), ("agent1", "agent4"), ("agent2", "agent4"),
+             ("agent3", "agent4")]
+    graph = "graph:\n  edges:\n" + "".join(f"    - {{from: {a}, to: {b}}}\n" for a, b in edges)
+    graph += "  leader: {agent1: 1}\n"
+    spec = tmp_path / "digraph.yaml"
+    spec.write_text(head + graph + tail)
+    from synth.cli import main
+    assert main(["bounds", "--plant", str(spec)]) == 0
+    out = capsys.readouterr().out
+    assert "sigma_min(L+B) = 0.02691" in out
+    assert "NOT guaranteed" in out
