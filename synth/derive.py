@@ -28,7 +28,7 @@ from typing import Iterable
 import casadi as ca
 
 from . import expr as ex
-from .spec import Agent, Design, PlantSpec
+from .spec import Agent, Design, PlantSpec, as_design
 
 CONTROL_INPUTS = ("t", "x", "yhat", "theta_hat", "chi", "nu")
 CONTROL_OUTPUTS = ("u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "zeta_track")
@@ -78,9 +78,7 @@ class DerivedLaw:
 
 def derive(spec: PlantSpec | Design, order: int | None = None) -> DerivedLaw:
     """Derive the law of every agent of ``spec`` at order n (``order`` or the spec's own)."""
-    design = spec if isinstance(spec, Design) else spec.at_order(order)
-    if isinstance(spec, Design) and order is not None and order != spec.n:
-        raise ValueError(f"this Design is at order {spec.n}, not {order}")
+    design = as_design(spec, order)
     # Agents with the same regressors and gains share one control kernel, and agents with the
     # same in-weights, pinning and filter gain share one filter kernel: one C function each,
     # which keeps large networks cheap to derive and to compile.

@@ -35,8 +35,8 @@ from .backends.c.config import PRECISIONS, precision as get_precision
 from .atomic import swap_into_place
 from .build import check_compiles
 from .derive import derive
-from .errors import GenerationError, OutputError, SpecError
-from .spec import Design, PlantSpec, load_spec
+from .errors import GenerationError, OutputError
+from .spec import Design, PlantSpec, as_design
 
 MANIFEST = "manifest.json"
 # Folders the generated Makefile and Python create inside an output folder; they are
@@ -235,13 +235,7 @@ def generate(plant_path: str | Path | PlantSpec | Design, order: int | None = No
     """
     if precision not in PRECISIONS:
         raise GenerationError(f"unknown precision {precision!r}; use one of: {', '.join(PRECISIONS)}")
-    if isinstance(plant_path, Design):
-        if order is not None and order != plant_path.n:
-            raise SpecError(f"this design is at order {plant_path.n}, not {order}", field="--order")
-        design = plant_path
-    else:
-        spec = plant_path if isinstance(plant_path, PlantSpec) else load_spec(plant_path)
-        design = spec.at_order(order)
+    design = as_design(plant_path, order)
     package = render(design, precision)
     target = Path(out) if out is not None else Path("generated") / design.name
     return write_package(package, target, force=force, compile_check=compile_check)

@@ -20,7 +20,7 @@ import numpy as np
 from . import status
 from .derive import AgentLaw, derive, saturate
 from .errors import SpecError
-from .spec import Design, PlantSpec
+from .spec import Design, PlantSpec, as_design
 
 KEYS = ("nu", "u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "zbar", "zeta_filter",
         "zeta_track", "status")
@@ -163,7 +163,7 @@ class _CasadiBackend:
 def evaluate(spec: PlantSpec | Design, agent: int, point: str | Path | dict, *, order: int | None = None,
              backend: str = "casadi") -> dict[str, Any]:
     """``synth eval``: the law of agent ``agent`` (1-based) at ``point``."""
-    design = spec if isinstance(spec, Design) else spec.at_order(order)
+    design = as_design(spec, order)
     if backend not in BACKENDS:
         raise SpecError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}", field="--backend")
     if not 1 <= agent <= design.N:

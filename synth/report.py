@@ -24,7 +24,7 @@ from sympy.printing.latex import LatexPrinter
 from . import expr as ex
 from .derive import derive, operation_count
 from .errors import OutputError
-from .spec import Agent, Design, PlantSpec
+from .spec import Agent, Design, PlantSpec, as_design
 from .sympy_law import MAX_SYMPY_ORDER, Definition, filter_law, number, performance_t, structured_law
 
 LINE_CHARS = 420          # LaTeX characters per line of a broken display
@@ -34,7 +34,7 @@ WARN_MEDIAN_U = 1e6       # a median |u| above this is reported as a design warn
 def render_report(spec: Design | PlantSpec, order: int | None = None, *, samples: int = 200,
                   seed: int = 0) -> str:
     """The Markdown report of ``spec`` at order n (``order`` or the spec's own)."""
-    design = spec if isinstance(spec, Design) else spec.at_order(order)
+    design = as_design(spec, order)
     law = derive(design)
     parts = [_title(design), _parameters(design), _topology(design), _warnings(design, law, samples, seed),
              _sizes(design, law)]

@@ -34,7 +34,7 @@ from .bounds import Bounds, guaranteed_bounds
 from .closed_loop import ClosedLoop, build_closed_loop
 from .derive import DerivedLaw, derive
 from .errors import SpecError
-from .spec import Design, PlantSpec, load_spec
+from .spec import Design, PlantSpec, as_design
 from .status import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED
 
 METHODS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
@@ -419,15 +419,6 @@ def summarize(names, sig: dict[str, np.ndarray]) -> tuple[AgentSummary, ...]:
 
 # ----------------------------------------------------------------------------- entry point
 
-def _design_of(plant: str | Path | PlantSpec | Design, order: int | None) -> Design:
-    if isinstance(plant, Design):
-        if order is not None and order != plant.n:
-            raise SpecError(f"this design is at order {plant.n}, not {order}", field="--order")
-        return plant
-    spec = plant if isinstance(plant, PlantSpec) else load_spec(plant)
-    return spec.at_order(order)
-
-
 BACKENDS = ("c", "casadi")
 
 
@@ -488,7 +479,7 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
     if out is not None:
         from .results import check_out
         check_out(Path(out))
-    design = _design_of(plant, order)
+    design = as_design(plant, order)
     if design.simulation is None:
         raise SpecError("the spec has no 'simulation:' section; add true theta, g and initial "
                         "conditions to simulate it", path=design.source, field="simulation")

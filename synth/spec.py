@@ -672,6 +672,16 @@ def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx,
     return sim
 
 
+def as_design(plant: "str | Path | PlantSpec | Design", order: int | None = None) -> Design:
+    """A Design from a spec path, a PlantSpec or a Design, at ``order`` (or the spec's own)."""
+    if isinstance(plant, Design):
+        if order is not None and order != plant.n:
+            raise SpecError(f"this design is at order {plant.n}, not {order}", field="--order")
+        return plant
+    spec = plant if isinstance(plant, PlantSpec) else load_spec(plant)
+    return spec.at_order(order)
+
+
 def leader_derivatives(y0: ex.Expr, count: int):
     """SymPy expressions y0, y0', ..., y0^(count-1) as functions of the symbol t."""
     import sympy as sp

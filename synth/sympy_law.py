@@ -34,7 +34,7 @@ import sympy as sp
 
 from . import expr as ex
 from .errors import SynthError
-from .spec import Agent, Design, PlantSpec
+from .spec import Agent, Design, PlantSpec, as_design
 
 MAX_SYMPY_ORDER = 3
 
@@ -171,13 +171,6 @@ def _check_order(n: int) -> None:
     if n > MAX_SYMPY_ORDER:
         raise SympyOrderError(f"the SymPy derivation is for cross-checks at n <= {MAX_SYMPY_ORDER}; "
                               f"n = {n} is too large for it (use synth.derive, which handles any n)")
-
-
-def _design(spec: PlantSpec | Design, order: int | None) -> Design:
-    design = spec if isinstance(spec, Design) else spec.at_order(order)
-    if isinstance(spec, Design) and order is not None and order != spec.n:
-        raise ValueError(f"this Design is at order {spec.n}, not {order}")
-    return design
 
 
 def _phi(agent: Agent, s: SympySymbols) -> list[list[sp.Expr]]:
@@ -319,14 +312,14 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
 
 def derive_sympy(spec: PlantSpec | Design, order: int | None = None) -> tuple[SympyAgentLaw, ...]:
     """Derive every agent's law in SymPy (n <= 3 only; see :class:`SympyOrderError`)."""
-    design = _design(spec, order)
+    design = as_design(spec, order)
     _check_order(design.n)
     return tuple(_agent_law(design, a) for a in design.agents)
 
 
 def derive_sympy_agent(spec: PlantSpec | Design, agent: int, order: int | None = None) -> SympyAgentLaw:
     """The SymPy law of one agent (0-based ``agent``), without deriving the others."""
-    design = _design(spec, order)
+    design = as_design(spec, order)
     _check_order(design.n)
     if not 0 <= agent < design.N:
         raise IndexError(f"agent index {agent} is out of range 0..{design.N - 1}")

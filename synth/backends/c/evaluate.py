@@ -12,15 +12,8 @@ from typing import Any
 
 from ...cache import cached_wrapper
 from ...errors import GenerationError
-from ...spec import Design, PlantSpec, load_spec
+from ...spec import Design, PlantSpec, as_design
 from ...status import NAMES as STATUS
-
-
-def _design(plant: str | Path | PlantSpec | Design, order: int | None) -> Design:
-    if isinstance(plant, Design):
-        return plant
-    spec = plant if isinstance(plant, PlantSpec) else load_spec(plant)
-    return spec.at_order(order)
 
 
 def evaluate_c(plant: str | Path | PlantSpec | Design, order: int | None, agent_index: int,
@@ -34,7 +27,7 @@ def evaluate_c(plant: str | Path | PlantSpec | Design, order: int | None, agent_
     from ...derive import derive
     from ...errors import SpecError
     from ...evaluate import load_point
-    design = _design(plant, order)
+    design = as_design(plant, order)
     if not 1 <= agent_index <= design.N:
         raise SpecError(f"agent {agent_index} does not exist; use 1..{design.N}", field="--agent")
     law = derive(design).agents[agent_index - 1]
