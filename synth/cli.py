@@ -30,8 +30,11 @@ def _plant_args(p: argparse.ArgumentParser) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    top = argparse.ArgumentParser(prog="synth", description=__doc__.split("\n\n")[0],
-                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    usage = __doc__.split("\n\n")[1]
+    top = argparse.ArgumentParser(prog="synth", formatter_class=argparse.RawDescriptionHelpFormatter,
+                                  description="Derive, generate and simulate distributed adaptive "
+                                              "prescribed-performance controllers.",
+                                  epilog="commands:\n" + usage + "\n\nErrors in a spec exit with code 2.")
     sub = top.add_subparsers(dest="command", metavar="COMMAND")
 
     g = sub.add_parser("generate", help="generate C and a Python wrapper (the default command)")
