@@ -41,9 +41,9 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "benchmarks"
 sys.path.insert(0, str(ROOT))
 
-from synth.derive import derive  # noqa: E402
-from synth.emit import generate  # noqa: E402
-from synth.spec import load_spec  # noqa: E402
+from synth.law.derive import derive  # noqa: E402
+from synth.emit.package import generate  # noqa: E402
+from synth.spec.model import load_spec  # noqa: E402
 
 CC = os.environ.get("CC", "cc")
 CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
@@ -315,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
                   "| n | ns/call | instr/call (callgrind) | C source (bytes) | ops in ubar | "
                   "gcc -O2 compile (s) |",
                   "|---:|---:|---:|---:|---:|---:|"]
-        from synth.derive import operation_count
+        from synth.law.derive import operation_count
         chain_spec = load_spec(ROOT / "specs" / "bench_chain.yaml")
         for n in range(2, args.max_order + 1):
             d_ = chain_spec.at_order(n)

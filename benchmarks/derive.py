@@ -17,8 +17,8 @@ from pathlib import Path
 import sympy as sp
 
 import synth
-from synth import expr as ex
-from synth.derive import operation_count
+from synth.spec import expr as ex
+from synth.law.derive import operation_count
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "bench_chain.yaml"
 

@@ -25,9 +25,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import synth  # noqa: E402
-from synth.closed_loop import build_closed_loop  # noqa: E402
-from synth.backends.casadi_law import CasadiBackend  # noqa: E402
-from synth.simulate import _BackendRhs, simulate  # noqa: E402
+from synth.simulate.closed_loop import build_closed_loop  # noqa: E402
+from synth.simulate.adapters.casadi_law import CasadiBackend  # noqa: E402
+from synth.simulate.run import _BackendRhs, simulate  # noqa: E402
 
 
 class _OverBudget(Exception):
@@ -138,7 +138,7 @@ def main() -> None:
     design = synth.load_spec(ROOT / "specs" / "paper.yaml").at_order()
     law = synth.derive(design)
     try:
-        from synth.backends.c.runtime import CBackend  # noqa: F401
+        from synth.simulate.adapters.c_runtime import CBackend  # noqa: F401
         backends = ["c", "casadi"]
     except ImportError:
         backends = ["casadi"]

@@ -9,9 +9,9 @@ is a module with a typed, frozen hand-off. The public API:
 >>> law = synth.derive(spec)              # DerivedLaw, CasADi Functions per agent
 """
 
-from .derive import AgentLaw, DerivedLaw, derive
-from .errors import SpecError, SynthError, SynthRuntimeError
-from .spec import Design, PlantSpec, load_spec, loads_spec
+from synth.law.derive import AgentLaw, DerivedLaw, derive
+from synth.errors import SpecError, SynthError, SynthRuntimeError
+from synth.spec.model import Design, PlantSpec, load_spec, loads_spec
 
 __all__ = ["AgentLaw", "DerivedLaw", "Design", "PlantSpec", "SpecError", "SynthError",
            "SynthRuntimeError", "derive", "load_spec", "loads_spec"]

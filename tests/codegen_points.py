@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from synth.derive import AgentLaw
-from synth.spec import Design
+from synth.law.derive import AgentLaw
+from synth.spec.model import Design
 
 
 def random_points(design: Design, law: AgentLaw, count: int, seed: int, zeta_max: float = 0.95):

@@ -11,7 +11,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import synth
-from synth.bounds import format_bounds, guaranteed_bounds, initial_omega, kappa
+from synth.analysis.bounds import format_bounds, guaranteed_bounds, initial_omega, kappa
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"

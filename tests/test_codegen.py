@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 import synth
-from synth import emit
-from synth.backends.python import load_wrapper
+from synth.emit import package as emit
+from synth.emit.backends.python.loader import load_wrapper
 from synth.errors import GenerationError, OutputError, SpecError
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -146,8 +146,8 @@ def test_kernels_have_no_null_pointer_tests_and_read_no_empty_input():
 def test_sparse_kernel_outputs_are_refused():
     """The API relies on the kernel writing every entry of every output."""
     import casadi as ca
-    from synth.backends.c.config import precision
-    from synth.backends.c.kernels import print_kernels
+    from synth.emit.backends.c.config import precision
+    from synth.emit.backends.c.kernels import print_kernels
     x = ca.SX.sym("x", 2)
     f = ca.Function("control_k0", [x], [ca.vertcat(x[0], ca.SX(1, 1))])
     assert not f.sparsity_out(0).is_dense()
@@ -287,7 +287,7 @@ def test_colliding_agent_names_are_refused(tmp_path):
 
 
 def test_generated_makefile_builds_both_libraries(tmp_path):
-    from synth.build import make
+    from synth.emit.build import make
     r = emit.generate(CHAIN, order=2, out=tmp_path / "c")
     make(r.out_dir, "all")
     assert (r.out_dir / "build" / "libbench_chain.so").exists()

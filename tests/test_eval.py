@@ -11,7 +11,7 @@ import pytest
 
 import synth
 from synth.cli import main
-from synth.evaluate import KEYS, evaluate
+from synth.evaluate.dispatch import KEYS, evaluate
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
 PAPER = SPECS / "paper.yaml"
@@ -203,7 +203,7 @@ def test_actuator_limit_is_the_same_in_every_eval_backend():
         for key in KEYS[:-1]:
             np.testing.assert_allclose(rec[key], recs["c"][key], rtol=1e-10, atol=1e-12, err_msg=(b, key))
     # The simulator's per-agent CasADi backend applies the same limit.
-    from synth.backends.casadi_law import CasadiBackend
+    from synth.simulate.adapters.casadi_law import CasadiBackend
     law = synth.derive(limited)
     a = law.agents[0]
     nu = recs["c"]["nu"]

@@ -25,10 +25,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import synth.expr as ex
-import synth.yamlio as yamlio
+import synth.spec.expr as ex
+import synth.spec.yamlio as yamlio
 from synth.errors import ExpressionError, SpecError
-from synth.spec import load_spec, loads_spec
+from synth.spec.model import load_spec, loads_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 SPECS = ROOT / "specs"
@@ -398,8 +398,8 @@ def _pipeline():
     import synth
     design = load_spec(SPECS / "paper.yaml").at_order()
     synth.derive(design)
-    importlib.import_module("synth.report").render_report(design, samples=5)
-    importlib.import_module("synth.emit").render(design)
+    importlib.import_module("synth.analysis.report").render_report(design, samples=5)
+    importlib.import_module("synth.emit.package").render(design)
 
 
 @pytest.fixture(scope="module")

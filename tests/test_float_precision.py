@@ -50,7 +50,7 @@ def _f32(a):
 
 def measure(tmp: Path, points_per_agent: int = POINTS_PER_AGENT, seed: int = SEED) -> dict:
     """{output: (got_float, want_double) arrays} over the sampled points."""
-    from synth.backends.python import load_wrapper
+    from synth.emit.backends.python.loader import load_wrapper
 
     pkg = make_package(tmp, "paper", None, "float")
     m = load_wrapper(str(pkg.dir))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from synth import emit
+from synth.emit import package as emit
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 import synth
-from synth.derive import derive, tracking_law
-from synth.spec import loads_spec
+from synth.law.derive import derive, tracking_law
+from synth.spec.model import loads_spec
 
 SPECS = Path(__file__).resolve().parent.parent / "specs"
 POINTS = 150

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import synth
-from synth import expr as ex
+from synth.spec import expr as ex
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
 POINTS = 120

@@ -11,7 +11,7 @@ import pytest
 
 import synth
 from synth.errors import OutputError, SpecError
-from synth.simulate import simulate
+from synth.simulate.run import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"
@@ -197,7 +197,7 @@ def test_rewrite_replaces_previous_results(design, law, tmp_path):
 ])
 def test_cli_refuses_bad_simulation_arguments_before_any_work(argv, field, monkeypatch, capsys):
     from synth import cli
-    import synth.simulate as sim
+    import synth.simulate.run as sim
 
     def no_work(*a, **k):
         raise AssertionError("derived or integrated before checking the arguments")
@@ -213,7 +213,7 @@ def test_cli_refuses_bad_simulation_arguments_before_any_work(argv, field, monke
 
 def test_cli_refuses_a_foreign_out_folder_before_integrating(tmp_path, monkeypatch, capsys):
     from synth import cli
-    import synth.simulate as sim
+    import synth.simulate.run as sim
 
     def no_work(*a, **k):
         raise AssertionError("integrated before checking --out")
@@ -231,7 +231,7 @@ def test_cli_refuses_a_foreign_out_folder_before_integrating(tmp_path, monkeypat
 @pytest.mark.parametrize("kw, field", [({"method": "Euler"}, "method"),
                                        ({"backend": "fortran"}, "--backend")])
 def test_unknown_method_or_backend_is_a_spec_error_before_any_work(design, kw, field, monkeypatch):
-    import synth.simulate as sim
+    import synth.simulate.run as sim
 
     monkeypatch.setattr(sim, "derive", lambda *a, **k: pytest.fail("derived before checking"))
     with pytest.raises(SpecError) as exc:
@@ -260,7 +260,7 @@ def test_summary_json_of_a_failed_run_is_strict_json(tmp_path):
 
 def test_sampled_non_finite_state_names_the_agent(design, law):
     """A backend whose agent 2 commands an absurd u: the plant of agent 2 leaves double range."""
-    from synth.backends.casadi_law import CasadiBackend
+    from synth.simulate.adapters.casadi_law import CasadiBackend
 
     class Runaway(CasadiBackend):
         name = "runaway"

@@ -18,9 +18,9 @@ import pytest
 import yaml
 
 from synth.errors import ExpressionError, SpecError
-from synth.spec import load_spec, loads_spec
+from synth.spec.model import load_spec, loads_spec
 
-derive_mod = importlib.import_module("synth.derive")    # the module; synth.derive is the function
+derive_mod = importlib.import_module("synth.law.derive")    # the module; synth.derive is the function
 
 SPECS = Path(__file__).resolve().parent.parent / "specs"
 PAPER = yaml.safe_load((SPECS / "paper.yaml").read_text())
@@ -121,7 +121,7 @@ def test_bench_chain_loads_at_every_order(n):
     assert len(agent.phi) == n and all(len(row) == 2 for row in agent.phi)
     assert agent.phi_source[0] == ("sin(x1)", "x1**2")
     # the generic entry resolves x[k] to the state of step k
-    from synth.expr import free_symbols
+    from synth.spec.expr import free_symbols
     for k, row in enumerate(agent.phi[1:], start=2):
         assert free_symbols(row[0]) == {f"x{k}", "x1"} and free_symbols(row[1]) == {f"x{k}"}
 

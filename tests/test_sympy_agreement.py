@@ -13,8 +13,8 @@ import pytest
 import sympy as sp
 
 import synth
-from synth.derive import derive
-from synth.sympy_law import (SympyOrderError, derive_sympy, derive_sympy_agent, expand_structured,
+from synth.law.derive import derive
+from synth.law.sympy_law import (SympyOrderError, derive_sympy, derive_sympy_agent, expand_structured,
                              structured_law)
 
 SPECS = Path(__file__).resolve().parent.parent / "specs"

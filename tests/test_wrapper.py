@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 import synth
-from synth import emit
-from synth.backends.c.evaluate import evaluate_c
-from synth.backends.python import load_wrapper
+from synth.emit import package as emit
+from synth.evaluate.c_backend import evaluate_c
+from synth.emit.backends.python.loader import load_wrapper
 from synth.errors import SynthRuntimeError
-from synth.evaluate import evaluate
+from synth.evaluate.dispatch import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"

@@ -1,1 +1,0 @@
-"""Code-generation backends: one folder per target language (``c``, ``python``)."""

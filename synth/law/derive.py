@@ -1,0 +1,291 @@
+"""The adaptive backstepping law of the paper, derived in CasADi SX for any order n.
+
+Notation (paper, Table I, with the misprints corrected as in shared/NOTES.md):
+
+* ``yhat^(m)``: the filter states (eq. 1); ``nu``: the filter input, ``yhat^(n) = nu``.
+* ``beta^(j)``: the tracking performance function beta_2 and its derivatives; the law
+  treats them as independent inputs with d/dt beta^(j) = beta^(j+1).
+* ``zeta = eps / beta``, ``eps = x_1 - yhat``: the normalised tracking error.
+* ``e_1 = ln((1+zeta)/(1-zeta))``, ``mu = 2/(beta (1-zeta^2))``: the PPC transform.
+* ``alpha_k``: virtual controls; ``e_k = x_k - alpha_{k-1} - yhat^(k-1)``.
+* ``omega_k``: the regressor seen by step k; ``tau_k``: the tuning functions.
+* ``ubar``: the control before the Nussbaum gain; ``u = N(chi) ubar``,
+  ``chi' = e_n ubar`` (``mu e_1 ubar`` for n = 1), ``thhat' = Gamma tau_n``.
+
+Performance: every step takes exactly one reverse-mode gradient of alpha_{k-1}
+with respect to all its arguments and slices the partials out of it, and every
+expression is built on the shared SX graph of the previous steps. This keeps the
+growth of the law near 3x per order instead of the 10x of one derivative per
+variable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import comb
+from typing import Iterable
+
+import casadi as ca
+
+from synth.spec import expr as ex
+from synth.spec.model import Agent, Design, PlantSpec, as_design
+
+CONTROL_INPUTS = ("t", "x", "yhat", "theta_hat", "chi", "nu")
+CONTROL_OUTPUTS = ("u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "zeta_track")
+RAW_INPUTS = ("x", "yhat", "nu", "beta", "theta_hat", "chi")
+FILTER_INPUTS = ("t", "yhat", "y_nbr")
+FILTER_OUTPUTS = ("nu", "zbar", "zeta_filter")
+
+
+@dataclass(frozen=True)
+class AgentLaw:
+    """The derived law of one agent.
+
+    * ``filter``:  (t, yhat[n], y_nbr[m*n]) -> (nu, zbar, zeta_filter); y_nbr stacks the
+      filter states of the in-neighbours in the order of ``neighbors``.
+    * ``control``: (t, x[n], yhat[n], theta_hat[d], chi, nu) ->
+      (u, ubar, chi_dot, theta_hat_dot[d], e[n], alpha[n-1], zeta_track).
+    * ``control_raw``: the same law with beta^(0..n) as an input instead of t:
+      (x, yhat, nu, beta[n+1], theta_hat, chi) -> the outputs of ``control``.
+    """
+    index: int
+    name: str
+    n: int
+    d: int
+    neighbors: tuple[int, ...]
+    weights: tuple[float, ...]
+    b: float
+    c: tuple[float, ...]
+    gamma: tuple[tuple[float, ...], ...]
+    filter: ca.Function
+    control: ca.Function
+    control_raw: ca.Function
+
+
+@dataclass(frozen=True)
+class DerivedLaw:
+    """The whole network's law at order n: the hand-off to code generation.
+
+    Agents may share Function objects (kernels): compare ``AgentLaw.control.name()``.
+    """
+    design: Design
+    agents: tuple[AgentLaw, ...]
+
+    @property
+    def n(self) -> int:
+        return self.design.n
+
+
+def derive(spec: PlantSpec | Design, order: int | None = None) -> DerivedLaw:
+    """Derive the law of every agent of ``spec`` at order n (``order`` or the spec's own)."""
+    design = as_design(spec, order)
+    # Agents with the same regressors and gains share one control kernel, and agents with the
+    # same in-weights, pinning and filter gain share one filter kernel: one C function each,
+    # which keeps large networks cheap to derive and to compile.
+    controls: dict[tuple, tuple[ca.Function, ca.Function]] = {}
+    filters: dict[tuple, ca.Function] = {}
+    agents = []
+    for a in design.agents:
+        ckey = (a.d, a.phi_source, a.c, a.gamma)
+        if ckey not in controls:
+            controls[ckey] = _control_functions(design, a, f"control_k{len(controls)}")
+        weights = tuple(w for _, w in a.neighbors)
+        fkey = (weights, a.b, a.filter_c)
+        if fkey not in filters:
+            filters[fkey] = _filter_function(design, a, f"filter_k{len(filters)}")
+        control_raw, control = controls[ckey]
+        agents.append(AgentLaw(index=a.index, name=a.name, n=design.n, d=a.d,
+                               neighbors=tuple(j for j, _ in a.neighbors), weights=weights, b=a.b,
+                               c=a.c, gamma=a.gamma, filter=filters[fkey], control=control,
+                               control_raw=control_raw))
+    return DerivedLaw(design=design, agents=tuple(agents))
+
+
+# ----------------------------------------------------------------------------- tracking law
+
+@dataclass(frozen=True)
+class Symbols:
+    """The raw inputs of the tracking law."""
+    x: ca.SX
+    yhat: ca.SX
+    nu: ca.SX
+    beta: ca.SX
+    theta_hat: ca.SX
+    chi: ca.SX
+
+
+@dataclass(frozen=True)
+class TrackingLaw:
+    """Every intermediate quantity of the backstepping recursion, as SX on ``Symbols``."""
+    sym: Symbols
+    zeta: ca.SX
+    mu: ca.SX
+    e: list
+    alpha: list            # alpha_1..alpha_{n-1} (alpha_n is folded into ubar)
+    omega: list
+    tau: list
+    ubar: ca.SX
+    u: ca.SX
+    chi_dot: ca.SX
+    theta_hat_dot: ca.SX
+
+
+def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[float, ...],
+                 gamma: tuple[tuple[float, ...], ...], nussbaum: ex.Expr) -> TrackingLaw:
+    """Run the backstepping recursion of Table I (corrected) for one agent."""
+    x = ca.SX.sym("x", n)
+    yhat = ca.SX.sym("yhat", n)
+    nu = ca.SX.sym("nu")
+    beta = ca.SX.sym("beta", n + 1)
+    th = ca.SX.sym("theta_hat", d)
+    chi = ca.SX.sym("chi")
+    G = ca.DM(gamma)
+    env = {f"x{k + 1}": x[k] for k in range(n)}
+    phis = [ca.vertcat(*[ex.to_casadi(p, env) for p in row]) for row in phi]
+
+    # Step 1: the PPC transform of eps = x_1 - yhat. zeta, e_1 and mu enter the recursion as
+    # the symbols Z, E, M whose partials in (x_1, yhat, beta) are known in closed form:
+    # the gradients then never differentiate the logarithm, and one log and few divisions
+    # remain in the generated code. They are substituted back at the end.
+    Z, E, M = ca.SX.sym("zeta"), ca.SX.sym("e_1"), ca.SX.sym("mu")
+    inv_beta = 1 / beta[0]
+    e = [E]
+    alpha = [-c[0] * E / M - ca.dot(th, phis[0]) + Z * beta[1]]
+    omega = [phis[0]]
+    tau = [M * E * phis[0]]
+    dalpha_dth: list = []          # d alpha_{j}/d thhat, j = 1..k-2, for the cross terms
+
+    for k in range(2, n + 1):
+        a = alpha[-1]
+        # One reverse-mode gradient of alpha_{k-1} in all the variables it depends on.
+        wrt = ca.vertcat(x[: k - 1], yhat[: k - 1], beta[:k], th, Z, E, M)
+        grad = ca.gradient(a, wrt)
+        g_z, g_e, g_m = grad[-3], grad[-2], grad[-1]
+        # Chain rule through Z, E, M: dZ/dx_1 = 1/beta, dE/dx_1 = M, dM/dx_1 = M^2 Z, the
+        # yhat partials are their negatives, and d/dbeta = -Z d/dx_1 - (dM/dbeta|_Z = -M/beta).
+        s_x = g_z * inv_beta + g_e * M + g_m * M * M * Z
+        da_dx = [grad[j] for j in range(k - 1)]
+        da_dy = [grad[k - 1 + j] for j in range(k - 1)]
+        da_db = [grad[2 * (k - 1) + j] for j in range(k)]
+        da_dx[0] = da_dx[0] + s_x
+        da_dy[0] = da_dy[0] - s_x
+        da_db[0] = da_db[0] - Z * s_x - g_m * M * inv_beta
+        da_dx, da_dy, da_db = ca.vertcat(*da_dx), ca.vertcat(*da_dy), ca.vertcat(*da_db)
+        da_dth = grad[2 * (k - 1) + k: 2 * (k - 1) + k + d]
+
+        e_k = x[k - 1] - a - yhat[k - 1]
+        om = phis[k - 1]
+        for j in range(k - 1):
+            om = om - da_dx[j] * phis[j]
+        tau_k = tau[-1] + om * e_k
+        # d/dt alpha_{k-1} minus its theta and thhat parts: x_j' -> x_{j+1},
+        # yhat^(j)' = yhat^(j+1), beta^(j)' = beta^(j+1).
+        known = ca.dot(da_dx, x[1:k]) + ca.dot(da_dy, yhat[1:k]) + ca.dot(da_db, beta[1:k + 1])
+        couple = M * E if k == 2 else e[-1]
+        G_om = ca.mtimes(G, om)
+        cross = 0
+        for j in range(2, k):          # sum_{j=2}^{k-1} (d alpha_{j-1}/d thhat) Gamma omega_k e_j
+            cross = cross + ca.dot(dalpha_dth[j - 2], G_om) * e[j - 1]
+        alpha_k = (-c[k - 1] * e_k - couple - ca.dot(th, om) + known
+                   + ca.dot(da_dth, ca.mtimes(G, tau_k)) + cross)
+        e.append(e_k)
+        omega.append(om)
+        tau.append(tau_k)
+        alpha.append(alpha_k)
+        dalpha_dth.append(da_dth)
+
+    # ubar plays -alpha_n; yhat^(n) = nu enters e_n' with a minus sign.
+    ubar = -alpha[-1] - nu
+    N_chi = ex.to_casadi(nussbaum, {"chi": chi})
+    u = N_chi * ubar
+    chi_dot = (M * E if n == 1 else e[-1]) * ubar
+    theta_hat_dot = ca.mtimes(G, tau[-1])
+
+    zeta = (x[0] - yhat[0]) * inv_beta
+    values = [zeta, ca.log((1 + zeta) / (1 - zeta)), 2 / (beta[0] * (1 - zeta * zeta))]
+    flat = [Z, M, ubar, u, chi_dot, theta_hat_dot] + e + alpha[:-1] + omega + tau
+    flat = ca.substitute(flat, [Z, E, M], values)
+    zeta_s, mu_s, ubar, u, chi_dot, theta_hat_dot = flat[:6]
+    rest = flat[6:]
+    n_al = len(alpha) - 1
+    e_s, rest = rest[:n], rest[n:]
+    alpha_s, rest = rest[:n_al], rest[n_al:]
+    omega_s, tau_s = rest[:n], rest[n:]
+    sym = Symbols(x=x, yhat=yhat, nu=nu, beta=beta, theta_hat=th, chi=chi)
+    return TrackingLaw(sym=sym, zeta=zeta_s, mu=mu_s, e=e_s, alpha=alpha_s, omega=omega_s, tau=tau_s,
+                       ubar=ubar, u=u, chi_dot=chi_dot, theta_hat_dot=theta_hat_dot)
+
+
+def performance_derivatives(t: ca.SX, p0: float, pinf: float, iota: float, count: int) -> ca.SX:
+    """p(t), p'(t), ..., p^(count-1)(t) in closed form."""
+    decay = (p0 - pinf) * ca.exp(-iota * t)
+    return ca.vertcat(*[decay * (-iota) ** j + (pinf if j == 0 else 0) for j in range(count)])
+
+
+def _control_functions(design: Design, a: Agent, name: str) -> tuple[ca.Function, ca.Function]:
+    n = design.n
+    law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum)
+    s = law.sym
+    outs = [law.u, law.ubar, law.chi_dot, law.theta_hat_dot, ca.vertcat(*law.e),
+            ca.vertcat(*law.alpha) if law.alpha else ca.SX(0, 1), law.zeta]
+    raw = ca.Function(f"{name}_raw", [s.x, s.yhat, s.nu, s.beta, s.theta_hat, s.chi], outs,
+                      list(RAW_INPUTS), list(CONTROL_OUTPUTS))
+    t = ca.SX.sym("t")
+    beta_t = performance_derivatives(t, design.beta2.p0, design.beta2.pinf, design.iota, n + 1)
+    res = raw(s.x, s.yhat, s.nu, beta_t, s.theta_hat, s.chi)
+    control = ca.Function(name, [t, s.x, s.yhat, s.theta_hat, s.chi, s.nu], list(res),
+                          list(CONTROL_INPUTS), list(CONTROL_OUTPUTS))
+    return raw, control
+
+
+# ----------------------------------------------------------------------------- filter
+
+def leader_derivatives_casadi(t: ca.SX, y0: ex.Expr, count: int) -> list:
+    """y0, y0', ..., y0^(count-1) as SX in t, by repeated exact differentiation."""
+    out = [ex.to_casadi(y0, {"t": t})]
+    for _ in range(count - 1):
+        out.append(ca.gradient(out[-1], t))
+    return out
+
+
+def _filter_function(design: Design, a: Agent, name: str) -> ca.Function:
+    """The distributed filter input nu_i (eqs. 3, 4, 7)."""
+    n = design.n
+    t = ca.SX.sym("t")
+    yh = ca.SX.sym("yhat", n)
+    m = len(a.neighbors)
+    ynb = ca.SX.sym("y_nbr", m * n)
+    y0 = leader_derivatives_casadi(t, design.y0, n) if a.b else None
+    z = []
+    for k in range(n):
+        zk = 0
+        for slot, (_, w) in enumerate(a.neighbors):
+            zk = zk + w * (yh[k] - ynb[slot * n + k])
+        if a.b:
+            zk = zk + a.b * (yh[k] - y0[k])
+        z.append(zk)
+    zbar = sum(comb(n - 1, k) * design.lam ** k * z[n - 1 - k] for k in range(n))
+    rho = performance_derivatives(t, design.rho.p0, design.rho.pinf, design.iota, 1)[0]
+    zf = zbar / rho
+    nu = -(a.filter_c / rho) * (1 - zf ** 2) * ca.log((1 + zf) / (1 - zf))
+    return ca.Function(name, [t, yh, ynb], [nu, zbar, zf], list(FILTER_INPUTS),
+                       list(FILTER_OUTPUTS))
+
+
+def saturate(u, u_max: float | None):
+    """The actuator limit ``|u| <= u_max`` (``None``: no limit), exactly as the generated C
+    applies it: on u only, after the law's checks; ubar, chi' and thhat' keep the law's
+    values (the adaptation sees the unsaturated law). ``u`` is a float or CasADi SX/MX/DM;
+    a NaN stays NaN."""
+    if u_max is None:
+        return u
+    if isinstance(u, (ca.SX, ca.MX, ca.DM)):
+        return ca.fmin(ca.fmax(u, -u_max), u_max)
+    return float(min(max(u, -u_max), u_max)) if u == u else u
+
+
+def operation_count(f: ca.Function, output: str = "ubar") -> int:
+    """Number of elementary operations needed for one output of ``f``."""
+    args = f.sx_in()
+    g = ca.Function("g", args, [f.call(args)[f.index_out(output)]])
+    return int(g.n_instructions() - g.nnz_in() - g.nnz_out())

@@ -1,0 +1,114 @@
+"""The generated C as the simulator's law backend: the code that ships is the code simulated.
+
+:class:`CBackend` renders the design exactly as ``synth --plant P`` would
+(:func:`synth.emit.render`: the same bytes), writes it once into a cache folder keyed by
+the hash of those bytes, and loads the generated Python wrapper from there; the wrapper
+builds the shared library with the generated Makefile on first use. Every value the
+simulator takes from this backend goes through the wrapper's functions:
+
+* ``filter``/``control``/``step``: the per-agent entry points (``AGENTS[i].*_status``);
+* ``network``: ``<name>_network_eval``, every agent in one call, used by the right-hand
+  side because one ctypes call per step costs far less than 2 N of them.
+
+The package comes from :mod:`synth.cache`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from synth.emit.cache import cached_folder
+from synth.law.derive import DerivedLaw
+from synth.errors import GenerationError
+from synth.status import OK
+from synth.simulate.adapters.casadi_law import ControlOut
+from synth.emit.backends.python.loader import load_wrapper
+
+
+class CBackend:
+    """The law through the generated C wrapper (double precision unless told otherwise)."""
+    name = "c"
+
+    def __init__(self, law: DerivedLaw, package: str | Path | None = None,
+                 precision: str = "double") -> None:
+        self.law = law
+        self.folder = Path(package) if package is not None else cached_folder(law.design, precision)
+        self.mod = load_wrapper(self.folder)
+        m = self.mod
+        if m.N != law.n or m.N_AGENTS != len(law.agents):
+            raise GenerationError(f"{self.folder} holds a package for n = {m.N} and {m.N_AGENTS} agents, "
+                                  f"not n = {law.n} and {len(law.agents)}; regenerate it")
+        for a, w in zip(law.agents, m.AGENTS):
+            if tuple(w.neighbors) != tuple(a.neighbors) or w.d != a.d:
+                raise GenerationError(f"{self.folder}: agent {a.name} has other neighbours or d; regenerate it")
+        m.library()                                 # build now, not inside the first step
+        self._agents = m.AGENTS
+        self._state = np.zeros(m.N_AGENTS, dtype=m.STATE_DTYPE)
+        self._network = getattr(m, f"{law.design.name}_network_eval_status")
+
+    # -- the per-agent protocol (synth.backends.casadi_law.LawBackend)
+    def filter(self, i, t, yhat, y_nbr):
+        st, f = self._agents[i].filter_status(t, yhat, y_nbr)
+        return f.nu, f.zbar, f.zeta_filter, st
+
+    def control(self, i, t, x, yhat, theta_hat, chi, nu):
+        st, c = self._agents[i].control_status(t, x, yhat, theta_hat, chi, float(nu))
+        return ControlOut(c.u, c.ubar, c.chi_dot, c.theta_hat_dot, c.e, c.alpha, c.zeta_track, st)
+
+    def step(self, i, t, dt, x, y_nbr, yhat, theta_hat, chi):
+        """One controller sample (RK4 in C, x and y_nbr held): (status, StepResult)."""
+        return self._agents[i].step_status(t, dt, x, y_nbr, yhat, theta_hat, chi)
+
+    # -- one sample of every agent's generated step, with preallocated ctypes arguments
+    def _prepare_steps(self) -> None:
+        import ctypes
+        m, lib = self.mod, self.mod.library()
+        N, n = m.N_AGENTS, m.N
+        self._sx = np.zeros((N, n))
+        self._sst = np.zeros(N, dtype=m.STATE_DTYPE)
+        self._sout = np.zeros(N, dtype=m.CONTROL_DTYPE)
+        self._snb = [np.zeros(len(a.neighbors) * n) for a in self._agents]
+        self._snb_rows = [np.asarray(a.neighbors, dtype=int) for a in self._agents]
+        p_real = ctypes.POINTER(m.real)
+        self._sargs = []
+        for i, a in enumerate(self._agents):
+            self._sargs.append((
+                getattr(lib, a.c_name + "_step"),
+                self._sx[i].ctypes.data_as(p_real),
+                self._snb[i].ctypes.data_as(p_real) if self._snb[i].size else None,
+                ctypes.cast(self._sst.ctypes.data + i * m.STATE_DTYPE.itemsize, ctypes.POINTER(m.State)),
+                ctypes.cast(self._sout.ctypes.data + i * m.CONTROL_DTYPE.itemsize, ctypes.POINTER(m.ControlOut))))
+
+    def step_network(self, t: float, dt: float, x, yhat, theta_hat, chi):
+        """Every agent's ``<name>_<agent>_step(t, dt, ...)`` on the network's states at t
+        (synchronous: all neighbour states are read before any agent advances).
+        Returns (status[N], u[N], yhat, theta_hat (N x d_max), chi, zeta_filter, zeta_track)."""
+        if not hasattr(self, "_sargs"):
+            self._prepare_steps()
+        self._sx[:] = x
+        st = self._sst
+        st["yhat"] = yhat
+        st["theta_hat"] = theta_hat
+        st["chi"] = chi
+        for buf, rows in zip(self._snb, self._snb_rows):
+            if buf.size:
+                buf[:] = yhat[rows].ravel()
+        status = np.array([fn(t, dt, xp, nb, sp, op) for fn, xp, nb, sp, op in self._sargs])
+        out = self._sout
+        return (status, out["u"].copy(), st["yhat"].copy(), st["theta_hat"].copy(), st["chi"].copy(),
+                out["zeta_filter"].copy(), out["zeta_track"].copy())
+
+    # -- the whole network in one call
+    def network(self, t: float, x: np.ndarray, yhat: np.ndarray, theta_hat: np.ndarray, chi: np.ndarray):
+        """``<name>_network_eval``: x and yhat (N x n), theta_hat (N x d_max), chi (N).
+        Returns (first non-OK status or OK, NetworkResult)."""
+        st = self._state
+        st["yhat"] = yhat
+        st["theta_hat"] = theta_hat
+        st["chi"] = chi
+        return self._network(t, x, st)
+
+
+__all__ = ["CBackend", "OK"]

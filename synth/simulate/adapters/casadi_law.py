@@ -1,0 +1,72 @@
+"""Where the simulator gets the law from: a small per-agent protocol and its backends.
+
+Per agent i, a backend offers exactly the generated C API's two calls:
+
+* ``filter(i, t, yhat[n], y_nbr[m n]) -> (nu, zbar, zeta_filter, status)``
+* ``control(i, t, x[n], yhat[n], theta_hat[d], chi, nu) -> ControlOut``
+
+``status`` is 0 when the law is defined (|zeta| < 1 and finite); anything else means the
+outputs must not be used. ``CasadiBackend`` evaluates the derived CasADi Functions;
+``CBackend`` (:mod:`synth.backends.c.runtime`) calls the generated C through the generated wrapper.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Protocol
+
+import numpy as np
+
+from synth.law.derive import DerivedLaw, saturate
+from synth.status import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED
+
+
+@dataclass(frozen=True)
+class ControlOut:
+    u: float
+    ubar: float
+    chi_dot: float
+    theta_hat_dot: np.ndarray
+    e: np.ndarray
+    alpha: np.ndarray
+    zeta_track: float
+    status: int
+
+
+class LawBackend(Protocol):
+    name: str
+
+    def filter(self, i: int, t: float, yhat: np.ndarray, y_nbr: np.ndarray
+               ) -> tuple[float, float, float, int]: ...
+
+    def control(self, i: int, t: float, x: np.ndarray, yhat: np.ndarray, theta_hat: np.ndarray,
+                chi: float, nu: float) -> ControlOut: ...
+
+
+class CasadiBackend:
+    """The derived CasADi Functions, agent by agent (the reference for the generated C)."""
+    name = "casadi"
+
+    def __init__(self, law: DerivedLaw) -> None:
+        self.law = law
+
+    def filter(self, i, t, yhat, y_nbr):
+        nu, zbar, zf = (float(v) for v in self.law.agents[i].filter(t, yhat, y_nbr))
+        if not abs(zf) < 1:
+            return 0.0, zbar, zf, PERFORMANCE_VIOLATED
+        return nu, zbar, zf, OK if math.isfinite(nu) else NONFINITE_OUTPUT
+
+    def control(self, i, t, x, yhat, theta_hat, chi, nu):
+        u, ubar, chid, thd, e, alpha, zt = self.law.agents[i].control(t, x, yhat, theta_hat, chi, nu)
+        zt = float(zt)
+        out = ControlOut(float(u), float(ubar), float(chid), np.asarray(thd).ravel(),
+                         np.asarray(e).ravel(), np.asarray(alpha).ravel(), zt, OK)
+        if not abs(zt) < 1:
+            return ControlOut(0.0, 0.0, 0.0, np.zeros_like(out.theta_hat_dot), out.e, out.alpha, zt,
+                              PERFORMANCE_VIOLATED)
+        if not (math.isfinite(out.u) and math.isfinite(out.chi_dot)
+                and np.all(np.isfinite(out.theta_hat_dot))):
+            return ControlOut(0.0, 0.0, 0.0, np.zeros_like(out.theta_hat_dot), out.e, out.alpha, zt,
+                              NONFINITE_OUTPUT)
+        return replace(out, u=saturate(out.u, self.law.design.u_max))

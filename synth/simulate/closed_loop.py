@@ -1,0 +1,169 @@
+"""The networked closed loop as CasADi Functions: right-hand side, sparse Jacobian, monitors.
+
+State layout, agent by agent: s_i = [x_i (n), yhat_i..yhat_i^(n-1) (n), thhat_i (d_i), chi_i].
+The closed loop (paper eq. 15 with the law of eq. 7 and Table I):
+
+* plant:  x_k' = x_{k+1} + theta^T phi_k(x_1..x_k) (k < n),  x_n' = g(x, t) u + theta^T phi_n(x)
+* filter: yhat^(m)' = yhat^(m+1) (m < n-1),  yhat^(n-1)' = nu
+* law:    thhat' = Gamma tau_n,  chi' = e_n ubar
+
+The agents' law Functions from :mod:`synth.derive` are called on SX and so inlined: the
+whole network is one SX graph whose Jacobian CasADi builds with graph colouring, sparse, in
+time and memory that grow with the number of agents plus edges. The Functions are evaluated
+by CasADi's virtual machine; their cost per call is small next to scipy's per-step overhead
+for the paper's network (see benchmarks/simulate.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from synth.spec import expr as ex
+from synth.law.derive import DerivedLaw, saturate
+from synth.errors import SpecError
+from synth.spec.model import Case
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where agent i's pieces sit in the stacked state vector."""
+    n: int
+    d: tuple[int, ...]
+    offset: tuple[int, ...]
+    size: int
+
+    @classmethod
+    def of(cls, law: DerivedLaw) -> "Layout":
+        n = law.n
+        offs, pos = [], 0
+        for a in law.agents:
+            offs.append(pos)
+            pos += 2 * n + a.d + 1
+        return cls(n=n, d=tuple(a.d for a in law.agents), offset=tuple(offs), size=pos)
+
+    @property
+    def N(self) -> int:
+        return len(self.d)
+
+    def x(self, i: int) -> slice:
+        o = self.offset[i]
+        return slice(o, o + self.n)
+
+    def yhat(self, i: int) -> slice:
+        o = self.offset[i] + self.n
+        return slice(o, o + self.n)
+
+    def theta_hat(self, i: int) -> slice:
+        o = self.offset[i] + 2 * self.n
+        return slice(o, o + self.d[i])
+
+    def chi(self, i: int) -> int:
+        return self.offset[i] + 2 * self.n + self.d[i]
+
+    def index_arrays(self) -> dict[str, np.ndarray]:
+        """Index arrays that gather x, yhat (N x n), theta_hat (N x d_max; -1 pads agents
+        with d_i < d_max) and chi (N) out of a state vector."""
+        th = np.full((self.N, max(self.d)), -1, dtype=int)
+        for i in range(self.N):
+            th[i, :self.d[i]] = np.arange(self.theta_hat(i).start, self.theta_hat(i).stop)
+        return {"x": np.array([np.arange(self.n) + o for o in self.offset]),
+                "yhat": np.array([np.arange(self.n) + o + self.n for o in self.offset]),
+                "theta_hat": th,
+                "chi": np.array([self.chi(i) for i in range(self.N)])}
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """CasADi Functions of the closed loop of one simulation case.
+
+    * ``rhs(t, s) -> s'`` and ``jac(t, s) -> ds'/ds`` (sparse);
+    * ``plant(t, s, u[N]) -> s'`` with the law's outputs replaced by inputs: only the plant rows
+      (x') are filled, for a backend that computes the law elsewhere (the generated C);
+    * ``monitor(t, s) -> (zeta_filter[N], zeta_track[N])``: the funnel coordinates;
+    * ``signals(t, s) -> (nu, zbar, zeta_filter, u, ubar, chi_dot, zeta_track)``, each [N].
+    """
+    layout: Layout
+    rhs: ca.Function
+    jac: ca.Function
+    plant: ca.Function
+    monitor: ca.Function
+    signals: ca.Function
+    x0: np.ndarray
+
+
+def _plant_rows(law: DerivedLaw, i: int, x: ca.SX, t: ca.SX, u: ca.SX, theta, g: ex.Expr) -> list:
+    a = law.design.agents[i]
+    n = law.n
+    env = {f"x{k + 1}": x[k] for k in range(n)}
+    th = ca.DM(list(theta))
+    rows = []
+    for k in range(n):
+        phi = ca.vertcat(*[ex.to_casadi(p, env) for p in a.phi[k]])
+        drift = ca.dot(th, phi)
+        if k < n - 1:
+            rows.append(x[k + 1] + drift)
+        else:
+            gk = ex.to_casadi(g, {**env, "t": t})
+            rows.append(gk * u + drift)
+    return rows
+
+
+def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
+    """Assemble the closed loop of ``law`` under simulation case ``case``."""
+    design = law.design
+    sim = design.simulation
+    if sim is None:
+        raise SpecError("the spec has no 'simulation:' section; add true theta, g and initial "
+                        "conditions to simulate it", path=design.source, field="simulation")
+    if isinstance(case, str):
+        by_name = {c.name: c for c in sim.cases}
+        if case not in by_name:
+            raise SpecError(f"no simulation case {case!r}; the spec has {', '.join(by_name)}",
+                            path=design.source, field="simulation.cases")
+        case = by_name[case]
+    L = Layout.of(law)
+    n = law.n
+    t = ca.SX.sym("t")
+    s = ca.SX.sym("s", L.size)
+    uin = ca.SX.sym("u", L.N)
+    rows, plant_rows = [None] * L.size, [ca.SX(0)] * L.size
+    sig = {k: [] for k in ("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt")}
+    for i, a in enumerate(law.agents):
+        x, yh, th, chi = s[L.x(i)], s[L.yhat(i)], s[L.theta_hat(i)], s[L.chi(i)]
+        y_nbr = ca.vertcat(*[s[L.yhat(j)] for j in a.neighbors]) if a.neighbors else ca.SX(0, 1)
+        nu, zbar, zf = a.filter(t, yh, y_nbr)
+        u, ubar, chi_dot, th_dot, _e, _alpha, zt = a.control(t, x, yh, th, chi, nu)
+        u = saturate(u, design.u_max)      # as the generated C: u only, |u| <= u_max
+        theta, g = sim.agents[i].theta, case.g[i]
+        xr = _plant_rows(law, i, x, t, u, theta, g)
+        pr = _plant_rows(law, i, x, t, uin[i], theta, g)
+        o = L.offset[i]
+        for k in range(n):
+            rows[o + k] = xr[k]
+            plant_rows[o + k] = pr[k]
+            rows[o + n + k] = yh[k + 1] if k < n - 1 else nu
+        for k in range(a.d):
+            rows[L.theta_hat(i).start + k] = th_dot[k]
+        rows[L.chi(i)] = chi_dot
+        for key, val in zip(("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt"),
+                            (nu, zbar, zf, u, ubar, chi_dot, zt)):
+            sig[key].append(val)
+    f = ca.vertcat(*rows)
+    rhs = ca.Function("cl_rhs", [t, s], [f], ["t", "s"], ["sdot"])
+    jac = ca.Function("cl_jac", [t, s], [ca.jacobian(f, s)], ["t", "s"], ["J"])
+    plant = ca.Function("cl_plant", [t, s, uin], [ca.vertcat(*plant_rows)], ["t", "s", "u"], ["sdot"])
+    monitor = ca.Function("cl_monitor", [t, s], [ca.vertcat(*sig["zf"]), ca.vertcat(*sig["zt"])],
+                          ["t", "s"], ["zeta_filter", "zeta_track"])
+    signals = ca.Function("cl_signals", [t, s], [ca.vertcat(*sig[k]) for k in sig], ["t", "s"],
+                          list(sig))
+    x0 = np.zeros(L.size)
+    for i, ag in enumerate(sim.agents):
+        x0[L.x(i)] = ag.x0
+        x0[L.yhat(i)] = ag.yhat0
+        x0[L.theta_hat(i)] = ag.theta_hat0
+        x0[L.chi(i)] = ag.chi0
+    return ClosedLoop(layout=L, rhs=rhs, jac=jac, plant=plant, monitor=monitor, signals=signals,
+                      x0=x0)

@@ -1,0 +1,179 @@
+"""The sampled-data view (firmware): controllers stepped at period Ts, plants continuous.
+
+At every sample t_k each agent's controller runs once through the generated
+``<name>_<agent>_step(t_k, Ts, ...)``: it returns the u_i to apply over [t_k, t_k + Ts)
+(zero-order hold) and advances its own states (filter chain, thhat_i, chi_i) by one RK4
+step with the measured x_i(t_k) and the neighbours' filter states at t_k held. All agents
+read the network's states of the same instant t_k (a synchronous network). Between
+samples the plants x_i' = f_i(x_i) + g_i(x_i, t) u_i are integrated continuously with
+classical RK4 substeps of at most 1e-4 s (the plants alone, u held, are not stiff), so the
+only approximation that matters is the controller's.
+
+A backend without ``step`` (the CasADi reference) gets the same RK4 step here.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from synth.simulate.adapters.casadi_law import CasadiBackend
+from synth.simulate.closed_loop import ClosedLoop
+from synth.status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
+
+
+def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[ca.Function, np.ndarray]:
+    """The plants alone over one sample with u held: classical RK4 in substeps of at most
+    1e-4 s. With u held the plants are not stiff (the stiffness is the law's), and the
+    local error, O(h^5) per substep, stays far below the controller's own sampling error."""
+    L = cl.layout
+    xi = L.index_arrays()["x"].ravel()
+    X = ca.SX.sym("X", len(xi))
+    t0 = ca.SX.sym("t")
+    u = ca.SX.sym("u", L.N)
+    tt = ca.SX.sym("tt")
+    Xs = ca.SX.sym("Xs", len(xi))
+    s = ca.SX.zeros(L.size)
+    for k, j in enumerate(xi):
+        s[int(j)] = Xs[k]
+    f = ca.Function("f", [tt, Xs, u], [cl.plant(tt, s, u)[xi.tolist()]])
+    m = max(1, int(np.ceil(Ts / 1e-4 - 1e-9)))
+    h = Ts / m
+    x, t = X, t0
+    for _ in range(m):
+        k1 = f(t, x, u)
+        k2 = f(t + h / 2, x + h / 2 * k1, u)
+        k3 = f(t + h / 2, x + h / 2 * k2, u)
+        k4 = f(t + h, x + h * k3, u)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        t = t + h
+    F = ca.Function("plant_sample", [X, t0, u], [x])
+    return F, xi
+
+
+def _rk4_step(be, i, t, dt, x, y_nbr, yhat, th, chi):
+    """The generated step's method, for a backend without one: RK4 on (yhat, thhat, chi)."""
+    n = len(yhat)
+
+    def f(tt, q):
+        yh, tq, cq = q[:n], q[n:-1], q[-1]
+        nu, _zb, zf, st = be.filter(i, tt, yh, y_nbr)
+        if st != OK:
+            return None, st
+        c = be.control(i, tt, x, yh, tq, cq, nu)
+        if c.status != OK:
+            return None, c.status
+        return np.concatenate([yh[1:], [nu], c.theta_hat_dot, [c.chi_dot]]), OK
+
+    q = np.concatenate([yhat, th, [chi]])
+    nu, _zb, zf0, st = be.filter(i, t, yhat, y_nbr)
+    c0 = be.control(i, t, x, yhat, th, chi, nu) if st == OK else None
+    if st != OK or c0.status != OK:
+        return (st if st != OK else c0.status), None, zf0, (c0.zeta_track if c0 else np.nan), q
+    k1, _ = f(t, q)
+    k2, s2 = f(t + dt / 2, q + dt / 2 * k1)
+    if s2 != OK:
+        return s2, None, zf0, c0.zeta_track, q
+    k3, s3 = f(t + dt / 2, q + dt / 2 * k2)
+    if s3 != OK:
+        return s3, None, zf0, c0.zeta_track, q
+    k4, s4 = f(t + dt, q + dt * k3)
+    if s4 != OK:
+        return s4, None, zf0, c0.zeta_track, q
+    return OK, c0.u, zf0, c0.zeta_track, q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _step_failure(name: str, st: int, t: float, Ts: float, zf: float, zt: float):
+    from synth.simulate.run import Failure
+
+    if st == PERFORMANCE_VIOLATED:
+        sig, v = (("zeta_filter = zbar/rho", zf) if not abs(zf) < 1 else ("zeta_track = eps/beta_2", zt))
+        return Failure("funnel left", name, t, sig, f"a performance funnel was left at t = {t:.6g} s: "
+                       f"agent {name}, |{sig}| = {abs(v):.6g} (sample period {Ts:g} s)")
+    what = DESCRIPTIONS.get(st, f"status {st}")
+    return Failure("backend", name, t, what, f"the controller of agent {name} reported {what} at "
+                   f"t = {t:.6g} s (sample period {Ts:g} s)")
+
+
+def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
+                      grid: np.ndarray, *, quiet: bool = True, desc: str = ""):
+    """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`."""
+    from tqdm import tqdm
+
+    from synth.simulate.run import Failure, SolverStats, _Run, check_sample_period
+
+    check_sample_period(Ts)
+    be = be if be is not None else CasadiBackend(law)
+    L = cl.layout
+    F, xi = _plant_integrator(cl, Ts)
+    nbr = [np.concatenate([np.arange(L.yhat(j).start, L.yhat(j).stop) for j in a.neighbors])
+           if a.neighbors else np.zeros(0, dtype=int) for a in law.agents]
+    K = int(round(t_end / Ts))
+    every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > 20000 else 1
+    s = cl.x0.copy()
+    ts, ys = [0.0], [s.copy()]
+    failure = None
+    wall = time.perf_counter()
+    calls = 0
+    has_step = hasattr(be, "step")
+    fast = hasattr(be, "step_network")
+    ix = L.index_arrays()
+    th_mask = ix["theta_hat"] >= 0
+    with tqdm(total=K, disable=quiet, unit="sample", desc=desc or None, leave=False) as bar:
+        for k in range(K):
+            t = k * Ts
+            snap = s.copy()
+            u = np.zeros(L.N)
+            if fast:
+                th = np.where(th_mask, snap[ix["theta_hat"]], 0.0)
+                st, u, yh, th, chi, zf, zt = be.step_network(t, Ts, snap[ix["x"]], snap[ix["yhat"]], th,
+                                                             snap[ix["chi"]])
+                calls += L.N
+                if np.all(st == OK):
+                    s[ix["yhat"]] = yh
+                    s[ix["theta_hat"][th_mask]] = th[th_mask]
+                    s[ix["chi"]] = chi
+                else:
+                    i = int(np.flatnonzero(st != OK)[0])
+                    failure = _step_failure(names[i], int(st[i]), t, Ts, zf[i], zt[i])
+                    break
+            for i in range(0 if not fast else L.N, L.N):
+                x, yh, th, chi = snap[L.x(i)], snap[L.yhat(i)], snap[L.theta_hat(i)], snap[L.chi(i)]
+                if has_step:
+                    st, r = be.step(i, t, Ts, x, snap[nbr[i]], yh, th, chi)
+                    zf, zt = r.control.zeta_filter, r.control.zeta_track
+                    q = np.concatenate([r.yhat, r.theta_hat, [r.chi]])
+                    ui = r.control.u
+                else:
+                    st, ui, zf, zt, q = _rk4_step(be, i, t, Ts, x, snap[nbr[i]], yh, th, chi)
+                calls += 1
+                if st != OK:
+                    failure = _step_failure(names[i], st, t, Ts, zf, zt)
+                    break
+                u[i] = ui
+                s[L.yhat(i)] = q[:L.n]
+                s[L.theta_hat(i)] = q[L.n:-1]
+                s[L.chi(i)] = q[-1]
+            if failure is not None:
+                break
+            s[xi] = np.asarray(F(snap[xi], t, u)).ravel()
+            if not np.all(np.isfinite(s)):
+                bad = int(np.flatnonzero(~np.isfinite(s))[0])
+                i = int(np.searchsorted(np.asarray(L.offset), bad, side="right") - 1)
+                failure = Failure("non-finite state", names[i], t + Ts, f"state[{bad}]",
+                                  f"non-finite state at t = {t + Ts:.6g} s: agent {names[i]}, "
+                                  f"state[{bad}] (sample period {Ts:g} s)")
+                break
+            if (k + 1) % every == 0 or k == K - 1:
+                ts.append((k + 1) * Ts)
+                ys.append(s.copy())
+            bar.update(1)
+    stats = SolverStats(method=f"sampled Ts={Ts:g} (C step + RK4 plant)" if has_step
+                        else f"sampled Ts={Ts:g} (RK4 law + RK4 plant)",
+                        nfev=calls, njev=0, nlu=0, steps=K if failure is None else k,
+                        wall_time=time.perf_counter() - wall)
+    t_arr = np.array(ts)
+    return _Run(t=t_arr, y=np.array(ys), on_grid=np.ones(len(t_arr), dtype=bool), stats=stats,
+                failure=failure)

@@ -1,0 +1,393 @@
+"""Whitelisted expressions from untrusted spec strings.
+
+A spec string is parsed with :func:`ast.parse` and walked node by node. Only
+numbers, names, ``+ - * / **``, unary minus/plus, subscripts ``x[k]``/``x[k-1]``
+and calls to the functions in :data:`FUNCTIONS` are accepted; everything else is
+refused with an :class:`ExpressionError`. Nothing is ever evaluated by Python:
+the parse tree becomes a small immutable IR (:class:`Expr`) that is converted to
+SymPy or CasADi by table-driven walkers.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Callable, Mapping, Union
+
+from synth.errors import ExpressionError
+
+MAX_LENGTH = 2000       # characters in one expression string
+MAX_DEPTH = 200         # nesting depth of the parse tree (a flat sum of m terms nests m deep)
+MAX_PAREN_DEPTH = 40    # bracket nesting, checked on the text before ast.parse
+MAX_NODES = 500         # nodes in one parse tree
+MAX_EXPONENT = 64       # |p| in a ** p with a numeric exponent
+MAX_NUMBER = 1e12       # magnitude of a literal
+
+# Function name -> (sympy attribute, casadi attribute). Data, not code.
+FUNCTIONS: Mapping[str, tuple[str, str]] = {
+    "sin": ("sin", "sin"), "cos": ("cos", "cos"), "tan": ("tan", "tan"),
+    "asin": ("asin", "asin"), "acos": ("acos", "acos"), "atan": ("atan", "atan"),
+    "sinh": ("sinh", "sinh"), "cosh": ("cosh", "cosh"), "tanh": ("tanh", "tanh"),
+    "exp": ("exp", "exp"), "log": ("log", "log"), "sqrt": ("sqrt", "sqrt"),
+    "abs": ("Abs", "fabs"),
+}
+CONSTANTS: Mapping[str, float] = {"pi": math.pi, "e": math.e}
+
+
+@dataclass(frozen=True)
+class Num:
+    value: float
+
+
+@dataclass(frozen=True)
+class Sym:
+    """A free variable such as ``t``, ``chi``, ``x2`` or ``k``."""
+    name: str
+
+
+@dataclass(frozen=True)
+class Const:
+    """A named constant (``pi``, ``e``), kept symbolic for printing."""
+    name: str
+
+
+@dataclass(frozen=True)
+class Indexed:
+    """``x[k + offset]`` in a generic regressor; resolved by :func:`substitute_k`."""
+    base: str
+    offset: int
+
+
+@dataclass(frozen=True)
+class Neg:
+    arg: "Expr"
+
+
+@dataclass(frozen=True)
+class BinOp:
+    op: str          # one of + - * / **
+    left: "Expr"
+    right: "Expr"
+
+
+@dataclass(frozen=True)
+class Call:
+    func: str
+    arg: "Expr"
+
+
+Expr = Union[Num, Sym, Const, Indexed, Neg, BinOp, Call]
+
+_BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
+
+
+@dataclass(frozen=True)
+class ParsedExpr:
+    """An expression together with the source text it came from (for messages)."""
+    source: str
+    tree: Expr
+
+    def symbols(self) -> frozenset[str]:
+        return free_symbols(self.tree)
+
+
+def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
+          path: str | None = None, line: int | None = None,
+          allow_indexed: bool = False, expected: str | None = None) -> ParsedExpr:
+    """Parse ``source`` into the IR, accepting only names for which ``allowed`` is true.
+
+    ``allowed`` decides which variable names a field may use (``t`` for the leader,
+    ``x1..xk`` for a regressor, ...); ``expected`` describes them for error messages.
+    Numbers given as YAML numbers are accepted too. Constant subexpressions are
+    evaluated in floating point while parsing, so that overflow, division by zero and
+    domain errors (``sqrt(-1)``) are refused here rather than met in generated code.
+    """
+    def fail(msg: str) -> ExpressionError:
+        return ExpressionError(msg, path=path, field=field, line=line)
+
+    if isinstance(source, bool):
+        raise fail("expected an expression or a number, got a boolean")
+    if isinstance(source, (int, float)):
+        value = _finite_float(source)
+        if value is None or abs(value) > MAX_NUMBER:
+            raise fail(f"number {_short(source)} is not finite or exceeds {MAX_NUMBER:g}")
+        return ParsedExpr(repr(source), Num(value))
+    if not isinstance(source, str):
+        raise fail(f"expected an expression string, got {type(source).__name__}")
+    if len(source) > MAX_LENGTH:
+        raise fail(f"expression is {len(source)} characters long; the limit is {MAX_LENGTH}")
+    if not source.strip():
+        raise fail("expression is empty")
+    if not source.isascii():
+        # Python folds look-alike Unicode letters into ASCII names (NFKC); refuse them
+        # so that what a reader sees is what is parsed.
+        bad = next(ch for ch in source if not ch.isascii())
+        raise fail(f"character {bad!r} is not allowed; write expressions in plain ASCII")
+    # Cheap depth guard before ast.parse, whose C parser can itself overflow.
+    depth = 0
+    for ch in source:
+        depth += ch in "([{"
+        depth -= ch in ")]}"
+        if depth > MAX_PAREN_DEPTH:
+            raise fail(f"expression nests brackets deeper than {MAX_PAREN_DEPTH} levels; simplify it")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")     # SyntaxWarnings of refused literals
+            tree = ast.parse(source.strip(), mode="eval")
+    except (SyntaxError, ValueError, RecursionError, MemoryError, OverflowError) as exc:
+        raise fail(f"not a valid expression ({type(exc).__name__}); write it like sin(x1) + 2*x2**2") from None
+
+    count = 0
+    hint = f"; this field may use {expected}" if expected else ""
+
+    def walk(node: ast.AST, level: int) -> tuple[Expr, float | None]:
+        """Return the IR of ``node`` and its value when it is a constant."""
+        nonlocal count
+        count += 1
+        if count > MAX_NODES:
+            raise fail(f"expression has more than {MAX_NODES} terms; simplify it")
+        if level > MAX_DEPTH:
+            raise fail(f"expression nests deeper than {MAX_DEPTH} levels; simplify it")
+        if isinstance(node, ast.Constant):
+            value = node.value
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise fail(f"literal {_short(value)} is not a real number")
+            num = _finite_float(value)
+            if num is None or abs(num) > MAX_NUMBER:
+                raise fail(f"number {_short(value)} is not finite or exceeds {MAX_NUMBER:g}")
+            return Num(num), num
+        if isinstance(node, ast.Name):
+            if node.id in CONSTANTS:
+                return Const(node.id), CONSTANTS[node.id]
+            if node.id in FUNCTIONS:
+                raise fail(f"function '{node.id}' must be called, as in {node.id}(x1)")
+            if not allowed(node.id):
+                raise fail(f"unknown symbol '{node.id}'{hint}")
+            return Sym(node.id), None
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+            arg, val = walk(node.operand, level + 1)
+            if isinstance(node.op, ast.UAdd):
+                return arg, val
+            return Neg(arg), (None if val is None else -val)
+        if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
+            op = _BINOPS[type(node.op)]
+            (left, lval), (right, rval) = walk(node.left, level + 1), walk(node.right, level + 1)
+            if op == "**":
+                _check_exponent(right, rval, fail)
+            if op == "/" and rval == 0.0:
+                raise fail("division by zero")
+            value = None
+            if lval is not None and rval is not None:
+                value = _fold(op, lval, rval, fail)
+            return BinOp(op, left, right), value
+        if isinstance(node, ast.Call):
+            if not isinstance(node.func, ast.Name):
+                raise fail("only plain function calls such as sin(x1) are allowed")
+            if node.func.id not in FUNCTIONS:
+                raise fail(f"unknown function '{node.func.id}'; allowed: {', '.join(sorted(FUNCTIONS))}")
+            if node.keywords or len(node.args) != 1 or isinstance(node.args[0], ast.Starred):
+                raise fail(f"function '{node.func.id}' takes exactly one plain argument, as in "
+                           f"{node.func.id}(x1)")
+            arg, val = walk(node.args[0], level + 1)
+            value = None if val is None else _fold_call(node.func.id, val, fail)
+            return Call(node.func.id, arg), value
+        if isinstance(node, ast.Subscript):
+            if allow_indexed:
+                return _indexed(node, fail, allowed), None
+            raise fail("indexing such as x[k] is only allowed in a generic 'k' regressor; "
+                       "write the state by name, as in x2")
+        if isinstance(node, ast.Attribute):
+            raise fail("attribute access (a.b) is not allowed; use plain names and functions such as abs(x1)")
+        what = _REFUSED.get(type(node).__name__, f"'{type(node).__name__}'")
+        raise fail(f"{what} not allowed; use numbers, variables, + - * / ** and "
+                   f"functions {', '.join(sorted(FUNCTIONS))}")
+
+    return ParsedExpr(source, walk(tree.body, 0)[0])
+
+
+# Names for the refused Python constructs in messages (users need not know ast).
+_REFUSED = {
+    "Compare": "comparisons are", "BoolOp": "'and'/'or' are", "IfExp": "'if ... else' is",
+    "Lambda": "lambda is", "ListComp": "comprehensions are", "SetComp": "comprehensions are",
+    "DictComp": "comprehensions are", "GeneratorExp": "generator expressions are",
+    "JoinedStr": "f-strings are", "FormattedValue": "f-strings are", "NamedExpr": "':=' is",
+    "Starred": "'*' unpacking is", "Tuple": "tuples are", "List": "lists are", "Dict": "dicts are",
+    "Set": "sets are", "Await": "'await' is", "Yield": "'yield' is", "YieldFrom": "'yield' is",
+    "Slice": "slices are", "BinOp": "this operator is (only + - * / ** are)",
+    "UnaryOp": "this operator is (only unary minus is)",
+}
+
+
+def _short(value: object, limit: int = 40) -> str:
+    text = repr(value) if not isinstance(value, int) or value.bit_length() < 200 else "<huge integer>"
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _finite_float(value: int | float) -> float | None:
+    try:
+        out = float(value)
+    except OverflowError:
+        return None
+    return out if math.isfinite(out) else None
+
+
+def _fold(op: str, a: float, b: float, fail: Callable[[str], ExpressionError]) -> float:
+    """Evaluate a constant binary operation in floating point, refusing what C could not hold."""
+    try:
+        if op == "+":
+            out = a + b
+        elif op == "-":
+            out = a - b
+        elif op == "*":
+            out = a * b
+        elif op == "/":
+            out = a / b
+        else:
+            if a == 0.0 and b < 0:
+                raise fail("0 raised to a negative power (division by zero)")
+            if a < 0 and not float(b).is_integer():
+                raise fail(f"a negative number raised to the non-integer power {b:g} is not real")
+            out = a ** b
+    except (OverflowError, ZeroDivisionError):
+        out = math.inf
+    if isinstance(out, complex) or not math.isfinite(out):
+        raise fail("a constant part of the expression overflows double precision; simplify it")
+    return out
+
+
+_MATH = {"sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, "acos": math.acos,
+         "atan": math.atan, "sinh": math.sinh, "cosh": math.cosh, "tanh": math.tanh, "exp": math.exp,
+         "log": math.log, "sqrt": math.sqrt, "abs": abs}
+
+
+def _fold_call(func: str, arg: float, fail: Callable[[str], ExpressionError]) -> float:
+    try:
+        out = _MATH[func](arg)
+    except ValueError:
+        raise fail(f"{func}({arg:g}) is undefined (outside the domain of {func})") from None
+    except OverflowError:
+        out = math.inf
+    if not math.isfinite(out):
+        raise fail(f"{func}({arg:g}) overflows double precision")
+    return out
+
+
+def _check_exponent(exponent: Expr, value: float | None, fail: Callable[[str], ExpressionError]) -> None:
+    if value is not None and abs(value) > MAX_EXPONENT:
+        raise fail(f"exponent {value:g} is larger than {MAX_EXPONENT}")
+    if value is None and _has_power(exponent):
+        raise fail("nested symbolic exponents (a**b**c) are not allowed")
+
+
+def _has_power(e: Expr) -> bool:
+    if isinstance(e, BinOp):
+        return e.op == "**" or _has_power(e.left) or _has_power(e.right)
+    if isinstance(e, (Neg, Call)):
+        return _has_power(e.arg)
+    return False
+
+
+def _numeric(e: Expr) -> float | None:
+    if isinstance(e, Num):
+        return e.value
+    if isinstance(e, Neg):
+        inner = _numeric(e.arg)
+        return None if inner is None else -inner
+    return None
+
+
+def _indexed(node: ast.Subscript, fail: Callable[[str], ExpressionError],
+             allowed: Callable[[str], bool]) -> Indexed:
+    if not (isinstance(node.value, ast.Name) and node.value.id == "x"):
+        raise fail("only x[...] may be indexed, as in x[k] or x[k-1]")
+    idx = node.slice
+    if isinstance(idx, ast.Name) and idx.id == "k":
+        return Indexed("x", 0)
+    if (isinstance(idx, ast.BinOp) and isinstance(idx.op, (ast.Add, ast.Sub))
+            and isinstance(idx.left, ast.Name) and idx.left.id == "k"
+            and isinstance(idx.right, ast.Constant) and type(idx.right.value) is int
+            and 0 <= idx.right.value <= 64):
+        off = idx.right.value
+        return Indexed("x", off if isinstance(idx.op, ast.Add) else -off)
+    raise fail("an index must be k, k+N or k-N with a small integer N, as in x[k-1]")
+
+
+def free_symbols(e: Expr) -> frozenset[str]:
+    if isinstance(e, Sym):
+        return frozenset({e.name})
+    if isinstance(e, Indexed):
+        return frozenset({f"{e.base}[k{e.offset:+d}]"})
+    if isinstance(e, (Neg, Call)):
+        return free_symbols(e.arg)
+    if isinstance(e, BinOp):
+        return free_symbols(e.left) | free_symbols(e.right)
+    return frozenset()
+
+
+def substitute_k(e: Expr, k: int) -> Expr:
+    """Resolve ``x[k+o]`` to ``x{k+o}`` and the name ``k`` to the number ``k``."""
+    if isinstance(e, Indexed):
+        return Sym(f"{e.base}{k + e.offset}")
+    if isinstance(e, Sym) and e.name == "k":
+        return Num(float(k))
+    if isinstance(e, Neg):
+        return Neg(substitute_k(e.arg, k))
+    if isinstance(e, Call):
+        return Call(e.func, substitute_k(e.arg, k))
+    if isinstance(e, BinOp):
+        return BinOp(e.op, substitute_k(e.left, k), substitute_k(e.right, k))
+    return e
+
+
+def _num_value(v: float):
+    return int(v) if float(v).is_integer() else v
+
+
+def to_sympy(e: Expr, env: Mapping[str, object]):
+    """Build a SymPy expression from the IR; ``env`` maps variable names to SymPy symbols."""
+    import sympy as sp
+
+    if isinstance(e, Num):
+        v = _num_value(e.value)
+        return sp.Integer(v) if isinstance(v, int) else sp.Float(v)
+    if isinstance(e, Const):
+        return sp.pi if e.name == "pi" else sp.E
+    if isinstance(e, Sym):
+        return env[e.name]
+    if isinstance(e, Neg):
+        return -to_sympy(e.arg, env)
+    if isinstance(e, Call):
+        return getattr(sp, FUNCTIONS[e.func][0])(to_sympy(e.arg, env))
+    if isinstance(e, BinOp):
+        a, b = to_sympy(e.left, env), to_sympy(e.right, env)
+        return {"+": lambda: a + b, "-": lambda: a - b, "*": lambda: a * b,
+                "/": lambda: a / b, "**": lambda: a ** b}[e.op]()
+    raise TypeError(f"unresolved expression node {e!r}")
+
+
+def to_casadi(e: Expr, env: Mapping[str, object]):
+    """Build a CasADi SX expression from the IR; ``env`` maps names to SX scalars."""
+    import casadi as ca
+
+    if isinstance(e, Num):
+        return ca.SX(e.value)
+    if isinstance(e, Const):
+        return ca.SX(CONSTANTS[e.name])
+    if isinstance(e, Sym):
+        return env[e.name]
+    if isinstance(e, Neg):
+        return -to_casadi(e.arg, env)
+    if isinstance(e, Call):
+        return getattr(ca, FUNCTIONS[e.func][1])(to_casadi(e.arg, env))
+    if isinstance(e, BinOp):
+        a, b = to_casadi(e.left, env), to_casadi(e.right, env)
+        if e.op == "**":
+            p = _numeric(e.right)
+            if p is not None and float(p).is_integer():
+                return ca.constpow(a, ca.SX(p))
+            return a ** b
+        return {"+": lambda: a + b, "-": lambda: a - b, "*": lambda: a * b,
+                "/": lambda: a / b}[e.op]()
+    raise TypeError(f"unresolved expression node {e!r}")

@@ -1,0 +1,127 @@
+"""Safe YAML loading that remembers where each value came from.
+
+PyYAML's SafeLoader already refuses Python tags. On top of it this loader refuses
+aliases (so alias bombs cannot expand), caps the file size, and returns
+:class:`Node`-annotated mappings so that errors can name the YAML line.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from synth.errors import SpecError
+
+MAX_BYTES = 1_000_000
+
+
+class LineDict(dict):
+    """A dict that also records the 1-based YAML line of each key."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.lines: dict[Any, int] = {}
+        self.line: int | None = None
+
+
+class LineList(list):
+    """A list that records the 1-based YAML line of each item."""
+
+    def __init__(self, *args: Any) -> None:
+        super().__init__(*args)
+        self.lines: list[int] = []
+        self.line: int | None = None
+
+
+class _Loader(yaml.SafeLoader):
+    def compose_node(self, parent, index):  # noqa: ANN001 - PyYAML's signature
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise SpecError("YAML aliases (*name) are not allowed in a spec; write the value out",
+                            line=event.start_mark.line + 1)
+        return super().compose_node(parent, index)
+
+    def construct_object(self, node, deep=False):  # noqa: ANN001 - PyYAML's signature
+        try:
+            return super().construct_object(node, deep=deep)
+        except SpecError:
+            raise
+        except (ValueError, TypeError, OverflowError):
+            # PyYAML's scalar constructors raise these for values such as a
+            # 5000-digit integer or the date 2001-13-45.
+            text = node.value if isinstance(node.value, str) else ""
+            shown = text if len(text) <= 40 else text[:40] + "..."
+            raise SpecError(f"cannot read {shown!r} as a YAML {node.tag.rsplit(':', 1)[-1]}; write a plain "
+                            "number, string, list or mapping (quote the value to make it a string)",
+                            line=node.start_mark.line + 1) from None
+
+
+def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> LineDict:
+    out = LineDict()
+    out.line = node.start_mark.line + 1
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            hash(key)
+        except TypeError:
+            raise SpecError("mapping keys must be plain scalars", line=key_node.start_mark.line + 1) from None
+        if key in out:
+            raise SpecError(f"duplicate key {key!r}", line=key_node.start_mark.line + 1)
+        out[key] = loader.construct_object(value_node, deep=True)
+        out.lines[key] = key_node.start_mark.line + 1
+    return out
+
+
+def _construct_sequence(loader: _Loader, node: yaml.SequenceNode) -> LineList:
+    out = LineList(loader.construct_object(child, deep=True) for child in node.value)
+    out.lines = [child.start_mark.line + 1 for child in node.value]
+    out.line = node.start_mark.line + 1
+    return out
+
+
+# YAML 1.1 reads 1e6 (no dot, no exponent sign) as a string; engineers write it as a number.
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
+
+
+def load_yaml(path: str | Path) -> tuple[Any, bytes]:
+    """Load one YAML document; return it with the raw bytes (for the spec digest)."""
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            # Read one byte past the limit so a huge file (or /dev/zero) is never slurped.
+            raw = fh.read(MAX_BYTES + 1)
+    except OSError as exc:
+        raise SpecError(f"cannot read the spec file: {exc.strerror or exc}", path=str(p)) from None
+    return loads_yaml(raw, str(p)), raw
+
+
+def loads_yaml(raw: bytes, name: str) -> Any:
+    """Parse spec bytes with the safe, alias-free loader; every failure is a SpecError."""
+    if len(raw) > MAX_BYTES:
+        raise SpecError(f"spec is larger than {MAX_BYTES} bytes; a plant spec is a few kilobytes",
+                        path=name)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SpecError(f"spec is not UTF-8 text (bad byte at offset {exc.start}); save it as UTF-8",
+                        path=name) from None
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+    except SpecError as exc:
+        raise SpecError(exc.reason, path=name, line=exc.line) from None
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark else None
+        raise SpecError(f"malformed YAML: {exc.problem or exc.context}", path=name, line=line) from None
+    except yaml.YAMLError as exc:
+        raise SpecError(f"malformed YAML: {exc}", path=name) from None
+    except RecursionError:
+        raise SpecError("YAML nests too deeply; a spec needs only a few levels", path=name) from None
