@@ -28,9 +28,9 @@ test: $(STAMP)
 	$(PY) -m pytest -q; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "no tests were collected"; exit 1; fi; exit $$rc
 
+# Rewrite generated/ from specs/ (each folder's manifest names its spec and order).
 generate: $(STAMP)
-	$(VENV)/bin/synth --plant specs/paper.yaml --out generated/paper --force
-	$(VENV)/bin/synth --plant specs/bench_chain.yaml --order 3 --out generated/bench_chain --force
+	$(PY) -m pytest -q tests/test_golden.py --update-golden
 
 bench: $(STAMP)
 	$(PY) benchmarks/derive.py

@@ -74,14 +74,14 @@ def _load(args: argparse.Namespace):
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from synth.emit.package import generate
+    from synth.emit import generate
     result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force)
     print(f"wrote {len(result.files)} files to {result.out_dir}")
     return 0
 
 
 def _report(args: argparse.Namespace) -> int:
-    from synth.analysis.report import write_report
+    from synth.analysis import write_report
     design = _load(args).at_order(args.order)
     out = args.out or Path(f"{design.name}_report.md")
     write_report(design, out)
@@ -90,7 +90,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from synth.evaluate.dispatch import evaluate
+    from synth.evaluate import evaluate
     record = evaluate(_load(args), args.agent, args.at, order=args.order, backend=args.backend)
     print(json.dumps(record))
     return 0
@@ -98,7 +98,7 @@ def _eval(args: argparse.Namespace) -> int:
 
 def _simulate(args: argparse.Namespace) -> int:
     from synth.simulate.results import format_result
-    from synth.simulate.run import simulate
+    from synth.simulate import simulate
     tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol)) if v is not None}
     spec = _load(args)
     out = args.out if args.out is not None else Path("results") / spec.name
@@ -111,7 +111,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _bounds(args: argparse.Namespace) -> int:
-    from synth.analysis.bounds import format_bounds, guaranteed_bounds
+    from synth.analysis import format_bounds, guaranteed_bounds
     print(format_bounds(guaranteed_bounds(_load(args).at_order(args.order))))
     return 0
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from synth.law.derive import derive
-from synth.emit.package import generate
+from synth.emit import generate
 from synth.spec.model import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]

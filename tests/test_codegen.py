@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import re
-import sys
 from pathlib import Path
 
 import jinja2
@@ -19,13 +18,12 @@ import numpy as np
 import pytest
 
 import synth
-from synth.emit import package as emit
+from synth import emit
 from synth.emit.backends.python.loader import load_wrapper
 from synth.errors import GenerationError, OutputError, SpecError
 
-sys.path.insert(0, str(Path(__file__).parent))
-from codegen_points import random_points  # noqa: E402
-from test_float_precision import BOUND_SCALED_MAX  # noqa: E402
+from codegen_points import random_points
+from test_float_precision import BOUND_SCALED_MAX
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"
@@ -118,7 +116,7 @@ def test_float_source_is_single_precision_throughout(tmp_path):
 
 
 def test_kernels_are_deduplicated_and_static():
-    package = emit.render(synth.load_spec(PAPER).at_order(None))
+    package = emit.render(synth.derive(PAPER))
     c = package.files["paper.c"]
     # agents 1, 2 and 4 share one filter kernel (same in-weights, not pinned); 3 is pinned
     assert len(re.findall(r"^static int paper_k_filter_k\d+\(", c, re.M)) == 2
@@ -134,7 +132,7 @@ def test_kernels_are_deduplicated_and_static():
 def test_kernels_have_no_null_pointer_tests_and_read_no_empty_input():
     """The API passes every argument, so CasADi's `arg[i] ? ... : 0` / `if (res[i]!=0)` are gone;
     agent 3 hears no agent and passes y_nbr (an empty input) as a null pointer, never read."""
-    c = emit.render(synth.load_spec(PAPER).at_order(None)).files["paper.c"]
+    c = emit.render(synth.derive(PAPER)).files["paper.c"]
     kernels = c[:c.index("API layer")]
     assert re.search(r"arg\[\d+\]\[\d+\]", kernels) and re.search(r"res\[\d+\]\[\d+\]=", kernels)
     assert "?" not in kernels and "!=0" not in kernels
@@ -178,8 +176,7 @@ def test_regeneration_is_byte_identical(tmp_path):
     for name in a.files:
         assert (a.out_dir / name).read_bytes() == (b.out_dir / name).read_bytes(), name
     emit.generate(PAPER, out=tmp_path / "a", compile_check=False)   # over its own output: no force
-    assert emit.render(synth.load_spec(PAPER).at_order(None)).files == emit.render(
-        synth.load_spec(PAPER).at_order(None)).files
+    assert emit.render(synth.derive(PAPER)).files == emit.render(synth.derive(PAPER)).files
 
 
 def test_default_output_folder(tmp_path, monkeypatch):
@@ -245,7 +242,7 @@ def test_failed_runs_leave_the_previous_output_intact(tmp_path, monkeypatch):
     assert _snapshot(out) == before
 
     broken = jinja2.Environment(loader=jinja2.DictLoader({}), undefined=jinja2.StrictUndefined)
-    monkeypatch.setattr(emit, "_environment", lambda: broken)
+    monkeypatch.setattr(emit.package, "_environment", lambda: broken)
     with pytest.raises(GenerationError, match="template"):
         emit.generate(PAPER, out=out, force=True)
     monkeypatch.undo()
@@ -253,8 +250,8 @@ def test_failed_runs_leave_the_previous_output_intact(tmp_path, monkeypatch):
 
     strict = jinja2.Environment(loader=jinja2.DictLoader({"c/header.h.j2": "{{ no_such_value }}"}),
                                 undefined=jinja2.StrictUndefined)
-    real_env = emit._environment()
-    monkeypatch.setattr(emit, "_environment", lambda: jinja2.Environment(
+    real_env = emit.package._environment()
+    monkeypatch.setattr(emit.package, "_environment", lambda: jinja2.Environment(
         loader=jinja2.ChoiceLoader([strict.loader, real_env.loader]), undefined=jinja2.StrictUndefined))
     with pytest.raises(GenerationError, match="no_such_value"):
         emit.generate(PAPER, out=out, force=True)

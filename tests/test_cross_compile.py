@@ -16,13 +16,11 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from c_harness import LIBM, make_package  # noqa: E402
+from c_harness import LIBM, make_package
 
 TEXT_MAX = 16 * 1024
 STACK_MAX = 2 * 1024

@@ -11,7 +11,7 @@ import pytest
 
 import synth
 from synth.cli import main
-from synth.evaluate.dispatch import KEYS, evaluate
+from synth.evaluate import KEYS, evaluate
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
 PAPER = SPECS / "paper.yaml"

@@ -398,8 +398,8 @@ def _pipeline():
     import synth
     design = load_spec(SPECS / "paper.yaml").at_order()
     synth.derive(design)
-    importlib.import_module("synth.analysis.report").render_report(design, samples=5)
-    importlib.import_module("synth.emit.package").render(design)
+    importlib.import_module("synth.analysis").render_report(design, samples=5)
+    importlib.import_module("synth.emit").render(synth.derive(design))
 
 
 @pytest.fixture(scope="module")

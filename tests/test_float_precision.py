@@ -20,14 +20,12 @@ prints the measurement; the README quotes it).
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from c_harness import cc, make_package  # noqa: E402
+from c_harness import cc, make_package
 
 POINTS_PER_AGENT = 2500
 ZETA_MAX = 0.9

@@ -1,40 +1,56 @@
-"""generated/ holds the committed output for specs/paper.yaml (n = 2) and bench_chain (n = 3).
+"""generated/ holds the committed output of the example specs.
 
-Regenerate both into a temporary folder and fail with a unified diff when generated/ is
-stale. Refresh with `make generate` (the synth CLI with --force).
+Each folder's manifest.json names its spec (in specs/), its order and its precision, so the
+list of golden folders is the folders themselves. Each is regenerated into a temporary
+folder; a stale one fails with a unified diff. ``pytest --update-golden`` rewrites it.
 """
 
 from __future__ import annotations
 
 import difflib
+import json
 from pathlib import Path
 
 import pytest
 
-from synth.emit import package as emit
+from synth.emit import generate
 
 ROOT = Path(__file__).resolve().parents[1]
+GOLDEN = sorted(p.parent for p in (ROOT / "generated").glob("*/manifest.json"))
 
 
 def _tracked_files(folder: Path) -> set[str]:
     return {p.name for p in folder.iterdir() if p.is_file()}
 
 
-@pytest.mark.parametrize("spec, order, golden", emit.GOLDEN, ids=[g[2] for g in emit.GOLDEN])
-def test_golden_output_is_current(tmp_path, spec, order, golden):
-    fresh = emit.generate(ROOT / spec, order=order, out=tmp_path / Path(golden).name, compile_check=False)
-    committed = ROOT / golden
-    assert committed.is_dir(), f"{golden} is missing; run `make generate`"
+def _source(folder: Path) -> tuple[Path, int, str]:
+    manifest = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
+    return ROOT / "specs" / manifest["spec"], int(manifest["order"]), manifest["precision"]
+
+
+def test_every_example_spec_has_a_golden_folder():
+    specs = {p.name for p in (ROOT / "specs").glob("*.yaml")}
+    assert specs == {_source(g)[0].name for g in GOLDEN}, "run `pytest --update-golden` or `make generate`"
+
+
+@pytest.mark.parametrize("golden", GOLDEN, ids=[g.name for g in GOLDEN])
+def test_golden_output_is_current(tmp_path, golden, update_golden):
+    spec, order, precision = _source(golden)
+    if update_golden:
+        generate(spec, order=order, out=golden, precision=precision, force=True)
+    fresh = generate(spec, order=order, out=tmp_path / golden.name, precision=precision,
+                     compile_check=False)
     problems = []
-    missing = set(fresh.files) - _tracked_files(committed)
-    extra = _tracked_files(committed) - set(fresh.files)
+    missing = set(fresh.files) - _tracked_files(golden)
+    extra = _tracked_files(golden) - set(fresh.files)
     if missing or extra:
         problems.append(f"files differ: missing {sorted(missing)}, not generated {sorted(extra)}")
     for name in sorted(set(fresh.files) - missing):
         new = (fresh.out_dir / name).read_text(encoding="utf-8").splitlines(keepends=True)
-        old = (committed / name).read_text(encoding="utf-8").splitlines(keepends=True)
+        old = (golden / name).read_text(encoding="utf-8").splitlines(keepends=True)
         if new != old:
-            diff = "".join(difflib.unified_diff(old, new, f"{golden}/{name} (committed)",
-                                                f"{golden}/{name} (regenerated)", n=2))
+            diff = "".join(difflib.unified_diff(old, new, f"{golden.name}/{name} (committed)",
+                                                f"{golden.name}/{name} (regenerated)", n=2))
             problems.append(diff[:6000])
-    assert not problems, f"{golden} is stale; run `make generate` to refresh it:\n" + "\n".join(problems)
+    assert not problems, (f"generated/{golden.name} is stale; run `pytest --update-golden` "
+                          "(or `make generate`) to refresh it:\n" + "\n".join(problems))

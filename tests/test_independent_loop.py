@@ -17,7 +17,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import synth
-from synth.simulate.run import simulate
+from synth.simulate import simulate
 
 PAPER = Path(__file__).resolve().parents[1] / "specs" / "paper.yaml"
 HORIZON = 2.0

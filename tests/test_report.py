@@ -9,7 +9,7 @@ import pytest
 
 import synth
 from synth.errors import OutputError
-from synth.analysis.report import render_report, write_report
+from synth.analysis import render_report, write_report
 
 SPECS = Path(__file__).resolve().parent.parent / "specs"
 

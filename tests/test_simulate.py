@@ -11,7 +11,7 @@ import pytest
 
 import synth
 from synth.errors import OutputError, SpecError
-from synth.simulate.run import simulate
+from synth.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"
@@ -197,13 +197,14 @@ def test_rewrite_replaces_previous_results(design, law, tmp_path):
 ])
 def test_cli_refuses_bad_simulation_arguments_before_any_work(argv, field, monkeypatch, capsys):
     from synth import cli
-    import synth.simulate.run as sim
+    import synth.simulate as sim
+    import synth.simulate.run as run
 
     def no_work(*a, **k):
         raise AssertionError("derived or integrated before checking the arguments")
 
     monkeypatch.setattr(sim, "derive", no_work)
-    monkeypatch.setattr(sim, "build_closed_loop", no_work)
+    monkeypatch.setattr(run, "build_closed_loop", no_work)
     rc = cli.main(["simulate", "--plant", str(PAPER), "--quiet", *argv])
     err = capsys.readouterr().err
     assert rc == 2
@@ -213,7 +214,7 @@ def test_cli_refuses_bad_simulation_arguments_before_any_work(argv, field, monke
 
 def test_cli_refuses_a_foreign_out_folder_before_integrating(tmp_path, monkeypatch, capsys):
     from synth import cli
-    import synth.simulate.run as sim
+    import synth.simulate as sim
 
     def no_work(*a, **k):
         raise AssertionError("integrated before checking --out")
@@ -231,7 +232,7 @@ def test_cli_refuses_a_foreign_out_folder_before_integrating(tmp_path, monkeypat
 @pytest.mark.parametrize("kw, field", [({"method": "Euler"}, "method"),
                                        ({"backend": "fortran"}, "--backend")])
 def test_unknown_method_or_backend_is_a_spec_error_before_any_work(design, kw, field, monkeypatch):
-    import synth.simulate.run as sim
+    import synth.simulate as sim
 
     monkeypatch.setattr(sim, "derive", lambda *a, **k: pytest.fail("derived before checking"))
     with pytest.raises(SpecError) as exc:

@@ -15,6 +15,8 @@ import re
 from pathlib import Path
 
 import pytest
+
+import synth
 import yaml
 
 from synth.errors import ExpressionError, SpecError
@@ -160,13 +162,13 @@ def test_unknown_symbol_in_simulation_gain(paper, write):
 
 
 def test_checks_that_need_the_order_run_before_the_derivation(paper, write, monkeypatch):
-    """derive() validates the whole design (here: an initial funnel) before deriving anything."""
+    """synth.derive() validates the whole design (here: an initial funnel) before deriving anything."""
     calls = []
     monkeypatch.setattr(derive_mod, "tracking_law", lambda *a, **k: calls.append(a))
     paper["simulation"]["agents"]["agent1"]["yhat0"] = [3, 0.6]
     spec = load_spec(write(paper))             # loads: the funnel check needs n
     with pytest.raises(SpecError, match="agent1 starts outside the filter funnel"):
-        derive_mod.derive(spec)
+        synth.derive(spec)
     assert calls == []
 
 

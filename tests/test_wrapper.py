@@ -12,11 +12,10 @@ import numpy as np
 import pytest
 
 import synth
-from synth.emit import package as emit
-from synth.evaluate.c_backend import evaluate_c
+from synth import emit
 from synth.emit.backends.python.loader import load_wrapper
 from synth.errors import SynthRuntimeError
-from synth.evaluate.dispatch import evaluate
+from synth.evaluate import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"
@@ -238,7 +237,7 @@ def test_evaluate_c_matches_the_casadi_backend(tmp_path, monkeypatch, change):
     point = json.loads(json.dumps(POINT))
     if change:
         point[change[0]] = change[1]
-    got = evaluate_c(str(PAPER), None, 1, point)
+    got = evaluate(str(PAPER), 1, point, backend="c")
     want = evaluate(synth.load_spec(PAPER), 1, point)
     assert list(got) == list(want)
     assert got["status"] == want["status"]

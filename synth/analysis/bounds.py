@@ -31,7 +31,7 @@ from math import comb
 import numpy as np
 
 from synth.errors import SpecError
-from synth.spec.model import Design, PlantSpec, initial_z, leader_derivatives
+from synth.spec.model import Design, initial_z, leader_derivatives
 
 
 @dataclass(frozen=True)
@@ -111,10 +111,8 @@ def initial_omega(design: Design) -> np.ndarray:
     return out
 
 
-def guaranteed_bounds(design: Design | PlantSpec, order: int | None = None) -> Bounds:
+def guaranteed_bounds(design: Design) -> Bounds:
     """beta_i1(t) and beta_i(t) of Proposition 1 in closed form, with sigma_min and with kappa."""
-    if isinstance(design, PlantSpec):
-        design = design.at_order(order)
     n, N, lam, iota = design.n, design.N, design.lam, design.iota
     omega = initial_omega(design)
     omega0 = tuple(float(v) for v in np.abs(omega).max(axis=0)) if n > 1 else ()

@@ -22,20 +22,33 @@ import sympy as sp
 from sympy.printing.latex import LatexPrinter
 
 from synth.spec import expr as ex
-from synth.law.derive import derive, operation_count
+from synth.law.derive import DerivedLaw, operation_count
 from synth.errors import OutputError
-from synth.spec.model import Agent, Design, PlantSpec, as_design
+from synth.spec.model import Agent, Design
 from synth.law.sympy_law import MAX_SYMPY_ORDER, Definition, filter_law, number, performance_t, structured_law
 
 LINE_CHARS = 420          # LaTeX characters per line of a broken display
 WARN_MEDIAN_U = 1e6       # a median |u| above this is reported as a design warning
 
 
-def render_report(spec: Design | PlantSpec, order: int | None = None, *, samples: int = 200,
-                  seed: int = 0) -> str:
-    """The Markdown report of ``spec`` at order n (``order`` or the spec's own)."""
-    design = as_design(spec, order)
-    law = derive(design)
+def render_report(law: DerivedLaw, *, samples: int = 200, seed: int = 0) -> str:
+    """The Markdown report of a derived law (its design fixes the order n).
+
+    Parameters
+    ----------
+    law : DerivedLaw
+        The law, from :func:`synth.derive`.
+    samples : int
+        Random states at which the median |u| of the design warning is measured.
+    seed : int
+        Seed of those states, so the report is deterministic.
+
+    Returns
+    -------
+    str
+        The Markdown text.
+    """
+    design = law.design
     parts = [_title(design), _parameters(design), _topology(design), _warnings(design, law, samples, seed),
              _sizes(design, law)]
     if design.n <= MAX_SYMPY_ORDER:
@@ -48,9 +61,24 @@ def render_report(spec: Design | PlantSpec, order: int | None = None, *, samples
     return "\n".join(parts).rstrip() + "\n"
 
 
-def write_report(spec: Design | PlantSpec, path: str | Path, order: int | None = None, **kwargs) -> Path:
-    """Render the report and write it atomically (a temporary file renamed into place)."""
-    text = render_report(spec, order, **kwargs)
+def write_report(law: DerivedLaw, path: str | Path, *, samples: int = 200, seed: int = 0) -> Path:
+    """Render the report and write it atomically (a temporary file renamed into place).
+
+    Parameters
+    ----------
+    law : DerivedLaw
+        The law, from :func:`synth.derive`.
+    path : str or Path
+        The Markdown file to write.
+    samples, seed : int
+        As in :func:`render_report`.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    text = render_report(law, samples=samples, seed=seed)
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -3,6 +3,52 @@ it atomically (:mod:`synth.emit.package`); build it (:mod:`synth.emit.build`); k
 packages in a trusted cache (:mod:`synth.emit.cache`). Each target is a backend folder under
 :mod:`synth.emit.backends`."""
 
-from synth.emit.package import GenerationResult, RenderedPackage, generate, render, write_package
+from __future__ import annotations
+
+from pathlib import Path
+
+from synth.emit import package as _package
+from synth.emit.backends.c.config import check_precision
+from synth.emit.package import GenerationResult, RenderedPackage, render, write_package
+from synth.law.derive import derive
+from synth.spec.model import Design, PlantSpec, as_design
 
 __all__ = ["GenerationResult", "RenderedPackage", "generate", "render", "write_package"]
+
+
+def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
+             out: str | Path | None = None, precision: str = "double", force: bool = False,
+             *, compile_check: bool = True) -> GenerationResult:
+    """``synth --order N --plant P [--out DIR] [--precision P] [--force]``.
+
+    Loads and validates the spec, derives the law once, renders everything in memory,
+    compiles it in a temporary folder, and only then replaces ``out``.
+
+    Parameters
+    ----------
+    plant : str, Path, PlantSpec or Design
+        The spec file, a loaded spec, or a spec fixed at an order.
+    order : int, optional
+        The system order n, when the spec leaves it open.
+    out : str or Path, optional
+        The output folder (default ``generated/<plant name>`` in the current folder).
+    precision : {"double", "float"}
+        The C type of every real number.
+    force : bool
+        Replace synth's own files even when they were edited since synth wrote them.
+    compile_check : bool
+        Compile the C in the temporary folder before it replaces ``out``.
+
+    Returns
+    -------
+    GenerationResult
+        The folder, its files and the manifest.
+
+    Raises
+    ------
+    SpecError, GenerationError, OutputError
+        Nothing is written then.
+    """
+    check_precision(precision)               # before the (slow) derivation
+    law = derive(as_design(plant, order))
+    return _package.generate(law, out=out, precision=precision, force=force, compile_check=compile_check)

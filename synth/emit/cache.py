@@ -14,7 +14,9 @@ import tempfile
 from pathlib import Path
 from types import ModuleType
 
-from synth.spec.model import Design
+from synth.emit.backends.python.loader import load_wrapper
+from synth.emit.package import render, write_package
+from synth.law.derive import DerivedLaw
 
 
 def cache_root() -> Path:
@@ -25,11 +27,10 @@ def cache_root() -> Path:
     return Path(tempfile.gettempdir()) / f"synth-cache-{uid}"
 
 
-def cached_folder(design: Design, precision: str = "double") -> Path:
-    """The folder holding the generated package of ``design`` (written if missing)."""
-    from synth.emit.package import render, write_package
-
-    package = render(design, precision)
+def cached_folder(law: DerivedLaw, precision: str = "double") -> Path:
+    """The folder holding the generated package of ``law`` (written if missing)."""
+    design = law.design
+    package = render(law, precision)
     h = hashlib.sha256()
     for name in sorted(package.files):
         h.update(name.encode() + b"\0" + package.files[name].encode() + b"\0")
@@ -41,10 +42,8 @@ def cached_folder(design: Design, precision: str = "double") -> Path:
     return folder
 
 
-def cached_wrapper(design: Design, precision: str = "double") -> ModuleType:
-    """The generated wrapper module of ``design``, with its library built."""
-    from synth.emit.backends.python.loader import load_wrapper
-
-    module = load_wrapper(cached_folder(design, precision))
+def cached_wrapper(law: DerivedLaw, precision: str = "double") -> ModuleType:
+    """The generated wrapper module of ``law``, with its library built."""
+    module = load_wrapper(cached_folder(law, precision))
     module.build()
     return module

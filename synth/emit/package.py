@@ -29,21 +29,19 @@ from typing import Mapping
 
 import jinja2
 
-from synth import __version__
+from synth.version import __version__
 from synth.emit.backends.c.api import ApiModel, api_model
 from synth.emit.backends.c.config import PRECISIONS, precision as get_precision
 from synth.atomic import swap_into_place
 from synth.emit.build import check_compiles
-from synth.law.derive import derive
+from synth.law.derive import DerivedLaw
 from synth.errors import GenerationError, OutputError
-from synth.spec.model import Design, PlantSpec, as_design
+from synth.spec.model import Design
 
 MANIFEST = "manifest.json"
 # Folders the generated Makefile and Python create inside an output folder; they are
 # build products, never compared against the manifest, and discarded on regeneration.
 BUILD_DIRS = frozenset({"build", "__pycache__"})
-GOLDEN = (("specs/paper.yaml", None, "generated/paper"),
-          ("specs/bench_chain.yaml", 3, "generated/bench_chain"))
 
 
 @dataclass(frozen=True)
@@ -86,10 +84,24 @@ def _environment() -> jinja2.Environment:
                               autoescape=False)
 
 
-def render(design: Design, precision: str = "double") -> RenderedPackage:
-    """Render the whole output folder for ``design`` in memory."""
+def render(law: DerivedLaw, precision: str = "double") -> RenderedPackage:
+    """Render the whole output folder of a derived law in memory (nothing is derived here).
+
+    Parameters
+    ----------
+    law : DerivedLaw
+        The law, from :func:`synth.derive`.
+    precision : {"double", "float"}
+        The C type of every real number in the package.
+
+    Returns
+    -------
+    RenderedPackage
+        The files by name, and the manifest.
+    """
+    design = law.design
     prec = get_precision(precision)
-    model = api_model(derive(design), prec)
+    model = api_model(law, prec)
     ctx = model.context(banner(design.source))
     env = _environment()
     p = model.prefix
@@ -223,9 +235,8 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
 
 # ----------------------------------------------------------------------------- entry points
 
-def generate(plant_path: str | Path | PlantSpec | Design, order: int | None = None,
-             out: str | Path | None = None, precision: str = "double", force: bool = False,
-             *, compile_check: bool = True) -> GenerationResult:
+def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "double",
+             force: bool = False, *, compile_check: bool = True) -> GenerationResult:
     """``synth --order N --plant P [--out DIR] [--precision P] [--force]``.
 
     Loads and validates the spec, renders everything in memory, compiles it in a
@@ -235,7 +246,6 @@ def generate(plant_path: str | Path | PlantSpec | Design, order: int | None = No
     """
     if precision not in PRECISIONS:
         raise GenerationError(f"unknown precision {precision!r}; use one of: {', '.join(PRECISIONS)}")
-    design = as_design(plant_path, order)
-    package = render(design, precision)
-    target = Path(out) if out is not None else Path("generated") / design.name
+    package = render(law, precision)
+    target = Path(out) if out is not None else Path("generated") / law.design.name
     return write_package(package, target, force=force, compile_check=compile_check)

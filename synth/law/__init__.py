@@ -1,6 +1,6 @@
 """Stage 2, law: the backstepping law derived in CasADi (:mod:`synth.law.derive`) and its
 independent SymPy cross-check for n <= 3 (:mod:`synth.law.sympy_law`)."""
 
-from synth.law.derive import AgentLaw, DerivedLaw, derive, operation_count, saturate
+from synth.law.derive import AgentLaw, DerivedLaw, derive, operation_count
 
-__all__ = ["AgentLaw", "DerivedLaw", "derive", "operation_count", "saturate"]
+__all__ = ["AgentLaw", "DerivedLaw", "derive", "operation_count"]

@@ -28,7 +28,7 @@ from typing import Iterable
 import casadi as ca
 
 from synth.spec import expr as ex
-from synth.spec.model import Agent, Design, PlantSpec, as_design
+from synth.spec.model import Agent, Design
 
 CONTROL_INPUTS = ("t", "x", "yhat", "theta_hat", "chi", "nu")
 CONTROL_OUTPUTS = ("u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "zeta_track")
@@ -76,9 +76,23 @@ class DerivedLaw:
         return self.design.n
 
 
-def derive(spec: PlantSpec | Design, order: int | None = None) -> DerivedLaw:
-    """Derive the law of every agent of ``spec`` at order n (``order`` or the spec's own)."""
-    design = as_design(spec, order)
+def derive(design: Design) -> DerivedLaw:
+    """Derive the law of every agent of ``design``: the one derivation of a run.
+
+    Parameters
+    ----------
+    design : Design
+        A validated spec at a fixed order n (``PlantSpec.at_order``; the package-level
+        :func:`synth.derive` also takes a path or a ``PlantSpec``).
+
+    Returns
+    -------
+    DerivedLaw
+        CasADi Functions per agent, the hand-off to code generation and simulation.
+    """
+    if not isinstance(design, Design):
+        raise TypeError(f"derive() takes a Design, not {type(design).__name__}; use synth.derive() "
+                        "or PlantSpec.at_order() to fix the order first")
     # Agents with the same regressors and gains share one control kernel, and agents with the
     # same in-weights, pinning and filter gain share one filter kernel: one C function each,
     # which keeps large networks cheap to derive and to compile.
@@ -270,18 +284,6 @@ def _filter_function(design: Design, a: Agent, name: str) -> ca.Function:
     nu = -(a.filter_c / rho) * (1 - zf ** 2) * ca.log((1 + zf) / (1 - zf))
     return ca.Function(name, [t, yh, ynb], [nu, zbar, zf], list(FILTER_INPUTS),
                        list(FILTER_OUTPUTS))
-
-
-def saturate(u, u_max: float | None):
-    """The actuator limit ``|u| <= u_max`` (``None``: no limit), exactly as the generated C
-    applies it: on u only, after the law's checks; ubar, chi' and thhat' keep the law's
-    values (the adaptation sees the unsaturated law). ``u`` is a float or CasADi SX/MX/DM;
-    a NaN stays NaN."""
-    if u_max is None:
-        return u
-    if isinstance(u, (ca.SX, ca.MX, ca.DM)):
-        return ca.fmin(ca.fmax(u, -u_max), u_max)
-    return float(min(max(u, -u_max), u_max)) if u == u else u
 
 
 def operation_count(f: ca.Function, output: str = "ubar") -> int:

@@ -34,7 +34,7 @@ import sympy as sp
 
 from synth.spec import expr as ex
 from synth.errors import SynthError
-from synth.spec.model import Agent, Design, PlantSpec, as_design
+from synth.spec.model import Agent, Design
 
 MAX_SYMPY_ORDER = 3
 
@@ -310,16 +310,14 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
         theta_hat_dot=thd, nussbaum=N, raw=raw, _filter_fn=filter_fn, _control_fn=control_fn)
 
 
-def derive_sympy(spec: PlantSpec | Design, order: int | None = None) -> tuple[SympyAgentLaw, ...]:
+def derive_sympy(design: Design) -> tuple[SympyAgentLaw, ...]:
     """Derive every agent's law in SymPy (n <= 3 only; see :class:`SympyOrderError`)."""
-    design = as_design(spec, order)
     _check_order(design.n)
     return tuple(_agent_law(design, a) for a in design.agents)
 
 
-def derive_sympy_agent(spec: PlantSpec | Design, agent: int, order: int | None = None) -> SympyAgentLaw:
+def derive_sympy_agent(design: Design, agent: int) -> SympyAgentLaw:
     """The SymPy law of one agent (0-based ``agent``), without deriving the others."""
-    design = as_design(spec, order)
     _check_order(design.n)
     if not 0 <= agent < design.N:
         raise IndexError(f"agent index {agent} is out of range 0..{design.N - 1}")

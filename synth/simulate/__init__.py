@@ -1,6 +1,65 @@
-"""Stage 5, simulate: the closed loop of plants, filters and controllers, continuous-time or
-sampled, through the generated C or the CasADi law; results, figures and summary.json."""
+"""Stage 4, simulate: the closed loop of plants, filters and controllers, continuous-time or
+sampled, through the generated C or the CasADi law; results, figures and summary.json.
 
-from synth.simulate.run import CaseResult, Failure, SimulationResult, simulate
+:func:`synth.simulate.run.simulate` is the stage function (a design, its law, validated
+options); :func:`simulate` here is the public entry point that coerces a spec path.
+"""
 
-__all__ = ["CaseResult", "Failure", "SimulationResult", "simulate"]
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from synth.law.derive import DerivedLaw, derive
+from synth.simulate import run as _run
+from synth.simulate.adapters.casadi_law import LawBackend
+from synth.simulate.options import SimulationOptions
+from synth.simulate.records import CaseResult, Failure, SimulationResult
+from synth.spec.model import Design, PlantSpec, as_design
+
+__all__ = ["CaseResult", "Failure", "SimulationOptions", "SimulationResult", "simulate"]
+
+
+def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: int | None = None,
+             out: str | Path | None = None, rtol: float = 1e-6, atol: float = 1e-8,
+             quiet: bool = False, backend: str | LawBackend = "c", sample_period: float | None = None,
+             *, law: DerivedLaw | None = None, **options: Any) -> SimulationResult:
+    """Simulate the closed loop of every case (or one) of the spec's ``simulation:`` section.
+
+    Every argument is checked (:class:`SimulationOptions`) before the law is derived, once.
+
+    Parameters
+    ----------
+    plant : str, Path, PlantSpec or Design
+        The spec file, a loaded spec, or a spec fixed at an order.
+    case : str
+        A case name of the spec's ``simulation.cases``, or ``"all"``.
+    order : int, optional
+        The system order n, when the spec leaves it open.
+    out : str or Path, optional
+        Write the trajectories (NPZ, CSV), the figures and ``summary.json`` there, atomically.
+    rtol, atol : float
+        The implicit solver's tolerances.
+    quiet : bool
+        No progress bar.
+    backend : str or LawBackend
+        ``"c"`` (the generated C, the default) or ``"casadi"``.
+    sample_period : float, optional
+        Step the controllers at this period through the generated ``step()``, u held.
+    law : DerivedLaw, optional
+        A law already derived from the same design (it is not derived again).
+    **options
+        The other fields of :class:`SimulationOptions` (method, horizon, dt_out, figures,
+        backend_options).
+
+    Returns
+    -------
+    SimulationResult
+        ``result.exit_status`` is non-zero when a prescribed bound is broken or a run failed.
+    """
+    opts = SimulationOptions(case=case, out=Path(out) if out is not None else None, rtol=rtol, atol=atol,
+                             quiet=quiet, backend=backend, sample_period=sample_period, **options)
+    design = as_design(plant, order)
+    if law is None or law.design is not design:
+        law = derive(design)
+    return _run.simulate(design, law, opts)

@@ -22,7 +22,8 @@ import casadi as ca
 import numpy as np
 
 from synth.spec import expr as ex
-from synth.law.derive import DerivedLaw, saturate
+from synth.law.derive import DerivedLaw
+from synth.status import saturate
 from synth.errors import SpecError
 from synth.spec.model import Case
 

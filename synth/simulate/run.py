@@ -17,129 +17,30 @@ reference the C is tested against.
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable
 
 import casadi as ca
 import numpy as np
 import scipy.sparse as sps
-from scipy.integrate import BDF, LSODA, Radau
+from tqdm import tqdm
 
-from synth.spec import expr as ex
-from synth.simulate.adapters.casadi_law import LawBackend
 from synth.analysis.bounds import Bounds, guaranteed_bounds
-from synth.simulate.closed_loop import ClosedLoop, build_closed_loop
-from synth.law.derive import DerivedLaw, derive
 from synth.errors import SpecError
-from synth.spec.model import Design, PlantSpec, as_design
+from synth.law.derive import DerivedLaw
+from synth.simulate.adapters.c_runtime import CBackend
+from synth.simulate.adapters.casadi_law import LawBackend
+from synth.simulate.closed_loop import ClosedLoop, build_closed_loop
+from synth.simulate.options import METHODS, SimulationOptions, check_backend, check_method
+from synth.simulate.records import (AgentSummary, CaseResult, Failure, Run, SimulationResult, SolverStats,
+                                    Trajectory)
+from synth.simulate.results import write_results
+from synth.simulate.sampled import integrate_sampled
+from synth.spec import expr as ex
+from synth.spec.model import Design
 from synth.status import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED
 
-METHODS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
 DENSE_LIMIT = 200          # states; above this the Jacobian is handed to scipy as sparse
-
-
-# ----------------------------------------------------------------------------- records
-
-@dataclass(frozen=True)
-class SolverStats:
-    method: str
-    nfev: int
-    njev: int
-    nlu: int
-    steps: int
-    wall_time: float
-
-
-@dataclass(frozen=True)
-class Failure:
-    """Why a run stopped early."""
-    kind: str                  # "funnel left", "non-finite state", "step size collapse", "backend"
-    agent: str | None
-    time: float
-    signal: str | None
-    message: str
-
-
-@dataclass(frozen=True)
-class AgentSummary:
-    """Maxima over the horizon of the ratios the theory keeps below 1, and magnitudes."""
-    agent: str
-    zbar_over_rho: float
-    delta_over_beta1: float
-    eps_over_beta2: float
-    e_over_beta: float
-    peak_u: float
-    peak_chi: float
-    final_e: float
-
-    @property
-    def ok(self) -> bool:
-        return max(self.zbar_over_rho, self.delta_over_beta1, self.eps_over_beta2,
-                   self.e_over_beta) < 1
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """Signals over time. ``t`` has T entries; per-agent arrays are (T, N) or (T, N, k).
-
-    ``on_grid`` marks the uniform output grid (the other rows are the solver's own steps,
-    kept so that short peaks such as the one of u are not missed).
-    """
-    t: np.ndarray
-    on_grid: np.ndarray
-    signals: dict[str, np.ndarray] = field(repr=False)
-
-    def __getitem__(self, key: str) -> np.ndarray:
-        return self.signals[key]
-
-
-@dataclass(frozen=True)
-class CaseResult:
-    case: str
-    backend: str
-    stats: SolverStats
-    failure: Failure | None
-    trajectory: Trajectory
-    summary: tuple[AgentSummary, ...]
-
-    @property
-    def ok(self) -> bool:
-        return self.failure is None and all(a.ok for a in self.summary)
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """Every case of one run. ``exit_status``: 0 when every bound holds, 1 otherwise."""
-    design: str
-    agents: tuple[str, ...]
-    bounds: Bounds
-    cases: tuple[CaseResult, ...]
-    sample_period: float | None
-    out: Path | None
-
-    @property
-    def ok(self) -> bool:
-        return all(c.ok for c in self.cases)
-
-    @property
-    def exit_status(self) -> int:
-        return 0 if self.ok else 1
-
-    def messages(self) -> list[str]:
-        """One line per problem, for the CLI."""
-        lines = []
-        for c in self.cases:
-            if c.failure is not None:
-                lines.append(f"{c.case}: {c.failure.message}")
-            for a in c.summary:
-                for label, v in (("|zbar|/rho", a.zbar_over_rho), ("|delta|/beta_1", a.delta_over_beta1),
-                                 ("|eps|/beta_2", a.eps_over_beta2), ("|e|/beta", a.e_over_beta)):
-                    if not v < 1:
-                        lines.append(f"{c.case}: agent {a.agent} breaks its bound: max {label} = {v:.4g}")
-        return lines
 
 
 # ----------------------------------------------------------------------------- right-hand sides
@@ -238,15 +139,6 @@ class _Jacobian:
 
 # ----------------------------------------------------------------------------- integration
 
-@dataclass(frozen=True)
-class _Run:
-    t: np.ndarray
-    y: np.ndarray              # (T, size)
-    on_grid: np.ndarray
-    stats: SolverStats
-    failure: Failure | None
-
-
 def _edge(cl: ClosedLoop, t: float, s: np.ndarray) -> float:
     """max over agents of |zeta_filter| and |zeta_track| (inf when not finite)."""
     v = np.abs(np.concatenate([np.asarray(z).ravel() for z in cl.monitor(t, s)]))
@@ -268,10 +160,8 @@ def _funnel_failure(cl: ClosedLoop, names, t: float, s: np.ndarray, kind: str, p
 
 def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarray, *,
               rtol: float, atol: float, method: str = "Radau", quiet: bool = True,
-              desc: str = "") -> _Run:
+              desc: str = "") -> Run:
     """Step an implicit scipy solver over [0, t_end], checking every accepted step."""
-    from tqdm import tqdm
-
     check_method(method)
     size = cl.layout.size
     jac = _Jacobian(cl, sparse=size > DENSE_LIMIT and method != "LSODA")
@@ -343,7 +233,7 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
             bar.update(t - t_old)
     stats = SolverStats(method=method, nfev=nfev[0], njev=njev[0], nlu=int(solver.nlu),
                         steps=steps, wall_time=time.perf_counter() - wall)
-    return _Run(t=np.array(ts), y=np.array(ys), on_grid=np.array(og), stats=stats, failure=failure)
+    return Run(t=np.array(ts), y=np.array(ys), on_grid=np.array(og), stats=stats, failure=failure)
 
 
 # ----------------------------------------------------------------------------- signals
@@ -419,32 +309,6 @@ def summarize(names, sig: dict[str, np.ndarray]) -> tuple[AgentSummary, ...]:
 
 # ----------------------------------------------------------------------------- entry point
 
-BACKENDS = ("c", "casadi")
-
-
-def check_method(method: str) -> None:
-    if method not in METHODS:
-        raise SpecError(f"unknown method {method!r}; use one of {', '.join(METHODS)}", field="method")
-
-
-def check_backend(name: str | LawBackend) -> None:
-    if isinstance(name, str) and name not in BACKENDS:
-        raise SpecError(f"unknown backend {name!r}; use one of {', '.join(BACKENDS)}", field="--backend")
-
-
-def check_sample_period(Ts: float) -> None:
-    """Ts must be a positive, finite number of seconds (the controllers' period)."""
-    if not (math.isfinite(Ts) and Ts > 0):
-        raise SpecError(f"the sample period must be a positive number of seconds, not {Ts!r}",
-                        field="--sample-period")
-
-
-def check_tolerances(rtol: float, atol: float) -> None:
-    for name, v in (("--rtol", rtol), ("--atol", atol)):
-        if not (math.isfinite(v) and v > 0):
-            raise SpecError(f"the solver tolerance must be a positive number, not {v!r}", field=name)
-
-
 def make_backend(name: str | LawBackend, law: DerivedLaw, **options: Any) -> LawBackend | None:
     """``"casadi"`` (None: the vectorised CasADi closed loop), ``"c"`` (the generated C) or an
     object implementing the backend protocol."""
@@ -453,68 +317,65 @@ def make_backend(name: str | LawBackend, law: DerivedLaw, **options: Any) -> Law
     check_backend(name)
     if name == "casadi":
         return None
-    from synth.simulate.adapters.c_runtime import CBackend
     return CBackend(law, **options)
 
 
-def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: int | None = None,
-             out: str | Path | None = None, rtol: float = 1e-6, atol: float = 1e-8,
-             quiet: bool = False, backend: str | LawBackend = "c", sample_period: float | None = None,
-             *, method: str = "Radau", horizon: float | None = None, dt_out: float | None = None,
-             figures: bool = True, law: DerivedLaw | None = None,
-             backend_options: dict | None = None) -> SimulationResult:
-    """Simulate the closed loop of every case (or one) of the spec's ``simulation:`` section.
+def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> SimulationResult:
+    """Simulate the closed loop of the cases ``options.case`` of the spec's ``simulation:``.
 
-    Returns a :class:`SimulationResult`; ``result.exit_status`` is non-zero when a prescribed
-    bound is broken or a run failed. With ``out`` the trajectories (NPZ, CSV), the figures and
-    ``summary.json`` are written there atomically. ``sample_period`` switches to the
-    sampled-data view (:mod:`synth.sampled`): controllers stepped at that period, u held.
+    The stage function: it takes the design, the one law derived from it, and options that
+    were validated when they were made. :func:`synth.simulate.simulate` is the public entry
+    point that also takes a spec path and keyword options.
+
+    Parameters
+    ----------
+    design : Design
+        The spec at its order, with a ``simulation:`` section.
+    law : DerivedLaw
+        The law derived from ``design`` (its C package is rendered from it, not re-derived).
+    options : SimulationOptions
+        Case, solver, backend, sample period, horizon and output folder.
+
+    Returns
+    -------
+    SimulationResult
+        ``result.exit_status`` is non-zero when a prescribed bound is broken or a run failed.
     """
-    # Every argument is checked before the (slow) derivation and integration.
-    check_tolerances(rtol, atol)
-    if sample_period is not None:
-        check_sample_period(sample_period)
-    check_method(method)
-    check_backend(backend)
-    if out is not None:
-        from synth.simulate.results import check_out
-        check_out(Path(out))
-    design = as_design(plant, order)
+    if law.design is not design:
+        raise ValueError("simulate(): the law was derived from another design")
     if design.simulation is None:
         raise SpecError("the spec has no 'simulation:' section; add true theta, g and initial "
                         "conditions to simulate it", path=design.source, field="simulation")
+    o = options
     names = tuple(a.name for a in design.agents)
     cases = [c.name for c in design.simulation.cases]
-    if case != "all":
-        if case not in cases:
-            raise SpecError(f"no simulation case {case!r}; the spec has {', '.join(cases)}",
+    if o.case != "all":
+        if o.case not in cases:
+            raise SpecError(f"no simulation case {o.case!r}; the spec has {', '.join(cases)}",
                             path=design.source, field="--case")
-        cases = [case]
-    law = law if law is not None else derive(design)
+        cases = [o.case]
     bounds = guaranteed_bounds(design)
-    be = make_backend(backend, law, **(backend_options or {}))
-    be_name = backend if isinstance(backend, str) else getattr(backend, "name", "custom")
-    T = float(horizon if horizon is not None else design.simulation.horizon)
-    dt = float(dt_out if dt_out is not None else T / 2000)
+    be = make_backend(o.backend, law, **dict(o.backend_options))
+    be_name = o.backend if isinstance(o.backend, str) else getattr(o.backend, "name", "custom")
+    T = float(o.horizon if o.horizon is not None else design.simulation.horizon)
+    dt = float(o.dt_out if o.dt_out is not None else T / 2000)
     grid = np.linspace(0.0, T, int(round(T / dt)) + 1)
     results = []
     for cname in cases:
         cl = build_closed_loop(law, cname)
-        if sample_period is not None:
-            from synth.simulate.sampled import integrate_sampled
-            run = integrate_sampled(design, law, cl, be, names, T, float(sample_period), grid,
-                                    quiet=quiet, desc=cname)
+        if o.sample_period is not None:
+            run = integrate_sampled(design, law, cl, be, names, T, float(o.sample_period), grid,
+                                    quiet=o.quiet, desc=cname)
         else:
             rhs = _CasadiRhs(cl) if be is None else _BackendRhs(cl, law, be)
-            run = integrate(cl, rhs, names, T, grid, rtol=rtol, atol=atol, method=method,
-                            quiet=quiet, desc=cname)
+            run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
+                            quiet=o.quiet, desc=cname)
         sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be)
         traj = Trajectory(t=run.t, on_grid=run.on_grid, signals=sig)
         results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=run.failure,
                                   trajectory=traj, summary=summarize(names, sig)))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),
-                              sample_period=sample_period, out=Path(out) if out is not None else None)
-    if out is not None:
-        from synth.simulate.results import write_results
-        write_results(result, Path(out), figures=figures)
+                              sample_period=o.sample_period, out=o.out)
+    if o.out is not None:
+        write_results(result, o.out, figures=o.figures)
     return result

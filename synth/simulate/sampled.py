@@ -18,9 +18,12 @@ import time
 
 import casadi as ca
 import numpy as np
+from tqdm import tqdm
 
 from synth.simulate.adapters.casadi_law import CasadiBackend
 from synth.simulate.closed_loop import ClosedLoop
+from synth.simulate.options import check_sample_period
+from synth.simulate.records import Failure, Run, SolverStats
 from synth.status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
 
 
@@ -86,8 +89,6 @@ def _rk4_step(be, i, t, dt, x, y_nbr, yhat, th, chi):
 
 
 def _step_failure(name: str, st: int, t: float, Ts: float, zf: float, zt: float):
-    from synth.simulate.run import Failure
-
     if st == PERFORMANCE_VIOLATED:
         sig, v = (("zeta_filter = zbar/rho", zf) if not abs(zf) < 1 else ("zeta_track = eps/beta_2", zt))
         return Failure("funnel left", name, t, sig, f"a performance funnel was left at t = {t:.6g} s: "
@@ -100,10 +101,6 @@ def _step_failure(name: str, st: int, t: float, Ts: float, zf: float, zt: float)
 def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
                       grid: np.ndarray, *, quiet: bool = True, desc: str = ""):
     """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`."""
-    from tqdm import tqdm
-
-    from synth.simulate.run import Failure, SolverStats, _Run, check_sample_period
-
     check_sample_period(Ts)
     be = be if be is not None else CasadiBackend(law)
     L = cl.layout
@@ -175,5 +172,5 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                         nfev=calls, njev=0, nlu=0, steps=K if failure is None else k,
                         wall_time=time.perf_counter() - wall)
     t_arr = np.array(ts)
-    return _Run(t=t_arr, y=np.array(ys), on_grid=np.ones(len(t_arr), dtype=bool), stats=stats,
+    return Run(t=t_arr, y=np.array(ys), on_grid=np.ones(len(t_arr), dtype=bool), stats=stats,
                 failure=failure)

@@ -34,7 +34,7 @@ class CBackend:
     def __init__(self, law: DerivedLaw, package: str | Path | None = None,
                  precision: str = "double") -> None:
         self.law = law
-        self.folder = Path(package) if package is not None else cached_folder(law.design, precision)
+        self.folder = Path(package) if package is not None else cached_folder(law, precision)
         self.mod = load_wrapper(self.folder)
         m = self.mod
         if m.N != law.n or m.N_AGENTS != len(law.agents):

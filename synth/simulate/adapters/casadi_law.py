@@ -12,14 +12,13 @@ outputs must not be used. ``CasadiBackend`` evaluates the derived CasADi Functio
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
-from synth.law.derive import DerivedLaw, saturate
-from synth.status import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED
+from synth import status
+from synth.law.derive import DerivedLaw
 
 
 @dataclass(frozen=True)
@@ -53,20 +52,18 @@ class CasadiBackend:
 
     def filter(self, i, t, yhat, y_nbr):
         nu, zbar, zf = (float(v) for v in self.law.agents[i].filter(t, yhat, y_nbr))
-        if not abs(zf) < 1:
-            return 0.0, zbar, zf, PERFORMANCE_VIOLATED
-        return nu, zbar, zf, OK if math.isfinite(nu) else NONFINITE_OUTPUT
+        code = status.law_status(zf, nu, zbar)
+        if code != status.OK:
+            return 0.0, status.or_zero(zbar), status.or_zero(zf), code
+        return nu, zbar, zf, code
 
     def control(self, i, t, x, yhat, theta_hat, chi, nu):
         u, ubar, chid, thd, e, alpha, zt = self.law.agents[i].control(t, x, yhat, theta_hat, chi, nu)
         zt = float(zt)
-        out = ControlOut(float(u), float(ubar), float(chid), np.asarray(thd).ravel(),
-                         np.asarray(e).ravel(), np.asarray(alpha).ravel(), zt, OK)
-        if not abs(zt) < 1:
-            return ControlOut(0.0, 0.0, 0.0, np.zeros_like(out.theta_hat_dot), out.e, out.alpha, zt,
-                              PERFORMANCE_VIOLATED)
-        if not (math.isfinite(out.u) and math.isfinite(out.chi_dot)
-                and np.all(np.isfinite(out.theta_hat_dot))):
-            return ControlOut(0.0, 0.0, 0.0, np.zeros_like(out.theta_hat_dot), out.e, out.alpha, zt,
-                              NONFINITE_OUTPUT)
-        return replace(out, u=saturate(out.u, self.law.design.u_max))
+        thd, e, alpha = (np.asarray(v, dtype=float).ravel() for v in (thd, e, alpha))
+        code = status.law_status(zt, u, ubar, chid, thd, e, alpha)
+        if code != status.OK:       # the outputs of status.WITHDRAWN are zeroed, as in the C
+            return ControlOut(0.0, 0.0, 0.0, np.zeros_like(thd), np.zeros_like(e), np.zeros_like(alpha),
+                              status.or_zero(zt), code)
+        return ControlOut(status.saturate(float(u), self.law.design.u_max), float(ubar), float(chid),
+                          thd, e, alpha, zt, code)

@@ -63,3 +63,8 @@ def precision(name: str) -> Precision:
     if name == "float":
         return Precision("float", "float", "f")
     raise GenerationError(f"unknown precision {name!r}; use one of: {', '.join(PRECISIONS)}")
+
+
+def check_precision(name: str) -> None:
+    """Refuse an unknown precision before any work (a GenerationError naming the choices)."""
+    precision(name)

@@ -1,0 +1,79 @@
+"""The evaluation point of ``synth eval``: read, checked against one agent's sizes.
+
+A point is ``{"t", "x": [n], "yhat": [n], "neighbors": {"<1-based j>": [n]},
+"theta_hat": [d], "chi"}``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from synth.errors import SpecError
+from synth.law.derive import AgentLaw
+
+
+@dataclass(frozen=True)
+class Point:
+    """A validated evaluation point for one agent."""
+    t: float
+    x: tuple[float, ...]
+    yhat: tuple[float, ...]
+    y_nbr: tuple[float, ...]     # in-neighbour states stacked in AgentLaw.neighbors order
+    theta_hat: tuple[float, ...]
+    chi: float
+
+
+def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -> Point:
+    """Check a point against the agent's sizes; errors name the field."""
+    if not isinstance(source, dict):
+        try:
+            source = json.loads(Path(source).read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise SpecError(f"cannot read the point file: {exc.strerror}", path=str(source)) from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise SpecError(f"not valid JSON: {exc}", path=str(where)) from None
+    p = source
+    if not isinstance(p, dict):
+        raise SpecError("the point must be a JSON object", path=where)
+    allowed = {"t", "x", "yhat", "neighbors", "theta_hat", "chi"}
+    for key in p:
+        if key not in allowed:
+            raise SpecError(f"unknown key; expected {', '.join(sorted(allowed))}", path=where, field=key)
+
+    def num(v: Any, field: str) -> float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise SpecError(f"expected a number, got {type(v).__name__}", path=where, field=field)
+        return float(v)
+
+    def vec(v: Any, field: str, length: int) -> tuple[float, ...]:
+        if length == 1 and isinstance(v, (int, float)) and not isinstance(v, bool):
+            v = [v]
+        if not isinstance(v, list) or len(v) != length:
+            raise SpecError(f"expected a list of {length} numbers", path=where, field=field)
+        return tuple(num(x, f"{field}[{i}]") for i, x in enumerate(v))
+
+    for key in ("t", "x", "yhat", "theta_hat", "chi"):
+        if key not in p:
+            raise SpecError("is missing", path=where, field=key)
+    n = law.n
+    nb = p.get("neighbors", {})
+    if not isinstance(nb, dict):
+        raise SpecError("expected an object mapping 1-based agent indices to filter states",
+                        path=where, field="neighbors")
+    wanted = {str(j + 1) for j in law.neighbors}
+    for key in nb:
+        if key not in wanted:
+            raise SpecError(f"agent {key} is not an in-neighbour of agent {law.index + 1}; expected "
+                            f"{sorted(wanted) or 'none'}", path=where, field=f"neighbors.{key}")
+    y_nbr: list[float] = []
+    for j in law.neighbors:
+        key = str(j + 1)
+        if key not in nb:
+            raise SpecError(f"the filter states of in-neighbour {key} are missing", path=where,
+                            field=f"neighbors.{key}")
+        y_nbr.extend(vec(nb[key], f"neighbors.{key}", n))
+    return Point(t=num(p["t"], "t"), x=vec(p["x"], "x", n), yhat=vec(p["yhat"], "yhat", n),
+                 y_nbr=tuple(y_nbr), theta_hat=vec(p["theta_hat"], "theta_hat", law.d), chi=num(p["chi"], "chi"))

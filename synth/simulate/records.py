@@ -1,0 +1,124 @@
+"""The records of a simulation, below the code that makes them (so every import is at the top).
+
+``Run`` is what an integrator (continuous or sampled) returns; ``CaseResult`` and
+``SimulationResult`` are what :func:`synth.simulate.simulate` returns and
+:mod:`synth.simulate.results` writes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from synth.analysis.bounds import Bounds
+
+
+@dataclass(frozen=True)
+class SolverStats:
+    method: str
+    nfev: int
+    njev: int
+    nlu: int
+    steps: int
+    wall_time: float
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Why a run stopped early."""
+    kind: str                  # "funnel left", "non-finite state", "step size collapse", "backend"
+    agent: str | None
+    time: float
+    signal: str | None
+    message: str
+
+
+@dataclass(frozen=True)
+class AgentSummary:
+    """Maxima over the horizon of the ratios the theory keeps below 1, and magnitudes."""
+    agent: str
+    zbar_over_rho: float
+    delta_over_beta1: float
+    eps_over_beta2: float
+    e_over_beta: float
+    peak_u: float
+    peak_chi: float
+    final_e: float
+
+    @property
+    def ok(self) -> bool:
+        return max(self.zbar_over_rho, self.delta_over_beta1, self.eps_over_beta2,
+                   self.e_over_beta) < 1
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Signals over time. ``t`` has T entries; per-agent arrays are (T, N) or (T, N, k).
+
+    ``on_grid`` marks the uniform output grid (the other rows are the solver's own steps,
+    kept so that short peaks such as the one of u are not missed).
+    """
+    t: np.ndarray
+    on_grid: np.ndarray
+    signals: dict[str, np.ndarray] = field(repr=False)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.signals[key]
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    case: str
+    backend: str
+    stats: SolverStats
+    failure: Failure | None
+    trajectory: Trajectory
+    summary: tuple[AgentSummary, ...]
+
+    @property
+    def ok(self) -> bool:
+        return self.failure is None and all(a.ok for a in self.summary)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Every case of one run. ``exit_status``: 0 when every bound holds, 1 otherwise."""
+    design: str
+    agents: tuple[str, ...]
+    bounds: Bounds
+    cases: tuple[CaseResult, ...]
+    sample_period: float | None
+    out: Path | None
+
+    @property
+    def ok(self) -> bool:
+        return all(c.ok for c in self.cases)
+
+    @property
+    def exit_status(self) -> int:
+        return 0 if self.ok else 1
+
+    def messages(self) -> list[str]:
+        """One line per problem, for the CLI."""
+        lines = []
+        for c in self.cases:
+            if c.failure is not None:
+                lines.append(f"{c.case}: {c.failure.message}")
+            for a in c.summary:
+                for label, v in (("|zbar|/rho", a.zbar_over_rho), ("|delta|/beta_1", a.delta_over_beta1),
+                                 ("|eps|/beta_2", a.eps_over_beta2), ("|e|/beta", a.e_over_beta)):
+                    if not v < 1:
+                        lines.append(f"{c.case}: agent {a.agent} breaks its bound: max {label} = {v:.4g}")
+        return lines
+
+
+@dataclass(frozen=True)
+class Run:
+    """What an integrator hands back: the trajectory so far and why it stopped."""
+    t: np.ndarray
+    y: np.ndarray              # (T, size)
+    on_grid: np.ndarray
+    stats: SolverStats
+    failure: Failure | None

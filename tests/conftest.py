@@ -1,0 +1,22 @@
+"""Shared test configuration.
+
+pytest puts this folder on ``sys.path`` (rootdir-relative "prepend" import mode), so the
+helper modules beside the tests (``c_harness``, ``codegen_points``) import by name.
+
+``pytest --update-golden`` rewrites the committed ``generated/`` folders from their specs
+instead of failing on a stale one (SymForce's update switch).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--update-golden", action="store_true", default=False,
+                     help="rewrite generated/ from specs/ instead of failing when it is stale")
+
+
+@pytest.fixture
+def update_golden(request: pytest.FixtureRequest) -> bool:
+    return bool(request.config.getoption("--update-golden"))
