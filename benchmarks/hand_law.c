@@ -4,7 +4,7 @@
  *
  * Agent 1: phi_1 = sin x1, phi_2 = x2, c_1 = c_2 = 1, Gamma = 0.5,
  * beta_2(t) = 2.37 e^-t + 0.03 (iota = 1), N(chi) = exp(chi^2) sin(pi chi / 2).
- * The law is the one of shared/NOTES.md (Table I with the misprints corrected), with every
+ * The law is the one of docs/paper-corrections.md (Table I with the misprints corrected), with every
  * partial of alpha_1 written out by hand:
  *
  *   zeta = (x1 - yhat)/beta,  e1 = ln((1+zeta)/(1-zeta)),  mu = 2/(beta (1-zeta^2))

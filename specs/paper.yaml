@@ -1,5 +1,5 @@
-# The simulation study of Section IV of the paper (shared/paper.tex), with the
-# topology of NOTES.md: agents 1 and 2 hear agent 3, agent 4 hears agent 2, and
+# The simulation study of Section IV of the paper (Li, Wang and Huang), with the
+# topology of docs/paper-corrections.md: agents 1 and 2 hear agent 3, agent 4 hears agent 2, and
 # agent 3 is pinned to the leader; all weights 1.
 name: paper
 description: Four second-order agents with unknown, non-identical control directions.

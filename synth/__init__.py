@@ -1,5 +1,5 @@
 """synth: symbolic code generation for the distributed adaptive backstepping law of
-Li, Wang and Huang (shared/paper.tex).
+Li, Wang and Huang (the corrections to the paper are in docs/paper-corrections.md).
 
 The pipeline is ``spec`` -> ``derive`` -> ``emit`` -> ``build`` -> ``simulate``; each stage
 is a module with a typed, frozen hand-off. The public API:

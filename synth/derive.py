@@ -1,6 +1,6 @@
 """The adaptive backstepping law of the paper, derived in CasADi SX for any order n.
 
-Notation (paper, Table I, with the misprints corrected as in shared/NOTES.md):
+Notation (paper, Table I, with the misprints corrected as in docs/paper-corrections.md):
 
 * ``yhat^(m)``: the filter states (eq. 1); ``nu``: the filter input, ``yhat^(n) = nu``.
 * ``beta^(j)``: the tracking performance function beta_2 and its derivatives; the law

@@ -3,7 +3,7 @@
 :func:`render_report` writes, for people, what synth derived from a spec: the parameters,
 the topology, design warnings (the magnitudes the law reaches at moderate states), and
 for n <= 3 every agent's law step by step: the filter (eqs. 3, 4, 7), the PPC transform
-and the virtual controls alpha_{i,k} of Table I (corrected as in shared/NOTES.md), the
+and the virtual controls alpha_{i,k} of Table I (corrected as in docs/paper-corrections.md), the
 tuning functions tau_{i,k}, ubar_i and the update laws. The equations are printed by
 ``sympy.latex`` from :func:`synth.sympy_law.structured_law`, whose intermediate
 quantities stay named, so no display is one huge expanded expression. Beyond n = 3 the
@@ -27,6 +27,8 @@ from .errors import OutputError
 from .spec import Agent, Design, PlantSpec, as_design
 from .sympy_law import MAX_SYMPY_ORDER, Definition, filter_law, number, performance_t, structured_law
 
+# Where the paper's corrections are explained, with their evidence (shipped with synth's source).
+CORRECTIONS_DOC = "`docs/paper-corrections.md` of the synth project"
 LINE_CHARS = 420          # LaTeX characters per line of a broken display
 WARN_MEDIAN_U = 1e6       # a median |u| above this is reported as a design warning
 
@@ -134,9 +136,11 @@ $y_0(t)$; it keeps the consensus error $\\bar z_i$ inside the funnel $\\pm\\rho(
 kept inside $\\pm\\beta_2(t)$ (prescribed performance), estimates the unknown parameters
 $\\theta_i$ by $\\hat\\theta_i$, and handles the unknown sign and size of the control gain
 $g_i$ with the Nussbaum gain $N(\\chi_i)$. The equations follow Li, Wang and Huang, Table I,
-with the corrections of shared/NOTES.md: the known part of $\\dot\\alpha_{{i,k-1}}$ uses
+with the corrections listed in {CORRECTIONS_DOC}: the known part of $\\dot\\alpha_{{i,k-1}}$ uses
 $x_{{i,j+1}}$ and $\\hat y_i^{{(j)}}$, the coupling at step 2 is $\\mu_i e_{{i,1}}$, and the cross
-term enters $\\bar u_i$ with a minus sign.
+term enters $\\bar u_i$ with a minus sign. The filter input uses the paper's printed eq. (7),
+$\\nu_i = -(c_i/\\rho) O_i / M_i$; that page also explains why the proof of Theorem 1 needs
+$M_i O_i$ instead.
 """
 
 

@@ -1,6 +1,6 @@
 """An independent SymPy derivation of the law, for cross-checks and for the report (n <= 3).
 
-This module re-derives, from shared/NOTES.md and without reusing :mod:`synth.derive`,
+This module re-derives, from docs/paper-corrections.md and without reusing :mod:`synth.derive`,
 the filter input and the tracking law of every agent (paper, eqs. 3-7 and Table I with
 its misprints corrected):
 

@@ -1,7 +1,7 @@
 """Laws derived by hand, compared with synth.derive.
 
 Every partial derivative below is written out with pen-and-paper calculus in plain
-math (no SymPy, no CasADi differentiation). The notation is that of shared/NOTES.md:
+math (no SymPy, no CasADi differentiation). The notation is that of docs/paper-corrections.md:
 zeta = (x1 - yhat)/beta, e1 = ln((1+zeta)/(1-zeta)), mu = 2/(beta (1-zeta^2)); b0, b1,
 b2, b3 are beta_2 and its derivatives; y0, y1, y2 are yhat, yhat', yhat''.
 
@@ -105,7 +105,7 @@ def paper_law_by_hand(agent_no, c, g, x, yhat, beta, th, chi, nu, flip=None):
     tau2 = tau1 + omega2 * e2
     # d/dt alpha_1 without its theta and thhat parts: x1' -> x2, yhat' = y1, beta^(j)' = beta^(j+1)
     known = A_x1 * x2 + A_y0 * y1 + A_b0 * b1 + A_b1 * b2
-    couple = mu * e1                        # n = 2: the coupling is mu e1, not e1 (NOTES.md)
+    couple = mu * e1                        # n = 2: the coupling is mu e1, not e1 (docs/paper-corrections.md)
     if flip == "couple":
         couple = e1
     if flip == "known":

@@ -1,7 +1,7 @@
 """synth's closed loop against one written here by hand from the paper's Section IV.
 
 The plant below is typed in from the paper's text (not from specs/paper.yaml), wired by hand
-to the NOTES.md topology, and integrated with LSODA without a Jacobian. Only the law comes
+to the topology of docs/paper-corrections.md, and integrated with LSODA without a Jacobian. Only the law comes
 from synth (its CasADi Functions, themselves checked by the Lyapunov and hand-derived
 tests). Over the first 2 s, which hold the Nussbaum peak of case 1, the two loops must
 agree on the states, on peak |u| and on peak chi.

@@ -1,4 +1,4 @@
-"""The ground truth of the derivation: the Lyapunov identity of NOTES.md.
+"""The ground truth of the derivation: the Lyapunov identity of docs/paper-corrections.md.
 
 V = 1/2 sum_k e_k^2 + 1/2 (theta - thhat)^T Gamma^-1 (theta - thhat) must satisfy, along
 the closed loop with the true theta, any g and any nu,
@@ -65,7 +65,7 @@ def lyapunov_residuals(law: synth.AgentLaw, agent: synth.spec.Agent, rng: np.ran
     while len(res) < points:
         attempts += 1
         assert attempts <= 3 * points, "too many random points overflow double"
-        # Moderate states off the manifold e_k = 0 (NOTES.md): magnitudes explode with n.
+        # Moderate states off the manifold e_k = 0 (docs/paper-corrections.md): magnitudes explode with n.
         t = rng.uniform(0.0, 1.0)
         beta_v = np.array([agent_perf.value(t, iota, j) for j in range(n + 1)])
         yh_v = rng.uniform(-1.0, 1.0, n)
@@ -79,7 +79,7 @@ def lyapunov_residuals(law: synth.AgentLaw, agent: synth.spec.Agent, rng: np.ran
         e_v = np.array(e_v).ravel()
         rhs = (args["g"] * nussbaum_default(args["chi"]) + 1) * chid - float(np.sum(c * e_v ** 2))
         if not (np.isfinite(vdot) and np.isfinite(rhs)):
-            continue  # overflow of double at high n (NOTES.md); draw another point
+            continue  # overflow of double at high n (docs/paper-corrections.md); draw another point
         scale = max(abs(vdot), abs(rhs), 1e-300)
         res.append(abs(vdot - rhs) / scale)
     return np.array(res)

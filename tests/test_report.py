@@ -82,7 +82,7 @@ def test_paper_report_structure(paper_report):
     assert r"\sin{\left(t \right)}" in a3 and r"\cos{\left(t \right)}" in a3
     a1 = text.split("## Agent 1")[1].split("## Agent 2")[0]
     assert r"\hat{y}_{1} - \hat{y}_{3}" in a1
-    assert "0.41582" in text                       # sigma_min(L+B) of NOTES.md
+    assert "0.41582" in text                       # sigma_min(L+B) of docs/paper-corrections.md
     assert "0.03 + 2.37 e^{- t}" in text           # beta_2(t)
     check_latex(text)
 
@@ -120,7 +120,7 @@ def test_large_order_gives_sizes_and_a_warning():
     assert "LaTeX of the law is omitted" in text
     assert "## Sizes" in text and "`control_k0`" in text
     assert "### Step" not in text
-    assert "**Warning**" in text                   # median |u| near 1e18 at n = 5 (NOTES.md)
+    assert "**Warning**" in text                   # median |u| near 1e18 at n = 5 (docs/paper-corrections.md)
     check_latex(text)
 
 

@@ -100,7 +100,7 @@ def test_paper_spec_loads():
     design = load_spec(SPECS / "paper.yaml").at_order()
     assert design.n == 2 and design.N == 4 and design.name == "paper"
     assert [a.name for a in design.agents] == ["agent1", "agent2", "agent3", "agent4"]
-    # NOTES.md topology: 1 and 2 hear 3, 4 hears 2, 3 is pinned.
+    # The topology of docs/paper-corrections.md: 1 and 2 hear 3, 4 hears 2, 3 is pinned.
     assert [a.neighbors for a in design.agents] == [((2, 1.0),), ((2, 1.0),), (), ((1, 1.0),)]
     assert [a.b for a in design.agents] == [0.0, 0.0, 1.0, 0.0]
     assert [a.c for a in design.agents] == [(1, 1), (2, 2), (1.5, 1.5), (1.2, 1.2)]
