@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 from typing import Callable, Sequence
 
+from . import __version__
 from .errors import SynthError
 
 COMMANDS = ("generate", "report", "eval", "simulate", "bounds")
@@ -26,7 +27,7 @@ COMMANDS = ("generate", "report", "eval", "simulate", "bounds")
 def _plant_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant", required=True, metavar="SPEC.yaml", help="plant spec file")
     p.add_argument("--order", type=int, default=None, metavar="N",
-                   help="system order n (required when the spec leaves it open)")
+                   help="system order n (default: the spec's own; required when the spec leaves it open)")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -35,12 +36,14 @@ def _parser() -> argparse.ArgumentParser:
                                   description="Derive, generate and simulate distributed adaptive "
                                               "prescribed-performance controllers.",
                                   epilog="commands:\n" + usage + "\n\nErrors in a spec exit with code 2.")
+    top.add_argument("--version", action="version", version=f"synth {__version__}")
     sub = top.add_subparsers(dest="command", metavar="COMMAND")
 
     g = sub.add_parser("generate", help="generate C and a Python wrapper (the default command)")
     _plant_args(g)
     g.add_argument("--out", type=Path, default=None, help="output folder (default generated/<plant name>)")
-    g.add_argument("--precision", choices=("double", "float"), default="double")
+    g.add_argument("--precision", choices=("double", "float"), default="double",
+                   help="floating-point type of the generated C, double or float (default: double)")
     g.add_argument("--force", action="store_true", help="overwrite a folder with foreign or edited files")
 
     r = sub.add_parser("report", help="write a Markdown report of the derived law")
@@ -51,17 +54,24 @@ def _parser() -> argparse.ArgumentParser:
     _plant_args(e)
     e.add_argument("--agent", type=int, required=True, metavar="I", help="1-based agent index")
     e.add_argument("--at", required=True, metavar="POINT.json", help="the point (see README)")
-    e.add_argument("--backend", choices=("casadi", "sympy", "c"), default="casadi")
+    e.add_argument("--backend", choices=("casadi", "sympy", "c"), default="casadi",
+                   help="what evaluates the law: casadi (synth's derivation), sympy (an independent "
+                        "derivation, n <= 3) or c (the generated C) (default: casadi)")
 
     s = sub.add_parser("simulate", help="simulate the closed loop through the generated C")
     _plant_args(s)
-    s.add_argument("--case", default="all", metavar="NAME|all")
+    s.add_argument("--case", default="all", metavar="NAME|all",
+                   help="the case of the spec's simulation: section to run, or all (default: all)")
     s.add_argument("--out", type=Path, default=None, help="results folder (default results/<plant name>)")
-    s.add_argument("--rtol", type=float, default=None)
-    s.add_argument("--atol", type=float, default=None)
+    # The defaults quoted here are simulate()'s; tests/test_cli_help.py keeps them in step.
+    s.add_argument("--rtol", type=float, default=None,
+                   help="relative tolerance of the integrator (default: 1e-06)")
+    s.add_argument("--atol", type=float, default=None,
+                   help="absolute tolerance of the integrator (default: 1e-08)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--sample-period", type=float, default=None, metavar="Ts",
-                   help="run the controllers through the generated step() at period Ts")
+                   help="run the controllers through the generated step() at period Ts "
+                        "(default: continuous-time controllers)")
 
     b = sub.add_parser("bounds", help="print the guaranteed bounds of Proposition 1")
     _plant_args(b)
@@ -124,7 +134,7 @@ HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     # `synth --order 3 --plant spec.yaml` is the generate command.
-    if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help"):
+    if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help", "--version"):
         argv.insert(0, "generate")
     parser = _parser()
     args = parser.parse_args(argv)
