@@ -41,12 +41,35 @@ FILTER_OUTPUTS = ("nu", "zbar", "zeta_filter")
 class AgentLaw:
     """The derived law of one agent.
 
-    * ``filter``:  (t, yhat[n], y_nbr[m*n]) -> (nu, zbar, zeta_filter); y_nbr stacks the
-      filter states of the in-neighbours in the order of ``neighbors``.
-    * ``control``: (t, x[n], yhat[n], theta_hat[d], chi, nu) ->
-      (u, ubar, chi_dot, theta_hat_dot[d], e[n], alpha[n-1], zeta_track).
-    * ``control_raw``: the same law with beta^(0..n) as an input instead of t:
-      (x, yhat, nu, beta[n+1], theta_hat, chi) -> the outputs of ``control``.
+    Attributes
+    ----------
+    index : int
+        0-based position of the agent in the spec.
+    name : str
+        The agent's name in the spec.
+    n : int
+        The system order.
+    d : int
+        The parameter dimension d_i.
+    neighbors : tuple of int
+        0-based indices of the in-neighbours, in the order ``y_nbr`` stacks them.
+    weights : tuple of float
+        The edge weights a_ij, in the order of ``neighbors``.
+    b : float
+        The pinning gain b_i (0 when the agent does not hear the leader).
+    c : tuple of float
+        The gains c_{i,1..n}.
+    gamma : tuple of tuple of float
+        The adaptation gain Gamma_i, d x d.
+    filter : casadi.Function
+        (t, yhat[n], y_nbr[m*n]) -> (nu, zbar, zeta_filter); y_nbr stacks the filter
+        states of the in-neighbours in the order of ``neighbors``.
+    control : casadi.Function
+        (t, x[n], yhat[n], theta_hat[d], chi, nu) ->
+        (u, ubar, chi_dot, theta_hat_dot[d], e[n], alpha[n-1], zeta_track).
+    control_raw : casadi.Function
+        The same law with beta^(0..n) as an input instead of t:
+        (x, yhat, nu, beta[n+1], theta_hat, chi) -> the outputs of ``control``.
     """
     index: int
     name: str
@@ -67,6 +90,13 @@ class DerivedLaw:
     """The whole network's law at order n: the hand-off to code generation.
 
     Agents may share Function objects (kernels): compare ``AgentLaw.control.name()``.
+
+    Attributes
+    ----------
+    design : Design
+        The spec at the order the law was derived for.
+    agents : tuple of AgentLaw
+        The law of every agent, in the spec's order.
     """
     design: Design
     agents: tuple[AgentLaw, ...]
@@ -77,7 +107,27 @@ class DerivedLaw:
 
 
 def derive(spec: PlantSpec | Design, order: int | None = None) -> DerivedLaw:
-    """Derive the law of every agent of ``spec`` at order n (``order`` or the spec's own)."""
+    """Derive the law of every agent of ``spec`` at order n.
+
+    Parameters
+    ----------
+    spec : PlantSpec or Design
+        The validated spec (from :func:`synth.load_spec`), or a spec already fixed at one
+        order (from :meth:`PlantSpec.at_order`).
+    order : int, optional
+        The system order n. Needed when the spec leaves it open; it must agree with the
+        spec's own order otherwise. Ignored for a ``Design``.
+
+    Returns
+    -------
+    DerivedLaw
+        The law of every agent as CasADi Functions (filter, control, control_raw).
+
+    Raises
+    ------
+    SpecError
+        When the order is missing, contradicts the spec, or makes the spec invalid.
+    """
     design = as_design(spec, order)
     # Agents with the same regressors and gains share one control kernel, and agents with the
     # same in-weights, pinning and filter gain share one filter kernel: one C function each,

@@ -229,9 +229,37 @@ def generate(plant_path: str | Path | PlantSpec | Design, order: int | None = No
     """``synth --order N --plant P [--out DIR] [--precision P] [--force]``.
 
     Loads and validates the spec, renders everything in memory, compiles it in a
-    temporary folder, and only then replaces ``out`` (default ``generated/<plant name>``
-    in the current folder). Raises SpecError, GenerationError or OutputError; nothing
-    is written then.
+    temporary folder, and only then replaces ``out``. Nothing is written when it fails.
+
+    Parameters
+    ----------
+    plant_path : str, Path, PlantSpec or Design
+        The spec file, or a spec already loaded or fixed at one order.
+    order : int, optional
+        The system order n, when the spec leaves it open.
+    out : str or Path, optional
+        The output folder (default ``generated/<plant name>`` in the current folder).
+    precision : {"double", "float"}, optional
+        The floating-point type of the generated C (default ``"double"``).
+    force : bool, optional
+        Overwrite a folder that holds foreign files or files edited since synth wrote
+        them (default False: refuse).
+    compile_check : bool, optional
+        Compile the rendered C once before writing it (default True).
+
+    Returns
+    -------
+    GenerationResult
+        The folder written, its file names and its manifest.
+
+    Raises
+    ------
+    SpecError
+        For an invalid spec or order.
+    GenerationError
+        For an unknown precision, or C that does not compile.
+    OutputError
+        When ``out`` cannot be written safely.
     """
     if precision not in PRECISIONS:
         raise GenerationError(f"unknown precision {precision!r}; use one of: {', '.join(PRECISIONS)}")

@@ -17,6 +17,17 @@ class SpecError(SynthError, ValueError):
 
     The message names the file, the field (with its YAML line where known) and
     what to change.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong and what to change.
+    path : str, optional
+        The spec file.
+    field : str, optional
+        The field, for example ``performance.lambda`` or ``--order``.
+    line : int, optional
+        The YAML line of the field.
     """
 
     def __init__(self, message: str, *, path: str | None = None, field: str | None = None,
@@ -51,7 +62,17 @@ class SimulationError(SynthError, RuntimeError):
 
 
 class SynthRuntimeError(SynthError, RuntimeError):
-    """A generated entry point returned a non-OK status code."""
+    """A generated entry point returned a non-OK status code.
+
+    Parameters
+    ----------
+    message : str
+        Which entry point failed, and why.
+    status : int, optional
+        The status code the C returned.
+    status_name : str, optional
+        Its name, for example ``performance_violated``.
+    """
 
     def __init__(self, message: str, status: int = 0, status_name: str = "") -> None:
         self.status = status

@@ -162,7 +162,35 @@ class _CasadiBackend:
 
 def evaluate(spec: PlantSpec | Design, agent: int, point: str | Path | dict, *, order: int | None = None,
              backend: str = "casadi") -> dict[str, Any]:
-    """``synth eval``: the law of agent ``agent`` (1-based) at ``point``."""
+    """``synth eval``: the law of one agent at one point.
+
+    Parameters
+    ----------
+    spec : PlantSpec or Design
+        The validated spec, or a spec already fixed at one order.
+    agent : int
+        The agent, 1-based.
+    point : str, Path or dict
+        The point: a JSON file, or its dict, with the keys ``t``, ``x``, ``yhat``,
+        ``neighbors``, ``theta_hat`` and ``chi`` (see the README).
+    order : int, optional
+        The system order n, when the spec leaves it open.
+    backend : {"casadi", "sympy", "c"}, optional
+        What evaluates the law: synth's CasADi derivation (default), the independent SymPy
+        derivation (n <= 3), or the generated C through its wrapper.
+
+    Returns
+    -------
+    dict
+        The record ``synth eval`` prints: ``nu``, ``u``, ``ubar``, ``chi_dot``,
+        ``theta_hat_dot``, ``e``, ``alpha``, ``zbar``, ``zeta_filter``, ``zeta_track`` and
+        ``status``. When the status is not ``ok`` the law's outputs are 0.
+
+    Raises
+    ------
+    SpecError
+        For an unknown backend or agent, or a malformed point.
+    """
     design = as_design(spec, order)
     if backend not in BACKENDS:
         raise SpecError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}", field="--backend")

@@ -35,7 +35,24 @@ WARN_MEDIAN_U = 1e6       # a median |u| above this is reported as a design warn
 
 def render_report(spec: Design | PlantSpec, order: int | None = None, *, samples: int = 200,
                   seed: int = 0) -> str:
-    """The Markdown report of ``spec`` at order n (``order`` or the spec's own)."""
+    """The Markdown report of ``spec`` at order n.
+
+    Parameters
+    ----------
+    spec : Design or PlantSpec
+        The validated spec, or a spec already fixed at one order.
+    order : int, optional
+        The system order n, when the spec leaves it open.
+    samples : int, optional
+        The number of seeded random states for the design warnings (default 200).
+    seed : int, optional
+        The seed of those states (default 0), so that the report is deterministic.
+
+    Returns
+    -------
+    str
+        The report, Markdown with LaTeX displays.
+    """
     design = as_design(spec, order)
     law = derive(design)
     parts = [_title(design), _parameters(design), _topology(design), _warnings(design, law, samples, seed),
@@ -51,7 +68,29 @@ def render_report(spec: Design | PlantSpec, order: int | None = None, *, samples
 
 
 def write_report(spec: Design | PlantSpec, path: str | Path, order: int | None = None, **kwargs) -> Path:
-    """Render the report and write it atomically (a temporary file renamed into place)."""
+    """Render the report and write it atomically (a temporary file renamed into place).
+
+    Parameters
+    ----------
+    spec : Design or PlantSpec
+        The validated spec, or a spec already fixed at one order.
+    path : str or Path
+        The report file to write; missing folders are created.
+    order : int, optional
+        The system order n, when the spec leaves it open.
+    **kwargs
+        ``samples`` and ``seed``, passed on to :func:`render_report`.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    OutputError
+        When the file cannot be written; no partial file is left behind.
+    """
     text = render_report(spec, order, **kwargs)
     path = Path(path)
     try:

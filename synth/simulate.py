@@ -465,10 +465,52 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
              backend_options: dict | None = None) -> SimulationResult:
     """Simulate the closed loop of every case (or one) of the spec's ``simulation:`` section.
 
-    Returns a :class:`SimulationResult`; ``result.exit_status`` is non-zero when a prescribed
-    bound is broken or a run failed. With ``out`` the trajectories (NPZ, CSV), the figures and
-    ``summary.json`` are written there atomically. ``sample_period`` switches to the
-    sampled-data view (:mod:`synth.sampled`): controllers stepped at that period, u held.
+    Parameters
+    ----------
+    plant : str, Path, PlantSpec or Design
+        The spec file, or a spec already loaded or fixed at one order. It needs a
+        ``simulation:`` section.
+    case : str, optional
+        The case to run, or ``"all"`` (default).
+    order : int, optional
+        The system order n, when the spec leaves it open.
+    out : str or Path, optional
+        A results folder. The trajectories (NPZ, CSV), the figures and ``summary.json``
+        are written there atomically. Default None: nothing is written.
+    rtol, atol : float, optional
+        The integrator's relative and absolute tolerances (default 1e-6 and 1e-8).
+    quiet : bool, optional
+        No progress bar (default False).
+    backend : {"c", "casadi"} or LawBackend, optional
+        Where the law comes from: the generated C through its wrapper (default), the
+        derived CasADi law, or an object implementing the backend protocol.
+    sample_period : float, optional
+        Switch to the sampled-data view (:mod:`synth.sampled`): the controllers are stepped
+        at this period with u held. Default None: continuous-time controllers.
+    method : {"Radau", "BDF", "LSODA"}, optional
+        The scipy integrator (default ``"Radau"``).
+    horizon : float, optional
+        The simulated time, in seconds (default: the spec's ``simulation.horizon``).
+    dt_out : float, optional
+        The spacing of the output grid (default: the horizon / 2000).
+    figures : bool, optional
+        Draw the figures when ``out`` is given (default True).
+    law : DerivedLaw, optional
+        A law already derived from the same design, to skip the derivation.
+    backend_options : dict, optional
+        Keyword arguments for the backend; for ``"c"``: ``package`` (a generated folder
+        to use) and ``precision``.
+
+    Returns
+    -------
+    SimulationResult
+        Every case's trajectory, summary and solver statistics. ``result.exit_status`` is
+        non-zero when a prescribed bound is broken or a run failed.
+
+    Raises
+    ------
+    SpecError
+        For invalid arguments or a spec without a ``simulation:`` section, before any work.
     """
     # Every argument is checked before the (slow) derivation and integration.
     check_tolerances(rtol, atol)

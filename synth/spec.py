@@ -136,7 +136,41 @@ class Agent:
 
 @dataclass(frozen=True)
 class Design:
-    """A spec at one order n: everything the derivation and the simulator need."""
+    """A spec at one order n: everything the derivation and the simulator need.
+
+    Attributes
+    ----------
+    name : str
+        The plant name, a C identifier: the prefix of every generated symbol.
+    source : str
+        The spec's file name without directories, for file headers.
+    digest : str
+        The sha256 of the spec file's bytes.
+    n : int
+        The system order.
+    agents : tuple of Agent
+        Every agent, with its regressors, gains, neighbours and pinning at order n.
+    y0 : Expr
+        The leader trajectory y0(t), parsed.
+    y0_source : str
+        The leader trajectory as written in the spec.
+    rho : Performance
+        The filter funnel rho(t).
+    beta2 : Performance
+        The tracking funnel beta_2(t).
+    iota : float
+        The decay rate of both funnels.
+    lam : float
+        The filter pole lambda.
+    nussbaum : Expr
+        The Nussbaum function N(chi), parsed.
+    nussbaum_source : str
+        The Nussbaum function as written in the spec.
+    u_max : float or None
+        The actuator limit |u| <= u_max, or None for no limit.
+    simulation : Simulation or None
+        The spec's ``simulation:`` section, checked at order n, or None.
+    """
     name: str
     source: str                 # spec file name (no directories), for file headers
     digest: str                 # sha256 of the spec bytes
@@ -172,7 +206,49 @@ class _RawAgent:
 
 @dataclass(frozen=True)
 class PlantSpec:
-    """A validated spec whose order may still be open (``order is None``)."""
+    """A validated spec whose order may still be open (``order is None``).
+
+    Use :meth:`at_order` to fix the order; the other stages take the resulting ``Design``.
+
+    Attributes
+    ----------
+    path : str
+        The spec file as given.
+    name : str
+        The plant name, a C identifier.
+    digest : str
+        The sha256 of the spec file's bytes.
+    order : int or None
+        The system order the spec fixes, or None when it is generic.
+    agents : tuple
+        The agents as parsed, before the order is fixed.
+    neighbors : tuple
+        Per agent, its in-neighbours as (0-based index, weight) pairs.
+    b : tuple of float
+        Per agent, its pinning gain b_i.
+    y0 : ParsedExpr
+        The leader trajectory y0(t).
+    rho : Performance
+        The filter funnel rho(t).
+    beta2 : Performance
+        The tracking funnel beta_2(t).
+    iota : float
+        The decay rate of both funnels.
+    lam : float
+        The filter pole lambda.
+    nussbaum : ParsedExpr
+        The Nussbaum function N(chi).
+    u_max : float or None
+        The actuator limit, or None for no limit.
+    simulation : object
+        The raw ``simulation:`` section, checked by :meth:`at_order`.
+    sim_line : int or None
+        The YAML line of the ``simulation:`` section, for messages.
+    order_line : int or None
+        The YAML line of ``order``, for messages.
+    y0_line : int or None
+        The YAML line of ``leader``, for messages.
+    """
     path: str
     name: str
     digest: str
@@ -193,7 +269,25 @@ class PlantSpec:
     y0_line: int | None = None
 
     def at_order(self, order: int | None = None) -> Design:
-        """Fix the order n (from the spec or ``order``) and check everything that depends on it."""
+        """Fix the order n and check everything that depends on it.
+
+        Parameters
+        ----------
+        order : int, optional
+            The system order n. Required when the spec leaves it open; when the spec fixes
+            it, ``order`` must be None or the same number.
+
+        Returns
+        -------
+        Design
+            The spec at order n.
+
+        Raises
+        ------
+        SpecError
+            When the order is missing, below 1 or contradicts the spec, or when a check that
+            depends on n fails (regressors, initial conditions inside the funnels).
+        """
         return _resolve(self, order)
 
 
@@ -278,13 +372,48 @@ def check_c_identifier(name: Any, field: str, ctx: _Ctx, line: int | None) -> st
 # ----------------------------------------------------------------------------- loading
 
 def load_spec(path: str | Path) -> PlantSpec:
-    """Read and validate a plant spec file."""
+    """Read and validate a plant spec file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML spec file (at most 1 MB).
+
+    Returns
+    -------
+    PlantSpec
+        The validated spec; its order may still be open.
+
+    Raises
+    ------
+    SpecError
+        When the file cannot be read or any field is invalid. The message names the file,
+        the field and its YAML line, and says what to change.
+    """
     data, raw = load_yaml(path)
     return _parse(data, raw, str(path))
 
 
 def loads_spec(text: str, name: str = "spec.yaml") -> PlantSpec:
-    """Validate a spec given as text (tests, tools)."""
+    """Validate a spec given as text (tests, tools).
+
+    Parameters
+    ----------
+    text : str
+        The YAML text of the spec.
+    name : str, optional
+        The file name to report in messages and generated headers (default ``spec.yaml``).
+
+    Returns
+    -------
+    PlantSpec
+        The validated spec; its order may still be open.
+
+    Raises
+    ------
+    SpecError
+        When any field is invalid.
+    """
     raw = text.encode("utf-8")
     return _parse(loads_yaml(raw, name), raw, name)
 
