@@ -41,7 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "benchmarks"
 sys.path.insert(0, str(ROOT))
 
-from synth.law.derive import derive  # noqa: E402
+from synth.law.backstepping import derive  # noqa: E402
 from synth.emit.package import generate  # noqa: E402
 from synth.spec.model import load_spec  # noqa: E402
 
@@ -315,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
                   "| n | ns/call | instr/call (callgrind) | C source (bytes) | ops in ubar | "
                   "gcc -O2 compile (s) |",
                   "|---:|---:|---:|---:|---:|---:|"]
-        from synth.law.derive import operation_count
+        from synth.law.backstepping import operation_count
         chain_spec = load_spec(ROOT / "specs" / "bench_chain.yaml")
         for n in range(2, args.max_order + 1):
             d_ = chain_spec.at_order(n)

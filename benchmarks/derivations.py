@@ -23,7 +23,7 @@ from synth.cli import main  # noqa: E402
 
 
 def _derive_module():
-    for name in ("synth.law.derive", "synth.derive"):   # this layout, or the flat one before it
+    for name in ("synth.law.backstepping", "synth.derive"):   # this layout, or the flat one before it
         try:
             return importlib.import_module(name)
         except ImportError:

@@ -18,7 +18,7 @@ import sympy as sp
 
 import synth
 from synth.spec import expr as ex
-from synth.law.derive import operation_count
+from synth.law.backstepping import operation_count
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "bench_chain.yaml"
 

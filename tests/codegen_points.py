@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from synth.law.derive import AgentLaw
+from synth.law.backstepping import AgentLaw
 from synth.spec.model import Design
 
 

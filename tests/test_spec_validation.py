@@ -22,7 +22,7 @@ import yaml
 from synth.errors import ExpressionError, SpecError
 from synth.spec.model import load_spec, loads_spec
 
-derive_mod = importlib.import_module("synth.law.derive")    # the module; synth.derive is the function
+derive_mod = importlib.import_module("synth.law.backstepping")    # the module; synth.derive is the function
 
 SPECS = Path(__file__).resolve().parent.parent / "specs"
 PAPER = yaml.safe_load((SPECS / "paper.yaml").read_text())
@@ -102,7 +102,7 @@ def test_paper_spec_loads():
     design = load_spec(SPECS / "paper.yaml").at_order()
     assert design.n == 2 and design.N == 4 and design.name == "paper"
     assert [a.name for a in design.agents] == ["agent1", "agent2", "agent3", "agent4"]
-    # NOTES.md topology: 1 and 2 hear 3, 4 hears 2, 3 is pinned.
+    # The topology of docs/paper-corrections.md: 1 and 2 hear 3, 4 hears 2, 3 is pinned.
     assert [a.neighbors for a in design.agents] == [((2, 1.0),), ((2, 1.0),), (), ((1, 1.0),)]
     assert [a.b for a in design.agents] == [0.0, 0.0, 1.0, 0.0]
     assert [a.c for a in design.agents] == [(1, 1), (2, 2), (1.5, 1.5), (1.2, 1.2)]

@@ -13,7 +13,7 @@ import pytest
 import sympy as sp
 
 import synth
-from synth.law.derive import derive
+from synth.law.backstepping import derive
 from synth.law.sympy_law import (SympyOrderError, derive_sympy, derive_sympy_agent, expand_structured,
                              structured_law)
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from synth.analysis import bounds as _bounds
 from synth.analysis import report as _report
 from synth.analysis.bounds import Bounds, format_bounds
-from synth.law.derive import derive
+from synth.law.backstepping import derive
 from synth.spec.model import Design, PlantSpec, as_design
 
 __all__ = ["Bounds", "format_bounds", "guaranteed_bounds", "render_report", "write_report"]

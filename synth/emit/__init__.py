@@ -10,7 +10,7 @@ from pathlib import Path
 from synth.emit import package as _package
 from synth.emit.backends.c.config import check_precision
 from synth.emit.package import GenerationResult, RenderedPackage, render, write_package
-from synth.law.derive import derive
+from synth.law.backstepping import derive
 from synth.spec.model import Design, PlantSpec, as_design
 
 __all__ = ["GenerationResult", "RenderedPackage", "generate", "render", "write_package"]

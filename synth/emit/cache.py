@@ -16,7 +16,7 @@ from types import ModuleType
 
 from synth.emit.backends.python.loader import load_wrapper
 from synth.emit.package import render, write_package
-from synth.law.derive import DerivedLaw
+from synth.law.backstepping import DerivedLaw
 
 
 def cache_root() -> Path:

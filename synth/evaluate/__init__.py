@@ -8,7 +8,7 @@ from typing import Any
 from synth.evaluate import dispatch as _dispatch
 from synth.evaluate.point import Point, load_point
 from synth.evaluate.record import KEYS
-from synth.law.derive import derive
+from synth.law.backstepping import derive
 from synth.spec.model import Design, PlantSpec, as_design
 
 __all__ = ["KEYS", "Point", "evaluate", "load_point"]

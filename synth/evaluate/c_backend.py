@@ -14,7 +14,7 @@ from synth.emit.cache import cached_wrapper
 from synth.errors import GenerationError
 from synth.evaluate.point import Point
 from synth.evaluate.record import record
-from synth.law.derive import DerivedLaw
+from synth.law.backstepping import DerivedLaw
 
 
 def evaluate_c(law: DerivedLaw, agent_index: int, point: Point) -> dict[str, Any]:

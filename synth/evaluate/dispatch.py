@@ -17,7 +17,7 @@ from synth.errors import SpecError
 from synth.evaluate.c_backend import evaluate_c
 from synth.evaluate.point import Point
 from synth.evaluate.record import KEYS, record
-from synth.law.derive import AgentLaw, DerivedLaw
+from synth.law.backstepping import AgentLaw, DerivedLaw
 from synth.law.sympy_law import derive_sympy_agent
 
 BACKENDS = ("casadi", "sympy", "c")

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from synth.errors import SpecError
-from synth.law.derive import AgentLaw
+from synth.law.backstepping import AgentLaw
 
 
 @dataclass(frozen=True)

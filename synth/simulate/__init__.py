@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from synth.law.derive import DerivedLaw, derive
+from synth.law.backstepping import DerivedLaw, derive
 from synth.simulate import run as _run
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.options import SimulationOptions

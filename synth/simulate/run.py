@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from synth.analysis.bounds import Bounds, guaranteed_bounds
 from synth.errors import SpecError
-from synth.law.derive import DerivedLaw
+from synth.law.backstepping import DerivedLaw
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.closed_loop import ClosedLoop, build_closed_loop

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from synth.emit.cache import cached_folder
-from synth.law.derive import DerivedLaw
+from synth.law.backstepping import DerivedLaw
 from synth.errors import GenerationError
 from synth.status import OK
 from synth.simulate.adapters.casadi_law import ControlOut

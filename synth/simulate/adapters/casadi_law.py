@@ -18,7 +18,7 @@ from typing import Protocol
 import numpy as np
 
 from synth import status
-from synth.law.derive import DerivedLaw
+from synth.law.backstepping import DerivedLaw
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from synth.law.derive import DerivedLaw
+from synth.law.backstepping import DerivedLaw
 from synth.errors import GenerationError
 from synth.emit.backends.c.config import Precision
 from synth.emit.backends.c.kernels import Kernel, PrintedKernels, print_kernels

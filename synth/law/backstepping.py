@@ -1,6 +1,6 @@
 """The adaptive backstepping law of the paper, derived in CasADi SX for any order n.
 
-Notation (paper, Table I, with the misprints corrected as in shared/NOTES.md):
+Notation (paper, Table I, with the misprints corrected as in docs/paper-corrections.md):
 
 * ``yhat^(m)``: the filter states (eq. 1); ``nu``: the filter input, ``yhat^(n) = nu``.
 * ``beta^(j)``: the tracking performance function beta_2 and its derivatives; the law
@@ -41,12 +41,35 @@ FILTER_OUTPUTS = ("nu", "zbar", "zeta_filter")
 class AgentLaw:
     """The derived law of one agent.
 
-    * ``filter``:  (t, yhat[n], y_nbr[m*n]) -> (nu, zbar, zeta_filter); y_nbr stacks the
-      filter states of the in-neighbours in the order of ``neighbors``.
-    * ``control``: (t, x[n], yhat[n], theta_hat[d], chi, nu) ->
-      (u, ubar, chi_dot, theta_hat_dot[d], e[n], alpha[n-1], zeta_track).
-    * ``control_raw``: the same law with beta^(0..n) as an input instead of t:
-      (x, yhat, nu, beta[n+1], theta_hat, chi) -> the outputs of ``control``.
+    Attributes
+    ----------
+    index : int
+        0-based position of the agent in the spec.
+    name : str
+        The agent's name in the spec.
+    n : int
+        The system order.
+    d : int
+        The parameter dimension d_i.
+    neighbors : tuple of int
+        0-based indices of the in-neighbours, in the order ``y_nbr`` stacks them.
+    weights : tuple of float
+        The edge weights a_ij, in the order of ``neighbors``.
+    b : float
+        The pinning gain b_i (0 when the agent does not hear the leader).
+    c : tuple of float
+        The gains c_{i,1..n}.
+    gamma : tuple of tuple of float
+        The adaptation gain Gamma_i, d x d.
+    filter : casadi.Function
+        (t, yhat[n], y_nbr[m*n]) -> (nu, zbar, zeta_filter); y_nbr stacks the filter
+        states of the in-neighbours in the order of ``neighbors``.
+    control : casadi.Function
+        (t, x[n], yhat[n], theta_hat[d], chi, nu) ->
+        (u, ubar, chi_dot, theta_hat_dot[d], e[n], alpha[n-1], zeta_track).
+    control_raw : casadi.Function
+        The same law with beta^(0..n) as an input instead of t:
+        (x, yhat, nu, beta[n+1], theta_hat, chi) -> the outputs of ``control``.
     """
     index: int
     name: str
@@ -67,6 +90,13 @@ class DerivedLaw:
     """The whole network's law at order n: the hand-off to code generation.
 
     Agents may share Function objects (kernels): compare ``AgentLaw.control.name()``.
+
+    Attributes
+    ----------
+    design : Design
+        The spec at the order the law was derived for.
+    agents : tuple of AgentLaw
+        The law of every agent, in the spec's order.
     """
     design: Design
     agents: tuple[AgentLaw, ...]
