@@ -1,7 +1,7 @@
 """The ``synth`` command line: a thin layer over the library.
 
     synth [--order N] --plant P [--out DIR] [--precision double|float] [--force]
-    synth report   --plant P [--order N] [--out FILE]
+    synth report   --plant P [--order N] [--out FILE] [--force]
     synth eval     --plant P [--order N] --agent I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
                    [--quiet] [--sample-period Ts]
@@ -41,11 +41,12 @@ def _parser() -> argparse.ArgumentParser:
     _plant_args(g)
     g.add_argument("--out", type=Path, default=None, help="output folder (default generated/<plant name>)")
     g.add_argument("--precision", choices=("double", "float"), default="double")
-    g.add_argument("--force", action="store_true", help="overwrite a folder with foreign or edited files")
+    g.add_argument("--force", action="store_true", help="overwrite synth's own files that were edited (foreign files are always refused)")
 
     r = sub.add_parser("report", help="write a Markdown report of the derived law")
     _plant_args(r)
     r.add_argument("--out", type=Path, default=None, help="report file (default <plant name>_report.md)")
+    r.add_argument("--force", action="store_true", help="overwrite an existing file that is not a synth report")
 
     e = sub.add_parser("eval", help="evaluate one agent's law at a point; prints JSON")
     _plant_args(e)
@@ -84,7 +85,7 @@ def _report(args: argparse.Namespace) -> int:
     from .report import write_report
     design = _load(args).at_order(args.order)
     out = args.out or Path(f"{design.name}_report.md")
-    write_report(design, out)
+    write_report(design, out, force=args.force)
     print(f"wrote {out}")
     return 0
 

@@ -1,9 +1,10 @@
 """Writing a simulation's results: NPZ and CSV trajectories, figures, summary.json.
 
-Everything is written into a fresh temporary folder beside the target and renamed into
-place at the end, so an interrupted run leaves either the previous results or the new ones,
-never a half-written mix. A target folder that holds anything but a previous run's results
-(recognised by its summary.json) is refused.
+Everything is written into a fresh staging folder beside the target and swapped into place
+at the end (:mod:`synth.atomic`), so an interrupted run leaves either the previous results or
+the new ones, never a half-written mix. A target folder that holds anything but a previous
+run's results (recognised by its summary.json, which names the cases) is refused, and so is
+one with files besides those synth writes; an empty folder is fine.
 """
 
 from __future__ import annotations
@@ -12,14 +13,13 @@ import csv
 import json
 import math
 import os
-import shutil
-import tempfile
+import re
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
-from .atomic import swap_into_place
+from .atomic import locked_target
 from .errors import OutputError
 
 PER_AGENT = ("yhat", "zbar", "delta", "nu", "eps", "e", "chi", "u")
@@ -88,12 +88,51 @@ def _write_case(case, agents, folder: Path) -> None:
             w.writerow([f"{v:.10g}" for v in row])
 
 
+_CASE = r"[A-Za-z0-9_.-]+"
+_RESULT_FILE = re.compile(rf"{_CASE}(?:\.npz|\.csv|_filter\.png|_controller\.png)")
+
+
+def _foreign(folder: Path) -> list[str] | None:
+    """The entries of a results folder that synth did not write, or None when it has no
+    readable summary.json. synth's files are summary.json and, for each case it names, the
+    case's NPZ, CSV and two figures; any folder or symlink is foreign."""
+    try:
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        cases = [str(c) for c in summary["cases"]]
+    except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
+        return None
+    own = {"summary.json"} | {f"{c}{s}" for c in cases for s in (".npz", ".csv", "_filter.png", "_controller.png")}
+    return sorted(e.name + ("/" if e.is_dir() else "") for e in folder.iterdir()
+                  if e.is_symlink() or not e.is_file() or e.name not in own)
+
+
+def is_own_results(folder: Path) -> bool:
+    """True when ``folder`` holds only files synth writes into a results folder."""
+    folder = Path(folder)
+    if (folder / "summary.json").exists():
+        return _foreign(folder) == []
+    # A staging folder a kill left before summary.json (written last) was in it.
+    return all(e.is_file() and not e.is_symlink() and _RESULT_FILE.fullmatch(e.name) for e in folder.iterdir())
+
+
 def check_out(out: Path) -> None:
-    """Refuse a target that holds anything but a previous run's results (before any work)."""
+    """Refuse a target that holds anything but a previous run's results (before any work).
+    An empty folder is fine."""
     out = Path(out)
-    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / "summary.json").exists())):
-        raise OutputError(f"{out} exists and does not hold a previous simulation's results "
-                          "(no summary.json); choose another --out")
+    if out.is_symlink():
+        raise OutputError(f"{out} is a symbolic link; pass the folder it points to, or another --out")
+    if out.exists():
+        if not out.is_dir():
+            raise OutputError(f"{out} exists and is not a folder; choose another --out")
+        if any(out.iterdir()):
+            foreign = _foreign(out)
+            if foreign is None:
+                raise OutputError(f"{out} exists and does not hold a previous simulation's results "
+                                  "(no summary.json); choose another --out or an empty folder")
+            if foreign:
+                raise OutputError(f"{out} holds files that synth did not write: {', '.join(foreign[:5])}"
+                                  f"{f' and {len(foreign) - 5} more' if len(foreign) > 5 else ''}; synth never "
+                                  "deletes them: move them away or choose another --out")
     if out.parent.exists() and not out.parent.is_dir():
         raise OutputError(f"{out.parent} is not a folder; choose another --out")
 
@@ -102,26 +141,30 @@ def write_results(result, out: Path, *, figures: bool = True) -> list[Path]:
     """Write every case of ``result`` into ``out`` atomically; returns the files written."""
     out = Path(out)
     check_out(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    try:
-        for c in result.cases:
-            _write_case(c, result.agents, tmp)
-            if figures:
-                from .figures import controller_figure, filter_figure
-                filter_figure(c, result.agents, tmp / f"{c.case}_filter.png")
-                controller_figure(c, result.agents, tmp / f"{c.case}_controller.png")
-        with open(tmp / "summary.json", "w") as fh:
-            json.dump(summary_dict(result), fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.chmod(tmp, 0o755)
-        swap_into_place(tmp, out)
-    except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise OutputError(f"cannot write {out}: {exc}") from None
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    with locked_target(out, is_own_results) as swap:
+        check_out(out)                  # again, now that no other run can change it
+        tmp = swap.staging()
+        kept, swapped = None, False
+        try:
+            for c in result.cases:
+                _write_case(c, result.agents, tmp)
+                if figures:
+                    from .figures import controller_figure, filter_figure
+                    filter_figure(c, result.agents, tmp / f"{c.case}_filter.png")
+                    controller_figure(c, result.agents, tmp / f"{c.case}_controller.png")
+            with open(tmp / "summary.json", "w") as fh:
+                json.dump(summary_dict(result), fh, indent=2, allow_nan=False)
+                fh.write("\n")
+            os.chmod(tmp, 0o755)
+            kept, swapped = swap.swap(tmp), True
+        except OSError as exc:
+            raise OutputError(f"cannot write {out}: {exc}") from None
+        finally:
+            if not swapped and tmp.exists():
+                swap.discard(tmp)
+    if kept is not None:
+        raise OutputError(f"wrote {out}, but files that synth did not write appeared in the previous "
+                          f"results while it ran; they are kept in {kept}")
     return sorted(out.iterdir())
 
 

@@ -2,12 +2,14 @@
 
 :func:`load_wrapper` imports a generated folder's ``<name>.py`` under a module name unique
 to that folder, so that several generated packages of the same plant (a cache, a test's
-temporary folder, ``generated/``) can live in one process.
+temporary folder, ``generated/``) can live in one process. The module is compiled from its
+source every time, never from a ``__pycache__`` file, which nothing verifies.
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib.machinery
 import importlib.util
 import json
 import sys
@@ -15,6 +17,13 @@ from pathlib import Path
 from types import ModuleType
 
 from ...errors import GenerationError
+
+
+class _SourceOnlyLoader(importlib.machinery.SourceFileLoader):
+    """Loads from source only: no stats means no bytecode is read or written."""
+
+    def path_stats(self, path):
+        raise OSError("bytecode caching disabled for generated wrappers")
 
 
 def load_wrapper(folder: str | Path) -> ModuleType:
@@ -30,7 +39,8 @@ def load_wrapper(folder: str | Path) -> ModuleType:
     module_name = f"_synth_generated_{name}_{key}"
     if module_name in sys.modules:
         return sys.modules[module_name]
-    spec = importlib.util.spec_from_file_location(module_name, path)
+    spec = importlib.util.spec_from_file_location(module_name, path,
+                                                  loader=_SourceOnlyLoader(module_name, str(path)))
     if spec is None or spec.loader is None:
         raise GenerationError(f"cannot import {path}")
     module = importlib.util.module_from_spec(spec)
