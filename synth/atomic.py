@@ -27,8 +27,7 @@ import errno
 import json
 import os
 import platform
-import shutil
-import tempfile
+import secrets
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -43,6 +42,25 @@ _SYS_RENAMEAT2 = {"x86_64": 316, "aarch64": 276, "armv7l": 382, "i686": 353, "pp
 LOCK_TIMEOUT = 600.0
 
 OwnCheck = Callable[[Path], bool]
+# The files by which a folder is recognised as synth's: removed last, so that a folder whose
+# removal a kill interrupted is still recognised by the next run.
+MARKERS = ("manifest.json", "summary.json")
+
+
+def remove_tree(path: Path) -> None:
+    """Remove ``path`` (a folder of synth's), its marker files last; symlinks are unlinked,
+    never followed."""
+    path = Path(path)
+    for root, dirs, files in os.walk(path, topdown=False):
+        for f in files:
+            if not (root == str(path) and f in MARKERS):
+                os.unlink(os.path.join(root, f))
+        for d in dirs:
+            sub = os.path.join(root, d)
+            os.unlink(sub) if os.path.islink(sub) else os.rmdir(sub)
+    for m in MARKERS:
+        (path / m).unlink(missing_ok=True)
+    os.rmdir(path)
 
 
 def _libc():
@@ -140,22 +158,32 @@ class Swap:
     def remove_if_own(self, path: Path) -> bool:
         """Remove ``path`` if it holds only synth's files; True when it is gone."""
         if self._is_own(path):
-            shutil.rmtree(path)
+            remove_tree(path)
             return True
         return False
 
     def staging(self) -> Path:
-        """A new empty staging folder beside the target, recorded in the journal."""
-        try:
-            tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.synth-new-", dir=self.target.parent))
-        except OSError as exc:
-            raise OutputError(f"cannot create a folder in {self.target.parent}: {exc.strerror}") from None
-        self._record("new", tmp.name, True)
-        return tmp
+        """A new empty staging folder beside the target, recorded in the journal first (so
+        that a kill right after the mkdir still leaves a folder the next run recognises)."""
+        for _ in range(100):
+            tmp = self.target.parent / f".{self.target.name}.synth-new-{secrets.token_hex(6)}"
+            self._record("new", tmp.name, True)
+            try:
+                os.mkdir(tmp, 0o700)
+                return tmp
+            except FileExistsError:
+                self._record("new", tmp.name, False)
+            except OSError as exc:
+                self._record("new", tmp.name, False)
+                raise OutputError(f"cannot create a folder in {self.target.parent}: {exc.strerror}") from None
+        raise OutputError(f"cannot create a staging folder in {self.target.parent}")
 
     def discard(self, tmp: Path) -> None:
         """Remove a staging folder this run made and did not swap in (its files are synth's)."""
-        shutil.rmtree(tmp, ignore_errors=True)
+        try:
+            remove_tree(tmp)
+        except OSError:
+            pass            # left for the next run's recovery: it is in the journal
         if not tmp.exists():
             self._record("new", tmp.name, False)
 
@@ -170,8 +198,7 @@ class Swap:
             old = tmp               # now holds the previous content
             kind = "new"
         else:
-            old = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.synth-old-", dir=self.target.parent))
-            os.rmdir(old)
+            old = self.target.parent / f".{self.target.name}.synth-old-{secrets.token_hex(6)}"
             self._record("old", old.name, True)
             os.rename(self.target, old)
             try:

@@ -181,9 +181,7 @@ def _keep_count() -> int:
 def prune(root: Path, keep: Path | None = None) -> list[Path]:
     """Remove all but the ``$SYNTH_CACHE_KEEP`` most recently used packages; returns them.
     Only folders named like cache entries that hold synth's files alone are removed."""
-    import shutil
-
-    from .atomic import locked_target
+    from .atomic import locked_target, remove_tree
     from .emit import is_own_package
 
     entries = []
@@ -195,7 +193,7 @@ def prune(root: Path, keep: Path | None = None) -> list[Path]:
     for _, e in entries[max(0, _keep_count() - (keep is not None)):]:
         with locked_target(e, is_own_package):
             if e.is_dir() and is_own_package(e):
-                shutil.rmtree(e, ignore_errors=True)
+                remove_tree(e)
                 removed.append(e)
                 (root / f".{e.name}.synth-lock").unlink(missing_ok=True)
     return removed

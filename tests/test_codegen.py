@@ -230,7 +230,9 @@ def _snapshot(folder: Path) -> dict[str, bytes]:
 
 
 def _no_leftovers(parent: Path) -> None:
-    assert not [p for p in parent.iterdir() if p.name.startswith(".") and "synth-" in p.name]
+    # The lock file beside the target stays (it carries the journal); staging folders must not.
+    assert not [p for p in parent.iterdir() if p.name.startswith(".") and "synth-" in p.name
+                and not p.name.endswith(".synth-lock")]
 
 
 def test_failed_runs_leave_the_previous_output_intact(tmp_path, monkeypatch):

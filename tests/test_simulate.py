@@ -95,7 +95,8 @@ def test_outputs_written(study, design):
         header = (out / f"{case}.csv").read_text().splitlines()[0].split(",")
         assert header[:6] == ["t", "y0", "rho", "beta1", "beta2", "beta"]
         assert "u_agent4" in header and "thhat1_agent1" in header
-    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]   # no temp dirs left
+    # no temp dirs left (the lock file beside the target stays: it carries the journal)
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".") and not p.name.endswith(".synth-lock")]
 
 
 def test_c_and_casadi_trajectories_agree(study, reference):
@@ -182,7 +183,7 @@ def test_rewrite_replaces_previous_results(design, law, tmp_path):
     simulate(design, case="case2", law=law, quiet=True, horizon=0.2, out=out, figures=False)
     names = {p.name for p in out.iterdir()}
     assert "case2.npz" in names and "case1.npz" not in names
-    assert [p.name for p in tmp_path.iterdir()] == ["res"]
+    assert [p.name for p in tmp_path.iterdir() if p.name != ".res.synth-lock"] == ["res"]
 
 
 @pytest.mark.parametrize("argv, field", [
@@ -290,10 +291,11 @@ def test_failed_swap_keeps_the_previous_results(design, law, tmp_path, monkeypat
             raise OSError(28, "No space left on device")
         return real(src, dst)
 
+    monkeypatch.setattr(atomic, "exchange", lambda a, b: False)   # the two-rename fallback
     monkeypatch.setattr(atomic.os, "rename", rename)
     with pytest.raises(OutputError, match="No space left"):
         simulate(design, case="case2", law=law, quiet=True, horizon=0.2, out=out, figures=False)
     monkeypatch.setattr(atomic.os, "rename", real)
     assert len(calls) == 3                        # aside, into place (failed), restored
     assert {p.name for p in out.iterdir()} >= {"case1.npz", "summary.json"}
-    assert [p.name for p in tmp_path.iterdir()] == ["res"]
+    assert [p.name for p in tmp_path.iterdir() if p.name != ".res.synth-lock"] == ["res"]
