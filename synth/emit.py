@@ -8,9 +8,10 @@ The stages, each with a typed hand-off:
    kernels), the one header ``<name>.h``, the Python wrapper ``<name>.py`` and the
    ``Makefile``. The result, :class:`RenderedPackage`, is a pure value: the same spec
    gives byte-identical files (no timestamps, no absolute paths).
-2. :func:`write_package` checks the target folder (refusing foreign or edited files
-   without ``force``), writes into a temporary folder beside it, compiles the C there,
-   and renames it into place. Any failure leaves the previous output as it was.
+2. :func:`write_package` checks the target folder (refusing foreign files always, and
+   edited ones without ``force``: synth never deletes a file it did not write), writes into
+   a staging folder beside it under a lock, compiles the C there, and swaps it into place
+   (:mod:`synth.atomic`). Any failure or kill leaves the previous output or the new one.
 
 :func:`generate` runs both; it is what ``synth --plant P`` calls.
 """
