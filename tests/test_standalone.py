@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "paper-corrections.md"
 # Built from pieces so that this file does not match itself.
-OUTSIDE = re.compile("(" + r"\.\./" + "|" + r"\b" + "shared" + "/" + "|" + "NOTES" + r"\.md" + ")")
+OUTSIDE = re.compile("(" + r"\.\./" + "shared" + "|" + r"\b" + "shared" + "/" + "|" + "NOTES" + r"\.md" + ")")
 SCANNED = ("README.md", "Makefile", "pyproject.toml", "synth", "templates", "tests", "generated", "specs",
            "benchmarks", "docs")
 

@@ -56,7 +56,7 @@ def render_report(plant: str | Path | PlantSpec | Design, order: int | None = No
 
 
 def write_report(plant: str | Path | PlantSpec | Design, path: str | Path, order: int | None = None, *,
-                 samples: int = 200, seed: int = 0) -> Path:
+                 samples: int = 200, seed: int = 0, force: bool = False) -> Path:
     """Write the report of :func:`render_report` to ``path`` atomically.
 
     Parameters
@@ -69,10 +69,14 @@ def write_report(plant: str | Path | PlantSpec | Design, path: str | Path, order
         The system order n, when the spec leaves it open.
     samples, seed : int
         As in :func:`render_report`.
+    force : bool
+        Replace an existing file that is not an earlier synth report.
 
     Returns
     -------
     Path
         The file written.
     """
-    return _report.write_report(derive(as_design(plant, order)), path, samples=samples, seed=seed)
+    _report.check_report_target(Path(path), force)          # before the derivation
+    law = derive(as_design(plant, order))
+    return _report.write_report(law, path, samples=samples, seed=seed, force=force)

@@ -49,6 +49,8 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     SpecError, GenerationError, OutputError
         Nothing is written then.
     """
-    check_precision(precision)               # before the (slow) derivation
+    check_precision(precision)               # every argument before the (slow) derivation
+    # The output folder is checked under its lock, after the derivation: a check before it,
+    # outside the lock, would race with another run writing the same folder.
     law = derive(as_design(plant, order))
     return _package.generate(law, out=out, precision=precision, force=force, compile_check=compile_check)
