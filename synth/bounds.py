@@ -31,7 +31,8 @@ from math import comb
 import numpy as np
 
 from .errors import SpecError
-from .spec import Design, PlantSpec, initial_z, leader_derivatives
+from .probe import leader_at_zero
+from .spec import Design, PlantSpec, initial_z
 
 
 @dataclass(frozen=True)
@@ -99,8 +100,7 @@ def initial_omega(design: Design) -> np.ndarray:
                         "'simulation:' section with yhat0 for every agent", path=design.source,
                         field="simulation")
     n = design.n
-    t, ders = leader_derivatives(design.y0, n)
-    y0d = [float(dv.subs(t, 0)) for dv in ders]
+    y0d = leader_at_zero(design.y0, n)
     z = initial_z(design.agents, [s.yhat0 for s in design.simulation.agents], y0d, n)
     lam = design.lam
     out = np.zeros((design.N, max(n - 1, 0)))

@@ -171,6 +171,9 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
             if isinstance(node.op, ast.UAdd):
                 return arg, val
             return Neg(arg), (None if val is None else -val)
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.BitXor):
+            raise fail("'^' is not a power here (it is bitwise xor in this syntax); use ** for powers, "
+                       "as in x1**2")
         if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
             op = _BINOPS[type(node.op)]
             (left, lval), (right, rval) = walk(node.left, level + 1), walk(node.right, level + 1)
@@ -204,7 +207,46 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
         raise fail(f"{what} not allowed; use numbers, variables, + - * / ** and "
                    f"functions {', '.join(sorted(FUNCTIONS))}")
 
-    return ParsedExpr(source, walk(tree.body, 0)[0])
+    out = walk(tree.body, 0)[0]
+    bad = nonfinite_constant(out)
+    if bad is not None:
+        raise fail(f"a part of the expression simplifies to the constant {bad} (as 1/(x2-x2) or log(x1-x1) "
+                   "do), which no generated code can compute; rewrite it so that it is finite")
+    return ParsedExpr(source, out)
+
+
+def nonfinite_constant(e: Expr) -> str | None:
+    """'inf', '-inf' or 'nan' if CasADi folds ``e`` or its first partials to such a constant.
+
+    The parser folds numbers only; CasADi also folds x-x to 0 and so turns 1/(x2-x2)
+    into a literal inf, which C99 cannot spell (the code printer emits an undeclared
+    ``casadi_inf``). The derivation differentiates every expression once per step, so
+    the partials are checked as well. Every free name, x[k] and k included, is a symbol.
+    """
+    import casadi as ca
+
+    names = sorted(free_symbols(e))
+    syms = [ca.SX.sym(f"s{i}") for i in range(len(names))]
+    value = to_casadi(_indexed_as_names(e), dict(zip(names, syms)))
+    outs = [value] + ([ca.jacobian(value, ca.vertcat(*syms))] if syms else [])
+    f = ca.Function("probe", syms, outs)
+    for i in range(f.n_instructions()):
+        if f.instruction_id(i) == ca.OP_CONST and not math.isfinite(f.instruction_constant(i)):
+            return repr(f.instruction_constant(i))
+    return None
+
+
+def _indexed_as_names(e: Expr) -> Expr:
+    """``x[k+o]`` and ``k`` as plain symbols named as in :func:`free_symbols`."""
+    if isinstance(e, Indexed):
+        return Sym(f"{e.base}[k{e.offset:+d}]")
+    if isinstance(e, Neg):
+        return Neg(_indexed_as_names(e.arg))
+    if isinstance(e, Call):
+        return Call(e.func, _indexed_as_names(e.arg))
+    if isinstance(e, BinOp):
+        return BinOp(e.op, _indexed_as_names(e.left), _indexed_as_names(e.right))
+    return e
 
 
 # Names for the refused Python constructs in messages (users need not know ast).

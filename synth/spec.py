@@ -60,6 +60,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import expr as ex
+from . import probe
 from .errors import SpecError
 from .yamlio import LineDict, LineList, load_yaml, loads_yaml
 
@@ -330,6 +331,10 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
     nussbaum = ex.parse(top.get("nussbaum", DEFAULT_NUSSBAUM), allowed=lambda s: s == "chi",
                         field="nussbaum", path=path, line=top.lines.get("nussbaum"),
                         expected="chi only, as in exp(chi**2)*sin(pi*chi/2)")
+    try:
+        probe.check_nussbaum(nussbaum.tree)
+    except probe.ProbeError as exc:
+        raise ctx.error("nussbaum", str(exc), top.lines.get("nussbaum")) from None
     u_max = None
     if top.get("u_max") is not None:
         u_max = float(ctx.number(top["u_max"], "u_max", top.lines.get("u_max"), positive=True))
@@ -411,7 +416,8 @@ def _agent(value: Any, i: int, line: int, order: int | None, ctx: _Ctx) -> _RawA
                             kline)
         allowed = _phi_allowed(key)
         expected = ("x1, x2, ..., x[k], x[k-1], ... and k" if generic
-                    else f"x1..x{key} (phi_{key} depends on the first {key} states)")
+                    else f"{states_upto(key)} (phi_{key} depends on the first {key} states)" if key > 1
+                    else "x1 only (phi_1 depends on the first state)")
         ilines = val.lines if isinstance(val, LineList) else []
         phi[key] = tuple(ex.parse(v, allowed=allowed, field=f"{kfield}[{j}]", path=ctx.path,
                                   line=ilines[j] if j < len(ilines) else kline, allow_indexed=generic,
@@ -485,11 +491,18 @@ def _check_strict_feedback(items: tuple, k: int, field: str, line: int | None, c
             mt = _X_NAME.match(sym)
             if mt and int(mt.group(1)) > k:
                 if generic:
+                    last = int(mt.group(1)) - 1
+                    steps = f"phi_{k}" if last == k else f"phi_{k} to phi_{last}"
                     raise ctx.error(field, f"the generic entry serves step {k} and uses {sym}, but a strict-feedback "
-                                    f"plant lets phi_{k} depend on x1..x{k} only; list phi_{k}.. explicitly "
-                                    f"up to step {int(mt.group(1)) - 1} or drop {sym}", line)
+                                    f"plant lets phi_{k} depend on {states_upto(k)} only; list {steps} "
+                                    f"explicitly or drop {sym}", line)
                 raise ctx.error(field, f"phi_{k} uses {sym}, but a strict-feedback plant lets phi_{k} depend "
-                                f"on x1..x{k} only; move that term to a later step", line)
+                                f"on {states_upto(k)} only; move that term to a later step", line)
+
+
+def states_upto(k: int) -> str:
+    """'x1' or 'x1..xk' (never 'x1..x1'): the first k states, for messages."""
+    return "x1" if k == 1 else f"x1..x{k}"
 
 
 def _gamma(value: Any, d: int, field: str, line: int | None, ctx: _Ctx) -> tuple[tuple[float, ...], ...]:
@@ -599,7 +612,11 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
                 raise ctx.error(f"{field}.phi", f"phi_{k} is missing; give step {k} or a generic 'k' entry",
                                 ra.phi_line)
             trees = tuple(ex.substitute_k(p.tree, k) for p in items)
-            for t in trees:
+            for j, t in enumerate(trees):
+                bad = ex.nonfinite_constant(t) if k not in ra.phi else None    # listed steps: checked at parse
+                if bad is not None:
+                    raise ctx.error(f"{field}.phi.k[{j}]", f"at step k = {k} the generic entry simplifies to the "
+                                    f"constant {bad}; list phi_{k} explicitly or rewrite the entry", ra.phi_line)
                 for sym in ex.free_symbols(t):
                     mt = _X_NAME.match(sym)
                     if not mt or int(mt.group(1)) < 1:
@@ -665,7 +682,7 @@ def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx,
         gm = ctx.mapping(cval, f, cm.lines.get(cname))
         ctx.keys(gm, f, set(names), set())
         g = tuple(ex.parse(gm[nm], allowed=lambda sym: sym in state_names, field=f"{f}.{nm}", path=ctx.path,
-                           line=gm.lines.get(nm), expected=f"x1..x{n} and t") for nm in names)
+                           line=gm.lines.get(nm), expected=f"{states_upto(n)} and t") for nm in names)
         cases.append(Case(name=cname, g=tuple(p.tree for p in g), g_source=tuple(p.source for p in g)))
     sim = Simulation(horizon=horizon, agents=tuple(sims), cases=tuple(cases))
     _check_initial_funnels(spec, agents, sim, n, ctx, lines, y0d)
@@ -680,17 +697,6 @@ def as_design(plant: "str | Path | PlantSpec | Design", order: int | None = None
         return plant
     spec = plant if isinstance(plant, PlantSpec) else load_spec(plant)
     return spec.at_order(order)
-
-
-def leader_derivatives(y0: ex.Expr, count: int):
-    """SymPy expressions y0, y0', ..., y0^(count-1) as functions of the symbol t."""
-    import sympy as sp
-    t = sp.Symbol("t", real=True)
-    f = ex.to_sympy(y0, {"t": t})
-    out = [f]
-    for _ in range(count - 1):
-        out.append(sp.diff(out[-1], t))
-    return t, out
 
 
 def initial_z(design_agents: tuple[Agent, ...], yhat0: list[tuple[float, ...]], y0_derivs: list[float],
@@ -714,21 +720,15 @@ def zbar_from_z(z: list[float], lam: float) -> float:
 
 
 def _leader_at_zero(spec: PlantSpec, n: int, ctx: _Ctx) -> list[float]:
-    """y0^(m)(0) for m = 0..n-1; the filter of a pinned agent needs them finite."""
-    t, ders = leader_derivatives(spec.y0.tree, n)
-    out = []
-    for m, dv in enumerate(ders):
-        try:
-            value = complex(dv.subs(t, 0).evalf())
-        except (TypeError, ValueError, OverflowError):
-            value = complex(math.nan)
-        if value.imag != 0 or not math.isfinite(value.real):
-            what = "y0(0)" if m == 0 else f"the derivative y0^({m})(0)"
-            raise ctx.error("leader", f"{what} of y0(t) = {spec.y0.source} is not a finite real number; the "
-                            f"leader's reference and its first {n - 1} derivatives must be smooth at t = 0",
-                            spec.y0_line)
-        out.append(value.real)
-    return out
+    """y0^(m)(0) for m = 0..n-1; the filter of a pinned agent needs them finite.
+
+    Computed in double precision on a size budget (synth.probe): SymPy's exact evalf and
+    diff do not return on leaders such as exp(exp(exp(exp(exp(exp(t)))))).
+    """
+    try:
+        return probe.leader_at_zero(spec.y0.tree, n, spec.y0.source)
+    except probe.ProbeError as exc:
+        raise ctx.error("leader", str(exc), spec.y0_line) from None
 
 
 def _check_initial_funnels(spec: PlantSpec, agents, sim: Simulation, n: int, ctx: _Ctx,

@@ -88,6 +88,30 @@ _Loader.add_implicit_resolver(
     re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
     list("-+0123456789"))
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+# YAML 1.1 (PyYAML) silently reads 1:20 as the base-60 integer 80 and 010 as the octal 8,
+# where YAML 1.2 and every reader of the file see something else. Such plain scalars get a
+# tag of their own, resolved before PyYAML's int and float resolvers, whose constructor
+# refuses them with the line and the fix.
+_AMBIGUOUS_TAG = "tag:synth,2024:yaml11-number"
+_AMBIGUOUS = re.compile(r"^(?:[-+]?[1-9][0-9_]*(?::[0-5]?[0-9])+"                 # base-60 int: 1:20
+                        r"|[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+\.[0-9_]*"          # base-60 float: 1:20.5
+                        r"|[-+]?0[0-9_]+)$")                                   # octal: 010 (PyYAML's patterns)
+for _first in "-+0123456789":
+    _Loader.yaml_implicit_resolvers.setdefault(_first, []).insert(0, (_AMBIGUOUS_TAG, _AMBIGUOUS))
+
+
+def _construct_ambiguous(loader: _Loader, node: yaml.ScalarNode) -> Any:
+    text = node.value
+    kind = "a base-60 number" if ":" in text else "an octal number"
+    value = yaml.SafeLoader.construct_yaml_int(loader, node) if "." not in text \
+        else yaml.SafeLoader.construct_yaml_float(loader, node)
+    raise SpecError(f"{text!r} is {kind} in YAML 1.1 (it reads as {value!r}) but not in YAML 1.2; write the "
+                    f"number you mean in plain decimal, or quote it ('{text}') if it is text",
+                    line=node.start_mark.line + 1)
+
+
+_Loader.add_constructor(_AMBIGUOUS_TAG, _construct_ambiguous)
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
 
 
@@ -120,8 +144,27 @@ def loads_yaml(raw: bytes, name: str) -> Any:
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark else None
-        raise SpecError(f"malformed YAML: {exc.problem or exc.context}", path=name, line=line) from None
+        raise SpecError(_yaml_problem(exc, text, line), path=name, line=line) from None
     except yaml.YAMLError as exc:
         raise SpecError(f"malformed YAML: {exc}", path=name) from None
     except RecursionError:
         raise SpecError("YAML nests too deeply; a spec needs only a few levels", path=name) from None
+
+
+def _yaml_problem(exc: yaml.MarkedYAMLError, text: str, line: int | None) -> str:
+    """PyYAML's parser message turned into what to change, with the offending line shown."""
+    problem = str(exc.problem or exc.context or "")
+    shown = ""
+    if line is not None and 1 <= line <= len(text.splitlines()):
+        src = text.splitlines()[line - 1]
+        shown = f"; line {line} reads {(src if len(src) <= 60 else src[:60] + '...')!r}"
+    if "expected <block end>" in problem:
+        return ("malformed YAML: bad indentation, this line is indented less than the lines above it but not as "
+                f"far out as its parent; indent every key of a mapping by the same number of spaces{shown}")
+    if "mapping values are not allowed" in problem:
+        return ("malformed YAML: bad indentation or an unquoted ':', this line is indented deeper than the key "
+                "above it, or a value contains ': '; line the key up with its siblings, or quote the "
+                f"value{shown}")
+    if "\t" in problem:
+        return f"malformed YAML: a tab in the indentation; YAML indents with spaces only{shown}"
+    return f"malformed YAML: {problem}{shown}"

@@ -107,7 +107,7 @@ HOSTILE = [
     ("x1 % 2", "this operator is"),
     ("x1 // 2", "this operator is"),
     ("x1 @ x2", "this operator is"),
-    ("x1 ^ 2", "this operator is"),
+    ("x1 ^ 2", "use ** for powers"),
     ("~x1", "this operator is"),
     ("not x1", "this operator is"),
     ("x1[0]", "indexing such as x[k] is only allowed"),

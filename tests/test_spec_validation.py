@@ -129,7 +129,7 @@ def test_bench_chain_loads_at_every_order(n):
 # ----------------------------------------------------------------------------- expressions
 
 @pytest.mark.parametrize("entry, needle", [
-    ("sin(y1)", r"unknown symbol 'y1'; this field may use x1\.\.x1"),
+    ("sin(y1)", r"unknown symbol 'y1'; this field may use x1 only"),
     ("sinc(x1)", r"unknown function 'sinc'; allowed: abs, .*sin"),
     ("t*x1", r"unknown symbol 't'"),
     ("x0", r"unknown symbol 'x0'"),
@@ -175,7 +175,7 @@ def test_checks_that_need_the_order_run_before_the_derivation(paper, write, monk
 def test_fixed_regressor_uses_later_state(paper, write):
     paper["agents"][1]["phi"][1] = ["sin(x1) + x2"]
     p = write(paper)
-    expect(p, "agents[1] (agent2).phi.1", r"phi_1 uses x2", r"x1\.\.x1 only", r"move that term to a later step",
+    expect(p, "agents[1] (agent2).phi.1", r"phi_1 uses x2", r"depend on x1 only", r"move that term to a later step",
            line=yaml_line(p, "agents", 1, "phi", 1), resolve=False)
 
 
@@ -198,7 +198,7 @@ def test_generic_regressor_uses_fixed_later_state(bench, write):
     bench["agents"][0]["phi"]["k"] = ["x[k]*x3", "x[k]**2"]       # serves k = 2, which may not use x3
     p = write(bench)
     expect(p, "agents[0] (chain).phi.k", r"serves step 2 and uses x3", r"phi_2 depend on x1\.\.x2 only",
-           r"list phi_2\.\. explicitly", line=yaml_line(p, "agents", 0, "phi", "k"), resolve=False)
+           r"list phi_2 explicitly", line=yaml_line(p, "agents", 0, "phi", "k"), resolve=False)
 
 
 def test_generic_regressor_with_fixed_later_state_is_fine_once_early_steps_are_listed(bench, write):
