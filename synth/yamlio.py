@@ -165,6 +165,6 @@ def _yaml_problem(exc: yaml.MarkedYAMLError, text: str, line: int | None) -> str
         return ("malformed YAML: bad indentation or an unquoted ':', this line is indented deeper than the key "
                 "above it, or a value contains ': '; line the key up with its siblings, or quote the "
                 f"value{shown}")
-    if "\t" in problem:
+    if "\t" in problem or "'\\t'" in problem:       # PyYAML writes the tab escaped
         return f"malformed YAML: a tab in the indentation; YAML indents with spaces only{shown}"
     return f"malformed YAML: {problem}{shown}"
