@@ -60,6 +60,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import expr as ex
+from . import names
 from .errors import SpecError
 from .yamlio import LineDict, LineList, load_yaml, loads_yaml
 
@@ -275,6 +276,12 @@ def check_c_identifier(name: Any, field: str, ctx: _Ctx, line: int | None) -> st
     return name
 
 
+def _refuse_collision(name: str, field: str, ctx: _Ctx, line: int | None, *, plant: bool) -> None:
+    why = names.collision(name, plant=plant)
+    if why:
+        raise ctx.error(field, f"{why}; choose another name, e.g. {name}_{'plant' if plant else 'agent'}", line)
+
+
 # ----------------------------------------------------------------------------- loading
 
 def load_spec(path: str | Path) -> PlantSpec:
@@ -306,6 +313,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
     top = ctx.mapping(data, "(top level)")
     ctx.keys(top, "", _TOP_REQUIRED, _TOP_OPTIONAL)
     name = check_c_identifier(top["name"], "name", ctx, top.lines.get("name"))
+    _refuse_collision(name, "name", ctx, top.lines.get("name"), plant=True)
     if "description" in top and not isinstance(top["description"], str):
         raise ctx.error("description", f"expected a string, got {_kind(top['description'])}",
                         top.lines.get("description"))
@@ -387,6 +395,7 @@ def _agent(value: Any, i: int, line: int, order: int | None, ctx: _Ctx) -> _RawA
     m = ctx.mapping(value, field, line)
     ctx.keys(m, field, _AGENT_KEYS, set())
     name = check_c_identifier(m["name"], f"{field}.name", ctx, m.lines.get("name"))
+    _refuse_collision(name, f"{field}.name", ctx, m.lines.get("name"), plant=False)
     field = f"agents[{i}] ({name})"
     d = int(ctx.number(m["d"], f"{field}.d", m.lines.get("d"), positive=True, integer=True))
     if d > MAX_DIM:

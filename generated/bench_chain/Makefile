@@ -9,6 +9,10 @@
 #   make clean      remove build/
 # Override the compiler with `make CC=clang`, extra flags with `make EXTRA_CFLAGS=...`.
 
+# No built-in rules: make's `%: %.c` would otherwise rebuild (destroy) this Makefile from a Makefile.c.
+MAKEFLAGS += -r
+.SUFFIXES:
+
 CC = cc
 AR = ar
 ARM_CC = arm-none-eabi-gcc
