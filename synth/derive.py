@@ -27,6 +27,7 @@ from typing import Iterable
 
 import casadi as ca
 
+from . import budget
 from . import expr as ex
 from .spec import Agent, Design, PlantSpec, as_design
 
@@ -79,6 +80,8 @@ class DerivedLaw:
 def derive(spec: PlantSpec | Design, order: int | None = None) -> DerivedLaw:
     """Derive the law of every agent of ``spec`` at order n (``order`` or the spec's own)."""
     design = as_design(spec, order)
+    # Refuse a law predicted too large before spending minutes and gigabytes on it.
+    budget.check(design.n, [key[0] for key in {_control_key(a) for a in design.agents}])
     # Agents with the same regressors and gains share one control kernel, and agents with the
     # same in-weights, pinning and filter gain share one filter kernel: one C function each,
     # which keeps large networks cheap to derive and to compile.
@@ -86,7 +89,7 @@ def derive(spec: PlantSpec | Design, order: int | None = None) -> DerivedLaw:
     filters: dict[tuple, ca.Function] = {}
     agents = []
     for a in design.agents:
-        ckey = (a.d, a.phi_source, a.c, a.gamma)
+        ckey = _control_key(a)
         if ckey not in controls:
             controls[ckey] = _control_functions(design, a, f"control_k{len(controls)}")
         weights = tuple(w for _, w in a.neighbors)
@@ -99,6 +102,11 @@ def derive(spec: PlantSpec | Design, order: int | None = None) -> DerivedLaw:
                                c=a.c, gamma=a.gamma, filter=filters[fkey], control=control,
                                control_raw=control_raw))
     return DerivedLaw(design=design, agents=tuple(agents))
+
+
+def _control_key(a: Agent) -> tuple:
+    """Agents with equal keys share one control kernel."""
+    return (a.d, a.phi_source, a.c, a.gamma)
 
 
 # ----------------------------------------------------------------------------- tracking law

@@ -57,3 +57,7 @@ class SynthRuntimeError(SynthError, RuntimeError):
         self.status = status
         self.status_name = status_name
         super().__init__(message)
+
+
+class BudgetError(SpecError):
+    """A design is predicted to be too large to derive and compile (see synth.budget)."""
