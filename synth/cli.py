@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -27,6 +29,8 @@ def _plant_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant", required=True, metavar="SPEC.yaml", help="plant spec file")
     p.add_argument("--order", type=int, default=None, metavar="N",
                    help="system order n (required when the spec leaves it open)")
+    p.add_argument("--allow-large", action="store_true",
+                   help="derive even when the law is predicted past the size budget (see synth.budget)")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -121,7 +125,29 @@ HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
 }
 
 
+def _interrupted(signum, frame) -> None:
+    # The first Ctrl-C unwinds (the writers' clean-up removes their temporary files); any
+    # further one is ignored so that the clean-up cannot itself be cut short.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; Ctrl-C anywhere in it exits 130 with one line."""
+    if threading.current_thread() is not threading.main_thread():
+        return _main(argv)
+    previous = signal.signal(signal.SIGINT, _interrupted)
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        print("synth: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     # `synth --order 3 --plant spec.yaml` is the generate command.
     if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help"):
@@ -131,14 +157,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    from .budget import allow_large
     try:
-        return HANDLERS[args.command](args)
+        with allow_large(args.allow_large):
+            return HANDLERS[args.command](args)
     except SynthError as exc:
         print(f"synth: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("synth: interrupted", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

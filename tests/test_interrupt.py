@@ -1,0 +1,75 @@
+"""Issue 7 item 13: Ctrl-C anywhere, including during the imports at start-up, exits 130
+with one line and leaves nothing half-written. Real processes, real SIGINT."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from synth import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+CHAIN = ROOT / "specs" / "bench_chain.yaml"
+SCRIPT = Path(sys.executable).parent / "synth"
+
+
+def _trial(tmp_path: Path, delay: float) -> tuple[int, str, list[str]]:
+    work = tmp_path / f"d{delay}"
+    work.mkdir()
+    proc = subprocess.Popen([str(SCRIPT), "--plant", str(CHAIN), "--order", "3", "--out", "out"], cwd=work,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, err, sorted(os.listdir(work))
+
+
+@pytest.mark.skipif(not SCRIPT.exists(), reason="the synth console script is not installed")
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_sigint_at_several_delays_exits_130_with_one_line(tmp_path):
+    # 0.15 s falls in the imports of CasADi/NumPy, later delays in the derivation, the
+    # rendering and the compile; before the fix the early ones printed a traceback.
+    outcomes = []
+    for delay in (0.15, 0.3, 0.5, 0.8, 1.2):
+        rc, err, left = _trial(tmp_path, delay)
+        outcomes.append(rc)
+        assert "Traceback" not in err, (delay, err)
+        if rc == 0:                              # finished before the signal: a whole package
+            assert left == ["out"] and (tmp_path / f"d{delay}" / "out" / "manifest.json").exists()
+        else:
+            assert (rc, err, left) == (130, "synth: interrupted\n", []), (delay, rc, err, left)
+    assert outcomes.count(130) >= 3, outcomes
+
+
+def test_interrupt_inside_a_command_is_one_line_and_130(monkeypatch, capsys):
+    def boom(args):
+        raise KeyboardInterrupt
+    monkeypatch.setitem(cli.HANDLERS, "bounds", boom)
+    assert cli.main(["bounds", "--plant", str(ROOT / "specs" / "paper.yaml")]) == 130
+    assert capsys.readouterr().err == "synth: interrupted\n"
+    # main() gives the previous handler back to an in-process caller.
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_second_sigint_during_clean_up_is_ignored(monkeypatch, capsys):
+    # The handler turns the first Ctrl-C into KeyboardInterrupt and ignores the next ones,
+    # so a clean-up (a 'finally' removing a temporary folder) runs to its end.
+    done = []
+
+    def command(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)                        # interrupted here
+        finally:
+            os.kill(os.getpid(), signal.SIGINT)  # a second Ctrl-C during the clean-up
+            time.sleep(0.05)
+            done.append(True)
+    monkeypatch.setitem(cli.HANDLERS, "bounds", command)
+    assert cli.main(["bounds", "--plant", str(ROOT / "specs" / "paper.yaml")]) == 130
+    assert done == [True] and capsys.readouterr().err == "synth: interrupted\n"
