@@ -1,9 +1,24 @@
 """The ``synth`` console script. It lives outside the synth package so that it can take
 Ctrl-C before the package's heavy imports (CasADi, NumPy, SymPy) start: an interrupt at
-any moment then exits 130 with one line instead of a traceback."""
+any moment then exits 130 with one line instead of a traceback.
 
+SIGINT is blocked while the command's modules are imported, and delivered right after:
+an interrupt inside a C extension's initialisation would otherwise surface as an
+ImportError with a page of advice (NumPy does this), not as a KeyboardInterrupt."""
+
+import importlib
 import signal
 import sys
+
+# What each command imports, C extensions included (the modules its handler in synth.cli
+# imports, and those that import C extensions lazily).
+_MODULES = {
+    "generate": ("synth.emit",),
+    "report": ("synth.report",),
+    "eval": ("synth.evaluate", "synth.backends.c.evaluate"),
+    "simulate": ("synth.simulate", "synth.results", "synth.figures", "matplotlib"),
+    "bounds": ("synth.bounds",),
+}
 
 
 def _interrupted(signum, frame):
@@ -11,10 +26,21 @@ def _interrupted(signum, frame):
     raise KeyboardInterrupt
 
 
+def _command(argv):
+    return argv[0] if argv and argv[0] in _MODULES else "generate"
+
+
 def main() -> int:
     signal.signal(signal.SIGINT, _interrupted)
     try:
-        from synth.cli import main as cli_main
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            from synth.cli import main as cli_main
+            if not any(a in ("-h", "--help") for a in sys.argv[1:]):
+                for name in _MODULES[_command(sys.argv[1:])]:
+                    importlib.import_module(name)
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})   # a pending Ctrl-C lands here
         status = cli_main()
     except KeyboardInterrupt:
         status = 130
