@@ -2,7 +2,7 @@
 
 The law's size grows geometrically in the order n: the recursion feeds every alpha_{k-1}
 and its gradient into step k. Measured on specs/bench_chain.yaml-like plants (d = 1..8,
-1 and 3 agents, n = 3..9; ``python benchmarks/cost.py`` repeats the measurement), the
+1 and 3 agents, n = 3..9; ``python benchmarks/derive.py`` prints the counts), the
 operation count of ubar per distinct control kernel fits
 
     ops(n, d) = (OPS_A + OPS_B * d) * GROWTH ** n,   GROWTH = 3.08 per order,
