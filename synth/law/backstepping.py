@@ -27,6 +27,7 @@ from typing import Iterable
 
 import casadi as ca
 
+from synth.law import budget
 from synth.spec import expr as ex
 from synth.spec.model import Agent, Design
 
@@ -123,6 +124,8 @@ def derive(design: Design) -> DerivedLaw:
     if not isinstance(design, Design):
         raise TypeError(f"derive() takes a Design, not {type(design).__name__}; use synth.derive() "
                         "or PlantSpec.at_order() to fix the order first")
+    # Refuse a law predicted too large before spending minutes and gigabytes on it.
+    budget.check(design.n, [key[0] for key in {_control_key(a) for a in design.agents}])
     # Agents with the same regressors and gains share one control kernel, and agents with the
     # same in-weights, pinning and filter gain share one filter kernel: one C function each,
     # which keeps large networks cheap to derive and to compile.
@@ -130,7 +133,7 @@ def derive(design: Design) -> DerivedLaw:
     filters: dict[tuple, ca.Function] = {}
     agents = []
     for a in design.agents:
-        ckey = (a.d, a.phi_source, a.c, a.gamma)
+        ckey = _control_key(a)
         if ckey not in controls:
             controls[ckey] = _control_functions(design, a, f"control_k{len(controls)}")
         weights = tuple(w for _, w in a.neighbors)
@@ -143,6 +146,11 @@ def derive(design: Design) -> DerivedLaw:
                                c=a.c, gamma=a.gamma, filter=filters[fkey], control=control,
                                control_raw=control_raw))
     return DerivedLaw(design=design, agents=tuple(agents))
+
+
+def _control_key(a: Agent) -> tuple:
+    """Agents with equal keys share one control kernel."""
+    return (a.d, a.phi_source, a.c, a.gamma)
 
 
 # ----------------------------------------------------------------------------- tracking law
