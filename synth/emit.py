@@ -4,9 +4,10 @@ The stages, each with a typed hand-off:
 
 1. :func:`render` derives the law (:func:`synth.derive.derive`), has CasADi print the
    math kernels and lays out the C API (:mod:`synth.backends.c`), then renders the glue
-   from the Jinja2 templates in ``synth.templates``: the API layer ``<name>.c`` (with the
-   kernels), the one header ``<name>.h``, the Python wrapper ``<name>.py`` and the
-   ``Makefile``. The result, :class:`RenderedPackage`, is a pure value: the same spec
+   from the Jinja2 templates in ``synth.templates``: one translation unit per agent,
+   ``<name>_<agent>.c`` (its kernels and entry points), ``<name>_sim.c`` (network_eval),
+   ``<name>_status.c`` (status names), the one header ``<name>.h``, the Python wrapper
+   ``<name>.py`` and the ``Makefile``. The result, :class:`RenderedPackage`, is a pure value: the same spec
    gives byte-identical files (no timestamps, no absolute paths).
 2. :func:`write_package` checks the target folder (refusing foreign or edited files
    without ``force``), writes into a temporary folder beside it, compiles the C there,
@@ -53,6 +54,11 @@ class RenderedPackage:
     files: Mapping[str, str]
     manifest: Mapping
 
+    @property
+    def c_files(self) -> tuple[str, ...]:
+        """The C translation units, each compiled on its own."""
+        return tuple(name for name in self.files if name.endswith(".c"))
+
 
 @dataclass(frozen=True)
 class GenerationResult:
@@ -93,12 +99,16 @@ def render(design: Design, precision: str = "double") -> RenderedPackage:
     ctx = model.context(banner(design.source))
     env = _environment()
     p = model.prefix
-    templates = {f"{p}.h": "c/header.h.j2", f"{p}.c": "c/source.c.j2", "Makefile": "c/Makefile.j2",
-                 f"{p}.py": "python/wrapper.py.j2"}
+    # (file, template, extra context): every agent's file from the one agent template
+    templates = [(f"{p}.h", "c/header.h.j2", {})]
+    templates += [(a.file, "c/agent.c.j2", {"a": a, "kernels": a.kernels.kernels, "kernel_source": a.kernels.source})
+                  for a in model.agents]
+    templates += [(f"{p}_sim.c", "c/sim.c.j2", {}), (f"{p}_status.c", "c/status.c.j2", {}),
+                  ("Makefile", "c/Makefile.j2", {}), (f"{p}.py", "python/wrapper.py.j2", {})]
     files: dict[str, str] = {}
-    for out_name, template in templates.items():
+    for out_name, template, extra in templates:
         try:
-            text = env.get_template(template).render(ctx)
+            text = env.get_template(template).render({**ctx, **extra})
         except jinja2.TemplateNotFound as exc:
             raise GenerationError(f"template {exc.name} is missing from the synth installation") from None
         except jinja2.UndefinedError as exc:
@@ -211,7 +221,8 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
             with open(tmp / name, "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(text)
         if compile_check:
-            check_compiles(tmp, f"{package.name}.c")
+            for source in package.c_files:
+                check_compiles(tmp, source)
         swap_into_place(tmp, target)
     except OSError as exc:
         raise OutputError(f"cannot write {target}: {exc}") from None

@@ -41,8 +41,12 @@ class Package:
     law: object            # DerivedLaw
 
     @property
-    def source(self) -> Path:
-        return self.dir / f"{self.prefix}.c"
+    def sources(self) -> list[Path]:
+        """Every C file of the package (one per agent, the network and status files)."""
+        return sorted(self.dir.glob("*.c"))
+
+    def agent_source(self, agent: str) -> Path:
+        return self.dir / f"{self.prefix}_{agent}.c"
 
     @property
     def flags(self) -> list[str]:
@@ -83,6 +87,7 @@ def harness_config(pkg: Package) -> str:
     is_float = pkg.precision == "float"
     lines = [f'#include "{p}.h"',
              f"typedef {p}_real real;",
+             f"typedef {p}_status status_t;",
              f"typedef {p}_state state_t;",
              f"typedef {p}_filter_out filter_out_t;",
              f"typedef {p}_control_out control_out_t;",
@@ -100,9 +105,9 @@ def harness_config(pkg: Package) -> str:
              f"#define H_NETWORK {p}_network_eval",
              "typedef struct {",
              "    const char *name;",
-             "    int (*filter)(real, const real *, const real *, filter_out_t *);",
-             "    int (*control)(real, const real *, const state_t *, const filter_out_t *, control_out_t *);",
-             "    int (*step)(real, real, const real *, const real *, state_t *, control_out_t *);",
+             "    status_t (*filter)(real, const real *, const real *, filter_out_t *);",
+             "    status_t (*control)(real, const real *, const state_t *, const filter_out_t *, control_out_t *);",
+             "    status_t (*step)(real, real, const real *, const real *, state_t *, control_out_t *);",
              "    int d;",
              "    int y_nbr_len;",
              "    int unit_unpinned;   /* b = 0 and in-weights summing to exactly 1 */",
@@ -144,5 +149,5 @@ def build_harness(pkg: Package, work: Path, harness: str, extra: list[str],
     (work / "harness_config.h").write_text(config if config is not None else harness_config(pkg))
     exe = work / harness.removesuffix(".c")
     run([cc(), *pkg.flags, *extra, f"-I{work}", f"-I{pkg.dir}", str(C_DIR / harness),
-         str(pkg.source), "-o", str(exe), "-lm"])
+         *map(str, pkg.sources), "-o", str(exe), "-lm"])
     return exe

@@ -10,7 +10,8 @@
 * Everything compiles with -std=c99 -Wall -Wextra -Werror -pedantic (and
   -Wdouble-promotion for float).
 * ``nm``: the objects need nothing beyond libm (no malloc, free or printf), export only the
-  documented API, and hold no writable static data (reentrancy).
+  documented API, and hold no writable static data (reentrancy); each agent's object
+  links alone.
 """
 
 from __future__ import annotations
@@ -89,10 +90,10 @@ def test_harness_detects_a_broken_contract(package, tmp_path):
     config = harness_config(package).replace(
         f"{p}_{law.name}_control,", "h_broken_control,", 1)
     config = config.replace("static const h_agent h_agents", f"""
-static int h_broken_control(real t, const real *x, const state_t *s, const filter_out_t *f,
-                            control_out_t *o)
+static status_t h_broken_control(real t, const real *x, const state_t *s, const filter_out_t *f,
+                                 control_out_t *o)
 {{
-    int status = {p}_{law.name}_control(t, x, s, f, o);
+    status_t status = {p}_{law.name}_control(t, x, s, f, o);
     (void)status;
     o->u = (real)NAN;
     return H_OK;
@@ -117,20 +118,33 @@ def _nm(obj, *flags) -> list[tuple[str, str]]:
                     reason="nm/objdump (binutils) not on PATH")
 @pytest.mark.parametrize("opt", ["-O0", "-O2"])
 def test_nm_only_libm_and_the_documented_api(package, tmp_path, opt):
-    obj = tmp_path / "pkg.o"
-    run([cc(), *package.flags, opt, "-c", str(package.source), "-o", str(obj)])
-    undefined = {name for kind, name in _nm(obj, "-u")}
+    """Each agent's object needs nothing but libm (a node links it alone) and exports that
+    agent's three entry points; the network file needs the agents' entry points only."""
+    p = package.prefix
+    objects, undefined, exported = [], set(), set()
+    for src in package.sources:
+        obj = tmp_path / (src.stem + ".o")
+        run([cc(), *package.flags, opt, "-c", str(src), "-o", str(obj)])
+        objects.append(obj)
+        mine = {name for kind, name in _nm(obj, "-g", "--defined-only")}
+        needs = {name for kind, name in _nm(obj, "-u")}
+        agent = next((a for a in package.law.agents if src == package.agent_source(a.name)), None)
+        if agent is not None:
+            assert mine == {f"{p}_{agent.name}_{e}" for e in ("filter", "control", "step")}, (src, mine)
+            assert needs <= LIBM, f"{src.name} needs more than libm: {sorted(needs - LIBM)}"
+        exported |= mine
+        undefined |= needs
+    undefined -= exported
     assert undefined <= LIBM, f"undefined symbols beyond libm: {sorted(undefined - LIBM)}"
     assert not undefined & {"malloc", "calloc", "realloc", "free", "printf", "puts", "abort"}
-    p = package.prefix
-    exported = {name for kind, name in _nm(obj, "-g", "--defined-only")}
     api = {f"{p}_status_name", f"{p}_network_eval"} | {
         f"{p}_{a.name}_{entry}" for a in package.law.agents for entry in ("filter", "control", "step")}
     assert exported == api, f"exported symbols differ from the API: {sorted(exported ^ api)}"
     # Reentrancy: no writable static data. Symbols in .data or .bss (or common) would be;
     # .rodata and .data.rel.ro (const tables of function pointers in PIE code) are read-only.
     writable = []
-    for line in run(["objdump", "-t", str(obj)]).stdout.splitlines():
+    dump = "\n".join(run(["objdump", "-t", str(obj)]).stdout for obj in objects)
+    for line in dump.splitlines():
         parts = line.split()
         if len(parts) >= 6 and "O" in parts[1:-3]:
             section = parts[-3]

@@ -460,7 +460,7 @@ static int h_fuzz_network(long iterations)
         state_t states[H_N_AGENTS];
         filter_out_t fo[H_N_AGENTS];
         control_out_t co[H_N_AGENTS];
-        int status[H_N_AGENTS];
+        status_t status[H_N_AGENTS];
         int i, s, first = H_OK, any_nonfinite = 0;
         for (i = 0; i < H_N_AGENTS; ++i) {
             h_inputs in;
