@@ -109,7 +109,7 @@ def test_paper_float_matches_casadi_to_measured_bound(tmp_path):
 
 def test_float_source_is_single_precision_throughout(tmp_path):
     r = emit.generate(CHAIN, order=3, out=tmp_path / "c", precision="float")
-    c = (r.out_dir / "bench_chain.c").read_text()
+    c = (r.out_dir / "bench_chain_chain.c").read_text() + (r.out_dir / "bench_chain_sim.c").read_text()
     assert "double" not in c and "double" not in (r.out_dir / "bench_chain.h").read_text()
     # every floating literal carries the f suffix, every math call is the float variant
     assert not re.findall(r"(?<![\w.])\d+\.\d*(?:e[+-]?\d+)?(?![\w.f])", c)
@@ -117,30 +117,48 @@ def test_float_source_is_single_precision_throughout(tmp_path):
     assert "sinf(" in c and "expf(" in c and "logf(" in c
 
 
-def test_kernels_are_deduplicated_and_static():
+def test_one_translation_unit_per_agent_with_its_own_static_kernels():
     package = emit.render(synth.load_spec(PAPER).at_order(None))
-    c = package.files["paper.c"]
+    agents = [f"agent{i}" for i in range(1, 5)]
+    assert sorted(package.c_files) == sorted([f"paper_{a}.c" for a in agents] + ["paper_sim.c", "paper_status.c"])
+    filters = set()
+    for a in agents:
+        c = package.files[f"paper_{a}.c"]
+        # each file holds exactly its agent's filter and control kernel, static
+        filters |= set(re.findall(r"^static int (paper_k_filter_k\d+)\(", c, re.M))
+        assert len(re.findall(r"^static int paper_k_filter_k\d+\(", c, re.M)) == 1
+        assert len(re.findall(r"^static int paper_k_control_k\d+\(", c, re.M)) == 1
+        exported = re.findall(r"^(?:paper_status |int |const char \*)(\w+)\(", c, re.M)
+        assert sorted(exported) == sorted(f"paper_{a}_{f}" for f in ("filter", "control", "step"))
+        assert re.findall(r"#include <([^>]+)>", c) == ["math.h", "stddef.h", "stdint.h"]
+        assert "malloc" not in c and "casadi_" not in c.replace("paper_casadi_", "")
+        assert not re.search(r"\bint\s+(k|len|d|y_nbr_len|status)\b", c), "an integer that is not int32_t"
     # agents 1, 2 and 4 share one filter kernel (same in-weights, not pinned); 3 is pinned
-    assert len(re.findall(r"^static int paper_k_filter_k\d+\(", c, re.M)) == 2
-    assert len(re.findall(r"^static int paper_k_control_k\d+\(", c, re.M)) == 4
-    exported = re.findall(r"^(?:int |const char \*)(\w+)\(", c, re.M)
-    assert sorted(exported) == sorted(["paper_status_name", "paper_network_eval"]
-                                      + [f"paper_agent{i}_{f}" for i in range(1, 5)
-                                         for f in ("filter", "control", "step")])
-    assert re.findall(r"#include <([^>]+)>", c) == ["math.h"]
-    assert "malloc" not in c and "casadi_" not in c.replace("paper_casadi_", "")
+    assert len(filters) == 2
+    sim = package.files["paper_sim.c"]
+    assert re.findall(r"^(?:paper_status |const char \*)(\w+)\(", sim, re.M) == ["paper_network_eval"]
+    assert "_k_" not in sim                  # no kernel: the network file only calls the agents
+    assert re.findall(r"^const char \*(\w+)\(", package.files["paper_status.c"], re.M) == ["paper_status_name"]
+    header = package.files["paper.h"]
+    assert re.search(r"typedef enum \{\s*PAPER_OK = 0,", header) and "} paper_status;" in header
+    assert "#define PAPER_OK" not in header
 
 
 def test_kernels_have_no_null_pointer_tests_and_read_no_empty_input():
     """The API passes every argument, so CasADi's `arg[i] ? ... : 0` / `if (res[i]!=0)` are gone;
-    agent 3 hears no agent and passes y_nbr (an empty input) as a null pointer, never read."""
-    c = emit.render(synth.load_spec(PAPER).at_order(None)).files["paper.c"]
-    kernels = c[:c.index("API layer")]
-    assert re.search(r"arg\[\d+\]\[\d+\]", kernels) and re.search(r"res\[\d+\]\[\d+\]=", kernels)
-    assert "?" not in kernels and "!=0" not in kernels
-    bodies = re.findall(r"^static int paper_k_filter_k\d+\(.*?^}", kernels, re.M | re.S)
-    assert len(bodies) == 2 and sum("arg[2]" in b for b in bodies) == 1
-    assert "arg[2] = 0;" in c
+    agent 3 hears no agent and passes y_nbr (an empty input) as NULL, never read."""
+    files = emit.render(synth.load_spec(PAPER).at_order(None)).files
+    bodies = []
+    for i in range(1, 5):
+        c = files[f"paper_agent{i}.c"]
+        kernels = c[:c.index("API layer")]
+        assert re.search(r"arg\[\d+\]\[\d+\]", kernels) and re.search(r"res\[\d+\]\[\d+\]=", kernels)
+        assert "?" not in kernels and "!=0" not in kernels
+        bodies += re.findall(r"^static int paper_k_filter_k\d+\(.*?^}", kernels, re.M | re.S)
+        assert ("arg[2] = NULL;" in c) == (i == 3)
+        assert re.search(r"\b0\);|= 0;\s*/\* y_nbr", c) is None   # null pointers are spelt NULL
+    assert len(bodies) == 4 and sum("arg[2]" in b for b in bodies) == 3
+    assert "agent3_filter(t, state[2].yhat, NULL," in files["paper_sim.c"]
 
 
 def test_sparse_kernel_outputs_are_refused():
@@ -275,6 +293,14 @@ def test_bad_precision_and_order_are_refused_before_writing(tmp_path):
     with pytest.raises(SpecError):
         emit.generate(PAPER, order=3, out=tmp_path / "p")
     assert not (tmp_path / "p").exists()
+
+
+@pytest.mark.parametrize("name", ["sim", "status"])
+def test_agent_names_that_collide_with_the_plant_files_are_refused(tmp_path, name):
+    spec = tmp_path / "clash.yaml"
+    spec.write_text(PAPER.read_text().replace("agent4", name))
+    with pytest.raises(GenerationError, match=f"paper_{name}.c would belong to both agent '{name}' and the plant"):
+        emit.render(synth.load_spec(spec).at_order(None))
 
 
 def test_colliding_agent_names_are_refused(tmp_path):

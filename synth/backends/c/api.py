@@ -158,14 +158,6 @@ def _check_names(model: ApiModel) -> None:
                                   "rename one of them in the spec")
         seen[name] = owner
 
-    files: dict[str, str] = {}
-    for name, owner in [(a.file, f"agent {a.name!r}") for a in model.agents] + [
-            (f, "the plant") for f in model.c_files[len(model.agents):]]:
-        # case-folded: the package must also unpack on a case-insensitive file system
-        if name.lower() in files:
-            raise GenerationError(f"the C file {name} would belong to both {files[name.lower()]} and {owner}; "
-                                  "rename the agent in the spec")
-        files[name.lower()] = owner
     for m in _GLOBAL_MACROS:
         claim(f"{model.macro}_{m}", "the plant")
     for s in _GLOBAL_SYMBOLS:
@@ -179,3 +171,11 @@ def _check_names(model: ApiModel) -> None:
             claim(f"{a.macro}_{m}", owner)
         for s in _AGENT_SYMBOLS:
             claim(f"{a.ident}_{s}", owner)
+    files: dict[str, str] = {}
+    for name, owner in [(a.file, f"agent {a.name!r}") for a in model.agents] + [
+            (f, "the plant") for f in model.c_files[len(model.agents):]]:
+        # case-folded: the package must also unpack on a case-insensitive file system
+        if name.lower() in files:
+            raise GenerationError(f"the C file {name} would belong to both {files[name.lower()]} and {owner}; "
+                                  "rename the agent in the spec")
+        files[name.lower()] = owner
