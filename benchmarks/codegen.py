@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
                  compile_check=False)
         gen_ad = generated_adapter("paper", law.name, law.n, law.d)
         hand_obj, _ = compile_object(BENCH / "hand_law.c", [BENCH], tmp / "hand")
-        gen_obj, _ = compile_object(pkg / "paper.c", [pkg], tmp / "gen")
+        gen_obj, _ = compile_object(pkg / f"paper_{law.name}.c", [pkg], tmp / "gen")   # the agent links alone
         hand_err = check_against_casadi([hand_obj], [BENCH], eval_caller(hand_adapter()),
                                         law, pts, tmp / "check_hand")
         gen_err = check_against_casadi([gen_obj], [pkg], eval_caller(gen_ad), law, pts,
@@ -325,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
             generate(ROOT / "specs" / "bench_chain.yaml", order=n, out=cpkg, precision="double",
                      compile_check=False)
             ad = generated_adapter("bench_chain", claw.name, n, claw.d)
-            cobj, compile_s = compile_object(cpkg / "bench_chain.c", [cpkg], tmp / f"drv{n}")
+            cobj, compile_s = compile_object(cpkg / f"bench_chain_{claw.name}.c", [cpkg], tmp / f"drv{n}")
             err = check_against_casadi([cobj], [cpkg], eval_caller(ad), claw,
                                        cpts[:64], tmp / f"check_chain{n}")
             if err > 1e-9:
