@@ -18,11 +18,16 @@
  *
  * bench_chain_network_eval evaluates filter and control of every agent at once (simulation).
  *
+ * Files: one translation unit per agent, so that a node links only its own law:
+ *   bench_chain_chain.c   agent chain: its kernels and its three entry points;
+ *   bench_chain_sim.c     bench_chain_network_eval (calls every agent: links with all of them);
+ *   bench_chain_status.c  bench_chain_status_name (optional, for logs).
+ *
  * Memory is the caller's: plain structs whose sizes are the macros below. Nothing is
  * allocated, there is no mutable static state (every function is reentrant), no recursion,
- * and the code needs only <math.h>. Arrays are indexed from 0: x[0] is x_{i,1}. Every
- * pointer argument must point to valid memory of the documented size (only y_nbr may be a
- * null pointer, for an agent without in-neighbours); inputs and outputs must not overlap.
+ * and the code needs only <math.h>, <stddef.h> (NULL) and <stdint.h> (int32_t). Arrays are indexed from 0: x[0] is x_{i,1}. Every
+ * pointer argument must point to valid memory of the documented size (only y_nbr may be
+ * NULL, for an agent without in-neighbours); inputs and outputs must not overlap.
  *
  * Status codes, returned by every entry point, decided in this order:
  *   BENCH_CHAIN_NONFINITE_INPUT       an input is NaN or infinite. Every input is checked before
@@ -57,15 +62,19 @@ typedef double bench_chain_real;
 
 #define BENCH_CHAIN_N 3               /* order n of every agent's plant */
 #define BENCH_CHAIN_N_AGENTS 1
+#define BENCH_CHAIN_X_LEN 3          /* N_AGENTS * N: the plant states of the network */
 #define BENCH_CHAIN_D_MAX 2           /* largest parameter dimension d_i */
 #define BENCH_CHAIN_ALPHA_LEN 2       /* alpha entries stored: n - 1 used */
 #define BENCH_CHAIN_Y_NBR_MAX 0       /* largest y_nbr length over the agents */
 #define BENCH_CHAIN_THETA_HAT_LEN 2   /* sum of d_i */
 
-#define BENCH_CHAIN_OK 0
-#define BENCH_CHAIN_PERFORMANCE_VIOLATED 1
-#define BENCH_CHAIN_NONFINITE_INPUT 2
-#define BENCH_CHAIN_NONFINITE_OUTPUT 3
+/* The status every entry point returns (see the list above). */
+typedef enum {
+    BENCH_CHAIN_OK = 0,
+    BENCH_CHAIN_PERFORMANCE_VIOLATED = 1,
+    BENCH_CHAIN_NONFINITE_INPUT = 2,
+    BENCH_CHAIN_NONFINITE_OUTPUT = 3
+} bench_chain_status;
 
 /* The controller's own state of one agent: what step advances. */
 typedef struct {
@@ -95,7 +104,7 @@ typedef struct {
 } bench_chain_control_out;
 
 /* Name of a status code ("ok", "performance_violated", ...). Never returns a null pointer. */
-const char *bench_chain_status_name(int status);
+const char *bench_chain_status_name(bench_chain_status status);
 
 /* ---- agent 1: chain (d = 2; hears no agent; pinned to the leader, b = 1.0) ---- */
 #define BENCH_CHAIN_CHAIN_INDEX 0
@@ -110,7 +119,7 @@ const char *bench_chain_status_name(int status);
  *   y_nbr  unused (no in-neighbours); may be a null pointer;
  *   out    the result (written on every status).
  */
-int bench_chain_chain_filter(bench_chain_real t, const bench_chain_real yhat[BENCH_CHAIN_N], const bench_chain_real *y_nbr,
+bench_chain_status bench_chain_chain_filter(bench_chain_real t, const bench_chain_real yhat[BENCH_CHAIN_N], const bench_chain_real *y_nbr,
         bench_chain_filter_out *out);
 
 /*
@@ -122,7 +131,7 @@ int bench_chain_chain_filter(bench_chain_real t, const bench_chain_real yhat[BEN
  *           zeta_filter are copied into out (all three must be finite);
  *   out     the result (written on every status).
  */
-int bench_chain_chain_control(bench_chain_real t, const bench_chain_real x[BENCH_CHAIN_N], const bench_chain_state *state,
+bench_chain_status bench_chain_chain_control(bench_chain_real t, const bench_chain_real x[BENCH_CHAIN_N], const bench_chain_state *state,
         const bench_chain_filter_out *filter, bench_chain_control_out *out);
 
 /*
@@ -134,7 +143,7 @@ int bench_chain_chain_control(bench_chain_real t, const bench_chain_real x[BENCH
  *   state  in: the controller state at t; out: at t + dt (RK4), unchanged on any non-OK status;
  *   out    the control at t, to apply over the sample (u = 0 on any non-OK status).
  */
-int bench_chain_chain_step(bench_chain_real t, bench_chain_real dt, const bench_chain_real x[BENCH_CHAIN_N],
+bench_chain_status bench_chain_chain_step(bench_chain_real t, bench_chain_real dt, const bench_chain_real x[BENCH_CHAIN_N],
         const bench_chain_real *y_nbr, bench_chain_state *state, bench_chain_control_out *out);
 
 /*
@@ -148,9 +157,9 @@ int bench_chain_chain_step(bench_chain_real t, bench_chain_real dt, const bench_
  *   status  out: every agent's status.
  * Returns BENCH_CHAIN_OK, or the status of the first agent that is not OK.
  */
-int bench_chain_network_eval(bench_chain_real t, const bench_chain_real x[BENCH_CHAIN_N_AGENTS * BENCH_CHAIN_N],
+bench_chain_status bench_chain_network_eval(bench_chain_real t, const bench_chain_real x[BENCH_CHAIN_X_LEN],
         const bench_chain_state state[BENCH_CHAIN_N_AGENTS], bench_chain_filter_out filter[BENCH_CHAIN_N_AGENTS],
-        bench_chain_control_out control[BENCH_CHAIN_N_AGENTS], int status[BENCH_CHAIN_N_AGENTS]);
+        bench_chain_control_out control[BENCH_CHAIN_N_AGENTS], bench_chain_status status[BENCH_CHAIN_N_AGENTS]);
 
 #ifdef __cplusplus
 }

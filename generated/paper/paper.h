@@ -18,11 +18,19 @@
  *
  * paper_network_eval evaluates filter and control of every agent at once (simulation).
  *
+ * Files: one translation unit per agent, so that a node links only its own law:
+ *   paper_agent1.c  agent agent1: its kernels and its three entry points;
+ *   paper_agent2.c  agent agent2: its kernels and its three entry points;
+ *   paper_agent3.c  agent agent3: its kernels and its three entry points;
+ *   paper_agent4.c  agent agent4: its kernels and its three entry points;
+ *   paper_sim.c     paper_network_eval (calls every agent: links with all of them);
+ *   paper_status.c  paper_status_name (optional, for logs).
+ *
  * Memory is the caller's: plain structs whose sizes are the macros below. Nothing is
  * allocated, there is no mutable static state (every function is reentrant), no recursion,
- * and the code needs only <math.h>. Arrays are indexed from 0: x[0] is x_{i,1}. Every
- * pointer argument must point to valid memory of the documented size (only y_nbr may be a
- * null pointer, for an agent without in-neighbours); inputs and outputs must not overlap.
+ * and the code needs only <math.h>, <stddef.h> (NULL) and <stdint.h> (int32_t). Arrays are indexed from 0: x[0] is x_{i,1}. Every
+ * pointer argument must point to valid memory of the documented size (only y_nbr may be
+ * NULL, for an agent without in-neighbours); inputs and outputs must not overlap.
  *
  * Status codes, returned by every entry point, decided in this order:
  *   PAPER_NONFINITE_INPUT       an input is NaN or infinite. Every input is checked before
@@ -57,15 +65,19 @@ typedef double paper_real;
 
 #define PAPER_N 2               /* order n of every agent's plant */
 #define PAPER_N_AGENTS 4
+#define PAPER_X_LEN 8          /* N_AGENTS * N: the plant states of the network */
 #define PAPER_D_MAX 1           /* largest parameter dimension d_i */
 #define PAPER_ALPHA_LEN 1       /* alpha entries stored: n - 1 used */
 #define PAPER_Y_NBR_MAX 2       /* largest y_nbr length over the agents */
 #define PAPER_THETA_HAT_LEN 4   /* sum of d_i */
 
-#define PAPER_OK 0
-#define PAPER_PERFORMANCE_VIOLATED 1
-#define PAPER_NONFINITE_INPUT 2
-#define PAPER_NONFINITE_OUTPUT 3
+/* The status every entry point returns (see the list above). */
+typedef enum {
+    PAPER_OK = 0,
+    PAPER_PERFORMANCE_VIOLATED = 1,
+    PAPER_NONFINITE_INPUT = 2,
+    PAPER_NONFINITE_OUTPUT = 3
+} paper_status;
 
 /* The controller's own state of one agent: what step advances. */
 typedef struct {
@@ -95,7 +107,7 @@ typedef struct {
 } paper_control_out;
 
 /* Name of a status code ("ok", "performance_violated", ...). Never returns a null pointer. */
-const char *paper_status_name(int status);
+const char *paper_status_name(paper_status status);
 
 /* ---- agent 1: agent1 (d = 1; hears agent3) ---- */
 #define PAPER_AGENT1_INDEX 0
@@ -110,7 +122,7 @@ const char *paper_status_name(int status);
  *   y_nbr  the in-neighbours' filter states, PAPER_AGENT1_Y_NBR_LEN entries: agent3's yhat[0..n-1];
  *   out    the result (written on every status).
  */
-int paper_agent1_filter(paper_real t, const paper_real yhat[PAPER_N], const paper_real *y_nbr,
+paper_status paper_agent1_filter(paper_real t, const paper_real yhat[PAPER_N], const paper_real *y_nbr,
         paper_filter_out *out);
 
 /*
@@ -122,7 +134,7 @@ int paper_agent1_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
  *           zeta_filter are copied into out (all three must be finite);
  *   out     the result (written on every status).
  */
-int paper_agent1_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,
+paper_status paper_agent1_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,
         const paper_filter_out *filter, paper_control_out *out);
 
 /*
@@ -134,7 +146,7 @@ int paper_agent1_control(paper_real t, const paper_real x[PAPER_N], const paper_
  *   state  in: the controller state at t; out: at t + dt (RK4), unchanged on any non-OK status;
  *   out    the control at t, to apply over the sample (u = 0 on any non-OK status).
  */
-int paper_agent1_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
+paper_status paper_agent1_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out);
 
 /* ---- agent 2: agent2 (d = 1; hears agent3) ---- */
@@ -150,7 +162,7 @@ int paper_agent1_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
  *   y_nbr  the in-neighbours' filter states, PAPER_AGENT2_Y_NBR_LEN entries: agent3's yhat[0..n-1];
  *   out    the result (written on every status).
  */
-int paper_agent2_filter(paper_real t, const paper_real yhat[PAPER_N], const paper_real *y_nbr,
+paper_status paper_agent2_filter(paper_real t, const paper_real yhat[PAPER_N], const paper_real *y_nbr,
         paper_filter_out *out);
 
 /*
@@ -162,7 +174,7 @@ int paper_agent2_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
  *           zeta_filter are copied into out (all three must be finite);
  *   out     the result (written on every status).
  */
-int paper_agent2_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,
+paper_status paper_agent2_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,
         const paper_filter_out *filter, paper_control_out *out);
 
 /*
@@ -174,7 +186,7 @@ int paper_agent2_control(paper_real t, const paper_real x[PAPER_N], const paper_
  *   state  in: the controller state at t; out: at t + dt (RK4), unchanged on any non-OK status;
  *   out    the control at t, to apply over the sample (u = 0 on any non-OK status).
  */
-int paper_agent2_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
+paper_status paper_agent2_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out);
 
 /* ---- agent 3: agent3 (d = 1; hears no agent; pinned to the leader, b = 1.0) ---- */
@@ -190,7 +202,7 @@ int paper_agent2_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
  *   y_nbr  unused (no in-neighbours); may be a null pointer;
  *   out    the result (written on every status).
  */
-int paper_agent3_filter(paper_real t, const paper_real yhat[PAPER_N], const paper_real *y_nbr,
+paper_status paper_agent3_filter(paper_real t, const paper_real yhat[PAPER_N], const paper_real *y_nbr,
         paper_filter_out *out);
 
 /*
@@ -202,7 +214,7 @@ int paper_agent3_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
  *           zeta_filter are copied into out (all three must be finite);
  *   out     the result (written on every status).
  */
-int paper_agent3_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,
+paper_status paper_agent3_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,
         const paper_filter_out *filter, paper_control_out *out);
 
 /*
@@ -214,7 +226,7 @@ int paper_agent3_control(paper_real t, const paper_real x[PAPER_N], const paper_
  *   state  in: the controller state at t; out: at t + dt (RK4), unchanged on any non-OK status;
  *   out    the control at t, to apply over the sample (u = 0 on any non-OK status).
  */
-int paper_agent3_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
+paper_status paper_agent3_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out);
 
 /* ---- agent 4: agent4 (d = 1; hears agent2) ---- */
@@ -230,7 +242,7 @@ int paper_agent3_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
  *   y_nbr  the in-neighbours' filter states, PAPER_AGENT4_Y_NBR_LEN entries: agent2's yhat[0..n-1];
  *   out    the result (written on every status).
  */
-int paper_agent4_filter(paper_real t, const paper_real yhat[PAPER_N], const paper_real *y_nbr,
+paper_status paper_agent4_filter(paper_real t, const paper_real yhat[PAPER_N], const paper_real *y_nbr,
         paper_filter_out *out);
 
 /*
@@ -242,7 +254,7 @@ int paper_agent4_filter(paper_real t, const paper_real yhat[PAPER_N], const pape
  *           zeta_filter are copied into out (all three must be finite);
  *   out     the result (written on every status).
  */
-int paper_agent4_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,
+paper_status paper_agent4_control(paper_real t, const paper_real x[PAPER_N], const paper_state *state,
         const paper_filter_out *filter, paper_control_out *out);
 
 /*
@@ -254,7 +266,7 @@ int paper_agent4_control(paper_real t, const paper_real x[PAPER_N], const paper_
  *   state  in: the controller state at t; out: at t + dt (RK4), unchanged on any non-OK status;
  *   out    the control at t, to apply over the sample (u = 0 on any non-OK status).
  */
-int paper_agent4_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
+paper_status paper_agent4_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out);
 
 /*
@@ -268,9 +280,9 @@ int paper_agent4_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
  *   status  out: every agent's status.
  * Returns PAPER_OK, or the status of the first agent that is not OK.
  */
-int paper_network_eval(paper_real t, const paper_real x[PAPER_N_AGENTS * PAPER_N],
+paper_status paper_network_eval(paper_real t, const paper_real x[PAPER_X_LEN],
         const paper_state state[PAPER_N_AGENTS], paper_filter_out filter[PAPER_N_AGENTS],
-        paper_control_out control[PAPER_N_AGENTS], int status[PAPER_N_AGENTS]);
+        paper_control_out control[PAPER_N_AGENTS], paper_status status[PAPER_N_AGENTS]);
 
 #ifdef __cplusplus
 }

@@ -96,7 +96,7 @@ class ApiModel:
             "theta_hat_len": self.theta_hat_len, "u_max": self.u_max,
             "u_max_literal": p.literal(self.u_max) if self.u_max is not None else "",
             "u_max_python": repr(self.u_max) if self.u_max is not None else "None",
-            "finite_sum": finite_sum,
+            "finite_sum": finite_sum, "lit": p.literal,
         }
 
 
@@ -137,7 +137,7 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
     return model
 
 
-_GLOBAL_MACROS = ("H", "NOINLINE", "N", "N_AGENTS", "D_MAX", "ALPHA_LEN", "Y_NBR_MAX", "THETA_HAT_LEN", "U_MAX",
+_GLOBAL_MACROS = ("H", "NOINLINE", "N", "N_AGENTS", "X_LEN", "D_MAX", "ALPHA_LEN", "Y_NBR_MAX", "THETA_HAT_LEN", "U_MAX",
                   "OK", "PERFORMANCE_VIOLATED", "NONFINITE_INPUT", "NONFINITE_OUTPUT")
 _AGENT_MACROS = ("INDEX", "D", "N_NBR", "Y_NBR_LEN")
 _GLOBAL_SYMBOLS = ("real", "status", "state", "filter_out", "control_out", "status_name", "network_eval",
