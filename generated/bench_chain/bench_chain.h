@@ -62,7 +62,7 @@ typedef double bench_chain_real;
 
 #define BENCH_CHAIN_N 3               /* order n of every agent's plant */
 #define BENCH_CHAIN_N_AGENTS 1
-#define BENCH_CHAIN_X_LEN 3          /* N_AGENTS * N: the plant states of the network */
+#define BENCH_CHAIN_X_LEN 3           /* N_AGENTS * N: the plant states of the network */
 #define BENCH_CHAIN_D_MAX 2           /* largest parameter dimension d_i */
 #define BENCH_CHAIN_ALPHA_LEN 2       /* alpha entries stored: n - 1 used */
 #define BENCH_CHAIN_Y_NBR_MAX 0       /* largest y_nbr length over the agents */

@@ -65,7 +65,7 @@ typedef double paper_real;
 
 #define PAPER_N 2               /* order n of every agent's plant */
 #define PAPER_N_AGENTS 4
-#define PAPER_X_LEN 8          /* N_AGENTS * N: the plant states of the network */
+#define PAPER_X_LEN 8           /* N_AGENTS * N: the plant states of the network */
 #define PAPER_D_MAX 1           /* largest parameter dimension d_i */
 #define PAPER_ALPHA_LEN 1       /* alpha entries stored: n - 1 used */
 #define PAPER_Y_NBR_MAX 2       /* largest y_nbr length over the agents */
