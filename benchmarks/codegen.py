@@ -222,17 +222,18 @@ class M4Figures:
     qualifiers: tuple[str, ...]
 
 
-def cortex_m4(pkg: Path) -> M4Figures:
-    """Run the package's ``make cortex-m4`` and parse arm-none-eabi-size and the .su file."""
+def cortex_m4(pkg: Path, node: str) -> M4Figures:
+    """Run the package's ``make cortex-m4`` and parse arm-none-eabi-size and the .su file of
+    ``node``.c, one agent's file: what a node links."""
     r = run(["make", "-s", "cortex-m4"], cwd=pkg)
-    m = re.search(r"^\s*(\d+)\s+(\d+)\s+(\d+)\s+(\d+)\s+[0-9a-f]+\s+\S+\.o\s*$", r.stdout, re.M)
+    m = re.search(rf"^\s*(\d+)\s+(\d+)\s+(\d+)\s+(\d+)\s+[0-9a-f]+\s+\S*\b{node}\.o\s*$", r.stdout, re.M)
     if not m:
-        raise RuntimeError("no arm-none-eabi-size line in `make cortex-m4` output:\n" + r.stdout)
-    su_files = list((pkg / "build" / "cortex-m4").glob("*.su"))
-    if not su_files:
-        raise RuntimeError("make cortex-m4 wrote no .su file")
+        raise RuntimeError(f"no arm-none-eabi-size line for {node}.o in `make cortex-m4` output:\n" + r.stdout)
+    su_file = pkg / "build" / "cortex-m4" / f"{node}.su"
+    if not su_file.exists():
+        raise RuntimeError(f"make cortex-m4 wrote no {su_file.name}")
     frames = []
-    for line in su_files[0].read_text().splitlines():
+    for line in su_file.read_text().splitlines():
         loc, size, qual = line.split("\t")
         frames.append((int(size), loc.rsplit(":", 1)[-1], qual))
     top = max(frames)
@@ -346,24 +347,26 @@ def main(argv: list[str] | None = None) -> int:
             lines += ["skipped: arm-none-eabi-gcc not found (Debian: apt-get install -y "
                       "gcc-arm-none-eabi)", ""]
         else:
-            lines += ["| plant | n | .text (bytes) | .data | .bss | largest frame (bytes) | "
+            lines += ["| plant | n | node file | .text (bytes) | .data | .bss | largest frame (bytes) | "
                       "sum of all frames | target |",
-                      "|---|---:|---:|---:|---:|---:|---:|---|"]
-            for plant, n in (("paper", 2), ("bench_chain", 2), ("bench_chain", 3)):
+                      "|---|---:|---|---:|---:|---:|---:|---:|---|"]
+            for plant, n, node in (("paper", 2, "paper_agent1"), ("bench_chain", 2, "bench_chain_chain"),
+                                   ("bench_chain", 3, "bench_chain_chain")):
                 mpkg = tmp / f"m4_{plant}{n}"
                 generate(ROOT / "specs" / f"{plant}.yaml", order=None if plant == "paper" else n,
                          out=mpkg, precision="float")
-                f = cortex_m4(mpkg)
+                f = cortex_m4(mpkg, node)
                 target = ""
                 if n == 3:
                     ok = f.text <= TEXT_TARGET and f.stack_sum <= STACK_TARGET
                     target = "met" if ok else "MISSED"
                     if not ok:
                         misses.append(f"cortex-m4 n = 3: .text {f.text}, stack {f.stack_sum}")
-                lines.append(f"| {plant} | {n} | {f.text} | {f.data} | {f.bss} | "
+                lines.append(f"| {plant} | {n} | {node}.c | {f.text} | {f.data} | {f.bss} | "
                              f"{f.stack_max} ({f.stack_max_fn}) | {f.stack_sum} | {target} |")
-            lines += ["", "The sum of all frames bounds the stack of any call chain inside the "
-                      "package (there is no recursion); libm's own frames are not included.", ""]
+            lines += ["", "A node links its agent's file only, so the figures are that object's. The sum "
+                      "of its frames bounds the stack of any call chain inside it (there is no recursion); "
+                      "libm's own frames are not included.", ""]
     lines.append("targets: " + ("all met" if not misses else "MISSED: " + "; ".join(misses)))
     print("\n".join(lines))
     return 0
