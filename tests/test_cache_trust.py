@@ -131,7 +131,7 @@ def test_a_cache_folder_others_can_write_is_refused(cached, design):
 
 def test_foreign_files_in_a_cache_folder_are_refused_not_deleted(cached, design):
     _, folder = cached
-    (folder / "paper.c").write_text("int evil;\n")            # edited: rewritten
+    (folder / "paper_agent1.c").write_text("int evil;\n")     # edited: rewritten
     (folder / "extra.txt").write_text("not synth's")             # foreign: refused
     with pytest.raises(OutputError, match="extra.txt"):
         cache.cached_folder(design)

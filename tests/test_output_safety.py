@@ -229,7 +229,7 @@ HOSTILE = {
     "__pycache__/mine.py": lambda o: ((o / "__pycache__").mkdir(), (o / "__pycache__" / "mine.py").write_text("x")),
     "empty/": lambda o: (o / "empty").mkdir(),
     "link": lambda o: (o / "link").symlink_to(o.parent),
-    "paper.c symlink": lambda o: ((o / "paper.c").unlink(), (o / "paper.c").symlink_to(o / "paper.h")),
+    "paper_agent1.c symlink": lambda o: ((o / "paper_agent1.c").unlink(), (o / "paper_agent1.c").symlink_to(o / "paper.h")),
     "build/libpaper.so/": lambda o: (o / "build" / "libpaper.so" / "x").mkdir(parents=True),
     "thesis.tex": lambda o: (o / "thesis.tex").write_text("years of work"),
     "claimed by the manifest": lambda o: _claim(o, "thesis.tex"),
@@ -271,12 +271,12 @@ def test_home_like_folder_is_refused_even_with_force(tmp_path, capsys):
 
 def test_build_products_and_edits(tmp_path):
     out = _generated(tmp_path)
-    for rel in ("build/pic/paper.o", "build/libpaper.so", "build/.lock", "__pycache__/paper.cpython-311.pyc"):
+    for rel in ("build/pic/paper_agent1.o", "build/libpaper.so", "build/.lock", "__pycache__/paper.cpython-311.pyc"):
         (out / rel).parent.mkdir(parents=True, exist_ok=True)
         (out / rel).write_bytes(b"built")
     write_package(A, out, compile_check=False)      # synth's own products: replaced
     assert _content(out) == A.files and not (out / "build").exists()
-    (out / "paper.c").write_text("// my edit\n")
+    (out / "paper_agent1.c").write_text("// my edit\n")
     with pytest.raises(OutputError, match="changed since synth wrote them"):
         write_package(A, out, compile_check=False)
     write_package(A, out, force=True, compile_check=False)

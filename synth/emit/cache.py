@@ -163,7 +163,7 @@ def verified_library(folder: Path, prefix: str) -> Path:
         except (OSError, UnicodeDecodeError):
             good = False
         if not good:
-            for stale in (lib, folder / "build" / "pic" / f"{prefix}.o", record):
+            for stale in (lib, record):
                 stale.unlink(missing_ok=True)       # synth's own build products
             make(folder, "shared")
             record.write_text(_sha256_file(lib) + "\n", encoding="ascii")

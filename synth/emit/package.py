@@ -25,13 +25,14 @@ import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Mapping
+from typing import Iterable, Mapping
 
 import jinja2
 
 from synth.atomic import locked_target
 from synth.emit.backends.c.api import ApiModel, api_model
 from synth.emit.backends.c.config import PRECISIONS, precision as get_precision
+from synth.emit.backends import registered
 from synth.emit.build import check_compiles
 from synth.errors import GenerationError, OutputError
 from synth.law.backstepping import DerivedLaw
@@ -49,6 +50,11 @@ class RenderedPackage:
     name: str
     files: Mapping[str, str]
     manifest: Mapping
+
+    @property
+    def c_files(self) -> tuple[str, ...]:
+        """The C translation units, each compiled on its own."""
+        return tuple(name for name in self.files if name.endswith(".c"))
 
 
 @dataclass(frozen=True)
@@ -103,20 +109,18 @@ def render(law: DerivedLaw, precision: str = "double") -> RenderedPackage:
     model = api_model(law, prec)
     ctx = model.context(banner(design.source))
     env = _environment()
-    p = model.prefix
-    templates = {f"{p}.h": "c/header.h.j2", f"{p}.c": "c/source.c.j2", "Makefile": "c/Makefile.j2",
-                 f"{p}.py": "python/wrapper.py.j2"}
     files: dict[str, str] = {}
-    for out_name, template in templates.items():
+    for spec in (f for backend in registered() for f in backend.files(model)):
+        template = spec.template
         try:
-            text = env.get_template(template).render(ctx)
+            text = env.get_template(template).render({**ctx, **spec.context})
         except jinja2.TemplateNotFound as exc:
             raise GenerationError(f"template {exc.name} is missing from the synth installation") from None
         except jinja2.UndefinedError as exc:
             raise GenerationError(f"template {template}: {exc.message}") from None
         except jinja2.TemplateError as exc:
             raise GenerationError(f"template {template}: {exc}") from None
-        files[out_name] = text
+        files[spec.name] = text
     manifest = _manifest(design, model, files)
     files[MANIFEST] = json.dumps(manifest, indent=2) + "\n"
     return RenderedPackage(name=design.name, files=dict(sorted(files.items())), manifest=manifest)
@@ -149,13 +153,16 @@ def _manifest(design: Design, model: ApiModel, files: Mapping[str, str]) -> dict
 
 # ----------------------------------------------------------------------------- write
 
-def build_products(prefix: str) -> tuple[frozenset[str], re.Pattern]:
+def build_products(prefix: str, sources: Iterable[str] = ()) -> tuple[frozenset[str], re.Pattern]:
     """What the generated Makefile, the wrapper and synth's cache put into a package folder:
-    the folders, the files by name, and a pattern for the wrapper's bytecode."""
+    the files by name (one object per C file ``sources``), and a pattern for the wrapper's
+    bytecode."""
     p = prefix
-    files = frozenset({f"build/pic/{p}.o", f"build/lib{p}.so", f"build/static/{p}.o", f"build/lib{p}.a",
-                       f"build/cortex-m4/{p}.o", f"build/cortex-m4/{p}.su", "build/.lock", BUILD_RECORD})
-    return files, re.compile(rf"__pycache__/{re.escape(p)}\.[A-Za-z0-9_.-]+\.pyc")
+    files = {f"build/lib{p}.so", f"build/lib{p}.a", "build/.lock", BUILD_RECORD}
+    for source in sources:
+        s = source[:-2]
+        files |= {f"build/pic/{s}.o", f"build/static/{s}.o", f"build/cortex-m4/{s}.o", f"build/cortex-m4/{s}.su"}
+    return frozenset(files), re.compile(rf"__pycache__/{re.escape(p)}\.[A-Za-z0-9_.-]+\.pyc")
 
 
 def _entries(folder: Path) -> tuple[list[str], list[str]]:
@@ -195,7 +202,8 @@ def classify(folder: Path) -> tuple[list[str], list[str]]:
     """``(foreign, edited)`` entries of a package folder.
 
     synth's own files are its manifest, the files the manifest records under the names synth
-    writes (``Makefile``, ``<name>.c/.h/.py``; a hostile manifest cannot claim other files),
+    writes (``Makefile``, ``<name>.h/.py``, ``<name>_<unit>.c``; a hostile manifest cannot
+    claim other files),
     and the build products of :func:`build_products`. Everything else (any symlink, a
     folder of another name, a file in ``build/`` that make did not write) is foreign.
     Edited files are synth's files whose sha256 no longer matches the manifest.
@@ -205,9 +213,11 @@ def classify(folder: Path) -> tuple[list[str], list[str]]:
     if manifest is None:
         return files + [d + "/" for d in dirs if not any(f.startswith(d + "/") for f in files)], []
     p = manifest["name"]
-    names = {"Makefile", f"{p}.c", f"{p}.h", f"{p}.py"}
-    recorded = {k: v for k, v in manifest["files"].items() if k in names and isinstance(v, str)}
-    products, pyc = build_products(p)
+    c_file = re.compile(rf"{re.escape(p)}_[A-Za-z0-9_]+\.c")     # <name>_<agent>.c, _sim.c, _status.c
+    recorded = {k: v for k, v in manifest["files"].items()
+                if isinstance(k, str) and isinstance(v, str)
+                and (k in {"Makefile", f"{p}.h", f"{p}.py"} or c_file.fullmatch(k))}
+    products, pyc = build_products(p, [k for k in recorded if k.endswith(".c")])
     own_dirs = {"build", "build/pic", "build/static", "build/cortex-m4", "__pycache__"}
     foreign, edited = [], []
     for f in files:
@@ -286,7 +296,8 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
                 with open(tmp / name, "w", encoding="utf-8", newline="\n") as fh:
                     fh.write(package.files[name])
             if compile_check:
-                check_compiles(tmp, f"{package.name}.c")
+                for source in package.c_files:
+                    check_compiles(tmp, source)
             kept, swapped = swap.swap(tmp), True
         except OSError as exc:
             raise OutputError(f"cannot write {target}: {exc}") from None

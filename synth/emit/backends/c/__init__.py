@@ -1,0 +1,26 @@
+"""The C backend: CasADi prints the kernels (:mod:`.kernels`), :mod:`.api` lays out the C API,
+and templates/c/ renders one translation unit per agent, the simulation and status units,
+the header and the Makefile."""
+
+from __future__ import annotations
+
+from synth.emit.backend import FileSpec
+from synth.emit.backends.c.api import ApiModel
+
+
+class CBackend:
+    name = "c"
+
+    def files(self, model: ApiModel) -> list[FileSpec]:
+        p = model.prefix
+        out = [FileSpec(f"{p}.h", "c/header.h.j2")]
+        # every agent's file from the one agent template
+        out += [FileSpec(a.file, "c/agent.c.j2",
+                         {"a": a, "kernels": a.kernels.kernels, "kernel_source": a.kernels.source})
+                for a in model.agents]
+        out += [FileSpec(f"{p}_sim.c", "c/sim.c.j2"), FileSpec(f"{p}_status.c", "c/status.c.j2"),
+                FileSpec("Makefile", "c/Makefile.j2")]
+        return out
+
+
+BACKEND = CBackend()
