@@ -123,7 +123,13 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
     design = law.design
     prefix = design.name
     functions = [f for a in law.agents for f in (a.filter, a.control)]
-    kernels = print_kernels(functions, prefix, prec)
+    owners: dict[str, list[str]] = {}
+    for a in law.agents:
+        for f in (a.filter, a.control):
+            owners.setdefault(f.name(), []).append(repr(a.name))
+    kernels = print_kernels(functions, prefix, prec,
+                            owners={k: ("agents " if len(v) > 1 else "agent ") + ", ".join(v)
+                                    for k, v in owners.items()})
     names = [a.name for a in design.agents]
     agents = []
     for a in law.agents:

@@ -20,6 +20,16 @@ any of them. synth's API layer always passes every non-empty argument and every 
 so the tests are removed: they cost branches and duplicated code paths on the hot path
 (benchmarks/codegen.py). An empty input (``y_nbr`` of an agent without in-neighbours)
 may still be a null pointer; the kernel must not mention it, which is checked.
+
+A kernel of more than ``split_above`` operations (the high orders) is printed as a chain
+of static functions, one per backstepping step (:mod:`synth.backends.c.split`), and a
+static function under the kernel's name that calls them in order, with the values one step
+leaves to the next in the caller's work array ``w``. Its call interface is the same.
+
+This module edits CasADi's text, so it is fenced: the CasADi versions are pinned
+(:data:`SUPPORTED_CASADI`, as in pyproject.toml), tests/test_kernels.py compares the raw
+dump of a tiny Function with a golden file, and each assumption above is checked on every
+print, raising :class:`~synth.errors.GenerationError` that says which one failed.
 """
 
 from __future__ import annotations
@@ -30,8 +40,19 @@ from typing import Iterable
 
 import casadi as ca
 
+from ...derive import CONTROL_OUTPUTS
 from ...errors import GenerationError
 from .config import Precision
+from .split import Piece, operations, split_function
+
+# The CasADi releases whose CodeGenerator text this module is written against: [low, high).
+# Keep in step with pyproject.toml; tests/test_kernels.py checks both.
+SUPPORTED_CASADI = ((3, 8, 2), (3, 9, 0))
+# Kernels above this many operations are split by step; below it one function is faster to
+# call and cheap to compile (benchmarks/codegen.py: n = 6 has ~6.6k operations, 1.6 s).
+SPLIT_ABOVE = 8000
+# A step longer than this is cut again: gcc -O2 is superlinear in a function's length.
+PIECE_OPS = 1000
 
 _CODEGEN_OPTIONS = {
     "with_header": False, "with_mem": False, "with_export": False, "main": False, "mex": False,
@@ -46,6 +67,15 @@ _AUX_DEF = re.compile(r"^static (?:inline )?casadi_real (casadi_[a-z0-9_]+)\(")
 _TABLE_DEF = re.compile(r"^static const (?:casadi_int|casadi_real|int) (casadi_[a-z]\d+)\[")
 _ARG_TEST = re.compile(r"\barg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
 _RES_TEST = re.compile(r"\bif \(res\[(\d+)\]!=0\) (res\[\1\]\[\d+\]=)")
+# The runtime API CasADi prints per function and per file, which synth's API layer replaces.
+_RUNTIME_API = re.compile(r"^(?:void|int|casadi_int|casadi_real|const char\*|const casadi_int\*) (\w+)\(")
+_RUNTIME_SUFFIXES = ("checkout", "release", "incref", "decref", "n_in", "n_out", "default_in", "name_in",
+                     "name_out", "sparsity_in", "sparsity_out", "work", "work_bytes", "alloc_mem",
+                     "init_mem", "free_mem")
+_FILE_API = ("casadi_version", "casadi_int_size", "casadi_real_size")
+# A constant infinity or NaN (an expression such as 1/(x2-x2) folded by CasADi): CasADi
+# prints a macro that synth's kernels do not define, so the C would not compile.
+_NONFINITE_CONSTANT = re.compile(r"\b(casadi_inf|casadi_nan|INFINITY|NAN)\b")
 _FORBIDDEN = re.compile(r"\b(malloc|calloc|realloc|free|alloca|printf|fprintf|sprintf|puts|exit|abort|"
                         r"setjmp|longjmp|goto|extern|volatile|rand|time)\b")
 
@@ -59,6 +89,8 @@ class Kernel:
     n_out: int
     sz_w: int               # real work entries the caller puts on its stack (0: pass a null pointer)
     signature: str          # the CasADi signature, for a comment
+    n_ops: int = 0          # elementary operations (the comment above the kernel's C)
+    pieces: int = 1         # C functions it is printed as (> 1: split by backstepping step)
 
 
 @dataclass(frozen=True)
@@ -74,8 +106,16 @@ class PrintedKernels:
         raise KeyError(function)
 
 
-def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision) -> PrintedKernels:
-    """Print ``functions`` (deduplicated by name) as static C99 in ``prefix``'s namespace."""
+def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision,
+                  owners: dict[str, str] | None = None, split_above: int = SPLIT_ABOVE,
+                  piece_ops: int = PIECE_OPS) -> PrintedKernels:
+    """Print ``functions`` (deduplicated by name) as static C99 in ``prefix``'s namespace.
+
+    ``owners`` names who uses each kernel (e.g. "agent 'agent1'") for error messages; kernels
+    above ``split_above`` operations are printed as one function per backstepping step, steps
+    longer than ``piece_ops`` in several.
+    """
+    check_casadi_version()
     unique: dict[str, ca.Function] = {}
     for f in functions:
         if f.name() in unique:
@@ -83,15 +123,34 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
                 raise GenerationError(f"two different kernels are both named {f.name()!r}")
             continue
         unique[f.name()] = f
-    cg = ca.CodeGenerator(f"{prefix}_kernels", dict(_CODEGEN_OPTIONS))
+    owners = owners or {}
+    # What CasADi prints: each kernel whole, or the pieces of a split one.
+    plans: dict[str, tuple[Piece, ...]] = {}
+    printed: dict[str, ca.Function] = {}
+    parent: dict[str, str] = {}
     for f in unique.values():
-        cg.add(f)
+        _check_dense(f)
+        pieces = split_function(f, _step_markers(f), piece_ops) if operations(f) > split_above else ()
+        if len(pieces) > 1:
+            plans[f.name()] = pieces
+            members = [pc.function for pc in pieces]
+        else:
+            members = [f]
+        for g in members:
+            if g.name() in printed or (g is not f and g.name() in unique):
+                raise GenerationError(f"two different kernels are both named {g.name()!r}")
+            printed[g.name()] = g
+            parent[g.name()] = f.name()
+    cgname = f"{prefix}_kernels"
+    cg = ca.CodeGenerator(cgname, dict(_CODEGEN_OPTIONS))
+    for g in printed.values():
+        cg.add(g)
     dump = cg.dump()
     wrapper_of = {m.group(2): m.group(1) for m in _WRAPPER.finditer(dump)}
     items = _top_level_items(dump)
 
     kept: list[str] = []
-    kernels: list[Kernel] = []
+    found: dict[str, tuple[str, int]] = {}      # printed name -> (C name, sz_w it uses)
     rename: dict[str, str] = {"casadi_real": f"{prefix}_real", "casadi_int": "int"}
     tables: dict[str, str] = {}
     for item in items:
@@ -99,16 +158,20 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
         m = _KERNEL_DEF.match(first)
         if m:
             fname = wrapper_of.get(m.group(1))
-            if fname not in unique:
+            if fname not in printed or fname in found:
                 raise GenerationError(f"cannot map CasADi's {m.group(1)} to a kernel")
-            f = unique[fname]
+            g = printed[fname]
             c_name = f"{prefix}_k_{fname}"
             rename[m.group(1)] = c_name
-            _check_dense(f)
-            kept.append(_rewrite_kernel(item, f))
-            kernels.append(Kernel(function=fname, c_name=c_name, n_in=f.n_in(), n_out=f.n_out(),
-                                  sz_w=int(f.sz_w()) if _uses(item, "w") else 0,
-                                  signature=_signature(f)))
+            m2 = _NONFINITE_CONSTANT.search(item)
+            if m2:
+                who = owners.get(parent[fname])
+                raise GenerationError(
+                    f"kernel {parent[fname]}{f' of {who}' if who else ''}: an expression of the law "
+                    f"folds to a constant infinity or NaN (CasADi prints {m2.group(1)}), e.g. "
+                    "1/(x2-x2) or log(x1-x1); change that phi or nussbaum expression in the spec")
+            kept.append(f"/* {fname}: {operations(g)} operations */\n" + _rewrite_kernel(item, g))
+            found[fname] = (c_name, int(g.sz_w()) if _uses(item, "w") else 0)
             continue
         m = _AUX_DEF.match(first)
         if m:
@@ -118,6 +181,23 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
         m = _TABLE_DEF.match(first)
         if m:
             tables[m.group(1)] = item
+            continue
+        _check_runtime_item(first, cgname, printed)
+    missing = [name for name in printed if name not in found]
+    if missing:
+        raise GenerationError(f"CasADi's generated code has no kernel body for {', '.join(missing)}")
+    kernels: list[Kernel] = []
+    glue: list[str] = []
+    for fname, f in unique.items():
+        c_name = f"{prefix}_k_{fname}"
+        if fname in plans:
+            text, sz_w = _chain(f, plans[fname], prefix, found)
+            glue.append(text)
+        else:
+            sz_w = found[fname][1]
+        kernels.append(Kernel(function=fname, c_name=c_name, n_in=f.n_in(), n_out=f.n_out(), sz_w=sz_w,
+                              signature=_signature(f), n_ops=operations(f),
+                              pieces=len(plans.get(fname, ())) or 1))
     body = "\n\n".join(kept)
     # Read-only tables survive only where a kept kernel or helper reads them.
     used_tables = [name for name in sorted(tables) if re.search(rf"\b{name}\b", body)]
@@ -126,11 +206,69 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
     text = "\n\n".join([tables[t] for t in used_tables] + kept)
     text = re.sub(r"\b(" + "|".join(sorted(rename, key=len, reverse=True)) + r")\b",
                   lambda mm: rename[mm.group(1)], text)
+    text = "\n\n".join([text] + glue)
     text = prec.convert(text)
     _check_plain_c(text, prefix)
-    order = {f: i for i, f in enumerate(unique)}
-    kernels.sort(key=lambda k: order[k.function])
     return PrintedKernels(source=text.strip() + "\n", kernels=tuple(kernels))
+
+
+def check_casadi_version(version: str | None = None) -> None:
+    """Refuse a CasADi outside :data:`SUPPORTED_CASADI`: its printed text may differ."""
+    version = version or ca.__version__
+    parts = tuple(int(p) for p in re.findall(r"\d+", version)[:3])
+    low, high = SUPPORTED_CASADI
+    if not low <= parts < high:
+        span = f"casadi>={'.'.join(map(str, low))},<{'.'.join(map(str, high[:2]))}"
+        raise GenerationError(f"CasADi {version} is not supported by synth's C backend, which edits "
+                              f"CasADi's printed C; install {span}")
+
+
+def _step_markers(f: ca.Function) -> list[tuple[int, int]]:
+    """The output entries that end each backstepping step: alpha_1 .. alpha_{n-1} of a control
+    kernel (synth.derive.CONTROL_OUTPUTS); none for other kernels (cut by length only)."""
+    alpha = CONTROL_OUTPUTS[5]
+    if alpha not in f.name_out():
+        return []
+    i = f.index_out(alpha)
+    return [(i, k) for k in range(f.nnz_out(i))]
+
+
+def _chain(f: ca.Function, pieces: tuple[Piece, ...], prefix: str,
+           found: dict[str, tuple[str, int]]) -> tuple[str, int]:
+    """The static function that runs a split kernel's pieces in order, and the work it needs.
+
+    w[0 : n_carry] holds the values a piece leaves to later ones; the pieces' own work follows.
+    """
+    real = f"{prefix}_real"
+    n_carry = pieces[-1].offset
+    steps = pieces[-1].step
+    lines = [f"/* {f.name()}: {operations(f)} operations in {len(pieces)} functions, one per "
+             f"backstepping step of {steps} (a long step in parts) */",
+             f"static int {prefix}_k_{f.name()}(const {real}** arg, {real}** res, {real}* w) {{",
+             f"  const {real}* a[{f.n_in() + 1}];",
+             f"  {real}* r[1];"]
+    lines += [f"  a[{i}] = arg[{i}];" for i in range(f.n_in())]
+    lines.append(f"  a[{f.n_in()}] = w;")
+    for pc in pieces:
+        c_name, _ = found[pc.function.name()]
+        if pc.n_carry:
+            lines.append(f"  r[0] = w + {pc.offset};")
+            lines.append(f"  (void){c_name}(a, r, w + {n_carry});")
+        else:
+            lines.append(f"  (void){c_name}(a, res, w + {n_carry});")
+    lines += ["  return 0;", "}"]
+    return "\n".join(lines), n_carry + max(found[pc.function.name()][1] for pc in pieces)
+
+
+def _check_runtime_item(first: str, cgname: str, printed: dict[str, ca.Function]) -> None:
+    """A dropped item must be CasADi's runtime API: anything else is text synth does not know."""
+    m = _RUNTIME_API.match(first)
+    name = m.group(1) if m else None
+    if name is not None and (name in printed or name in {f"{cgname}_{a}" for a in _FILE_API}
+                             or any(name == f"{g}_{s}" for g in printed for s in _RUNTIME_SUFFIXES)):
+        return
+    raise GenerationError(f"CasADi's generated code has an item synth does not recognise "
+                          f"({first.strip()[:80]!r}); is CasADi {ca.__version__} a supported version?")
 
 
 def _signature(f: ca.Function) -> str:
@@ -163,11 +301,17 @@ def _rewrite_kernel(item: str, f: ca.Function) -> str:
                               "which synth's C backend does not provide")
     header, body = item.split("\n", 1)
     params = "const casadi_real** arg, casadi_real** res, casadi_real* w"
-    name = _KERNEL_DEF.match(header).group(1)
+    m = _KERNEL_DEF.match(header)
+    if m is None:
+        raise GenerationError(f"kernel {fname}: CasADi's function header is not in the expected form")
+    name = m.group(1)
     lines = [f"static int {name}({params}) {{"]
     if not _uses(item, "w"):
         lines.append("  (void)w;")
     body = _RES_TEST.sub(r"\2", _ARG_TEST.sub(r"arg[\1][\2]", body))
+    if re.search(r"\barg\[\d+\]\s*\?|\bres\[\d+\]\s*!=", body):
+        raise GenerationError(f"kernel {fname}: CasADi's null-pointer tests are not in the form synth "
+                              "removes; is the CasADi version supported?")
     for i in range(f.n_in()):
         if f.nnz_in(i) == 0 and re.search(rf"\barg\[{i}\]", body):
             raise GenerationError(f"kernel {fname} reads its empty input {f.name_in(i)}, "

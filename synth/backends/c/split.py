@@ -1,0 +1,187 @@
+"""Split one large SX Function into a chain of pieces, one per backstepping step.
+
+gcc's optimiser is superlinear in the length of a straight-line function: the n = 8 law as
+one C function took 87 s and 2.4 GB at -O2 (benchmarks/codegen.py). The pieces compute the
+same instruction sequence, cut where the law's steps end, so that each C function stays
+small.
+
+A step is given by marker outputs (for the control law: alpha_1 .. alpha_{n-1}, in order).
+Instruction i belongs to step s, the first marker whose cone contains i; what no marker
+needs (ubar, u, the adaptation) is the last step. A step longer than ``max_ops`` operations
+is cut again, in instruction order. Because every dependency of a marker lies in its cone,
+values only flow forward: from earlier pieces to later ones.
+
+Each piece is a CasADi SX Function ``(the inputs of f..., carry[offset]) -> carry_out`` that
+reads the values earlier pieces left in one carry array and writes its own, contiguous
+slots ``carry[offset : offset + n_carry]``; the last piece writes f's outputs instead.
+Inputs and constants are not carried: each piece reads them itself.
+
+The pieces are rebuilt from f's instruction list (CasADi's public ``instruction_*`` API), so
+the derivation is not repeated and the arithmetic is the law's, operation for operation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ...errors import GenerationError
+
+_FREE = (ca.OP_INPUT, ca.OP_CONST)
+
+
+@dataclass(frozen=True)
+class Piece:
+    """One C function of a split kernel."""
+    function: ca.Function
+    step: int               # 1-based backstepping step (the last step folds into ubar)
+    offset: int             # first carry slot written; also the length of carry read
+    n_carry: int            # carry slots written (0 for the last piece, which writes f's outputs)
+    n_ops: int              # operations in this piece
+
+
+def operations(f: ca.Function) -> int:
+    """Elementary operations of ``f``: its instructions other than input, output and constant."""
+    return sum(1 for k in range(f.n_instructions())
+               if f.instruction_id(k) not in (ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST))
+
+
+def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int) -> tuple[Piece, ...]:
+    """Cut ``f`` into pieces at the cones of ``markers`` ((output index, nonzero) per step)."""
+    count = f.n_instructions()
+    ops = [f.instruction_id(k) for k in range(count)]
+    ins = [list(f.instruction_input(k)) for k in range(count)]
+    outs = [list(f.instruction_output(k)) for k in range(count)]
+    # deps[k]: the instructions whose results instruction k reads (work entries are reused).
+    current: dict[int, int] = {}
+    deps: list[list[int]] = []
+    output_of: dict[tuple[int, int], int] = {}
+    for k in range(count):
+        if ops[k] in _FREE:
+            deps.append([])
+        else:
+            deps.append([current[w] for w in ins[k]])
+        if ops[k] == ca.OP_OUTPUT:
+            output_of[(outs[k][0], outs[k][1])] = k
+        else:
+            current[outs[k][0]] = k
+
+    # The step of every instruction: the first marker whose cone holds it.
+    last_step = len(markers) + 1
+    step = [last_step] * count
+    for s, marker in enumerate(markers, start=1):
+        if marker not in output_of:
+            raise GenerationError(f"kernel {f.name()}: step marker {marker} is not an output entry")
+        stack = [output_of[marker]]
+        while stack:
+            k = stack.pop()
+            if step[k] <= s:
+                continue
+            step[k] = s
+            stack.extend(d for d in deps[k] if step[d] > s)
+
+    # Pieces: each step's operations in instruction order, cut every max_ops.
+    piece = [-1] * count
+    piece_steps: list[int] = []
+    for s in range(1, last_step + 1):
+        members = [k for k in range(count)
+                   if step[k] == s and ops[k] not in _FREE and ops[k] != ca.OP_OUTPUT]
+        for start in range(0, len(members), max_ops):
+            for k in members[start:start + max_ops]:
+                piece[k] = len(piece_steps)
+            piece_steps.append(s)
+    if not piece_steps:
+        piece_steps.append(last_step)
+    final = len(piece_steps) - 1
+    for k in range(count):
+        if ops[k] == ca.OP_OUTPUT:
+            piece[k] = final
+
+    # Carry slots: every operation read by a later piece, laid out piece by piece.
+    carried = [False] * count
+    for k in range(count):
+        for d in deps[k]:
+            if piece[d] >= 0 and piece[d] < piece[k]:
+                carried[d] = True
+    slot: dict[int, int] = {}
+    offsets: list[int] = []
+    for p in range(len(piece_steps)):
+        offsets.append(len(slot))
+        for k in range(count):
+            if piece[k] == p and carried[k]:
+                slot[k] = len(slot)
+
+    pieces = []
+    for p, s in enumerate(piece_steps):
+        args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+        carry = ca.SX.sym("carry", offsets[p])
+        value: dict[int, ca.SX] = {}
+
+        def read(d: int) -> ca.SX:
+            if ops[d] == ca.OP_INPUT:
+                return args[ins[d][0]].nz[ins[d][1]]
+            if ops[d] == ca.OP_CONST:
+                return ca.SX(f.instruction_constant(d))
+            if piece[d] == p:
+                return value[d]
+            return carry[slot[d]]
+
+        for k in range(count):
+            if piece[k] != p or ops[k] == ca.OP_OUTPUT:
+                continue
+            a = [read(d) for d in deps[k]]
+            if len(a) == 1:
+                value[k] = ca.SX.unary(ops[k], a[0])
+            elif len(a) == 2:
+                value[k] = ca.SX.binary(ops[k], a[0], a[1])
+            else:
+                raise GenerationError(f"kernel {f.name()}: cannot split CasADi operation {ops[k]} "
+                                      f"with {len(a)} operands")
+        n_ops = len(value)
+        name = f"{f.name()}_s{p}"
+        if p < final:
+            written = [k for k in range(count) if piece[k] == p and carried[k]]
+            g = ca.Function(name, [*args, carry], [ca.vertcat(*[value[k] for k in written])],
+                            [*f.name_in(), "carry"], ["carry_out"])
+            pieces.append(Piece(g, s, offsets[p], len(written), n_ops))
+        else:
+            results = []
+            for o in range(f.n_out()):
+                nz = [read(deps[output_of[(o, j)]][0]) if (o, j) in output_of else ca.SX(0)
+                      for j in range(f.nnz_out(o))]
+                results.append(ca.reshape(ca.vertcat(*nz), f.size_out(o)) if nz
+                               else ca.SX(f.size_out(o)))
+            g = ca.Function(name, [*args, carry], results, [*f.name_in(), "carry"], f.name_out())
+            pieces.append(Piece(g, s, offsets[p], 0, n_ops))
+    _check_same(f, tuple(pieces))
+    return tuple(pieces)
+
+
+def compose(f: ca.Function, pieces: tuple[Piece, ...]) -> ca.Function:
+    """The pieces called in sequence, as one CasADi Function with f's signature (for checks)."""
+    args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    carry = ca.SX(0, 1)
+    results: list = []
+    for pc in pieces:
+        r = pc.function(*args, carry)
+        r = r if isinstance(r, (list, tuple)) else [r]
+        if pc.n_carry:
+            carry = ca.vertcat(carry, r[0])
+        elif pc is pieces[-1]:
+            results = list(r)
+    return ca.Function(f.name(), args, results, f.name_in(), f.name_out())
+
+
+def _check_same(f: ca.Function, pieces: tuple[Piece, ...]) -> None:
+    """The chain must compute f: compare both on fixed pseudo-random points (NaN equal to NaN)."""
+    g = compose(f, pieces)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        point = [rng.uniform(-0.4, 0.4, f.nnz_in(i)) for i in range(f.n_in())]
+        for i, (a, b) in enumerate(zip(f.call(point), g.call(point))):
+            a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+            if not np.allclose(a, b, rtol=1e-12, atol=1e-12, equal_nan=True):
+                raise GenerationError(f"kernel {f.name()}: the split pieces differ from the law "
+                                      f"in output {f.name_out(i)}")
