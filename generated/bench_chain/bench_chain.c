@@ -14,6 +14,7 @@
 
 static bench_chain_real bench_chain_casadi_sq(bench_chain_real x) { return x*x;}
 
+/* filter_k0: 25 operations */
 static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_real** res, bench_chain_real* w) {
   (void)w;
   bench_chain_real a0, a1, a2, a3, a4, a5, a6, a7;
@@ -56,6 +57,7 @@ static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_rea
   return 0;
 }
 
+/* control_k0: 227 operations */
 static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_real** res, bench_chain_real* w) {
   (void)w;
   bench_chain_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;

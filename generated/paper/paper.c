@@ -18,6 +18,7 @@
 
 static paper_real paper_casadi_sq(paper_real x) { return x*x;}
 
+/* filter_k0: 19 operations */
 static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_real* w) {
   (void)w;
   paper_real a0, a1, a2, a3, a4, a5;
@@ -55,6 +56,7 @@ static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_rea
   return 0;
 }
 
+/* control_k0: 67 operations */
 static int paper_k_control_k0(const paper_real** arg, paper_real** res, paper_real* w) {
   (void)w;
   paper_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -152,6 +154,7 @@ static int paper_k_control_k0(const paper_real** arg, paper_real** res, paper_re
   return 0;
 }
 
+/* control_k1: 68 operations */
 static int paper_k_control_k1(const paper_real** arg, paper_real** res, paper_real* w) {
   (void)w;
   paper_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -250,6 +253,7 @@ static int paper_k_control_k1(const paper_real** arg, paper_real** res, paper_re
   return 0;
 }
 
+/* filter_k1: 21 operations */
 static int paper_k_filter_k1(const paper_real** arg, paper_real** res, paper_real* w) {
   (void)w;
   paper_real a0, a1, a2, a3, a4, a5;
@@ -287,6 +291,7 @@ static int paper_k_filter_k1(const paper_real** arg, paper_real** res, paper_rea
   return 0;
 }
 
+/* control_k2: 69 operations */
 static int paper_k_control_k2(const paper_real** arg, paper_real** res, paper_real* w) {
   (void)w;
   paper_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -385,6 +390,7 @@ static int paper_k_control_k2(const paper_real** arg, paper_real** res, paper_re
   return 0;
 }
 
+/* control_k3: 69 operations */
 static int paper_k_control_k3(const paper_real** arg, paper_real** res, paper_real* w) {
   (void)w;
   paper_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;

@@ -107,15 +107,17 @@ class PrintedKernels:
 
 
 def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision,
-                  owners: dict[str, str] | None = None, split_above: int = SPLIT_ABOVE,
-                  piece_ops: int = PIECE_OPS) -> PrintedKernels:
+                  owners: dict[str, str] | None = None, split_above: int | None = None,
+                  piece_ops: int | None = None) -> PrintedKernels:
     """Print ``functions`` (deduplicated by name) as static C99 in ``prefix``'s namespace.
 
     ``owners`` names who uses each kernel (e.g. "agent 'agent1'") for error messages; kernels
     above ``split_above`` operations are printed as one function per backstepping step, steps
-    longer than ``piece_ops`` in several.
+    longer than ``piece_ops`` in several (defaults: :data:`SPLIT_ABOVE`, :data:`PIECE_OPS`).
     """
     check_casadi_version()
+    split_above = SPLIT_ABOVE if split_above is None else split_above
+    piece_ops = PIECE_OPS if piece_ops is None else piece_ops
     unique: dict[str, ca.Function] = {}
     for f in functions:
         if f.name() in unique:
@@ -200,7 +202,8 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
                               pieces=len(plans.get(fname, ())) or 1))
     body = "\n\n".join(kept)
     # Read-only tables survive only where a kept kernel or helper reads them.
-    used_tables = [name for name in sorted(tables) if re.search(rf"\b{name}\b", body)]
+    mentioned = set(re.findall(r"\bcasadi_[a-z]\d+\b", body))
+    used_tables = [name for name in sorted(tables) if name in mentioned]
     for name in used_tables:
         rename[name] = f"{prefix}_{name}"
     text = "\n\n".join([tables[t] for t in used_tables] + kept)
@@ -242,8 +245,8 @@ def _chain(f: ca.Function, pieces: tuple[Piece, ...], prefix: str,
     real = f"{prefix}_real"
     n_carry = pieces[-1].offset
     steps = pieces[-1].step
-    lines = [f"/* {f.name()}: {operations(f)} operations in {len(pieces)} functions, one per "
-             f"backstepping step of {steps} (a long step in parts) */",
+    lines = [f"/* {f.name()}: {operations(f)} operations in {len(pieces)} functions: one per "
+             f"backstepping step (n = {steps}), a long step in parts */",
              f"static int {prefix}_k_{f.name()}(const {real}** arg, {real}** res, {real}* w) {{",
              f"  const {real}* a[{f.n_in() + 1}];",
              f"  {real}* r[1];"]

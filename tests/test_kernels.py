@@ -1,0 +1,190 @@
+"""The fence around synth.backends.c.kernels (issue 8, sections 5 and 6) and the step split.
+
+* The raw CodeGenerator.dump() of a tiny Function is golden (tests/casadi_dump/tiny.c): a
+  CasADi upgrade that changes the text synth edits fails here with a readable diff.
+  Regenerate after checking the new text: ``python tests/test_kernels.py``.
+* The pinned CasADi range is the same in pyproject.toml and kernels.SUPPORTED_CASADI.
+* Each assumption of the module docstring is checked and fails with a clear GenerationError.
+* A kernel above kernels.SPLIT_ABOVE operations is printed one function per backstepping
+  step; the split C computes the law (compiled at n = 3 with a forced split, to stay fast).
+"""
+
+from __future__ import annotations
+
+import difflib
+import re
+import sys
+import tomllib
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import synth
+from synth import emit
+from synth.backends.c import kernels as K
+from synth.backends.c.config import precision
+from synth.backends.c.split import compose, operations, split_function
+from synth.backends.python import load_wrapper
+from synth.errors import GenerationError
+
+sys.path.insert(0, str(Path(__file__).parent))
+from codegen_points import random_points  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+GOLDEN = Path(__file__).parent / "casadi_dump" / "tiny.c"
+CHAIN = ROOT / "specs" / "bench_chain.yaml"
+DOUBLE = precision("double")
+
+
+def tiny() -> ca.Function:
+    """Every shape of text kernels.py edits: argument and result null tests, helpers
+    (casadi_sq, casadi_sign), a constant, two outputs and an empty input."""
+    x = ca.SX.sym("x", 2)
+    y = ca.SX.sym("y")
+    z = ca.SX.sym("z", 0)
+    return ca.Function("tiny", [x, y, z], [ca.sin(x[0]) * y + 3, ca.vertcat(x[1] ** 2, ca.sign(y))],
+                       ["x", "y", "z"], ["a", "b"])
+
+
+def tiny_dump() -> str:
+    cg = ca.CodeGenerator("tiny_kernels", dict(K._CODEGEN_OPTIONS))
+    cg.add(tiny())
+    return cg.dump()
+
+
+def test_raw_casadi_dump_is_golden():
+    want = GOLDEN.read_text()
+    got = tiny_dump()
+    diff = "".join(difflib.unified_diff(want.splitlines(True), got.splitlines(True),
+                                        "tests/casadi_dump/tiny.c", f"casadi {ca.__version__}"))
+    assert got == want, ("CasADi's printed C changed; check synth/backends/c/kernels.py against it, "
+                         "then run `python tests/test_kernels.py` to accept:\n" + diff)
+
+
+def test_tiny_kernel_prints_clean():
+    printed = K.print_kernels([tiny()], "p", DOUBLE)
+    body = printed.source[printed.source.index("static int p_k_tiny("):]
+    assert "?" not in body and "!=0" not in body and "arg[0][1]" in body and "res[1][1]=" in body
+    assert "/* tiny: 5 operations */" in printed.source and printed["tiny"].n_ops == 5
+
+
+def test_pinned_casadi_range_matches_pyproject():
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    (spec,) = [d for d in deps if d.startswith("casadi")]
+    low, high = K.SUPPORTED_CASADI
+    assert spec == f"casadi>={'.'.join(map(str, low))},<{'.'.join(map(str, high[:2]))}"
+    K.check_casadi_version()                    # the installed one is inside
+
+
+@pytest.mark.parametrize("version", ["3.6.7", "3.8.1", "3.9.0", "4.0.0"])
+def test_unsupported_casadi_is_refused(version):
+    with pytest.raises(GenerationError, match=rf"CasADi {re.escape(version)} is not supported.*install casadi>="):
+        K.check_casadi_version(version)
+
+
+class _Edited(ca.CodeGenerator):
+    """A CodeGenerator whose text is edited, as a future CasADi might print it."""
+    edit = staticmethod(lambda text: text)
+
+    def dump(self):
+        return self.edit(super().dump())
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t + "\nint tiny_new_api(void) {\n  return 0;\n}\n", "does not recognise.*tiny_new_api"),
+    (lambda t: t.replace("arg[0]? arg[0][0] : 0", "arg[0] ? arg[0][0] : 0"), "null-pointer tests"),
+    (lambda t: t.replace("if (res[1]!=0) res[1][0]", "if (res[1] != 0) res[1][0]"), "null-pointer tests"),
+    (lambda t: t.replace("static int casadi_f0(", "static inline int casadi_f0("),
+     "does not recognise.*casadi_f0"),
+])
+def test_changed_casadi_text_is_refused(monkeypatch, edit, message):
+    monkeypatch.setattr(_Edited, "edit", staticmethod(edit))
+    monkeypatch.setattr(K.ca, "CodeGenerator", _Edited)
+    with pytest.raises(GenerationError, match=message):
+        K.print_kernels([tiny()], "p", DOUBLE)
+
+
+@pytest.mark.parametrize("expr", [lambda x: 1 / (x[1] - x[1]), lambda x: ca.log(x[0] - x[0]),
+                                  lambda x: x[0] * (ca.inf - ca.inf)])
+def test_constant_inf_or_nan_names_the_kernel_and_agent(expr):
+    """Issue 7 item 2: CasADi folds these to casadi_inf / casadi_nan, which do not compile."""
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("control_k3", [x], [x[0] + expr(x)])
+    with pytest.raises(GenerationError, match=r"kernel control_k3 of agent 'a7': .*constant infinity or NaN"):
+        K.print_kernels([f], "p", DOUBLE, owners={"control_k3": "agent 'a7'"})
+
+
+def test_every_kernel_carries_its_operation_count():
+    package = emit.render(synth.load_spec(ROOT / "specs" / "paper.yaml").at_order(None))
+    c = package.files["paper.c"]
+    law = synth.derive(synth.load_spec(ROOT / "specs" / "paper.yaml").at_order(None))
+    for f in {a.control.name(): a.control for a in law.agents}.values():
+        assert f"/* {f.name()}: {operations(f)} operations */\nstatic int paper_k_{f.name()}(" in c
+    assert len(re.findall(r"^/\* \w+: \d+ operations \*/\nstatic int paper_k_", c, re.M)) == 6
+
+
+# ----------------------------------------------------------------------------- the split
+
+@pytest.fixture(scope="module")
+def chain3():
+    return synth.derive(synth.load_spec(CHAIN).at_order(3))
+
+
+@settings(max_examples=15, deadline=None)
+@given(max_ops=st.integers(1, 400))
+def test_split_pieces_compute_the_law(chain3, max_ops):
+    f = chain3.agents[0].control
+    pieces = split_function(f, K._step_markers(f), max_ops)
+    assert max(p.n_ops for p in pieces) <= max_ops
+    assert sum(p.n_ops for p in pieces) == operations(f)
+    assert [p.step for p in pieces] == sorted(p.step for p in pieces) and pieces[-1].step == 3
+    g = compose(f, pieces)
+    rng = np.random.default_rng(max_ops)
+    point = [0.5, rng.normal(size=3) * 0.1, rng.normal(size=3) * 0.1, rng.normal(size=2), 0.3, 0.2]
+    for a, b in zip(f.call(point), g.call(point)):
+        np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-13, atol=1e-14)
+
+
+def test_high_order_kernel_is_one_function_per_step():
+    """n = 7 has ~20k operations: printed whole it took gcc -O2 10 s and 440 MB (n = 8: 87 s,
+    2.4 GB); split, no C function has more than PIECE_OPS operations."""
+    law = synth.derive(synth.load_spec(CHAIN).at_order(7))
+    f = law.agents[0].control
+    assert operations(f) > K.SPLIT_ABOVE
+    printed = K.print_kernels([law.agents[0].filter, f], "bc", DOUBLE)
+    k = printed[f.name()]
+    counts = [int(m) for m in re.findall(r"^/\* control_k0_s\d+: (\d+) operations \*/$", printed.source, re.M)]
+    assert k.pieces == len(counts) >= 7 and max(counts) <= K.PIECE_OPS and sum(counts) == k.n_ops
+    assert f"/* control_k0: {k.n_ops} operations in {k.pieces} functions: one per backstepping step" \
+        in printed.source
+    assert printed["filter_k0"].pieces == 1
+
+
+def test_split_c_matches_casadi(tmp_path, monkeypatch):
+    """The split C, compiled and called through the wrapper, is the law to 1e-12."""
+    monkeypatch.setattr(K, "SPLIT_ABOVE", 0)
+    monkeypatch.setattr(K, "PIECE_OPS", 40)
+    design = synth.load_spec(CHAIN).at_order(3)
+    r = emit.generate(design, out=tmp_path / "chain")
+    m = re.search(r"control_k0: \d+ operations in (\d+) functions: one per backstepping step \(n = 3\)",
+                  (r.out_dir / "bench_chain.c").read_text())
+    assert m and int(m.group(1)) >= 6
+    module = load_wrapper(r.out_dir)
+    a = synth.derive(design).agents[0]
+    for t, yhat, y_nbr, x, th, chi in random_points(design, a, 200, 5, 0.95):
+        flt = module.AGENTS[0].filter(t, yhat, y_nbr)
+        c = module.AGENTS[0].control(t, x, yhat, th, chi, flt)
+        ref = a.control(t, x, yhat, th, chi, flt.nu)
+        got = np.concatenate([[c.u, c.ubar, c.chi_dot], c.theta_hat_dot, c.e, c.alpha, [c.zeta_track]])
+        want = np.concatenate([np.asarray(v, float).ravel() for v in ref])
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-300)
+
+
+if __name__ == "__main__":
+    GOLDEN.parent.mkdir(exist_ok=True)
+    GOLDEN.write_text(tiny_dump())
+    print(f"wrote {GOLDEN} from casadi {ca.__version__}")
