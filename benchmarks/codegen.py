@@ -5,16 +5,18 @@
     (benchmarks/hand_law.c), both compiled with the same flags and timed by the same C
     driver (benchmarks/bench_driver.c: a loop over a table of precomputed points inside
     the funnel, many iterations, median of repeats, a volatile sink).
-(b) specs/bench_chain.yaml at n = 2..8: ns per call, instructions per call from
-    ``valgrind --tool=callgrind`` (the driver runs a known number of calls; the same loop
-    without the call is subtracted), and the size of the generated C source.
+(b) specs/bench_chain.yaml at n = 2..8 (``--max-order 10`` for the high orders): ns per
+    call, instructions per call from ``valgrind --tool=callgrind`` (the driver runs a known
+    number of calls; the same loop without the call is subtracted), the size of the
+    generated C source, how many C functions the control kernel is split into, and the
+    gcc -O2 compile of the source: wall and CPU seconds and the compiler's peak RSS.
 (c) Cortex-M4 float ``.text`` and stack (-fstack-usage) at n = 2 and n = 3, through the
     generated Makefile's ``make cortex-m4`` (skipped with a message without
     arm-none-eabi-gcc).
 
 Run:  .venv/bin/python benchmarks/codegen.py [--quick]
 Targets: generated <= 1.1x hand-written at n = 2; n = 3 float on Cortex-M4: .text <= 16 KiB
-and stack <= 2 KiB.
+and stack <= 2 KiB; gcc -O2 at n = 8 under 15 s CPU and 1 GiB, at n = 10 under 60 s CPU.
 
 The hand-written law is checked against synth.derive's CasADi Function at every benchmark
 point before it is timed; the generated one is checked the same way.
@@ -26,6 +28,7 @@ import argparse
 import ctypes
 import os
 import re
+import resource
 import shutil
 import statistics
 import subprocess
@@ -50,6 +53,8 @@ CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 TEXT_TARGET = 16 * 1024
 STACK_TARGET = 2 * 1024
 RATIO_TARGET = 1.1
+# issue 8, section 6: gcc -O2 of the whole bench_chain source, n -> (CPU seconds, MiB).
+COMPILE_TARGETS = {8: (15.0, 1024.0), 10: (60.0, None)}
 ROUNDS = 5
 
 
@@ -130,15 +135,36 @@ def run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
     return r
 
 
+@dataclass(frozen=True)
+class Compile:
+    """One compile: wall seconds, CPU seconds (user + system, independent of the machine's
+    load) and peak resident memory of the compiler."""
+    wall_s: float
+    cpu_s: float
+    rss_mib: float
+
+
 def compile_object(src: Path, includes: list[Path], work: Path,
-                   flags: list[str] = CFLAGS) -> tuple[Path, float]:
+                   flags: list[str] = CFLAGS) -> tuple[Path, Compile]:
     """Compile one law source once (position independent, so both the timing driver and the
-    ctypes check library link the same object); returns the object and the compile seconds."""
+    ctypes check library link the same object); returns the object and the compile's figures."""
     work.mkdir(parents=True, exist_ok=True)
     obj = work / (src.stem + ".o")
+    cmd = [CC, *flags, "-fPIC", *[f"-I{i}" for i in includes], "-c", str(src), "-o", str(obj)]
+    # GNU time reports the compiler's own peak RSS; without it, getrusage of the children
+    # gives the peak of every child so far (an upper bound).
+    stats = work / (src.stem + ".time")
+    timer = ["/usr/bin/time", "-f", "%U %S %M", "-o", str(stats)] if Path("/usr/bin/time").exists() else []
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    run([CC, *flags, "-fPIC", *[f"-I{i}" for i in includes], "-c", str(src), "-o", str(obj)])
-    return obj, time.perf_counter() - t0
+    run([*timer, *cmd])
+    wall = time.perf_counter() - t0
+    if timer:
+        user, system, rss_kb = stats.read_text().split()[-3:]
+        return obj, Compile(wall, float(user) + float(system), int(rss_kb) / 1024)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return obj, Compile(wall, cpu, after.ru_maxrss / 1024)
 
 
 def build_driver(work: Path, adapter: str, points: str, objects: list[Path],
@@ -251,6 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer iterations (a smoke run)")
     ap.add_argument("--max-order", type=int, default=8)
+    ap.add_argument("--min-order", type=int, default=2)
     args = ap.parse_args(argv)
     iters = 200_000 if args.quick else 2_000_000
     repeats = 7 if args.quick else 21
@@ -313,11 +340,12 @@ def main(argv: list[str] | None = None) -> int:
         lines += ["### (b) specs/bench_chain.yaml, double",
                   "",
                   "| n | ns/call | instr/call (callgrind) | C source (bytes) | ops in ubar | "
-                  "gcc -O2 compile (s) |",
-                  "|---:|---:|---:|---:|---:|---:|"]
+                  "C functions of the control kernel | gcc -O2 wall (s) | gcc -O2 CPU (s) | "
+                  "gcc peak RSS (MiB) |",
+                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         from synth.derive import operation_count
         chain_spec = load_spec(ROOT / "specs" / "bench_chain.yaml")
-        for n in range(2, args.max_order + 1):
+        for n in range(args.min_order, args.max_order + 1):
             d_ = chain_spec.at_order(n)
             claw = derive(d_).agents[0]
             cpts = sample_points(d_, claw, 256, seed=n, t_max=1.0, zeta_max=0.5, spread=0.3)
@@ -325,7 +353,12 @@ def main(argv: list[str] | None = None) -> int:
             generate(ROOT / "specs" / "bench_chain.yaml", order=n, out=cpkg, precision="double",
                      compile_check=False)
             ad = generated_adapter("bench_chain", claw.name, n, claw.d)
-            cobj, compile_s = compile_object(cpkg / "bench_chain.c", [cpkg], tmp / f"drv{n}")
+            cobj, comp = compile_object(cpkg / "bench_chain.c", [cpkg], tmp / f"drv{n}")
+            if n in COMPILE_TARGETS:
+                cpu_max, rss_max = COMPILE_TARGETS[n]
+                if comp.cpu_s > cpu_max or (rss_max is not None and comp.rss_mib > rss_max):
+                    misses.append(f"bench_chain n = {n}: gcc -O2 {comp.cpu_s:.1f} s CPU, "
+                                  f"{comp.rss_mib:.0f} MiB")
             err = check_against_casadi([cobj], [cpkg], eval_caller(ad), claw,
                                        cpts[:64], tmp / f"check_chain{n}")
             if err > 1e-9:
@@ -335,8 +368,11 @@ def main(argv: list[str] | None = None) -> int:
             ns = time_ns(exe, it, repeats)
             ipc = (f"{instructions_per_call(exe, max(cg_iters // (3 ** (n - 2)), 200), tmp / f'drv{n}'):.0f}"
                    if have_valgrind else "n/a (no valgrind)")
+            pieces = len(re.findall(r"^static int bench_chain_k_control_k0_s\d+\(",
+                                    (cpkg / "bench_chain.c").read_text(), re.M)) or 1
             lines.append(f"| {n} | {ns:.1f} | {ipc} | {c_source_bytes(cpkg)} | "
-                         f"{operation_count(claw.control)} | {compile_s:.1f} |")
+                         f"{operation_count(claw.control)} | {pieces} | {comp.wall_s:.1f} | "
+                         f"{comp.cpu_s:.1f} | {comp.rss_mib:.0f} |")
         lines.append("")
 
         # (c) Cortex-M4 float.
