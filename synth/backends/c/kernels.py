@@ -52,7 +52,7 @@ SUPPORTED_CASADI = ((3, 8, 2), (3, 9, 0))
 # call and cheap to compile (benchmarks/codegen.py: n = 6 has ~6.6k operations, 1.6 s).
 SPLIT_ABOVE = 8000
 # A step longer than this is cut again: gcc -O2 is superlinear in a function's length.
-PIECE_OPS = 1000
+PIECE_OPS = 250
 
 _CODEGEN_OPTIONS = {
     "with_header": False, "with_mem": False, "with_export": False, "main": False, "mex": False,

@@ -85,9 +85,12 @@ def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int)
     # Pieces: each step's operations in instruction order, cut every max_ops.
     piece = [-1] * count
     piece_steps: list[int] = []
+    by_step: list[list[int]] = [[] for _ in range(last_step + 1)]
+    for k in range(count):
+        if ops[k] not in _FREE and ops[k] != ca.OP_OUTPUT:
+            by_step[step[k]].append(k)
     for s in range(1, last_step + 1):
-        members = [k for k in range(count)
-                   if step[k] == s and ops[k] not in _FREE and ops[k] != ca.OP_OUTPUT]
+        members = by_step[s]
         for start in range(0, len(members), max_ops):
             for k in members[start:start + max_ops]:
                 piece[k] = len(piece_steps)
@@ -105,12 +108,16 @@ def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int)
         for d in deps[k]:
             if piece[d] >= 0 and piece[d] < piece[k]:
                 carried[d] = True
+    members_of: list[list[int]] = [[] for _ in piece_steps]     # in instruction order
+    for k in range(count):
+        if piece[k] >= 0:
+            members_of[piece[k]].append(k)
     slot: dict[int, int] = {}
     offsets: list[int] = []
     for p in range(len(piece_steps)):
         offsets.append(len(slot))
-        for k in range(count):
-            if piece[k] == p and carried[k]:
+        for k in members_of[p]:
+            if carried[k]:
                 slot[k] = len(slot)
 
     pieces = []
@@ -128,8 +135,8 @@ def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int)
                 return value[d]
             return carry[slot[d]]
 
-        for k in range(count):
-            if piece[k] != p or ops[k] == ca.OP_OUTPUT:
+        for k in members_of[p]:
+            if ops[k] == ca.OP_OUTPUT:
                 continue
             a = [read(d) for d in deps[k]]
             if len(a) == 1:
@@ -142,7 +149,7 @@ def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int)
         n_ops = len(value)
         name = f"{f.name()}_s{p}"
         if p < final:
-            written = [k for k in range(count) if piece[k] == p and carried[k]]
+            written = [k for k in members_of[p] if carried[k]]
             g = ca.Function(name, [*args, carry], [ca.vertcat(*[value[k] for k in written])],
                             [*f.name_in(), "carry"], ["carry_out"])
             pieces.append(Piece(g, s, offsets[p], len(written), n_ops))
