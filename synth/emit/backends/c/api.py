@@ -124,7 +124,8 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
     for a in law.agents:
         # Printed per agent, so that each agent's file holds its own kernels: agents that share
         # a kernel get a static copy each, and a node links nothing of another agent.
-        kernels = print_kernels([a.filter, a.control], prefix, prec)
+        kernels = print_kernels([a.filter, a.control], prefix, prec,
+                                owners={f.name(): f"agent {a.name!r}" for f in (a.filter, a.control)})
         agents.append(AgentApi(
             index=a.index, number=a.index + 1, name=a.name, ident=f"{prefix}_{a.name}",
             macro=f"{prefix}_{a.name}".upper(), d=a.d, neighbors=tuple(a.neighbors),
