@@ -9,7 +9,6 @@ zeta_track carry values (zero when they are not finite themselves).
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +19,8 @@ import numpy as np
 from . import status
 from .derive import AgentLaw, derive, saturate
 from .errors import SpecError
-from .spec import Design, PlantSpec, as_design
+from .jsonio import Refused, read_json
+from .spec import MAX_MAGNITUDE, Design, PlantSpec, as_design
 
 KEYS = ("nu", "u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "zbar", "zeta_filter",
         "zeta_track", "status")
@@ -54,12 +54,8 @@ class AgentBackend(Protocol):
 def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -> Point:
     """Check a point against the agent's sizes; errors name the field."""
     if not isinstance(source, dict):
-        try:
-            source = json.loads(Path(source).read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise SpecError(f"cannot read the point file: {exc.strerror}", path=str(source)) from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise SpecError(f"not valid JSON: {exc}", path=str(where)) from None
+        # Size, depth and number literals are bounded by the reader (the file is untrusted).
+        source = read_json(source, where=str(where))
     p = source
     if not isinstance(p, dict):
         raise SpecError("the point must be a JSON object", path=where)
@@ -69,12 +65,20 @@ def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -
             raise SpecError(f"unknown key; expected {', '.join(sorted(allowed))}", path=where, field=key)
 
     def num(v: Any, field: str) -> float:
+        if isinstance(v, Refused):
+            raise SpecError(f"{v.why}; give a finite number of magnitude at most {MAX_MAGNITUDE:g}",
+                            path=where, field=field)
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise SpecError(f"expected a number, got {type(v).__name__}", path=where, field=field)
+        # NaN and inf pass (from a dict only; a file cannot hold them): they are what the
+        # nonfinite_input status is for. A finite number is bounded as in a spec.
+        if (isinstance(v, int) or math.isfinite(v)) and abs(v) > MAX_MAGNITUDE:
+            raise SpecError(f"magnitude {float(min(abs(v), 1e308)):.3g} is too large; give a number "
+                            f"of magnitude at most {MAX_MAGNITUDE:g}", path=where, field=field)
         return float(v)
 
     def vec(v: Any, field: str, length: int) -> tuple[float, ...]:
-        if length == 1 and isinstance(v, (int, float)) and not isinstance(v, bool):
+        if length == 1 and isinstance(v, (int, float, Refused)) and not isinstance(v, bool):
             v = [v]
         if not isinstance(v, list) or len(v) != length:
             raise SpecError(f"expected a list of {length} numbers", path=where, field=field)
