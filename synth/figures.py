@@ -73,7 +73,8 @@ def _early(ax, t, Y, until, symlog=None, where=(0.6, 0.6, 0.37, 0.33)):
 def _finish(fig, axes, t, title, path: Path, names):
     for ax, letter in zip(axes.flat, "abcd"):
         ax.grid(True, alpha=0.3)
-        ax.set_xlim(t[0], t[-1])
+        if t[-1] > t[0]:            # a run that failed at t = 0 has a single sample
+            ax.set_xlim(t[0], t[-1])
         ax.set_title(f"({letter})", loc="left", fontsize=10)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")

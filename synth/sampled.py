@@ -14,7 +14,9 @@ A backend without ``step`` (the CasADi reference) gets the same RK4 step here.
 
 from __future__ import annotations
 
+import math
 import time
+from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -24,32 +26,61 @@ from .closed_loop import ClosedLoop
 from .status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
 
 
-def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[ca.Function, np.ndarray]:
+SUBSTEP = 1e-4          # the plants' RK4 substep between samples is at most this long (s)
+_CHUNK = 1000           # substeps folded into one CasADi call; longer samples repeat the call
+THIN_ABOVE = 20000      # samples; a longer record is stored on the output grid only
+
+
+def _chunks(Ts: float) -> tuple[int, int]:
+    """(substeps per CasADi call, calls) for one sample: at least ceil(Ts/SUBSTEP) substeps
+    in equal calls of at most _CHUNK."""
+    m = max(1, math.ceil(Ts / SUBSTEP - 1e-9))
+    reps = -(-m // _CHUNK)
+    return -(-m // reps), reps
+
+
+def substeps(Ts: float) -> int:
+    """How many RK4 substeps the plants take over one sample of period ``Ts``."""
+    chunk, reps = _chunks(Ts)
+    return chunk * reps
+
+
+def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[Callable, np.ndarray]:
     """The plants alone over one sample with u held: classical RK4 in substeps of at most
     1e-4 s. With u held the plants are not stiff (the stiffness is the law's), and the
-    local error, O(h^5) per substep, stays far below the controller's own sampling error."""
+    local error, O(h^5) per substep, stays far below the controller's own sampling error.
+
+    The substeps are not unrolled into one graph (Ts = 15 s would be 150000 copies of the
+    plants: gigabytes): one substep is folded ``_CHUNK`` times by CasADi and that Function
+    is called as often as the sample needs, so memory does not grow with Ts."""
     L = cl.layout
     xi = L.index_arrays()["x"].ravel()
-    X = ca.SX.sym("X", len(xi))
-    t0 = ca.SX.sym("t")
-    u = ca.SX.sym("u", L.N)
+    nx = len(xi)
     tt = ca.SX.sym("tt")
-    Xs = ca.SX.sym("Xs", len(xi))
+    u = ca.SX.sym("u", L.N)
+    Xs = ca.SX.sym("Xs", nx)
     s = ca.SX.zeros(L.size)
     for k, j in enumerate(xi):
         s[int(j)] = Xs[k]
     f = ca.Function("f", [tt, Xs, u], [cl.plant(tt, s, u)[xi.tolist()]])
-    m = max(1, int(np.ceil(Ts / 1e-4 - 1e-9)))
-    h = Ts / m
-    x, t = X, t0
-    for _ in range(m):
-        k1 = f(t, x, u)
-        k2 = f(t + h / 2, x + h / 2 * k1, u)
-        k3 = f(t + h / 2, x + h / 2 * k2, u)
-        k4 = f(t + h, x + h * k3, u)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        t = t + h
-    F = ca.Function("plant_sample", [X, t0, u], [x])
+    chunk, reps = _chunks(Ts)
+    h = Ts / (chunk * reps)
+    # The carried value z = [x; t; u]: u rides along unchanged so that fold has one input.
+    z = ca.SX.sym("z", nx + 1 + L.N)
+    x, t, uz = z[:nx], z[nx], z[nx + 1:]
+    k1 = f(t, x, uz)
+    k2 = f(t + h / 2, x + h / 2 * k1, uz)
+    k3 = f(t + h / 2, x + h / 2 * k2, uz)
+    k4 = f(t + h, x + h * k3, uz)
+    one = ca.Function("plant_substep", [z], [ca.vertcat(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h, uz)])
+    G = one.fold(chunk) if chunk > 1 else one
+
+    def F(x0: np.ndarray, t0: float, u0: np.ndarray) -> np.ndarray:
+        zz = np.concatenate([np.asarray(x0, dtype=float), [t0], np.asarray(u0, dtype=float)])
+        for _ in range(reps):
+            zz = np.asarray(G(zz)).ravel()
+        return zz[:nx]
+
     return F, xi
 
 
@@ -90,6 +121,11 @@ def _step_failure(name: str, st: int, t: float, Ts: float, zf: float, zt: float)
 
     if st == PERFORMANCE_VIOLATED:
         sig, v = (("zeta_filter = zbar/rho", zf) if not abs(zf) < 1 else ("zeta_track = eps/beta_2", zt))
+        if abs(zf) < 1 and abs(zt) < 1:
+            # Inside both funnels at t: an intermediate stage of the step's RK4 left one.
+            return Failure("funnel left", name, t, sig, f"a performance funnel was left within the "
+                           f"controller's step from t = {t:.6g} s: agent {name}, |{sig}| = {abs(v):.6g} "
+                           f"at t (sample period {Ts:g} s; a shorter period keeps the step inside)")
         return Failure("funnel left", name, t, sig, f"a performance funnel was left at t = {t:.6g} s: "
                        f"agent {name}, |{sig}| = {abs(v):.6g} (sample period {Ts:g} s)")
     what = DESCRIPTIONS.get(st, f"status {st}")
@@ -97,23 +133,60 @@ def _step_failure(name: str, st: int, t: float, Ts: float, zf: float, zt: float)
                    f"t = {t:.6g} s (sample period {Ts:g} s)")
 
 
+class _FullRate:
+    """Every sample's state, summarised in chunks as it comes: the stored record may be
+    thinned to the output grid, but a peak of u between two grid points must still count."""
+
+    CHUNK = 4096
+
+    def __init__(self, summarize_rows: Callable) -> None:
+        self.summarize_rows = summarize_rows
+        self.t: list[float] = []
+        self.y: list[np.ndarray] = []
+        self.summary = None
+
+    def add(self, t: float, y: np.ndarray) -> None:
+        self.t.append(t)
+        self.y.append(y)
+        if len(self.t) >= self.CHUNK:
+            self.flush()
+
+    def flush(self):
+        from .simulate import merge_summaries
+
+        if self.t:
+            part = self.summarize_rows(np.array(self.t), np.array(self.y))
+            self.summary = part if self.summary is None else merge_summaries(self.summary, part)
+            self.t, self.y = [], []
+        return self.summary
+
+
 def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
-                      grid: np.ndarray, *, quiet: bool = True, desc: str = ""):
-    """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`."""
+                      grid: np.ndarray, *, quiet: bool = True, desc: str = "",
+                      summarize_rows: Callable | None = None):
+    """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`.
+
+    When the stored record is thinned to the output grid, ``summarize_rows(t, y)`` (the
+    per-agent summary of rows of states) is applied to every sample instead, and the
+    result's ``summary`` holds the statistics at the full rate."""
     from tqdm import tqdm
 
-    from .simulate import Failure, SolverStats, _Run, check_sample_period
+    from .simulate import Failure, SolverStats, _Run, check_sample_period, check_sampling
 
     check_sample_period(Ts)
+    check_sampling(Ts, t_end)
     be = be if be is not None else CasadiBackend(law)
     L = cl.layout
     F, xi = _plant_integrator(cl, Ts)
     nbr = [np.concatenate([np.arange(L.yhat(j).start, L.yhat(j).stop) for j in a.neighbors])
            if a.neighbors else np.zeros(0, dtype=int) for a in law.agents]
     K = int(round(t_end / Ts))
-    every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > 20000 else 1
+    every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > THIN_ABOVE else 1
     s = cl.x0.copy()
     ts, ys = [0.0], [s.copy()]
+    full = _FullRate(summarize_rows) if every > 1 and summarize_rows is not None else None
+    if full is not None:
+        full.add(0.0, s.copy())
     failure = None
     wall = time.perf_counter()
     calls = 0
@@ -166,14 +239,19 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                                   f"non-finite state at t = {t + Ts:.6g} s: agent {names[i]}, "
                                   f"state[{bad}] (sample period {Ts:g} s)")
                 break
+            if full is not None:
+                full.add((k + 1) * Ts, s.copy())
             if (k + 1) % every == 0 or k == K - 1:
                 ts.append((k + 1) * Ts)
                 ys.append(s.copy())
             bar.update(1)
+    if failure is not None and every > 1 and K and ts[-1] < k * Ts:
+        ts.append(k * Ts)                 # the last sample before the failure, for the plots
+        ys.append(snap.copy())
     stats = SolverStats(method=f"sampled Ts={Ts:g} (C step + RK4 plant)" if has_step
                         else f"sampled Ts={Ts:g} (RK4 law + RK4 plant)",
                         nfev=calls, njev=0, nlu=0, steps=K if failure is None else k,
                         wall_time=time.perf_counter() - wall)
     t_arr = np.array(ts)
     return _Run(t=t_arr, y=np.array(ys), on_grid=np.ones(len(t_arr), dtype=bool), stats=stats,
-                failure=failure)
+                failure=failure, summary=full.flush() if full is not None else None)

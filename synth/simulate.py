@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -34,11 +34,16 @@ from .bounds import Bounds, guaranteed_bounds
 from .closed_loop import ClosedLoop, build_closed_loop
 from .derive import DerivedLaw, derive
 from .errors import SpecError
-from .spec import Design, PlantSpec, as_design
-from .status import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED
+from .spec import MIN_HORIZON, Design, PlantSpec, as_design
+from .status import DESCRIPTIONS, NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED
 
 METHODS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
 DENSE_LIMIT = 200          # states; above this the Jacobian is handed to scipy as sparse
+# Caps that turn a would-be hang into a refusal up front or a clean failure (issue 7).
+MAX_STEPS = 50_000         # accepted solver steps per case (the paper's 20 s take 1435)
+MAX_SAMPLES = 2_000_000    # controller samples per case (20 s at Ts = 1e-5)
+MAX_PLANT_SUBSTEPS = 20_000_000   # RK4 substeps of the plants per case in sampled mode
+MAX_GRID = 1_000_000       # output grid points
 
 
 # ----------------------------------------------------------------------------- records
@@ -231,9 +236,21 @@ class _Jacobian:
 
     def __call__(self, t: float, s: np.ndarray):
         J = self.f(t, s)
+        nz = np.asarray(J.nonzeros())
+        if not np.all(np.isfinite(nz)):
+            # scipy would die in its LU ("array must not contain infs or NaNs").
+            raise _NonFinite(float(t), np.array(s, dtype=float), "the Jacobian")
         if self.sparse:
-            return sps.csc_matrix((np.asarray(J.nonzeros()), self.indices, self.indptr), shape=self.shape)
+            return sps.csc_matrix((nz, self.indices, self.indptr), shape=self.shape)
         return np.asarray(J)
+
+
+class _NonFinite(Exception):
+    """The closed loop's Jacobian (or right-hand side) is not finite at (t, s)."""
+
+    def __init__(self, t: float, s: np.ndarray, what: str) -> None:
+        super().__init__(what)
+        self.t, self.s, self.what = t, s, what
 
 
 # ----------------------------------------------------------------------------- integration
@@ -245,6 +262,7 @@ class _Run:
     on_grid: np.ndarray
     stats: SolverStats
     failure: Failure | None
+    summary: "tuple[AgentSummary, ...] | None" = None   # taken at a finer rate than t, y hold
 
 
 def _edge(cl: ClosedLoop, t: float, s: np.ndarray) -> float:
@@ -266,10 +284,67 @@ def _funnel_failure(cl: ClosedLoop, names, t: float, s: np.ndarray, kind: str, p
     return Failure(kind=kind, agent=names[i], time=float(t), signal=sig, message=msg)
 
 
+def state_label(L, k: int) -> tuple[int, str]:
+    """The agent owning state ``k`` and the state's name (x1, yhat'', theta_hat[0], chi)."""
+    i = int(np.searchsorted(np.asarray(L.offset), k, side="right") - 1)
+    r = k - L.offset[i]
+    if r < L.n:
+        return i, f"x{r + 1}"
+    if r < 2 * L.n:
+        return i, "yhat" + "'" * (r - L.n)
+    if r < 2 * L.n + L.d[i]:
+        return i, f"theta_hat[{r - 2 * L.n}]"
+    return i, "chi"
+
+
+def _law_overflow(cl: ClosedLoop, names, t: float, y: np.ndarray, last, tail: str) -> Failure | None:
+    """A "law overflow" failure when some agent's u is beyond double range at (t, y)."""
+    with np.errstate(all="ignore"):
+        u_last = np.abs(np.asarray(cl.signals(t, y)[3]).ravel())
+    big = np.flatnonzero(~(u_last < 1e150))
+    if not (big.size or (last is not None and last[1] == NONFINITE_OUTPUT)):
+        return None
+    i = int(big[0]) if big.size else last[0]
+    chi_i = float(y[cl.layout.chi(i)])
+    return Failure("law overflow", names[i], float(t), "u",
+                   f"the control of agent {names[i]} overflowed at t = {t:.6g} s: |u| = {u_last[i]:.3g} "
+                   f"with chi = {chi_i:.4g} (the Nussbaum gain exp(chi^2) leaves double range){tail}")
+
+
+def _nonfinite_failure(cl: ClosedLoop, names, rhs: Callable, t: float, y: np.ndarray, what: str) -> Failure:
+    """Why the right-hand side or the Jacobian is not finite at (t, y): an overflowing law,
+    else the first state whose derivative (or Jacobian row) is not finite."""
+    L = cl.layout
+    last = getattr(rhs, "status", None)         # (agent, status) of the backend's last non-OK call
+    failure = _law_overflow(cl, names, t, y, last, "")
+    if failure is not None:
+        return failure
+    if last is not None:
+        what_st = DESCRIPTIONS.get(last[1], f"status {last[1]}")
+        return Failure("backend", names[last[0]], float(t), what_st,
+                       f"the controller of agent {names[last[0]]} reported {what_st} at t = {t:.6g} s")
+    with np.errstate(all="ignore"):
+        f = np.asarray(rhs(t, y), dtype=float).ravel()
+        bad = np.flatnonzero(~np.isfinite(f))
+        if not bad.size:
+            J = np.asarray(ca.DM(cl.jac(t, y)).full())
+            bad = np.flatnonzero(~np.all(np.isfinite(J), axis=1))
+    k = int(bad[0]) if bad.size else 0
+    i, label = state_label(L, k)
+    return Failure("non-finite derivative", names[i], float(t), f"d/dt {label}",
+                   f"{what} of the closed loop is not finite at t = {t:.6g} s: agent {names[i]}, "
+                   f"d/dt {label} (state[{k}]); check this agent's g and phi in this case, and its "
+                   "initial conditions")
+
+
 def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarray, *,
               rtol: float, atol: float, method: str = "Radau", quiet: bool = True,
-              desc: str = "") -> _Run:
-    """Step an implicit scipy solver over [0, t_end], checking every accepted step."""
+              desc: str = "", max_steps: int = MAX_STEPS) -> _Run:
+    """Step an implicit scipy solver over [0, t_end], checking every accepted step.
+
+    At most ``max_steps`` steps are taken: a loop that needs more (a funnel narrowed
+    towards zero makes it ever stiffer) stops with a "step limit" failure instead of
+    running for hours."""
     from tqdm import tqdm
 
     check_method(method)
@@ -287,29 +362,46 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
         return jac(t, s)
 
     wall = time.perf_counter()
-    solver = METHODS[method](fun, 0.0, cl.x0.copy(), t_end, rtol=rtol, atol=atol, jac=jfun)
     ts, ys, og = [0.0], [cl.x0.copy()], [True]
+    try:
+        with np.errstate(all="ignore"):
+            f0 = np.asarray(rhs(0.0, cl.x0.copy()), dtype=float)
+        if not np.all(np.isfinite(f0)):
+            # scipy would only say "array must not contain infs or NaNs"; say where instead.
+            raise _NonFinite(0.0, cl.x0.copy(), "the right-hand side")
+        solver = METHODS[method](fun, 0.0, cl.x0.copy(), t_end, rtol=rtol, atol=atol, jac=jfun)
+    except _NonFinite as exc:
+        stats = SolverStats(method=method, nfev=nfev[0], njev=njev[0], nlu=0, steps=0,
+                            wall_time=time.perf_counter() - wall)
+        return _Run(t=np.array(ts), y=np.array(ys), on_grid=np.array(og), stats=stats,
+                    failure=_nonfinite_failure(cl, names, rhs, exc.t, exc.s, exc.what))
     gi = 1                              # next grid point to fill (grid[0] = 0)
     failure = None
     steps = 0
     with tqdm(total=t_end, disable=quiet, unit="s", desc=desc or None, leave=False,
               bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]") as bar:
         while solver.status == "running":
+            if steps >= max_steps:
+                failure = _funnel_failure(
+                    cl, names, solver.t, solver.y, "step limit",
+                    f"stopped after {max_steps} solver steps, at t = {solver.t:.6g} s of {t_end:g} s (the "
+                    f"loop grows stiff, e.g. a funnel narrowing towards 0; raise max_steps or shorten "
+                    f"the horizon); nearest its funnel edge")
+                break
             t_old = solver.t
-            msg = solver.step()
+            try:
+                msg = solver.step()
+            except _NonFinite as exc:
+                failure = _nonfinite_failure(cl, names, rhs, exc.t, exc.s, exc.what)
+                break
             if solver.status == "failed":
                 failure = _funnel_failure(cl, names, solver.t, solver.y, "step size collapse",
                                           f"the solver's step size collapsed ({msg})")
                 last = getattr(rhs, "status", None)     # the backend's last non-OK status
-                u_last = np.abs(np.asarray(cl.signals(solver.t, solver.y)[3]).ravel())
-                big = np.flatnonzero(~(u_last < 1e150))
-                if big.size or (last is not None and last[1] == NONFINITE_OUTPUT):
-                    i = int(big[0]) if big.size else last[0]
-                    chi_i = float(solver.y[cl.layout.chi(i)])
-                    failure = Failure("law overflow", names[i], float(solver.t), "u",
-                                      f"the control of agent {names[i]} overflowed at t = {solver.t:.6g} s: "
-                                      f"|u| = {u_last[i]:.3g} with chi = {chi_i:.4g} (the Nussbaum gain "
-                                      f"exp(chi^2) leaves double range); the step size collapsed there")
+                overflow = _law_overflow(cl, names, solver.t, solver.y, last,
+                                         "; the step size collapsed there")
+                if overflow is not None:
+                    failure = overflow
                 elif _edge(cl, solver.t, solver.y) > 0.999 or (
                         last is not None and last[1] == PERFORMANCE_VIOLATED):
                     # The law's log blows up at the funnel's edge: that is why the step collapsed.
@@ -417,6 +509,12 @@ def summarize(names, sig: dict[str, np.ndarray]) -> tuple[AgentSummary, ...]:
     return tuple(out)
 
 
+def merge_summaries(a: tuple[AgentSummary, ...], b: tuple[AgentSummary, ...]) -> tuple[AgentSummary, ...]:
+    """The summary of two consecutive stretches of one run (``b`` after ``a``)."""
+    peaks = ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta", "peak_u", "peak_chi")
+    return tuple(replace(y, **{f: max(getattr(x, f), getattr(y, f)) for f in peaks}) for x, y in zip(a, b))
+
+
 # ----------------------------------------------------------------------------- entry point
 
 BACKENDS = ("c", "casadi")
@@ -437,6 +535,37 @@ def check_sample_period(Ts: float) -> None:
     if not (math.isfinite(Ts) and Ts > 0):
         raise SpecError(f"the sample period must be a positive number of seconds, not {Ts!r}",
                         field="--sample-period")
+
+
+def check_horizon(T: float, field: str) -> None:
+    """A horizon the output grid (T/2000) and the solver can work with."""
+    if not (math.isfinite(T) and T >= MIN_HORIZON):
+        raise SpecError(f"the horizon must be at least {MIN_HORIZON:g} s, not {T!r}", field=field)
+
+
+def check_sampling(Ts: float, T: float) -> None:
+    """Ts <= horizon, and the samples, the plants' substeps and the output grid within their
+    caps: each would otherwise be a loop of unbounded length (Ts = 1e-300 is 1e301 samples)."""
+    from .sampled import SUBSTEP
+
+    if Ts > T:
+        raise SpecError(f"the sample period {Ts:g} s is longer than the horizon {T:g} s; use a period "
+                        f"of at most the horizon", field="--sample-period")
+    samples = T / Ts
+    if samples > MAX_SAMPLES:
+        raise SpecError(f"{samples:.3g} samples of {Ts:g} s over {T:g} s exceed the cap of {MAX_SAMPLES}; "
+                        f"use a period of at least {T / MAX_SAMPLES:.3g} s or a shorter horizon",
+                        field="--sample-period")
+    if max(samples, T / SUBSTEP) > MAX_PLANT_SUBSTEPS:
+        raise SpecError(f"the plants would take {T / SUBSTEP:.3g} RK4 substeps of {SUBSTEP:g} s over "
+                        f"{T:g} s (cap {MAX_PLANT_SUBSTEPS}); shorten the horizon to at most "
+                        f"{MAX_PLANT_SUBSTEPS * SUBSTEP:g} s", field="--sample-period")
+
+
+def check_grid(T: float, dt: float) -> None:
+    if not (math.isfinite(dt) and 0 < dt <= T and T / dt <= MAX_GRID):
+        raise SpecError(f"the output step must be in (0, horizon] with at most {MAX_GRID} points, not {dt!r}",
+                        field="dt_out")
 
 
 def check_tolerances(rtol: float, atol: float) -> None:
@@ -462,13 +591,14 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
              quiet: bool = False, backend: str | LawBackend = "c", sample_period: float | None = None,
              *, method: str = "Radau", horizon: float | None = None, dt_out: float | None = None,
              figures: bool = True, law: DerivedLaw | None = None,
-             backend_options: dict | None = None) -> SimulationResult:
+             backend_options: dict | None = None, max_steps: int = MAX_STEPS) -> SimulationResult:
     """Simulate the closed loop of every case (or one) of the spec's ``simulation:`` section.
 
     Returns a :class:`SimulationResult`; ``result.exit_status`` is non-zero when a prescribed
     bound is broken or a run failed. With ``out`` the trajectories (NPZ, CSV), the figures and
     ``summary.json`` are written there atomically. ``sample_period`` switches to the
     sampled-data view (:mod:`synth.sampled`): controllers stepped at that period, u held.
+    ``max_steps`` caps the implicit solver's steps per case (a "step limit" failure past it).
     """
     # Every argument is checked before the (slow) derivation and integration.
     check_tolerances(rtol, atol)
@@ -476,6 +606,10 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
         check_sample_period(sample_period)
     check_method(method)
     check_backend(backend)
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+        raise SpecError(f"max_steps must be a positive integer, not {max_steps!r}", field="--max-steps")
+    if horizon is not None:
+        check_horizon(float(horizon), "horizon")
     if out is not None:
         from .results import check_out
         check_out(Path(out))
@@ -490,28 +624,36 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
             raise SpecError(f"no simulation case {case!r}; the spec has {', '.join(cases)}",
                             path=design.source, field="--case")
         cases = [case]
+    T = float(horizon if horizon is not None else design.simulation.horizon)
+    check_horizon(T, "simulation.horizon")
+    dt = float(dt_out if dt_out is not None else T / 2000)
+    check_grid(T, dt)
+    if sample_period is not None:
+        check_sampling(float(sample_period), T)
     law = law if law is not None else derive(design)
     bounds = guaranteed_bounds(design)
     be = make_backend(backend, law, **(backend_options or {}))
     be_name = backend if isinstance(backend, str) else getattr(backend, "name", "custom")
-    T = float(horizon if horizon is not None else design.simulation.horizon)
-    dt = float(dt_out if dt_out is not None else T / 2000)
     grid = np.linspace(0.0, T, int(round(T / dt)) + 1)
     results = []
     for cname in cases:
         cl = build_closed_loop(law, cname)
         if sample_period is not None:
             from .sampled import integrate_sampled
-            run = integrate_sampled(design, law, cl, be, names, T, float(sample_period), grid,
-                                    quiet=quiet, desc=cname)
+            run = integrate_sampled(
+                design, law, cl, be, names, T, float(sample_period), grid, quiet=quiet, desc=cname,
+                summarize_rows=lambda t, y: summarize(
+                    names, trajectory_signals(design, law, cl, bounds, t, y, be)))
         else:
             rhs = _CasadiRhs(cl) if be is None else _BackendRhs(cl, law, be)
             run = integrate(cl, rhs, names, T, grid, rtol=rtol, atol=atol, method=method,
-                            quiet=quiet, desc=cname)
+                            quiet=quiet, desc=cname, max_steps=max_steps)
         sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be)
         traj = Trajectory(t=run.t, on_grid=run.on_grid, signals=sig)
+        # A thinned sampled run brings its own summary, taken at every sample.
+        summary = run.summary if run.summary is not None else summarize(names, sig)
         results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=run.failure,
-                                  trajectory=traj, summary=summarize(names, sig)))
+                                  trajectory=traj, summary=summary))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),
                               sample_period=sample_period, out=Path(out) if out is not None else None)
     if out is not None:

@@ -68,6 +68,8 @@ MAX_ORDER = 12
 MAX_AGENTS = 5000
 MAX_DIM = 32
 MAX_MAGNITUDE = 1e12        # any number in a spec; larger ones are typos, not designs
+MIN_FUNNEL = 1e-9           # pinf; a narrower funnel stalls the solver (5e-324 was a hang)
+MIN_HORIZON = 1e-6          # simulation.horizon, s; the output grid is horizon/2000
 
 _C_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")
 _C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern
@@ -373,6 +375,9 @@ def _performance(value: Any, field: str, line: int | None, ctx: _Ctx) -> Perform
     if pinf <= 0:
         raise ctx.error(f"{field}.pinf", f"pinf = {pinf:g} must be positive: the funnel may shrink but never "
                         "close; use a small positive limit such as 0.03", m.lines.get("pinf"))
+    if pinf < MIN_FUNNEL:
+        raise ctx.error(f"{field}.pinf", f"pinf = {pinf:g} is below {MIN_FUNNEL:g}: so narrow a funnel makes "
+                        "the closed loop too stiff to simulate; use a limit such as 0.03", m.lines.get("pinf"))
     if p0 <= pinf:
         raise ctx.error(f"{field}.p0", f"p0 = {p0:g} must be larger than pinf = {pinf:g} (the funnel shrinks "
                         "from p0 to pinf); raise p0 or lower pinf", m.lines.get("p0"))
@@ -630,6 +635,9 @@ def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx,
     ctx.keys(s, "simulation", {"agents", "cases"}, {"horizon"})
     horizon = float(ctx.number(s.get("horizon", 20.0), "simulation.horizon", s.lines.get("horizon"),
                                positive=True))
+    if horizon < MIN_HORIZON:
+        raise ctx.error("simulation.horizon", f"horizon = {horizon:g} s is shorter than {MIN_HORIZON:g} s; "
+                        "give the simulated time in seconds, such as 20", s.lines.get("horizon"))
     am = ctx.mapping(s["agents"], "simulation.agents", s.lines.get("agents"))
     names = [a.name for a in agents]
     for key in am:
