@@ -4,7 +4,7 @@
     synth report   --plant P [--order N] [--out FILE]
     synth eval     --plant P [--order N] --agent I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
-                   [--quiet] [--sample-period Ts]
+                   [--quiet] [--sample-period Ts] [--max-steps N]
     synth bounds   --plant P [--order N]
 
 Every :class:`synth.errors.SynthError` becomes a one-line message on stderr and exit code 2.
@@ -62,6 +62,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--sample-period", type=float, default=None, metavar="Ts",
                    help="run the controllers through the generated step() at period Ts")
+    s.add_argument("--max-steps", type=int, default=None, metavar="N",
+                   help="cap on the solver's steps per case (default 50000); past it the run stops")
 
     b = sub.add_parser("bounds", help="print the guaranteed bounds of Proposition 1")
     _plant_args(b)
@@ -99,7 +101,8 @@ def _eval(args: argparse.Namespace) -> int:
 def _simulate(args: argparse.Namespace) -> int:
     from .results import format_result
     from .simulate import simulate
-    tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol)) if v is not None}
+    tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol), ("max_steps", args.max_steps))
+           if v is not None}
     spec = _load(args)
     out = args.out if args.out is not None else Path("results") / spec.name
     result = simulate(spec, case=args.case, order=args.order, out=out, quiet=args.quiet,

@@ -385,8 +385,8 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
                 failure = _funnel_failure(
                     cl, names, solver.t, solver.y, "step limit",
                     f"stopped after {max_steps} solver steps, at t = {solver.t:.6g} s of {t_end:g} s (the "
-                    f"loop grows stiff, e.g. a funnel narrowing towards 0; raise max_steps or shorten "
-                    f"the horizon); nearest its funnel edge")
+                    f"loop grows stiff, e.g. a funnel narrowing towards 0; raise --max-steps or "
+                    f"shorten the horizon); nearest its funnel edge")
                 break
             t_old = solver.t
             try:

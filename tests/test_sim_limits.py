@@ -193,3 +193,14 @@ def test_sampled_summary_is_taken_at_every_sample_not_on_the_thinned_record(desi
     assert stored_peak < 0.95 * full.summary[3].peak_u            # the thinned record misses it
     for a, b in zip(thin.summary, full.summary):
         assert a == b
+
+
+def test_cli_max_steps(tmp_path, monkeypatch, capsys):
+    rc = main(["simulate", "--plant", str(PAPER), "--quiet", "--case", "case2", "--max-steps", "30",
+               "--out", str(tmp_path / "res")])
+    err = capsys.readouterr().err
+    assert rc == 1 and "stopped after 30 solver steps" in err and "--max-steps" in err
+    no_work(monkeypatch)
+    rc = main(["simulate", "--plant", str(PAPER), "--quiet", "--max-steps", "0"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "'--max-steps'" in err
