@@ -284,7 +284,7 @@ def _funnel_failure(cl: ClosedLoop, names, t: float, s: np.ndarray, kind: str, p
     return Failure(kind=kind, agent=names[i], time=float(t), signal=sig, message=msg)
 
 
-def state_label(L, k: int) -> tuple[int, str]:
+def _state_label(L, k: int) -> tuple[int, str]:
     """The agent owning state ``k`` and the state's name (x1, yhat'', theta_hat[0], chi)."""
     i = int(np.searchsorted(np.asarray(L.offset), k, side="right") - 1)
     r = k - L.offset[i]
@@ -330,7 +330,7 @@ def _nonfinite_failure(cl: ClosedLoop, names, rhs: Callable, t: float, y: np.nda
             J = np.asarray(ca.DM(cl.jac(t, y)).full())
             bad = np.flatnonzero(~np.all(np.isfinite(J), axis=1))
     k = int(bad[0]) if bad.size else 0
-    i, label = state_label(L, k)
+    i, label = _state_label(L, k)
     return Failure("non-finite derivative", names[i], float(t), f"d/dt {label}",
                    f"{what} of the closed loop is not finite at t = {t:.6g} s: agent {names[i]}, "
                    f"d/dt {label} (state[{k}]); check this agent's g and phi in this case, and its "
@@ -546,7 +546,7 @@ def check_horizon(T: float, field: str) -> None:
 def check_sampling(Ts: float, T: float) -> None:
     """Ts <= horizon, and the samples, the plants' substeps and the output grid within their
     caps: each would otherwise be a loop of unbounded length (Ts = 1e-300 is 1e301 samples)."""
-    from .sampled import SUBSTEP
+    from .sampled import SUBSTEP, substeps
 
     if Ts > T:
         raise SpecError(f"the sample period {Ts:g} s is longer than the horizon {T:g} s; use a period "
@@ -556,9 +556,10 @@ def check_sampling(Ts: float, T: float) -> None:
         raise SpecError(f"{samples:.3g} samples of {Ts:g} s over {T:g} s exceed the cap of {MAX_SAMPLES}; "
                         f"use a period of at least {T / MAX_SAMPLES:.3g} s or a shorter horizon",
                         field="--sample-period")
-    if max(samples, T / SUBSTEP) > MAX_PLANT_SUBSTEPS:
-        raise SpecError(f"the plants would take {T / SUBSTEP:.3g} RK4 substeps of {SUBSTEP:g} s over "
-                        f"{T:g} s (cap {MAX_PLANT_SUBSTEPS}); shorten the horizon to at most "
+    total = round(samples) * substeps(Ts)
+    if total > MAX_PLANT_SUBSTEPS:
+        raise SpecError(f"the plants would take {total:.3g} RK4 substeps (of at most {SUBSTEP:g} s) over "
+                        f"{T:g} s, beyond the cap of {MAX_PLANT_SUBSTEPS}; shorten the horizon to at most "
                         f"{MAX_PLANT_SUBSTEPS * SUBSTEP:g} s", field="--sample-period")
 
 
