@@ -171,7 +171,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     result's ``summary`` holds the statistics at the full rate."""
     from tqdm import tqdm
 
-    from .simulate import Failure, SolverStats, _Run, check_sample_period, check_sampling
+    from .simulate import Failure, SolverStats, _Run, _state_label, check_sample_period, check_sampling
 
     check_sample_period(Ts)
     check_sampling(Ts, t_end)
@@ -234,10 +234,10 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
             s[xi] = np.asarray(F(snap[xi], t, u)).ravel()
             if not np.all(np.isfinite(s)):
                 bad = int(np.flatnonzero(~np.isfinite(s))[0])
-                i = int(np.searchsorted(np.asarray(L.offset), bad, side="right") - 1)
+                i, label = _state_label(L, bad)
                 failure = Failure("non-finite state", names[i], t + Ts, f"state[{bad}]",
                                   f"non-finite state at t = {t + Ts:.6g} s: agent {names[i]}, "
-                                  f"state[{bad}] (sample period {Ts:g} s)")
+                                  f"state[{bad}] ({label}) (sample period {Ts:g} s)")
                 break
             if full is not None:
                 full.add((k + 1) * Ts, s.copy())

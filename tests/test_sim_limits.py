@@ -160,6 +160,7 @@ def test_a_g_that_turns_non_finite_in_sampled_mode_names_the_agent(design):
     r = simulate(d, case="case1", quiet=True, horizon=0.01, sample_period=1e-3)
     f = r.cases[0].failure
     assert f is not None and f.kind == "non-finite state" and f.agent == "agent1"
+    assert "agent1" in f.message and "(x1)" in f.message and f.time == pytest.approx(1e-3)
 
 
 def test_a_long_sample_is_folded_not_unrolled(design, law):
