@@ -50,7 +50,7 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
         A law already derived from the same design (it is not derived again).
     **options
         The other fields of :class:`SimulationOptions` (method, horizon, dt_out, figures,
-        backend_options).
+        backend_options, max_steps).
 
     Returns
     -------
@@ -60,6 +60,7 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
     opts = SimulationOptions(case=case, out=Path(out) if out is not None else None, rtol=rtol, atol=atol,
                              quiet=quiet, backend=backend, sample_period=sample_period, **options)
     design = as_design(plant, order)
+    opts.check_design(design)                      # every check that needs the spec, before deriving
     if law is None or law.design is not design:
         law = derive(design)
     return _run.simulate(design, law, opts)

@@ -168,3 +168,16 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
         x0[L.chi(i)] = ag.chi0
     return ClosedLoop(layout=L, rhs=rhs, jac=jac, plant=plant, monitor=monitor, signals=signals,
                       x0=x0)
+
+
+def state_label(L, k: int) -> tuple[int, str]:
+    """The agent owning state ``k`` and the state's name (x1, yhat'', theta_hat[0], chi)."""
+    i = int(np.searchsorted(np.asarray(L.offset), k, side="right") - 1)
+    r = k - L.offset[i]
+    if r < L.n:
+        return i, f"x{r + 1}"
+    if r < 2 * L.n:
+        return i, "yhat" + "'" * (r - L.n)
+    if r < 2 * L.n + L.d[i]:
+        return i, f"theta_hat[{r - 2 * L.n}]"
+    return i, "chi"

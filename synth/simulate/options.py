@@ -12,9 +12,31 @@ from scipy.integrate import BDF, LSODA, Radau
 from synth.errors import SpecError
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.results import check_out
+from synth.spec.model import MIN_HORIZON, Design
 
 METHODS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
 BACKENDS = ("c", "casadi")
+# Caps that turn a would-be hang into a refusal up front or a clean failure (issue 7).
+MAX_STEPS = 50_000         # accepted solver steps per case (the paper's 20 s take 1435)
+MAX_SAMPLES = 2_000_000    # controller samples per case (20 s at Ts = 1e-5)
+MAX_PLANT_SUBSTEPS = 20_000_000   # RK4 substeps of the plants per case in sampled mode
+MAX_GRID = 1_000_000       # output grid points
+SUBSTEP = 1e-4          # the plants' RK4 substep between samples is at most this long (s)
+_CHUNK = 1000           # substeps folded into one CasADi call; longer samples repeat the call
+
+
+def chunks(Ts: float) -> tuple[int, int]:
+    """(substeps per CasADi call, calls) for one sample: at least ceil(Ts/SUBSTEP) substeps
+    in equal calls of at most _CHUNK."""
+    m = max(1, math.ceil(Ts / SUBSTEP - 1e-9))
+    reps = -(-m // _CHUNK)
+    return -(-m // reps), reps
+
+
+def substeps(Ts: float) -> int:
+    """How many RK4 substeps the plants take over one sample of period ``Ts``."""
+    chunk, reps = chunks(Ts)
+    return chunk * reps
 
 
 def check_method(method: str) -> None:
@@ -32,6 +54,36 @@ def check_sample_period(Ts: float) -> None:
     if not (math.isfinite(Ts) and Ts > 0):
         raise SpecError(f"the sample period must be a positive number of seconds, not {Ts!r}",
                         field="--sample-period")
+
+
+def check_horizon(T: float, field: str) -> None:
+    """A horizon the output grid (T/2000) and the solver can work with."""
+    if not (math.isfinite(T) and T >= MIN_HORIZON):
+        raise SpecError(f"the horizon must be at least {MIN_HORIZON:g} s, not {T!r}", field=field)
+
+
+def check_sampling(Ts: float, T: float) -> None:
+    """Ts <= horizon, and the samples, the plants' substeps and the output grid within their
+    caps: each would otherwise be a loop of unbounded length (Ts = 1e-300 is 1e301 samples)."""
+    if Ts > T:
+        raise SpecError(f"the sample period {Ts:g} s is longer than the horizon {T:g} s; use a period "
+                        f"of at most the horizon", field="--sample-period")
+    samples = T / Ts
+    if samples > MAX_SAMPLES:
+        raise SpecError(f"{samples:.3g} samples of {Ts:g} s over {T:g} s exceed the cap of {MAX_SAMPLES}; "
+                        f"use a period of at least {T / MAX_SAMPLES:.3g} s or a shorter horizon",
+                        field="--sample-period")
+    total = round(samples) * substeps(Ts)
+    if total > MAX_PLANT_SUBSTEPS:
+        raise SpecError(f"the plants would take {total:.3g} RK4 substeps (of at most {SUBSTEP:g} s) over "
+                        f"{T:g} s, beyond the cap of {MAX_PLANT_SUBSTEPS}; shorten the horizon to at most "
+                        f"{MAX_PLANT_SUBSTEPS * SUBSTEP:g} s", field="--sample-period")
+
+
+def check_grid(T: float, dt: float) -> None:
+    if not (math.isfinite(dt) and 0 < dt <= T and T / dt <= MAX_GRID):
+        raise SpecError(f"the output step must be in (0, horizon] with at most {MAX_GRID} points, not {dt!r}",
+                        field="dt_out")
 
 
 def check_tolerances(rtol: float, atol: float) -> None:
@@ -68,6 +120,9 @@ class SimulationOptions:
         Draw the figures when writing results.
     backend_options : mapping
         Passed to the backend (for the C: ``package``, ``precision``).
+    max_steps : int
+        The implicit solver's step cap per case; past it the run stops with a "step limit"
+        failure instead of running for hours.
     """
     case: str = "all"
     out: Path | None = None
@@ -81,6 +136,7 @@ class SimulationOptions:
     dt_out: float | None = None
     figures: bool = True
     backend_options: Mapping[str, Any] = field(default_factory=dict)
+    max_steps: int = MAX_STEPS
 
     def __post_init__(self) -> None:
         check_tolerances(self.rtol, self.atol)
@@ -88,6 +144,38 @@ class SimulationOptions:
             check_sample_period(self.sample_period)
         check_method(self.method)
         check_backend(self.backend)
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise SpecError(f"max_steps must be a positive integer, not {self.max_steps!r}", field="--max-steps")
+        if self.horizon is not None:
+            check_horizon(float(self.horizon), "horizon")
         if self.out is not None:
             object.__setattr__(self, "out", Path(self.out))
             check_out(self.out)
+
+    def horizon_of(self, design: Design) -> float:
+        """The simulated time: ``horizon`` or the spec's ``simulation.horizon``."""
+        assert design.simulation is not None
+        return float(self.horizon if self.horizon is not None else design.simulation.horizon)
+
+    def cases_of(self, design: Design) -> list[str]:
+        """The case names to run: ``case``, or every case of the spec for ``"all"``."""
+        assert design.simulation is not None
+        names = [c.name for c in design.simulation.cases]
+        if self.case == "all":
+            return names
+        if self.case not in names:
+            raise SpecError(f"no simulation case {self.case!r}; the spec has {', '.join(names)}",
+                            path=design.source, field="--case")
+        return [self.case]
+
+    def check_design(self, design: Design) -> None:
+        """The checks that need the spec (its horizon), still before any derivation."""
+        if design.simulation is None:
+            raise SpecError("the spec has no 'simulation:' section; add true theta, g and initial "
+                            "conditions to simulate it", path=design.source, field="simulation")
+        self.cases_of(design)
+        T = self.horizon_of(design)
+        check_horizon(T, "simulation.horizon")
+        check_grid(T, float(self.dt_out if self.dt_out is not None else T / 2000))
+        if self.sample_period is not None:
+            check_sampling(float(self.sample_period), T)

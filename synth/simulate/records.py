@@ -7,7 +7,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +51,12 @@ class AgentSummary:
     def ok(self) -> bool:
         return max(self.zbar_over_rho, self.delta_over_beta1, self.eps_over_beta2,
                    self.e_over_beta) < 1
+
+
+def merge_summaries(a: tuple[AgentSummary, ...], b: tuple[AgentSummary, ...]) -> tuple[AgentSummary, ...]:
+    """The summary of two consecutive stretches of one run (``b`` after ``a``)."""
+    peaks = ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta", "peak_u", "peak_chi")
+    return tuple(replace(y, **{f: max(getattr(x, f), getattr(y, f)) for f in peaks}) for x, y in zip(a, b))
 
 
 @dataclass(frozen=True)
@@ -122,3 +128,4 @@ class Run:
     on_grid: np.ndarray
     stats: SolverStats
     failure: Failure | None
+    summary: tuple[AgentSummary, ...] | None = None   # taken at a finer rate than t, y hold

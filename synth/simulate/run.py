@@ -30,15 +30,15 @@ from synth.errors import SpecError
 from synth.law.backstepping import DerivedLaw
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
-from synth.simulate.closed_loop import ClosedLoop, build_closed_loop
-from synth.simulate.options import METHODS, SimulationOptions, check_backend, check_method
+from synth.simulate.closed_loop import ClosedLoop, build_closed_loop, state_label
+from synth.simulate.options import MAX_STEPS, METHODS, SimulationOptions, check_backend, check_method
 from synth.simulate.records import (AgentSummary, CaseResult, Failure, Run, SimulationResult, SolverStats,
                                     Trajectory)
 from synth.simulate.results import write_results
 from synth.simulate.sampled import integrate_sampled
 from synth.spec import expr as ex
 from synth.spec.model import Design
-from synth.status import NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED
+from synth.status import DESCRIPTIONS, NONFINITE_OUTPUT, OK, PERFORMANCE_VIOLATED
 
 DENSE_LIMIT = 200          # states; above this the Jacobian is handed to scipy as sparse
 
@@ -132,9 +132,21 @@ class _Jacobian:
 
     def __call__(self, t: float, s: np.ndarray):
         J = self.f(t, s)
+        nz = np.asarray(J.nonzeros())
+        if not np.all(np.isfinite(nz)):
+            # scipy would die in its LU ("array must not contain infs or NaNs").
+            raise _NonFinite(float(t), np.array(s, dtype=float), "the Jacobian")
         if self.sparse:
-            return sps.csc_matrix((np.asarray(J.nonzeros()), self.indices, self.indptr), shape=self.shape)
+            return sps.csc_matrix((nz, self.indices, self.indptr), shape=self.shape)
         return np.asarray(J)
+
+
+class _NonFinite(Exception):
+    """The closed loop's Jacobian (or right-hand side) is not finite at (t, s)."""
+
+    def __init__(self, t: float, s: np.ndarray, what: str) -> None:
+        super().__init__(what)
+        self.t, self.s, self.what = t, s, what
 
 
 # ----------------------------------------------------------------------------- integration
@@ -158,10 +170,54 @@ def _funnel_failure(cl: ClosedLoop, names, t: float, s: np.ndarray, kind: str, p
     return Failure(kind=kind, agent=names[i], time=float(t), signal=sig, message=msg)
 
 
+def _law_overflow(cl: ClosedLoop, names, t: float, y: np.ndarray, last, tail: str) -> Failure | None:
+    """A "law overflow" failure when some agent's u is beyond double range at (t, y)."""
+    with np.errstate(all="ignore"):
+        u_last = np.abs(np.asarray(cl.signals(t, y)[3]).ravel())
+    big = np.flatnonzero(~(u_last < 1e150))
+    if not (big.size or (last is not None and last[1] == NONFINITE_OUTPUT)):
+        return None
+    i = int(big[0]) if big.size else last[0]
+    chi_i = float(y[cl.layout.chi(i)])
+    return Failure("law overflow", names[i], float(t), "u",
+                   f"the control of agent {names[i]} overflowed at t = {t:.6g} s: |u| = {u_last[i]:.3g} "
+                   f"with chi = {chi_i:.4g} (the Nussbaum gain exp(chi^2) leaves double range){tail}")
+
+
+def _nonfinite_failure(cl: ClosedLoop, names, rhs: Callable, t: float, y: np.ndarray, what: str) -> Failure:
+    """Why the right-hand side or the Jacobian is not finite at (t, y): an overflowing law,
+    else the first state whose derivative (or Jacobian row) is not finite."""
+    L = cl.layout
+    last = getattr(rhs, "status", None)         # (agent, status) of the backend's last non-OK call
+    failure = _law_overflow(cl, names, t, y, last, "")
+    if failure is not None:
+        return failure
+    if last is not None:
+        what_st = DESCRIPTIONS.get(last[1], f"status {last[1]}")
+        return Failure("backend", names[last[0]], float(t), what_st,
+                       f"the controller of agent {names[last[0]]} reported {what_st} at t = {t:.6g} s")
+    with np.errstate(all="ignore"):
+        f = np.asarray(rhs(t, y), dtype=float).ravel()
+        bad = np.flatnonzero(~np.isfinite(f))
+        if not bad.size:
+            J = np.asarray(ca.DM(cl.jac(t, y)).full())
+            bad = np.flatnonzero(~np.all(np.isfinite(J), axis=1))
+    k = int(bad[0]) if bad.size else 0
+    i, label = state_label(L, k)
+    return Failure("non-finite derivative", names[i], float(t), f"d/dt {label}",
+                   f"{what} of the closed loop is not finite at t = {t:.6g} s: agent {names[i]}, "
+                   f"d/dt {label} (state[{k}]); check this agent's g and phi in this case, and its "
+                   "initial conditions")
+
+
 def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarray, *,
               rtol: float, atol: float, method: str = "Radau", quiet: bool = True,
-              desc: str = "") -> Run:
-    """Step an implicit scipy solver over [0, t_end], checking every accepted step."""
+              desc: str = "", max_steps: int = MAX_STEPS) -> Run:
+    """Step an implicit scipy solver over [0, t_end], checking every accepted step.
+
+    At most ``max_steps`` steps are taken: a loop that needs more (a funnel narrowed
+    towards zero makes it ever stiffer) stops with a "step limit" failure instead of
+    running for hours."""
     check_method(method)
     size = cl.layout.size
     jac = _Jacobian(cl, sparse=size > DENSE_LIMIT and method != "LSODA")
@@ -177,29 +233,46 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
         return jac(t, s)
 
     wall = time.perf_counter()
-    solver = METHODS[method](fun, 0.0, cl.x0.copy(), t_end, rtol=rtol, atol=atol, jac=jfun)
     ts, ys, og = [0.0], [cl.x0.copy()], [True]
+    try:
+        with np.errstate(all="ignore"):
+            f0 = np.asarray(rhs(0.0, cl.x0.copy()), dtype=float)
+        if not np.all(np.isfinite(f0)):
+            # scipy would only say "array must not contain infs or NaNs"; say where instead.
+            raise _NonFinite(0.0, cl.x0.copy(), "the right-hand side")
+        solver = METHODS[method](fun, 0.0, cl.x0.copy(), t_end, rtol=rtol, atol=atol, jac=jfun)
+    except _NonFinite as exc:
+        stats = SolverStats(method=method, nfev=nfev[0], njev=njev[0], nlu=0, steps=0,
+                            wall_time=time.perf_counter() - wall)
+        return Run(t=np.array(ts), y=np.array(ys), on_grid=np.array(og), stats=stats,
+                    failure=_nonfinite_failure(cl, names, rhs, exc.t, exc.s, exc.what))
     gi = 1                              # next grid point to fill (grid[0] = 0)
     failure = None
     steps = 0
     with tqdm(total=t_end, disable=quiet, unit="s", desc=desc or None, leave=False,
               bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]") as bar:
         while solver.status == "running":
+            if steps >= max_steps:
+                failure = _funnel_failure(
+                    cl, names, solver.t, solver.y, "step limit",
+                    f"stopped after {max_steps} solver steps, at t = {solver.t:.6g} s of {t_end:g} s (the "
+                    f"loop grows stiff, e.g. a funnel narrowing towards 0; raise --max-steps or "
+                    f"shorten the horizon); nearest its funnel edge")
+                break
             t_old = solver.t
-            msg = solver.step()
+            try:
+                msg = solver.step()
+            except _NonFinite as exc:
+                failure = _nonfinite_failure(cl, names, rhs, exc.t, exc.s, exc.what)
+                break
             if solver.status == "failed":
                 failure = _funnel_failure(cl, names, solver.t, solver.y, "step size collapse",
                                           f"the solver's step size collapsed ({msg})")
                 last = getattr(rhs, "status", None)     # the backend's last non-OK status
-                u_last = np.abs(np.asarray(cl.signals(solver.t, solver.y)[3]).ravel())
-                big = np.flatnonzero(~(u_last < 1e150))
-                if big.size or (last is not None and last[1] == NONFINITE_OUTPUT):
-                    i = int(big[0]) if big.size else last[0]
-                    chi_i = float(solver.y[cl.layout.chi(i)])
-                    failure = Failure("law overflow", names[i], float(solver.t), "u",
-                                      f"the control of agent {names[i]} overflowed at t = {solver.t:.6g} s: "
-                                      f"|u| = {u_last[i]:.3g} with chi = {chi_i:.4g} (the Nussbaum gain "
-                                      f"exp(chi^2) leaves double range); the step size collapsed there")
+                overflow = _law_overflow(cl, names, solver.t, solver.y, last,
+                                         "; the step size collapsed there")
+                if overflow is not None:
+                    failure = overflow
                 elif _edge(cl, solver.t, solver.y) > 0.999 or (
                         last is not None and last[1] == PERFORMANCE_VIOLATED):
                     # The law's log blows up at the funnel's edge: that is why the step collapsed.
@@ -343,37 +416,34 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
     """
     if law.design is not design:
         raise ValueError("simulate(): the law was derived from another design")
-    if design.simulation is None:
-        raise SpecError("the spec has no 'simulation:' section; add true theta, g and initial "
-                        "conditions to simulate it", path=design.source, field="simulation")
     o = options
+    o.check_design(design)
     names = tuple(a.name for a in design.agents)
-    cases = [c.name for c in design.simulation.cases]
-    if o.case != "all":
-        if o.case not in cases:
-            raise SpecError(f"no simulation case {o.case!r}; the spec has {', '.join(cases)}",
-                            path=design.source, field="--case")
-        cases = [o.case]
+    cases = o.cases_of(design)
     bounds = guaranteed_bounds(design)
     be = make_backend(o.backend, law, **dict(o.backend_options))
     be_name = o.backend if isinstance(o.backend, str) else getattr(o.backend, "name", "custom")
-    T = float(o.horizon if o.horizon is not None else design.simulation.horizon)
+    T = o.horizon_of(design)
     dt = float(o.dt_out if o.dt_out is not None else T / 2000)
     grid = np.linspace(0.0, T, int(round(T / dt)) + 1)
     results = []
     for cname in cases:
         cl = build_closed_loop(law, cname)
         if o.sample_period is not None:
-            run = integrate_sampled(design, law, cl, be, names, T, float(o.sample_period), grid,
-                                    quiet=o.quiet, desc=cname)
+            run = integrate_sampled(
+                design, law, cl, be, names, T, float(o.sample_period), grid, quiet=o.quiet, desc=cname,
+                summarize_rows=lambda t, y: summarize(
+                    names, trajectory_signals(design, law, cl, bounds, t, y, be)))
         else:
             rhs = _CasadiRhs(cl) if be is None else _BackendRhs(cl, law, be)
             run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
-                            quiet=o.quiet, desc=cname)
+                            quiet=o.quiet, desc=cname, max_steps=o.max_steps)
         sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be)
         traj = Trajectory(t=run.t, on_grid=run.on_grid, signals=sig)
+        # A thinned sampled run brings its own summary, taken at every sample.
+        summary = run.summary if run.summary is not None else summarize(names, sig)
         results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=run.failure,
-                                  trajectory=traj, summary=summarize(names, sig)))
+                                  trajectory=traj, summary=summary))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),
                               sample_period=o.sample_period, out=o.out)
     if o.out is not None:
