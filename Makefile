@@ -6,7 +6,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo test generate bench clean
+.PHONY: all demo test lint generate bench clean
 
 all: test
 
@@ -24,11 +24,16 @@ demo: $(STAMP)
 	$(VENV)/bin/synth simulate --plant specs/paper.yaml --case all --out results/paper
 
 # pytest exits 5 when it collected no test: that is a failure here.
-test: $(STAMP)
+test: $(STAMP) lint
 	$(PY) -m pytest -q; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "no tests were collected"; exit 1; fi; exit $$rc
 
 # Rewrite generated/ from specs/ (each folder's manifest names its spec and order).
+# ruff and mypy, configured in pyproject.toml; part of `make test`.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check synth tests benchmarks synth_launcher.py
+	$(VENV)/bin/mypy
+
 generate: $(STAMP)
 	$(PY) -m pytest -q tests/test_golden.py --update-golden
 

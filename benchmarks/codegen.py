@@ -44,8 +44,8 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "benchmarks"
 sys.path.insert(0, str(ROOT))
 
-from synth.law.backstepping import derive  # noqa: E402
 from synth.emit import generate  # noqa: E402
+from synth.law.backstepping import derive  # noqa: E402
 from synth.spec.model import load_spec  # noqa: E402
 
 CC = os.environ.get("CC", "cc")

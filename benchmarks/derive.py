@@ -17,8 +17,8 @@ from pathlib import Path
 import sympy as sp
 
 import synth
-from synth.spec import expr as ex
 from synth.law.backstepping import operation_count
+from synth.spec import expr as ex
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "bench_chain.yaml"
 

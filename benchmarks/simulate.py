@@ -25,8 +25,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import synth  # noqa: E402
-from synth.simulate.closed_loop import build_closed_loop  # noqa: E402
 from synth.simulate.adapters.casadi_law import CasadiBackend  # noqa: E402
+from synth.simulate.closed_loop import build_closed_loop  # noqa: E402
 from synth.simulate.run import _BackendRhs, simulate  # noqa: E402
 
 
@@ -106,7 +106,7 @@ def sampled_sweep(path: Path) -> None:
                 cells.append(f"holds (max ratio {worst:.3f}, peak u {max(a.peak_u for a in c.summary):.3g})")
                 best[case] = max(best.get(case, 0), Ts)
             else:
-                why = c.failure.message.splitlines()[0].split(" (sample period")[0] if c.failure else f"max ratio {worst:.3g}"
+                why = c.failure.message.splitlines()[0].split(" (sample period")[0] if c.failure else f"max ratio {worst:.3g}"  # noqa: E501
                 cells.append(f"broken: {why.replace('|', '')}")
             print(f"Ts = {Ts:g} {case}: {cells[-1]}  [{c.stats.wall_time:.1f} s]", flush=True)
         rows.append(f"| {Ts:g} | {cells[0]} | {cells[1]} |")
@@ -156,10 +156,10 @@ def main() -> None:
             st = r.cases[0].stats
             ok = "" if r.ok else "  (bound broken!)"
             print(f"{case:6} {be:8} {wall:10.2f} {st.wall_time:14.2f} {st.nfev:7d} {st.njev:5d} "
-                  f"{st.steps:6d} {base_s:>13} {base_n:14d} {('>' if not done else '') + f'{base_t / wall:.0f}x':>9}{ok}")
+                  f"{st.steps:6d} {base_s:>13} {base_n:14d} {('>' if not done else '') + f'{base_t / wall:.0f}x':>9}{ok}")  # noqa: E501
 
     print()
-    print("Scale: n = 2, random digraph with a spanning tree rooted at the leader, 20 s, CasADi closed loop, BDF + sparse Jacobian")
+    print("Scale: n = 2, random digraph with a spanning tree rooted at the leader, 20 s, CasADi closed loop, BDF + sparse Jacobian")  # noqa: E501
     print(f"{'N':>6} {'edges':>6} {'states':>7} {'jac nnz':>8} {'derive+build [s]':>17} {'integrate [s]':>14} "
           f"{'steps':>6} {'nfev':>6} {'ms/step':>8} {'ok':>4}")
     for N in (int(v) for v in args.sizes.split(",")):

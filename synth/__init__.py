@@ -18,8 +18,8 @@ from pathlib import Path
 
 from synth.emit.backends.python.loader import load_wrapper
 from synth.errors import SpecError, SynthError, SynthRuntimeError
-from synth.law.backstepping import derive as _derive
 from synth.law.backstepping import AgentLaw, DerivedLaw
+from synth.law.backstepping import derive as _derive
 from synth.spec.model import Design, PlantSpec, as_design, load_spec, loads_spec
 from synth.version import __version__
 

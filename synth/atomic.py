@@ -29,9 +29,9 @@ import os
 import platform
 import secrets
 import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Iterator
 
 from synth.errors import OutputError
 

@@ -17,8 +17,8 @@ import json
 import signal
 import sys
 import threading
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 from synth.errors import SynthError
 from synth.version import __version__
@@ -115,8 +115,8 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from synth.simulate.results import format_result
     from synth.simulate import simulate
+    from synth.simulate.results import format_result
     tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol), ("max_steps", args.max_steps))
            if v is not None}
     spec = _load(args)

@@ -11,7 +11,7 @@ outputs through the functions below, so that they cannot drift from the C templa
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from collections.abc import Iterable
 
 import casadi as ca
 import numpy as np

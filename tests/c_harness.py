@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from synth.law.backstepping import derive
 from synth.emit import generate
+from synth.law.backstepping import derive
 from synth.spec.model import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,6 +135,7 @@ def harness_config(pkg: Package) -> str:
 def leader_table(design, count: int = 32, t_max: float = 8.0):
     """(times, y0^(0..n-1) at each time) from the derivation's own leader derivatives."""
     import casadi as ca
+
     from synth.law.backstepping import leader_derivatives_casadi
     t = ca.SX.sym("t")
     f = ca.Function("y0", [t], [ca.vertcat(*leader_derivatives_casadi(t, design.y0, design.n))])

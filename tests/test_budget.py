@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from synth.law import budget
-from synth.cli import main
 import synth
-from synth.law.backstepping import operation_count
+from synth.cli import main
 from synth.errors import BudgetError
+from synth.law import budget
+from synth.law.backstepping import operation_count
 from synth.spec.model import load_spec
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
@@ -40,7 +40,7 @@ def _simulated_chain(folder: Path) -> str:
     """bench_chain with a simulation section valid at n = 12 (the filter starts on y0 = sin t)."""
     yhat0 = [0, 1, 0, -1] * 3
     text = Path(CHAIN).read_text() + (
-        "simulation:\n  agents:\n    chain: {theta: [0.5, 0.5], x0: [%s], yhat0: [%s]}\n"
+        "simulation:\n  agents:\n    chain: {theta: [0.5, 0.5], x0: [%s], yhat0: [%s]}\n"  # noqa: UP031
         "  cases:\n    case1: {chain: '-1'}\n" % (", ".join(["0"] * 12), ", ".join(map(str, yhat0))))
     path = folder / "chain_sim.yaml"
     path.write_text(text)

@@ -21,7 +21,6 @@ import shutil
 import subprocess
 
 import pytest
-
 from c_harness import LIBM, SANITIZE, Package, build_harness, cc, make_package, run
 
 CASES = [("paper", None, "double", None), ("paper", None, "float", None),

@@ -16,14 +16,13 @@ from pathlib import Path
 import jinja2
 import numpy as np
 import pytest
+from codegen_points import random_points
+from test_float_precision import BOUND_SCALED_MAX
 
 import synth
 from synth import emit
 from synth.emit.backends.python.loader import load_wrapper
 from synth.errors import GenerationError, OutputError, SpecError
-
-from codegen_points import random_points
-from test_float_precision import BOUND_SCALED_MAX
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"
@@ -162,6 +161,7 @@ def test_kernels_have_no_null_pointer_tests_and_read_no_empty_input():
 def test_sparse_kernel_outputs_are_refused():
     """The API relies on the kernel writing every entry of every output."""
     import casadi as ca
+
     from synth.emit.backends.c.config import precision
     from synth.emit.backends.c.kernels import print_kernels
     x = ca.SX.sym("x", 2)

@@ -20,7 +20,6 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 from c_harness import LIBM, make_package
 
 TEXT_MAX = 16 * 1024

@@ -395,6 +395,7 @@ def test_loading_never_evaluates_a_string(string_parsers):
 
 def _pipeline():
     import importlib
+
     import synth
     design = load_spec(SPECS / "paper.yaml").at_order()
     synth.derive(design)

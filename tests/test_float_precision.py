@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from c_harness import cc, make_package
 
 POINTS_PER_AGENT = 2500

@@ -21,7 +21,7 @@ PAPER = (ROOT / "specs" / "paper.yaml").read_text()
 # modules that 'import NAME' would load instead of the wrapper, and later C keywords.
 BAD_PLANT = ["Makefile", "makefile", "GNUmakefile", "MAKEFILE", "manifest", "Manifest", "build", "all",
              "clean", "shared", "test", "tests", "sys", "os", "ctypes", "numpy", "json", "math",
-             "subprocess", "typing", "synth", "casadi", "site", "sitecustomize", "conftest", "bool", "typeof", "alignas"]
+             "subprocess", "typing", "synth", "casadi", "site", "sitecustomize", "conftest", "bool", "typeof", "alignas"]  # noqa: E501
 BAD_AGENT = ["Makefile", "makefile", "GNUmakefile", "manifest", "build"]
 
 

@@ -21,9 +21,9 @@ from pathlib import Path
 import pytest
 
 from synth import atomic
-from synth.emit import package as emit
 from synth.cli import main
 from synth.emit import RenderedPackage, write_package
+from synth.emit import package as emit
 from synth.errors import OutputError
 from synth.simulate.results import check_out, is_own_results
 
@@ -229,7 +229,7 @@ HOSTILE = {
     "__pycache__/mine.py": lambda o: ((o / "__pycache__").mkdir(), (o / "__pycache__" / "mine.py").write_text("x")),
     "empty/": lambda o: (o / "empty").mkdir(),
     "link": lambda o: (o / "link").symlink_to(o.parent),
-    "paper_agent1.c symlink": lambda o: ((o / "paper_agent1.c").unlink(), (o / "paper_agent1.c").symlink_to(o / "paper.h")),
+    "paper_agent1.c symlink": lambda o: ((o / "paper_agent1.c").unlink(), (o / "paper_agent1.c").symlink_to(o / "paper.h")),  # noqa: E501
     "build/libpaper.so/": lambda o: (o / "build" / "libpaper.so" / "x").mkdir(parents=True),
     "thesis.tex": lambda o: (o / "thesis.tex").write_text("years of work"),
     "claimed by the manifest": lambda o: _claim(o, "thesis.tex"),

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 import synth
-from synth.errors import OutputError
 from synth.analysis import render_report, write_report
+from synth.errors import OutputError
 
 SPECS = Path(__file__).resolve().parent.parent / "specs"
 

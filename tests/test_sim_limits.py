@@ -19,12 +19,12 @@ import pytest
 import synth
 import synth.simulate.options as options
 import synth.simulate.sampled as sampled
-from synth.spec import expr as ex
 from synth.cli import main
-from synth.simulate.closed_loop import build_closed_loop
 from synth.errors import SpecError
 from synth.simulate import simulate
+from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.options import MAX_SAMPLES
+from synth.spec import expr as ex
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"
@@ -183,7 +183,7 @@ def test_a_long_sample_is_folded_not_unrolled(design, law):
         b = F5(b, 0.05 * k, u)
     np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
     assert np.all(np.isfinite(F15(x0, 0.0, np.zeros(4))))
-    assert options.substeps(15.0) == 150000 and options.substeps(1e-4) == 1 and options.substeps(0.25) == 2502 and options.substeps(0.05) == 500
+    assert options.substeps(15.0) == 150000 and options.substeps(1e-4) == 1 and options.substeps(0.25) == 2502 and options.substeps(0.05) == 500  # noqa: E501
 
 
 def test_sampled_summary_is_taken_at_every_sample_not_on_the_thinned_record(design, law, monkeypatch):

@@ -197,9 +197,9 @@ def test_rewrite_replaces_previous_results(design, law, tmp_path):
     (["--sample-period", "nan"], "--sample-period"),
 ])
 def test_cli_refuses_bad_simulation_arguments_before_any_work(argv, field, monkeypatch, capsys):
-    from synth import cli
     import synth.simulate as sim
     import synth.simulate.run as run
+    from synth import cli
 
     def no_work(*a, **k):
         raise AssertionError("derived or integrated before checking the arguments")
@@ -214,8 +214,8 @@ def test_cli_refuses_bad_simulation_arguments_before_any_work(argv, field, monke
 
 
 def test_cli_refuses_a_foreign_out_folder_before_integrating(tmp_path, monkeypatch, capsys):
-    from synth import cli
     import synth.simulate as sim
+    from synth import cli
 
     def no_work(*a, **k):
         raise AssertionError("integrated before checking --out")

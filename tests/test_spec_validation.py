@@ -15,10 +15,9 @@ import re
 from pathlib import Path
 
 import pytest
-
-import synth
 import yaml
 
+import synth
 from synth.errors import ExpressionError, SpecError
 from synth.spec.model import load_spec, loads_spec
 

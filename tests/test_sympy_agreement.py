@@ -14,8 +14,7 @@ import sympy as sp
 
 import synth
 from synth.law.backstepping import derive
-from synth.law.sympy_law import (SympyOrderError, derive_sympy, derive_sympy_agent, expand_structured,
-                             structured_law)
+from synth.law.sympy_law import SympyOrderError, derive_sympy, derive_sympy_agent, expand_structured, structured_law
 
 SPECS = Path(__file__).resolve().parent.parent / "specs"
 POINTS = 120

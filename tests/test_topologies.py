@@ -22,13 +22,12 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+from c_harness import WARNINGS, cc
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from c_harness import WARNINGS, cc
 import synth
 from synth.emit import render
-from synth.spec.model import load_spec
 
 pytestmark = pytest.mark.skipif(cc() is None, reason="no C compiler")
 

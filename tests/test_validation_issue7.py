@@ -15,9 +15,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from synth.spec import probe
-from synth.spec import expr as ex
 from synth.errors import SpecError
+from synth.spec import expr as ex
+from synth.spec import probe
 from synth.spec.model import load_spec, loads_spec
 
 SPECS = Path(__file__).resolve().parent.parent / "specs"
@@ -112,7 +112,7 @@ def test_the_same_leader_at_a_low_order_is_fine():
 def test_cli_exits_2_on_the_hanging_leader(tmp_path):
     spec = tmp_path / "hang.yaml"
     spec.write_text(spec_with(PAPER, leader="exp(exp(exp(exp(exp(exp(t))))))"))
-    out = subprocess.run([str(Path(sys.executable).parent / "synth"), "--plant", str(spec), "--out", str(tmp_path / "o")],
+    out = subprocess.run([str(Path(sys.executable).parent / "synth"), "--plant", str(spec), "--out", str(tmp_path / "o")],  # noqa: E501
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2, out
     assert "field 'leader'" in out.stderr and "Traceback" not in out.stderr

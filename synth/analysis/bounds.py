@@ -130,10 +130,10 @@ def guaranteed_bounds(design: Design) -> Bounds:
         return b1, Exponential(b1.A + b2.A, b1.B + b2.B, iota)
 
     s = sigma_min(design)
-    k = kappa(N)
+    kap = kappa(N)
     beta1, beta = pair(s)
-    beta1_d, beta_d = pair(k)
-    return Bounds(design_name=design.name, N=N, n=n, sigma_min=s, kappa=k, omega0=omega0,
+    beta1_d, beta_d = pair(kap)
+    return Bounds(design_name=design.name, N=N, n=n, sigma_min=s, kappa=kap, omega0=omega0,
                   omega_bar=tuple(bars), rho=Exponential(drho, design.rho.pinf, iota), beta2=b2,
                   beta1=beta1, beta=beta, beta1_distributed=beta1_d, beta_distributed=beta_d)
 

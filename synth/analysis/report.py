@@ -22,11 +22,11 @@ import numpy as np
 import sympy as sp
 from sympy.printing.latex import LatexPrinter
 
-from synth.spec import expr as ex
-from synth.law.backstepping import DerivedLaw, operation_count
 from synth.errors import OutputError
-from synth.spec.model import Agent, Design
+from synth.law.backstepping import DerivedLaw, operation_count
 from synth.law.sympy_law import MAX_SYMPY_ORDER, Definition, filter_law, number, performance_t, structured_law
+from synth.spec import expr as ex
+from synth.spec.model import Agent, Design
 
 # Where the paper's corrections are explained, with their evidence (shipped with synth's source).
 CORRECTIONS_DOC = "`docs/paper-corrections.md` of the synth project"

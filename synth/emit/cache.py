@@ -59,7 +59,7 @@ def _untrusted(path: Path, st: os.stat_result) -> str | None:
     if hasattr(os, "geteuid") and st.st_uid != os.geteuid():
         return f"is owned by another user (uid {st.st_uid})"
     if st.st_mode & 0o022:
-        return f"is writable by {'group and others' if st.st_mode & 0o002 else 'its group'} (mode {st.st_mode & 0o777:o})"
+        return f"is writable by {'group and others' if st.st_mode & 0o002 else 'its group'} (mode {st.st_mode & 0o777:o})"  # noqa: E501
     return None
 
 

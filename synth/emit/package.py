@@ -22,17 +22,18 @@ import hashlib
 import json
 import os
 import re
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Iterable, Mapping
 
 import jinja2
 
 from synth.atomic import locked_target
-from synth.emit.backends.c.api import ApiModel, api_model
-from synth.emit.backends.c.config import PRECISIONS, precision as get_precision
 from synth.emit.backends import registered
+from synth.emit.backends.c.api import ApiModel, api_model
+from synth.emit.backends.c.config import PRECISIONS
+from synth.emit.backends.c.config import precision as get_precision
 from synth.emit.build import check_compiles
 from synth.errors import GenerationError, OutputError
 from synth.law.backstepping import DerivedLaw

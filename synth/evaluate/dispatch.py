@@ -8,7 +8,8 @@ values (zero when they are not finite themselves).
 
 from __future__ import annotations
 
-from typing import Any, Protocol, Sequence
+from collections.abc import Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from synth import status
 from synth.errors import SpecError
 from synth.evaluate.c_backend import evaluate_c
 from synth.evaluate.point import Point
-from synth.evaluate.record import KEYS, record
+from synth.evaluate.record import record
 from synth.law.backstepping import AgentLaw, DerivedLaw
 from synth.law.sympy_law import derive_sympy_agent
 

@@ -6,7 +6,6 @@ from typing import Any
 
 from synth import status
 
-
 KEYS = ("nu", "u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "zbar", "zeta_filter",
         "zeta_track", "status")
 

@@ -21,9 +21,9 @@ variable.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from math import comb
-from typing import Iterable
 
 import casadi as ca
 
@@ -313,7 +313,7 @@ def _filter_function(design: Design, a: Agent, name: str) -> ca.Function:
         zk = 0
         for slot, (_, w) in enumerate(a.neighbors):
             zk = zk + w * (yh[k] - ynb[slot * n + k])
-        if a.b:
+        if y0 is not None:              # pinned: b_i > 0
             zk = zk + a.b * (yh[k] - y0[k])
         z.append(zk)
     zbar = sum(comb(n - 1, k) * design.lam ** k * z[n - 1 - k] for k in range(n))

@@ -19,9 +19,9 @@ Past :data:`DEFAULT_BUDGET_OPS` every command that derives refuses with
 from __future__ import annotations
 
 import contextvars
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Iterator, Sequence
 
 from synth.errors import BudgetError
 

@@ -25,15 +25,15 @@ two against each other. Expressions come from the spec's IR through
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from math import comb
-from typing import Callable, Sequence
 
 import numpy as np
 import sympy as sp
 
-from synth.spec import expr as ex
 from synth.errors import SynthError
+from synth.spec import expr as ex
 from synth.spec.model import Agent, Design
 
 MAX_SYMPY_ORDER = 3
@@ -130,7 +130,7 @@ class SympyAgentLaw:
     chi_dot: sp.Expr
     theta_hat_dot: tuple[sp.Expr, ...]
     nussbaum: sp.Expr
-    raw: "RawTracking"
+    raw: RawTracking
     _filter_fn: Callable = field(repr=False, compare=False)
     _control_fn: Callable = field(repr=False, compare=False)
 

@@ -21,11 +21,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from synth.spec import expr as ex
-from synth.law.backstepping import DerivedLaw
-from synth.status import saturate
 from synth.errors import SpecError
+from synth.law.backstepping import DerivedLaw
+from synth.spec import expr as ex
 from synth.spec.model import Case
+from synth.status import saturate
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,7 @@ class Layout:
     size: int
 
     @classmethod
-    def of(cls, law: DerivedLaw) -> "Layout":
+    def of(cls, law: DerivedLaw) -> Layout:
         n = law.n
         offs, pos = [], 0
         for a in law.agents:
@@ -131,7 +131,7 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
     s = ca.SX.sym("s", L.size)
     uin = ca.SX.sym("u", L.N)
     rows, plant_rows = [None] * L.size, [ca.SX(0)] * L.size
-    sig = {k: [] for k in ("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt")}
+    sig: dict[str, list] = {k: [] for k in ("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt")}
     for i, a in enumerate(law.agents):
         x, yh, th, chi = s[L.x(i)], s[L.yhat(i)], s[L.theta_hat(i)], s[L.chi(i)]
         y_nbr = ca.vertcat(*[s[L.yhat(j)] for j in a.neighbors]) if a.neighbors else ca.SX(0, 1)

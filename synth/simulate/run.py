@@ -18,7 +18,8 @@ reference the C is tested against.
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -26,14 +27,12 @@ import scipy.sparse as sps
 from tqdm import tqdm
 
 from synth.analysis.bounds import Bounds, guaranteed_bounds
-from synth.errors import SpecError
 from synth.law.backstepping import DerivedLaw
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.closed_loop import ClosedLoop, build_closed_loop, state_label
 from synth.simulate.options import MAX_STEPS, METHODS, SimulationOptions, check_backend, check_method
-from synth.simulate.records import (AgentSummary, CaseResult, Failure, Run, SimulationResult, SolverStats,
-                                    Trajectory)
+from synth.simulate.records import AgentSummary, CaseResult, Failure, Run, SimulationResult, SolverStats, Trajectory
 from synth.simulate.results import write_results
 from synth.simulate.sampled import integrate_sampled
 from synth.spec import expr as ex
@@ -77,6 +76,7 @@ class _BackendRhs:
         self.status: tuple[int, int] | None = None    # (agent, status) of the last failed call (sticky)
 
     def law_network(self, t: float, s: np.ndarray):
+        assert self.network is not None         # only called for a backend that has one
         ix = self.ix
         th = np.where(self.th_mask, s[ix["theta_hat"]], 0.0)
         return self.network(t, s[ix["x"]], s[ix["yhat"]], th, s[ix["chi"]])

@@ -15,7 +15,7 @@ A backend without ``step`` (the CasADi reference) gets the same RK4 step here.
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
@@ -26,7 +26,6 @@ from synth.simulate.closed_loop import ClosedLoop, state_label
 from synth.simulate.options import check_sample_period, check_sampling, chunks
 from synth.simulate.records import Failure, Run, SolverStats, merge_summaries
 from synth.status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
-
 
 THIN_ABOVE = 20000      # samples; a longer record is stored on the output grid only
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 import ast
 import math
 import warnings
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Callable, Mapping, Union
 
 from synth.errors import ExpressionError
 
@@ -62,23 +62,23 @@ class Indexed:
 
 @dataclass(frozen=True)
 class Neg:
-    arg: "Expr"
+    arg: Expr
 
 
 @dataclass(frozen=True)
 class BinOp:
     op: str          # one of + - * / **
-    left: "Expr"
-    right: "Expr"
+    left: Expr
+    right: Expr
 
 
 @dataclass(frozen=True)
 class Call:
     func: str
-    arg: "Expr"
+    arg: Expr
 
 
-Expr = Union[Num, Sym, Const, Indexed, Neg, BinOp, Call]
+Expr = Num | Sym | Const | Indexed | Neg | BinOp | Call
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
 
@@ -208,9 +208,9 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
                    f"functions {', '.join(sorted(FUNCTIONS))}")
 
     out = walk(tree.body, 0)[0]
-    bad = nonfinite_constant(out)
-    if bad is not None:
-        raise fail(f"a part of the expression simplifies to the constant {bad} (as 1/(x2-x2) or log(x1-x1) "
+    folded = nonfinite_constant(out)
+    if folded is not None:
+        raise fail(f"a part of the expression simplifies to the constant {folded} (as 1/(x2-x2) or log(x1-x1) "
                    "do), which no generated code can compute; rewrite it so that it is finite")
     return ParsedExpr(source, out)
 
@@ -299,7 +299,8 @@ def _fold(op: str, a: float, b: float, fail: Callable[[str], ExpressionError]) -
     return out
 
 
-_MATH = {"sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, "acos": math.acos,
+_MATH: dict[str, Callable[[float], float]] = {
+         "sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, "acos": math.acos,
          "atan": math.atan, "sinh": math.sinh, "cosh": math.cosh, "tanh": math.tanh, "exp": math.exp,
          "log": math.log, "sqrt": math.sqrt, "abs": abs}
 

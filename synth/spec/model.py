@@ -52,10 +52,11 @@ import keyword
 import math
 import re
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from math import comb
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -477,7 +478,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
     if top.get("u_max") is not None:
         u_max = float(ctx.number(top["u_max"], "u_max", top.lines.get("u_max"), positive=True))
 
-    agents_raw = top["agents"]
+    agents_raw: LineList = top["agents"]
     if not isinstance(agents_raw, list) or not agents_raw:
         raise ctx.error("agents", "expected a non-empty list of agents", top.lines.get("agents"))
     if len(agents_raw) > MAX_AGENTS:
@@ -834,7 +835,7 @@ def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx,
     return sim
 
 
-def as_design(plant: "str | Path | PlantSpec | Design", order: int | None = None) -> Design:
+def as_design(plant: str | Path | PlantSpec | Design, order: int | None = None) -> Design:
     """The one coercion of the public API: a Design from whatever the user holds.
 
     Parameters

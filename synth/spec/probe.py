@@ -53,7 +53,7 @@ def leader_at_zero(y0: ex.Expr, count: int, source: str = "") -> list[float]:
             der = ca.gradient(der, t)
             size = ca.n_nodes(der)
             if size > MAX_LEADER_NODES:
-                raise ProbeError(f"the derivatives of y0(t){' = ' + source if source else ''} grow too large: y0^({m}) already has {size:,} "
+                raise ProbeError(f"the derivatives of y0(t){' = ' + source if source else ''} grow too large: y0^({m}) already has {size:,} "  # noqa: E501
                                  f"operations (the limit is {MAX_LEADER_NODES:,}) and the order n = {count} needs "
                                  f"y0 up to y0^({count - 1}); use a simpler leader or a lower order")
         f = ca.Function("y0", [t], [der])

@@ -19,12 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from synth.emit.cache import cached_folder
-from synth.law.backstepping import DerivedLaw
-from synth.errors import GenerationError
-from synth.status import OK
-from synth.simulate.adapters.casadi_law import ControlOut
 from synth.emit.backends.python.loader import load_wrapper
+from synth.emit.cache import cached_folder
+from synth.errors import GenerationError
+from synth.law.backstepping import DerivedLaw
+from synth.simulate.adapters.casadi_law import ControlOut
+from synth.status import OK
 
 
 class CBackend:

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from synth.law.backstepping import DerivedLaw
-from synth.errors import GenerationError
 from synth.emit.backends.c.config import Precision
 from synth.emit.backends.c.kernels import Kernel, PrintedKernels, print_kernels
+from synth.errors import GenerationError
+from synth.law.backstepping import DerivedLaw
 
 
 @dataclass(frozen=True)

@@ -35,8 +35,8 @@ print, raising :class:`~synth.errors.GenerationError` that says which one failed
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 import casadi as ca
 
