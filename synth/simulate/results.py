@@ -14,6 +14,7 @@ import json
 import math
 import os
 import re
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
@@ -89,7 +90,7 @@ def _write_case(case, agents, folder: Path) -> None:
 
 
 _CASE = r"[A-Za-z0-9_.-]+"
-_RESULT_FILE = re.compile(rf"{_CASE}(?:\.npz|\.csv|_filter\.png|_controller\.png)")
+_RESULT_FILE = re.compile(rf"{_CASE}(?:\.npz|\.csv|_filter\.png|_controller\.png|_pil_u\.png)")
 
 
 def _foreign(folder: Path) -> list[str] | None:
@@ -101,7 +102,8 @@ def _foreign(folder: Path) -> list[str] | None:
         cases = [str(c) for c in summary["cases"]]
     except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
         return None
-    own = {"summary.json"} | {f"{c}{s}" for c in cases for s in (".npz", ".csv", "_filter.png", "_controller.png")}
+    own = {"summary.json"} | {f"{c}{s}" for c in cases for s in (".npz", ".csv", "_filter.png", "_controller.png",
+                                                                 "_pil_u.png")}
     return sorted(e.name + ("/" if e.is_dir() else "") for e in folder.iterdir()
                   if e.is_symlink() or not e.is_file() or e.name not in own)
 
@@ -137,8 +139,12 @@ def check_out(out: Path) -> None:
         raise OutputError(f"{out.parent} is not a folder; choose another --out")
 
 
-def write_results(result, out: Path, *, figures: bool = True) -> list[Path]:
-    """Write every case of ``result`` into ``out`` atomically; returns the files written."""
+def write_results(result, out: Path, *, figures: bool = True, extra: dict | None = None,
+                  extra_files: Callable[[Path], None] | None = None) -> list[Path]:
+    """Write every case of ``result`` into ``out`` atomically; returns the files written.
+
+    ``extra`` is merged into summary.json (``synth pil`` adds its ``pil`` block), and
+    ``extra_files(folder)`` writes more files into the staging folder before the swap."""
     out = Path(out)
     check_out(out)
     with locked_target(out, is_own_results) as swap:
@@ -152,8 +158,10 @@ def write_results(result, out: Path, *, figures: bool = True) -> list[Path]:
                     from synth.simulate.figures import controller_figure, filter_figure
                     filter_figure(c, result.agents, tmp / f"{c.case}_filter.png")
                     controller_figure(c, result.agents, tmp / f"{c.case}_controller.png")
+            if extra_files is not None:
+                extra_files(tmp)
             with open(tmp / "summary.json", "w") as fh:
-                json.dump(summary_dict(result), fh, indent=2, allow_nan=False)
+                json.dump({**summary_dict(result), **(extra or {})}, fh, indent=2, allow_nan=False)
                 fh.write("\n")
             os.chmod(tmp, 0o755)
             kept, swapped = swap.swap(tmp), True

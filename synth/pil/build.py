@@ -1,0 +1,151 @@
+"""Build the PIL image: the generated package plus a harness, cross-compiled for QEMU's
+mps2-an386 (a Cortex-M4 with an FPU).
+
+The harness (start-up code, linker script, semihosting calls and a lock-step main) is
+rendered from ``templates/pil/``. It is not part of the generated package: firmware links
+the package's agent files only, the harness exists to run them under QEMU.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import jinja2
+
+from synth.emit.cache import cached_folder
+from synth.errors import GenerationError, SynthError
+from synth.law.backstepping import DerivedLaw
+
+#: As the generated Makefile's ``cortex-m4`` target (the code that ships), plus the harness's
+#: own needs: no C library start-up (the harness has its own), semihosting through bkpt.
+ARM_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wdouble-promotion",
+             "-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os")
+LINK_FLAGS = ("-nostartfiles", "--specs=nosys.specs")
+ARM_CC = "arm-none-eabi-gcc"
+QEMU = "qemu-system-arm"
+#: Debian packages that provide the tools (named in the message when one is missing).
+DEBIAN = {ARM_CC: "gcc-arm-none-eabi (and libnewlib-arm-none-eabi)", QEMU: "qemu-system-arm"}
+
+
+class ToolMissingError(SynthError, RuntimeError):
+    """A tool the PIL run needs (the cross compiler, QEMU) is not installed."""
+
+
+def require_tool(tool: str) -> str:
+    """The path of ``tool``, or :class:`ToolMissingError` naming the Debian package.
+
+    Parameters
+    ----------
+    tool : str
+        ``arm-none-eabi-gcc`` or ``qemu-system-arm``.
+
+    Returns
+    -------
+    str
+        The tool's path.
+    """
+    path = shutil.which(tool)
+    if path is None:
+        raise ToolMissingError(f"{tool} was not found on PATH; install it with "
+                               f"`apt-get install {DEBIAN.get(tool, tool)}`")
+    return path
+
+
+@dataclass(frozen=True)
+class PilImage:
+    """A built PIL image: the ELF, and what the host protocol needs to know of it."""
+    elf: Path
+    n: int
+    n_agents: int
+    d_max: int
+    precision: str
+
+
+def _environment() -> jinja2.Environment:
+    root = resources.files("synth.templates").joinpath("pil")
+
+    def load(name: str):
+        try:
+            return root.joinpath(name).read_text(encoding="utf-8")
+        except (FileNotFoundError, NotADirectoryError):
+            return None
+
+    return jinja2.Environment(loader=jinja2.FunctionLoader(load), undefined=jinja2.StrictUndefined,
+                              trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
+                              autoescape=False)
+
+
+def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = None,
+                   hang_at: int | None = None) -> dict[str, str]:
+    """The harness files, by name, for ``law`` at ``precision``.
+
+    Parameters
+    ----------
+    law : DerivedLaw
+        The derived law whose package the harness drives.
+    precision : str
+        ``"float"`` or ``"double"``.
+    fault_at, hang_at : int, optional
+        Test hooks: a bus fault, or an endless loop, at that sample.
+
+    Returns
+    -------
+    dict of str to str
+        File name to text: ``pil_main.c``, ``pil_startup.c``, ``pil_semihost.h``, ``pil.ld``.
+    """
+    name = law.design.name
+    n, N = law.n, len(law.agents)
+    d_max = max(a.d for a in law.agents)
+    hexdigits = 8 if precision == "float" else 16
+    ctx = dict(name=name, n=n, n_agents=N, d_max=d_max, hexdigits=hexdigits,
+               uint="uint32_t" if precision == "float" else "uint64_t",
+               line_max=(3 + N * (2 * n + d_max + 6)) * (hexdigits + 2) + 64,
+               agents=[dict(c_name=f"{name}_{a.name}", index=i, neighbors=list(a.neighbors))
+                       for i, a in enumerate(law.agents)],
+               fault_at=fault_at, hang_at=hang_at)
+    env = _environment()
+    return {out: env.get_template(tpl).render(**ctx) for out, tpl in (
+        ("pil_main.c", "main.c.j2"), ("pil_startup.c", "startup.c.j2"),
+        ("pil_semihost.h", "pil_semihost.h.j2"), ("pil.ld", "link.ld.j2"))}
+
+
+def build_image(law: DerivedLaw, precision: str, folder: Path, *, fault_at: int | None = None,
+                hang_at: int | None = None) -> PilImage:
+    """Render the harness into ``folder`` and cross-compile it with the generated package.
+
+    Parameters
+    ----------
+    law : DerivedLaw
+        The derived law (its package comes from the cache, the same bytes ``synth`` writes).
+    precision : str
+        ``"float"`` or ``"double"``.
+    folder : Path
+        An existing, empty build folder.
+    fault_at, hang_at : int, optional
+        Test hooks, see :func:`render_harness`.
+
+    Returns
+    -------
+    PilImage
+        The ELF for ``qemu-system-arm -kernel``.
+    """
+    cc = require_tool(ARM_CC)
+    pkg = cached_folder(law, precision)
+    for f in pkg.iterdir():
+        if f.suffix in (".c", ".h") and not f.name.endswith("_sim.c"):
+            shutil.copyfile(f, folder / f.name)
+    for fname, text in render_harness(law, precision, fault_at=fault_at, hang_at=hang_at).items():
+        (folder / fname).write_text(text, encoding="utf-8")
+    sources = sorted(p.name for p in folder.glob("*.c"))
+    elf = folder / "pil.elf"
+    cmd = [cc, *ARM_FLAGS, *LINK_FLAGS, "-T", "pil.ld", *sources, "-o", elf.name, "-lm"]
+    r = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
+    if r.returncode != 0:
+        first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:300])
+        raise GenerationError(f"cross-compiling the PIL image failed: {first}")
+    return PilImage(elf=elf, n=law.n, n_agents=len(law.agents), d_max=max(a.d for a in law.agents),
+                    precision=precision)

@@ -1,0 +1,58 @@
+"""The lock-step text protocol between the host and the PIL target (see templates/pil/main.c.j2).
+
+Every real travels as its IEEE-754 bit pattern in hex (8 digits for float, 16 for double),
+so the host sends exactly the value the target computes with and reads back exactly what
+the target computed: the comparison with the host build measures the arithmetic, not the
+transport.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _dtypes(precision: str) -> tuple[type, type, int]:
+    return (np.float32, np.uint32, 8) if precision == "float" else (np.float64, np.uint64, 16)
+
+
+def encode_sample(precision: str, t: float, dt: float, x: np.ndarray, yhat: np.ndarray,
+                  theta_hat: np.ndarray, chi: np.ndarray) -> bytes:
+    """One request line: ``S t dt`` then per agent x, yhat, theta_hat (d_max), chi."""
+    real, uint, digits = _dtypes(precision)
+    N = x.shape[0]
+    rows = np.concatenate([np.asarray(x, float).reshape(N, -1), np.asarray(yhat, float).reshape(N, -1),
+                           np.asarray(theta_hat, float).reshape(N, -1), np.asarray(chi, float).reshape(N, 1)],
+                          axis=1).ravel()
+    vals = np.concatenate([[t, dt], rows]).astype(real).view(uint)
+    return ("S " + " ".join(f"{int(v):0{digits}x}" for v in vals) + "\n").encode("ascii")
+
+
+@dataclass(frozen=True)
+class SampleReply:
+    """The target's answer for one sample, agent by agent (arrays of length N, or N x k)."""
+    status: np.ndarray
+    ticks: np.ndarray
+    u: np.ndarray
+    yhat: np.ndarray
+    theta_hat: np.ndarray
+    chi: np.ndarray
+    zeta_filter: np.ndarray
+    zeta_track: np.ndarray
+
+
+def decode_reply(precision: str, line: str, n: int, n_agents: int, d_max: int) -> SampleReply:
+    """Parse one ``R ...`` line; ValueError on a malformed one."""
+    real, uint, _ = _dtypes(precision)
+    f = line.split()
+    per = 2 + 1 + n + d_max + 3
+    if not f or f[0] != "R" or len(f) != 1 + n_agents * per:
+        raise ValueError(f"malformed reply: {line[:80]!r}")
+    a = np.array(f[1:], dtype=object).reshape(n_agents, per)
+    st = a[:, 0].astype(int)
+    ticks = a[:, 1].astype(int)
+    vals = np.array([[int(v, 16) for v in row] for row in a[:, 2:]], dtype=uint).view(real).astype(float)
+    return SampleReply(status=st, ticks=ticks, u=vals[:, 0], yhat=vals[:, 1:1 + n],
+                       theta_hat=vals[:, 1 + n:1 + n + d_max], chi=vals[:, 1 + n + d_max],
+                       zeta_filter=vals[:, 2 + n + d_max], zeta_track=vals[:, 3 + n + d_max])

@@ -1,0 +1,228 @@
+"""The ``synth pil`` stage function: build, boot, co-simulate, compare, count, write.
+
+The PIL run and the host run are both :func:`synth.simulate.run.simulate` with the sampled
+loop: the first with :class:`synth.pil.run.PilBackend` (every selected agent's ``step()`` on
+the emulated Cortex-M4), the second with the host build of the same precision. Both log
+every sample, and the logs are compared sample by sample.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from synth.errors import SpecError
+from synth.law.backstepping import DerivedLaw
+from synth.pil.build import build_image
+from synth.pil.run import INSTRUCTIONS_PER_TICK, HostBackend, PilBackend, PilTarget
+from synth.simulate import run as _run
+from synth.simulate.adapters.c_runtime import CBackend
+from synth.simulate.options import SimulationOptions
+from synth.simulate.records import SimulationResult
+from synth.simulate.results import write_results
+from synth.spec.model import Design
+
+PRECISIONS = ("float", "double")
+
+
+@dataclass(frozen=True)
+class PilOptions:
+    """The options of ``synth pil``, checked when made.
+
+    Attributes
+    ----------
+    sample_period : float
+        The controllers' sample period Ts.
+    case : str
+        A case of the spec's ``simulation.cases``, or ``"all"``.
+    precision : {"float", "double"}
+        The generated package's real type (the Cortex-M4's FPU is single precision).
+    agents : str
+        ``"all"`` or a comma-separated list of the agents that run on the target.
+    horizon : float, optional
+        Overrides the spec's ``simulation.horizon``.
+    out : Path, optional
+        Where to write the results.
+    quiet : bool
+        No progress bar.
+    timeout : float
+        Seconds the target may take to answer one sample.
+    fault_at, hang_at : int, optional
+        Test hooks: the harness faults, or hangs, at that sample.
+    """
+    sample_period: float
+    case: str = "all"
+    precision: str = "float"
+    agents: str = "all"
+    horizon: float | None = None
+    out: Path | None = None
+    quiet: bool = True
+    timeout: float = 10.0
+    fault_at: int | None = None
+    hang_at: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.precision not in PRECISIONS:
+            raise SpecError(f"unknown precision {self.precision!r}; use float or double", field="--precision")
+        if not (isinstance(self.timeout, (int, float)) and self.timeout > 0):
+            raise SpecError(f"the timeout must be positive, not {self.timeout!r}", field="timeout")
+        self.sim_options(None)                      # every simulate check, before any build
+
+    def sim_options(self, backend, out: Path | None = None) -> SimulationOptions:
+        """The :class:`SimulationOptions` of one of the two runs."""
+        return SimulationOptions(case=self.case, out=out, quiet=self.quiet, backend=backend or "c",
+                                 sample_period=self.sample_period, horizon=self.horizon,
+                                 figures=out is not None)
+
+    def agent_mask(self, design: Design) -> np.ndarray:
+        """Which agents run on the target."""
+        names = [a.name for a in design.agents]
+        if self.agents == "all":
+            return np.ones(len(names), dtype=bool)
+        chosen = [s.strip() for s in self.agents.split(",") if s.strip()]
+        unknown = [c for c in chosen if c not in names]
+        if unknown or not chosen:
+            raise SpecError(f"unknown agent {unknown[0] if unknown else '(none)'!r}; use all or a comma-separated "
+                            f"list of {', '.join(names)}", path=design.source, field="--agents")
+        return np.array([nm in chosen for nm in names])
+
+
+@dataclass(frozen=True)
+class PilResult:
+    """What ``synth pil`` measured: the PIL run, the host run and the ``pil`` summary block."""
+    pil: SimulationResult
+    host: SimulationResult
+    block: dict
+
+
+def _max_diff(a: np.ndarray, b: np.ndarray) -> dict:
+    """Largest |a - b|, and that relative to the reference's peak |b| (0/0 counts as 0)."""
+    if a.size == 0:
+        return {"abs": 0.0, "rel": 0.0}
+    d = float(np.max(np.abs(a - b)))
+    peak = float(np.max(np.abs(b)))
+    return {"abs": d, "rel": d / peak if peak > 0 else (0.0 if d == 0 else float("inf"))}
+
+
+def _agreement(names, mask, law: DerivedLaw, p: dict, h: dict) -> dict:
+    K = min(len(p["t"]), len(h["t"]))
+    per = {}
+    for i, nm in enumerate(names):
+        d = law.agents[i].d
+        sig = {"u": (p["u"][:K, i], h["u"][:K, i])}
+        for k in range(law.n):
+            sig[f"x{k + 1}"] = (p["x"][:K, i, k], h["x"][:K, i, k])
+            sig[f"yhat{k}"] = (p["yhat"][:K, i, k], h["yhat"][:K, i, k])
+        for k in range(d):
+            sig[f"theta_hat{k + 1}"] = (p["theta_hat"][:K, i, k], h["theta_hat"][:K, i, k])
+        sig["chi"] = (p["chi"][:K, i], h["chi"][:K, i])
+        per[nm] = {s: _max_diff(a, b) for s, (a, b) in sig.items()}
+        per[nm]["on_target"] = bool(mask[i])
+        per[nm]["bit_identical"] = all(np.array_equal(a, b) for a, b in sig.values())
+    return {"samples_compared": K, "agents": per,
+            "bit_identical": all(v["bit_identical"] for v in per.values()),
+            "max_abs_u": max(v["u"]["abs"] for v in per.values()),
+            "max_rel_u": max(v["u"]["rel"] for v in per.values())}
+
+
+def _cost(names, mask, p: dict) -> dict:
+    out = {}
+    ticks = p["ticks"]
+    for i, nm in enumerate(names):
+        if not mask[i] or ticks.size == 0:
+            continue
+        ins = ticks[:, i].astype(float) * INSTRUCTIONS_PER_TICK
+        out[nm] = {"min": float(ins.min()), "median": float(np.median(ins)), "max": float(ins.max())}
+    return out
+
+
+def _u_figure(names, p: dict, h: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    K = min(len(p["t"]), len(h["t"]))
+    for i, nm in enumerate(names):
+        line, = axes[0].plot(h["t"][:K], h["u"][:K, i], lw=2.5, alpha=0.4, label=f"{nm} host")
+        axes[0].plot(p["t"][:K], p["u"][:K, i], lw=1.0, ls="--", color=line.get_color(), label=f"{nm} PIL")
+        axes[1].plot(p["t"][:K], p["u"][:K, i] - h["u"][:K, i], lw=1.0, color=line.get_color(), label=nm)
+    axes[0].set_ylabel("u_i")
+    axes[0].legend(fontsize=7, ncol=2)
+    axes[0].set_title("u_i: PIL (Cortex-M4, QEMU) over the host build")
+    axes[1].set_ylabel("u_i PIL - host")
+    axes[1].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
+    """Run the closed loop with the agents' ``step()`` on the emulated Cortex-M4, and the
+    same loop on the host build of the same precision; compare, count, write.
+
+    Parameters
+    ----------
+    design : Design
+        The spec at its order, with a ``simulation:`` section.
+    law : DerivedLaw
+        The law derived from ``design``.
+    options : PilOptions
+        Sample period, case, precision, agents, horizon, output folder.
+
+    Returns
+    -------
+    PilResult
+        Both runs and the ``pil`` block of summary.json.
+    """
+    if law.design is not design:
+        raise ValueError("run_pil(): the law was derived from another design")
+    if getattr(design, "leader_input", False) or getattr(getattr(design, "leader", None), "kind", None) == "input":
+        raise SpecError("synth pil supports an expression leader (leader: <expr of t>) only, not leader: input",
+                        path=design.source, field="leader")
+    o = options
+    o.sim_options(None).check_design(design)
+    mask = o.agent_mask(design)
+    names = [a.name for a in design.agents]
+    host_c = CBackend(law, precision=o.precision)
+    with tempfile.TemporaryDirectory(prefix="synth-pil-") as tmp:
+        image = build_image(law, o.precision, Path(tmp), fault_at=o.fault_at, hang_at=o.hang_at)
+        wall = time.perf_counter()
+        with PilTarget(image, timeout=o.timeout) as target:
+            pil_be = PilBackend(host_c, target, mask)
+            pil_res = _run.simulate(design, law, o.sim_options(pil_be))
+        pil_wall = time.perf_counter() - wall
+    host_be = HostBackend(host_c)
+    wall = time.perf_counter()
+    host_res = _run.simulate(design, law, o.sim_options(host_be))
+    host_wall = time.perf_counter() - wall
+    p_cases, h_cases = pil_be.log.cases(), host_be.log.cases()
+    cases = {}
+    for c, p, h in zip(pil_res.cases, p_cases, h_cases):
+        simulated = float(p["t"][-1] + o.sample_period) if len(p["t"]) else 0.0
+        cases[c.case] = {
+            "agreement": _agreement(names, mask, law, p, h),
+            "worst_funnel_ratio": {nm: {"zeta_filter": float(np.max(np.abs(p["zeta_filter"][:, i]))),
+                                        "zeta_track": float(np.max(np.abs(p["zeta_track"][:, i])))}
+                                   for i, nm in enumerate(names)} if len(p["t"]) else {},
+            "instructions_per_step": _cost(names, mask, p),
+            "failure": c.failure.message if c.failure is not None else None,
+            "simulated_s": simulated,
+        }
+    block = {"pil": {
+        "target": "qemu-system-arm -M mps2-an386 (Cortex-M4F), -icount shift=0",
+        "precision": o.precision, "sample_period": o.sample_period,
+        "agents_on_target": [nm for nm, m in zip(names, mask) if m],
+        "cost_unit": (f"instructions (QEMU counts one per virtual ns; SysTick at {25} MHz resolves "
+                      f"{INSTRUCTIONS_PER_TICK} instructions), not cycles"),
+        "wall_s": {"pil": pil_wall, "host": host_wall},
+        "cases": cases}}
+    if o.out is not None:
+        def extra(folder: Path) -> None:
+            for c, p, h in zip(pil_res.cases, p_cases, h_cases):
+                _u_figure(names, p, h, folder / f"{c.case}_pil_u.png")
+        write_results(pil_res, o.out, extra=block, extra_files=extra)
+    return PilResult(pil=pil_res, host=host_res, block=block)
