@@ -6,6 +6,8 @@
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
                    [--quiet] [--sample-period Ts] [--max-steps N]
     synth bounds   --plant P [--order N]
+    synth pil      --plant P [--case C|all] --sample-period Ts [--precision float|double]
+                   [--agents all|NAME,...] [--horizon T] [--out DIR] [--quiet]
 
 Every :class:`synth.errors.SynthError` becomes a one-line message on stderr and exit code 2.
 """
@@ -23,7 +25,7 @@ from pathlib import Path
 from synth.errors import SynthError
 from synth.version import __version__
 
-COMMANDS = ("generate", "report", "eval", "simulate", "bounds")
+COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "pil")
 
 
 def _plant_args(p: argparse.ArgumentParser) -> None:
@@ -83,6 +85,19 @@ def _parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bounds", help="print the guaranteed bounds of Proposition 1")
     _plant_args(b)
+
+    pl = sub.add_parser("pil", help="processor-in-the-loop: the agents' step() on an emulated Cortex-M4 (QEMU)")
+    _plant_args(pl)
+    pl.add_argument("--case", default="all", metavar="C|all", help="the simulation case, or all (default: all)")
+    pl.add_argument("--sample-period", type=float, required=True, metavar="Ts", help="the controllers' period")
+    pl.add_argument("--precision", choices=("float", "double"), default="float",
+                    help="the generated package's real type (default: float)")
+    pl.add_argument("--agents", default="all", metavar="all|NAME,...",
+                    help="the agents that run on the target; the rest run on the host (default: all)")
+    pl.add_argument("--horizon", type=float, default=None, metavar="T",
+                    help="simulated time (default: the spec's simulation.horizon)")
+    pl.add_argument("--out", type=Path, default=None, help="results folder (default results/<plant name>_pil)")
+    pl.add_argument("--quiet", action="store_true", help="no progress bar")
     return top
 
 
@@ -135,8 +150,22 @@ def _bounds(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pil(args: argparse.Namespace) -> int:
+    from synth.pil import pil
+    from synth.pil.report import format_pil
+    spec = _load(args)
+    out = args.out if args.out is not None else Path("results") / f"{spec.name}_pil"
+    result = pil(spec, args.sample_period, case=args.case, order=args.order, precision=args.precision,
+                 agents=args.agents, horizon=args.horizon, out=out, quiet=args.quiet)
+    print(format_pil(result))
+    for line in result.pil.messages():
+        print(f"synth: {line}", file=sys.stderr)
+    return result.pil.exit_status
+
+
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
+    "pil": _pil,
 }
 
 
