@@ -17,7 +17,7 @@ import numpy as np
 
 from synth.errors import SpecError
 from synth.law.backstepping import DerivedLaw
-from synth.pil.build import build_image
+from synth.pil.build import ARM_CC, QEMU, build_image, require_tool
 from synth.pil.run import INSTRUCTIONS_PER_TICK, HostBackend, PilBackend, PilTarget
 from synth.simulate import run as _run
 from synth.simulate.adapters.c_runtime import CBackend
@@ -184,6 +184,8 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
         raise SpecError("synth pil supports an expression leader (leader: <expr of t>) only, not leader: input",
                         path=design.source, field="leader")
     o = options
+    for tool in (ARM_CC, QEMU):                     # before anything is built or run
+        require_tool(tool)
     o.sim_options(None).check_design(design)
     mask = o.agent_mask(design)
     names = [a.name for a in design.agents]

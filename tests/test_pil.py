@@ -1,0 +1,165 @@
+"""`synth pil` (issue 10): every agent's step() on an emulated Cortex-M4F (QEMU mps2-an386),
+in lock step with the host's plants, compared with the host build of the same precision.
+
+Agreement bound. The float PIL run is not bit-identical with the host float run, and should
+not be expected to be: the generated code has no fused multiply-add on either side
+(-std=c99 keeps -ffp-contract=off; the Cortex-M4 code uses only the unfused vmla/vmls), but
+sinf, cosf, expf and logf come from newlib on the target and from glibc on the host, and
+the two differ by one ulp on roughly 7-10 % of arguments (measured over 20000 points in
+[-10, 10]). Those single-ulp differences enter the loop through u and are carried by the
+states. Measured on the paper's case1 at Ts = 2e-5 s over 1000 samples (0.02 s): the
+largest |u_PIL - u_host| relative to the host's peak |u| is 2.4e-7 (two float ulps), the
+largest relative state difference 4e-8. The bounds below (1e-5 for u, 1e-6 for the states)
+leave a factor of about 40 for other compiler versions and still catch a real defect (a
+wrong argument order or a truncated real gives differences of order 1).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from synth.cli import main
+from synth.errors import SynthError
+from synth.pil import pil
+from synth.pil.protocol import decode_reply, encode_sample
+from synth.pil.run import PilTargetError
+
+SPEC = Path(__file__).resolve().parent.parent / "specs" / "paper.yaml"
+TS = 2e-5
+U_REL_BOUND = 1e-5
+STATE_REL_BOUND = 1e-6
+
+needs_tools = pytest.mark.skipif(
+    shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-system-arm") is None,
+    reason="arm-none-eabi-gcc (Debian: gcc-arm-none-eabi) or qemu-system-arm (Debian: qemu-system-arm) "
+           "not on PATH; .ci/run installs both")
+
+
+def _qemu_children() -> list[int]:
+    """The pids of this process's children that are (or were, as zombies) QEMU."""
+    me, found = os.getpid(), []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        name = stat[stat.index("(") + 1:stat.rindex(")")]
+        ppid = int(stat[stat.rindex(")") + 2:].split()[1])
+        if ppid == me and name.startswith("qemu-system"):
+            found.append(int(d.name))
+    return found
+
+
+# ----------------------------------------------------------------------------- protocol
+
+def test_protocol_carries_the_exact_bits() -> None:
+    vals = np.array([0.1, -0.0, 1e-40, 3.4e38, -2.5, np.float32(1) / 3])
+    for precision, real in (("float", np.float32), ("double", np.float64)):
+        x = vals[:4].reshape(2, 2)
+        line = encode_sample(precision, 0.5, 2e-5, x, -x, np.array([[1.0], [2.0]]), np.array([3.0, 4.0]))
+        fields = line.decode().split()
+        assert fields[0] == "S" and len(fields) == 1 + 2 + 2 * 6
+        width = 8 if precision == "float" else 16
+        assert all(len(f) == width for f in fields[1:])
+        # a reply in the target's format, built from the same bit patterns
+        # (u, yhat, theta_hat, chi, zeta_filter, zeta_track) = (x1, yhat, theta_hat, chi, x2, t)
+        body = []
+        for i in range(2):
+            x1, x2, yh1, yh2, th, chi = fields[3 + 6 * i:3 + 6 * i + 6]
+            body.append(f"0 40 {x1} {yh1} {yh2} {th} {chi} {x2} {fields[1]}")
+        r = decode_reply(precision, "R " + " ".join(body), 2, 2, 1)
+        assert r.u.tolist() == [float(real(v)) for v in (vals[0], vals[2])]
+        assert r.yhat.tolist() == [[float(-real(v)) for v in x[i]] for i in range(2)]
+        assert np.signbit(r.zeta_filter[0]) and r.zeta_filter[0] == 0.0   # -0.0 survives as -0.0
+        assert r.zeta_track.tolist() == [0.5, 0.5]
+        assert r.chi.tolist() == [3.0, 4.0] and r.ticks.tolist() == [40, 40]
+    with pytest.raises(ValueError):
+        decode_reply("float", "R 0 1 2", 2, 2, 1)
+
+
+# ----------------------------------------------------------------------------- the target
+
+@needs_tools
+def test_pil_cli_matches_the_host_float_run(tmp_path: Path) -> None:
+    out = tmp_path / "pil"
+    rc = main(["pil", "--plant", str(SPEC), "--case", "case1", "--sample-period", str(TS), "--horizon", "0.02",
+               "--out", str(out), "--quiet"])
+    assert rc == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert (out / "case1_pil_u.png").stat().st_size > 10000 and (out / "case1.npz").exists()
+    block = summary["pil"]
+    assert block["precision"] == "float" and block["sample_period"] == TS
+    c = block["cases"]["case1"]
+    a = c["agreement"]
+    assert c["failure"] is None and a["samples_compared"] == 1000
+    for name, v in a["agents"].items():
+        assert v["on_target"]
+        assert v["u"]["rel"] <= U_REL_BOUND, (name, v["u"])
+        for sig, d in v.items():
+            if isinstance(d, dict) and sig != "u":
+                assert d["rel"] <= STATE_REL_BOUND, (name, sig, d)
+        f = c["worst_funnel_ratio"][name]
+        assert 0 < f["zeta_filter"] < 1 and 0 < f["zeta_track"] < 1
+        cost = c["instructions_per_step"][name]
+        # One RK4 step: four filter and control evaluations with expf/logf/sinf: thousands of
+        # instructions; SysTick resolves 40.
+        assert 1000 < cost["min"] <= cost["median"] <= cost["max"] < 100000
+        assert cost["min"] % 40 == 0
+    assert not _qemu_children()
+
+
+@needs_tools
+def test_agents_left_on_the_host_follow_the_host_exactly() -> None:
+    # Nobody hears agent1, so with only agent1 on the target agents 2..4 must be bit-identical.
+    r = pil(SPEC, TS, case="case1", horizon=0.002, agents="agent1")
+    c = r.block["pil"]["cases"]["case1"]
+    assert list(c["instructions_per_step"]) == ["agent1"]
+    ag = c["agreement"]["agents"]
+    assert ag["agent1"]["on_target"] and not ag["agent2"]["on_target"]
+    assert all(ag[n]["bit_identical"] for n in ("agent2", "agent3", "agent4"))
+    with pytest.raises(SynthError, match="--agents"):
+        pil(SPEC, TS, case="case1", horizon=0.002, agents="agent9")
+
+
+@needs_tools
+def test_a_non_ok_status_is_reported_like_a_host_failure() -> None:
+    # Ts = 0.05 s is far too long for this loop: the host build and the target both stop
+    # at the same sample, same agent, same status.
+    r = pil(SPEC, 0.05, case="case1", horizon=1.0)
+    fp, fh = r.pil.cases[0].failure, r.host.cases[0].failure
+    assert fp is not None and fh is not None
+    assert (fp.kind, fp.agent, fp.time) == (fh.kind, fh.agent, fh.time) == ("funnel left", "agent4", pytest.approx(0.15))
+    assert r.pil.exit_status != 0
+    assert not _qemu_children()
+
+
+@needs_tools
+def test_a_hard_fault_is_reported_not_hung() -> None:
+    with pytest.raises(PilTargetError, match=r"hard fault at sample 5 \(t = 0\.0001 s\).*last status: ok at t = 8e-05"):
+        pil(SPEC, TS, case="case1", horizon=0.002, fault_at=5, timeout=5.0)
+    assert not _qemu_children()
+
+
+@needs_tools
+def test_a_hung_target_is_detected_by_the_timeout() -> None:
+    with pytest.raises(PilTargetError, match=r"stopped answering at sample 3 .*within 1 s.*last status: ok"):
+        pil(SPEC, TS, case="case1", horizon=0.002, hang_at=3, timeout=1.0)
+    assert not _qemu_children()
+
+
+def test_missing_tools_name_the_debian_package(monkeypatch, capsys, tmp_path: Path) -> None:
+    monkeypatch.setenv("PATH", str(tmp_path))           # neither the cross compiler nor QEMU
+    rc = main(["pil", "--plant", str(SPEC), "--case", "case1", "--sample-period", "2e-5", "--horizon", "0.002",
+               "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "\n" not in err
+    assert "arm-none-eabi-gcc" in err and "apt-get install gcc-arm-none-eabi" in err
+    assert not (tmp_path / "o").exists()
