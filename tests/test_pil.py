@@ -136,7 +136,8 @@ def test_a_non_ok_status_is_reported_like_a_host_failure() -> None:
     r = pil(SPEC, 0.05, case="case1", horizon=1.0)
     fp, fh = r.pil.cases[0].failure, r.host.cases[0].failure
     assert fp is not None and fh is not None
-    assert (fp.kind, fp.agent, fp.time) == (fh.kind, fh.agent, fh.time) == ("funnel left", "agent4", pytest.approx(0.15))
+    assert (fp.kind, fp.agent, fp.time) == (fh.kind, fh.agent, fh.time)
+    assert (fp.kind, fp.agent, fp.time) == ("funnel left", "agent4", pytest.approx(0.15))
     assert r.pil.exit_status != 0
     assert not _qemu_children()
 

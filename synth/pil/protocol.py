@@ -25,7 +25,7 @@ def encode_sample(precision: str, t: float, dt: float, x: np.ndarray, yhat: np.n
     rows = np.concatenate([np.asarray(x, float).reshape(N, -1), np.asarray(yhat, float).reshape(N, -1),
                            np.asarray(theta_hat, float).reshape(N, -1), np.asarray(chi, float).reshape(N, 1)],
                           axis=1).ravel()
-    vals = np.concatenate([[t, dt], rows]).astype(real).view(uint)
+    vals: np.ndarray = np.concatenate([[t, dt], rows]).astype(real).view(uint)
     return ("S " + " ".join(f"{int(v):0{digits}x}" for v in vals) + "\n").encode("ascii")
 
 

@@ -110,7 +110,7 @@ def _max_diff(a: np.ndarray, b: np.ndarray) -> dict:
 
 def _agreement(names, mask, law: DerivedLaw, p: dict, h: dict) -> dict:
     K = min(len(p["t"]), len(h["t"]))
-    per = {}
+    per: dict[str, dict] = {}
     for i, nm in enumerate(names):
         d = law.agents[i].d
         sig = {"u": (p["u"][:K, i], h["u"][:K, i])}
@@ -120,9 +120,10 @@ def _agreement(names, mask, law: DerivedLaw, p: dict, h: dict) -> dict:
         for k in range(d):
             sig[f"theta_hat{k + 1}"] = (p["theta_hat"][:K, i, k], h["theta_hat"][:K, i, k])
         sig["chi"] = (p["chi"][:K, i], h["chi"][:K, i])
-        per[nm] = {s: _max_diff(a, b) for s, (a, b) in sig.items()}
-        per[nm]["on_target"] = bool(mask[i])
-        per[nm]["bit_identical"] = all(np.array_equal(a, b) for a, b in sig.values())
+        row: dict = {s: _max_diff(a, b) for s, (a, b) in sig.items()}
+        row["on_target"] = bool(mask[i])
+        row["bit_identical"] = all(np.array_equal(a, b) for a, b in sig.values())
+        per[nm] = row
     return {"samples_compared": K, "agents": per,
             "bit_identical": all(v["bit_identical"] for v in per.values()),
             "max_abs_u": max(v["u"]["abs"] for v in per.values()),
