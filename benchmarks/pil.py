@@ -45,7 +45,11 @@ DRIVER = r"""
 #include <stdio.h>
 #include <time.h>
 #include "{name}.h"
-static double now(void) {{ struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); return ts.tv_sec * 1e9 + ts.tv_nsec; }}
+static double now(void) {{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec * 1e9 + ts.tv_nsec;
+}}
 int main(void) {{
     static const {name}_real x[{N}][{n}] = {x};
     static const {name}_real yh[{N}][{n}] = {yh};
