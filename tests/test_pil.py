@@ -19,6 +19,10 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -41,9 +45,9 @@ needs_tools = pytest.mark.skipif(
            "not on PATH; .ci/run installs both")
 
 
-def _qemu_children() -> list[int]:
-    """The pids of this process's children that are (or were, as zombies) QEMU."""
-    me, found = os.getpid(), []
+def _qemu_children(parent: int | None = None) -> list[int]:
+    """The pids of this process's (or ``parent``'s) children that are, or were as zombies, QEMU."""
+    me, found = os.getpid() if parent is None else parent, []
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
             continue
@@ -163,4 +167,55 @@ def test_missing_tools_name_the_debian_package(monkeypatch, capsys, tmp_path: Pa
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "\n" not in err
     assert "arm-none-eabi-gcc" in err and "apt-get install gcc-arm-none-eabi" in err
+    assert not (tmp_path / "o").exists()
+
+
+@needs_tools
+def test_the_harness_serves_a_spec_without_edges(tmp_path: Path) -> None:
+    # One pinned agent, no neighbours (no y_nbr, no copy of the network's states), d = 2.
+    from synth.law.backstepping import derive
+    from synth.pil.build import build_image
+    from synth.pil.run import PilTarget
+    from synth.simulate.adapters.c_runtime import CBackend
+    from synth.spec.model import as_design
+    law = derive(as_design(SPEC.parent / "bench_chain.yaml", 2))
+    image = build_image(law, "float", tmp_path)
+    yh, th, chi = np.array([[0.0, 1.0]]), np.array([[0.2, -0.1]]), np.array([0.1])
+    x = yh + 0.005
+    with PilTarget(image, timeout=5.0) as target:
+        r = target.step(0.0, TS, x, yh, th, chi)
+    h = CBackend(law, precision="float").step_network(0.0, TS, x, yh, th, chi)
+    assert r.status.tolist() == [0] and int(h[0][0]) == 0
+    assert r.ticks[0] > 0
+    np.testing.assert_allclose(r.u, h[1], rtol=1e-5)
+    np.testing.assert_allclose(r.theta_hat, h[3], rtol=1e-5, atol=1e-12)
+    assert not _qemu_children()
+
+
+@needs_tools
+@pytest.mark.skipif(not (Path(sys.executable).parent / "synth").exists(), reason="no synth console script")
+def test_sigint_ends_qemu_too(tmp_path: Path) -> None:
+    # SIGINT to synth alone (QEMU does not get it, as when synth runs under another
+    # supervisor): synth must end its QEMU child itself, exit 130 with one line.
+    proc = subprocess.Popen([str(Path(sys.executable).parent / "synth"), "pil", "--plant", str(SPEC),
+                             "--case", "case1", "--sample-period", str(TS), "--horizon", "5",
+                             "--out", str(tmp_path / "o"), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        qemu: list[int] = []
+        deadline = time.monotonic() + 120
+        while not qemu and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+            qemu = _qemu_children(proc.pid)
+        assert qemu, "QEMU never started"
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130 and err == "synth: interrupted\n", (proc.returncode, err)
+    for pid in qemu:
+        assert not Path(f"/proc/{pid}").exists(), f"QEMU {pid} outlived synth"
     assert not (tmp_path / "o").exists()
