@@ -32,60 +32,27 @@ from math import comb
 import numpy as np
 import sympy as sp
 
-from synth.errors import SynthError
+from synth.law.sympy_common import (
+    MAX_SYMPY_ORDER,
+    SympyOrderError,
+    SympySymbols,
+    check_order,
+    dot,
+    make_symbols,
+    matvec,
+    number,
+    performance_t,
+    phi_exprs,
+)
+from synth.law.sympy_structured import Definition, StructuredLaw, base_latex_names, expand_structured, structured_law
 from synth.spec import expr as ex
 from synth.spec.model import Agent, Design
 
-MAX_SYMPY_ORDER = 3
-
-
-class SympyOrderError(SynthError, ValueError):
-    """The SymPy derivation was asked for an order it is not meant for (n > 3)."""
-
-
-# ----------------------------------------------------------------------------- symbols
-
-@dataclass(frozen=True)
-class SympySymbols:
-    """The free symbols of one agent's law.
-
-    ``yhat[m]`` is yhat_i^(m); ``y_nbr[s][m]`` is yhat_j^(m) of the s-th in-neighbour;
-    ``beta[j]`` is beta_2^(j), an independent input of the raw law.
-    """
-    t: sp.Symbol
-    x: tuple[sp.Symbol, ...]
-    yhat: tuple[sp.Symbol, ...]
-    y_nbr: tuple[tuple[sp.Symbol, ...], ...]
-    theta_hat: tuple[sp.Symbol, ...]
-    chi: sp.Symbol
-    nu: sp.Symbol
-    beta: tuple[sp.Symbol, ...]
-
-
-def make_symbols(n: int, d: int, m: int) -> SympySymbols:
-    """The base symbols of an agent of order n with d parameters and m in-neighbours."""
-    real = {"real": True}
-    return SympySymbols(
-        t=sp.Symbol("t", **real),
-        x=tuple(sp.Symbol(f"x{k}", **real) for k in range(1, n + 1)),
-        yhat=tuple(sp.Symbol(f"yhat{k}", **real) for k in range(n)),
-        y_nbr=tuple(tuple(sp.Symbol(f"ynbr{s}_{k}", **real) for k in range(n)) for s in range(m)),
-        theta_hat=tuple(sp.Symbol(f"theta_hat{l}", **real) for l in range(1, d + 1)),
-        chi=sp.Symbol("chi", **real),
-        nu=sp.Symbol("nu", **real),
-        beta=tuple(sp.Symbol(f"beta{j}", **real) for j in range(n + 1)),
-    )
-
-
-def number(v: float) -> sp.Expr:
-    """A spec number as SymPy: integers stay exact so that the report reads 4, not 4.0."""
-    return sp.Integer(int(v)) if float(v).is_integer() else sp.Float(v)
-
-
-def performance_t(p0: float, pinf: float, iota: float, t: sp.Symbol, count: int) -> tuple[sp.Expr, ...]:
-    """p(t), p'(t), ..., p^(count-1)(t) of p(t) = (p0 - pinf) exp(-iota t) + pinf, in closed form."""
-    decay = number(p0 - pinf) * sp.exp(-number(iota) * t)
-    return tuple(decay * (-number(iota)) ** j + (number(pinf) if j == 0 else 0) for j in range(count))
+__all__ = [
+    "MAX_SYMPY_ORDER", "Definition", "RawTracking", "StructuredLaw", "SympyAgentLaw", "SympyOrderError",
+    "SympySymbols", "base_latex_names", "derive_sympy", "derive_sympy_agent", "expand_structured",
+    "filter_law", "make_symbols", "number", "performance_t", "structured_law",
+]
 
 
 # ----------------------------------------------------------------------------- records
@@ -167,30 +134,12 @@ class RawTracking:
     ubar: sp.Expr
 
 
-def _check_order(n: int) -> None:
-    if n > MAX_SYMPY_ORDER:
-        raise SympyOrderError(f"the SymPy derivation is for cross-checks at n <= {MAX_SYMPY_ORDER}; "
-                              f"n = {n} is too large for it (use synth.derive, which handles any n)")
-
-
-def _phi(agent: Agent, s: SympySymbols) -> list[list[sp.Expr]]:
-    env = {f"x{k + 1}": s.x[k] for k in range(len(s.x))}
-    return [[ex.to_sympy(p, env) for p in row] for row in agent.phi]
-
-
-def _dot(a: Sequence, b: Sequence) -> sp.Expr:
-    return sp.Add(*[p * q for p, q in zip(a, b)])
-
-
-def _matvec(G: Sequence[Sequence], v: Sequence) -> list[sp.Expr]:
-    return [_dot(row, v) for row in G]
-
 
 # ----------------------------------------------------------------------------- explicit derivation
 
 def _raw_tracking(agent: Agent, n: int, s: SympySymbols) -> RawTracking:
     """Table I (corrected), one explicit expression per quantity, partials by sympy.diff."""
-    phi = _phi(agent, s)
+    phi = phi_exprs(agent, s)
     c = [number(v) for v in agent.c]
     G = [[number(v) for v in row] for row in agent.gamma]
     x, yh, beta, th = s.x, s.yhat, s.beta, s.theta_hat
@@ -198,7 +147,7 @@ def _raw_tracking(agent: Agent, n: int, s: SympySymbols) -> RawTracking:
     zeta = (x[0] - yh[0]) / beta[0]
     e = [sp.log((1 + zeta) / (1 - zeta))]
     mu = 2 / (beta[0] * (1 - zeta ** 2))
-    alpha = [-c[0] * e[0] / mu - _dot(th, phi[0]) + zeta * beta[1]]
+    alpha = [-c[0] * e[0] / mu - dot(th, phi[0]) + zeta * beta[1]]
     omega = [tuple(phi[0])]
     tau = [tuple(mu * e[0] * p for p in phi[0])]
     dalpha_dth: list[list[sp.Expr]] = []      # d alpha_j / d thhat, j = 1, 2, ...
@@ -213,20 +162,20 @@ def _raw_tracking(agent: Agent, n: int, s: SympySymbols) -> RawTracking:
         e_k = x[k - 1] - a - yh[k - 1]
         om = [phi[k - 1][l] - sp.Add(*[da_dx[j] * phi[j][l] for j in range(k - 1)]) for l in range(agent.d)]
         tau_k = [tau[-1][l] + om[l] * e_k for l in range(agent.d)]
-        known = (_dot(da_dx, x[1:k]) + _dot(da_dy, yh[1:k]) + _dot(da_db, beta[1:k + 1]))
+        known = (dot(da_dx, x[1:k]) + dot(da_dy, yh[1:k]) + dot(da_db, beta[1:k + 1]))
         couple = mu * e[0] if k == 2 else e[k - 2]
-        G_om = _matvec(G, om)
-        cross = sp.Add(*[_dot(dalpha_dth[j - 2], G_om) * e_j
+        G_om = matvec(G, om)
+        cross = sp.Add(*[dot(dalpha_dth[j - 2], G_om) * e_j
                          for j, e_j in zip(range(2, k), e[1:k - 1])])
-        adapt = _dot(da_dth, _matvec(G, tau_k))
+        adapt = dot(da_dth, matvec(G, tau_k))
         e.append(e_k)
         omega.append(tuple(om))
         tau.append(tuple(tau_k))
         if k < n:
-            alpha.append(-c[k - 1] * e_k - couple - _dot(th, om) + known + adapt + cross)
+            alpha.append(-c[k - 1] * e_k - couple - dot(th, om) + known + adapt + cross)
         else:
             # The last step: ubar plays -alpha_n, and the cross term flips sign with it.
-            ubar = c[k - 1] * e_k + couple + _dot(th, om) - known - adapt - cross - s.nu
+            ubar = c[k - 1] * e_k + couple + dot(th, om) - known - adapt - cross - s.nu
             alpha.append(-ubar - s.nu)
     if n == 1:
         ubar = -alpha[0] - s.nu
@@ -270,7 +219,7 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     ubar = T(raw.ubar)
     e = tuple(T(v) for v in raw.e)
     chi_dot = (T(raw.mu) * e[0] if n == 1 else e[-1]) * ubar
-    thd = tuple(T(v) for v in _matvec(G, raw.tau[-1]))
+    thd = tuple(T(v) for v in matvec(G, raw.tau[-1]))
     alpha = tuple(T(v) for v in raw.alpha[:-1])
     zeta = T(raw.zeta)
     u = N * ubar
@@ -312,233 +261,15 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
 
 def derive_sympy(design: Design) -> tuple[SympyAgentLaw, ...]:
     """Derive every agent's law in SymPy (n <= 3 only; see :class:`SympyOrderError`)."""
-    _check_order(design.n)
+    check_order(design.n)
     return tuple(_agent_law(design, a) for a in design.agents)
 
 
 def derive_sympy_agent(design: Design, agent: int) -> SympyAgentLaw:
     """The SymPy law of one agent (0-based ``agent``), without deriving the others."""
-    _check_order(design.n)
+    check_order(design.n)
     if not 0 <= agent < design.N:
         raise IndexError(f"agent index {agent} is out of range 0..{design.N - 1}")
     return _agent_law(design, design.agents[agent])
 
 
-# ----------------------------------------------------------------------------- structured derivation
-
-@dataclass(frozen=True)
-class Definition:
-    """One named quantity of the structured law: ``symbol = expr``.
-
-    ``expr`` may use the base symbols and the symbols of earlier definitions. ``kind`` says
-    what it is (zeta, e, mu, alpha, partial, omega, tau, ubar, ...), ``step`` the backstepping
-    step it belongs to (0 for the filter).
-    """
-    symbol: sp.Symbol
-    expr: sp.Expr
-    kind: str
-    step: int
-    latex_name: str
-    vector: str = ""            # LaTeX of the whole vector when this is one of its d components
-    component: int = 0          # 1-based component index within ``vector``
-    terms: tuple = ()           # the summands of expr in the paper's order, for printing
-
-
-@dataclass(frozen=True)
-class StructuredLaw:
-    """One agent's tracking law with its intermediate quantities kept as named symbols."""
-    agent: Agent
-    n: int
-    symbols: SympySymbols
-    definitions: tuple[Definition, ...]
-    names: dict                          # Symbol -> LaTeX, for sympy.latex(symbol_names=...)
-    ubar: sp.Symbol
-    tau_n: tuple[sp.Symbol, ...]
-
-
-def base_latex_names(s: SympySymbols, i: int, neighbors: Sequence[int]) -> dict:
-    """LaTeX names of the base symbols of agent i (1-based), in the paper's notation."""
-    names = {s.t: "t", s.chi: rf"\chi_{{{i}}}", s.nu: rf"\nu_{{{i}}}"}
-    for k, v in enumerate(s.x, 1):
-        names[v] = rf"x_{{{i},{k}}}"
-    for m, v in enumerate(s.yhat):
-        names[v] = _yhat_latex(i, m)
-    for slot, row in enumerate(s.y_nbr):
-        for m, v in enumerate(row):
-            names[v] = _yhat_latex(neighbors[slot] + 1, m)
-    d = len(s.theta_hat)
-    for l, v in enumerate(s.theta_hat, 1):
-        names[v] = rf"\hat{{\theta}}_{{{i}}}" if d == 1 else rf"\hat{{\theta}}_{{{i},{l}}}"
-    for j, v in enumerate(s.beta):
-        names[v] = r"\beta_{2}" if j == 0 else r"\dot{\beta}_{2}" if j == 1 else \
-            r"\ddot{\beta}_{2}" if j == 2 else rf"\beta_{{2}}^{{({j})}}"
-    return names
-
-
-def _yhat_latex(i: int, m: int) -> str:
-    return {0: rf"\hat{{y}}_{{{i}}}", 1: rf"\dot{{\hat{{y}}}}_{{{i}}}",
-            2: rf"\ddot{{\hat{{y}}}}_{{{i}}}"}.get(m, rf"\hat{{y}}_{{{i}}}^{{({m})}}")
-
-
-class _ChainRule:
-    """Total partial derivatives through named intermediate symbols, by the chain rule."""
-
-    def __init__(self, hook: Callable | None = None) -> None:
-        self.defs: dict = {}
-        self.local: dict = {}       # q -> {symbol: d def(q)/d symbol}, written in named symbols
-        self.cache: dict = {}
-        # hook(q, v, dq/dv) may replace a derivative by a named symbol (second partials)
-        self.hook = hook or (lambda q, v, expr: expr)
-
-    def name(self, sym: sp.Symbol, expr: sp.Expr, local: dict | None = None) -> sp.Symbol:
-        self.defs[sym] = expr
-        self.local[sym] = local or {}
-        return sym
-
-    def d(self, F: sp.Expr, v: sp.Symbol, local: dict | None = None) -> sp.Expr:
-        """dF/dv with every named symbol q in F contributing (dF/dq)(dq/dv).
-
-        ``local`` overrides the explicit partials of F by shorter equal forms
-        (such as de_1/dzeta = beta mu), so that the printed law stays readable.
-        """
-        local = local or {}
-        out = local[v] if v in local else sp.diff(F, v)
-        for q in F.free_symbols:
-            if q in self.defs:
-                dq = self.dq(q, v)
-                if dq != 0:
-                    out += (local[q] if q in local else sp.diff(F, q)) * dq
-        return out
-
-    def dq(self, q: sp.Symbol, v: sp.Symbol) -> sp.Expr:
-        key = (q, v)
-        if key not in self.cache:
-            self.cache[key] = self.hook(q, v, self.d(self.defs[q], v, self.local[q]))
-        return self.cache[key]
-
-
-def structured_law(design: Design, agent: Agent) -> StructuredLaw:
-    """The tracking law of ``agent`` step by step, with named intermediates (n <= 3).
-
-    The partials of alpha_{k-1} are named symbols whose definitions are computed by the
-    chain rule through zeta, e_1, mu, e_k, omega_k and tau_k, so no expression is
-    expanded more than one step deep.
-    """
-    n, d, i = design.n, agent.d, agent.index + 1
-    _check_order(n)
-    s = make_symbols(n, d, len(agent.neighbors))
-    names = base_latex_names(s, i, [j for j, _ in agent.neighbors])
-    phi = _phi(agent, s)
-    c = [number(v) for v in agent.c]
-    G = [[number(v) for v in row] for row in agent.gamma]
-    x, yh, beta, th = s.x, s.yhat, s.beta, s.theta_hat
-    defs: list[Definition] = []
-    partial_of: dict = {}           # symbol of d alpha_j/d a -> (j, a)
-    second: dict = {}               # (j, {a, b}) -> symbol of d^2 alpha_j/(d a d b)
-
-    def second_partial(q, v, expr):
-        """Name d^2 alpha_j/(d a d v) when the chain rule needs it, so step 3 stays readable."""
-        if q not in partial_of or expr == 0 or expr.is_Atom:
-            return expr
-        j, a_var = partial_of[q]
-        key = (j, frozenset((a_var, v)))
-        if key not in second:
-            an, va, vv = rf"\alpha_{{{i},{j}}}", names[a_var], names[v]
-            den = rf"\partial {va}^{{2}}" if a_var == v else rf"\partial {va} \, \partial {vv}"
-            second[key] = named(f"d2alpha_{j}_d{a_var.name}_d{v.name}",
-                                rf"\frac{{\partial^{{2}} {an}}}{{{den}}}", _tidy(expr), "partial2", j + 2)
-        return second[key]
-
-    cr = _ChainRule(second_partial)
-
-    def named(label: str, latex: str, expr, kind: str, step: int, local: dict | None = None,
-              vector: str = "", component: int = 0, terms: Sequence = ()) -> sp.Symbol:
-        sym = sp.Symbol(label, real=True)
-        if terms:
-            terms = tuple(t for t in terms if t != 0)
-            expr = sp.Add(*terms)
-        cr.name(sym, expr, local)
-        names[sym] = latex
-        defs.append(Definition(sym, expr, kind, step, latex, vector, component, tuple(terms)))
-        return sym
-
-    def vec(label: str, index: str, exprs, kind: str, step: int) -> tuple[sp.Symbol, ...]:
-        """A d-vector quantity such as omega_{i,k}: one symbol, or one per component.
-
-        An entry of ``exprs`` may be a list of summands, kept in that order for printing."""
-        whole = rf"\{kind}_{{{index}}}"
-        parts = [(None, list(v)) if isinstance(v, list) else (v, ()) for v in exprs]
-        if d == 1:
-            return (named(label, whole, parts[0][0], kind, step, terms=parts[0][1]),)
-        return tuple(named(f"{label}_{l}", rf"\{kind}_{{{index},{l}}}", ex_, kind, step, vector=whole,
-                           component=l, terms=tm) for l, (ex_, tm) in enumerate(parts, 1))
-
-    b0 = beta[0]
-    zeta = named("zeta", rf"\zeta_{{{i}}}", (x[0] - yh[0]) / b0, "zeta", 1)
-    cr.local[zeta] = {b0: -zeta / b0}
-    # The PPC transform's derivatives in its own terms: de_1/dzeta = 2/(1-zeta^2) = beta mu,
-    # dmu/dzeta = 4 zeta/(beta (1-zeta^2)^2) = beta zeta mu^2 and dmu/dbeta = -mu/beta.
-    e1 = named("e_1", rf"e_{{{i},1}}", sp.log((1 + zeta) / (1 - zeta)), "e", 1)
-    mu = named("mu", rf"\mu_{{{i}}}", 2 / (b0 * (1 - zeta ** 2)), "mu", 1)
-    cr.local[e1] = {zeta: b0 * mu}
-    cr.local[mu] = {zeta: b0 * zeta * mu ** 2, b0: -mu / b0}
-    e = [e1]
-    alpha = [named("alpha_1", rf"\alpha_{{{i},1}}", None, "alpha", 1,
-                   terms=[-c[0] * e1 / mu, *[-p * q for p, q in zip(th, phi[0])], zeta * beta[1]])]
-    omega = [tuple(phi[0])]
-    tau = [vec("tau_1", f"{i},1", [mu * e1 * p for p in phi[0]], "tau", 1)]
-    dth_syms: list[tuple[sp.Symbol, ...]] = []
-    ubar_sym = None
-    for k in range(2, n + 1):
-        a = alpha[-1]
-        an = rf"\alpha_{{{i},{k - 1}}}"
-
-        def partial(v, vname):
-            sym = named(f"d{a.name}_d{v.name}", rf"\frac{{\partial {an}}}{{\partial {vname}}}",
-                        _tidy(cr.d(cr.defs[a], v, cr.local[a])), "partial", k)
-            partial_of[sym] = (k - 1, v)
-            return sym
-        wrt_x = [partial(x[j], names[x[j]]) for j in range(k - 1)]
-        wrt_y = [partial(yh[j], names[yh[j]]) for j in range(k - 1)]
-        wrt_b = [partial(beta[j], names[beta[j]]) for j in range(k)]
-        wrt_th = [partial(v, names[v]) for v in th]
-        dth_syms.append(tuple(wrt_th))
-        e_k = named(f"e_{k}", rf"e_{{{i},{k}}}", None, "e", k, terms=[x[k - 1], -a, -yh[k - 1]])
-        om = vec(f"omega_{k}", f"{i},{k}",
-                 [[phi[k - 1][l], *[-wrt_x[j] * phi[j][l] for j in range(k - 1)]] for l in range(d)],
-                 "omega", k)
-        tau_k = vec(f"tau_{k}", f"{i},{k}", [[tau[-1][l], om[l] * e_k] for l in range(d)], "tau", k)
-        known = [p * q for p, q in zip([*wrt_x, *wrt_y, *wrt_b], [*x[1:k], *yh[1:k], *beta[1:k + 1]])]
-        couple = mu * e1 if k == 2 else e[-1]
-        G_om = _matvec(G, om)
-        cross = [p * q * e[j - 1] for j in range(2, k) for p, q in zip(dth_syms[j - 2], G_om)]
-        adapt = [p * q for p, q in zip(wrt_th, _matvec(G, tau_k))]
-        th_om = [p * q for p, q in zip(th, om)]
-        e.append(e_k)
-        omega.append(om)
-        tau.append(tau_k)
-        if k < n:
-            alpha.append(named(f"alpha_{k}", rf"\alpha_{{{i},{k}}}", None, "alpha", k,
-                               terms=[-c[k - 1] * e_k, -couple, *[-v for v in th_om], *known, *adapt, *cross]))
-        else:
-            ubar_sym = named("ubar", rf"\bar{{u}}_{{{i}}}", None, "ubar", k,
-                             terms=[c[k - 1] * e_k, couple, *th_om, *[-v for v in known],
-                                    *[-v for v in adapt], *[-v for v in cross], -s.nu])
-    if n == 1:
-        ubar_sym = named("ubar", rf"\bar{{u}}_{{{i}}}", None, "ubar", 1, terms=[-alpha[0], -s.nu])
-    return StructuredLaw(agent=agent, n=n, symbols=s, definitions=tuple(defs), names=names,
-                         ubar=ubar_sym, tau_n=tau[-1])
-
-
-def _tidy(expr: sp.Expr) -> sp.Expr:
-    """The shorter of an expression and its expansion (the chain rule leaves nested products)."""
-    expanded = sp.expand(expr)
-    return expanded if sp.count_ops(expanded) < sp.count_ops(expr) else expr
-
-
-def expand_structured(law: StructuredLaw, expr: sp.Expr) -> sp.Expr:
-    """Replace every named symbol in ``expr`` by its definition, down to the base symbols."""
-    full: dict = {}
-    for df in law.definitions:                 # definitions only use earlier ones
-        full[df.symbol] = df.expr.xreplace(full)
-    return expr.xreplace(full)

@@ -1,0 +1,143 @@
+"""The located checks every part of the spec parser shares.
+
+:class:`Ctx` carries the spec's file name so each check raises a :class:`SpecError` that names
+the file, the field and the YAML line; the rest are the identifier, order and strict-feedback
+checks used both when a spec is read and when it is fixed at an order.
+"""
+
+from __future__ import annotations
+
+import difflib
+import keyword
+import math
+import re
+from typing import Any
+
+from synth.errors import SpecError
+from synth.spec import expr as ex
+from synth.spec import names
+from synth.spec.records import MAX_MAGNITUDE, MAX_ORDER
+from synth.spec.yamlio import LineDict
+
+C_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")
+C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern
+float for goto if inline int long register restrict return short signed sizeof static struct switch
+typedef union unsigned void volatile while _Bool _Complex _Imaginary""".split())
+X_NAME = re.compile(r"^x([1-9][0-9]?)$")
+
+
+
+# ----------------------------------------------------------------------------- helpers
+
+class Ctx:
+    """Carries the file name so every check can raise a located SpecError."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def error(self, field: str, message: str, line: int | None = None) -> SpecError:
+        return SpecError(message, path=self.path, field=field, line=line)
+
+    def mapping(self, value: Any, field: str, line: int | None = None) -> LineDict:
+        if not isinstance(value, dict):
+            raise self.error(field, f"expected a mapping, got {kind(value)}", line)
+        return value if isinstance(value, LineDict) else LineDict(value)
+
+    def keys(self, m: LineDict, field: str, required: set[str], optional: set[str]) -> None:
+        for key in m:
+            if key not in required | optional:
+                known = sorted(required | optional)
+                close = difflib.get_close_matches(str(key), known, n=1)
+                guess = f"did you mean '{close[0]}'? " if close else ""
+                raise self.error(f"{field}.{key}" if field else str(key),
+                                 f"unknown key; {guess}expected one of: {', '.join(known)}", m.lines.get(key))
+        for key in sorted(required):
+            if key not in m:
+                raise self.error(f"{field}.{key}" if field else key, "is missing; this key is required", m.line)
+
+    def number(self, value: Any, field: str, line: int | None, *, positive: bool = False,
+               integer: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(field, f"expected a number, got {kind(value)}", line)
+        if integer and (not isinstance(value, int)):
+            raise self.error(field, f"expected an integer, got {value!r}", line)
+        try:
+            finite = math.isfinite(value) and abs(float(value)) <= MAX_MAGNITUDE
+        except OverflowError:           # an integer beyond double precision
+            finite = False
+        if not finite:
+            raise self.error(field, f"must be a finite number of magnitude at most {MAX_MAGNITUDE:g}", line)
+        if positive and value <= 0:
+            raise self.error(field, f"must be positive, got {value!r}", line)
+        return value
+
+    def vector(self, value: Any, field: str, line: int | None, *, length: int | None = None,
+               hint: str = "") -> tuple[float, ...]:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = [value]
+        if not isinstance(value, list):
+            raise self.error(field, f"expected a list of numbers, got {kind(value)}", line)
+        lines = getattr(value, "lines", [])
+        out = tuple(float(self.number(v, f"{field}[{i}]", lines[i] if i < len(lines) else line))
+                    for i, v in enumerate(value))
+        if length is not None and len(out) != length:
+            raise self.error(field, f"has {len(out)} entries; it needs {length}" + (f" ({hint})" if hint else ""),
+                             line)
+        return out
+
+
+def kind(value: Any) -> str:
+    for typ, word in ((bool, "a boolean"), (dict, "a mapping"), (list, "a list"), (str, "a string"),
+                      (int, "an integer"), (float, "a number")):
+        if isinstance(value, typ):
+            return word
+    return "nothing" if value is None else type(value).__name__
+
+
+def check_c_identifier(name: Any, field: str, ctx: Ctx, line: int | None) -> str:
+    """Refuse any name that could not be pasted into C as an identifier."""
+    if not isinstance(name, str) or not C_IDENT.match(name) or name in C_KEYWORDS \
+            or keyword.iskeyword(name) or name.startswith("__") or re.match(r"^_[A-Z]", name):
+        shown = repr(name) if not isinstance(name, str) or len(name) <= 40 else repr(name[:40] + "...")
+        raise ctx.error(field, f"{shown} is not a valid C identifier; use letters, digits and "
+                               "underscores (at most 32, not starting with a digit, not a C or Python keyword, "
+                               "not starting with __ or _ and a capital), e.g. paper_4agents", line)
+    return name
+
+
+def refuse_collision(name: str, field: str, ctx: Ctx, line: int | None, *, plant: bool) -> None:
+    why = names.collision(name, plant=plant)
+    if why:
+        raise ctx.error(field, f"{why}; choose another name, e.g. {name}_{'plant' if plant else 'agent'}", line)
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def check_order(order: int, ctx: Ctx, field: str, line: int | None) -> None:
+    if order < 1:
+        raise ctx.error(field, f"the order n = {order} must be at least 1", line)
+    if order > MAX_ORDER:
+        raise ctx.error(field, f"the order n = {order} is above the supported maximum {MAX_ORDER}", line)
+
+
+def check_strict_feedback(items: tuple, k: int, field: str, line: int | None, ctx: Ctx,
+                           generic: bool = False) -> None:
+    for item in items:
+        tree = item.tree if isinstance(item, ex.ParsedExpr) else item
+        for sym in ex.free_symbols(tree):
+            mt = X_NAME.match(sym)
+            if mt and int(mt.group(1)) > k:
+                if generic:
+                    last = int(mt.group(1)) - 1
+                    steps = f"phi_{k}" if last == k else f"phi_{k} to phi_{last}"
+                    raise ctx.error(field, f"the generic entry serves step {k} and uses {sym}, but a strict-feedback "
+                                    f"plant lets phi_{k} depend on {states_upto(k)} only; list {steps} "
+                                    f"explicitly or drop {sym}", line)
+                raise ctx.error(field, f"phi_{k} uses {sym}, but a strict-feedback plant lets phi_{k} depend "
+                                f"on {states_upto(k)} only; move that term to a later step", line)
+
+
+def states_upto(k: int) -> str:
+    """'x1' or 'x1..xk' (never 'x1..x1'): the first k states, for messages."""
+    return "x1" if k == 1 else f"x1..x{k}"

@@ -1,0 +1,150 @@
+"""The spec's records: the frozen dataclasses a spec becomes, and the limits every spec obeys.
+
+Split out of :mod:`synth.spec.model` (which re-exports every name) so the parser, the graph
+checks and the order-dependent resolution can share them without importing each other.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from synth.spec import expr as ex
+
+DEFAULT_NUSSBAUM = "exp(chi**2)*sin(pi*chi/2)"
+MAX_ORDER = 12
+MAX_AGENTS = 5000
+MAX_DIM = 32
+MAX_MAGNITUDE = 1e12        # any number in a spec; larger ones are typos, not designs
+MIN_FUNNEL = 1e-9           # pinf; a narrower funnel stalls the solver (5e-324 was a hang)
+MIN_HORIZON = 1e-6          # simulation.horizon, s; the output grid is horizon/2000
+
+
+# ----------------------------------------------------------------------------- records
+
+@dataclass(frozen=True)
+class Performance:
+    """A performance function p(t) = (p0 - pinf) exp(-iota t) + pinf."""
+    p0: float
+    pinf: float
+
+    def value(self, t: float, iota: float, derivative: int = 0) -> float:
+        return (self.p0 - self.pinf) * (-iota) ** derivative * math.exp(-iota * t) + (
+            self.pinf if derivative == 0 else 0.0)
+
+
+@dataclass(frozen=True)
+class AgentSim:
+    """One agent's simulation data: true theta and initial conditions."""
+    theta: tuple[float, ...]
+    x0: tuple[float, ...]
+    yhat0: tuple[float, ...]
+    theta_hat0: tuple[float, ...]
+    chi0: float
+
+
+@dataclass(frozen=True)
+class Case:
+    """A simulation case: the true control gain g_i(x, t) of every agent."""
+    name: str
+    g: tuple[ex.Expr, ...]
+    g_source: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Simulation:
+    horizon: float
+    agents: tuple[AgentSim, ...]
+    cases: tuple[Case, ...]
+
+
+@dataclass(frozen=True)
+class Agent:
+    """Agent i of a design at fixed order n.
+
+    phi[k-1] is the regressor phi_{i,k}(x_1..x_k), d expressions; c[k-1] is c_{i,k};
+    gamma is Gamma_i (d x d, positive definite); filter_c is the filter gain c_i;
+    neighbors lists the in-neighbours (j, a_ij) by 0-based index; b is b_i.
+    """
+    index: int
+    name: str
+    d: int
+    phi: tuple[tuple[ex.Expr, ...], ...]
+    phi_source: tuple[tuple[str, ...], ...]
+    c: tuple[float, ...]
+    gamma: tuple[tuple[float, ...], ...]
+    filter_c: float
+    neighbors: tuple[tuple[int, float], ...]
+    b: float
+
+
+@dataclass(frozen=True)
+class Design:
+    """A spec at one order n: everything the derivation and the simulator need.
+
+    Attributes
+    ----------
+    name : str
+        The plant name, a C identifier: the prefix of every generated symbol.
+    source : str
+        The spec's file name without directories, for file headers.
+    digest : str
+        The sha256 of the spec file's bytes.
+    n : int
+        The system order.
+    agents : tuple of Agent
+        Every agent, with its regressors, gains, neighbours and pinning at order n.
+    y0 : Expr
+        The leader trajectory y0(t), parsed.
+    y0_source : str
+        The leader trajectory as written in the spec.
+    rho : Performance
+        The filter funnel rho(t).
+    beta2 : Performance
+        The tracking funnel beta_2(t).
+    iota : float
+        The decay rate of both funnels.
+    lam : float
+        The filter pole lambda.
+    nussbaum : Expr
+        The Nussbaum function N(chi), parsed.
+    nussbaum_source : str
+        The Nussbaum function as written in the spec.
+    u_max : float or None
+        The actuator limit |u| <= u_max, or None for no limit.
+    simulation : Simulation or None
+        The spec's ``simulation:`` section, checked at order n, or None.
+    """
+    name: str
+    source: str                 # spec file name (no directories), for file headers
+    digest: str                 # sha256 of the spec bytes
+    n: int
+    agents: tuple[Agent, ...]
+    y0: ex.Expr
+    y0_source: str
+    rho: Performance
+    beta2: Performance
+    iota: float
+    lam: float
+    nussbaum: ex.Expr
+    nussbaum_source: str
+    u_max: float | None
+    simulation: Simulation | None
+
+    @property
+    def N(self) -> int:
+        return len(self.agents)
+
+
+
+@dataclass(frozen=True)
+class RawAgent:
+    name: str
+    d: int
+    phi: dict                   # int | "k" -> tuple[ParsedExpr, ...]
+    phi_line: int | None
+    c: tuple[float, ...]        # length 1 (applies to all k) or n
+    c_line: int | None
+    gamma: tuple[tuple[float, ...], ...]
+    filter_c: float
+
