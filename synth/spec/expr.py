@@ -13,10 +13,25 @@ from __future__ import annotations
 import ast
 import math
 import warnings
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Callable
 
 from synth.errors import ExpressionError
+from synth.spec.convert import nonfinite_constant, to_casadi, to_sympy
+from synth.spec.ir import (
+    CONSTANTS,
+    FUNCTIONS,
+    BinOp,
+    Call,
+    Const,
+    Expr,
+    Indexed,
+    Neg,
+    Num,
+    ParsedExpr,
+    Sym,
+    free_symbols,
+    substitute_k,
+)
 
 MAX_LENGTH = 2000       # characters in one expression string
 MAX_DEPTH = 200         # nesting depth of the parse tree (a flat sum of m terms nests m deep)
@@ -25,72 +40,15 @@ MAX_NODES = 500         # nodes in one parse tree
 MAX_EXPONENT = 64       # |p| in a ** p with a numeric exponent
 MAX_NUMBER = 1e12       # magnitude of a literal
 
-# Function name -> (sympy attribute, casadi attribute). Data, not code.
-FUNCTIONS: Mapping[str, tuple[str, str]] = {
-    "sin": ("sin", "sin"), "cos": ("cos", "cos"), "tan": ("tan", "tan"),
-    "asin": ("asin", "asin"), "acos": ("acos", "acos"), "atan": ("atan", "atan"),
-    "sinh": ("sinh", "sinh"), "cosh": ("cosh", "cosh"), "tanh": ("tanh", "tanh"),
-    "exp": ("exp", "exp"), "log": ("log", "log"), "sqrt": ("sqrt", "sqrt"),
-    "abs": ("Abs", "fabs"),
-}
-CONSTANTS: Mapping[str, float] = {"pi": math.pi, "e": math.e}
 
-
-@dataclass(frozen=True)
-class Num:
-    value: float
-
-
-@dataclass(frozen=True)
-class Sym:
-    """A free variable such as ``t``, ``chi``, ``x2`` or ``k``."""
-    name: str
-
-
-@dataclass(frozen=True)
-class Const:
-    """A named constant (``pi``, ``e``), kept symbolic for printing."""
-    name: str
-
-
-@dataclass(frozen=True)
-class Indexed:
-    """``x[k + offset]`` in a generic regressor; resolved by :func:`substitute_k`."""
-    base: str
-    offset: int
-
-
-@dataclass(frozen=True)
-class Neg:
-    arg: Expr
-
-
-@dataclass(frozen=True)
-class BinOp:
-    op: str          # one of + - * / **
-    left: Expr
-    right: Expr
-
-
-@dataclass(frozen=True)
-class Call:
-    func: str
-    arg: Expr
-
-
-Expr = Num | Sym | Const | Indexed | Neg | BinOp | Call
+# The IR and the converters live in their own modules; every name stays importable from here.
+__all__ = [
+    "CONSTANTS", "FUNCTIONS", "MAX_DEPTH", "MAX_EXPONENT", "MAX_LENGTH", "MAX_NODES", "MAX_NUMBER", "MAX_PAREN_DEPTH",
+    "BinOp", "Call", "Const", "Expr", "Indexed", "Neg", "Num", "ParsedExpr", "Sym", "free_symbols",
+    "nonfinite_constant", "parse", "substitute_k", "to_casadi", "to_sympy",
+]
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
-
-
-@dataclass(frozen=True)
-class ParsedExpr:
-    """An expression together with the source text it came from (for messages)."""
-    source: str
-    tree: Expr
-
-    def symbols(self) -> frozenset[str]:
-        return free_symbols(self.tree)
 
 
 def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
@@ -215,40 +173,6 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
     return ParsedExpr(source, out)
 
 
-def nonfinite_constant(e: Expr) -> str | None:
-    """'inf', '-inf' or 'nan' if CasADi folds ``e`` or its first partials to such a constant.
-
-    The parser folds numbers only; CasADi also folds x-x to 0 and so turns 1/(x2-x2)
-    into a literal inf, which C99 cannot spell (the code printer emits an undeclared
-    ``casadi_inf``). The derivation differentiates every expression once per step, so
-    the partials are checked as well. Every free name, x[k] and k included, is a symbol.
-    """
-    import casadi as ca
-
-    names = sorted(free_symbols(e))
-    syms = [ca.SX.sym(f"s{i}") for i in range(len(names))]
-    value = to_casadi(_indexed_as_names(e), dict(zip(names, syms)))
-    outs = [value] + ([ca.jacobian(value, ca.vertcat(*syms))] if syms else [])
-    f = ca.Function("probe", syms, outs)
-    for i in range(f.n_instructions()):
-        if f.instruction_id(i) == ca.OP_CONST and not math.isfinite(f.instruction_constant(i)):
-            return repr(f.instruction_constant(i))
-    return None
-
-
-def _indexed_as_names(e: Expr) -> Expr:
-    """``x[k+o]`` and ``k`` as plain symbols named as in :func:`free_symbols`."""
-    if isinstance(e, Indexed):
-        return Sym(f"{e.base}[k{e.offset:+d}]")
-    if isinstance(e, Neg):
-        return Neg(_indexed_as_names(e.arg))
-    if isinstance(e, Call):
-        return Call(e.func, _indexed_as_names(e.arg))
-    if isinstance(e, BinOp):
-        return BinOp(e.op, _indexed_as_names(e.left), _indexed_as_names(e.right))
-    return e
-
-
 # Names for the refused Python constructs in messages (users need not know ast).
 _REFUSED = {
     "Compare": "comparisons are", "BoolOp": "'and'/'or' are", "IfExp": "'if ... else' is",
@@ -332,15 +256,6 @@ def _has_power(e: Expr) -> bool:
     return False
 
 
-def _numeric(e: Expr) -> float | None:
-    if isinstance(e, Num):
-        return e.value
-    if isinstance(e, Neg):
-        inner = _numeric(e.arg)
-        return None if inner is None else -inner
-    return None
-
-
 def _indexed(node: ast.Subscript, fail: Callable[[str], ExpressionError],
              allowed: Callable[[str], bool]) -> Indexed:
     if not (isinstance(node.value, ast.Name) and node.value.id == "x"):
@@ -355,82 +270,3 @@ def _indexed(node: ast.Subscript, fail: Callable[[str], ExpressionError],
         off = idx.right.value
         return Indexed("x", off if isinstance(idx.op, ast.Add) else -off)
     raise fail("an index must be k, k+N or k-N with a small integer N, as in x[k-1]")
-
-
-def free_symbols(e: Expr) -> frozenset[str]:
-    if isinstance(e, Sym):
-        return frozenset({e.name})
-    if isinstance(e, Indexed):
-        return frozenset({f"{e.base}[k{e.offset:+d}]"})
-    if isinstance(e, (Neg, Call)):
-        return free_symbols(e.arg)
-    if isinstance(e, BinOp):
-        return free_symbols(e.left) | free_symbols(e.right)
-    return frozenset()
-
-
-def substitute_k(e: Expr, k: int) -> Expr:
-    """Resolve ``x[k+o]`` to ``x{k+o}`` and the name ``k`` to the number ``k``."""
-    if isinstance(e, Indexed):
-        return Sym(f"{e.base}{k + e.offset}")
-    if isinstance(e, Sym) and e.name == "k":
-        return Num(float(k))
-    if isinstance(e, Neg):
-        return Neg(substitute_k(e.arg, k))
-    if isinstance(e, Call):
-        return Call(e.func, substitute_k(e.arg, k))
-    if isinstance(e, BinOp):
-        return BinOp(e.op, substitute_k(e.left, k), substitute_k(e.right, k))
-    return e
-
-
-def _num_value(v: float):
-    return int(v) if float(v).is_integer() else v
-
-
-def to_sympy(e: Expr, env: Mapping[str, object]):
-    """Build a SymPy expression from the IR; ``env`` maps variable names to SymPy symbols."""
-    import sympy as sp
-
-    if isinstance(e, Num):
-        v = _num_value(e.value)
-        return sp.Integer(v) if isinstance(v, int) else sp.Float(v)
-    if isinstance(e, Const):
-        return sp.pi if e.name == "pi" else sp.E
-    if isinstance(e, Sym):
-        return env[e.name]
-    if isinstance(e, Neg):
-        return -to_sympy(e.arg, env)
-    if isinstance(e, Call):
-        return getattr(sp, FUNCTIONS[e.func][0])(to_sympy(e.arg, env))
-    if isinstance(e, BinOp):
-        a, b = to_sympy(e.left, env), to_sympy(e.right, env)
-        return {"+": lambda: a + b, "-": lambda: a - b, "*": lambda: a * b,
-                "/": lambda: a / b, "**": lambda: a ** b}[e.op]()
-    raise TypeError(f"unresolved expression node {e!r}")
-
-
-def to_casadi(e: Expr, env: Mapping[str, object]):
-    """Build a CasADi SX expression from the IR; ``env`` maps names to SX scalars."""
-    import casadi as ca
-
-    if isinstance(e, Num):
-        return ca.SX(e.value)
-    if isinstance(e, Const):
-        return ca.SX(CONSTANTS[e.name])
-    if isinstance(e, Sym):
-        return env[e.name]
-    if isinstance(e, Neg):
-        return -to_casadi(e.arg, env)
-    if isinstance(e, Call):
-        return getattr(ca, FUNCTIONS[e.func][1])(to_casadi(e.arg, env))
-    if isinstance(e, BinOp):
-        a, b = to_casadi(e.left, env), to_casadi(e.right, env)
-        if e.op == "**":
-            p = _numeric(e.right)
-            if p is not None and float(p).is_integer():
-                return ca.constpow(a, ca.SX(p))
-            return a ** b
-        return {"+": lambda: a + b, "-": lambda: a - b, "*": lambda: a * b,
-                "/": lambda: a / b}[e.op]()
-    raise TypeError(f"unresolved expression node {e!r}")
