@@ -74,6 +74,18 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
         return ParsedExpr(repr(source), Num(value))
     if not isinstance(source, str):
         raise fail(f"expected an expression string, got {type(source).__name__}")
+    tree = _source_tree(source, fail)
+    hint = f"; this field may use {expected}" if expected else ""
+    out = _Walker(fail, allowed, allow_indexed, hint).walk(tree.body, 0)[0]
+    folded = nonfinite_constant(out)
+    if folded is not None:
+        raise fail(f"a part of the expression simplifies to the constant {folded} (as 1/(x2-x2) or log(x1-x1) "
+                   "do), which no generated code can compute; rewrite it so that it is finite")
+    return ParsedExpr(source, out)
+
+
+def _source_tree(source: str, fail: Callable[[str], ExpressionError]) -> ast.Expression:
+    """The checks on the text itself, then ``ast.parse``: nothing reaches the parser unbounded."""
     if len(source) > MAX_LENGTH:
         raise fail(f"expression is {len(source)} characters long; the limit is {MAX_LENGTH}")
     if not source.strip():
@@ -93,37 +105,29 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")     # SyntaxWarnings of refused literals
-            tree = ast.parse(source.strip(), mode="eval")
+            return ast.parse(source.strip(), mode="eval")
     except (SyntaxError, ValueError, RecursionError, MemoryError, OverflowError) as exc:
         raise fail(f"not a valid expression ({type(exc).__name__}); write it like sin(x1) + 2*x2**2") from None
 
-    count = 0
-    hint = f"; this field may use {expected}" if expected else ""
 
-    def walk(node: ast.AST, level: int) -> tuple[Expr, float | None]:
+class _Walker:
+    """The whitelist walk of one expression's parse tree, counting its nodes."""
+
+    def __init__(self, fail: Callable[[str], ExpressionError], allowed: Callable[[str], bool],
+                 allow_indexed: bool, hint: str) -> None:
+        self.fail, self.allowed, self.allow_indexed, self.hint = fail, allowed, allow_indexed, hint
+        self.count = 0
+
+    def walk(self, node: ast.AST, level: int) -> tuple[Expr, float | None]:
         """Return the IR of ``node`` and its value when it is a constant."""
-        nonlocal count
-        count += 1
-        if count > MAX_NODES:
+        fail, walk = self.fail, self.walk
+        self.count += 1
+        if self.count > MAX_NODES:
             raise fail(f"expression has more than {MAX_NODES} terms; simplify it")
         if level > MAX_DEPTH:
             raise fail(f"expression nests deeper than {MAX_DEPTH} levels; simplify it")
-        if isinstance(node, ast.Constant):
-            value = node.value
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise fail(f"literal {_short(value)} is not a real number")
-            num = _finite_float(value)
-            if num is None or abs(num) > MAX_NUMBER:
-                raise fail(f"number {_short(value)} is not finite or exceeds {MAX_NUMBER:g}")
-            return Num(num), num
-        if isinstance(node, ast.Name):
-            if node.id in CONSTANTS:
-                return Const(node.id), CONSTANTS[node.id]
-            if node.id in FUNCTIONS:
-                raise fail(f"function '{node.id}' must be called, as in {node.id}(x1)")
-            if not allowed(node.id):
-                raise fail(f"unknown symbol '{node.id}'{hint}")
-            return Sym(node.id), None
+        if isinstance(node, (ast.Constant, ast.Name)):
+            return self.leaf(node)
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
             arg, val = walk(node.operand, level + 1)
             if isinstance(node.op, ast.UAdd):
@@ -155,8 +159,8 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
             value = None if val is None else _fold_call(node.func.id, val, fail)
             return Call(node.func.id, arg), value
         if isinstance(node, ast.Subscript):
-            if allow_indexed:
-                return _indexed(node, fail, allowed), None
+            if self.allow_indexed:
+                return _indexed(node, fail, self.allowed), None
             raise fail("indexing such as x[k] is only allowed in a generic 'k' regressor; "
                        "write the state by name, as in x2")
         if isinstance(node, ast.Attribute):
@@ -165,12 +169,24 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
         raise fail(f"{what} not allowed; use numbers, variables, + - * / ** and "
                    f"functions {', '.join(sorted(FUNCTIONS))}")
 
-    out = walk(tree.body, 0)[0]
-    folded = nonfinite_constant(out)
-    if folded is not None:
-        raise fail(f"a part of the expression simplifies to the constant {folded} (as 1/(x2-x2) or log(x1-x1) "
-                   "do), which no generated code can compute; rewrite it so that it is finite")
-    return ParsedExpr(source, out)
+    def leaf(self, node: ast.Constant | ast.Name) -> tuple[Expr, float | None]:
+        """A number, a constant (pi, e) or an allowed variable name."""
+        fail = self.fail
+        if isinstance(node, ast.Constant):
+            value = node.value
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise fail(f"literal {_short(value)} is not a real number")
+            num = _finite_float(value)
+            if num is None or abs(num) > MAX_NUMBER:
+                raise fail(f"number {_short(value)} is not finite or exceeds {MAX_NUMBER:g}")
+            return Num(num), num
+        if node.id in CONSTANTS:
+            return Const(node.id), CONSTANTS[node.id]
+        if node.id in FUNCTIONS:
+            raise fail(f"function '{node.id}' must be called, as in {node.id}(x1)")
+        if not self.allowed(node.id):
+            raise fail(f"unknown symbol '{node.id}'{self.hint}")
+        return Sym(node.id), None
 
 
 # Names for the refused Python constructs in messages (users need not know ast).
