@@ -142,6 +142,43 @@ class _FullRate:
         return self.summary
 
 
+def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: float, Ts: float,
+                snap: np.ndarray, s: np.ndarray):
+    """Every agent's law over one sample [t, t + Ts), from the states ``snap`` at t: writes
+    the filter, estimate and chi states into ``s``; returns (u, law calls, failure or None)."""
+    calls = 0
+    u = np.zeros(L.N)
+    if fast:
+        th = np.where(th_mask, snap[ix["theta_hat"]], 0.0)
+        st, u, yh, th, chi, zf, zt = be.step_network(t, Ts, snap[ix["x"]], snap[ix["yhat"]], th,
+                                                     snap[ix["chi"]])
+        calls += L.N
+        if np.all(st == OK):
+            s[ix["yhat"]] = yh
+            s[ix["theta_hat"][th_mask]] = th[th_mask]
+            s[ix["chi"]] = chi
+        else:
+            i = int(np.flatnonzero(st != OK)[0])
+            return u, calls, _step_failure(names[i], int(st[i]), t, Ts, zf[i], zt[i])
+    for i in range(0 if not fast else L.N, L.N):
+        x, yh, th, chi = snap[L.x(i)], snap[L.yhat(i)], snap[L.theta_hat(i)], snap[L.chi(i)]
+        if has_step:
+            st, r = be.step(i, t, Ts, x, snap[nbr[i]], yh, th, chi)
+            zf, zt = r.control.zeta_filter, r.control.zeta_track
+            q = np.concatenate([r.yhat, r.theta_hat, [r.chi]])
+            ui = r.control.u
+        else:
+            st, ui, zf, zt, q = _rk4_step(be, i, t, Ts, x, snap[nbr[i]], yh, th, chi)
+        calls += 1
+        if st != OK:
+            return u, calls, _step_failure(names[i], st, t, Ts, zf, zt)
+        u[i] = ui
+        s[L.yhat(i)] = q[:L.n]
+        s[L.theta_hat(i)] = q[L.n:-1]
+        s[L.chi(i)] = q[-1]
+    return u, calls, None
+
+
 def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
                       grid: np.ndarray, *, quiet: bool = True, desc: str = "",
                       summarize_rows: Callable | None = None):
@@ -167,45 +204,15 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     failure = None
     wall = time.perf_counter()
     calls = 0
-    has_step = hasattr(be, "step")
-    fast = hasattr(be, "step_network")
+    has_step, fast = hasattr(be, "step"), hasattr(be, "step_network")
     ix = L.index_arrays()
     th_mask = ix["theta_hat"] >= 0
     with tqdm(total=K, disable=quiet, unit="sample", desc=desc or None, leave=False) as bar:
         for k in range(K):
             t = k * Ts
             snap = s.copy()
-            u = np.zeros(L.N)
-            if fast:
-                th = np.where(th_mask, snap[ix["theta_hat"]], 0.0)
-                st, u, yh, th, chi, zf, zt = be.step_network(t, Ts, snap[ix["x"]], snap[ix["yhat"]], th,
-                                                             snap[ix["chi"]])
-                calls += L.N
-                if np.all(st == OK):
-                    s[ix["yhat"]] = yh
-                    s[ix["theta_hat"][th_mask]] = th[th_mask]
-                    s[ix["chi"]] = chi
-                else:
-                    i = int(np.flatnonzero(st != OK)[0])
-                    failure = _step_failure(names[i], int(st[i]), t, Ts, zf[i], zt[i])
-                    break
-            for i in range(0 if not fast else L.N, L.N):
-                x, yh, th, chi = snap[L.x(i)], snap[L.yhat(i)], snap[L.theta_hat(i)], snap[L.chi(i)]
-                if has_step:
-                    st, r = be.step(i, t, Ts, x, snap[nbr[i]], yh, th, chi)
-                    zf, zt = r.control.zeta_filter, r.control.zeta_track
-                    q = np.concatenate([r.yhat, r.theta_hat, [r.chi]])
-                    ui = r.control.u
-                else:
-                    st, ui, zf, zt, q = _rk4_step(be, i, t, Ts, x, snap[nbr[i]], yh, th, chi)
-                calls += 1
-                if st != OK:
-                    failure = _step_failure(names[i], st, t, Ts, zf, zt)
-                    break
-                u[i] = ui
-                s[L.yhat(i)] = q[:L.n]
-                s[L.theta_hat(i)] = q[L.n:-1]
-                s[L.chi(i)] = q[-1]
+            u, n_calls, failure = _sample_law(be, L, ix, th_mask, nbr, names, fast, has_step, t, Ts, snap, s)
+            calls += n_calls
             if failure is not None:
                 break
             s[xi] = np.asarray(F(snap[xi], t, u)).ravel()
