@@ -51,6 +51,26 @@ def operations(f: ca.Function) -> int:
 def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int) -> tuple[Piece, ...]:
     """Cut ``f`` into pieces at the cones of ``markers`` ((output index, nonzero) per step)."""
     count = f.n_instructions()
+    ops, ins, deps, output_of = _dependencies(f)
+    step, last_step = _steps(f, markers, deps, output_of)
+    piece, piece_steps = _assign_pieces(ops, step, last_step, max_ops)
+    final = len(piece_steps) - 1
+    for k in range(count):
+        if ops[k] == ca.OP_OUTPUT:
+            piece[k] = final
+    carried, members_of, slot, offsets = _carry_slots(deps, piece, piece_steps)
+    pieces = []
+    for p, s in enumerate(piece_steps):
+        pieces.append(_build_piece(f, p, s, final, ops, ins, deps, output_of, piece, carried, members_of,
+                                   slot, offsets[p]))
+    _check_same(f, tuple(pieces))
+    return tuple(pieces)
+
+
+def _dependencies(f: ca.Function):
+    """Per instruction: its opcode, its work inputs and (deps) the instructions whose results it
+    reads; and the instruction writing each output entry."""
+    count = f.n_instructions()
     ops = [f.instruction_id(k) for k in range(count)]
     ins = [list(f.instruction_input(k)) for k in range(count)]
     outs = [list(f.instruction_output(k)) for k in range(count)]
@@ -67,8 +87,13 @@ def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int)
             output_of[(outs[k][0], outs[k][1])] = k
         else:
             current[outs[k][0]] = k
+    return ops, ins, deps, output_of
 
-    # The step of every instruction: the first marker whose cone holds it.
+
+def _steps(f: ca.Function, markers: list[tuple[int, int]], deps: list[list[int]],
+           output_of: dict[tuple[int, int], int]) -> tuple[list[int], int]:
+    """The step of every instruction: the first marker whose cone holds it."""
+    count = f.n_instructions()
     last_step = len(markers) + 1
     step = [last_step] * count
     for s, marker in enumerate(markers, start=1):
@@ -81,8 +106,12 @@ def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int)
                 continue
             step[k] = s
             stack.extend(d for d in deps[k] if step[d] > s)
+    return step, last_step
 
-    # Pieces: each step's operations in instruction order, cut every max_ops.
+
+def _assign_pieces(ops: list[int], step: list[int], last_step: int, max_ops: int) -> tuple[list[int], list[int]]:
+    """Pieces: each step's operations in instruction order, cut every max_ops."""
+    count = len(ops)
     piece = [-1] * count
     piece_steps: list[int] = []
     by_step: list[list[int]] = [[] for _ in range(last_step + 1)]
@@ -97,12 +126,12 @@ def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int)
             piece_steps.append(s)
     if not piece_steps:
         piece_steps.append(last_step)
-    final = len(piece_steps) - 1
-    for k in range(count):
-        if ops[k] == ca.OP_OUTPUT:
-            piece[k] = final
+    return piece, piece_steps
 
-    # Carry slots: every operation read by a later piece, laid out piece by piece.
+
+def _carry_slots(deps: list[list[int]], piece: list[int], piece_steps: list[int]):
+    """Carry slots: every operation read by a later piece, laid out piece by piece."""
+    count = len(deps)
     carried = [False] * count
     for k in range(count):
         for d in deps[k]:
@@ -119,51 +148,51 @@ def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int)
         for k in members_of[p]:
             if carried[k]:
                 slot[k] = len(slot)
+    return carried, members_of, slot, offsets
 
-    pieces = []
-    for p, s in enumerate(piece_steps):
-        args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-        carry = ca.SX.sym("carry", offsets[p])
-        value: dict[int, ca.SX] = {}
 
-        def read(d: int) -> ca.SX:
-            if ops[d] == ca.OP_INPUT:
-                return args[ins[d][0]].nz[ins[d][1]]
-            if ops[d] == ca.OP_CONST:
-                return ca.SX(f.instruction_constant(d))
-            if piece[d] == p:
-                return value[d]
-            return carry[slot[d]]
+def _build_piece(f: ca.Function, p: int, s: int, final: int, ops, ins, deps, output_of, piece, carried,
+                 members_of, slot, offset: int) -> Piece:
+    """Piece p as a CasADi Function of f's inputs and the carry written by earlier pieces."""
+    args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    carry = ca.SX.sym("carry", offset)
+    value: dict[int, ca.SX] = {}
 
-        for k in members_of[p]:
-            if ops[k] == ca.OP_OUTPUT:
-                continue
-            a = [read(d) for d in deps[k]]
-            if len(a) == 1:
-                value[k] = ca.SX.unary(ops[k], a[0])
-            elif len(a) == 2:
-                value[k] = ca.SX.binary(ops[k], a[0], a[1])
-            else:
-                raise GenerationError(f"kernel {f.name()}: cannot split CasADi operation {ops[k]} "
-                                      f"with {len(a)} operands")
-        n_ops = len(value)
-        name = f"{f.name()}_s{p}"
-        if p < final:
-            written = [k for k in members_of[p] if carried[k]]
-            g = ca.Function(name, [*args, carry], [ca.vertcat(*[value[k] for k in written])],
-                            [*f.name_in(), "carry"], ["carry_out"])
-            pieces.append(Piece(g, s, offsets[p], len(written), n_ops))
+    def read(d: int) -> ca.SX:
+        if ops[d] == ca.OP_INPUT:
+            return args[ins[d][0]].nz[ins[d][1]]
+        if ops[d] == ca.OP_CONST:
+            return ca.SX(f.instruction_constant(d))
+        if piece[d] == p:
+            return value[d]
+        return carry[slot[d]]
+
+    for k in members_of[p]:
+        if ops[k] == ca.OP_OUTPUT:
+            continue
+        a = [read(d) for d in deps[k]]
+        if len(a) == 1:
+            value[k] = ca.SX.unary(ops[k], a[0])
+        elif len(a) == 2:
+            value[k] = ca.SX.binary(ops[k], a[0], a[1])
         else:
-            results = []
-            for o in range(f.n_out()):
-                nz = [read(deps[output_of[(o, j)]][0]) if (o, j) in output_of else ca.SX(0)
-                      for j in range(f.nnz_out(o))]
-                results.append(ca.reshape(ca.vertcat(*nz), f.size_out(o)) if nz
-                               else ca.SX(f.size_out(o)))
-            g = ca.Function(name, [*args, carry], results, [*f.name_in(), "carry"], f.name_out())
-            pieces.append(Piece(g, s, offsets[p], 0, n_ops))
-    _check_same(f, tuple(pieces))
-    return tuple(pieces)
+            raise GenerationError(f"kernel {f.name()}: cannot split CasADi operation {ops[k]} "
+                                  f"with {len(a)} operands")
+    n_ops = len(value)
+    name = f"{f.name()}_s{p}"
+    if p < final:
+        written = [k for k in members_of[p] if carried[k]]
+        g = ca.Function(name, [*args, carry], [ca.vertcat(*[value[k] for k in written])],
+                        [*f.name_in(), "carry"], ["carry_out"])
+        return Piece(g, s, offset, len(written), n_ops)
+    results = []
+    for o in range(f.n_out()):
+        nz = [read(deps[output_of[(o, j)]][0]) if (o, j) in output_of else ca.SX(0)
+              for j in range(f.nnz_out(o))]
+        results.append(ca.reshape(ca.vertcat(*nz), f.size_out(o)) if nz
+                       else ca.SX(f.size_out(o)))
+    g = ca.Function(name, [*args, carry], results, [*f.name_in(), "carry"], f.name_out())
+    return Piece(g, s, offset, 0, n_ops)
 
 
 def compose(f: ca.Function, pieces: tuple[Piece, ...]) -> ca.Function:
