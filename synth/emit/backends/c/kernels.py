@@ -118,6 +118,50 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
     check_casadi_version()
     split_above = SPLIT_ABOVE if split_above is None else split_above
     piece_ops = PIECE_OPS if piece_ops is None else piece_ops
+    unique = _unique(functions)
+    owners = owners or {}
+    plans, printed, parent = _plan(unique, split_above, piece_ops)
+    cgname = f"{prefix}_kernels"
+    cg = ca.CodeGenerator(cgname, dict(_CODEGEN_OPTIONS))
+    for g in printed.values():
+        cg.add(g)
+    dump = cg.dump()
+    wrapper_of = {m.group(2): m.group(1) for m in _WRAPPER.finditer(dump)}
+    items = _top_level_items(dump)
+
+    kept, found, rename, tables = _sort_items(items, wrapper_of, printed, parent, owners, prefix, cgname)
+    missing = [name for name in printed if name not in found]
+    if missing:
+        raise GenerationError(f"CasADi's generated code has no kernel body for {', '.join(missing)}")
+    kernels: list[Kernel] = []
+    glue: list[str] = []
+    for fname, f in unique.items():
+        c_name = f"{prefix}_k_{fname}"
+        if fname in plans:
+            text, sz_w = _chain(f, plans[fname], prefix, found)
+            glue.append(text)
+        else:
+            sz_w = found[fname][1]
+        kernels.append(Kernel(function=fname, c_name=c_name, n_in=f.n_in(), n_out=f.n_out(), sz_w=sz_w,
+                              signature=_signature(f), n_ops=operations(f),
+                              pieces=len(plans.get(fname, ())) or 1))
+    body = "\n\n".join(kept)
+    # Read-only tables survive only where a kept kernel or helper reads them.
+    mentioned = set(re.findall(r"\bcasadi_[a-z]\d+\b", body))
+    used_tables = [name for name in sorted(tables) if name in mentioned]
+    for name in used_tables:
+        rename[name] = f"{prefix}_{name}"
+    text = "\n\n".join([tables[t] for t in used_tables] + kept)
+    text = re.sub(r"\b(" + "|".join(sorted(rename, key=len, reverse=True)) + r")\b",
+                  lambda mm: rename[mm.group(1)], text)
+    text = "\n\n".join([text] + glue)
+    text = prec.convert(text)
+    _check_plain_c(text, prefix)
+    return PrintedKernels(source=text.strip() + "\n", kernels=tuple(kernels))
+
+
+def _unique(functions: Iterable[ca.Function]) -> dict[str, ca.Function]:
+    """The functions by name, each once; two different functions of one name are refused."""
     unique: dict[str, ca.Function] = {}
     for f in functions:
         if f.name() in unique:
@@ -125,7 +169,12 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
                 raise GenerationError(f"two different kernels are both named {f.name()!r}")
             continue
         unique[f.name()] = f
-    owners = owners or {}
+    return unique
+
+
+def _plan(unique: dict[str, ca.Function], split_above: int, piece_ops: int):
+    """(plans, printed, parent): the pieces of every split kernel, every function CasADi
+    prints by name, and the kernel each printed function belongs to."""
     # What CasADi prints: each kernel whole, or the pieces of a split one.
     plans: dict[str, tuple[Piece, ...]] = {}
     printed: dict[str, ca.Function] = {}
@@ -143,14 +192,13 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
                 raise GenerationError(f"two different kernels are both named {g.name()!r}")
             printed[g.name()] = g
             parent[g.name()] = f.name()
-    cgname = f"{prefix}_kernels"
-    cg = ca.CodeGenerator(cgname, dict(_CODEGEN_OPTIONS))
-    for g in printed.values():
-        cg.add(g)
-    dump = cg.dump()
-    wrapper_of = {m.group(2): m.group(1) for m in _WRAPPER.finditer(dump)}
-    items = _top_level_items(dump)
+    return plans, printed, parent
 
+
+def _sort_items(items: list[str], wrapper_of: dict[str, str], printed: dict[str, ca.Function],
+                parent: dict[str, str], owners: dict[str, str], prefix: str, cgname: str):
+    """Sort CasADi's top-level C items: kernel bodies (rewritten) and helpers are kept, read-only
+    tables set aside; returns (kept, found, rename, tables)."""
     kept: list[str] = []
     found: dict[str, tuple[str, int]] = {}      # printed name -> (C name, sz_w it uses)
     rename: dict[str, str] = {"casadi_real": f"{prefix}_real", "casadi_int": "int"}
@@ -185,34 +233,7 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
             tables[m.group(1)] = item
             continue
         _check_runtime_item(first, cgname, printed)
-    missing = [name for name in printed if name not in found]
-    if missing:
-        raise GenerationError(f"CasADi's generated code has no kernel body for {', '.join(missing)}")
-    kernels: list[Kernel] = []
-    glue: list[str] = []
-    for fname, f in unique.items():
-        c_name = f"{prefix}_k_{fname}"
-        if fname in plans:
-            text, sz_w = _chain(f, plans[fname], prefix, found)
-            glue.append(text)
-        else:
-            sz_w = found[fname][1]
-        kernels.append(Kernel(function=fname, c_name=c_name, n_in=f.n_in(), n_out=f.n_out(), sz_w=sz_w,
-                              signature=_signature(f), n_ops=operations(f),
-                              pieces=len(plans.get(fname, ())) or 1))
-    body = "\n\n".join(kept)
-    # Read-only tables survive only where a kept kernel or helper reads them.
-    mentioned = set(re.findall(r"\bcasadi_[a-z]\d+\b", body))
-    used_tables = [name for name in sorted(tables) if name in mentioned]
-    for name in used_tables:
-        rename[name] = f"{prefix}_{name}"
-    text = "\n\n".join([tables[t] for t in used_tables] + kept)
-    text = re.sub(r"\b(" + "|".join(sorted(rename, key=len, reverse=True)) + r")\b",
-                  lambda mm: rename[mm.group(1)], text)
-    text = "\n\n".join([text] + glue)
-    text = prec.convert(text)
-    _check_plain_c(text, prefix)
-    return PrintedKernels(source=text.strip() + "\n", kernels=tuple(kernels))
+    return kept, found, rename, tables
 
 
 def check_casadi_version(version: str | None = None) -> None:
