@@ -182,6 +182,7 @@ class TrackingLaw:
     theta_hat_dot: ca.SX
 
 
+# long: Table I's recursion kept whole: step k reads the e, tau and dalpha/dthhat lists of every earlier step.
 def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[float, ...],
                  gamma: tuple[tuple[float, ...], ...], nussbaum: ex.Expr) -> TrackingLaw:
     """Run the backstepping recursion of Table I (corrected) for one agent."""

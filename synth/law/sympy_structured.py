@@ -106,6 +106,7 @@ class _ChainRule:
         return self.cache[key]
 
 
+# long: the recursion step by step, in the report's order; its closures name partials as the chain rule needs them.
 def structured_law(design: Design, agent: Agent) -> StructuredLaw:
     """The tracking law of ``agent`` step by step, with named intermediates (n <= 3).
 

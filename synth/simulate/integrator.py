@@ -78,6 +78,7 @@ def _nonfinite_failure(cl: ClosedLoop, names, rhs: Callable, t: float, y: np.nda
                    "initial conditions")
 
 
+# long: the hand-stepped solver loop; every check of an accepted step updates the same run record (ts, ys, failure).
 def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarray, *,
               rtol: float, atol: float, method: str = "Radau", quiet: bool = True,
               desc: str = "", max_steps: int = MAX_STEPS) -> Run:

@@ -88,6 +88,7 @@ _TOP_OPTIONAL = {"order", "nussbaum", "u_max", "simulation", "description"}
 _SAFE_FILE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,127}$")
 
 
+# long: the top-level keys in the order of the spec format, a few lines of checks each.
 def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
     ctx = Ctx(path)
     if not _SAFE_FILE_NAME.match(Path(path).name):
@@ -174,6 +175,7 @@ def _performance(value: Any, field: str, line: int | None, ctx: Ctx) -> Performa
 _AGENT_KEYS = {"name", "d", "phi", "c", "gamma", "filter_c"}
 
 
+# long: one agent's keys checked in order; the regressor checks need the d and order checked before them.
 def _agent(value: Any, i: int, line: int, order: int | None, ctx: Ctx) -> RawAgent:
     field = f"agents[{i}]"
     m = ctx.mapping(value, field, line)
