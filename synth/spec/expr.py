@@ -13,10 +13,25 @@ from __future__ import annotations
 import ast
 import math
 import warnings
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Callable
 
 from synth.errors import ExpressionError
+from synth.spec.convert import nonfinite_constant, to_casadi, to_sympy
+from synth.spec.ir import (
+    CONSTANTS,
+    FUNCTIONS,
+    BinOp,
+    Call,
+    Const,
+    Expr,
+    Indexed,
+    Neg,
+    Num,
+    ParsedExpr,
+    Sym,
+    free_symbols,
+    substitute_k,
+)
 
 MAX_LENGTH = 2000       # characters in one expression string
 MAX_DEPTH = 200         # nesting depth of the parse tree (a flat sum of m terms nests m deep)
@@ -25,72 +40,15 @@ MAX_NODES = 500         # nodes in one parse tree
 MAX_EXPONENT = 64       # |p| in a ** p with a numeric exponent
 MAX_NUMBER = 1e12       # magnitude of a literal
 
-# Function name -> (sympy attribute, casadi attribute). Data, not code.
-FUNCTIONS: Mapping[str, tuple[str, str]] = {
-    "sin": ("sin", "sin"), "cos": ("cos", "cos"), "tan": ("tan", "tan"),
-    "asin": ("asin", "asin"), "acos": ("acos", "acos"), "atan": ("atan", "atan"),
-    "sinh": ("sinh", "sinh"), "cosh": ("cosh", "cosh"), "tanh": ("tanh", "tanh"),
-    "exp": ("exp", "exp"), "log": ("log", "log"), "sqrt": ("sqrt", "sqrt"),
-    "abs": ("Abs", "fabs"),
-}
-CONSTANTS: Mapping[str, float] = {"pi": math.pi, "e": math.e}
 
-
-@dataclass(frozen=True)
-class Num:
-    value: float
-
-
-@dataclass(frozen=True)
-class Sym:
-    """A free variable such as ``t``, ``chi``, ``x2`` or ``k``."""
-    name: str
-
-
-@dataclass(frozen=True)
-class Const:
-    """A named constant (``pi``, ``e``), kept symbolic for printing."""
-    name: str
-
-
-@dataclass(frozen=True)
-class Indexed:
-    """``x[k + offset]`` in a generic regressor; resolved by :func:`substitute_k`."""
-    base: str
-    offset: int
-
-
-@dataclass(frozen=True)
-class Neg:
-    arg: Expr
-
-
-@dataclass(frozen=True)
-class BinOp:
-    op: str          # one of + - * / **
-    left: Expr
-    right: Expr
-
-
-@dataclass(frozen=True)
-class Call:
-    func: str
-    arg: Expr
-
-
-Expr = Num | Sym | Const | Indexed | Neg | BinOp | Call
+# The IR and the converters live in their own modules; every name stays importable from here.
+__all__ = [
+    "CONSTANTS", "FUNCTIONS", "MAX_DEPTH", "MAX_EXPONENT", "MAX_LENGTH", "MAX_NODES", "MAX_NUMBER", "MAX_PAREN_DEPTH",
+    "BinOp", "Call", "Const", "Expr", "Indexed", "Neg", "Num", "ParsedExpr", "Sym", "free_symbols",
+    "nonfinite_constant", "parse", "substitute_k", "to_casadi", "to_sympy",
+]
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
-
-
-@dataclass(frozen=True)
-class ParsedExpr:
-    """An expression together with the source text it came from (for messages)."""
-    source: str
-    tree: Expr
-
-    def symbols(self) -> frozenset[str]:
-        return free_symbols(self.tree)
 
 
 def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
@@ -116,6 +74,18 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
         return ParsedExpr(repr(source), Num(value))
     if not isinstance(source, str):
         raise fail(f"expected an expression string, got {type(source).__name__}")
+    tree = _source_tree(source, fail)
+    hint = f"; this field may use {expected}" if expected else ""
+    out = _Walker(fail, allowed, allow_indexed, hint).walk(tree.body, 0)[0]
+    folded = nonfinite_constant(out)
+    if folded is not None:
+        raise fail(f"a part of the expression simplifies to the constant {folded} (as 1/(x2-x2) or log(x1-x1) "
+                   "do), which no generated code can compute; rewrite it so that it is finite")
+    return ParsedExpr(source, out)
+
+
+def _source_tree(source: str, fail: Callable[[str], ExpressionError]) -> ast.Expression:
+    """The checks on the text itself, then ``ast.parse``: nothing reaches the parser unbounded."""
     if len(source) > MAX_LENGTH:
         raise fail(f"expression is {len(source)} characters long; the limit is {MAX_LENGTH}")
     if not source.strip():
@@ -135,37 +105,29 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")     # SyntaxWarnings of refused literals
-            tree = ast.parse(source.strip(), mode="eval")
+            return ast.parse(source.strip(), mode="eval")
     except (SyntaxError, ValueError, RecursionError, MemoryError, OverflowError) as exc:
         raise fail(f"not a valid expression ({type(exc).__name__}); write it like sin(x1) + 2*x2**2") from None
 
-    count = 0
-    hint = f"; this field may use {expected}" if expected else ""
 
-    def walk(node: ast.AST, level: int) -> tuple[Expr, float | None]:
+class _Walker:
+    """The whitelist walk of one expression's parse tree, counting its nodes."""
+
+    def __init__(self, fail: Callable[[str], ExpressionError], allowed: Callable[[str], bool],
+                 allow_indexed: bool, hint: str) -> None:
+        self.fail, self.allowed, self.allow_indexed, self.hint = fail, allowed, allow_indexed, hint
+        self.count = 0
+
+    def walk(self, node: ast.AST, level: int) -> tuple[Expr, float | None]:
         """Return the IR of ``node`` and its value when it is a constant."""
-        nonlocal count
-        count += 1
-        if count > MAX_NODES:
+        fail, walk = self.fail, self.walk
+        self.count += 1
+        if self.count > MAX_NODES:
             raise fail(f"expression has more than {MAX_NODES} terms; simplify it")
         if level > MAX_DEPTH:
             raise fail(f"expression nests deeper than {MAX_DEPTH} levels; simplify it")
-        if isinstance(node, ast.Constant):
-            value = node.value
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise fail(f"literal {_short(value)} is not a real number")
-            num = _finite_float(value)
-            if num is None or abs(num) > MAX_NUMBER:
-                raise fail(f"number {_short(value)} is not finite or exceeds {MAX_NUMBER:g}")
-            return Num(num), num
-        if isinstance(node, ast.Name):
-            if node.id in CONSTANTS:
-                return Const(node.id), CONSTANTS[node.id]
-            if node.id in FUNCTIONS:
-                raise fail(f"function '{node.id}' must be called, as in {node.id}(x1)")
-            if not allowed(node.id):
-                raise fail(f"unknown symbol '{node.id}'{hint}")
-            return Sym(node.id), None
+        if isinstance(node, (ast.Constant, ast.Name)):
+            return self.leaf(node)
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
             arg, val = walk(node.operand, level + 1)
             if isinstance(node.op, ast.UAdd):
@@ -197,8 +159,8 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
             value = None if val is None else _fold_call(node.func.id, val, fail)
             return Call(node.func.id, arg), value
         if isinstance(node, ast.Subscript):
-            if allow_indexed:
-                return _indexed(node, fail, allowed), None
+            if self.allow_indexed:
+                return _indexed(node, fail, self.allowed), None
             raise fail("indexing such as x[k] is only allowed in a generic 'k' regressor; "
                        "write the state by name, as in x2")
         if isinstance(node, ast.Attribute):
@@ -207,46 +169,24 @@ def parse(source: object, *, allowed: Callable[[str], bool], field: str = "",
         raise fail(f"{what} not allowed; use numbers, variables, + - * / ** and "
                    f"functions {', '.join(sorted(FUNCTIONS))}")
 
-    out = walk(tree.body, 0)[0]
-    folded = nonfinite_constant(out)
-    if folded is not None:
-        raise fail(f"a part of the expression simplifies to the constant {folded} (as 1/(x2-x2) or log(x1-x1) "
-                   "do), which no generated code can compute; rewrite it so that it is finite")
-    return ParsedExpr(source, out)
-
-
-def nonfinite_constant(e: Expr) -> str | None:
-    """'inf', '-inf' or 'nan' if CasADi folds ``e`` or its first partials to such a constant.
-
-    The parser folds numbers only; CasADi also folds x-x to 0 and so turns 1/(x2-x2)
-    into a literal inf, which C99 cannot spell (the code printer emits an undeclared
-    ``casadi_inf``). The derivation differentiates every expression once per step, so
-    the partials are checked as well. Every free name, x[k] and k included, is a symbol.
-    """
-    import casadi as ca
-
-    names = sorted(free_symbols(e))
-    syms = [ca.SX.sym(f"s{i}") for i in range(len(names))]
-    value = to_casadi(_indexed_as_names(e), dict(zip(names, syms)))
-    outs = [value] + ([ca.jacobian(value, ca.vertcat(*syms))] if syms else [])
-    f = ca.Function("probe", syms, outs)
-    for i in range(f.n_instructions()):
-        if f.instruction_id(i) == ca.OP_CONST and not math.isfinite(f.instruction_constant(i)):
-            return repr(f.instruction_constant(i))
-    return None
-
-
-def _indexed_as_names(e: Expr) -> Expr:
-    """``x[k+o]`` and ``k`` as plain symbols named as in :func:`free_symbols`."""
-    if isinstance(e, Indexed):
-        return Sym(f"{e.base}[k{e.offset:+d}]")
-    if isinstance(e, Neg):
-        return Neg(_indexed_as_names(e.arg))
-    if isinstance(e, Call):
-        return Call(e.func, _indexed_as_names(e.arg))
-    if isinstance(e, BinOp):
-        return BinOp(e.op, _indexed_as_names(e.left), _indexed_as_names(e.right))
-    return e
+    def leaf(self, node: ast.Constant | ast.Name) -> tuple[Expr, float | None]:
+        """A number, a constant (pi, e) or an allowed variable name."""
+        fail = self.fail
+        if isinstance(node, ast.Constant):
+            value = node.value
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise fail(f"literal {_short(value)} is not a real number")
+            num = _finite_float(value)
+            if num is None or abs(num) > MAX_NUMBER:
+                raise fail(f"number {_short(value)} is not finite or exceeds {MAX_NUMBER:g}")
+            return Num(num), num
+        if node.id in CONSTANTS:
+            return Const(node.id), CONSTANTS[node.id]
+        if node.id in FUNCTIONS:
+            raise fail(f"function '{node.id}' must be called, as in {node.id}(x1)")
+        if not self.allowed(node.id):
+            raise fail(f"unknown symbol '{node.id}'{self.hint}")
+        return Sym(node.id), None
 
 
 # Names for the refused Python constructs in messages (users need not know ast).
@@ -332,15 +272,6 @@ def _has_power(e: Expr) -> bool:
     return False
 
 
-def _numeric(e: Expr) -> float | None:
-    if isinstance(e, Num):
-        return e.value
-    if isinstance(e, Neg):
-        inner = _numeric(e.arg)
-        return None if inner is None else -inner
-    return None
-
-
 def _indexed(node: ast.Subscript, fail: Callable[[str], ExpressionError],
              allowed: Callable[[str], bool]) -> Indexed:
     if not (isinstance(node.value, ast.Name) and node.value.id == "x"):
@@ -355,82 +286,3 @@ def _indexed(node: ast.Subscript, fail: Callable[[str], ExpressionError],
         off = idx.right.value
         return Indexed("x", off if isinstance(idx.op, ast.Add) else -off)
     raise fail("an index must be k, k+N or k-N with a small integer N, as in x[k-1]")
-
-
-def free_symbols(e: Expr) -> frozenset[str]:
-    if isinstance(e, Sym):
-        return frozenset({e.name})
-    if isinstance(e, Indexed):
-        return frozenset({f"{e.base}[k{e.offset:+d}]"})
-    if isinstance(e, (Neg, Call)):
-        return free_symbols(e.arg)
-    if isinstance(e, BinOp):
-        return free_symbols(e.left) | free_symbols(e.right)
-    return frozenset()
-
-
-def substitute_k(e: Expr, k: int) -> Expr:
-    """Resolve ``x[k+o]`` to ``x{k+o}`` and the name ``k`` to the number ``k``."""
-    if isinstance(e, Indexed):
-        return Sym(f"{e.base}{k + e.offset}")
-    if isinstance(e, Sym) and e.name == "k":
-        return Num(float(k))
-    if isinstance(e, Neg):
-        return Neg(substitute_k(e.arg, k))
-    if isinstance(e, Call):
-        return Call(e.func, substitute_k(e.arg, k))
-    if isinstance(e, BinOp):
-        return BinOp(e.op, substitute_k(e.left, k), substitute_k(e.right, k))
-    return e
-
-
-def _num_value(v: float):
-    return int(v) if float(v).is_integer() else v
-
-
-def to_sympy(e: Expr, env: Mapping[str, object]):
-    """Build a SymPy expression from the IR; ``env`` maps variable names to SymPy symbols."""
-    import sympy as sp
-
-    if isinstance(e, Num):
-        v = _num_value(e.value)
-        return sp.Integer(v) if isinstance(v, int) else sp.Float(v)
-    if isinstance(e, Const):
-        return sp.pi if e.name == "pi" else sp.E
-    if isinstance(e, Sym):
-        return env[e.name]
-    if isinstance(e, Neg):
-        return -to_sympy(e.arg, env)
-    if isinstance(e, Call):
-        return getattr(sp, FUNCTIONS[e.func][0])(to_sympy(e.arg, env))
-    if isinstance(e, BinOp):
-        a, b = to_sympy(e.left, env), to_sympy(e.right, env)
-        return {"+": lambda: a + b, "-": lambda: a - b, "*": lambda: a * b,
-                "/": lambda: a / b, "**": lambda: a ** b}[e.op]()
-    raise TypeError(f"unresolved expression node {e!r}")
-
-
-def to_casadi(e: Expr, env: Mapping[str, object]):
-    """Build a CasADi SX expression from the IR; ``env`` maps names to SX scalars."""
-    import casadi as ca
-
-    if isinstance(e, Num):
-        return ca.SX(e.value)
-    if isinstance(e, Const):
-        return ca.SX(CONSTANTS[e.name])
-    if isinstance(e, Sym):
-        return env[e.name]
-    if isinstance(e, Neg):
-        return -to_casadi(e.arg, env)
-    if isinstance(e, Call):
-        return getattr(ca, FUNCTIONS[e.func][1])(to_casadi(e.arg, env))
-    if isinstance(e, BinOp):
-        a, b = to_casadi(e.left, env), to_casadi(e.right, env)
-        if e.op == "**":
-            p = _numeric(e.right)
-            if p is not None and float(p).is_integer():
-                return ca.constpow(a, ca.SX(p))
-            return a ** b
-        return {"+": lambda: a + b, "-": lambda: a - b, "*": lambda: a * b,
-                "/": lambda: a / b}[e.op]()
-    raise TypeError(f"unresolved expression node {e!r}")
