@@ -36,15 +36,7 @@ def _plant_args(p: argparse.ArgumentParser) -> None:
                    help="derive even when the law is predicted past the size budget (see synth.law.budget)")
 
 
-def _parser() -> argparse.ArgumentParser:
-    usage = __doc__.split("\n\n")[1]
-    top = argparse.ArgumentParser(prog="synth", formatter_class=argparse.RawDescriptionHelpFormatter,
-                                  description="Derive, generate and simulate distributed adaptive "
-                                              "prescribed-performance controllers.",
-                                  epilog="commands:\n" + usage + "\n\nErrors in a spec exit with code 2.")
-    top.add_argument("--version", action="version", version=f"synth {__version__}")
-    sub = top.add_subparsers(dest="command", metavar="COMMAND")
-
+def _add_generate(sub) -> None:
     g = sub.add_parser("generate", help="generate C and a Python wrapper (the default command)")
     _plant_args(g)
     g.add_argument("--out", type=Path, default=None, help="output folder (default generated/<plant name>)")
@@ -53,11 +45,15 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--force", action="store_true",
                    help="overwrite synth's own files that were edited (foreign files are always refused)")
 
+
+def _add_report(sub) -> None:
     r = sub.add_parser("report", help="write a Markdown report of the derived law")
     _plant_args(r)
     r.add_argument("--out", type=Path, default=None, help="report file (default <plant name>_report.md)")
     r.add_argument("--force", action="store_true", help="overwrite an existing file that is not a synth report")
 
+
+def _add_eval(sub) -> None:
     e = sub.add_parser("eval", help="evaluate one agent's law at a point; prints JSON")
     _plant_args(e)
     e.add_argument("--agent", type=int, required=True, metavar="I", help="1-based agent index")
@@ -66,6 +62,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="what evaluates the law: casadi (synth's derivation), sympy (an independent "
                         "derivation, n <= 3) or c (the generated C) (default: casadi)")
 
+
+def _add_simulate(sub) -> None:
     s = sub.add_parser("simulate", help="simulate the closed loop through the generated C")
     _plant_args(s)
     s.add_argument("--case", default="all", metavar="NAME|all",
@@ -83,9 +81,13 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--max-steps", type=int, default=None, metavar="N",
                    help="cap on the solver's steps per case (default 50000); past it the run stops")
 
+
+def _add_bounds(sub) -> None:
     b = sub.add_parser("bounds", help="print the guaranteed bounds of Proposition 1")
     _plant_args(b)
 
+
+def _add_pil(sub) -> None:
     pl = sub.add_parser("pil", help="processor-in-the-loop: the agents' step() on an emulated Cortex-M4 (QEMU)")
     _plant_args(pl)
     pl.add_argument("--case", default="all", metavar="C|all", help="the simulation case, or all (default: all)")
@@ -98,6 +100,22 @@ def _parser() -> argparse.ArgumentParser:
                     help="simulated time (default: the spec's simulation.horizon)")
     pl.add_argument("--out", type=Path, default=None, help="results folder (default results/<plant name>_pil)")
     pl.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _parser() -> argparse.ArgumentParser:
+    usage = __doc__.split("\n\n")[1]
+    top = argparse.ArgumentParser(prog="synth", formatter_class=argparse.RawDescriptionHelpFormatter,
+                                  description="Derive, generate and simulate distributed adaptive "
+                                              "prescribed-performance controllers.",
+                                  epilog="commands:\n" + usage + "\n\nErrors in a spec exit with code 2.")
+    top.add_argument("--version", action="version", version=f"synth {__version__}")
+    sub = top.add_subparsers(dest="command", metavar="COMMAND")
+    _add_generate(sub)
+    _add_report(sub)
+    _add_eval(sub)
+    _add_simulate(sub)
+    _add_bounds(sub)
+    _add_pil(sub)
     return top
 
 

@@ -161,6 +161,7 @@ def _u_figure(names, p: dict, h: dict, path: Path) -> None:
     plt.close(fig)
 
 
+# long: one lock-step session from build to report, so that every exit path reaps QEMU in its finally.
 def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
     """Run the closed loop with the agents' ``step()`` on the emulated Cortex-M4, and the
     same loop on the host build of the same precision; compare, count, write.
