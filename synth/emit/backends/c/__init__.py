@@ -1,6 +1,6 @@
 """The C backend: CasADi prints the kernels (:mod:`.kernels`), :mod:`.api` lays out the C API,
 and templates/c/ renders one translation unit per agent, the simulation and status units,
-the header and the Makefile."""
+the header, the Makefile and a CMakeLists.txt with a Cortex-M4 toolchain file."""
 
 from __future__ import annotations
 
@@ -19,7 +19,10 @@ class CBackend:
                          {"a": a, "kernels": a.kernels.kernels, "kernel_source": a.kernels.source})
                 for a in model.agents]
         out += [FileSpec(f"{p}_sim.c", "c/sim.c.j2"), FileSpec(f"{p}_status.c", "c/status.c.j2"),
-                FileSpec("Makefile", "c/Makefile.j2")]
+                FileSpec("Makefile", "c/Makefile.j2"),
+                # CMake for firmware trees: one library target per agent, add_subdirectory or
+                # find_package after install, and a Cortex-M4 toolchain file beside it
+                FileSpec("CMakeLists.txt", "c/CMakeLists.txt.j2"), FileSpec("cortex-m4.cmake", "c/cortex-m4.cmake.j2")]
         return out
 
 
