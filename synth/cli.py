@@ -4,8 +4,10 @@
     synth report   --plant P [--order N] [--out FILE] [--force]
     synth eval     --plant P [--order N] --agent I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
-                   [--quiet] [--sample-period Ts] [--max-steps N]
+                   [--quiet] [--sample-period Ts] [--max-steps N] [--horizon T]
     synth bounds   --plant P [--order N]
+    synth init     NAME [--agents N] [--order n] [--topology chain|star|ring] [--force]
+    synth schema
 
 Every :class:`synth.errors.SynthError` becomes a one-line message on stderr and exit code 2.
 """
@@ -23,7 +25,7 @@ from pathlib import Path
 from synth.errors import SynthError
 from synth.version import __version__
 
-COMMANDS = ("generate", "report", "eval", "simulate", "bounds")
+COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "init", "schema")
 
 
 def _plant_args(p: argparse.ArgumentParser) -> None:
@@ -80,9 +82,22 @@ def _parser() -> argparse.ArgumentParser:
                         "(default: continuous-time controllers)")
     s.add_argument("--max-steps", type=int, default=None, metavar="N",
                    help="cap on the solver's steps per case (default 50000); past it the run stops")
+    s.add_argument("--horizon", type=float, default=None, metavar="T",
+                   help="simulated time in seconds, overriding the spec's simulation.horizon "
+                        "(default: the spec's, 20 when it gives none)")
 
     b = sub.add_parser("bounds", help="print the guaranteed bounds of Proposition 1")
     _plant_args(b)
+
+    i = sub.add_parser("init", help="write a commented starter spec NAME.yaml in the current folder")
+    i.add_argument("name", metavar="NAME", help="plant name (a C identifier) and file stem")
+    i.add_argument("--agents", type=int, default=3, metavar="N", help="number of agents (default: 3)")
+    i.add_argument("--order", type=int, default=2, metavar="n", help="system order n of every agent (default: 2)")
+    i.add_argument("--topology", choices=("chain", "star", "ring"), default="chain",
+                   help="communication graph; agent 1 hears the leader (default: chain)")
+    i.add_argument("--force", action="store_true", help="replace an existing NAME.yaml")
+
+    sub.add_parser("schema", help="print the JSON Schema of a spec (for editors' completion)")
     return top
 
 
@@ -117,8 +132,8 @@ def _eval(args: argparse.Namespace) -> int:
 def _simulate(args: argparse.Namespace) -> int:
     from synth.simulate import simulate
     from synth.simulate.results import format_result
-    tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol), ("max_steps", args.max_steps))
-           if v is not None}
+    tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol), ("max_steps", args.max_steps),
+                             ("horizon", args.horizon)) if v is not None}
     spec = _load(args)
     out = args.out if args.out is not None else Path("results") / spec.name
     result = simulate(spec, case=args.case, order=args.order, out=out, quiet=args.quiet,
@@ -135,8 +150,23 @@ def _bounds(args: argparse.Namespace) -> int:
     return 0
 
 
+def _init(args: argparse.Namespace) -> int:
+    from synth.spec.starter import write_starter
+    path = write_starter(args.name, Path.cwd(), agents=args.agents, order=args.order, topology=args.topology,
+                         force=args.force)
+    print(f"wrote {path.name}; run `synth simulate --plant {path.name}`")
+    return 0
+
+
+def _schema(args: argparse.Namespace) -> int:
+    from synth.spec.schema import spec_schema
+    print(json.dumps(spec_schema(), indent=2, sort_keys=True))
+    return 0
+
+
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
+    "init": _init, "schema": _schema,
 }
 
 
@@ -174,7 +204,7 @@ def _main(argv: Sequence[str] | None) -> int:
         return 2
     from synth.law.budget import allow_large
     try:
-        with allow_large(args.allow_large):
+        with allow_large(getattr(args, "allow_large", False)):   # init and schema have no --allow-large
             return HANDLERS[args.command](args)
     except SynthError as exc:
         print(f"synth: error: {exc}", file=sys.stderr)

@@ -52,7 +52,7 @@ import keyword
 import math
 import re
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Set
 from dataclasses import dataclass
 from math import comb
 from pathlib import Path
@@ -63,6 +63,7 @@ import numpy as np
 from synth.errors import SpecError
 from synth.spec import expr as ex
 from synth.spec import names, probe
+from synth.spec.fields import SECTIONS
 from synth.spec.yamlio import LineDict, LineList, load_yaml, loads_yaml
 
 DEFAULT_NUSSBAUM = "exp(chi**2)*sin(pi*chi/2)"
@@ -311,7 +312,7 @@ class _Ctx:
             raise self.error(field, f"expected a mapping, got {_kind(value)}", line)
         return value if isinstance(value, LineDict) else LineDict(value)
 
-    def keys(self, m: LineDict, field: str, required: set[str], optional: set[str]) -> None:
+    def keys(self, m: LineDict, field: str, required: Set[str], optional: Set[str]) -> None:
         for key in m:
             if key not in required | optional:
                 known = sorted(required | optional)
@@ -428,8 +429,7 @@ def loads_spec(text: str, name: str = "spec.yaml") -> PlantSpec:
     return _parse(loads_yaml(raw, name), raw, name)
 
 
-_TOP_REQUIRED = {"name", "agents", "graph", "leader", "performance"}
-_TOP_OPTIONAL = {"order", "nussbaum", "u_max", "simulation", "description"}
+_TOP_REQUIRED, _TOP_OPTIONAL = SECTIONS["top"]
 
 
 # The spec's file name goes into the header line of every generated file.
@@ -456,7 +456,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
         _check_order(order, ctx, "order", top.lines.get("order"))
 
     perf = ctx.mapping(top["performance"], "performance", top.lines.get("performance"))
-    ctx.keys(perf, "performance", {"rho", "beta2", "iota", "lambda"}, set())
+    ctx.keys(perf, "performance", *SECTIONS["performance"])
     iota = ctx.number(perf["iota"], "performance.iota", perf.lines.get("iota"), positive=True)
     lam = ctx.number(perf["lambda"], "performance.lambda", perf.lines.get("lambda"), positive=True)
     if lam <= iota:
@@ -511,7 +511,7 @@ def _check_order(order: int, ctx: _Ctx, field: str, line: int | None) -> None:
 
 def _performance(value: Any, field: str, line: int | None, ctx: _Ctx) -> Performance:
     m = ctx.mapping(value, field, line)
-    ctx.keys(m, field, {"p0", "pinf"}, set())
+    ctx.keys(m, field, *SECTIONS["funnel"])
     p0 = float(ctx.number(m["p0"], f"{field}.p0", m.lines.get("p0")))
     pinf = float(ctx.number(m["pinf"], f"{field}.pinf", m.lines.get("pinf")))
     if pinf <= 0:
@@ -526,7 +526,7 @@ def _performance(value: Any, field: str, line: int | None, ctx: _Ctx) -> Perform
     return Performance(p0, pinf)
 
 
-_AGENT_KEYS = {"name", "d", "phi", "c", "gamma", "filter_c"}
+_AGENT_KEYS = SECTIONS["agent"][0]
 
 
 def _agent(value: Any, i: int, line: int, order: int | None, ctx: _Ctx) -> _RawAgent:
@@ -672,7 +672,7 @@ def _gamma(value: Any, d: int, field: str, line: int | None, ctx: _Ctx) -> tuple
 
 def _graph(value: Any, index: dict[str, int], ctx: _Ctx, line: int | None):
     g = ctx.mapping(value, "graph", line)
-    ctx.keys(g, "graph", {"leader"}, {"edges"})
+    ctx.keys(g, "graph", *SECTIONS["graph"])
     N = len(index)
     inn: list[dict[int, float]] = [dict() for _ in range(N)]
     edges = g.get("edges") or []
@@ -682,7 +682,7 @@ def _graph(value: Any, index: dict[str, int], ctx: _Ctx, line: int | None):
         eline = edges.lines[e_i] if isinstance(edges, LineList) else None
         f = f"graph.edges[{e_i}]"
         em = ctx.mapping(e, f, eline)
-        ctx.keys(em, f, {"from", "to"}, {"weight"})
+        ctx.keys(em, f, *SECTIONS["edge"])
         src, dst = (_agent_ref(em[k], index, f"{f}.{k}", eline, ctx) for k in ("from", "to"))
         w = float(ctx.number(em.get("weight", 1.0), f"{f}.weight", eline, positive=True))
         if src == dst:
@@ -787,7 +787,7 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
 def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx,
                 y0d: list[float] | None = None) -> Simulation:
     s = ctx.mapping(spec.simulation, "simulation", spec.sim_line)
-    ctx.keys(s, "simulation", {"agents", "cases"}, {"horizon"})
+    ctx.keys(s, "simulation", *SECTIONS["simulation"])
     horizon = float(ctx.number(s.get("horizon", 20.0), "simulation.horizon", s.lines.get("horizon"),
                                positive=True))
     if horizon < MIN_HORIZON:
@@ -805,7 +805,7 @@ def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx,
         if a.name not in am:
             raise ctx.error(f, "is missing; give theta and x0 for every agent", s.lines.get("agents"))
         m = ctx.mapping(am[a.name], f, am.lines.get(a.name))
-        ctx.keys(m, f, {"theta", "x0"}, {"yhat0", "theta_hat0", "chi0"})
+        ctx.keys(m, f, *SECTIONS["agent_sim"])
         ln = m.lines.get
         lines[a.name] = (ln("yhat0", am.lines.get(a.name)), ln("x0", am.lines.get(a.name)))
         sims.append(AgentSim(

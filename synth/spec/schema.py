@@ -1,0 +1,105 @@
+"""A JSON Schema (draft 2020-12) of the plant spec, for editors' completion and checking.
+
+The keys of every mapping, and which are required, come from :data:`synth.spec.fields.SECTIONS`,
+the table the validator itself checks against; the limits (order, dimensions, magnitudes) are
+the validator's constants. What JSON Schema cannot say (expressions are parsed by the whitelist
+parser, the graph must reach every agent, p0 > pinf, ...) stays with ``synth`` itself: a spec the
+schema accepts can still be refused, with a located message, but never the other way round.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from synth.spec.fields import SECTIONS
+from synth.spec.model import MAX_AGENTS, MAX_DIM, MAX_MAGNITUDE, MAX_ORDER, MIN_FUNNEL, MIN_HORIZON
+
+_IDENT = "^[A-Za-z_][A-Za-z0-9_]{0,31}$"
+_NUM = {"type": "number", "minimum": -MAX_MAGNITUDE, "maximum": MAX_MAGNITUDE}
+_POS = {"type": "number", "exclusiveMinimum": 0, "maximum": MAX_MAGNITUDE}
+_EXPR = {"type": ["string", "number"], "description": "an expression: numbers, + - * / **, sin cos exp ..."}
+_VEC = {"oneOf": [_NUM, {"type": "array", "items": _NUM, "minItems": 1}]}
+_POS_VEC = {"oneOf": [_POS, {"type": "array", "items": _POS, "minItems": 1}]}
+
+
+def _section(name: str, props: dict[str, Any], description: str, **extra: Any) -> dict[str, Any]:
+    required, optional = SECTIONS[name]
+    # Every key the validator knows has a schema here, and no other: a key added to the table
+    # without a schema (or the reverse) fails here, not in a user's editor.
+    if set(props) != required | optional:
+        raise AssertionError(f"schema section {name!r} disagrees with synth.spec.fields: "
+                             f"{sorted(set(props) ^ (required | optional))}")
+    return {"type": "object", "description": description, "properties": props,
+            "required": sorted(required), "additionalProperties": False, **extra}
+
+
+def spec_schema() -> dict[str, Any]:
+    """The JSON Schema of a plant spec (YAML read as JSON).
+
+    Returns
+    -------
+    dict
+        A draft 2020-12 JSON Schema; ``json.dumps(spec_schema(), indent=2)`` is what
+        ``synth schema`` prints.
+    """
+    funnel = _section("funnel", {
+        "p0": {**_POS, "description": "value at t = 0; the initial error must lie inside"},
+        "pinf": {**_POS, "minimum": MIN_FUNNEL, "description": "limit as t -> infinity (0 < pinf < p0)"},
+    }, "an exponential funnel (p0 - pinf) exp(-iota t) + pinf")
+    agent = _section("agent", {
+        "name": {"type": "string", "pattern": _IDENT, "description": "C identifier of the agent"},
+        "d": {"type": "integer", "minimum": 1, "maximum": MAX_DIM, "description": "number of unknown parameters"},
+        "phi": {"type": "object", "description": "regressor phi_k per step k (1, 2, ...) or 'k' for any step",
+                "minProperties": 1,
+                "patternProperties": {"^([1-9][0-9]?|k)$": {"oneOf": [_EXPR, {"type": "array", "items": _EXPR}]}},
+                "additionalProperties": False},
+        "c": {**_POS_VEC, "description": "backstepping gains c_k: one for every step, or n"},
+        "gamma": {"oneOf": [_POS_VEC, {"type": "array", "items": {"type": "array", "items": _NUM}}],
+                  "description": "adaptation gain Gamma: a number, its diagonal, or a symmetric d x d matrix"},
+        "filter_c": {**_POS, "description": "gain of the reference filter chain"},
+    }, "one agent's plant and gains")
+    edge = _section("edge", {
+        "from": {"type": "string", "description": "the agent that is heard"},
+        "to": {"type": "string", "description": "the agent that hears it"},
+        "weight": {**_POS, "description": "a_ij (default 1)"},
+    }, "a directed edge of the communication graph")
+    graph = _section("graph", {
+        "leader": {"type": "object", "minProperties": 1, "additionalProperties": _POS,
+                   "description": "pinning gains b_i of the agents that hear the leader"},
+        "edges": {"type": ["array", "null"], "items": edge},
+    }, "the communication graph; every agent needs a directed path from the leader")
+    agent_sim = _section("agent_sim", {
+        "theta": {**_VEC, "description": "the true parameters (d numbers)"},
+        "x0": {**_VEC, "description": "x1(0) .. xn(0)"},
+        "yhat0": {**_VEC, "description": "filter state at t = 0 (default zeros)"},
+        "theta_hat0": {**_VEC, "description": "estimate at t = 0 (default zeros)"},
+        "chi0": {**_NUM, "description": "Nussbaum argument at t = 0 (default 0)"},
+    }, "one agent's true parameters and initial state")
+    simulation = _section("simulation", {
+        "horizon": {**_POS, "minimum": MIN_HORIZON, "description": "simulated time in seconds (default 20)"},
+        "agents": {"type": "object", "additionalProperties": agent_sim},
+        "cases": {"type": "object", "minProperties": 1,
+                  "propertyNames": {"pattern": _IDENT},
+                  "additionalProperties": {"type": "object", "additionalProperties": _EXPR,
+                                           "description": "the control gain g_i(x) of every agent"}},
+    }, "the closed-loop simulation")
+    performance = _section("performance", {
+        "rho": funnel, "beta2": funnel,
+        "iota": {**_POS, "description": "decay rate of the funnels"},
+        "lambda": {**_POS, "description": "rate of zbar's filter (lambda > iota)"},
+    }, "the prescribed-performance funnels")
+    top = _section("top", {
+        "name": {"type": "string", "pattern": _IDENT, "description": "plant name, prefix of every C symbol"},
+        "description": {"type": "string"},
+        "order": {"type": ["integer", "null"], "minimum": 1, "maximum": MAX_ORDER,
+                  "description": "system order n (leave out to pass --order N)"},
+        "leader": {**_EXPR, "description": "the leader's output y0(t)"},
+        "nussbaum": {**_EXPR, "description": "Nussbaum function of chi"},
+        "u_max": {"oneOf": [_POS, {"type": "null"}], "description": "optional actuator limit |u| <= u_max"},
+        "performance": performance,
+        "agents": {"type": "array", "items": agent, "minItems": 1, "maxItems": MAX_AGENTS},
+        "graph": graph,
+        "simulation": simulation,
+    }, "a synth plant spec")
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": "synth plant spec", **top}

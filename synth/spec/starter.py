@@ -1,0 +1,166 @@
+"""``synth init``: a commented starter spec that validates and simulates as written.
+
+A newcomer edits this file rather than writing one from the README. The plant is the paper's
+(Section IV) generalised to n states and N agents: x_k' = x_{k+1} + theta phi_k (k < n),
+x_n' = g(x) u + theta phi_n, with phi_1 = sin(x1) and phi_k = x_k, one unknown parameter, and
+control gains g of both signs (the control directions are unknown to the controller).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from pathlib import Path
+
+from synth.errors import OutputError, SpecError
+from synth.spec.model import MAX_AGENTS, MAX_ORDER, loads_spec
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")
+
+TOPOLOGIES = ("chain", "star", "ring")
+
+
+def _edges(agents: int, topology: str) -> list[tuple[int, int]]:
+    """(from, to) pairs, 1-based; agent 1 hears the leader in every topology."""
+    if topology == "chain":
+        return [(i - 1, i) for i in range(2, agents + 1)]
+    if topology == "star":
+        return [(1, i) for i in range(2, agents + 1)]
+    # ring: the chain closed back onto agent 1 (a cycle needs three agents to differ from a chain)
+    return [(i - 1, i) for i in range(2, agents + 1)] + ([(agents, 1)] if agents >= 3 else [])
+
+
+def _leader_derivatives(n: int) -> list[float]:
+    """sin(t) and its derivatives at t = 0: 0, 1, 0, -1, ..."""
+    return [(0.0, 1.0, 0.0, -1.0)[m % 4] for m in range(n)]
+
+
+def _num(v: float) -> str:
+    return f"{v:g}"
+
+
+def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "chain") -> str:
+    """The text of a commented starter spec.
+
+    Parameters
+    ----------
+    name : str
+        Plant name, a C identifier; it prefixes every generated symbol.
+    agents : int
+        Number of agents N, 1 .. MAX_AGENTS.
+    order : int
+        System order n, 1 .. MAX_ORDER.
+    topology : {"chain", "star", "ring"}
+        Communication graph: agent 1 hears the leader; in a chain agent i hears agent i-1,
+        in a star every agent hears agent 1, a ring is the chain with agent 1 hearing agent N.
+
+    Returns
+    -------
+    str
+        The YAML text, which :func:`synth.spec.model.loads_spec` accepts.
+    """
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise SpecError(f"{name!r} is not a C identifier; use letters, digits and underscores, e.g. my_plant",
+                        field="NAME")
+    if not 1 <= agents <= MAX_AGENTS:
+        raise SpecError(f"give between 1 and {MAX_AGENTS} agents, not {agents}", field="--agents")
+    if not 1 <= order <= MAX_ORDER:
+        raise SpecError(f"give an order between 1 and {MAX_ORDER}, not {order}", field="--order")
+    if topology not in TOPOLOGIES:
+        raise SpecError(f"unknown topology {topology!r}; use one of: {', '.join(TOPOLOGIES)}", field="--topology")
+    n, N = order, agents
+    names = [f"agent{i}" for i in range(1, N + 1)]
+    yhat0 = "[" + ", ".join(_num(v) for v in _leader_derivatives(n)) + "]"
+    x0 = lambda i: "[" + ", ".join(_num(v) for v in [0.1 * (1 + i % 3)] + [0.0] * (n - 1)) + "]"
+    phi_k = '\n      k: ["x[k]"]                 # phi_k = x_k for every other step' if n > 1 else ""
+    lines = [
+        f"# {name}: a starter spec written by `synth init` ({N} agents, order {n}, {topology}).",
+        "# Edit it; `synth --plant FILE` generates the C, `synth simulate --plant FILE` runs it.",
+        "#",
+        "# Each agent i is the plant (k = 1 .. n-1)",
+        "#   x_k' = x_{k+1} + theta_i^T phi_k(x_1..x_k),   x_n' = g_i(x) u_i + theta_i^T phi_n(x)",
+        "# with theta_i and g_i unknown to the controller (only the simulation below knows them),",
+        "# and its output x_1 must follow the leader y0(t) inside the funnels of `performance`.",
+        f"name: {name}",
+        f"description: Starter network of {N} agents of order {n} on a {topology} graph.",
+        f"order: {n}                        # n, the number of states of every agent",
+        "leader: sin(t)                  # y0(t), the reference every agent follows",
+        "performance:",
+        "  # Funnels (p0 - pinf) exp(-iota t) + pinf. rho bounds the filter's consensus error zbar,",
+        "  # beta2 bounds x1 - yhat1; both must hold at t = 0: rho.p0 > |zbar_i(0)| and",
+        "  # beta2.p0 > |x1(0) - yhat1(0)| (synth names the agent and the bound when they do not).",
+        "  rho:   {p0: 2.0, pinf: 0.03}",
+        "  beta2: {p0: 2.4, pinf: 0.03}",
+        "  iota: 1                       # decay rate of both funnels",
+        "  lambda: 2                     # zbar's filter rate; must exceed iota",
+        "# u_max: 100                    # optional actuator limit |u| <= u_max",
+        "agents:",
+    ]
+    for nm in names:
+        lines += [
+            f"  - name: {nm}",
+            "    d: 1                        # number of unknown parameters (entries of theta)",
+            "    phi:                        # regressor phi_k, one expression per parameter",
+            "      1: [sin(x1)]" + phi_k,
+            "    c: 1                        # backstepping gain c_k: one number, or n of them",
+            "    gamma: 0.5                  # adaptation gain Gamma (a number, a diagonal or a matrix)",
+            "    filter_c: 4                 # gain of the agent's reference filter chain",
+        ]
+    lines += ["graph:"]
+    edges = _edges(N, topology)
+    if edges:
+        lines += ["  edges:                        # 'to' hears 'from' with weight a_ij"]
+        lines += [f"    - {{from: {names[a - 1]}, to: {names[b - 1]}, weight: 1}}" for a, b in edges]
+    lines += [f"  leader: {{{names[0]}: 1}}           # b_i: who hears the leader, with what weight"]
+    lines += [
+        "simulation:",
+        "  horizon: 10                   # simulated seconds",
+        "  agents:                       # true parameters and initial states",
+        f"    # x0 = x1(0)..x{n}(0); yhat0 = the filter's start, here y0 and its derivatives at t = 0",
+    ]
+    lines += [f"    {nm}: {{theta: [0.5], x0: {x0(i)}, yhat0: {yhat0}}}" for i, nm in enumerate(names)]
+    lines += [
+        "  cases:                        # the control gain g_i(x) of each agent, per case",
+        "    mixed:                      # control directions differ between agents",
+    ]
+    lines += [f"      {nm}: {'1 + 0.1*sin(x1)' if i % 2 == 0 else '-1 - 0.1*cos(x1)'}" for i, nm in enumerate(names)]
+    text = "\n".join(lines) + "\n"
+    # The validator has the last word (C keywords, names that collide with synth's own symbols).
+    loads_spec(text, f"{name}.yaml").at_order(None)
+    return text
+
+
+def write_starter(name: str, folder: Path, *, agents: int = 3, order: int = 2, topology: str = "chain",
+                  force: bool = False) -> Path:
+    """Write ``NAME.yaml`` into ``folder``, atomically, refusing to replace a file unless ``force``.
+
+    Parameters
+    ----------
+    name : str
+        Plant name and file stem.
+    folder : Path
+        Where the file goes (the CLI passes the current folder).
+    agents, order, topology
+        As for :func:`starter_spec`.
+    force : bool
+        Replace an existing ``NAME.yaml``.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    text = starter_spec(name, agents=agents, order=order, topology=topology)
+    path = folder / f"{name}.yaml"
+    if path.exists() and not force:
+        raise OutputError(f"{path} exists; edit it, remove it, or pass --force to replace it")
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".yaml.tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
