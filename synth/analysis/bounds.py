@@ -32,6 +32,7 @@ import numpy as np
 
 from synth.errors import SpecError
 from synth.spec.model import Design, initial_z
+from synth.spec.paper import is_paper
 from synth.spec.probe import leader_at_zero
 
 
@@ -162,8 +163,8 @@ def format_bounds(b: Bounds) -> str:
               f"With sigma_min(L+B) = {b.sigma_min:.5f} (needs the whole graph):",
               f"  beta_i1(t) = {b.beta1.format()}",
               f"  beta_i(t)  = {b.beta.format()}",
-              f"With sigma_min rounded to four digits, {float(f'{b.sigma_min:.4g}'):g} (the paper's Section IV "
-              "rounds it so):",
+              f"With sigma_min rounded to four digits, {float(f'{b.sigma_min:.4g}'):g}"
+              + (" (the paper's Section IV rounds it so):" if is_paper(b.design_name) else ":"),
               f"  beta_i1(t) = {_rescaled(b.beta1, b.sigma_min).format()}",
               f"  beta_i(t)  = {_rescaled(b.beta1, b.sigma_min, b.beta2).format()}",
               "",

@@ -3,7 +3,11 @@
 * filter figure (paper Fig. 3): (a) yhat_i against y0, (b) zbar_i within +-rho,
   (c) delta_i within +-beta_i1, (d) nu_i;
 * controller figure (paper Figs. 4 and 5): (a) eps_i within +-beta_i2, (b) e_i within
-  +-beta_i, (c) chi_i, (d) u_i on a symlog axis (u spans decades when N(chi) is large).
+  +-beta_i, (c) chi_i, (d) u_i on a symlog axis (u spans decades when N(chi) is large);
+* states figure (not in the paper): the plant states x_{i,k}, k = 1..n (x_1 against y0),
+  and the estimates theta_hat_i.
+
+Titles cite the paper's figures only for the paper's own example (``paper=True``).
 
 The bounds start far above the signals (beta_i1(0) is about 12 for the paper), so each
 bounded panel is scaled to its signals, with the bound drawn dashed and an inset that
@@ -87,7 +91,11 @@ def _finish(fig, axes, t, title, path: Path, names):
     fig.savefig(path, dpi=110)
 
 
-def filter_figure(case, names, path: Path) -> None:
+def _title(what: str, case, paper: bool, cite: str) -> str:
+    return f"{what}, {case.case}" + (f" (cf. paper {cite})" if paper else "")
+
+
+def filter_figure(case, names, path: Path, paper: bool = False) -> None:
     """Paper Fig. 3: the distributed filter."""
     plt = _plt()
     tr = case.trajectory
@@ -104,11 +112,11 @@ def filter_figure(case, names, path: Path) -> None:
              "$\\beta_{i1}$", zoom)
     _agents(axes[1, 1], t, tr["nu"], names)
     axes[1, 1].set_ylabel("$\\nu_i$")
-    _finish(fig, axes, t, f"Filter response, {case.case} (cf. paper Fig. 3)", path, names)
+    _finish(fig, axes, t, _title("Filter response", case, paper, "Fig. 3"), path, names)
     plt.close(fig)
 
 
-def controller_figure(case, names, path: Path) -> None:
+def controller_figure(case, names, path: Path, paper: bool = False) -> None:
     """Paper Figs. 4/5: the tracking controllers."""
     plt = _plt()
     tr = case.trajectory
@@ -128,5 +136,50 @@ def controller_figure(case, names, path: Path) -> None:
     ax.set_yscale("symlog", linthresh=lin)
     _early(ax, t, tr["u"], 0.05 * t[-1], symlog=lin)
     ax.set_ylabel("$u_i$ (symlog)")
-    _finish(fig, axes, t, f"Controller response, {case.case} (cf. paper Figs. 4-5)", path, names)
+    _finish(fig, axes, t, _title("Controller response", case, paper, "Figs. 4-5"), path, names)
+    plt.close(fig)
+
+
+def states_figure(case, names, path: Path, n: int, paper: bool = False) -> None:
+    """The plant states x_{i,1..n} (x_1 against y0) and the parameter estimates theta_hat_i."""
+    plt = _plt()
+    tr = case.trajectory
+    t = tr.t
+    panels = n + 1
+    cols = 2 if panels > 1 else 1
+    rows = (panels + 1) // 2
+    fig, axes = plt.subplots(rows, cols, figsize=(11, 3.6 * rows + 0.8), squeeze=False)
+    x = tr["x"]
+    for k in range(n):
+        ax = axes.flat[k]
+        _agents(ax, t, x[:, :, k], names)
+        if k == 0:
+            ax.plot(t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
+            ax.legend(loc="lower left", fontsize=8, ncol=2)
+        ax.set_ylabel(f"$x_{{i,{k + 1}}}$")
+    ax = axes.flat[n]
+    th = tr["thhat"]
+    many = len(names) > len(COLORS)
+    for i, nm in enumerate(names):
+        for j in range(th.shape[2]):
+            if np.all(th[:, i, j] == 0.0):
+                continue        # an unused slot of an agent with d_i < d_max
+            ax.plot(t, th[:, i, j], lw=0.6 if many else 1.3, color=None if many else COLORS[i],
+                    ls=("-", "--", ":", "-.")[j % 4])
+    ax.set_ylabel("$\\hat\\theta_i$ (one line per entry)")
+    for extra in list(axes.flat)[panels:]:
+        extra.set_visible(False)
+    for ax, letter in zip(axes.flat, "abcdefghijklm"):
+        ax.grid(True, alpha=0.3)
+        if t[-1] > t[0]:
+            ax.set_xlim(t[0], t[-1])
+        ax.set_title(f"({letter})", loc="left", fontsize=10)
+        ax.set_xlabel("t [s]")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    if len(names) <= len(COLORS):
+        fig.legend(handles[:len(names)], labels[:len(names)], loc="upper center",
+                   ncol=min(len(names), 6), frameon=False, bbox_to_anchor=(0.5, 0.955))
+    fig.suptitle(f"States and estimates, {case.case}", fontsize=12, y=0.995)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -21,6 +21,7 @@ import numpy as np
 
 from synth.atomic import locked_target
 from synth.errors import OutputError
+from synth.spec.paper import is_paper
 
 PER_AGENT = ("yhat", "zbar", "delta", "nu", "eps", "e", "chi", "u")
 COMMON = ("y0", "rho", "beta1", "beta2", "beta")
@@ -89,19 +90,20 @@ def _write_case(case, agents, folder: Path) -> None:
 
 
 _CASE = r"[A-Za-z0-9_.-]+"
-_RESULT_FILE = re.compile(rf"{_CASE}(?:\.npz|\.csv|_filter\.png|_controller\.png)")
+_RESULT_FILE = re.compile(rf"{_CASE}(?:\.npz|\.csv|_filter\.png|_controller\.png|_states\.png)")
 
 
 def _foreign(folder: Path) -> list[str] | None:
     """The entries of a results folder that synth did not write, or None when it has no
     readable summary.json. synth's files are summary.json and, for each case it names, the
-    case's NPZ, CSV and two figures; any folder or symlink is foreign."""
+    case's NPZ, CSV and three figures; any folder or symlink is foreign."""
     try:
         summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
         cases = [str(c) for c in summary["cases"]]
     except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
         return None
-    own = {"summary.json"} | {f"{c}{s}" for c in cases for s in (".npz", ".csv", "_filter.png", "_controller.png")}
+    own = {"summary.json"} | {f"{c}{s}" for c in cases for s in (".npz", ".csv", "_filter.png", "_controller.png",
+                                                                     "_states.png")}
     return sorted(e.name + ("/" if e.is_dir() else "") for e in folder.iterdir()
                   if e.is_symlink() or not e.is_file() or e.name not in own)
 
@@ -149,9 +151,12 @@ def write_results(result, out: Path, *, figures: bool = True) -> list[Path]:
             for c in result.cases:
                 _write_case(c, result.agents, tmp)
                 if figures:
-                    from synth.simulate.figures import controller_figure, filter_figure
-                    filter_figure(c, result.agents, tmp / f"{c.case}_filter.png")
-                    controller_figure(c, result.agents, tmp / f"{c.case}_controller.png")
+                    from synth.simulate.figures import controller_figure, filter_figure, states_figure
+                    paper = is_paper(result.design)
+                    filter_figure(c, result.agents, tmp / f"{c.case}_filter.png", paper)
+                    controller_figure(c, result.agents, tmp / f"{c.case}_controller.png", paper)
+                    states_figure(c, result.agents, tmp / f"{c.case}_states.png", c.trajectory["x"].shape[2],
+                                  paper)
             with open(tmp / "summary.json", "w") as fh:
                 json.dump(summary_dict(result), fh, indent=2, allow_nan=False)
                 fh.write("\n")
