@@ -160,7 +160,7 @@ def states_figure(case, names, path: Path, n: int, paper: bool = False) -> None:
     ax = axes.flat[n]
     th = tr["thhat"]
     many = len(names) > len(COLORS)
-    for i, nm in enumerate(names):
+    for i in range(len(names)):
         for j in range(th.shape[2]):
             if np.all(th[:, i, j] == 0.0):
                 continue        # an unused slot of an agent with d_i < d_max
