@@ -61,8 +61,8 @@ def test_bad_agent_and_case(paper) -> None:
 
 
 def test_input_output_response_agrees_with_synth_simulate(paper) -> None:
-    """Measured on the paper's case 1 over 2 s: max |x - x_synth| = 1.1e-7 and
-    max |u - u_synth| = 1.0e-4 at a peak |u| of 254 (4e-7 of it)."""
+    """Measured on the paper's case 1 over 2 s (LSODA rtol 1e-8 against synth's Radau rtol 1e-9):
+    max |x - x_synth| = 1.1e-7; max |u - u_synth| = 1.0e-4 (agent3, peak |u| 143: 7e-7 of it)."""
     design, law = paper
     sys = closed_loop(design, "case1", law=law)
     T = np.linspace(0.0, HORIZON, 201)
