@@ -4,10 +4,12 @@
     synth report   --plant P [--order N] [--out FILE] [--force]
     synth eval     --plant P [--order N] --agent I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
-                   [--quiet] [--sample-period Ts] [--max-steps N]
+                   [--quiet] [--sample-period Ts] [--max-steps N] [--horizon T]
     synth bounds   --plant P [--order N]
     synth pil      --plant P [--case C|all] --sample-period Ts [--precision float|double]
                    [--agents all|NAME,...] [--horizon T] [--out DIR] [--quiet]
+    synth init     NAME [--agents N] [--order n] [--topology chain|star|ring] [--force]
+    synth schema
 
 Every :class:`synth.errors.SynthError` becomes a one-line message on stderr and exit code 2.
 """
@@ -25,7 +27,7 @@ from pathlib import Path
 from synth.errors import SynthError
 from synth.version import __version__
 
-COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "pil")
+COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "pil", "init", "schema")
 
 
 def _plant_args(p: argparse.ArgumentParser) -> None:
@@ -80,6 +82,9 @@ def _add_simulate(sub) -> None:
                         "(default: continuous-time controllers)")
     s.add_argument("--max-steps", type=int, default=None, metavar="N",
                    help="cap on the solver's steps per case (default 50000); past it the run stops")
+    s.add_argument("--horizon", type=float, default=None, metavar="T",
+                   help="simulated time in seconds, overriding the spec's simulation.horizon "
+                        "(default: the spec's, 20 when it gives none)")
 
 
 def _add_bounds(sub) -> None:
@@ -102,6 +107,20 @@ def _add_pil(sub) -> None:
     pl.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _add_init(sub) -> None:
+    i = sub.add_parser("init", help="write a commented starter spec NAME.yaml in the current folder")
+    i.add_argument("name", metavar="NAME", help="plant name (a C identifier) and file stem")
+    i.add_argument("--agents", type=int, default=3, metavar="N", help="number of agents (default: 3)")
+    i.add_argument("--order", type=int, default=2, metavar="n", help="system order n of every agent (default: 2)")
+    i.add_argument("--topology", choices=("chain", "star", "ring"), default="chain",
+                   help="communication graph; agent 1 hears the leader (default: chain)")
+    i.add_argument("--force", action="store_true", help="replace an existing NAME.yaml")
+
+
+def _add_schema(sub) -> None:
+    sub.add_parser("schema", help="print the JSON Schema of a spec (for editors' completion)")
+
+
 def _parser() -> argparse.ArgumentParser:
     usage = __doc__.split("\n\n")[1]
     top = argparse.ArgumentParser(prog="synth", formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -116,6 +135,8 @@ def _parser() -> argparse.ArgumentParser:
     _add_simulate(sub)
     _add_bounds(sub)
     _add_pil(sub)
+    _add_init(sub)
+    _add_schema(sub)
     return top
 
 
@@ -150,8 +171,8 @@ def _eval(args: argparse.Namespace) -> int:
 def _simulate(args: argparse.Namespace) -> int:
     from synth.simulate import simulate
     from synth.simulate.results import format_result
-    tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol), ("max_steps", args.max_steps))
-           if v is not None}
+    tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol), ("max_steps", args.max_steps),
+                             ("horizon", args.horizon)) if v is not None}
     spec = _load(args)
     out = args.out if args.out is not None else Path("results") / spec.name
     result = simulate(spec, case=args.case, order=args.order, out=out, quiet=args.quiet,
@@ -181,9 +202,24 @@ def _pil(args: argparse.Namespace) -> int:
     return result.pil.exit_status
 
 
+def _init(args: argparse.Namespace) -> int:
+    from synth.spec.starter import write_starter
+    path = write_starter(args.name, Path.cwd(), agents=args.agents, order=args.order, topology=args.topology,
+                         force=args.force)
+    print(f"wrote {path.name}; run `synth simulate --plant {path.name}`")
+    return 0
+
+
+def _schema(args: argparse.Namespace) -> int:
+    from synth.spec.schema import spec_schema
+    print(json.dumps(spec_schema(), indent=2, sort_keys=True))
+    return 0
+
+
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
     "pil": _pil,
+    "init": _init, "schema": _schema,
 }
 
 
@@ -221,7 +257,7 @@ def _main(argv: Sequence[str] | None) -> int:
         return 2
     from synth.law.budget import allow_large
     try:
-        with allow_large(args.allow_large):
+        with allow_large(getattr(args, "allow_large", False)):   # init and schema have no --allow-large
             return HANDLERS[args.command](args)
     except SynthError as exc:
         print(f"synth: error: {exc}", file=sys.stderr)

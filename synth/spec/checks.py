@@ -11,6 +11,7 @@ import difflib
 import keyword
 import math
 import re
+from collections.abc import Set
 from typing import Any
 
 from synth.errors import SpecError
@@ -43,7 +44,7 @@ class Ctx:
             raise self.error(field, f"expected a mapping, got {kind(value)}", line)
         return value if isinstance(value, LineDict) else LineDict(value)
 
-    def keys(self, m: LineDict, field: str, required: set[str], optional: set[str]) -> None:
+    def keys(self, m: LineDict, field: str, required: Set[str], optional: Set[str]) -> None:
         for key in m:
             if key not in required | optional:
                 known = sorted(required | optional)

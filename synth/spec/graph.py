@@ -6,12 +6,13 @@ from collections import deque
 from typing import Any
 
 from synth.spec.checks import Ctx
+from synth.spec.fields import SECTIONS
 from synth.spec.yamlio import LineList
 
 
 def parse_graph(value: Any, index: dict[str, int], ctx: Ctx, line: int | None):
     g = ctx.mapping(value, "graph", line)
-    ctx.keys(g, "graph", {"leader"}, {"edges"})
+    ctx.keys(g, "graph", *SECTIONS["graph"])
     N = len(index)
     inn: list[dict[int, float]] = [dict() for _ in range(N)]
     edges = g.get("edges") or []
@@ -21,7 +22,7 @@ def parse_graph(value: Any, index: dict[str, int], ctx: Ctx, line: int | None):
         eline = edges.lines[e_i] if isinstance(edges, LineList) else None
         f = f"graph.edges[{e_i}]"
         em = ctx.mapping(e, f, eline)
-        ctx.keys(em, f, {"from", "to"}, {"weight"})
+        ctx.keys(em, f, *SECTIONS["edge"])
         src, dst = (_agent_ref(em[k], index, f"{f}.{k}", eline, ctx) for k in ("from", "to"))
         w = float(ctx.number(em.get("weight", 1.0), f"{f}.weight", eline, positive=True))
         if src == dst:

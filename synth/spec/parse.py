@@ -27,6 +27,7 @@ from synth.spec.checks import (
     refuse_collision,
     states_upto,
 )
+from synth.spec.fields import SECTIONS
 from synth.spec.graph import parse_graph
 from synth.spec.records import DEFAULT_NUSSBAUM, MAX_AGENTS, MAX_DIM, MIN_FUNNEL, Performance, RawAgent
 from synth.spec.resolve import PlantSpec
@@ -80,8 +81,7 @@ def loads_spec(text: str, name: str = "spec.yaml") -> PlantSpec:
     return _parse(loads_yaml(raw, name), raw, name)
 
 
-_TOP_REQUIRED = {"name", "agents", "graph", "leader", "performance"}
-_TOP_OPTIONAL = {"order", "nussbaum", "u_max", "simulation", "description"}
+_TOP_REQUIRED, _TOP_OPTIONAL = SECTIONS["top"]
 
 
 # The spec's file name goes into the header line of every generated file.
@@ -109,7 +109,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
         check_order(order, ctx, "order", top.lines.get("order"))
 
     perf = ctx.mapping(top["performance"], "performance", top.lines.get("performance"))
-    ctx.keys(perf, "performance", {"rho", "beta2", "iota", "lambda"}, set())
+    ctx.keys(perf, "performance", *SECTIONS["performance"])
     iota = ctx.number(perf["iota"], "performance.iota", perf.lines.get("iota"), positive=True)
     lam = ctx.number(perf["lambda"], "performance.lambda", perf.lines.get("lambda"), positive=True)
     if lam <= iota:
@@ -157,7 +157,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
 
 def _performance(value: Any, field: str, line: int | None, ctx: Ctx) -> Performance:
     m = ctx.mapping(value, field, line)
-    ctx.keys(m, field, {"p0", "pinf"}, set())
+    ctx.keys(m, field, *SECTIONS["funnel"])
     p0 = float(ctx.number(m["p0"], f"{field}.p0", m.lines.get("p0")))
     pinf = float(ctx.number(m["pinf"], f"{field}.pinf", m.lines.get("pinf")))
     if pinf <= 0:
@@ -172,7 +172,7 @@ def _performance(value: Any, field: str, line: int | None, ctx: Ctx) -> Performa
     return Performance(p0, pinf)
 
 
-_AGENT_KEYS = {"name", "d", "phi", "c", "gamma", "filter_c"}
+_AGENT_KEYS = SECTIONS["agent"][0]
 
 
 # long: one agent's keys checked in order; the regressor checks need the d and order checked before them.

@@ -18,6 +18,7 @@ import numpy as np
 from synth.spec import expr as ex
 from synth.spec import probe
 from synth.spec.checks import C_IDENT, X_NAME, Ctx, check_order, check_strict_feedback, states_upto
+from synth.spec.fields import SECTIONS
 from synth.spec.records import (
     MIN_HORIZON,
     Agent,
@@ -176,7 +177,7 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
 def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: Ctx,
                 y0d: list[float] | None = None) -> Simulation:
     s = ctx.mapping(spec.simulation, "simulation", spec.sim_line)
-    ctx.keys(s, "simulation", {"agents", "cases"}, {"horizon"})
+    ctx.keys(s, "simulation", *SECTIONS["simulation"])
     horizon = float(ctx.number(s.get("horizon", 20.0), "simulation.horizon", s.lines.get("horizon"),
                                positive=True))
     if horizon < MIN_HORIZON:
@@ -194,7 +195,7 @@ def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: Ctx,
         if a.name not in am:
             raise ctx.error(f, "is missing; give theta and x0 for every agent", s.lines.get("agents"))
         m = ctx.mapping(am[a.name], f, am.lines.get(a.name))
-        ctx.keys(m, f, {"theta", "x0"}, {"yhat0", "theta_hat0", "chi0"})
+        ctx.keys(m, f, *SECTIONS["agent_sim"])
         ln = m.lines.get
         lines[a.name] = (ln("yhat0", am.lines.get(a.name)), ln("x0", am.lines.get(a.name)))
         sims.append(AgentSim(
