@@ -6,6 +6,8 @@
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
                    [--quiet] [--sample-period Ts] [--max-steps N]
     synth bounds   --plant P [--order N]
+    synth sample-period --plant P [--case NAME|all] [--precision float] [--json] [--quiet]
+                   [--max-simulations N] [--min-period Ts] [--horizon T]
 
 Every :class:`synth.errors.SynthError` becomes a one-line message on stderr and exit code 2.
 """
@@ -23,7 +25,7 @@ from pathlib import Path
 from synth.errors import SynthError
 from synth.version import __version__
 
-COMMANDS = ("generate", "report", "eval", "simulate", "bounds")
+COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "sample-period")
 
 
 def _plant_args(p: argparse.ArgumentParser) -> None:
@@ -83,6 +85,20 @@ def _parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bounds", help="print the guaranteed bounds of Proposition 1")
     _plant_args(b)
+
+    sp = sub.add_parser("sample-period", help="find the largest sample period that keeps every funnel")
+    _plant_args(sp)
+    sp.add_argument("--case", default="all", metavar="NAME|all", help="the case to keep, or all (default: all)")
+    sp.add_argument("--precision", choices=("double", "float"), default="double",
+                    help="floating-point type of the generated C (default: double)")
+    sp.add_argument("--json", action="store_true", help="print one JSON object")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.add_argument("--max-simulations", type=int, default=60, metavar="N",
+                    help="cap on the simulations (one case at one period each; default 60)")
+    sp.add_argument("--min-period", type=float, default=None, metavar="Ts",
+                    help="smallest period tried (default: horizon / 2e6 samples, at least 1e-6 s)")
+    sp.add_argument("--horizon", type=float, default=None, metavar="T",
+                    help="simulated time (default: the spec's simulation.horizon)")
     return top
 
 
@@ -135,8 +151,21 @@ def _bounds(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sample_period(args: argparse.Namespace) -> int:
+    from synth.simulate import sample_period
+    from synth.simulate.period import format_sample_period
+    r = sample_period(_load(args), case=args.case, order=args.order, precision=args.precision,
+                      quiet=args.quiet, max_simulations=args.max_simulations, min_period=args.min_period,
+                      horizon=args.horizon)
+    print(json.dumps(r.to_json()) if args.json else format_sample_period(r), end="\n" if args.json else "")
+    if r.refusal is not None:
+        print(f"synth: no safe sample period confirmed: {r.refusal}", file=sys.stderr)
+    return r.exit_status
+
+
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
+    "sample-period": _sample_period,
 }
 
 

@@ -14,10 +14,12 @@ from synth.law.backstepping import DerivedLaw, derive
 from synth.simulate import run as _run
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.options import SimulationOptions
+from synth.simulate.period import SamplePeriodResult, find_sample_period
 from synth.simulate.records import CaseResult, Failure, SimulationResult
 from synth.spec.model import Design, PlantSpec, as_design
 
-__all__ = ["CaseResult", "Failure", "SimulationOptions", "SimulationResult", "simulate"]
+__all__ = ["CaseResult", "Failure", "SamplePeriodResult", "SimulationOptions", "SimulationResult",
+           "sample_period", "simulate"]
 
 
 def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: int | None = None,
@@ -64,3 +66,39 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
     if law is None or law.design is not design:
         law = derive(design)
     return _run.simulate(design, law, opts)
+
+
+def sample_period(plant: str | Path | PlantSpec | Design, case: str = "all", order: int | None = None,
+                  precision: str = "double", *, law: DerivedLaw | None = None,
+                  **options: Any) -> SamplePeriodResult:
+    """The largest sample period at which the sampled-data loop keeps every funnel, confirmed.
+
+    The public entry point of :func:`synth.simulate.period.find_sample_period`: the law is
+    derived once (unless given) and its C package built once for every simulation.
+
+    Parameters
+    ----------
+    plant : str, Path, PlantSpec or Design
+        The spec file, a loaded spec, or a spec fixed at an order.
+    case : str
+        A case name of the spec's ``simulation.cases``, or ``"all"``.
+    order : int, optional
+        The system order n, when the spec leaves it open.
+    precision : {"double", "float"}
+        The generated C's floating-point type.
+    law : DerivedLaw, optional
+        A law already derived from the same design.
+    **options
+        The search's bounds (horizon, start, min_period, max_simulations, tolerance, factor,
+        confirm, quiet); see :func:`synth.simulate.period.find_sample_period`.
+
+    Returns
+    -------
+    SamplePeriodResult
+        ``exit_status`` is 1 when no period could be confirmed (``refusal`` says why).
+    """
+    design = as_design(plant, order)
+    SimulationOptions(case=case, horizon=options.get("horizon")).check_design(design)
+    if law is None or law.design is not design:
+        law = derive(design)
+    return find_sample_period(design, law, case=case, precision=precision, **options)

@@ -1,0 +1,397 @@
+"""The largest safe sample period: a bracketed, log-scale bisection on the sampled-data loop.
+
+A sample period Ts *holds* when every selected case, run through the generated C ``step()``
+at period Ts (:mod:`synth.simulate.sampled`), keeps every prescribed funnel (no failure and
+every ratio of :class:`synth.simulate.records.AgentSummary` below 1). The search
+
+1. runs each case once in continuous time and takes the closed loop's exact Jacobian along
+   that trajectory: its largest |lambda| says where the stiffness is, and 1/|lambda| seeds
+   the bracket (a held u needs Ts |lambda| below about 1);
+2. brackets: multiplies or divides Ts by ``factor`` until one period holds and a larger one
+   fails (never below ``min_period``, never above the horizon);
+3. bisects the bracket geometrically until failing/holding <= 1 + ``tolerance``;
+4. confirms: the answer is a period that was itself run and held in every case, and
+   ``confirm`` periods below it (answer / 2**(j/2), j = 1..confirm: a held probe within 10 %
+   of one counts) must hold too. Holding is not guaranteed to be monotone in Ts, so a period below the
+   answer that fails makes the search refuse rather than report a number it cannot back.
+
+Its run time is bounded by ``max_simulations`` (one simulation = one case at one Ts) and by
+``min_period`` (a smaller Ts is a longer run). The law is derived once by the caller and the
+C package is built once and reused by every simulation.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from synth.errors import SpecError
+from synth.law.backstepping import DerivedLaw
+from synth.simulate import run as _run
+from synth.simulate.adapters.c_runtime import CBackend
+from synth.simulate.adapters.casadi_law import LawBackend
+from synth.simulate.closed_loop import build_closed_loop, state_label
+from synth.simulate.options import MAX_SAMPLES, SimulationOptions
+from synth.simulate.records import CaseResult
+from synth.spec.model import Design
+
+RK4_REAL_LIMIT = 2.785     # classical RK4 is stable for h |lambda| <= 2.785 on the negative real axis
+MAX_SIMULATIONS = 60
+TOLERANCE = 0.1
+FACTOR = 4.0
+CONFIRM = 1
+RATIOS = (("zbar_over_rho", "zeta_filter = zbar/rho", "zbar", "rho"),
+          ("delta_over_beta1", "delta/beta_1", "delta", "beta1"),
+          ("eps_over_beta2", "zeta_track = eps/beta_2", "eps", "beta2"),
+          ("e_over_beta", "e/beta", "e", "beta"))
+
+
+@dataclass(frozen=True)
+class FirstFailure:
+    """Where a sampled run first broke a prescribed bound."""
+    case: str
+    agent: str | None
+    signal: str | None
+    time: float | None
+    message: str
+
+
+@dataclass(frozen=True)
+class Stiffness:
+    """The fastest closed-loop eigenvalue along one case's continuous-time trajectory."""
+    case: str
+    max_abs_eigenvalue: float      # 1/s
+    time: float                    # s, where it peaks
+    agent: str                     # the agent whose state dominates its eigenvector
+    state: str                     # that state's label (x1, yhat', thhat[0], chi, ...)
+    rk4_limit: float               # 2.785 / |lambda|: explicit RK4's step limit there (s)
+
+
+@dataclass(frozen=True)
+class Probe:
+    """One sample period tried: held in every case run, or the first case that broke."""
+    sample_period: float
+    holds: bool
+    worst_ratio: float             # over the cases run (inf when a run stopped early)
+    failure: FirstFailure | None
+    simulations: int
+    wall_time: float
+
+
+@dataclass(frozen=True)
+class SamplePeriodResult:
+    """The answer of :func:`find_sample_period`; ``sample_period`` is None when it refused."""
+    design: str
+    cases: tuple[str, ...]
+    precision: str
+    horizon: float
+    sample_period: float | None
+    worst_ratio: float | None
+    failing_period: float | None
+    first_failure: FirstFailure | None
+    confirmed: tuple[float, ...]       # periods at or below the answer that were run and held
+    stiffness: tuple[Stiffness, ...]
+    probes: tuple[Probe, ...] = field(repr=False)
+    simulations: int = 0
+    wall_time: float = 0.0
+    refusal: str | None = None
+
+    @property
+    def exit_status(self) -> int:
+        return 0 if self.refusal is None else 1
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready dict (no NaN/Inf: an unknown value is null)."""
+        def num(v: float | None) -> float | None:
+            return float(v) if v is not None and math.isfinite(v) else None
+
+        def fail(f: FirstFailure | None) -> dict[str, Any] | None:
+            return None if f is None else {"case": f.case, "agent": f.agent, "signal": f.signal,
+                                           "time": num(f.time), "message": f.message}
+        return {
+            "design": self.design, "cases": list(self.cases), "precision": self.precision,
+            "horizon": self.horizon, "sample_period": num(self.sample_period),
+            "worst_ratio": num(self.worst_ratio), "failing_period": num(self.failing_period),
+            "first_failure": fail(self.first_failure), "confirmed": [float(c) for c in self.confirmed],
+            "stiffness": [{"case": s.case, "max_abs_eigenvalue": num(s.max_abs_eigenvalue), "time": s.time,
+                           "agent": s.agent, "state": s.state, "rk4_limit": num(s.rk4_limit)}
+                          for s in self.stiffness],
+            "probes": [{"sample_period": p.sample_period, "holds": p.holds, "worst_ratio": num(p.worst_ratio),
+                        "first_failure": fail(p.failure)} for p in self.probes],
+            "simulations": self.simulations, "wall_time": round(self.wall_time, 3),
+            "refusal": self.refusal,
+        }
+
+
+def _worst(c: CaseResult) -> float:
+    if c.failure is not None:
+        return math.inf
+    return max(max(getattr(a, r[0]) for r in RATIOS) for a in c.summary)
+
+
+def _first_failure(c: CaseResult) -> FirstFailure:
+    """The run's own failure, or else the earliest sample where a summarised ratio reached 1."""
+    if c.failure is not None:
+        f = c.failure
+        return FirstFailure(c.case, f.agent, f.signal, float(f.time), f"{c.case}: {f.message}")
+    tr = c.trajectory
+    best: tuple[float, str, str] | None = None
+    for i, a in enumerate(c.summary):
+        for attr, label, num, den in RATIOS:
+            if getattr(a, attr) < 1:
+                continue
+            with np.errstate(all="ignore"):
+                r = np.abs(np.asarray(tr[num])[:, i] / np.asarray(tr[den]))
+            hit = np.flatnonzero(~(r < 1))
+            # The summary may come from every sample while the record is thinned: no row then.
+            t = float(tr.t[hit[0]]) if hit.size else math.nan
+            if best is None or (t < best[0]) or math.isnan(best[0]):
+                best = (t, a.agent, label)
+    assert best is not None            # called only for a case that is not ok
+    t, agent, label = best
+    when = f"at t = {t:.6g} s" if math.isfinite(t) else "between output samples"
+    return FirstFailure(c.case, agent, label, t if math.isfinite(t) else None,
+                        f"{c.case}: agent {agent} reaches |{label}| >= 1 {when}")
+
+
+def stiffness(law: DerivedLaw, case: str, horizon: float, *, max_points: int = 400) -> Stiffness:
+    """The largest |eigenvalue| of the closed loop's Jacobian along the continuous-time run.
+
+    Parameters
+    ----------
+    law : DerivedLaw
+        The derived law (its design has a ``simulation:`` section with ``case``).
+    case : str
+        The simulation case.
+    horizon : float
+        How far to integrate (s).
+    max_points : int
+        At most this many trajectory points are examined (evenly spaced in step index).
+
+    Returns
+    -------
+    Stiffness
+        The peak |lambda|, its time, the dominant agent and state, and 2.785/|lambda|.
+    """
+    cl = build_closed_loop(law, case)
+    names = tuple(a.name for a in law.design.agents)
+    grid = np.linspace(0.0, horizon, 201)
+
+    def rhs(t: float, s: np.ndarray) -> np.ndarray:
+        return np.asarray(cl.rhs(t, s)).ravel()
+    run = _run.integrate(cl, rhs, names, horizon, grid, rtol=1e-6, atol=1e-8)
+    idx = np.unique(np.linspace(0, len(run.t) - 1, min(max_points, len(run.t))).astype(int))
+    best = (-1.0, 0.0, 0)
+    for k in idx:
+        J = np.asarray(cl.jac(float(run.t[k]), run.y[k]).full())
+        if not np.all(np.isfinite(J)):
+            continue
+        w, v = np.linalg.eig(J)
+        j = int(np.argmax(np.abs(w)))
+        if abs(w[j]) > best[0]:
+            best = (float(abs(w[j])), float(run.t[k]), int(np.argmax(np.abs(v[:, j]))))
+    lam, t, k = best
+    i, label = state_label(cl.layout, k)
+    return Stiffness(case=case, max_abs_eigenvalue=lam, time=t, agent=names[i], state=label,
+                     rk4_limit=RK4_REAL_LIMIT / lam if lam > 0 else math.inf)
+
+
+def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", precision: str = "double",
+                       horizon: float | None = None, start: float | None = None,
+                       min_period: float | None = None, max_simulations: int = MAX_SIMULATIONS,
+                       tolerance: float = TOLERANCE, factor: float = FACTOR, confirm: int = CONFIRM,
+                       quiet: bool = True, backend: LawBackend | None = None) -> SamplePeriodResult:
+    """The largest sample period at which every funnel of every case holds, confirmed.
+
+    Parameters
+    ----------
+    design : Design
+        The spec at its order, with a ``simulation:`` section.
+    law : DerivedLaw
+        The law derived from ``design``, once; every simulation reuses it and one C build.
+    case : str
+        A case name, or ``"all"``.
+    precision : {"double", "float"}
+        The generated C's floating-point type.
+    horizon : float, optional
+        Overrides the spec's ``simulation.horizon``.
+    start : float, optional
+        The first period tried (default: 1 / the largest |lambda| along the trajectory).
+    min_period : float, optional
+        The smallest period tried (default: the horizon / the sample cap, at least 1e-6 s).
+    max_simulations : int
+        At most this many simulations (one case at one period each).
+    tolerance : float
+        Stop bisecting when failing / holding <= 1 + tolerance.
+    factor : float
+        The bracketing step (> 1).
+    confirm : int
+        Periods below the answer (answer / 2**(j/2), j = 1..confirm) that must hold too; a probe
+        that held within 10 % of one counts for it.
+    quiet : bool
+        No progress bar.
+    backend : LawBackend, optional
+        The law backend (default: the generated C at ``precision``, built once).
+
+    Returns
+    -------
+    SamplePeriodResult
+        ``refusal`` says why when no period could be confirmed (``exit_status`` 1).
+    """
+    if law.design is not design:
+        raise ValueError("find_sample_period(): the law was derived from another design")
+    if precision not in ("double", "float"):
+        raise SpecError(f"unknown precision {precision!r}; use double or float", field="--precision")
+    for name, v, ok in (("--max-simulations", max_simulations,
+                         isinstance(max_simulations, int) and not isinstance(max_simulations, bool)
+                         and max_simulations >= 1),
+                        ("--tolerance", tolerance, math.isfinite(tolerance) and 0 < tolerance <= 1),
+                        ("--factor", factor, math.isfinite(factor) and factor > 1 + tolerance),
+                        ("--confirm", confirm, isinstance(confirm, int) and 0 <= confirm <= 10)):
+        if not ok:
+            raise SpecError(f"invalid value {v!r}", field=name)
+    base = SimulationOptions(case=case, quiet=True, horizon=horizon)
+    base.check_design(design)
+    cases = base.cases_of(design)
+    T = base.horizon_of(design)
+    lo_cap = max(1e-6, T / MAX_SAMPLES) if min_period is None else float(min_period)
+    for name, v in (("--min-period", lo_cap), ("--start", start)):
+        if v is not None and not (math.isfinite(v) and 0 < v <= T):
+            raise SpecError(f"the period must be a positive number of seconds up to the horizon "
+                            f"{T:g} s, not {v!r}", field=name)
+    wall = time.perf_counter()
+    be = backend if backend is not None else CBackend(law, precision=precision)   # one build
+    stiff = tuple(stiffness(law, c, T) for c in cases)
+    probes: list[Probe] = []
+    count = [0]
+    order = list(cases)                  # the case that failed last is run first
+
+    def result(ts: float | None, worst: float | None, fail_ts: float | None, ff: FirstFailure | None,
+               confirmed: tuple[float, ...], refusal: str | None) -> SamplePeriodResult:
+        return SamplePeriodResult(design=design.name, cases=tuple(cases), precision=precision, horizon=T,
+                                  sample_period=ts, worst_ratio=worst, failing_period=fail_ts,
+                                  first_failure=ff, confirmed=confirmed, stiffness=stiff,
+                                  probes=tuple(probes), simulations=count[0],
+                                  wall_time=time.perf_counter() - wall, refusal=refusal)
+
+    with tqdm(total=max_simulations, disable=quiet, unit="sim", desc="sample period", leave=False) as bar:
+        def probe(ts: float) -> Probe | None:
+            """Run every case at ts (stopping at the first that breaks); None past the budget."""
+            t0 = time.perf_counter()
+            worst, n = 0.0, 0
+            for c in list(order):
+                if count[0] >= max_simulations:
+                    return None
+                bar.set_postfix_str(f"Ts={ts:.3g} {c}")
+                opts = SimulationOptions(case=c, quiet=True, horizon=T, sample_period=ts, backend=be)
+                r = _run.simulate(design, law, opts).cases[0]
+                count[0] += 1
+                n += 1
+                bar.update(1)
+                worst = max(worst, _worst(r))
+                if not r.ok:
+                    order.remove(c)
+                    order.insert(0, c)
+                    p = Probe(ts, False, worst, _first_failure(r), n, time.perf_counter() - t0)
+                    probes.append(p)
+                    return p
+            p = Probe(ts, True, worst, None, n, time.perf_counter() - t0)
+            probes.append(p)
+            return p
+
+        lam = max(s.max_abs_eigenvalue for s in stiff)
+        ts = start if start is not None else (1.0 / lam if lam > 0 else T / 10)
+        ts = min(max(ts, lo_cap), T)
+        good: Probe | None = None
+        bad: Probe | None = None
+        budget = "the simulation budget (--max-simulations {}) ran out".format(max_simulations)
+        # 1. bracket
+        while good is None or bad is None:
+            p = probe(ts)
+            if p is None:
+                return result(None, None, bad.sample_period if bad else None, bad.failure if bad else None,
+                              (), f"{budget} while bracketing at Ts = {ts:.3g} s; raise it")
+            if p.holds:
+                good = p
+                if bad is None:
+                    if ts >= T:
+                        break                    # holds up to the horizon: nothing fails
+                    ts = min(ts * factor, T)
+            else:
+                bad = p
+                if good is None:
+                    if ts <= lo_cap:
+                        return result(None, None, ts, p.failure, (),
+                                      f"no period down to the minimum {lo_cap:.3g} s holds "
+                                      f"(at {ts:.3g} s: {p.failure.message if p.failure else 'broken'}); "
+                                      "lower --min-period or widen the funnels")
+                    ts = max(ts / factor, lo_cap)
+        assert good is not None
+        # 2. bisect on a log scale
+        while bad is not None and bad.sample_period / good.sample_period > 1 + tolerance:
+            mid = math.sqrt(good.sample_period * bad.sample_period)
+            p = probe(mid)
+            if p is None:
+                return result(None, None, bad.sample_period, bad.failure, (),
+                              f"{budget} while bisecting between {good.sample_period:.3g} s (holds) and "
+                              f"{bad.sample_period:.3g} s (fails); raise it or --tolerance")
+            if p.holds:
+                good = p
+            else:
+                bad = p
+        # 3. confirm below the answer: a failure there means holding is not monotone here.
+        answer = good.sample_period
+        held = sorted({q.sample_period for q in probes if q.holds and q.sample_period <= answer}, reverse=True)
+        confirmed = [answer]
+        for j in range(1, confirm + 1):
+            ts = answer / 2 ** (j / 2)
+            if ts < lo_cap:
+                break
+            near = [h for h in held if abs(h / ts - 1) <= 0.1]
+            if near:
+                confirmed.append(near[0])
+                continue
+            p = probe(ts)
+            if p is None:
+                return result(None, None, bad.sample_period if bad else None, bad.failure if bad else None,
+                              tuple(confirmed), f"{budget} while confirming {answer:.3g} s; raise it")
+            if not p.holds:
+                return result(None, None, bad.sample_period if bad else None, p.failure, tuple(confirmed),
+                              f"{answer:.3g} s held but the shorter {ts:.3g} s fails "
+                              f"({p.failure.message if p.failure else 'broken'}): holding is not monotone "
+                              "in Ts here, so no safe period is reported")
+            confirmed.append(ts)
+        # Any failing probe below the answer also breaks monotonicity.
+        below = [q for q in probes if not q.holds and q.sample_period < answer]
+        if below:
+            q = below[0]
+            return result(None, None, q.sample_period, q.failure, tuple(confirmed),
+                          f"{answer:.3g} s held but the shorter {q.sample_period:.3g} s failed: holding "
+                          "is not monotone in Ts here, so no safe period is reported")
+    return result(answer, good.worst_ratio, bad.sample_period if bad else None,
+                  bad.failure if bad else None, tuple(confirmed), None)
+
+
+def format_sample_period(r: SamplePeriodResult) -> str:
+    """The human-readable account printed by ``synth sample-period``."""
+    lines = []
+    if r.sample_period is not None:
+        lines.append(f"largest safe sample period: {r.sample_period:.4g} s ({1 / r.sample_period:.4g} Hz), "
+                     f"worst ratio {r.worst_ratio:.4f} ({', '.join(r.cases)}, {r.precision}, {r.horizon:g} s)")
+        lines.append("  confirmed at " + ", ".join(f"{c:.4g}" for c in r.confirmed) + " s")
+    else:
+        lines.append(f"no safe sample period confirmed: {r.refusal}")
+    if r.failing_period is not None and r.first_failure is not None:
+        f = r.first_failure
+        lines.append(f"fails at {r.failing_period:.4g} s: first {f.message}")
+    for s in r.stiffness:
+        lines.append(f"  {s.case}: fastest closed-loop eigenvalue |lambda| = {s.max_abs_eigenvalue:.4g} 1/s at "
+                     f"t = {s.time:.4g} s (agent {s.agent}, {s.state}); explicit RK4 needs "
+                     f"Ts <= 2.8/|lambda| = {s.rk4_limit:.3g} s")
+    lines.append(f"{r.simulations} simulations in {r.wall_time:.1f} s")
+    return "\n".join(lines) + "\n"
