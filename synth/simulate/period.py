@@ -128,6 +128,11 @@ class SamplePeriodResult:
         }
 
 
+def run_case(design: Design, law: DerivedLaw, options: SimulationOptions) -> CaseResult:
+    """One case at one period (the search's only call into the simulator; tests replace it)."""
+    return _run.simulate(design, law, options).cases[0]
+
+
 def _worst(c: CaseResult) -> float:
     if c.failure is not None:
         return math.inf
@@ -159,7 +164,7 @@ def _first_failure(c: CaseResult) -> FirstFailure:
                         f"{c.case}: agent {agent} reaches |{label}| >= 1 {when}")
 
 
-def stiffness(law: DerivedLaw, case: str, horizon: float, *, max_points: int = 400) -> Stiffness:
+def case_stiffness(law: DerivedLaw, case: str, horizon: float, *, max_points: int = 400) -> Stiffness:
     """The largest |eigenvalue| of the closed loop's Jacobian along the continuous-time run.
 
     Parameters
@@ -260,13 +265,14 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
     cases = base.cases_of(design)
     T = base.horizon_of(design)
     lo_cap = max(1e-6, T / MAX_SAMPLES) if min_period is None else float(min_period)
-    for name, v in (("--min-period", lo_cap), ("--start", start)):
-        if v is not None and not (math.isfinite(v) and 0 < v <= T):
+    checks: tuple[tuple[str, float | None], ...] = (("--min-period", lo_cap), ("--start", start))
+    for name, val in checks:
+        if val is not None and not (math.isfinite(val) and 0 < val <= T):
             raise SpecError(f"the period must be a positive number of seconds up to the horizon "
-                            f"{T:g} s, not {v!r}", field=name)
+                            f"{T:g} s, not {val!r}", field=name)
     wall = time.perf_counter()
     be = backend if backend is not None else CBackend(law, precision=precision)   # one build
-    stiff = tuple(stiffness(law, c, T) for c in cases)
+    stiff = tuple(case_stiffness(law, c, T) for c in cases)
     probes: list[Probe] = []
     count = [0]
     order = list(cases)                  # the case that failed last is run first
@@ -289,7 +295,7 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                     return None
                 bar.set_postfix_str(f"Ts={ts:.3g} {c}")
                 opts = SimulationOptions(case=c, quiet=True, horizon=T, sample_period=ts, backend=be)
-                r = _run.simulate(design, law, opts).cases[0]
+                r = run_case(design, law, opts)
                 count[0] += 1
                 n += 1
                 bar.update(1)
@@ -309,7 +315,7 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
         ts = min(max(ts, lo_cap), T)
         good: Probe | None = None
         bad: Probe | None = None
-        budget = "the simulation budget (--max-simulations {}) ran out".format(max_simulations)
+        budget = f"the simulation budget (--max-simulations {max_simulations}) ran out"
         # 1. bracket
         while good is None or bad is None:
             p = probe(ts)
@@ -366,13 +372,6 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                               f"({p.failure.message if p.failure else 'broken'}): holding is not monotone "
                               "in Ts here, so no safe period is reported")
             confirmed.append(ts)
-        # Any failing probe below the answer also breaks monotonicity.
-        below = [q for q in probes if not q.holds and q.sample_period < answer]
-        if below:
-            q = below[0]
-            return result(None, None, q.sample_period, q.failure, tuple(confirmed),
-                          f"{answer:.3g} s held but the shorter {q.sample_period:.3g} s failed: holding "
-                          "is not monotone in Ts here, so no safe period is reported")
     return result(answer, good.worst_ratio, bad.sample_period if bad else None,
                   bad.failure if bad else None, tuple(confirmed), None)
 

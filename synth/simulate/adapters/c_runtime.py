@@ -66,10 +66,12 @@ class CBackend:
         import ctypes
         m, lib = self.mod, self.mod.library()
         N, n = m.N_AGENTS, m.N
-        self._sx = np.zeros((N, n))
+        # The buffers are handed to C as real*: in a float build they must be float32 too.
+        real = np.float32 if ctypes.sizeof(m.real) == 4 else np.float64
+        self._sx = np.zeros((N, n), dtype=real)
         self._sst = np.zeros(N, dtype=m.STATE_DTYPE)
         self._sout = np.zeros(N, dtype=m.CONTROL_DTYPE)
-        self._snb = [np.zeros(len(a.neighbors) * n) for a in self._agents]
+        self._snb = [np.zeros(len(a.neighbors) * n, dtype=real) for a in self._agents]
         self._snb_rows = [np.asarray(a.neighbors, dtype=int) for a in self._agents]
         p_real = ctypes.POINTER(m.real)
         self._sargs = []
