@@ -1,6 +1,7 @@
 """The ``synth`` command line: a thin layer over the library.
 
     synth [--order N] --plant P [--out DIR] [--precision double|float] [--force]
+          [--sample-period-result FILE]
     synth report   --plant P [--order N] [--out FILE] [--force]
     synth eval     --plant P [--order N] --agent I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
@@ -52,6 +53,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="floating-point type of the generated C, double or float (default: double)")
     g.add_argument("--force", action="store_true",
                    help="overwrite synth's own files that were edited (foreign files are always refused)")
+    g.add_argument("--sample-period-result", type=Path, default=None, metavar="FILE",
+                   help="record the JSON of `synth sample-period --json` (this spec and precision) in "
+                        "manifest.json and the header")
 
     r = sub.add_parser("report", help="write a Markdown report of the derived law")
     _plant_args(r)
@@ -109,7 +113,8 @@ def _load(args: argparse.Namespace):
 
 def _generate(args: argparse.Namespace) -> int:
     from synth.emit import generate
-    result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force)
+    result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force,
+                      sample_period_result=args.sample_period_result)
     print(f"wrote {len(result.files)} files to {result.out_dir}")
     return 0
 

@@ -216,3 +216,50 @@ def test_float_build_sampled_loop_passes_float_buffers(design, law):
     assert runs["float"].exit_status == 0, runs["float"].messages()
     a, b = (runs[p].cases[0].trajectory["x"][-1] for p in ("double", "float"))
     assert np.allclose(a, b, rtol=1e-3, atol=1e-4)
+
+
+# ----------------------------------------------------------------------------- recorded in the package
+
+def test_generate_records_the_result_in_manifest_and_header(tmp_path, found, capsys):
+    res = tmp_path / "sp.json"
+    res.write_text(json.dumps(found.to_json()))
+    out = tmp_path / "pkg"
+    rc = main(["--plant", str(PAPER), "--out", str(out), "--sample-period-result", str(res)])
+    assert rc == 0, capsys.readouterr().err
+    m = json.loads((out / "manifest.json").read_text())
+    rec = m["sample_period"]
+    assert rec["sample_period"] == found.sample_period and rec["cases"] == ["case1"]
+    assert rec["failing_period"] == found.failing_period and rec["precision"] == "double"
+    header = (out / "paper.h").read_text()
+    assert f"measured safe up to {found.sample_period:.4g} s" in header
+    assert f"at {found.failing_period:.4g} s a funnel is left" in header
+    # without it, the package is the committed one: nothing recorded
+    plain = synth.emit.render(synth.derive(synth.load_spec(PAPER).at_order()))
+    assert "sample_period" not in plain.manifest and "Sample period:" not in plain.files["paper.h"]
+
+
+@pytest.mark.parametrize("edit, msg", [
+    (lambda d: d.update(spec_digest="0" * 64), "spec_digest"),
+    (lambda d: d.update(precision="float"), "precision"),
+    (lambda d: d.update(design="other"), "design"),
+    (lambda d: d.update(sample_period=None, refusal="budget"), "no confirmed sample period"),
+    (lambda d: d.update(sample_period=float("inf")), "sample_period"),
+    (lambda d: d.update(cases=["case1 */ int x; /*"]), "cases"),
+])
+def test_a_stale_or_foreign_result_is_refused(tmp_path, found, capsys, edit, msg):
+    d = found.to_json()
+    edit(d)
+    res = tmp_path / "sp.json"
+    res.write_text(json.dumps(d))
+    out = tmp_path / "pkg"
+    rc = main(["--plant", str(PAPER), "--out", str(out), "--sample-period-result", str(res)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--sample-period-result" in err and msg in err
+    assert not out.exists()
+
+
+def test_a_non_json_result_is_refused(tmp_path, capsys):
+    res = tmp_path / "sp.json"
+    res.write_text("sample_period: 1e-3\n")
+    rc = main(["--plant", str(PAPER), "--out", str(tmp_path / "pkg"), "--sample-period-result", str(res)])
+    assert rc == 2 and "not a JSON object" in capsys.readouterr().err

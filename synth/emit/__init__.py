@@ -10,6 +10,7 @@ from pathlib import Path
 from synth.emit import package as _package
 from synth.emit.backends.c.config import check_precision
 from synth.emit.package import GenerationResult, RenderedPackage, render, write_package
+from synth.emit.period_record import load_sample_period_record
 from synth.law.backstepping import derive
 from synth.spec.model import Design, PlantSpec, as_design
 
@@ -18,7 +19,8 @@ __all__ = ["GenerationResult", "RenderedPackage", "generate", "render", "write_p
 
 def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
              out: str | Path | None = None, precision: str = "double", force: bool = False,
-             *, compile_check: bool = True) -> GenerationResult:
+             *, compile_check: bool = True,
+             sample_period_result: str | Path | None = None) -> GenerationResult:
     """``synth --order N --plant P [--out DIR] [--precision P] [--force]``.
 
     Loads and validates the spec, derives the law once, renders everything in memory,
@@ -38,6 +40,9 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
         Replace synth's own files even when they were edited since synth wrote them.
     compile_check : bool
         Compile the C in the temporary folder before it replaces ``out``.
+    sample_period_result : str or Path, optional
+        The JSON of ``synth sample-period --json`` for this spec and precision: the measured
+        safe sample period is recorded in manifest.json and in the header's comment.
 
     Returns
     -------
@@ -52,5 +57,9 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     check_precision(precision)               # every argument before the (slow) derivation
     # The output folder is checked under its lock, after the derivation: a check before it,
     # outside the lock, would race with another run writing the same folder.
-    law = derive(as_design(plant, order))
-    return _package.generate(law, out=out, precision=precision, force=force, compile_check=compile_check)
+    design = as_design(plant, order)
+    record = (load_sample_period_record(sample_period_result, design, precision)
+              if sample_period_result is not None else None)
+    law = derive(design)
+    return _package.generate(law, out=out, precision=precision, force=force, compile_check=compile_check,
+                             sample_period=record)

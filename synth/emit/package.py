@@ -26,6 +26,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import jinja2
 
@@ -90,7 +91,8 @@ def _environment() -> jinja2.Environment:
                               autoescape=False)
 
 
-def render(law: DerivedLaw, precision: str = "double") -> RenderedPackage:
+def render(law: DerivedLaw, precision: str = "double",
+           sample_period: Mapping[str, Any] | None = None) -> RenderedPackage:
     """Render the whole output folder of a derived law in memory (nothing is derived here).
 
     Parameters
@@ -99,6 +101,9 @@ def render(law: DerivedLaw, precision: str = "double") -> RenderedPackage:
         The law, from :func:`synth.derive`.
     precision : {"double", "float"}
         The C type of every real number in the package.
+    sample_period : mapping, optional
+        A measured safe sample period (:func:`synth.emit.period_record.load_sample_period_record`),
+        recorded in the manifest and the header's comment; None (the default) records nothing.
 
     Returns
     -------
@@ -108,7 +113,7 @@ def render(law: DerivedLaw, precision: str = "double") -> RenderedPackage:
     design = law.design
     prec = get_precision(precision)
     model = api_model(law, prec)
-    ctx = model.context(banner(design.source))
+    ctx = {**model.context(banner(design.source)), "sample_period": sample_period}
     env = _environment()
     files: dict[str, str] = {}
     for spec in (f for backend in registered() for f in backend.files(model)):
@@ -123,6 +128,8 @@ def render(law: DerivedLaw, precision: str = "double") -> RenderedPackage:
             raise GenerationError(f"template {template}: {exc}") from None
         files[spec.name] = text
     manifest = _manifest(design, model, files)
+    if sample_period is not None:           # only when known: packages without it are unchanged
+        manifest["sample_period"] = dict(sample_period)
     files[MANIFEST] = json.dumps(manifest, indent=2) + "\n"
     return RenderedPackage(name=design.name, files=dict(sorted(files.items())), manifest=manifest)
 
@@ -314,7 +321,8 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
 # ----------------------------------------------------------------------------- entry points
 
 def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "double",
-             force: bool = False, *, compile_check: bool = True) -> GenerationResult:
+             force: bool = False, *, compile_check: bool = True,
+             sample_period: Mapping[str, Any] | None = None) -> GenerationResult:
     """Render ``law``, compile it in a temporary folder, and only then replace ``out``.
 
     The stage function behind ``synth --plant P``; :func:`synth.emit.generate` is the public
@@ -333,6 +341,8 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
         them (default False: refuse).
     compile_check : bool, optional
         Compile the rendered C once before writing it (default True).
+    sample_period : mapping, optional
+        A measured safe sample period to record (see :func:`render`).
 
     Returns
     -------
@@ -350,6 +360,6 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
     """
     if precision not in PRECISIONS:
         raise GenerationError(f"unknown precision {precision!r}; use one of: {', '.join(PRECISIONS)}")
-    package = render(law, precision)
+    package = render(law, precision, sample_period)
     target = Path(out) if out is not None else Path("generated") / law.design.name
     return write_package(package, target, force=force, compile_check=compile_check)

@@ -87,6 +87,7 @@ class Probe:
 class SamplePeriodResult:
     """The answer of :func:`find_sample_period`; ``sample_period`` is None when it refused."""
     design: str
+    spec_digest: str
     cases: tuple[str, ...]
     precision: str
     horizon: float
@@ -114,7 +115,8 @@ class SamplePeriodResult:
             return None if f is None else {"case": f.case, "agent": f.agent, "signal": f.signal,
                                            "time": num(f.time), "message": f.message}
         return {
-            "design": self.design, "cases": list(self.cases), "precision": self.precision,
+            "design": self.design, "spec_digest": self.spec_digest, "cases": list(self.cases),
+            "precision": self.precision,
             "horizon": self.horizon, "sample_period": num(self.sample_period),
             "worst_ratio": num(self.worst_ratio), "failing_period": num(self.failing_period),
             "first_failure": fail(self.first_failure), "confirmed": [float(c) for c in self.confirmed],
@@ -279,7 +281,8 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
 
     def result(ts: float | None, worst: float | None, fail_ts: float | None, ff: FirstFailure | None,
                confirmed: tuple[float, ...], refusal: str | None) -> SamplePeriodResult:
-        return SamplePeriodResult(design=design.name, cases=tuple(cases), precision=precision, horizon=T,
+        return SamplePeriodResult(design=design.name, spec_digest=design.digest, cases=tuple(cases),
+                                  precision=precision, horizon=T,
                                   sample_period=ts, worst_ratio=worst, failing_period=fail_ts,
                                   first_failure=ff, confirmed=confirmed, stiffness=stiff,
                                   probes=tuple(probes), simulations=count[0],
