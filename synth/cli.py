@@ -55,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="overwrite synth's own files that were edited (foreign files are always refused)")
     g.add_argument("--sample-period-result", type=Path, default=None, metavar="FILE",
                    help="record the JSON of `synth sample-period --json` (this spec and precision) in "
-                        "manifest.json and the header")
+                        "manifest.json and the header (default: none recorded)")
 
     r = sub.add_parser("report", help="write a Markdown report of the derived law")
     _plant_args(r)

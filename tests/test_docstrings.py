@@ -24,6 +24,8 @@ import synth.emit
 import synth.evaluate
 import synth.law.backstepping
 import synth.simulate
+import synth.emit.period_record
+import synth.simulate.period
 import synth.simulate.run
 
 FUNCTIONS = {
@@ -36,6 +38,10 @@ FUNCTIONS = {
     "synth.emit.generate": synth.emit.generate,
     "synth.emit.render": synth.emit.render,
     "synth.simulate.simulate": synth.simulate.simulate,
+    "synth.simulate.sample_period": synth.simulate.sample_period,
+    "synth.simulate.period.find_sample_period": synth.simulate.period.find_sample_period,
+    "synth.simulate.period.case_stiffness": synth.simulate.period.case_stiffness,
+    "synth.emit.period_record.load_sample_period_record": synth.emit.period_record.load_sample_period_record,
     "synth.analysis.guaranteed_bounds": synth.analysis.guaranteed_bounds,
     "synth.analysis.render_report": synth.analysis.render_report,
     "synth.analysis.write_report": synth.analysis.write_report,
