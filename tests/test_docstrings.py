@@ -21,10 +21,10 @@ import pytest
 import synth
 import synth.analysis
 import synth.emit
+import synth.emit.period_record
 import synth.evaluate
 import synth.law.backstepping
 import synth.simulate
-import synth.emit.period_record
 import synth.simulate.period
 import synth.simulate.run
 
