@@ -1,6 +1,7 @@
 """The ``synth`` command line: a thin layer over the library.
 
     synth [--order N] --plant P [--out DIR] [--precision double|float] [--force]
+          [--sample-period-result FILE]
     synth report   --plant P [--order N] [--out FILE] [--force]
     synth eval     --plant P [--order N] --agent I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
@@ -10,6 +11,8 @@
                    [--agents all|NAME,...] [--horizon T] [--out DIR] [--quiet]
     synth init     NAME [--agents N] [--order n] [--topology chain|star|ring] [--force]
     synth schema
+    synth sample-period --plant P [--case NAME|all] [--precision float] [--json] [--quiet]
+                   [--max-simulations N] [--min-period Ts] [--horizon T]
 
 Every :class:`synth.errors.SynthError` becomes a one-line message on stderr and exit code 2.
 """
@@ -27,7 +30,7 @@ from pathlib import Path
 from synth.errors import SynthError
 from synth.version import __version__
 
-COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "pil", "init", "schema")
+COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "sample-period", "pil", "init", "schema")
 
 
 def _plant_args(p: argparse.ArgumentParser) -> None:
@@ -46,6 +49,9 @@ def _add_generate(sub) -> None:
                    help="floating-point type of the generated C, double or float (default: double)")
     g.add_argument("--force", action="store_true",
                    help="overwrite synth's own files that were edited (foreign files are always refused)")
+    g.add_argument("--sample-period-result", type=Path, default=None, metavar="FILE",
+                   help="record the JSON of `synth sample-period --json` (this spec and precision) in "
+                        "manifest.json and the header (default: none recorded)")
 
 
 def _add_report(sub) -> None:
@@ -121,6 +127,22 @@ def _add_schema(sub) -> None:
     sub.add_parser("schema", help="print the JSON Schema of a spec (for editors' completion)")
 
 
+def _add_sample_period(sub) -> None:
+    sp = sub.add_parser("sample-period", help="find the largest sample period that keeps every funnel")
+    _plant_args(sp)
+    sp.add_argument("--case", default="all", metavar="NAME|all", help="the case to keep, or all (default: all)")
+    sp.add_argument("--precision", choices=("double", "float"), default="double",
+                    help="floating-point type of the generated C (default: double)")
+    sp.add_argument("--json", action="store_true", help="print one JSON object")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.add_argument("--max-simulations", type=int, default=60, metavar="N",
+                    help="cap on the simulations (one case at one period each; default 60)")
+    sp.add_argument("--min-period", type=float, default=None, metavar="Ts",
+                    help="smallest period tried (default: horizon / 2e6 samples, at least 1e-6 s)")
+    sp.add_argument("--horizon", type=float, default=None, metavar="T",
+                    help="simulated time (default: the spec's simulation.horizon)")
+
+
 def _parser() -> argparse.ArgumentParser:
     usage = __doc__.split("\n\n")[1]
     top = argparse.ArgumentParser(prog="synth", formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -134,6 +156,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_eval(sub)
     _add_simulate(sub)
     _add_bounds(sub)
+    _add_sample_period(sub)
     _add_pil(sub)
     _add_init(sub)
     _add_schema(sub)
@@ -147,7 +170,8 @@ def _load(args: argparse.Namespace):
 
 def _generate(args: argparse.Namespace) -> int:
     from synth.emit import generate
-    result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force)
+    result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force,
+                      sample_period_result=args.sample_period_result)
     print(f"wrote {len(result.files)} files to {result.out_dir}")
     return 0
 
@@ -216,10 +240,23 @@ def _schema(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sample_period(args: argparse.Namespace) -> int:
+    from synth.simulate import sample_period
+    from synth.simulate.period import format_sample_period
+    r = sample_period(_load(args), case=args.case, order=args.order, precision=args.precision,
+                      quiet=args.quiet, max_simulations=args.max_simulations, min_period=args.min_period,
+                      horizon=args.horizon)
+    print(json.dumps(r.to_json()) if args.json else format_sample_period(r), end="\n" if args.json else "")
+    if r.refusal is not None:
+        print(f"synth: no safe sample period confirmed: {r.refusal}", file=sys.stderr)
+    return r.exit_status
+
+
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
     "pil": _pil,
     "init": _init, "schema": _schema,
+    "sample-period": _sample_period,
 }
 
 
