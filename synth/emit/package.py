@@ -142,6 +142,8 @@ def _manifest(design: Design, model: ApiModel, files: Mapping[str, str]) -> dict
         "order": design.n,
         "precision": model.precision.name,
         "u_max": design.u_max,
+        # only under `leader: input`, so that the manifests of expression leaders are unchanged
+        **({"leader": "input"} if model.leader_input else {}),
         "agents": [{"index": a.index, "name": a.name, "d": a.d, "neighbors": list(a.neighbor_names),
                     "b": a.b, "filter_kernel": a.filter_kernel.c_name, "control_kernel": a.control_kernel.c_name}
                    for a in model.agents],

@@ -35,6 +35,8 @@ CONTROL_INPUTS = ("t", "x", "yhat", "theta_hat", "chi", "nu")
 CONTROL_OUTPUTS = ("u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "zeta_track")
 RAW_INPUTS = ("x", "yhat", "nu", "beta", "theta_hat", "chi")
 FILTER_INPUTS = ("t", "yhat", "y_nbr")
+# The filter kernel of a pinned agent under `leader: input`: y0 = (y0, y0', ..., y0^(n)).
+FILTER_INPUTS_Y0 = ("t", "y0", "yhat", "y_nbr")
 FILTER_OUTPUTS = ("nu", "zbar", "zeta_filter")
 
 
@@ -64,13 +66,19 @@ class AgentLaw:
         The adaptation gain Gamma_i, d x d.
     filter : casadi.Function
         (t, yhat[n], y_nbr[m*n]) -> (nu, zbar, zeta_filter); y_nbr stacks the filter
-        states of the in-neighbours in the order of ``neighbors``.
+        states of the in-neighbours in the order of ``neighbors``. Under ``leader: input``
+        this is ``filter_kernel`` fed with the design's reference ``y0`` (what the simulator runs).
     control : casadi.Function
         (t, x[n], yhat[n], theta_hat[d], chi, nu) ->
         (u, ubar, chi_dot, theta_hat_dot[d], e[n], alpha[n-1], zeta_track).
     control_raw : casadi.Function
         The same law with beta^(0..n) as an input instead of t:
         (x, yhat, nu, beta[n+1], theta_hat, chi) -> the outputs of ``control``.
+    filter_kernel : casadi.Function
+        The filter the generated C prints: ``filter`` itself, or for ``y0_input`` agents
+        (t, y0[n+1], yhat[n], y_nbr[m*n]) -> (nu, zbar, zeta_filter), y0 = y0, ..., y0^(n).
+    y0_input : bool
+        True when the agent is pinned and the spec says ``leader: input``.
     """
     index: int
     name: str
@@ -84,6 +92,8 @@ class AgentLaw:
     filter: ca.Function
     control: ca.Function
     control_raw: ca.Function
+    filter_kernel: ca.Function
+    y0_input: bool
 
 
 @dataclass(frozen=True)
@@ -130,7 +140,7 @@ def derive(design: Design) -> DerivedLaw:
     # same in-weights, pinning and filter gain share one filter kernel: one C function each,
     # which keeps large networks cheap to derive and to compile.
     controls: dict[tuple, tuple[ca.Function, ca.Function]] = {}
-    filters: dict[tuple, ca.Function] = {}
+    filters: dict[tuple, tuple[ca.Function, ca.Function]] = {}
     agents = []
     for a in design.agents:
         ckey = _control_key(a)
@@ -141,10 +151,12 @@ def derive(design: Design) -> DerivedLaw:
         if fkey not in filters:
             filters[fkey] = _filter_function(design, a, f"filter_k{len(filters)}")
         control_raw, control = controls[ckey]
+        kernel, closed = filters[fkey]
         agents.append(AgentLaw(index=a.index, name=a.name, n=design.n, d=a.d,
                                neighbors=tuple(j for j, _ in a.neighbors), weights=weights, b=a.b,
-                               c=a.c, gamma=a.gamma, filter=filters[fkey], control=control,
-                               control_raw=control_raw))
+                               c=a.c, gamma=a.gamma, filter=closed, control=control,
+                               control_raw=control_raw, filter_kernel=kernel,
+                               y0_input=bool(a.b and design.leader_input)))
     return DerivedLaw(design=design, agents=tuple(agents))
 
 
@@ -300,14 +312,27 @@ def leader_derivatives_casadi(t: ca.SX, y0: ex.Expr, count: int) -> list:
     return out
 
 
-def _filter_function(design: Design, a: Agent, name: str) -> ca.Function:
-    """The distributed filter input nu_i (eqs. 3, 4, 7)."""
+def reference_casadi(t: ca.SX, y0: ex.Expr, n: int) -> ca.SX:
+    """y0, y0', ..., y0^(n) as one SX vector: the argument a `leader: input` kernel takes."""
+    return ca.vertcat(*leader_derivatives_casadi(t, y0, n + 1))
+
+
+def _filter_function(design: Design, a: Agent, name: str) -> tuple[ca.Function, ca.Function]:
+    """The distributed filter input nu_i (eqs. 3, 4, 7): (the kernel C prints, the filter in
+    (t, yhat, y_nbr)). They are one Function unless the reference is an input."""
     n = design.n
     t = ca.SX.sym("t")
     yh = ca.SX.sym("yhat", n)
     m = len(a.neighbors)
     ynb = ca.SX.sym("y_nbr", m * n)
-    y0 = leader_derivatives_casadi(t, design.y0, n) if a.b else None
+    # `leader: input`: y0..y0^(n) is an argument; the filter reads y0..y0^(n-1), and y0^(n)
+    # lets step extrapolate the reference over its RK4 stages.
+    y0_in = ca.SX.sym("y0", n + 1) if (a.b and design.leader_input) else None
+    y0 = None
+    if y0_in is not None:
+        y0 = [y0_in[k] for k in range(n)]
+    elif a.b:
+        y0 = leader_derivatives_casadi(t, design.y0, n)
     z = []
     for k in range(n):
         zk = 0
@@ -320,8 +345,14 @@ def _filter_function(design: Design, a: Agent, name: str) -> ca.Function:
     rho = performance_derivatives(t, design.rho.p0, design.rho.pinf, design.iota, 1)[0]
     zf = zbar / rho
     nu = -(a.filter_c / rho) * (1 - zf ** 2) * ca.log((1 + zf) / (1 - zf))
-    return ca.Function(name, [t, yh, ynb], [nu, zbar, zf], list(FILTER_INPUTS),
-                       list(FILTER_OUTPUTS))
+    if y0_in is None:
+        f = ca.Function(name, [t, yh, ynb], [nu, zbar, zf], list(FILTER_INPUTS), list(FILTER_OUTPUTS))
+        return f, f
+    kernel = ca.Function(name, [t, y0_in, yh, ynb], [nu, zbar, zf], list(FILTER_INPUTS_Y0),
+                         list(FILTER_OUTPUTS))
+    fed = kernel(t, reference_casadi(t, design.y0, n), yh, ynb)
+    closed = ca.Function(f"{name}_fed", [t, yh, ynb], list(fed), list(FILTER_INPUTS), list(FILTER_OUTPUTS))
+    return kernel, closed
 
 
 def operation_count(f: ca.Function, output: str = "ubar") -> int:

@@ -12,6 +12,7 @@ The format (specs/paper.yaml is the full example)::
     description: free text     # optional
     order: 2                   # optional, 1..12; leave it out and pass --order N for a generic spec
     leader: sin(t)             # y0(t); y0 .. y0^(n-1) must be finite at t = 0
+                               # or `leader: input`: pinned agents take y0..y0^(n) at run time
     nussbaum: exp(chi**2)*sin(pi*chi/2)   # optional; this is the default
     u_max: 100                 # optional actuator limit |u| <= u_max
     performance:               # p(t) = (p0 - pinf) exp(-iota t) + pinf, 0 < pinf < p0
@@ -35,6 +36,7 @@ The format (specs/paper.yaml is the full example)::
       leader: {agent3: 1}      # b_i of the pinned agents; every agent needs a path from the leader
     simulation:                # optional; checked by at_order (initial funnels: Theorems 1-2)
       horizon: 20
+      reference: sin(t)        # only with `leader: input`: the y0(t) the simulator feeds in
       agents:
         agent1: {theta: [0.7], x0: [2, 0.6], yhat0: [1, 0.6], theta_hat0: [0], chi0: 0}
       cases:
@@ -155,9 +157,11 @@ class Design:
     agents : tuple of Agent
         Every agent, with its regressors, gains, neighbours and pinning at order n.
     y0 : Expr
-        The leader trajectory y0(t), parsed.
+        The leader trajectory y0(t), parsed. With ``leader: input`` it is the simulation's
+        ``reference`` (the y0(t) the simulator, ``synth eval`` and the wrapper feed in), or
+        the constant 0 when the spec has no ``simulation.reference``.
     y0_source : str
-        The leader trajectory as written in the spec.
+        The leader trajectory as written in the spec (the reference with ``leader: input``).
     rho : Performance
         The filter funnel rho(t).
     beta2 : Performance
@@ -174,6 +178,9 @@ class Design:
         The actuator limit |u| <= u_max, or None for no limit.
     simulation : Simulation or None
         The spec's ``simulation:`` section, checked at order n, or None.
+    leader_input : bool
+        True for ``leader: input``: the pinned agents' filter and step take y0, y0', ...,
+        y0^(n) as an argument instead of computing them from ``y0``.
     """
     name: str
     source: str                 # spec file name (no directories), for file headers
@@ -190,6 +197,7 @@ class Design:
     nussbaum_source: str
     u_max: float | None
     simulation: Simulation | None
+    leader_input: bool = False
 
     @property
     def N(self) -> int:
@@ -252,6 +260,8 @@ class PlantSpec:
         The YAML line of ``order``, for messages.
     y0_line : int or None
         The YAML line of ``leader``, for messages.
+    leader_input : bool
+        True for ``leader: input`` (``y0`` is then the simulation's reference, or 0).
     """
     path: str
     name: str
@@ -271,6 +281,7 @@ class PlantSpec:
     sim_line: int | None
     order_line: int | None = None
     y0_line: int | None = None
+    leader_input: bool = False
 
     def at_order(self, order: int | None = None) -> Design:
         """Fix the order n and check everything that depends on it.
@@ -465,8 +476,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
     rho = _performance(perf["rho"], "performance.rho", perf.lines.get("rho"), ctx)
     beta2 = _performance(perf["beta2"], "performance.beta2", perf.lines.get("beta2"), ctx)
 
-    y0 = ex.parse(top["leader"], allowed=lambda s: s == "t", field="leader", path=path,
-                  line=top.lines.get("leader"), expected="the time t (the leader's y0(t))")
+    y0, y0_line, leader_input = _leader(top, path, ctx)
     nussbaum = ex.parse(top.get("nussbaum", DEFAULT_NUSSBAUM), allowed=lambda s: s == "chi",
                         field="nussbaum", path=path, line=top.lines.get("nussbaum"),
                         expected="chi only, as in exp(chi**2)*sin(pi*chi/2)")
@@ -499,7 +509,37 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
                      agents=tuple(agents), neighbors=neighbors, b=b, y0=y0, rho=rho, beta2=beta2,
                      iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
                      simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
-                     order_line=top.lines.get("order"), y0_line=top.lines.get("leader"))
+                     order_line=top.lines.get("order"), y0_line=y0_line, leader_input=leader_input)
+
+
+# `leader: input`: the reference is an argument of the generated code, not a constant of it.
+LEADER_INPUT = "input"
+
+
+def _leader(top: LineDict, path: str, ctx: _Ctx) -> tuple[ex.ParsedExpr, int | None, bool]:
+    """The leader's y0(t), its YAML line, and whether the reference is a run-time input.
+
+    With ``leader: input`` the generated code takes y0..y0^(n) as an argument; the
+    expression returned is then ``simulation.reference`` (what the simulator feeds in),
+    or 0 when the spec has none.
+    """
+    line = top.lines.get("leader")
+    sim = top.get("simulation")
+    has_ref = isinstance(sim, dict) and "reference" in sim
+    ref_line = sim.lines.get("reference") if isinstance(sim, LineDict) else None
+    if isinstance(top["leader"], str) and top["leader"].strip() == LEADER_INPUT:
+        if not has_ref:
+            return ex.parse("0", allowed=lambda s: s == "t", field="leader", path=path, line=line,
+                            expected="t"), line, True
+        y0 = ex.parse(sim["reference"], allowed=lambda s: s == "t", field="simulation.reference", path=path,
+                      line=ref_line, expected="the time t (the reference y0(t) fed to the pinned agents)")
+        return y0, ref_line, True
+    if has_ref:
+        raise ctx.error("simulation.reference", "the leader is an expression of the spec; drop "
+                        "simulation.reference, or write `leader: input` to feed the reference at run time",
+                        ref_line)
+    return ex.parse(top["leader"], allowed=lambda s: s == "t", field="leader", path=path, line=line,
+                    expected="the time t (the leader's y0(t)), or the word input"), line, False
 
 
 def _check_order(order: int, ctx: _Ctx, field: str, line: int | None) -> None:
@@ -781,13 +821,16 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
     return Design(name=spec.name, source=Path(spec.path).name, digest=spec.digest, n=n, agents=agents_t,
                   y0=spec.y0.tree, y0_source=spec.y0.source, rho=spec.rho, beta2=spec.beta2, iota=spec.iota,
                   lam=spec.lam, nussbaum=spec.nussbaum.tree, nussbaum_source=spec.nussbaum.source,
-                  u_max=spec.u_max, simulation=sim)
+                  u_max=spec.u_max, simulation=sim, leader_input=spec.leader_input)
 
 
 def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx,
                 y0d: list[float] | None = None) -> Simulation:
     s = ctx.mapping(spec.simulation, "simulation", spec.sim_line)
-    ctx.keys(s, "simulation", {"agents", "cases"}, {"horizon"})
+    ctx.keys(s, "simulation", {"agents", "cases"}, {"horizon", "reference"})
+    if spec.leader_input and "reference" not in s:
+        raise ctx.error("simulation.reference", "is missing; with `leader: input` the simulation needs the "
+                        "reference it feeds in, e.g. reference: sin(t)", spec.sim_line)
     horizon = float(ctx.number(s.get("horizon", 20.0), "simulation.horizon", s.lines.get("horizon"),
                                positive=True))
     if horizon < MIN_HORIZON:

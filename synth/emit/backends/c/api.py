@@ -31,6 +31,7 @@ class AgentApi:
     weights: tuple[float, ...]
     b: float
     y_nbr_len: int
+    y0_input: bool                  # pinned under `leader: input`: filter and step take y0[N+1]
     filter_kernel: Kernel
     control_kernel: Kernel
     kernels: PrintedKernels         # this agent's kernels only: its file is one translation unit
@@ -63,6 +64,7 @@ class ApiModel:
     precision: Precision
     agents: tuple[AgentApi, ...]
     u_max: float | None
+    leader_input: bool = False      # `leader: input`: network_eval takes y0[N+1] too
 
     @property
     def c_files(self) -> tuple[str, ...]:
@@ -93,7 +95,7 @@ class ApiModel:
             "precision": p.name, "real": p.c_type, "math": p.math, "agents": self.agents,
             "max_file_len": max(len(f) for f in self.c_files),
             "d_max": self.d_max, "alpha_len": self.alpha_len, "y_nbr_max": self.y_nbr_max,
-            "theta_hat_len": self.theta_hat_len, "u_max": self.u_max,
+            "theta_hat_len": self.theta_hat_len, "u_max": self.u_max, "leader_input": self.leader_input,
             "u_max_literal": p.literal(self.u_max) if self.u_max is not None else "",
             "u_max_python": repr(self.u_max) if self.u_max is not None else "None",
             "finite_sum": finite_sum, "lit": p.literal,
@@ -124,26 +126,28 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
     for a in law.agents:
         # Printed per agent, so that each agent's file holds its own kernels: agents that share
         # a kernel get a static copy each, and a node links nothing of another agent.
-        kernels = print_kernels([a.filter, a.control], prefix, prec,
-                                owners={f.name(): f"agent {a.name!r}" for f in (a.filter, a.control)})
+        kernels = print_kernels([a.filter_kernel, a.control], prefix, prec,
+                                owners={f.name(): f"agent {a.name!r}" for f in (a.filter_kernel, a.control)})
         agents.append(AgentApi(
             index=a.index, number=a.index + 1, name=a.name, ident=f"{prefix}_{a.name}",
             macro=f"{prefix}_{a.name}".upper(), d=a.d, neighbors=tuple(a.neighbors),
             neighbor_names=tuple(names[j] for j in a.neighbors), weights=tuple(a.weights), b=a.b,
-            y_nbr_len=len(a.neighbors) * design.n, filter_kernel=kernels[a.filter.name()],
+            y_nbr_len=len(a.neighbors) * design.n, filter_kernel=kernels[a.filter_kernel.name()],
+            y0_input=a.y0_input,
             control_kernel=kernels[a.control.name()], kernels=kernels, n=design.n))
     model = ApiModel(prefix=prefix, macro=prefix.upper(), source=design.source, n=design.n,
-                     precision=prec, agents=tuple(agents), u_max=design.u_max)
+                     precision=prec, agents=tuple(agents), u_max=design.u_max,
+                     leader_input=any(a.y0_input for a in agents))
     _check_names(model)
     return model
 
 
-_GLOBAL_MACROS = ("H", "NOINLINE", "N", "N_AGENTS", "X_LEN", "D_MAX", "ALPHA_LEN", "Y_NBR_MAX", "THETA_HAT_LEN",
+_GLOBAL_MACROS = ("H", "NOINLINE", "N", "Y0_LEN", "N_AGENTS", "X_LEN", "D_MAX", "ALPHA_LEN", "Y_NBR_MAX", "THETA_HAT_LEN",
                   "U_MAX", "OK", "PERFORMANCE_VIOLATED", "NONFINITE_INPUT", "NONFINITE_OUTPUT")
 _AGENT_MACROS = ("INDEX", "D", "N_NBR", "Y_NBR_LEN")
 _GLOBAL_SYMBOLS = ("real", "status", "state", "filter_out", "control_out", "status_name", "network_eval",
                    "control_withdrawn", "nonfinite_sum", "or_zero", "failure_status",
-                   "filter_inputs_finite", "control_inputs_finite", "step_inputs_finite", "filter_fail",
+                   "filter_inputs_finite", "control_inputs_finite", "step_inputs_finite", "filter_fail", "reference_at",
                    "filter_finish", "control_fail", "derivative", "advance", "stage_status", "step_fail",
                    "step")
 _AGENT_SYMBOLS = ("filter", "control", "step")
