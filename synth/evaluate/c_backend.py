@@ -7,6 +7,7 @@ path the simulator and users take.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from synth import status
@@ -17,7 +18,8 @@ from synth.evaluate.record import record
 from synth.law.backstepping import DerivedLaw
 
 
-def evaluate_c(law: DerivedLaw, agent_index: int, point: Point) -> dict[str, Any]:
+def evaluate_c(law: DerivedLaw, agent_index: int, point: Point,
+               y0: Sequence[float] | None = None) -> dict[str, Any]:
     """Filter then control of agent ``agent_index`` (1-based), all values from the C.
 
     Returns exactly the keys nu, u, ubar, chi_dot, theta_hat_dot, e, alpha, zbar,
@@ -25,7 +27,7 @@ def evaluate_c(law: DerivedLaw, agent_index: int, point: Point) -> dict[str, Any
     """
     module = cached_wrapper(law)
     agent = module.AGENTS[agent_index - 1]
-    fstatus, f = agent.filter_status(point.t, point.yhat, point.y_nbr)
+    fstatus, f = agent.filter_status(point.t, point.yhat, point.y_nbr, y0)
     if fstatus == status.NONFINITE_INPUT:
         code, c = fstatus, None
     else:

@@ -18,7 +18,7 @@ from synth.errors import SpecError
 from synth.evaluate.c_backend import evaluate_c
 from synth.evaluate.point import Point
 from synth.evaluate.record import record
-from synth.law.backstepping import AgentLaw, DerivedLaw
+from synth.law.backstepping import AgentLaw, DerivedLaw, reference_function
 from synth.law.sympy_law import derive_sympy_agent
 
 BACKENDS = ("casadi", "sympy", "c")
@@ -42,7 +42,7 @@ def evaluate_with(backend: AgentBackend, law: AgentLaw, point: Point, *,
     """Evaluate filter then control with ``backend`` and apply the status rules and the
     actuator limit ``|u| <= u_max`` (the design's; None: none), as the generated C does."""
     n, d = law.n, law.d
-    if not status.all_finite(point.t, point.yhat, point.y_nbr):
+    if not status.all_finite(point.t, point.yhat, point.y_nbr, point.y0 or ()):
         return record(status.NONFINITE_INPUT, n, d)
     with np.errstate(all="ignore"):
         nu, zbar, zf = (float(_flat(v)[0]) for v in backend.filter(point.t, point.yhat, point.y_nbr))
@@ -64,14 +64,41 @@ def evaluate_with(backend: AgentBackend, law: AgentLaw, point: Point, *,
 
 
 class _CasadiBackend:
-    def __init__(self, law: AgentLaw) -> None:
+    def __init__(self, law: AgentLaw, y0: Sequence[float] | None = None) -> None:
         self.law = law
+        self.y0 = y0
 
     def filter(self, t, yhat, y_nbr):
+        if self.y0 is not None:     # `leader: input`: the kernel the C prints, fed the point's y0
+            return self.law.filter_kernel(t, list(self.y0), list(yhat), list(y_nbr))
         return self.law.filter(t, list(yhat), list(y_nbr))
 
     def control(self, t, x, yhat, theta_hat, chi, nu):
         return self.law.control(t, list(x), list(yhat), list(theta_hat), chi, nu)
+
+
+class _FedSympy:
+    """The SymPy law of a `leader: input` agent, fed the point's reference."""
+
+    def __init__(self, impl: Any, y0: Sequence[float]) -> None:
+        self.impl = impl
+        self.y0 = y0
+
+    def filter(self, t, yhat, y_nbr):
+        return self.impl.filter_y0(t, self.y0, yhat, y_nbr)
+
+    def control(self, t, x, yhat, theta_hat, chi, nu):
+        return self.impl.control(t, x, yhat, theta_hat, chi, nu)
+
+
+def point_reference(law: DerivedLaw, agent: AgentLaw, point: Point) -> tuple[float, ...] | None:
+    """The y0..y0^(n) an agent pinned under `leader: input` is fed at ``point``: the point's
+    ``y0``, else the spec's simulation reference at t; None for every other agent."""
+    if not agent.y0_input:
+        return None
+    if point.y0 is not None:
+        return point.y0
+    return tuple(float(v) for v in np.asarray(reference_function(law.design)(point.t)).ravel())
 
 
 def check_backend(backend: str) -> None:
@@ -107,9 +134,15 @@ def evaluate(law: DerivedLaw, agent: int, point: Point, backend: str = "casadi")
     check_backend(backend)
     check_agent(agent, len(law.agents))
     a = law.agents[agent - 1]
+    y0 = point_reference(law, a, point)
     if backend == "c":
         # The generated C decides its own status: the record is what firmware would see.
-        return evaluate_c(law, agent, point)
-    impl: AgentBackend = (_CasadiBackend(a) if backend == "casadi"
-                          else derive_sympy_agent(law.design, agent - 1))
+        return evaluate_c(law, agent, point, y0)
+    impl: AgentBackend
+    if backend == "casadi":
+        impl = _CasadiBackend(a, y0)
+    else:
+        impl = derive_sympy_agent(law.design, agent - 1)
+        if y0 is not None:
+            impl = _FedSympy(impl, y0)
     return evaluate_with(impl, a, point, u_max=law.design.u_max)

@@ -1,7 +1,8 @@
 """The evaluation point of ``synth eval``: read, checked against one agent's sizes.
 
 A point is ``{"t", "x": [n], "yhat": [n], "neighbors": {"<1-based j>": [n]},
-"theta_hat": [d], "chi"}``.
+"theta_hat": [d], "chi"}``, plus ``"y0": [n+1]`` (y0, y0', ..., y0^(n) at t) for an agent pinned
+under ``leader: input``; without it the spec's ``simulation.reference`` at t is fed in.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ class Point:
     y_nbr: tuple[float, ...]     # in-neighbour states stacked in AgentLaw.neighbors order
     theta_hat: tuple[float, ...]
     chi: float
+    y0: tuple[float, ...] | None = None   # the reference at t, for `leader: input` agents
 
 
 def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -> Point:
@@ -36,7 +38,7 @@ def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -
     p = source
     if not isinstance(p, dict):
         raise SpecError("the point must be a JSON object", path=where)
-    allowed = {"t", "x", "yhat", "neighbors", "theta_hat", "chi"}
+    allowed = {"t", "x", "yhat", "neighbors", "theta_hat", "chi"} | ({"y0"} if law.y0_input else set())
     for key in p:
         if key not in allowed:
             raise SpecError(f"unknown key; expected {', '.join(sorted(allowed))}", path=where, field=key)
@@ -81,5 +83,7 @@ def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -
             raise SpecError(f"the filter states of in-neighbour {key} are missing", path=where,
                             field=f"neighbors.{key}")
         y_nbr.extend(vec(nb[key], f"neighbors.{key}", n))
+    y0 = vec(p["y0"], "y0", n + 1) if "y0" in p else None
     return Point(t=num(p["t"], "t"), x=vec(p["x"], "x", n), yhat=vec(p["yhat"], "yhat", n),
-                 y_nbr=tuple(y_nbr), theta_hat=vec(p["theta_hat"], "theta_hat", law.d), chi=num(p["chi"], "chi"))
+                 y_nbr=tuple(y_nbr), theta_hat=vec(p["theta_hat"], "theta_hat", law.d), chi=num(p["chi"], "chi"),
+                 y0=y0)

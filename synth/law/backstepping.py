@@ -317,6 +317,13 @@ def reference_casadi(t: ca.SX, y0: ex.Expr, n: int) -> ca.SX:
     return ca.vertcat(*leader_derivatives_casadi(t, y0, n + 1))
 
 
+def reference_function(design: Design) -> ca.Function:
+    """t -> (y0, y0', ..., y0^(n)) of the design's reference: what the simulator and
+    ``synth eval`` feed to the filter and step of agents pinned under ``leader: input``."""
+    t = ca.SX.sym("t")
+    return ca.Function("reference", [t], [reference_casadi(t, design.y0, design.n)], ["t"], ["y0"])
+
+
 def _filter_function(design: Design, a: Agent, name: str) -> tuple[ca.Function, ca.Function]:
     """The distributed filter input nu_i (eqs. 3, 4, 7): (the kernel C prints, the filter in
     (t, yhat, y_nbr)). They are one Function unless the reference is an input."""

@@ -133,6 +133,15 @@ class SympyAgentLaw:
     raw: RawTracking
     _filter_fn: Callable = field(repr=False, compare=False)
     _control_fn: Callable = field(repr=False, compare=False)
+    _filter_y0_fn: Callable = field(repr=False, compare=False)
+
+    def filter_y0(self, t: float, y0: Sequence[float], yhat: Sequence[float],
+                  y_nbr: Sequence[float]) -> tuple[float, float, float]:
+        """:meth:`filter` with the reference given: y0 = (y0, ..., y0^(n)) at t (y0^(n) unused)."""
+        yr = np.asarray(y0, dtype=float).reshape(self.n + 1)[:self.n]
+        yh = np.asarray(yhat, dtype=float).reshape(self.n)
+        yn = np.asarray(y_nbr, dtype=float).reshape(len(self.neighbors) * self.n)
+        return self._filter_y0_fn(float(t), *yr, *yh, *yn)
 
     def filter(self, t: float, yhat: Sequence[float], y_nbr: Sequence[float]) -> tuple[float, float, float]:
         """(nu, zbar, zeta_filter) at one point; y_nbr stacks the in-neighbours' filter
@@ -234,13 +243,18 @@ def _raw_tracking(agent: Agent, n: int, s: SympySymbols) -> RawTracking:
                        tau=tuple(tau), ubar=ubar)
 
 
-def filter_law(design: Design, agent: Agent, s: SympySymbols):
-    """(y0^(m)(t), z^(m), rho(t), zbar, zbar/rho, nu) of eqs. 3, 4 and 7, in t, yhat and y_nbr."""
+def filter_law(design: Design, agent: Agent, s: SympySymbols, y0_given: Sequence[sp.Expr] | None = None):
+    """(y0^(m)(t), z^(m), rho(t), zbar, zbar/rho, nu) of eqs. 3, 4 and 7, in t, yhat and y_nbr.
+
+    ``y0_given`` replaces y0..y0^(n-1) (symbols: the `leader: input` filter)."""
     n, t = design.n, s.t
-    y0 = ex.to_sympy(design.y0, {"t": t})
-    y0d = [y0]
-    for _ in range(n - 1):
-        y0d.append(sp.diff(y0d[-1], t))
+    if y0_given is not None:
+        y0d = list(y0_given)
+    else:
+        y0 = ex.to_sympy(design.y0, {"t": t})
+        y0d = [y0]
+        for _ in range(n - 1):
+            y0d.append(sp.diff(y0d[-1], t))
     z = []
     for m in range(n):
         zm = sp.Add(*[number(w) * (s.yhat[m] - s.y_nbr[slot][m])
@@ -285,6 +299,17 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
         # The log of the funnel is undefined outside it: NaN, as CasADi gives.
         return (float(nu_num(*a)) if abs(zfv) < 1 else math.nan), zb, zfv
 
+    # `leader: input`: the same filter with y0..y0^(n-1) as arguments (y0^(n) is step's only).
+    y0_syms = sp.symbols(f"y0ref_0:{n}")
+    _, _, _, zbar_y, zf_y, nu_y = filter_law(design, agent, s, y0_syms)
+    yargs = [s.t, *y0_syms, *s.yhat, *[v for row in s.y_nbr for v in row]]
+    zf_num_y = sp.lambdify(yargs, [zbar_y, zf_y], modules="math")
+    nu_num_y = sp.lambdify(yargs, nu_y, modules="math", cse=True)
+
+    def filter_y0_fn(*a):
+        zb, zfv = (float(v) for v in zf_num_y(*a))
+        return (float(nu_num_y(*a)) if abs(zfv) < 1 else math.nan), zb, zfv
+
     cargs = [s.t, *s.x, *s.yhat, *s.theta_hat, s.chi, s.nu]
     outs = [u, ubar, chi_dot, *thd, *e, *alpha, zeta]
     c_num = sp.lambdify(cargs, outs, modules="math", cse=True)
@@ -307,7 +332,8 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
         rho=rho, y0=y0d, z=z, nu=nu, zbar=zbar, zeta_filter=zf, beta_t=beta_t, zeta_track=zeta,
         mu=T(raw.mu), e=e, alpha=alpha, omega=tuple(tuple(T(v) for v in om) for om in raw.omega),
         tau=tuple(tuple(T(v) for v in ta) for ta in raw.tau), ubar=ubar, u=u, chi_dot=chi_dot,
-        theta_hat_dot=thd, nussbaum=N, raw=raw, _filter_fn=filter_fn, _control_fn=control_fn)
+        theta_hat_dot=thd, nussbaum=N, raw=raw, _filter_fn=filter_fn, _control_fn=control_fn,
+        _filter_y0_fn=filter_y0_fn)
 
 
 def derive_sympy(design: Design) -> tuple[SympyAgentLaw, ...]:

@@ -22,7 +22,7 @@ import numpy as np
 from synth.emit.backends.python.loader import load_wrapper
 from synth.emit.cache import cached_folder
 from synth.errors import GenerationError
-from synth.law.backstepping import DerivedLaw
+from synth.law.backstepping import DerivedLaw, reference_function
 from synth.simulate.adapters.casadi_law import ControlOut
 from synth.status import OK
 
@@ -47,10 +47,18 @@ class CBackend:
         self._agents = m.AGENTS
         self._state = np.zeros(m.N_AGENTS, dtype=m.STATE_DTYPE)
         self._network = getattr(m, f"{law.design.name}_network_eval_status")
+        # `leader: input`: the simulator feeds the spec's simulation.reference in, as firmware would.
+        self._ref = reference_function(law.design) if law.design.leader_input else None
+
+    def _y0(self, i: int | None, t: float):
+        """The reference at t for agent i (None: the network call), or None when it takes none."""
+        if self._ref is None or (i is not None and not self.law.agents[i].y0_input):
+            return None
+        return np.asarray(self._ref(t), dtype=float).ravel()
 
     # -- the per-agent protocol (synth.backends.casadi_law.LawBackend)
     def filter(self, i, t, yhat, y_nbr):
-        st, f = self._agents[i].filter_status(t, yhat, y_nbr)
+        st, f = self._agents[i].filter_status(t, yhat, y_nbr, self._y0(i, t))
         return f.nu, f.zbar, f.zeta_filter, st
 
     def control(self, i, t, x, yhat, theta_hat, chi, nu):
@@ -59,7 +67,7 @@ class CBackend:
 
     def step(self, i, t, dt, x, y_nbr, yhat, theta_hat, chi):
         """One controller sample (RK4 in C, x and y_nbr held): (status, StepResult)."""
-        return self._agents[i].step_status(t, dt, x, y_nbr, yhat, theta_hat, chi)
+        return self._agents[i].step_status(t, dt, x, y_nbr, yhat, theta_hat, chi, self._y0(i, t))
 
     # -- one sample of every agent's generated step, with preallocated ctypes arguments
     def _prepare_steps(self) -> None:
@@ -73,9 +81,12 @@ class CBackend:
         self._snb_rows = [np.asarray(a.neighbors, dtype=int) for a in self._agents]
         p_real = ctypes.POINTER(m.real)
         self._sargs = []
+        self._sy0 = np.zeros(n + 1)
+        y0p = self._sy0.ctypes.data_as(p_real)
         for i, a in enumerate(self._agents):
             self._sargs.append((
                 getattr(lib, a.c_name + "_step"),
+                (y0p,) if self.law.agents[i].y0_input else (),
                 self._sx[i].ctypes.data_as(p_real),
                 self._snb[i].ctypes.data_as(p_real) if self._snb[i].size else None,
                 ctypes.cast(self._sst.ctypes.data + i * m.STATE_DTYPE.itemsize, ctypes.POINTER(m.State)),
@@ -95,7 +106,10 @@ class CBackend:
         for buf, rows in zip(self._snb, self._snb_rows):
             if buf.size:
                 buf[:] = yhat[rows].ravel()
-        status = np.array([fn(t, dt, xp, nb, sp, op) for fn, xp, nb, sp, op in self._sargs])
+        y0 = self._y0(None, t)
+        if y0 is not None:
+            self._sy0[:] = y0
+        status = np.array([fn(t, dt, *ref, xp, nb, sp, op) for fn, ref, xp, nb, sp, op in self._sargs])
         out = self._sout
         return (status, out["u"].copy(), st["yhat"].copy(), st["theta_hat"].copy(), st["chi"].copy(),
                 out["zeta_filter"].copy(), out["zeta_track"].copy())
@@ -108,7 +122,7 @@ class CBackend:
         st["yhat"] = yhat
         st["theta_hat"] = theta_hat
         st["chi"] = chi
-        return self._network(t, x, st)
+        return self._network(t, x, st, self._y0(None, t))
 
 
 __all__ = ["CBackend", "OK"]
