@@ -525,7 +525,8 @@ def _leader(top: LineDict, path: str, ctx: _Ctx) -> tuple[ex.ParsedExpr, int | N
     """
     line = top.lines.get("leader")
     sim = top.get("simulation")
-    has_ref = isinstance(sim, dict) and "reference" in sim
+    sim = sim if isinstance(sim, dict) else {}      # a bad section is refused by _simulation
+    has_ref = "reference" in sim
     ref_line = sim.lines.get("reference") if isinstance(sim, LineDict) else None
     if isinstance(top["leader"], str) and top["leader"].strip() == LEADER_INPUT:
         if not has_ref:

@@ -142,8 +142,8 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
     return model
 
 
-_GLOBAL_MACROS = ("H", "NOINLINE", "N", "Y0_LEN", "N_AGENTS", "X_LEN", "D_MAX", "ALPHA_LEN", "Y_NBR_MAX", "THETA_HAT_LEN",
-                  "U_MAX", "OK", "PERFORMANCE_VIOLATED", "NONFINITE_INPUT", "NONFINITE_OUTPUT")
+_GLOBAL_MACROS = ("H", "NOINLINE", "N", "N_AGENTS", "X_LEN", "D_MAX", "ALPHA_LEN", "Y_NBR_MAX", "THETA_HAT_LEN",
+                  "Y0_LEN", "U_MAX", "OK", "PERFORMANCE_VIOLATED", "NONFINITE_INPUT", "NONFINITE_OUTPUT")
 _AGENT_MACROS = ("INDEX", "D", "N_NBR", "Y_NBR_LEN")
 _GLOBAL_SYMBOLS = ("real", "status", "state", "filter_out", "control_out", "status_name", "network_eval",
                    "control_withdrawn", "nonfinite_sum", "or_zero", "failure_status",
