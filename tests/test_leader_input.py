@@ -212,3 +212,57 @@ def test_firmware_loop_feeds_the_reference(laws, tmp_path):
     yhat0, x1, ramp = (float(v) for v in out)
     assert abs(yhat0 - ramp) < 0.03          # the filter follows the fed ramp inside rho's limit
     assert abs(x1 - yhat0) < 0.03            # and the plant follows the filter inside beta_2's
+
+
+def _ramp_specs():
+    """The paper's network with the ramp leader 0.5 t, as an expression and as an input."""
+    text = EXPR.read_text()
+    expr = text.replace("leader: sin(t)", "leader: 0.5*t")
+    inp = (text.replace("name: paper", "name: paper_ramp").replace("leader: sin(t)", "leader: input")
+           .replace("  horizon: 20", "  horizon: 20\n  reference: 0.5*t"))
+    return loads_spec(expr, "ramp.yaml").at_order(), loads_spec(inp, "ramp_input.yaml").at_order()
+
+
+def test_step_carries_a_polynomial_reference_exactly():
+    """A reference of degree <= n is its own Taylor polynomial: step must then agree with the
+    expression leader to rounding (a wrong coefficient of reference_at would not)."""
+    de, di = _ramp_specs()
+    we, wi = cached_wrapper(derive(de)), cached_wrapper(derive(di))
+    for t, dt in ((0.0, 0.01), (1.3, 0.05), (2.0, 0.02)):
+        yh = [0.5 * t + 0.05, 0.45]
+        x = [0.5 * t + 0.06, 0.5]
+        s1 = we.AGENTS[2].step(t, dt, x, [], yh, [0.1], 0.2)
+        s2 = wi.AGENTS[2].step(t, dt, x, [], yh, [0.1], 0.2, y0=[0.5 * t, 0.5, 0.0])
+        assert np.allclose(s1.yhat, s2.yhat, rtol=1e-13, atol=1e-15), (t, s1.yhat, s2.yhat)
+        assert abs(s1.chi - s2.chi) < 1e-13 and np.allclose(s1.theta_hat, s2.theta_hat, rtol=1e-13)
+        # a wrong y0' is seen by the step
+        s3 = wi.AGENTS[2].step(t, dt, x, [], yh, [0.1], 0.2, y0=[0.5 * t, 0.6, 0.0])
+        assert not np.allclose(s1.yhat, s3.yhat, rtol=1e-9)
+
+
+def test_cli_eval_reads_y0_from_the_point(tmp_path, capsys):
+    import json
+
+    from synth.cli import main
+    p = {"t": 0.3, "x": [0.3, 0.9], "yhat": [0.29, 0.95], "theta_hat": [0.1], "chi": 0.2,
+         "y0": _ref(0.3)}
+    (tmp_path / "p.json").write_text(json.dumps(p))
+    assert main(["eval", "--plant", str(INPUT), "--agent", "3", "--at", str(tmp_path / "p.json")]) == 0
+    got = json.loads(capsys.readouterr().out)
+    del p["y0"]
+    (tmp_path / "q.json").write_text(json.dumps(p))
+    assert main(["eval", "--plant", str(EXPR), "--agent", "3", "--at", str(tmp_path / "q.json")]) == 0
+    want = json.loads(capsys.readouterr().out)
+    _close(got, want)
+
+
+def test_eval_without_reference_needs_y0():
+    text = INPUT.read_text()
+    spec = loads_spec(text[:text.index("simulation:")], "no_sim.yaml").at_order()
+    assert spec.simulation is None and spec.leader_input
+    law = derive(spec)
+    p = {"t": 0.3, "x": [0.3, 0.9], "yhat": [0.29, 0.95], "theta_hat": [0.1], "chi": 0.2}
+    with pytest.raises(SpecError, match="y0"):
+        evaluate(law, 3, load_point(p, law.agents[2]))
+    r = evaluate(law, 3, load_point(dict(p, y0=_ref(0.3)), law.agents[2]))
+    assert r["status"] == "ok"

@@ -98,6 +98,10 @@ def point_reference(law: DerivedLaw, agent: AgentLaw, point: Point) -> tuple[flo
         return None
     if point.y0 is not None:
         return point.y0
+    if law.design.simulation is None:
+        raise SpecError(f"agent {agent.index + 1} is pinned under `leader: input` and the spec has no "
+                        "simulation.reference; give the reference in the point as \"y0\": "
+                        f"[y0, y0', ..., y0^({law.n})]", field="y0")
     return tuple(float(v) for v in np.asarray(reference_function(law.design)(point.t)).ravel())
 
 
