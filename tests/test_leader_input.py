@@ -266,3 +266,32 @@ def test_eval_without_reference_needs_y0():
         evaluate(law, 3, load_point(p, law.agents[2]))
     r = evaluate(law, 3, load_point(dict(p, y0=_ref(0.3)), law.agents[2]))
     assert r["status"] == "ok"
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_input_package_is_strict_c99(tmp_path, precision):
+    from synth import emit
+    law = derive(load_spec(INPUT).at_order())
+    for name, text in emit.render(law, precision).files.items():
+        if name.endswith((".c", ".h")):
+            (tmp_path / name).write_text(text)
+    for c in sorted(tmp_path.glob("*.c")):
+        subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion",
+                        "-Wshadow", "-Wcast-qual", "-c", str(c), "-o", str(c.with_suffix(".o"))], check=True)
+
+
+def test_input_package_keeps_to_misra_but_the_documented_deviations(tmp_path):
+    import shutil
+
+    if shutil.which("cppcheck") is None:
+        pytest.skip("cppcheck not installed")
+    from test_misra import DEVIATIONS, misra_findings
+
+    from synth import emit
+    law = derive(load_spec(INPUT).at_order())
+    for name, text in emit.render(law, "double").files.items():
+        if name.endswith((".c", ".h")):
+            (tmp_path / name).write_text(text)
+    found = misra_findings(tmp_path)
+    assert any(rule == "15.5" for _, _, rule in found), "the MISRA add-on reported nothing: did it run?"
+    assert not sorted({f"{r} at {p.name}:{ln}" for p, ln, r in found if r not in DEVIATIONS})

@@ -50,6 +50,19 @@
  * where it is finite (0 otherwise), and step leaves the state unchanged. NaN or Inf never
  * reaches an actuator. Unused entries (theta_hat_dot[d_i..], alpha for n = 1) are always 0.
  *
+ * Time. t is the time in seconds since the controller started: the funnels rho(t) and
+ * beta_2(t) are exp(-iota t) curves that start at their widest value p0 at t = 0, so
+ * firmware must start t at 0 when it starts the controller, with the state initialised
+ * inside both funnels (|zbar_i(0)| < rho(0), |x_{i,1}(0) - yhat_i(0)| < beta_2(0)); the
+ * filter states yhat are usually started at the reference, yhat_i^(m)(0) = y0^(m)(0).
+ * Count t as (real)k * dt from the sample index k, never as a running sum of dt: in float
+ * the sum of 1 ms samples is 70 s off after one hour. A large t costs the funnels nothing
+ * (exp(-iota t) only sinks to 0, leaving pinf; relative error 1e-6 in float at any t), but
+ * y0(t), computed here from t, loses |y0'| times half the spacing of t: 0.12 ms at 1 h and
+ * 2 ms at 10 h in float. Float firmware that runs for hours should feed the reference in
+ * (spec: `leader: input`).
+ * Measured in docs/leader-input.md (benchmarks/float_time.py).
+ *
  * The checks rely on IEEE arithmetic: do not compile this code with -ffast-math or
  * -ffinite-math-only (they let the compiler assume that no value is NaN or infinite).
  */

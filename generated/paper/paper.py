@@ -10,6 +10,9 @@ the C API in paper.h and take numpy arrays or sequences:
 * ``paper_agent4_filter``, ``paper_agent4_control``, ``paper_agent4_step``
 * ``paper_network_eval``: every agent at once.
 
+Under ``leader: input`` (``LEADER_INPUT``) the pinned agents' filter and step, and the network
+call, take the keyword ``y0``: the reference y0, y0', ..., y0^(n) at t (``Y0_LEN`` numbers).
+
 Each raises :class:`SynthRuntimeError` (carrying ``status`` and ``status_name``) on a non-OK
 status; its ``*_status`` twin returns ``(status, result)`` instead. ``AGENTS`` holds the
 same functions per agent (``AGENTS[i].filter`` ...). The library is built on first use
@@ -57,6 +60,8 @@ N_AGENTS = 4
 D_MAX = 1
 ALPHA_LEN = 1
 U_MAX = None
+LEADER_INPUT = False       # pinned agents take y0 = (y0, y0', ..., y0^(n)) at run time
+Y0_LEN = N + 1
 OK = 0
 PERFORMANCE_VIOLATED = 1
 NONFINITE_INPUT = 2
@@ -176,19 +181,22 @@ def library():
         lib = ctypes.CDLL(build())
         lib.paper_status_name.argtypes = [ctypes.c_int]
         lib.paper_status_name.restype = ctypes.c_char_p
-        lib.paper_network_eval.argtypes = [real, _p_real, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
-                                      ctypes.POINTER(ctypes.c_int)]
+        lib.paper_network_eval.argtypes = ([real] + ([_p_real] if LEADER_INPUT else [])
+                                      + [_p_real, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                                         ctypes.POINTER(ctypes.c_int)])
         lib.paper_network_eval.restype = ctypes.c_int
         for a in AGENTS:
             f = getattr(lib, a.c_name + "_filter")
-            f.argtypes = [real, _p_real, _p_real, ctypes.POINTER(FilterOut)]
+            y0 = [_p_real] if a.y0_input else []
+            f.argtypes = [real] + y0 + [_p_real, _p_real, ctypes.POINTER(FilterOut)]
             f.restype = ctypes.c_int
             f = getattr(lib, a.c_name + "_control")
             f.argtypes = [real, _p_real, ctypes.POINTER(State), ctypes.POINTER(FilterOut),
                           ctypes.POINTER(ControlOut)]
             f.restype = ctypes.c_int
             f = getattr(lib, a.c_name + "_step")
-            f.argtypes = [real, real, _p_real, _p_real, ctypes.POINTER(State), ctypes.POINTER(ControlOut)]
+            f.argtypes = [real, real] + y0 + [_p_real, _p_real, ctypes.POINTER(State),
+                                              ctypes.POINTER(ControlOut)]
             f.restype = ctypes.c_int
         _lib = lib
     return _lib
@@ -234,7 +242,7 @@ def _control_result(out, d):
 class Agent:
     """The C entry points of one agent."""
 
-    def __init__(self, index, name, d, neighbors, neighbor_names, b):
+    def __init__(self, index, name, d, neighbors, neighbor_names, b, y0_input=False):
         self.index = index                  # 0-based
         self.name = name
         self.c_name = "paper_" + name
@@ -243,17 +251,33 @@ class Agent:
         self.neighbor_names = neighbor_names
         self.b = b
         self.y_nbr_len = len(neighbors) * N
+        self.y0_input = y0_input            # pinned under `leader: input`: filter and step take y0
 
-    def filter_status(self, t, yhat, y_nbr=()):
-        """(status, FilterResult) of paper_<agent>_filter; y_nbr stacks the neighbours' yhat."""
+    def _y0(self, y0):
+        """The reference argument: [] for an agent that takes none, else a pointer to Y0_LEN reals."""
+        if not self.y0_input:
+            if y0 is not None:
+                raise ValueError(f"agent {self.name} takes no y0 (it is not pinned, or the leader is an "
+                                 "expression)")
+            return [], None
+        if y0 is None:
+            raise ValueError(f"agent {self.name} is pinned under `leader: input`: pass y0 = (y0, y0', ..., y0^(n)), "
+                             f"{Y0_LEN} numbers")
+        v = _vector(y0, Y0_LEN, "y0")
+        return [_ptr(v)], v
+
+    def filter_status(self, t, yhat, y_nbr=(), y0=None):
+        """(status, FilterResult) of paper_<agent>_filter; y_nbr stacks the neighbours' yhat;
+        y0 is the reference (y0..y0^(n)) for an agent pinned under `leader: input`."""
         y = _vector(yhat, N, "yhat")
         nb = _vector(y_nbr, self.y_nbr_len, "y_nbr")
+        ref, _keep = self._y0(y0)
         out = FilterOut()
-        status = getattr(library(), self.c_name + "_filter")(t, _ptr(y), _ptr(nb), ctypes.byref(out))
+        status = getattr(library(), self.c_name + "_filter")(t, *ref, _ptr(y), _ptr(nb), ctypes.byref(out))
         return status, FilterResult(out.nu, out.zbar, out.zeta_filter)
 
-    def filter(self, t, yhat, y_nbr=()):
-        status, result = self.filter_status(t, yhat, y_nbr)
+    def filter(self, t, yhat, y_nbr=(), y0=None):
+        status, result = self.filter_status(t, yhat, y_nbr, y0)
         _check(status, self.c_name + "_filter")
         return result
 
@@ -274,20 +298,22 @@ class Agent:
         _check(status, self.c_name + "_control")
         return result
 
-    def step_status(self, t, dt, x, y_nbr, yhat, theta_hat, chi):
-        """(status, StepResult): one RK4 sample of the controller, x and y_nbr held."""
+    def step_status(self, t, dt, x, y_nbr, yhat, theta_hat, chi, y0=None):
+        """(status, StepResult): one RK4 sample of the controller, x and y_nbr held (y0 at t
+        for an agent pinned under `leader: input`)."""
         xv = _vector(x, N, "x")
         nb = _vector(y_nbr, self.y_nbr_len, "y_nbr")
+        ref, _keep = self._y0(y0)
         s = _state(self.d, yhat, theta_hat, chi)
         out = ControlOut()
-        status = getattr(library(), self.c_name + "_step")(t, dt, _ptr(xv), _ptr(nb), ctypes.byref(s),
+        status = getattr(library(), self.c_name + "_step")(t, dt, *ref, _ptr(xv), _ptr(nb), ctypes.byref(s),
                                                           ctypes.byref(out))
         return status, StepResult(control=_control_result(out, self.d),
                                   yhat=np.array(s.yhat[:N], dtype=_np_real),
                                   theta_hat=np.array(s.theta_hat[:self.d], dtype=_np_real), chi=s.chi)
 
-    def step(self, t, dt, x, y_nbr, yhat, theta_hat, chi):
-        status, result = self.step_status(t, dt, x, y_nbr, yhat, theta_hat, chi)
+    def step(self, t, dt, x, y_nbr, yhat, theta_hat, chi, y0=None):
+        status, result = self.step_status(t, dt, x, y_nbr, yhat, theta_hat, chi, y0)
         _check(status, self.c_name + "_step")
         return result
 
@@ -344,9 +370,12 @@ def states(yhat, theta_hat, chi):
     return s
 
 
-def paper_network_eval_status(t, x, state):
+def paper_network_eval_status(t, x, state, y0=None):
     """(status, NetworkResult) of every agent; x is N_AGENTS x N, state a STATE_DTYPE array
-    (see :func:`states`)."""
+    (see :func:`states`); y0 the reference at t (Y0_LEN numbers) when LEADER_INPUT."""
+    if LEADER_INPUT != (y0 is not None):
+        raise ValueError("pass y0 = (y0, y0', ..., y0^(n)) exactly when LEADER_INPUT")
+    ref = [_ptr(_vector(y0, Y0_LEN, "y0"))] if LEADER_INPUT else []
     xv = _vector(x, N_AGENTS * N, "x")
     st = np.ascontiguousarray(state, dtype=STATE_DTYPE)
     if st.shape != (N_AGENTS,):
@@ -354,7 +383,7 @@ def paper_network_eval_status(t, x, state):
     filt = np.zeros(N_AGENTS, dtype=FILTER_DTYPE)
     ctrl = np.zeros(N_AGENTS, dtype=CONTROL_DTYPE)
     status = np.zeros(N_AGENTS, dtype=np.intc)
-    first = library().paper_network_eval(t, _ptr(xv), st.ctypes.data, filt.ctypes.data, ctrl.ctypes.data,
+    first = library().paper_network_eval(t, *ref, _ptr(xv), st.ctypes.data, filt.ctypes.data, ctrl.ctypes.data,
                                         status.ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
     return first, NetworkResult(nu=filt["nu"], zbar=filt["zbar"], zeta_filter=filt["zeta_filter"],
                                 u=ctrl["u"], ubar=ctrl["ubar"], chi_dot=ctrl["chi_dot"],
@@ -362,8 +391,8 @@ def paper_network_eval_status(t, x, state):
                                 zeta_track=ctrl["zeta_track"], status=status)
 
 
-def paper_network_eval(t, x, state):
-    first, result = paper_network_eval_status(t, x, state)
+def paper_network_eval(t, x, state, y0=None):
+    first, result = paper_network_eval_status(t, x, state, y0)
     if first != OK:
         bad = int(np.flatnonzero(result.status != OK)[0])
         name = STATUS_NAMES.get(first, "unknown")
