@@ -206,7 +206,8 @@ def _parameters(design: Design) -> str:
     N = _tex(ex.to_sympy(design.nussbaum, {"chi": chi}), {chi: r"\chi"})
     rows = [
         ("order", "$n$", f"${design.n}$"),
-        ("leader", "$y_0(t)$", f"${y0}$"),
+        # `leader: input`: the code takes y0 at run time; the report shows what the simulation feeds
+        ("leader", "$y_0(t)$", f"input (simulated with ${y0}$)" if design.leader_input else f"${y0}$"),
         ("filter funnel", r"$\rho(t)$", f"${_perf_tex(design.rho.p0, design.rho.pinf, design.iota)}$"),
         ("tracking funnel", r"$\beta_2(t)$",
          f"${_perf_tex(design.beta2.p0, design.beta2.pinf, design.iota)}$"),
