@@ -295,3 +295,10 @@ def test_input_package_keeps_to_misra_but_the_documented_deviations(tmp_path):
     found = misra_findings(tmp_path)
     assert any(rule == "15.5" for _, _, rule in found), "the MISRA add-on reported nothing: did it run?"
     assert not sorted({f"{r} at {p.name}:{ln}" for p, ln, r in found if r not in DEVIATIONS})
+
+
+def test_report_names_the_leader_an_input():
+    from synth.analysis import render_report
+    text = render_report(load_spec(INPUT).at_order())
+    assert "input (simulated with $\\sin" in text
+    assert "input (simulated" not in render_report(load_spec(EXPR).at_order())

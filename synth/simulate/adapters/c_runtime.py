@@ -48,13 +48,22 @@ class CBackend:
         self._state = np.zeros(m.N_AGENTS, dtype=m.STATE_DTYPE)
         self._network = getattr(m, f"{law.design.name}_network_eval_status")
         # `leader: input`: the simulator feeds the spec's simulation.reference in, as firmware would.
-        self._ref = reference_function(law.design) if law.design.leader_input else None
+        self._ref = None
+        if law.design.leader_input:
+            # CasADi's buffer interface: a plain Function call from Python costs ~0.2 ms, which
+            # more than doubled the right-hand side; the buffer evaluates in place.
+            self._ref_t, self._ref_y0 = np.zeros(1), np.zeros(law.n + 1)
+            self._ref_buf, self._ref = reference_function(law.design).buffer()
+            self._ref_buf.set_arg(0, memoryview(self._ref_t))
+            self._ref_buf.set_res(0, memoryview(self._ref_y0))
 
     def _y0(self, i: int | None, t: float):
         """The reference at t for agent i (None: the network call), or None when it takes none."""
         if self._ref is None or (i is not None and not self.law.agents[i].y0_input):
             return None
-        return np.asarray(self._ref(t), dtype=float).ravel()
+        self._ref_t[0] = t
+        self._ref()
+        return self._ref_y0.copy()
 
     # -- the per-agent protocol (synth.backends.casadi_law.LawBackend)
     def filter(self, i, t, yhat, y_nbr):
