@@ -54,8 +54,8 @@ class CBackend:
             # more than doubled the right-hand side; the buffer evaluates in place.
             self._ref_t, self._ref_y0 = np.zeros(1), np.zeros(law.n + 1)
             self._ref_buf, self._ref = reference_function(law.design).buffer()
-            self._ref_buf.set_arg(0, memoryview(self._ref_t))
-            self._ref_buf.set_res(0, memoryview(self._ref_y0))
+            self._ref_buf.set_arg(0, self._ref_t.data)
+            self._ref_buf.set_res(0, self._ref_y0.data)
 
     def _y0(self, i: int | None, t: float):
         """The reference at t for agent i (None: the network call), or None when it takes none."""
