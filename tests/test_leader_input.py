@@ -177,9 +177,9 @@ FIRMWARE = r"""
  * integrator standing in for its plant (its regressors are unknown to this loop). */
 int main(void)
 {
-    paper_input_state s = { {0.0, 0.5}, {0.0}, 0.0 };
+    paper_input_state s = { {0.1, 0.5}, {0.0}, 0.0 };   /* 0.1 off the ramp */
     paper_input_control_out out;
-    double x[PAPER_INPUT_N] = {0.0, 0.5};
+    double x[PAPER_INPUT_N] = {0.1, 0.5};
     const double dt = 1e-3;
     long k;
     for (k = 0; k < 3000; ++k) {
@@ -210,6 +210,7 @@ def test_firmware_loop_feeds_the_reference(laws, tmp_path):
                    check=True)
     out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
     yhat0, x1, ramp = (float(v) for v in out)
+    # measured: yhat = 1.50024, x1 = 1.50038 at t = 3 s; fed y0 = 0 instead, both end near 0.001
     assert abs(yhat0 - ramp) < 0.03          # the filter follows the fed ramp inside rho's limit
     assert abs(x1 - yhat0) < 0.03            # and the plant follows the filter inside beta_2's
 
