@@ -12,6 +12,7 @@ The format (specs/paper.yaml is the full example)::
     description: free text     # optional
     order: 2                   # optional, 1..12; leave it out and pass --order N for a generic spec
     leader: sin(t)             # y0(t); y0 .. y0^(n-1) must be finite at t = 0
+                               # or `leader: input`: pinned agents take y0..y0^(n) at run time
     nussbaum: exp(chi**2)*sin(pi*chi/2)   # optional; this is the default
     u_max: 100                 # optional actuator limit |u| <= u_max
     performance:               # p(t) = (p0 - pinf) exp(-iota t) + pinf, 0 < pinf < p0
@@ -35,6 +36,7 @@ The format (specs/paper.yaml is the full example)::
       leader: {agent3: 1}      # b_i of the pinned agents; every agent needs a path from the leader
     simulation:                # optional; checked by at_order (initial funnels: Theorems 1-2)
       horizon: 20
+      reference: sin(t)        # only with `leader: input`: the y0(t) the simulator feeds in
       agents:
         agent1: {theta: [0.7], x0: [2, 0.6], yhat0: [1, 0.6], theta_hat0: [0], chi0: 0}
       cases:

@@ -31,7 +31,7 @@ from synth.spec.fields import SECTIONS
 from synth.spec.graph import parse_graph
 from synth.spec.records import DEFAULT_NUSSBAUM, MAX_AGENTS, MAX_DIM, MIN_FUNNEL, Performance, RawAgent
 from synth.spec.resolve import PlantSpec
-from synth.spec.yamlio import LineList, load_yaml, loads_yaml
+from synth.spec.yamlio import LineDict, LineList, load_yaml, loads_yaml
 
 
 def load_spec(path: str | Path) -> PlantSpec:
@@ -118,8 +118,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
     rho = _performance(perf["rho"], "performance.rho", perf.lines.get("rho"), ctx)
     beta2 = _performance(perf["beta2"], "performance.beta2", perf.lines.get("beta2"), ctx)
 
-    y0 = ex.parse(top["leader"], allowed=lambda s: s == "t", field="leader", path=path,
-                  line=top.lines.get("leader"), expected="the time t (the leader's y0(t))")
+    y0, y0_line, leader_input = _leader(top, path, ctx)
     nussbaum = ex.parse(top.get("nussbaum", DEFAULT_NUSSBAUM), allowed=lambda s: s == "chi",
                         field="nussbaum", path=path, line=top.lines.get("nussbaum"),
                         expected="chi only, as in exp(chi**2)*sin(pi*chi/2)")
@@ -152,7 +151,38 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
                      agents=tuple(agents), neighbors=neighbors, b=b, y0=y0, rho=rho, beta2=beta2,
                      iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
                      simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
-                     order_line=top.lines.get("order"), y0_line=top.lines.get("leader"))
+                     order_line=top.lines.get("order"), y0_line=y0_line, leader_input=leader_input)
+
+
+# `leader: input`: the reference is an argument of the generated code, not a constant of it.
+LEADER_INPUT = "input"
+
+
+def _leader(top: LineDict, path: str, ctx: Ctx) -> tuple[ex.ParsedExpr, int | None, bool]:
+    """The leader's y0(t), its YAML line, and whether the reference is a run-time input.
+
+    With ``leader: input`` the generated code takes y0..y0^(n) as an argument; the
+    expression returned is then ``simulation.reference`` (what the simulator feeds in),
+    or 0 when the spec has none.
+    """
+    line = top.lines.get("leader")
+    sim = top.get("simulation")
+    sim = sim if isinstance(sim, dict) else {}      # a bad section is refused by _simulation
+    has_ref = "reference" in sim
+    ref_line = sim.lines.get("reference") if isinstance(sim, LineDict) else None
+    if isinstance(top["leader"], str) and top["leader"].strip() == LEADER_INPUT:
+        if not has_ref:
+            return ex.parse("0", allowed=lambda s: s == "t", field="leader", path=path, line=line,
+                            expected="t"), line, True
+        y0 = ex.parse(sim["reference"], allowed=lambda s: s == "t", field="simulation.reference", path=path,
+                      line=ref_line, expected="the time t (the reference y0(t) fed to the pinned agents)")
+        return y0, ref_line, True
+    if has_ref:
+        raise ctx.error("simulation.reference", "the leader is an expression of the spec; drop "
+                        "simulation.reference, or write `leader: input` to feed the reference at run time",
+                        ref_line)
+    return ex.parse(top["leader"], allowed=lambda s: s == "t", field="leader", path=path, line=line,
+                    expected="the time t (the leader's y0(t)), or the word input"), line, False
 
 
 def _performance(value: Any, field: str, line: int | None, ctx: Ctx) -> Performance:

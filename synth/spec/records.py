@@ -95,9 +95,11 @@ class Design:
     agents : tuple of Agent
         Every agent, with its regressors, gains, neighbours and pinning at order n.
     y0 : Expr
-        The leader trajectory y0(t), parsed.
+        The leader trajectory y0(t), parsed. With ``leader: input`` it is the simulation's
+        ``reference`` (the y0(t) the simulator, ``synth eval`` and the wrapper feed in), or
+        the constant 0 when the spec has no ``simulation.reference``.
     y0_source : str
-        The leader trajectory as written in the spec.
+        The leader trajectory as written in the spec (the reference with ``leader: input``).
     rho : Performance
         The filter funnel rho(t).
     beta2 : Performance
@@ -114,6 +116,9 @@ class Design:
         The actuator limit |u| <= u_max, or None for no limit.
     simulation : Simulation or None
         The spec's ``simulation:`` section, checked at order n, or None.
+    leader_input : bool
+        True for ``leader: input``: the pinned agents' filter and step take y0, y0', ...,
+        y0^(n) as an argument instead of computing them from ``y0``.
     """
     name: str
     source: str                 # spec file name (no directories), for file headers
@@ -130,6 +135,7 @@ class Design:
     nussbaum_source: str
     u_max: float | None
     simulation: Simulation | None
+    leader_input: bool = False
 
     @property
     def N(self) -> int:

@@ -75,6 +75,8 @@ class PlantSpec:
         The YAML line of ``order``, for messages.
     y0_line : int or None
         The YAML line of ``leader``, for messages.
+    leader_input : bool
+        True for ``leader: input`` (``y0`` is then the simulation's reference, or 0).
     """
     path: str
     name: str
@@ -94,6 +96,7 @@ class PlantSpec:
     sim_line: int | None
     order_line: int | None = None
     y0_line: int | None = None
+    leader_input: bool = False
 
     def at_order(self, order: int | None = None) -> Design:
         """Fix the order n and check everything that depends on it.
@@ -171,13 +174,16 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
     return Design(name=spec.name, source=Path(spec.path).name, digest=spec.digest, n=n, agents=agents_t,
                   y0=spec.y0.tree, y0_source=spec.y0.source, rho=spec.rho, beta2=spec.beta2, iota=spec.iota,
                   lam=spec.lam, nussbaum=spec.nussbaum.tree, nussbaum_source=spec.nussbaum.source,
-                  u_max=spec.u_max, simulation=sim)
+                  u_max=spec.u_max, simulation=sim, leader_input=spec.leader_input)
 
 
 def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: Ctx,
                 y0d: list[float] | None = None) -> Simulation:
     s = ctx.mapping(spec.simulation, "simulation", spec.sim_line)
     ctx.keys(s, "simulation", *SECTIONS["simulation"])
+    if spec.leader_input and "reference" not in s:
+        raise ctx.error("simulation.reference", "is missing; with `leader: input` the simulation needs the "
+                        "reference it feeds in, e.g. reference: sin(t)", spec.sim_line)
     horizon = float(ctx.number(s.get("horizon", 20.0), "simulation.horizon", s.lines.get("horizon"),
                                positive=True))
     if horizon < MIN_HORIZON:

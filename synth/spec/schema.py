@@ -78,6 +78,7 @@ def spec_schema() -> dict[str, Any]:
     }, "one agent's true parameters and initial state")
     simulation = _section("simulation", {
         "horizon": {**_POS, "minimum": MIN_HORIZON, "description": "simulated time in seconds (default 20)"},
+        "reference": {**_EXPR, "description": "with `leader: input`: the y0(t) the simulator feeds in"},
         "agents": {"type": "object", "additionalProperties": agent_sim},
         "cases": {"type": "object", "minProperties": 1,
                   "propertyNames": {"pattern": _IDENT},
@@ -94,7 +95,7 @@ def spec_schema() -> dict[str, Any]:
         "description": {"type": "string"},
         "order": {"type": ["integer", "null"], "minimum": 1, "maximum": MAX_ORDER,
                   "description": "system order n (leave out to pass --order N)"},
-        "leader": {**_EXPR, "description": "the leader's output y0(t)"},
+        "leader": {**_EXPR, "description": "the leader's output y0(t), or `input` (fed at run time)"},
         "nussbaum": {**_EXPR, "description": "Nussbaum function of chi"},
         "u_max": {"oneOf": [_POS, {"type": "null"}], "description": "optional actuator limit |u| <= u_max"},
         "performance": performance,
