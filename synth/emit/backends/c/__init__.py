@@ -18,6 +18,9 @@ class CBackend:
         out += [FileSpec(a.file, "c/agent.c.j2",
                          {"a": a, "kernels": a.kernels.kernels, "kernel_source": a.kernels.source})
                 for a in model.agents]
+        # the pieces of split kernels (high orders), one file per unit, from one template
+        out += [FileSpec(a.unit_file(u), "c/unit.c.j2", {"a": a, "unit": u})
+                for a in model.agents for u in a.units]
         out += [FileSpec(f"{p}_sim.c", "c/sim.c.j2"), FileSpec(f"{p}_status.c", "c/status.c.j2"),
                 FileSpec("Makefile", "c/Makefile.j2")]
         return out

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from synth.emit.backends.c.config import Precision
-from synth.emit.backends.c.kernels import Kernel, PrintedKernels, print_kernels
+from synth.emit.backends.c.kernels import Kernel, PieceUnit, PrintedKernels, print_kernels
 from synth.errors import GenerationError
 from synth.law.backstepping import DerivedLaw
 
@@ -41,6 +41,20 @@ class AgentApi:
         return f"{self.ident}.c"
 
     @property
+    def units(self) -> tuple[PieceUnit, ...]:
+        """The extra translation units of a split control kernel (the high orders)."""
+        return self.kernels.units
+
+    def unit_file(self, unit: PieceUnit) -> str:
+        """The C file of one of :attr:`units`, ``<plant>_<agent>_k<N>.c``."""
+        return f"{self.ident}_k{unit.index}.c"
+
+    @property
+    def files(self) -> tuple[str, ...]:
+        """Every C file of this agent: what a node compiles and links (with the header)."""
+        return (self.file,) + tuple(self.unit_file(u) for u in self.units)
+
+    @property
     def b_python(self) -> str:
         return repr(float(self.b))
 
@@ -67,7 +81,7 @@ class ApiModel:
     @property
     def c_files(self) -> tuple[str, ...]:
         """Every C file of the package: one per agent, then the network and status files."""
-        return tuple(a.file for a in self.agents) + (f"{self.prefix}_sim.c", f"{self.prefix}_status.c")
+        return tuple(f for a in self.agents for f in a.files) + (f"{self.prefix}_sim.c", f"{self.prefix}_status.c")
 
     @property
     def d_max(self) -> int:
@@ -123,9 +137,11 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
     agents = []
     for a in law.agents:
         # Printed per agent, so that each agent's file holds its own kernels: agents that share
-        # a kernel get a static copy each, and a node links nothing of another agent.
+        # a kernel get a static copy each, and a node links nothing of another agent. The pieces
+        # of a split kernel are the agent's too: external, but under the agent's prefix.
         kernels = print_kernels([a.filter, a.control], prefix, prec,
-                                owners={f.name(): f"agent {a.name!r}" for f in (a.filter, a.control)})
+                                owners={f.name(): f"agent {a.name!r}" for f in (a.filter, a.control)},
+                                unit_prefix=f"{prefix}_{a.name}")
         agents.append(AgentApi(
             index=a.index, number=a.index + 1, name=a.name, ident=f"{prefix}_{a.name}",
             macro=f"{prefix}_{a.name}".upper(), d=a.d, neighbors=tuple(a.neighbors),
@@ -172,9 +188,12 @@ def _check_names(model: ApiModel) -> None:
             claim(f"{a.macro}_{m}", owner)
         for s in _AGENT_SYMBOLS:
             claim(f"{a.ident}_{s}", owner)
+        for u in a.units:
+            for proto in u.prototypes:
+                claim(proto.split("(", 1)[0].split()[-1], owner)
     files: dict[str, str] = {}
-    for name, owner in [(a.file, f"agent {a.name!r}") for a in model.agents] + [
-            (f, "the plant") for f in model.c_files[len(model.agents):]]:
+    agent_files = [(f, f"agent {a.name!r}") for a in model.agents for f in a.files]
+    for name, owner in agent_files + [(f, "the plant") for f in model.c_files[len(agent_files):]]:
         # case-folded: the package must also unpack on a case-insensitive file system
         if name.lower() in files:
             raise GenerationError(f"the C file {name} would belong to both {files[name.lower()]} and {owner}; "

@@ -22,9 +22,14 @@ so the tests are removed: they cost branches and duplicated code paths on the ho
 may still be a null pointer; the kernel must not mention it, which is checked.
 
 A kernel of more than ``split_above`` operations (the high orders) is printed as a chain
-of static functions, one per backstepping step (:mod:`synth.backends.c.split`), and a
-static function under the kernel's name that calls them in order, with the values one step
+of functions, one per backstepping step (:mod:`synth.backends.c.split`), and a static
+function under the kernel's name that calls them in order, with the values one step
 leaves to the next in the caller's work array ``w``. Its call interface is the same.
+Given a ``unit_prefix`` (the agent's C prefix), the pieces go into extra translation units
+of at most ``unit_ops`` operations each (:class:`PieceUnit`, ``<agent>_k<N>.c``) with
+external names under that prefix: gcc's time and memory grow with the size of a
+translation unit, so that n = 10 compiles file by file (and in parallel with ``make -j``)
+instead of in one 2 GB, 80 s run (benchmarks/codegen.py).
 
 This module edits CasADi's text, so it is fenced: the CasADi versions are pinned
 (:data:`SUPPORTED_CASADI`, as in pyproject.toml), tests/test_kernels.py compares the raw
@@ -35,7 +40,7 @@ print, raising :class:`~synth.errors.GenerationError` that says which one failed
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -53,6 +58,10 @@ SUPPORTED_CASADI = ((3, 8, 2), (3, 9, 0))
 SPLIT_ABOVE = 8000
 # A step longer than this is cut again: gcc -O2 is superlinear in a function's length.
 PIECE_OPS = 250
+# Operations per extra translation unit of a split kernel's pieces: gcc's memory follows the
+# size of the unit (n = 8, 60k operations in one file: 330 MiB), so a unit this size stays
+# near 200 MiB and n = 10 (580k operations) becomes 15 units that make -j compiles in parallel.
+UNIT_OPS = 40000
 
 _CODEGEN_OPTIONS = {
     "with_header": False, "with_mem": False, "with_export": False, "main": False, "mex": False,
@@ -94,10 +103,21 @@ class Kernel:
 
 
 @dataclass(frozen=True)
+class PieceUnit:
+    """An extra translation unit: pieces of split kernels, external functions under the agent's
+    prefix, with the static helpers and tables they use."""
+    index: int                      # file <unit_prefix>_k<index>.c
+    source: str
+    prototypes: tuple[str, ...]     # declarations of its functions (for the package header)
+    n_ops: int
+
+
+@dataclass(frozen=True)
 class PrintedKernels:
     """The C text of all kernels (static functions) and their call data, by CasADi name."""
     source: str
     kernels: tuple[Kernel, ...]
+    units: tuple[PieceUnit, ...] = ()
 
     def __getitem__(self, function: str) -> Kernel:
         for k in self.kernels:
@@ -108,16 +128,21 @@ class PrintedKernels:
 
 def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision,
                   owners: dict[str, str] | None = None, split_above: int | None = None,
-                  piece_ops: int | None = None) -> PrintedKernels:
+                  piece_ops: int | None = None, unit_prefix: str | None = None,
+                  unit_ops: int | None = None) -> PrintedKernels:
     """Print ``functions`` (deduplicated by name) as static C99 in ``prefix``'s namespace.
 
     ``owners`` names who uses each kernel (e.g. "agent 'agent1'") for error messages; kernels
     above ``split_above`` operations are printed as one function per backstepping step, steps
     longer than ``piece_ops`` in several (defaults: :data:`SPLIT_ABOVE`, :data:`PIECE_OPS`).
+    With ``unit_prefix``, the pieces are external functions ``<unit_prefix>_k_<piece>`` in
+    :attr:`PrintedKernels.units` of at most ``unit_ops`` operations (default :data:`UNIT_OPS`);
+    without, they are static functions in :attr:`PrintedKernels.source`.
     """
     check_casadi_version()
     split_above = SPLIT_ABOVE if split_above is None else split_above
     piece_ops = PIECE_OPS if piece_ops is None else piece_ops
+    unit_ops = UNIT_OPS if unit_ops is None else unit_ops
     unique: dict[str, ca.Function] = {}
     for f in functions:
         if f.name() in unique:
@@ -152,9 +177,11 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
     items = _top_level_items(dump)
 
     kept: list[str] = []
+    pieces_text: dict[str, str] = {}            # printed name of a piece -> its C (to a unit)
     found: dict[str, tuple[str, int]] = {}      # printed name -> (C name, sz_w it uses)
     rename: dict[str, str] = {"casadi_real": f"{prefix}_real", "casadi_int": "int"}
     tables: dict[str, str] = {}
+    aux: dict[str, str] = {}                    # CasADi's static helpers, kept where used
     for item in items:
         first = item.lstrip().split("\n", 1)[0]
         m = _KERNEL_DEF.match(first)
@@ -163,7 +190,8 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
             if fname not in printed or fname in found:
                 raise GenerationError(f"cannot map CasADi's {m.group(1)} to a kernel")
             g = printed[fname]
-            c_name = f"{prefix}_k_{fname}"
+            external = unit_prefix is not None and parent[fname] in plans
+            c_name = f"{unit_prefix}_k_{fname}" if external else f"{prefix}_k_{fname}"
             rename[m.group(1)] = c_name
             m2 = _NONFINITE_CONSTANT.search(item)
             if m2:
@@ -172,13 +200,17 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
                     f"kernel {parent[fname]}{f' of {who}' if who else ''}: an expression of the law "
                     f"folds to a constant infinity or NaN (CasADi prints {m2.group(1)}), e.g. "
                     "1/(x2-x2) or log(x1-x1); change that phi or nussbaum expression in the spec")
-            kept.append(f"/* {fname}: {operations(g)} operations */\n" + _rewrite_kernel(item, g))
+            text = f"/* {fname}: {operations(g)} operations */\n" + _rewrite_kernel(item, g)
+            if external:
+                pieces_text[fname] = text
+            else:
+                kept.append(text)
             found[fname] = (c_name, int(g.sz_w()) if _uses(item, "w") else 0)
             continue
         m = _AUX_DEF.match(first)
         if m:
             rename[m.group(1)] = f"{prefix}_{m.group(1)}"
-            kept.append(item)
+            aux[m.group(1)] = item
             continue
         m = _TABLE_DEF.match(first)
         if m:
@@ -200,19 +232,59 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
         kernels.append(Kernel(function=fname, c_name=c_name, n_in=f.n_in(), n_out=f.n_out(), sz_w=sz_w,
                               signature=_signature(f), n_ops=operations(f),
                               pieces=len(plans.get(fname, ())) or 1))
-    body = "\n\n".join(kept)
-    # Read-only tables survive only where a kept kernel or helper reads them.
-    mentioned = set(re.findall(r"\bcasadi_[a-z]\d+\b", body))
-    used_tables = [name for name in sorted(tables) if name in mentioned]
-    for name in used_tables:
+    for name in tables:
         rename[name] = f"{prefix}_{name}"
-    text = "\n\n".join([tables[t] for t in used_tables] + kept)
-    text = re.sub(r"\b(" + "|".join(sorted(rename, key=len, reverse=True)) + r")\b",
-                  lambda mm: rename[mm.group(1)], text)
-    text = "\n\n".join([text] + glue)
-    text = prec.convert(text)
+    pattern = re.compile(r"\b(" + "|".join(sorted(rename, key=len, reverse=True)) + r")\b")
+
+    def assemble(items: list[str]) -> str:
+        """``items`` with the helpers and tables they read first, renamed and converted."""
+        # Only what the items mention (helpers may call helpers): an unused static helper
+        # fails -Werror=unused-function, and each translation unit has its own copies.
+        helpers: list[str] = []
+        body = "\n".join(items)
+        while True:
+            more = [name for name, item in aux.items()
+                    if item not in helpers and re.search(rf"\b{name}\b", body)]
+            if not more:
+                break
+            helpers += [aux[name] for name in more]
+            body = "\n".join(helpers + items)
+        helpers = [item for item in aux.values() if item in helpers]        # CasADi's order
+        mentioned = set(re.findall(r"\bcasadi_[a-z]\d+\b", body))
+        used_tables = [tables[name] for name in sorted(tables) if name in mentioned]
+        text = pattern.sub(lambda mm: rename[mm.group(1)], "\n\n".join(used_tables + helpers + items))
+        return prec.convert(text)
+
+    text = "\n\n".join([assemble(kept)] + [prec.convert(g) for g in glue])
     _check_plain_c(text, prefix)
-    return PrintedKernels(source=text.strip() + "\n", kernels=tuple(kernels))
+    units = _units(pieces_text, printed, found, assemble, prefix, unit_ops)
+    return PrintedKernels(source=text.strip() + "\n", kernels=tuple(kernels), units=units)
+
+
+def _units(pieces_text: dict[str, str], printed: dict[str, ca.Function], found: dict[str, tuple[str, int]],
+           assemble: Callable[[list[str]], str], prefix: str, unit_ops: int) -> tuple[PieceUnit, ...]:
+    """The pieces in order, cut into translation units of at most ``unit_ops`` operations."""
+    groups: list[list[str]] = []
+    size = 0
+    for name in pieces_text:
+        ops = operations(printed[name])
+        if not groups or (size + ops > unit_ops and groups[-1]):
+            groups.append([])
+            size = 0
+        groups[-1].append(name)
+        size += ops
+    real = f"{prefix}_real"
+    units = []
+    for i, names in enumerate(groups):
+        text = assemble([pieces_text[name] for name in names])
+        # the definitions are the only non-static functions of the unit
+        text = re.sub(rf"^static int ({'|'.join(re.escape(found[n][0]) for n in names)})\(",
+                      r"int \1(", text, flags=re.M)
+        _check_plain_c(text, prefix, external=tuple(found[n][0] for n in names))
+        protos = tuple(f"int {found[n][0]}(const {real}** arg, {real}** res, {real}* w);" for n in names)
+        units.append(PieceUnit(index=i, source=text.strip() + "\n", prototypes=protos,
+                               n_ops=sum(operations(printed[n]) for n in names)))
+    return tuple(units)
 
 
 def check_casadi_version(version: str | None = None) -> None:
@@ -347,14 +419,18 @@ def _top_level_items(source: str) -> list[str]:
     return items
 
 
-def _check_plain_c(text: str, prefix: str) -> None:
-    """The kernels may use <math.h> only, allocate nothing and keep no mutable state."""
+def _check_plain_c(text: str, prefix: str, external: tuple[str, ...] = ()) -> None:
+    """The kernels may use <math.h> only, allocate nothing and keep no mutable state; the
+    functions of ``external`` are the only ones with external linkage."""
     m = _FORBIDDEN.search(text)
     if m:
         raise GenerationError(f"CasADi's kernel code uses '{m.group(1)}', which synth's C API forbids")
     if "#include" in text:
         raise GenerationError("CasADi's kernel code includes a header beyond <math.h>")
     for line in text.split("\n"):
+        m = re.match(r"^int (\w+)\(", line)
+        if m and m.group(1) not in external:
+            raise GenerationError(f"CasADi's kernel code defines an unexpected external function {m.group(1)}")
         if line.startswith("static") and not (line.startswith("static const ")
                                               or line.startswith(f"static int {prefix}_k_")
                                               or line.startswith(f"static {prefix}_real {prefix}_casadi_")
