@@ -16,7 +16,8 @@
 
 Run:  .venv/bin/python benchmarks/codegen.py [--quick]
 Targets: generated <= 1.1x hand-written at n = 2; n = 3 float on Cortex-M4: .text <= 16 KiB
-and stack <= 2 KiB; gcc -O2 at n = 8 under 15 s CPU and 1 GiB, at n = 10 under 60 s CPU.
+and stack <= 2 KiB; gcc -O2 at n = 8 under 15 s CPU and 1 GiB, at n = 10 under 60 s CPU
+(summed over the agent's files, and as make -j2 wall time).
 
 The hand-written law is checked against synth.derive's CasADi Function at every benchmark
 point before it is timed; the generated one is checked the same way.
@@ -167,6 +168,42 @@ def compile_object(src: Path, includes: list[Path], work: Path,
     return obj, Compile(wall, cpu, after.ru_maxrss / 1024)
 
 
+@dataclass(frozen=True)
+class AgentCompile:
+    """The compile of one agent's files, one gcc each: CPU summed, the largest single gcc."""
+    files: int
+    cpu_s: float
+    max_cpu_s: float
+    rss_mib: float
+
+
+def agent_sources(pkg: Path, ident: str) -> list[Path]:
+    """The C files a node of agent ``ident`` compiles: its own and its split kernel's units."""
+    units = sorted(pkg.glob(f"{ident}_k*.c"), key=lambda p: int(p.stem.rsplit("_k", 1)[1]))
+    return [pkg / f"{ident}.c", *units]
+
+
+def compile_agent(pkg: Path, ident: str, work: Path,
+                  unit_flags: list[str] | None = None) -> tuple[list[Path], AgentCompile]:
+    """Compile every file of one agent (``unit_flags`` replaces CFLAGS for the units)."""
+    objs, comps = [], []
+    for src in agent_sources(pkg, ident):
+        flags = unit_flags if (unit_flags is not None and src.stem != ident) else CFLAGS
+        obj, comp = compile_object(src, [pkg], work, flags)
+        objs.append(obj)
+        comps.append(comp)
+    return objs, AgentCompile(len(objs), sum(c.cpu_s for c in comps), max(c.cpu_s for c in comps),
+                              max(c.rss_mib for c in comps))
+
+
+def make_wall(pkg: Path, jobs: int) -> float:
+    """Wall seconds of the generated Makefile's shared library with ``make -j<jobs>``."""
+    run(["make", "-s", "clean"], cwd=pkg)
+    t0 = time.perf_counter()
+    run(["make", "-s", f"-j{jobs}", "shared"], cwd=pkg)
+    return time.perf_counter() - t0
+
+
 def build_driver(work: Path, adapter: str, points: str, objects: list[Path],
                  includes: list[Path], flags: list[str] = CFLAGS) -> Path:
     work.mkdir(parents=True, exist_ok=True)
@@ -279,7 +316,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer iterations (a smoke run)")
     ap.add_argument("--max-order", type=int, default=8)
     ap.add_argument("--min-order", type=int, default=2)
+    ap.add_argument("--targets", type=int, nargs="*", default=None, metavar="N",
+                    help="orders of the compile-targets table (d); without N: 8 10")
+    ap.add_argument("--unit-flags", default=None,
+                    help="gcc flags for the split kernels' _k<N>.c units instead of CFLAGS (e.g. to try -O1)")
     args = ap.parse_args(argv)
+    targets = [] if args.targets is None else (args.targets or sorted(COMPILE_TARGETS))
+    unit_flags = args.unit_flags.split() if args.unit_flags else None
     iters = 200_000 if args.quick else 2_000_000
     repeats = 7 if args.quick else 21
     cg_iters = 2_000 if args.quick else 20_000
@@ -341,9 +384,9 @@ def main(argv: list[str] | None = None) -> int:
         lines += ["### (b) specs/bench_chain.yaml, double",
                   "",
                   "| n | ns/call | instr/call (callgrind) | C source (bytes) | ops in ubar | "
-                  "C functions of the control kernel | gcc -O2 wall (s) | gcc -O2 CPU (s) | "
-                  "gcc peak RSS (MiB) |",
-                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                  "C functions of the control kernel | C files of the agent | gcc -O2 CPU, sum (s) | "
+                  "largest gcc CPU (s) | gcc peak RSS (MiB) |",
+                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         from synth.law.backstepping import operation_count
         chain_spec = load_spec(ROOT / "specs" / "bench_chain.yaml")
         for n in range(args.min_order, args.max_order + 1):
@@ -354,27 +397,57 @@ def main(argv: list[str] | None = None) -> int:
             generate(ROOT / "specs" / "bench_chain.yaml", order=n, out=cpkg, precision="double",
                      compile_check=False)
             ad = generated_adapter("bench_chain", claw.name, n, claw.d)
-            cobj, comp = compile_object(cpkg / f"bench_chain_{claw.name}.c", [cpkg], tmp / f"drv{n}")
-            if n in COMPILE_TARGETS:
+            cobjs, comp = compile_agent(cpkg, f"bench_chain_{claw.name}", tmp / f"drv{n}", unit_flags)
+            if n in COMPILE_TARGETS and n not in targets:
                 cpu_max, rss_max = COMPILE_TARGETS[n]
                 if comp.cpu_s > cpu_max or (rss_max is not None and comp.rss_mib > rss_max):
                     misses.append(f"bench_chain n = {n}: gcc -O2 {comp.cpu_s:.1f} s CPU, "
                                   f"{comp.rss_mib:.0f} MiB")
-            err = check_against_casadi([cobj], [cpkg], eval_caller(ad), claw,
+            err = check_against_casadi(cobjs, [cpkg], eval_caller(ad), claw,
                                        cpts[:64], tmp / f"check_chain{n}")
             if err > 1e-9:
                 misses.append(f"bench_chain n = {n}: generated u differs from CasADi by {err:.1e}")
-            exe = build_driver(tmp / f"drv{n}", ad, points_c(cpts, 2), [cobj], [cpkg])
+            exe = build_driver(tmp / f"drv{n}", ad, points_c(cpts, 2), cobjs, [cpkg])
             it = max(iters // (4 ** (n - 2)), 20_000)
             ns = time_ns(exe, it, repeats)
             ipc = (f"{instructions_per_call(exe, max(cg_iters // (3 ** (n - 2)), 200), tmp / f'drv{n}'):.0f}"
                    if have_valgrind else "n/a (no valgrind)")
-            pieces = len(re.findall(r"^static int bench_chain_k_control_k0_s\d+\(",
-                                    (cpkg / "bench_chain.c").read_text(), re.M)) or 1
+            pieces = sum(len(re.findall(r"^(?:static )?int bench_chain_\w*k_control_k0_s\d+\(",
+                                        src.read_text(), re.M))
+                         for src in agent_sources(cpkg, f"bench_chain_{claw.name}")) or 1
             lines.append(f"| {n} | {ns:.1f} | {ipc} | {c_source_bytes(cpkg)} | "
-                         f"{operation_count(claw.control)} | {pieces} | {comp.wall_s:.1f} | "
-                         f"{comp.cpu_s:.1f} | {comp.rss_mib:.0f} |")
+                         f"{operation_count(claw.control)} | {pieces} | {comp.files} | "
+                         f"{comp.cpu_s:.1f} | {comp.max_cpu_s:.1f} | {comp.rss_mib:.0f} |")
         lines.append("")
+
+        # (d) the compile targets at n = 8 and 10.
+        if targets:
+            lines += ["### (d) compile targets (issue 8, section 6), specs/bench_chain.yaml, double", "",
+                      "gcc per file: the agent's files one gcc at a time (CPU = user + system, GNU time); "
+                      "make -j2: the generated Makefile's `make -j2 shared` (every file of the package), "
+                      f"wall time on this {os.cpu_count()}-core machine, load included.", "",
+                      "| n | ops in ubar | C files of the agent | gcc CPU, sum (s) | largest gcc CPU (s) | "
+                      "gcc peak RSS (MiB) | make -j2 wall (s) | target | met |",
+                      "|---:|---:|---:|---:|---:|---:|---:|---|---|"]
+        for n in targets:
+            d_ = chain_spec.at_order(n)
+            claw = derive(d_).agents[0]
+            tpkg = tmp / f"target{n}"
+            generate(ROOT / "specs" / "bench_chain.yaml", order=n, out=tpkg, precision="double",
+                     compile_check=False)
+            _, comp = compile_agent(tpkg, f"bench_chain_{claw.name}", tmp / f"target{n}_obj", unit_flags)
+            wall = make_wall(tpkg, 2)
+            cpu_max, rss_max = COMPILE_TARGETS.get(n, (float("inf"), None))
+            ok = comp.cpu_s < cpu_max and wall < cpu_max and (rss_max is None or comp.rss_mib < rss_max)
+            want = f"< {cpu_max:.0f} s" + (f", < {rss_max:.0f} MiB" if rss_max is not None else "")
+            if not ok:
+                misses.append(f"bench_chain n = {n}: gcc {comp.cpu_s:.1f} s CPU, make -j2 {wall:.1f} s, "
+                              f"{comp.rss_mib:.0f} MiB")
+            lines.append(f"| {n} | {operation_count(claw.control)} | {comp.files} | {comp.cpu_s:.1f} | "
+                         f"{comp.max_cpu_s:.1f} | {comp.rss_mib:.0f} | {wall:.1f} | {want} | "
+                         f"{'met' if ok else 'MISSED'} |")
+        if targets:
+            lines.append("")
 
         # (c) Cortex-M4 float.
         lines += ["### (c) Cortex-M4 float (`make cortex-m4`: arm-none-eabi-gcc -mcpu=cortex-m4 "

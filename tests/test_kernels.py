@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import difflib
 import re
+import subprocess
 import sys
 import tomllib
 from pathlib import Path
@@ -165,15 +166,49 @@ def test_high_order_kernel_is_one_function_per_step():
     assert printed["filter_k0"].pieces == 1
 
 
+def test_split_kernel_pieces_go_to_units_of_bounded_size():
+    """With a unit prefix, the pieces are external functions in translation units of at most
+    unit_ops operations, declared by the prototypes; the agent's file keeps the chain only."""
+    law = synth.derive(synth.load_spec(CHAIN).at_order(3))
+    f = law.agents[0].control
+    printed = K.print_kernels([f], "bc", DOUBLE, split_above=0, piece_ops=20,
+                              unit_prefix="bc_a", unit_ops=70)
+    units = printed.units
+    assert len(units) >= 3 and [u.index for u in units] == list(range(len(units)))
+    assert sum(u.n_ops for u in units) == operations(f) and max(u.n_ops for u in units) <= 70
+    assert not re.search(r"^static int bc_k_control_k0_s\d+\(", printed.source, re.M)
+    assert "static int bc_k_control_k0(" in printed.source
+    defined = []
+    for u in units:
+        names = re.findall(r"^int (bc_a_k_control_k0_s\d+)\(", u.source, re.M)
+        assert [p.split("(")[0].split()[-1] for p in u.prototypes] == names
+        assert not re.search(r"^static int ", u.source, re.M)          # only helpers are static
+        defined += names
+    called = re.findall(r"\(void\)(bc_a_k_control_k0_s\d+)\(", printed.source)
+    assert called == defined and len(defined) == printed[f.name()].pieces
+    # without a unit prefix (and for the unsplit filter) nothing moves
+    assert not K.print_kernels([f], "bc", DOUBLE, split_above=0, piece_ops=20).units
+    assert not K.print_kernels([law.agents[0].filter], "bc", DOUBLE, unit_prefix="bc_a").units
+
+
 def test_split_c_matches_casadi(tmp_path, monkeypatch):
-    """The split C, compiled and called through the wrapper, is the law to 1e-12."""
+    """The split C, compiled and called through the wrapper, is the law to 1e-12; the agent's
+    own files (its file and its kernel's units) link alone, with libm only."""
     monkeypatch.setattr(K, "SPLIT_ABOVE", 0)
     monkeypatch.setattr(K, "PIECE_OPS", 40)
+    monkeypatch.setattr(K, "UNIT_OPS", 100)
     design = synth.load_spec(CHAIN).at_order(3)
     r = emit.generate(design, out=tmp_path / "chain")
     m = re.search(r"control_k0: \d+ operations in (\d+) functions: one per backstepping step \(n = 3\)",
                   (r.out_dir / "bench_chain_chain.c").read_text())
     assert m and int(m.group(1)) >= 6
+    units = sorted(r.out_dir.glob("bench_chain_chain_k*.c"))
+    assert len(units) >= 2
+    assert all(u.name in (r.out_dir / "Makefile").read_text() for u in units)
+    node = [r.out_dir / "bench_chain_chain.c", *units]
+    subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-fPIC", "-shared",
+                    "-Wl,--no-undefined", *map(str, node), "-o", str(tmp_path / "node.so"), "-lm"],
+                   check=True, capture_output=True, text=True)
     module = load_wrapper(r.out_dir)
     a = synth.derive(design).agents[0]
     for t, yhat, y_nbr, x, th, chi in random_points(design, a, 200, 5, 0.95):

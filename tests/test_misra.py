@@ -4,7 +4,8 @@ The add-on reports rule numbers without the rule texts (which MISRA licenses sep
 Every rule it reports must be one of the documented deviations below, where it is allowed;
 any other rule, or a deviation outside its place, fails the test. The packages cover
 double and float, an actuator limit (its if / else if chain), a multi-agent network with a
-pinned agent that hears no one, and n = 1 with one agent (sizes that multiply by 1).
+pinned agent that hears no one, and n = 1 with one agent (sizes that multiply by 1), and a
+kernel split into pieces in extra translation units (``<agent>_k<N>.c``, forced at n = 2).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import pytest
 
 import synth
 from synth import emit
+from synth.emit.backends.c import kernels as K
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -55,7 +57,10 @@ def _render(tmp: Path, plant: str, order, precision: str, u_max) -> Path:
 
 
 def _kernel_end(path: Path) -> int:
-    """The line where the API layer starts: the lines before it are CasADi's kernels."""
+    """The line where the API layer starts: the lines before it are CasADi's kernels (all of
+    a split kernel's unit file)."""
+    if re.search(r"_k\d+$", path.stem):
+        return len(path.read_text().splitlines()) + 1
     for k, line in enumerate(path.read_text().splitlines(), 1):
         if "API layer" in line:
             return k
@@ -78,8 +83,14 @@ def misra_findings(folder: Path) -> list[tuple[Path, int, str]]:
     return found
 
 
-def test_generated_c_keeps_to_misra_but_the_documented_deviations(tmp_path):
+def test_generated_c_keeps_to_misra_but_the_documented_deviations(tmp_path, monkeypatch):
     folders = [_render(tmp_path, *case) for case in PACKAGES]
+    # a split kernel in extra translation units (the high orders), forced small
+    monkeypatch.setattr(K, "SPLIT_ABOVE", 0)
+    monkeypatch.setattr(K, "PIECE_OPS", 20)
+    monkeypatch.setattr(K, "UNIT_OPS", 60)
+    folders.append(_render(tmp_path, "bench_chain", 2, "double", None))
+    assert len(list(folders[-1].glob("bench_chain_chain_k*.c"))) >= 2
     with ThreadPoolExecutor(max_workers=2) as pool:
         found = [f for fs in pool.map(misra_findings, folders) for f in fs]
     assert any(rule == "15.5" for _, _, rule in found), "the MISRA add-on reported nothing: did it run?"
