@@ -324,13 +324,14 @@ def _chain(f: ca.Function, pieces: tuple[Piece, ...], prefix: str,
              f"  {real}* r[1];"]
     lines += [f"  a[{i}] = arg[{i}];" for i in range(f.n_in())]
     lines.append(f"  a[{f.n_in()}] = w;")
+    # &w[k], not w + k: no pointer arithmetic (MISRA 18.4) and no "+ 0" (2.2, dead code)
     for pc in pieces:
         c_name, _ = found[pc.function.name()]
         if pc.n_carry:
-            lines.append(f"  r[0] = w + {pc.offset};")
-            lines.append(f"  (void){c_name}(a, r, w + {n_carry});")
+            lines.append(f"  r[0] = &w[{pc.offset}];")
+            lines.append(f"  (void){c_name}(a, r, &w[{n_carry}]);")
         else:
-            lines.append(f"  (void){c_name}(a, res, w + {n_carry});")
+            lines.append(f"  (void){c_name}(a, res, &w[{n_carry}]);")
     lines += ["  return 0;", "}"]
     return "\n".join(lines), n_carry + max(found[pc.function.name()][1] for pc in pieces)
 
