@@ -205,6 +205,12 @@ def test_split_c_matches_casadi(tmp_path, monkeypatch):
     units = sorted(r.out_dir.glob("bench_chain_chain_k*.c"))
     assert len(units) >= 2
     assert all(u.name in (r.out_dir / "Makefile").read_text() for u in units)
+    # `make UNIT_OPT=-O1` lowers the units' optimisation only
+    plan = subprocess.run(["make", "-n", "shared", "UNIT_OPT=-O1"], cwd=r.out_dir, check=True,
+                          capture_output=True, text=True).stdout.splitlines()
+    for src in [*units, r.out_dir / "bench_chain_chain.c"]:
+        [line] = [ln for ln in plan if f" -c {src.name} " in ln]
+        assert (" -O1 " in line) == (src in units) and (" -O2 " in line) == (src not in units)
     node = [r.out_dir / "bench_chain_chain.c", *units]
     subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-fPIC", "-shared",
                     "-Wl,--no-undefined", *map(str, node), "-o", str(tmp_path / "node.so"), "-lm"],
