@@ -54,7 +54,7 @@ CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 TEXT_TARGET = 16 * 1024
 STACK_TARGET = 2 * 1024
 RATIO_TARGET = 1.1
-# issue 8, section 6: gcc -O2 of the whole bench_chain source, n -> (CPU seconds, MiB).
+# issue 8, section 6: gcc -O2 of the agent's files (CPU summed; make -j2 wall), n -> (seconds, peak MiB).
 COMPILE_TARGETS = {8: (15.0, 1024.0), 10: (60.0, None)}
 ROUNDS = 5
 
