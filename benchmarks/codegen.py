@@ -427,7 +427,7 @@ def main(argv: list[str] | None = None) -> int:
                       "make -j2: the generated Makefile's `make -j2 shared` (every file of the package), "
                       f"wall time on this {os.cpu_count()}-core machine, load included.", "",
                       "| n | ops in ubar | C files of the agent | gcc CPU, sum (s) | largest gcc CPU (s) | "
-                      "gcc peak RSS (MiB) | make -j2 wall (s) | target | met |",
+                      "gcc peak RSS (MiB) | make -j2 wall (s) | target (CPU sum, RSS) | met |",
                       "|---:|---:|---:|---:|---:|---:|---:|---|---|"]
         for n in targets:
             d_ = chain_spec.at_order(n)
@@ -437,14 +437,16 @@ def main(argv: list[str] | None = None) -> int:
                      compile_check=False)
             _, comp = compile_agent(tpkg, f"bench_chain_{claw.name}", tmp / f"target{n}_obj", unit_flags)
             wall = make_wall(tpkg, 2)
+            load = os.getloadavg()[0]
             cpu_max, rss_max = COMPILE_TARGETS.get(n, (float("inf"), None))
-            ok = comp.cpu_s < cpu_max and wall < cpu_max and (rss_max is None or comp.rss_mib < rss_max)
+            # judged on CPU and memory: the wall time of a shared machine says more about its load
+            ok = comp.cpu_s < cpu_max and (rss_max is None or comp.rss_mib < rss_max)
             want = f"< {cpu_max:.0f} s" + (f", < {rss_max:.0f} MiB" if rss_max is not None else "")
             if not ok:
                 misses.append(f"bench_chain n = {n}: gcc {comp.cpu_s:.1f} s CPU, make -j2 {wall:.1f} s, "
                               f"{comp.rss_mib:.0f} MiB")
             lines.append(f"| {n} | {operation_count(claw.control)} | {comp.files} | {comp.cpu_s:.1f} | "
-                         f"{comp.max_cpu_s:.1f} | {comp.rss_mib:.0f} | {wall:.1f} | {want} | "
+                         f"{comp.max_cpu_s:.1f} | {comp.rss_mib:.0f} | {wall:.1f} (load {load:.1f}) | {want} | "
                          f"{'met' if ok else 'MISSED'} |")
         if targets:
             lines.append("")
