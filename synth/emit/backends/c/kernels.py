@@ -22,9 +22,14 @@ so the tests are removed: they cost branches and duplicated code paths on the ho
 may still be a null pointer; the kernel must not mention it, which is checked.
 
 A kernel of more than ``split_above`` operations (the high orders) is printed as a chain
-of static functions, one per backstepping step (:mod:`synth.backends.c.split`), and a
-static function under the kernel's name that calls them in order, with the values one step
+of functions, one per backstepping step (:mod:`synth.backends.c.split`), and a static
+function under the kernel's name that calls them in order, with the values one step
 leaves to the next in the caller's work array ``w``. Its call interface is the same.
+Given a ``unit_prefix`` (the agent's C prefix), the pieces go into extra translation units
+of at most ``unit_ops`` operations each (:class:`PieceUnit`, ``<agent>_k<N>.c``) with
+external names under that prefix: gcc's time and memory grow with the size of a
+translation unit, so that n = 10 compiles file by file (and in parallel with ``make -j``)
+instead of in one 2 GB, 80 s run (benchmarks/codegen.py).
 
 This module edits CasADi's text, so it is fenced: the CasADi versions are pinned
 (:data:`SUPPORTED_CASADI`, as in pyproject.toml), tests/test_kernels.py compares the raw
@@ -35,11 +40,25 @@ print, raising :class:`~synth.errors.GenerationError` that says which one failed
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import casadi as ca
 
+from synth.emit.backends.c.casadi_text import (
+    AUX_DEF,
+    KERNEL_DEF,
+    NONFINITE_CONSTANT,
+    TABLE_DEF,
+    WRAPPER,
+    check_dense,
+    check_plain_c,
+    check_runtime_item,
+    rewrite_kernel,
+    signature,
+    top_level_items,
+    uses,
+)
 from synth.emit.backends.c.config import Precision
 from synth.emit.backends.c.split import Piece, operations, split_function
 from synth.errors import GenerationError
@@ -53,33 +72,16 @@ SUPPORTED_CASADI = ((3, 8, 2), (3, 9, 0))
 SPLIT_ABOVE = 8000
 # A step longer than this is cut again: gcc -O2 is superlinear in a function's length.
 PIECE_OPS = 250
+# Operations per extra translation unit of a split kernel's pieces: gcc's memory follows the
+# size of the unit (n = 8, 60k operations in one file: 330 MiB), so a unit this size stays
+# near 200 MiB and n = 10 (580k operations) becomes 15 units that make -j compiles in parallel.
+UNIT_OPS = 40000
 
 _CODEGEN_OPTIONS = {
     "with_header": False, "with_mem": False, "with_export": False, "main": False, "mex": False,
     "cpp": False, "verbose": False, "casadi_int": "int", "casadi_real": "casadi_real",
     "static_aux": True, "include_math": False, "indent": 2,
 }
-_KERNEL_DEF = re.compile(r"^static int (casadi_f\d+)\(const casadi_real\*\* arg, casadi_real\*\* res, "
-                         r"(?:casadi_int|int)\* iw, casadi_real\* w, int mem\) \{$")
-_WRAPPER = re.compile(r"^int (\w+)\(const casadi_real\*\* arg, casadi_real\*\* res, (?:casadi_int|int)\* iw, "
-                      r"casadi_real\* w, int mem\)\{\n\s*return (casadi_f\d+)\(", re.M)
-_AUX_DEF = re.compile(r"^static (?:inline )?casadi_real (casadi_[a-z0-9_]+)\(")
-_TABLE_DEF = re.compile(r"^static const (?:casadi_int|casadi_real|int) (casadi_[a-z]\d+)\[")
-_ARG_TEST = re.compile(r"\barg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
-_RES_TEST = re.compile(r"\bif \(res\[(\d+)\]!=0\) (res\[\1\]\[\d+\]=)")
-# The runtime API CasADi prints per function and per file, which synth's API layer replaces.
-_RUNTIME_API = re.compile(r"^(?:void|int|casadi_int|casadi_real|const char\*|const casadi_int\*) (\w+)\(")
-_RUNTIME_SUFFIXES = ("checkout", "release", "incref", "decref", "n_in", "n_out", "default_in", "name_in",
-                     "name_out", "sparsity_in", "sparsity_out", "work", "work_bytes", "alloc_mem",
-                     "init_mem", "free_mem")
-_FILE_API = ("casadi_version", "casadi_int_size", "casadi_real_size")
-# A constant infinity or NaN (an expression such as 1/(x2-x2) folded by CasADi): CasADi
-# prints a macro that synth's kernels do not define, so the C would not compile.
-_NONFINITE_CONSTANT = re.compile(r"\b(casadi_inf|casadi_nan|INFINITY|NAN)\b")
-_FORBIDDEN = re.compile(r"\b(malloc|calloc|realloc|free|alloca|printf|fprintf|sprintf|puts|exit|abort|"
-                        r"setjmp|longjmp|goto|extern|volatile|rand|time)\b")
-
-
 @dataclass(frozen=True)
 class Kernel:
     """One printed CasADi Function: how the API layer calls it."""
@@ -94,10 +96,21 @@ class Kernel:
 
 
 @dataclass(frozen=True)
+class PieceUnit:
+    """An extra translation unit: pieces of split kernels, external functions under the agent's
+    prefix, with the static helpers and tables they use."""
+    index: int                      # file <unit_prefix>_k<index>.c
+    source: str
+    prototypes: tuple[str, ...]     # declarations of its functions (for the package header)
+    n_ops: int
+
+
+@dataclass(frozen=True)
 class PrintedKernels:
     """The C text of all kernels (static functions) and their call data, by CasADi name."""
     source: str
     kernels: tuple[Kernel, ...]
+    units: tuple[PieceUnit, ...] = ()
 
     def __getitem__(self, function: str) -> Kernel:
         for k in self.kernels:
@@ -106,30 +119,99 @@ class PrintedKernels:
         raise KeyError(function)
 
 
+# long: the print is one pass over CasADi's dump (dedupe, plan the splits, sort the items, assemble units) that
+# shares its name tables; its checks live in casadi_text.py.
 def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision,
                   owners: dict[str, str] | None = None, split_above: int | None = None,
-                  piece_ops: int | None = None) -> PrintedKernels:
+                  piece_ops: int | None = None, unit_prefix: str | None = None,
+                  unit_ops: int | None = None) -> PrintedKernels:
     """Print ``functions`` (deduplicated by name) as static C99 in ``prefix``'s namespace.
 
     ``owners`` names who uses each kernel (e.g. "agent 'agent1'") for error messages; kernels
     above ``split_above`` operations are printed as one function per backstepping step, steps
     longer than ``piece_ops`` in several (defaults: :data:`SPLIT_ABOVE`, :data:`PIECE_OPS`).
+    With ``unit_prefix``, the pieces are external functions ``<unit_prefix>_k_<piece>`` in
+    :attr:`PrintedKernels.units` of at most ``unit_ops`` operations (default :data:`UNIT_OPS`);
+    without, they are static functions in :attr:`PrintedKernels.source`.
     """
     check_casadi_version()
     split_above = SPLIT_ABOVE if split_above is None else split_above
     piece_ops = PIECE_OPS if piece_ops is None else piece_ops
-    unique = _unique(functions)
+    unit_ops = UNIT_OPS if unit_ops is None else unit_ops
+    unique: dict[str, ca.Function] = {}
+    for f in functions:
+        if f.name() in unique:
+            if unique[f.name()] is not f and str(unique[f.name()]) != str(f):
+                raise GenerationError(f"two different kernels are both named {f.name()!r}")
+            continue
+        unique[f.name()] = f
     owners = owners or {}
-    plans, printed, parent = _plan(unique, split_above, piece_ops)
+    # What CasADi prints: each kernel whole, or the pieces of a split one.
+    plans: dict[str, tuple[Piece, ...]] = {}
+    printed: dict[str, ca.Function] = {}
+    parent: dict[str, str] = {}
+    for f in unique.values():
+        check_dense(f)
+        pieces = split_function(f, _step_markers(f), piece_ops) if operations(f) > split_above else ()
+        if len(pieces) > 1:
+            plans[f.name()] = pieces
+            members = [pc.function for pc in pieces]
+        else:
+            members = [f]
+        for g in members:
+            if g.name() in printed or (g is not f and g.name() in unique):
+                raise GenerationError(f"two different kernels are both named {g.name()!r}")
+            printed[g.name()] = g
+            parent[g.name()] = f.name()
     cgname = f"{prefix}_kernels"
     cg = ca.CodeGenerator(cgname, dict(_CODEGEN_OPTIONS))
     for g in printed.values():
         cg.add(g)
     dump = cg.dump()
-    wrapper_of = {m.group(2): m.group(1) for m in _WRAPPER.finditer(dump)}
-    items = _top_level_items(dump)
+    wrapper_of = {m.group(2): m.group(1) for m in WRAPPER.finditer(dump)}
+    items = top_level_items(dump)
 
-    kept, found, rename, tables = _sort_items(items, wrapper_of, printed, parent, owners, prefix, cgname)
+    kept: list[str] = []
+    pieces_text: dict[str, str] = {}            # printed name of a piece -> its C (to a unit)
+    found: dict[str, tuple[str, int]] = {}      # printed name -> (C name, sz_w it uses)
+    rename: dict[str, str] = {"casadi_real": f"{prefix}_real", "casadi_int": "int"}
+    tables: dict[str, str] = {}
+    aux: dict[str, str] = {}                    # CasADi's static helpers, kept where used
+    for item in items:
+        first = item.lstrip().split("\n", 1)[0]
+        m = KERNEL_DEF.match(first)
+        if m:
+            fname = wrapper_of.get(m.group(1))
+            if fname not in printed or fname in found:
+                raise GenerationError(f"cannot map CasADi's {m.group(1)} to a kernel")
+            g = printed[fname]
+            external = unit_prefix is not None and parent[fname] in plans
+            c_name = f"{unit_prefix}_k_{fname}" if external else f"{prefix}_k_{fname}"
+            rename[m.group(1)] = c_name
+            m2 = NONFINITE_CONSTANT.search(item)
+            if m2:
+                who = owners.get(parent[fname])
+                raise GenerationError(
+                    f"kernel {parent[fname]}{f' of {who}' if who else ''}: an expression of the law "
+                    f"folds to a constant infinity or NaN (CasADi prints {m2.group(1)}), e.g. "
+                    "1/(x2-x2) or log(x1-x1); change that phi or nussbaum expression in the spec")
+            text = f"/* {fname}: {operations(g)} operations */\n" + rewrite_kernel(item, g)
+            if external:
+                pieces_text[fname] = text
+            else:
+                kept.append(text)
+            found[fname] = (c_name, int(g.sz_w()) if uses(item, "w") else 0)
+            continue
+        m = AUX_DEF.match(first)
+        if m:
+            rename[m.group(1)] = f"{prefix}_{m.group(1)}"
+            aux[m.group(1)] = item
+            continue
+        m = TABLE_DEF.match(first)
+        if m:
+            tables[m.group(1)] = item
+            continue
+        check_runtime_item(first, cgname, printed)
     missing = [name for name in printed if name not in found]
     if missing:
         raise GenerationError(f"CasADi's generated code has no kernel body for {', '.join(missing)}")
@@ -143,97 +225,61 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
         else:
             sz_w = found[fname][1]
         kernels.append(Kernel(function=fname, c_name=c_name, n_in=f.n_in(), n_out=f.n_out(), sz_w=sz_w,
-                              signature=_signature(f), n_ops=operations(f),
+                              signature=signature(f), n_ops=operations(f),
                               pieces=len(plans.get(fname, ())) or 1))
-    body = "\n\n".join(kept)
-    # Read-only tables survive only where a kept kernel or helper reads them.
-    mentioned = set(re.findall(r"\bcasadi_[a-z]\d+\b", body))
-    used_tables = [name for name in sorted(tables) if name in mentioned]
-    for name in used_tables:
+    for name in tables:
         rename[name] = f"{prefix}_{name}"
-    text = "\n\n".join([tables[t] for t in used_tables] + kept)
-    text = re.sub(r"\b(" + "|".join(sorted(rename, key=len, reverse=True)) + r")\b",
-                  lambda mm: rename[mm.group(1)], text)
-    text = "\n\n".join([text] + glue)
-    text = prec.convert(text)
-    _check_plain_c(text, prefix)
-    return PrintedKernels(source=text.strip() + "\n", kernels=tuple(kernels))
+    pattern = re.compile(r"\b(" + "|".join(sorted(rename, key=len, reverse=True)) + r")\b")
+
+    def assemble(items: list[str]) -> str:
+        """``items`` with the helpers and tables they read first, renamed and converted."""
+        # Only what the items mention (helpers may call helpers): an unused static helper
+        # fails -Werror=unused-function, and each translation unit has its own copies.
+        helpers: list[str] = []
+        body = "\n".join(items)
+        while True:
+            more = [name for name, item in aux.items()
+                    if item not in helpers and re.search(rf"\b{name}\b", body)]
+            if not more:
+                break
+            helpers += [aux[name] for name in more]
+            body = "\n".join(helpers + items)
+        helpers = [item for item in aux.values() if item in helpers]        # CasADi's order
+        mentioned = set(re.findall(r"\bcasadi_[a-z]\d+\b", body))
+        used_tables = [tables[name] for name in sorted(tables) if name in mentioned]
+        text = pattern.sub(lambda mm: rename[mm.group(1)], "\n\n".join(used_tables + helpers + items))
+        return prec.convert(text)
+
+    text = "\n\n".join([assemble(kept)] + [prec.convert(g) for g in glue])
+    check_plain_c(text, prefix)
+    units = _units(pieces_text, printed, found, assemble, prefix, unit_ops)
+    return PrintedKernels(source=text.strip() + "\n", kernels=tuple(kernels), units=units)
 
 
-def _unique(functions: Iterable[ca.Function]) -> dict[str, ca.Function]:
-    """The functions by name, each once; two different functions of one name are refused."""
-    unique: dict[str, ca.Function] = {}
-    for f in functions:
-        if f.name() in unique:
-            if unique[f.name()] is not f and str(unique[f.name()]) != str(f):
-                raise GenerationError(f"two different kernels are both named {f.name()!r}")
-            continue
-        unique[f.name()] = f
-    return unique
-
-
-def _plan(unique: dict[str, ca.Function], split_above: int, piece_ops: int):
-    """(plans, printed, parent): the pieces of every split kernel, every function CasADi
-    prints by name, and the kernel each printed function belongs to."""
-    # What CasADi prints: each kernel whole, or the pieces of a split one.
-    plans: dict[str, tuple[Piece, ...]] = {}
-    printed: dict[str, ca.Function] = {}
-    parent: dict[str, str] = {}
-    for f in unique.values():
-        _check_dense(f)
-        pieces = split_function(f, _step_markers(f), piece_ops) if operations(f) > split_above else ()
-        if len(pieces) > 1:
-            plans[f.name()] = pieces
-            members = [pc.function for pc in pieces]
-        else:
-            members = [f]
-        for g in members:
-            if g.name() in printed or (g is not f and g.name() in unique):
-                raise GenerationError(f"two different kernels are both named {g.name()!r}")
-            printed[g.name()] = g
-            parent[g.name()] = f.name()
-    return plans, printed, parent
-
-
-def _sort_items(items: list[str], wrapper_of: dict[str, str], printed: dict[str, ca.Function],
-                parent: dict[str, str], owners: dict[str, str], prefix: str, cgname: str):
-    """Sort CasADi's top-level C items: kernel bodies (rewritten) and helpers are kept, read-only
-    tables set aside; returns (kept, found, rename, tables)."""
-    kept: list[str] = []
-    found: dict[str, tuple[str, int]] = {}      # printed name -> (C name, sz_w it uses)
-    rename: dict[str, str] = {"casadi_real": f"{prefix}_real", "casadi_int": "int"}
-    tables: dict[str, str] = {}
-    for item in items:
-        first = item.lstrip().split("\n", 1)[0]
-        m = _KERNEL_DEF.match(first)
-        if m:
-            fname = wrapper_of.get(m.group(1))
-            if fname not in printed or fname in found:
-                raise GenerationError(f"cannot map CasADi's {m.group(1)} to a kernel")
-            g = printed[fname]
-            c_name = f"{prefix}_k_{fname}"
-            rename[m.group(1)] = c_name
-            m2 = _NONFINITE_CONSTANT.search(item)
-            if m2:
-                who = owners.get(parent[fname])
-                raise GenerationError(
-                    f"kernel {parent[fname]}{f' of {who}' if who else ''}: an expression of the law "
-                    f"folds to a constant infinity or NaN (CasADi prints {m2.group(1)}), e.g. "
-                    "1/(x2-x2) or log(x1-x1); change that phi or nussbaum expression in the spec")
-            kept.append(f"/* {fname}: {operations(g)} operations */\n" + _rewrite_kernel(item, g))
-            found[fname] = (c_name, int(g.sz_w()) if _uses(item, "w") else 0)
-            continue
-        m = _AUX_DEF.match(first)
-        if m:
-            rename[m.group(1)] = f"{prefix}_{m.group(1)}"
-            kept.append(item)
-            continue
-        m = _TABLE_DEF.match(first)
-        if m:
-            tables[m.group(1)] = item
-            continue
-        _check_runtime_item(first, cgname, printed)
-    return kept, found, rename, tables
+def _units(pieces_text: dict[str, str], printed: dict[str, ca.Function], found: dict[str, tuple[str, int]],
+           assemble: Callable[[list[str]], str], prefix: str, unit_ops: int) -> tuple[PieceUnit, ...]:
+    """The pieces in order, cut into translation units of at most ``unit_ops`` operations."""
+    groups: list[list[str]] = []
+    size = 0
+    for name in pieces_text:
+        ops = operations(printed[name])
+        if not groups or (size + ops > unit_ops and groups[-1]):
+            groups.append([])
+            size = 0
+        groups[-1].append(name)
+        size += ops
+    real = f"{prefix}_real"
+    units = []
+    for i, names in enumerate(groups):
+        text = assemble([pieces_text[name] for name in names])
+        # the definitions are the only non-static functions of the unit
+        text = re.sub(rf"^static int ({'|'.join(re.escape(found[n][0]) for n in names)})\(",
+                      r"int \1(", text, flags=re.M)
+        check_plain_c(text, prefix, external=tuple(found[n][0] for n in names))
+        protos = tuple(f"int {found[n][0]}(const {real}** arg, {real}** res, {real}* w);" for n in names)
+        units.append(PieceUnit(index=i, source=text.strip() + "\n", prototypes=protos,
+                               n_ops=sum(operations(printed[n]) for n in names)))
+    return tuple(units)
 
 
 def check_casadi_version(version: str | None = None) -> None:
@@ -273,113 +319,13 @@ def _chain(f: ca.Function, pieces: tuple[Piece, ...], prefix: str,
              f"  {real}* r[1];"]
     lines += [f"  a[{i}] = arg[{i}];" for i in range(f.n_in())]
     lines.append(f"  a[{f.n_in()}] = w;")
+    # &w[k], not w + k: no pointer arithmetic (MISRA 18.4) and no "+ 0" (2.2, dead code)
     for pc in pieces:
         c_name, _ = found[pc.function.name()]
         if pc.n_carry:
-            lines.append(f"  r[0] = w + {pc.offset};")
-            lines.append(f"  (void){c_name}(a, r, w + {n_carry});")
+            lines.append(f"  r[0] = &w[{pc.offset}];")
+            lines.append(f"  (void){c_name}(a, r, &w[{n_carry}]);")
         else:
-            lines.append(f"  (void){c_name}(a, res, w + {n_carry});")
+            lines.append(f"  (void){c_name}(a, res, &w[{n_carry}]);")
     lines += ["  return 0;", "}"]
     return "\n".join(lines), n_carry + max(found[pc.function.name()][1] for pc in pieces)
-
-
-def _check_runtime_item(first: str, cgname: str, printed: dict[str, ca.Function]) -> None:
-    """A dropped item must be CasADi's runtime API: anything else is text synth does not know."""
-    m = _RUNTIME_API.match(first)
-    name = m.group(1) if m else None
-    if name is not None and (name in printed or name in {f"{cgname}_{a}" for a in _FILE_API}
-                             or any(name == f"{g}_{s}" for g in printed for s in _RUNTIME_SUFFIXES)):
-        return
-    raise GenerationError(f"CasADi's generated code has an item synth does not recognise "
-                          f"({first.strip()[:80]!r}); is CasADi {ca.__version__} a supported version?")
-
-
-def _signature(f: ca.Function) -> str:
-    ins = ", ".join(f"{f.name_in(i)}[{f.nnz_in(i)}]" for i in range(f.n_in()))
-    outs = ", ".join(f"{f.name_out(i)}[{f.nnz_out(i)}]" for i in range(f.n_out()))
-    return f"{f.name()}: ({ins}) -> ({outs})"
-
-
-def _uses(item: str, name: str) -> bool:
-    body = item.split("{", 1)[1]
-    return re.search(rf"\b{name}\b", body) is not None
-
-
-def _check_dense(f: ca.Function) -> None:
-    """The API passes and receives dense arrays and relies on the kernel writing every output entry."""
-    for i in range(f.n_in()):
-        if not f.sparsity_in(i).is_dense():
-            raise GenerationError(f"kernel {f.name()}: input {f.name_in(i)} is not dense")
-    for i in range(f.n_out()):
-        if not f.sparsity_out(i).is_dense():
-            raise GenerationError(f"kernel {f.name()}: output {f.name_out(i)} is not dense")
-
-
-def _rewrite_kernel(item: str, f: ca.Function) -> str:
-    """Drop the unused CasADi runtime parameters (iw, mem), keep w only where used, and remove
-    the null-pointer tests on arguments and results (see the module docstring)."""
-    fname = f.name()
-    if _uses(item, "iw") or _uses(item, "mem"):
-        raise GenerationError(f"kernel {fname} needs CasADi's integer work or memory objects, "
-                              "which synth's C backend does not provide")
-    header, body = item.split("\n", 1)
-    params = "const casadi_real** arg, casadi_real** res, casadi_real* w"
-    m = _KERNEL_DEF.match(header)
-    if m is None:
-        raise GenerationError(f"kernel {fname}: CasADi's function header is not in the expected form")
-    name = m.group(1)
-    lines = [f"static int {name}({params}) {{"]
-    if not _uses(item, "w"):
-        lines.append("  (void)w;")
-    body = _RES_TEST.sub(r"\2", _ARG_TEST.sub(r"arg[\1][\2]", body))
-    if re.search(r"\barg\[\d+\]\s*\?|\bres\[\d+\]\s*!=", body):
-        raise GenerationError(f"kernel {fname}: CasADi's null-pointer tests are not in the form synth "
-                              "removes; is the CasADi version supported?")
-    for i in range(f.n_in()):
-        if f.nnz_in(i) == 0 and re.search(rf"\barg\[{i}\]", body):
-            raise GenerationError(f"kernel {fname} reads its empty input {f.name_in(i)}, "
-                                  "which the API passes as a null pointer")
-    return "\n".join(lines) + "\n" + body
-
-
-def _top_level_items(source: str) -> list[str]:
-    """Split C text into top-level items: preprocessor lines, comments and definitions."""
-    items: list[str] = []
-    current: list[str] = []
-    depth = 0
-    for line in source.split("\n"):
-        stripped = line.strip()
-        if depth == 0 and not current:
-            if not stripped or stripped.startswith("#"):
-                continue
-            if stripped.startswith("/*") and stripped.endswith("*/"):
-                continue
-        current.append(line)
-        if not stripped.startswith("#"):
-            depth += line.count("{") - line.count("}")
-        if depth == 0 and (stripped.endswith("}") or stripped.endswith(";")):
-            items.append("\n".join(current))
-            current = []
-        elif depth < 0:
-            raise GenerationError("unbalanced braces in CasADi's generated code")
-    if current:
-        raise GenerationError("CasADi's generated code ends inside a definition")
-    return items
-
-
-def _check_plain_c(text: str, prefix: str) -> None:
-    """The kernels may use <math.h> only, allocate nothing and keep no mutable state."""
-    m = _FORBIDDEN.search(text)
-    if m:
-        raise GenerationError(f"CasADi's kernel code uses '{m.group(1)}', which synth's C API forbids")
-    if "#include" in text:
-        raise GenerationError("CasADi's kernel code includes a header beyond <math.h>")
-    for line in text.split("\n"):
-        if line.startswith("static") and not (line.startswith("static const ")
-                                              or line.startswith(f"static int {prefix}_k_")
-                                              or line.startswith(f"static {prefix}_real {prefix}_casadi_")
-                                              or line.startswith(f"static inline {prefix}_real {prefix}_casadi_")):
-            raise GenerationError(f"CasADi's kernel code defines unexpected static state: {line.strip()}")
-        if re.match(r"^\s+static\b", line):
-            raise GenerationError("CasADi's kernel code keeps a static variable inside a function")

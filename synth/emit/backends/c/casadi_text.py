@@ -1,0 +1,140 @@
+"""CasADi's printed C, read and checked: the fence around synth's text surgery.
+
+The patterns below describe the items CasADi's ``CodeGenerator.dump()`` prints (kernels,
+helpers, tables, its runtime API) and the null-pointer tests synth removes; the functions
+check each assumption :mod:`synth.emit.backends.c.kernels` relies on and raise a
+:class:`~synth.errors.GenerationError` that says which one failed.
+"""
+
+from __future__ import annotations
+
+import re
+
+import casadi as ca
+
+from synth.errors import GenerationError
+
+KERNEL_DEF = re.compile(r"^static int (casadi_f\d+)\(const casadi_real\*\* arg, casadi_real\*\* res, "
+                         r"(?:casadi_int|int)\* iw, casadi_real\* w, int mem\) \{$")
+WRAPPER = re.compile(r"^int (\w+)\(const casadi_real\*\* arg, casadi_real\*\* res, (?:casadi_int|int)\* iw, "
+                      r"casadi_real\* w, int mem\)\{\n\s*return (casadi_f\d+)\(", re.M)
+AUX_DEF = re.compile(r"^static (?:inline )?casadi_real (casadi_[a-z0-9_]+)\(")
+TABLE_DEF = re.compile(r"^static const (?:casadi_int|casadi_real|int) (casadi_[a-z]\d+)\[")
+ARG_TEST = re.compile(r"\barg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
+RES_TEST = re.compile(r"\bif \(res\[(\d+)\]!=0\) (res\[\1\]\[\d+\]=)")
+# The runtime API CasADi prints per function and per file, which synth's API layer replaces.
+RUNTIME_API = re.compile(r"^(?:void|int|casadi_int|casadi_real|const char\*|const casadi_int\*) (\w+)\(")
+RUNTIME_SUFFIXES = ("checkout", "release", "incref", "decref", "n_in", "n_out", "default_in", "name_in",
+                     "name_out", "sparsity_in", "sparsity_out", "work", "work_bytes", "alloc_mem",
+                     "init_mem", "free_mem")
+FILE_API = ("casadi_version", "casadi_int_size", "casadi_real_size")
+# A constant infinity or NaN (an expression such as 1/(x2-x2) folded by CasADi): CasADi
+# prints a macro that synth's kernels do not define, so the C would not compile.
+NONFINITE_CONSTANT = re.compile(r"\b(casadi_inf|casadi_nan|INFINITY|NAN)\b")
+FORBIDDEN = re.compile(r"\b(malloc|calloc|realloc|free|alloca|printf|fprintf|sprintf|puts|exit|abort|"
+                        r"setjmp|longjmp|goto|extern|volatile|rand|time)\b")
+
+
+def check_runtime_item(first: str, cgname: str, printed: dict[str, ca.Function]) -> None:
+    """A dropped item must be CasADi's runtime API: anything else is text synth does not know."""
+    m = RUNTIME_API.match(first)
+    name = m.group(1) if m else None
+    if name is not None and (name in printed or name in {f"{cgname}_{a}" for a in FILE_API}
+                             or any(name == f"{g}_{s}" for g in printed for s in RUNTIME_SUFFIXES)):
+        return
+    raise GenerationError(f"CasADi's generated code has an item synth does not recognise "
+                          f"({first.strip()[:80]!r}); is CasADi {ca.__version__} a supported version?")
+
+
+def signature(f: ca.Function) -> str:
+    ins = ", ".join(f"{f.name_in(i)}[{f.nnz_in(i)}]" for i in range(f.n_in()))
+    outs = ", ".join(f"{f.name_out(i)}[{f.nnz_out(i)}]" for i in range(f.n_out()))
+    return f"{f.name()}: ({ins}) -> ({outs})"
+
+
+def uses(item: str, name: str) -> bool:
+    body = item.split("{", 1)[1]
+    return re.search(rf"\b{name}\b", body) is not None
+
+
+def check_dense(f: ca.Function) -> None:
+    """The API passes and receives dense arrays and relies on the kernel writing every output entry."""
+    for i in range(f.n_in()):
+        if not f.sparsity_in(i).is_dense():
+            raise GenerationError(f"kernel {f.name()}: input {f.name_in(i)} is not dense")
+    for i in range(f.n_out()):
+        if not f.sparsity_out(i).is_dense():
+            raise GenerationError(f"kernel {f.name()}: output {f.name_out(i)} is not dense")
+
+
+def rewrite_kernel(item: str, f: ca.Function) -> str:
+    """Drop the unused CasADi runtime parameters (iw, mem), keep w only where used, and remove
+    the null-pointer tests on arguments and results (see the module docstring)."""
+    fname = f.name()
+    if uses(item, "iw") or uses(item, "mem"):
+        raise GenerationError(f"kernel {fname} needs CasADi's integer work or memory objects, "
+                              "which synth's C backend does not provide")
+    header, body = item.split("\n", 1)
+    params = "const casadi_real** arg, casadi_real** res, casadi_real* w"
+    m = KERNEL_DEF.match(header)
+    if m is None:
+        raise GenerationError(f"kernel {fname}: CasADi's function header is not in the expected form")
+    name = m.group(1)
+    lines = [f"static int {name}({params}) {{"]
+    if not uses(item, "w"):
+        lines.append("  (void)w;")
+    body = RES_TEST.sub(r"\2", ARG_TEST.sub(r"arg[\1][\2]", body))
+    if re.search(r"\barg\[\d+\]\s*\?|\bres\[\d+\]\s*!=", body):
+        raise GenerationError(f"kernel {fname}: CasADi's null-pointer tests are not in the form synth "
+                              "removes; is the CasADi version supported?")
+    for i in range(f.n_in()):
+        if f.nnz_in(i) == 0 and re.search(rf"\barg\[{i}\]", body):
+            raise GenerationError(f"kernel {fname} reads its empty input {f.name_in(i)}, "
+                                  "which the API passes as a null pointer")
+    return "\n".join(lines) + "\n" + body
+
+
+def top_level_items(source: str) -> list[str]:
+    """Split C text into top-level items: preprocessor lines, comments and definitions."""
+    items: list[str] = []
+    current: list[str] = []
+    depth = 0
+    for line in source.split("\n"):
+        stripped = line.strip()
+        if depth == 0 and not current:
+            if not stripped or stripped.startswith("#"):
+                continue
+            if stripped.startswith("/*") and stripped.endswith("*/"):
+                continue
+        current.append(line)
+        if not stripped.startswith("#"):
+            depth += line.count("{") - line.count("}")
+        if depth == 0 and (stripped.endswith("}") or stripped.endswith(";")):
+            items.append("\n".join(current))
+            current = []
+        elif depth < 0:
+            raise GenerationError("unbalanced braces in CasADi's generated code")
+    if current:
+        raise GenerationError("CasADi's generated code ends inside a definition")
+    return items
+
+
+def check_plain_c(text: str, prefix: str, external: tuple[str, ...] = ()) -> None:
+    """The kernels may use <math.h> only, allocate nothing and keep no mutable state; the
+    functions of ``external`` are the only ones with external linkage."""
+    m = FORBIDDEN.search(text)
+    if m:
+        raise GenerationError(f"CasADi's kernel code uses '{m.group(1)}', which synth's C API forbids")
+    if "#include" in text:
+        raise GenerationError("CasADi's kernel code includes a header beyond <math.h>")
+    for line in text.split("\n"):
+        m = re.match(r"^int (\w+)\(", line)
+        if m and m.group(1) not in external:
+            raise GenerationError(f"CasADi's kernel code defines an unexpected external function {m.group(1)}")
+        if line.startswith("static") and not (line.startswith("static const ")
+                                              or line.startswith(f"static int {prefix}_k_")
+                                              or line.startswith(f"static {prefix}_real {prefix}_casadi_")
+                                              or line.startswith(f"static inline {prefix}_real {prefix}_casadi_")):
+            raise GenerationError(f"CasADi's kernel code defines unexpected static state: {line.strip()}")
+        if re.match(r"^\s+static\b", line):
+            raise GenerationError("CasADi's kernel code keeps a static variable inside a function")
