@@ -119,8 +119,8 @@ class PrintedKernels:
         raise KeyError(function)
 
 
-# long: the print is one pass over CasADi's dump (dedupe, plan the splits, sort the items, assemble units) that
-# shares its name tables; its checks live in casadi_text.py.
+# The print is one pass over CasADi's dump (dedupe, plan the splits, sort, assemble units) on shared tables.
+# long: one pass over shared name tables; its checks live in casadi_text.py.
 def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision,
                   owners: dict[str, str] | None = None, split_above: int | None = None,
                   piece_ops: int | None = None, unit_prefix: str | None = None,
