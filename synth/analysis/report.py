@@ -194,10 +194,23 @@ $\\theta_i$ by $\\hat\\theta_i$, and handles the unknown sign and size of the co
 $g_i$ with the Nussbaum gain $N(\\chi_i)$. The equations follow Li, Wang and Huang, Table I,
 with the corrections listed in {CORRECTIONS_DOC}: the known part of $\\dot\\alpha_{{i,k-1}}$ uses
 $x_{{i,j+1}}$ and $\\hat y_i^{{(j)}}$, the coupling at step 2 is $\\mu_i e_{{i,1}}$, and the cross
-term enters $\\bar u_i$ with a minus sign. The filter input uses the paper's printed eq. (7),
-$\\nu_i = -(c_i/\\rho) O_i / M_i$; that page also explains why the proof of Theorem 1 needs
-$M_i O_i$ instead.
+term enters $\\bar u_i$ with a minus sign.
+
+{_filter_law_text(design)}
 """
+
+
+def _filter_law_text(design: Design) -> str:
+    """Which filter input the law uses, and whether Theorem 1 covers it."""
+    if design.filter_law == "printed":
+        return ("**Filter law: printed.** The filter input is eq. (7) as printed, "
+                "$\\nu_i = -(c_i/\\rho) O_i / M_i$ with $M_i = 1/(1-\\zeta_i^2)$ "
+                "(`filter_law: printed` in the spec). **Theorem 1 does not cover this choice**: this "
+                "$\\nu_i$ tends to 0 at the funnel's edge, so nothing keeps $\\zeta_i$ inside, and on some "
+                f"digraphs the filter leaves the funnel in finite time (see {CORRECTIONS_DOC}).")
+    return ("**Filter law: proof.** The filter input is the form that eqs. (9) and (12) use and "
+            "Theorem 1 covers, $\\nu_i = -(c_i/\\rho) M_i O_i$ with $M_i = 1/(1-\\zeta_i^2)$; eq. (7) "
+            f"prints $O_i / M_i$ instead, a misprint ({CORRECTIONS_DOC}).")
 
 
 def _parameters(design: Design) -> str:
@@ -423,7 +436,8 @@ def _filter_section(design: Design, a: Agent, s, names: dict) -> str:
           O: f"O_{{{i}}}"}
     parts = ["### Filter", "",
              f"The filter is a chain of integrators, $\\hat y_{{{i}}}^{{({n})}} = \\nu_{{{i}}}$ (eq. 1). Its input "
-             "drives the neighbourhood error (eq. 3), combined as in eq. 4, into the funnel $\\pm\\rho(t)$ (eq. 7)"
+             "drives the neighbourhood error (eq. 3), combined as in eq. 4, into the funnel $\\pm\\rho(t)$ ("
+             f"{'eq. 7 as printed' if design.filter_law == 'printed' else 'the nu of eqs. 9 and 12'})"
              f"{'; the leader enters because this agent is pinned' if a.b else ''}:", ""]
     for m in range(n):
         parts.append(_display(zname[zsym[m]], _terms(z[m], nm)))
@@ -431,7 +445,8 @@ def _filter_section(design: Design, a: Agent, s, names: dict) -> str:
     parts.append(_display(nm[zb], _terms(zbar_disp, nm)))
     parts.append(_display(nm[zf], [_tex(zb / rh, nm)]))
     parts.append(_display(nm[O], [_tex(sp.log((1 + zf) / (1 - zf)), nm)]))
-    parts.append(_display(rf"\nu_{{{i}}}", [_tex(-(number(a.filter_c) / rh) * (1 - zf ** 2) * O, nm)]))
+    m_i = (1 - zf ** 2) if design.filter_law == "printed" else 1 / (1 - zf ** 2)
+    parts.append(_display(rf"\nu_{{{i}}}", [_tex(-(number(a.filter_c) / rh) * m_i * O, nm)]))
     return "\n".join(parts)
 
 

@@ -142,6 +142,7 @@ def _manifest(design: Design, model: ApiModel, files: Mapping[str, str]) -> dict
         "order": design.n,
         "precision": model.precision.name,
         "u_max": design.u_max,
+        "filter_law": design.filter_law,
         "agents": [{"index": a.index, "name": a.name, "d": a.d, "neighbors": list(a.neighbor_names),
                     "b": a.b, "filter_kernel": a.filter_kernel.c_name, "control_kernel": a.control_kernel.c_name}
                    for a in model.agents],

@@ -301,7 +301,11 @@ def leader_derivatives_casadi(t: ca.SX, y0: ex.Expr, count: int) -> list:
 
 
 def _filter_function(design: Design, a: Agent, name: str) -> ca.Function:
-    """The distributed filter input nu_i (eqs. 3, 4, 7)."""
+    """The distributed filter input nu_i (eqs. 3, 4 and the nu of eqs. 9, 12, or eq. 7 as printed).
+
+    M_i = 1/(1 - zeta^2) and O_i = ln((1+zeta)/(1-zeta)); ``design.filter_law`` picks
+    nu_i = -(c_i/rho) M_i O_i (proof, default) or -(c_i/rho) O_i / M_i (printed).
+    """
     n = design.n
     t = ca.SX.sym("t")
     yh = ca.SX.sym("yhat", n)
@@ -319,7 +323,11 @@ def _filter_function(design: Design, a: Agent, name: str) -> ca.Function:
     zbar = sum(comb(n - 1, k) * design.lam ** k * z[n - 1 - k] for k in range(n))
     rho = performance_derivatives(t, design.rho.p0, design.rho.pinf, design.iota, 1)[0]
     zf = zbar / rho
-    nu = -(a.filter_c / rho) * (1 - zf ** 2) * ca.log((1 + zf) / (1 - zf))
+    o = ca.log((1 + zf) / (1 - zf))         # O_i
+    if design.filter_law == "printed":      # eq. (7) as printed: O_i / M_i, -> 0 at the edge
+        nu = -(a.filter_c / rho) * (1 - zf ** 2) * o
+    else:                                   # eqs. (9), (12): M_i O_i, unbounded at the edge
+        nu = -(a.filter_c / rho) * o / (1 - zf ** 2)
     return ca.Function(name, [t, yh, ynb], [nu, zbar, zf], list(FILTER_INPUTS),
                        list(FILTER_OUTPUTS))
 

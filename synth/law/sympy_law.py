@@ -251,7 +251,11 @@ def filter_law(design: Design, agent: Agent, s: SympySymbols):
     zbar = sp.Add(*[comb(n - 1, k) * number(design.lam) ** k * z[n - 1 - k] for k in range(n)])
     rho = performance_t(design.rho.p0, design.rho.pinf, design.iota, t, 1)[0]
     zf = zbar / rho
-    nu = -(number(agent.filter_c) / rho) * (1 - zf ** 2) * sp.log((1 + zf) / (1 - zf))
+    o = sp.log((1 + zf) / (1 - zf))
+    if design.filter_law == "printed":      # eq. (7) as printed
+        nu = -(number(agent.filter_c) / rho) * (1 - zf ** 2) * o
+    else:                                   # eqs. (9), (12): nu = -C H^-1 M O
+        nu = -(number(agent.filter_c) / rho) * o / (1 - zf ** 2)
     return (tuple(y0d) if agent.b else ()), tuple(z), rho, zbar, zf, nu
 
 

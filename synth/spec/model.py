@@ -174,6 +174,9 @@ class Design:
         The actuator limit |u| <= u_max, or None for no limit.
     simulation : Simulation or None
         The spec's ``simulation:`` section, checked at order n, or None.
+    filter_law : str
+        ``"proof"`` (default): nu_i = -(c_i/rho) M_i O_i, the form eqs. (9) and (12) use and
+        Theorem 1 covers; ``"printed"``: nu_i = -(c_i/rho) O_i / M_i, eq. (7) as printed.
     """
     name: str
     source: str                 # spec file name (no directories), for file headers
@@ -190,6 +193,7 @@ class Design:
     nussbaum_source: str
     u_max: float | None
     simulation: Simulation | None
+    filter_law: str = "proof"   # FILTER_LAWS; a default so that hand-built Designs keep working
 
     @property
     def N(self) -> int:
@@ -252,6 +256,8 @@ class PlantSpec:
         The YAML line of ``order``, for messages.
     y0_line : int or None
         The YAML line of ``leader``, for messages.
+    filter_law : str
+        ``"proof"`` or ``"printed"``: which form of the filter input nu_i (see Design).
     """
     path: str
     name: str
@@ -271,6 +277,7 @@ class PlantSpec:
     sim_line: int | None
     order_line: int | None = None
     y0_line: int | None = None
+    filter_law: str = "proof"
 
     def at_order(self, order: int | None = None) -> Design:
         """Fix the order n and check everything that depends on it.
@@ -429,7 +436,12 @@ def loads_spec(text: str, name: str = "spec.yaml") -> PlantSpec:
 
 
 _TOP_REQUIRED = {"name", "agents", "graph", "leader", "performance"}
-_TOP_OPTIONAL = {"order", "nussbaum", "u_max", "simulation", "description"}
+_TOP_OPTIONAL = {"order", "nussbaum", "u_max", "simulation", "description", "filter_law"}
+
+# The filter input nu_i. "proof": -(c_i/rho) M_i O_i, the form eqs. (9) and (12) use and the
+# only one that grows without bound at the funnel's edge (Theorem 1 needs it); "printed":
+# -(c_i/rho) O_i / M_i, eq. (7) literally, which tends to 0 at the edge (docs/paper-corrections.md).
+FILTER_LAWS = ("proof", "printed")
 
 
 # The spec's file name goes into the header line of every generated file.
@@ -477,6 +489,10 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
     u_max = None
     if top.get("u_max") is not None:
         u_max = float(ctx.number(top["u_max"], "u_max", top.lines.get("u_max"), positive=True))
+    filter_law = top.get("filter_law", "proof")
+    if not isinstance(filter_law, str) or filter_law not in FILTER_LAWS:
+        raise ctx.error("filter_law", f"expected 'proof' (the form Theorem 1 covers, the default) or 'printed' "
+                        f"(eq. (7) as printed), got {filter_law!r}", top.lines.get("filter_law"))
 
     agents_raw: LineList = top["agents"]
     if not isinstance(agents_raw, list) or not agents_raw:
@@ -499,7 +515,8 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
                      agents=tuple(agents), neighbors=neighbors, b=b, y0=y0, rho=rho, beta2=beta2,
                      iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
                      simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
-                     order_line=top.lines.get("order"), y0_line=top.lines.get("leader"))
+                     order_line=top.lines.get("order"), y0_line=top.lines.get("leader"),
+                     filter_law=filter_law)
 
 
 def _check_order(order: int, ctx: _Ctx, field: str, line: int | None) -> None:
@@ -781,7 +798,7 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
     return Design(name=spec.name, source=Path(spec.path).name, digest=spec.digest, n=n, agents=agents_t,
                   y0=spec.y0.tree, y0_source=spec.y0.source, rho=spec.rho, beta2=spec.beta2, iota=spec.iota,
                   lam=spec.lam, nussbaum=spec.nussbaum.tree, nussbaum_source=spec.nussbaum.source,
-                  u_max=spec.u_max, simulation=sim)
+                  u_max=spec.u_max, simulation=sim, filter_law=spec.filter_law)
 
 
 def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: _Ctx,

@@ -63,6 +63,7 @@ class ApiModel:
     precision: Precision
     agents: tuple[AgentApi, ...]
     u_max: float | None
+    filter_law: str = "proof"       # Design.filter_law: stated in the header and the manifest
 
     @property
     def c_files(self) -> tuple[str, ...]:
@@ -93,7 +94,7 @@ class ApiModel:
             "precision": p.name, "real": p.c_type, "math": p.math, "agents": self.agents,
             "max_file_len": max(len(f) for f in self.c_files),
             "d_max": self.d_max, "alpha_len": self.alpha_len, "y_nbr_max": self.y_nbr_max,
-            "theta_hat_len": self.theta_hat_len, "u_max": self.u_max,
+            "theta_hat_len": self.theta_hat_len, "u_max": self.u_max, "filter_law": self.filter_law,
             "u_max_literal": p.literal(self.u_max) if self.u_max is not None else "",
             "u_max_python": repr(self.u_max) if self.u_max is not None else "None",
             "finite_sum": finite_sum, "lit": p.literal,
@@ -133,7 +134,8 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
             y_nbr_len=len(a.neighbors) * design.n, filter_kernel=kernels[a.filter.name()],
             control_kernel=kernels[a.control.name()], kernels=kernels, n=design.n))
     model = ApiModel(prefix=prefix, macro=prefix.upper(), source=design.source, n=design.n,
-                     precision=prec, agents=tuple(agents), u_max=design.u_max)
+                     precision=prec, agents=tuple(agents), u_max=design.u_max,
+                     filter_law=design.filter_law)
     _check_names(model)
     return model
 
