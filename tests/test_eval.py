@@ -37,13 +37,13 @@ def test_eval_cli_prints_exactly_the_keys(tmp_path, capsys):
 
 
 def test_eval_matches_a_hand_computation_of_the_filter():
-    """Agent 1 hears agent 3: z = yhat1 - yhat3, zbar = z' + lambda z, nu = -(c/rho)(1-zf^2) ln(...)."""
+    """Agent 1 hears agent 3: z = yhat1 - yhat3, zbar = z' + lambda z, nu = -(c/rho) ln(...)/(1-zf^2)."""
     rec = evaluate(synth.load_spec(PAPER), 1, POINT)
     z0, z1 = 0.5 - 0.4, 0.4 - 0.3
     zbar = z1 + 2 * z0
     rho = 1.97 * math.exp(-0.3) + 0.03
     zf = zbar / rho
-    nu = -(4 / rho) * (1 - zf ** 2) * math.log((1 + zf) / (1 - zf))
+    nu = -(4 / rho) * math.log((1 + zf) / (1 - zf)) / (1 - zf ** 2)   # M O (eqs. 9, 12)
     assert rec["zbar"] == pytest.approx(zbar, rel=1e-12)
     assert rec["zeta_filter"] == pytest.approx(zf, rel=1e-12)
     assert rec["nu"] == pytest.approx(nu, rel=1e-12)

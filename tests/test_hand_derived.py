@@ -133,7 +133,7 @@ def paper_filter_by_hand(agent_no, t, yhat, y_nbr):
     zbar = zd + 2 * z
     rho = 1.97 * math.exp(-t) + 0.03
     zf = zbar / rho
-    nu = -(4 / rho) * (1 - zf ** 2) * math.log((1 + zf) / (1 - zf))
+    nu = -(4 / rho) * math.log((1 + zf) / (1 - zf)) / (1 - zf ** 2)   # M O (eqs. 9, 12)
     return nu, zbar, zf
 
 
@@ -355,6 +355,6 @@ def test_simple3_by_hand():
         z = fy - y0d
         zbar = z[2] + 2 * 2 * z[1] + 2 ** 2 * z[0]
         zf = zbar / rho
-        nu_hand = -(4 / rho) * (1 - zf ** 2) * math.log((1 + zf) / (1 - zf))
+        nu_hand = -(4 / rho) * math.log((1 + zf) / (1 - zf)) / (1 - zf ** 2)   # M O (eqs. 9, 12)
         close([nu_hand, zbar, zf], np.array([float(v) for v in filt(t, fy, np.zeros(0))]), "filter")
     assert caught == POINTS, f"the flipped cross term went unnoticed at {POINTS - caught} points"

@@ -70,21 +70,27 @@ def test_the_corrections_page_cites_tests_that_exist():
 
 
 def test_the_corrections_page_says_which_filter_form_the_code_uses():
-    """The page says today's filter is the printed O/M (not the proof's M O); the derivation
-    must agree."""
+    """The page says the default filter is the proof's M O and that eq. (7)'s printed O/M is
+    the opt-in ``filter_law: printed``; the derivation must agree with both."""
     import casadi as ca
 
     import synth
-    law = synth.derive(synth.load_spec(ROOT / "specs" / "paper.yaml"))
-    design, a = law.design, law.agents[2]            # agent 3: pinned, no neighbours
-    nu, zbar, zf = (float(v) for v in a.filter(0.0, [0.5, 0.2], ca.DM.zeros(0, 1)))
-    assert abs(zf) > 0.05                            # where O/M and M O differ
-    rho = design.rho.value(0.0, design.iota)
-    O, M = math.log((1 + zf) / (1 - zf)), 1 / (1 - zf ** 2)
-    c = design.agents[2].filter_c
-    assert nu == pytest.approx(-(c / rho) * O / M, rel=1e-12)
-    assert nu != pytest.approx(-(c / rho) * M * O, rel=1e-6)
-    assert "today the printed `O/M`" in DOC.read_text(encoding="utf-8")
+    spec = ROOT / "specs" / "paper.yaml"
+    for form, text in (("proof", None), ("printed", spec.read_text(encoding="utf-8") + "filter_law: printed\n")):
+        plant = spec if text is None else synth.loads_spec(text, "paper.yaml")
+        law = synth.derive(plant)
+        assert law.design.filter_law == form
+        design, a = law.design, law.agents[2]        # agent 3: pinned, no neighbours
+        nu, zbar, zf = (float(v) for v in a.filter(0.0, [0.5, 0.2], ca.DM.zeros(0, 1)))
+        assert abs(zf) > 0.05                        # where O/M and M O differ
+        rho = design.rho.value(0.0, design.iota)
+        O, M = math.log((1 + zf) / (1 - zf)), 1 / (1 - zf ** 2)
+        c = design.agents[2].filter_c
+        want, other = (M * O, O / M) if form == "proof" else (O / M, M * O)
+        assert nu == pytest.approx(-(c / rho) * want, rel=1e-12)
+        assert nu != pytest.approx(-(c / rho) * other, rel=1e-6)
+    doc = DOC.read_text(encoding="utf-8")
+    assert "the proof's `M O` by default" in doc and "`filter_law: printed`" in doc
 
 
 def test_report_points_to_the_corrections_page():
