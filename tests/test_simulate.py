@@ -116,7 +116,12 @@ def test_case1_is_fast(design, law):
     r = simulate(design, case="case1", quiet=True, law=law)
     wall = time.perf_counter() - t0
     assert r.ok
-    assert wall < 6.0           # target < 2 s on the reference machine; slack for CI load
+    # The proof's filter (M O) makes case 1 stiffer than the printed one did: at the default
+    # tolerances Radau takes 1455 steps (printed form: 725), as many as case 2 takes (1439).
+    # The step count is the load-free measure; the wall time keeps slack for a loaded CI host
+    # (9 s measured at load average 11 on 2 cores, 4 s for the printed form then).
+    assert r.cases[0].stats.steps < 2000
+    assert wall < 15.0
 
 
 def _broken(g1: str, horizon: float, backend: str = "c"):

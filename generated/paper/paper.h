@@ -18,6 +18,9 @@
  *
  * paper_network_eval evaluates filter and control of every agent at once (simulation).
  *
+ * Filter law: proof. nu_i = -(c_i/rho) M_i O_i, the form eqs. (9) and (12) of the paper use
+ * and Theorem 1 covers, with O_i = ln((1+zeta_i)/(1-zeta_i)) and M_i = 1/(1-zeta_i^2).
+ *
  * Files: one translation unit per agent, so that a node links only its own law:
  *   paper_agent1.c  agent agent1: its kernels and its three entry points;
  *   paper_agent2.c  agent agent2: its kernels and its three entry points;
