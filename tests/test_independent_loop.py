@@ -3,8 +3,12 @@
 The plant below is typed in from the paper's text (not from specs/paper.yaml), wired by hand
 to the topology of docs/paper-corrections.md, and integrated with LSODA without a Jacobian. Only the law comes
 from synth (its CasADi Functions, themselves checked by the Lyapunov and hand-derived
-tests). Over the first 2 s, which hold the Nussbaum peak of case 1, the two loops must
+tests). Over the first 2 s, which hold the Nussbaum peak of case 2, the two loops must
 agree on the states, on peak |u| and on peak chi.
+
+Case 2 (g_i of case 1 negated, as the paper defines it), not case 1: with the proof's filter
+(M O, the default) agent 1 of case 1 peaks at |u| = 3.5e10 near t = 0.8 s, which LSODA without
+a Jacobian does not get through in minutes; case 2 peaks at |u| = 779 and takes about 3 s.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ G_CASE1 = (lambda x: -0.5 - 0.1 * math.sin(x[0] * x[1]),
            lambda x: -0.6 - 0.2 * math.cos(x[0] * x[1]),
            lambda x: 1 + 0.2 * math.cos(x[1] ** 2),
            lambda x: 1 + 0.1 * math.sin(x[0] ** 2))
+G_CASE2 = tuple((lambda g: (lambda x: -g(x)))(g) for g in G_CASE1)     # case 2: g'_i = -g_i
 PHI2 = (lambda x: x[1], lambda x: x[1], lambda x: x[0] * x[1], lambda x: x[0] * x[1])
 
 
@@ -48,7 +53,7 @@ def hand_loop(law: synth.DerivedLaw):
             u = float(u)
             peak["u"] = max(peak["u"], abs(u))
             x = S[i, 0:2]
-            dS[i] = [x[1] + THETA[i] * math.sin(x[0]), G_CASE1[i](x) * u + THETA[i] * PHI2[i](x),
+            dS[i] = [x[1] + THETA[i] * math.sin(x[0]), G_CASE2[i](x) * u + THETA[i] * PHI2[i](x),
                      S[i, 3], nu, float(thd[0]), float(chi_dot)]
         return dS.ravel()
 
@@ -62,7 +67,7 @@ def runs():
     spec = synth.load_spec(PAPER)
     law = synth.derive(spec)
     sol, peak_u = hand_loop(law)
-    res = simulate(spec, case="case1", horizon=HORIZON, rtol=1e-9, atol=1e-11, quiet=True, figures=False)
+    res = simulate(spec, case="case2", horizon=HORIZON, rtol=1e-9, atol=1e-11, quiet=True, figures=False)
     return sol, peak_u, res.cases[0]
 
 
