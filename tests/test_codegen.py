@@ -31,9 +31,12 @@ POINTS = 1000
 # float C against the double CasADi law at |zeta| <= 0.9, inputs rounded to float for both:
 # the scaled error |f - d| / max(|d|, 1) of u, nu, theta_hat_dot and chi_dot is held to the
 # bounds of tests/test_float_precision.py (twice its measured max); the other outputs to twice
-# their measured max here (ubar 1.3e-5, the diagnostics and e, alpha below 1e-6).
-FLOAT_SCALED_MAX = {**BOUND_SCALED_MAX, "ubar": 3e-5, "zbar": 2e-6, "zeta_filter": 2e-6,
-                    "e": 2e-6, "alpha": 2e-6, "zeta_track": 2e-6}
+# their measured max here (the diagnostics and e, alpha below 1e-6). The proof's filter M O
+# (the default) makes nu, and through it ubar, u and chi_dot, up to 5.3 / 0.19 = 27 times larger
+# at |zeta| = 0.9 than the printed O/M did: measured here u 9.5e-5, chi_dot 9.5e-5, ubar 3.3e-5
+# (printed form: ubar 1.3e-5, the others within BOUND_SCALED_MAX), so those are held to twice that.
+FLOAT_SCALED_MAX = {**BOUND_SCALED_MAX, "u": 2e-4, "chi_dot": 2e-4, "ubar": 7e-5, "zbar": 2e-6,
+                    "zeta_filter": 2e-6, "e": 2e-6, "alpha": 2e-6, "zeta_track": 2e-6}
 
 
 def _flat(v) -> np.ndarray:
