@@ -187,12 +187,14 @@ def test_a_long_sample_is_folded_not_unrolled(design, law):
 
 
 def test_sampled_summary_is_taken_at_every_sample_not_on_the_thinned_record(design, law, monkeypatch):
-    """Agent 4's |u| in case 1 peaks at sample 67 (Ts = 1 ms): the grid of 10 ms misses it."""
-    kw = dict(case="case1", quiet=True, law=law, horizon=1.0, sample_period=1e-3)
+    """Agent 4's |u| in case 1 peaks at sample 67 (Ts = 1 ms): the grid of 10 ms misses it.
+
+    Horizon 0.6 s: with the proof's filter, agent 1's sampled law overflows at t = 0.683 s."""
+    kw = dict(case="case1", quiet=True, law=law, horizon=0.6, sample_period=1e-3)
     full = simulate(design, dt_out=1e-3, **kw).cases[0]           # every sample stored
     monkeypatch.setattr(sampled, "THIN_ABOVE", 100)
     thin = simulate(design, dt_out=1e-2, **kw).cases[0]           # every 10th stored
-    assert len(thin.trajectory.t) == 101 and len(full.trajectory.t) == 1001
+    assert len(thin.trajectory.t) == 61 and len(full.trajectory.t) == 601
     stored_peak = float(np.max(np.abs(thin.trajectory["u"][:, 3])))
     assert stored_peak < 0.95 * full.summary[3].peak_u            # the thinned record misses it
     for a, b in zip(thin.summary, full.summary):

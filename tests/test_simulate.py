@@ -157,14 +157,17 @@ def test_sampled_data_c_step_matches_python_rk4(design, law):
 
 
 def test_sampled_data_too_slow_leaves_the_funnel(design, law):
-    # At Ts = 1 ms the held u of agent 4 in Case 1 is too coarse: its tracking funnel is left.
+    # At Ts = 1 ms the held u is too coarse for case 1. With the proof's filter agent 1's
+    # Nussbaum peak (|u| 3.5e10 near t = 0.8 s in continuous time) is where it breaks: its
+    # sampled law overflows at t = 0.683 s (with the printed filter agent 4 left its tracking
+    # funnel later instead). The run stops with a message naming the agent and the period.
     r = simulate(design, case="case1", quiet=True, law=law, horizon=6.0, sample_period=1e-3)
     c = r.cases[0]
     assert not r.ok and r.exit_status != 0
     f = c.failure
-    assert f is not None and f.kind == "funnel left" and f.agent == "agent4"
-    assert f.signal.startswith("zeta_track") and 1.0 < f.time < 6.0
-    assert "agent4" in f.message and "sample period 0.001" in f.message
+    assert f is not None and f.agent == "agent1" and "non-finite output" in f.signal
+    assert 0.1 < f.time < 6.0
+    assert "agent1" in f.message and "sample period 0.001" in f.message
     assert c.trajectory.t[-1] <= f.time + 1e-12
 
 
