@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -37,7 +38,11 @@ def test_every_example_spec_has_a_golden_folder():
 def test_golden_output_is_current(tmp_path, golden, update_golden):
     spec, order, precision = _source(golden)
     if update_golden:
-        generate(spec, order=order, out=golden, precision=precision, force=True)
+        # generated/ is the repository's own output: rewritten whole, so that a file a new
+        # synth version adds (and the old manifest does not list) is not refused as foreign.
+        fresh = generate(spec, order=order, out=tmp_path / "new" / golden.name, precision=precision)
+        shutil.rmtree(golden)
+        shutil.copytree(fresh.out_dir, golden)
     fresh = generate(spec, order=order, out=tmp_path / golden.name, precision=precision,
                      compile_check=False)
     problems = []

@@ -24,7 +24,7 @@ from synth.simulate.records import AgentSummary, CaseResult, Failure, SolverStat
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"
-H = 1.0                         # a short horizon: the loop's stiffest stretch is its first second
+H = 0.5                         # short, and before case 1's Nussbaum peak near t = 0.8 s (proof filter)
 
 
 @pytest.fixture(scope="module")

@@ -116,7 +116,12 @@ def test_case1_is_fast(design, law):
     r = simulate(design, case="case1", quiet=True, law=law)
     wall = time.perf_counter() - t0
     assert r.ok
-    assert wall < 6.0           # target < 2 s on the reference machine; slack for CI load
+    # The proof's filter (M O) makes case 1 stiffer than the printed one did: at the default
+    # tolerances Radau takes 1455 steps (printed form: 725), as many as case 2 takes (1439).
+    # The step count is the load-free measure; the wall time keeps slack for a loaded CI host
+    # (9 s measured at load average 11 on 2 cores, 4 s for the printed form then).
+    assert r.cases[0].stats.steps < 2000
+    assert wall < 15.0
 
 
 def _broken(g1: str, horizon: float, backend: str = "c"):
@@ -152,14 +157,17 @@ def test_sampled_data_c_step_matches_python_rk4(design, law):
 
 
 def test_sampled_data_too_slow_leaves_the_funnel(design, law):
-    # At Ts = 1 ms the held u of agent 4 in Case 1 is too coarse: its tracking funnel is left.
+    # At Ts = 1 ms the held u is too coarse for case 1. With the proof's filter agent 1's
+    # Nussbaum peak (|u| 3.5e10 near t = 0.8 s in continuous time) is where it breaks: its
+    # sampled law overflows at t = 0.683 s (with the printed filter agent 4 left its tracking
+    # funnel later instead). The run stops with a message naming the agent and the period.
     r = simulate(design, case="case1", quiet=True, law=law, horizon=6.0, sample_period=1e-3)
     c = r.cases[0]
     assert not r.ok and r.exit_status != 0
     f = c.failure
-    assert f is not None and f.kind == "funnel left" and f.agent == "agent4"
-    assert f.signal.startswith("zeta_track") and 1.0 < f.time < 6.0
-    assert "agent4" in f.message and "sample period 0.001" in f.message
+    assert f is not None and f.agent == "agent1" and "non-finite output" in f.signal
+    assert 0.1 < f.time < 6.0
+    assert "agent1" in f.message and "sample period 0.001" in f.message
     assert c.trajectory.t[-1] <= f.time + 1e-12
 
 

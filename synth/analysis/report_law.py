@@ -118,7 +118,8 @@ def _filter_section(design: Design, a: Agent, s, names: dict) -> str:
           O: f"O_{{{i}}}"}
     parts = ["### Filter", "",
              f"The filter is a chain of integrators, $\\hat y_{{{i}}}^{{({n})}} = \\nu_{{{i}}}$ (eq. 1). Its input "
-             "drives the neighbourhood error (eq. 3), combined as in eq. 4, into the funnel $\\pm\\rho(t)$ (eq. 7)"
+             "drives the neighbourhood error (eq. 3), combined as in eq. 4, into the funnel $\\pm\\rho(t)$ ("
+             f"{'eq. 7 as printed' if design.filter_law == 'printed' else 'the nu of eqs. 9 and 12'})"
              f"{'; the leader enters because this agent is pinned' if a.b else ''}:", ""]
     for m in range(n):
         parts.append(display(zname[zsym[m]], latex_terms(z[m], nm)))
@@ -126,7 +127,8 @@ def _filter_section(design: Design, a: Agent, s, names: dict) -> str:
     parts.append(display(nm[zb], latex_terms(zbar_disp, nm)))
     parts.append(display(nm[zf], [latex_of(zb / rh, nm)]))
     parts.append(display(nm[O], [latex_of(sp.log((1 + zf) / (1 - zf)), nm)]))
-    parts.append(display(rf"\nu_{{{i}}}", [latex_of(-(number(a.filter_c) / rh) * (1 - zf ** 2) * O, nm)]))
+    m_i = (1 - zf ** 2) if design.filter_law == "printed" else 1 / (1 - zf ** 2)
+    parts.append(display(rf"\nu_{{{i}}}", [latex_of(-(number(a.filter_c) / rh) * m_i * O, nm)]))
     return "\n".join(parts)
 
 

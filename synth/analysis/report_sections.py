@@ -31,10 +31,23 @@ $\\theta_i$ by $\\hat\\theta_i$, and handles the unknown sign and size of the co
 $g_i$ with the Nussbaum gain $N(\\chi_i)$. The equations follow Li, Wang and Huang, Table I,
 with the corrections listed in {CORRECTIONS_DOC}: the known part of $\\dot\\alpha_{{i,k-1}}$ uses
 $x_{{i,j+1}}$ and $\\hat y_i^{{(j)}}$, the coupling at step 2 is $\\mu_i e_{{i,1}}$, and the cross
-term enters $\\bar u_i$ with a minus sign. The filter input uses the paper's printed eq. (7),
-$\\nu_i = -(c_i/\\rho) O_i / M_i$; that page also explains why the proof of Theorem 1 needs
-$M_i O_i$ instead.
+term enters $\\bar u_i$ with a minus sign.
+
+{filter_law_text(design)}
 """
+
+
+def filter_law_text(design: Design) -> str:
+    """Which filter input the law uses, and whether Theorem 1 covers it."""
+    if design.filter_law == "printed":
+        return ("**Filter law: printed.** The filter input is eq. (7) as printed, "
+                "$\\nu_i = -(c_i/\\rho) O_i / M_i$ with $M_i = 1/(1-\\zeta_i^2)$ "
+                "(`filter_law: printed` in the spec). **Theorem 1 does not cover this choice**: this "
+                "$\\nu_i$ tends to 0 at the funnel's edge, so nothing keeps $\\zeta_i$ inside, and on some "
+                f"digraphs the filter leaves the funnel in finite time (see {CORRECTIONS_DOC}).")
+    return ("**Filter law: proof.** The filter input is the form that eqs. (9) and (12) use and "
+            "Theorem 1 covers, $\\nu_i = -(c_i/\\rho) M_i O_i$ with $M_i = 1/(1-\\zeta_i^2)$; eq. (7) "
+            f"prints $O_i / M_i$ instead, a misprint ({CORRECTIONS_DOC}).")
 
 
 def parameters_section(design: Design) -> str:

@@ -149,6 +149,7 @@ def _manifest(design: Design, model: ApiModel, files: Mapping[str, str]) -> dict
         "order": design.n,
         "precision": model.precision.name,
         "u_max": design.u_max,
+        "filter_law": design.filter_law,
         # only under `leader: input`, so that the manifests of expression leaders are unchanged
         **({"leader": "input"} if model.leader_input else {}),
         "agents": [{"index": a.index, "name": a.name, "d": a.d, "neighbors": list(a.neighbor_names),

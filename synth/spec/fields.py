@@ -10,7 +10,7 @@ from __future__ import annotations
 SECTIONS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     # section: (required keys, optional keys)
     "top": (frozenset({"name", "agents", "graph", "leader", "performance"}),
-            frozenset({"order", "nussbaum", "u_max", "simulation", "description"})),
+            frozenset({"order", "nussbaum", "u_max", "simulation", "description", "filter_law"})),
     "performance": (frozenset({"rho", "beta2", "iota", "lambda"}), frozenset()),
     "funnel": (frozenset({"p0", "pinf"}), frozenset()),
     "agent": (frozenset({"name", "d", "phi", "c", "gamma", "filter_c"}), frozenset()),

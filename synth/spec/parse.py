@@ -151,7 +151,22 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
                      agents=tuple(agents), neighbors=neighbors, b=b, y0=y0, rho=rho, beta2=beta2,
                      iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
                      simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
-                     order_line=top.lines.get("order"), y0_line=y0_line, leader_input=leader_input)
+                     order_line=top.lines.get("order"), y0_line=y0_line, leader_input=leader_input,
+                     filter_law=_filter_law(top, ctx))
+
+
+# The filter input nu_i. "proof": -(c_i/rho) M_i O_i, the form eqs. (9) and (12) use and the
+# only one that grows without bound at the funnel's edge (Theorem 1 needs it); "printed":
+# -(c_i/rho) O_i / M_i, eq. (7) literally, which tends to 0 at the edge (docs/paper-corrections.md).
+FILTER_LAWS = ("proof", "printed")
+
+
+def _filter_law(top: LineDict, ctx: Ctx) -> str:
+    filter_law = top.get("filter_law", "proof")
+    if not isinstance(filter_law, str) or filter_law not in FILTER_LAWS:
+        raise ctx.error("filter_law", f"expected 'proof' (the form Theorem 1 covers, the default) or 'printed' "
+                        f"(eq. (7) as printed), got {filter_law!r}", top.lines.get("filter_law"))
+    return filter_law
 
 
 # `leader: input`: the reference is an argument of the generated code, not a constant of it.

@@ -119,6 +119,9 @@ class Design:
     leader_input : bool
         True for ``leader: input``: the pinned agents' filter and step take y0, y0', ...,
         y0^(n) as an argument instead of computing them from ``y0``.
+    filter_law : str
+        ``"proof"`` (default): nu_i = -(c_i/rho) M_i O_i, the form eqs. (9) and (12) use and
+        Theorem 1 covers; ``"printed"``: nu_i = -(c_i/rho) O_i / M_i, eq. (7) as printed.
     """
     name: str
     source: str                 # spec file name (no directories), for file headers
@@ -136,6 +139,7 @@ class Design:
     u_max: float | None
     simulation: Simulation | None
     leader_input: bool = False
+    filter_law: str = "proof"   # FILTER_LAWS; a default so that hand-built Designs keep working
 
     @property
     def N(self) -> int:

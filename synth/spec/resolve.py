@@ -77,6 +77,8 @@ class PlantSpec:
         The YAML line of ``leader``, for messages.
     leader_input : bool
         True for ``leader: input`` (``y0`` is then the simulation's reference, or 0).
+    filter_law : str
+        ``"proof"`` or ``"printed"``: which form of the filter input nu_i (see Design).
     """
     path: str
     name: str
@@ -97,6 +99,7 @@ class PlantSpec:
     order_line: int | None = None
     y0_line: int | None = None
     leader_input: bool = False
+    filter_law: str = "proof"
 
     def at_order(self, order: int | None = None) -> Design:
         """Fix the order n and check everything that depends on it.
@@ -174,7 +177,8 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
     return Design(name=spec.name, source=Path(spec.path).name, digest=spec.digest, n=n, agents=agents_t,
                   y0=spec.y0.tree, y0_source=spec.y0.source, rho=spec.rho, beta2=spec.beta2, iota=spec.iota,
                   lam=spec.lam, nussbaum=spec.nussbaum.tree, nussbaum_source=spec.nussbaum.source,
-                  u_max=spec.u_max, simulation=sim, leader_input=spec.leader_input)
+                  u_max=spec.u_max, simulation=sim, leader_input=spec.leader_input,
+                  filter_law=spec.filter_law)
 
 
 def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: Ctx,

@@ -97,6 +97,8 @@ def spec_schema() -> dict[str, Any]:
                   "description": "system order n (leave out to pass --order N)"},
         "leader": {**_EXPR, "description": "the leader's output y0(t), or `input` (fed at run time)"},
         "nussbaum": {**_EXPR, "description": "Nussbaum function of chi"},
+        "filter_law": {"enum": ["proof", "printed"],
+                       "description": "the filter input: proof (M O, eqs. 9 and 12; default) or printed (eq. 7)"},
         "u_max": {"oneOf": [_POS, {"type": "null"}], "description": "optional actuator limit |u| <= u_max"},
         "performance": performance,
         "agents": {"type": "array", "items": agent, "minItems": 1, "maxItems": MAX_AGENTS},

@@ -79,6 +79,7 @@ class ApiModel:
     agents: tuple[AgentApi, ...]
     u_max: float | None
     leader_input: bool = False      # `leader: input`: network_eval takes y0[N+1] too
+    filter_law: str = "proof"       # Design.filter_law: stated in the header and the manifest
 
     @property
     def c_files(self) -> tuple[str, ...]:
@@ -110,6 +111,7 @@ class ApiModel:
             "max_file_len": max(len(f) for f in self.c_files),
             "d_max": self.d_max, "alpha_len": self.alpha_len, "y_nbr_max": self.y_nbr_max,
             "theta_hat_len": self.theta_hat_len, "u_max": self.u_max, "leader_input": self.leader_input,
+            "filter_law": self.filter_law,
             "u_max_literal": p.literal(self.u_max) if self.u_max is not None else "",
             "u_max_python": repr(self.u_max) if self.u_max is not None else "None",
             "finite_sum": finite_sum, "lit": p.literal,
@@ -153,7 +155,7 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
             control_kernel=kernels[a.control.name()], kernels=kernels, n=design.n))
     model = ApiModel(prefix=prefix, macro=prefix.upper(), source=design.source, n=design.n,
                      precision=prec, agents=tuple(agents), u_max=design.u_max,
-                     leader_input=any(a.y0_input for a in agents))
+                     leader_input=any(a.y0_input for a in agents), filter_law=design.filter_law)
     _check_names(model)
     return model
 
