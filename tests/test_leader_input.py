@@ -155,7 +155,8 @@ def test_sampled_simulation_same_trajectory(laws):
     from synth.simulate import simulate
     expr, inp = laws
     # 0.5 ms: at 2 ms agent3's law overflows near t = 0.96 s with either spec
-    kw = dict(case="case1", quiet=True, backend="c", horizon=2.0, sample_period=0.0005)
+    # case 2: with the proof's filter, case 1's sampled law overflows near its Nussbaum peak (t ~ 0.8 s)
+    kw = dict(case="case2", quiet=True, backend="c", horizon=2.0, sample_period=0.0005)
     r_e, r_i = simulate(expr.design, law=expr, **kw), simulate(inp.design, law=inp, **kw)
     assert r_e.cases[0].failure is None and r_i.cases[0].failure is None
     te, ti = r_e.cases[0].trajectory, r_i.cases[0].trajectory

@@ -141,7 +141,8 @@ def test_a_non_ok_status_is_reported_like_a_host_failure() -> None:
     fp, fh = r.pil.cases[0].failure, r.host.cases[0].failure
     assert fp is not None and fh is not None
     assert (fp.kind, fp.agent, fp.time) == (fh.kind, fh.agent, fh.time)
-    assert (fp.kind, fp.agent, fp.time) == ("funnel left", "agent4", pytest.approx(0.15))
+    # with the proof's filter agent1's law overflows first (printed form: agent4 left its funnel)
+    assert (fp.kind, fp.agent, fp.time) == ("backend", "agent1", pytest.approx(0.15))
     assert r.pil.exit_status != 0
     assert not _qemu_children()
 
