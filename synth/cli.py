@@ -6,6 +6,9 @@
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
                    [--quiet] [--sample-period Ts] [--max-steps N]
     synth bounds   --plant P [--order N]
+    synth campaign --plant P --config campaign.yaml [--out DIR] [--scheduler ADDRESS | --workers N]
+                   [--resume] [--quiet] [--samples N]
+    synth campaign report DIR
 
 Every :class:`synth.errors.SynthError` becomes a one-line message on stderr and exit code 2.
 """
@@ -23,7 +26,7 @@ from pathlib import Path
 from synth.errors import SynthError
 from synth.version import __version__
 
-COMMANDS = ("generate", "report", "eval", "simulate", "bounds")
+COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "campaign")
 
 
 def _plant_args(p: argparse.ArgumentParser) -> None:
@@ -32,6 +35,25 @@ def _plant_args(p: argparse.ArgumentParser) -> None:
                    help="system order n (default: the spec's own; required when the spec leaves it open)")
     p.add_argument("--allow-large", action="store_true",
                    help="derive even when the law is predicted past the size budget (see synth.law.budget)")
+
+
+def _campaign_args(sub) -> None:
+    c = sub.add_parser("campaign", help="Monte-Carlo robustness and design sweeps (locally or on Dask)")
+    c.add_argument("report", nargs="*", metavar="report DIR",
+                   help="re-draw summary.json and the figures of a campaign folder from its store")
+    c.add_argument("--plant", default=None, metavar="SPEC.yaml", help="plant spec file")
+    c.add_argument("--order", type=int, default=None, metavar="N", help="system order n (default: the spec's)")
+    c.add_argument("--config", type=Path, default=None, metavar="campaign.yaml", help="the study (see README)")
+    c.add_argument("--out", type=Path, default=None, help="campaign folder (default results/campaign_<name>)")
+    where = c.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on this Dask distributed scheduler (tcp://HOST:PORT)")
+    where.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="local worker processes (default: the number of cores)")
+    c.add_argument("--resume", action="store_true", help="continue the campaign stored in --out")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.add_argument("--samples", type=int, default=None, metavar="N", help="override the file's sample count")
+    c.add_argument("--allow-large", action="store_true", help=argparse.SUPPRESS)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -82,6 +104,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="cap on the solver's steps per case (default 50000); past it the run stops")
 
     b = sub.add_parser("bounds", help="print the guaranteed bounds of Proposition 1")
+    _campaign_args(sub)
     _plant_args(b)
     return top
 
@@ -135,8 +158,32 @@ def _bounds(args: argparse.Namespace) -> int:
     return 0
 
 
+def _campaign(args: argparse.Namespace) -> int:
+    from synth.campaign import load_config, run_campaign, write_report
+    if args.report:
+        if len(args.report) != 2 or args.report[0] != "report":
+            raise SynthError("use 'synth campaign --plant P --config C' or 'synth campaign report DIR'")
+        summary = write_report(Path(args.report[1]))
+    else:
+        if args.plant is None or args.config is None:
+            raise SynthError("synth campaign needs --plant SPEC.yaml and --config campaign.yaml")
+        cfg = load_config(args.config)
+        out = args.out if args.out is not None else Path("results") / f"campaign_{Path(args.config).stem}"
+        run = run_campaign(args.plant, cfg, out, workers=args.workers, scheduler=args.scheduler,
+                           resume=args.resume, quiet=args.quiet, samples=args.samples, order=args.order)
+        summary = write_report(run.out)
+        if run.lost:
+            print(f"synth: {run.lost} samples lost their worker; run again with --resume", file=sys.stderr)
+    lo, hi = summary["wilson95"]
+    rate = summary["hold_rate"]
+    print(f"{summary['held']}/{summary['samples']} samples held"
+          + (f" ({rate:.1%}, 95% Wilson interval {lo:.1%}..{hi:.1%})" if rate is not None else ""))
+    return 0
+
+
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
+    "campaign": _campaign,
 }
 
 

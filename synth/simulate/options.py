@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -124,6 +124,9 @@ class SimulationOptions:
     max_steps : int
         The implicit solver's step cap per case; past it the run stops with a "step limit"
         failure instead of running for hours.
+    measurement_noise : callable, optional
+        ``noise(t, x) -> x_measured`` (x is N x n): what the controllers read of the plants'
+        states at each sample; sampled mode only, where x is sampled (campaigns use it).
     """
     case: str = "all"
     out: Path | None = None
@@ -138,6 +141,7 @@ class SimulationOptions:
     figures: bool = True
     backend_options: Mapping[str, Any] = field(default_factory=dict)
     max_steps: int = MAX_STEPS
+    measurement_noise: Callable[[float, Any], Any] | None = None
 
     def __post_init__(self) -> None:
         check_tolerances(self.rtol, self.atol)
@@ -147,6 +151,9 @@ class SimulationOptions:
         check_backend(self.backend)
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise SpecError(f"max_steps must be a positive integer, not {self.max_steps!r}", field="--max-steps")
+        if self.measurement_noise is not None and self.sample_period is None:
+            raise SpecError("measurement noise is added where the controllers sample x: give a sample "
+                            "period too", field="measurement_noise")
         if self.horizon is not None:
             check_horizon(float(self.horizon), "horizon")
         if self.out is not None:

@@ -144,12 +144,13 @@ class _FullRate:
 
 def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
                       grid: np.ndarray, *, quiet: bool = True, desc: str = "",
-                      summarize_rows: Callable | None = None):
+                      summarize_rows: Callable | None = None, noise: Callable | None = None):
     """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`.
 
     When the stored record is thinned to the output grid, ``summarize_rows(t, y)`` (the
     per-agent summary of rows of states) is applied to every sample instead, and the
-    result's ``summary`` holds the statistics at the full rate."""
+    result's ``summary`` holds the statistics at the full rate. ``noise(t, x)`` (x: N x n), when
+    given, is what the controllers measure of x at each sample; the plants run on the true x."""
     check_sample_period(Ts)
     check_sampling(Ts, t_end)
     be = be if be is not None else CasadiBackend(law)
@@ -176,9 +177,10 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
             t = k * Ts
             snap = s.copy()
             u = np.zeros(L.N)
+            xm = snap[ix["x"]] if noise is None else np.asarray(noise(t, snap[ix["x"]]), dtype=float)
             if fast:
                 th = np.where(th_mask, snap[ix["theta_hat"]], 0.0)
-                st, u, yh, th, chi, zf, zt = be.step_network(t, Ts, snap[ix["x"]], snap[ix["yhat"]], th,
+                st, u, yh, th, chi, zf, zt = be.step_network(t, Ts, xm, snap[ix["yhat"]], th,
                                                              snap[ix["chi"]])
                 calls += L.N
                 if np.all(st == OK):
@@ -190,7 +192,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                     failure = _step_failure(names[i], int(st[i]), t, Ts, zf[i], zt[i])
                     break
             for i in range(0 if not fast else L.N, L.N):
-                x, yh, th, chi = snap[L.x(i)], snap[L.yhat(i)], snap[L.theta_hat(i)], snap[L.chi(i)]
+                x, yh, th, chi = xm[i], snap[L.yhat(i)], snap[L.theta_hat(i)], snap[L.chi(i)]
                 if has_step:
                     st, r = be.step(i, t, Ts, x, snap[nbr[i]], yh, th, chi)
                     zf, zt = r.control.zeta_filter, r.control.zeta_track

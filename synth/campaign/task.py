@@ -1,0 +1,145 @@
+"""What runs on a worker: one sample of one design, from picklable inputs only.
+
+A :class:`DesignPayload` carries the design point's spec text (not a path: a Dask worker may
+be another machine) and the sha256 of the package manifest the client rendered. The worker
+derives the law from that text once per process, renders the package again and refuses to
+run when its manifest differs (another synth, CasADi or template version on that machine would
+otherwise simulate other code than the client built). With the C backend it builds the package
+in its own cache (:func:`synth.emit.cache.cached_folder`: once per machine, the build is locked)
+and keeps the loaded library for every later sample of that design.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from synth.campaign.draws import Draw, sample_design
+from synth.campaign.store import RATIOS, SampleRow
+from synth.emit.package import MANIFEST, render
+from synth.errors import GenerationError, SynthError
+from synth.law.backstepping import DerivedLaw, derive
+from synth.simulate.adapters.c_runtime import CBackend
+from synth.simulate.options import SimulationOptions
+from synth.simulate.run import simulate
+from synth.spec.model import Design, loads_spec
+
+TRAJECTORY_ROWS = 400           # rows kept of each sample's trajectory, for the worst-sample figure
+
+
+@dataclass(frozen=True)
+class DesignPayload:
+    """One design point, as it travels to a worker."""
+    point: int
+    spec_text: str
+    spec_name: str
+    order: int
+    backend: str
+    manifest_sha256: str
+
+
+def manifest_digest(law: DerivedLaw) -> str:
+    """The sha256 of the rendered package's manifest (which holds every file's sha256)."""
+    return hashlib.sha256(render(law).files[MANIFEST].encode("utf-8")).hexdigest()
+
+
+_LOADED: dict[tuple[str, str], tuple[Design, DerivedLaw, Any]] = {}
+
+
+def load_design(payload: DesignPayload) -> tuple[Design, DerivedLaw, Any]:
+    """The design, its law and its backend on this worker (derived and built once per process)."""
+    key = (payload.manifest_sha256, payload.backend)
+    if key not in _LOADED:
+        design = loads_spec(payload.spec_text, payload.spec_name).at_order(payload.order)
+        law = derive(design)
+        got = manifest_digest(law)
+        if got != payload.manifest_sha256:
+            raise GenerationError(f"design point {payload.point}: this worker renders a package with manifest "
+                                  f"sha256 {got[:16]}, not the client's {payload.manifest_sha256[:16]}; "
+                                  "install the same synth, CasADi and templates on every worker")
+        backend = CBackend(law) if payload.backend == "c" else "casadi"
+        _LOADED[key] = (design, law, backend)
+    return _LOADED[key]
+
+
+def _noise(draw: Draw):
+    rng = np.random.default_rng(draw.noise_seed)
+    sigma = draw.noise_sigma
+    # Called once per sample period, in order: the signal is a function of the seed alone.
+    return lambda t, x: x + sigma * rng.standard_normal(np.shape(x))
+
+
+def _trajectory(case) -> bytes:
+    tr = case.trajectory
+    t = np.asarray(tr.t)
+    keep = np.unique(np.linspace(0, len(t) - 1, min(len(t), TRAJECTORY_ROWS)).round().astype(int))
+    with np.errstate(all="ignore"):
+        arrays = {"t": t[keep], "e": tr["e"][keep], "beta": tr["beta"][keep],
+                  "eps": tr["eps"][keep], "beta2": tr["beta2"][keep],
+                  "zbar": tr["zbar"][keep], "rho": tr["rho"][keep], "u": tr["u"][keep], "chi": tr["chi"][keep]}
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+def run_sample(payload: DesignPayload, draw: Draw, horizon: float, keep_trajectory: bool = True) -> SampleRow:
+    """Simulate one sample; any failure (a funnel left, an error) is the sample's outcome.
+
+    Parameters
+    ----------
+    payload : DesignPayload
+        The design point.
+    draw : Draw
+        The sample's parameters.
+    horizon : float
+        Simulated seconds.
+    keep_trajectory : bool
+        Store a thinned trajectory with the row (for the worst-sample figure).
+
+    Returns
+    -------
+    SampleRow
+        The row the store keeps.
+    """
+    wall = time.perf_counter()
+    design, law, backend = load_design(payload)
+    params = draw.as_dict()
+    nan = float("nan")
+    try:
+        ds = sample_design(design, draw)
+        opts = SimulationOptions(case=draw.case, quiet=True, backend=backend, horizon=horizon,
+                                 sample_period=draw.sample_period, figures=False,
+                                 measurement_noise=_noise(draw) if draw.noise_sigma > 0 else None)
+        res = simulate(ds, replace(law, design=ds), opts)
+    except (SynthError, ArithmeticError, ValueError) as exc:
+        return SampleRow(point=draw.point, j=draw.index, seed=draw.seed, params=params, held=False,
+                         failure_kind="error", failure_agent=None, failure_time=None, failure_signal=None,
+                         message=str(exc).splitlines()[0][:500], ratios=dict.fromkeys(RATIOS, nan),
+                         worst_agent=None, peak_u=nan, peak_chi=nan, wall_time=time.perf_counter() - wall)
+    case = res.cases[0]
+    ratios = {k: max(getattr(a, k) for a in case.summary) for k in RATIOS}
+    worst = max(case.summary, key=lambda a: max(getattr(a, k) for k in RATIOS))
+    f = case.failure
+    msg = f.message if f is not None else ("; ".join(res.messages())[:500] or None)
+    return SampleRow(
+        point=draw.point, j=draw.index, seed=draw.seed, params=params, held=case.ok,
+        failure_kind=f.kind if f is not None else (None if case.ok else "bound broken"),
+        failure_agent=f.agent if f is not None else (None if case.ok else worst.agent),
+        failure_time=f.time if f is not None else None,
+        failure_signal=f.signal if f is not None else None, message=msg,
+        ratios=ratios, worst_agent=worst.agent, peak_u=max(a.peak_u for a in case.summary),
+        peak_chi=max(a.peak_chi for a in case.summary), wall_time=time.perf_counter() - wall,
+        trajectory=_trajectory(case) if keep_trajectory else None)
+
+
+def empty_task(payload: DesignPayload, draw: Draw, horizon: float, keep_trajectory: bool = True) -> SampleRow:
+    """A task that does nothing: the scheduling overhead per task (benchmarks/campaign.py)."""
+    nan = float("nan")
+    return SampleRow(point=draw.point, j=draw.index, seed=draw.seed, params={}, held=True, failure_kind=None,
+                     failure_agent=None, failure_time=None, failure_signal=None, message=None,
+                     ratios=dict.fromkeys(RATIOS, nan), worst_agent=None, peak_u=nan, peak_chi=nan, wall_time=0.0)
