@@ -1,0 +1,318 @@
+"""Campaigns (issue 11): strict campaign.yaml, seeded draws, the store, local pool = Dask, kill and resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from synth.campaign import load_config, run_campaign, wilson, write_report
+from synth.campaign.config import parse_config
+from synth.campaign.draws import design_points, draw_sample, sample_design
+from synth.campaign.store import Store
+from synth.cli import main
+from synth.errors import OutputError, SpecError
+from synth.spec.model import initial_z, load_spec, zbar_from_z
+from synth.spec.yamlio import loads_yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "specs" / "paper.yaml"
+
+# Sampled mode (Ts = 2 ms) over 0.1 s with noise: a few tenths of a second per sample.
+FAST = """\
+samples: 3
+seed: 11
+horizon: 0.1
+backend: c
+draws:
+  theta: {dist: uniform, spread: 0.3}
+  g: {family: scale, low: 0.5, high: 1.5, both_signs: true}
+  initial: {fraction: 0.5}
+  noise: {sigma: 0.001}
+  sample_period: 0.002
+sweep:
+  parameters:
+    beta2.pinf: [0.03, 0.05]
+"""
+
+
+def _cfg(tmp_path: Path, text: str, name: str = "c.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def _outcomes(folder: Path) -> list[tuple]:
+    s = Store(folder)
+    try:
+        return [r.outcome() for r in s.rows()]
+    finally:
+        s.close()
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> tuple[Path, list[tuple]]:
+    """The fast campaign on one local worker, in this process."""
+    tmp = tmp_path_factory.mktemp("ref")
+    cfg = load_config(_cfg(tmp, FAST))
+    run = run_campaign(PAPER, cfg, tmp / "out", workers=1, quiet=True)
+    assert run.ran == run.total == 6
+    return tmp / "out", _outcomes(tmp / "out")
+
+
+# ----------------------------------------------------------------------------- config
+
+BAD = [
+    ("samples: 0\nseed: 1\nhorizon: 1\n", "samples", 1),
+    ("samples: 3\nseed: 1\n", "horizon", None),
+    ("samples: 3\nseed: 1.5\nhorizon: 1\n", "seed", 2),
+    ("samples: 3\nseed: 1\nhorizon: 1\nbogus: 2\n", "bogus", 4),
+    ("samples: 3\nseed: 1\nhorizon: 1\nbackend: fortran\n", "backend", 4),
+    ("samples: 3\nseed: 1\nhorizon: 1\ndraws: {theta: {dist: cauchy, spread: 1}}\n", "draws.theta.dist", 4),
+    ("samples: 3\nseed: 1\nhorizon: 1\ndraws: {g: {family: scale, low: 2, high: 1}}\n", "draws.g.high", 4),
+    ("samples: 3\nseed: 1\nhorizon: 1\ndraws: {g: {family: scale, low: -1}}\n", "draws.g.low", 4),
+    ("samples: 3\nseed: 1\nhorizon: 1\ndraws: {initial: {fraction: 1.5}}\n", "draws.initial.fraction", 4),
+    ("samples: 3\nseed: 1\nhorizon: 1\ndraws: {noise: {sigma: 0.1}}\n", "draws.noise", 4),
+    ("samples: 3\nseed: 1\nhorizon: 1\ndraws: {sample_period: -1}\n", "draws.sample_period", 4),
+    ("samples: 3\nseed: 1\nhorizon: 1\nsweep: {parameters: {iota: [1, 2]}}\n", "sweep.parameters.iota", 4),
+    ("samples: 3\nseed: 1\nhorizon: 1\nsweep:\n  parameters:\n    u_max: []\n", "sweep.parameters.u_max", 6),
+    ("samples: 3\nseed: 1\nhorizon: 1\nsweep:\n  parameters:\n    u_max: {low: 1, high: 2}\n",
+     "sweep.parameters.u_max", 6),
+    ("samples: 3\nseed: 1\nhorizon: 1\nsweep:\n  parameters:\n    nussbaum: [1, 2]\n",
+     "sweep.parameters.nussbaum", 6),
+    ("samples: 3\nseed: 1\nhorizon: 1\nsweep:\n  mode: grid\n  points: 3\n  parameters: {u_max: [1]}\n",
+     "sweep.points", 6),
+    ("samples: 3\nseed: 1\nhorizon: 1\nsweep: {parameters: {lambda: [2, 2]}}\n", "sweep.parameters.lambda", 4),
+    ("samples: 3\nseed: 1\nhorizon: 1\ncases: []\n", "cases", 4),
+    ("- 1\n- 2\n", "", None),
+]
+
+
+@pytest.mark.parametrize(("text", "field", "line"), BAD)
+def test_bad_config_names_field_and_line(text, field, line):
+    with pytest.raises(SpecError) as exc:
+        parse_config(loads_yaml(text.encode(), "c.yaml"), "c.yaml")
+    assert (exc.value.field or "") == field, str(exc.value)
+    if line is not None:
+        assert exc.value.line == line, str(exc.value)
+    assert "\n" not in str(exc.value)
+
+
+def test_invalid_sweep_point_is_refused_before_running(tmp_path):
+    # beta2.pinf above beta2.p0 = 2.4 is no funnel: the spec's own validation refuses it.
+    cfg = load_config(_cfg(tmp_path, "samples: 1\nseed: 1\nhorizon: 0.1\nsweep: {parameters: "
+                                     "{beta2.pinf: [0.03, 5]}}\n"))
+    with pytest.raises(SpecError, match="sweep point beta2.pinf = 5"):
+        run_campaign(PAPER, cfg, tmp_path / "out", workers=1, quiet=True)
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_bad_config_exits_2(tmp_path, capsys):
+    p = _cfg(tmp_path, "samples: 3\nseed: 1\nhorizon: 1\ndraws: {theta: {dist: uniform}}\n")
+    assert main(["campaign", "--plant", str(PAPER), "--config", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "c.yaml:4" in err and "draws.theta.spread" in err and err.count("\n") == 1
+
+
+def test_shipped_campaigns_validate():
+    for name in ("paper_robustness.yaml", "paper_ts_sweep.yaml"):
+        cfg = load_config(ROOT / "campaigns" / name)
+        assert cfg.samples >= 1
+    sweep = load_config(ROOT / "campaigns" / "paper_ts_sweep.yaml")
+    assert {k for k, _ in sweep.sweep.parameters} == {"sample_period", "beta2.pinf"}
+    assert len(design_points(sweep)) == 20
+
+
+# ----------------------------------------------------------------------------- draws
+
+def test_draws_are_seeded_and_inside_the_funnels(tmp_path):
+    cfg = load_config(_cfg(tmp_path, FAST))
+    d = load_spec(PAPER).at_order(2)
+    a = draw_sample(d, cfg, 0, 5, 0.002)
+    assert a == draw_sample(d, cfg, 0, 5, 0.002)
+    assert a != draw_sample(d, cfg, 0, 6, 0.002) and a != draw_sample(d, cfg, 1, 5, 0.002)
+    for j in range(30):
+        s = draw_sample(d, cfg, 0, j, None)
+        ds = sample_design(d, s)
+        z = initial_z(d.agents, list(s.yhat0), [0.0, 1.0], 2)      # y0 = sin t: y0(0) = 0, y0'(0) = 1
+        assert all(abs(zbar_from_z(zi, d.lam)) < 0.5 * d.rho.p0 for zi in z)
+        assert all(abs(x[0] - y[0]) < 0.5 * d.beta2.p0 for x, y in zip(s.x0, s.yhat0))
+        for th, th0 in zip(s.theta, d.simulation.agents):
+            assert abs(th[0] / th0.theta[0] - 1) <= 0.3
+        assert ds.simulation.cases[0].g_source == s.g
+
+
+def test_g_scale_keeps_the_sign_unless_both_signs(tmp_path):
+    d = load_spec(PAPER).at_order(2)
+    one = load_config(_cfg(tmp_path, "samples: 1\nseed: 1\nhorizon: 1\ndraws: {g: {family: scale, low: 0.5, "
+                                     "high: 2}}\n", "a.yaml"))
+    both = load_config(_cfg(tmp_path, "samples: 1\nseed: 1\nhorizon: 1\ndraws: {g: {family: scale, low: 0.5, "
+                                      "high: 2, both_signs: true}}\n", "b.yaml"))
+    signs_one = {float(draw_sample(d, one, 0, j, None).g[0].split("*")[0]) > 0 for j in range(20)}
+    signs_both = {float(draw_sample(d, both, 0, j, None).g[0].split("*")[0]) > 0 for j in range(20)}
+    assert signs_one == {True} and signs_both == {True, False}
+
+
+def test_wilson_interval():
+    lo, hi = wilson(8, 10)
+    assert abs(lo - 0.4902) < 1e-3 and abs(hi - 0.9433) < 1e-3
+    assert wilson(0, 0) == (0.0, 1.0)
+    lo, hi = wilson(200, 200)
+    assert hi == 1.0 and 0.98 < lo < 0.99
+
+
+# ----------------------------------------------------------------------------- runs
+
+def test_summary_and_figures(reference, tmp_path):
+    out, rows = reference
+    summary = write_report(out)
+    assert summary["samples"] == 6 and 0 <= summary["held"] <= 6
+    assert summary["hold_rate"] == summary["held"] / 6
+    lo, hi = summary["wilson95"]
+    assert lo <= summary["hold_rate"] <= hi
+    assert len(summary["per_design"]) == 2
+    assert json.loads((out / "summary.json").read_text())["samples"] == 6
+    for fig in ("worst_ratios.png", "worst_sample.png"):
+        assert (out / fig).stat().st_size > 1000
+    worst = summary["worst"]["eps_over_beta2"]
+    cmd = worst["replay"].split("  #")[0].split()
+    assert cmd[:3] == ["synth", "simulate", "--plant"]
+    # The replay spec is a valid spec with this sample's theta, g and initial conditions.
+    spec = load_spec(cmd[3]).at_order(2)
+    assert spec.simulation.cases[0].name == cmd[cmd.index("--case") + 1]
+    assert cmd[cmd.index("--sample-period") + 1] == "0.002"
+
+
+def test_same_table_with_two_local_workers(reference, tmp_path):
+    _out, rows = reference
+    cfg = load_config(_cfg(tmp_path, FAST))
+    run_campaign(PAPER, cfg, tmp_path / "two", workers=2, quiet=True)
+    assert _outcomes(tmp_path / "two") == rows
+
+
+def test_local_cluster_equals_local_pool(reference, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    _out, rows = reference
+    cfg = load_config(_cfg(tmp_path, FAST))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=40) as cluster:
+        run = run_campaign(PAPER, cfg, tmp_path / "dask", scheduler=cluster.scheduler_address, quiet=True)
+    assert run.ran == 6 and run.lost == 0
+    assert _outcomes(tmp_path / "dask") == rows
+
+
+def test_a_failing_sample_does_not_stop_the_campaign(tmp_path):
+    # At Ts = 0.1 s the firmware is far too slow for these funnels: those samples fail, the rest run.
+    cfg = load_config(_cfg(tmp_path, """\
+        samples: 2
+        seed: 3
+        horizon: 0.2
+        draws:
+          initial: {fraction: 0.9}
+        sweep:
+          parameters:
+            sample_period: [0.001, 0.1]
+        """))
+    run = run_campaign(PAPER, cfg, tmp_path / "out", workers=1, quiet=True)
+    assert run.ran == 4
+    s = Store(tmp_path / "out")
+    rows = list(s.rows())
+    s.close()
+    slow = [r for r in rows if r.point == 1]
+    assert slow and not any(r.held for r in slow)
+    assert all(r.failure_kind and r.failure_agent and r.failure_time is not None for r in slow)
+    summary = write_report(tmp_path / "out")
+    assert summary["per_design"][1]["held"] == 0 and summary["samples"] == 4
+
+
+def test_existing_campaign_needs_resume_and_the_same_study(reference, tmp_path):
+    out, rows = reference
+    cfg = load_config(_cfg(tmp_path, FAST))
+    with pytest.raises(OutputError, match="--resume"):
+        run_campaign(PAPER, cfg, out, workers=1, quiet=True)
+    run = run_campaign(PAPER, cfg, out, workers=1, quiet=True, resume=True)
+    assert run.ran == 0 and _outcomes(out) == rows              # nothing run or recorded twice
+    other = load_config(_cfg(tmp_path, FAST.replace("seed: 11", "seed: 12"), "other.yaml"))
+    with pytest.raises(OutputError, match="another config"):
+        run_campaign(PAPER, other, out, workers=1, quiet=True, resume=True)
+
+
+def test_noise_is_seeded(reference, tmp_path):
+    # The reference rows with noise differ from the same draws without it, and repeat exactly.
+    _out, rows = reference
+    quiet = load_config(_cfg(tmp_path, FAST.replace("  noise: {sigma: 0.001}\n", "")))
+    run_campaign(PAPER, quiet, tmp_path / "q", workers=1, quiet=True)
+    q = _outcomes(tmp_path / "q")
+    assert [r[9] for r in q] != [r[9] for r in rows]
+
+
+def test_kill_and_resume(reference, tmp_path):
+    """SIGKILL a running campaign, resume it: every sample once, the same table as one clean run."""
+    _out, rows = reference
+    cfg_path = _cfg(tmp_path, FAST)
+    out = tmp_path / "killed"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "synth.cli", "campaign", "--plant", str(PAPER), "--config", str(cfg_path),
+           "--out", str(out), "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        stored = 0
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (out / "campaign.sqlite").exists():
+                try:
+                    with sqlite3.connect(out / "campaign.sqlite") as db:
+                        stored = db.execute("SELECT COUNT(*) FROM samples").fetchone()[0]
+                except sqlite3.Error:
+                    stored = 0
+                if stored >= 2:
+                    break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the campaign ended before it could be killed"
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    s = Store(out)
+    partial = len(s.done())
+    s.close()
+    assert 2 <= partial < 6
+    run = run_campaign(PAPER, load_config(cfg_path), out, workers=1, quiet=True, resume=True)
+    assert run.ran == 6 - partial
+    assert _outcomes(out) == rows
+
+
+def test_cli_report_redraws_from_the_store(reference, tmp_path, capsys):
+    out, _rows = reference
+    (out / "worst_ratios.png").unlink(missing_ok=True)
+    assert main(["campaign", "report", str(out)]) == 0
+    assert (out / "worst_ratios.png").exists()
+    assert "samples held" in capsys.readouterr().out
+
+
+def test_hold_rate_map_for_a_2d_sweep(tmp_path):
+    cfg = load_config(_cfg(tmp_path, """\
+        samples: 1
+        seed: 5
+        horizon: 0.05
+        draws: {sample_period: 0.005}
+        sweep:
+          parameters:
+            sample_period: [0.001, 0.025]
+            beta2.pinf: [0.03, 0.1]
+        """))
+    run_campaign(PAPER, cfg, tmp_path / "out", workers=1, quiet=True)
+    write_report(tmp_path / "out")
+    assert (tmp_path / "out" / "hold_rate_map.png").stat().st_size > 1000
+    assert np.isfinite(json.loads((tmp_path / "out" / "summary.json").read_text())["hold_rate"])
