@@ -18,10 +18,9 @@ import numpy as np
 import yaml
 
 from synth.campaign.config import DESIGN_PARAMETERS, CampaignConfig
-from synth.errors import SpecError
 from synth.spec import expr as ex
 from synth.spec import probe
-from synth.spec.model import AgentSim, Case, Design, Simulation, initial_z, loads_spec, zbar_from_z
+from synth.spec.model import Case, Design, Simulation, initial_z, loads_spec, zbar_from_z
 
 MAX_REJECTIONS = 200
 
@@ -135,14 +134,14 @@ def draw_sample(design: Design, cfg: CampaignConfig, point: int, j: int, sample_
         src = case.g_source[i]
         g = d.g
         sign = -1.0 if g.both_signs and rng.random() < 0.5 else 1.0
-        a = float(rng.uniform(g.low, g.high))
+        scale = float(rng.uniform(g.low, g.high))
         if g.family == "scale":
-            gs.append(f"{sign * a!r}*({src})")
+            gs.append(f"{sign * scale!r}*({src})")
         elif g.family == "smooth":
             s0 = sign * _g_sign(design, case, i)
             w = float(rng.uniform(0.0, g.omega))
             ph = float(rng.uniform(0.0, 2 * math.pi))
-            gs.append(f"{s0 * a!r}*(1 + {g.amplitude!r}*sin({w!r}*t + {ph!r}))")
+            gs.append(f"{s0 * scale!r}*(1 + {g.amplitude!r}*sin({w!r}*t + {ph!r}))")
         else:
             gs.append(src)
     x0 = [tuple(a.x0) for a in sim.agents]
@@ -215,7 +214,4 @@ def replay_spec(design_data: dict, design: Design, draw: Draw, horizon: float) -
 
 def design_from_data(data: dict, name: str, order: int | None) -> Design:
     """Validate a (modified) spec: a point outside the paper's conditions is a SpecError."""
-    try:
-        return loads_spec(dump_spec(data), name).at_order(order)
-    except SpecError:
-        raise
+    return loads_spec(dump_spec(data), name).at_order(order)

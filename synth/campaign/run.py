@@ -22,8 +22,16 @@ from typing import Any
 from tqdm import tqdm
 
 from synth.campaign.config import CampaignConfig
-from synth.campaign.draws import Draw, apply_design, design_from_data, design_key, design_points, draw_sample, \
-    dump_spec, plain
+from synth.campaign.draws import (
+    Draw,
+    apply_design,
+    design_from_data,
+    design_key,
+    design_points,
+    draw_sample,
+    dump_spec,
+    plain,
+)
 from synth.campaign.store import SampleRow, Store
 from synth.campaign.task import DesignPayload, empty_task, manifest_digest, run_sample
 from synth.emit.cache import cached_folder
