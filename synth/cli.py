@@ -41,9 +41,11 @@ def _campaign_args(sub) -> None:
     c = sub.add_parser("campaign", help="Monte-Carlo robustness and design sweeps (locally or on Dask)")
     c.add_argument("report", nargs="*", metavar="report DIR",
                    help="re-draw summary.json and the figures of a campaign folder from its store")
-    c.add_argument("--plant", default=None, metavar="SPEC.yaml", help="plant spec file (required, no default, except for 'report')")
+    c.add_argument("--plant", default=None, metavar="SPEC.yaml",
+                   help="plant spec file (required, no default, except for 'report')")
     c.add_argument("--order", type=int, default=None, metavar="N", help="system order n (default: the spec's)")
-    c.add_argument("--config", type=Path, default=None, metavar="campaign.yaml", help="the study (required, no default, except for 'report'; see README)")
+    c.add_argument("--config", type=Path, default=None, metavar="campaign.yaml",
+                   help="the study (required, no default, except for 'report'; see README)")
     c.add_argument("--out", type=Path, default=None, help="campaign folder (default results/campaign_<name>)")
     where = c.add_mutually_exclusive_group()
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -52,7 +54,8 @@ def _campaign_args(sub) -> None:
                        help="local worker processes (default: the number of cores)")
     c.add_argument("--resume", action="store_true", help="continue the campaign stored in --out")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
-    c.add_argument("--samples", type=int, default=None, metavar="N", help="override the file's sample count (default: the file's samples)")
+    c.add_argument("--samples", type=int, default=None, metavar="N",
+                   help="override the file's sample count (default: the file's samples)")
     c.add_argument("--allow-large", action="store_true", help=argparse.SUPPRESS)
 
 
