@@ -1,7 +1,8 @@
 # Firmware at sample period Ts against the final tracking-funnel width beta2.pinf, on the
-# paper's example (specs/paper.yaml): the hold-rate map is the firmware-feasible region.
+# paper's example (specs/paper.yaml): the hold-rate map (hold_rate_map.png) is the region in
+# which firmware sampling at Ts keeps the funnels.
 #   synth campaign --plant specs/paper.yaml --config campaigns/paper_ts_sweep.yaml
-samples: 10
+samples: 8
 seed: 7
 horizon: 2.0
 backend: c
@@ -12,5 +13,5 @@ draws:
 sweep:
   mode: grid
   parameters:
-    sample_period: [0.002, 0.005, 0.01, 0.02, 0.05]
+    sample_period: [0.0005, 0.001, 0.002, 0.005]
     beta2.pinf: [0.01, 0.03, 0.1, 0.3]

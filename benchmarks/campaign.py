@@ -1,0 +1,94 @@
+"""Campaign throughput: samples per second locally (1 and 2 workers) and on a 2-worker LocalCluster,
+the scheduling overhead per task, and the scaling efficiency.
+
+    .venv/bin/python benchmarks/campaign.py [--samples 16] [--horizon 0.5]
+
+The study is campaigns/paper_robustness.yaml (the paper's example under random theta, g and
+initial conditions) with the given sample count and horizon. Each row runs the same samples
+(their table must be equal, which is checked); the time counts from the first task submitted to
+the last result, after the pool or cluster is up and every worker has loaded the design (a
+warm-up task per worker), so that it measures the campaign's steady state. The overhead is an
+empty task's round trip on the LocalCluster against a real sample's wall time.
+Targets (issue 11): overhead per task < 5% of a sample; 2 local workers >= 1.7x one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import multiprocessing
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from synth.campaign import load_config  # noqa: E402
+from synth.campaign.run import plan  # noqa: E402
+from synth.campaign.task import empty_task, load_design, run_sample  # noqa: E402
+
+
+def _warm(payload) -> int:
+    load_design(payload)
+    return os.getpid()
+
+
+def local(pl, horizon: float, workers: int) -> tuple[float, list]:
+    tasks = [(pl.payloads[d.point], d) for d in pl.draws]
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        list(pool.map(_warm, [pl.payloads[0]] * (4 * workers)))
+        t0 = time.perf_counter()
+        rows = [f.result() for f in cf.as_completed([pool.submit(run_sample, p, d, horizon) for p, d in tasks])]
+        return time.perf_counter() - t0, rows
+
+
+def cluster(pl, horizon: float, workers: int, empty: bool = False) -> tuple[float, list]:
+    from dask.distributed import Client, LocalCluster, as_completed
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=40) as lc, Client(lc) as client:
+        payload = client.scatter(pl.payloads[0], broadcast=True)
+        client.run(load_design, pl.payloads[0])
+        fn = empty_task if empty else run_sample
+        t0 = time.perf_counter()
+        futs = [client.submit(fn, payload, d, horizon, pure=False) for d in pl.draws]
+        rows = [f.result() for f in as_completed(futs)]
+        return time.perf_counter() - t0, rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--samples", type=int, default=16)
+    ap.add_argument("--horizon", type=float, default=0.5)
+    args = ap.parse_args()
+    cfg = replace(load_config(ROOT / "campaigns" / "paper_robustness.yaml"), horizon=args.horizon)
+    pl = plan(ROOT / "specs" / "paper.yaml", cfg, samples=args.samples)
+    print(f"paper example, {args.samples} samples of {args.horizon:g} s, C backend, {os.cpu_count()} cores "
+          f"(load average {os.getloadavg()[0]:.1f})\n")
+    runs = {}
+    runs["local, 1 worker"] = local(pl, args.horizon, 1)
+    runs["local, 2 workers"] = local(pl, args.horizon, 2)
+    runs["LocalCluster, 2 workers"] = cluster(pl, args.horizon, 2)
+    key = lambda r: (r.point, r.j)
+    ref = sorted((r.outcome() for r in runs["local, 1 worker"][1]))
+    print(f"{'run':<26} {'wall (s)':>9} {'samples/s':>10} {'speed-up':>9} {'efficiency':>11} {'same table':>11}")
+    base = args.samples / runs["local, 1 worker"][0]
+    for name, (wall, rows) in runs.items():
+        rate = args.samples / wall
+        w = 1 if "1 worker" in name else 2
+        same = sorted(r.outcome() for r in sorted(rows, key=key)) == ref
+        print(f"{name:<26} {wall:>9.2f} {rate:>10.3f} {rate / base:>8.2f}x {rate / base / w:>10.0%} {same!s:>11}")
+    sample_wall = sum(r.wall_time for r in runs["local, 1 worker"][1]) / args.samples
+    n_empty = 200
+    pl_empty = replace(pl, draws=tuple(pl.draws[i % len(pl.draws)] for i in range(n_empty)))
+    wall, _ = cluster(pl_empty, args.horizon, 2, empty=True)
+    per_task = wall / n_empty * 2          # two workers share the tasks: the cost of one task
+    print(f"\nscheduling overhead per task (LocalCluster, {n_empty} empty tasks): {per_task * 1e3:.2f} ms; "
+          f"a real sample: {sample_wall * 1e3:.0f} ms; overhead {per_task / sample_wall:.2%} (target < 5%)")
+
+
+if __name__ == "__main__":
+    main()
