@@ -73,7 +73,7 @@ def main() -> None:
     runs["local, 2 workers"] = local(pl, args.horizon, 2)
     runs["LocalCluster, 2 workers"] = cluster(pl, args.horizon, 2)
     key = lambda r: (r.point, r.j)
-    ref = sorted((r.outcome() for r in runs["local, 1 worker"][1]))
+    ref = sorted(r.outcome() for r in runs["local, 1 worker"][1])
     print(f"{'run':<26} {'wall (s)':>9} {'samples/s':>10} {'speed-up':>9} {'efficiency':>11} {'same table':>11}")
     base = args.samples / runs["local, 1 worker"][0]
     for name, (wall, rows) in runs.items():

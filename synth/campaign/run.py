@@ -35,7 +35,7 @@ from synth.campaign.draws import (
 from synth.campaign.store import SampleRow, Store
 from synth.campaign.task import DesignPayload, empty_task, manifest_digest, run_sample
 from synth.emit.cache import cached_folder
-from synth.errors import OutputError, SpecError
+from synth.errors import OutputError, SpecError, SynthError
 from synth.law.backstepping import derive
 from synth.spec.model import Design
 from synth.spec.yamlio import load_yaml
@@ -205,6 +205,8 @@ def _dask(tasks: list[tuple[DesignPayload, Draw]], horizon: float, scheduler: An
         for fut in as_completed(futs):
             try:
                 yield fut.result()
+            except SynthError:       # a worker that cannot build this design: stop and say why
+                raise
             except Exception:        # KilledWorker past the retries: no outcome to store
                 yield None
     finally:
