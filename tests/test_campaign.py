@@ -316,3 +316,18 @@ def test_hold_rate_map_for_a_2d_sweep(tmp_path):
     write_report(tmp_path / "out")
     assert (tmp_path / "out" / "hold_rate_map.png").stat().st_size > 1000
     assert np.isfinite(json.loads((tmp_path / "out" / "summary.json").read_text())["hold_rate"])
+
+
+def test_a_worker_refuses_a_design_it_renders_differently():
+    from synth.campaign.task import DesignPayload, load_design
+    from synth.errors import GenerationError
+    payload = DesignPayload(point=0, spec_text=PAPER.read_text(), spec_name="paper.yaml", order=2,
+                            backend="casadi", manifest_sha256="0" * 64)
+    with pytest.raises(GenerationError, match="manifest"):
+        load_design(payload)
+
+
+def test_workers_must_be_positive(tmp_path):
+    cfg = load_config(_cfg(tmp_path, FAST))
+    with pytest.raises(SpecError, match="--workers"):
+        run_campaign(PAPER, cfg, tmp_path / "o", workers=0, quiet=True)
