@@ -331,3 +331,25 @@ def test_workers_must_be_positive(tmp_path):
     cfg = load_config(_cfg(tmp_path, FAST))
     with pytest.raises(SpecError, match="--workers"):
         run_campaign(PAPER, cfg, tmp_path / "o", workers=0, quiet=True)
+
+
+def test_random_sweep_draws_points_in_range_and_from_lists(tmp_path):
+    cfg = load_config(_cfg(tmp_path, """\
+        samples: 1
+        seed: 9
+        horizon: 0.1
+        sweep:
+          mode: random
+          points: 6
+          parameters:
+            beta2.pinf: {low: 0.02, high: 0.2}
+            u_max: [50, 100]
+            nussbaum: ["exp(chi**2)*sin(pi*chi/2)", "chi**2*cos(chi)"]
+        """))
+    pts = design_points(cfg)
+    assert len(pts) == 6 and pts == design_points(cfg)
+    assert all(0.02 <= p["beta2.pinf"] <= 0.2 and p["u_max"] in (50, 100) for p in pts)
+    assert {p["nussbaum"] for p in pts} <= {"exp(chi**2)*sin(pi*chi/2)", "chi**2*cos(chi)"}
+    grid = load_config(_cfg(tmp_path, "samples: 1\nseed: 1\nhorizon: 1\nsweep: {parameters: {u_max: [50, 100], "
+                                      "lambda: [2, 3, 4]}}\n", "g.yaml"))
+    assert len(design_points(grid)) == 6

@@ -71,10 +71,18 @@ class Draws:
 
 
 @dataclass(frozen=True)
+class Range:
+    """A parameter of a random sweep drawn uniformly in [low, high]."""
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
 class Sweep:
     mode: str = "grid"
     points: int = 1
-    parameters: tuple[tuple[str, tuple[Any, ...] | tuple[float, float]], ...] = ()
+    # name -> a tuple of values (grid: every one; random: one drawn per point) or a Range
+    parameters: tuple[tuple[str, tuple[Any, ...] | Range], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -216,7 +224,7 @@ def _sweep(c: _Check, raw: Any, line: int | None) -> Sweep:
     pm = c.mapping(m["parameters"], "sweep.parameters", m.lines.get("parameters"))
     if not pm:
         raise c.error("sweep.parameters", "give at least one parameter to sweep", m.lines.get("parameters"))
-    params: list[tuple[str, Any]] = []
+    params: list[tuple[str, tuple[Any, ...] | Range]] = []
     total = 1
     for name, val in pm.items():
         fld = f"sweep.parameters.{name}"
@@ -247,7 +255,7 @@ def _sweep(c: _Check, raw: Any, line: int | None) -> Sweep:
             hi = _swept_number(c, name, r["high"], f"{fld}.high", r.lines.get("high"))
             if hi <= lo:
                 raise c.error(f"{fld}.high", f"must be above low = {lo:g}", r.lines.get("high"))
-            params.append((name, (lo, hi)))
+            params.append((name, Range(lo, hi)))
         else:
             raise c.error(fld, "give a list of values (or {low, high} with mode: random)", ln)
     if mode == "grid" and total > MAX_POINTS:

@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 import yaml
 
-from synth.campaign.config import DESIGN_PARAMETERS, CampaignConfig
+from synth.campaign.config import DESIGN_PARAMETERS, CampaignConfig, Range
 from synth.spec import expr as ex
 from synth.spec import probe
 from synth.spec.model import Case, Design, Simulation, initial_z, loads_spec, zbar_from_z
@@ -39,19 +39,18 @@ def design_points(cfg: CampaignConfig) -> list[dict[str, Any]]:
     sw = cfg.sweep
     if not sw.parameters:
         return [{}]
+    names = [k for k, _ in sw.parameters]
     if sw.mode == "grid":
-        names = [k for k, _ in sw.parameters]
-        return [dict(zip(names, combo)) for combo in itertools.product(*(v for _, v in sw.parameters))]
+        grids = [v for _, v in sw.parameters if not isinstance(v, Range)]
+        return [dict(zip(names, combo)) for combo in itertools.product(*grids)]
+    # The points of a random design come from their own stream of the master seed.
     rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 2**31 - 1]))
     points = []
     for _ in range(sw.points):
         pt: dict[str, Any] = {}
         for name, vals in sw.parameters:
-            if name == "nussbaum" or len(vals) != 2 or isinstance(vals[0], str):
-                pt[name] = vals[int(rng.integers(len(vals)))] if name == "nussbaum" else \
-                    float(rng.uniform(vals[0], vals[1]))
-            else:
-                pt[name] = float(rng.uniform(vals[0], vals[1]))
+            pt[name] = float(rng.uniform(vals.low, vals.high)) if isinstance(vals, Range) \
+                else vals[int(rng.integers(len(vals)))]
         points.append(pt)
     return points
 
