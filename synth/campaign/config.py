@@ -6,6 +6,7 @@ The format (campaigns/paper_robustness.yaml and campaigns/paper_ts_sweep.yaml ar
     seed: 1                 # the master seed: sample k's draws depend on (seed, k) only
     horizon: 2.0            # simulated seconds per sample
     backend: c              # c (the generated C, built once per design) or casadi
+    max_steps: 50000        # optional: solver steps per sample; past it the sample fails ("step limit")
     cases: [case1, case2]   # optional: the spec's cases whose g a sample starts from (default: all)
     draws:                  # optional; every entry is optional
       theta: {dist: uniform, spread: 0.3}    # theta (1 + U(-s, s)); normal: theta (1 + s N(0, 1))
@@ -36,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from synth.errors import SpecError
+from synth.simulate.options import MAX_STEPS
 from synth.spec.yamlio import LineDict, LineList, load_yaml
 
 DESIGN_PARAMETERS = ("c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum")
@@ -109,6 +111,8 @@ class CampaignConfig:
         The file's text, stored with the results so that a resume can check it.
     path : str
         The file's name, for messages.
+    max_steps : int
+        The implicit solver's step cap per sample (a stiff sample fails with "step limit").
     """
     samples: int
     seed: int
@@ -119,6 +123,7 @@ class CampaignConfig:
     sweep: Sweep = Sweep()
     source: str = field(default="", repr=False)
     path: str = "campaign.yaml"
+    max_steps: int = MAX_STEPS
 
 
 class _Check:
@@ -286,7 +291,7 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
     """
     c = _Check(path)
     m = c.mapping(data, "", None)
-    c.keys(m, "", {"samples", "seed", "horizon"}, {"backend", "cases", "draws", "sweep"})
+    c.keys(m, "", {"samples", "seed", "horizon"}, {"backend", "cases", "draws", "sweep", "max_steps"})
     ln = m.lines.get
     cases = None
     if "cases" in m:
@@ -306,7 +311,8 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
         seed=c.integer(m["seed"], "seed", ln("seed"), 0, 2**63 - 1),
         horizon=c.number(m["horizon"], "horizon", ln("horizon"), low=1e-6, high=MAX_HORIZON),
         backend=c.choice(m.get("backend", "c"), "backend", ln("backend"), ("c", "casadi")),
-        cases=cases, draws=draws, sweep=sweep, path=path)
+        cases=cases, draws=draws, sweep=sweep, path=path,
+        max_steps=c.integer(m.get("max_steps", MAX_STEPS), "max_steps", ln("max_steps"), 1, MAX_STEPS))
 
 
 def load_config(path: str | Path) -> CampaignConfig:

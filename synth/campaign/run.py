@@ -129,7 +129,7 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
             built[key] = (design, digest, dump_spec(ddata))
         design, digest, text = built[key]
         payloads.append(DesignPayload(point=p, spec_text=text, spec_name=name, order=design.n,
-                                      backend=cfg.backend, manifest_sha256=digest))
+                                      backend=cfg.backend, manifest_sha256=digest, max_steps=cfg.max_steps))
         texts.append(text)
         ts = point.get("sample_period", cfg.draws.sample_period)
         for j in range(n_samples):

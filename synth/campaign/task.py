@@ -41,6 +41,7 @@ class DesignPayload:
     order: int
     backend: str
     manifest_sha256: str
+    max_steps: int = 50_000
 
 
 def manifest_digest(law: DerivedLaw) -> str:
@@ -113,7 +114,7 @@ def run_sample(payload: DesignPayload, draw: Draw, horizon: float, keep_trajecto
     try:
         ds = sample_design(design, draw)
         opts = SimulationOptions(case=draw.case, quiet=True, backend=backend, horizon=horizon,
-                                 sample_period=draw.sample_period, figures=False,
+                                 sample_period=draw.sample_period, figures=False, max_steps=payload.max_steps,
                                  measurement_noise=_noise(draw) if draw.noise_sigma > 0 else None)
         res = simulate(ds, replace(law, design=ds), opts)
     except (SynthError, ArithmeticError, ValueError) as exc:
