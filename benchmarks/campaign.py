@@ -51,7 +51,7 @@ def cluster(pl, horizon: float, workers: int, empty: bool = False) -> tuple[floa
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                       silence_logs=40) as lc, Client(lc) as client:
         payload = client.scatter(pl.payloads[0], broadcast=True)
-        client.run(load_design, pl.payloads[0])
+        client.run(_warm, pl.payloads[0])     # returns a pid: the loaded design stays on the worker
         fn = empty_task if empty else run_sample
         t0 = time.perf_counter()
         futs = [client.submit(fn, payload, d, horizon, pure=False) for d in pl.draws]
