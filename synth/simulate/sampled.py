@@ -143,14 +143,15 @@ class _FullRate:
 
 
 def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: float, Ts: float,
-                snap: np.ndarray, s: np.ndarray):
-    """Every agent's law over one sample [t, t + Ts), from the states ``snap`` at t: writes
+                snap: np.ndarray, s: np.ndarray, xm: np.ndarray):
+    """Every agent's law over one sample [t, t + Ts), from the states ``snap`` at t and the
+    measured plant states ``xm`` (N x n; x itself, or x with measurement noise): writes
     the filter, estimate and chi states into ``s``; returns (u, law calls, failure or None)."""
     calls = 0
     u = np.zeros(L.N)
     if fast:
         th = np.where(th_mask, snap[ix["theta_hat"]], 0.0)
-        st, u, yh, th, chi, zf, zt = be.step_network(t, Ts, snap[ix["x"]], snap[ix["yhat"]], th,
+        st, u, yh, th, chi, zf, zt = be.step_network(t, Ts, xm, snap[ix["yhat"]], th,
                                                      snap[ix["chi"]])
         calls += L.N
         if np.all(st == OK):
@@ -161,7 +162,7 @@ def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: f
             i = int(np.flatnonzero(st != OK)[0])
             return u, calls, _step_failure(names[i], int(st[i]), t, Ts, zf[i], zt[i])
     for i in range(0 if not fast else L.N, L.N):
-        x, yh, th, chi = snap[L.x(i)], snap[L.yhat(i)], snap[L.theta_hat(i)], snap[L.chi(i)]
+        x, yh, th, chi = xm[i], snap[L.yhat(i)], snap[L.theta_hat(i)], snap[L.chi(i)]
         if has_step:
             st, r = be.step(i, t, Ts, x, snap[nbr[i]], yh, th, chi)
             zf, zt = r.control.zeta_filter, r.control.zeta_track
@@ -179,14 +180,16 @@ def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: f
     return u, calls, None
 
 
+# long: the sample loop with its bookkeeping (thinning, full-rate summary, progress); the law is _sample_law.
 def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
                       grid: np.ndarray, *, quiet: bool = True, desc: str = "",
-                      summarize_rows: Callable | None = None):
+                      summarize_rows: Callable | None = None, noise: Callable | None = None):
     """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`.
 
     When the stored record is thinned to the output grid, ``summarize_rows(t, y)`` (the
     per-agent summary of rows of states) is applied to every sample instead, and the
-    result's ``summary`` holds the statistics at the full rate."""
+    result's ``summary`` holds the statistics at the full rate. ``noise(t, x)`` (x: N x n), when
+    given, is what the controllers measure of x at each sample; the plants run on the true x."""
     check_sample_period(Ts)
     check_sampling(Ts, t_end)
     be = be if be is not None else CasadiBackend(law)
@@ -211,7 +214,8 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
         for k in range(K):
             t = k * Ts
             snap = s.copy()
-            u, n_calls, failure = _sample_law(be, L, ix, th_mask, nbr, names, fast, has_step, t, Ts, snap, s)
+            xm = snap[ix["x"]] if noise is None else np.asarray(noise(t, snap[ix["x"]]), dtype=float)
+            u, n_calls, failure = _sample_law(be, L, ix, th_mask, nbr, names, fast, has_step, t, Ts, snap, s, xm)
             calls += n_calls
             if failure is not None:
                 break
