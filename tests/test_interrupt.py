@@ -22,7 +22,7 @@ SCRIPT = Path(sys.executable).parent / "synth"
 def _trial(tmp_path: Path, delay: float) -> tuple[int, str, list[str]]:
     work = tmp_path / f"d{delay}"
     work.mkdir()
-    proc = subprocess.Popen([str(SCRIPT), "--plant", str(CHAIN), "--order", "3", "--out", "out"], cwd=work,
+    proc = subprocess.Popen([str(SCRIPT), "--plant", str(CHAIN), "--order", "6", "--out", "out"], cwd=work,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
@@ -34,7 +34,8 @@ def _trial(tmp_path: Path, delay: float) -> tuple[int, str, list[str]]:
 @pytest.mark.skipif(not SCRIPT.exists(), reason="the synth console script is not installed")
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 def test_sigint_at_several_delays_exits_130_with_one_line(tmp_path):
-    # 0.15 s falls in the imports of CasADi/NumPy, later delays in the derivation, the
+    # n = 6 takes about 2.2 s on an idle machine (0.6 s at n = 3 finished before the later
+    # signals). 0.15 s falls in the imports of CasADi/NumPy, later delays in the derivation, the
     # rendering and the compile; before the fix the early ones printed a traceback.
     outcomes = []
     for delay in (0.15, 0.3, 0.5, 0.8, 1.2):
