@@ -253,3 +253,27 @@ def locked_target(target: Path, is_own: OwnCheck, *, timeout: float | None = Non
     finally:
         os.close(fd)       # releases the lock
 
+
+
+@contextmanager
+def staged_write(target: Path, is_own: OwnCheck, check: Callable[[], None], kept_note: str) -> Iterator[Path]:
+    """Write a folder the one safe way: ``check()`` it, take its lock, ``check()`` again (no other
+    run can change it now), yield a staging folder for the caller to fill, then swap that folder
+    into place, or discard it if the body failed. ``kept_note`` (formatted with ``target`` and
+    ``kept``) is the error when foreign files appeared in the old folder while it ran."""
+    target = Path(target)
+    check()
+    with locked_target(target, is_own) as swap:
+        check()
+        tmp = swap.staging()
+        kept, swapped = None, False
+        try:
+            yield tmp
+            kept, swapped = swap.swap(tmp), True
+        except OSError as exc:
+            raise OutputError(f"cannot write {target}: {exc}") from None
+        finally:
+            if not swapped and tmp.exists():
+                swap.discard(tmp)
+    if kept is not None:
+        raise OutputError(kept_note.format(target=target, kept=kept))

@@ -30,7 +30,7 @@ from typing import Any
 
 import jinja2
 
-from synth.atomic import locked_target
+from synth.atomic import staged_write
 from synth.emit.backends import registered
 from synth.emit.backends.c.api import ApiModel, api_model
 from synth.emit.backends.c.config import PRECISIONS
@@ -296,29 +296,17 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
                   compile_check: bool = True) -> GenerationResult:
     """Write ``package`` into ``target`` atomically (see the module docstring)."""
     target = Path(target)
-    check_target(target, force)
-    with locked_target(target, is_own_package) as swap:
-        check_target(target, force)            # again, now that no other run can change it
-        tmp = swap.staging()
-        kept, swapped = None, False
-        try:
-            os.chmod(tmp, 0o777 & ~_umask())
-            # The manifest first: a staging folder left by a kill is then recognised as synth's.
-            for name in sorted(package.files, key=lambda n: n != MANIFEST):
-                with open(tmp / name, "w", encoding="utf-8", newline="\n") as fh:
-                    fh.write(package.files[name])
-            if compile_check:
-                for source in package.c_files:
-                    check_compiles(tmp, source)
-            kept, swapped = swap.swap(tmp), True
-        except OSError as exc:
-            raise OutputError(f"cannot write {target}: {exc}") from None
-        finally:
-            if not swapped and tmp.exists():
-                swap.discard(tmp)
-    if kept is not None:
-        raise OutputError(f"wrote {target}, but files that synth did not write appeared in the previous "
-                          f"folder while it ran; that folder is kept as {kept}")
+    with staged_write(target, is_own_package, lambda: check_target(target, force),
+                      "wrote {target}, but files that synth did not write appeared in the previous "
+                      "folder while it ran; that folder is kept as {kept}") as tmp:
+        os.chmod(tmp, 0o777 & ~_umask())
+        # The manifest first: a staging folder left by a kill is then recognised as synth's.
+        for name in sorted(package.files, key=lambda n: n != MANIFEST):
+            with open(tmp / name, "w", encoding="utf-8", newline="\n") as fh:
+                fh.write(package.files[name])
+        if compile_check:
+            for source in package.c_files:
+                check_compiles(tmp, source)
     return GenerationResult(out_dir=target, files=tuple(package.files), manifest=package.manifest)
 
 

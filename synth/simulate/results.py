@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from synth.atomic import locked_target
+from synth.atomic import staged_write
 from synth.errors import OutputError
 from synth.spec.paper import is_paper
 
@@ -147,36 +147,24 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
     ``extra`` is merged into summary.json (``synth pil`` adds its ``pil`` block), and
     ``extra_files(folder)`` writes more files into the staging folder before the swap."""
     out = Path(out)
-    check_out(out)
-    with locked_target(out, is_own_results) as swap:
-        check_out(out)                  # again, now that no other run can change it
-        tmp = swap.staging()
-        kept, swapped = None, False
-        try:
-            for c in result.cases:
-                _write_case(c, result.agents, tmp)
-                if figures:
-                    from synth.simulate.figures import controller_figure, filter_figure, states_figure
-                    paper = is_paper(result.design)
-                    filter_figure(c, result.agents, tmp / f"{c.case}_filter.png", paper)
-                    controller_figure(c, result.agents, tmp / f"{c.case}_controller.png", paper)
-                    states_figure(c, result.agents, tmp / f"{c.case}_states.png", c.trajectory["x"].shape[2],
-                                  paper)
-            if extra_files is not None:
-                extra_files(tmp)
-            with open(tmp / "summary.json", "w") as fh:
-                json.dump({**summary_dict(result), **(extra or {})}, fh, indent=2, allow_nan=False)
-                fh.write("\n")
-            os.chmod(tmp, 0o755)
-            kept, swapped = swap.swap(tmp), True
-        except OSError as exc:
-            raise OutputError(f"cannot write {out}: {exc}") from None
-        finally:
-            if not swapped and tmp.exists():
-                swap.discard(tmp)
-    if kept is not None:
-        raise OutputError(f"wrote {out}, but files that synth did not write appeared in the previous "
-                          f"results while it ran; they are kept in {kept}")
+    with staged_write(out, is_own_results, lambda: check_out(out),
+                      "wrote {target}, but files that synth did not write appeared in the previous "
+                      "results while it ran; they are kept in {kept}") as tmp:
+        for c in result.cases:
+            _write_case(c, result.agents, tmp)
+            if figures:
+                from synth.simulate.figures import controller_figure, filter_figure, states_figure
+                paper = is_paper(result.design)
+                filter_figure(c, result.agents, tmp / f"{c.case}_filter.png", paper)
+                controller_figure(c, result.agents, tmp / f"{c.case}_controller.png", paper)
+                states_figure(c, result.agents, tmp / f"{c.case}_states.png", c.trajectory["x"].shape[2],
+                              paper)
+        if extra_files is not None:
+            extra_files(tmp)
+        with open(tmp / "summary.json", "w") as fh:
+            json.dump({**summary_dict(result), **(extra or {})}, fh, indent=2, allow_nan=False)
+            fh.write("\n")
+        os.chmod(tmp, 0o755)
     return sorted(out.iterdir())
 
 
