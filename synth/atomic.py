@@ -262,7 +262,13 @@ def staged_write(target: Path, is_own: OwnCheck, check: Callable[[], None], kept
     into place, or discard it if the body failed. ``kept_note`` (formatted with ``target`` and
     ``kept``) is the error when foreign files appeared in the old folder while it ran."""
     target = Path(target)
-    check()
+    try:
+        check()
+    except OutputError:
+        # Unlocked, check() can catch another run mid-swap (files of one package, manifest of the
+        # next). Only a run that has a lock file can be doing that: then the locked check decides.
+        if not _lock_path(target).exists():
+            raise
     with locked_target(target, is_own) as swap:
         check()
         tmp = swap.staging()
