@@ -75,3 +75,45 @@ def test_second_sigint_during_clean_up_is_ignored(monkeypatch, capsys):
     monkeypatch.setitem(cli.HANDLERS, "bounds", command)
     assert cli.main(["bounds", "--plant", str(ROOT / "specs" / "paper.yaml")]) == 130
     assert done == [True] and capsys.readouterr().err == "synth: interrupted\n"
+
+
+def test_interrupt_raised_where_python_cannot_propagate_it_still_interrupts(monkeypatch, capsys):
+    # Seen under load: Ctrl-C landed in a weakref callback of the import machinery, was printed
+    # as "Exception ignored ... KeyboardInterrupt" and the command ran on to exit 0.
+    # A __del__ is such a place too.
+    done = []
+
+    class Dies:
+        def __del__(self):
+            raise KeyboardInterrupt
+
+    def command(args):
+        Dies()
+        time.sleep(1)                            # the re-delivered interrupt lands here
+        done.append(True)
+    monkeypatch.setitem(cli.HANDLERS, "bounds", command)
+    assert cli.main(["bounds", "--plant", str(ROOT / "specs" / "paper.yaml")]) == 130
+    assert done == []
+    err = capsys.readouterr().err
+    assert err == "synth: interrupted\n", err
+
+
+def test_interrupt_turned_into_another_error_by_a_c_extension_is_an_interrupt(monkeypatch, capsys):
+    # Seen under load: CasADi's DM conversion, interrupted, raised "SystemError: <method 'get' of
+    # 'dict' objects> returned a result with an exception set", caused by the KeyboardInterrupt.
+    def command(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("returned a result with an exception set") from exc
+    monkeypatch.setitem(cli.HANDLERS, "bounds", command)
+    assert cli.main(["bounds", "--plant", str(ROOT / "specs" / "paper.yaml")]) == 130
+    assert capsys.readouterr().err == "synth: interrupted\n"
+
+
+def test_an_error_without_an_interrupt_is_not_taken_for_one(monkeypatch):
+    def command(args):
+        raise SystemError("a real internal error")
+    monkeypatch.setitem(cli.HANDLERS, "bounds", command)
+    with pytest.raises(SystemError):
+        cli.main(["bounds", "--plant", str(ROOT / "specs" / "paper.yaml")])
