@@ -168,6 +168,23 @@ def test_sampled_simulation_same_trajectory(laws):
     assert 0 < dev < 1e-5, dev
 
 
+@pytest.mark.parametrize("precision", ["float", "double"])
+def test_step_network_feeds_y0_at_the_package_precision(laws, precision):
+    # The generated step reads y0 as real*: a float package must get float32 values (a
+    # float64 buffer there was read as pairs of floats, and agent3 saw garbage).
+    from synth.simulate.adapters.c_runtime import CBackend
+    expr, inp = laws
+    x = np.array([[2, .6], [1, .5], [0, -.5], [-.8, -.6]])
+    yh = np.array([[1, .6], [.6, .4], [.4, .5], [.2, .3]])
+    th, chi = np.array([[.1], [.2], [.3], [.4]]), np.array([.1, .2, .3, .4])
+    be, bi = CBackend(expr, precision=precision), CBackend(inp, precision=precision)
+    assert be.reference(0.3) is None and np.allclose(bi.reference(0.3), _ref(0.3), rtol=0, atol=1e-15)
+    re, ri = be.step_network(0.3, 2e-5, x, yh, th, chi), bi.step_network(0.3, 2e-5, x, yh, th, chi)
+    assert re[0].tolist() == ri[0].tolist() == [0, 0, 0, 0]
+    # sin(t) in the package's real against sin(t) in double, rounded: a few ulps at most
+    np.testing.assert_allclose(ri[1], re[1], rtol=1e-5 if precision == "float" else 1e-12)
+
+
 FIRMWARE = r"""
 #include <math.h>
 #include <stdio.h>

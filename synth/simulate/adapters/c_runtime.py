@@ -65,6 +65,22 @@ class CBackend:
         self._ref()
         return self._ref_y0.copy()
 
+    def reference(self, t: float) -> np.ndarray | None:
+        """The y0 vector (y0, y0', ..., y0^(n)) this backend feeds the pinned agents at t.
+
+        Parameters
+        ----------
+        t : float
+            The time.
+
+        Returns
+        -------
+        numpy.ndarray or None
+            ``n + 1`` values from ``simulation.reference`` (double), or None for an
+            expression leader.
+        """
+        return self._y0(None, t)
+
     # -- the per-agent protocol (synth.backends.casadi_law.LawBackend)
     def filter(self, i, t, yhat, y_nbr):
         st, f = self._agents[i].filter_status(t, yhat, y_nbr, self._y0(i, t))
@@ -93,7 +109,7 @@ class CBackend:
         self._snb_rows = [np.asarray(a.neighbors, dtype=int) for a in self._agents]
         p_real = ctypes.POINTER(m.real)
         self._sargs = []
-        self._sy0 = np.zeros(n + 1)
+        self._sy0 = np.zeros(n + 1, dtype=rdt)     # real* too (a float64 one read as garbage y0)
         y0p = self._sy0.ctypes.data_as(p_real)
         for i, a in enumerate(self._agents):
             self._sargs.append((
