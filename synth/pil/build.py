@@ -63,6 +63,7 @@ class PilImage:
     n_agents: int
     d_max: int
     precision: str
+    y0_len: int = 0          #: n + 1 with ``leader: input`` (y0 travels in every request), else 0
 
 
 def _environment() -> jinja2.Environment:
@@ -77,6 +78,11 @@ def _environment() -> jinja2.Environment:
     return jinja2.Environment(loader=jinja2.FunctionLoader(load), undefined=jinja2.StrictUndefined,
                               trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
                               autoescape=False)
+
+
+def _y0_len(law: DerivedLaw) -> int:
+    """n + 1 when the pinned agents take the reference as an input (``leader: input``), else 0."""
+    return law.n + 1 if law.design.leader_input else 0
 
 
 def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = None,
@@ -101,11 +107,12 @@ def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = No
     n, N = law.n, len(law.agents)
     d_max = max(a.d for a in law.agents)
     hexdigits = 8 if precision == "float" else 16
-    ctx = dict(name=name, n=n, n_agents=N, d_max=d_max, hexdigits=hexdigits,
+    y0_len = _y0_len(law)
+    ctx = dict(name=name, n=n, n_agents=N, d_max=d_max, hexdigits=hexdigits, y0_len=y0_len,
                uint="uint32_t" if precision == "float" else "uint64_t",
-               line_max=(3 + N * (2 * n + d_max + 6)) * (hexdigits + 2) + 64,
-               agents=[dict(c_name=f"{name}_{a.name}", index=i, neighbors=list(a.neighbors))
-                       for i, a in enumerate(law.agents)],
+               line_max=(3 + y0_len + N * (2 * n + d_max + 6)) * (hexdigits + 2) + 64,
+               agents=[dict(c_name=f"{name}_{a.name}", index=i, neighbors=list(a.neighbors),
+                            y0_input=bool(a.y0_input)) for i, a in enumerate(law.agents)],
                fault_at=fault_at, hang_at=hang_at)
     env = _environment()
     return {out: env.get_template(tpl).render(**ctx) for out, tpl in (
@@ -148,4 +155,4 @@ def build_image(law: DerivedLaw, precision: str, folder: Path, *, fault_at: int 
         first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:300])
         raise GenerationError(f"cross-compiling the PIL image failed: {first}")
     return PilImage(elf=elf, n=law.n, n_agents=len(law.agents), d_max=max(a.d for a in law.agents),
-                    precision=precision)
+                    precision=precision, y0_len=_y0_len(law))

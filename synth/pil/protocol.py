@@ -3,7 +3,9 @@
 Every real travels as its IEEE-754 bit pattern in hex (8 digits for float, 16 for double),
 so the host sends exactly the value the target computes with and reads back exactly what
 the target computed: the comparison with the host build measures the arithmetic, not the
-transport.
+transport. With ``leader: input`` each request also carries the reference (y0, y0', ...,
+y0^(n)) at t, right after dt, for the pinned agents; with an expression leader the line is
+as before.
 """
 
 from __future__ import annotations
@@ -18,14 +20,16 @@ def _dtypes(precision: str) -> tuple[type, type, int]:
 
 
 def encode_sample(precision: str, t: float, dt: float, x: np.ndarray, yhat: np.ndarray,
-                  theta_hat: np.ndarray, chi: np.ndarray) -> bytes:
-    """One request line: ``S t dt`` then per agent x, yhat, theta_hat (d_max), chi."""
+                  theta_hat: np.ndarray, chi: np.ndarray, y0: np.ndarray | None = None) -> bytes:
+    """One request line: ``S t dt``, then y0[0..n] if given (``leader: input``), then per
+    agent x, yhat, theta_hat (d_max), chi."""
     real, uint, digits = _dtypes(precision)
     N = x.shape[0]
     rows = np.concatenate([np.asarray(x, float).reshape(N, -1), np.asarray(yhat, float).reshape(N, -1),
                            np.asarray(theta_hat, float).reshape(N, -1), np.asarray(chi, float).reshape(N, 1)],
                           axis=1).ravel()
-    vals: np.ndarray = np.concatenate([[t, dt], rows]).astype(real).view(uint)
+    head = [t, dt] if y0 is None else [t, dt, *np.asarray(y0, float).ravel()]
+    vals: np.ndarray = np.concatenate([head, rows]).astype(real).view(uint)
     return ("S " + " ".join(f"{int(v):0{digits}x}" for v in vals) + "\n").encode("ascii")
 
 

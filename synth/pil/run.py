@@ -78,6 +78,7 @@ class PilTarget:
         try:
             line = self._readline(boot_timeout, "boot")
             expect = f"READY {image.n} {image.n_agents} {8 if image.precision == 'float' else 16}"
+            expect += f" {image.y0_len}" if image.y0_len else ""
             if line != expect:
                 raise PilTargetError(f"the PIL target answered {line[:60]!r} at boot, not {expect!r}")
         except BaseException:
@@ -146,11 +147,15 @@ class PilTarget:
         return text
 
     # -- one sample
-    def step(self, t: float, dt: float, x, yhat, theta_hat, chi) -> SampleReply:
-        """Send one sample's inputs for every agent; the target's reply."""
+    def step(self, t: float, dt: float, x, yhat, theta_hat, chi, y0=None) -> SampleReply:
+        """Send one sample's inputs for every agent (and, with ``leader: input``, the
+        reference y0[0..n] at t for the pinned agents); the target's reply."""
         what = f"sample {self.samples} (t = {t:.6g} s)"
+        if (0 if y0 is None else np.size(y0)) != self.image.y0_len:
+            raise ValueError(f"the PIL image takes {self.image.y0_len} reference values per sample, "
+                             f"not {0 if y0 is None else np.size(y0)}")
         req = encode_sample(self.image.precision, t, dt, np.asarray(x), np.asarray(yhat),
-                            np.asarray(theta_hat), np.asarray(chi))
+                            np.asarray(theta_hat), np.asarray(chi), y0)
         try:
             assert self.proc.stdin is not None
             self.proc.stdin.write(req)
@@ -239,7 +244,8 @@ class HostBackend(_LoggedBackend):
 
 class PilBackend(_LoggedBackend):
     """Every agent's ``step()`` on the PIL target; filter/control (for the recomputed
-    signals of the figures) from the host build of the same precision."""
+    signals of the figures) from the host build of the same precision. With ``leader:
+    input`` each sample also sends the reference the host build is fed at t."""
     name = "pil"
 
     def __init__(self, host: CBackend, target: PilTarget, on_target: np.ndarray | None = None) -> None:
@@ -248,7 +254,8 @@ class PilBackend(_LoggedBackend):
         self.on_target = on_target          # bool per agent; None: every agent on the target
 
     def step_network(self, t, dt, x, yhat, theta_hat, chi):
-        r = self.target.step(t, dt, x, yhat, theta_hat, chi)
+        # leader: input: the y0 the host build is fed at t (simulation.reference), same bits
+        r = self.target.step(t, dt, x, yhat, theta_hat, chi, self.host.reference(t))
         out = [r.status, r.u, r.yhat, r.theta_hat, r.chi, r.zeta_filter, r.zeta_track]
         if self.on_target is not None and not self.on_target.all():
             # The agents left on the host take the host build's step; the target still runs

@@ -182,9 +182,6 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
     """
     if law.design is not design:
         raise ValueError("run_pil(): the law was derived from another design")
-    if getattr(design, "leader_input", False) or getattr(getattr(design, "leader", None), "kind", None) == "input":
-        raise SpecError("synth pil supports an expression leader (leader: <expr of t>) only, not leader: input",
-                        path=design.source, field="leader")
     o = options
     for tool in (ARM_CC, QEMU):                     # before anything is built or run
         require_tool(tool)
