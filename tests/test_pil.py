@@ -35,6 +35,8 @@ from synth.pil.protocol import decode_reply, encode_sample
 from synth.pil.run import PilTargetError
 
 SPEC = Path(__file__).resolve().parent.parent / "specs" / "paper.yaml"
+#: specs/paper.yaml with ``leader: input`` and ``simulation.reference: sin(t)``: the same law
+INPUT_SPEC = Path(__file__).resolve().parent / "data" / "paper_input.yaml"
 TS = 2e-5
 U_REL_BOUND = 1e-5
 STATE_REL_BOUND = 1e-6
@@ -89,6 +91,26 @@ def test_protocol_carries_the_exact_bits() -> None:
         decode_reply("float", "R 0 1 2", 2, 2, 1)
 
 
+def test_the_reference_travels_after_dt_and_only_with_leader_input() -> None:
+    x, th, chi = np.array([[1.0, -2.0]]), np.array([[0.5]]), np.array([0.25])
+    plain = encode_sample("float", 0.5, 0.25, x, -x, th, chi)
+    # the expression-leader line as it always was: t dt x yhat theta_hat chi
+    assert plain == (b"S 3f000000 3e800000 3f800000 c0000000 bf800000 40000000 3f000000 3e800000\n")
+    y0 = np.array([np.sin(0.5), np.cos(0.5), -np.sin(0.5)])
+    with_y0 = encode_sample("float", 0.5, 0.25, x, -x, th, chi, y0).decode().split()
+    assert with_y0[:3] + with_y0[6:] == plain.decode().split()
+    assert [np.uint32(int(f, 16)).view(np.float32) for f in with_y0[3:6]] == [np.float32(v) for v in y0]
+    # the harness: the pinned agent (agent3) gets y0, the others keep their signature
+    from synth.law.backstepping import derive
+    from synth.pil.build import render_harness
+    from synth.spec.model import as_design
+    expr = render_harness(derive(as_design(SPEC, 2)), "float")["pil_main.c"]
+    main_c = render_harness(derive(as_design(INPUT_SPEC, 2)), "float")["pil_main.c"]
+    assert "y0" not in expr and '"READY 2 4 8\\n"' in expr
+    assert '"READY 2 4 8 3\\n"' in main_c and "paper_input_agent3_step(t, dt, y0, x[2], NULL," in main_c
+    assert main_c.count("y0, x[") == 1 and "steps[3](t, dt, x[3], y_nbr," in main_c
+
+
 # ----------------------------------------------------------------------------- the target
 
 @needs_tools
@@ -117,6 +139,32 @@ def test_pil_cli_matches_the_host_float_run(tmp_path: Path) -> None:
         # instructions; SysTick resolves 40.
         assert 1000 < cost["min"] <= cost["median"] <= cost["max"] < 100000
         assert cost["min"] % 40 == 0
+    assert not _qemu_children()
+
+
+@needs_tools
+def test_leader_input_matches_the_host_and_the_expression_leader() -> None:
+    # leader: input on the target: each sample carries y0 = (sin t, cos t, -sin t) from
+    # simulation.reference, as the host build is fed. Measured over these 1000 samples (float):
+    # u within 3.8e-7 of the host's peak |u| (the expression leader's figure), and the PIL run
+    # of specs/paper.yaml (sinf(t) on the target) within 1.2e-7 in u (1.2e-8 of the peak) and
+    # 2.8e-12 in x. A y0 lost or misplaced on the way is an error of order 1 in agent3's u.
+    ri = pil(INPUT_SPEC, TS, case="case1", horizon=0.02)
+    c = ri.block["pil"]["cases"]["case1"]
+    a = c["agreement"]
+    assert c["failure"] is None and a["samples_compared"] == 1000
+    for name, v in a["agents"].items():
+        assert v["u"]["rel"] <= U_REL_BOUND, (name, v["u"])
+        for sig, d in v.items():
+            if isinstance(d, dict) and sig != "u":
+                assert d["rel"] <= STATE_REL_BOUND, (name, sig, d)
+    assert 1000 < c["instructions_per_step"]["agent3"]["min"]
+    re_ = pil(SPEC, TS, case="case1", horizon=0.02)
+    ti, te = ri.pil.cases[0].trajectory, re_.pil.cases[0].trajectory
+    ui, ue = ti["u"][ti.on_grid], te["u"][te.on_grid]
+    assert ui.shape == ue.shape == (1001, 4)          # the grid: t = 0, Ts, ..., 0.02
+    assert np.max(np.abs(ui - ue)) <= 1e-6 * np.max(np.abs(ue)), np.max(np.abs(ui - ue))
+    assert np.max(np.abs(ti["x"][ti.on_grid] - te["x"][te.on_grid])) <= 1e-9
     assert not _qemu_children()
 
 
