@@ -44,6 +44,19 @@ sweep:
     beta2.pinf: [0.03, 0.05]
 """
 
+# Continuous mode (no sample period, no noise): Radau's Newton solves reach every bit of the
+# trajectory, so the BLAS thread count of the process that ran a sample shows in its row.
+CONTINUOUS = """\
+samples: 3
+seed: 11
+horizon: 0.1
+backend: c
+draws:
+  theta: {dist: uniform, spread: 0.3}
+  g: {family: scale, low: 0.5, high: 1.5, both_signs: true}
+  initial: {fraction: 0.5}
+"""
+
 
 def _cfg(tmp_path: Path, text: str, name: str = "c.yaml") -> Path:
     p = tmp_path / name
@@ -201,14 +214,42 @@ def test_same_table_with_two_local_workers(reference, tmp_path):
 
 
 def test_local_cluster_equals_local_pool(reference, tmp_path):
+    """Sampled and continuous mode: the same rows in this process, in a 2-worker pool and on Dask.
+
+    Dask's nanny starts its workers with one BLAS thread, a local pool's workers have one per core:
+    before the task set one thread itself, every continuous-mode row differed in its last bits.
+    """
     distributed = pytest.importorskip("dask.distributed")
     _out, rows = reference
+    cont = load_config(_cfg(tmp_path, CONTINUOUS, "cont.yaml"))
+    run_campaign(PAPER, cont, tmp_path / "cont1", workers=1, quiet=True)
+    run_campaign(PAPER, cont, tmp_path / "cont2", workers=2, quiet=True)
     cfg = load_config(_cfg(tmp_path, FAST))
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                                   silence_logs=40) as cluster:
         run = run_campaign(PAPER, cfg, tmp_path / "dask", scheduler=cluster.scheduler_address, quiet=True)
-    assert run.ran == 6 and run.lost == 0
+        crun = run_campaign(PAPER, cont, tmp_path / "cdask", scheduler=cluster.scheduler_address, quiet=True)
+    assert run.ran == 6 and run.lost == 0 and crun.ran == 3 and crun.lost == 0
     assert _outcomes(tmp_path / "dask") == rows
+    continuous = _outcomes(tmp_path / "cont1")
+    assert _outcomes(tmp_path / "cont2") == continuous
+    assert _outcomes(tmp_path / "cdask") == continuous
+
+
+def test_a_sample_is_the_same_at_any_blas_thread_count(tmp_path):
+    # The caller's BLAS thread count must not reach the row (it did: scipy's OpenBLAS factors
+    # Radau's matrices in another order with two threads).
+    from threadpoolctl import threadpool_limits
+
+    from synth.campaign.run import plan
+    from synth.campaign.task import run_sample
+    pl = plan(PAPER, load_config(_cfg(tmp_path, CONTINUOUS)), samples=1)
+    payload, draw = pl.payloads[0], pl.draws[0]
+    got = []
+    for n in (1, 2):
+        with threadpool_limits(limits=n):
+            got.append(run_sample(payload, draw, 0.1, keep_trajectory=False).outcome())
+    assert got[0] == got[1]
 
 
 def test_a_failing_sample_does_not_stop_the_campaign(tmp_path):
@@ -292,6 +333,58 @@ def test_kill_and_resume(reference, tmp_path):
     run = run_campaign(PAPER, load_config(cfg_path), out, workers=1, quiet=True, resume=True)
     assert run.ran == 6 - partial
     assert _outcomes(out) == rows
+
+
+def _children(pid: int) -> set[int]:
+    kids = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        kids |= {int(k) for k in (task / "children").read_text().split()}
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")          # a zombie no init has reaped yet is dead
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists() or not sys.platform.startswith("linux"),
+                    reason="the pool workers die with their parent through Linux's PR_SET_PDEATHSIG")
+def test_pool_workers_die_with_a_killed_campaign(tmp_path):
+    """SIGKILL only the campaign process (not its group): its pool workers must not run on."""
+    cfg_path = _cfg(tmp_path, FAST.replace("samples: 3", "samples: 20"))
+    out = tmp_path / "orphans"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "synth.cli", "campaign", "--plant", str(PAPER), "--config", str(cfg_path),
+           "--out", str(out), "--workers", "2", "--quiet"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    workers: set[int] = set()
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            # spawn: two workers and the resource tracker are children of the campaign process.
+            workers = {k for k in _children(proc.pid) if "resource_tracker" not in
+                       Path(f"/proc/{k}/cmdline").read_bytes().decode(errors="replace")}
+            if len(workers) >= 2 and (out / "campaign.sqlite").exists():
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None and len(workers) >= 2, "the campaign ended before its pool was up"
+        time.sleep(0.5)                     # the workers are in their samples
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.05)
+        assert not [w for w in workers if _alive(w)], "pool workers outlived the killed campaign"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for w in workers:
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
 
 
 def test_cli_report_redraws_from_the_store(reference, tmp_path, capsys):

@@ -14,6 +14,8 @@ import hashlib
 import json
 import multiprocessing
 import os
+import signal
+import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -163,6 +165,19 @@ def _open_store(out: Path, cfg: CampaignConfig, pl: Plan, spec_path: Path, resum
     return store
 
 
+def _die_with_parent(parent: int) -> None:
+    """Pool-worker initializer: on Linux the kernel kills this worker when its parent dies.
+
+    Without it a SIGKILLed campaign leaves its workers running their queued samples for nobody.
+    """
+    if sys.platform.startswith("linux"):
+        import ctypes
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent:          # the parent died before the request was made
+        os._exit(1)
+
+
 def _local(tasks: list[tuple[DesignPayload, Draw]], horizon: float, workers: int,
            fn: Callable) -> Iterator[SampleRow | None]:
     if workers <= 1:
@@ -171,7 +186,8 @@ def _local(tasks: list[tuple[DesignPayload, Draw]], horizon: float, workers: int
         return
     # spawn, not fork: CasADi and the ctypes library must not be shared with a forked child.
     ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_die_with_parent,
+                                initargs=(os.getpid(),)) as pool:
         futs = [pool.submit(fn, payload, draw, horizon) for payload, draw in tasks]
         try:
             for fut in cf.as_completed(futs):

@@ -7,6 +7,12 @@ run when its manifest differs (another synth, CasADi or template version on that
 otherwise simulate other code than the client built). With the C backend it builds the package
 in its own cache (:func:`synth.emit.cache.cached_folder`: once per machine, the build is locked)
 and keeps the loaded library for every later sample of that design.
+
+Every sample runs with BLAS and OpenMP at one thread (:func:`one_thread`): scipy's OpenBLAS
+factors Radau's Newton matrices in another order with two threads than with one, which moves
+the last bits of a continuous-mode trajectory (and, for a stiff sample, its outcome). Dask's
+nanny starts its workers at one thread, a local pool's would have as many as the machine has
+cores: with the limit set here, in the task, a sample's row is the same wherever it ran.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from synth.campaign.draws import Draw, sample_design
 from synth.campaign.store import RATIOS, SampleRow
@@ -68,6 +75,11 @@ def load_design(payload: DesignPayload) -> tuple[Design, DerivedLaw, Any]:
     return _LOADED[key]
 
 
+def one_thread() -> threadpool_limits:
+    """A context in which every loaded BLAS and OpenMP library runs one thread (then as before)."""
+    return threadpool_limits(limits=1)
+
+
 def _noise(draw: Draw):
     rng = np.random.default_rng(draw.noise_seed)
     sigma = draw.noise_sigma
@@ -116,7 +128,8 @@ def run_sample(payload: DesignPayload, draw: Draw, horizon: float, keep_trajecto
         opts = SimulationOptions(case=draw.case, quiet=True, backend=backend, horizon=horizon,
                                  sample_period=draw.sample_period, figures=False, max_steps=payload.max_steps,
                                  measurement_noise=_noise(draw) if draw.noise_sigma > 0 else None)
-        res = simulate(ds, replace(law, design=ds), opts)
+        with one_thread():
+            res = simulate(ds, replace(law, design=ds), opts)
     except (SynthError, ArithmeticError, ValueError) as exc:
         return SampleRow(point=draw.point, j=draw.index, seed=draw.seed, params=params, held=False,
                          failure_kind="error", failure_agent=None, failure_time=None, failure_signal=None,
