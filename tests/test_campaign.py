@@ -143,7 +143,7 @@ def test_shipped_campaigns_validate():
         assert cfg.samples >= 1
     sweep = load_config(ROOT / "campaigns" / "paper_ts_sweep.yaml")
     assert {k for k, _ in sweep.sweep.parameters} == {"sample_period", "beta2.pinf"}
-    assert len(design_points(sweep)) == 16
+    assert len(design_points(sweep)) == 20 and sweep.cases == ("case2",)
 
 
 # ----------------------------------------------------------------------------- draws
