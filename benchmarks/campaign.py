@@ -7,8 +7,11 @@ The study is campaigns/paper_robustness.yaml (the paper's example under random t
 initial conditions) with the given sample count and horizon. Each row runs the same samples
 (their table must be equal, which is checked); the time counts from the first task submitted to
 the last result, after the pool or cluster is up and every worker has loaded the design (a
-warm-up task per worker), so that it measures the campaign's steady state. The overhead is an
-empty task's round trip on the LocalCluster against a real sample's wall time.
+warm-up task per worker), so that it measures the campaign's steady state. "CPU/sample" is the
+CPU time a worker spent in one sample (its process time): when it stays put from 1 to 2 workers
+while the speed-up falls short, the workers did not get a core each (a shared, loaded machine),
+rather than doing more work per sample. The overhead is an empty task's round trip on the
+LocalCluster against a real sample's wall time.
 Targets (issue 11): overhead per task < 5% of a sample; 2 local workers >= 1.7x one.
 """
 
@@ -36,13 +39,19 @@ def _warm(payload) -> int:
     return os.getpid()
 
 
+def _timed(payload, draw, horizon: float):
+    cpu = time.process_time()
+    row = run_sample(payload, draw, horizon)
+    return row, time.process_time() - cpu
+
+
 def local(pl, horizon: float, workers: int) -> tuple[float, list]:
     tasks = [(pl.payloads[d.point], d) for d in pl.draws]
     ctx = multiprocessing.get_context("spawn")
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
         list(pool.map(_warm, [pl.payloads[0]] * (4 * workers)))
         t0 = time.perf_counter()
-        rows = [f.result() for f in cf.as_completed([pool.submit(run_sample, p, d, horizon) for p, d in tasks])]
+        rows = [f.result() for f in cf.as_completed([pool.submit(_timed, p, d, horizon) for p, d in tasks])]
         return time.perf_counter() - t0, rows
 
 
@@ -52,7 +61,7 @@ def cluster(pl, horizon: float, workers: int, empty: bool = False) -> tuple[floa
                       silence_logs=40) as lc, Client(lc) as client:
         payload = client.scatter(pl.payloads[0], broadcast=True)
         client.run(_warm, pl.payloads[0])     # returns a pid: the loaded design stays on the worker
-        fn = empty_task if empty else run_sample
+        fn = empty_task if empty else _timed
         t0 = time.perf_counter()
         futs = [client.submit(fn, payload, d, horizon, pure=False) for d in pl.draws]
         rows = [f.result() for f in as_completed(futs)]
@@ -72,16 +81,19 @@ def main() -> None:
     runs["local, 1 worker"] = local(pl, args.horizon, 1)
     runs["local, 2 workers"] = local(pl, args.horizon, 2)
     runs["LocalCluster, 2 workers"] = cluster(pl, args.horizon, 2)
-    key = lambda r: (r.point, r.j)
-    ref = sorted(r.outcome() for r in runs["local, 1 worker"][1])
-    print(f"{'run':<26} {'wall (s)':>9} {'samples/s':>10} {'speed-up':>9} {'efficiency':>11} {'same table':>11}")
+    ref = sorted(r.outcome() for r, _ in runs["local, 1 worker"][1])
+    print(f"{'run':<26} {'wall (s)':>9} {'samples/s':>10} {'speed-up':>9} {'efficiency':>11} "
+          f"{'CPU/sample (ms)':>16} {'same table':>11}")
     base = args.samples / runs["local, 1 worker"][0]
     for name, (wall, rows) in runs.items():
         rate = args.samples / wall
         w = 1 if "1 worker" in name else 2
-        same = sorted(r.outcome() for r in sorted(rows, key=key)) == ref
-        print(f"{name:<26} {wall:>9.2f} {rate:>10.3f} {rate / base:>8.2f}x {rate / base / w:>10.0%} {same!s:>11}")
-    sample_wall = sum(r.wall_time for r in runs["local, 1 worker"][1]) / args.samples
+        same = sorted(r.outcome() for r, _ in rows) == ref
+        cpu = sum(c for _, c in rows) / len(rows)
+        print(f"{name:<26} {wall:>9.2f} {rate:>10.3f} {rate / base:>8.2f}x {rate / base / w:>10.0%} "
+              f"{cpu * 1e3:>16.0f} {same!s:>11}")
+    print(f"(load average {os.getloadavg()[0]:.1f} after these runs)")
+    sample_wall = sum(r.wall_time for r, _ in runs["local, 1 worker"][1]) / args.samples
     n_empty = 200
     pl_empty = replace(pl, draws=tuple(pl.draws[i % len(pl.draws)] for i in range(n_empty)))
     wall, _ = cluster(pl_empty, args.horizon, 2, empty=True)
