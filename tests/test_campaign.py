@@ -336,10 +336,21 @@ def test_kill_and_resume(reference, tmp_path):
 
 
 def _children(pid: int) -> set[int]:
+    """The pool workers of ``pid`` (its children but multiprocessing's resource tracker)."""
     kids = set()
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        kids |= {int(k) for k in (task / "children").read_text().split()}
-    return kids
+    try:
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            kids |= {int(k) for k in (task / "children").read_text().split()}
+    except OSError:                         # it ended meanwhile
+        return set()
+    workers = set()
+    for k in kids:
+        try:
+            if b"resource_tracker" not in Path(f"/proc/{k}/cmdline").read_bytes():
+                workers.add(k)
+        except OSError:
+            pass
+    return workers
 
 
 def _alive(pid: int) -> bool:
@@ -365,9 +376,7 @@ def test_pool_workers_die_with_a_killed_campaign(tmp_path):
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
-            # spawn: two workers and the resource tracker are children of the campaign process.
-            workers = {k for k in _children(proc.pid) if "resource_tracker" not in
-                       Path(f"/proc/{k}/cmdline").read_bytes().decode(errors="replace")}
+            workers = _children(proc.pid)
             if len(workers) >= 2 and (out / "campaign.sqlite").exists():
                 break
             time.sleep(0.05)
