@@ -213,3 +213,30 @@ def initial_state(design: str | Path | PlantSpec | Design) -> np.ndarray:
     if d.simulation is None:
         raise SpecError("the spec has no 'simulation:' section", field="simulation")
     return np.concatenate([np.r_[s.x0, s.yhat0, s.theta_hat0, s.chi0] for s in d.simulation.agents])
+
+
+def state_at(result: Any, t: float) -> np.ndarray:
+    """The :func:`closed_loop` state at time ``t`` of a ``synth simulate`` run, to linearise about.
+
+    Parameters
+    ----------
+    result : synth.simulate.CaseResult
+        One case of :func:`synth.simulate.simulate` (``result.cases[k]``), run past ``t``.
+    t : float
+        The time (s); the state is interpolated linearly between the solver's steps, which the
+        trajectory keeps.
+
+    Returns
+    -------
+    numpy.ndarray
+        x, yhat, theta_hat and chi of every agent in turn: the state layout of :func:`closed_loop`.
+
+    """
+    tr = result.trajectory
+    if not tr.t[0] <= t <= tr.t[-1]:
+        raise SimulationError(f"t = {t:g} s is outside the run's [{tr.t[0]:g}, {tr.t[-1]:g}] s")
+    parts = []
+    for i in range(tr["x"].shape[1]):
+        for arr in (tr["x"][:, i, :], tr["yhat_d"][:, i, :], tr["thhat"][:, i, :], tr["chi"][:, i, None]):
+            parts += [np.interp(t, tr.t, arr[:, m]) for m in range(arr.shape[1])]
+    return np.array(parts)

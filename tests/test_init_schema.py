@@ -11,6 +11,7 @@ import yaml
 
 from synth import cli
 from synth.errors import OutputError, SpecError
+from synth.simulate import simulate
 from synth.spec.fields import SECTIONS
 from synth.spec.model import load_spec, loads_spec
 from synth.spec.schema import spec_schema
@@ -102,6 +103,22 @@ def test_cli_init_writes_a_spec_that_simulates(tmp_path: Path, monkeypatch, caps
     # a second init refuses to replace the file
     assert cli.main(["init", "mine"]) == 2
     assert "--force" in capsys.readouterr().err
+
+
+# Orders, agent counts and graphs a newcomer tries first: each starter simulates its whole horizon
+# and keeps every funnel (measured for n = 1..4, N = 2, 3, 5 and every topology: README).
+@pytest.mark.parametrize("order,agents,topology", [(3, 3, "chain"), (4, 3, "ring"), (1, 5, "star")])
+def test_starter_simulates_and_keeps_every_funnel(order: int, agents: int, topology: str) -> None:
+    text = starter_spec("starter", agents=agents, order=order, topology=topology)
+    design = loads_spec(text, "starter.yaml").at_order(None)
+    result = simulate(design, quiet=True)
+    (case,) = result.cases
+    assert case.failure is None, case.failure.message
+    assert case.trajectory.t[-1] == pytest.approx(design.simulation.horizon)
+    for a in case.summary:
+        worst = max(a.zbar_over_rho, a.delta_over_beta1, a.eps_over_beta2, a.e_over_beta)
+        assert worst < 1, (a.agent, worst)
+    assert result.exit_status == 0
 
 
 def test_init_refuses_bad_arguments(tmp_path: Path) -> None:

@@ -72,8 +72,12 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
         raise SpecError(f"unknown topology {topology!r}; use one of: {', '.join(TOPOLOGIES)}", field="--topology")
     n, N = order, agents
     names = [f"agent{i}" for i in range(1, N + 1)]
-    yhat0 = "[" + ", ".join(_num(v) for v in _leader_derivatives(n)) + "]"
-    x0 = lambda i: "[" + ", ".join(_num(v) for v in [0.1 * (1 + i % 3)] + [0.0] * (n - 1)) + "]"
+    # Agent i starts 0.1 (1 + i mod 3) off the leader in x1 and on its derivatives in x2..xn, and
+    # its filter starts on the agent: eps_i(0) = 0 and e_i(0) = 0, so the controller starts at
+    # rest and the filter (a linear chain) carries the initial mismatch. Starting the filter on
+    # the leader instead makes x2..xn jump at t = 0 and, from order 3 on, drives chi across a
+    # sign change of the Nussbaum gain with |u| in the 1e4 .. 1e14 (measured, issue 12).
+    start = lambda i: "[" + ", ".join(_num(v) for v in [0.1 * (1 + i % 3)] + _leader_derivatives(n)[1:]) + "]"
     phi_k = '\n      k: ["x[k]"]                 # phi_k = x_k for every other step' if n > 1 else ""
     lines = [
         f"# {name}: a starter spec written by `synth init` ({N} agents, order {n}, {topology}).",
@@ -91,10 +95,18 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
         "  # Funnels (p0 - pinf) exp(-iota t) + pinf. rho bounds the filter's consensus error zbar,",
         "  # beta2 bounds x1 - yhat1; both must hold at t = 0: rho.p0 > |zbar_i(0)| and",
         "  # beta2.p0 > |x1(0) - yhat1(0)| (synth names the agent and the bound when they do not).",
-        "  rho:   {p0: 2.0, pinf: 0.03}",
-        "  beta2: {p0: 2.4, pinf: 0.03}",
-        "  iota: 1                       # decay rate of both funnels",
-        "  lambda: 2                     # zbar's filter rate; must exceed iota",
+        "  # The law divides by beta2 once per order, so the final widths pinf set how stiff the",
+        "  # loop gets: 0.4 simulates every order 1..4 in seconds; the paper's 0.03 stalls the",
+        "  # solver from order 3 on. Narrow them once your loop runs.",
+        "  rho:   {p0: 2.0, pinf: 0.4}",
+        "  beta2: {p0: 2.4, pinf: 0.4}",
+        "  iota: 0.5                     # decay rate of both funnels",
+        "  lambda: 1                     # zbar's filter rate; must exceed iota",
+        "# Nussbaum gain N(chi), u = N(chi) ubar: it finds each agent's unknown control direction.",
+        "# The agents of one sign must carry chi across a zero of N, where its slope makes the loop",
+        "# stiff. This one has the zeros of the default exp(chi**2)*sin(pi*chi/2) but grows like",
+        "# chi**2: at order 4 on a 5-agent ring the default takes 4.6x the solver steps, 9x the |u|.",
+        "nussbaum: (1 + chi**2)*sin(pi*chi/2)",
         "# u_max: 100                    # optional actuator limit |u| <= u_max",
         "agents:",
     ]
@@ -118,9 +130,9 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
         "simulation:",
         "  horizon: 10                   # simulated seconds",
         "  agents:                       # true parameters and initial states",
-        f"    # x0 = x1(0)..x{n}(0); yhat0 = the filter's start, here y0 and its derivatives at t = 0",
+        f"    # x0 = x1(0)..x{n}(0); yhat0 = the filter's start, here the agent's own x0",
     ]
-    lines += [f"    {nm}: {{theta: [0.5], x0: {x0(i)}, yhat0: {yhat0}}}" for i, nm in enumerate(names)]
+    lines += [f"    {nm}: {{theta: [0.5], x0: {start(i)}, yhat0: {start(i)}}}" for i, nm in enumerate(names)]
     lines += [
         "  cases:                        # the control gain g_i(x) of each agent, per case",
         "    mixed:                      # control directions differ between agents",
