@@ -60,6 +60,26 @@ def _bounded(ax, t, Y, bound, names, label, blabel, zoom_from):
         ins.set_title(f"t $\\geq$ {zoom_from:g} s", fontsize=7, pad=2)
 
 
+def _decade_ticks(ax, lin, Y, most=3):
+    """Symlog ticks at 0 and +-10^k, at most ``most`` decades a sign (every m-th one), no minors.
+
+    matplotlib's default symlog locator labels every decade and its minor ticks crowd them;
+    u spans up to 20 decades of both signs.
+    """
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
+    finite = np.abs(Y[np.isfinite(Y)])
+    top = float(finite.max()) if finite.size else lin
+    lo = int(np.ceil(np.log10(lin)))
+    hi = max(lo, int(np.floor(np.log10(max(top, lin)))))
+    step = max(1, int(np.ceil((hi - lo + 1) / most)))
+    ks = list(range(hi, lo - 1, -step))[::-1]
+    ticks = [-(10.0 ** k) for k in ks[::-1]] + [0.0] + [10.0 ** k for k in ks]
+    ax.yaxis.set_major_locator(FixedLocator(ticks))
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.yaxis.set_major_formatter(FuncFormatter(
+        lambda v, _: "0" if v == 0 else f"{'-' if v < 0 else ''}$10^{{{round(np.log10(abs(v)))}}}$"))
+
+
 def _early(ax, t, Y, until, symlog=None, where=(0.6, 0.6, 0.37, 0.33)):
     """Inset on the first ``until`` seconds, where the Nussbaum gain does its search."""
     head = t <= until
@@ -70,6 +90,7 @@ def _early(ax, t, Y, until, symlog=None, where=(0.6, 0.6, 0.37, 0.33)):
         ins.plot(t[head], Y[head, i], lw=0.9, color=COLORS[i % len(COLORS)])
     if symlog:
         ins.set_yscale("symlog", linthresh=symlog)
+        _decade_ticks(ins, symlog, Y[head], most=2)
     ins.tick_params(labelsize=7)
     ins.set_title(f"t $\\leq$ {until:g} s", fontsize=7, pad=2)
 
@@ -134,6 +155,7 @@ def controller_figure(case, names, path: Path, paper: bool = False) -> None:
     u = np.abs(tr["u"][np.isfinite(tr["u"])])
     lin = max(1.0, float(np.percentile(u, 50)) if u.size else 1.0)
     ax.set_yscale("symlog", linthresh=lin)
+    _decade_ticks(ax, lin, tr["u"], most=4)
     _early(ax, t, tr["u"], 0.05 * t[-1], symlog=lin)
     ax.set_ylabel("$u_i$ (symlog)")
     _finish(fig, axes, t, _title("Controller response", case, paper, "Figs. 4-5"), path, names)
