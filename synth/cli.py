@@ -143,7 +143,8 @@ def _add_init(sub) -> None:
     i = sub.add_parser("init", help="write a commented starter spec NAME.yaml in the current folder")
     i.add_argument("name", metavar="NAME", help="plant name (a C identifier) and file stem")
     i.add_argument("--agents", type=int, default=3, metavar="N", help="number of agents (default: 3)")
-    i.add_argument("--order", type=int, default=2, metavar="n", help="system order n of every agent (default: 2)")
+    i.add_argument("--order", type=int, default=2, metavar="n",
+                   help="system order n of every agent, 1 .. 4 (default: 2)")
     i.add_argument("--topology", choices=("chain", "star", "ring"), default="chain",
                    help="communication graph; agent 1 hears the leader (default: chain)")
     i.add_argument("--force", action="store_true", help="replace an existing NAME.yaml")

@@ -15,7 +15,7 @@ from synth.simulate import simulate
 from synth.spec.fields import SECTIONS
 from synth.spec.model import load_spec, loads_spec
 from synth.spec.schema import spec_schema
-from synth.spec.starter import TOPOLOGIES, starter_spec, write_starter
+from synth.spec.starter import STARTER_MAX_ORDER, TOPOLOGIES, starter_spec, write_starter
 
 jsonschema = pytest.importorskip("jsonschema")
 
@@ -119,6 +119,16 @@ def test_starter_simulates_and_keeps_every_funnel(order: int, agents: int, topol
         worst = max(a.zbar_over_rho, a.delta_over_beta1, a.eps_over_beta2, a.e_over_beta)
         assert worst < 1, (a.agent, worst)
     assert result.exit_status == 0
+
+
+def test_init_refuses_orders_it_cannot_simulate(tmp_path: Path, monkeypatch, capsys) -> None:
+    # order 5 is a valid spec order, but its starter stalls the solver: init says so, writes nothing
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["init", "high", "--order", str(STARTER_MAX_ORDER + 1)]) == 2
+    err = capsys.readouterr().err
+    assert f"up to order {STARTER_MAX_ORDER}" in err and "--order" in err
+    assert list(tmp_path.iterdir()) == []
+    assert cli.main(["init", "high", "--order", str(STARTER_MAX_ORDER)]) == 0
 
 
 def test_init_refuses_bad_arguments(tmp_path: Path) -> None:

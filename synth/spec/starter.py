@@ -20,6 +20,11 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")
 
 TOPOLOGIES = ("chain", "star", "ring")
 
+# The highest order whose starter is measured to simulate and keep every funnel (N = 2, 3, 5, every
+# topology, README). At order 5 this starter stalls the solver (50000 steps by t = 3.5 s of 10 s,
+# |u| up to 5e8): past 4, write the spec from a lower-order starter and tune it.
+STARTER_MAX_ORDER = 4
+
 
 def _edges(agents: int, topology: str) -> list[tuple[int, int]]:
     """(from, to) pairs, 1-based; agent 1 hears the leader in every topology."""
@@ -51,7 +56,8 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
     agents : int
         Number of agents N, 1 .. MAX_AGENTS.
     order : int
-        System order n, 1 .. MAX_ORDER.
+        System order n, 1 .. STARTER_MAX_ORDER (the spec language goes to MAX_ORDER, but
+        higher-order starters do not simulate as written).
     topology : {"chain", "star", "ring"}
         Communication graph: agent 1 hears the leader; in a chain agent i hears agent i-1,
         in a star every agent hears agent 1, a ring is the chain with agent 1 hearing agent N.
@@ -68,6 +74,11 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
         raise SpecError(f"give between 1 and {MAX_AGENTS} agents, not {agents}", field="--agents")
     if not 1 <= order <= MAX_ORDER:
         raise SpecError(f"give an order between 1 and {MAX_ORDER}, not {order}", field="--order")
+    if order > STARTER_MAX_ORDER:
+        raise SpecError(f"synth init writes starters up to order {STARTER_MAX_ORDER}, the highest measured to "
+                        f"simulate as written (at order {order} its loop is too stiff to integrate); start "
+                        f"from `synth init NAME --order {STARTER_MAX_ORDER}`, raise `order:` and tune the "
+                        "gains and funnels (specs up to order " f"{MAX_ORDER} are valid)", field="--order")
     if topology not in TOPOLOGIES:
         raise SpecError(f"unknown topology {topology!r}; use one of: {', '.join(TOPOLOGIES)}", field="--topology")
     n, N = order, agents
@@ -96,8 +107,8 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
         "  # beta2 bounds x1 - yhat1; both must hold at t = 0: rho.p0 > |zbar_i(0)| and",
         "  # beta2.p0 > |x1(0) - yhat1(0)| (synth names the agent and the bound when they do not).",
         "  # The law divides by beta2 once per order, so the final widths pinf set how stiff the",
-        "  # loop gets: 0.4 simulates every order 1..4 in seconds; the paper's 0.03 stalls the",
-        "  # solver from order 3 on. Narrow them once your loop runs.",
+        "  # loop gets: with 0.4 orders 1..4 take a few thousand solver steps; the paper's 0.03 stalls",
+        "  # the solver from order 3 on. Narrow them once your loop runs.",
         "  rho:   {p0: 2.0, pinf: 0.4}",
         "  beta2: {p0: 2.4, pinf: 0.4}",
         "  iota: 0.5                     # decay rate of both funnels",
