@@ -116,7 +116,7 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
         "# Nussbaum gain N(chi), u = N(chi) ubar: it finds each agent's unknown control direction.",
         "# The agents of one sign must carry chi across a zero of N, where its slope makes the loop",
         "# stiff. This one has the zeros of the default exp(chi**2)*sin(pi*chi/2) but grows like",
-        "# chi**2: at order 4 on a 5-agent ring the default takes 4.6x the solver steps, 9x the |u|.",
+        "# chi**2: at order 4 on a 5-agent ring the default takes 4.6x the solver steps, 8.5x the peak |u|.",
         "nussbaum: (1 + chi**2)*sin(pi*chi/2)",
         "# u_max: 100                    # optional actuator limit |u| <= u_max",
         "agents:",
