@@ -68,6 +68,29 @@ def cluster(pl, horizon: float, workers: int, empty: bool = False) -> tuple[floa
         return time.perf_counter() - t0, rows
 
 
+def _burn(seconds: float) -> float:
+    t0 = time.process_time()
+    while time.process_time() - t0 < seconds:
+        pass
+    return time.process_time() - t0
+
+
+def machine_ceiling(seconds: float = 2.0) -> float:
+    """The speed-up of 2 processes over 1 on pure Python busy work (no I/O, no shared state):
+    what this machine's cores allow any 2-worker run. A virtual machine whose 2 CPUs share one
+    physical core shows about 1x here, and then no campaign can reach 1.7x on it."""
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=2, mp_context=ctx) as pool:
+        list(pool.map(_burn, [0.01, 0.01]))
+        t0 = time.perf_counter()
+        list(pool.map(_burn, [seconds]))
+        one = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        list(pool.map(_burn, [seconds, seconds]))
+        two = time.perf_counter() - t0
+    return 2 * one / two
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=int, default=16)
@@ -77,6 +100,9 @@ def main() -> None:
     pl = plan(ROOT / "specs" / "paper.yaml", cfg, samples=args.samples)
     print(f"paper example, {args.samples} samples of {args.horizon:g} s, C backend, {os.cpu_count()} cores "
           f"(load average {os.getloadavg()[0]:.1f})\n")
+    ceiling = machine_ceiling()
+    print(f"machine ceiling: 2 processes of busy work run {ceiling:.2f}x one (the most any 2-worker row "
+          "below can reach here)\n")
     runs = {}
     runs["local, 1 worker"] = local(pl, args.horizon, 1)
     runs["local, 2 workers"] = local(pl, args.horizon, 2)
