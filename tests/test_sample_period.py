@@ -120,6 +120,16 @@ def test_nothing_holds_down_to_the_minimum_period(design, fake):
     assert r.failing_period == pytest.approx(1e-4)
 
 
+def test_a_refusal_at_the_minimum_names_the_failing_case_s_stiffness(design, fake):
+    # nothing holds: the refusal says why (the failing case's fastest eigenvalue, RK4's step limit)
+    fake(lambda ts: False, lam=1.07e9)
+    r = period.find_sample_period(design, _Law(design), case="case1", horizon=2.0, backend=object())
+    assert r.sample_period is None and r.failing_period == pytest.approx(1e-6)
+    assert "case1's fastest closed-loop eigenvalue is 1.07e+09 1/s at t = 0.5 s (agent a1, x2)" in r.refusal
+    assert "explicit RK4 would need Ts <= 2.6e-09 s" in r.refusal
+    assert r.refusal.endswith("lower --min-period or widen the funnels")
+
+
 def test_holding_up_to_the_horizon_has_no_failing_period(design, fake):
     fake(lambda ts: True, lam=1.0)
     r = period.find_sample_period(design, _Law(design), horizon=2.0, backend=object())

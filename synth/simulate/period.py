@@ -1,23 +1,23 @@
 """The largest safe sample period: a bracketed, log-scale bisection on the sampled-data loop.
 
-A sample period Ts *holds* when every selected case, run through the generated C ``step()``
-at period Ts (:mod:`synth.simulate.sampled`), keeps every prescribed funnel (no failure and
-every ratio of :class:`synth.simulate.records.AgentSummary` below 1). The search
+A sample period Ts *holds* when every selected case, run through the generated C ``step()`` at period
+Ts (:mod:`synth.simulate.sampled`), keeps every prescribed funnel (no failure and every ratio of
+:class:`synth.simulate.records.AgentSummary` below 1). The search
 
-1. runs each case once in continuous time and takes the closed loop's exact Jacobian along
-   that trajectory: its largest |lambda| says where the stiffness is, and 1/|lambda| seeds
-   the bracket (a held u needs Ts |lambda| below about 1);
-2. brackets: multiplies or divides Ts by ``factor`` until one period holds and a larger one
-   fails (never below ``min_period``, never above the horizon);
+1. runs each case once in continuous time and takes the closed loop's exact Jacobian along that
+   trajectory: its largest |lambda| says where the stiffness is, and 1/|lambda| seeds the bracket
+   (a held u needs Ts |lambda| below about 1); a refusal at ``min_period`` quotes it;
+2. brackets: multiplies or divides Ts by ``factor`` until one period holds and a larger one fails
+   (never below ``min_period``, never above the horizon);
 3. bisects the bracket geometrically until failing/holding <= 1 + ``tolerance``;
-4. confirms: the answer is a period that was itself run and held in every case, and
-   ``confirm`` periods below it (answer / 2**(j/2), j = 1..confirm: a held probe within 10 %
-   of one counts) must hold too. Holding is not guaranteed to be monotone in Ts, so a period below the
-   answer that fails makes the search refuse rather than report a number it cannot back.
+4. confirms: the answer is a period that was itself run and held in every case, and ``confirm``
+   periods below it (answer / 2**(j/2), j = 1..confirm: a held probe within 10 % of one counts) must
+   hold too. Holding is not guaranteed to be monotone in Ts, so a period below the answer that fails
+   makes the search refuse rather than report a number it cannot back.
 
 Its run time is bounded by ``max_simulations`` (one simulation = one case at one Ts) and by
-``min_period`` (a smaller Ts is a longer run). The law is derived once by the caller and the
-C package is built once and reused by every simulation.
+``min_period`` (a smaller Ts is a longer run). The law is derived once by the caller and the C
+package is built once and reused by every simulation.
 """
 
 from __future__ import annotations
@@ -116,8 +116,7 @@ class SamplePeriodResult:
                                            "time": num(f.time), "message": f.message}
         return {
             "design": self.design, "spec_digest": self.spec_digest, "cases": list(self.cases),
-            "precision": self.precision,
-            "horizon": self.horizon, "sample_period": num(self.sample_period),
+            "precision": self.precision, "horizon": self.horizon, "sample_period": num(self.sample_period),
             "worst_ratio": num(self.worst_ratio), "failing_period": num(self.failing_period),
             "first_failure": fail(self.first_failure), "confirmed": [float(c) for c in self.confirmed],
             "stiffness": [{"case": s.case, "max_abs_eigenvalue": num(s.max_abs_eigenvalue), "time": s.time,
@@ -125,8 +124,7 @@ class SamplePeriodResult:
                           for s in self.stiffness],
             "probes": [{"sample_period": p.sample_period, "holds": p.holds, "worst_ratio": num(p.worst_ratio),
                         "first_failure": fail(p.failure)} for p in self.probes],
-            "simulations": self.simulations, "wall_time": round(self.wall_time, 3),
-            "refusal": self.refusal,
+            "simulations": self.simulations, "wall_time": round(self.wall_time, 3), "refusal": self.refusal,
         }
 
 
@@ -208,6 +206,13 @@ def case_stiffness(law: DerivedLaw, case: str, horizon: float, *, max_points: in
                      rk4_limit=RK4_REAL_LIMIT / lam if lam > 0 else math.inf)
 
 
+def _hint(stiff: tuple[Stiffness, ...], case: str | None) -> str:
+    """Why short periods may still fail: the failing case's fastest eigenvalue and RK4's limit."""
+    return "".join(f"; {s.case}'s fastest closed-loop eigenvalue is {s.max_abs_eigenvalue:.3g} 1/s at t = "
+                   f"{s.time:.4g} s (agent {s.agent}, {s.state}): explicit RK4 would need Ts <= {s.rk4_limit:.2g} s"
+                   for s in stiff if s.case == case)
+
+
 # long: bracket, bisect and confirm share one probe log, budget and progress bar; a split is a follow-up.
 def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", precision: str = "double",
                        horizon: float | None = None, start: float | None = None,
@@ -268,8 +273,7 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
     cases = base.cases_of(design)
     T = base.horizon_of(design)
     lo_cap = max(1e-6, T / MAX_SAMPLES) if min_period is None else float(min_period)
-    checks: tuple[tuple[str, float | None], ...] = (("--min-period", lo_cap), ("--start", start))
-    for name, val in checks:
+    for name, val in (("--min-period", lo_cap), ("--start", start)):
         if val is not None and not (math.isfinite(val) and 0 < val <= T):
             raise SpecError(f"the period must be a positive number of seconds up to the horizon "
                             f"{T:g} s, not {val!r}", field=name)
@@ -283,9 +287,8 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
     def result(ts: float | None, worst: float | None, fail_ts: float | None, ff: FirstFailure | None,
                confirmed: tuple[float, ...], refusal: str | None) -> SamplePeriodResult:
         return SamplePeriodResult(design=design.name, spec_digest=design.digest, cases=tuple(cases),
-                                  precision=precision, horizon=T,
-                                  sample_period=ts, worst_ratio=worst, failing_period=fail_ts,
-                                  first_failure=ff, confirmed=confirmed, stiffness=stiff,
+                                  precision=precision, horizon=T, sample_period=ts, worst_ratio=worst,
+                                  failing_period=fail_ts, first_failure=ff, confirmed=confirmed, stiffness=stiff,
                                   probes=tuple(probes), simulations=count[0],
                                   wall_time=time.perf_counter() - wall, refusal=refusal)
 
@@ -305,18 +308,14 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                 bar.update(1)
                 worst = max(worst, _worst(r))
                 if not r.ok:
-                    order.remove(c)
-                    order.insert(0, c)
-                    p = Probe(ts, False, worst, _first_failure(r), n, time.perf_counter() - t0)
-                    probes.append(p)
-                    return p
-            p = Probe(ts, True, worst, None, n, time.perf_counter() - t0)
-            probes.append(p)
-            return p
+                    order.sort(key=lambda k: k != c)          # stable: c first, the rest as they were
+                    probes.append(Probe(ts, False, worst, _first_failure(r), n, time.perf_counter() - t0))
+                    return probes[-1]
+            probes.append(Probe(ts, True, worst, None, n, time.perf_counter() - t0))
+            return probes[-1]
 
         lam = max(s.max_abs_eigenvalue for s in stiff)
-        ts = start if start is not None else (1.0 / lam if lam > 0 else T / 10)
-        ts = min(max(ts, lo_cap), T)
+        ts = min(max(start if start is not None else (1.0 / lam if lam > 0 else T / 10), lo_cap), T)
         good: Probe | None = None
         bad: Probe | None = None
         budget = f"the simulation budget (--max-simulations {max_simulations}) ran out"
@@ -338,7 +337,8 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                     if ts <= lo_cap:
                         return result(None, None, ts, p.failure, (),
                                       f"no period down to the minimum {lo_cap:.3g} s holds "
-                                      f"(at {ts:.3g} s: {p.failure.message if p.failure else 'broken'}); "
+                                      f"(at {ts:.3g} s: {p.failure.message if p.failure else 'broken'})"
+                                      f"{_hint(stiff, p.failure.case if p.failure else None)}; "
                                       "lower --min-period or widen the funnels")
                     ts = max(ts / factor, lo_cap)
         assert good is not None
