@@ -1,7 +1,7 @@
 """Campaign throughput: samples per second locally (1 and 2 workers) and on a 2-worker LocalCluster,
 the scheduling overhead per task, and the scaling efficiency.
 
-    .venv/bin/python benchmarks/campaign.py [--samples 16] [--horizon 0.5]
+    .venv/bin/python benchmarks/campaign.py [--samples 48] [--horizon 0.5]
 
 The study is campaigns/paper_robustness.yaml (the paper's example under random theta, g and
 initial conditions) with the given sample count and horizon. Each row runs the same samples
@@ -93,7 +93,7 @@ def machine_ceiling(seconds: float = 2.0) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--samples", type=int, default=16)
+    ap.add_argument("--samples", type=int, default=48)
     ap.add_argument("--horizon", type=float, default=0.5)
     args = ap.parse_args()
     cfg = replace(load_config(ROOT / "campaigns" / "paper_robustness.yaml"), horizon=args.horizon)
