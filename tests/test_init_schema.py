@@ -106,8 +106,10 @@ def test_cli_init_writes_a_spec_that_simulates(tmp_path: Path, monkeypatch, caps
 
 
 # Orders, agent counts and graphs a newcomer tries first: each starter simulates its whole horizon
-# and keeps every funnel (measured for n = 1..4, N = 2, 3, 5 and every topology: README).
-@pytest.mark.parametrize("order,agents,topology", [(3, 3, "chain"), (4, 3, "ring"), (1, 5, "star")])
+# and keeps every funnel (measured for n = 1..6, N = 2, 3, 5 and every topology: README). Orders 5
+# and 6 run the gentler numbers; order 6 on 2 agents is its cheapest measured case (about 20 s).
+@pytest.mark.parametrize("order,agents,topology", [(3, 3, "chain"), (4, 3, "ring"), (1, 5, "star"),
+                                                   (5, 3, "ring"), (6, 2, "chain")])
 def test_starter_simulates_and_keeps_every_funnel(order: int, agents: int, topology: str) -> None:
     text = starter_spec("starter", agents=agents, order=order, topology=topology)
     design = loads_spec(text, "starter.yaml").at_order(None)
@@ -122,7 +124,7 @@ def test_starter_simulates_and_keeps_every_funnel(order: int, agents: int, topol
 
 
 def test_init_refuses_orders_it_cannot_simulate(tmp_path: Path, monkeypatch, capsys) -> None:
-    # order 5 is a valid spec order, but its starter stalls the solver: init says so, writes nothing
+    # order 7 is a valid spec order, but init writes no starter for it: init says so, writes nothing
     monkeypatch.chdir(tmp_path)
     assert cli.main(["init", "high", "--order", str(STARTER_MAX_ORDER + 1)]) == 2
     err = capsys.readouterr().err

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import re
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 from synth.errors import OutputError, SpecError
@@ -21,9 +22,10 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")
 TOPOLOGIES = ("chain", "star", "ring")
 
 # The highest order whose starter is measured to simulate and keep every funnel (N = 2, 3, 5, every
-# topology, README). At order 5 this starter stalls the solver (50000 steps by t = 3.5 s of 10 s,
-# |u| up to 5e8): past 4, write the spec from a lower-order starter and tune it.
-STARTER_MAX_ORDER = 4
+# topology, README). Orders 1..4 use the first numbers; at order 5 those stall the solver (20000 steps
+# by t = 0.33 s, |u| 5e8), so orders 5 and 6 get gentler ones (_tuning). Past 6, write the spec from
+# the order-6 starter and tune it.
+STARTER_MAX_ORDER = 6
 
 
 def _edges(agents: int, topology: str) -> list[tuple[int, int]]:
@@ -36,13 +38,48 @@ def _edges(agents: int, topology: str) -> list[tuple[int, int]]:
     return [(i - 1, i) for i in range(2, agents + 1)] + ([(agents, 1)] if agents >= 3 else [])
 
 
-def _leader_derivatives(n: int) -> list[float]:
-    """sin(t) and its derivatives at t = 0: 0, 1, 0, -1, ..."""
-    return [(0.0, 1.0, 0.0, -1.0)[m % 4] for m in range(n)]
+def _leader_derivatives(n: int, omega: float = 1.0) -> list[float]:
+    """sin(omega t) and its derivatives at t = 0: 0, omega, 0, -omega**3, ..."""
+    return [(0.0, 1.0, 0.0, -1.0)[m % 4] * omega**m for m in range(n)]
+
+
+@dataclass(frozen=True)
+class _Tuning:
+    """The starter's order-dependent numbers (see the comments of the spec it writes)."""
+    pinf: float = 0.4          # final width of both funnels
+    rho_p0: float = 2.0
+    beta2_p0: float = 2.4
+    iota: float = 0.5          # funnel decay rate
+    lam: float = 1.0           # zbar's filter rate
+    c: tuple[float, ...] = (1.0,)
+    gamma: float = 0.5
+    filter_c: float = 4.0
+    horizon: float = 10.0
+    offset: float = 0.1        # agent i starts offset (1 + i mod 3) off the leader in x1
+    omega: float = 1.0         # leader sin(omega t)
+
+
+def _tuning(n: int) -> _Tuning:
+    """Orders 1..4 keep the first starter's numbers; from order 5 on the loop is made gentler.
+
+    At order 5 the first numbers stall the solver (20000 steps by t = 0.33 s, |u| 5e8). Wider,
+    slower funnels, half the gain c_k, a fifth of the offset, gamma 0.2 and the leader sin(0.5 t)
+    run order 5 over 10 s in about 1000 steps; order 6 over 5 s in about 8000 (past t = 8 s
+    order 6 stalls again, so its horizon is 5 s). Measured for N = 2, 3, 5 on every topology.
+    """
+    if n <= 4:
+        return _Tuning()
+    return _Tuning(pinf=1.0, rho_p0=3.0, beta2_p0=3.4, iota=0.3, c=(0.5,), gamma=0.2, offset=0.05,
+                   omega=0.5, horizon=10.0 if n == 5 else 5.0)
 
 
 def _num(v: float) -> str:
     return f"{v:g}"
+
+
+def _width(v: float) -> str:
+    """A funnel width, with a decimal point (2.0, 0.4)."""
+    return f"{v:.1f}" if v == int(v) else f"{v:g}"
 
 
 # long: the starter spec is one commented YAML text, written out in order.
@@ -83,12 +120,17 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
         raise SpecError(f"unknown topology {topology!r}; use one of: {', '.join(TOPOLOGIES)}", field="--topology")
     n, N = order, agents
     names = [f"agent{i}" for i in range(1, N + 1)]
-    # Agent i starts 0.1 (1 + i mod 3) off the leader in x1 and on its derivatives in x2..xn, and
+    # Agent i starts offset (1 + i mod 3) off the leader in x1 and on its derivatives in x2..xn, and
     # its filter starts on the agent: eps_i(0) = 0 and e_i(0) = 0, so the controller starts at
     # rest and the filter (a linear chain) carries the initial mismatch. Starting the filter on
     # the leader instead makes x2..xn jump at t = 0 and, from order 3 on, drives chi across a
     # sign change of the Nussbaum gain with |u| in the 1e4 .. 1e14 (measured, issue 12).
-    start = lambda i: "[" + ", ".join(_num(v) for v in [0.1 * (1 + i % 3)] + _leader_derivatives(n)[1:]) + "]"
+    tu = _tuning(n)
+    lead = _leader_derivatives(n, tu.omega)
+    start = lambda i: "[" + ", ".join(_num(v) for v in [tu.offset * (1 + i % 3)] + lead[1:]) + "]"
+    leader = "sin(t)" if tu.omega == 1 else f"sin({_num(tu.omega)}*t)"
+    gains = _num(tu.c[0]) if len(tu.c) == 1 else "[" + ", ".join(_num(v) for v in tu.c) + "]"
+    col = lambda text, width=32: text.ljust(width)
     phi_k = '\n      k: ["x[k]"]                 # phi_k = x_k for every other step' if n > 1 else ""
     lines = [
         f"# {name}: a starter spec written by `synth init` ({N} agents, order {n}, {topology}).",
@@ -101,7 +143,7 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
         f"name: {name}",
         f"description: Starter network of {N} agents of order {n} on a {topology} graph.",
         f"order: {n}                        # n, the number of states of every agent",
-        "leader: sin(t)                  # y0(t), the reference every agent follows",
+        col(f"leader: {leader}") + "# y0(t), the reference every agent follows",
         "performance:",
         "  # Funnels (p0 - pinf) exp(-iota t) + pinf. rho bounds the filter's consensus error zbar,",
         "  # beta2 bounds x1 - yhat1; both must hold at t = 0: rho.p0 > |zbar_i(0)| and",
@@ -109,10 +151,16 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
         "  # The law divides by beta2 once per order, so the final widths pinf set how stiff the",
         "  # loop gets: with 0.4 orders 1..4 take a few thousand solver steps; the paper's 0.03 stalls",
         "  # the solver from order 3 on. Narrow them once your loop runs.",
-        "  rho:   {p0: 2.0, pinf: 0.4}",
-        "  beta2: {p0: 2.4, pinf: 0.4}",
-        "  iota: 0.5                     # decay rate of both funnels",
-        "  lambda: 1                     # zbar's filter rate; must exceed iota",
+    ] + ([
+        "  # From order 5 on the starter is gentler: pinf 1, slower decay (iota 0.3), half the gain c_k,",
+        "  # gamma 0.2, agents 0.05 (1 + i mod 3) off the leader sin(0.5 t); with orders 1..4's numbers",
+        "  # order 5 stalls the solver by t = 0.33 s (|u| 5e8)."
+        + (" Order 6 runs 5 s (it stalls by t = 8 s)." if n > 5 else ""),
+    ] if n > 4 else []) + [
+        f"  rho:   {{p0: {_width(tu.rho_p0)}, pinf: {_width(tu.pinf)}}}",
+        f"  beta2: {{p0: {_width(tu.beta2_p0)}, pinf: {_width(tu.pinf)}}}",
+        col(f"  iota: {_num(tu.iota)}") + "# decay rate of both funnels",
+        col(f"  lambda: {_num(tu.lam)}") + "# zbar's filter rate; must exceed iota",
         "# Nussbaum gain N(chi), u = N(chi) ubar: it finds each agent's unknown control direction.",
         "# The agents of one sign must carry chi across a zero of N, where its slope makes the loop",
         "# stiff. This one has the zeros of the default exp(chi**2)*sin(pi*chi/2) but grows like",
@@ -127,9 +175,9 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
             "    d: 1                        # number of unknown parameters (entries of theta)",
             "    phi:                        # regressor phi_k, one expression per parameter",
             "      1: [sin(x1)]" + phi_k,
-            "    c: 1                        # backstepping gain c_k: one number, or n of them",
-            "    gamma: 0.5                  # adaptation gain Gamma (a number, a diagonal or a matrix)",
-            "    filter_c: 4                 # gain of the agent's reference filter chain",
+            col(f"    c: {gains}") + "# backstepping gain c_k: one number, or n of them",
+            col(f"    gamma: {_num(tu.gamma)}") + "# adaptation gain Gamma (a number, a diagonal or a matrix)",
+            col(f"    filter_c: {_num(tu.filter_c)}") + "# gain of the agent's reference filter chain",
         ]
     lines += ["graph:"]
     edges = _edges(N, topology)
@@ -139,7 +187,7 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
     lines += [f"  leader: {{{names[0]}: 1}}           # b_i: who hears the leader, with what weight"]
     lines += [
         "simulation:",
-        "  horizon: 10                   # simulated seconds",
+        col(f"  horizon: {_num(tu.horizon)}") + "# simulated seconds",
         "  agents:                       # true parameters and initial states",
         f"    # x0 = x1(0)..x{n}(0); yhat0 = the filter's start, here the agent's own x0",
     ]
