@@ -30,6 +30,7 @@ import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from synth import interrupt
 from synth.errors import SynthError
 from synth.version import __version__
 
@@ -309,58 +310,18 @@ HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
 }
 
 
-class _Interrupt:
-    """Whether this process has seen its first Ctrl-C: set by the handler, so that an interrupt
-    that surfaced in another form still ends the command as an interrupt."""
-    seen = False
-
-
-def _interrupted(signum, frame) -> None:
-    # The first Ctrl-C unwinds (the writers' clean-up removes their temporary files); any
-    # further one is ignored so that the clean-up cannot itself be cut short.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _Interrupt.seen = True
-    raise KeyboardInterrupt
-
-
-def _unraisable(hook: Callable, unraisable) -> None:
-    # A KeyboardInterrupt raised where Python cannot propagate it (a weakref callback of the
-    # import machinery) would be printed as "Exception ignored" and lost: deliver it again, so
-    # that the main thread unwinds from ordinary code.
-    # From another thread, a moment later: a signal raised here would be handled inside this
-    # hook, and lost in the same way.
-    if isinstance(unraisable.exc_value, KeyboardInterrupt):
-        signal.signal(signal.SIGINT, _interrupted)
-        threading.Timer(0.01, signal.raise_signal, (signal.SIGINT,)).start()
-        return
-    hook(unraisable)
-
-
-def _caused_by_interrupt(exc: BaseException) -> bool:
-    # A C extension interrupted mid-call may turn the KeyboardInterrupt into another error
-    # ("SystemError: ... returned a result with an exception set", CasADi's DM conversion does).
-    seen: set[int] = set()
-    cur: BaseException | None = exc
-    while cur is not None and id(cur) not in seen:
-        if isinstance(cur, KeyboardInterrupt):
-            return True
-        seen.add(id(cur))
-        cur = cur.__cause__ or cur.__context__
-    return _Interrupt.seen
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; Ctrl-C anywhere in it exits 130 with one line."""
     if threading.current_thread() is not threading.main_thread():
         return _main(argv)
-    _Interrupt.seen = False
-    previous = signal.signal(signal.SIGINT, _interrupted)
+    interrupt.Interrupt.seen = False
+    previous = signal.signal(signal.SIGINT, interrupt.handler)
     hook = sys.unraisablehook
-    sys.unraisablehook = lambda u: _unraisable(hook, u)
+    sys.unraisablehook = lambda u: interrupt.unraisable(hook, u)
     try:
         return _main(argv)
     except BaseException as exc:
-        if not _caused_by_interrupt(exc):
+        if not interrupt.caused_by_interrupt(exc):
             raise
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         print("synth: interrupted", file=sys.stderr)

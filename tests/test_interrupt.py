@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from synth import cli
+from synth import cli, interrupt
 
 ROOT = Path(__file__).resolve().parents[1]
 CHAIN = ROOT / "specs" / "bench_chain.yaml"
@@ -117,3 +117,24 @@ def test_an_error_without_an_interrupt_is_not_taken_for_one(monkeypatch):
     monkeypatch.setitem(cli.HANDLERS, "bounds", command)
     with pytest.raises(SystemError):
         cli.main(["bounds", "--plant", str(ROOT / "specs" / "paper.yaml")])
+
+
+def test_an_interrupt_landing_in_casadi_glue_is_raised_after_it(monkeypatch, capsys):
+    # Seen in a sampled run: Ctrl-C landed in DM_from_array, which CasADi's SWIG glue calls while it
+    # converts a call's arguments; the glue dropped the KeyboardInterrupt and the run went on to its
+    # end (1 in 10 trials). The handler must not raise there, but right after.
+    import types
+
+    import casadi
+    reached, done = [], []
+
+    def command(args):
+        glue = types.SimpleNamespace(f_code=types.SimpleNamespace(co_filename=casadi.__file__))
+        interrupt.handler(signal.SIGINT, glue)      # as if the signal landed in casadi.py
+        reached.append(True)
+        time.sleep(1)                             # the interrupt lands here instead
+        done.append(True)
+    monkeypatch.setitem(cli.HANDLERS, "bounds", command)
+    assert cli.main(["bounds", "--plant", str(ROOT / "specs" / "paper.yaml")]) == 130
+    assert (reached, done) == ([True], [])
+    assert capsys.readouterr().err == "synth: interrupted\n"
