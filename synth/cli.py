@@ -315,6 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is not threading.main_thread():
         return _main(argv)
     interrupt.Interrupt.seen = False
+    interrupt.arm()
     previous = signal.signal(signal.SIGINT, interrupt.handler)
     hook = sys.unraisablehook
     sys.unraisablehook = lambda u: interrupt.unraisable(hook, u)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -21,6 +22,29 @@ class Interrupt:
     """Whether this process has seen its first Ctrl-C: set by the handler, so that an interrupt
     that surfaced in another form still ends the command as an interrupt."""
     seen = False
+
+
+class _Later:
+    """A thread that raises SIGINT again a moment after it is asked to: a handler that must not
+    raise where it was called only sets the event (no thread is started inside a handler: under
+    load that start alone can outlast the delay, and the signal then lands inside the handler)."""
+    wake = threading.Event()
+    thread: threading.Thread | None = None
+
+
+def _later_loop() -> None:
+    while True:
+        _Later.wake.wait()
+        _Later.wake.clear()
+        time.sleep(0.002)
+        signal.raise_signal(signal.SIGINT)
+
+
+def arm() -> None:
+    """Start the re-delivery thread (once per process), before any handler may need it."""
+    if _Later.thread is None:
+        _Later.thread = threading.Thread(target=_later_loop, name="synth-ctrl-c", daemon=True)
+        _Later.thread.start()
 
 
 def _in_casadi(frame) -> bool:
@@ -36,9 +60,9 @@ def handler(signum, frame) -> None:
     # CasADi's SWIG glue calls back into Python (DM_from_array, DM.__array__) while it converts
     # arguments, and drops or mangles an exception raised there: measured, 1 in 10 Ctrl-Cs during
     # a sampled run was lost and the run went on to its end. Raise it once control is back in
-    # ordinary code, from a timer thread (a signal raised here would land here again).
+    # ordinary code, from another thread (a signal raised here would land here again).
     if _in_casadi(frame):
-        threading.Timer(0.002, signal.raise_signal, (signal.SIGINT,)).start()
+        _Later.wake.set()
         return
     # The first Ctrl-C unwinds (the writers' clean-up removes their temporary files); any
     # further one is ignored so that the clean-up cannot itself be cut short.
@@ -56,7 +80,7 @@ def unraisable(hook: Callable, event) -> None:
     # hook, and lost in the same way.
     if isinstance(event.exc_value, KeyboardInterrupt):
         signal.signal(signal.SIGINT, handler)
-        threading.Timer(0.01, signal.raise_signal, (signal.SIGINT,)).start()
+        _Later.wake.set()
         return
     hook(event)
 
