@@ -79,7 +79,8 @@ def unraisable(hook: Callable, event) -> None:
     # From another thread, a moment later: a signal raised here would be handled inside this
     # hook, and lost in the same way.
     if isinstance(event.exc_value, KeyboardInterrupt):
-        signal.signal(signal.SIGINT, handler)
+        if threading.current_thread() is threading.main_thread():    # signal.signal: main thread only
+            signal.signal(signal.SIGINT, handler)
         _Later.wake.set()
         return
     hook(event)

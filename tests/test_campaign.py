@@ -289,7 +289,8 @@ def test_existing_campaign_needs_resume_and_the_same_study(reference, tmp_path):
 
 
 def test_noise_is_seeded(reference, tmp_path):
-    # The reference rows with noise differ from the same draws without it, and repeat exactly.
+    # The reference rows with noise differ from the same draws without it (that they repeat exactly
+    # is what the local/pool/LocalCluster comparisons check, on these same noisy rows).
     _out, rows = reference
     quiet = load_config(_cfg(tmp_path, FAST.replace("  noise: {sigma: 0.001}\n", "")))
     run_campaign(PAPER, quiet, tmp_path / "q", workers=1, quiet=True)
@@ -326,6 +327,7 @@ def test_kill_and_resume(reference, tmp_path):
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
     s = Store(out)
     partial = len(s.done())
     s.close()
@@ -391,6 +393,7 @@ def test_pool_workers_die_with_a_killed_campaign(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
+            proc.wait(timeout=30)
         for w in workers:
             if _alive(w):
                 os.kill(w, signal.SIGKILL)
@@ -456,3 +459,11 @@ def test_random_sweep_draws_points_in_range_and_from_lists(tmp_path):
     grid = load_config(_cfg(tmp_path, "samples: 1\nseed: 1\nhorizon: 1\nsweep: {parameters: {u_max: [50, 100], "
                                       "lambda: [2, 3, 4]}}\n", "g.yaml"))
     assert len(design_points(grid)) == 6
+
+
+def test_a_bad_scheduler_address_is_one_line_and_leaves_no_campaign(tmp_path, capsys):
+    rc = main(["campaign", "--plant", str(PAPER), "--config", str(_cfg(tmp_path, FAST)),
+                   "--scheduler", "nonsense", "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--scheduler" in err and "tcp://HOST:PORT" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "out").exists()

@@ -99,7 +99,7 @@ def test_cli_init_writes_a_spec_that_simulates(tmp_path: Path, monkeypatch, caps
     assert cli.main(["simulate", "--plant", "mine.yaml", "--quiet", "--horizon", "3",
                      "--out", str(tmp_path / "res")]) == 0
     summary = json.loads((tmp_path / "res" / "summary.json").read_text())
-    assert summary                                  # written, for the user's own plant
+    assert summary["ok"] and summary["design"] and all(c["ok"] for c in summary["cases"].values())
     # a second init refuses to replace the file
     assert cli.main(["init", "mine"]) == 2
     assert "--force" in capsys.readouterr().err

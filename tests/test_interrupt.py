@@ -24,9 +24,14 @@ def _trial(tmp_path: Path, delay: float) -> tuple[int, str, list[str]]:
     work.mkdir()
     proc = subprocess.Popen([str(SCRIPT), "--plant", str(CHAIN), "--order", "6", "--out", "out"], cwd=work,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(delay)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    try:
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
     # The lock file beside --out stays by design (it carries synth's journal of staging folders).
     return proc.returncode, err, sorted(n for n in os.listdir(work) if not n.endswith(".synth-lock"))
 

@@ -705,3 +705,11 @@ def test_spec_file_name_must_be_safe_for_generated_headers(tmp_path, name):
     path.write_text((SPECS / "paper.yaml").read_text())
     with pytest.raises(SpecError, match="rename the file"):
         load_spec(path)
+
+
+def test_a_control_character_is_one_line_naming_it(write):
+    # PyYAML's ReaderError is not a MarkedYAMLError: its own text adds an "in <unicode string>" line.
+    p = write("name: pa\x07per\norder: 2\n")
+    with pytest.raises(SpecError) as info:
+        load_spec(p)
+    assert "#x0007" in str(info.value) and "\n" not in str(info.value), str(info.value)

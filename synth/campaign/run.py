@@ -76,7 +76,6 @@ class Plan:
     points: tuple[dict[str, Any], ...]
     draws: tuple[Draw, ...]
     spec_sha256: str
-    design_texts: tuple[str, ...]
 
 
 def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order: int | None = None) -> Plan:
@@ -106,7 +105,7 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
         raise SpecError(f"the sample count must be in 1..1000000, not {n_samples!r}", field="--samples")
     points = design_points(cfg)
     built: dict[Any, tuple[Design, str, str]] = {}
-    payloads, draws, texts = [], [], []
+    payloads, draws = [], []
     for p, point in enumerate(points):
         key = design_key(point)
         if key not in built:
@@ -132,12 +131,11 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
         design, digest, text = built[key]
         payloads.append(DesignPayload(point=p, spec_text=text, spec_name=name, order=design.n,
                                       backend=cfg.backend, manifest_sha256=digest, max_steps=cfg.max_steps))
-        texts.append(text)
         ts = point.get("sample_period", cfg.draws.sample_period)
         for j in range(n_samples):
             draws.append(draw_sample(design, cfg, p, j, ts))
     return Plan(payloads=tuple(payloads), points=tuple(points), draws=tuple(draws),
-                spec_sha256=hashlib.sha256(raw).hexdigest(), design_texts=tuple(texts))
+                spec_sha256=hashlib.sha256(raw).hexdigest())
 
 
 def _open_store(out: Path, cfg: CampaignConfig, pl: Plan, spec_path: Path, resume: bool) -> Store:
@@ -160,8 +158,8 @@ def _open_store(out: Path, cfg: CampaignConfig, pl: Plan, spec_path: Path, resum
                                   "campaign file and --samples, or use another --out")
     else:
         store.set_meta(meta)
-        for p, (point, text) in enumerate(zip(pl.points, pl.design_texts)):
-            store.add_design(p, point, text, None)
+        for p, (point, payload) in enumerate(zip(pl.points, pl.payloads)):
+            store.add_design(p, point, payload.spec_text, None)
     return store
 
 
@@ -200,15 +198,26 @@ def _local(tasks: list[tuple[DesignPayload, Draw]], horizon: float, workers: int
                 fut.cancel()
 
 
-def _dask(tasks: list[tuple[DesignPayload, Draw]], horizon: float, scheduler: Any,
-          fn: Callable) -> Iterator[SampleRow | None]:
+def _connect(scheduler: str) -> Any:
+    """A Dask client of ``scheduler``; a clear message when it cannot be had."""
     try:
-        from dask.distributed import Client, as_completed
+        from dask.distributed import Client
     except ImportError:         # pragma: no cover - dask is in the test extras
         raise SpecError("--scheduler needs Dask distributed: pip install 'synth[campaign]'",
                         field="--scheduler") from None
+    try:
+        return Client(scheduler)
+    except (ValueError, OSError) as exc:     # a malformed address, or nobody listening there
+        first = (str(exc).splitlines() or [type(exc).__name__])[0]
+        raise SpecError(f"cannot reach the Dask scheduler {scheduler!r} ({first}); give its address as "
+                        "tcp://HOST:PORT", field="--scheduler") from None
+
+
+def _dask(tasks: list[tuple[DesignPayload, Draw]], horizon: float, scheduler: Any,
+          fn: Callable) -> Iterator[SampleRow | None]:
     own = not hasattr(scheduler, "submit")
-    client = Client(scheduler) if own else scheduler
+    client = _connect(scheduler) if own else scheduler
+    from dask.distributed import as_completed
     try:
         # Each design point's payload goes to the cluster once, not with every task.
         shared = {}
@@ -296,7 +305,18 @@ def run_campaign(spec_path: str | Path, cfg: CampaignConfig, out: str | Path, *,
         raise SpecError(f"--workers must be a positive whole number, not {workers!r}", field="--workers")
     out = Path(out)
     pl = plan(Path(spec_path), cfg, samples, order)
-    store = _open_store(out, cfg, pl, Path(spec_path), resume)
+    # Connected before the store is made: an unreachable scheduler leaves no half-begun campaign.
+    client = _connect(scheduler) if isinstance(scheduler, str) else scheduler
+    try:
+        return _run(pl, cfg, out, Path(spec_path), workers, client, resume, quiet)
+    finally:
+        if client is not scheduler:
+            client.close()
+
+
+def _run(pl: Plan, cfg: CampaignConfig, out: Path, spec_path: Path, workers: int | None, scheduler: Any,
+         resume: bool, quiet: bool) -> CampaignRun:
+    store = _open_store(out, cfg, pl, spec_path, resume)
     try:
         done = store.done()
         ran = failed = lost = 0

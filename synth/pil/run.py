@@ -71,11 +71,11 @@ class PilTarget:
                                      stderr=self._err, cwd=image.elf.parent)
         self._buf = b""
         self._sel = selectors.DefaultSelector()
-        assert self.proc.stdout is not None
-        self._sel.register(self.proc.stdout, selectors.EVENT_READ)
         self.samples = 0
         self.last_status = "none (no sample answered yet)"
         try:
+            assert self.proc.stdout is not None
+            self._sel.register(self.proc.stdout, selectors.EVENT_READ)
             line = self._readline(boot_timeout, "boot")
             expect = f"READY {image.n} {image.n_agents} {8 if image.precision == 'float' else 16}"
             expect += f" {image.y0_len}" if image.y0_len else ""

@@ -145,8 +145,11 @@ def loads_yaml(raw: bytes, name: str) -> Any:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark else None
         raise SpecError(_yaml_problem(exc, text, line), path=name, line=line) from None
+    except yaml.reader.ReaderError as exc:     # not a MarkedYAMLError: its text spans two lines
+        raise SpecError(f"character #x{exc.character:04x} at offset {exc.position} is not allowed in YAML; "
+                        "remove it", path=name) from None
     except yaml.YAMLError as exc:
-        raise SpecError(f"malformed YAML: {exc}", path=name) from None
+        raise SpecError(f"malformed YAML: {str(exc).splitlines()[0]}", path=name) from None
     except RecursionError:
         raise SpecError("YAML nests too deeply; a spec needs only a few levels", path=name) from None
 
