@@ -283,3 +283,30 @@ def staged_write(target: Path, is_own: OwnCheck, check: Callable[[], None], kept
                 swap.discard(tmp)
     if kept is not None:
         raise OutputError(kept_note.format(target=target, kept=kept))
+
+
+def replace_file(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` in one step: into a temporary file beside it, then renamed over
+    it, so that ``path`` holds the old text or the new, never part of either. The file gets the
+    mode an ordinary write would (0666 less the umask): ``tempfile.mkstemp`` makes 0600, which
+    would leave a user's spec or report unreadable to the group that reads the rest of the
+    output. Raises OSError."""
+    path = Path(path)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+        try:
+            fd = os.open(tmp, flags, 0o666)      # the kernel takes the umask off
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise FileExistsError(errno.EEXIST, "no free temporary name", str(path.parent))
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path

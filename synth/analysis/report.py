@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from pathlib import Path
 
 from synth.analysis.report_law import agent_section, recursion_section
@@ -28,6 +27,7 @@ from synth.analysis.report_sections import (
     warnings_section,
 )
 from synth.analysis.report_tex import LINE_CHARS
+from synth.atomic import replace_file
 from synth.errors import OutputError
 from synth.law.backstepping import DerivedLaw
 from synth.law.sympy_law import MAX_SYMPY_ORDER
@@ -114,14 +114,7 @@ def write_report(law: DerivedLaw, path: str | Path, *, samples: int = 200, seed:
     text = render_report(law, samples=samples, seed=seed)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        replace_file(path, text)
     except OSError as exc:
         raise OutputError(f"cannot write the report to {path}: {exc.strerror or exc}") from exc
     return path

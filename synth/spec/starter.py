@@ -8,12 +8,11 @@ control gains g of both signs (the control directions are unknown to the control
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from synth.atomic import replace_file
 from synth.errors import OutputError, SpecError
 from synth.spec.model import MAX_AGENTS, MAX_ORDER, loads_spec
 
@@ -227,12 +226,4 @@ def write_starter(name: str, folder: Path, *, agents: int = 3, order: int = 2, t
     path = folder / f"{name}.yaml"
     if path.exists() and not force:
         raise OutputError(f"{path} exists; edit it, remove it, or pass --force to replace it")
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".yaml.tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return replace_file(path, text)
