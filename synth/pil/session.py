@@ -8,7 +8,6 @@ every sample, and the logs are compared sample by sample.
 
 from __future__ import annotations
 
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +18,7 @@ from synth.errors import SpecError
 from synth.law.backstepping import DerivedLaw
 from synth.pil.build import ARM_CC, QEMU, build_image, require_tool
 from synth.pil.run import INSTRUCTIONS_PER_TICK, HostBackend, PilBackend, PilTarget
+from synth.pil.scratch import build_folder
 from synth.simulate import run as _run
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.options import SimulationOptions
@@ -189,8 +189,8 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
     mask = o.agent_mask(design)
     names = [a.name for a in design.agents]
     host_c = CBackend(law, precision=o.precision)
-    with tempfile.TemporaryDirectory(prefix="synth-pil-") as tmp:
-        image = build_image(law, o.precision, Path(tmp), fault_at=o.fault_at, hang_at=o.hang_at)
+    with build_folder() as tmp:                   # removes what killed runs left, too
+        image = build_image(law, o.precision, tmp, fault_at=o.fault_at, hang_at=o.hang_at)
         wall = time.perf_counter()
         with PilTarget(image, timeout=o.timeout) as target:
             pil_be = PilBackend(host_c, target, mask)
