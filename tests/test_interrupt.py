@@ -19,15 +19,47 @@ CHAIN = ROOT / "specs" / "bench_chain.yaml"
 SCRIPT = Path(sys.executable).parent / "synth"
 
 
+PAPER = ROOT / "specs" / "paper.yaml"
+DEADLINE = 120.0
+
+
+def _holds_sigint(pid: int) -> bool:
+    """Whether process ``pid`` blocks SIGINT: synth's launcher does while it imports the command's
+    modules, right after it has claimed SIGINT. (A caught SIGINT would not tell: CPython installs
+    its own handler at start-up.)"""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigBlk:"):
+                return bool(int(line.split()[1], 16) >> (signal.SIGINT - 1) & 1)
+    except OSError:
+        pass
+    return False
+
+
+def _wait_claimed(proc: subprocess.Popen) -> None:
+    """Poll until synth's launcher has claimed SIGINT and is importing: the moment the delays of a
+    trial count from, so that a loaded machine's slower interpreter start-up does not move them."""
+    deadline = time.monotonic() + DEADLINE
+    while not _holds_sigint(proc.pid) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.001)
+    assert _holds_sigint(proc.pid), "synth's launcher never reached its imports"
+
+
+def _ignoring_sigint() -> None:
+    # What a shell script does to a job it starts with '&': SIGINT ignored, inherited over exec.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _trial(tmp_path: Path, delay: float) -> tuple[int, str, list[str]]:
     work = tmp_path / f"d{delay}"
     work.mkdir()
     proc = subprocess.Popen([str(SCRIPT), "--plant", str(CHAIN), "--order", "6", "--out", "out"], cwd=work,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
+        _wait_claimed(proc)
         time.sleep(delay)
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=120)
+        _, err = proc.communicate(timeout=DEADLINE)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -40,8 +72,9 @@ def _trial(tmp_path: Path, delay: float) -> tuple[int, str, list[str]]:
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 def test_sigint_at_several_delays_exits_130_with_one_line(tmp_path):
     # n = 6 takes about 2.2 s on an idle machine (0.6 s at n = 3 finished before the later
-    # signals). 0.15 s falls in the imports of CasADi/NumPy, later delays in the derivation, the
-    # rendering and the compile; before the fix the early ones printed a traceback.
+    # signals). 0.15 s after synth claims SIGINT falls in the imports of CasADi/NumPy, later delays
+    # in the derivation, the rendering and the compile; before the fix the early ones printed a
+    # traceback.
     outcomes = []
     for delay in (0.15, 0.3, 0.5, 0.8, 1.2):
         rc, err, left = _trial(tmp_path, delay)
@@ -52,6 +85,71 @@ def test_sigint_at_several_delays_exits_130_with_one_line(tmp_path):
         else:
             assert (rc, err, left) == (130, "synth: interrupted\n", []), (delay, rc, err, left)
     assert outcomes.count(130) >= 3, outcomes
+
+
+def _simulate(tmp_path: Path, name: str, delay: float, *, ignored: bool, from_claim: bool):
+    """``synth simulate`` of the paper over 1 s (as the report that found the fault ran it), in a
+    session of its own, SIGINT to its process group ``delay`` s after it starts or after synth's
+    code claims SIGINT; its exit code, stderr, and what it left in its folder."""
+    work = tmp_path / name
+    work.mkdir()
+    proc = subprocess.Popen([str(SCRIPT), "simulate", "--plant", str(PAPER), "--horizon", "1", "--out", "out"],
+                            cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, preexec_fn=_ignoring_sigint if ignored else None)
+    try:
+        if from_claim:
+            _wait_claimed(proc)
+        time.sleep(delay)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=DEADLINE)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, err, sorted(n for n in os.listdir(work) if not n.endswith(".synth-lock"))
+
+
+@pytest.mark.skipif(not SCRIPT.exists(), reason="the synth console script is not installed")
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+@pytest.mark.parametrize("ignored", [False, True], ids=["terminal", "script-background-job"])
+def test_an_early_sigint_ends_the_run_with_130_and_nothing_written(tmp_path, ignored):
+    # From the moment the launcher starts its imports: 0, 10, 30 and 50 ms land in the heavy
+    # imports, where SIGINT is held back until they are done, whatever SIGINT was on entry.
+    for delay in (0.0, 0.01, 0.03, 0.05):
+        rc, err, left = _simulate(tmp_path, f"d{delay}", delay, ignored=ignored, from_claim=True)
+        assert (rc, err, left) == (130, "synth: interrupted\n", []), (delay, rc, err, left)
+
+
+@pytest.mark.skipif(not SCRIPT.exists(), reason="the synth console script is not installed")
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_a_sigint_during_the_interpreters_start_up_writes_nothing(tmp_path):
+    # 0 to 50 ms after the start (a terminal's Ctrl-C: SIGINT not ignored) lands in CPython's own
+    # start-up or in synth's: either way the run ends and writes nothing. (CPython's handling of a
+    # signal before the first line of synth is its own: killed by SIGINT, or a KeyboardInterrupt
+    # traceback from site.py.)
+    for delay in (0.0, 0.01, 0.03, 0.05):
+        rc, err, left = _simulate(tmp_path, f"d{delay}", delay, ignored=False, from_claim=False)
+        assert left == [], (delay, rc, err, left)
+        assert rc in (130, -signal.SIGINT) or (rc == 1 and err.rstrip().endswith("KeyboardInterrupt")), \
+            (delay, rc, err)
+        if rc == 130:
+            assert err == "synth: interrupted\n", (delay, err)
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_a_sigint_before_main_is_entered_is_not_lost(tmp_path):
+    # A background job of a script inherits SIGINT ignored; a SIGINT between the launcher's
+    # import and main() was discarded, and the run went on to write its package.
+    code = ("import os, signal, sys\n"
+            "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+            "import synth_launcher\n"
+            "os.kill(os.getpid(), signal.SIGINT)\n"
+            f"sys.argv = ['synth', '--plant', {str(CHAIN)!r}, '--order', '2', '--out', 'out']\n"
+            "sys.exit(synth_launcher.main())\n")
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=DEADLINE)
+    left = sorted(n for n in os.listdir(tmp_path) if not n.endswith(".synth-lock"))
+    assert (r.returncode, r.stderr, left) == (130, "synth: interrupted\n", []), (r.returncode, r.stderr, left)
 
 
 def test_interrupt_inside_a_command_is_one_line_and_130(monkeypatch, capsys):
