@@ -4,7 +4,6 @@ every command that derives refuses (exit 2, the prediction in the message) unles
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
@@ -12,7 +11,7 @@ import pytest
 import synth
 from synth.cli import main
 from synth.errors import BudgetError
-from synth.law import budget
+from synth.law import backstepping, budget, sympy_law
 from synth.law.backstepping import operation_count
 from synth.spec.model import load_spec
 
@@ -56,14 +55,16 @@ def _simulated_chain(folder: Path) -> str:
 def test_large_orders_are_refused_fast_with_the_prediction(tmp_path, monkeypatch, capsys, argv):
     monkeypatch.chdir(tmp_path)
     argv = [_simulated_chain(tmp_path.parent) if a == "SIMULATED" else a for a in argv]
-    t0 = time.perf_counter()
+    # Refused before deriving (n = 12 takes minutes): the derivation is never entered. (A wall
+    # time would say the same, but a loaded machine can outlast any bound that a derivation meets.)
+    for mod, name in ((backstepping, "_control_functions"), (backstepping, "_filter_function"),
+                      (sympy_law, "_agent_law")):
+        monkeypatch.setattr(mod, name, lambda *a, _n=name, **k: pytest.fail(f"{_n} was called: derived anyway"))
     rc = main(argv)
-    elapsed = time.perf_counter() - t0
     err = capsys.readouterr().err
     assert rc == 2, err
     assert err.count("\n") == 1 and "field 'order'" in err and "predicted" in err and "operations" in err
     assert "GB of compiler memory" in err and "--allow-large" in err
-    assert elapsed < 20, elapsed             # refused before deriving (n = 12 takes minutes)
     assert list(tmp_path.iterdir()) == []
 
 

@@ -323,11 +323,11 @@ def test_kill_and_resume(reference, tmp_path):
             time.sleep(0.05)
         assert proc.poll() is None, "the campaign ended before it could be killed"
         os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
+        proc.wait(timeout=120)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=30)
+            proc.wait(timeout=120)
     s = Store(out)
     partial = len(s.done())
     s.close()
@@ -385,15 +385,18 @@ def test_pool_workers_die_with_a_killed_campaign(tmp_path):
         assert proc.poll() is None and len(workers) >= 2, "the campaign ended before its pool was up"
         time.sleep(0.5)                     # the workers are in their samples
         os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-        deadline = time.monotonic() + 5
+        proc.wait(timeout=120)
+        # A worker that had not yet reached its initializer when the campaign died (a spawned
+        # worker imports synth first: seconds on a loaded machine) ends only once it gets there
+        # and sees that its parent has gone. Wait for that, with a deadline a loaded machine meets.
+        deadline = time.monotonic() + 120
         while time.monotonic() < deadline and any(_alive(w) for w in workers):
-            time.sleep(0.05)
+            time.sleep(0.1)
         assert not [w for w in workers if _alive(w)], "pool workers outlived the killed campaign"
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.wait(timeout=30)
+            proc.wait(timeout=120)
         for w in workers:
             if _alive(w):
                 os.kill(w, signal.SIGKILL)

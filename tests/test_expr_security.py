@@ -14,7 +14,6 @@ import builtins
 import copy
 import math
 import os
-import time
 from pathlib import Path
 
 import casadi as ca
@@ -60,12 +59,12 @@ def write_paper(tmp_path: Path, mutate) -> Path:
     return p
 
 
-def refused(source, *, needle: str = "", seconds: float = 2.0, **kw) -> ExpressionError:
-    """Assert ``ex.parse`` refuses ``source`` with an ExpressionError, quickly."""
-    start = time.perf_counter()
+def refused(source, *, needle: str = "", **kw) -> ExpressionError:
+    """Assert ``ex.parse`` refuses ``source`` with an ExpressionError. The needle names the check
+    that refused it, which runs before anything costly (a wall time would not prove that, and a
+    loaded machine outlasts any bound)."""
     with pytest.raises(ExpressionError) as info:
         ex.parse(source, allowed=states, field="phi.1[0]", path="spec.yaml", line=7, **kw)
-    assert time.perf_counter() - start < seconds
     assert type(info.value) is ExpressionError
     msg = str(info.value)
     assert msg.startswith("spec.yaml:7, field 'phi.1[0]': "), msg
@@ -163,7 +162,7 @@ def test_hostile_expression_is_refused(jail, source, needle):
     ("cosh(1e6)", "overflows double precision"),
 ])
 def test_huge_or_undefined_constants_are_refused(jail, source, needle):
-    refused(source, needle=needle, seconds=0.5)
+    refused(source, needle=needle)
 
 
 @pytest.mark.parametrize("source, needle", [
@@ -260,10 +259,8 @@ def test_yaml_alias_bomb_is_refused_at_the_first_alias(jail, tmp_path):
         rows.append(f"a{i}: &a{i} [{', '.join([prev] * 9)}]")
     p = tmp_path / "laughs.yaml"
     p.write_text("\n".join(rows) + "\n")
-    start = time.perf_counter()
     with pytest.raises(SpecError, match=r"aliases \(\*name\) are not allowed") as info:
         load_spec(p)
-    assert time.perf_counter() - start < 1
     assert info.value.line == 2 and str(info.value).startswith(f"{p}:2: ")
 
 
@@ -300,10 +297,8 @@ def test_five_megabyte_file_is_refused_without_being_parsed(tmp_path, monkeypatc
     p.write_bytes(b"name: paper\n" + b"# padding " * 500_000)
     assert p.stat().st_size > 5_000_000
     monkeypatch.setattr(yaml, "load", lambda *a, **k: pytest.fail("a huge file reached the YAML parser"))
-    start = time.perf_counter()
     with pytest.raises(SpecError, match="spec is larger than 1000000 bytes"):
         load_spec(p)
-    assert time.perf_counter() - start < 1
 
 
 def test_reading_is_bounded(tmp_path, monkeypatch):

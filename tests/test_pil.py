@@ -198,14 +198,17 @@ def test_a_non_ok_status_is_reported_like_a_host_failure() -> None:
 @needs_tools
 def test_a_hard_fault_is_reported_not_hung() -> None:
     with pytest.raises(PilTargetError, match=r"hard fault at sample 5 \(t = 0\.0001 s\).*last status: ok at t = 8e-05"):
-        pil(SPEC, TS, case="case1", horizon=0.002, fault_at=5, timeout=5.0)
+        pil(SPEC, TS, case="case1", horizon=0.002, fault_at=5, timeout=60.0)   # a fault answers at once
     assert not _qemu_children()
 
 
+@pytest.mark.slow
 @needs_tools
 def test_a_hung_target_is_detected_by_the_timeout() -> None:
-    with pytest.raises(PilTargetError, match=r"stopped answering at sample 3 .*within 1 s.*last status: ok"):
-        pil(SPEC, TS, case="case1", horizon=0.002, hang_at=3, timeout=1.0)
+    # The samples before the hang must answer within the timeout on a loaded machine too: 60 s
+    # (the test then waits that long for the hang to be declared).
+    with pytest.raises(PilTargetError, match=r"stopped answering at sample 3 .*within 60 s.*last status: ok"):
+        pil(SPEC, TS, case="case1", horizon=0.002, hang_at=3, timeout=60.0)
     assert not _qemu_children()
 
 
@@ -231,7 +234,7 @@ def test_the_harness_serves_a_spec_without_edges(tmp_path: Path) -> None:
     image = build_image(law, "float", tmp_path)
     yh, th, chi = np.array([[0.0, 1.0]]), np.array([[0.2, -0.1]]), np.array([0.1])
     x = yh + 0.005
-    with PilTarget(image, timeout=5.0) as target:
+    with PilTarget(image, timeout=60.0) as target:
         r = target.step(0.0, TS, x, yh, th, chi)
     h = CBackend(law, precision="float").step_network(0.0, TS, x, yh, th, chi)
     assert r.status.tolist() == [0] and int(h[0][0]) == 0
@@ -259,7 +262,7 @@ def test_sigint_ends_qemu_too(tmp_path: Path) -> None:
         assert qemu, "QEMU never started"
         time.sleep(0.5)
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()

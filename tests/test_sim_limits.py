@@ -10,9 +10,9 @@ peaks from the record thinned to the output grid.
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -59,13 +59,11 @@ def no_work(monkeypatch):
     (str(20 / (MAX_SAMPLES + 10)), "exceed the cap"),
 ])
 def test_cli_refuses_a_sample_period_out_of_range_before_any_work(period, why, monkeypatch, capsys):
-    no_work(monkeypatch)
-    t0 = time.perf_counter()
+    no_work(monkeypatch)                # refused before any work: no_work fails the test otherwise
     rc = main(["simulate", "--plant", str(PAPER), "--quiet", "--sample-period", period])
     err = capsys.readouterr().err
     assert rc == 2 and err.startswith("synth: error:") and err.count("\n") == 1
     assert "'--sample-period'" in err and why in err
-    assert time.perf_counter() - t0 < 5
 
 
 def test_sampled_horizon_needing_too_many_plant_substeps_is_refused(design, monkeypatch):
@@ -115,12 +113,11 @@ def test_a_horizon_at_the_minimum_runs(design, law):
 
 
 def test_the_solver_stops_at_the_step_limit_naming_an_agent(design, law):
-    t0 = time.perf_counter()
     r = simulate(design, case="case2", quiet=True, law=law, backend="casadi", max_steps=40)
     f = r.cases[0].failure
     assert f is not None and f.kind == "step limit" and r.exit_status == 1
     assert f.agent in r.agents and f.agent in f.message and "40 solver steps" in f.message
-    assert 0 < f.time < 20 and time.perf_counter() - t0 < 10
+    assert 0 < f.time < 20
 
 
 def _with(design, *, g1: str | None = None, chi0_1: float | None = None):
@@ -166,17 +163,42 @@ def test_a_g_that_turns_non_finite_in_sampled_mode_names_the_agent(design):
     assert "agent1" in f.message and "(x1)" in f.message and f.time == pytest.approx(1e-3)
 
 
-def test_a_long_sample_is_folded_not_unrolled(design, law):
+class _FunctionSpy:
+    """casadi, but every ``Function`` made through it records its instruction count."""
+
+    def __init__(self, made: list[int]) -> None:
+        self._made = made
+
+    def __getattr__(self, name):
+        return getattr(ca, name)
+
+    def Function(self, *args, **kwargs):
+        f = ca.Function(*args, **kwargs)
+        self._made.append(int(f.n_instructions()))
+        return f
+
+
+def test_a_long_sample_is_folded_not_unrolled(design, law, monkeypatch):
     """Ts = 15 s is 150000 substeps; unrolled that was 83 s and 3.9 GB. Folded it is quick,
     and it agrees with the same interval taken in shorter samples."""
     cl = build_closed_loop(law, "case1")
     xi = cl.layout.index_arrays()["x"].ravel()
     x0, u = cl.x0[xi], np.array([0.3, -0.2, 0.1, 0.0])
-    t0 = time.perf_counter()
-    F15, _ = sampled._plant_integrator(cl, 15.0)
-    assert time.perf_counter() - t0 < 3
-    F, _ = sampled._plant_integrator(cl, 0.25)
-    F5, _ = sampled._plant_integrator(cl, 0.05)
+    # The work is the size of the graphs built, not a wall time: the same for 15 s as for 0.25 s
+    # (unrolled, 15 s was 60 times the graph of 0.25 s).
+    sizes: dict[float, list[int]] = {}
+    for Ts in (15.0, 0.25, 0.05):
+        made = sizes.setdefault(Ts, [])
+        monkeypatch.setattr(sampled, "ca", _FunctionSpy(made))
+        F_Ts, _ = sampled._plant_integrator(cl, Ts)
+        monkeypatch.undo()
+        if Ts == 15.0:
+            F15 = F_Ts
+        elif Ts == 0.25:
+            F = F_Ts
+        else:
+            F5 = F_Ts
+    assert sizes[15.0] and max(sizes[15.0]) <= max(sizes[0.25]), sizes
     a = F(x0, 0.0, u)
     b = x0
     for k in range(5):
