@@ -29,7 +29,7 @@ def clean_stale(base: Path | None = None) -> list[Path]:
     """Remove the folders of ended runs from ``base`` (the temporary directory); the folders
     removed, for the tests. Never raises for a folder it cannot inspect or remove."""
     base = Path(tempfile.gettempdir() if base is None else base)
-    removed = []
+    removed: list[Path] = []
     try:
         entries = [e for e in os.scandir(base) if e.name.startswith(PREFIX)]
     except OSError:
