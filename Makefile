@@ -1,12 +1,13 @@
 # synth: the two commands of README.md, plus maintenance targets.
 #   make demo   - set up, generate and simulate the paper's example, write figures (results/paper/)
-#   make test   - set up and run the test suite
+#   make test   - set up and run the test suite but its slow tests (the development default)
+#   make test-all - set up and run the whole test suite (what CI runs, through .ci/run)
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo test lint generate bench clean
+.PHONY: all demo test test-all lint generate bench clean
 
 all: test
 
@@ -23,10 +24,18 @@ demo: $(STAMP)
 	$(VENV)/bin/synth bounds --plant specs/paper.yaml
 	$(VENV)/bin/synth simulate --plant specs/paper.yaml --case all --out results/paper
 
-# pytest exits 5 when it collected no test: that is a failure here.
-test: $(STAMP) lint
-	$(PY) -m pytest -q; rc=$$?; \
+# pytest exits 5 when it collected no test (or deselected every one): that is a failure here.
+define pytest
+	$(PY) -m pytest -q $(1); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "no tests were collected"; exit 1; fi; exit $$rc
+endef
+
+# The tests marked slow (pyproject.toml) are left out here; test-all runs every test.
+test: $(STAMP) lint
+	$(call pytest,-m "not slow")
+
+test-all: $(STAMP) lint
+	$(call pytest,)
 
 # Rewrite generated/ from specs/ (each folder's manifest names its spec and order).
 # ruff and mypy, configured in pyproject.toml; part of `make test`.

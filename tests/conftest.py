@@ -10,6 +10,12 @@ instead of failing on a stale one (SymForce's update switch).
 from __future__ import annotations
 
 import pytest
+from hypothesis import settings
+
+# No per-example deadline for any property test: a loaded machine makes one flaky (hypothesis'
+# default is 200 ms), and a test never asserts a wall time. A test's own @settings still applies.
+settings.register_profile("synth", deadline=None)
+settings.load_profile("synth")
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
