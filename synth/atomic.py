@@ -285,6 +285,13 @@ def staged_write(target: Path, is_own: OwnCheck, check: Callable[[], None], kept
         raise OutputError(kept_note.format(target=target, kept=kept))
 
 
+def current_umask() -> int:
+    """The process's umask (reading it means setting it: set back at once)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def replace_file(path: Path, text: str) -> Path:
     """Write ``text`` to ``path`` in one step: into a temporary file beside it, then renamed over
     it, so that ``path`` holds the old text or the new, never part of either. The file gets the

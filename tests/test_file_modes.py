@@ -54,3 +54,16 @@ def test_init_and_report_files_have_the_umask_mode(tmp_path: Path, monkeypatch, 
     assert cli.main(["report", "--plant", str(ROOT / "specs" / "bench_chain.yaml"), "--order", "2",
                      "--out", str(out)]) == 0
     assert _mode(out) == 0o666 & ~umask
+
+
+def test_simulation_results_have_the_umask_modes(tmp_path: Path, umask: int) -> None:
+    import synth
+    from synth.simulate import simulate
+    from synth.simulate.results import write_results
+    design = synth.load_spec(ROOT / "specs" / "paper.yaml").at_order()
+    r = simulate(design, case="case1", quiet=True, horizon=0.01)
+    out = tmp_path / "res"
+    write_results(r, out, figures=False)
+    assert _mode(out) == 0o777 & ~umask               # was 0755 whatever the umask
+    files = list(out.iterdir())
+    assert files and all(_mode(p) == 0o666 & ~umask for p in files), {p.name: oct(_mode(p)) for p in files}

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from synth.atomic import staged_write
+from synth.atomic import current_umask, staged_write
 from synth.errors import OutputError
 from synth.spec.paper import is_paper
 
@@ -164,7 +164,7 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
         with open(tmp / "summary.json", "w") as fh:
             json.dump({**summary_dict(result), **(extra or {})}, fh, indent=2, allow_nan=False)
             fh.write("\n")
-        os.chmod(tmp, 0o755)
+        os.chmod(tmp, 0o777 & ~current_umask())     # the staging folder was made 0700
     return sorted(out.iterdir())
 
 
