@@ -58,6 +58,7 @@ def _counts(stdout: str) -> dict[str, list[int]]:
 # The whole contract is enforced: the harness's switches (H_FUZZ_FILTER_DIAG,
 # H_STEP_INPUTS_FIRST, H_STEP_OVERFLOW_IS_OUTPUT) keep their default 1. They isolated the
 # bugs B2-B4 of the generated C, which are fixed.
+@pytest.mark.slow
 def test_fuzz_under_sanitizers(package, tmp_path):
     if not _sanitizers_work(tmp_path):
         pytest.skip("this compiler cannot build and run -fsanitize=address,undefined programs")

@@ -206,6 +206,7 @@ def test_summary_and_figures(reference, tmp_path):
     assert cmd[cmd.index("--sample-period") + 1] == "0.002"
 
 
+@pytest.mark.slow
 def test_same_table_with_two_local_workers(reference, tmp_path):
     _out, rows = reference
     cfg = load_config(_cfg(tmp_path, FAST))
@@ -213,6 +214,7 @@ def test_same_table_with_two_local_workers(reference, tmp_path):
     assert _outcomes(tmp_path / "two") == rows
 
 
+@pytest.mark.slow
 def test_local_cluster_equals_local_pool(reference, tmp_path):
     """Sampled and continuous mode: the same rows in this process, in a 2-worker pool and on Dask.
 
@@ -298,6 +300,7 @@ def test_noise_is_seeded(reference, tmp_path):
     assert [r[9] for r in q] != [r[9] for r in rows]
 
 
+@pytest.mark.slow
 def test_kill_and_resume(reference, tmp_path):
     """SIGKILL a running campaign, resume it: every sample once, the same table as one clean run."""
     _out, rows = reference
@@ -365,6 +368,7 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.skipif(not Path("/proc/self/task").exists() or not sys.platform.startswith("linux"),
                     reason="the pool workers die with their parent through Linux's PR_SET_PDEATHSIG")
+@pytest.mark.slow
 def test_pool_workers_die_with_a_killed_campaign(tmp_path):
     """SIGKILL only the campaign process (not its group): its pool workers must not run on."""
     cfg_path = _cfg(tmp_path, FAST.replace("samples: 3", "samples: 20"))
@@ -410,6 +414,7 @@ def test_cli_report_redraws_from_the_store(reference, tmp_path, capsys):
     assert "samples held" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_hold_rate_map_for_a_2d_sweep(tmp_path):
     cfg = load_config(_cfg(tmp_path, """\
         samples: 1

@@ -5,11 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from synth.cli import main
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
 
 
+@pytest.mark.slow
 def test_simulate_writes_results_to_the_default_folder(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     rc = main(["simulate", "--plant", str(SPECS / "paper.yaml"), "--case", "case1", "--quiet"])

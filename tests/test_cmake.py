@@ -91,6 +91,7 @@ def _check_node(build: Path, cross: bool) -> None:
 
 
 @pytest.mark.parametrize("cross", TARGETS)
+@pytest.mark.slow
 def test_add_subdirectory(tmp_path: Path, cross: bool) -> None:
     pkg, src = _consumer(tmp_path)
     build = tmp_path / "build"
@@ -103,6 +104,7 @@ def test_add_subdirectory(tmp_path: Path, cross: bool) -> None:
 
 
 @pytest.mark.parametrize("cross", TARGETS)
+@pytest.mark.slow
 def test_find_package_after_install(tmp_path: Path, cross: bool) -> None:
     pkg, src = _consumer(tmp_path)
     prefix = tmp_path / "prefix"

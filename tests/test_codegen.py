@@ -67,6 +67,7 @@ def paper_double(tmp_path_factory):
     return load_wrapper(out)
 
 
+@pytest.mark.slow
 def test_paper_double_matches_casadi(paper_double):
     _compare(synth.load_spec(PAPER).at_order(None), paper_double, 1e-12, 0.0, 0.95, seed=10)
 
@@ -78,6 +79,7 @@ def test_chain_double_matches_casadi(tmp_path, order):
     _compare(design, load_wrapper(tmp_path / "chain"), 1e-12, 0.0, 0.95, seed=20 + order)
 
 
+@pytest.mark.slow
 def test_paper_float_matches_casadi_to_measured_bound(tmp_path):
     design = synth.load_spec(PAPER).at_order(None)
     r = emit.generate(design, out=tmp_path / "paper_f", precision="float")

@@ -60,6 +60,7 @@ def test_bad_agent_and_case(paper) -> None:
         closed_loop(design, "case3", law=law)
 
 
+@pytest.mark.slow
 def test_input_output_response_agrees_with_synth_simulate(paper) -> None:
     """The paper's case 2 over 2 s, LSODA rtol 1e-8 against synth's Radau rtol 1e-9: |dx| < 1e-6 and
     |du| < 1e-5 of the peak. Case 1 peaks at |u| ~ 3.5e10 near t = 0.8 s with the proof's filter, too

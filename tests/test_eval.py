@@ -165,6 +165,7 @@ def test_eval_c_backend_matches_casadi(change):
         np.testing.assert_allclose(c[key], a[key], rtol=1e-12, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_eval_c_and_casadi_agree_on_random_points_inside_and_outside_the_funnels():
     spec = synth.load_spec(PAPER)
     rng = np.random.default_rng(3)

@@ -442,6 +442,7 @@ EXPRESSION_ALPHABET = "x12k t+-*/().,[]e9_ sincoexplgqrtabhpi=:'\"!@%^~<>{}\\\n"
 
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.one_of(st.text(max_size=120), st.text(alphabet=EXPRESSION_ALPHABET, max_size=120)))
+@pytest.mark.slow
 def test_random_text_parses_or_raises_expression_error(source):
     try:
         out = ex.parse(source, allowed=lambda s: s in {"x1", "x2", "t", "k"}, allow_indexed=True)

@@ -26,6 +26,9 @@ import numpy as np
 import pytest
 from c_harness import cc, make_package
 
+# Every test here shares one expensive module fixture.
+pytestmark = pytest.mark.slow
+
 POINTS_PER_AGENT = 2500
 ZETA_MAX = 0.9
 SEED = 20240611

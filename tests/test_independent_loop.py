@@ -23,6 +23,9 @@ from scipy.integrate import solve_ivp
 import synth
 from synth.simulate import simulate
 
+# Every test here shares one expensive module fixture.
+pytestmark = pytest.mark.slow
+
 PAPER = Path(__file__).resolve().parents[1] / "specs" / "paper.yaml"
 HORIZON = 2.0
 THETA = (0.7, 0.8, 0.5, 0.6)

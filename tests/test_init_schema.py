@@ -91,6 +91,7 @@ def test_cli_schema_prints_it(capsys) -> None:
     assert json.loads(capsys.readouterr().out) == spec_schema()
 
 
+@pytest.mark.slow
 def test_cli_init_writes_a_spec_that_simulates(tmp_path: Path, monkeypatch, capsys) -> None:
     monkeypatch.chdir(tmp_path)
     assert cli.main(["init", "mine", "--agents", "2", "--order", "2", "--topology", "star"]) == 0
@@ -110,6 +111,7 @@ def test_cli_init_writes_a_spec_that_simulates(tmp_path: Path, monkeypatch, caps
 # and 6 run the gentler numbers; order 6 on 2 agents is its cheapest measured case (about 20 s).
 @pytest.mark.parametrize("order,agents,topology", [(3, 3, "chain"), (4, 3, "ring"), (1, 5, "star"),
                                                    (5, 3, "ring"), (6, 2, "chain")])
+@pytest.mark.slow
 def test_starter_simulates_and_keeps_every_funnel(order: int, agents: int, topology: str) -> None:
     text = starter_spec("starter", agents=agents, order=order, topology=topology)
     design = loads_spec(text, "starter.yaml").at_order(None)

@@ -70,6 +70,7 @@ def _trial(tmp_path: Path, delay: float) -> tuple[int, str, list[str]]:
 
 @pytest.mark.skipif(not SCRIPT.exists(), reason="the synth console script is not installed")
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+@pytest.mark.slow
 def test_sigint_at_several_delays_exits_130_with_one_line(tmp_path):
     # n = 6 takes about 2.2 s on an idle machine (0.6 s at n = 3 finished before the later
     # signals). 0.15 s after synth claims SIGINT falls in the imports of CasADi/NumPy, later delays
@@ -112,6 +113,7 @@ def _simulate(tmp_path: Path, name: str, delay: float, *, ignored: bool, from_cl
 @pytest.mark.skipif(not SCRIPT.exists(), reason="the synth console script is not installed")
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 @pytest.mark.parametrize("ignored", [False, True], ids=["terminal", "script-background-job"])
+@pytest.mark.slow
 def test_an_early_sigint_ends_the_run_with_130_and_nothing_written(tmp_path, ignored):
     # From the moment the launcher starts its imports: 0, 10, 30 and 50 ms land in the heavy
     # imports, where SIGINT is held back until they are done, whatever SIGINT was on entry.
@@ -122,6 +124,7 @@ def test_an_early_sigint_ends_the_run_with_130_and_nothing_written(tmp_path, ign
 
 @pytest.mark.skipif(not SCRIPT.exists(), reason="the synth console script is not installed")
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+@pytest.mark.slow
 def test_a_sigint_during_the_interpreters_start_up_writes_nothing(tmp_path):
     # 0 to 50 ms after the start (a terminal's Ctrl-C: SIGINT not ignored) lands in CPython's own
     # start-up or in synth's: either way the run ends and writes nothing. (CPython's handling of a

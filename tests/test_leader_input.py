@@ -67,6 +67,7 @@ def test_spec_flags_and_kernel_signature(laws):
 
 
 @pytest.mark.parametrize("backend", ["casadi", "sympy", "c"])
+@pytest.mark.slow
 def test_eval_same_law_either_way(laws, backend):
     expr, inp = laws
     checked = 0
@@ -138,6 +139,7 @@ def test_wrapper_feeds_y0(laws):
 
 
 @pytest.mark.parametrize("backend", ["casadi", "c"])
+@pytest.mark.slow
 def test_simulate_same_trajectory(laws, backend):
     from synth.simulate import simulate
     expr, inp = laws
@@ -151,6 +153,7 @@ def test_simulate_same_trajectory(laws, backend):
         assert np.allclose(te[key], ti[key], rtol=0, atol=1e-9), key
 
 
+@pytest.mark.slow
 def test_sampled_simulation_same_trajectory(laws):
     from synth.simulate import simulate
     expr, inp = laws
@@ -242,6 +245,7 @@ def _ramp_specs():
     return loads_spec(expr, "ramp.yaml").at_order(), loads_spec(inp, "ramp_input.yaml").at_order()
 
 
+@pytest.mark.slow
 def test_step_carries_a_polynomial_reference_exactly():
     """A reference of degree <= n is its own Taylor polynomial: step must then agree with the
     expression leader to rounding (a wrong coefficient of reference_at would not)."""
@@ -299,6 +303,7 @@ def test_input_package_is_strict_c99(tmp_path, precision):
                         "-Wshadow", "-Wcast-qual", "-c", str(c), "-o", str(c.with_suffix(".o"))], check=True)
 
 
+@pytest.mark.slow
 def test_input_package_keeps_to_misra_but_the_documented_deviations(tmp_path):
     import shutil
 

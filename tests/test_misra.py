@@ -83,6 +83,7 @@ def misra_findings(folder: Path) -> list[tuple[Path, int, str]]:
     return found
 
 
+@pytest.mark.slow
 def test_generated_c_keeps_to_misra_but_the_documented_deviations(tmp_path, monkeypatch):
     folders = [_render(tmp_path, *case) for case in PACKAGES]
     # a split kernel in extra translation units (the high orders), forced small

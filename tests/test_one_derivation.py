@@ -31,6 +31,7 @@ def derivations(monkeypatch):
     return calls
 
 
+@pytest.mark.slow
 def test_simulate_through_the_c_derives_once(tmp_path, derivations, capsys):
     rc = main(["simulate", "--plant", str(PAPER), "--case", "case1", "--quiet", "--horizon", "0.01",
                "--out", str(tmp_path / "r")]) if _has_horizon_flag() else _simulate_api(tmp_path)
@@ -46,6 +47,7 @@ def test_eval_with_the_c_backend_derives_once(tmp_path, derivations, capsys):
     assert len(derivations) == 1
 
 
+@pytest.mark.slow
 def test_generate_derives_once(tmp_path, derivations, capsys):
     assert main(["--plant", str(PAPER), "--out", str(tmp_path / "g")]) == 0
     assert len(derivations) == 1

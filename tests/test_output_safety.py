@@ -80,6 +80,7 @@ def _killed_run(pkg: RenderedPackage, out: Path, n: int, fallback: bool) -> bool
 
 
 @pytest.mark.parametrize("fallback", [False, True], ids=["rename-exchange", "two-renames"])
+@pytest.mark.slow
 def test_a_kill_at_any_file_operation_loses_nothing(tmp_path, fallback):
     parent = tmp_path / "p"
     out = parent / "out"

@@ -36,6 +36,7 @@ def test_bounds_cite_section_iv_only_for_the_paper() -> None:
     assert "paper" not in text and "Section IV" not in text
 
 
+@pytest.mark.slow
 def test_own_spec_figures_do_not_cite_the_paper(tmp_path: Path, titles) -> None:
     spec = tmp_path / "mine.yaml"
     spec.write_text(starter_spec("mine", agents=2))
@@ -45,6 +46,7 @@ def test_own_spec_figures_do_not_cite_the_paper(tmp_path: Path, titles) -> None:
     assert len(titles) == 3 and not any("paper" in t or "Fig" in t for t in titles), titles
 
 
+@pytest.mark.slow
 def test_paper_figures_cite_the_paper(tmp_path: Path, titles) -> None:
     simulate(ROOT / "specs" / "paper.yaml", case="case1", horizon=0.5, quiet=True, out=tmp_path / "res")
     assert any("cf. paper Fig. 3" in t for t in titles) and any("Figs. 4-5" in t for t in titles)

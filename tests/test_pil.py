@@ -114,6 +114,7 @@ def test_the_reference_travels_after_dt_and_only_with_leader_input() -> None:
 # ----------------------------------------------------------------------------- the target
 
 @needs_tools
+@pytest.mark.slow
 def test_pil_cli_matches_the_host_float_run(tmp_path: Path) -> None:
     out = tmp_path / "pil"
     rc = main(["pil", "--plant", str(SPEC), "--case", "case1", "--sample-period", str(TS), "--horizon", "0.02",
@@ -143,6 +144,7 @@ def test_pil_cli_matches_the_host_float_run(tmp_path: Path) -> None:
 
 
 @needs_tools
+@pytest.mark.slow
 def test_leader_input_matches_the_host_and_the_expression_leader() -> None:
     # leader: input on the target: each sample carries y0 = (sin t, cos t, -sin t) from
     # simulation.reference, as the host build is fed. Measured over these 1000 samples (float):
@@ -169,6 +171,7 @@ def test_leader_input_matches_the_host_and_the_expression_leader() -> None:
 
 
 @needs_tools
+@pytest.mark.slow
 def test_agents_left_on_the_host_follow_the_host_exactly() -> None:
     # Nobody hears agent1, so with only agent1 on the target agents 2..4 must be bit-identical.
     r = pil(SPEC, TS, case="case1", horizon=0.002, agents="agent1")
@@ -246,6 +249,7 @@ def test_the_harness_serves_a_spec_without_edges(tmp_path: Path) -> None:
 
 @needs_tools
 @pytest.mark.skipif(not (Path(sys.executable).parent / "synth").exists(), reason="no synth console script")
+@pytest.mark.slow
 def test_sigint_ends_qemu_too(tmp_path: Path) -> None:
     # SIGINT to synth alone (QEMU does not get it, as when synth runs under another
     # supervisor): synth must end its QEMU child itself, exit 130 with one line.

@@ -27,6 +27,7 @@ def _poles(lines: str) -> list[tuple[float, complex, float]]:
     return [(float(t), complex(p.replace("+-", "-")), float(r)) for t, p, r in pattern.findall(lines)]
 
 
+@pytest.mark.slow
 def test_readme_snippet_prints_the_quoted_poles(monkeypatch) -> None:
     section = _section()
     code = re.search(r"```python\n(.*?)```", section, re.S)

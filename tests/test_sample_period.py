@@ -159,6 +159,7 @@ def test_bad_options_name_the_field(design, kw, field):
 
 # ----------------------------------------------------------------------------- the real loop
 
+@pytest.mark.slow
 def test_the_found_period_is_confirmed_by_simulate(design, law, found):
     r = found
     assert r.refusal is None and r.sample_period is not None
@@ -172,6 +173,7 @@ def test_the_found_period_is_confirmed_by_simulate(design, law, found):
     assert f.case == "case1" and f.agent in bad.agents and f.time is not None and 0 <= f.time <= H
 
 
+@pytest.mark.slow
 def test_the_fastest_eigenvalue_is_the_jacobians(design, law, found):
     s = found.stiffness[0]
     assert s.case == "case1" and s.max_abs_eigenvalue > 10
@@ -183,6 +185,7 @@ def test_the_fastest_eigenvalue_is_the_jacobians(design, law, found):
     assert lam0 <= s.max_abs_eigenvalue * (1 + 1e-9)
 
 
+@pytest.mark.slow
 def test_to_json_is_strict_json(found):
     d = json.loads(json.dumps(found.to_json(), allow_nan=False))
     for k in ("sample_period", "worst_ratio", "failing_period", "first_failure"):
@@ -191,6 +194,7 @@ def test_to_json_is_strict_json(found):
     assert d["simulations"] == found.simulations == sum(p.simulations for p in found.probes)
 
 
+@pytest.mark.slow
 def test_cli_sample_period_json(capsys):
     rc = main(["sample-period", "--plant", str(PAPER), "--case", "case2", "--horizon", "0.5",
                "--json", "--quiet"])
@@ -201,6 +205,7 @@ def test_cli_sample_period_json(capsys):
     assert math.isfinite(d["worst_ratio"]) and d["first_failure"]["case"] == "case2"
 
 
+@pytest.mark.slow
 def test_cli_sample_period_text_and_bad_option(capsys):
     rc = main(["sample-period", "--plant", str(PAPER), "--case", "case2", "--horizon", "0.5", "--quiet",
                "--precision", "float"])
@@ -210,6 +215,7 @@ def test_cli_sample_period_text_and_bad_option(capsys):
     assert rc == 2 and "--max-simulations" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_cli_refusal_exits_1(capsys):
     rc = main(["sample-period", "--plant", str(PAPER), "--case", "case1", "--horizon", "0.5", "--quiet",
                "--max-simulations", "1"])
@@ -217,6 +223,7 @@ def test_cli_refusal_exits_1(capsys):
     assert rc == 1 and "no safe sample period confirmed" in cap.err
 
 
+@pytest.mark.slow
 def test_float_build_sampled_loop_passes_float_buffers(design, law):
     # The C step of a float build was handed float64 buffers (x, neighbours) as float*:
     # garbage states and |eps/beta_2| ~ 1e8 at the first sample.
@@ -230,6 +237,7 @@ def test_float_build_sampled_loop_passes_float_buffers(design, law):
 
 # ----------------------------------------------------------------------------- recorded in the package
 
+@pytest.mark.slow
 def test_generate_records_the_result_in_manifest_and_header(tmp_path, found, capsys):
     res = tmp_path / "sp.json"
     res.write_text(json.dumps(found.to_json()))
@@ -256,6 +264,7 @@ def test_generate_records_the_result_in_manifest_and_header(tmp_path, found, cap
     (lambda d: d.update(sample_period=float("inf")), "sample_period"),
     (lambda d: d.update(cases=["case1 */ int x; /*"]), "cases"),
 ])
+@pytest.mark.slow
 def test_a_stale_or_foreign_result_is_refused(tmp_path, found, capsys, edit, msg):
     d = found.to_json()
     edit(d)

@@ -208,6 +208,7 @@ def test_a_long_sample_is_folded_not_unrolled(design, law, monkeypatch):
     assert options.substeps(15.0) == 150000 and options.substeps(1e-4) == 1 and options.substeps(0.25) == 2502 and options.substeps(0.05) == 500  # noqa: E501
 
 
+@pytest.mark.slow
 def test_sampled_summary_is_taken_at_every_sample_not_on_the_thinned_record(design, law, monkeypatch):
     """Agent 4's |u| in case 1 peaks at sample 67 (Ts = 1 ms): the grid of 10 ms misses it.
 
@@ -223,6 +224,7 @@ def test_sampled_summary_is_taken_at_every_sample_not_on_the_thinned_record(desi
         assert a == b
 
 
+@pytest.mark.slow
 def test_cli_max_steps(tmp_path, monkeypatch, capsys):
     rc = main(["simulate", "--plant", str(PAPER), "--quiet", "--case", "case2", "--max-steps", "30",
                "--out", str(tmp_path / "res")])

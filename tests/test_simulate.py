@@ -42,6 +42,7 @@ def reference(design, law):
     return simulate(design, backend="casadi", quiet=True, law=law)
 
 
+@pytest.mark.slow
 def test_both_cases_keep_every_bound(study):
     r, out, _ = study
     assert r.ok and r.exit_status == 0 and r.messages() == []
@@ -56,6 +57,7 @@ def test_both_cases_keep_every_bound(study):
             assert 0 < a.peak_chi < 10 and 0 < a.peak_u < 1e12
 
 
+@pytest.mark.slow
 def test_summary_json_matches_result(study):
     r, out, _ = study
     s = json.loads((out / "summary.json").read_text())
@@ -71,6 +73,7 @@ def test_summary_json_matches_result(study):
             assert set(got) == set(RATIOS) | {"peak_u", "peak_chi", "final_e"}
 
 
+@pytest.mark.slow
 def test_outputs_written(study, design):
     r, out, _ = study
     names = {p.name for p in out.iterdir()}
@@ -99,6 +102,7 @@ def test_outputs_written(study, design):
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".") and not p.name.endswith(".synth-lock")]
 
 
+@pytest.mark.slow
 def test_c_and_casadi_trajectories_agree(study, reference):
     r, _, _ = study
     for c, ref in zip(r.cases, reference.cases):
@@ -110,6 +114,7 @@ def test_c_and_casadi_trajectories_agree(study, reference):
             assert np.nanmax(np.abs(A - B)) <= 1e-6 * scale, (c.case, key)
 
 
+@pytest.mark.slow
 def test_case1_takes_few_steps(design, law):
     r = simulate(design, case="case1", quiet=True, law=law)
     assert r.ok
@@ -142,6 +147,7 @@ def test_lost_actuator_is_reported(backend):
     assert any("agent1" in m for m in r.messages())
 
 
+@pytest.mark.slow
 def test_sampled_data_c_step_matches_python_rk4(design, law):
     """The generated step(dt) against the same RK4 on the CasADi law, short horizon."""
     kw = dict(case="case2", quiet=True, law=law, horizon=0.4, sample_period=1e-3)
@@ -181,6 +187,7 @@ def test_refuses_bad_requests(design, law, tmp_path):
     assert (foreign / "notes.txt").read_text() == "keep me"
 
 
+@pytest.mark.slow
 def test_rewrite_replaces_previous_results(design, law, tmp_path):
     out = tmp_path / "res"
     simulate(design, case="case1", law=law, quiet=True, horizon=0.2, out=out, figures=False)

@@ -82,6 +82,7 @@ def _check_design(design, seed: int) -> None:
 
 
 @pytest.mark.parametrize("n", [1, 2, 3])
+@pytest.mark.slow
 def test_bench_chain_agrees(n):
     _check_design(synth.load_spec(SPECS / "bench_chain.yaml").at_order(n), seed=100 + n)
 
@@ -108,6 +109,7 @@ def test_larger_orders_are_refused():
 
 
 @pytest.mark.parametrize("spec,n", [("bench_chain.yaml", 3), ("paper.yaml", None)])
+@pytest.mark.slow
 def test_structured_law_expands_to_the_explicit_one(spec, n):
     """The report's step-by-step law (own chain rule) is the explicit law (sympy.diff)."""
     design = synth.load_spec(SPECS / spec).at_order(n)

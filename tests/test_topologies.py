@@ -100,6 +100,7 @@ def test_the_issue_7_network_compiles(tmp_path):
     compile_strictly(folder)
 
 
+@pytest.mark.slow
 def test_every_two_agent_digraph_in_every_order_compiles(tmp_path):
     """The 8 labelled digraphs, listed p, q: relabelling covers every shape in both orders
     (p -> q listed p, q is q -> p listed q, p)."""
@@ -127,6 +128,7 @@ def three_agent_digraphs(draw):
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(three_agent_digraphs())
 @example(({("a", "b"), ("b", "c")}, {"a"}))           # a chain: only the first-listed hears no one
+@pytest.mark.slow
 def test_random_three_agent_digraphs_in_every_order_compile(tmp_path_factory, graph):
     edges, pinned = graph
     check_orderings(tmp_path_factory.mktemp("net3"), itertools.permutations(THREE), edges, pinned)
