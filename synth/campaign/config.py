@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from synth.errors import SpecError
-from synth.simulate.options import MAX_STEPS
+from synth.simulate.options import MAX_STEPS, check_sampling
 from synth.spec.yamlio import LineDict, LineList, load_yaml
 
 DESIGN_PARAMETERS = ("c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum")
@@ -124,6 +124,7 @@ class CampaignConfig:
     source: str = field(default="", repr=False)
     path: str = "campaign.yaml"
     max_steps: int = MAX_STEPS
+    cases_line: int | None = None
 
 
 class _Check:
@@ -173,7 +174,7 @@ class _Check:
         return str(value)
 
 
-def _draws(c: _Check, raw: Any, line: int | None) -> Draws:
+def _draws(c: _Check, raw: Any, line: int | None, horizon: float) -> Draws:
     m = c.mapping(raw, "draws", line)
     c.keys(m, "draws", set(), {"theta", "g", "initial", "noise", "sample_period"})
     ln = m.lines.get
@@ -215,10 +216,11 @@ def _draws(c: _Check, raw: Any, line: int | None) -> Draws:
     if "sample_period" in m:
         ts = c.number(m["sample_period"], "draws.sample_period", ln("sample_period"), low=0, high=MAX_HORIZON,
                       strict_low=True)
+        _period(c, ts, horizon, "draws.sample_period", ln("sample_period"))
     return Draws(theta=theta, g=g, initial_fraction=frac, noise_sigma=sigma, sample_period=ts)
 
 
-def _sweep(c: _Check, raw: Any, line: int | None) -> Sweep:
+def _sweep(c: _Check, raw: Any, line: int | None, horizon: float) -> Sweep:
     m = c.mapping(raw, "sweep", line)
     c.keys(m, "sweep", {"parameters"}, {"mode", "points"})
     mode = c.choice(m.get("mode", "grid"), "sweep.mode", m.lines.get("mode"), ("grid", "random"))
@@ -247,6 +249,9 @@ def _sweep(c: _Check, raw: Any, line: int | None) -> Sweep:
                 vals = tuple(_swept_number(c, name, v, fld, ln) for v in val)
             if len(set(vals)) != len(vals):
                 raise c.error(fld, "lists a value twice", ln)
+            if name == "sample_period":
+                for v in vals:
+                    _period(c, v, horizon, fld, ln)
             params.append((name, vals))
             total *= len(vals)
         elif isinstance(val, dict):
@@ -260,6 +265,9 @@ def _sweep(c: _Check, raw: Any, line: int | None) -> Sweep:
             hi = _swept_number(c, name, r["high"], f"{fld}.high", r.lines.get("high"))
             if hi <= lo:
                 raise c.error(f"{fld}.high", f"must be above low = {lo:g}", r.lines.get("high"))
+            if name == "sample_period":
+                _period(c, lo, horizon, f"{fld}.low", r.lines.get("low"))
+                _period(c, hi, horizon, f"{fld}.high", r.lines.get("high"))
             params.append((name, Range(lo, hi)))
         else:
             raise c.error(fld, "give a list of values (or {low, high} with mode: random)", ln)
@@ -267,6 +275,14 @@ def _sweep(c: _Check, raw: Any, line: int | None) -> Sweep:
         raise c.error("sweep.parameters", f"the grid has {total} points, more than {MAX_POINTS}",
                       m.lines.get("parameters"))
     return Sweep(mode=mode, points=points, parameters=tuple(params))
+
+
+def _period(c: _Check, ts: float, horizon: float, fld: str, ln: int | None) -> None:
+    """A sample period the simulator runs over the horizon (each sample would refuse it otherwise)."""
+    try:
+        check_sampling(ts, horizon)
+    except SpecError as exc:
+        raise c.error(fld, exc.reason, ln) from None
 
 
 def _swept_number(c: _Check, name: str, v: Any, fld: str, ln: int | None) -> float:
@@ -299,8 +315,9 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
         if not isinstance(cv, LineList | list) or not cv or not all(isinstance(x, str) for x in cv):
             raise c.error("cases", "give a list of case names of the spec, such as [case1, case2]", ln("cases"))
         cases = tuple(cv)
-    draws = _draws(c, m["draws"], ln("draws")) if "draws" in m else Draws()
-    sweep = _sweep(c, m["sweep"], ln("sweep")) if "sweep" in m else Sweep()
+    horizon = c.number(m["horizon"], "horizon", ln("horizon"), low=1e-6, high=MAX_HORIZON)
+    draws = _draws(c, m["draws"], ln("draws"), horizon) if "draws" in m else Draws()
+    sweep = _sweep(c, m["sweep"], ln("sweep"), horizon) if "sweep" in m else Sweep()
     swept = {k for k, _ in sweep.parameters}
     has_ts = draws.sample_period is not None or "sample_period" in swept
     if draws.noise_sigma > 0 and not has_ts:
@@ -309,9 +326,9 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
     return CampaignConfig(
         samples=c.integer(m["samples"], "samples", ln("samples"), 1, MAX_SAMPLES),
         seed=c.integer(m["seed"], "seed", ln("seed"), 0, 2**63 - 1),
-        horizon=c.number(m["horizon"], "horizon", ln("horizon"), low=1e-6, high=MAX_HORIZON),
+        horizon=horizon,
         backend=c.choice(m.get("backend", "c"), "backend", ln("backend"), ("c", "casadi")),
-        cases=cases, draws=draws, sweep=sweep, path=path,
+        cases=cases, cases_line=ln("cases"), draws=draws, sweep=sweep, path=path,
         max_steps=c.integer(m.get("max_steps", MAX_STEPS), "max_steps", ln("max_steps"), 1, MAX_STEPS))
 
 

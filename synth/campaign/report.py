@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import io
+import copy
 import json
 import math
-import os
 import shlex
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,8 +17,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
-from synth.campaign.store import DB_NAME, RATIOS, SampleRow, Store  # noqa: E402
-from synth.errors import OutputError  # noqa: E402
+from synth.campaign.draws import plain  # noqa: E402
+from synth.campaign.files import check_folder, subfolder, write_file, write_text  # noqa: E402
+from synth.campaign.store import RATIOS, SampleRow, Store  # noqa: E402
+from synth.campaign.stored import MAX_BLOB, trajectory  # noqa: E402
+from synth.errors import SpecError  # noqa: E402
+from synth.spec.parse import loads_spec  # noqa: E402
+from synth.spec.yamlio import loads_yaml  # noqa: E402
 
 LABELS = {"zbar_over_rho": "|zbar|/rho", "delta_over_beta1": "|delta|/beta_1",
           "eps_over_beta2": "|eps|/beta_2", "e_over_beta": "|e|/beta"}
@@ -35,20 +40,51 @@ def wilson(held: int, n: int, z: float = 1.959963984540054) -> tuple[float, floa
     return (max(0.0, mid - half), min(1.0, mid + half))
 
 
-def write_atomic_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename: never half-written."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-
-
 def _finite(v: float | None) -> float | None:
     return v if v is not None and math.isfinite(v) else None
 
 
-def _replay(out: Path, row: SampleRow, spec_text: str, horizon: float, spec_name: str) -> str:
+@dataclass(frozen=True)
+class Stored:
+    """A campaign store read back and checked: its meta, designs (with each spec's data) and rows."""
+    meta: dict[str, str]
+    designs: dict[int, tuple[dict[str, Any], str, str | None]]
+    specs: dict[int, dict[str, Any]]        # point -> the design's spec, as plain YAML data
+    rows: list[SampleRow]
+
+
+def _read(store: Store) -> Stored:
+    """Everything the report uses, checked against itself (a store may come from anyone)."""
+    meta = store.meta()
+    designs = store.designs()
+    points = json.loads(meta["points"])
+    rows = list(store.rows(limit=int(meta["samples"])))
+    specs: dict[int, dict[str, Any]] = {}
+    parsed: dict[str, tuple[dict[str, Any], int]] = {}
+    for p, (params, text, _err) in designs.items():
+        fld = f"designs (point {p})"
+        if p >= len(points) or params != points[p]:
+            raise store._bad(f"{fld} is not the study's design point {p}", fld)
+        if text not in parsed:
+            try:
+                agents = len(loads_spec(text, meta["spec"]).agents)
+            except SpecError as exc:
+                raise store._bad(f"{fld}.spec is not a valid spec ({exc.reason})", f"{fld}.spec") from None
+            parsed[text] = (plain(loads_yaml(text.encode("utf-8"), meta["spec"])), agents)
+        specs[p] = parsed[text][0]
+        for r in rows:
+            if r.point == p and len(r.params["theta"]) != parsed[text][1]:
+                raise store._bad(f"sample {r.j} of point {p} draws for {len(r.params['theta'])} agents, "
+                                 f"its spec has {parsed[text][1]}", "samples.params")
+    lost = sorted({r.point for r in rows} - set(designs))
+    if lost:
+        raise store._bad(f"samples of design point {lost[0]}, which the store does not hold", "samples.point")
+    return Stored(meta=meta, designs=designs, specs=specs, rows=rows)
+
+
+def _replay(out: Path, row: SampleRow, spec: dict[str, Any], horizon: float, spec_name: str) -> str:
     """Write a spec whose simulation is this sample; return the command that replays it."""
-    data = yaml.safe_load(spec_text)
+    data = copy.deepcopy(spec)
     p = row.params
     names = [a["name"] for a in data["agents"]]
     old = (data.get("simulation") or {}).get("agents", {})
@@ -60,13 +96,12 @@ def _replay(out: Path, row: SampleRow, spec_text: str, horizon: float, spec_name
                 a[k] = old[nm][k]
         agents[nm] = a
     data["simulation"] = {"horizon": horizon, "agents": agents, "cases": {p["case"]: dict(zip(names, p["g"]))}}
-    folder = out / "replay"
-    folder.mkdir(exist_ok=True)
-    path = folder / f"point{row.point}_sample{row.j}.yaml"
-    write_atomic_text(path, f"# sample {row.j} of design point {row.point} of a campaign on {spec_name}\n"
-                      + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=1000))
-    cmd = ["synth", "simulate", "--plant", str(path), "--case", p["case"], "--out", str(out / "replay" /
-           f"point{row.point}_sample{row.j}")]
+    folder = subfolder(out, "replay")
+    # The name is made of the two checked integers of the sample id, never of stored text.
+    stem = f"point{int(row.point)}_sample{int(row.j)}"
+    path = write_text(folder, f"{stem}.yaml", f"# sample {row.j} of design point {row.point} of a campaign on "
+                      f"{spec_name}\n" + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=1000))
+    cmd = ["synth", "simulate", "--plant", str(path), "--case", p["case"], "--out", str(folder / stem)]
     if p.get("sample_period") is not None:
         cmd += ["--sample-period", repr(p["sample_period"])]
     line = shlex.join(cmd)
@@ -75,8 +110,13 @@ def _replay(out: Path, row: SampleRow, spec_text: str, horizon: float, spec_name
     return line
 
 
+def _open(out: Path) -> Store:
+    check_folder(out, create=False)
+    return Store(out)
+
+
 def summarize(out: Path) -> dict[str, Any]:
-    """summary.json's content, from the store in ``out``.
+    """summary.json's content, from the store in ``out`` (it also writes the replay specs).
 
     Parameters
     ----------
@@ -88,16 +128,28 @@ def summarize(out: Path) -> dict[str, Any]:
     dict
         ``samples``, ``held``, ``hold_rate``, ``wilson95``, ``per_design`` and ``worst``.
     """
-    if not (out / DB_NAME).is_file():
-        raise OutputError(f"{out} holds no campaign ({DB_NAME} is missing)")
-    store = Store(out)
+    out = Path(out)
+    store = _open(out)
     try:
-        meta = store.meta()
-        designs = store.designs()
-        rows = list(store.rows())
+        data = _read(store)
     finally:
         store.close()
-    horizon = float(meta.get("horizon", "1"))
+    return _summary(out, data)
+
+
+def _worst_rows(rows: list[SampleRow]) -> dict[str, SampleRow]:
+    """Each signal's worst sample (a NaN ratio, an "error" sample's, is no candidate)."""
+    worst = {}
+    for k in RATIOS:
+        cand = [r for r in rows if not math.isnan(r.ratios[k])]
+        if cand:
+            worst[k] = max(cand, key=lambda r: r.ratios[k])
+    return worst
+
+
+def _summary(out: Path, data: Stored) -> dict[str, Any]:
+    meta, designs, rows = data.meta, data.designs, data.rows
+    horizon = float(meta["horizon"])
     n = len(rows)
     held = sum(r.held for r in rows)
     lo, hi = wilson(held, n)
@@ -109,31 +161,27 @@ def summarize(out: Path) -> dict[str, Any]:
         per.append({"point": p, "parameters": params, "samples": len(rs), "held": h,
                     "hold_rate": h / len(rs) if rs else None, "wilson95": [wl, wh]})
     worst = {}
-    for k in RATIOS:
-        cand = [r for r in rows if r.ratios[k] is not None and not math.isnan(r.ratios[k])]
-        if not cand:
-            continue
-        r = max(cand, key=lambda r: r.ratios[k])
-        worst[k] = {"ratio": _finite(r.ratios[k]), "point": r.point, "sample": r.j, "agent": r.worst_agent,
-                    "held": r.held, "replay": _replay(out, r, designs[r.point][1], horizon, meta.get("spec", ""))}
+    for k, r in _worst_rows(rows).items():
+        # The agent of this signal's worst ratio, not of the sample's worst signal.
+        worst[k] = {"ratio": _finite(r.ratios[k]), "point": r.point, "sample": r.j, "agent": r.agent_of(k),
+                    "held": r.held, "replay": _replay(out, r, data.specs[r.point], horizon, meta["spec"])}
     failures: dict[str, int] = {}
     for r in rows:
         if not r.held:
             failures[r.failure_kind or "?"] = failures.get(r.failure_kind or "?", 0) + 1
-    return {"samples": n, "expected": int(meta.get("samples", n)), "held": held,
+    return {"samples": n, "expected": int(meta["samples"]), "held": held,
             "hold_rate": held / n if n else None, "wilson95": [lo, hi], "failures": failures,
-            "peak_u": _finite(max((r.peak_u for r in rows if r.peak_u == r.peak_u), default=float("nan"))),
-            "peak_chi": _finite(max((r.peak_chi for r in rows if r.peak_chi == r.peak_chi),
-                                    default=float("nan"))),
+            "peak_u": _finite(max((r.peak_u for r in rows if not math.isnan(r.peak_u)), default=math.nan)),
+            "peak_chi": _finite(max((r.peak_chi for r in rows if not math.isnan(r.peak_chi)), default=math.nan)),
             "wall_time_per_sample": sum(r.wall_time for r in rows) / n if n else None,
             "per_design": per, "worst": worst}
 
 
-def _save(fig, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    fig.savefig(tmp, format="png", dpi=110, metadata={"Software": None})
-    plt.close(fig)
-    os.replace(tmp, path)
+def _save(fig, out: Path, name: str) -> None:
+    try:
+        write_file(out, name, lambda fh: fig.savefig(fh, format="png", dpi=110, metadata={"Software": None}))
+    finally:
+        plt.close(fig)
 
 
 def write_report(out: str | Path) -> dict[str, Any]:
@@ -150,30 +198,32 @@ def write_report(out: str | Path) -> dict[str, Any]:
         The summary written to ``summary.json``.
     """
     out = Path(out)
-    summary = summarize(out)
-    write_atomic_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    store = Store(out)
+    store = _open(out)
     try:
-        rows = list(store.rows())
-        designs = store.designs()
-        fig, axes = plt.subplots(1, len(RATIOS), figsize=(4 * len(RATIOS), 3.2))
-        for ax, k in zip(axes, RATIOS):
-            v = np.array([r.ratios[k] for r in rows], dtype=float)
-            v = v[np.isfinite(v)]
-            ax.hist(np.minimum(v, 1.5), bins=30, color="tab:blue")
-            ax.axvline(1.0, color="tab:red", lw=1)
-            ax.set_xlabel(f"worst {LABELS[k]}")
-        axes[0].set_ylabel("samples")
-        fig.tight_layout()
-        _save(fig, out / "worst_ratios.png")
-        _hold_map(out, designs, rows)
-        w = summary["worst"].get("eps_over_beta2") or next(iter(summary["worst"].values()), None)
-        if w is not None:
-            blob = store.trajectory(w["point"], w["sample"])
-            if blob:
-                _worst_figure(out, np.load(io.BytesIO(blob)), w)
+        data = _read(store)
+        worst = _worst_rows(data.rows)
+        pick = worst.get("eps_over_beta2") or next(iter(worst.values()), None)
+        blob = store.trajectory(pick.point, pick.j, MAX_BLOB) if pick is not None else None
+        tr = trajectory(blob, store._bad) if blob else None      # checked before anything is written
     finally:
         store.close()
+    summary = _summary(out, data)
+    w = summary["worst"].get("eps_over_beta2") or next(iter(summary["worst"].values()), None)
+    write_text(out, "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    rows = data.rows
+    fig, axes = plt.subplots(1, len(RATIOS), figsize=(4 * len(RATIOS), 3.2))
+    for ax, k in zip(axes, RATIOS):
+        v = np.array([r.ratios[k] for r in rows], dtype=float)
+        v = v[np.isfinite(v)]
+        ax.hist(np.minimum(v, 1.5), bins=30, color="tab:blue")
+        ax.axvline(1.0, color="tab:red", lw=1)
+        ax.set_xlabel(f"worst {LABELS[k]}")
+    axes[0].set_ylabel("samples")
+    fig.tight_layout()
+    _save(fig, out, "worst_ratios.png")
+    _hold_map(out, data.designs, rows)
+    if tr is not None and w is not None:
+        _worst_figure(out, tr, w)
     return summary
 
 
@@ -203,7 +253,7 @@ def _hold_map(out: Path, designs: dict, rows: list[SampleRow]) -> None:
     fig.colorbar(im, ax=ax, label="hold rate")
     ax.set_title("hold rate")
     fig.tight_layout()
-    _save(fig, out / "hold_rate_map.png")
+    _save(fig, out, "hold_rate_map.png")
 
 
 def _worst_figure(out: Path, tr, w: dict) -> None:
@@ -223,4 +273,4 @@ def _worst_figure(out: Path, tr, w: dict) -> None:
         ax.set_xlabel("t (s)")
     fig.suptitle(f"worst sample: point {w['point']}, sample {w['sample']} (agent {w['agent']})")
     fig.tight_layout()
-    _save(fig, out / "worst_sample.png")
+    _save(fig, out, "worst_sample.png")

@@ -11,15 +11,17 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import hashlib
+import itertools
 import json
 import multiprocessing
 import os
 import signal
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 from tqdm import tqdm
 
@@ -34,15 +36,22 @@ from synth.campaign.draws import (
     dump_spec,
     plain,
 )
-from synth.campaign.store import SampleRow, Store
+from synth.campaign.files import check_folder, member
+from synth.campaign.store import DB_NAME, SampleRow, Store
 from synth.campaign.task import DesignPayload, empty_task, manifest_digest, run_sample
-from synth.emit.cache import cached_folder
+from synth.emit.cache import KEEP, cached_folder
 from synth.errors import OutputError, SpecError, SynthError
 from synth.law.backstepping import derive
-from synth.spec.model import Design
+from synth.spec.model import Design, load_spec
 from synth.spec.yamlio import load_yaml
 
 RETRIES = 3            # Dask resubmits a sample whose worker died this many times
+IN_FLIGHT = 2          # samples submitted per local worker ahead of the results
+MAX_SIMULATIONS = 1_000_000     # samples x design points of one study
+SECONDS_PER_SAMPLE = 0.5        # measured: paper.yaml, 0.1 s sampled, one worker (docs/campaign_budget.md)
+MAX_DESIGNS = KEEP              # distinct designs: the build cache keeps this many packages
+SECONDS_PER_BUILD = 3.0         # measured: derive + render + compile of paper.yaml (docs/campaign_budget.md)
+WORKER_MB = 180                 # measured: the resident size of one pool worker with a design loaded
 
 
 @dataclass(frozen=True)
@@ -69,17 +78,65 @@ class CampaignRun:
     lost: int
 
 
+class LazyDraws(Sequence[Draw]):
+    """Every sample's draw, made when asked for (a million draws are never all in memory)."""
+
+    def __init__(self, designs: tuple[Design, ...], cfg: CampaignConfig, periods: tuple[float | None, ...],
+                 samples: int) -> None:
+        self._designs, self._cfg, self._periods, self._samples = designs, cfg, periods, samples
+
+    def __len__(self) -> int:
+        return len(self._designs) * self._samples
+
+    @overload
+    def __getitem__(self, i: int) -> Draw: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[Draw]: ...
+
+    def __getitem__(self, i: int | slice) -> Draw | list[Draw]:
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        if not -len(self) <= i < len(self):
+            raise IndexError(i)
+        p, j = divmod(i % len(self), self._samples)
+        return draw_sample(self._designs[p], self._cfg, p, j, self._periods[p])
+
+    def __iter__(self) -> Iterator[Draw]:
+        for p, design in enumerate(self._designs):
+            for j in range(self._samples):
+                yield draw_sample(design, self._cfg, p, j, self._periods[p])
+
+
 @dataclass(frozen=True)
 class Plan:
-    """The validated study: the design points, their payloads and every sample's draw."""
+    """The validated study: the design points, their payloads and every sample's draw (made lazily)."""
     payloads: tuple[DesignPayload, ...]
     points: tuple[dict[str, Any], ...]
-    draws: tuple[Draw, ...]
+    draws: Sequence[Draw]
     spec_sha256: str
 
 
+def check_budget(cfg: CampaignConfig, samples: int, points: list[dict[str, Any]]) -> None:
+    """Refuse a study past :data:`MAX_SIMULATIONS` samples or :data:`MAX_DESIGNS` builds, before any
+    derivation: each would otherwise run (or build) for hours before its first sample is stored."""
+    total = samples * len(points)
+    if total > MAX_SIMULATIONS:
+        hours = total * SECONDS_PER_SAMPLE / 3600
+        raise SpecError(f"{len(points)} design points x {samples} samples = {total:.3g} simulations, past the "
+                        f"budget of {MAX_SIMULATIONS} (about {hours:.3g} h on one core at "
+                        f"{SECONDS_PER_SAMPLE:g} s each); lower samples (or --samples) or the sweep's points",
+                        path=cfg.path, field="samples")
+    builds = len({design_key(p) for p in points})
+    if builds > MAX_DESIGNS:
+        raise SpecError(f"the sweep makes {builds} distinct designs, each derived and compiled before any sample "
+                        f"runs (about {builds * SECONDS_PER_BUILD / 60:.3g} min at {SECONDS_PER_BUILD:g} s "
+                        f"each), past the budget of {MAX_DESIGNS}; sweep fewer values of the design parameters "
+                        "(sample_period needs no build)", path=cfg.path, field="sweep.parameters")
+
+
 def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order: int | None = None) -> Plan:
-    """Validate every design point and draw every sample, before anything runs.
+    """Validate every design point and prepare every sample's draw, before anything runs.
 
     Parameters
     ----------
@@ -95,7 +152,7 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
     Returns
     -------
     Plan
-        Payloads (one per point, each built once), draws (one per sample).
+        Payloads (one per point, each built once), draws (one per sample, made when used).
     """
     data, raw = load_yaml(spec_path)
     base = plain(data)
@@ -104,8 +161,20 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
     if not (isinstance(n_samples, int) and 1 <= n_samples <= 1_000_000):
         raise SpecError(f"the sample count must be in 1..1000000, not {n_samples!r}", field="--samples")
     points = design_points(cfg)
+    check_budget(cfg, n_samples, points)
+    # The spec as given first: its own errors (and --order's) are not the sweep's.
+    plain_design = load_spec(spec_path).at_order(order)
+    if plain_design.simulation is None:
+        raise SpecError("the spec has no 'simulation:' section; a campaign draws around its theta, g "
+                        "and initial conditions", path=str(spec_path), field="simulation")
+    if cfg.cases is not None:
+        missing = [c for c in cfg.cases if c not in {k.name for k in plain_design.simulation.cases}]
+        if missing:
+            raise SpecError(f"the spec has no case {missing[0]!r}; its cases are "
+                            f"{', '.join(k.name for k in plain_design.simulation.cases)}", path=cfg.path,
+                            field="cases", line=cfg.cases_line)
     built: dict[Any, tuple[Design, str, str]] = {}
-    payloads, draws = [], []
+    payloads, designs, periods = [], [], []
     for p, point in enumerate(points):
         key = design_key(point)
         if key not in built:
@@ -116,13 +185,6 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
                 shown = ", ".join(f"{k} = {v}" for k, v in key)
                 raise SpecError(f"the sweep point {shown} is not a valid design: {exc.reason}",
                                 path=cfg.path, field=f"sweep.parameters ({exc.field})") from None
-            if design.simulation is None:
-                raise SpecError("the spec has no 'simulation:' section; a campaign draws around its theta, g "
-                                "and initial conditions", path=name, field="simulation")
-            if cfg.cases is not None:
-                missing = [c for c in cfg.cases if c not in {k.name for k in design.simulation.cases}]
-                if missing:
-                    raise SpecError(f"the spec has no case {missing[0]!r}", path=cfg.path, field="cases")
             law = derive(design)
             digest = manifest_digest(law)
             if cfg.backend == "c":
@@ -131,35 +193,46 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
         design, digest, text = built[key]
         payloads.append(DesignPayload(point=p, spec_text=text, spec_name=name, order=design.n,
                                       backend=cfg.backend, manifest_sha256=digest, max_steps=cfg.max_steps))
-        ts = point.get("sample_period", cfg.draws.sample_period)
-        for j in range(n_samples):
-            draws.append(draw_sample(design, cfg, p, j, ts))
-    return Plan(payloads=tuple(payloads), points=tuple(points), draws=tuple(draws),
+        designs.append(design)
+        periods.append(point.get("sample_period", cfg.draws.sample_period))
+    return Plan(payloads=tuple(payloads), points=tuple(points),
+                draws=LazyDraws(tuple(designs), cfg, tuple(periods), n_samples),
                 spec_sha256=hashlib.sha256(raw).hexdigest())
 
 
 def _open_store(out: Path, cfg: CampaignConfig, pl: Plan, spec_path: Path, resume: bool) -> Store:
+    """The store to write: a new one in a new or empty folder, or (with ``resume``) the campaign
+    already there. A folder holding anything else is never written into."""
     meta = {"config": cfg.source, "spec_sha256": pl.spec_sha256, "spec": str(Path(spec_path).name),
             "samples": str(len(pl.draws)), "horizon": repr(cfg.horizon),
             "points": json.dumps(list(pl.points)), "backend": cfg.backend}
-    exists = (out / "campaign.sqlite").exists()
+    check_folder(out, create=True)
+    exists = os.path.lexists(member(out, DB_NAME))
     if exists and not resume:
         raise OutputError(f"{out} already holds a campaign; pass --resume to continue it or another --out")
-    if not exists and out.exists() and any(out.iterdir()) and not resume:
-        raise OutputError(f"{out} is not empty and holds no campaign; use another --out")
-    out.mkdir(parents=True, exist_ok=True)
+    if not exists:
+        try:
+            entries = os.listdir(out)
+        except OSError as exc:
+            raise OutputError(f"cannot read {out}: {exc.strerror}") from None
+        if entries:
+            raise OutputError(f"{out} is not empty and holds no campaign"
+                              + (" to resume" if resume else "") + f" ({sorted(entries)[0]} ...); use another --out")
+        try:
+            return Store.create(out, meta, [(p, point, payload.spec_text)
+                                            for p, (point, payload) in enumerate(zip(pl.points, pl.payloads))])
+        except OSError as exc:
+            raise OutputError(f"cannot create the campaign store in {out}: {exc}") from None
     store = Store(out)
-    old = store.meta()
-    if old:
+    try:
+        old = store.meta()
         for k in ("config", "spec_sha256", "samples", "horizon", "points", "backend"):
             if old.get(k) != meta[k]:
-                store.close()
                 raise OutputError(f"{out} holds a campaign with another {k}; resume it with the same plant, "
                                   "campaign file and --samples, or use another --out")
-    else:
-        store.set_meta(meta)
-        for p, (point, payload) in enumerate(zip(pl.points, pl.payloads)):
-            store.add_design(p, point, payload.spec_text, None)
+    except BaseException:
+        store.close()
+        raise
     return store
 
 
@@ -176,26 +249,86 @@ def _die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
-def _local(tasks: list[tuple[DesignPayload, Draw]], horizon: float, workers: int,
-           fn: Callable) -> Iterator[SampleRow | None]:
+def _stop(pool: cf.ProcessPoolExecutor) -> None:
+    """End a pool now: drop its queued samples and terminate its workers (an interrupted campaign
+    must not wait for samples nobody will store; a worker writes nothing, so nothing is half-written)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(timeout=5)
+        if proc.is_alive():         # pragma: no cover - SIGTERM is not handled by the workers
+            proc.kill()
+            proc.join(timeout=5)
+
+
+def _local(tasks: Iterable[tuple[DesignPayload, Draw]], horizon: float, workers: int,
+           fn: Callable) -> Generator[SampleRow | None, None, None]:
     if workers <= 1:
         for payload, draw in tasks:        # in this process: no pool to start
             yield fn(payload, draw, horizon)
         return
     # spawn, not fork: CasADi and the ctypes library must not be shared with a forked child.
     ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_die_with_parent,
-                                initargs=(os.getpid(),)) as pool:
-        futs = [pool.submit(fn, payload, draw, horizon) for payload, draw in tasks]
-        try:
-            for fut in cf.as_completed(futs):
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_die_with_parent,
+                                  initargs=(os.getpid(),))
+    todo = iter(tasks)
+    pending: set[cf.Future] = set()
+    finished = False
+    try:
+        # A window of 2 samples per worker is in flight: the draws are made as the pool needs them,
+        # and an interrupt has only those to drop.
+        for payload, draw in itertools.islice(todo, IN_FLIGHT * workers):
+            pending.add(pool.submit(fn, payload, draw, horizon))
+        while pending:
+            done, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for fut in done:
                 try:
                     yield fut.result()
                 except cf.process.BrokenProcessPool:
                     yield None         # a worker died: the sample is left for --resume
-        finally:
-            for fut in futs:
-                fut.cancel()
+                nxt = next(todo, None)
+                if nxt is not None:
+                    try:
+                        pending.add(pool.submit(fn, nxt[0], nxt[1], horizon))
+                    except cf.process.BrokenProcessPool:
+                        yield None
+                        yield from (None for _ in todo)
+        finished = True
+    finally:
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            _stop(pool)
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):     # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def check_workers(workers: int | None) -> int:
+    """``--workers`` as given, or the number of cores; refused past :func:`max_workers`."""
+    if workers is None:
+        return cores()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise SpecError(f"--workers must be a positive whole number, not {workers!r}", field="--workers")
+    top = max_workers()
+    if workers > top:
+        raise SpecError(f"--workers {workers} is more than the {cores()} cores here can run: each worker is a "
+                        f"process of about {WORKER_MB} MB running one sample at a time, so more workers than "
+                        f"cores add memory, not speed; give --workers {top} or fewer", field="--workers")
+    return workers
+
+
+def max_workers() -> int:
+    """The most local workers a campaign starts: one per core (two on a one-core machine)."""
+    return max(2, cores())
 
 
 def _connect(scheduler: str) -> Any:
@@ -213,12 +346,13 @@ def _connect(scheduler: str) -> Any:
                         "tcp://HOST:PORT", field="--scheduler") from None
 
 
-def _dask(tasks: list[tuple[DesignPayload, Draw]], horizon: float, scheduler: Any,
-          fn: Callable) -> Iterator[SampleRow | None]:
+def _dask(tasks: Iterable[tuple[DesignPayload, Draw]], horizon: float, scheduler: Any,
+          fn: Callable) -> Generator[SampleRow | None, None, None]:
     own = not hasattr(scheduler, "submit")
     client = _connect(scheduler) if own else scheduler
     from dask.distributed import as_completed
     try:
+        tasks = list(tasks)     # a cluster takes every task at once
         # Each design point's payload goes to the cluster once, not with every task.
         shared = {}
         for payload, _ in tasks:
@@ -240,7 +374,8 @@ def _dask(tasks: list[tuple[DesignPayload, Draw]], horizon: float, scheduler: An
 
 
 def execute(pl: Plan, horizon: float, *, workers: int | None = None, scheduler: Any = None,
-            skip: set[tuple[int, int]] | frozenset = frozenset(), empty: bool = False) -> Iterator[SampleRow | None]:
+            skip: set[tuple[int, int]] | frozenset = frozenset(),
+            empty: bool = False) -> Generator[SampleRow | None, None, None]:
     """Run the plan's samples not in ``skip``; yield each row as it finishes (None: lost).
 
     Parameters
@@ -264,10 +399,12 @@ def execute(pl: Plan, horizon: float, *, workers: int | None = None, scheduler: 
         The rows, in the order they finish.
     """
     fn = empty_task if empty else run_sample
-    tasks = [(pl.payloads[d.point], d) for d in pl.draws if (d.point, d.index) not in skip]
+    tasks = ((pl.payloads[d.point], d) for d in pl.draws if (d.point, d.index) not in skip)
     if scheduler is not None:
         return _dask(tasks, horizon, scheduler, fn)
-    return _local(tasks, horizon, workers if workers is not None else (os.cpu_count() or 1), fn)
+    # No more processes than samples to run.
+    n = min(check_workers(workers), max(1, len(pl.draws) - len(skip)))
+    return _local(tasks, horizon, n, fn)
 
 
 def run_campaign(spec_path: str | Path, cfg: CampaignConfig, out: str | Path, *, workers: int | None = None,
@@ -301,8 +438,7 @@ def run_campaign(spec_path: str | Path, cfg: CampaignConfig, out: str | Path, *,
     CampaignRun
         Counts of what ran.
     """
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise SpecError(f"--workers must be a positive whole number, not {workers!r}", field="--workers")
+    check_workers(workers)
     out = Path(out)
     pl = plan(Path(spec_path), cfg, samples, order)
     # Connected before the store is made: an unreachable scheduler leaves no half-begun campaign.
@@ -322,15 +458,17 @@ def _run(pl: Plan, cfg: CampaignConfig, out: Path, spec_path: Path, workers: int
         ran = failed = lost = 0
         with tqdm(total=len(pl.draws), initial=len(done), disable=quiet, unit="sample",
                   desc="campaign") as bar:
-            for row in execute(pl, cfg.horizon, workers=workers, scheduler=scheduler, skip=done):
-                if row is None:
-                    lost += 1
-                    continue
-                if store.add(row):
-                    ran += 1
-                    failed += not row.held
-                bar.update(1)
-                bar.set_postfix(failures=failed, refresh=False)
+            # closing(): an interrupt stops the pool here and now, not when the traceback is freed.
+            with closing(execute(pl, cfg.horizon, workers=workers, scheduler=scheduler, skip=done)) as rows:
+                for row in rows:
+                    if row is None:
+                        lost += 1
+                        continue
+                    if store.add(row):
+                        ran += 1
+                        failed += not row.held
+                    bar.update(1)
+                    bar.set_postfix(failures=failed, refresh=False)
     finally:
         store.close()
     return CampaignRun(out=out, total=len(pl.draws), ran=ran, failed=failed, lost=lost)

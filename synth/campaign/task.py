@@ -133,10 +133,14 @@ def run_sample(payload: DesignPayload, draw: Draw, horizon: float, keep_trajecto
     except (SynthError, ArithmeticError, ValueError) as exc:
         return SampleRow(point=draw.point, j=draw.index, seed=draw.seed, params=params, held=False,
                          failure_kind="error", failure_agent=None, failure_time=None, failure_signal=None,
-                         message=str(exc).splitlines()[0][:500], ratios=dict.fromkeys(RATIOS, nan),
-                         worst_agent=None, peak_u=nan, peak_chi=nan, wall_time=time.perf_counter() - wall)
+                         message=(str(exc).splitlines() or [type(exc).__name__])[0][:500],
+                         ratios=dict.fromkeys(RATIOS, nan), worst_agent=None, peak_u=nan, peak_chi=nan,
+                         wall_time=time.perf_counter() - wall)
     case = res.cases[0]
-    ratios = {k: max(getattr(a, k) for a in case.summary) for k in RATIOS}
+    # Each signal's worst agent: the one whose ratio of that signal is largest (the agent of
+    # the sample's worst signal may have another signal well inside its funnel).
+    tops = {k: max(case.summary, key=lambda a: getattr(a, k)) for k in RATIOS}
+    ratios = {k: getattr(tops[k], k) for k in RATIOS}
     worst = max(case.summary, key=lambda a: max(getattr(a, k) for k in RATIOS))
     f = case.failure
     msg = f.message if f is not None else ("; ".join(res.messages())[:500] or None)
@@ -146,7 +150,8 @@ def run_sample(payload: DesignPayload, draw: Draw, horizon: float, keep_trajecto
         failure_agent=f.agent if f is not None else (None if case.ok else worst.agent),
         failure_time=f.time if f is not None else None,
         failure_signal=f.signal if f is not None else None, message=msg,
-        ratios=ratios, worst_agent=worst.agent, peak_u=max(a.peak_u for a in case.summary),
+        ratios=ratios, worst_agent=worst.agent, agents={k: tops[k].agent for k in RATIOS},
+        peak_u=max(a.peak_u for a in case.summary),
         peak_chi=max(a.peak_chi for a in case.summary), wall_time=time.perf_counter() - wall,
         trajectory=_trajectory(case) if keep_trajectory else None)
 
