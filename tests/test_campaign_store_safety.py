@@ -9,10 +9,12 @@ import json
 import os
 import pickle
 import shutil
+import signal
 import sqlite3
 import subprocess
 import sys
 import textwrap
+import time
 import zipfile
 from pathlib import Path
 
@@ -21,7 +23,7 @@ import pytest
 
 from synth.campaign import load_config, run_campaign, write_report
 from synth.campaign.config import parse_config
-from synth.campaign.run import max_workers, plan
+from synth.campaign.run import plan
 from synth.cli import main
 from synth.errors import OutputError, SpecError
 from synth.spec.yamlio import loads_yaml
@@ -278,8 +280,9 @@ def test_draws_are_the_same_lazily(tmp_path):
 
 
 def test_more_workers_than_cores_are_refused(tmp_path):
+    top = max(2, len(os.sched_getaffinity(0)))      # one per core (two on a one-core machine)
     with pytest.raises(SpecError, match=r"--workers .* cores.*MB"):
-        run_campaign(PAPER, load_config(_cfg(tmp_path)), tmp_path / "o", workers=max_workers() + 1, quiet=True)
+        run_campaign(PAPER, load_config(_cfg(tmp_path)), tmp_path / "o", workers=top + 1, quiet=True)
     assert not (tmp_path / "o").exists()
 
 
@@ -454,3 +457,92 @@ def test_an_unknown_case_names_its_line(tmp_path, capsys):
     cfg = _cfg(tmp_path, TINY + "cases: [nomnal]\n")
     rc = main(["campaign", "--plant", str(PAPER), "--config", str(cfg), "--out", str(tmp_path / "o"), "--quiet"])
     _one_line(rc, capsys.readouterr().err, "c.yaml:8", "'cases'", "nomnal")
+
+
+# ----------------------------------------------------------------------------- item 3: per-signal agent
+
+def test_the_summary_names_each_signals_own_worst_agent(camp, tmp_path):
+    """Replay each signal's worst sample: the agent the summary names has that signal's largest ratio."""
+    summary = write_report(camp)
+    named = {k: w["agent"] for k, w in summary["worst"].items()}
+    assert len(set(named.values())) > 1, named      # else this campaign could not show the fault
+    for k, w in summary["worst"].items():
+        cmd = w["replay"].split("  #")[0].split()
+        out = tmp_path / f"replay_{k}"
+        args = cmd[1:cmd.index("--out")] + ["--out", str(out), "--quiet"] + cmd[cmd.index("--out") + 2:]
+        assert main(args) == 0
+        agents = json.loads((out / "summary.json").read_text())["cases"][cmd[cmd.index("--case") + 1]]["agents"]
+        top = max(agents, key=lambda a: agents[a][k])
+        assert named[k] == top, (k, {a: agents[a][k] for a in agents})
+        assert abs(agents[top][k] - w["ratio"]) <= 1e-9 * max(1.0, w["ratio"])
+
+
+# ----------------------------------------------------------------------------- item 21: SIGINT
+
+def _children(pid: int) -> set[int]:
+    kids: set[int] = set()
+    try:
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            kids |= {int(k) for k in (task / "children").read_text().split()}
+    except OSError:
+        return set()
+    return {k for k in kids if _cmdline(k) and b"resource_tracker" not in _cmdline(k)}
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads a process's children from /proc")
+def test_sigint_to_the_campaign_alone_stops_its_pool_at_once(tmp_path):
+    """``kill -INT PID`` (not the group) during a 2-worker campaign whose samples each run for
+    minutes (10000 s continuous, to the step limit): it ends at once, its workers with it, exit
+    130, and nothing is stored or written but the store itself. It waited for the queued samples."""
+    cfg = _cfg(tmp_path, "samples: 6\nseed: 1\nhorizon: 10000\n")
+    out = tmp_path / "o"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "synth.cli", "campaign", "--plant", str(PAPER), "--config",
+                             str(cfg), "--out", str(out), "--workers", "2", "--quiet"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    workers: set[int] = set()
+    try:
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and proc.poll() is None:
+            workers = _children(proc.pid)
+            if len(workers) >= 2 and (out / "campaign.sqlite").exists():
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None and len(workers) >= 2, "the campaign ended before its pool was up"
+        time.sleep(2.0)                         # the workers load the design and start their samples
+        os.kill(proc.pid, signal.SIGINT)
+        # A sample of this campaign runs for minutes: a campaign that waited for one misses this deadline.
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and (proc.poll() is None or any(_alive(w) for w in workers)):
+            time.sleep(0.05)
+        assert proc.poll() == 130, "the interrupted campaign did not end with its pool"
+        assert not [w for w in workers if _alive(w)]
+        assert b"interrupted" in proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+        for w in workers:
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
+        proc.stderr.close()
+    db = sqlite3.connect(out / "campaign.sqlite")
+    assert db.execute("SELECT COUNT(*) FROM samples").fetchone()[0] == 0
+    db.close()
+    assert sorted(os.listdir(out)) <= ["campaign.sqlite", "campaign.sqlite-shm", "campaign.sqlite-wal"]

@@ -17,6 +17,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from contextlib import closing
 from dataclasses import dataclass
@@ -48,10 +49,8 @@ from synth.spec.yamlio import load_yaml
 RETRIES = 3            # Dask resubmits a sample whose worker died this many times
 IN_FLIGHT = 2          # samples submitted per local worker ahead of the results
 MAX_SIMULATIONS = 1_000_000     # samples x design points of one study
-SECONDS_PER_SAMPLE = 0.5        # measured: paper.yaml, 0.1 s sampled, one worker (docs/campaign_budget.md)
 MAX_DESIGNS = KEEP              # distinct designs: the build cache keeps this many packages
-SECONDS_PER_BUILD = 3.0         # measured: derive + render + compile of paper.yaml (docs/campaign_budget.md)
-WORKER_MB = 180                 # measured: the resident size of one pool worker with a design loaded
+WORKER_MB = 170                 # measured: VmRSS of a pool worker running a paper.yaml sample
 
 
 @dataclass(frozen=True)
@@ -122,17 +121,15 @@ def check_budget(cfg: CampaignConfig, samples: int, points: list[dict[str, Any]]
     derivation: each would otherwise run (or build) for hours before its first sample is stored."""
     total = samples * len(points)
     if total > MAX_SIMULATIONS:
-        hours = total * SECONDS_PER_SAMPLE / 3600
-        raise SpecError(f"{len(points)} design points x {samples} samples = {total:.3g} simulations, past the "
-                        f"budget of {MAX_SIMULATIONS} (about {hours:.3g} h on one core at "
-                        f"{SECONDS_PER_SAMPLE:g} s each); lower samples (or --samples) or the sweep's points",
-                        path=cfg.path, field="samples")
+        raise SpecError(f"{len(points)} design points x {samples} samples = {total:.3g} simulations of "
+                        f"{cfg.horizon:g} s, past the budget of {MAX_SIMULATIONS:.0e} per campaign; lower "
+                        "samples (or --samples) or the sweep's points", path=cfg.path, field="samples")
     builds = len({design_key(p) for p in points})
     if builds > MAX_DESIGNS:
         raise SpecError(f"the sweep makes {builds} distinct designs, each derived and compiled before any sample "
-                        f"runs (about {builds * SECONDS_PER_BUILD / 60:.3g} min at {SECONDS_PER_BUILD:g} s "
-                        f"each), past the budget of {MAX_DESIGNS}; sweep fewer values of the design parameters "
-                        "(sample_period needs no build)", path=cfg.path, field="sweep.parameters")
+                        f"runs, past the budget of {MAX_DESIGNS} (the packages the build cache keeps); sweep "
+                        "fewer values of the design parameters (sample_period needs no build)", path=cfg.path,
+                        field="sweep.parameters")
 
 
 def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order: int | None = None) -> Plan:
@@ -247,6 +244,10 @@ def _die_with_parent(parent: int) -> None:
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
     if os.getppid() != parent:          # the parent died before the request was made
         os._exit(1)
+    # tqdm would make a multiprocessing lock here, a named semaphore registered with the parent's
+    # resource tracker: a worker terminated by an interrupt could not release it, and the tracker
+    # then reported it as leaked. A worker draws no progress bar: a thread lock does.
+    tqdm.set_lock(threading.RLock())
 
 
 def _stop(pool: cf.ProcessPoolExecutor) -> None:
@@ -262,6 +263,9 @@ def _stop(pool: cf.ProcessPoolExecutor) -> None:
         if proc.is_alive():         # pragma: no cover - SIGTERM is not handled by the workers
             proc.kill()
             proc.join(timeout=5)
+    # The workers are gone: the pool's manager thread sees that at once and frees its queues
+    # (left to the interpreter's exit, their semaphores were reported as leaked).
+    pool.shutdown(wait=True)
 
 
 def _local(tasks: Iterable[tuple[DesignPayload, Draw]], horizon: float, workers: int,
