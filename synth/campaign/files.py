@@ -10,7 +10,6 @@ does not follow it). Nothing is written outside the folder and nothing is half-w
 from __future__ import annotations
 
 import os
-import re
 import secrets
 import stat
 from collections.abc import Callable
@@ -20,10 +19,6 @@ from typing import IO
 from synth.errors import OutputError
 
 NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
-# What synth writes into a campaign folder; a resume finds only these there (and replay/).
-OWN_NAMES = ("campaign.sqlite", "campaign.sqlite-wal", "campaign.sqlite-shm", "campaign.sqlite-journal",
-             "summary.json", "worst_ratios.png", "worst_sample.png", "hold_rate_map.png", "replay")
-_TMP = re.compile(r"\.[A-Za-z0-9_.]+\.[0-9a-f]{12}\.tmp")
 
 
 def check_folder(out: Path, *, create: bool) -> None:
@@ -92,11 +87,6 @@ def subfolder(out: Path, name: str) -> Path:
     except OSError as exc:
         raise OutputError(f"cannot create {path}: {exc.strerror}") from None
     return path
-
-
-def foreign(out: Path) -> list[str]:
-    """The entries of ``out`` that synth does not write into a campaign folder."""
-    return sorted(e for e in os.listdir(out) if e not in OWN_NAMES and not _TMP.fullmatch(e))
 
 
 def write_file(folder: Path, name: str, fill: Callable[[IO[bytes]], object]) -> Path:

@@ -61,24 +61,26 @@ def _read(store: Store) -> Stored:
     rows = list(store.rows(limit=int(meta["samples"])))
     specs: dict[int, dict[str, Any]] = {}
     parsed: dict[str, tuple[dict[str, Any], int]] = {}
+    drawn = {r.point for r in rows}
     for p, (params, text, _err) in designs.items():
         fld = f"designs (point {p})"
         if p >= len(points) or params != points[p]:
             raise store._bad(f"{fld} is not the study's design point {p}", fld)
         if text not in parsed:
             try:
-                agents = len(loads_spec(text, meta["spec"]).agents)
+                n = len(loads_spec(text, meta["spec"]).agents)
             except SpecError as exc:
                 raise store._bad(f"{fld}.spec is not a valid spec ({exc.reason})", f"{fld}.spec") from None
-            parsed[text] = (plain(loads_yaml(text.encode("utf-8"), meta["spec"])), agents)
+            parsed[text] = (plain(loads_yaml(text.encode("utf-8"), meta["spec"])), n)
         specs[p] = parsed[text][0]
-        for r in rows:
-            if r.point == p and len(r.params["theta"]) != parsed[text][1]:
-                raise store._bad(f"sample {r.j} of point {p} draws for {len(r.params['theta'])} agents, "
-                                 f"its spec has {parsed[text][1]}", "samples.params")
-    lost = sorted({r.point for r in rows} - set(designs))
+    lost = sorted(drawn - set(designs))
     if lost:
         raise store._bad(f"samples of design point {lost[0]}, which the store does not hold", "samples.point")
+    count = {p: parsed[designs[p][1]][1] for p in designs}
+    for r in rows:
+        if len(r.params["theta"]) != count[r.point]:
+            raise store._bad(f"sample {r.j} of point {r.point} draws for {len(r.params['theta'])} agents, "
+                             f"its spec has {count[r.point]}", "samples.params")
     return Stored(meta=meta, designs=designs, specs=specs, rows=rows)
 
 

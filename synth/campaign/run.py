@@ -39,6 +39,7 @@ from synth.campaign.draws import (
 )
 from synth.campaign.files import check_folder, member
 from synth.campaign.store import DB_NAME, SampleRow, Store
+from synth.campaign.stored import MAX_ROWS
 from synth.campaign.task import DesignPayload, empty_task, manifest_digest, run_sample
 from synth.emit.cache import KEEP, cached_folder
 from synth.errors import OutputError, SpecError, SynthError
@@ -48,7 +49,7 @@ from synth.spec.yamlio import load_yaml
 
 RETRIES = 3            # Dask resubmits a sample whose worker died this many times
 IN_FLIGHT = 2          # samples submitted per local worker ahead of the results
-MAX_SIMULATIONS = 1_000_000     # samples x design points of one study
+MAX_SIMULATIONS = MAX_ROWS      # samples x design points of one study
 MAX_DESIGNS = KEEP              # distinct designs: the build cache keeps this many packages
 WORKER_MB = 170                 # measured: VmRSS of a pool worker running a paper.yaml sample
 

@@ -25,7 +25,8 @@ from synth.errors import SpecError
 Bad = Callable[..., SpecError]
 MAX_TEXT = 2_000_000           # characters of one stored text (a spec is at most 1 MB)
 MAX_POINT = 10_000             # design points of a study (synth.campaign.config.MAX_POINTS)
-MAX_INDEX = 10**9              # samples per point and more than any budget allows
+MAX_INDEX = 10**9              # a sample's index j: more than any budget allows
+MAX_ROWS = 1_000_000           # samples x design points of one study (the campaign's budget)
 RATIOS = ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta")
 META_KEYS = ("format", "config", "spec_sha256", "spec", "samples", "horizon", "points", "backend")
 PARAM_KEYS = {"case", "theta", "x0", "yhat0", "g", "sample_period", "noise_sigma", "noise_seed"}
@@ -141,7 +142,7 @@ def meta(rows: list[tuple], bad: Bad) -> dict[str, str]:
     except ValueError:
         raise bad(f"meta.samples {m['samples'][:40]!r} and meta.horizon {m['horizon'][:40]!r} must be numbers",
                   "meta") from None
-    _integer(samples, bad, "meta.samples", 0, MAX_INDEX)
+    _integer(samples, bad, "meta.samples", 0, MAX_ROWS)
     if not (math.isfinite(horizon) and 1e-6 <= horizon <= 1e4):
         raise bad(f"meta.horizon is {horizon!r}, not a horizon in 1e-06..10000 s", "meta.horizon")
     points = _json(m["points"], bad, "meta.points")
