@@ -103,6 +103,7 @@ def test_resume_never_writes_into_a_folder_without_a_campaign(tmp_path):
     assert _tree(mine) == {"summary.json": b'{"mine": 1}\n'}
 
 
+@pytest.mark.slow
 def test_resume_never_writes_into_a_simulate_results_folder(tmp_path, capsys):
     res = tmp_path / "results"
     assert main(["simulate", "--plant", str(PAPER), "--case", "case1", "--horizon", "0.05", "--sample-period",
@@ -236,6 +237,7 @@ def _cli(args: list[str], timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
+@pytest.mark.slow
 def test_a_study_past_the_simulation_budget_is_refused_with_its_size(tmp_path):
     periods = ", ".join(f"0.00{k}" for k in range(1, 10)) + ", 0.01"
     cfg = _cfg(tmp_path, f"samples: 1000000\nseed: 1\nhorizon: 0.1\nsweep:\n  parameters:\n"
@@ -246,6 +248,7 @@ def test_a_study_past_the_simulation_budget_is_refused_with_its_size(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_a_sweep_past_the_build_budget_is_refused_before_any_build(tmp_path):
     cfg = _cfg(tmp_path, "samples: 1\nseed: 1\nhorizon: 0.1\nsweep:\n  mode: random\n  points: 200\n"
                          "  parameters:\n    beta2.pinf: {low: 0.02, high: 0.2}\n")
@@ -254,6 +257,7 @@ def test_a_sweep_past_the_build_budget_is_refused_before_any_build(tmp_path):
     assert "200 distinct designs" in r.stderr and "sweep.parameters" in r.stderr
 
 
+@pytest.mark.slow
 def test_draws_are_made_lazily(tmp_path):
     # A million draws in memory took 0.85 GB and half an hour before the first sample.
     code = textwrap.dedent(f"""
@@ -413,6 +417,7 @@ def test_an_intact_copy_reports(camp, capsys):
 
 # ----------------------------------------------------------------------------- item 25: OS errors
 
+@pytest.mark.slow
 def test_out_that_is_a_file_or_cannot_be_made_is_one_line(tmp_path, capsys):
     f = tmp_path / "f"
     f.write_text("mine\n")
@@ -461,6 +466,7 @@ def test_an_unknown_case_names_its_line(tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- item 3: per-signal agent
 
+@pytest.mark.slow
 def test_the_summary_names_each_signals_own_worst_agent(camp, tmp_path):
     """Replay each signal's worst sample: the agent the summary names has that signal's largest ratio."""
     summary = write_report(camp)
