@@ -120,6 +120,8 @@ class Store:
         self.db.execute("COMMIT")
 
     def _bad(self, message: str, fld: str | None = None) -> SpecError:
+        if fld and message.startswith(f"{fld} "):      # the field is named once, in the prefix
+            message = message[len(fld) + 1:]
         return SpecError(f"{message}; this is not a campaign store synth can read (run the campaign again "
                          "into another --out)", path=str(self.path), field=fld)
 
