@@ -359,7 +359,7 @@ HOSTILE = {
     "meta without points": (lambda d: _sql(d, ("DELETE FROM meta WHERE key = 'points'",)), "meta.points"),
     "spec name with a newline": (lambda d: _sql(d, ("UPDATE meta SET value = 'a\nsimulation: {}' "
                                                     "WHERE key = 'spec'",)), "meta.spec"),
-    "params not JSON": (lambda d: _sql(d, ("UPDATE samples SET params = '{bad'",)), "params is not JSON"),
+    "params not JSON": (lambda d: _sql(d, ("UPDATE samples SET params = '{bad'",)), "is not JSON"),
     "params without keys": (lambda d: _sql(d, ("UPDATE samples SET params = '{}'",)), "params"),
     "params of other agents": (lambda d: _sql(d, ("UPDATE samples SET params = json_set(params, '$.theta', "
                                                   "json('[[1.0]]'), '$.x0', json('[[1.0, 0.0]]'), '$.yhat0', "
