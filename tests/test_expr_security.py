@@ -300,32 +300,26 @@ def test_five_megabyte_file_is_refused_without_being_parsed(tmp_path, monkeypatc
     p.write_bytes(b"name: paper\n" + b"# padding " * 500_000)
     assert p.stat().st_size > 5_000_000
     monkeypatch.setattr(yaml, "load", lambda *a, **k: pytest.fail("a huge file reached the YAML parser"))
-    start = time.perf_counter()
-    with pytest.raises(SpecError, match="spec is larger than 1000000 bytes"):
+    with pytest.raises(SpecError, match="spec file is larger than 1000000 bytes"):
         load_spec(p)
-    assert time.perf_counter() - start < 1
 
 
 def test_reading_is_bounded(tmp_path, monkeypatch):
-    """Only MAX_BYTES + 1 bytes are read, so an endless file cannot exhaust memory."""
+    """Only MAX_BYTES + 1 bytes are read, so a file that never ends (one that grows while it is
+    read) cannot exhaust memory."""
     asked = []
 
-    class Endless:
-        def __enter__(self):
-            return self
+    def endless(fd, size):
+        asked.append(size)
+        assert size > 0, "the whole file was requested"
+        return b"#" * size
 
-        def __exit__(self, *exc):
-            return False
-
-        def read(self, size=-1):
-            asked.append(size)
-            assert size > 0, "the whole file was requested"
-            return b"#" * size
-
-    monkeypatch.setattr(Path, "open", lambda self, mode="r", *a, **k: Endless())
+    p = tmp_path / "endless.yaml"
+    p.write_text("name: paper\n")
+    monkeypatch.setattr(os, "read", endless)
     with pytest.raises(SpecError, match="larger than"):
-        load_spec(tmp_path / "endless.yaml")
-    assert asked == [yamlio.MAX_BYTES + 1]
+        load_spec(p)
+    assert sum(asked) == yamlio.MAX_BYTES + 1
 
 
 def test_deeply_nested_yaml(tmp_path):

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from pathlib import Path
 
 import pytest
@@ -76,13 +75,12 @@ def test_brackets_inside_strings_are_not_nesting(tmp_path):
     assert read_json(p, where="s.json")["v"] == [[1]]
 
 
-def test_a_file_without_end_is_read_only_up_to_the_cap(agent1):
+def test_a_file_without_end_is_refused_unread(agent1, monkeypatch):
     if not os.path.exists("/dev/zero"):
         pytest.skip("no /dev/zero")
-    t0 = time.perf_counter()
-    with pytest.raises(SpecError, match=f"larger than {MAX_BYTES} bytes"):
+    monkeypatch.setattr(os, "read", lambda *a: pytest.fail("a device was read"))
+    with pytest.raises(SpecError, match="is a character device, not a regular file"):
         load_point("/dev/zero", agent1, where="/dev/zero")
-    assert time.perf_counter() - t0 < 5
 
 
 def test_a_file_just_over_the_cap_is_refused_and_one_at_the_cap_is_read(tmp_path):

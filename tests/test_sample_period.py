@@ -255,6 +255,20 @@ def test_generate_records_the_result_in_manifest_and_header(tmp_path, found, cap
     (lambda d: d.update(sample_period=None, refusal="budget"), "no confirmed sample period"),
     (lambda d: d.update(sample_period=float("inf")), "sample_period"),
     (lambda d: d.update(cases=["case1 */ int x; /*"]), "cases"),
+    # a record that contradicts itself or the spec: it would be printed into the header as measured
+    (lambda d: d.update(worst_ratio=5), "'worst_ratio' 5 is not below 1"),
+    (lambda d: d.update(worst_ratio=1.0), "'worst_ratio' 1 is not below 1"),
+    (lambda d: d.update(failing_period=d["sample_period"] / 2), "is not above the 'sample_period'"),
+    (lambda d: d.update(sample_period=1.0, failing_period=None, horizon=0.05), "longer than the 'horizon'"),
+    (lambda d: d.update(failing_period=d["horizon"] * 2), "'failing_period'"),
+    (lambda d: d.update(cases=["nosuch"]), "'cases' names nosuch, not a case of this spec"),
+    (lambda d: d.update(cases=["case1", "case1"]), "names a case twice"),
+    (lambda d: d.update(confirmed=[d["sample_period"] * 2]), "'confirmed' holds a period above"),
+    (lambda d: d["probes"].append({"sample_period": d["sample_period"] / 3, "holds": False}),
+     "at or below the 'sample_period'"),
+    (lambda d: d["probes"].append({"sample_period": d["sample_period"] / 3, "holds": True, "worst_ratio": 3}),
+     "not below 1"),
+    (lambda d: d.update(probes="all held"), "'probes' must be a list"),
 ])
 def test_a_stale_or_foreign_result_is_refused(tmp_path, found, capsys, edit, msg):
     d = found.to_json()
@@ -272,4 +286,4 @@ def test_a_non_json_result_is_refused(tmp_path, capsys):
     res = tmp_path / "sp.json"
     res.write_text("sample_period: 1e-3\n")
     rc = main(["--plant", str(PAPER), "--out", str(tmp_path / "pkg"), "--sample-period-result", str(res)])
-    assert rc == 2 and "not a JSON object" in capsys.readouterr().err
+    assert rc == 2 and "not valid JSON" in capsys.readouterr().err

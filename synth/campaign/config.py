@@ -329,6 +329,6 @@ def load_config(path: str | Path) -> CampaignConfig:
         The validated study, with the file's text in ``source``.
     """
     p = Path(path)
-    data, raw = load_yaml(p)
+    data, raw = load_yaml(p, what="the campaign config")
     cfg = parse_config(data, str(p))
     return replace(cfg, source=raw.decode("utf-8"))

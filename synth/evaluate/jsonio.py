@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from synth.errors import SpecError
+from synth.safe_read import read_capped
 
 MAX_BYTES = 1 << 20           # 1 MiB: a point of a few hundred agents fits many times over
 MAX_DEPTH = 16
@@ -67,14 +68,7 @@ def _depth(data: bytes) -> tuple[int, int]:
 def read_json(path: str | Path, *, where: str, max_bytes: int = MAX_BYTES,
               max_depth: int = MAX_DEPTH) -> Any:
     """The decoded document of ``path``; every limit broken is a :class:`SpecError`."""
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(max_bytes + 1)
-    except OSError as exc:
-        raise SpecError(f"cannot read the file: {exc.strerror or exc}", path=where) from None
-    if len(data) > max_bytes:
-        raise SpecError(f"the file is larger than {max_bytes} bytes; a point is a small JSON object",
-                        path=where)
+    data = read_capped(path, max_bytes, name=where, hint="a point is a small JSON object")
     depth, at = _depth(data)
     if depth > max_depth:
         line = data.count(b"\n", 0, at) + 1

@@ -22,10 +22,15 @@ import numpy as np
 
 from synth.atomic import staged_write
 from synth.errors import OutputError
+from synth.safe_read import read_json
 from synth.spec.paper import is_paper
 
 PER_AGENT = ("yhat", "zbar", "delta", "nu", "eps", "e", "chi", "u")
 COMMON = ("y0", "rho", "beta1", "beta2", "beta")
+# summary.json holds a few hundred bytes per agent and case (5000 agents, several cases: ~10 MB),
+# nested about 5 levels; past these it is not a file synth wrote.
+SUMMARY_MAX_BYTES = 64 << 20
+SUMMARY_MAX_DEPTH = 16
 
 
 def _json_safe(v):
@@ -99,9 +104,10 @@ def _foreign(folder: Path) -> list[str] | None:
     readable summary.json. synth's files are summary.json and, for each case it names, the
     case's NPZ, CSV and three figures; any folder or symlink is foreign."""
     try:
-        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        # Bounded: a huge or deeply nested summary.json is not one synth wrote.
+        summary = read_json(folder / "summary.json", max_bytes=SUMMARY_MAX_BYTES, max_depth=SUMMARY_MAX_DEPTH)
         cases = [str(c) for c in summary["cases"]]
-    except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
+    except (OSError, ValueError, KeyError, TypeError):     # SpecError is a ValueError
         return None
     own = {"summary.json"} | {f"{c}{s}" for c in cases for s in (".npz", ".csv", "_filter.png", "_controller.png",
                                                                  "_states.png", "_pil_u.png")}
@@ -131,7 +137,7 @@ def check_out(out: Path) -> None:
             foreign = _foreign(out)
             if foreign is None:
                 raise OutputError(f"{out} exists and does not hold a previous simulation's results "
-                                  "(no summary.json); choose another --out or an empty folder")
+                                  "(no summary.json that synth could read); choose another --out or an empty folder")
             if foreign:
                 raise OutputError(f"{out} holds files that synth did not write: {', '.join(foreign[:5])}"
                                   f"{f' and {len(foreign) - 5} more' if len(foreign) > 5 else ''}; synth never "

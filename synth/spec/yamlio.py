@@ -14,6 +14,7 @@ from typing import Any
 import yaml
 
 from synth.errors import SpecError
+from synth.safe_read import read_capped
 
 MAX_BYTES = 1_000_000
 
@@ -115,15 +116,13 @@ _Loader.add_constructor(_AMBIGUOUS_TAG, _construct_ambiguous)
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
 
 
-def load_yaml(path: str | Path) -> tuple[Any, bytes]:
-    """Load one YAML document; return it with the raw bytes (for the spec digest)."""
+def load_yaml(path: str | Path, what: str = "the spec file") -> tuple[Any, bytes]:
+    """Load one YAML document; return it with the raw bytes (for the spec digest).
+
+    ``what`` names the file in messages ("the campaign config")."""
     p = Path(path)
-    try:
-        with p.open("rb") as fh:
-            # Read one byte past the limit so a huge file (or /dev/zero) is never slurped.
-            raw = fh.read(MAX_BYTES + 1)
-    except OSError as exc:
-        raise SpecError(f"cannot read the spec file: {exc.strerror or exc}", path=str(p)) from None
+    # Never more than the limit is read, and a pipe or device is refused before open() can block.
+    raw = read_capped(p, MAX_BYTES, what=what, hint="a spec or config is a YAML file of a few kilobytes")
     return loads_yaml(raw, str(p)), raw
 
 
