@@ -199,18 +199,9 @@ def _local(tasks: list[tuple[DesignPayload, Draw]], horizon: float, workers: int
 
 
 def _connect(scheduler: str) -> Any:
-    """A Dask client of ``scheduler``; a clear message when it cannot be had."""
-    try:
-        from dask.distributed import Client
-    except ImportError:         # pragma: no cover - dask is in the test extras
-        raise SpecError("--scheduler needs Dask distributed: pip install 'synth[campaign]'",
-                        field="--scheduler") from None
-    try:
-        return Client(scheduler)
-    except (ValueError, OSError) as exc:     # a malformed address, or nobody listening there
-        first = (str(exc).splitlines() or [type(exc).__name__])[0]
-        raise SpecError(f"cannot reach the Dask scheduler {scheduler!r} ({first}); give its address as "
-                        "tcp://HOST:PORT", field="--scheduler") from None
+    """A Dask client of ``scheduler``; the peer is checked first (synth.campaign.scheduler)."""
+    from synth.campaign.scheduler import connect
+    return connect(scheduler)
 
 
 def _dask(tasks: list[tuple[DesignPayload, Draw]], horizon: float, scheduler: Any,
@@ -303,6 +294,9 @@ def run_campaign(spec_path: str | Path, cfg: CampaignConfig, out: str | Path, *,
     """
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise SpecError(f"--workers must be a positive whole number, not {workers!r}", field="--workers")
+    if isinstance(scheduler, str):      # a bad address or scheme is refused before the designs are derived
+        from synth.campaign.scheduler import parse_address
+        parse_address(scheduler)
     out = Path(out)
     pl = plan(Path(spec_path), cfg, samples, order)
     # Connected before the store is made: an unreachable scheduler leaves no half-begun campaign.
