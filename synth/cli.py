@@ -31,7 +31,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from synth import interrupt
-from synth.errors import SynthError
+from synth.errors import OutputError, SynthError
 from synth.version import __version__
 
 COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "sample-period", "pil", "init", "schema",
@@ -257,7 +257,12 @@ def _pil(args: argparse.Namespace) -> int:
 
 def _init(args: argparse.Namespace) -> int:
     from synth.spec.starter import write_starter
-    path = write_starter(args.name, Path.cwd(), agents=args.agents, order=args.order, topology=args.topology,
+    try:
+        here = Path.cwd()
+    except OSError as exc:          # the current folder was removed
+        raise OutputError(f"cannot find the current folder ({exc.strerror}); cd into a folder and run "
+                          "synth init again") from None
+    path = write_starter(args.name, here, agents=args.agents, order=args.order, topology=args.topology,
                          force=args.force)
     print(f"wrote {path.name}; run `synth simulate --plant {path.name}`")
     return 0
@@ -332,8 +337,30 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(signal.SIGINT, previous)
 
 
+# Options that take a number. argparse reads "-1e-3" (a negative number in exponent form, or
+# -inf) after one of them as an option of its own and says "expected one argument"; joined as
+# --opt=-1e-3 the value reaches the command, which says what range it needs.
+_NUMERIC = frozenset({"--sample-period", "--min-period", "--horizon", "--rtol", "--atol", "--max-steps",
+                      "--max-simulations", "--order", "--agents", "--agent", "--workers", "--samples"})
+
+
+def _join_negative_numbers(argv: list[str]) -> list[str]:
+    out: list[str] = []
+    for a in argv:
+        if out and out[-1] in _NUMERIC and a.startswith("-"):
+            try:
+                float(a)
+            except ValueError:
+                pass
+            else:
+                out[-1] = f"{out[-1]}={a}"
+                continue
+        out.append(a)
+    return out
+
+
 def _main(argv: Sequence[str] | None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = _join_negative_numbers(list(sys.argv[1:] if argv is None else argv))
     # `synth --order 3 --plant spec.yaml` is the generate command.
     if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help", "--version"):
         argv.insert(0, "generate")

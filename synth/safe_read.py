@@ -88,18 +88,24 @@ def read_capped(path: str | Path, max_bytes: int, *, what: str = "the file", fie
             raise refuse(f"{what} is {kind}, not a regular file")
         if st.st_size > max_bytes:
             raise refuse(f"{what} is larger than {max_bytes} bytes ({st.st_size} bytes)")
-        data = bytearray()
-        while len(data) <= max_bytes:
-            block = os.read(fd, min(_CHUNK, max_bytes + 1 - len(data)))
-            if not block:
-                break
-            data += block
+        data = _read_at_most(fd, max_bytes + 1)
     except OSError as exc:
         raise refuse(f"cannot read {what}: {exc.strerror or exc}") from None
     finally:
         os.close(fd)
     if len(data) > max_bytes:             # it grew after the fstat
         raise refuse(f"{what} is larger than {max_bytes} bytes")
+    return data
+
+
+def _read_at_most(fd: int, limit: int) -> bytes:
+    """Up to ``limit`` bytes of ``fd``, in blocks: never a buffer of the size the file claims."""
+    data = bytearray()
+    while len(data) < limit:
+        block = os.read(fd, min(_CHUNK, limit - len(data)))
+        if not block:
+            break
+        data += block
     return bytes(data)
 
 

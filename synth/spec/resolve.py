@@ -265,7 +265,8 @@ def _leader_at_zero(spec: PlantSpec, n: int, ctx: Ctx) -> list[float]:
     try:
         return probe.leader_at_zero(spec.y0.tree, n, spec.y0.source)
     except probe.ProbeError as exc:
-        raise ctx.error("leader", str(exc), spec.y0_line) from None
+        # With `leader: input` y0 is the simulation's reference: name the field that holds it.
+        raise ctx.error("simulation.reference" if spec.leader_input else "leader", str(exc), spec.y0_line) from None
 
 
 def _check_initial_funnels(spec: PlantSpec, agents, sim: Simulation, n: int, ctx: Ctx,

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from synth.errors import OutputError, SpecError
 from synth.spec.model import MAX_AGENTS, MAX_ORDER, loads_spec
+from synth.spec.yamlio import MAX_BYTES
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")
 
@@ -82,7 +83,6 @@ def _width(v: float) -> str:
     return f"{v:.1f}" if v == int(v) else f"{v:g}"
 
 
-# long: the starter spec is one commented YAML text, written out in order.
 def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "chain") -> str:
     """The text of a commented starter spec.
 
@@ -107,6 +107,9 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
     if not isinstance(name, str) or not _NAME.match(name):
         raise SpecError(f"{name!r} is not a C identifier; use letters, digits and underscores, e.g. my_plant",
                         field="NAME")
+    if name.startswith("_"):        # a C identifier, but a spec's file name must start with a letter or digit
+        raise SpecError(f"{name!r} would name the file {name}.yaml, and a spec's file name must start with a "
+                        "letter or a digit; use a name such as my_plant", field="NAME")
     if not 1 <= agents <= MAX_AGENTS:
         raise SpecError(f"give between 1 and {MAX_AGENTS} agents, not {agents}", field="--agents")
     if not 1 <= order <= MAX_ORDER:
@@ -118,7 +121,28 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
                         "gains and funnels (specs up to order " f"{MAX_ORDER} are valid)", field="--order")
     if topology not in TOPOLOGIES:
         raise SpecError(f"unknown topology {topology!r}; use one of: {', '.join(TOPOLOGIES)}", field="--topology")
-    n, N = order, agents
+    text = _text(name, agents, order, topology)
+    if len(text.encode("utf-8")) > MAX_BYTES:
+        most = _most_agents(name, order, topology)
+        raise SpecError(f"a starter of {agents} agents would be {len(text.encode('utf-8'))} bytes, over the "
+                        f"{MAX_BYTES}-byte limit of a spec file; give at most {most} agents", field="--agents")
+    # The validator has the last word (C keywords, names that collide with synth's own symbols).
+    loads_spec(text, f"{name}.yaml").at_order(None)
+    return text
+
+
+def _most_agents(name: str, order: int, topology: str) -> int:
+    """The most agents whose starter fits in a spec file (its size grows with N)."""
+    lo, hi = 1, MAX_AGENTS          # _text(lo) fits, _text(hi) does not
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if len(_text(name, mid, order, topology).encode("utf-8")) <= MAX_BYTES else (lo, mid)
+    return lo
+
+
+# long: the starter spec is one commented YAML text, written out in order.
+def _text(name: str, N: int, n: int, topology: str) -> str:
+    """The starter's YAML for checked arguments."""
     names = [f"agent{i}" for i in range(1, N + 1)]
     # Agent i starts offset (1 + i mod 3) off the leader in x1 and on its derivatives in x2..xn, and
     # its filter starts on the agent: eps_i(0) = 0 and e_i(0) = 0, so the controller starts at
@@ -197,10 +221,7 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
         "    mixed:                      # control directions differ between agents",
     ]
     lines += [f"      {nm}: {'1 + 0.1*sin(x1)' if i % 2 == 0 else '-1 - 0.1*cos(x1)'}" for i, nm in enumerate(names)]
-    text = "\n".join(lines) + "\n"
-    # The validator has the last word (C keywords, names that collide with synth's own symbols).
-    loads_spec(text, f"{name}.yaml").at_order(None)
-    return text
+    return "\n".join(lines) + "\n"
 
 
 def write_starter(name: str, folder: Path, *, agents: int = 3, order: int = 2, topology: str = "chain",
@@ -225,14 +246,23 @@ def write_starter(name: str, folder: Path, *, agents: int = 3, order: int = 2, t
     """
     text = starter_spec(name, agents=agents, order=order, topology=topology)
     path = folder / f"{name}.yaml"
+    if path.is_dir():
+        raise OutputError(f"{path} is a folder; --force replaces only a file: choose another NAME or move the "
+                          "folder away")
     if path.exists() and not force:
         raise OutputError(f"{path} exists; edit it, remove it, or pass --force to replace it")
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".yaml.tmp", dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".yaml.tmp", dir=folder)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path} ({exc.strerror or exc}); run synth init in a folder you "
+                          "can write to") from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError):      # a full disk, a folder swapped in: nothing is left half-written
+            raise OutputError(f"cannot write {path} ({exc.strerror or exc}); nothing was written") from None
         raise
     return path
