@@ -80,6 +80,18 @@ def _handshake_then_silent(conn: socket.socket, stop: threading.Event) -> None:
     stop.wait()
 
 
+def _stall_after_the_probe() -> Callable[[socket.socket, threading.Event], None]:
+    """A real handshake on the first connection (the probe's); on the next, Dask's client's, the
+    announced handshake never arrives: Dask reads it without a deadline of its own."""
+    seen = []
+
+    def behave(conn: socket.socket, stop: threading.Event) -> None:
+        seen.append(conn)
+        conn.sendall(REAL if len(seen) % 2 else REAL[:8])
+        stop.wait()
+    return behave
+
+
 def _not_a_dask_map(conn: socket.socket, stop: threading.Event) -> None:
     conn.sendall(_handshake({"hello": "world"}))
     stop.wait()
@@ -152,7 +164,9 @@ def _within_deadline(fn: Callable[[], object]) -> dict:
     (_frames_do_not_add_up, "do not add up"),
     (_not_a_dask_map, "not a Dask handshake"),
     (_handshake_then_silent, "could not connect within"),
-], ids=["silent", "2GiB-frame", "http", "echo", "bad-frames", "not-dask", "handshake-then-silent"])
+    (_stall_after_the_probe(), "could not connect within"),
+], ids=["silent", "2GiB-frame", "http", "echo", "bad-frames", "not-dask", "handshake-then-silent",
+        "stall-after-probe"])
 def test_a_peer_that_is_not_a_dask_scheduler_is_one_line(short_timeouts, behave, why):
     with fake_peer(behave) as address:
         for addr in (address, "tcp://" + address):

@@ -161,6 +161,8 @@ def connect(address: str, *, probe_timeout: float | None = None, timeout: float 
         def start(self, **kwargs: Any) -> None:
             super().start(callback_timeout=timeout, **kwargs)
 
+    _Bounded.__name__ = "Client"        # the scheduler's log names clients by their class
+
     try:
         return _Bounded(url, timeout=timeout)
     except Exception as exc:      # noqa: BLE001 - the peer is untrusted: any failure of Dask is one line
