@@ -75,10 +75,11 @@ def test_brackets_inside_strings_are_not_nesting(tmp_path):
     assert read_json(p, where="s.json")["v"] == [[1]]
 
 
-def test_a_file_without_end_is_read_only_up_to_the_cap(agent1):
+def test_a_file_without_end_is_refused_unread(agent1, monkeypatch):
     if not os.path.exists("/dev/zero"):
         pytest.skip("no /dev/zero")
-    with pytest.raises(SpecError, match=f"larger than {MAX_BYTES} bytes"):   # an uncapped read never ends
+    monkeypatch.setattr(os, "read", lambda *a: pytest.fail("a device was read"))
+    with pytest.raises(SpecError, match="is a character device, not a regular file"):
         load_point("/dev/zero", agent1, where="/dev/zero")
 
 
