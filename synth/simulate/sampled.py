@@ -22,6 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from synth.simulate.adapters.casadi_law import CasadiBackend
+from synth.simulate.attribution import describe_inside, funnel_left
 from synth.simulate.closed_loop import ClosedLoop, state_label
 from synth.simulate.options import check_sample_period, check_sampling, chunks
 from synth.simulate.records import Failure, Run, SolverStats, merge_summaries
@@ -101,16 +102,25 @@ def _rk4_step(be, i, t, dt, x, y_nbr, yhat, th, chi):
     return OK, c0.u, zf0, c0.zeta_track, q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def _step_failure(name: str, st: int, t: float, Ts: float, zf: float, zt: float):
+def _step_failure(names, statuses, t: float, Ts: float, zf, zt):
+    """The failure of one sample from the agents' statuses and diagnostics (one entry per
+    agent, in network order): the first failed agent decides the kind; a funnel left names
+    the ratio that left it, or says that it is not known (:mod:`synth.simulate.attribution`)."""
+    first = next(i for i, s in enumerate(statuses) if s != OK)
+    st = int(statuses[first])
     if st == PERFORMANCE_VIOLATED:
-        sig, v = (("zeta_filter = zbar/rho", zf) if not abs(zf) < 1 else ("zeta_track = eps/beta_2", zt))
-        if abs(zf) < 1 and abs(zt) < 1:
+        failed = [i for i, s in enumerate(statuses) if s == PERFORMANCE_VIOLATED]
+        agent, sig, v = funnel_left(names, zf, zt, failed)
+        if sig is None:
+            i = list(names).index(agent)
             # Inside both funnels at t: an intermediate stage of the step's RK4 left one.
-            return Failure("funnel left", name, t, sig, f"a performance funnel was left within the "
-                           f"controller's step from t = {t:.6g} s: agent {name}, |{sig}| = {abs(v):.6g} "
-                           f"at t (sample period {Ts:g} s; a shorter period keeps the step inside)")
-        return Failure("funnel left", name, t, sig, f"a performance funnel was left at t = {t:.6g} s: "
-                       f"agent {name}, |{sig}| = {abs(v):.6g} (sample period {Ts:g} s)")
+            return Failure("funnel left", agent, t, None, f"a performance funnel was left within the "
+                           f"controller's step from t = {t:.6g} s: agent {agent}; which funnel is not known "
+                           f"(at t both hold: {describe_inside(zf[i], zt[i])}; sample period {Ts:g} s; a "
+                           "shorter period keeps the step inside)")
+        return Failure("funnel left", agent, t, sig, f"a performance funnel was left at t = {t:.6g} s: "
+                       f"agent {agent}, |{sig}| = {v:.6g} (sample period {Ts:g} s)")
+    name = names[first]
     what = DESCRIPTIONS.get(st, f"status {st}")
     return Failure("backend", name, t, what, f"the controller of agent {name} reported {what} at "
                    f"t = {t:.6g} s (sample period {Ts:g} s)")
@@ -159,8 +169,7 @@ def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: f
             s[ix["theta_hat"][th_mask]] = th[th_mask]
             s[ix["chi"]] = chi
         else:
-            i = int(np.flatnonzero(st != OK)[0])
-            return u, calls, _step_failure(names[i], int(st[i]), t, Ts, zf[i], zt[i])
+            return u, calls, _step_failure(names, [int(v) for v in st], t, Ts, zf, zt)
     for i in range(0 if not fast else L.N, L.N):
         x, yh, th, chi = xm[i], snap[L.yhat(i)], snap[L.theta_hat(i)], snap[L.chi(i)]
         if has_step:
@@ -172,7 +181,7 @@ def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: f
             st, ui, zf, zt, q = _rk4_step(be, i, t, Ts, x, snap[nbr[i]], yh, th, chi)
         calls += 1
         if st != OK:
-            return u, calls, _step_failure(names[i], st, t, Ts, zf, zt)
+            return u, calls, _step_failure([names[i]], [st], t, Ts, [zf], [zt])
         u[i] = ui
         s[L.yhat(i)] = q[:L.n]
         s[L.theta_hat(i)] = q[L.n:-1]
