@@ -188,6 +188,21 @@ def test_network_eval_equals_the_agent_calls(paper):
         paper.paper_network_eval(t, x, paper.states(yhat, th, chi))
 
 
+def test_none_means_no_neighbours_as_null_does_in_c(paper):
+    """agent3 hears only the leader: the C takes y_nbr = NULL, so the wrapper takes None (and [])."""
+    t, yhat, x, th, chi = 0.5, [0.4, 0.5], [0.45, 0.5], [0.1], 0.3
+    assert paper.paper_agent3_filter(t, yhat, None) == paper.paper_agent3_filter(t, yhat, [])
+    assert paper.paper_agent3_filter_status(t, yhat, None)[0] == paper.OK
+    r_none = paper.paper_agent3_step(t, 1e-3, x, None, yhat, th, chi)
+    r_empty = paper.paper_agent3_step(t, 1e-3, x, [], yhat, th, chi)
+    assert r_none.chi == r_empty.chi and np.array_equal(r_none.yhat, r_empty.yhat)
+    # An agent that has in-neighbours still needs their states: None is not a way to skip them.
+    with pytest.raises(ValueError, match="y_nbr needs 2 entries .*got None"):
+        paper.paper_agent1_filter(t, yhat, None)
+    with pytest.raises(ValueError, match="y_nbr needs 2 entries .*got None"):
+        paper.paper_agent1_step(t, 1e-3, x, None, yhat, th, chi)
+
+
 def test_status_names_from_c(paper):
     assert [paper.status_name(s) for s in range(5)] == ["ok", "performance_violated", "nonfinite_input",
                                                         "nonfinite_output", "unknown"]

@@ -206,6 +206,15 @@ def _vector(values, length, what):
     return v
 
 
+def _neighbours(y_nbr, length):
+    """The neighbours' stacked yhat; None (the C API's NULL) for an agent without in-neighbours."""
+    if y_nbr is None:
+        if length:
+            raise ValueError(f"y_nbr needs {length} entries (the in-neighbours' yhat), got None")
+        y_nbr = ()
+    return _vector(y_nbr, length, "y_nbr")
+
+
 def _ptr(v):
     return v.ctypes.data_as(_p_real) if v.size else None
 
@@ -264,10 +273,11 @@ class Agent:
         return [_ptr(v)], v
 
     def filter_status(self, t, yhat, y_nbr=(), y0=None):
-        """(status, FilterResult) of bench_chain_<agent>_filter; y_nbr stacks the neighbours' yhat;
+        """(status, FilterResult) of bench_chain_<agent>_filter; y_nbr stacks the neighbours' yhat
+        (None or () for an agent without in-neighbours);
         y0 is the reference (y0..y0^(n)) for an agent pinned under `leader: input`."""
         y = _vector(yhat, N, "yhat")
-        nb = _vector(y_nbr, self.y_nbr_len, "y_nbr")
+        nb = _neighbours(y_nbr, self.y_nbr_len)
         ref, _keep = self._y0(y0)
         out = FilterOut()
         status = getattr(library(), self.c_name + "_filter")(t, *ref, _ptr(y), _ptr(nb), ctypes.byref(out))
@@ -299,7 +309,7 @@ class Agent:
         """(status, StepResult): one RK4 sample of the controller, x and y_nbr held (y0 at t
         for an agent pinned under `leader: input`)."""
         xv = _vector(x, N, "x")
-        nb = _vector(y_nbr, self.y_nbr_len, "y_nbr")
+        nb = _neighbours(y_nbr, self.y_nbr_len)
         ref, _keep = self._y0(y0)
         s = _state(self.d, yhat, theta_hat, chi)
         out = ControlOut()
