@@ -74,6 +74,15 @@ class Trajectory:
         return self.signals[key]
 
 
+# A case's verdict (summary.json's "verdict", the console's): every bound held over the horizon;
+# one was broken (a ratio reached 1, or the run failed); or the run stopped at the solver's step
+# cap with every ratio so far below 1, which decides nothing about the rest of the horizon.
+VERDICT_OK = "ok"
+VERDICT_BROKEN = "bound broken"
+VERDICT_STEP_LIMIT = "undecided (step limit)"
+VERDICTS = (VERDICT_OK, VERDICT_BROKEN, VERDICT_STEP_LIMIT)
+
+
 @dataclass(frozen=True)
 class CaseResult:
     case: str
@@ -87,10 +96,21 @@ class CaseResult:
     def ok(self) -> bool:
         return self.failure is None and all(a.ok for a in self.summary)
 
+    @property
+    def verdict(self) -> str:
+        """One of :data:`VERDICTS`: a ratio at or past 1 is a broken bound even when the run
+        later stopped at the step limit; a step-limit stop inside every funnel is undecided."""
+        if self.ok:
+            return VERDICT_OK
+        if self.failure is not None and self.failure.kind == "step limit" and all(a.ok for a in self.summary):
+            return VERDICT_STEP_LIMIT
+        return VERDICT_BROKEN
+
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """Every case of one run. ``exit_status``: 0 when every bound holds, 1 otherwise."""
+    """Every case of one run. ``exit_status``: 0 when every bound holds over the horizon, 1
+    otherwise (a bound broken, or a case undecided at the step limit)."""
     design: str
     agents: tuple[str, ...]
     bounds: Bounds

@@ -22,6 +22,7 @@ import numpy as np
 
 from synth.atomic import staged_write
 from synth.errors import OutputError
+from synth.simulate.records import VERDICT_BROKEN
 from synth.spec.paper import is_paper
 
 PER_AGENT = ("yhat", "zbar", "delta", "nu", "eps", "e", "chi", "u")
@@ -56,6 +57,7 @@ def summary_dict(result) -> dict:
         "cases": {
             c.case: {
                 "ok": c.ok,
+                "verdict": c.verdict,
                 "backend": c.backend,
                 "failure": asdict(c.failure) if c.failure else None,
                 "solver": asdict(c.stats),
@@ -173,7 +175,8 @@ def format_result(result) -> str:
     lines = []
     for c in result.cases:
         st = c.stats
-        lines.append(f"{c.case} ({c.backend}): {'ok' if c.ok else 'BOUND BROKEN'}; {st.method}: "
+        verdict = c.verdict if c.verdict != VERDICT_BROKEN else c.verdict.upper()
+        lines.append(f"{c.case} ({c.backend}): {verdict}; {st.method}: "
                      f"{st.steps} steps, nfev {st.nfev}, njev {st.njev}, nlu {st.nlu}, {st.wall_time:.2f} s")
         lines.append(f"  {'agent':10} {'|zbar|/rho':>10} {'|delta|/b1':>10} {'|eps|/b2':>10} {'|e|/beta':>10} "
                      f"{'peak |u|':>10} {'peak chi':>9} {'final |e|':>10}")
