@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 import synth
+from synth.errors import OutputError
 from synth.simulate import simulate
 from synth.simulate.records import (
     VERDICT_BROKEN,
@@ -23,7 +24,7 @@ from synth.simulate.records import (
     Failure,
     SolverStats,
 )
-from synth.simulate.results import format_result
+from synth.simulate.results import format_result, write_results
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"
@@ -64,3 +65,68 @@ def test_a_step_limit_stop_is_undecided_not_broken(tmp_path, design, law):
     assert c["verdict"] == "undecided (step limit)" and c["ok"] is False
     ratios = [v for a in c["agents"].values() for k, v in a.items() if k.endswith(("rho", "beta1", "beta2", "beta"))]
     assert len(ratios) == 16 and max(ratios) < 1
+
+
+def _run(design, law, case, out, **kw):
+    return simulate(design, case=case, law=law, quiet=True, backend="casadi", horizon=0.05, out=out,
+                    figures=False, **kw)
+
+
+def test_a_run_of_one_case_keeps_the_other_cases_results(tmp_path, design, law):
+    out = tmp_path / "res"
+    _run(design, law, "case1", out)
+    before = (out / "case1.npz").read_bytes(), (out / "case1.csv").read_bytes()
+    entry1 = json.loads((out / "summary.json").read_text())["cases"]["case1"]
+    r = _run(design, law, "case2", out)
+    assert r.kept == ("case1",) and "kept 1 case of an earlier run: case1" in format_result(r)
+    assert {p.name for p in out.iterdir()} == {"case1.npz", "case1.csv", "case2.npz", "case2.csv", "summary.json"}
+    assert ((out / "case1.npz").read_bytes(), (out / "case1.csv").read_bytes()) == before
+    s = json.loads((out / "summary.json").read_text())
+    assert list(s["cases"]) == ["case1", "case2"] and s["cases"]["case1"] == entry1
+    assert s["ok"] is (entry1["ok"] and s["cases"]["case2"]["ok"])
+    # rerunning case1 replaces it and keeps case2; nothing is left beside the folder
+    entry2 = s["cases"]["case2"]
+    r = _run(design, law, "case1", out, max_steps=5)
+    s = json.loads((out / "summary.json").read_text())
+    assert r.kept == ("case2",) and list(s["cases"]) == ["case1", "case2"]
+    assert s["cases"]["case1"]["verdict"] == "undecided (step limit)" and s["cases"]["case2"] == entry2
+    assert s["ok"] is False
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".res.synth-lock", "res"]
+
+
+def test_other_cases_of_another_kind_of_run_are_refused_not_dropped(tmp_path, design, law):
+    out = tmp_path / "res"
+    _run(design, law, "case1", out)
+    before = sorted((p.name, p.read_bytes()) for p in out.iterdir())
+    with pytest.raises(OutputError, match=r"1 case \(case1\) of a run with another sample period; .*--case all"):
+        _run(design, law, "case2", out, sample_period=0.01)
+    assert sorted((p.name, p.read_bytes()) for p in out.iterdir()) == before
+    # all of the previous run's cases redone: nothing to keep, so the new run replaces it
+    r = _run(design, law, "all", out, sample_period=0.01)
+    assert r.kept == () and json.loads((out / "summary.json").read_text())["sample_period"] == 0.01
+
+
+def test_a_case_name_that_is_not_plain_is_refused(tmp_path, design, law):
+    out = tmp_path / "res"
+    _run(design, law, "case1", out)
+    s = json.loads((out / "summary.json").read_text())
+    s["cases"]["../../victim"] = s["cases"]["case1"]
+    (out / "summary.json").write_text(json.dumps(s))
+    with pytest.raises(OutputError, match="not a plain name"):
+        _run(design, law, "case2", out)
+    assert not (tmp_path.parent / "victim.npz").exists()
+
+
+def test_the_pil_block_keeps_its_other_cases_too(tmp_path, design, law):
+    out = tmp_path / "res"
+    pil = {"target": "qemu", "precision": "float", "sample_period": 0.01, "agents_on_target": ["agent1"]}
+    for case in ("case1", "case2"):
+        r = _run(design, law, case, None)
+        write_results(r, out, figures=False, extra={"pil": {**pil, "cases": {case: {"simulated_s": 0.05}}}})
+    s = json.loads((out / "summary.json").read_text())
+    assert list(s["cases"]) == list(s["pil"]["cases"]) == ["case1", "case2"]
+    r = _run(design, law, "case1", None)
+    with pytest.raises(OutputError, match="another PIL set-up"):
+        write_results(r, out, figures=False, extra={"pil": {**pil, "precision": "double", "cases": {}}})
+    with pytest.raises(OutputError, match="another PIL set-up"):       # a plain simulate beside PIL results
+        _run(design, law, "case1", out)

@@ -185,12 +185,12 @@ def test_refuses_bad_requests(design, law, tmp_path):
     assert (foreign / "notes.txt").read_text() == "keep me"
 
 
-def test_rewrite_replaces_previous_results(design, law, tmp_path):
+def test_rewrite_keeps_the_cases_it_does_not_redo(design, law, tmp_path):
     out = tmp_path / "res"
     simulate(design, case="case1", law=law, quiet=True, horizon=0.2, out=out, figures=False)
     simulate(design, case="case2", law=law, quiet=True, horizon=0.2, out=out, figures=False)
     names = {p.name for p in out.iterdir()}
-    assert "case2.npz" in names and "case1.npz" not in names
+    assert {"case1.npz", "case2.npz"} <= names      # tests/test_results_folder.py has the details
     assert [p.name for p in tmp_path.iterdir() if p.name != ".res.synth-lock"] == ["res"]
 
 

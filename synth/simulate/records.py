@@ -117,6 +117,9 @@ class SimulationResult:
     cases: tuple[CaseResult, ...]
     sample_period: float | None
     out: Path | None
+    spec_digest: str | None = None       # sha256 of the spec file
+    order: int | None = None
+    kept: tuple[str, ...] = ()           # cases of an earlier run kept in ``out`` beside these
 
     @property
     def ok(self) -> bool:

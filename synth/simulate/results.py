@@ -4,7 +4,9 @@ Everything is written into a fresh staging folder beside the target and swapped 
 at the end (:mod:`synth.atomic`), so an interrupted run leaves either the previous results or
 the new ones, never a half-written mix. A target folder that holds anything but a previous
 run's results (recognised by its summary.json, which names the cases) is refused, and so is
-one with files besides those synth writes; an empty folder is fine.
+one with files besides those synth writes; an empty folder is fine. The cases of the previous
+run that this one does not redo are carried into the staging folder (files and summary.json
+entries) before the swap, so a run of one case keeps the others.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import json
 import math
 import os
 import re
+import shutil
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
@@ -49,6 +52,8 @@ def summary_dict(result) -> dict:
     b = result.bounds
     return _json_safe({
         "design": result.design,
+        "spec_digest": result.spec_digest,
+        "order": result.order,
         "sample_period": result.sample_period,
         "ok": result.ok,
         "bounds": {"sigma_min": b.sigma_min, "kappa": b.kappa,
@@ -93,20 +98,37 @@ def _write_case(case, agents, folder: Path) -> None:
 
 
 _CASE = r"[A-Za-z0-9_.-]+"
+CASE_SUFFIXES = (".npz", ".csv", "_filter.png", "_controller.png", "_states.png", "_pil_u.png")
 _RESULT_FILE = re.compile(rf"{_CASE}(?:\.npz|\.csv|_filter\.png|_controller\.png|_states\.png|_pil_u\.png)")
+MAX_SUMMARY_BYTES = 16 << 20     # a summary.json is a few kB per case
+
+
+def _read_summary(folder: Path) -> dict | None:
+    """A results folder's summary.json, or None when it is missing, unreadable, too large or
+    not a mapping whose ``cases`` is a mapping of mappings."""
+    try:
+        with open(folder / "summary.json", "rb") as fh:
+            raw = fh.read(MAX_SUMMARY_BYTES + 1)
+        if len(raw) > MAX_SUMMARY_BYTES:
+            return None
+        summary = json.loads(raw.decode("utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
+        return None
+    if not (isinstance(summary, dict) and isinstance(summary.get("cases"), dict)
+            and all(isinstance(v, dict) for v in summary["cases"].values())):
+        return None
+    return summary
 
 
 def _foreign(folder: Path) -> list[str] | None:
     """The entries of a results folder that synth did not write, or None when it has no
     readable summary.json. synth's files are summary.json and, for each case it names, the
     case's NPZ, CSV and three figures; any folder or symlink is foreign."""
-    try:
-        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
-        cases = [str(c) for c in summary["cases"]]
-    except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
+    summary = _read_summary(folder)
+    if summary is None:
         return None
-    own = {"summary.json"} | {f"{c}{s}" for c in cases for s in (".npz", ".csv", "_filter.png", "_controller.png",
-                                                                 "_states.png", "_pil_u.png")}
+    cases = [str(c) for c in summary["cases"]]
+    own = {"summary.json"} | {f"{c}{s}" for c in cases for s in CASE_SUFFIXES}
     return sorted(e.name + ("/" if e.is_dir() else "") for e in folder.iterdir()
                   if e.is_symlink() or not e.is_file() or e.name not in own)
 
@@ -142,16 +164,107 @@ def check_out(out: Path) -> None:
         raise OutputError(f"{out.parent} is not a folder; choose another --out")
 
 
+# What two runs must share for the cases of one to be kept beside the other's in one folder.
+_PIL_IDENTITY = ("target", "precision", "sample_period", "agents_on_target")
+_IDENTITY_WORDS = {"design": "design name", "spec_digest": "spec file content", "order": "order",
+                   "sample_period": "sample period", "pil": "PIL set-up (or PIL beside simulate)"}
+
+
+def run_identity(design: str | None, spec_digest: str | None, order: int | None, sample_period: float | None,
+                 pil: dict | None = None) -> dict:
+    """The identity of a run (see :func:`kept_cases`): its spec, order, sample period and,
+    for ``synth pil``, the ``pil`` block's set-up."""
+    return {"design": design, "spec_digest": spec_digest, "order": order, "sample_period": sample_period,
+            "pil": None if pil is None else {k: pil.get(k) for k in _PIL_IDENTITY}}
+
+
+def _identity(summary: dict) -> dict:
+    pil = summary.get("pil")
+    return run_identity(summary.get("design"), summary.get("spec_digest"), summary.get("order"),
+                        summary.get("sample_period"), pil if isinstance(pil, dict) else None)
+
+
+def _plural(k: int, word: str) -> str:
+    return f"{k} {word}" + ("" if k == 1 else "s")
+
+
+def _kept(out: Path, identity: dict, cases: list[str]) -> tuple[list[str], dict | None]:
+    out = Path(out)
+    summary = _read_summary(out) if out.is_dir() and not out.is_symlink() else None
+    if summary is None:
+        return [], None
+    kept = [c for c in summary["cases"] if c not in cases]
+    if not kept:
+        return [], summary
+    bad = [c for c in kept if not re.fullmatch(_CASE, c) or c in (".", "..")]
+    if bad:
+        raise OutputError(f"{out / 'summary.json'} names a case {bad[0][:40]!r} that is not a plain name; it was "
+                          "not written by synth: move the folder away or choose another --out")
+    old = _identity(summary)
+    diff = [_IDENTITY_WORDS[k] for k in identity if old.get(k) != identity[k]]
+    if diff:
+        raise OutputError(f"{out} holds the results of {_plural(len(kept), 'case')} ({', '.join(kept)}) of a run "
+                          f"with another {' and '.join(diff)}; this run of {', '.join(cases)} would replace them "
+                          "in that folder: run those cases too (--case all), or choose another --out")
+    return kept, summary
+
+
+def kept_cases(out: Path, identity: dict, cases: list[str]) -> list[str]:
+    """The cases of the results already in ``out`` that a run of ``cases`` does not redo:
+    :func:`write_results` carries their files and summary.json entries over into the new folder.
+
+    Raises OutputError when there are such cases but they come from a run with another
+    identity (:func:`run_identity`: another spec, order, sample period or PIL set-up), whose
+    results would sit beside these as if they were one study: refused, never dropped."""
+    return _kept(out, identity, cases)[0]
+
+
+def _carry(src: Path, dst: Path) -> None:
+    """A previous result file into the staging folder: a hard link (same file system, no copy),
+    else a copy. The old folder is removed after the swap; the link keeps the data."""
+    try:
+        os.link(src, dst, follow_symlinks=False)
+    except OSError:
+        shutil.copy2(src, dst, follow_symlinks=False)
+
+
+def _merged(old: dict, new: dict, kept: list[str]) -> dict:
+    """``new``'s summary with the ``kept`` cases of ``old`` (and of its ``pil`` block) in it,
+    in the old folder's order, new cases after them; ``ok`` over every case."""
+    def merge(a: dict, b: dict) -> dict:
+        order = [*a, *(c for c in b if c not in a)]
+        return {c: (b[c] if c in b else a[c]) for c in order if c in b or c in kept}
+    out = {**new, "cases": merge(old["cases"], new["cases"])}
+    out["ok"] = all(v.get("ok") is True for v in out["cases"].values())
+    op, np_ = old.get("pil"), new.get("pil")
+    if isinstance(op, dict) and isinstance(np_, dict) and isinstance(op.get("cases"), dict):
+        out["pil"] = {**np_, "cases": merge(op["cases"], np_.get("cases", {}))}
+    return out
+
+
 def write_results(result, out: Path, *, figures: bool = True, extra: dict | None = None,
                   extra_files: Callable[[Path], None] | None = None) -> list[Path]:
     """Write every case of ``result`` into ``out`` atomically; returns the files written.
 
+    The cases of a previous run in ``out`` that this one does not redo are kept: their files
+    and summary.json entries are carried into the new folder before the swap (refused when
+    they come from another kind of run: :func:`kept_cases`).
     ``extra`` is merged into summary.json (``synth pil`` adds its ``pil`` block), and
     ``extra_files(folder)`` writes more files into the staging folder before the swap."""
     out = Path(out)
+    summary = {**summary_dict(result), **(extra or {})}
     with staged_write(out, is_own_results, lambda: check_out(out),
                       "wrote {target}, but files that synth did not write appeared in the previous "
                       "results while it ran; they are kept in {kept}") as tmp:
+        # Under the lock, and after check_out found only synth's files in out.
+        kept, old = _kept(out, _identity(summary), [c.case for c in result.cases])
+        for c in kept:
+            for suffix in CASE_SUFFIXES:
+                src = out / f"{c}{suffix}"
+                if src.is_file() and not src.is_symlink():
+                    _carry(src, tmp / src.name)
+        if kept and old is not None:
+            summary = _merged(old, summary, kept)
         for c in result.cases:
             _write_case(c, result.agents, tmp)
             if figures:
@@ -164,7 +277,7 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
         if extra_files is not None:
             extra_files(tmp)
         with open(tmp / "summary.json", "w") as fh:
-            json.dump({**summary_dict(result), **(extra or {})}, fh, indent=2, allow_nan=False)
+            json.dump(summary, fh, indent=2, allow_nan=False)
             fh.write("\n")
         os.chmod(tmp, 0o755)
     return sorted(out.iterdir())
@@ -187,5 +300,7 @@ def format_result(result) -> str:
         if c.failure is not None:
             lines.append(f"  stopped: {c.failure.message}")
     if result.out is not None:
-        lines.append(f"results in {result.out}")
+        kept = f" (kept {_plural(len(result.kept), 'case')} of an earlier run: {', '.join(result.kept)})" \
+            if result.kept else ""
+        lines.append(f"results in {result.out}{kept}")
     return "\n".join(lines) + "\n"

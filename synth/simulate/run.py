@@ -29,7 +29,7 @@ from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.integrator import DENSE_LIMIT, integrate
 from synth.simulate.options import SimulationOptions, check_backend
 from synth.simulate.records import CaseResult, SimulationResult, Trajectory
-from synth.simulate.results import write_results
+from synth.simulate.results import kept_cases, run_identity, write_results
 from synth.simulate.rhs import BackendRhs, CasadiRhs
 from synth.simulate.sampled import integrate_sampled
 from synth.simulate.signals import summarize, trajectory_signals
@@ -86,6 +86,9 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
     T = o.horizon_of(design)
     dt = float(o.dt_out if o.dt_out is not None else T / 2000)
     grid = np.linspace(0.0, T, int(round(T / dt)) + 1)
+    # Refused before any work when out holds other cases of another kind of run (results.kept_cases).
+    kept = () if o.out is None else tuple(kept_cases(o.out, run_identity(
+        design.name, design.digest, design.n, o.sample_period), cases))
     results = []
     for cname in cases:
         cl = build_closed_loop(law, cname)
@@ -106,7 +109,8 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=run.failure,
                                   trajectory=traj, summary=summary))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),
-                              sample_period=o.sample_period, out=o.out)
+                              sample_period=o.sample_period, out=o.out, spec_digest=design.digest,
+                              order=design.n, kept=kept)
     if o.out is not None:
         write_results(result, o.out, figures=o.figures)
     return result
