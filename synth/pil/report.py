@@ -27,7 +27,7 @@ def format_pil(result: PilResult) -> str:
         a = c["agreement"]
         lines.append(f"{cname}: {a['samples_compared']} samples, "
                      f"{'bit-identical' if a['bit_identical'] else 'not bit-identical'} with the host build; "
-                     f"PIL wall {b['wall_s']['pil']:.3g} s for {c['simulated_s']:.4g} s simulated")
+                     f"PIL wall {c['wall_s']['pil']:.3g} s for {c['simulated_s']:.4g} s simulated")
         lines.append(f"  {'agent':<12} {'max|du|':>10} {'rel du':>10} {'rel dstate':>10} {'zf max':>7} "
                      f"{'zt max':>7} {'instr min':>9} {'median':>8} {'max':>8}")
         for nm, v in a["agents"].items():

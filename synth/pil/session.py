@@ -202,7 +202,7 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
     host_wall = time.perf_counter() - wall
     p_cases, h_cases = pil_be.log.cases(), host_be.log.cases()
     cases = {}
-    for c, p, h in zip(pil_res.cases, p_cases, h_cases):
+    for c, hc, p, h in zip(pil_res.cases, host_res.cases, p_cases, h_cases):
         simulated = float(p["t"][-1] + o.sample_period) if len(p["t"]) else 0.0
         cases[c.case] = {
             "agreement": _agreement(names, mask, law, p, h),
@@ -212,6 +212,8 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
             "instructions_per_step": _cost(names, mask, p),
             "failure": c.failure.message if c.failure is not None else None,
             "simulated_s": simulated,
+            # This case's own sample loop (the block's wall_s adds the build, the boot and the figures).
+            "wall_s": {"pil": c.stats.wall_time, "host": hc.stats.wall_time},
         }
     block = {"pil": {
         "target": "qemu-system-arm -M mps2-an386 (Cortex-M4F), -icount shift=0",

@@ -63,6 +63,13 @@ def check_horizon(T: float, field: str) -> None:
         raise SpecError(f"the horizon must be at least {MIN_HORIZON:g} s, not {T!r}", field=field)
 
 
+def sample_count(Ts: float, T: float) -> int:
+    """The samples of a sampled run over the horizon T: the whole periods that fit in it, so
+    that the run never passes T (a horizon of 0.05 s at Ts = 3.7 ms is 13 samples, 0.0481 s).
+    The relative 1e-9 keeps an exact multiple whose quotient rounds just below an integer."""
+    return int(math.floor(T / Ts * (1 + 1e-9)))
+
+
 def check_sampling(Ts: float, T: float) -> None:
     """Ts <= horizon, and the samples, the plants' substeps and the output grid within their
     caps: each would otherwise be a loop of unbounded length (Ts = 1e-300 is 1e301 samples)."""
@@ -74,7 +81,7 @@ def check_sampling(Ts: float, T: float) -> None:
         raise SpecError(f"{samples:.3g} samples of {Ts:g} s over {T:g} s exceed the cap of {MAX_SAMPLES}; "
                         f"use a period of at least {T / MAX_SAMPLES:.3g} s or a shorter horizon",
                         field="--sample-period")
-    total = round(samples) * substeps(Ts)
+    total = sample_count(Ts, T) * substeps(Ts)
     if total > MAX_PLANT_SUBSTEPS:
         raise SpecError(f"the plants would take {total:.3g} RK4 substeps (of at most {SUBSTEP:g} s) over "
                         f"{T:g} s, beyond the cap of {MAX_PLANT_SUBSTEPS}; shorten the horizon to at most "

@@ -24,7 +24,7 @@ from tqdm import tqdm
 from synth.simulate.adapters.casadi_law import CasadiBackend
 from synth.simulate.attribution import describe_inside, funnel_left
 from synth.simulate.closed_loop import ClosedLoop, state_label
-from synth.simulate.options import check_sample_period, check_sampling, chunks
+from synth.simulate.options import check_sample_period, check_sampling, chunks, sample_count
 from synth.simulate.records import Failure, Run, SolverStats, merge_summaries
 from synth.status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
 
@@ -206,7 +206,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     F, xi = _plant_integrator(cl, Ts)
     nbr = [np.concatenate([np.arange(L.yhat(j).start, L.yhat(j).stop) for j in a.neighbors])
            if a.neighbors else np.zeros(0, dtype=int) for a in law.agents]
-    K = int(round(t_end / Ts))
+    K = sample_count(Ts, t_end)
     every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > THIN_ABOVE else 1
     s = cl.x0.copy()
     ts, ys = [0.0], [s.copy()]
