@@ -17,6 +17,7 @@ from typing import Any
 from synth.errors import SpecError
 from synth.spec import expr as ex
 from synth.spec import names
+from synth.spec.fields import SECTIONS
 from synth.spec.records import MAX_MAGNITUDE, MAX_ORDER
 from synth.spec.yamlio import LineDict
 
@@ -54,7 +55,15 @@ class Ctx:
                                  f"unknown key; {guess}expected one of: {', '.join(known)}", m.lines.get(key))
         for key in sorted(required):
             if key not in m:
-                raise self.error(f"{field}.{key}" if field else key, "is missing; this key is required", m.line)
+                # A key of one section only, found deeper inside this mapping, is out of place there.
+                unique = sum(key in r | o for r, o in SECTIONS.values()) == 1
+                where = _nested_key(m, key, field) if unique else None
+                if where is None:
+                    raise self.error(f"{field}.{key}" if field else key, "is missing; this key is required", m.line)
+                level = f"the other keys of '{field}'" if field else "the top-level keys"
+                raise self.error(f"{field}.{key}" if field else key,
+                                 f"is missing here, but this line has a '{key}' key inside '{where[0]}': is it "
+                                 f"indented too far? Line it up with {level}", where[1] or m.line)
 
     def number(self, value: Any, field: str, line: int | None, *, positive: bool = False,
                integer: bool = False) -> float:
@@ -85,6 +94,22 @@ class Ctx:
             raise self.error(field, f"has {len(out)} entries; it needs {length}" + (f" ({hint})" if hint else ""),
                              line)
         return out
+
+
+def _nested_key(m: Any, key: str, field: str, depth: int = 0) -> tuple[str, int | None] | None:
+    """Where ``key`` sits deeper inside ``m`` (the field path and its YAML line), if anywhere: a
+    required key indented one level too far reads as missing."""
+    if depth > 20:
+        return None
+    items = list(m.items()) if isinstance(m, dict) else list(enumerate(m)) if isinstance(m, list) else []
+    for k, v in items:
+        here = f"{field}[{k}]" if isinstance(m, list) else (f"{field}.{k}" if field else str(k))
+        if isinstance(v, dict) and key in v:
+            return here, getattr(v, "lines", {}).get(key)
+        found = _nested_key(v, key, here, depth + 1)
+        if found:
+            return found
+    return None
 
 
 def kind(value: Any) -> str:

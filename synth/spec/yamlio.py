@@ -7,6 +7,7 @@ aliases (so alias bombs cannot expand), caps the file size, and returns
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -142,9 +143,8 @@ def loads_yaml(raw: bytes, name: str) -> Any:
     except SpecError as exc:
         raise SpecError(exc.reason, path=name, line=exc.line) from None
     except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark else None
-        raise SpecError(_yaml_problem(exc, text, line), path=name, line=line) from None
+        line, reason = _yaml_problem(exc, text)
+        raise SpecError(reason, path=name, line=line) from None
     except yaml.reader.ReaderError as exc:     # not a MarkedYAMLError: its text spans two lines
         raise SpecError(f"character #x{exc.character:04x} at offset {exc.position} is not allowed in YAML; "
                         "remove it", path=name) from None
@@ -154,20 +154,73 @@ def loads_yaml(raw: bytes, name: str) -> Any:
         raise SpecError("YAML nests too deeply; a spec needs only a few levels", path=name) from None
 
 
-def _yaml_problem(exc: yaml.MarkedYAMLError, text: str, line: int | None) -> str:
-    """PyYAML's parser message turned into what to change, with the offending line shown."""
+def _content_lines(lines: list[str]) -> list[int]:
+    """The 0-based indices of the lines that hold YAML (not blank, not only a comment)."""
+    return [k for k, src in enumerate(lines) if src.strip() and not src.lstrip().startswith("#")]
+
+
+def _indent(src: str) -> int:
+    return len(src) - len(src.lstrip(" "))
+
+
+def _spaces(k: int) -> str:
+    return "1 space" if k == 1 else f"{k} spaces"
+
+
+def _misindented(lines: list[str], problem: int) -> tuple[int, int]:
+    """(bad line, the neighbour it disagrees with), 0-based, for PyYAML's "expected <block end>".
+
+    PyYAML marks the first line that does not fit the block it is in; when the block's first key
+    is the one out of step (``   agent1:`` above ``    agent2:``), that is the line after the bad
+    one. Of that line and the content line above it, the bad one is the line whose indentation
+    is off the file's indentation step (the greatest common divisor of the other lines'
+    indents); when neither or both are, PyYAML's line."""
+    content = _content_lines(lines)
+    above = max((k for k in content if k < problem), default=None)
+    if above is None:
+        return problem, problem
+    step = 0
+    for k in content:
+        if k not in (above, problem):
+            step = math.gcd(step, _indent(lines[k]))
+    if step > 1:
+        off_above, off_problem = _indent(lines[above]) % step != 0, _indent(lines[problem]) % step != 0
+        if off_above and not off_problem:
+            return above, problem
+    return problem, above
+
+
+def _yaml_problem(exc: yaml.MarkedYAMLError, text: str) -> tuple[int | None, str]:
+    """(line, reason): PyYAML's parser message turned into what to change, on the line to change,
+    with that line shown."""
     problem = str(exc.problem or exc.context or "")
+    lines = text.splitlines()
+    mark = exc.problem_mark or exc.context_mark
+    k = mark.line if mark else None
+    other = None
+    if "could not find expected ':'" in problem and exc.context_mark is not None:
+        k = exc.context_mark.line            # the key without its ':' (PyYAML marks the line after it)
+    elif "expected <block end>" in problem and k is not None and 0 <= k < len(lines):
+        k, other = _misindented(lines, k)
     shown = ""
-    if line is not None and 1 <= line <= len(text.splitlines()):
-        src = text.splitlines()[line - 1]
-        shown = f"; line {line} reads {(src if len(src) <= 60 else src[:60] + '...')!r}"
+    if k is not None and 0 <= k < len(lines):
+        src = lines[k]
+        shown = f"; line {k + 1} reads {(src if len(src) <= 60 else src[:60] + '...')!r}"
+    line = k + 1 if k is not None else None
     if "expected <block end>" in problem:
-        return ("malformed YAML: bad indentation, this line is indented less than the lines above it but not as "
-                f"far out as its parent; indent every key of a mapping by the same number of spaces{shown}")
+        if other is not None and other != k and k is not None:
+            return line, (f"malformed YAML: bad indentation, line {k + 1} is indented {_spaces(_indent(lines[k]))} "
+                          f"where line {other + 1} is indented {_indent(lines[other])}; indent every key of a "
+                          f"mapping by the same number of spaces{shown}")
+        return line, ("malformed YAML: bad indentation, this line is indented less than the lines above it but not "
+                      f"as far out as its parent; indent every key of a mapping by the same number of spaces{shown}")
+    if "could not find expected ':'" in problem:
+        return line, ("malformed YAML: a key without its ':', or a value that goes on to the next line; write "
+                      f"'key: value' (quote a value that spans lines){shown}")
     if "mapping values are not allowed" in problem:
-        return ("malformed YAML: bad indentation or an unquoted ':', this line is indented deeper than the key "
-                "above it, or a value contains ': '; line the key up with its siblings, or quote the "
-                f"value{shown}")
+        return line, ("malformed YAML: bad indentation or an unquoted ':', this line is indented deeper than the key "
+                      "above it, or a value contains ': '; line the key up with its siblings, or quote the "
+                      f"value{shown}")
     if "\t" in problem or "'\\t'" in problem:       # PyYAML writes the tab escaped
-        return f"malformed YAML: a tab in the indentation; YAML indents with spaces only{shown}"
-    return f"malformed YAML: {problem}{shown}"
+        return line, f"malformed YAML: a tab in the indentation; YAML indents with spaces only{shown}"
+    return line, f"malformed YAML: {problem}{shown}"
