@@ -277,7 +277,9 @@ def _sample_period(args: argparse.Namespace) -> int:
                       horizon=args.horizon)
     print(json.dumps(r.to_json()) if args.json else format_sample_period(r), end="\n" if args.json else "")
     if r.refusal is not None:
-        print(f"synth: no safe sample period confirmed: {r.refusal}", file=sys.stderr)
+        # The text account already gave the reason on stdout; JSON has it in "refusal" only.
+        print("synth: no safe sample period confirmed" + (f": {r.refusal}" if args.json else " (see above)"),
+              file=sys.stderr)
     return r.exit_status
 
 

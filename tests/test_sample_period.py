@@ -84,7 +84,7 @@ def test_bisection_brackets_a_threshold_within_the_tolerance(design, threshold, 
     period.case_stiffness = lambda law, case, T: period.Stiffness(case, lam, 0.5, "a1", "x2", 2.785 / lam)
     try:
         r = period.find_sample_period(design, _Law(design), horizon=20.0, tolerance=tol, backend=object(),
-                                      min_period=1e-6, max_simulations=200)
+                                      min_period=1e-5, max_simulations=200)
     finally:
         period.run_case, period.case_stiffness = old_run, old_st
     assert r.refusal is None, r.refusal
@@ -101,7 +101,7 @@ def test_bisection_brackets_a_threshold_within_the_tolerance(design, threshold, 
 def test_non_monotone_holding_is_refused(design, fake):
     # holds on [8e-4, 1e-3] only: the confirmation below the answer (answer/sqrt(2)) fails
     fake(lambda ts: 8e-4 <= ts <= 1e-3, lam=1e3)
-    r = period.find_sample_period(design, _Law(design), horizon=20.0, backend=object(), min_period=1e-6)
+    r = period.find_sample_period(design, _Law(design), horizon=20.0, backend=object(), min_period=1e-5)
     assert r.sample_period is None and r.exit_status == 1
     assert "not monotone" in r.refusal
 
@@ -127,7 +127,27 @@ def test_a_refusal_at_the_minimum_names_the_failing_case_s_stiffness(design, fak
     assert r.sample_period is None and r.failing_period == pytest.approx(1e-6)
     assert "case1's fastest closed-loop eigenvalue is 1.07e+09 1/s at t = 0.5 s (agent a1, x2)" in r.refusal
     assert "explicit RK4 would need Ts <= 2.6e-09 s" in r.refusal
-    assert r.refusal.endswith("lower --min-period or widen the funnels")
+    # 2 s / 1e-6 s is the sample cap: lowering --min-period would only be refused
+    assert r.refusal.endswith("widen the funnels, or shorten the horizon: at 1e-06 s --min-period is as low as "
+                              "the sample cap (2000000 samples) lets it go")
+    assert "lower --min-period" not in r.refusal
+
+
+def test_a_refusal_above_the_floor_says_how_far_min_period_may_go(design, fake):
+    fake(lambda ts: False)
+    r = period.find_sample_period(design, _Law(design), horizon=20.0, backend=object(), min_period=1e-4)
+    assert r.refusal.endswith("lower --min-period (to as little as 1e-05 s, the horizon over 2000000 samples) "
+                              "or widen the funnels")
+
+
+def test_a_min_period_past_the_sample_cap_is_refused_naming_min_period(capsys):
+    # It was accepted, and the first probe at 1e-6 s failed naming --sample-period, an option
+    # sample-period does not have.
+    rc = main(["sample-period", "--plant", str(PAPER), "--min-period", "1e-6", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1
+    assert "field '--min-period'" in err and "--sample-period" not in err
+    assert "2e+07 samples of 1e-06 s over 20 s exceed the cap of 2000000; use a --min-period of at least 1e-05 s" in err
 
 
 def test_holding_up_to_the_horizon_has_no_failing_period(design, fake):
@@ -215,6 +235,12 @@ def test_cli_refusal_exits_1(capsys):
                "--max-simulations", "1"])
     cap = capsys.readouterr()
     assert rc == 1 and "no safe sample period confirmed" in cap.err
+    # the reason is printed once (it was on stdout and again on stderr)
+    assert (cap.out + cap.err).count("--max-simulations 1") == 1 and "--max-simulations 1" in cap.out
+    rc = main(["sample-period", "--plant", str(PAPER), "--case", "case1", "--horizon", "0.5", "--quiet",
+               "--max-simulations", "1", "--json"])
+    cap = capsys.readouterr()
+    assert rc == 1 and cap.err.count("--max-simulations 1") == 1       # stdout is JSON: the reason is on stderr
 
 
 def test_float_build_sampled_loop_passes_float_buffers(design, law):

@@ -36,7 +36,7 @@ from synth.simulate import run as _run
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.closed_loop import build_closed_loop, state_label
-from synth.simulate.options import MAX_SAMPLES, SimulationOptions
+from synth.simulate.options import MAX_SAMPLES, SimulationOptions, check_sampling
 from synth.simulate.records import CaseResult
 from synth.spec.model import Design
 
@@ -272,11 +272,21 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
     base.check_design(design)
     cases = base.cases_of(design)
     T = base.horizon_of(design)
-    lo_cap = max(1e-6, T / MAX_SAMPLES) if min_period is None else float(min_period)
+    floor = T / MAX_SAMPLES              # the shortest period a simulation of T takes (its sample cap)
+    lo_cap = max(1e-6, floor) if min_period is None else float(min_period)
     for name, val in (("--min-period", lo_cap), ("--start", start)):
         if val is not None and not (math.isfinite(val) and 0 < val <= T):
             raise SpecError(f"the period must be a positive number of seconds up to the horizon "
                             f"{T:g} s, not {val!r}", field=name)
+    try:
+        check_sampling(lo_cap, T)        # else the first probe below the caps fails, naming an option
+    except SpecError as exc:             # this command does not have (--sample-period)
+        raise SpecError(exc.reason.replace("use a period of", "use a --min-period of"),
+                        field="--min-period" if min_period is not None else "--horizon") from None
+    lower = (f"lower --min-period (to as little as {floor:.3g} s, the horizon over {MAX_SAMPLES} samples) or widen "
+             "the funnels" if lo_cap > floor * (1 + 1e-9) else
+             f"widen the funnels, or shorten the horizon: at {lo_cap:.3g} s --min-period is as low as the "
+             f"sample cap ({MAX_SAMPLES} samples) lets it go")
     wall = time.perf_counter()
     be = backend if backend is not None else CBackend(law, precision=precision)   # one build
     stiff = tuple(case_stiffness(law, c, T) for c in cases)
@@ -338,8 +348,7 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                         return result(None, None, ts, p.failure, (),
                                       f"no period down to the minimum {lo_cap:.3g} s holds "
                                       f"(at {ts:.3g} s: {p.failure.message if p.failure else 'broken'})"
-                                      f"{_hint(stiff, p.failure.case if p.failure else None)}; "
-                                      "lower --min-period or widen the funnels")
+                                      f"{_hint(stiff, p.failure.case if p.failure else None)}; {lower}")
                     ts = max(ts / factor, lo_cap)
         assert good is not None
         # 2. bisect on a log scale
