@@ -3,7 +3,7 @@
     synth [--order N] --plant P [--out DIR] [--precision double|float] [--force]
           [--sample-period-result FILE]
     synth report   --plant P [--order N] [--out FILE] [--force]
-    synth eval     --plant P [--order N] --agent I --at POINT.json [--backend casadi|sympy|c]
+    synth eval     --plant P [--order N] --agent NAME|I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
                    [--quiet] [--sample-period Ts] [--max-steps N] [--horizon T]
     synth bounds   --plant P [--order N]
@@ -32,7 +32,9 @@ from pathlib import Path
 
 from synth import interrupt
 from synth.errors import SynthError
+from synth.spec.starter import RING_MIN_AGENTS, STARTER_MAX_ORDER, TOPOLOGIES
 from synth.version import __version__
+from synth.words import plural
 
 COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "sample-period", "pil", "init", "schema",
             "campaign")
@@ -91,7 +93,7 @@ def _add_report(sub) -> None:
 def _add_eval(sub) -> None:
     e = sub.add_parser("eval", help="evaluate one agent's law at a point; prints JSON")
     _plant_args(e)
-    e.add_argument("--agent", type=int, required=True, metavar="I", help="1-based agent index")
+    e.add_argument("--agent", required=True, metavar="NAME|I", help="the agent: its name or its 1-based number")
     e.add_argument("--at", required=True, metavar="POINT.json", help="the point (see README)")
     e.add_argument("--backend", choices=("casadi", "sympy", "c"), default="casadi",
                    help="what evaluates the law: casadi (synth's derivation), sympy (an independent "
@@ -133,7 +135,8 @@ def _add_pil(sub) -> None:
     pl.add_argument("--precision", choices=("float", "double"), default="float",
                     help="the generated package's real type (default: float)")
     pl.add_argument("--agents", default="all", metavar="all|NAME,...",
-                    help="the agents that run on the target; the rest run on the host (default: all)")
+                    help="the agents that run on the target, by name or 1-based number (e.g. agent1,3); the rest "
+                         "run on the host (default: all)")
     pl.add_argument("--horizon", type=float, default=None, metavar="T",
                     help="simulated time (default: the spec's simulation.horizon)")
     pl.add_argument("--out", type=Path, default=None, help="results folder (default results/<plant name>_pil)")
@@ -145,9 +148,10 @@ def _add_init(sub) -> None:
     i.add_argument("name", metavar="NAME", help="plant name (a C identifier) and file stem")
     i.add_argument("--agents", type=int, default=3, metavar="N", help="number of agents (default: 3)")
     i.add_argument("--order", type=int, default=2, metavar="n",
-                   help="system order n of every agent, 1 .. 4 (default: 2)")
-    i.add_argument("--topology", choices=("chain", "star", "ring"), default="chain",
-                   help="communication graph; agent 1 hears the leader (default: chain)")
+                   help=f"system order n of every agent, 1 .. {STARTER_MAX_ORDER} (default: 2)")
+    i.add_argument("--topology", choices=TOPOLOGIES, default="chain",
+                   help=f"communication graph; agent 1 hears the leader; a ring needs at least {RING_MIN_AGENTS} "
+                        "agents (default: chain)")
     i.add_argument("--force", action="store_true", help="replace an existing NAME.yaml")
 
 
@@ -201,7 +205,7 @@ def _generate(args: argparse.Namespace) -> int:
     from synth.emit import generate
     result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force,
                       sample_period_result=args.sample_period_result)
-    print(f"wrote {len(result.files)} files to {result.out_dir}")
+    print(f"wrote {plural(len(result.files), 'file')} to {result.out_dir}")
     return 0
 
 
@@ -256,10 +260,11 @@ def _pil(args: argparse.Namespace) -> int:
 
 
 def _init(args: argparse.Namespace) -> int:
-    from synth.spec.starter import write_starter
+    from synth.spec.starter import starter_summary, write_starter
     path = write_starter(args.name, Path.cwd(), agents=args.agents, order=args.order, topology=args.topology,
                          force=args.force)
-    print(f"wrote {path.name}; run `synth simulate --plant {path.name}`")
+    print(f"wrote {path.name} ({starter_summary(args.agents, args.order, args.topology)}); run "
+          f"`synth simulate --plant {path.name}`")
     return 0
 
 
@@ -298,7 +303,8 @@ def _campaign(args: argparse.Namespace) -> int:
                            resume=args.resume, quiet=args.quiet, samples=args.samples, order=args.order)
         summary = write_report(run.out)
         if run.lost:
-            print(f"synth: {run.lost} samples lost their worker; run again with --resume", file=sys.stderr)
+            print(f"synth: {plural(run.lost, 'sample')} lost {'its' if run.lost == 1 else 'their'} worker; run again "
+                  "with --resume", file=sys.stderr)
     lo, hi = summary["wilson95"]
     rate = summary["hold_rate"]
     print(f"{summary['held']}/{summary['samples']} samples held"

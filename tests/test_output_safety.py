@@ -277,7 +277,7 @@ def test_build_products_and_edits(tmp_path):
     write_package(A, out, compile_check=False)      # synth's own products: replaced
     assert _content(out) == A.files and not (out / "build").exists()
     (out / "paper_agent1.c").write_text("// my edit\n")
-    with pytest.raises(OutputError, match="changed since synth wrote them"):
+    with pytest.raises(OutputError, match="paper_agent1.c changed since synth wrote it \\(its sha256"):
         write_package(A, out, compile_check=False)
     write_package(A, out, force=True, compile_check=False)
     assert _content(out) == A.files

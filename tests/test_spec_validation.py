@@ -440,7 +440,7 @@ def test_full_gamma_is_accepted(bench, write):
 @pytest.mark.parametrize("key, value, needle", [
     ("theta", [0.7, 0.1], r"has 2 entries; it needs 1"),
     ("x0", [2, 0.6, 0], r"has 3 entries; it needs 2"),
-    ("yhat0", [1], r"has 1 entries; it needs 2"),
+    ("yhat0", [1], r"has 1 entry; it needs 2"),
     ("theta_hat0", [], r"has 0 entries; it needs 1"),
 ])
 def test_simulation_vector_lengths(paper, write, key, value, needle):

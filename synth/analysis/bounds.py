@@ -34,6 +34,7 @@ from synth.errors import SpecError
 from synth.spec.model import Design, initial_z
 from synth.spec.paper import is_paper
 from synth.spec.probe import leader_at_zero
+from synth.words import plural
 
 
 @dataclass(frozen=True)
@@ -154,7 +155,7 @@ def _rescaled(beta1: Exponential, sigma: float, plus: Exponential | None = None)
 
 def format_bounds(b: Bounds) -> str:
     """A human-readable account of Proposition 1 for ``synth bounds``."""
-    lines = [f"Proposition 1 for {b.design_name}: N = {b.N} agents, order n = {b.n}",
+    lines = [f"Proposition 1 for {b.design_name}: N = {plural(b.N, 'agent')}, order n = {b.n}",
              f"  rho(t)      = {b.rho.format()}",
              f"  beta_i2(t)  = {b.beta2.format()}"]
     for k, (w0, wb) in enumerate(zip(b.omega0, b.omega_bar), start=1):

@@ -278,8 +278,10 @@ def check_target(target: Path, force: bool) -> None:
         raise OutputError(f"{target} holds files that synth did not write{why}: {_few(foreign)}; synth never "
                           "deletes them, even with --force: move them away or choose another --out")
     if edited and not force:
-        raise OutputError(f"{target}: {_few(edited)} changed since synth wrote them (their sha256 no longer "
-                          f"matches {MANIFEST}); keep your edits elsewhere, or pass --force to overwrite")
+        one = len(edited) == 1
+        raise OutputError(f"{target}: {_few(edited)} changed since synth wrote {'it' if one else 'them'} "
+                          f"({'its' if one else 'their'} sha256 no longer matches {MANIFEST}); keep your edits "
+                          "elsewhere, or pass --force to overwrite")
 
 
 def _few(names: list[str]) -> str:

@@ -9,21 +9,22 @@ from synth.evaluate import dispatch as _dispatch
 from synth.evaluate.point import Point, load_point
 from synth.evaluate.record import KEYS
 from synth.law.backstepping import derive
+from synth.spec.checks import choose_agent
 from synth.spec.model import Design, PlantSpec, as_design
 
 __all__ = ["KEYS", "Point", "evaluate", "load_point"]
 
 
-def evaluate(plant: str | Path | PlantSpec | Design, agent: int, point: str | Path | dict, *,
+def evaluate(plant: str | Path | PlantSpec | Design, agent: int | str, point: str | Path | dict, *,
              order: int | None = None, backend: str = "casadi") -> dict[str, Any]:
-    """``synth eval``: the law of agent ``agent`` (1-based) at ``point``.
+    """``synth eval``: the law of agent ``agent`` (its name, or its 1-based number) at ``point``.
 
     Parameters
     ----------
     plant : str, Path, PlantSpec or Design
         The spec file, a loaded spec, or a spec fixed at an order.
-    agent : int
-        The 1-based agent index.
+    agent : int or str
+        The agent: its name, or its 1-based number (an int or a string of digits).
     point : str, Path or dict
         A POINT.json file or its content (see the README).
     order : int, optional
@@ -39,7 +40,7 @@ def evaluate(plant: str | Path | PlantSpec | Design, agent: int, point: str | Pa
     """
     _dispatch.check_backend(backend)
     design = as_design(plant, order)
-    _dispatch.check_agent(agent, design.N)
+    agent = choose_agent([a.name for a in design.agents], agent, "--agent", design.source)
     law = derive(design)
     where = str(point) if not isinstance(point, dict) else "point"
     pt = load_point(point, law.agents[agent - 1], where=where)

@@ -35,7 +35,8 @@ def pil(plant: str | Path | PlantSpec | Design, sample_period: float, case: str 
     precision : {"float", "double"}
         The generated package's real type.
     agents : str
-        ``"all"`` or a comma-separated list of the agents that run on the target.
+        ``"all"`` or a comma-separated list of the agents that run on the target, by name or
+        1-based number.
     horizon : float, optional
         Overrides the spec's ``simulation.horizon``.
     out : str or Path, optional

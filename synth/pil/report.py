@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from synth.pil.session import PilResult
+from synth.words import plural
 
 
 def format_pil(result: PilResult) -> str:
@@ -25,7 +26,7 @@ def format_pil(result: PilResult) -> str:
              f"cost in {b['cost_unit']}"]
     for cname, c in b["cases"].items():
         a = c["agreement"]
-        lines.append(f"{cname}: {a['samples_compared']} samples, "
+        lines.append(f"{cname}: {plural(a['samples_compared'], 'sample')}, "
                      f"{'bit-identical' if a['bit_identical'] else 'not bit-identical'} with the host build; "
                      f"PIL wall {c['wall_s']['pil']:.3g} s for {c['simulated_s']:.4g} s simulated")
         lines.append(f"  {'agent':<12} {'max|du|':>10} {'rel du':>10} {'rel dstate':>10} {'zf max':>7} "

@@ -24,6 +24,7 @@ from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.options import SimulationOptions
 from synth.simulate.records import SimulationResult
 from synth.simulate.results import write_results
+from synth.spec.checks import choose_agent
 from synth.spec.model import Design
 
 PRECISIONS = ("float", "double")
@@ -42,7 +43,8 @@ class PilOptions:
     precision : {"float", "double"}
         The generated package's real type (the Cortex-M4's FPU is single precision).
     agents : str
-        ``"all"`` or a comma-separated list of the agents that run on the target.
+        ``"all"`` or a comma-separated list of the agents that run on the target, by name or
+        1-based number.
     horizon : float, optional
         Overrides the spec's ``simulation.horizon``.
     out : Path, optional
@@ -84,11 +86,11 @@ class PilOptions:
         if self.agents == "all":
             return np.ones(len(names), dtype=bool)
         chosen = [s.strip() for s in self.agents.split(",") if s.strip()]
-        unknown = [c for c in chosen if c not in names]
-        if unknown or not chosen:
-            raise SpecError(f"unknown agent {unknown[0] if unknown else '(none)'!r}; use all or a comma-separated "
-                            f"list of {', '.join(names)}", path=design.source, field="--agents")
-        return np.array([nm in chosen for nm in names])
+        if not chosen:
+            raise SpecError(f"no agent given; use all or a comma-separated list of names ({', '.join(names[:8])}) "
+                            f"or numbers 1..{len(names)}", path=design.source, field="--agents")
+        picked = {choose_agent(names, c, "--agents", design.source) - 1 for c in chosen}
+        return np.array([i in picked for i in range(len(names))])
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,7 @@ from synth.simulate.closed_loop import build_closed_loop, state_label
 from synth.simulate.options import MAX_SAMPLES, SimulationOptions, check_sampling
 from synth.simulate.records import CaseResult
 from synth.spec.model import Design
+from synth.words import plural
 
 RK4_REAL_LIMIT = 2.785     # classical RK4 is stable for h |lambda| <= 2.785 on the negative real axis
 MAX_SIMULATIONS = 60
@@ -405,5 +406,5 @@ def format_sample_period(r: SamplePeriodResult) -> str:
         lines.append(f"  {s.case}: fastest closed-loop eigenvalue |lambda| = {s.max_abs_eigenvalue:.4g} 1/s at "
                      f"t = {s.time:.4g} s (agent {s.agent}, {s.state}); explicit RK4 needs "
                      f"Ts <= 2.8/|lambda| = {s.rk4_limit:.3g} s")
-    lines.append(f"{r.simulations} simulations in {r.wall_time:.1f} s")
+    lines.append(f"{plural(r.simulations, 'simulation')} in {r.wall_time:.1f} s")
     return "\n".join(lines) + "\n"

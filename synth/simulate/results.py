@@ -27,6 +27,7 @@ from synth.atomic import staged_write
 from synth.errors import OutputError
 from synth.simulate.records import VERDICT_BROKEN
 from synth.spec.paper import is_paper
+from synth.words import plural
 
 PER_AGENT = ("yhat", "zbar", "delta", "nu", "eps", "e", "chi", "u")
 COMMON = ("y0", "rho", "beta1", "beta2", "beta")
@@ -290,7 +291,7 @@ def format_result(result) -> str:
         st = c.stats
         verdict = c.verdict if c.verdict != VERDICT_BROKEN else c.verdict.upper()
         lines.append(f"{c.case} ({c.backend}): {verdict}; {st.method}: "
-                     f"{st.steps} steps, nfev {st.nfev}, njev {st.njev}, nlu {st.nlu}, {st.wall_time:.2f} s")
+                     f"{plural(st.steps, 'step')}, nfev {st.nfev}, njev {st.njev}, nlu {st.nlu}, {st.wall_time:.2f} s")
         lines.append(f"  {'agent':10} {'|zbar|/rho':>10} {'|delta|/b1':>10} {'|eps|/b2':>10} {'|e|/beta':>10} "
                      f"{'peak |u|':>10} {'peak chi':>9} {'final |e|':>10}")
         for a in c.summary:

@@ -11,7 +11,7 @@ import difflib
 import keyword
 import math
 import re
-from collections.abc import Set
+from collections.abc import Sequence, Set
 from typing import Any
 
 from synth.errors import SpecError
@@ -20,6 +20,7 @@ from synth.spec import names
 from synth.spec.fields import SECTIONS
 from synth.spec.records import MAX_MAGNITUDE, MAX_ORDER
 from synth.spec.yamlio import LineDict
+from synth.words import plural
 
 C_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")
 C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern
@@ -91,8 +92,8 @@ class Ctx:
         out = tuple(float(self.number(v, f"{field}[{i}]", lines[i] if i < len(lines) else line))
                     for i, v in enumerate(value))
         if length is not None and len(out) != length:
-            raise self.error(field, f"has {len(out)} entries; it needs {length}" + (f" ({hint})" if hint else ""),
-                             line)
+            raise self.error(field, f"has {plural(len(out), 'entry')}; it needs {length}"
+                             + (f" ({hint})" if hint else ""), line)
         return out
 
 
@@ -110,6 +111,21 @@ def _nested_key(m: Any, key: str, field: str, depth: int = 0) -> tuple[str, int 
         if found:
             return found
     return None
+
+
+def choose_agent(names: Sequence[str], choice: Any, field: str, path: str | None = None) -> int:
+    """The 1-based number of the agent ``choice`` names: an agent's name, or its 1-based index (an
+    int or a string of digits; agent names are C identifiers, so the two cannot be confused)."""
+    if isinstance(choice, str) and choice.strip() in names:
+        return list(names).index(choice.strip()) + 1
+    text = choice.strip() if isinstance(choice, str) else choice
+    if isinstance(text, str) and text.isdigit():
+        text = int(text)
+    if isinstance(text, int) and not isinstance(text, bool) and 1 <= text <= len(names):
+        return text
+    shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+    raise SpecError(f"no agent {str(choice)[:40]!r}; give an agent's name ({shown}) or its number 1..{len(names)}",
+                    path=path, field=field)
 
 
 def kind(value: Any) -> str:

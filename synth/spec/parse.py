@@ -32,6 +32,7 @@ from synth.spec.graph import parse_graph
 from synth.spec.records import DEFAULT_NUSSBAUM, MAX_AGENTS, MAX_DIM, MIN_FUNNEL, Performance, RawAgent
 from synth.spec.resolve import PlantSpec
 from synth.spec.yamlio import LineDict, LineList, load_yaml, loads_yaml
+from synth.words import plural
 
 
 def load_spec(path: str | Path) -> PlantSpec:
@@ -247,7 +248,7 @@ def _agent(value: Any, i: int, line: int, order: int | None, ctx: Ctx) -> RawAge
             raise ctx.error(kfield, "regressor keys are step numbers 1, 2, ... or 'k' for every other step", kline)
         items = val if isinstance(val, list) else [val]
         if len(items) != d:
-            raise ctx.error(kfield, f"has {len(items)} entries but d = {d}; give one expression per parameter",
+            raise ctx.error(kfield, f"has {plural(len(items), 'entry')} but d = {d}; give one expression per parameter",
                             kline)
         allowed = _phi_allowed(key)
         expected = ("x1, x2, ..., x[k], x[k-1], ... and k" if generic

@@ -20,6 +20,7 @@ from synth.spec.model import MAX_AGENTS, MAX_ORDER, loads_spec
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")
 
 TOPOLOGIES = ("chain", "star", "ring")
+RING_MIN_AGENTS = 3        # a ring closes the chain back onto agent 1; with fewer agents it is the chain
 
 # The highest order whose starter is measured to simulate and keep every funnel (N = 2, 3, 5, every
 # topology, README). Orders 1..4 use the first numbers; at order 5 those stall the solver (20000 steps
@@ -35,7 +36,24 @@ def _edges(agents: int, topology: str) -> list[tuple[int, int]]:
     if topology == "star":
         return [(1, i) for i in range(2, agents + 1)]
     # ring: the chain closed back onto agent 1 (a cycle needs three agents to differ from a chain)
-    return [(i - 1, i) for i in range(2, agents + 1)] + ([(agents, 1)] if agents >= 3 else [])
+    return [(i - 1, i) for i in range(2, agents + 1)] + ([(agents, 1)] if agents >= RING_MIN_AGENTS else [])
+
+
+def _written_graph(agents: int, topology: str) -> tuple[str | None, str]:
+    """(the graph written, why it is not the one asked for or ""): one agent has none, and a
+    ring of fewer than RING_MIN_AGENTS agents is written as the chain it equals."""
+    if agents == 1:
+        return None, ""
+    if topology == "ring" and agents < RING_MIN_AGENTS:
+        return "chain", f"a ring needs at least {RING_MIN_AGENTS} agents"
+    return topology, ""
+
+
+def starter_summary(agents: int, order: int, topology: str) -> str:
+    """What ``synth init`` writes, in a few words: agents, order and the graph actually written."""
+    graph, why = _written_graph(agents, topology)
+    words = "1 agent" if agents == 1 else f"{agents} agents"
+    return f"{words}, order {order}, " + ("no graph" if graph is None else graph + (f": {why}" if why else ""))
 
 
 def _leader_derivatives(n: int, omega: float = 1.0) -> list[float]:
@@ -119,6 +137,7 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
     if topology not in TOPOLOGIES:
         raise SpecError(f"unknown topology {topology!r}; use one of: {', '.join(TOPOLOGIES)}", field="--topology")
     n, N = order, agents
+    graph, _why = _written_graph(N, topology)
     names = [f"agent{i}" for i in range(1, N + 1)]
     # Agent i starts offset (1 + i mod 3) off the leader in x1 and on its derivatives in x2..xn, and
     # its filter starts on the agent: eps_i(0) = 0 and e_i(0) = 0, so the controller starts at
@@ -133,7 +152,7 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
     col = lambda text, width=32: text.ljust(width)
     phi_k = '\n      k: ["x[k]"]                 # phi_k = x_k for every other step' if n > 1 else ""
     lines = [
-        f"# {name}: a starter spec written by `synth init` ({N} agents, order {n}, {topology}).",
+        f"# {name}: a starter spec written by `synth init` ({starter_summary(N, n, topology)}).",
         "# Edit it; `synth --plant FILE` generates the C, `synth simulate --plant FILE` runs it.",
         "#",
         "# Each agent i is the plant (k = 1 .. n-1)",
@@ -141,7 +160,8 @@ def starter_spec(name: str, agents: int = 3, order: int = 2, topology: str = "ch
         "# with theta_i and g_i unknown to the controller (only the simulation below knows them),",
         "# and its output x_1 must follow the leader y0(t) inside the funnels of `performance`.",
         f"name: {name}",
-        f"description: Starter network of {N} agents of order {n} on a {topology} graph.",
+        f"description: Starter network of {'1 agent' if N == 1 else f'{N} agents'} of order {n}"
+        + ("" if graph is None else f" on a {graph} graph") + ".",
         f"order: {n}                        # n, the number of states of every agent",
         col(f"leader: {leader}") + "# y0(t), the reference every agent follows",
         "performance:",

@@ -25,6 +25,7 @@ from synth.errors import GenerationError
 from synth.law.backstepping import DerivedLaw, reference_function
 from synth.simulate.adapters.casadi_law import ControlOut
 from synth.status import OK
+from synth.words import plural
 
 
 class CBackend:
@@ -38,7 +39,7 @@ class CBackend:
         self.mod = load_wrapper(self.folder)
         m = self.mod
         if m.N != law.n or m.N_AGENTS != len(law.agents):
-            raise GenerationError(f"{self.folder} holds a package for n = {m.N} and {m.N_AGENTS} agents, "
+            raise GenerationError(f"{self.folder} holds a package for n = {m.N} and {plural(m.N_AGENTS, 'agent')}, "
                                   f"not n = {law.n} and {len(law.agents)}; regenerate it")
         for a, w in zip(law.agents, m.AGENTS):
             if tuple(w.neighbors) != tuple(a.neighbors) or w.d != a.d:
