@@ -185,10 +185,6 @@ def _identity(summary: dict) -> dict:
                         summary.get("sample_period"), pil if isinstance(pil, dict) else None)
 
 
-def _plural(k: int, word: str) -> str:
-    return f"{k} {word}" + ("" if k == 1 else "s")
-
-
 def _kept(out: Path, identity: dict, cases: list[str]) -> tuple[list[str], dict | None]:
     out = Path(out)
     summary = _read_summary(out) if out.is_dir() and not out.is_symlink() else None
@@ -204,7 +200,7 @@ def _kept(out: Path, identity: dict, cases: list[str]) -> tuple[list[str], dict 
     old = _identity(summary)
     diff = [_IDENTITY_WORDS[k] for k in identity if old.get(k) != identity[k]]
     if diff:
-        raise OutputError(f"{out} holds the results of {_plural(len(kept), 'case')} ({', '.join(kept)}) of a run "
+        raise OutputError(f"{out} holds the results of {plural(len(kept), 'case')} ({', '.join(kept)}) of a run "
                           f"with another {' and '.join(diff)}; this run of {', '.join(cases)} would replace them "
                           "in that folder: run those cases too (--case all), or choose another --out")
     return kept, summary
@@ -301,7 +297,7 @@ def format_result(result) -> str:
         if c.failure is not None:
             lines.append(f"  stopped: {c.failure.message}")
     if result.out is not None:
-        kept = f" (kept {_plural(len(result.kept), 'case')} of an earlier run: {', '.join(result.kept)})" \
+        kept = f" (kept {plural(len(result.kept), 'case')} of an earlier run: {', '.join(result.kept)})" \
             if result.kept else ""
         lines.append(f"results in {result.out}{kept}")
     return "\n".join(lines) + "\n"
