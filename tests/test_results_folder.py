@@ -8,12 +8,14 @@ results keeps them.
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
 
 import synth
 from synth.errors import OutputError
+from synth.pil import pil
 from synth.simulate import simulate
 from synth.simulate.records import (
     VERDICT_BROKEN,
@@ -130,3 +132,14 @@ def test_the_pil_block_keeps_its_other_cases_too(tmp_path, design, law):
         write_results(r, out, figures=False, extra={"pil": {**pil, "precision": "double", "cases": {}}})
     with pytest.raises(OutputError, match="another PIL set-up"):       # a plain simulate beside PIL results
         _run(design, law, "case1", out)
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-system-arm") is None,
+                    reason="arm-none-eabi-gcc or qemu-system-arm not on PATH")
+def test_pil_refuses_up_front_beside_another_set_ups_cases(tmp_path, design, law, monkeypatch):
+    import synth.pil.session as session
+    out = tmp_path / "res"
+    _run(design, law, "case1", out)                   # plain simulate results
+    monkeypatch.setattr(session, "build_image", lambda *a, **k: pytest.fail("built before the refusal"))
+    with pytest.raises(OutputError, match="PIL set-up"):
+        pil(design, 1e-3, case="case2", horizon=0.01, out=out)

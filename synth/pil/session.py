@@ -23,11 +23,12 @@ from synth.simulate import run as _run
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.options import SimulationOptions
 from synth.simulate.records import SimulationResult
-from synth.simulate.results import write_results
+from synth.simulate.results import kept_cases, run_identity, write_results
 from synth.spec.checks import choose_agent
 from synth.spec.model import Design
 
 PRECISIONS = ("float", "double")
+TARGET = "qemu-system-arm -M mps2-an386 (Cortex-M4F), -icount shift=0"
 
 
 @dataclass(frozen=True)
@@ -190,6 +191,12 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
     o.sim_options(None).check_design(design)
     mask = o.agent_mask(design)
     names = [a.name for a in design.agents]
+    on_target = [nm for nm, m in zip(names, mask) if m]
+    if o.out is not None:             # before the build: the other cases in out must be of this set-up
+        kept_cases(o.out, run_identity(design.name, design.digest, design.n, o.sample_period,
+                                       {"target": TARGET, "precision": o.precision,
+                                        "sample_period": o.sample_period, "agents_on_target": on_target}),
+                   o.sim_options(None).cases_of(design))
     host_c = CBackend(law, precision=o.precision)
     with tempfile.TemporaryDirectory(prefix="synth-pil-") as tmp:
         image = build_image(law, o.precision, Path(tmp), fault_at=o.fault_at, hang_at=o.hang_at)
@@ -218,9 +225,8 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
             "wall_s": {"pil": c.stats.wall_time, "host": hc.stats.wall_time},
         }
     block = {"pil": {
-        "target": "qemu-system-arm -M mps2-an386 (Cortex-M4F), -icount shift=0",
-        "precision": o.precision, "sample_period": o.sample_period,
-        "agents_on_target": [nm for nm, m in zip(names, mask) if m],
+        "target": TARGET, "precision": o.precision, "sample_period": o.sample_period,
+        "agents_on_target": on_target,
         "cost_unit": (f"instructions (QEMU counts one per virtual ns; SysTick at {25} MHz resolves "
                       f"{INSTRUCTIONS_PER_TICK} instructions), not cycles"),
         "wall_s": {"pil": pil_wall, "host": host_wall},

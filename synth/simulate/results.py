@@ -201,8 +201,8 @@ def _kept(out: Path, identity: dict, cases: list[str]) -> tuple[list[str], dict 
     diff = [_IDENTITY_WORDS[k] for k in identity if old.get(k) != identity[k]]
     if diff:
         raise OutputError(f"{out} holds the results of {plural(len(kept), 'case')} ({', '.join(kept)}) of a run "
-                          f"with another {' and '.join(diff)}; this run of {', '.join(cases)} would replace them "
-                          "in that folder: run those cases too (--case all), or choose another --out")
+                          f"with another {' and '.join(diff)}; this run of {', '.join(cases)} cannot keep them beside "
+                          "its own: run those cases too (--case all), or choose another --out")
     return kept, summary
 
 
