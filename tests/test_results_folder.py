@@ -143,3 +143,13 @@ def test_pil_refuses_up_front_beside_another_set_ups_cases(tmp_path, design, law
     monkeypatch.setattr(session, "build_image", lambda *a, **k: pytest.fail("built before the refusal"))
     with pytest.raises(OutputError, match="PIL set-up"):
         pil(design, 1e-3, case="case2", horizon=0.01, out=out)
+
+
+def test_results_that_do_not_record_their_spec_are_not_mixed_in(tmp_path, design, law):
+    out = tmp_path / "res"
+    _run(design, law, "case1", out)
+    s = json.loads((out / "summary.json").read_text())
+    del s["spec_digest"]
+    (out / "summary.json").write_text(json.dumps(s))
+    with pytest.raises(OutputError, match="another spec, which its summary.json does not record"):
+        _run(design, law, "case2", out)

@@ -199,6 +199,8 @@ def _kept(out: Path, identity: dict, cases: list[str]) -> tuple[list[str], dict 
                           "not written by synth: move the folder away or choose another --out")
     old = _identity(summary)
     diff = [_IDENTITY_WORDS[k] for k in identity if old.get(k) != identity[k]]
+    if "spec_digest" not in summary:     # written before summary.json recorded its spec
+        diff = ["spec, which its summary.json does not record"]
     if diff:
         raise OutputError(f"{out} holds the results of {plural(len(kept), 'case')} ({', '.join(kept)}) of a run "
                           f"with another {' and '.join(diff)}; this run of {', '.join(cases)} cannot keep them beside "
