@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from synth.pil.session import PilResult
+from synth.words import plural
 
 
 def format_pil(result: PilResult) -> str:
@@ -25,9 +26,9 @@ def format_pil(result: PilResult) -> str:
              f"cost in {b['cost_unit']}"]
     for cname, c in b["cases"].items():
         a = c["agreement"]
-        lines.append(f"{cname}: {a['samples_compared']} samples, "
+        lines.append(f"{cname}: {plural(a['samples_compared'], 'sample')}, "
                      f"{'bit-identical' if a['bit_identical'] else 'not bit-identical'} with the host build; "
-                     f"PIL wall {b['wall_s']['pil']:.3g} s for {c['simulated_s']:.4g} s simulated")
+                     f"PIL wall {c['wall_s']['pil']:.3g} s for {c['simulated_s']:.4g} s simulated")
         lines.append(f"  {'agent':<12} {'max|du|':>10} {'rel du':>10} {'rel dstate':>10} {'zf max':>7} "
                      f"{'zt max':>7} {'instr min':>9} {'median':>8} {'max':>8}")
         for nm, v in a["agents"].items():

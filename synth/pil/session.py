@@ -23,10 +23,12 @@ from synth.simulate import run as _run
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.options import SimulationOptions
 from synth.simulate.records import SimulationResult
-from synth.simulate.results import write_results
+from synth.simulate.results import kept_cases, run_identity, write_results
+from synth.spec.checks import choose_agent
 from synth.spec.model import Design
 
 PRECISIONS = ("float", "double")
+TARGET = "qemu-system-arm -M mps2-an386 (Cortex-M4F), -icount shift=0"
 
 
 @dataclass(frozen=True)
@@ -42,7 +44,8 @@ class PilOptions:
     precision : {"float", "double"}
         The generated package's real type (the Cortex-M4's FPU is single precision).
     agents : str
-        ``"all"`` or a comma-separated list of the agents that run on the target.
+        ``"all"`` or a comma-separated list of the agents that run on the target, by name or
+        1-based number.
     horizon : float, optional
         Overrides the spec's ``simulation.horizon``.
     out : Path, optional
@@ -84,11 +87,11 @@ class PilOptions:
         if self.agents == "all":
             return np.ones(len(names), dtype=bool)
         chosen = [s.strip() for s in self.agents.split(",") if s.strip()]
-        unknown = [c for c in chosen if c not in names]
-        if unknown or not chosen:
-            raise SpecError(f"unknown agent {unknown[0] if unknown else '(none)'!r}; use all or a comma-separated "
-                            f"list of {', '.join(names)}", path=design.source, field="--agents")
-        return np.array([nm in chosen for nm in names])
+        if not chosen:
+            raise SpecError(f"no agent given; use all or a comma-separated list of names ({', '.join(names[:8])}) "
+                            f"or numbers 1..{len(names)}", path=design.source, field="--agents")
+        picked = {choose_agent(names, c, "--agents", design.source) - 1 for c in chosen}
+        return np.array([i in picked for i in range(len(names))])
 
 
 @dataclass(frozen=True)
@@ -188,6 +191,12 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
     o.sim_options(None).check_design(design)
     mask = o.agent_mask(design)
     names = [a.name for a in design.agents]
+    on_target = [nm for nm, m in zip(names, mask) if m]
+    if o.out is not None:             # before the build: the other cases in out must be of this set-up
+        kept_cases(o.out, run_identity(design.name, design.digest, design.n, o.sample_period,
+                                       {"target": TARGET, "precision": o.precision,
+                                        "sample_period": o.sample_period, "agents_on_target": on_target}),
+                   o.sim_options(None).cases_of(design))
     host_c = CBackend(law, precision=o.precision)
     with build_folder() as tmp:                   # removes what killed runs left, too
         image = build_image(law, o.precision, tmp, fault_at=o.fault_at, hang_at=o.hang_at)
@@ -202,7 +211,7 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
     host_wall = time.perf_counter() - wall
     p_cases, h_cases = pil_be.log.cases(), host_be.log.cases()
     cases = {}
-    for c, p, h in zip(pil_res.cases, p_cases, h_cases):
+    for c, hc, p, h in zip(pil_res.cases, host_res.cases, p_cases, h_cases):
         simulated = float(p["t"][-1] + o.sample_period) if len(p["t"]) else 0.0
         cases[c.case] = {
             "agreement": _agreement(names, mask, law, p, h),
@@ -212,11 +221,12 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
             "instructions_per_step": _cost(names, mask, p),
             "failure": c.failure.message if c.failure is not None else None,
             "simulated_s": simulated,
+            # This case's own sample loop (the block's wall_s adds the build, the boot and the figures).
+            "wall_s": {"pil": c.stats.wall_time, "host": hc.stats.wall_time},
         }
     block = {"pil": {
-        "target": "qemu-system-arm -M mps2-an386 (Cortex-M4F), -icount shift=0",
-        "precision": o.precision, "sample_period": o.sample_period,
-        "agents_on_target": [nm for nm, m in zip(names, mask) if m],
+        "target": TARGET, "precision": o.precision, "sample_period": o.sample_period,
+        "agents_on_target": on_target,
         "cost_unit": (f"instructions (QEMU counts one per virtual ns; SysTick at {25} MHz resolves "
                       f"{INSTRUCTIONS_PER_TICK} instructions), not cycles"),
         "wall_s": {"pil": pil_wall, "host": host_wall},

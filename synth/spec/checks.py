@@ -11,14 +11,16 @@ import difflib
 import keyword
 import math
 import re
-from collections.abc import Set
+from collections.abc import Sequence, Set
 from typing import Any
 
 from synth.errors import SpecError
 from synth.spec import expr as ex
 from synth.spec import names
+from synth.spec.fields import SECTIONS
 from synth.spec.records import MAX_MAGNITUDE, MAX_ORDER
 from synth.spec.yamlio import LineDict
+from synth.words import plural
 
 C_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")
 C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern
@@ -54,7 +56,15 @@ class Ctx:
                                  f"unknown key; {guess}expected one of: {', '.join(known)}", m.lines.get(key))
         for key in sorted(required):
             if key not in m:
-                raise self.error(f"{field}.{key}" if field else key, "is missing; this key is required", m.line)
+                # A key of one section only, found deeper inside this mapping, is out of place there.
+                unique = sum(key in r | o for r, o in SECTIONS.values()) == 1
+                where = _nested_key(m, key, field) if unique else None
+                if where is None:
+                    raise self.error(f"{field}.{key}" if field else key, "is missing; this key is required", m.line)
+                level = f"the other keys of '{field}'" if field else "the top-level keys"
+                raise self.error(f"{field}.{key}" if field else key,
+                                 f"is missing here, but this line has a '{key}' key inside '{where[0]}': is it "
+                                 f"indented too far? Line it up with {level}", where[1] or m.line)
 
     def number(self, value: Any, field: str, line: int | None, *, positive: bool = False,
                integer: bool = False) -> float:
@@ -82,9 +92,40 @@ class Ctx:
         out = tuple(float(self.number(v, f"{field}[{i}]", lines[i] if i < len(lines) else line))
                     for i, v in enumerate(value))
         if length is not None and len(out) != length:
-            raise self.error(field, f"has {len(out)} entries; it needs {length}" + (f" ({hint})" if hint else ""),
-                             line)
+            raise self.error(field, f"has {plural(len(out), 'entry')}; it needs {length}"
+                             + (f" ({hint})" if hint else ""), line)
         return out
+
+
+def _nested_key(m: Any, key: str, field: str, depth: int = 0) -> tuple[str, int | None] | None:
+    """Where ``key`` sits deeper inside ``m`` (the field path and its YAML line), if anywhere: a
+    required key indented one level too far reads as missing."""
+    if depth > 20:
+        return None
+    items = list(m.items()) if isinstance(m, dict) else list(enumerate(m)) if isinstance(m, list) else []
+    for k, v in items:
+        here = f"{field}[{k}]" if isinstance(m, list) else (f"{field}.{k}" if field else str(k))
+        if isinstance(v, dict) and key in v:
+            return here, getattr(v, "lines", {}).get(key)
+        found = _nested_key(v, key, here, depth + 1)
+        if found:
+            return found
+    return None
+
+
+def choose_agent(names: Sequence[str], choice: Any, field: str, path: str | None = None) -> int:
+    """The 1-based number of the agent ``choice`` names: an agent's name, or its 1-based index (an
+    int or a string of digits; agent names are C identifiers, so the two cannot be confused)."""
+    if isinstance(choice, str) and choice.strip() in names:
+        return list(names).index(choice.strip()) + 1
+    text = choice.strip() if isinstance(choice, str) else choice
+    if isinstance(text, str) and text.isdigit():
+        text = int(text)
+    if isinstance(text, int) and not isinstance(text, bool) and 1 <= text <= len(names):
+        return text
+    shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+    raise SpecError(f"no agent {str(choice)[:40]!r}; give an agent's name ({shown}) or its number 1..{len(names)}",
+                    path=path, field=field)
 
 
 def kind(value: Any) -> str:
