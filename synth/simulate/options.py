@@ -127,6 +127,11 @@ class SimulationOptions:
     measurement_noise : callable, optional
         ``noise(t, x) -> x_measured`` (x is N x n): what the controllers read of the plants'
         states at each sample; sampled mode only, where x is sampled (campaigns use it).
+    sampled_loop : {"compiled", "python"}
+        Sampled mode's loop: compiled C (the default, for the generated C without noise) or the
+        Python reference loop.
+    progress : callable, optional
+        ``progress(t)``: the simulated time reached, after every block of samples (compiled loop).
     """
     case: str = "all"
     out: Path | None = None
@@ -142,6 +147,8 @@ class SimulationOptions:
     backend_options: Mapping[str, Any] = field(default_factory=dict)
     max_steps: int = MAX_STEPS
     measurement_noise: Callable[[float, Any], Any] | None = None
+    sampled_loop: str = "compiled"
+    progress: Callable[[float], None] | None = None
 
     def __post_init__(self) -> None:
         check_tolerances(self.rtol, self.atol)
@@ -149,6 +156,9 @@ class SimulationOptions:
             check_sample_period(self.sample_period)
         check_method(self.method)
         check_backend(self.backend)
+        if self.sampled_loop not in ("compiled", "python"):
+            raise SpecError(f"unknown sampled loop {self.sampled_loop!r}; use compiled or python",
+                            field="sampled_loop")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise SpecError(f"max_steps must be a positive integer, not {self.max_steps!r}", field="--max-steps")
         if self.measurement_noise is not None and self.sample_period is None:

@@ -92,7 +92,7 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         if o.sample_period is not None:
             run = integrate_sampled(
                 design, law, cl, be, names, T, float(o.sample_period), grid, quiet=o.quiet, desc=cname,
-                noise=o.measurement_noise,
+                noise=o.measurement_noise, loop=o.sampled_loop, progress=o.progress,
                 summarize_rows=lambda t, y: summarize(
                     names, trajectory_signals(design, law, cl, bounds, t, y, be)))
         else:

@@ -21,9 +21,10 @@ import casadi as ca
 import numpy as np
 from tqdm import tqdm
 
+from synth.simulate import sampled_c
 from synth.simulate.adapters.casadi_law import CasadiBackend
 from synth.simulate.closed_loop import ClosedLoop, state_label
-from synth.simulate.options import check_sample_period, check_sampling, chunks
+from synth.simulate.options import check_sample_period, check_sampling, chunks, substeps
 from synth.simulate.records import Failure, Run, SolverStats, merge_summaries
 from synth.status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
 
@@ -183,8 +184,14 @@ def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: f
 # long: the sample loop with its bookkeeping (thinning, full-rate summary, progress); the law is _sample_law.
 def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
                       grid: np.ndarray, *, quiet: bool = True, desc: str = "",
-                      summarize_rows: Callable | None = None, noise: Callable | None = None):
+                      summarize_rows: Callable | None = None, noise: Callable | None = None,
+                      loop: str = "compiled", progress: Callable[[float], None] | None = None):
     """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`.
+
+    ``loop="compiled"`` runs it in C (:mod:`synth.simulate.sampled_c`) when the backend is the
+    generated C and there is no noise; ``"python"`` (and any other backend) runs the loop below,
+    the reference the compiled loop is tested against. ``progress(t)`` gets the simulated time
+    reached, block by block (compiled loop only).
 
     When the stored record is thinned to the output grid, ``summarize_rows(t, y)`` (the
     per-agent summary of rows of states) is applied to every sample instead, and the
@@ -193,6 +200,18 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     check_sample_period(Ts)
     check_sampling(Ts, t_end)
     be = be if be is not None else CasadiBackend(law)
+    if loop not in ("compiled", "python"):
+        raise ValueError(f"integrate_sampled(): loop must be 'compiled' or 'python', not {loop!r}")
+    if loop == "compiled" and sampled_c.supports(be, noise):
+        with tqdm(total=t_end, disable=quiet, unit="s", desc=desc or None, leave=False,
+                  bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}<{remaining}]") as bar:
+            def advance(t: float) -> None:
+                bar.update(t - bar.n)
+                if progress is not None:
+                    progress(t)
+            return sampled_c.integrate_compiled(law, cl, be, names, t_end, Ts, grid, case=desc, m=substeps(Ts),
+                                                thin_above=THIN_ABOVE, step_failure=_step_failure,
+                                                progress=advance)
     L = cl.layout
     F, xi = _plant_integrator(cl, Ts)
     nbr = [np.concatenate([np.arange(L.yhat(j).start, L.yhat(j).stop) for j in a.neighbors])

@@ -1,0 +1,270 @@
+"""The sampled-data loop in compiled code: whole blocks of samples without Python per sample.
+
+The loop of :mod:`synth.simulate.sampled` costs about 225 us of Python per sample; the C it
+calls costs about 3 us. Here the same loop is one C function (templates/sim/sampled_loop.c.j2)
+compiled with
+
+* the generated package's own objects (its verified ``make shared`` build): every sample
+  calls each agent's ``<name>_<agent>_step``, the code that ships;
+* CasADi's C code generation of the plants of the case (``synth_plant.c``): one classical
+  RK4 substep of the plants with u held, the same expression as the Python path's, and the
+  leader y0(t) (and under ``leader: input`` the reference vector fed to step).
+
+The summary is taken from what step returns (zbar, u) and the states, with the funnels
+rho, beta_1, beta_2, beta passed in as their exponentials; only the last row (t_K or the
+failing sample) is evaluated again, through ``<name>_network_eval``, as the Python path
+evaluates every stored row. A failure comes back as raw values (agent, status, zeta_filter,
+zeta_track, the sample) and is worded by :func:`synth.simulate.sampled._step_failure`, the
+same function the Python path uses, so both give the same report.
+
+The compiled library is cached next to the packages (``<cache>/sampled-loops/<hash>``), keyed
+by the hash of its sources and of the package objects it links; it does not depend on Ts.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from synth.analysis.bounds import guaranteed_bounds
+from synth.atomic import remove_tree
+from synth.emit.build import compiler
+from synth.emit.cache import trusted_root
+from synth.emit.package import _environment
+from synth.errors import GenerationError
+from synth.law.backstepping import DerivedLaw, reference_function
+from synth.simulate.closed_loop import ClosedLoop, state_label
+from synth.simulate.records import AgentSummary, Failure, Run, SolverStats
+from synth.spec import expr as ex
+
+KEEP = 32                  # compiled loops kept in the cache
+BLOCK_WORK = 60_000        # plant substeps + samples per block: about 0.1 s, so progress and Ctrl-C are prompt
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic")
+_I64, _PD = ctypes.c_int64, ctypes.POINTER(ctypes.c_double)
+
+
+def plant_functions(law: DerivedLaw, cl: ClosedLoop) -> list[ca.Function]:
+    """The CasADi Functions the loop calls: ``synth_loop_plant(z, h) -> z'`` (one RK4 substep
+    of the plants, z = [x; t; u], u carried unchanged: the Python path's expression with h an
+    input), ``synth_loop_leader(t) -> y0`` and, under ``leader: input``, ``synth_loop_reference``."""
+    L = cl.layout
+    xi = L.index_arrays()["x"].ravel()
+    nx = len(xi)
+    tt = ca.SX.sym("tt")
+    u = ca.SX.sym("u", L.N)
+    Xs = ca.SX.sym("Xs", nx)
+    s = ca.SX.zeros(L.size)
+    for k, j in enumerate(xi):
+        s[int(j)] = Xs[k]
+    f = ca.Function("f", [tt, Xs, u], [cl.plant(tt, s, u)[xi.tolist()]])
+    z = ca.SX.sym("z", nx + 1 + L.N)
+    h = ca.SX.sym("h")
+    x, t, uz = z[:nx], z[nx], z[nx + 1:]
+    k1 = f(t, x, uz)
+    k2 = f(t + h / 2, x + h / 2 * k1, uz)
+    k3 = f(t + h / 2, x + h / 2 * k2, uz)
+    k4 = f(t + h, x + h * k3, uz)
+    step = ca.Function("synth_loop_plant", [z, h],
+                       [ca.vertcat(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h, uz)])
+    ts = ca.SX.sym("t")
+    out = [step, ca.Function("synth_loop_leader", [ts], [ex.to_casadi(law.design.y0, {"t": ts})])]
+    if law.design.leader_input:
+        ref = reference_function(law.design)
+        out.append(ca.Function("synth_loop_reference", [ts], [ref(ts)]))
+    return out
+
+
+def render_sources(law: DerivedLaw, cl: ClosedLoop, module, case: str) -> dict[str, str]:
+    """The loop's C sources: ``synth_plant.c``/``.h`` (CasADi) and ``sampled_loop.c`` (the template)."""
+    funcs = plant_functions(law, cl)
+    gen = ca.CodeGenerator("synth_plant.c", {"with_header": True})
+    for fn in funcs:
+        gen.add(fn)
+    plant_c = gen.dump()        # self-contained; the loop includes the declarations below
+    plant_h = ("#ifndef casadi_real\n#define casadi_real double\n#endif\n"
+               "#ifndef casadi_int\n#define casadi_int long long int\n#endif\n"
+               + "".join(_declaration(fn) for fn in funcs))
+    L = cl.layout
+    agents = [{"name": a.name, "c_name": w.c_name, "d": a.d, "offset": L.offset[i],
+               "neighbors": list(a.neighbors), "y0_input": bool(w.y0_input)}
+              for i, (a, w) in enumerate(zip(law.agents, module.AGENTS))]
+    P = law.design.name
+    ctx = {"P": P, "M": P.upper(), "case": case, "n": L.n, "N": L.N, "size": L.size, "agents": agents,
+           "leader_input": bool(law.design.leader_input),
+           "sz_arg": max(fn.sz_arg() for fn in funcs), "sz_res": max(fn.sz_res() for fn in funcs),
+           "sz_iw": max(fn.sz_iw() for fn in funcs), "sz_w": max(fn.sz_w() for fn in funcs)}
+    loop_c = _environment().get_template("sim/sampled_loop.c.j2").render(ctx)
+    return {"synth_plant.c": plant_c, "synth_plant.h": plant_h, "sampled_loop.c": loop_c}
+
+
+def _declaration(fn: ca.Function) -> str:
+    return (f"int {fn.name()}(const casadi_real** arg, casadi_real** res, casadi_int* iw, "
+            f"casadi_real* w, int mem);\n")
+
+
+@dataclass(frozen=True)
+class LoopBuild:
+    """A compiled loop: its folder and the library in it."""
+    folder: Path
+    library: Path
+
+
+def _package_objects(package: Path) -> list[Path]:
+    objs = sorted((package / "build" / "pic").glob("*.o"))
+    if not objs:
+        raise GenerationError(f"{package} has no built objects (build/pic/*.o); rebuild it with `make shared`")
+    return objs
+
+
+def build_loop(sources: dict[str, str], package: Path) -> LoopBuild:
+    """Compile ``sources`` with the package's objects into a cached shared library."""
+    objs = _package_objects(package)
+    h = hashlib.sha256()
+    for name in sorted(sources):
+        h.update(name.encode() + b"\0" + sources[name].encode() + b"\0")
+    for o in objs:
+        h.update(o.name.encode() + b"\0" + o.read_bytes() + b"\0")
+    h.update(str(package).encode())
+    root = trusted_root() / "sampled-loops"
+    root.mkdir(mode=0o700, exist_ok=True)
+    folder = root / h.hexdigest()[:16]
+    lib = folder / "libsampled.so"
+    if lib.is_file() and not lib.is_symlink():
+        os.utime(folder)
+        return LoopBuild(folder, lib)
+    cc = compiler()
+    if cc is None:
+        raise GenerationError("no C compiler (cc, gcc or clang) for the compiled sampled loop; install one, "
+                              "or use the Python loop")
+    tmp = root / f".{folder.name}.{os.getpid()}.tmp"
+    if tmp.exists():
+        remove_tree(tmp)
+    tmp.mkdir(mode=0o700)
+    for name in ("synth_plant.h", "synth_plant.c", "sampled_loop.c"):
+        (tmp / name).write_text(sources[name], encoding="utf-8")
+    # CasADi's file is its own (warnings are not synth's to fix); the loop is strict C99.
+    cmd = [cc, *CFLAGS, "-Wall", "-Wextra", "-pedantic", "-I", str(package), "-o", "libsampled.so",
+           "sampled_loop.c", "synth_plant.c", *map(str, objs), "-lm"]
+    proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+    if proc.returncode != 0:
+        remove_tree(tmp)
+        raise GenerationError(f"the compiled sampled loop does not build ({' '.join(cmd[:6])} ...):\n"
+                              + proc.stderr.strip()[-4000:])
+    try:
+        os.rename(tmp, folder)
+    except OSError:                 # another process built it first
+        remove_tree(tmp)
+    _prune(root, keep=folder)
+    return LoopBuild(folder, lib)
+
+
+def _prune(root: Path, keep: Path) -> None:
+    entries = sorted((e for e in root.iterdir() if e.is_dir() and not e.is_symlink() and not e.name.startswith(".")
+                      and e != keep), key=lambda e: e.stat().st_mtime, reverse=True)
+    for e in entries[KEEP - 1:]:
+        remove_tree(e)
+
+
+_LIBS: dict[Path, ctypes.CDLL] = {}
+
+
+class CompiledLoop:
+    """The compiled loop of one case: call :meth:`run` for every block of samples."""
+
+    def __init__(self, law: DerivedLaw, cl: ClosedLoop, backend, case: str) -> None:
+        self.layout = cl.layout
+        sources = render_sources(law, cl, backend.mod, case)
+        self.build = build_loop(sources, backend.folder)
+        # One handle per library and process: loading it again would map another copy.
+        lib = _LIBS.get(self.build.library)
+        if lib is None:
+            lib = _LIBS[self.build.library] = ctypes.CDLL(str(self.build.library))
+        fn = lib.synth_sampled_run
+        fn.restype = ctypes.c_int32
+        fn.argtypes = [ctypes.c_double, _I64, _I64, _I64, _I64, _I64, _PD, _PD, _PD, _PD,
+                       ctypes.POINTER(_I64), _PD]
+        self._fn = fn
+        b = guaranteed_bounds(law.design)
+        self.bounds = np.array([v for e in (b.rho, b.beta1, b.beta2, b.beta) for v in (e.A, e.iota, e.B)],
+                               dtype=float)
+
+    def run(self, Ts: float, k0: int, k1: int, K: int, m: int, every: int, s: np.ndarray,
+            summary: np.ndarray, rec: np.ndarray, fail: np.ndarray) -> tuple[int, int]:
+        """Samples k0..k1-1; returns (code, rows stored in rec). ``s`` and ``summary`` are updated."""
+        n_rec = _I64(0)
+
+        def p(a: np.ndarray):
+            return a.ctypes.data_as(_PD)
+        code = self._fn(Ts, k0, k1, K, m, every, p(self.bounds), p(s), p(summary), p(rec),
+                        ctypes.byref(n_rec), p(fail))
+        return int(code), int(n_rec.value)
+
+
+def supports(be, noise) -> bool:
+    """True when the compiled loop can run this backend: the generated C, no measurement noise."""
+    return noise is None and hasattr(be, "mod") and hasattr(be, "folder") and hasattr(be.mod, "AGENTS")
+
+
+# long: one loop over blocks with its record, progress and the failure's wording.
+def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, t_end: float, Ts: float,
+                       grid: np.ndarray, *, case: str, m: int, thin_above: int,
+                       step_failure: Callable, progress: Callable[[float], None] | None = None) -> Run:
+    """The sampled-data loop of :func:`synth.simulate.sampled.integrate_sampled`, compiled.
+
+    ``m`` is the plants' substeps per sample; ``progress(t)`` is called after every block with
+    the simulated time reached. Returns the same record as the Python loop, with ``summary``
+    taken at every sample."""
+    loop = CompiledLoop(law, cl, be, case)
+    L = cl.layout
+    K = int(round(t_end / Ts))
+    every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > thin_above else 1
+    s = cl.x0.astype(float).copy()
+    summary = np.zeros(L.N * 7)
+    fail = np.zeros(5)
+    block = max(1, BLOCK_WORK // (1 + m))
+    rec = np.zeros((block // every + 2, L.size + 1))
+    ts, ys = [np.zeros(1)], [s[None, :].copy()]
+    wall = time.perf_counter()
+    failure, k_end, code = None, K, 0
+    for k0 in range(0, K, block):
+        k1 = min(K, k0 + block)
+        code, nrec = loop.run(Ts, k0, k1, K, m, every, s, summary, rec, fail)
+        if nrec:
+            ts.append(rec[:nrec, 0].copy())
+            ys.append(rec[:nrec, 1:].copy())
+        if code != 0:
+            k_end = int(fail[0])
+            t = k_end * Ts
+            if code == 1:
+                failure = step_failure(names[int(fail[1])], int(fail[2]), t, Ts, float(fail[3]), float(fail[4]))
+            else:
+                bad = int(fail[1])
+                i, label = state_label(L, bad)
+                failure = Failure("non-finite state", names[i], t + Ts, f"state[{bad}]",
+                                  f"non-finite state at t = {t + Ts:.6g} s: agent {names[i]}, "
+                                  f"state[{bad}] ({label}) (sample period {Ts:g} s)")
+            break
+        if progress is not None:
+            progress(k1 * Ts)
+    t_arr, y_arr = np.concatenate(ts), np.concatenate(ys)
+    if failure is not None and every > 1 and K and t_arr[-1] < k_end * Ts:
+        t_arr = np.append(t_arr, k_end * Ts)     # the last sample before the failure, for the plots
+        y_arr = np.vstack([y_arr, s[None, :]])
+    stats = SolverStats(method=f"sampled Ts={Ts:g} (C step + RK4 plant, compiled loop)",
+                        nfev=L.N * (K if failure is None else k_end + 1), njev=0, nlu=0,
+                        steps=K if failure is None else k_end, wall_time=time.perf_counter() - wall)
+    sm = summary.reshape(L.N, 7)
+    agents = tuple(AgentSummary(agent=nm, zbar_over_rho=float(r[0]), delta_over_beta1=float(r[1]),
+                                eps_over_beta2=float(r[2]), e_over_beta=float(r[3]), peak_u=float(r[4]),
+                                peak_chi=float(r[5]), final_e=float(r[6])) for nm, r in zip(names, sm))
+    return Run(t=t_arr, y=y_arr, on_grid=np.ones(len(t_arr), dtype=bool), stats=stats, failure=failure,
+               summary=agents)
