@@ -12,7 +12,7 @@
     synth init     NAME [--agents N] [--order n] [--topology chain|star|ring] [--force]
     synth schema
     synth sample-period --plant P [--case NAME|all] [--precision float] [--json] [--quiet]
-                   [--max-simulations N] [--min-period Ts] [--horizon T]
+                   [--max-simulations N] [--min-period Ts] [--horizon T] [--time-budget S]
     synth campaign --plant P --config campaign.yaml [--out DIR] [--scheduler ADDRESS | --workers N]
                    [--resume] [--quiet] [--samples N]
     synth campaign report DIR
@@ -169,6 +169,8 @@ def _add_sample_period(sub) -> None:
                     help="smallest period tried (default: horizon / 2e6 samples, at least 1e-6 s)")
     sp.add_argument("--horizon", type=float, default=None, metavar="T",
                     help="simulated time (default: the spec's simulation.horizon)")
+    sp.add_argument("--time-budget", type=float, default=None, metavar="S",
+                    help="refuse a simulation estimated longer than S seconds (default: warn past 60 s)")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -269,12 +271,18 @@ def _schema(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress_line(line: str) -> None:
+    """A line from a running search, on stderr above its progress bars."""
+    from tqdm import tqdm
+    tqdm.write(f"synth: {line}", file=sys.stderr)
+
+
 def _sample_period(args: argparse.Namespace) -> int:
     from synth.simulate import sample_period
     from synth.simulate.period import format_sample_period
     r = sample_period(_load(args), case=args.case, order=args.order, precision=args.precision,
                       quiet=args.quiet, max_simulations=args.max_simulations, min_period=args.min_period,
-                      horizon=args.horizon)
+                      horizon=args.horizon, time_budget=args.time_budget, report=_progress_line)
     print(json.dumps(r.to_json()) if args.json else format_sample_period(r), end="\n" if args.json else "")
     if r.refusal is not None:
         print(f"synth: no safe sample period confirmed: {r.refusal}", file=sys.stderr)

@@ -68,6 +68,9 @@ def _same_run(c, p) -> None:
     np.testing.assert_array_equal(c.trajectory.t, p.trajectory.t)
     np.testing.assert_allclose(c.trajectory["x"], p.trajectory["x"], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(c.trajectory["chi"], p.trajectory["chi"], rtol=1e-12, atol=1e-12)
+    # The law's signals at the stored rows: computed in C by the compiled loop, by the wrapper here.
+    for key in ("nu", "zbar", "zeta_filter", "u", "ubar", "chi_dot", "zeta_track"):
+        np.testing.assert_allclose(c.trajectory[key], p.trajectory[key], rtol=1e-12, atol=1e-12, err_msg=key)
 
 
 @pytest.mark.parametrize("case", ["case1", "case2"])

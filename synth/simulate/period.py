@@ -18,12 +18,18 @@ Ts (:mod:`synth.simulate.sampled`), keeps every prescribed funnel (no failure an
 Its run time is bounded by ``max_simulations`` (one simulation = one case at one Ts) and by
 ``min_period`` (a smaller Ts is a longer run). The law is derived once by the caller and the C
 package is built once and reused by every simulation.
+
+What a search will cost is said before it is spent: a horizon whose runs would all pass the
+simulator's caps is refused up front, naming ``--horizon``; before each
+simulation ``report`` gets its sample count and a time estimate (from the us per sample measured
+on the runs so far), a warning past ``WARN_SECONDS``, and a refusal past ``time_budget``.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,12 +41,12 @@ from synth.law.backstepping import DerivedLaw
 from synth.simulate import run as _run
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
-from synth.simulate.closed_loop import build_closed_loop, state_label
-from synth.simulate.options import MAX_SAMPLES, SimulationOptions
+from synth.simulate.cost import WARN_SECONDS, Cost, OverBudget, check_search_cost, duration
+from synth.simulate.options import MAX_SAMPLES, SimulationOptions, substeps
 from synth.simulate.records import CaseResult
+from synth.simulate.stiffness import Stiffness, case_stiffness
 from synth.spec.model import Design
 
-RK4_REAL_LIMIT = 2.785     # classical RK4 is stable for h |lambda| <= 2.785 on the negative real axis
 MAX_SIMULATIONS = 60
 TOLERANCE = 0.1
 FACTOR = 4.0
@@ -62,17 +68,6 @@ class FirstFailure:
 
 
 @dataclass(frozen=True)
-class Stiffness:
-    """The fastest closed-loop eigenvalue along one case's continuous-time trajectory."""
-    case: str
-    max_abs_eigenvalue: float      # 1/s
-    time: float                    # s, where it peaks
-    agent: str                     # the agent whose state dominates its eigenvector
-    state: str                     # that state's label (x1, yhat', thhat[0], chi, ...)
-    rk4_limit: float               # 2.785 / |lambda|: explicit RK4's step limit there (s)
-
-
-@dataclass(frozen=True)
 class Probe:
     """One sample period tried: held in every case run, or the first case that broke."""
     sample_period: float
@@ -81,6 +76,7 @@ class Probe:
     failure: FirstFailure | None
     simulations: int
     wall_time: float
+    samples: int = 0               # controller samples of one simulation at this period
 
 
 @dataclass(frozen=True)
@@ -123,7 +119,7 @@ class SamplePeriodResult:
                            "agent": s.agent, "state": s.state, "rk4_limit": num(s.rk4_limit)}
                           for s in self.stiffness],
             "probes": [{"sample_period": p.sample_period, "holds": p.holds, "worst_ratio": num(p.worst_ratio),
-                        "first_failure": fail(p.failure)} for p in self.probes],
+                        "samples": p.samples, "first_failure": fail(p.failure)} for p in self.probes],
             "simulations": self.simulations, "wall_time": round(self.wall_time, 3), "refusal": self.refusal,
         }
 
@@ -164,48 +160,6 @@ def _first_failure(c: CaseResult) -> FirstFailure:
                         f"{c.case}: agent {agent} reaches |{label}| >= 1 {when}")
 
 
-def case_stiffness(law: DerivedLaw, case: str, horizon: float, *, max_points: int = 400) -> Stiffness:
-    """The largest |eigenvalue| of the closed loop's Jacobian along the continuous-time run.
-
-    Parameters
-    ----------
-    law : DerivedLaw
-        The derived law (its design has a ``simulation:`` section with ``case``).
-    case : str
-        The simulation case.
-    horizon : float
-        How far to integrate (s).
-    max_points : int
-        At most this many trajectory points are examined (evenly spaced in step index).
-
-    Returns
-    -------
-    Stiffness
-        The peak |lambda|, its time, the dominant agent and state, and 2.785/|lambda|.
-    """
-    cl = build_closed_loop(law, case)
-    names = tuple(a.name for a in law.design.agents)
-    grid = np.linspace(0.0, horizon, 201)
-
-    def rhs(t: float, s: np.ndarray) -> np.ndarray:
-        return np.asarray(cl.rhs(t, s)).ravel()
-    run = _run.integrate(cl, rhs, names, horizon, grid, rtol=1e-6, atol=1e-8)
-    idx = np.unique(np.linspace(0, len(run.t) - 1, min(max_points, len(run.t))).astype(int))
-    best = (-1.0, 0.0, 0)
-    for k in idx:
-        J = np.asarray(cl.jac(float(run.t[k]), run.y[k]).full())
-        if not np.all(np.isfinite(J)):
-            continue
-        w, v = np.linalg.eig(J)
-        j = int(np.argmax(np.abs(w)))
-        if abs(w[j]) > best[0]:
-            best = (float(abs(w[j])), float(run.t[k]), int(np.argmax(np.abs(v[:, j]))))
-    lam, t, k = best
-    i, label = state_label(cl.layout, k)
-    return Stiffness(case=case, max_abs_eigenvalue=lam, time=t, agent=names[i], state=label,
-                     rk4_limit=RK4_REAL_LIMIT / lam if lam > 0 else math.inf)
-
-
 def _hint(stiff: tuple[Stiffness, ...], case: str | None) -> str:
     """Why short periods may still fail: the failing case's fastest eigenvalue and RK4's limit."""
     return "".join(f"; {s.case}'s fastest closed-loop eigenvalue is {s.max_abs_eigenvalue:.3g} 1/s at t = "
@@ -218,7 +172,8 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                        horizon: float | None = None, start: float | None = None,
                        min_period: float | None = None, max_simulations: int = MAX_SIMULATIONS,
                        tolerance: float = TOLERANCE, factor: float = FACTOR, confirm: int = CONFIRM,
-                       quiet: bool = True, backend: LawBackend | None = None) -> SamplePeriodResult:
+                       quiet: bool = True, backend: LawBackend | None = None, time_budget: float | None = None,
+                       report: Callable[[str], None] | None = None) -> SamplePeriodResult:
     """The largest sample period at which every funnel of every case holds, confirmed.
 
     Parameters
@@ -250,6 +205,12 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
         No progress bar.
     backend : LawBackend, optional
         The law backend (default: the generated C at ``precision``, built once).
+    time_budget : float, optional
+        Refuse (a result with ``refusal``) rather than start a simulation estimated longer than
+        this many seconds; None: no refusal, a warning past ``WARN_SECONDS``.
+    report : callable, optional
+        Gets one line before each simulation (its samples and estimated time; unless ``quiet``)
+        and every warning.
 
     Returns
     -------
@@ -265,7 +226,9 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                          and max_simulations >= 1),
                         ("--tolerance", tolerance, math.isfinite(tolerance) and 0 < tolerance <= 1),
                         ("--factor", factor, math.isfinite(factor) and factor > 1 + tolerance),
-                        ("--confirm", confirm, isinstance(confirm, int) and 0 <= confirm <= 10)):
+                        ("--confirm", confirm, isinstance(confirm, int) and 0 <= confirm <= 10),
+                        ("--time-budget", time_budget, time_budget is None or (math.isfinite(time_budget)
+                                                                              and time_budget > 0))):
         if not ok:
             raise SpecError(f"invalid value {v!r}", field=name)
     base = SimulationOptions(case=case, quiet=True, horizon=horizon)
@@ -277,12 +240,15 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
         if val is not None and not (math.isfinite(val) and 0 < val <= T):
             raise SpecError(f"the period must be a positive number of seconds up to the horizon "
                             f"{T:g} s, not {val!r}", field=name)
+    check_search_cost(T)
     wall = time.perf_counter()
     be = backend if backend is not None else CBackend(law, precision=precision)   # one build
     stiff = tuple(case_stiffness(law, c, T) for c in cases)
     probes: list[Probe] = []
     count = [0]
     order = list(cases)                  # the case that failed last is run first
+    cost = Cost(agents=len(design.agents))
+    say = report if report is not None else (lambda line: None)
 
     def result(ts: float | None, worst: float | None, fail_ts: float | None, ff: FirstFailure | None,
                confirmed: tuple[float, ...], refusal: str | None) -> SamplePeriodResult:
@@ -292,90 +258,115 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                                   probes=tuple(probes), simulations=count[0],
                                   wall_time=time.perf_counter() - wall, refusal=refusal)
 
-    with tqdm(total=max_simulations, disable=quiet, unit="sim", desc="sample period", leave=False) as bar:
-        def probe(ts: float) -> Probe | None:
-            """Run every case at ts (stopping at the first that breaks); None past the budget."""
-            t0 = time.perf_counter()
-            worst, n = 0.0, 0
-            for c in list(order):
-                if count[0] >= max_simulations:
-                    return None
-                bar.set_postfix_str(f"Ts={ts:.3g} {c}")
-                opts = SimulationOptions(case=c, quiet=True, horizon=T, sample_period=ts, backend=be)
-                r = run_case(design, law, opts)
-                count[0] += 1
-                n += 1
-                bar.update(1)
-                worst = max(worst, _worst(r))
-                if not r.ok:
-                    order.sort(key=lambda k: k != c)          # stable: c first, the rest as they were
-                    probes.append(Probe(ts, False, worst, _first_failure(r), n, time.perf_counter() - t0))
-                    return probes[-1]
-            probes.append(Probe(ts, True, worst, None, n, time.perf_counter() - t0))
-            return probes[-1]
+    try:
+        with tqdm(total=max_simulations, disable=quiet, unit="sim", desc="sample period", leave=False) as bar:
+            def probe(ts: float) -> Probe | None:
+                """Run every case at ts (stopping at the first that breaks); None past the budget."""
+                t0 = time.perf_counter()
+                worst, n = 0.0, 0
+                K, m = int(round(T / ts)), substeps(ts)
+                for c in list(order):
+                    if count[0] >= max_simulations:
+                        return None
+                    est, how = cost.estimate(K, m)
+                    line = (f"{c} at Ts = {ts:.4g} s: {K} samples ({m} plant substep{'s' if m > 1 else ''} each), "
+                            f"about {duration(est)} ({how})")
+                    if time_budget is not None and est > time_budget:
+                        raise OverBudget(f"the next simulation, {line}, would pass the time budget of "
+                                          f"{duration(time_budget)} (--time-budget); shorten --horizon (now {T:g} s) "
+                                          "or raise --time-budget")
+                    if est > WARN_SECONDS:
+                        say(f"warning: {line}; a shorter --horizon (now {T:g} s) shortens every simulation")
+                    elif not quiet:
+                        say(line)
+                    bar.set_postfix_str(f"Ts={ts:.3g} {c}")
+                    with tqdm(total=T, disable=quiet, unit="s", desc=f"{c} Ts={ts:.3g}", leave=False, position=1,
+                              bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}<{remaining}]"
+                              ) as sim_bar:
+                        def advance(t: float) -> None:
+                            sim_bar.update(min(t, sim_bar.total) - sim_bar.n)
+                        opts = SimulationOptions(case=c, quiet=True, horizon=T, sample_period=ts, backend=be,
+                                                 progress=advance)
+                        t1 = time.perf_counter()
+                        r = run_case(design, law, opts)
+                        cost.measured(r, m, time.perf_counter() - t1)
+                    count[0] += 1
+                    n += 1
+                    bar.update(1)
+                    worst = max(worst, _worst(r))
+                    if not r.ok:
+                        order.sort(key=lambda k: k != c)          # stable: c first, the rest as they were
+                        probes.append(Probe(ts, False, worst, _first_failure(r), n, time.perf_counter() - t0, K))
+                        return probes[-1]
+                probes.append(Probe(ts, True, worst, None, n, time.perf_counter() - t0, K))
+                return probes[-1]
 
-        lam = max(s.max_abs_eigenvalue for s in stiff)
-        ts = min(max(start if start is not None else (1.0 / lam if lam > 0 else T / 10), lo_cap), T)
-        good: Probe | None = None
-        bad: Probe | None = None
-        budget = f"the simulation budget (--max-simulations {max_simulations}) ran out"
-        # 1. bracket
-        while good is None or bad is None:
-            p = probe(ts)
-            if p is None:
-                return result(None, None, bad.sample_period if bad else None, bad.failure if bad else None,
-                              (), f"{budget} while bracketing at Ts = {ts:.3g} s; raise it")
-            if p.holds:
-                good = p
-                if bad is None:
-                    if ts >= T:
-                        break                    # holds up to the horizon: nothing fails
-                    ts = min(ts * factor, T)
-            else:
-                bad = p
-                if good is None:
-                    if ts <= lo_cap:
-                        return result(None, None, ts, p.failure, (),
-                                      f"no period down to the minimum {lo_cap:.3g} s holds "
-                                      f"(at {ts:.3g} s: {p.failure.message if p.failure else 'broken'})"
-                                      f"{_hint(stiff, p.failure.case if p.failure else None)}; "
-                                      "lower --min-period or widen the funnels")
-                    ts = max(ts / factor, lo_cap)
-        assert good is not None
-        # 2. bisect on a log scale
-        while bad is not None and bad.sample_period / good.sample_period > 1 + tolerance:
-            mid = math.sqrt(good.sample_period * bad.sample_period)
-            p = probe(mid)
-            if p is None:
-                return result(None, None, bad.sample_period, bad.failure, (),
-                              f"{budget} while bisecting between {good.sample_period:.3g} s (holds) and "
-                              f"{bad.sample_period:.3g} s (fails); raise it or --tolerance")
-            if p.holds:
-                good = p
-            else:
-                bad = p
-        # 3. confirm below the answer: a failure there means holding is not monotone here.
-        answer = good.sample_period
-        held = sorted({q.sample_period for q in probes if q.holds and q.sample_period <= answer}, reverse=True)
-        confirmed = [answer]
-        for j in range(1, confirm + 1):
-            ts = answer / 2 ** (j / 2)
-            if ts < lo_cap:
-                break
-            near = [h for h in held if abs(h / ts - 1) <= 0.1]
-            if near:
-                confirmed.append(near[0])
-                continue
-            p = probe(ts)
-            if p is None:
-                return result(None, None, bad.sample_period if bad else None, bad.failure if bad else None,
-                              tuple(confirmed), f"{budget} while confirming {answer:.3g} s; raise it")
-            if not p.holds:
-                return result(None, None, bad.sample_period if bad else None, p.failure, tuple(confirmed),
-                              f"{answer:.3g} s held but the shorter {ts:.3g} s fails "
-                              f"({p.failure.message if p.failure else 'broken'}): holding is not monotone "
-                              "in Ts here, so no safe period is reported")
-            confirmed.append(ts)
+            lam = max(s.max_abs_eigenvalue for s in stiff)
+            ts = min(max(start if start is not None else (1.0 / lam if lam > 0 else T / 10), lo_cap), T)
+            good: Probe | None = None
+            bad: Probe | None = None
+            budget = f"the simulation budget (--max-simulations {max_simulations}) ran out"
+            # 1. bracket
+            while good is None or bad is None:
+                p = probe(ts)
+                if p is None:
+                    return result(None, None, bad.sample_period if bad else None, bad.failure if bad else None,
+                                  (), f"{budget} while bracketing at Ts = {ts:.3g} s; raise it")
+                if p.holds:
+                    good = p
+                    if bad is None:
+                        if ts >= T:
+                            break                    # holds up to the horizon: nothing fails
+                        ts = min(ts * factor, T)
+                else:
+                    bad = p
+                    if good is None:
+                        if ts <= lo_cap:
+                            return result(None, None, ts, p.failure, (),
+                                          f"no period down to the minimum {lo_cap:.3g} s holds "
+                                          f"(at {ts:.3g} s: {p.failure.message if p.failure else 'broken'})"
+                                          f"{_hint(stiff, p.failure.case if p.failure else None)}; "
+                                          "lower --min-period or widen the funnels")
+                        ts = max(ts / factor, lo_cap)
+            assert good is not None
+            # 2. bisect on a log scale
+            while bad is not None and bad.sample_period / good.sample_period > 1 + tolerance:
+                mid = math.sqrt(good.sample_period * bad.sample_period)
+                p = probe(mid)
+                if p is None:
+                    return result(None, None, bad.sample_period, bad.failure, (),
+                                  f"{budget} while bisecting between {good.sample_period:.3g} s (holds) and "
+                                  f"{bad.sample_period:.3g} s (fails); raise it or --tolerance")
+                if p.holds:
+                    good = p
+                else:
+                    bad = p
+            # 3. confirm below the answer: a failure there means holding is not monotone here.
+            answer = good.sample_period
+            held = sorted({q.sample_period for q in probes if q.holds and q.sample_period <= answer}, reverse=True)
+            confirmed = [answer]
+            for j in range(1, confirm + 1):
+                ts = answer / 2 ** (j / 2)
+                if ts < lo_cap:
+                    break
+                near = [h for h in held if abs(h / ts - 1) <= 0.1]
+                if near:
+                    confirmed.append(near[0])
+                    continue
+                p = probe(ts)
+                if p is None:
+                    return result(None, None, bad.sample_period if bad else None, bad.failure if bad else None,
+                                  tuple(confirmed), f"{budget} while confirming {answer:.3g} s; raise it")
+                if not p.holds:
+                    return result(None, None, bad.sample_period if bad else None, p.failure, tuple(confirmed),
+                                  f"{answer:.3g} s held but the shorter {ts:.3g} s fails "
+                                  f"({p.failure.message if p.failure else 'broken'}): holding is not monotone "
+                                  "in Ts here, so no safe period is reported")
+                confirmed.append(ts)
+    except OverBudget as exc:
+        failed = sorted((q for q in probes if not q.holds), key=lambda q: q.sample_period)
+        return result(None, None, failed[0].sample_period if failed else None,
+                      failed[0].failure if failed else None, (), str(exc))
     return result(answer, good.worst_ratio, bad.sample_period if bad else None,
                   bad.failure if bad else None, tuple(confirmed), None)
 

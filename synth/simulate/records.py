@@ -129,3 +129,6 @@ class Run:
     stats: SolverStats
     failure: Failure | None
     summary: tuple[AgentSummary, ...] | None = None   # taken at a finer rate than t, y hold
+    # The law's signals at the rows (nu, zbar, zeta_filter, u, ubar, chi_dot, zeta_track: (T, N)),
+    # when the integrator computed them already (the compiled sampled loop).
+    law_signals: dict[str, np.ndarray] | None = field(default=None, repr=False)

@@ -99,7 +99,7 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
             rhs = CasadiRhs(cl) if be is None else BackendRhs(cl, law, be)
             run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
                             quiet=o.quiet, desc=cname, max_steps=o.max_steps)
-        sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be)
+        sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be, law_signals=run.law_signals)
         traj = Trajectory(t=run.t, on_grid=run.on_grid, signals=sig)
         # A thinned sampled run brings its own summary, taken at every sample.
         summary = run.summary if run.summary is not None else summarize(names, sig)

@@ -206,7 +206,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
         with tqdm(total=t_end, disable=quiet, unit="s", desc=desc or None, leave=False,
                   bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}<{remaining}]") as bar:
             def advance(t: float) -> None:
-                bar.update(t - bar.n)
+                bar.update(min(t, bar.total) - bar.n)
                 if progress is not None:
                     progress(t)
             return sampled_c.integrate_compiled(law, cl, be, names, t_end, Ts, grid, case=desc, m=substeps(Ts),

@@ -30,16 +30,17 @@ import subprocess
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import casadi as ca
+import jinja2
 import numpy as np
 
 from synth.analysis.bounds import guaranteed_bounds
 from synth.atomic import remove_tree
 from synth.emit.build import compiler
 from synth.emit.cache import trusted_root
-from synth.emit.package import _environment
 from synth.errors import GenerationError
 from synth.law.backstepping import DerivedLaw, reference_function
 from synth.simulate.closed_loop import ClosedLoop, state_label
@@ -102,7 +103,10 @@ def render_sources(law: DerivedLaw, cl: ClosedLoop, module, case: str) -> dict[s
            "leader_input": bool(law.design.leader_input),
            "sz_arg": max(fn.sz_arg() for fn in funcs), "sz_res": max(fn.sz_res() for fn in funcs),
            "sz_iw": max(fn.sz_iw() for fn in funcs), "sz_w": max(fn.sz_w() for fn in funcs)}
-    loop_c = _environment().get_template("sim/sampled_loop.c.j2").render(ctx)
+    text = resources.files("synth.templates").joinpath("sim", "sampled_loop.c.j2").read_text(encoding="utf-8")
+    env = jinja2.Environment(undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
+                             keep_trailing_newline=True, autoescape=False)
+    loop_c = env.from_string(text).render(ctx)
     return {"synth_plant.c": plant_c, "synth_plant.h": plant_h, "sampled_loop.c": loop_c}
 
 
@@ -193,6 +197,10 @@ class CompiledLoop:
         fn.argtypes = [ctypes.c_double, _I64, _I64, _I64, _I64, _I64, _PD, _PD, _PD, _PD,
                        ctypes.POINTER(_I64), _PD]
         self._fn = fn
+        rows = lib.synth_network_rows
+        rows.restype = None
+        rows.argtypes = [_I64, _PD, _PD, _PD, ctypes.POINTER(ctypes.c_int32)]
+        self._rows = rows
         b = guaranteed_bounds(law.design)
         self.bounds = np.array([v for e in (b.rho, b.beta1, b.beta2, b.beta) for v in (e.A, e.iota, e.B)],
                                dtype=float)
@@ -207,6 +215,24 @@ class CompiledLoop:
         code = self._fn(Ts, k0, k1, K, m, every, p(self.bounds), p(s), p(summary), p(rec),
                         ctypes.byref(n_rec), p(fail))
         return int(code), int(n_rec.value)
+
+    def law_signals(self, t: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
+        """The law's signals at the rows (t, y) through ``<name>_network_eval``, as
+        :func:`synth.simulate.signals.trajectory_signals` takes them from the backend: (T, N)
+        each, NaN where an agent's law failed (zbar and zeta_filter keep their value)."""
+        T, N = len(t), self.layout.N
+        tt = np.ascontiguousarray(t, dtype=float)
+        yy = np.ascontiguousarray(y, dtype=float)
+        out = np.zeros((T, 7, N))
+        st = np.zeros((T, N), dtype=np.int32)
+        self._rows(T, tt.ctypes.data_as(_PD), yy.ctypes.data_as(_PD), out.ctypes.data_as(_PD),
+                   st.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)))
+        bad = st != 0
+        sig = {}
+        for j, key in enumerate(("nu", "zbar", "zeta_filter", "u", "ubar", "chi_dot", "zeta_track")):
+            v = out[:, j, :]
+            sig[key] = v if key in ("zbar", "zeta_filter") else np.where(bad, np.nan, v)
+        return sig
 
 
 def supports(be, noise) -> bool:
@@ -267,4 +293,4 @@ def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, t_end: float,
                                 eps_over_beta2=float(r[2]), e_over_beta=float(r[3]), peak_u=float(r[4]),
                                 peak_chi=float(r[5]), final_e=float(r[6])) for nm, r in zip(names, sm))
     return Run(t=t_arr, y=y_arr, on_grid=np.ones(len(t_arr), dtype=bool), stats=stats, failure=failure,
-               summary=agents)
+               summary=agents, law_signals=loop.law_signals(t_arr, y_arr))

@@ -22,8 +22,10 @@ def _leader(design: Design) -> ca.Function:
 
 
 def trajectory_signals(design: Design, law: DerivedLaw, cl: ClosedLoop, bounds: Bounds,
-                       t: np.ndarray, y: np.ndarray, backend: LawBackend | None) -> dict[str, np.ndarray]:
-    """Every plotted and summarised signal at the given times, from the backend's law."""
+                       t: np.ndarray, y: np.ndarray, backend: LawBackend | None,
+                       law_signals: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """Every plotted and summarised signal at the given times, from the backend's law (or from
+    ``law_signals``, the law's outputs at those rows when the integrator has them already)."""
     L = cl.layout
     N, T = L.N, len(t)
     x = np.stack([y[:, L.x(i)] for i in range(N)], axis=1)          # (T, N, n)
@@ -34,7 +36,10 @@ def trajectory_signals(design: Design, law: DerivedLaw, cl: ClosedLoop, bounds: 
         th[:, i, :L.d[i]] = y[:, L.theta_hat(i)]
     chi = np.stack([y[:, L.chi(i)] for i in range(N)], axis=1)
     y0 = np.asarray(_leader(design).map(T)(t)).ravel()
-    if backend is None:
+    if law_signals is not None:
+        nu, zbar, zf, u, ubar, chi_dot, zt = (law_signals[k] for k in ("nu", "zbar", "zeta_filter", "u", "ubar",
+                                                                       "chi_dot", "zeta_track"))
+    elif backend is None:
         nu, zbar, zf, u, ubar, chi_dot, zt = (np.asarray(v).T for v in cl.signals.map(T)(t, y.T))
     elif hasattr(backend, "network"):
         net = BackendRhs(cl, law, backend)
