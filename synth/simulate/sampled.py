@@ -181,6 +181,13 @@ def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: f
     return u, calls, None
 
 
+def _failure_of_sample(names, statuses, t: float, Ts: float, zf, zt):
+    """The failure of one sample from every agent's status and diagnostics (the compiled loop's
+    report): worded by :func:`_step_failure` for the first failed agent, as the loop below does."""
+    i = next(i for i, v in enumerate(statuses) if v != OK)
+    return _step_failure(names[i], int(statuses[i]), t, Ts, float(zf[i]), float(zt[i]))
+
+
 # long: the sample loop with its bookkeeping (thinning, full-rate summary, progress); the law is _sample_law.
 def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
                       grid: np.ndarray, *, quiet: bool = True, desc: str = "",
@@ -202,6 +209,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     be = be if be is not None else CasadiBackend(law)
     if loop not in ("compiled", "python"):
         raise ValueError(f"integrate_sampled(): loop must be 'compiled' or 'python', not {loop!r}")
+    K = int(round(t_end / Ts))
     if loop == "compiled" and sampled_c.supports(be, noise):
         with tqdm(total=t_end, disable=quiet, unit="s", desc=desc or None, leave=False,
                   bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}<{remaining}]") as bar:
@@ -209,14 +217,13 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                 bar.update(min(t, bar.total) - bar.n)
                 if progress is not None:
                     progress(t)
-            return sampled_c.integrate_compiled(law, cl, be, names, t_end, Ts, grid, case=desc, m=substeps(Ts),
-                                                thin_above=THIN_ABOVE, step_failure=_step_failure,
+            return sampled_c.integrate_compiled(law, cl, be, names, K, Ts, grid, case=desc, m=substeps(Ts),
+                                                thin_above=THIN_ABOVE, step_failure=_failure_of_sample,
                                                 progress=advance)
     L = cl.layout
     F, xi = _plant_integrator(cl, Ts)
     nbr = [np.concatenate([np.arange(L.yhat(j).start, L.yhat(j).stop) for j in a.neighbors])
            if a.neighbors else np.zeros(0, dtype=int) for a in law.agents]
-    K = int(round(t_end / Ts))
     every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > THIN_ABOVE else 1
     s = cl.x0.copy()
     ts, ys = [0.0], [s.copy()]

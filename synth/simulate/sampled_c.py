@@ -241,21 +241,22 @@ def supports(be, noise) -> bool:
 
 
 # long: one loop over blocks with its record, progress and the failure's wording.
-def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, t_end: float, Ts: float,
+def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: float,
                        grid: np.ndarray, *, case: str, m: int, thin_above: int,
                        step_failure: Callable, progress: Callable[[float], None] | None = None) -> Run:
     """The sampled-data loop of :func:`synth.simulate.sampled.integrate_sampled`, compiled.
 
-    ``m`` is the plants' substeps per sample; ``progress(t)`` is called after every block with
-    the simulated time reached. Returns the same record as the Python loop, with ``summary``
-    taken at every sample."""
+    ``K`` samples of period ``Ts``; ``m`` is the plants' substeps per sample; a failed step is
+    worded by ``step_failure(names, statuses, t, Ts, zeta_filter, zeta_track)`` from every
+    agent's values at the failing sample; ``progress(t)`` is called after every block with the
+    simulated time reached. Returns the same record as the Python loop, with ``summary`` taken
+    at every sample."""
     loop = CompiledLoop(law, cl, be, case)
     L = cl.layout
-    K = int(round(t_end / Ts))
     every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > thin_above else 1
     s = cl.x0.astype(float).copy()
     summary = np.zeros(L.N * 7)
-    fail = np.zeros(5)
+    fail = np.zeros(2 + 3 * L.N)
     block = max(1, BLOCK_WORK // (1 + m))
     rec = np.zeros((block // every + 2, L.size + 1))
     ts, ys = [np.zeros(1)], [s[None, :].copy()]
@@ -271,7 +272,9 @@ def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, t_end: float,
             k_end = int(fail[0])
             t = k_end * Ts
             if code == 1:
-                failure = step_failure(names[int(fail[1])], int(fail[2]), t, Ts, float(fail[3]), float(fail[4]))
+                N = L.N
+                failure = step_failure(names, [int(v) for v in fail[2:2 + N]], t, Ts, fail[2 + N:2 + 2 * N].copy(),
+                                       fail[2 + 2 * N:].copy())
             else:
                 bad = int(fail[1])
                 i, label = state_label(L, bad)
