@@ -41,6 +41,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/derive.py
 	$(PY) benchmarks/codegen.py
 	$(PY) benchmarks/simulate.py
+	$(PY) benchmarks/sampled.py
 
 clean:
 	rm -rf results build dist *.egg-info .pytest_cache

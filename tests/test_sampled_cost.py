@@ -131,6 +131,11 @@ def test_the_estimate_scales_with_the_plant_substeps():
     assert est1 == pytest.approx(0.49 + 0.01) and "10 us/sample measured" in how
     est10, _ = c.estimate(1000, 10)
     assert est10 > est1
+    # a short run at 1000 us/sample (a failure after 10 samples) is pooled, not taken alone
+    short = CaseResult("c", "fake", SolverStats("fake", 0, 0, 0, 10, 0.01), None, None, ())  # type: ignore[arg-type]
+    c.measured(short, 1, 0.02)
+    _est, how = c.estimate(1000, 1)
+    assert "19.8 us/sample measured" in how
 
 
 def test_the_json_of_a_real_search_lists_the_probe_sizes(capsys):

@@ -31,24 +31,27 @@ def check_search_cost(T: float) -> None:
 
 @dataclass
 class Cost:
-    """The time of a simulation, predicted from the last one measured: its loop's us per sample
-    (scaled by the plants' substeps per sample) and its fixed overhead."""
+    """The time of a simulation, predicted from the runs measured so far: their loops' time per
+    unit of work (a sample's law counts ``LAW_SUBSTEPS`` plant substeps, so a period with more
+    substeps costs more per sample), pooled over every run so that a short failed run does not
+    swing it, and the last run's fixed overhead outside the loop."""
     agents: int
-    us: float | None = None            # measured us per sample, at ``m`` substeps
-    m: int = 1
-    overhead: float = 0.0              # s per simulation outside the loop
+    seconds: float = 0.0               # loop time measured so far
+    units: float = 0.0                 # work done in it: samples x (LAW_SUBSTEPS + substeps)
+    overhead: float = 0.0              # s per simulation outside the loop (the last run's)
 
     def estimate(self, K: int, m: int) -> tuple[float, str]:
-        if self.us is None:
+        if self.units <= 0:
             us = PRIOR_US_PER_AGENT * self.agents * (LAW_SUBSTEPS + m) / (LAW_SUBSTEPS + 1)
             return K * us * 1e-6, f"{us:.3g} us/sample assumed"
-        us = self.us * (LAW_SUBSTEPS + m) / (LAW_SUBSTEPS + self.m)
+        us = self.seconds / self.units * (LAW_SUBSTEPS + m) * 1e6
         return self.overhead + K * us * 1e-6, f"{us:.3g} us/sample measured"
 
     def measured(self, r: CaseResult, m: int, wall: float) -> None:
         st = r.stats
         if st is not None and st.steps > 0 and st.wall_time > 0:
-            self.us, self.m = st.wall_time / st.steps * 1e6, m
+            self.seconds += st.wall_time
+            self.units += st.steps * (LAW_SUBSTEPS + m)
             self.overhead = max(0.0, wall - st.wall_time)
 
 
