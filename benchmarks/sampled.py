@@ -133,7 +133,7 @@ def main() -> int:
     Ts, T = a.sample_period, a.horizon
     K, m = int(round(T / Ts)), substeps(Ts)
     t0 = time.perf_counter()
-    loop = CompiledLoop(law, cl, be, a.case)
+    loop = CompiledLoop(law, cl, be)
     build_s = time.perf_counter() - t0
     compiled = loop_us(design, law, cl, be, names, T, Ts, "compiled", a.repeats)
     bound = c_bound(law, cl, be, loop, K, Ts, m, max(3, a.repeats))

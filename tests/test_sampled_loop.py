@@ -133,3 +133,36 @@ def test_noise_runs_the_python_loop(paper):
     r = simulate(design, case="case2", law=law, quiet=True, sample_period=1e-3, horizon=0.05,
                  measurement_noise=lambda t, x: x)
     assert "compiled" not in r.cases[0].stats.method
+
+
+def test_the_loop_cache_must_be_private(tmp_path):
+    from synth.errors import OutputError
+    from synth.simulate.sampled_c import _private_folder
+    ok = _private_folder(tmp_path / "mine")
+    assert ok.is_dir() and (ok.stat().st_mode & 0o777) == 0o700
+    open_dir = tmp_path / "open"
+    open_dir.mkdir()
+    open_dir.chmod(0o777)
+    link = tmp_path / "link"
+    link.symlink_to(ok)
+    for bad in (open_dir, link):
+        with pytest.raises(OutputError):
+            _private_folder(bad)
+
+
+def test_only_c_identifiers_reach_the_loop_s_c(paper):
+    from synth.errors import GenerationError
+    from synth.simulate import sampled_c
+    from synth.simulate.adapters.c_runtime import CBackend
+    from synth.simulate.closed_loop import build_closed_loop
+    design, law = paper
+    be = CBackend(law)
+
+    class Agent:
+        def __init__(self, w, name):
+            self.c_name, self.y0_input = name, w.y0_input
+
+    class Module:
+        AGENTS = [Agent(w, "x */ int evil; /*" if i == 0 else w.c_name) for i, w in enumerate(be.mod.AGENTS)]
+    with pytest.raises(GenerationError, match="not a C identifier"):
+        sampled_c.render_sources(law, build_closed_loop(law, "case2"), Module)

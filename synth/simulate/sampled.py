@@ -217,7 +217,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                 bar.update(min(t, bar.total) - bar.n)
                 if progress is not None:
                     progress(t)
-            return sampled_c.integrate_compiled(law, cl, be, names, K, Ts, grid, case=desc, m=substeps(Ts),
+            return sampled_c.integrate_compiled(law, cl, be, names, K, Ts, grid, m=substeps(Ts),
                                                 thin_above=THIN_ABOVE, step_failure=_failure_of_sample,
                                                 progress=advance)
     L = cl.layout

@@ -26,6 +26,8 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import re
+import stat
 import subprocess
 import time
 from collections.abc import Callable
@@ -41,7 +43,7 @@ from synth.analysis.bounds import guaranteed_bounds
 from synth.atomic import remove_tree
 from synth.emit.build import compiler
 from synth.emit.cache import trusted_root
-from synth.errors import GenerationError
+from synth.errors import GenerationError, OutputError
 from synth.law.backstepping import DerivedLaw, reference_function
 from synth.simulate.closed_loop import ClosedLoop, state_label
 from synth.simulate.records import AgentSummary, Failure, Run, SolverStats
@@ -51,6 +53,7 @@ KEEP = 32                  # compiled loops kept in the cache
 BLOCK_WORK = 60_000        # plant substeps + samples per block: about 0.1 s, so progress and Ctrl-C are prompt
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic")
 _I64, _PD = ctypes.c_int64, ctypes.POINTER(ctypes.c_double)
+_C_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
 def plant_functions(law: DerivedLaw, cl: ClosedLoop) -> list[ca.Function]:
@@ -84,7 +87,7 @@ def plant_functions(law: DerivedLaw, cl: ClosedLoop) -> list[ca.Function]:
     return out
 
 
-def render_sources(law: DerivedLaw, cl: ClosedLoop, module, case: str) -> dict[str, str]:
+def render_sources(law: DerivedLaw, cl: ClosedLoop, module) -> dict[str, str]:
     """The loop's C sources: ``synth_plant.c``/``.h`` (CasADi) and ``sampled_loop.c`` (the template)."""
     funcs = plant_functions(law, cl)
     gen = ca.CodeGenerator("synth_plant.c", {"with_header": True})
@@ -95,11 +98,15 @@ def render_sources(law: DerivedLaw, cl: ClosedLoop, module, case: str) -> dict[s
                "#ifndef casadi_int\n#define casadi_int long long int\n#endif\n"
                + "".join(_declaration(fn) for fn in funcs))
     L = cl.layout
-    agents = [{"name": a.name, "c_name": w.c_name, "d": a.d, "offset": L.offset[i],
+    agents = [{"c_name": w.c_name, "d": a.d, "offset": L.offset[i],
                "neighbors": list(a.neighbors), "y0_input": bool(w.y0_input)}
               for i, (a, w) in enumerate(zip(law.agents, module.AGENTS))]
     P = law.design.name
-    ctx = {"P": P, "M": P.upper(), "case": case, "n": L.n, "N": L.N, "size": L.size, "agents": agents,
+    # Only C identifiers reach the C (the design and agent names are; a case name need not be).
+    for ident in (P, *(a["c_name"] for a in agents)):
+        if not _C_IDENT.fullmatch(ident):
+            raise GenerationError(f"{ident!r} is not a C identifier; the compiled loop cannot name it")
+    ctx = {"P": P, "M": P.upper(), "n": L.n, "N": L.N, "size": L.size, "agents": agents,
            "leader_input": bool(law.design.leader_input),
            "sz_arg": max(fn.sz_arg() for fn in funcs), "sz_res": max(fn.sz_res() for fn in funcs),
            "sz_iw": max(fn.sz_iw() for fn in funcs), "sz_w": max(fn.sz_w() for fn in funcs)}
@@ -129,6 +136,21 @@ def _package_objects(package: Path) -> list[Path]:
     return objs
 
 
+def _private_folder(path: Path) -> Path:
+    """``path`` created 0700, and refused unless it is a real folder of this user that no one else
+    can write (code is loaded from it, as from the package cache)."""
+    try:
+        path.mkdir(mode=0o700, exist_ok=True)
+        st = os.lstat(path)
+    except OSError as exc:
+        raise OutputError(f"cannot create {path}: {exc.strerror}; set SYNTH_CACHE to a folder of your own") from None
+    mine = not hasattr(os, "geteuid") or st.st_uid == os.geteuid()
+    if not stat.S_ISDIR(st.st_mode) or not mine or st.st_mode & 0o022:
+        raise OutputError(f"{path} is not a private folder of yours (a link, another owner or writable by "
+                          "others); synth loads code from it: remove it, or set SYNTH_CACHE to a folder of your own")
+    return path
+
+
 def build_loop(sources: dict[str, str], package: Path) -> LoopBuild:
     """Compile ``sources`` with the package's objects into a cached shared library."""
     objs = _package_objects(package)
@@ -138,8 +160,7 @@ def build_loop(sources: dict[str, str], package: Path) -> LoopBuild:
     for o in objs:
         h.update(o.name.encode() + b"\0" + o.read_bytes() + b"\0")
     h.update(str(package).encode())
-    root = trusted_root() / "sampled-loops"
-    root.mkdir(mode=0o700, exist_ok=True)
+    root = _private_folder(trusted_root() / "sampled-loops")
     folder = root / h.hexdigest()[:16]
     lib = folder / "libsampled.so"
     if lib.is_file() and not lib.is_symlink():
@@ -184,9 +205,9 @@ _LIBS: dict[Path, ctypes.CDLL] = {}
 class CompiledLoop:
     """The compiled loop of one case: call :meth:`run` for every block of samples."""
 
-    def __init__(self, law: DerivedLaw, cl: ClosedLoop, backend, case: str) -> None:
+    def __init__(self, law: DerivedLaw, cl: ClosedLoop, backend) -> None:
         self.layout = cl.layout
-        sources = render_sources(law, cl, backend.mod, case)
+        sources = render_sources(law, cl, backend.mod)
         self.build = build_loop(sources, backend.folder)
         # One handle per library and process: loading it again would map another copy.
         lib = _LIBS.get(self.build.library)
@@ -236,13 +257,15 @@ class CompiledLoop:
 
 
 def supports(be, noise) -> bool:
-    """True when the compiled loop can run this backend: the generated C, no measurement noise."""
-    return noise is None and hasattr(be, "mod") and hasattr(be, "folder") and hasattr(be.mod, "AGENTS")
+    """True when the compiled loop can run this backend: the generated C built by its Makefile
+    (its objects are what the loop links), and no measurement noise (a Python callable)."""
+    return (noise is None and hasattr(be, "mod") and hasattr(be, "folder") and hasattr(be.mod, "AGENTS")
+            and any((Path(be.folder) / "build" / "pic").glob("*.o")))
 
 
 # long: one loop over blocks with its record, progress and the failure's wording.
 def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: float,
-                       grid: np.ndarray, *, case: str, m: int, thin_above: int,
+                       grid: np.ndarray, *, m: int, thin_above: int,
                        step_failure: Callable, progress: Callable[[float], None] | None = None) -> Run:
     """The sampled-data loop of :func:`synth.simulate.sampled.integrate_sampled`, compiled.
 
@@ -251,7 +274,7 @@ def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: f
     agent's values at the failing sample; ``progress(t)`` is called after every block with the
     simulated time reached. Returns the same record as the Python loop, with ``summary`` taken
     at every sample."""
-    loop = CompiledLoop(law, cl, be, case)
+    loop = CompiledLoop(law, cl, be)
     L = cl.layout
     every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > thin_above else 1
     s = cl.x0.astype(float).copy()
