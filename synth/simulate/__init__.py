@@ -52,7 +52,7 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
         A law already derived from the same design (it is not derived again).
     **options
         The other fields of :class:`SimulationOptions` (method, horizon, dt_out, figures,
-        backend_options, max_steps).
+        backend_options, max_steps, measurement_noise, sampled_loop, progress).
 
     Returns
     -------
@@ -90,7 +90,7 @@ def sample_period(plant: str | Path | PlantSpec | Design, case: str = "all", ord
         A law already derived from the same design.
     **options
         The search's bounds (horizon, start, min_period, max_simulations, tolerance, factor,
-        confirm, quiet); see :func:`synth.simulate.period.find_sample_period`.
+        confirm, quiet, time_budget, report); see :func:`synth.simulate.period.find_sample_period`.
 
     Returns
     -------
