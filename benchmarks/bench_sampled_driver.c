@@ -10,7 +10,7 @@
  *                                       states into s and u[BENCH_NA]; returns 0 when all are OK;
  *   bench_plant(z, h)                   one RK4 substep, z = [x; t; u] (CasADi's generated C).
  *
- * usage: bench_sampled_driver SAMPLES TS SUBSTEPS REPEATS  -> prints "us_per_sample <median>"
+ * usage: bench_sampled_driver SAMPLES TS SUBSTEPS REPEATS  -> prints "us_per_sample <median>" (CPU time)
  */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
@@ -22,10 +22,11 @@
 
 volatile double bench_sink;
 
+/* CPU time of this process: on a shared machine, what the loop costs rather than how long it waited. */
 static double now_s(void)
 {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 

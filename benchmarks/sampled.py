@@ -3,13 +3,16 @@
 Three figures per case, on one sample period over one horizon (default: the paper's case 2,
 Ts = 4e-5 s over 2 s, 50000 samples):
 
-* compiled loop: :func:`synth.simulate.sampled.integrate_sampled` (the simulator's loop: the
+* compiled loop: :func:`synth.simulate.sampled_c.integrate_compiled` (the simulator's loop: the
   generated step() of every agent, the plants' RK4 in CasADi-generated C, the full-rate summary,
-  the stored record, blocks of samples called from Python), wall time / samples;
+  the stored record and the law's signals at its rows, blocks of samples called from Python; the
+  library built beforehand), CPU time / samples;
 * C bound: benchmarks/bench_sampled_driver.c, a C program that calls the same step() of every
-  agent and the same plant substep and nothing else, median of repeats;
+  agent and the same plant substep and nothing else, CPU time, median of repeats;
 * Python loop: the reference loop (``loop="python"``) over the first ``--python-samples``
-  samples, for scale.
+  samples, for scale (CPU time too).
+
+CPU time, not wall: on a shared machine the wall clock counts the waits for a core.
 
 The ratio compiled / bound is the loop's overhead; the target is 3 or less.
 
@@ -38,7 +41,7 @@ from synth.simulate import sampled  # noqa: E402
 from synth.simulate.adapters.c_runtime import CBackend  # noqa: E402
 from synth.simulate.closed_loop import build_closed_loop  # noqa: E402
 from synth.simulate.options import substeps  # noqa: E402
-from synth.simulate.sampled_c import CompiledLoop  # noqa: E402
+from synth.simulate.sampled_c import CompiledLoop, integrate_compiled  # noqa: E402
 from synth.spec.model import load_spec  # noqa: E402
 
 CC = os.environ.get("CC", "cc")
@@ -104,14 +107,22 @@ def c_bound(law, cl, be, loop: CompiledLoop, K: int, Ts: float, m: int, repeats:
         return float(line[1])
 
 
-def loop_us(design, law, cl, be, names, T: float, Ts: float, loop: str, repeats: int) -> float:
+def loop_us(design, law, cl, be, names, T: float, Ts: float, loop: CompiledLoop | None, repeats: int) -> float:
+    """CPU us per sample of the compiled loop (``loop``, built beforehand) or of the Python loop (None)."""
     grid = np.linspace(0.0, T, 2001)
+    K = int(round(T / Ts))
     times = []
     for _ in range(repeats):
-        run = sampled.integrate_sampled(design, law, cl, be, names, T, Ts, grid, quiet=True, loop=loop)
+        t0 = time.process_time()
+        if loop is not None:
+            run = integrate_compiled(law, cl, be, names, K, Ts, grid, m=substeps(Ts), thin_above=sampled.THIN_ABOVE,
+                                     step_failure=lambda *a: a, loop=loop)
+        else:
+            run = sampled.integrate_sampled(design, law, cl, be, names, T, Ts, grid, quiet=True, loop="python")
+        cpu = time.process_time() - t0
         if run.failure is not None:
-            raise SystemExit(f"the {loop} loop failed: {run.failure.message}")
-        times.append(run.stats.wall_time / run.stats.steps * 1e6)
+            raise SystemExit(f"the loop failed: {run.failure}")
+        times.append(cpu / run.stats.steps * 1e6)
     return statistics.median(times)
 
 
@@ -135,12 +146,12 @@ def main() -> int:
     t0 = time.perf_counter()
     loop = CompiledLoop(law, cl, be)
     build_s = time.perf_counter() - t0
-    compiled = loop_us(design, law, cl, be, names, T, Ts, "compiled", a.repeats)
+    compiled = loop_us(design, law, cl, be, names, T, Ts, loop, a.repeats)
     bound = c_bound(law, cl, be, loop, K, Ts, m, max(3, a.repeats))
-    py = (loop_us(design, law, cl, be, names, min(T, a.python_samples * Ts), Ts, "python", 1)
+    py = (loop_us(design, law, cl, be, names, min(T, a.python_samples * Ts), Ts, None, 1)
           if a.python_samples > 0 else float("nan"))
     print(f"sampled-data loop: {a.spec.name} {a.case}, Ts = {Ts:g} s, {K} samples over {T:g} s, "
-          f"{m} plant substep(s) per sample; medians of {a.repeats} runs (C bound: {max(3, a.repeats)})")
+          f"{m} plant substep(s) per sample; CPU time, medians of {a.repeats} runs (C bound: {max(3, a.repeats)})")
     print()
     print("| case | samples | compiled loop us/sample | C bound us/sample | ratio | Python loop us/sample |")
     print("|---|---:|---:|---:|---:|---:|")

@@ -266,15 +266,17 @@ def supports(be, noise) -> bool:
 # long: one loop over blocks with its record, progress and the failure's wording.
 def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: float,
                        grid: np.ndarray, *, m: int, thin_above: int,
-                       step_failure: Callable, progress: Callable[[float], None] | None = None) -> Run:
+                       step_failure: Callable, progress: Callable[[float], None] | None = None,
+                       loop: CompiledLoop | None = None) -> Run:
     """The sampled-data loop of :func:`synth.simulate.sampled.integrate_sampled`, compiled.
 
     ``K`` samples of period ``Ts``; ``m`` is the plants' substeps per sample; a failed step is
     worded by ``step_failure(names, statuses, t, Ts, zeta_filter, zeta_track)`` from every
     agent's values at the failing sample; ``progress(t)`` is called after every block with the
-    simulated time reached. Returns the same record as the Python loop, with ``summary`` taken
-    at every sample."""
-    loop = CompiledLoop(law, cl, be)
+    simulated time reached; ``loop`` is the compiled loop of this case when the caller has it
+    (benchmarks/sampled.py times the run without the build). Returns the same record as the
+    Python loop, with ``summary`` taken at every sample."""
+    loop = loop if loop is not None else CompiledLoop(law, cl, be)
     L = cl.layout
     every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > thin_above else 1
     s = cl.x0.astype(float).copy()
