@@ -10,6 +10,9 @@ classical RK4 substeps of at most 1e-4 s (the plants alone, u held, are not stif
 only approximation that matters is the controller's.
 
 A backend without ``step`` (the CasADi reference) gets the same RK4 step here.
+
+The loop here is the reference: for the generated C without noise the same loop runs in
+compiled C (:mod:`synth.simulate.sampled_c`), tested against this one.
 """
 
 from __future__ import annotations
