@@ -7,9 +7,12 @@ with the compiler's own message.
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import subprocess
+from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from synth.errors import GenerationError
@@ -35,16 +38,51 @@ def check_compiles(folder: Path, source: str) -> bool:
     cc = compiler()
     if cc is None:
         return False
-    # -O2 also runs the warnings that need the optimiser, but gcc's register allocator takes
-    # minutes on the single huge kernels of high orders (n = 8: about 2 MB of C); those are
-    # checked at -O0, and the Makefile's -O2 build remains the full check.
-    size = (Path(folder) / source).stat().st_size
-    cmd = [cc, *WARNINGS, "-O2" if size < LARGE_SOURCE else "-O0", "-c", source, "-o", os.devnull]
+    cmd = _check_command(cc, Path(folder), source)
     proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
     if proc.returncode != 0:
         raise GenerationError(f"the generated C does not compile ({' '.join(cmd)}):\n"
                               + proc.stderr.strip()[-4000:])
     return True
+
+
+def check_all_compile(folder: Path, sources: Iterable[str], jobs: int | None = None) -> bool:
+    """:func:`check_compiles` for every file of ``sources``, ``jobs`` compilers at a time
+    (default: one per CPU). The first failure in the order of ``sources`` is raised, so the
+    message does not depend on which compiler finished first."""
+    sources = list(sources)
+    if compiler() is None:
+        return False
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(sources) or 1))
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(check_compiles, Path(folder), s) for s in sources]
+        for future in futures:          # in order; a failure propagates once all are done
+            future.result()
+    return True
+
+
+def _check_command(cc: str, folder: Path, source: str) -> list[str]:
+    # -O2 also runs the warnings that need the optimiser. A large file (the pieces of the high
+    # orders' kernels, about 1.3 MB of C each) is checked at -O0, and, where the compiler has
+    # it, with -flto: that stops after the GIMPLE passes, which issue every warning -O0 gives
+    # (unused functions, uninitialised reads), and skips the register allocation and assembly
+    # that were three quarters of gcc's time (n = 8: 4.0 s -> 1.0 s per file). -fsyntax-only
+    # would be faster still but misses those two warnings. The Makefile's -O2 build remains
+    # the full check.
+    if (folder / source).stat().st_size < LARGE_SOURCE:
+        return [cc, *WARNINGS, "-O2", "-c", source, "-o", os.devnull]
+    return [cc, *WARNINGS, "-O0", *(("-flto",) if _has_flto(cc) else ()), "-c", source, "-o", os.devnull]
+
+
+@functools.cache
+def _has_flto(cc: str) -> bool:
+    """Whether ``cc`` takes -flto (gcc and clang do): asked once per compiler."""
+    try:
+        proc = subprocess.run([cc, "-flto", "-x", "c", "-c", "-", "-o", os.devnull], input="int synth_probe;\n",
+                              capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return proc.returncode == 0
 
 
 def make(folder: str | Path, target: str = "shared", *, extra: tuple[str, ...] = ()) -> str:

@@ -35,7 +35,7 @@ from synth.emit.backends import registered
 from synth.emit.backends.c.api import ApiModel, api_model
 from synth.emit.backends.c.config import PRECISIONS
 from synth.emit.backends.c.config import precision as get_precision
-from synth.emit.build import check_compiles
+from synth.emit.build import check_all_compile
 from synth.errors import GenerationError, OutputError
 from synth.law.backstepping import DerivedLaw
 from synth.spec.model import Design
@@ -305,8 +305,7 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
             with open(tmp / name, "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(package.files[name])
         if compile_check:
-            for source in package.c_files:
-                check_compiles(tmp, source)
+            check_all_compile(tmp, package.c_files)
     return GenerationResult(out_dir=target, files=tuple(package.files), manifest=package.manifest)
 
 

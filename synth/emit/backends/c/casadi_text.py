@@ -9,6 +9,7 @@ check each assumption :mod:`synth.emit.backends.c.kernels` relies on and raise a
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable, Sequence
 
 import casadi as ca
 
@@ -35,12 +36,23 @@ FORBIDDEN = re.compile(r"\b(malloc|calloc|realloc|free|alloca|printf|fprintf|spr
                         r"setjmp|longjmp|goto|extern|volatile|rand|time)\b")
 
 
-def check_runtime_item(first: str, cgname: str, printed: dict[str, ca.Function]) -> None:
-    """A dropped item must be CasADi's runtime API: anything else is text synth does not know."""
+def runtime_names(cgname: str, printed: Iterable[str]) -> frozenset[str]:
+    """The names of the runtime API CasADi prints for the functions ``printed`` in the file ``cgname``.
+
+    Built once per print, so that each dropped item is one set lookup (n = 8 drops about 3400
+    items of 244 functions: a scan over every function and suffix per item was 6 M steps)."""
+    names = {f"{cgname}_{a}" for a in FILE_API}
+    for g in printed:
+        names.add(g)
+        names.update(f"{g}_{s}" for s in RUNTIME_SUFFIXES)
+    return frozenset(names)
+
+
+def check_runtime_item(first: str, runtime: frozenset[str]) -> None:
+    """A dropped item must be CasADi's runtime API (``runtime``, from :func:`runtime_names`):
+    anything else is text synth does not know."""
     m = RUNTIME_API.match(first)
-    name = m.group(1) if m else None
-    if name is not None and (name in printed or name in {f"{cgname}_{a}" for a in FILE_API}
-                             or any(name == f"{g}_{s}" for g in printed for s in RUNTIME_SUFFIXES)):
+    if m is not None and m.group(1) in runtime:
         return
     raise GenerationError(f"CasADi's generated code has an item synth does not recognise "
                           f"({first.strip()[:80]!r}); is CasADi {ca.__version__} a supported version?")
@@ -67,9 +79,13 @@ def check_dense(f: ca.Function) -> None:
             raise GenerationError(f"kernel {f.name()}: output {f.name_out(i)} is not dense")
 
 
-def rewrite_kernel(item: str, f: ca.Function) -> str:
+def rewrite_kernel(item: str, f: ca.Function, gather: tuple[int, Sequence[int]] | None = None) -> str:
     """Drop the unused CasADi runtime parameters (iw, mem), keep w only where used, and remove
-    the null-pointer tests on arguments and results (see the module docstring)."""
+    the null-pointer tests on arguments and results (see the module docstring).
+
+    ``gather = (i, slots)``: input i of ``f`` holds only the entries ``slots`` of the array the
+    caller passes (a split kernel's piece reads a few values of the carry), so its k-th entry
+    is printed as ``arg[i][slots[k]]``."""
     fname = f.name()
     if uses(item, "iw") or uses(item, "mem"):
         raise GenerationError(f"kernel {fname} needs CasADi's integer work or memory objects, "
@@ -83,7 +99,17 @@ def rewrite_kernel(item: str, f: ca.Function) -> str:
     lines = [f"static int {name}({params}) {{"]
     if not uses(item, "w"):
         lines.append("  (void)w;")
-    body = RES_TEST.sub(r"\2", ARG_TEST.sub(r"arg[\1][\2]", body))
+    if gather is None:
+        body = ARG_TEST.sub(r"arg[\1][\2]", body)
+    else:
+        i, slots = gather
+        # every mention of the gathered input must be a read that is re-indexed here
+        if len(re.findall(rf"\barg\[{i}\]", body)) != 2 * sum(m.group(1) == str(i) for m in ARG_TEST.finditer(body)):
+            raise GenerationError(f"kernel {fname}: CasADi reads input {i} in a form synth does not "
+                                  "re-index; is the CasADi version supported?")
+        body = ARG_TEST.sub(lambda m: f"arg[{m.group(1)}]"
+                                      f"[{slots[int(m.group(2))] if m.group(1) == str(i) else m.group(2)}]", body)
+    body = RES_TEST.sub(r"\2", body)
     if re.search(r"\barg\[\d+\]\s*\?|\bres\[\d+\]\s*!=", body):
         raise GenerationError(f"kernel {fname}: CasADi's null-pointer tests are not in the form synth "
                               "removes; is the CasADi version supported?")

@@ -55,6 +55,7 @@ from synth.emit.backends.c.casadi_text import (
     check_plain_c,
     check_runtime_item,
     rewrite_kernel,
+    runtime_names,
     signature,
     top_level_items,
     uses,
@@ -150,12 +151,22 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
     plans: dict[str, tuple[Piece, ...]] = {}
     printed: dict[str, ca.Function] = {}
     parent: dict[str, str] = {}
+    # Operations per printed function, counted once (each count is a CasADi call per instruction)
+    n_ops: dict[str, int] = {}
+    gather: dict[str, tuple[int, tuple[int, ...]]] = {}     # a piece's carry input: the slots it reads
     for f in unique.values():
         check_dense(f)
-        pieces = split_function(f, _step_markers(f), piece_ops) if operations(f) > split_above else ()
+        # no more operations than instructions: a short kernel is not counted twice
+        if f.n_instructions() > split_above:
+            n_ops[f.name()] = operations(f)
+        pieces = (split_function(f, _step_markers(f), piece_ops)
+                  if n_ops.get(f.name(), 0) > split_above else ())
         if len(pieces) > 1:
             plans[f.name()] = pieces
             members = [pc.function for pc in pieces]
+            for pc in pieces:
+                n_ops[pc.function.name()] = pc.n_ops
+                gather[pc.function.name()] = (f.n_in(), pc.reads)
         else:
             members = [f]
         for g in members:
@@ -170,6 +181,7 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
     dump = cg.dump()
     wrapper_of = {m.group(2): m.group(1) for m in WRAPPER.finditer(dump)}
     items = top_level_items(dump)
+    runtime = runtime_names(cgname, printed)
 
     kept: list[str] = []
     pieces_text: dict[str, str] = {}            # printed name of a piece -> its C (to a unit)
@@ -195,7 +207,9 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
                     f"kernel {parent[fname]}{f' of {who}' if who else ''}: an expression of the law "
                     f"folds to a constant infinity or NaN (CasADi prints {m2.group(1)}), e.g. "
                     "1/(x2-x2) or log(x1-x1); change that phi or nussbaum expression in the spec")
-            text = f"/* {fname}: {operations(g)} operations */\n" + rewrite_kernel(item, g)
+            if fname not in n_ops:
+                n_ops[fname] = operations(g)
+            text = f"/* {fname}: {n_ops[fname]} operations */\n" + rewrite_kernel(item, g, gather.get(fname))
             if external:
                 pieces_text[fname] = text
             else:
@@ -211,7 +225,7 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
         if m:
             tables[m.group(1)] = item
             continue
-        check_runtime_item(first, cgname, printed)
+        check_runtime_item(first, runtime)
     missing = [name for name in printed if name not in found]
     if missing:
         raise GenerationError(f"CasADi's generated code has no kernel body for {', '.join(missing)}")
@@ -220,12 +234,12 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
     for fname, f in unique.items():
         c_name = f"{prefix}_k_{fname}"
         if fname in plans:
-            text, sz_w = _chain(f, plans[fname], prefix, found)
+            text, sz_w = _chain(f, plans[fname], prefix, found, n_ops[fname])
             glue.append(text)
         else:
             sz_w = found[fname][1]
         kernels.append(Kernel(function=fname, c_name=c_name, n_in=f.n_in(), n_out=f.n_out(), sz_w=sz_w,
-                              signature=signature(f), n_ops=operations(f),
+                              signature=signature(f), n_ops=n_ops[fname],
                               pieces=len(plans.get(fname, ())) or 1))
     for name in tables:
         rename[name] = f"{prefix}_{name}"
@@ -252,17 +266,17 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
 
     text = "\n\n".join([assemble(kept)] + [prec.convert(g) for g in glue])
     check_plain_c(text, prefix)
-    units = _units(pieces_text, printed, found, assemble, prefix, unit_ops)
+    units = _units(pieces_text, n_ops, found, assemble, prefix, unit_ops)
     return PrintedKernels(source=text.strip() + "\n", kernels=tuple(kernels), units=units)
 
 
-def _units(pieces_text: dict[str, str], printed: dict[str, ca.Function], found: dict[str, tuple[str, int]],
+def _units(pieces_text: dict[str, str], n_ops: dict[str, int], found: dict[str, tuple[str, int]],
            assemble: Callable[[list[str]], str], prefix: str, unit_ops: int) -> tuple[PieceUnit, ...]:
     """The pieces in order, cut into translation units of at most ``unit_ops`` operations."""
     groups: list[list[str]] = []
     size = 0
     for name in pieces_text:
-        ops = operations(printed[name])
+        ops = n_ops[name]
         if not groups or (size + ops > unit_ops and groups[-1]):
             groups.append([])
             size = 0
@@ -278,7 +292,7 @@ def _units(pieces_text: dict[str, str], printed: dict[str, ca.Function], found: 
         check_plain_c(text, prefix, external=tuple(found[n][0] for n in names))
         protos = tuple(f"int {found[n][0]}(const {real}** arg, {real}** res, {real}* w);" for n in names)
         units.append(PieceUnit(index=i, source=text.strip() + "\n", prototypes=protos,
-                               n_ops=sum(operations(printed[n]) for n in names)))
+                               n_ops=sum(n_ops[n] for n in names)))
     return tuple(units)
 
 
@@ -304,7 +318,7 @@ def _step_markers(f: ca.Function) -> list[tuple[int, int]]:
 
 
 def _chain(f: ca.Function, pieces: tuple[Piece, ...], prefix: str,
-           found: dict[str, tuple[str, int]]) -> tuple[str, int]:
+           found: dict[str, tuple[str, int]], n_ops: int) -> tuple[str, int]:
     """The static function that runs a split kernel's pieces in order, and the work it needs.
 
     w[0 : n_carry] holds the values a piece leaves to later ones; the pieces' own work follows.
@@ -312,7 +326,7 @@ def _chain(f: ca.Function, pieces: tuple[Piece, ...], prefix: str,
     real = f"{prefix}_real"
     n_carry = pieces[-1].offset
     steps = pieces[-1].step
-    lines = [f"/* {f.name()}: {operations(f)} operations in {len(pieces)} functions: one per "
+    lines = [f"/* {f.name()}: {n_ops} operations in {len(pieces)} functions: one per "
              f"backstepping step (n = {steps}), a long step in parts */",
              f"static int {prefix}_k_{f.name()}(const {real}** arg, {real}** res, {real}* w) {{",
              f"  const {real}* a[{f.n_in() + 1}];",

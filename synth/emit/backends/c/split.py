@@ -30,6 +30,7 @@ import numpy as np
 from synth.errors import GenerationError
 
 _FREE = (ca.OP_INPUT, ca.OP_CONST)
+_NOT_OPERATIONS = frozenset((ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST))
 
 
 @dataclass(frozen=True)
@@ -37,15 +38,22 @@ class Piece:
     """One C function of a split kernel."""
     function: ca.Function
     step: int               # 1-based backstepping step (the last step folds into ubar)
-    offset: int             # first carry slot written; also the length of carry read
+    offset: int             # first carry slot written (the slots below are earlier pieces')
     n_carry: int            # carry slots written (0 for the last piece, which writes f's outputs)
     n_ops: int              # operations in this piece
+    # The carry slots it reads, ascending: its last input holds carry[reads[k]] at k, so that a
+    # piece's size follows what it reads, not how much was carried before it (printed C reads
+    # carry[reads[k]] itself: see casadi_text.rewrite_kernel's ``gather``).
+    reads: tuple[int, ...] = ()
 
 
 def operations(f: ca.Function) -> int:
     """Elementary operations of ``f``: its instructions other than input, output and constant."""
-    return sum(1 for k in range(f.n_instructions())
-               if f.instruction_id(k) not in (ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST))
+    return _count_operations([f.instruction_id(k) for k in range(f.n_instructions())])
+
+
+def _count_operations(ops: list[int]) -> int:
+    return sum(1 for op in ops if op not in _NOT_OPERATIONS)
 
 
 def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int) -> tuple[Piece, ...]:
@@ -59,10 +67,14 @@ def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int)
         if ops[k] == ca.OP_OUTPUT:
             piece[k] = final
     carried, members_of, slot, offsets = _carry_slots(deps, piece, piece_steps)
+    # f's input symbols, shared by every piece (a leaf is the same in any Function), and their
+    # nonzeros, split once: CasADi calls per read were a quarter of the split's time at n = 8
+    args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    arg_nz = [ca.vertsplit(ca.vec(a), 1) if f.nnz_in(i) else [] for i, a in enumerate(args)]
     pieces = []
     for p, s in enumerate(piece_steps):
         pieces.append(_build_piece(f, p, s, final, ops, ins, deps, output_of, piece, carried, members_of,
-                                   slot, offsets[p]))
+                                   slot, offsets[p], args, arg_nz))
     _check_same(f, tuple(pieces))
     return tuple(pieces)
 
@@ -152,22 +164,28 @@ def _carry_slots(deps: list[list[int]], piece: list[int], piece_steps: list[int]
 
 
 def _build_piece(f: ca.Function, p: int, s: int, final: int, ops, ins, deps, output_of, piece, carried,
-                 members_of, slot, offset: int) -> Piece:
-    """Piece p as a CasADi Function of f's inputs and the carry written by earlier pieces."""
-    args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-    carry = ca.SX.sym("carry", offset)
+                 members_of, slot, offset: int, args: list[ca.SX], arg_nz: list[list[ca.SX]]) -> Piece:
+    """Piece p as a CasADi Function of f's inputs (the symbols ``args``, shared by all pieces;
+    ``arg_nz`` their nonzeros) and of the carry slots it reads."""
+    members = members_of[p]
+    reads = sorted({slot[d] for k in members for d in deps[k] if piece[d] >= 0 and piece[d] != p})
+    carry = ca.SX.sym("carry", len(reads))
+    carry_nz = ca.vertsplit(carry, 1) if reads else []
+    at = {r: j for j, r in enumerate(reads)}
     value: dict[int, ca.SX] = {}
 
     def read(d: int) -> ca.SX:
         if ops[d] == ca.OP_INPUT:
-            return args[ins[d][0]].nz[ins[d][1]]
+            return arg_nz[ins[d][0]][ins[d][1]]
         if ops[d] == ca.OP_CONST:
+            # a new constant node per use, as the pieces have always been built: one node read
+            # twice would change CasADi's instruction order and so the printed C
             return ca.SX(f.instruction_constant(d))
         if piece[d] == p:
             return value[d]
-        return carry[slot[d]]
+        return carry_nz[at[slot[d]]]
 
-    for k in members_of[p]:
+    for k in members:
         if ops[k] == ca.OP_OUTPUT:
             continue
         a = [read(d) for d in deps[k]]
@@ -181,10 +199,10 @@ def _build_piece(f: ca.Function, p: int, s: int, final: int, ops, ins, deps, out
     n_ops = len(value)
     name = f"{f.name()}_s{p}"
     if p < final:
-        written = [k for k in members_of[p] if carried[k]]
+        written = [k for k in members if carried[k]]
         g = ca.Function(name, [*args, carry], [ca.vertcat(*[value[k] for k in written])],
                         [*f.name_in(), "carry"], ["carry_out"])
-        return Piece(g, s, offset, len(written), n_ops)
+        return Piece(g, s, offset, len(written), n_ops, tuple(reads))
     results = []
     for o in range(f.n_out()):
         nz = [read(deps[output_of[(o, j)]][0]) if (o, j) in output_of else ca.SX(0)
@@ -192,7 +210,14 @@ def _build_piece(f: ca.Function, p: int, s: int, final: int, ops, ins, deps, out
         results.append(ca.reshape(ca.vertcat(*nz), f.size_out(o)) if nz
                        else ca.SX(f.size_out(o)))
     g = ca.Function(name, [*args, carry], results, [*f.name_in(), "carry"], f.name_out())
-    return Piece(g, s, offset, 0, n_ops)
+    return Piece(g, s, offset, 0, n_ops, tuple(reads))
+
+
+def _gather(carry, reads: tuple[int, ...]):
+    """``carry[reads]`` (SX or numpy), or an empty column when nothing is read."""
+    if not reads:
+        return ca.SX(0, 1) if isinstance(carry, ca.SX) else np.zeros(0)
+    return carry[list(reads)]
 
 
 def compose(f: ca.Function, pieces: tuple[Piece, ...]) -> ca.Function:
@@ -201,7 +226,7 @@ def compose(f: ca.Function, pieces: tuple[Piece, ...]) -> ca.Function:
     carry = ca.SX(0, 1)
     results: list = []
     for pc in pieces:
-        r = pc.function(*args, carry)
+        r = pc.function(*args, _gather(carry, pc.reads))
         r = r if isinstance(r, (list, tuple)) else [r]
         if pc.n_carry:
             carry = ca.vertcat(carry, r[0])
@@ -210,14 +235,24 @@ def compose(f: ca.Function, pieces: tuple[Piece, ...]) -> ca.Function:
     return ca.Function(f.name(), args, results, f.name_in(), f.name_out())
 
 
+def run_chain(pieces: tuple[Piece, ...], point: list[np.ndarray]) -> list[np.ndarray]:
+    """The pieces evaluated in sequence at ``point`` (f's inputs), as the C chain calls them:
+    each reads its slots of one carry array and writes its own."""
+    carry = np.zeros(pieces[-1].offset)
+    for pc in pieces[:-1]:
+        out = pc.function.call([*point, _gather(carry, pc.reads)])
+        carry[pc.offset:pc.offset + pc.n_carry] = np.asarray(out[0], dtype=float).ravel()
+    last = pieces[-1]
+    return [np.asarray(v, dtype=float) for v in last.function.call([*point, _gather(carry, last.reads)])]
+
+
 def _check_same(f: ca.Function, pieces: tuple[Piece, ...]) -> None:
     """The chain must compute f: compare both on fixed pseudo-random points (NaN equal to NaN)."""
-    g = compose(f, pieces)
     rng = np.random.default_rng(0)
     for _ in range(3):
         point = [rng.uniform(-0.4, 0.4, f.nnz_in(i)) for i in range(f.n_in())]
-        for i, (a, b) in enumerate(zip(f.call(point), g.call(point))):
-            a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        for i, (a, b) in enumerate(zip(f.call(point), run_chain(pieces, point))):
+            a = np.asarray(a, dtype=float)
             if not np.allclose(a, b, rtol=1e-12, atol=1e-12, equal_nan=True):
                 raise GenerationError(f"kernel {f.name()}: the split pieces differ from the law "
                                       f"in output {f.name_out(i)}")
