@@ -151,6 +151,32 @@ def test_split_pieces_compute_the_law(chain3, max_ops):
         np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-13, atol=1e-14)
 
 
+def test_split_pieces_read_only_the_carry_they_use(chain3):
+    """A piece's carry input holds the slots it reads, ascending, each one used: not every slot
+    written before it, which made the pieces' total size quadratic in the law's (n = 10: 4.9 GB)."""
+    f = chain3.agents[0].control
+    pieces = split_function(f, K._step_markers(f), 20)
+    for pc in pieces:
+        g = pc.function
+        assert list(pc.reads) == sorted(set(pc.reads)) and all(0 <= r < pc.offset for r in pc.reads)
+        assert g.name_in(g.n_in() - 1) == "carry" and g.nnz_in(g.n_in() - 1) == len(pc.reads)
+        assert all(g.which_depends("carry", list(g.name_out()), 1, False))
+    assert sum(len(pc.reads) for pc in pieces) < sum(pc.offset for pc in pieces) / 2
+
+
+def test_rewrite_gathers_a_compact_input_from_its_slots():
+    """The printed piece reads entry k of its compact input at slot reads[k] of the caller's
+    array; a read of that input in any other form is refused, not left unmapped."""
+    from synth.emit.backends.c.casadi_text import KERNEL_DEF, rewrite_kernel, top_level_items
+    [item] = [it for it in top_level_items(tiny_dump()) if KERNEL_DEF.match(it.lstrip().split("\n", 1)[0])]
+    assert "arg[1]? arg[1][0] : 0" in item
+    text = rewrite_kernel(item, tiny(), (1, (7,)))
+    assert "arg[1][7]" in text and "arg[1][0]" not in text and "arg[0][1]" in text
+    edited = item.replace("  return 0;", "  w[0] = *arg[1];\n  return 0;")
+    with pytest.raises(GenerationError, match="reads input 1 in a form synth does not re-index"):
+        rewrite_kernel(edited, tiny(), (1, (7,)))
+
+
 def test_high_order_kernel_is_one_function_per_step():
     """n = 7 has ~20k operations: printed whole it took gcc -O2 10 s and 440 MB (n = 8: 87 s,
     2.4 GB); split, no C function has more than PIECE_OPS operations."""
