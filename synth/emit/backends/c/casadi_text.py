@@ -8,6 +8,7 @@ check each assumption :mod:`synth.emit.backends.c.kernels` relies on and raise a
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Iterable, Sequence
 
@@ -21,8 +22,13 @@ WRAPPER = re.compile(r"^int (\w+)\(const casadi_real\*\* arg, casadi_real\*\* re
                       r"casadi_real\* w, int mem\)\{\n\s*return (casadi_f\d+)\(", re.M)
 AUX_DEF = re.compile(r"^static (?:inline )?casadi_real (casadi_[a-z0-9_]+)\(")
 TABLE_DEF = re.compile(r"^static const (?:casadi_int|casadi_real|int) (casadi_[a-z]\d+)\[")
-ARG_TEST = re.compile(r"\barg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
-RES_TEST = re.compile(r"\bif \(res\[(\d+)\]!=0\) (res\[\1\]\[\d+\]=)")
+# The patterns that scan whole kernels start with their literal and check the word boundary
+# behind it ((?<!\w...) instead of a leading \b): CPython's regex engine then jumps from one
+# occurrence of the literal to the next instead of trying every position, 20x faster on the
+# megabytes of C of the high orders.
+ARG_TEST = re.compile(r"arg(?<!\warg)\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
+RES_TEST = re.compile(r"if(?<!\wif) \(res\[(\d+)\]!=0\) (res\[\1\]\[\d+\]=)")
+NULL_TESTS = (re.compile(r"arg(?<!\warg)\[\d+\]\s*\?"), re.compile(r"res(?<!\wres)\[\d+\]\s*!="))
 # The runtime API CasADi prints per function and per file, which synth's API layer replaces.
 RUNTIME_API = re.compile(r"^(?:void|int|casadi_int|casadi_real|const char\*|const casadi_int\*) (\w+)\(")
 RUNTIME_SUFFIXES = ("checkout", "release", "incref", "decref", "n_in", "n_out", "default_in", "name_in",
@@ -31,9 +37,37 @@ RUNTIME_SUFFIXES = ("checkout", "release", "incref", "decref", "n_in", "n_out", 
 FILE_API = ("casadi_version", "casadi_int_size", "casadi_real_size")
 # A constant infinity or NaN (an expression such as 1/(x2-x2) folded by CasADi): CasADi
 # prints a macro that synth's kernels do not define, so the C would not compile.
-NONFINITE_CONSTANT = re.compile(r"\b(casadi_inf|casadi_nan|INFINITY|NAN)\b")
-FORBIDDEN = re.compile(r"\b(malloc|calloc|realloc|free|alloca|printf|fprintf|sprintf|puts|exit|abort|"
-                        r"setjmp|longjmp|goto|extern|volatile|rand|time)\b")
+NONFINITE_WORDS = ("casadi_inf", "casadi_nan", "INFINITY", "NAN")
+NONFINITE_CONSTANT = re.compile(r"\b(" + "|".join(NONFINITE_WORDS) + r")\b")
+FORBIDDEN_WORDS = ("malloc", "calloc", "realloc", "free", "alloca", "printf", "fprintf", "sprintf", "puts", "exit",
+                   "abort", "setjmp", "longjmp", "goto", "extern", "volatile", "rand", "time")
+FORBIDDEN = re.compile(r"\b(" + "|".join(FORBIDDEN_WORDS) + r")\b")
+
+
+def word(name: str) -> re.Pattern:
+    """``name`` as a whole C token, literal first (see ARG_TEST)."""
+    return _word(name)
+
+
+@functools.lru_cache(maxsize=256)
+def _word(name: str) -> re.Pattern:
+    e = re.escape(name)
+    lead = rf"(?<!\w{e})" if re.match(r"\w", name) else ""
+    trail = r"(?!\w)" if re.match(r"\w", name[-1]) else ""
+    return re.compile(e + lead + trail)
+
+
+def first_word(text: str, words: Iterable[str], pattern: re.Pattern) -> re.Match | None:
+    """``pattern.search(text)`` (an alternation of ``words`` between \\b), run only when one of
+    the words occurs in ``text`` at all: a substring test is a fast scan, the alternation is not."""
+    if not any(w in text for w in words):
+        return None
+    return pattern.search(text)
+
+
+def nonfinite_constant(text: str) -> re.Match | None:
+    """The first constant infinity or NaN CasADi printed in ``text`` (NONFINITE_CONSTANT)."""
+    return first_word(text, NONFINITE_WORDS, NONFINITE_CONSTANT)
 
 
 def runtime_names(cgname: str, printed: Iterable[str]) -> frozenset[str]:
@@ -65,8 +99,8 @@ def signature(f: ca.Function) -> str:
 
 
 def uses(item: str, name: str) -> bool:
-    body = item.split("{", 1)[1]
-    return re.search(rf"\b{name}\b", body) is not None
+    """Whether the body of the C definition ``item`` mentions the token ``name``."""
+    return word(name).search(item, item.index("{") + 1) is not None
 
 
 def check_dense(f: ca.Function) -> None:
@@ -104,17 +138,17 @@ def rewrite_kernel(item: str, f: ca.Function, gather: tuple[int, Sequence[int]] 
     else:
         i, slots = gather
         # every mention of the gathered input must be a read that is re-indexed here
-        if len(re.findall(rf"\barg\[{i}\]", body)) != 2 * sum(m.group(1) == str(i) for m in ARG_TEST.finditer(body)):
+        if len(word(f"arg[{i}]").findall(body)) != 2 * sum(m.group(1) == str(i) for m in ARG_TEST.finditer(body)):
             raise GenerationError(f"kernel {fname}: CasADi reads input {i} in a form synth does not "
                                   "re-index; is the CasADi version supported?")
         body = ARG_TEST.sub(lambda m: f"arg[{m.group(1)}]"
                                       f"[{slots[int(m.group(2))] if m.group(1) == str(i) else m.group(2)}]", body)
     body = RES_TEST.sub(r"\2", body)
-    if re.search(r"\barg\[\d+\]\s*\?|\bres\[\d+\]\s*!=", body):
+    if any(t.search(body) for t in NULL_TESTS):
         raise GenerationError(f"kernel {fname}: CasADi's null-pointer tests are not in the form synth "
                               "removes; is the CasADi version supported?")
     for i in range(f.n_in()):
-        if f.nnz_in(i) == 0 and re.search(rf"\barg\[{i}\]", body):
+        if f.nnz_in(i) == 0 and word(f"arg[{i}]").search(body):
             raise GenerationError(f"kernel {fname} reads its empty input {f.name_in(i)}, "
                                   "which the API passes as a null pointer")
     return "\n".join(lines) + "\n" + body
@@ -148,12 +182,12 @@ def top_level_items(source: str) -> list[str]:
 def check_plain_c(text: str, prefix: str, external: tuple[str, ...] = ()) -> None:
     """The kernels may use <math.h> only, allocate nothing and keep no mutable state; the
     functions of ``external`` are the only ones with external linkage."""
-    m = FORBIDDEN.search(text)
+    m = first_word(text, FORBIDDEN_WORDS, FORBIDDEN)
     if m:
         raise GenerationError(f"CasADi's kernel code uses '{m.group(1)}', which synth's C API forbids")
     if "#include" in text:
         raise GenerationError("CasADi's kernel code includes a header beyond <math.h>")
-    for line in text.split("\n"):
+    for line in _lines_with(text, ("static", "int ")):      # the only lines the checks can refuse
         m = re.match(r"^int (\w+)\(", line)
         if m and m.group(1) not in external:
             raise GenerationError(f"CasADi's kernel code defines an unexpected external function {m.group(1)}")
@@ -164,3 +198,23 @@ def check_plain_c(text: str, prefix: str, external: tuple[str, ...] = ()) -> Non
             raise GenerationError(f"CasADi's kernel code defines unexpected static state: {line.strip()}")
         if re.match(r"^\s+static\b", line):
             raise GenerationError("CasADi's kernel code keeps a static variable inside a function")
+
+
+def _lines_with(text: str, needles: tuple[str, ...]) -> list[str]:
+    """The lines of ``text`` that contain one of ``needles``, in order, each once (found with
+    str.find: a fast scan, where splitting megabytes into lines and matching each is not)."""
+    starts: set[int] = set()
+    for needle in needles:
+        i = text.find(needle)
+        while i >= 0:
+            start = text.rfind("\n", 0, i) + 1
+            starts.add(start)
+            end = text.find("\n", i)
+            if end < 0:
+                break
+            i = text.find(needle, end)
+    lines = []
+    for start in sorted(starts):
+        end = text.find("\n", start)
+        lines.append(text[start:] if end < 0 else text[start:end])
+    return lines

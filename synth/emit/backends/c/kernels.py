@@ -48,17 +48,18 @@ import casadi as ca
 from synth.emit.backends.c.casadi_text import (
     AUX_DEF,
     KERNEL_DEF,
-    NONFINITE_CONSTANT,
     TABLE_DEF,
     WRAPPER,
     check_dense,
     check_plain_c,
     check_runtime_item,
+    nonfinite_constant,
     rewrite_kernel,
     runtime_names,
     signature,
     top_level_items,
     uses,
+    word,
 )
 from synth.emit.backends.c.config import Precision
 from synth.emit.backends.c.split import Piece, operations, split_function
@@ -200,7 +201,7 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
             external = unit_prefix is not None and parent[fname] in plans
             c_name = f"{unit_prefix}_k_{fname}" if external else f"{prefix}_k_{fname}"
             rename[m.group(1)] = c_name
-            m2 = NONFINITE_CONSTANT.search(item)
+            m2 = nonfinite_constant(item)
             if m2:
                 who = owners.get(parent[fname])
                 raise GenerationError(
@@ -243,7 +244,9 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
                               pieces=len(plans.get(fname, ())) or 1))
     for name in tables:
         rename[name] = f"{prefix}_{name}"
-    pattern = re.compile(r"\b(" + "|".join(sorted(rename, key=len, reverse=True)) + r")\b")
+    # every name to rename is CasADi's (casadi_..., by KERNEL_DEF, AUX_DEF, TABLE_DEF): one
+    # literal-first pattern finds them all
+    pattern = re.compile(r"casadi_(?<!\wcasadi_)\w+")
 
     def assemble(items: list[str]) -> str:
         """``items`` with the helpers and tables they read first, renamed and converted."""
@@ -252,16 +255,14 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
         helpers: list[str] = []
         body = "\n".join(items)
         while True:
-            more = [name for name, item in aux.items()
-                    if item not in helpers and re.search(rf"\b{name}\b", body)]
+            more = [name for name, item in aux.items() if item not in helpers and word(name).search(body)]
             if not more:
                 break
             helpers += [aux[name] for name in more]
             body = "\n".join(helpers + items)
         helpers = [item for item in aux.values() if item in helpers]        # CasADi's order
-        mentioned = set(re.findall(r"\bcasadi_[a-z]\d+\b", body))
-        used_tables = [tables[name] for name in sorted(tables) if name in mentioned]
-        text = pattern.sub(lambda mm: rename[mm.group(1)], "\n\n".join(used_tables + helpers + items))
+        used_tables = [tables[name] for name in sorted(tables) if word(name).search(body)]
+        text = pattern.sub(lambda mm: rename.get(mm.group(0), mm.group(0)), "\n\n".join(used_tables + helpers + items))
         return prec.convert(text)
 
     text = "\n\n".join([assemble(kept)] + [prec.convert(g) for g in glue])
