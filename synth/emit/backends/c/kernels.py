@@ -180,8 +180,11 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
     for g in printed.values():
         cg.add(g)
     dump = cg.dump()
-    wrapper_of = {m.group(2): m.group(1) for m in WRAPPER.finditer(dump)}
-    items = top_level_items(dump)
+    del cg                                      # memory that follows the output: each copy of
+    wrapper_of = {m.group(2): m.group(1) for m in WRAPPER.finditer(dump)}   # the text is freed
+    items = top_level_items(dump)               # once the next one is made (n = 10: 30 MB each)
+    del dump
+    items.reverse()                             # popped in CasADi's order, each raw item freed
     runtime = runtime_names(cgname, printed)
 
     kept: list[str] = []
@@ -190,7 +193,8 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
     rename: dict[str, str] = {"casadi_real": f"{prefix}_real", "casadi_int": "int"}
     tables: dict[str, str] = {}
     aux: dict[str, str] = {}                    # CasADi's static helpers, kept where used
-    for item in items:
+    while items:
+        item = items.pop()
         first = item.lstrip().split("\n", 1)[0]
         m = KERNEL_DEF.match(first)
         if m:
@@ -242,6 +246,10 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
         kernels.append(Kernel(function=fname, c_name=c_name, n_in=f.n_in(), n_out=f.n_out(), sz_w=sz_w,
                               signature=signature(f), n_ops=n_ops[fname],
                               pieces=len(plans.get(fname, ())) or 1))
+    # The pieces' CasADi Functions are printed: only their text is needed from here on.
+    plans.clear()
+    printed.clear()
+    pieces, members = (), []
     for name in tables:
         rename[name] = f"{prefix}_{name}"
     # every name to rename is CasADi's (casadi_..., by KERNEL_DEF, AUX_DEF, TABLE_DEF): one

@@ -22,6 +22,7 @@ the derivation is not repeated and the arithmetic is the law's, operation for op
 
 from __future__ import annotations
 
+from array import array
 from dataclasses import dataclass
 
 import casadi as ca
@@ -29,7 +30,6 @@ import numpy as np
 
 from synth.errors import GenerationError
 
-_FREE = (ca.OP_INPUT, ca.OP_CONST)
 _NOT_OPERATIONS = frozenset((ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST))
 
 
@@ -58,126 +58,159 @@ def _count_operations(ops: list[int]) -> int:
 
 def split_function(f: ca.Function, markers: list[tuple[int, int]], max_ops: int) -> tuple[Piece, ...]:
     """Cut ``f`` into pieces at the cones of ``markers`` ((output index, nonzero) per step)."""
-    count = f.n_instructions()
-    ops, ins, deps, output_of = _dependencies(f)
-    step, last_step = _steps(f, markers, deps, output_of)
-    piece, piece_steps = _assign_pieces(ops, step, last_step, max_ops)
+    g = _dependencies(f)
+    step, last_step = _steps(f, markers, g)
+    piece, piece_steps = _assign_pieces(g.ops, step, last_step, max_ops)
     final = len(piece_steps) - 1
-    for k in range(count):
-        if ops[k] == ca.OP_OUTPUT:
-            piece[k] = final
-    carried, members_of, slot, offsets = _carry_slots(deps, piece, piece_steps)
+    for k in g.output_of.values():
+        piece[k] = final
+    carried, members_of, slot, offsets = _carry_slots(g, piece, len(piece_steps))
     # f's input symbols, shared by every piece (a leaf is the same in any Function), and their
     # nonzeros, split once: CasADi calls per read were a quarter of the split's time at n = 8
     args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
     arg_nz = [ca.vertsplit(ca.vec(a), 1) if f.nnz_in(i) else [] for i, a in enumerate(args)]
     pieces = []
     for p, s in enumerate(piece_steps):
-        pieces.append(_build_piece(f, p, s, final, ops, ins, deps, output_of, piece, carried, members_of,
-                                   slot, offsets[p], args, arg_nz))
+        pieces.append(_build_piece(f, p, s, final, g, piece, carried, members_of[p], slot, offsets[p],
+                                   args, arg_nz))
     _check_same(f, tuple(pieces))
     return tuple(pieces)
 
 
-def _dependencies(f: ca.Function):
-    """Per instruction: its opcode, its work inputs and (deps) the instructions whose results it
-    reads; and the instruction writing each output entry."""
+@dataclass(frozen=True)
+class _Graph:
+    """f's instructions as flat arrays (n = 10: 650k instructions; lists of lists of Python ints
+    took about 200 MB, these about 10 MB)."""
+    ops: list[int]                          # opcode per instruction (small ints, shared)
+    dep0: array                             # the instruction whose result is the first operand, -1: none
+    dep1: array                             # the same for the second operand
+    inputs: dict[int, tuple[int, int]]      # an input instruction -> (input index, nonzero)
+    output_of: dict[tuple[int, int], int]   # (output index, nonzero) -> the output instruction
+
+    def deps(self, k: int) -> tuple[int, ...]:
+        """The instructions whose results instruction k reads."""
+        a, b = self.dep0[k], self.dep1[k]
+        return () if a < 0 else (a,) if b < 0 else (a, b)
+
+
+def _dependencies(f: ca.Function) -> _Graph:
+    """Per instruction: its opcode and the instructions whose results it reads (work entries are
+    reused, so each read is resolved to the instruction that last wrote the entry)."""
     count = f.n_instructions()
-    ops = [f.instruction_id(k) for k in range(count)]
-    ins = [list(f.instruction_input(k)) for k in range(count)]
-    outs = [list(f.instruction_output(k)) for k in range(count)]
-    # deps[k]: the instructions whose results instruction k reads (work entries are reused).
+    op_of, input_of, output_at = f.instruction_id, f.instruction_input, f.instruction_output
+    ops = [op_of(k) for k in range(count)]
+    dep0 = array("i", [-1]) * count
+    dep1 = array("i", [-1]) * count
     current: dict[int, int] = {}
-    deps: list[list[int]] = []
+    inputs: dict[int, tuple[int, int]] = {}
     output_of: dict[tuple[int, int], int] = {}
-    for k in range(count):
-        if ops[k] in _FREE:
-            deps.append([])
+    for k, op in enumerate(ops):
+        if op == ca.OP_CONST:               # its value is asked for when a piece reads it
+            current[output_at(k)[0]] = k
+            continue
+        w = input_of(k)
+        if op == ca.OP_INPUT:
+            inputs[k] = (w[0], w[1])
+            current[output_at(k)[0]] = k
+            continue
+        if not 1 <= len(w) <= 2:
+            raise GenerationError(f"kernel {f.name()}: cannot split CasADi operation {op} "
+                                  f"with {len(w)} operands")
+        dep0[k] = current[w[0]]
+        if len(w) == 2:
+            dep1[k] = current[w[1]]
+        if op == ca.OP_OUTPUT:
+            o = output_at(k)
+            output_of[(o[0], o[1])] = k
         else:
-            deps.append([current[w] for w in ins[k]])
-        if ops[k] == ca.OP_OUTPUT:
-            output_of[(outs[k][0], outs[k][1])] = k
-        else:
-            current[outs[k][0]] = k
-    return ops, ins, deps, output_of
+            current[output_at(k)[0]] = k
+    return _Graph(ops, dep0, dep1, inputs, output_of)
 
 
-def _steps(f: ca.Function, markers: list[tuple[int, int]], deps: list[list[int]],
-           output_of: dict[tuple[int, int], int]) -> tuple[list[int], int]:
+def _steps(f: ca.Function, markers: list[tuple[int, int]], g: _Graph) -> tuple[list[int], int]:
     """The step of every instruction: the first marker whose cone holds it."""
-    count = f.n_instructions()
     last_step = len(markers) + 1
-    step = [last_step] * count
+    step = [last_step] * len(g.ops)
+    dep0, dep1 = g.dep0, g.dep1
     for s, marker in enumerate(markers, start=1):
-        if marker not in output_of:
+        if marker not in g.output_of:
             raise GenerationError(f"kernel {f.name()}: step marker {marker} is not an output entry")
-        stack = [output_of[marker]]
+        stack = [g.output_of[marker]]
         while stack:
             k = stack.pop()
             if step[k] <= s:
                 continue
             step[k] = s
-            stack.extend(d for d in deps[k] if step[d] > s)
+            for d in (dep0[k], dep1[k]):
+                if d >= 0 and step[d] > s:
+                    stack.append(d)
     return step, last_step
 
 
-def _assign_pieces(ops: list[int], step: list[int], last_step: int, max_ops: int) -> tuple[list[int], list[int]]:
+def _assign_pieces(ops: list[int], step: list[int], last_step: int, max_ops: int) -> tuple[array, list[int]]:
     """Pieces: each step's operations in instruction order, cut every max_ops."""
-    count = len(ops)
-    piece = [-1] * count
+    piece = array("i", [-1]) * len(ops)
     piece_steps: list[int] = []
-    by_step: list[list[int]] = [[] for _ in range(last_step + 1)]
-    for k in range(count):
-        if ops[k] not in _FREE and ops[k] != ca.OP_OUTPUT:
+    by_step = [array("i") for _ in range(last_step + 1)]
+    for k, op in enumerate(ops):
+        if op not in _NOT_OPERATIONS:
             by_step[step[k]].append(k)
     for s in range(1, last_step + 1):
         members = by_step[s]
         for start in range(0, len(members), max_ops):
+            p = len(piece_steps)
             for k in members[start:start + max_ops]:
-                piece[k] = len(piece_steps)
+                piece[k] = p
             piece_steps.append(s)
     if not piece_steps:
         piece_steps.append(last_step)
     return piece, piece_steps
 
 
-def _carry_slots(deps: list[list[int]], piece: list[int], piece_steps: list[int]):
+def _carry_slots(g: _Graph, piece: array, n_pieces: int):
     """Carry slots: every operation read by a later piece, laid out piece by piece."""
-    count = len(deps)
-    carried = [False] * count
+    count = len(g.ops)
+    carried = bytearray(count)
+    dep0, dep1 = g.dep0, g.dep1
     for k in range(count):
-        for d in deps[k]:
-            if piece[d] >= 0 and piece[d] < piece[k]:
-                carried[d] = True
-    members_of: list[list[int]] = [[] for _ in piece_steps]     # in instruction order
+        pk = piece[k]
+        for d in (dep0[k], dep1[k]):
+            if d >= 0 and 0 <= piece[d] < pk:
+                carried[d] = 1
+    members_of = [array("i") for _ in range(n_pieces)]     # in instruction order
     for k in range(count):
         if piece[k] >= 0:
             members_of[piece[k]].append(k)
-    slot: dict[int, int] = {}
+    slot = array("i", [-1]) * count
     offsets: list[int] = []
-    for p in range(len(piece_steps)):
-        offsets.append(len(slot))
+    n = 0
+    for p in range(n_pieces):
+        offsets.append(n)
         for k in members_of[p]:
             if carried[k]:
-                slot[k] = len(slot)
+                slot[k] = n
+                n += 1
     return carried, members_of, slot, offsets
 
 
-def _build_piece(f: ca.Function, p: int, s: int, final: int, ops, ins, deps, output_of, piece, carried,
-                 members_of, slot, offset: int, args: list[ca.SX], arg_nz: list[list[ca.SX]]) -> Piece:
-    """Piece p as a CasADi Function of f's inputs (the symbols ``args``, shared by all pieces;
-    ``arg_nz`` their nonzeros) and of the carry slots it reads."""
-    members = members_of[p]
-    reads = sorted({slot[d] for k in members for d in deps[k] if piece[d] >= 0 and piece[d] != p})
+def _build_piece(f: ca.Function, p: int, s: int, final: int, g: _Graph, piece: array, carried: bytearray,
+                 members: array, slot: array, offset: int, args: list[ca.SX], arg_nz: list[list[ca.SX]]) -> Piece:
+    """Piece p (its instructions ``members``) as a CasADi Function of f's inputs (the symbols
+    ``args``, shared by all pieces; ``arg_nz`` their nonzeros) and of the carry slots it reads."""
+    ops, deps, inputs = g.ops, g.deps, g.inputs
+    reads = sorted({slot[d] for k in members for d in deps(k) if piece[d] >= 0 and piece[d] != p})
     carry = ca.SX.sym("carry", len(reads))
     carry_nz = ca.vertsplit(carry, 1) if reads else []
     at = {r: j for j, r in enumerate(reads)}
     value: dict[int, ca.SX] = {}
+    unary, binary = ca.SX.unary, ca.SX.binary
 
     def read(d: int) -> ca.SX:
-        if ops[d] == ca.OP_INPUT:
-            return arg_nz[ins[d][0]][ins[d][1]]
-        if ops[d] == ca.OP_CONST:
+        op = ops[d]
+        if op == ca.OP_INPUT:
+            i, nz = inputs[d]
+            return arg_nz[i][nz]
+        if op == ca.OP_CONST:
             # a new constant node per use, as the pieces have always been built: one node read
             # twice would change CasADi's instruction order and so the printed C
             return ca.SX(f.instruction_constant(d))
@@ -186,31 +219,26 @@ def _build_piece(f: ca.Function, p: int, s: int, final: int, ops, ins, deps, out
         return carry_nz[at[slot[d]]]
 
     for k in members:
-        if ops[k] == ca.OP_OUTPUT:
+        op = ops[k]
+        if op == ca.OP_OUTPUT:
             continue
-        a = [read(d) for d in deps[k]]
-        if len(a) == 1:
-            value[k] = ca.SX.unary(ops[k], a[0])
-        elif len(a) == 2:
-            value[k] = ca.SX.binary(ops[k], a[0], a[1])
-        else:
-            raise GenerationError(f"kernel {f.name()}: cannot split CasADi operation {ops[k]} "
-                                  f"with {len(a)} operands")
+        a = [read(d) for d in deps(k)]
+        value[k] = unary(op, a[0]) if len(a) == 1 else binary(op, a[0], a[1])
     n_ops = len(value)
     name = f"{f.name()}_s{p}"
     if p < final:
         written = [k for k in members if carried[k]]
-        g = ca.Function(name, [*args, carry], [ca.vertcat(*[value[k] for k in written])],
-                        [*f.name_in(), "carry"], ["carry_out"])
-        return Piece(g, s, offset, len(written), n_ops, tuple(reads))
+        fn = ca.Function(name, [*args, carry], [ca.vertcat(*[value[k] for k in written])],
+                         [*f.name_in(), "carry"], ["carry_out"])
+        return Piece(fn, s, offset, len(written), n_ops, tuple(reads))
     results = []
     for o in range(f.n_out()):
-        nz = [read(deps[output_of[(o, j)]][0]) if (o, j) in output_of else ca.SX(0)
+        nz = [read(g.dep0[g.output_of[(o, j)]]) if (o, j) in g.output_of else ca.SX(0)
               for j in range(f.nnz_out(o))]
         results.append(ca.reshape(ca.vertcat(*nz), f.size_out(o)) if nz
                        else ca.SX(f.size_out(o)))
-    g = ca.Function(name, [*args, carry], results, [*f.name_in(), "carry"], f.name_out())
-    return Piece(g, s, offset, 0, n_ops, tuple(reads))
+    fn = ca.Function(name, [*args, carry], results, [*f.name_in(), "carry"], f.name_out())
+    return Piece(fn, s, offset, 0, n_ops, tuple(reads))
 
 
 def _gather(carry, reads: tuple[int, ...]):
