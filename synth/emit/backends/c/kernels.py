@@ -180,11 +180,13 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
     for g in printed.values():
         cg.add(g)
     dump = cg.dump()
-    del cg                                      # memory that follows the output: each copy of
-    wrapper_of = {m.group(2): m.group(1) for m in WRAPPER.finditer(dump)}   # the text is freed
-    items = top_level_items(dump)               # once the next one is made (n = 10: 30 MB each)
+    # Memory that follows the output: each copy of the text (n = 10: about 30 MB) is freed once
+    # the next is made: the generator, the dump, and each raw item once it is rewritten.
+    del cg
+    wrapper_of = {m.group(2): m.group(1) for m in WRAPPER.finditer(dump)}
+    items = top_level_items(dump)
     del dump
-    items.reverse()                             # popped in CasADi's order, each raw item freed
+    items.reverse()                             # popped in CasADi's order
     runtime = runtime_names(cgname, printed)
 
     kept: list[str] = []
@@ -249,7 +251,7 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
     # The pieces' CasADi Functions are printed: only their text is needed from here on.
     plans.clear()
     printed.clear()
-    pieces, members = (), []
+    pieces, members = (), []                    # the loop's last split kernel
     for name in tables:
         rename[name] = f"{prefix}_{name}"
     # every name to rename is CasADi's (casadi_..., by KERNEL_DEF, AUX_DEF, TABLE_DEF): one

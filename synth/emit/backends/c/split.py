@@ -11,10 +11,14 @@ needs (ubar, u, the adaptation) is the last step. A step longer than ``max_ops``
 is cut again, in instruction order. Because every dependency of a marker lies in its cone,
 values only flow forward: from earlier pieces to later ones.
 
-Each piece is a CasADi SX Function ``(the inputs of f..., carry[offset]) -> carry_out`` that
+Each piece is a CasADi SX Function ``(the inputs of f..., carry[reads]) -> carry_out`` that
 reads the values earlier pieces left in one carry array and writes its own, contiguous
 slots ``carry[offset : offset + n_carry]``; the last piece writes f's outputs instead.
-Inputs and constants are not carried: each piece reads them itself.
+Its carry input holds only the slots it reads (``Piece.reads``), and its printed C reads
+them from the caller's whole array (:func:`~synth.emit.backends.c.casadi_text.rewrite_kernel`),
+so that the pieces together are as large as the law, not quadratic in it (a carry input
+of every earlier slot took 4.9 GB at n = 10). Inputs and constants are not carried: each
+piece reads them itself.
 
 The pieces are rebuilt from f's instruction list (CasADi's public ``instruction_*`` API), so
 the derivation is not repeated and the arithmetic is the law's, operation for operation.
