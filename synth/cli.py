@@ -110,6 +110,8 @@ def _add_simulate(sub) -> None:
     s.add_argument("--atol", type=float, default=None,
                    help="absolute tolerance of the integrator (default: 1e-08)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--no-figures", action="store_true",
+                   help="write the trajectories and summary.json but no figures (faster)")
     s.add_argument("--sample-period", type=float, default=None, metavar="Ts",
                    help="run the controllers through the generated step() at period Ts "
                         "(default: continuous-time controllers)")
@@ -229,7 +231,7 @@ def _simulate(args: argparse.Namespace) -> int:
     spec = _load(args)
     out = args.out if args.out is not None else Path("results") / spec.name
     result = simulate(spec, case=args.case, order=args.order, out=out, quiet=args.quiet,
-                      sample_period=args.sample_period, **tol)
+                      sample_period=args.sample_period, figures=not args.no_figures, **tol)
     print(format_result(result))
     for line in result.messages():
         print(f"synth: {line}", file=sys.stderr)

@@ -111,17 +111,13 @@ def test_c_and_casadi_trajectories_agree(study, reference):
 
 
 def test_case1_is_fast(design, law):
-    simulate(design, case="case1", quiet=True, law=law, horizon=0.5)   # warm the C cache
-    t0 = time.perf_counter()
     r = simulate(design, case="case1", quiet=True, law=law)
-    wall = time.perf_counter() - t0
     assert r.ok
     # The proof's filter (M O) makes case 1 stiffer than the printed one did: at the default
     # tolerances Radau takes 1455 steps (printed form: 725), as many as case 2 takes (1439).
-    # The step count is the load-free measure; the wall time keeps slack for a loaded CI host
-    # (9 s measured at load average 11 on 2 cores, 4 s for the printed form then).
+    # The step count is the load-free measure (a wall time is no test on a shared host; the
+    # time is measured by benchmarks/simulate.py).
     assert r.cases[0].stats.steps < 2000
-    assert wall < 15.0
 
 
 def _broken(g1: str, horizon: float, backend: str = "c"):

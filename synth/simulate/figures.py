@@ -9,6 +9,14 @@
 
 Titles cite the paper's figures only for the paper's own example (``paper=True``).
 
+Drawing is kept cheap, because it is the bulk of a short run's results: the axes sit at
+fixed places (matplotlib's tight_layout measured every text of a figure several times over,
+5.9 s of a 1 s run's results), and a line of more than MAX_POINTS samples is thinned for
+plotting only to the minimum and the maximum of each of MAX_POINTS / 2 buckets, which keeps
+every peak (the trajectories and summary.json keep every sample). Titles are placed at a
+fixed height (``y=1.0``): matplotlib otherwise measures every axis' tick labels on each draw
+to lift a title clear of them, and none of these axes has labels on top.
+
 The bounds start far above the signals (beta_i1(0) is about 12 for the paper), so each
 bounded panel is scaled to its signals, with the bound drawn dashed and an inset that
 zooms on the tail where the bound is tight.
@@ -20,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+MAX_POINTS = 2000          # per plotted line: about two per pixel column of a panel
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
           "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
 
@@ -31,17 +40,40 @@ def _plt():
     return plt
 
 
+def thin(t: np.ndarray, y: np.ndarray, most: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) with at most about ``most`` points: each bucket's minimum and maximum, in order,
+    and the first and last sample (NaNs are kept out of the extremes but not invented)."""
+    n = len(t)
+    if n <= most:
+        return t, y
+    b = max(1, most // 2)
+    m = -(-n // b)
+    pad = b * m - n
+    v = np.concatenate([np.asarray(y, dtype=float), np.full(pad, np.nan)]).reshape(b, m)
+    finite = np.isfinite(v)
+    lo = np.argmin(np.where(finite, v, np.inf), axis=1)
+    hi = np.argmax(np.where(finite, v, -np.inf), axis=1)
+    base = np.arange(b) * m
+    idx = np.unique(np.concatenate([[0, n - 1], base + lo, base + hi]))
+    idx = idx[idx < n]
+    return t[idx], y[idx]
+
+
+def _line(ax, t, y, *args, **kw):
+    ax.plot(*thin(t, y), *args, **kw)
+
+
 def _agents(ax, t, Y, names, lw=1.3):
     many = len(names) > len(COLORS)
     for i, nm in enumerate(names):
-        ax.plot(t, Y[:, i], lw=0.6 if many else lw, color=None if many else COLORS[i],
-                label=None if many else nm)
+        _line(ax, t, Y[:, i], lw=0.6 if many else lw, color=None if many else COLORS[i],
+              label=None if many else nm)
 
 
 def _bounded(ax, t, Y, bound, names, label, blabel, zoom_from):
     _agents(ax, t, Y, names)
-    (h,) = ax.plot(t, bound, "k--", lw=1.1)
-    ax.plot(t, -bound, "k--", lw=1.1)
+    (h,) = ax.plot(*thin(t, bound), "k--", lw=1.1)
+    _line(ax, t, -bound, "k--", lw=1.1)
     ax.legend([h], [f"$\\pm${blabel}"], loc="upper right", fontsize=9)
     finite = np.abs(Y[np.isfinite(Y)])
     m = max(float(finite.max()) if finite.size else 1.0, float(bound[-1]))
@@ -52,12 +84,12 @@ def _bounded(ax, t, Y, bound, names, label, blabel, zoom_from):
     if tail.sum() > 10:
         ins = ax.inset_axes([0.55, 0.08, 0.42, 0.32])
         for i in range(Y.shape[1]):
-            ins.plot(t[tail], Y[tail, i], lw=0.9, color=COLORS[i % len(COLORS)])
-        ins.plot(t[tail], bound[tail], "k--", lw=0.9)
-        ins.plot(t[tail], -bound[tail], "k--", lw=0.9)
+            _line(ins, t[tail], Y[tail, i], lw=0.9, color=COLORS[i % len(COLORS)])
+        _line(ins, t[tail], bound[tail], "k--", lw=0.9)
+        _line(ins, t[tail], -bound[tail], "k--", lw=0.9)
         ins.set_ylim(-1.3 * bound[tail].max(), 1.3 * bound[tail].max())
         ins.tick_params(labelsize=7)
-        ins.set_title(f"t $\\geq$ {zoom_from:g} s", fontsize=7, pad=2)
+        ins.set_title(f"t $\\geq$ {zoom_from:g} s", fontsize=7, pad=2, y=1.0)
 
 
 def _decade_ticks(ax, lin, Y, most=3):
@@ -87,12 +119,12 @@ def _early(ax, t, Y, until, symlog=None, where=(0.6, 0.6, 0.37, 0.33)):
         return
     ins = ax.inset_axes(list(where))
     for i in range(Y.shape[1]):
-        ins.plot(t[head], Y[head, i], lw=0.9, color=COLORS[i % len(COLORS)])
+        _line(ins, t[head], Y[head, i], lw=0.9, color=COLORS[i % len(COLORS)])
     if symlog:
         ins.set_yscale("symlog", linthresh=symlog)
         _decade_ticks(ins, symlog, Y[head], most=2)
     ins.tick_params(labelsize=7)
-    ins.set_title(f"t $\\leq$ {until:g} s", fontsize=7, pad=2)
+    ins.set_title(f"t $\\leq$ {until:g} s", fontsize=7, pad=2, y=1.0)
 
 
 def _finish(fig, axes, t, title, path: Path, names):
@@ -100,7 +132,7 @@ def _finish(fig, axes, t, title, path: Path, names):
         ax.grid(True, alpha=0.3)
         if t[-1] > t[0]:            # a run that failed at t = 0 has a single sample
             ax.set_xlim(t[0], t[-1])
-        ax.set_title(f"({letter})", loc="left", fontsize=10)
+        ax.set_title(f"({letter})", loc="left", fontsize=10, y=1.0)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     handles, labels = axes.flat[0].get_legend_handles_labels()
@@ -108,8 +140,15 @@ def _finish(fig, axes, t, title, path: Path, names):
         fig.legend(handles[:len(names)], labels[:len(names)], loc="upper center",
                    ncol=min(len(names), 6), frameon=False, bbox_to_anchor=(0.5, 0.955))
     fig.suptitle(title, fontsize=12, y=0.995)
-    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    _fixed_layout(fig)
     fig.savefig(path, dpi=110)
+
+
+def _fixed_layout(fig, top: float = 0.95, bottom: float = 0.5) -> None:
+    """The axes at fixed places: ``top`` inches above them for the title and the legend,
+    ``bottom`` inches below for the time axis' label (what tight_layout found, measured once)."""
+    h = fig.get_figheight()
+    fig.subplots_adjust(left=0.075, right=0.985, bottom=bottom / h, top=1 - top / h, wspace=0.2, hspace=0.28)
 
 
 def _title(what: str, case, paper: bool, cite: str) -> str:
@@ -125,7 +164,7 @@ def filter_figure(case, names, path: Path, paper: bool = False) -> None:
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
     ax = axes[0, 0]
     _agents(ax, t, tr["yhat"], names)
-    ax.plot(t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
+    _line(ax, t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
     ax.set_ylabel("$\\hat y_i$ and $y_0$")
     ax.legend(loc="lower left", fontsize=8, ncol=2)
     _bounded(axes[0, 1], t, tr["zbar"], tr["rho"], names, "$\\bar z_i$", "$\\rho$", zoom)
@@ -176,7 +215,7 @@ def states_figure(case, names, path: Path, n: int, paper: bool = False) -> None:
         ax = axes.flat[k]
         _agents(ax, t, x[:, :, k], names)
         if k == 0:
-            ax.plot(t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
+            _line(ax, t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
             ax.legend(loc="lower left", fontsize=8, ncol=2)
         ax.set_ylabel(f"$x_{{i,{k + 1}}}$")
     ax = axes.flat[n]
@@ -186,7 +225,7 @@ def states_figure(case, names, path: Path, n: int, paper: bool = False) -> None:
         for j in range(th.shape[2]):
             if np.all(th[:, i, j] == 0.0):
                 continue        # an unused slot of an agent with d_i < d_max
-            ax.plot(t, th[:, i, j], lw=0.6 if many else 1.3, color=None if many else COLORS[i],
+            _line(ax, t, th[:, i, j], lw=0.6 if many else 1.3, color=None if many else COLORS[i],
                     ls=("-", "--", ":", "-.")[j % 4])
     ax.set_ylabel("$\\hat\\theta_i$ (one line per entry)")
     for extra in list(axes.flat)[panels:]:
@@ -195,13 +234,13 @@ def states_figure(case, names, path: Path, n: int, paper: bool = False) -> None:
         ax.grid(True, alpha=0.3)
         if t[-1] > t[0]:
             ax.set_xlim(t[0], t[-1])
-        ax.set_title(f"({letter})", loc="left", fontsize=10)
+        ax.set_title(f"({letter})", loc="left", fontsize=10, y=1.0)
         ax.set_xlabel("t [s]")
     handles, labels = axes.flat[0].get_legend_handles_labels()
     if len(names) <= len(COLORS):
         fig.legend(handles[:len(names)], labels[:len(names)], loc="upper center",
                    ncol=min(len(names), 6), frameon=False, bbox_to_anchor=(0.5, 0.955))
     fig.suptitle(f"States and estimates, {case.case}", fontsize=12, y=0.995)
-    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    _fixed_layout(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -8,12 +8,13 @@ from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
+from scipy.linalg import get_lapack_funcs
 from tqdm import tqdm
 
 from synth.simulate.closed_loop import ClosedLoop, state_label
 from synth.simulate.options import MAX_STEPS, METHODS, check_method
 from synth.simulate.records import Failure, Run, SolverStats
-from synth.simulate.rhs import Jacobian, NonFinite
+from synth.simulate.rhs import Buffered, Jacobian, NonFinite
 from synth.status import DESCRIPTIONS, NONFINITE_OUTPUT, PERFORMANCE_VIOLATED
 
 DENSE_LIMIT = 200          # states; above this the Jacobian is handed to scipy as sparse
@@ -23,6 +24,28 @@ def _edge(cl: ClosedLoop, t: float, s: np.ndarray) -> float:
     """max over agents of |zeta_filter| and |zeta_track| (inf when not finite)."""
     v = np.abs(np.concatenate([np.asarray(z).ravel() for z in cl.monitor(t, s)]))
     return float(np.max(np.where(np.isfinite(v), v, np.inf)))
+
+
+def _fast_solves(solver) -> None:
+    """Radau's and BDF's dense LU solves straight through LAPACK's getrs.
+
+    scipy's ``lu_solve`` checks its arguments for NaN and goes through a batching wrapper on
+    each of the ~20 000 solves of a case, which cost 4x the solve itself at these sizes. The
+    factorisation (``lu_factor``, getrf) is scipy's own, and getrs is the routine ``lu_solve``
+    calls, so the numbers are the same to the last bit."""
+    if not hasattr(solver, "solve_lu") or not isinstance(getattr(solver, "J", None), np.ndarray):
+        return
+    getrs = {np.dtype(np.float64): get_lapack_funcs("getrs", (np.zeros(1),)),
+             np.dtype(np.complex128): get_lapack_funcs("getrs", (np.zeros(1, dtype=complex),))}
+
+    def solve_lu(LU, b):
+        lu, piv = LU
+        x, info = getrs[lu.dtype](lu, piv, b, overwrite_b=True)
+        if info != 0:
+            raise ValueError(f"illegal value in argument {-info} of getrs")
+        return x
+
+    solver.solve_lu = solve_lu
 
 
 def _funnel_failure(cl: ClosedLoop, names, t: float, s: np.ndarray, kind: str, prefix: str) -> Failure:
@@ -90,6 +113,9 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
     check_method(method)
     size = cl.layout.size
     jac = Jacobian(cl, sparse=size > DENSE_LIMIT and method != "LSODA")
+    mon = Buffered(cl.monitor)
+    mon_t, mon_s = mon.args
+    zf, zt = mon.res
     nfev = [0]
     njev = [0]
 
@@ -110,6 +136,7 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
             # scipy would only say "array must not contain infs or NaNs"; say where instead.
             raise NonFinite(0.0, cl.x0.copy(), "the right-hand side")
         solver = METHODS[method](fun, 0.0, cl.x0.copy(), t_end, rtol=rtol, atol=atol, jac=jfun)
+        _fast_solves(solver)
     except NonFinite as exc:
         stats = SolverStats(method=method, nfev=nfev[0], njev=njev[0], nlu=0, steps=0,
                             wall_time=time.perf_counter() - wall)
@@ -168,7 +195,9 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
             ts.append(float(t))
             ys.append(y.copy())
             og.append(bool(gi > 0 and np.isclose(t, grid[gi - 1], rtol=0, atol=1e-12)))
-            zf, zt = (np.asarray(v).ravel() for v in cl.monitor(t, y))
+            mon_t[0] = t
+            mon_s[:] = y
+            mon()
             if not (np.all(np.abs(zf) < 1) and np.all(np.abs(zt) < 1)):
                 failure = _funnel_failure(cl, names, t, y, "funnel left", "a performance funnel was left")
                 break

@@ -1,8 +1,18 @@
 """The closed loop's right-hand sides (all CasADi, or the law from a backend such as the
-generated C) and its exact Jacobian, in the shapes scipy's implicit solvers call."""
+generated C) and its exact Jacobian, in the shapes scipy's implicit solvers call.
+
+scipy calls the right-hand side some 10 000 times a case, so nothing is converted per call:
+the CasADi Functions are evaluated in place through CasADi's buffer interface on numpy
+arrays made once (a plain call from Python costs about 70 us, the buffered one about 2 us),
+and the generated C through :class:`~synth.simulate.adapters.c_runtime.NetworkCall`, whose
+ctypes pointers are made once.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
+import casadi as ca
 import numpy as np
 import scipy.sparse as sps
 
@@ -12,14 +22,40 @@ from synth.simulate.closed_loop import ClosedLoop
 from synth.status import OK
 
 
+class Buffered:
+    """A CasADi Function evaluated in place: ``args`` and ``res`` are float64 arrays made once
+    (the nonzeros of each input and output); fill ``args``, call, read ``res``."""
+
+    def __init__(self, f: ca.Function, args: Sequence[np.ndarray | None] = ()) -> None:
+        given = list(args) + [None] * (f.n_in() - len(args))
+        self.args = [np.zeros(f.nnz_in(i)) if a is None else a for i, a in enumerate(given)]
+        self.res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        for i, a in enumerate(self.args):
+            if a.dtype != np.float64 or a.size != f.nnz_in(i) or not a.flags.c_contiguous:
+                raise ValueError(f"{f.name()}: input {i} needs {f.nnz_in(i)} contiguous float64 entries")
+        self._buf, self._eval = f.buffer()
+        for i, a in enumerate(self.args):
+            self._buf.set_arg(i, a.data)
+        for i, r in enumerate(self.res):
+            self._buf.set_res(i, r.data)
+
+    def __call__(self) -> None:
+        self._eval()
+
+
 class CasadiRhs:
     """The whole closed loop as one CasADi Function call."""
 
     def __init__(self, cl: ClosedLoop) -> None:
-        self.f = cl.rhs
+        self.f = Buffered(cl.rhs)
+        self._t, self._s = self.f.args
+        self._out = self.f.res[0]
 
     def __call__(self, t: float, s: np.ndarray) -> np.ndarray:
-        return np.asarray(self.f(t, s)).ravel()
+        self._t[0] = t
+        self._s[:] = s
+        self.f()
+        return self._out.copy()       # scipy keeps the arrays it is handed
 
 
 class BackendRhs:
@@ -89,24 +125,130 @@ class BackendRhs:
         return out
 
 
+class NetworkRhs:
+    """The law from the generated C in one ``<name>_network_eval`` call, the plants from CasADi,
+    with nothing converted or allocated per call but the returned derivative.
+
+    Per call: the state is gathered into the C's ``x`` and ``state`` arrays with two
+    precomputed index arrays; the C evaluates every agent; one buffered CasADi Function
+    (``assemble``) reads the state and the C's raw output structs and returns the whole
+    derivative (the plants under u, the filters' chains and nu, theta_hat' and chi').
+    A non-OK status makes the derivative NaN, as in :class:`BackendRhs`.
+    """
+
+    def __init__(self, cl: ClosedLoop, law: DerivedLaw, net) -> None:
+        self.cl, self.law, self.net = cl, law, net
+        L = cl.layout
+        self.status: tuple[int, int] | None = None    # (agent, status) of the last failed call (sticky)
+        # Gather: where each entry of the C's flat x and state comes from in s (pads: none).
+        x_flat, st_flat = net.flat("x"), net.flat("state")
+        self._x_src = np.concatenate([np.arange(L.x(i).start, L.x(i).stop) for i in range(L.N)])
+        st_src = np.full(st_flat.size, -1, dtype=np.intp)
+        for i in range(L.N):
+            for k in range(L.n):
+                st_src[net.field_index("state", "yhat", i, k)] = L.yhat(i).start + k
+            for k in range(L.d[i]):
+                st_src[net.field_index("state", "theta_hat", i, k)] = L.theta_hat(i).start + k
+            st_src[net.field_index("state", "chi", i)] = L.chi(i)
+        self._pads = np.flatnonzero(st_src < 0)       # unused theta_hat slots (d_i < d_max), kept 0
+        self._st_src = np.where(st_src < 0, 0, st_src)
+        self._x_flat, self._st_flat = x_flat, st_flat
+        self._same = net.real == np.float64
+        if not self._same:                           # a float package: gather in double, then round
+            self._x64, self._st64 = np.zeros(x_flat.size), np.zeros(st_flat.size)
+        # Scatter: one CasADi Function from (t, s, filter structs, control structs) to s'.
+        f_flat, c_flat = net.flat("filt"), net.flat("ctrl")
+        self._f_flat, self._c_flat = f_flat, c_flat
+        t = ca.SX.sym("t")
+        s = ca.SX.sym("s", L.size)
+        F = ca.SX.sym("F", f_flat.size)
+        C = ca.SX.sym("C", c_flat.size)
+        u = ca.vertcat(*[C[net.field_index("ctrl", "u", i)] for i in range(L.N)])
+        plant = cl.plant(t, s, u)
+        rows = [plant[k] for k in range(L.size)]
+        for i in range(L.N):
+            yh = L.yhat(i)
+            for k in range(L.n - 1):
+                rows[yh.start + k] = s[yh.start + k + 1]
+            rows[yh.stop - 1] = F[net.field_index("filt", "nu", i)]
+            for k in range(L.d[i]):
+                rows[L.theta_hat(i).start + k] = C[net.field_index("ctrl", "theta_hat_dot", i, k)]
+            rows[L.chi(i)] = C[net.field_index("ctrl", "chi_dot", i)]
+        assemble = ca.Function("cl_assemble", [t, s, F, C], [ca.vertcat(*rows)])
+        if self._same:
+            self._asm = Buffered(assemble, [None, None, f_flat, c_flat])
+        else:
+            self._asm = Buffered(assemble)
+        self._t, self._s = self._asm.args[0], self._asm.args[1]
+        self._out = self._asm.res[0]
+
+    def eval_law(self, t: float, s: np.ndarray) -> int:
+        """Evaluate the C at (t, s) into ``net``'s arrays; the first non-OK status or OK."""
+        if self._same:
+            np.take(s, self._x_src, out=self._x_flat)
+            np.take(s, self._st_src, out=self._st_flat)
+        else:
+            np.take(s, self._x_src, out=self._x64)
+            np.take(s, self._st_src, out=self._st64)
+            self._x_flat[:] = self._x64
+            self._st_flat[:] = self._st64
+        if self._pads.size:
+            self._st_flat[self._pads] = 0.0
+        return self.net(t)
+
+    def __call__(self, t: float, s: np.ndarray) -> np.ndarray:
+        first = self.eval_law(t, s)
+        if first != OK:
+            self.status = (int(np.flatnonzero(self.net.status != OK)[0]), first)
+            return np.full_like(s, np.nan)
+        if not self._same:
+            self._asm.args[2][:] = self._f_flat
+            self._asm.args[3][:] = self._c_flat
+        self._t[0] = t
+        self._s[:] = s
+        self._asm()
+        return self._out.copy()       # scipy keeps the arrays it is handed
+
+
+def make_rhs(cl: ClosedLoop, law: DerivedLaw, backend: LawBackend | None):
+    """The right-hand side for a backend: all CasADi (None), the C's network call set up once
+    (a backend with ``network_call``), else :class:`BackendRhs`."""
+    if backend is None:
+        return CasadiRhs(cl)
+    make = getattr(backend, "network_call", None)
+    if make is not None:
+        return NetworkRhs(cl, law, make())
+    return BackendRhs(cl, law, backend)
+
+
 class Jacobian:
+    """The closed loop's exact Jacobian, buffered; dense, or sparse (CSC) for large loops."""
+
     def __init__(self, cl: ClosedLoop, sparse: bool) -> None:
-        self.f = cl.jac
+        self.f = Buffered(cl.jac)
+        self._t, self._s = self.f.args
+        self._nz = self.f.res[0]
         self.sparse = sparse
         sp = cl.jac.sparsity_out(0)
         self.shape = (sp.size1(), sp.size2())
         self.indptr = np.asarray(sp.colind())
         self.indices = np.asarray(sp.row())
+        cols = np.repeat(np.arange(self.shape[1]), np.diff(self.indptr))
+        self._flat = self.indices * self.shape[1] + cols      # the nonzeros' places, row-major
 
     def __call__(self, t: float, s: np.ndarray):
-        J = self.f(t, s)
-        nz = np.asarray(J.nonzeros())
+        self._t[0] = t
+        self._s[:] = s
+        self.f()
+        nz = self._nz
         if not np.all(np.isfinite(nz)):
             # scipy would die in its LU ("array must not contain infs or NaNs").
             raise NonFinite(float(t), np.array(s, dtype=float), "the Jacobian")
         if self.sparse:
-            return sps.csc_matrix((nz, self.indices, self.indptr), shape=self.shape)
-        return np.asarray(J)
+            return sps.csc_matrix((nz.copy(), self.indices, self.indptr), shape=self.shape)
+        J = np.zeros(self.shape)
+        J.flat[self._flat] = nz
+        return J
 
 
 class NonFinite(Exception):

@@ -30,7 +30,7 @@ from synth.simulate.integrator import DENSE_LIMIT, integrate
 from synth.simulate.options import SimulationOptions, check_backend
 from synth.simulate.records import CaseResult, SimulationResult, Trajectory
 from synth.simulate.results import write_results
-from synth.simulate.rhs import BackendRhs, CasadiRhs
+from synth.simulate.rhs import BackendRhs, CasadiRhs, make_rhs
 from synth.simulate.sampled import integrate_sampled
 from synth.simulate.signals import summarize, trajectory_signals
 from synth.spec.model import Design
@@ -96,7 +96,7 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
                 summarize_rows=lambda t, y: summarize(
                     names, trajectory_signals(design, law, cl, bounds, t, y, be)))
         else:
-            rhs = CasadiRhs(cl) if be is None else BackendRhs(cl, law, be)
+            rhs = make_rhs(cl, law, be)
             run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
                             quiet=o.quiet, desc=cname, max_steps=o.max_steps)
         sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be)

@@ -10,7 +10,7 @@ from synth.law.backstepping import DerivedLaw
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.closed_loop import ClosedLoop
 from synth.simulate.records import AgentSummary
-from synth.simulate.rhs import BackendRhs
+from synth.simulate.rhs import BackendRhs, NetworkRhs
 from synth.spec import expr as ex
 from synth.spec.model import Design
 from synth.status import OK
@@ -36,6 +36,18 @@ def trajectory_signals(design: Design, law: DerivedLaw, cl: ClosedLoop, bounds: 
     y0 = np.asarray(_leader(design).map(T)(t)).ravel()
     if backend is None:
         nu, zbar, zf, u, ubar, chi_dot, zt = (np.asarray(v).T for v in cl.signals.map(T)(t, y.T))
+    elif hasattr(backend, "network_call"):
+        fast = NetworkRhs(cl, law, backend.network_call())
+        c = fast.net
+        nu, zbar, zf, u, ubar, chi_dot, zt = (np.full((T, N), np.nan) for _ in range(7))
+        for k in range(T):
+            fast.eval_law(float(t[k]), y[k])
+            bad = c.status != OK
+            f, o = c.filt, c.ctrl
+            zbar[k], zf[k] = f["zbar"], f["zeta_filter"]
+            for arr, v in ((nu, f["nu"]), (u, o["u"]), (ubar, o["ubar"]), (chi_dot, o["chi_dot"]),
+                           (zt, o["zeta_track"])):
+                arr[k] = np.where(bad, np.nan, v)
     elif hasattr(backend, "network"):
         net = BackendRhs(cl, law, backend)
         nu, zbar, zf, u, ubar, chi_dot, zt = (np.full((T, N), np.nan) for _ in range(7))

@@ -7,14 +7,18 @@ builds the shared library with the generated Makefile on first use. Every value 
 simulator takes from this backend goes through the wrapper's functions:
 
 * ``filter``/``control``/``step``: the per-agent entry points (``AGENTS[i].*_status``);
-* ``network``: ``<name>_network_eval``, every agent in one call, used by the right-hand
-  side because one ctypes call per step costs far less than 2 N of them.
+* ``network``: ``<name>_network_eval``, every agent in one call;
+* ``network_call``: the same C function with its arguments set up once
+  (:class:`NetworkCall`), which the continuous loop's right-hand side calls: the wrapper's
+  ``network_eval_status`` converts and allocates its arguments on every call, which cost
+  more than the C itself.
 
 The package comes from :mod:`synth.cache`.
 """
 
 from __future__ import annotations
 
+import ctypes
 from pathlib import Path
 
 import numpy as np
@@ -152,5 +156,59 @@ class CBackend:
         st["chi"] = chi
         return self._network(t, x, st, self._y0(None, t))
 
+    def network_call(self) -> NetworkCall:
+        """``<name>_network_eval`` with its arguments allocated and pointed to once."""
+        return NetworkCall(self)
 
-__all__ = ["CBackend", "OK"]
+
+class NetworkCall:
+    """``<name>_network_eval`` on arrays made once, the ctypes pointers to them made once.
+
+    Fill ``x`` (N n reals, agent-major) and ``state`` (``STATE_DTYPE``), call with t, then
+    read ``filt`` (``FILTER_DTYPE``), ``ctrl`` (``CONTROL_DTYPE``) and ``status``. The arrays
+    are in the package's real type (float32 for a float package). :meth:`flat` gives each
+    one's entries as a flat real array and :meth:`field_index` where a field sits in it, so a
+    caller can gather into and scatter out of them with precomputed index arrays.
+    """
+
+    def __init__(self, backend: CBackend) -> None:
+        m = backend.mod
+        lib = m.library()
+        N, n = m.N_AGENTS, m.N
+        self.backend = backend
+        self.real = np.dtype(np.float32 if ctypes.sizeof(m.real) == 4 else np.float64)
+        self.x = np.zeros(N * n, dtype=self.real)
+        self.state = np.zeros(N, dtype=m.STATE_DTYPE)
+        self.filt = np.zeros(N, dtype=m.FILTER_DTYPE)
+        self.ctrl = np.zeros(N, dtype=m.CONTROL_DTYPE)
+        self.status = np.zeros(N, dtype=np.intc)
+        self._fn = getattr(lib, f"{backend.law.design.name}_network_eval")
+        p_real = ctypes.POINTER(m.real)
+        self._y0 = np.zeros(n + 1, dtype=self.real)       # real*, as x (a float64 one read as garbage)
+        self._args = ([self._y0.ctypes.data_as(p_real)] if backend._ref is not None else []) + [
+            self.x.ctypes.data_as(p_real), ctypes.c_void_p(self.state.ctypes.data),
+            ctypes.c_void_p(self.filt.ctypes.data), ctypes.c_void_p(self.ctrl.ctypes.data),
+            self.status.ctypes.data_as(ctypes.POINTER(ctypes.c_int))]
+
+    def __call__(self, t: float) -> int:
+        """Evaluate every agent at t on ``x`` and ``state``; the first non-OK status or OK."""
+        b = self.backend
+        if b._ref is not None:
+            b._ref_t[0] = t
+            b._ref()
+            self._y0[:] = b._ref_y0
+        return int(self._fn(t, *self._args))
+
+    def flat(self, name: str) -> np.ndarray:
+        """``x``, ``state``, ``filt`` or ``ctrl`` as one flat array of reals (the same memory)."""
+        return getattr(self, name).view(self.real).reshape(-1)
+
+    def field_index(self, name: str, field: str, i: int, k: int = 0) -> int:
+        """Where entry k of agent i's ``field`` sits in :meth:`flat` of ``name``."""
+        arr = getattr(self, name)
+        dt = arr.dtype
+        size = self.real.itemsize
+        return (i * dt.itemsize + dt.fields[field][1]) // size + k
+
+
+__all__ = ["CBackend", "NetworkCall", "OK"]
