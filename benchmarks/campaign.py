@@ -1,7 +1,7 @@
 """Campaign throughput: samples per second locally (1 and 2 workers) and on a 2-worker LocalCluster,
 the scheduling overhead per task, and the scaling efficiency.
 
-    .venv/bin/python benchmarks/campaign.py [--samples 48] [--horizon 0.5]
+    .venv/bin/python benchmarks/campaign.py [--samples 48] [--horizon 0.5] [--empty-tasks 200]
 
 The study is campaigns/paper_robustness.yaml (the paper's example under random theta, g and
 initial conditions) with the given sample count and horizon. Each row runs the same samples
@@ -95,6 +95,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=int, default=48)
     ap.add_argument("--horizon", type=float, default=0.5)
+    ap.add_argument("--empty-tasks", type=int, default=200, help="empty tasks timed for the overhead")
     args = ap.parse_args()
     cfg = replace(load_config(ROOT / "campaigns" / "paper_robustness.yaml"), horizon=args.horizon)
     pl = plan(ROOT / "specs" / "paper.yaml", cfg, samples=args.samples)
@@ -120,7 +121,7 @@ def main() -> None:
               f"{cpu * 1e3:>16.0f} {same!s:>11}")
     print(f"(load average {os.getloadavg()[0]:.1f} after these runs)")
     sample_wall = sum(r.wall_time for r, _ in runs["local, 1 worker"][1]) / args.samples
-    n_empty = 200
+    n_empty = args.empty_tasks
     pl_empty = replace(pl, draws=tuple(pl.draws[i % len(pl.draws)] for i in range(n_empty)))
     wall, _ = cluster(pl_empty, args.horizon, 2, empty=True)
     per_task = wall / n_empty * 2          # two workers share the tasks: the cost of one task

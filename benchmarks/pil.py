@@ -16,7 +16,7 @@ bench_chain has no ``simulation:`` section, so its steps are fed states inside t
 (yhat = the leader's derivatives plus noise, x = yhat + noise, theta_hat = 0, chi = 0.1)
 instead of a closed loop.
 
-Run:  .venv/bin/python benchmarks/pil.py [--horizon T] [--samples K]
+Run:  .venv/bin/python benchmarks/pil.py [--horizon T] [--samples K] [--max-order N]
 """
 
 from __future__ import annotations
@@ -148,6 +148,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--horizon", type=float, default=0.05, help="simulated seconds of the paper's PIL run")
     ap.add_argument("--samples", type=int, default=200, help="samples per bench_chain order")
+    ap.add_argument("--max-order", type=int, default=5, help="bench_chain orders 2 to this one")
     args = ap.parse_args()
     if shutil.which("qemu-system-arm") is None or shutil.which("arm-none-eabi-gcc") is None:
         print("needs qemu-system-arm and arm-none-eabi-gcc (Debian: qemu-system-arm gcc-arm-none-eabi)")
@@ -165,7 +166,7 @@ def main() -> int:
         cost = c["instructions_per_step"][a.name]
         rows.append(("paper case1", a.name, int(cost["min"]), int(cost["median"]), int(cost["max"]), ns[i],
                      f"{per_s:.1f}" if i == 0 else ""))
-    for n in range(2, 6):
+    for n in range(2, args.max_order + 1):
         rows.extend(chain_row(n, args.samples))
     print(f"PIL: qemu-system-arm -M mps2-an386 -icount shift=0, float, Ts = 2e-5 s; paper over "
           f"{c['simulated_s']:g} s ({c['agreement']['samples_compared']} samples), max rel |du| vs host "

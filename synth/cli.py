@@ -231,7 +231,8 @@ def _simulate(args: argparse.Namespace) -> int:
     spec = _load(args)
     out = args.out if args.out is not None else Path("results") / spec.name
     result = simulate(spec, case=args.case, order=args.order, out=out, quiet=args.quiet,
-                      sample_period=args.sample_period, figures=not args.no_figures, **tol)
+                      sample_period=args.sample_period, figures=not args.no_figures,
+                      on_warning=lambda m: print(f"synth: warning: {m}", file=sys.stderr, flush=True), **tol)
     print(format_result(result))
     for line in result.messages():
         print(f"synth: {line}", file=sys.stderr)

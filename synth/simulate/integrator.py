@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 
 import casadi as ca
@@ -18,6 +19,29 @@ from synth.simulate.rhs import Buffered, Jacobian, NonFinite
 from synth.status import DESCRIPTIONS, NONFINITE_OUTPUT, PERFORMANCE_VIOLATED
 
 DENSE_LIMIT = 200          # states; above this the Jacobian is handed to scipy as sparse
+PILOT_STEPS = 200          # steps after which the step limit is checked against the horizon
+PILOT_MARGIN = 4.0         # warn when the projection passes the limit by this factor
+
+
+class StepLimitWarning(UserWarning):
+    """The horizon needs more solver steps than the step limit allows, at the rate so far."""
+
+
+def step_limit_warning(steps: int, t: float, t_end: float, max_steps: int) -> str | None:
+    """The warning when ``steps`` steps over [0, t] project past ``max_steps`` for [0, t_end].
+
+    The rate is that of the steps so far, which over-counts a stiff start: the warning is
+    given only when the projection passes the limit ``PILOT_MARGIN`` times over (the paper's
+    20 s take 1435 steps; its first 200 span 0.5 s, a projection of 8000 for 20 s)."""
+    if t <= 0 or steps < 1:
+        return None
+    need = steps / t * t_end
+    if need <= PILOT_MARGIN * max_steps:
+        return None
+    reach = t * max_steps / steps
+    return (f"the horizon of {t_end:g} s needs about {need:.2g} solver steps at the rate of the first {steps} "
+            f"({steps / t:.3g} steps per simulated second), beyond the step limit of {max_steps}: the run will "
+            f"stop near t = {reach:.3g} s; shorten the horizon (--horizon) or raise the limit (--max-steps)")
 
 
 def _edge(cl: ClosedLoop, t: float, s: np.ndarray) -> float:
@@ -104,12 +128,15 @@ def _nonfinite_failure(cl: ClosedLoop, names, rhs: Callable, t: float, y: np.nda
 # long: the hand-stepped solver loop; every check of an accepted step updates the same run record (ts, ys, failure).
 def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarray, *,
               rtol: float, atol: float, method: str = "Radau", quiet: bool = True,
-              desc: str = "", max_steps: int = MAX_STEPS) -> Run:
+              desc: str = "", max_steps: int = MAX_STEPS,
+              warn: Callable[[str], None] | None = None) -> Run:
     """Step an implicit scipy solver over [0, t_end], checking every accepted step.
 
     At most ``max_steps`` steps are taken: a loop that needs more (a funnel narrowed
     towards zero makes it ever stiffer) stops with a "step limit" failure instead of
-    running for hours."""
+    running for hours. After the first ``PILOT_STEPS`` steps the rate so far is projected
+    over the horizon, and a run that cannot finish within the limit is said then, through
+    ``warn`` (default: a :class:`StepLimitWarning`), not only when it stops."""
     check_method(method)
     size = cl.layout.size
     jac = Jacobian(cl, sparse=size > DENSE_LIMIT and method != "LSODA")
@@ -178,6 +205,13 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
                 break
             steps += 1
             t, y = solver.t, solver.y
+            if steps == min(PILOT_STEPS, max_steps):
+                note = step_limit_warning(steps, t, t_end, max_steps)
+                if note is not None:
+                    if warn is None:
+                        warnings.warn(f"{desc + ': ' if desc else ''}{note}", StepLimitWarning, stacklevel=2)
+                    else:
+                        warn(f"{desc + ': ' if desc else ''}{note}")
             if not np.all(np.isfinite(y)):
                 bad = int(np.flatnonzero(~np.isfinite(y))[0])
                 i = int(np.searchsorted(np.asarray(cl.layout.offset), bad, side="right") - 1)

@@ -124,6 +124,9 @@ class SimulationOptions:
     max_steps : int
         The implicit solver's step cap per case; past it the run stops with a "step limit"
         failure instead of running for hours.
+    on_warning : callable, optional
+        ``on_warning(message)`` for a warning during the run (a horizon that cannot finish
+        within ``max_steps``); default: Python's ``warnings.warn``.
     measurement_noise : callable, optional
         ``noise(t, x) -> x_measured`` (x is N x n): what the controllers read of the plants'
         states at each sample; sampled mode only, where x is sampled (campaigns use it).
@@ -142,6 +145,7 @@ class SimulationOptions:
     backend_options: Mapping[str, Any] = field(default_factory=dict)
     max_steps: int = MAX_STEPS
     measurement_noise: Callable[[float, Any], Any] | None = None
+    on_warning: Callable[[str], None] | None = None
 
     def __post_init__(self) -> None:
         check_tolerances(self.rtol, self.atol)

@@ -98,7 +98,7 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         else:
             rhs = make_rhs(cl, law, be)
             run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
-                            quiet=o.quiet, desc=cname, max_steps=o.max_steps)
+                            quiet=o.quiet, desc=cname, max_steps=o.max_steps, warn=o.on_warning)
         sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be)
         traj = Trajectory(t=run.t, on_grid=run.on_grid, signals=sig)
         # A thinned sampled run brings its own summary, taken at every sample.
