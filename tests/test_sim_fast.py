@@ -148,3 +148,17 @@ def test_the_paper_horizon_gives_no_step_limit_warning(design, law) -> None:
     assert step_limit_warning(200, 0.55, 20.0, 50_000) is None
     assert step_limit_warning(200, 0.55, 200.0, 50_000) is None
     assert "step limit of 50000" in step_limit_warning(200, 0.55, 1e12, 50_000)
+
+
+def test_cvodes_is_an_option_on_the_casadi_law_only(design, law) -> None:
+    from synth.errors import SpecError
+    with pytest.raises(SpecError, match="CVODES integrates the CasADi closed loop"):
+        simulate(design, case="case2", quiet=True, law=law, method="CVODES", horizon=0.5)
+    radau = simulate(design, case="case2", quiet=True, law=law, backend="casadi", horizon=1.0)
+    for method in ("CVODES", "IDAS"):
+        r = simulate(design, case="case2", quiet=True, law=law, backend="casadi", horizon=1.0, method=method)
+        c = r.cases[0]
+        assert c.ok and c.stats.method == method and c.stats.steps > 0
+        for a, b in zip(c.summary, radau.cases[0].summary):
+            for k in ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta", "peak_chi"):
+                assert getattr(a, k) == pytest.approx(getattr(b, k), rel=2e-3, abs=1e-4), (method, a.agent, k)

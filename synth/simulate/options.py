@@ -16,6 +16,8 @@ from synth.simulate.results import check_out
 from synth.spec.model import MIN_HORIZON, Design
 
 METHODS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
+# CasADi's SUNDIALS integrators: the whole horizon in C, on the CasADi law (synth.simulate.casadi_integrator)
+CASADI_METHODS = ("CVODES", "IDAS")
 BACKENDS = ("c", "casadi")
 # Caps that turn a would-be hang into a refusal up front or a clean failure (issue 7).
 MAX_STEPS = 50_000         # accepted solver steps per case (the paper's 20 s take 1435)
@@ -41,8 +43,9 @@ def substeps(Ts: float) -> int:
 
 
 def check_method(method: str) -> None:
-    if method not in METHODS:
-        raise SpecError(f"unknown method {method!r}; use one of {', '.join(METHODS)}", field="method")
+    if method not in METHODS and method not in CASADI_METHODS:
+        raise SpecError(f"unknown method {method!r}; use one of {', '.join([*METHODS, *CASADI_METHODS])}",
+                        field="method")
 
 
 def check_backend(name: str | LawBackend) -> None:
@@ -111,8 +114,10 @@ class SimulationOptions:
         ``"c"`` (the generated C, the default), ``"casadi"`` or a backend object.
     sample_period : float, optional
         Run the controllers through the generated ``step()`` at this period, u held.
-    method : {"Radau", "BDF", "LSODA"}
-        The scipy solver of the continuous-time loop.
+    method : {"Radau", "BDF", "LSODA", "CVODES", "IDAS"}
+        The solver of the continuous-time loop: scipy's (every step checked, the law from the
+        backend), or CasADi's CVODES or IDAS (all in C, the CasADi law, checks on the output
+        grid; backend "casadi" only).
     horizon : float, optional
         Overrides the spec's ``simulation.horizon``.
     dt_out : float, optional
@@ -153,6 +158,10 @@ class SimulationOptions:
             check_sample_period(self.sample_period)
         check_method(self.method)
         check_backend(self.backend)
+        if self.method in CASADI_METHODS and (self.backend != "casadi" or self.sample_period is not None):
+            raise SpecError(f"{self.method} integrates the CasADi closed loop in C: it needs backend='casadi' "
+                            "and no sample period (the scipy methods, e.g. Radau, call the generated C)",
+                            field="method")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise SpecError(f"max_steps must be a positive integer, not {self.max_steps!r}", field="--max-steps")
         if self.measurement_noise is not None and self.sample_period is None:

@@ -25,9 +25,10 @@ from synth.analysis.bounds import guaranteed_bounds
 from synth.law.backstepping import DerivedLaw
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
+from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.integrator import DENSE_LIMIT, integrate
-from synth.simulate.options import SimulationOptions, check_backend
+from synth.simulate.options import CASADI_METHODS, SimulationOptions, check_backend
 from synth.simulate.records import CaseResult, SimulationResult, Trajectory
 from synth.simulate.results import write_results
 from synth.simulate.rhs import BackendRhs, CasadiRhs, make_rhs
@@ -95,6 +96,9 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
                 noise=o.measurement_noise,
                 summarize_rows=lambda t, y: summarize(
                     names, trajectory_signals(design, law, cl, bounds, t, y, be)))
+        elif o.method in CASADI_METHODS:
+            run = integrate_casadi(cl, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
+                                   max_steps=o.max_steps)
         else:
             rhs = make_rhs(cl, law, be)
             run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,

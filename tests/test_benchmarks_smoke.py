@@ -1,0 +1,52 @@
+"""Every script in benchmarks/ runs at tiny sizes and prints its table, so that none breaks
+unnoticed (benchmarks/simulate.py once failed with a TypeError after its 60 s baseline).
+
+Each runs as its own process, as a user would run it; only the exit status and the table's
+header are checked (the figures are measurements, not tests). A new script needs a row here.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCH = ROOT / "benchmarks"
+DEADLINE = 1800        # seconds per script: generous, for a loaded 2-core host
+
+# script -> (tiny-size arguments, a line of the table it prints, tools it needs)
+SMOKE = {
+    "simulate.py": (["--smoke"], "Integrators: specs/paper.yaml", ()),
+    "campaign.py": (["--samples", "2", "--horizon", "0.02", "--empty-tasks", "4"], "samples/s", ()),
+    "codegen.py": (["--quick", "--min-order", "2", "--max-order", "2"], "| n |", ("gcc",)),
+    "derivations.py": (["--orders", "2", "--horizon", "0.01"], "| n | derivations per", ()),
+    "derive.py": (["--max-order", "2", "--naive-max", "2"], "| n | synth s |", ()),
+    "float_time.py": ([], "|", ()),
+    "pil.py": (["--horizon", "0.0002", "--samples", "3", "--max-order", "2"], "| spec | agent |",
+               ("qemu-system-arm", "arm-none-eabi-gcc")),
+    "sample_period.py": (["--case", "case2", "--horizon", "0.02", "--beta2", "1", "--rho", "",
+                          "--max-simulations", "2"], "| variant | largest safe Ts [s] |", ()),
+}
+
+
+def test_every_benchmark_script_has_a_smoke_run() -> None:
+    scripts = {p.name for p in BENCH.glob("*.py")}
+    assert scripts <= set(SMOKE) | {"sampled.py"}, f"add a smoke row for {sorted(scripts - set(SMOKE))}"
+
+
+@pytest.mark.parametrize("script", sorted(SMOKE))
+def test_benchmark_runs_at_tiny_sizes(script: str, tmp_path: Path) -> None:
+    args, table, tools = SMOKE[script]
+    missing = [t for t in tools if shutil.which(t) is None]
+    if missing:
+        pytest.skip(f"needs {', '.join(missing)}")
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    proc = subprocess.run([sys.executable, str(BENCH / script), *args], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=DEADLINE)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert table in proc.stdout, proc.stdout[-3000:]
