@@ -16,6 +16,8 @@ from synth.simulate.results import check_out
 from synth.spec.model import MIN_HORIZON, Design
 
 METHODS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
+# CasADi's SUNDIALS integrators: the whole horizon in C, on the CasADi law (synth.simulate.casadi_integrator)
+CASADI_METHODS = ("CVODES", "IDAS")
 BACKENDS = ("c", "casadi")
 # Caps that turn a would-be hang into a refusal up front or a clean failure (issue 7).
 MAX_STEPS = 50_000         # accepted solver steps per case (the paper's 20 s take 1435)
@@ -41,8 +43,9 @@ def substeps(Ts: float) -> int:
 
 
 def check_method(method: str) -> None:
-    if method not in METHODS:
-        raise SpecError(f"unknown method {method!r}; use one of {', '.join(METHODS)}", field="method")
+    if method not in METHODS and method not in CASADI_METHODS:
+        raise SpecError(f"unknown method {method!r}; use one of {', '.join([*METHODS, *CASADI_METHODS])}",
+                        field="method")
 
 
 def check_backend(name: str | LawBackend) -> None:
@@ -118,8 +121,10 @@ class SimulationOptions:
         ``"c"`` (the generated C, the default), ``"casadi"`` or a backend object.
     sample_period : float, optional
         Run the controllers through the generated ``step()`` at this period, u held.
-    method : {"Radau", "BDF", "LSODA"}
-        The scipy solver of the continuous-time loop.
+    method : {"Radau", "BDF", "LSODA", "CVODES", "IDAS"}
+        The solver of the continuous-time loop: scipy's (every step checked, the law from the
+        backend), or CasADi's CVODES or IDAS (all in C, the CasADi law, checks on the output
+        grid; backend "casadi" only).
     horizon : float, optional
         Overrides the spec's ``simulation.horizon``.
     dt_out : float, optional
@@ -131,6 +136,9 @@ class SimulationOptions:
     max_steps : int
         The implicit solver's step cap per case; past it the run stops with a "step limit"
         failure instead of running for hours.
+    on_warning : callable, optional
+        ``on_warning(message)`` for a warning during the run (a horizon that cannot finish
+        within ``max_steps``); default: Python's ``warnings.warn``.
     measurement_noise : callable, optional
         ``noise(t, x) -> x_measured`` (x is N x n): what the controllers read of the plants'
         states at each sample; sampled mode only, where x is sampled (campaigns use it).
@@ -156,6 +164,7 @@ class SimulationOptions:
     measurement_noise: Callable[[float, Any], Any] | None = None
     sampled_loop: str = "compiled"
     progress: Callable[[float], None] | None = None
+    on_warning: Callable[[str], None] | None = None
 
     def __post_init__(self) -> None:
         check_tolerances(self.rtol, self.atol)
@@ -166,6 +175,10 @@ class SimulationOptions:
         if self.sampled_loop not in ("compiled", "python"):
             raise SpecError(f"unknown sampled loop {self.sampled_loop!r}; use compiled or python",
                             field="sampled_loop")
+        if self.method in CASADI_METHODS and (self.backend != "casadi" or self.sample_period is not None):
+            raise SpecError(f"{self.method} integrates the CasADi closed loop in C: it needs backend='casadi' "
+                            "and no sample period (the scipy methods, e.g. Radau, call the generated C)",
+                            field="method")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise SpecError(f"max_steps must be a positive integer, not {self.max_steps!r}", field="--max-steps")
         if self.measurement_noise is not None and self.sample_period is None:

@@ -25,12 +25,13 @@ from synth.analysis.bounds import guaranteed_bounds
 from synth.law.backstepping import DerivedLaw
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
+from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.integrator import DENSE_LIMIT, integrate
-from synth.simulate.options import SimulationOptions, check_backend
+from synth.simulate.options import CASADI_METHODS, SimulationOptions, check_backend
 from synth.simulate.records import CaseResult, SimulationResult, Trajectory
 from synth.simulate.results import kept_cases, run_identity, write_results
-from synth.simulate.rhs import BackendRhs, CasadiRhs
+from synth.simulate.rhs import BackendRhs, CasadiRhs, make_rhs
 from synth.simulate.sampled import integrate_sampled
 from synth.simulate.signals import summarize, trajectory_signals
 from synth.spec.model import Design
@@ -98,10 +99,13 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
                 noise=o.measurement_noise, loop=o.sampled_loop, progress=o.progress,
                 summarize_rows=lambda t, y: summarize(
                     names, trajectory_signals(design, law, cl, bounds, t, y, be)))
+        elif o.method in CASADI_METHODS:
+            run = integrate_casadi(cl, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
+                                   max_steps=o.max_steps)
         else:
-            rhs = CasadiRhs(cl) if be is None else BackendRhs(cl, law, be)
+            rhs = make_rhs(cl, law, be)
             run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
-                            quiet=o.quiet, desc=cname, max_steps=o.max_steps)
+                            quiet=o.quiet, desc=cname, max_steps=o.max_steps, warn=o.on_warning)
         sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be, law_signals=run.law_signals)
         traj = Trajectory(t=run.t, on_grid=run.on_grid, signals=sig)
         # A thinned sampled run brings its own summary, taken at every sample.
