@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from synth import families
 from synth.emit import generate
 from synth.law.backstepping import derive
 from synth.spec.model import load_spec
@@ -55,8 +56,11 @@ class Package:
 
 def make_package(tmp: Path, plant: str, order: int | None, precision: str,
                  u_max: float | None = None) -> Package:
-    """Generate specs/<plant>.yaml (optionally with an actuator limit u_max) into ``tmp``."""
-    spec_path = SPECS / f"{plant}.yaml"
+    """Generate specs/<plant>.yaml (optionally with an actuator limit u_max) into ``tmp``.
+
+    ``plant`` may also be a path to a spec file (the law families' specs)."""
+    spec_path = Path(plant) if plant.endswith(".yaml") else SPECS / f"{plant}.yaml"
+    plant = spec_path.stem
     out = tmp / (f"{plant}_{order or 'spec'}_{precision}" + ("" if u_max is None else "_umax"))
     if u_max is not None:
         text = spec_path.read_text()
@@ -78,6 +82,15 @@ def run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
     r = subprocess.run(cmd, capture_output=True, text=True, **kw)
     assert r.returncode == 0, f"{' '.join(map(str, cmd))} -> {r.returncode}\n{r.stdout}\n{r.stderr}"
     return r
+
+
+def _chi_macros(pkg: Package) -> list[str]:
+    """H_CHI(state) and H_CHI_DOT(control_out): the members, or for a law without a Nussbaum
+    gain (no chi in the C) a slot that reads 0 and swallows writes."""
+    if pkg.law.agents[0].has_chi:
+        return ["#define H_CHI(s) ((s).chi)", "#define H_CHI_DOT(o) ((o).chi_dot)"]
+    return ["static real *h_chi_slot(void) { static real v; v = 0; return &v; }",
+            "#define H_CHI(s) (*h_chi_slot())", "#define H_CHI_DOT(o) (*h_chi_slot())"]
 
 
 def harness_config(pkg: Package) -> str:
@@ -103,6 +116,8 @@ def harness_config(pkg: Package) -> str:
              f"#define H_HAS_U_MAX {0 if d.u_max is None else 1}",
              f"#define H_U_MAX {P}_U_MAX" if d.u_max is not None else "#define H_U_MAX 0.0",
              f"#define H_NETWORK {p}_network_eval",
+             *_chi_macros(pkg),
+             f"#define H_HAS_FUNNEL {int(families.get(d.law).has_funnel)}",
              "typedef struct {",
              "    const char *name;",
              "    status_t (*filter)(real, const real *, const real *, filter_out_t *);",

@@ -19,13 +19,20 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+from pathlib import Path
 
 import pytest
 from c_harness import LIBM, SANITIZE, Package, build_harness, cc, make_package, run
 
+from synth import families
+
 CASES = [("paper", None, "double", None), ("paper", None, "float", None),
          ("bench_chain", 3, "double", None), ("bench_chain", 3, "float", None),
-         ("paper", None, "float", 0.5)]       # with an actuator limit |u| <= u_max
+         ("paper", None, "float", 0.5),       # with an actuator limit |u| <= u_max
+         # the other tracking-law families, on the 3-agent n = 3 cycle with known gains
+         ("family:tuning-functions", None, "double", None), ("family:nussbaum", None, "double", None),
+         ("family:ppc-known-gain", None, "double", None), ("family:tuning-functions", None, "float", 0.5)]
+FAMILY_SPEC = Path(__file__).resolve().parent / "data" / "families_n3.yaml"
 ITERATIONS = 4000
 
 pytestmark = pytest.mark.skipif(cc() is None, reason="no C compiler (cc/gcc) on PATH")
@@ -35,7 +42,13 @@ pytestmark = pytest.mark.skipif(cc() is None, reason="no C compiler (cc/gcc) on 
                 ids=lambda c: f"{c[0]}-n{c[1] or 'spec'}-{c[2]}" + ("-umax" if c[3] else ""))
 def package(request, tmp_path_factory) -> Package:
     plant, order, precision, u_max = request.param
-    return make_package(tmp_path_factory.mktemp("pkg"), plant, order, precision, u_max=u_max)
+    tmp = tmp_path_factory.mktemp("pkg")
+    if plant.startswith("family:"):
+        family = plant.split(":", 1)[1]
+        spec = tmp / f"fam3_{family.replace('-', '_')}.yaml"
+        spec.write_text(FAMILY_SPEC.read_text().replace("law: tuning-functions", f"law: {family}", 1))
+        plant = str(spec)
+    return make_package(tmp, plant, order, precision, u_max=u_max)
 
 
 def _sanitizers_work(tmp_path) -> bool:
@@ -71,8 +84,11 @@ def test_fuzz_under_sanitizers(package, tmp_path):
     counts = _counts(r.stdout)
     assert set(counts) == {"filter", "control", "step", "network"}, r.stdout
     ok, perf, nfi, nfo = counts["control"]
-    # The fuzzer reached every branch of the control's status logic.
-    assert ok > ITERATIONS // 10 and perf > ITERATIONS // 20 and nfi > ITERATIONS // 20, counts
+    # The fuzzer reached every branch of the control's status logic; a law whose first error
+    # is x_1 - yhat (no tracking funnel) never reports PERFORMANCE_VIOLATED from control.
+    funnel = families.get(package.design.law).has_funnel
+    assert ok > ITERATIONS // 10 and nfi > ITERATIONS // 20, counts
+    assert perf > ITERATIONS // 20 if funnel else perf == 0, counts
     assert nfo > 0, f"no input drove control to NONFINITE_OUTPUT: {counts}"
     for entry in ("filter", "step"):
         assert counts[entry][0] > 0 and counts[entry][1] > 0 and counts[entry][2] > 0, counts

@@ -35,9 +35,10 @@ def evaluate_c(law: DerivedLaw, agent_index: int, point: Point,
         code = status.combine((fstatus, cstatus))
     if code not in status.NAMES:
         raise GenerationError(f"the generated C returned the unknown status {code}")
+    has_chi = law.agents[agent_index - 1].has_chi
     law_out = {} if c is None else dict(
         nu=float(f.nu), u=float(c.u), ubar=float(c.ubar), chi_dot=float(c.chi_dot),
         theta_hat_dot=[float(v) for v in c.theta_hat_dot], e=[float(v) for v in c.e],
         alpha=[float(v) for v in c.alpha])
     return record(code, law.n, agent.d, zbar=float(f.zbar), zeta_filter=float(f.zeta_filter),
-                  zeta_track=float(c.zeta_track) if c is not None else 0.0, **law_out)
+                  zeta_track=float(c.zeta_track) if c is not None else 0.0, has_chi=has_chi, **law_out)

@@ -63,7 +63,8 @@ def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -
             raise SpecError(f"expected a list of {length} numbers", path=where, field=field)
         return tuple(num(x, f"{field}[{i}]") for i, x in enumerate(v))
 
-    for key in ("t", "x", "yhat", "theta_hat", "chi"):
+    # A law without a Nussbaum gain ignores chi: the same point serves every family.
+    for key in ("t", "x", "yhat", "theta_hat") + (("chi",) if law.has_chi else ()):
         if key not in p:
             raise SpecError("is missing", path=where, field=key)
     n = law.n
@@ -85,5 +86,6 @@ def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -
         y_nbr.extend(vec(nb[key], f"neighbors.{key}", n))
     y0 = vec(p["y0"], "y0", n + 1) if "y0" in p else None
     return Point(t=num(p["t"], "t"), x=vec(p["x"], "x", n), yhat=vec(p["yhat"], "yhat", n),
-                 y_nbr=tuple(y_nbr), theta_hat=vec(p["theta_hat"], "theta_hat", law.d), chi=num(p["chi"], "chi"),
+                 y_nbr=tuple(y_nbr), theta_hat=vec(p["theta_hat"], "theta_hat", law.d),
+                 chi=num(p.get("chi", 0.0), "chi"),
                  y0=y0)

@@ -27,13 +27,15 @@ from math import comb
 
 import casadi as ca
 
+from synth.families import get as get_family
 from synth.law import budget
+from synth.law.strategies import CHANNELS, NUSSBAUM, PPC, TRANSFORMS, Channel, Transform
 from synth.spec import expr as ex
 from synth.spec.model import Agent, Design
 
 CONTROL_INPUTS = ("t", "x", "yhat", "theta_hat", "chi", "nu")
 CONTROL_OUTPUTS = ("u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "zeta_track")
-RAW_INPUTS = ("x", "yhat", "nu", "beta", "theta_hat", "chi")
+RAW_INPUTS = ("x", "yhat", "nu", "beta", "theta_hat", "chi", "t")
 FILTER_INPUTS = ("t", "yhat", "y_nbr")
 # The filter kernel of a pinned agent under `leader: input`: y0 = (y0, y0', ..., y0^(n)).
 FILTER_INPUTS_Y0 = ("t", "y0", "yhat", "y_nbr")
@@ -79,6 +81,9 @@ class AgentLaw:
         (t, y0[n+1], yhat[n], y_nbr[m*n]) -> (nu, zbar, zeta_filter), y0 = y0, ..., y0^(n).
     y0_input : bool
         True when the agent is pinned and the spec says ``leader: input``.
+    has_chi : bool
+        The law has a Nussbaum gain (chi is a controller state). Without one, ``control``
+        still takes chi (ignored) and returns chi_dot = 0, so every consumer has one signature.
     """
     index: int
     name: str
@@ -94,6 +99,7 @@ class AgentLaw:
     control_raw: ca.Function
     filter_kernel: ca.Function
     y0_input: bool
+    has_chi: bool = True
 
 
 @dataclass(frozen=True)
@@ -156,13 +162,14 @@ def derive(design: Design) -> DerivedLaw:
                                neighbors=tuple(j for j, _ in a.neighbors), weights=weights, b=a.b,
                                c=a.c, gamma=a.gamma, filter=closed, control=control,
                                control_raw=control_raw, filter_kernel=kernel,
-                               y0_input=bool(a.b and design.leader_input)))
+                               y0_input=bool(a.b and design.leader_input),
+                               has_chi=get_family(design.law).has_chi))
     return DerivedLaw(design=design, agents=tuple(agents))
 
 
 def _control_key(a: Agent) -> tuple:
     """Agents with equal keys share one control kernel."""
-    return (a.d, a.phi_source, a.c, a.gamma)
+    return (a.d, a.phi_source, a.c, a.gamma, a.gain_source)
 
 
 # ----------------------------------------------------------------------------- tracking law
@@ -176,6 +183,7 @@ class Symbols:
     beta: ca.SX
     theta_hat: ca.SX
     chi: ca.SX
+    t: ca.SX                # only the known gain b_i(x, t) reads it
 
 
 @dataclass(frozen=True)
@@ -196,26 +204,32 @@ class TrackingLaw:
 
 # long: Table I's recursion kept whole: step k reads the e, tau and dalpha/dthhat lists of every earlier step.
 def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[float, ...],
-                 gamma: tuple[tuple[float, ...], ...], nussbaum: ex.Expr) -> TrackingLaw:
-    """Run the backstepping recursion of Table I (corrected) for one agent."""
+                 gamma: tuple[tuple[float, ...], ...], nussbaum: ex.Expr, *,
+                 transform: Transform = PPC, channel: Channel = NUSSBAUM,
+                 gain: ex.Expr | None = None) -> TrackingLaw:
+    """Run the backstepping recursion of Table I (corrected) for one agent.
+
+    ``transform`` picks step 1's error transform and ``channel`` how ubar becomes u
+    (:mod:`synth.law.strategies`); the default is the paper's law. ``gain`` is the known
+    gain b_i(x, t) of the known-gain channel.
+    """
     x = ca.SX.sym("x", n)
     yhat = ca.SX.sym("yhat", n)
     nu = ca.SX.sym("nu")
     beta = ca.SX.sym("beta", n + 1)
     th = ca.SX.sym("theta_hat", d)
     chi = ca.SX.sym("chi")
+    t = ca.SX.sym("t")
     G = ca.DM(gamma)
     env = {f"x{k + 1}": x[k] for k in range(n)}
     phis = [ca.vertcat(*[ex.to_casadi(p, env) for p in row]) for row in phi]
 
-    # Step 1: the PPC transform of eps = x_1 - yhat. zeta, e_1 and mu enter the recursion as
-    # the symbols Z, E, M whose partials in (x_1, yhat, beta) are known in closed form:
-    # the gradients then never differentiate the logarithm, and one log and few divisions
-    # remain in the generated code. They are substituted back at the end.
-    Z, E, M = ca.SX.sym("zeta"), ca.SX.sym("e_1"), ca.SX.sym("mu")
-    inv_beta = 1 / beta[0]
+    # Step 1: the error transform of eps = x_1 - yhat, in its own auxiliary symbols (PPC:
+    # zeta, e_1, mu) whose partials the transform gives in closed form.
+    first = transform.first(x[0], yhat[0], beta)
+    E, M, aux = first.e1, first.mu, list(first.aux)
     e = [E]
-    alpha = [-c[0] * E / M - ca.dot(th, phis[0]) + Z * beta[1]]
+    alpha = [-c[0] * E / M - ca.dot(th, phis[0]) + first.drift]
     omega = [phis[0]]
     tau = [M * E * phis[0]]
     dalpha_dth: list = []          # d alpha_{j}/d thhat, j = 1..k-2, for the cross terms
@@ -223,18 +237,15 @@ def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[floa
     for k in range(2, n + 1):
         a = alpha[-1]
         # One reverse-mode gradient of alpha_{k-1} in all the variables it depends on.
-        wrt = ca.vertcat(x[: k - 1], yhat[: k - 1], beta[:k], th, Z, E, M)
+        wrt = ca.vertcat(x[: k - 1], yhat[: k - 1], beta[:k], th, *aux)
         grad = ca.gradient(a, wrt)
-        g_z, g_e, g_m = grad[-3], grad[-2], grad[-1]
-        # Chain rule through Z, E, M: dZ/dx_1 = 1/beta, dE/dx_1 = M, dM/dx_1 = M^2 Z, the
-        # yhat partials are their negatives, and d/dbeta = -Z d/dx_1 - (dM/dbeta|_Z = -M/beta).
-        s_x = g_z * inv_beta + g_e * M + g_m * M * M * Z
         da_dx = [grad[j] for j in range(k - 1)]
         da_dy = [grad[k - 1 + j] for j in range(k - 1)]
         da_db = [grad[2 * (k - 1) + j] for j in range(k)]
-        da_dx[0] = da_dx[0] + s_x
-        da_dy[0] = da_dy[0] - s_x
-        da_db[0] = da_db[0] - Z * s_x - g_m * M * inv_beta
+        if aux:
+            # The chain rule through the transform's symbols.
+            da_dx[0], da_dy[0], da_db[0] = first.chain([grad[j - len(aux)] for j in range(len(aux))],
+                                                       da_dx[0], da_dy[0], da_db[0])
         da_dx, da_dy, da_db = ca.vertcat(*da_dx), ca.vertcat(*da_dy), ca.vertcat(*da_db)
         da_dth = grad[2 * (k - 1) + k: 2 * (k - 1) + k + d]
 
@@ -261,22 +272,27 @@ def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[floa
 
     # ubar plays -alpha_n; yhat^(n) = nu enters e_n' with a minus sign.
     ubar = -alpha[-1] - nu
-    N_chi = ex.to_casadi(nussbaum, {"chi": chi})
-    u = N_chi * ubar
-    chi_dot = (M * E if n == 1 else e[-1]) * ubar
+    b = None
+    if channel.needs_gain:
+        if gain is None:
+            raise ValueError(f"the {channel.kind} channel needs the agent's gain")
+        b = ex.to_casadi(gain, {**env, "t": t})
+    u, chi_dot = channel.close(ubar, M * E if n == 1 else e[-1], chi, nussbaum, b)
     theta_hat_dot = ca.mtimes(G, tau[-1])
 
-    zeta = (x[0] - yhat[0]) * inv_beta
-    values = [zeta, ca.log((1 + zeta) / (1 - zeta)), 2 / (beta[0] * (1 - zeta * zeta))]
-    flat = [Z, M, ubar, u, chi_dot, theta_hat_dot] + e + alpha[:-1] + omega + tau
-    flat = ca.substitute(flat, [Z, E, M], values)
-    zeta_s, mu_s, ubar, u, chi_dot, theta_hat_dot = flat[:6]
-    rest = flat[6:]
-    n_al = len(alpha) - 1
-    e_s, rest = rest[:n], rest[n:]
-    alpha_s, rest = rest[:n_al], rest[n_al:]
-    omega_s, tau_s = rest[:n], rest[n:]
-    sym = Symbols(x=x, yhat=yhat, nu=nu, beta=beta, theta_hat=th, chi=chi)
+    zeta_s, mu_s = first.zeta, M
+    if aux:
+        flat = [first.zeta, M, ubar, u, chi_dot, theta_hat_dot] + e + alpha[:-1] + omega + tau
+        flat = ca.substitute(flat, aux, list(first.values))
+        zeta_s, mu_s, ubar, u, chi_dot, theta_hat_dot = flat[:6]
+        rest = flat[6:]
+        n_al = len(alpha) - 1
+        e_s, rest = rest[:n], rest[n:]
+        alpha_s, rest = rest[:n_al], rest[n_al:]
+        omega_s, tau_s = rest[:n], rest[n:]
+    else:
+        e_s, alpha_s, omega_s, tau_s = e, alpha[:-1], omega, tau
+    sym = Symbols(x=x, yhat=yhat, nu=nu, beta=beta, theta_hat=th, chi=chi, t=t)
     return TrackingLaw(sym=sym, zeta=zeta_s, mu=mu_s, e=e_s, alpha=alpha_s, omega=omega_s, tau=tau_s,
                        ubar=ubar, u=u, chi_dot=chi_dot, theta_hat_dot=theta_hat_dot)
 
@@ -289,15 +305,17 @@ def performance_derivatives(t: ca.SX, p0: float, pinf: float, iota: float, count
 
 def _control_functions(design: Design, a: Agent, name: str) -> tuple[ca.Function, ca.Function]:
     n = design.n
-    law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum)
+    family = get_family(design.law)
+    law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum, transform=TRANSFORMS[family.transform],
+                       channel=CHANNELS[family.channel], gain=a.gain)
     s = law.sym
     outs = [law.u, law.ubar, law.chi_dot, law.theta_hat_dot, ca.vertcat(*law.e),
             ca.vertcat(*law.alpha) if law.alpha else ca.SX(0, 1), law.zeta]
-    raw = ca.Function(f"{name}_raw", [s.x, s.yhat, s.nu, s.beta, s.theta_hat, s.chi], outs,
+    raw = ca.Function(f"{name}_raw", [s.x, s.yhat, s.nu, s.beta, s.theta_hat, s.chi, s.t], outs,
                       list(RAW_INPUTS), list(CONTROL_OUTPUTS))
-    t = ca.SX.sym("t")
+    t = s.t
     beta_t = performance_derivatives(t, design.beta2.p0, design.beta2.pinf, design.iota, n + 1)
-    res = raw(s.x, s.yhat, s.nu, beta_t, s.theta_hat, s.chi)
+    res = raw(s.x, s.yhat, s.nu, beta_t, s.theta_hat, s.chi, t)
     control = ca.Function(name, [t, s.x, s.yhat, s.theta_hat, s.chi, s.nu], list(res),
                           list(CONTROL_INPUTS), list(CONTROL_OUTPUTS))
     return raw, control

@@ -32,6 +32,7 @@ from math import comb
 import numpy as np
 import sympy as sp
 
+from synth import families
 from synth.law.sympy_common import (
     MAX_SYMPY_ORDER,
     SympyOrderError,
@@ -47,6 +48,10 @@ from synth.law.sympy_common import (
 from synth.law.sympy_structured import Definition, StructuredLaw, base_latex_names, expand_structured, structured_law
 from synth.spec import expr as ex
 from synth.spec.model import Agent, Design
+
+# The known gain's guard, the same numbers as synth.law.strategies (a test holds them equal).
+GAIN_MIN = 1e-6
+GAIN_MAX = 1e300
 
 __all__ = [
     "MAX_SYMPY_ORDER", "Definition", "RawTracking", "StructuredLaw", "SympyAgentLaw", "SympyOrderError",
@@ -146,17 +151,27 @@ class RawTracking:
 
 # ----------------------------------------------------------------------------- explicit derivation
 
-def _raw_tracking(agent: Agent, n: int, s: SympySymbols) -> RawTracking:
-    """Table I (corrected), one explicit expression per quantity, partials by sympy.diff."""
+def _raw_tracking(agent: Agent, n: int, s: SympySymbols, transform: str = "ppc") -> RawTracking:
+    """Table I (corrected), one explicit expression per quantity, partials by sympy.diff.
+
+    ``transform`` is the family's first-error transform: ``ppc`` (the paper's funnel) or
+    ``identity`` (e_1 = x_1 - yhat, mu = 1, no drift; zeta is then 0: no funnel)."""
     phi = phi_exprs(agent, s)
     c = [number(v) for v in agent.c]
     G = [[number(v) for v in row] for row in agent.gamma]
     x, yh, beta, th = s.x, s.yhat, s.beta, s.theta_hat
 
-    zeta = (x[0] - yh[0]) / beta[0]
-    e = [sp.log((1 + zeta) / (1 - zeta))]
-    mu = 2 / (beta[0] * (1 - zeta ** 2))
-    alpha = [-c[0] * e[0] / mu - dot(th, phi[0]) + zeta * beta[1]]
+    if transform == "identity":
+        zeta: sp.Expr = sp.Integer(0)
+        e = [x[0] - yh[0]]
+        mu: sp.Expr = sp.Integer(1)
+        drift: sp.Expr = sp.Integer(0)
+    else:
+        zeta = (x[0] - yh[0]) / beta[0]
+        e = [sp.log((1 + zeta) / (1 - zeta))]
+        mu = 2 / (beta[0] * (1 - zeta ** 2))
+        drift = zeta * beta[1]
+    alpha = [-c[0] * e[0] / mu - dot(th, phi[0]) + drift]
     omega = [tuple(phi[0])]
     tau = [tuple(mu * e[0] * p for p in phi[0])]
     dalpha_dth: list[list[sp.Expr]] = []      # d alpha_j / d thhat, j = 1, 2, ...
@@ -226,7 +241,8 @@ def filter_law(design: Design, agent: Agent, s: SympySymbols, y0_given: Sequence
 def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     n, d = design.n, agent.d
     s = make_symbols(n, d, len(agent.neighbors))
-    raw = _raw_tracking(agent, n, s)
+    family = families.get(design.law)
+    raw = _raw_tracking(agent, n, s, family.transform)
     beta_t = performance_t(design.beta2.p0, design.beta2.pinf, design.iota, s.t, n + 1)
     in_t = dict(zip(s.beta, beta_t))
 
@@ -237,11 +253,19 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     N = ex.to_sympy(design.nussbaum, {"chi": s.chi})
     ubar = T(raw.ubar)
     e = tuple(T(v) for v in raw.e)
-    chi_dot = (T(raw.mu) * e[0] if n == 1 else e[-1]) * ubar
     thd = tuple(T(v) for v in matvec(G, raw.tau[-1]))
     alpha = tuple(T(v) for v in raw.alpha[:-1])
     zeta = T(raw.zeta)
-    u = N * ubar
+    gain = None
+    if family.channel == "known-gain":
+        # u = -ubar / b_i(x, t), no chi; a gain below GAIN_MIN in magnitude withdraws u (as synth.derive).
+        assert agent.gain is not None, "the spec parser requires gain: for known-gain families"
+        gain = ex.to_sympy(agent.gain, {**{f"x{k + 1}": s.x[k] for k in range(n)}, "t": s.t})
+        u = -ubar / gain
+        chi_dot: sp.Expr = sp.Integer(0)
+    else:
+        chi_dot = (T(raw.mu) * e[0] if n == 1 else e[-1]) * ubar
+        u = N * ubar
     y0d, z, rho, zbar, zf, nu = filter_law(design, agent, s)
 
     fargs = [s.t, *s.yhat, *[v for row in s.y_nbr for v in row]]
@@ -268,10 +292,11 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     outs = [u, ubar, chi_dot, *thd, *e, *alpha, zeta]
     c_num = sp.lambdify(cargs, outs, modules="math", cse=True)
     zeta_num = sp.lambdify(cargs, zeta, modules="math")
+    gain_num = sp.lambdify(cargs, gain, modules="math") if gain is not None else None
 
     def control_fn(*a):
         zt = float(zeta_num(*a))
-        if not abs(zt) < 1:
+        if not abs(zt) < 1 or (gain_num is not None and not GAIN_MIN <= abs(float(gain_num(*a))) <= GAIN_MAX):
             vals = [math.nan] * (len(outs) - 1) + [zt]
         else:
             vals = [float(v) for v in c_num(*a)]

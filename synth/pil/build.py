@@ -16,6 +16,7 @@ from pathlib import Path
 
 import jinja2
 
+from synth import families
 from synth.emit.cache import cached_folder
 from synth.errors import GenerationError, SynthError
 from synth.law.backstepping import DerivedLaw
@@ -113,7 +114,7 @@ def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = No
                line_max=(3 + y0_len + N * (2 * n + d_max + 6)) * (hexdigits + 2) + 64,
                agents=[dict(c_name=f"{name}_{a.name}", index=i, neighbors=list(a.neighbors),
                             y0_input=bool(a.y0_input)) for i, a in enumerate(law.agents)],
-               fault_at=fault_at, hang_at=hang_at)
+               fault_at=fault_at, hang_at=hang_at, has_chi=families.get(law.design.law).has_chi)
     env = _environment()
     return {out: env.get_template(tpl).render(**ctx) for out, tpl in (
         ("pil_main.c", "main.c.j2"), ("pil_startup.c", "startup.c.j2"),

@@ -10,10 +10,10 @@ from __future__ import annotations
 SECTIONS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     # section: (required keys, optional keys)
     "top": (frozenset({"name", "agents", "graph", "leader", "performance"}),
-            frozenset({"order", "nussbaum", "u_max", "simulation", "description", "filter_law"})),
+            frozenset({"order", "nussbaum", "u_max", "simulation", "description", "filter_law", "law"})),
     "performance": (frozenset({"rho", "beta2", "iota", "lambda"}), frozenset()),
     "funnel": (frozenset({"p0", "pinf"}), frozenset()),
-    "agent": (frozenset({"name", "d", "phi", "c", "gamma", "filter_c"}), frozenset()),
+    "agent": (frozenset({"name", "d", "phi", "c", "gamma", "filter_c"}), frozenset({"gain"})),
     "graph": (frozenset({"leader"}), frozenset({"edges"})),
     "edge": (frozenset({"from", "to"}), frozenset({"weight"})),
     "simulation": (frozenset({"agents", "cases"}), frozenset({"horizon", "reference"})),

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from synth import families
 from synth.errors import SpecError
 from synth.spec import expr as ex
 from synth.spec import probe
@@ -146,13 +147,53 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
         seen[a.name] = i
 
     neighbors, b = parse_graph(top["graph"], seen, ctx, top.lines.get("graph"))
+    law, law_params = _law(top, ctx)
+    for i, a in enumerate(agents):
+        if law_needs_gain(law) and a.gain is None:
+            raise ctx.error(f"agents[{i}] ({a.name}).gain",
+                            f"is missing; agent {a.name} needs its nominal control gain b_i(x, t) under "
+                            f"law: {law}, e.g. gain: 1 + 0.1*cos(x1)", agents_raw.lines[i])
 
     return PlantSpec(path=path, name=name, digest=hashlib.sha256(raw).hexdigest(), order=order,
                      agents=tuple(agents), neighbors=neighbors, b=b, y0=y0, rho=rho, beta2=beta2,
                      iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
                      simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
                      order_line=top.lines.get("order"), y0_line=y0_line, leader_input=leader_input,
-                     filter_law=_filter_law(top, ctx))
+                     filter_law=_filter_law(top, ctx), law=law, law_params=law_params)
+
+
+def law_needs_gain(law: str) -> bool:
+    return families.get(law).needs_gain
+
+
+def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...]]:
+    """``law:``: a family name, or ``{family: NAME, parameter: value, ...}``."""
+    known = families.families()
+    DEFAULT = families.DEFAULT
+    value = top.get("law", DEFAULT)
+    line = top.lines.get("law")
+    given: dict = {}
+    if isinstance(value, dict):
+        m = ctx.mapping(value, "law", line)
+        if "family" not in m:
+            raise ctx.error("law.family", "is missing; name the family, as in {family: tuning-functions}", line)
+        name = m["family"]
+        given = {k: v for k, v in m.items() if k != "family"}
+    else:
+        name = value
+    if not isinstance(name, str) or name not in known:
+        shown = repr(name) if isinstance(name, str) else kind(name)
+        raise ctx.error("law" if not isinstance(value, dict) else "law.family",
+                        f"unknown law family {shown}; use one of: {', '.join(known)}", line)
+    family = known[name]
+    params = dict(family.params)
+    for key, v in given.items():
+        if key not in params:
+            takes = (f"it takes {', '.join(sorted(params))}" if params else "it takes no parameters")
+            raise ctx.error(f"law.{key}", f"unknown parameter of law family {name}; {takes}",
+                            value.lines.get(key) if isinstance(value, LineDict) else line)
+        params[key] = float(ctx.number(v, f"law.{key}", line))
+    return name, tuple(sorted(params.items()))
 
 
 # The filter input nu_i. "proof": -(c_i/rho) M_i O_i, the form eqs. (9) and (12) use and the
@@ -217,14 +258,14 @@ def _performance(value: Any, field: str, line: int | None, ctx: Ctx) -> Performa
     return Performance(p0, pinf)
 
 
-_AGENT_KEYS = SECTIONS["agent"][0]
+_AGENT_KEYS, _AGENT_OPTIONAL = SECTIONS["agent"]
 
 
 # long: one agent's keys checked in order; the regressor checks need the d and order checked before them.
 def _agent(value: Any, i: int, line: int, order: int | None, ctx: Ctx) -> RawAgent:
     field = f"agents[{i}]"
     m = ctx.mapping(value, field, line)
-    ctx.keys(m, field, _AGENT_KEYS, set())
+    ctx.keys(m, field, _AGENT_KEYS, _AGENT_OPTIONAL)
     name = check_c_identifier(m["name"], f"{field}.name", ctx, m.lines.get("name"))
     refuse_collision(name, f"{field}.name", ctx, m.lines.get("name"), plant=False)
     field = f"agents[{i}] ({name})"
@@ -283,8 +324,13 @@ def _agent(value: Any, i: int, line: int, order: int | None, ctx: Ctx) -> RawAge
 
     gamma = _gamma(m["gamma"], d, f"{field}.gamma", m.lines.get("gamma"), ctx)
     filter_c = float(ctx.number(m["filter_c"], f"{field}.filter_c", m.lines.get("filter_c"), positive=True))
+    gain = None
+    if "gain" in m:
+        gain = ex.parse(m["gain"], allowed=lambda sym: bool(X_NAME.match(sym)) or sym == "t",
+                        field=f"{field}.gain", path=ctx.path, line=m.lines.get("gain"),
+                        expected="x1..xn and t (the nominal control gain b_i)")
     return RawAgent(name=name, d=d, phi=phi, phi_line=m.lines.get("phi"), c=c, c_line=m.lines.get("c"),
-                     gamma=gamma, filter_c=filter_c)
+                     gamma=gamma, filter_c=filter_c, gain=gain)
 
 
 def _phi_allowed(key: Any) -> Callable[[str], bool]:

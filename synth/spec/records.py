@@ -64,7 +64,9 @@ class Agent:
 
     phi[k-1] is the regressor phi_{i,k}(x_1..x_k), d expressions; c[k-1] is c_{i,k};
     gamma is Gamma_i (d x d, positive definite); filter_c is the filter gain c_i;
-    neighbors lists the in-neighbours (j, a_ij) by 0-based index; b is b_i.
+    neighbors lists the in-neighbours (j, a_ij) by 0-based index; b is b_i;
+    gain is the nominal control gain b_i(x, t) of the known-gain law families (None when the
+    spec gives no ``gain:``), gain_source its text.
     """
     index: int
     name: str
@@ -76,6 +78,8 @@ class Agent:
     filter_c: float
     neighbors: tuple[tuple[int, float], ...]
     b: float
+    gain: ex.Expr | None = None
+    gain_source: str = ""
 
 
 @dataclass(frozen=True)
@@ -122,6 +126,11 @@ class Design:
     filter_law : str
         ``"proof"`` (default): nu_i = -(c_i/rho) M_i O_i, the form eqs. (9) and (12) use and
         Theorem 1 covers; ``"printed"``: nu_i = -(c_i/rho) O_i / M_i, eq. (7) as printed.
+    law : str
+        The tracking-law family (``law:`` in the spec; :mod:`synth.families`), ``"paper"``
+        by default.
+    law_params : tuple of (str, float)
+        The family's parameters, sorted by name (defaults filled in).
     """
     name: str
     source: str                 # spec file name (no directories), for file headers
@@ -140,6 +149,8 @@ class Design:
     simulation: Simulation | None
     leader_input: bool = False
     filter_law: str = "proof"   # FILTER_LAWS; a default so that hand-built Designs keep working
+    law: str = "paper"
+    law_params: tuple[tuple[str, float], ...] = ()
 
     @property
     def N(self) -> int:
@@ -157,4 +168,4 @@ class RawAgent:
     c_line: int | None
     gamma: tuple[tuple[float, ...], ...]
     filter_c: float
-
+    gain: ex.ParsedExpr | None = None

@@ -79,6 +79,10 @@ class PlantSpec:
         True for ``leader: input`` (``y0`` is then the simulation's reference, or 0).
     filter_law : str
         ``"proof"`` or ``"printed"``: which form of the filter input nu_i (see Design).
+    law : str
+        The tracking-law family (see Design).
+    law_params : tuple of (str, float)
+        The family's parameters, defaults filled in.
     """
     path: str
     name: str
@@ -100,6 +104,8 @@ class PlantSpec:
     y0_line: int | None = None
     leader_input: bool = False
     filter_law: str = "proof"
+    law: str = "paper"
+    law_params: tuple[tuple[str, float], ...] = ()
 
     def at_order(self, order: int | None = None) -> Design:
         """Fix the order n and check everything that depends on it.
@@ -167,8 +173,16 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
         if len(ra.c) not in (1, n):
             raise ctx.error(f"{field}.c", f"has {len(ra.c)} gains; give one number or n = {n}", ra.c_line)
         c = ra.c * n if len(ra.c) == 1 else ra.c
+        if ra.gain is not None:
+            for sym in ra.gain.symbols():
+                mt = X_NAME.match(sym)
+                if mt and int(mt.group(1)) > n:
+                    raise ctx.error(f"{field}.gain", f"uses {sym}, but the plant has the states {states_upto(n)} "
+                                    f"at n = {n}", None)
         agents.append(Agent(index=i, name=ra.name, d=ra.d, phi=tuple(phi), phi_source=tuple(src), c=c,
-                            gamma=ra.gamma, filter_c=ra.filter_c, neighbors=spec.neighbors[i], b=spec.b[i]))
+                            gamma=ra.gamma, filter_c=ra.filter_c, neighbors=spec.neighbors[i], b=spec.b[i],
+                            gain=ra.gain.tree if ra.gain is not None else None,
+                            gain_source=ra.gain.source if ra.gain is not None else ""))
     agents_t = tuple(agents)
     y0d = _leader_at_zero(spec, n, ctx)
     sim = None
@@ -178,7 +192,7 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
                   y0=spec.y0.tree, y0_source=spec.y0.source, rho=spec.rho, beta2=spec.beta2, iota=spec.iota,
                   lam=spec.lam, nussbaum=spec.nussbaum.tree, nussbaum_source=spec.nussbaum.source,
                   u_max=spec.u_max, simulation=sim, leader_input=spec.leader_input,
-                  filter_law=spec.filter_law)
+                  filter_law=spec.filter_law, law=spec.law, law_params=spec.law_params)
 
 
 def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: Ctx,

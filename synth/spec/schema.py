@@ -58,6 +58,7 @@ def spec_schema() -> dict[str, Any]:
         "gamma": {"oneOf": [_POS_VEC, {"type": "array", "items": {"type": "array", "items": _NUM}}],
                   "description": "adaptation gain Gamma: a number, its diagonal, or a symmetric d x d matrix"},
         "filter_c": {**_POS, "description": "gain of the reference filter chain"},
+        "gain": {**_EXPR, "description": "nominal control gain b_i(x1..xn, t) of the known-gain law families"},
     }, "one agent's plant and gains")
     edge = _section("edge", {
         "from": {"type": "string", "description": "the agent that is heard"},
@@ -99,6 +100,9 @@ def spec_schema() -> dict[str, Any]:
         "nussbaum": {**_EXPR, "description": "Nussbaum function of chi"},
         "filter_law": {"enum": ["proof", "printed"],
                        "description": "the filter input: proof (M O, eqs. 9 and 12; default) or printed (eq. 7)"},
+        "law": {"oneOf": [{"type": "string"},
+                          {"type": "object", "required": ["family"], "properties": {"family": {"type": "string"}}}],
+                "description": "the tracking-law family: a name (default paper), or {family: NAME, ...parameters}"},
         "u_max": {"oneOf": [_POS, {"type": "null"}], "description": "optional actuator limit |u| <= u_max"},
         "performance": performance,
         "agents": {"type": "array", "items": agent, "minItems": 1, "maxItems": MAX_AGENTS},

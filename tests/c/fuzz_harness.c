@@ -29,6 +29,9 @@
 #include "harness_config.h"
 
 #define H_NSTATUS 4
+#ifndef H_HAS_FUNNEL
+#define H_HAS_FUNNEL 1          /* the law's first error is the funnel transform (PPC) */
+#endif
 #ifndef H_FUZZ_FILTER_DIAG
 #define H_FUZZ_FILTER_DIAG 1    /* also put NaN/Inf into filter->zbar and filter->zeta_filter */
 #endif
@@ -168,7 +171,7 @@ static void h_random_inputs(const h_agent *a, h_inputs *in, double p_adv)
     for (k = 0; k < H_D_MAX; ++k) {
         in->state.theta_hat[k] = k < a->d ? h_value(h_normal(), p_adv) : (real)0.0;
     }
-    in->state.chi = h_value(h_normal(), p_adv);
+    H_CHI(in->state) = h_value(h_normal(), p_adv);
     in->filter.nu = h_value(h_normal(), p_adv);
     /* zbar and zeta_filter of the filter result are copied into the control result */
     in->filter.zbar = H_FUZZ_FILTER_DIAG ? h_value(0.1 * h_normal(), p_adv) : (real)0.0;
@@ -204,7 +207,7 @@ static void h_classify(h_inputs *in)
 static int h_inputs_finite_control(const h_agent *a, const h_inputs *in)
 {
     return h_finite(in->t) && h_all_finite(in->x, H_N) && h_all_finite(in->state.yhat, H_N)
-        && h_all_finite(in->state.theta_hat, a->d) && h_finite(in->state.chi)
+        && h_all_finite(in->state.theta_hat, a->d) && h_finite(H_CHI(in->state))
         && h_finite(in->filter.nu);
 }
 
@@ -221,7 +224,7 @@ static void h_dump(const h_agent *a, const h_inputs *in)
     h_print("x", in->x, H_N);
     h_print("yhat", in->state.yhat, H_N);
     h_print("theta_hat", in->state.theta_hat, a->d);
-    h_print("chi", &in->state.chi, 1);
+    h_print("chi", &H_CHI(in->state), 1);
     h_print("filter.nu/zbar/zeta_filter", &in->filter.nu, 1);
     h_print("filter.zbar", &in->filter.zbar, 1);
     h_print("filter.zeta_filter", &in->filter.zeta_filter, 1);
@@ -261,7 +264,7 @@ static int h_check_filter_out(const h_agent *a, const h_inputs *in, int s, const
 
 static int h_control_out_finite(const control_out_t *o)
 {
-    return h_finite(o->u) && h_finite(o->ubar) && h_finite(o->chi_dot)
+    return h_finite(o->u) && h_finite(o->ubar) && h_finite(H_CHI_DOT(*o))
         && h_all_finite(o->theta_hat_dot, H_D_MAX) && h_all_finite(o->e, H_N)
         && h_all_finite(o->alpha, H_ALPHA_LEN) && h_finite(o->zbar) && h_finite(o->zeta_filter)
         && h_finite(o->zeta_track);
@@ -269,7 +272,7 @@ static int h_control_out_finite(const control_out_t *o)
 
 static int h_control_out_zero(const control_out_t *o)
 {
-    return o->u == (real)0.0 && o->ubar == (real)0.0 && o->chi_dot == (real)0.0
+    return o->u == (real)0.0 && o->ubar == (real)0.0 && H_CHI_DOT(*o) == (real)0.0
         && h_all_zero(o->theta_hat_dot, H_D_MAX) && h_all_zero(o->e, H_N)
         && h_all_zero(o->alpha, H_ALPHA_LEN);
 }
@@ -278,7 +281,7 @@ static void h_dump_control_out(const control_out_t *o)
 {
     h_print("out u", &o->u, 1);
     h_print("out ubar", &o->ubar, 1);
-    h_print("out chi_dot", &o->chi_dot, 1);
+    h_print("out chi_dot", &H_CHI_DOT(*o), 1);
     h_print("out theta_hat_dot", o->theta_hat_dot, H_D_MAX);
     h_print("out e", o->e, H_N);
     h_print("out alpha", o->alpha, H_ALPHA_LEN);
@@ -326,7 +329,7 @@ static int h_check_step(const h_agent *a, const h_inputs *in, int s, const state
 {
     int finite_in = h_finite(in->t) && h_finite(in->dt) && h_all_finite(in->x, H_N)
         && h_all_finite(in->state.yhat, H_N) && h_all_finite(in->state.theta_hat, a->d)
-        && h_finite(in->state.chi) && h_all_finite(in->y_nbr, a->y_nbr_len);
+        && h_finite(H_CHI(in->state)) && h_all_finite(in->y_nbr, a->y_nbr_len);
     /* step evaluates its own filter first, whose status may come first: only "outside the
      * tracking funnel is never OK" carries over from the control point. */
     h_inputs loose = *in;
@@ -339,7 +342,7 @@ static int h_check_step(const h_agent *a, const h_inputs *in, int s, const state
     if (!why && s != H_OK && memcmp(after, &in->state, sizeof *after) != 0)
         why = "state changed on a non-OK status";
     if (!why && s == H_OK && !(h_all_finite(after->yhat, H_N)
-                               && h_all_finite(after->theta_hat, H_D_MAX) && h_finite(after->chi)))
+                               && h_all_finite(after->theta_hat, H_D_MAX) && h_finite(H_CHI(*after))))
         why = "non-finite state after an OK step";
     if (why) {
         h_fail(a->name, "step", why, s);
@@ -379,7 +382,7 @@ static void h_control_case(const h_agent *a, h_inputs *in, int kind)
             if (h_chance(0.5)) in->x[k] = h_chance(0.5) ? H_HUGE : -H_HUGE;
             if (h_chance(0.5)) in->state.yhat[k] = h_chance(0.5) ? H_HUGE : -H_HUGE;
         }
-        if (h_chance(0.5)) in->state.chi = h_chance(0.5) ? (real)30.0 : H_HUGE;
+        if (h_chance(0.5)) H_CHI(in->state) = h_chance(0.5) ? (real)30.0 : H_HUGE;
         if (h_chance(0.5)) in->filter.nu = -H_HUGE;
         if (h_chance(0.3)) in->t = h_chance(0.5) ? H_HUGE : -H_HUGE;
         snprintf(h_case, sizeof h_case, "huge finite values");
@@ -396,6 +399,7 @@ static void h_control_case(const h_agent *a, h_inputs *in, int kind)
     h_classify(in);
     if (kind == 2) in->zeta_class = 1;
     if (kind == 3) in->zeta_class = 0;
+    if (!H_HAS_FUNNEL) in->zeta_class = 0;  /* e_1 = x_1 - yhat: no tracking funnel, never PERF */
 }
 
 static int h_fuzz_agent(const h_agent *a, long iterations)
@@ -469,7 +473,7 @@ static int h_fuzz_network(long iterations)
             states[i] = in.state;
             if (!(h_all_finite(in.x, H_N) && h_all_finite(in.state.yhat, H_N)
                   && h_all_finite(in.state.theta_hat, h_agents[i].d)
-                  && h_finite(in.state.chi))) any_nonfinite = 1;
+                  && h_finite(H_CHI(in.state)))) any_nonfinite = 1;
         }
         snprintf(h_case, sizeof h_case, "network random");
         memset(fo, 0xff, sizeof fo);

@@ -46,6 +46,7 @@ class CBackend:
         m.library()                                 # build now, not inside the first step
         self._agents = m.AGENTS
         self._state = np.zeros(m.N_AGENTS, dtype=m.STATE_DTYPE)
+        self._has_chi = "chi" in (m.STATE_DTYPE.names or ())
         self._network = getattr(m, f"{law.design.name}_network_eval_status")
         # `leader: input`: the simulator feeds the spec's simulation.reference in, as firmware would.
         self._ref = None
@@ -130,7 +131,8 @@ class CBackend:
         st = self._sst
         st["yhat"] = yhat
         st["theta_hat"] = theta_hat
-        st["chi"] = chi
+        if self._has_chi:               # a law without a Nussbaum gain has no chi in its C state
+            st["chi"] = chi
         for buf, rows in zip(self._snb, self._snb_rows):
             if buf.size:
                 buf[:] = yhat[rows].ravel()
@@ -139,7 +141,8 @@ class CBackend:
             self._sy0[:] = y0
         status = np.array([fn(t, dt, *ref, xp, nb, sp, op) for fn, ref, xp, nb, sp, op in self._sargs])
         out = self._sout
-        return (status, out["u"].copy(), st["yhat"].copy(), st["theta_hat"].copy(), st["chi"].copy(),
+        return (status, out["u"].copy(), st["yhat"].copy(), st["theta_hat"].copy(),
+                st["chi"].copy() if self._has_chi else np.array(chi, dtype=float).copy(),
                 out["zeta_filter"].copy(), out["zeta_track"].copy())
 
     # -- the whole network in one call
@@ -149,7 +152,8 @@ class CBackend:
         st = self._state
         st["yhat"] = yhat
         st["theta_hat"] = theta_hat
-        st["chi"] = chi
+        if self._has_chi:
+            st["chi"] = chi
         return self._network(t, x, st, self._y0(None, t))
 
 

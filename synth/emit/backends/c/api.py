@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from synth import families
 from synth.emit.backends.c.config import Precision
 from synth.emit.backends.c.kernels import Kernel, PieceUnit, PrintedKernels, print_kernels
 from synth.errors import GenerationError
 from synth.law.backstepping import DerivedLaw
+from synth.law.strategies import GAIN_MIN
 
 
 @dataclass(frozen=True)
@@ -32,6 +34,7 @@ class AgentApi:
     b: float
     y_nbr_len: int
     y0_input: bool                  # pinned under `leader: input`: filter and step take y0[N+1]
+    has_chi: bool                   # the law's Nussbaum gain: chi is a state, chi_dot an output
     filter_kernel: Kernel
     control_kernel: Kernel
     kernels: PrintedKernels         # this agent's kernels only: its file is one translation unit
@@ -62,7 +65,7 @@ class AgentApi:
     @property
     def control_checks(self) -> tuple[str, ...]:
         """The control outputs the kernel writes, as C lvalues (unused slots excluded)."""
-        return (("out->u", "out->ubar", "out->chi_dot")
+        return (("out->u", "out->ubar") + (("out->chi_dot",) if self.has_chi else ())
                 + tuple(f"out->theta_hat_dot[{k}]" for k in range(self.d))
                 + tuple(f"out->e[{k}]" for k in range(self.n))
                 + tuple(f"out->alpha[{k}]" for k in range(self.n - 1)))
@@ -80,11 +83,17 @@ class ApiModel:
     u_max: float | None
     leader_input: bool = False      # `leader: input`: network_eval takes y0[N+1] too
     filter_law: str = "proof"       # Design.filter_law: stated in the header and the manifest
+    family: str = "paper"           # Design.law: the tracking-law family (synth.families)
 
     @property
     def c_files(self) -> tuple[str, ...]:
         """Every C file of the package: one per agent, then the network and status files."""
         return tuple(f for a in self.agents for f in a.files) + (f"{self.prefix}_sim.c", f"{self.prefix}_status.c")
+
+    @property
+    def has_chi(self) -> bool:
+        """The law has a Nussbaum gain: chi is a controller state and chi_dot an output."""
+        return families.get(self.family).has_chi
 
     @property
     def d_max(self) -> int:
@@ -111,7 +120,9 @@ class ApiModel:
             "max_file_len": max(len(f) for f in self.c_files),
             "d_max": self.d_max, "alpha_len": self.alpha_len, "y_nbr_max": self.y_nbr_max,
             "theta_hat_len": self.theta_hat_len, "u_max": self.u_max, "leader_input": self.leader_input,
-            "filter_law": self.filter_law,
+            "filter_law": self.filter_law, "family": self.family, "has_chi": self.has_chi,
+            "family_summary": families.get(self.family).summary,
+            "family_certificate": families.get(self.family).certificate, "gain_min": f"{GAIN_MIN:g}",
             "u_max_literal": p.literal(self.u_max) if self.u_max is not None else "",
             "u_max_python": repr(self.u_max) if self.u_max is not None else "None",
             "finite_sum": finite_sum, "lit": p.literal,
@@ -151,11 +162,12 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
             macro=f"{prefix}_{a.name}".upper(), d=a.d, neighbors=tuple(a.neighbors),
             neighbor_names=tuple(names[j] for j in a.neighbors), weights=tuple(a.weights), b=a.b,
             y_nbr_len=len(a.neighbors) * design.n, filter_kernel=kernels[a.filter_kernel.name()],
-            y0_input=a.y0_input,
+            y0_input=a.y0_input, has_chi=families.get(design.law).has_chi,
             control_kernel=kernels[a.control.name()], kernels=kernels, n=design.n))
     model = ApiModel(prefix=prefix, macro=prefix.upper(), source=design.source, n=design.n,
                      precision=prec, agents=tuple(agents), u_max=design.u_max,
-                     leader_input=any(a.y0_input for a in agents), filter_law=design.filter_law)
+                     leader_input=any(a.y0_input for a in agents), filter_law=design.filter_law,
+                     family=design.law)
     _check_names(model)
     return model
 

@@ -1,0 +1,73 @@
+"""What a tracking-law family states: its steps, its controller states and its certificate."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+# The error transforms and input channels the one recursion knows (synth.law.strategies
+# implements each). Data here, so that the spec stage can read a family without the law stage.
+TRANSFORMS = ("identity", "ppc")
+CHANNELS = ("known-gain", "nussbaum")
+
+
+@dataclass(frozen=True)
+class Family:
+    """One tracking law that makes x_{i,1} follow the filter's yhat_i.
+
+    Attributes
+    ----------
+    name : str
+        What ``law:`` in a spec says.
+    summary : str
+        One line for listings and the report.
+    transform : str
+        Step 1's error transform, one of :data:`TRANSFORMS`: ``identity`` (e_1 = x_1 - yhat)
+        or ``ppc`` (the paper's funnel transform); :mod:`synth.law.strategies` implements them.
+    channel : str
+        How ubar becomes u, one of :data:`CHANNELS`: ``known-gain`` (u = -ubar / b_i) or
+        ``nussbaum`` (u = N(chi) ubar).
+    states : tuple of str
+        The controller's own states: ``yhat`` (the filter chain), ``theta_hat`` and, for the
+        Nussbaum channel only, ``chi``.
+    steps : tuple of str
+        The law in words and formulas, step by step (the report prints them).
+    certificate : str
+        The Lyapunov identity the law satisfies, plain text.
+    certificate_tex : str
+        The same identity in LaTeX.
+    params : mapping
+        The parameters a ``law: {family: NAME, ...}`` mapping may set, with their defaults.
+    """
+    name: str
+    summary: str
+    transform: str
+    channel: str
+    states: tuple[str, ...]
+    steps: tuple[str, ...]
+    certificate: str
+    certificate_tex: str
+    params: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.transform not in TRANSFORMS or self.channel not in CHANNELS:
+            raise ValueError(f"family {self.name!r}: transform {self.transform!r} or channel {self.channel!r} "
+                             f"is not one of {TRANSFORMS} and {CHANNELS}")
+        want = ("yhat", "theta_hat") + (("chi",) if self.has_chi else ())
+        if self.states != want:
+            raise ValueError(f"family {self.name!r}: states {self.states} do not match its channel ({want})")
+
+    @property
+    def has_chi(self) -> bool:
+        """The Nussbaum channel's chi is a controller state; the known gain has none."""
+        return self.channel == "nussbaum"
+
+    @property
+    def needs_gain(self) -> bool:
+        """The spec must give every agent ``gain:``."""
+        return self.channel == "known-gain"
+
+    @property
+    def has_funnel(self) -> bool:
+        """The law itself keeps |x_1 - yhat| < beta_2 (zeta_track is its coordinate)."""
+        return self.transform == "ppc"
