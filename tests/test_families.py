@@ -212,7 +212,9 @@ def known_gain_residuals(law, agent, design, rng, points=60, g_scale=1.0):
     state = ca.vertcat(x, yh, beta, th)
     field = ca.vertcat(*xdot, *[yh[k + 1] for k in range(n - 1)], nu,
                        *[beta[j + 1] for j in range(n)], 0, out["theta_hat_dot"])
-    check = ca.Function("check", [x, yh, nu, beta, th, chi, theta, t], [ca.jtimes(V, state, field), e])
+    # g u + ubar = 0 cancels e_n (g u + ubar) in V': the residual is measured against that term's size.
+    check = ca.Function("check", [x, yh, nu, beta, th, chi, theta, t],
+                        [ca.jtimes(V, state, field), e, e[n - 1] * out["ubar"]])
     c = np.array(law.c)
     res = []
     perf, iota = design.beta2, design.iota
@@ -222,12 +224,13 @@ def known_gain_residuals(law, agent, design, rng, points=60, g_scale=1.0):
         yv = rng.uniform(-1, 1, n)
         xv = rng.uniform(-1, 1, n)
         xv[0] = yv[0] + rng.uniform(-0.95, 0.95) * bv[0]
-        vdot, ev = check(xv, yv, rng.uniform(-3, 3), bv, rng.uniform(-1, 1, d), 0.0, rng.uniform(-1, 1, d), tv)
-        vdot, ev = float(vdot), np.array(ev).ravel()
+        vdot, ev, cancel = check(xv, yv, rng.uniform(-3, 3), bv, rng.uniform(-1, 1, d), 0.0,
+                                 rng.uniform(-1, 1, d), tv)
+        vdot, ev, cancel = float(vdot), np.array(ev).ravel(), float(cancel)
         rhs = -float(np.sum(c * ev ** 2))
         if not (np.isfinite(vdot) and np.isfinite(rhs)):
             continue
-        res.append(abs(vdot - rhs) / max(abs(vdot), abs(rhs), 1e-300))
+        res.append(abs(vdot - rhs) / max(abs(vdot), abs(rhs), abs(cancel), 1e-300))
     return np.array(res)
 
 
@@ -313,8 +316,13 @@ def test_c_withdraws_u_where_the_known_gain_vanishes(family, tmp_path):
         assert st == 3 and got.u == 0.0 and got.ubar == 0.0, (x1, st, got)
     st, got = w.control_status(0.5, [0.2, 0.1], [0.21, 0.0], [0.1, 0.2], 0.0, 0.3)
     assert st == 0 and math.isfinite(got.u) and got.u != 0.0
+    # a non-finite gain (exp overflows) is withdrawn too, not applied as u = -ubar/inf = 0
+    inf_law = synth.derive(synth.loads_spec(text.replace("gain: x1", "gain: exp(x2**2)"), "bench_chain.yaml"),
+                           order=2)
+    st, got = cached_wrapper(inf_law).AGENTS[0].control_status(0.5, [0.2, 30.0], [0.21, 0.0], [0.1, 0.2], 0.0, 0.3)
+    assert st == 3 and got.u == 0.0, (st, got)
     # synth eval agrees, with every backend
     for backend in ("casadi", "sympy", "c"):
-        rec = evaluate(law.design, 1, {"t": 0.5, "x": [0.0, 0.1], "yhat": [0.01, 0.0], "theta_hat": [0.1, 0.2]},
-                       backend=backend)
+        point = {"t": 0.5, "x": [0.0, 0.1], "yhat": [math.sin(0.5), math.cos(0.5)], "theta_hat": [0.1, 0.2]}
+        rec = evaluate(law.design, 1, point, backend=backend)
         assert rec["status"] == "nonfinite_output" and rec["u"] == 0.0 and "chi_dot" not in rec, (backend, rec)

@@ -27,7 +27,7 @@ from synth.spec import expr as ex
 # The known gain must be bounded away from 0: below this magnitude (or when it is not finite)
 # u is withdrawn (the C reports NONFINITE_OUTPUT and applies u = 0) instead of dividing by it.
 GAIN_MIN = 1e-6
-GAIN_MAX = 1e300
+GAIN_MAX = 1e38         # finite in float too (the literal is printed in the C)
 
 
 @dataclass(frozen=True)

@@ -51,7 +51,7 @@ from synth.spec.model import Agent, Design
 
 # The known gain's guard, the same numbers as synth.law.strategies (a test holds them equal).
 GAIN_MIN = 1e-6
-GAIN_MAX = 1e300
+GAIN_MAX = 1e38         # finite in float too (the literal is printed in the C)
 
 __all__ = [
     "MAX_SYMPY_ORDER", "Definition", "RawTracking", "StructuredLaw", "SympyAgentLaw", "SympyOrderError",
