@@ -17,7 +17,7 @@ import re
 import tempfile
 from pathlib import Path
 
-from synth.analysis.report_law import agent_section, recursion_section
+from synth.analysis.report_law import agent_section, family_section, recursion_section
 from synth.analysis.report_sections import (
     CORRECTIONS_DOC,
     WARN_MEDIAN_U,
@@ -54,10 +54,10 @@ def render_report(law: DerivedLaw, *, samples: int = 200, seed: int = 0) -> str:
         The Markdown text.
     """
     design = law.design
-    parts = [title_section(design), parameters_section(design), topology_section(design), warnings_section(design, law, samples, seed),
-             sizes_section(design, law)]
+    parts = [title_section(design), *family_section(design), parameters_section(design), topology_section(design),
+             warnings_section(design, law, samples, seed), sizes_section(design, law)]
     if design.n <= MAX_SYMPY_ORDER:
-        parts.append(recursion_section(design.n))
+        parts.append(recursion_section(design.n, design.law))
         parts.extend(agent_section(design, a) for a in design.agents)
     else:
         parts.append(f"## The law\n\nAt n = {design.n} the LaTeX of the law is omitted: the SymPy "

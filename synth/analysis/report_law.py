@@ -6,6 +6,7 @@ from math import comb
 
 import sympy as sp
 
+from synth import families
 from synth.analysis.report_tex import (
     definition_tex,
     display,
@@ -21,7 +22,32 @@ from synth.spec import expr as ex
 from synth.spec.model import Agent, Design
 
 
-def recursion_section(n: int) -> str:
+def family_section(design: Design) -> list[str]:
+    """The tracking-law family and its certificate; nothing for the paper's law (the default),
+    whose report the title section already describes."""
+    if design.law == families.DEFAULT:
+        return []
+    f = families.get(design.law)
+    steps = "\n".join(f"{k}. {s}" for k, s in enumerate(f.steps, 1))
+    params = ", ".join(f"{k} = {v:g}" for k, v in design.law_params)
+    return [f"""## The tracking law: `{f.name}`
+
+This spec replaces the paper's tracking law by `law: {f.name}`: {f.summary}{f" ({params})" if params else ""}.
+The filter is the paper's. The controller's own states are {", ".join(f"`{s}`" for s in f.states)}.
+
+{steps}
+
+Certificate (the Lyapunov identity synth's tests check at random points):
+
+$$
+{f.certificate_tex}
+$$
+"""]
+
+
+def recursion_section(n: int, law: str = families.DEFAULT) -> str:
+    if law != families.DEFAULT:
+        return _family_recursion(n, families.get(law))
     last = (r"\bar u_i = c_{i,n} e_{i,n} + e_{i,n-1} + \hat\theta_i^\top \omega_{i,n} - \kappa_{i,n} "
             r"- \frac{\partial \alpha_{i,n-1}}{\partial \hat\theta_i} \Gamma_i \tau_{i,n} "
             r"- \sum_{j=2}^{n-1} \frac{\partial \alpha_{i,j-1}}{\partial \hat\theta_i} \Gamma_i \omega_{i,n} e_{i,j}"
@@ -78,6 +104,41 @@ With these choices the Lyapunov function
 $V_i = \\tfrac12 \\sum_k e_{{i,k}}^2 + \\tfrac12 \\tilde\\theta_i^\\top \\Gamma_i^{{-1}} \\tilde\\theta_i$ obeys
 $\\dot V_i = (g_i N(\\chi_i) + 1) \\dot\\chi_i - \\sum_k c_{{i,k}} e_{{i,k}}^2$ exactly, which synth's tests check.
 Here $n = {n}$.{one}
+"""
+
+
+def _family_recursion(n: int, f: families.Family) -> str:
+    """The recursion of a family other than the paper's: its step 1 and its input channel."""
+    if f.transform == "identity":
+        first = ("Step 1 uses the tracking error itself, without a funnel:\n\n$$\ne_{i,1} = x_{i,1} - \\hat y_i, "
+                 "\\qquad \\mu_i = 1, \\qquad \\alpha_{i,1} = -c_{i,1} e_{i,1} - \\hat\\theta_i^\\top \\varphi_{i,1}, "
+                 "\\qquad \\tau_{i,1} = e_{i,1} \\varphi_{i,1}\n$$\n")
+    else:
+        first = ("Step 1 transforms the tracking error through the funnel:\n\n$$\n\\zeta_i = \\frac{x_{i,1} - \\hat y_i}"
+                 "{\\beta_2}, \\qquad e_{i,1} = \\ln\\frac{1 + \\zeta_i}{1 - \\zeta_i}, \\qquad \\mu_i = "
+                 "\\frac{2}{\\beta_2 (1 - \\zeta_i^2)}\n$$\n\n$$\n\\alpha_{i,1} = -\\frac{c_{i,1} e_{i,1}}{\\mu_i} "
+                 "- \\hat\\theta_i^\\top \\varphi_{i,1} + \\zeta_i \\dot\\beta_2, \\qquad \\tau_{i,1} = "
+                 "\\mu_i e_{i,1} \\varphi_{i,1}\n$$\n")
+    if f.has_chi:
+        chi_rate = "\\mu_i e_{i,1}" if n == 1 else "e_{i,n}"
+        last = (f"u_i = N(\\chi_i) \\bar u_i, \\qquad \\dot\\chi_i = {chi_rate} \\bar u_i, "
+                "\\qquad \\dot{\\hat\\theta}_i = \\Gamma_i \\tau_{i,n}")
+    else:
+        last = ("u_i = -\\frac{\\bar u_i}{b_i(x_i, t)}, \\qquad \\dot{\\hat\\theta}_i = \\Gamma_i \\tau_{i,n}"
+                " \\qquad (b_i: \\text{the nominal gain; } u_i \\text{ is withdrawn where } |b_i| < 10^{-6})")
+    return f"""## The recursion
+
+{first}
+Steps $k = 2, \\dots, n$ are the paper's (Table I, corrected) with this $e_{{i,1}}$ and $\\mu_i$: the
+coupling at step 2 is $\\mu_i e_{{i,1}}$, then $e_{{i,k-1}}$; $\\omega_{{i,k}}$, $\\tau_{{i,k}}$ and the
+cross terms as there, and $\\bar u_i = -\\alpha_{{i,n}} - \\nu_i$. The input channel:
+
+$$
+{last}
+$$
+
+With these choices $V_i = \\tfrac12 \\sum_k e_{{i,k}}^2 + \\tfrac12 \\tilde\\theta_i^\\top \\Gamma_i^{{-1}} \\tilde\\theta_i$
+obeys ${f.certificate_tex}$ exactly. Here $n = {n}$.
 """
 
 
@@ -175,6 +236,8 @@ def _step_section(step: int, n: int, defs: list[Definition], names: dict, i: int
 
 def _update_section(design: Design, a: Agent, law, names: dict) -> str:
     i, n = a.index + 1, design.n
+    if not families.get(design.law).has_chi:
+        return _known_gain_update(design, a, law, names)
     chi = law.symbols.chi
     N = latex_of(ex.to_sympy(design.nussbaum, {"chi": chi}), names)
     tau_n = vec_tex(list(law.tau_n), names) if a.d > 1 else latex_of(law.tau_n[0], names)
@@ -192,5 +255,26 @@ $$
 $$
 \\dot\\chi_{{{i}}} = {chi_rate} \\bar u_{{{i}}}, \\qquad
 \\dot{{\\hat\\theta}}_{{{i}}} = \\Gamma_{{{i}}} \\tau_{{{i},{n}}} = {gain} {tau_n}
+$$
+"""
+
+
+def _known_gain_update(design: Design, a: Agent, law, names: dict) -> str:
+    i, n = a.index + 1, design.n
+    s = law.symbols
+    env = {**{f"x{k + 1}": s.x[k] for k in range(n)}, "t": s.t}
+    b = latex_of(ex.to_sympy(a.gain, env), names) if a.gain is not None else "b_{" + str(i) + "}"
+    tau_n = vec_tex(list(law.tau_n), names) if a.d > 1 else latex_of(law.tau_n[0], names)
+    return f"""### Update laws
+
+The nominal gain $b_{{{i}}}$ turns $\\bar u_{{{i}}}$ into the applied input, and $\\hat\\theta_{{{i}}}$ follows the
+last tuning function:
+
+$$
+u_{{{i}}} = -\\frac{{\\bar u_{{{i}}}}}{{b_{{{i}}}}}, \\qquad b_{{{i}}} = {b}
+$$
+
+$$
+\\dot{{\\hat\\theta}}_{{{i}}} = \\Gamma_{{{i}}} \\tau_{{{i},{n}}} = {gamma_tex(a)} {tau_n}
 $$
 """

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from synth import families
 from synth.law.sympy_common import SympySymbols, check_order, make_symbols, matvec, number, phi_exprs
 from synth.spec.model import Agent, Design
 
@@ -164,17 +165,26 @@ def structured_law(design: Design, agent: Agent) -> StructuredLaw:
                            component=l, terms=tm) for l, (ex_, tm) in enumerate(parts, 1))
 
     b0 = beta[0]
-    zeta = named("zeta", rf"\zeta_{{{i}}}", (x[0] - yh[0]) / b0, "zeta", 1)
-    cr.local[zeta] = {b0: -zeta / b0}
-    # The PPC transform's derivatives in its own terms: de_1/dzeta = 2/(1-zeta^2) = beta mu,
-    # dmu/dzeta = 4 zeta/(beta (1-zeta^2)^2) = beta zeta mu^2 and dmu/dbeta = -mu/beta.
-    e1 = named("e_1", rf"e_{{{i},1}}", sp.log((1 + zeta) / (1 - zeta)), "e", 1)
-    mu = named("mu", rf"\mu_{{{i}}}", 2 / (b0 * (1 - zeta ** 2)), "mu", 1)
-    cr.local[e1] = {zeta: b0 * mu}
-    cr.local[mu] = {zeta: b0 * zeta * mu ** 2, b0: -mu / b0}
+    mu: sp.Expr
+    if families.get(design.law).transform == "identity":
+        # e_1 = x_1 - yhat, mu = 1 and no drift: no funnel in the tracking law.
+        e1 = named("e_1", rf"e_{{{i},1}}", x[0] - yh[0], "e", 1)
+        mu = sp.Integer(1)
+        first = [-c[0] * e1]
+    else:
+        zeta = named("zeta", rf"\zeta_{{{i}}}", (x[0] - yh[0]) / b0, "zeta", 1)
+        cr.local[zeta] = {b0: -zeta / b0}
+        # The PPC transform's derivatives in its own terms: de_1/dzeta = 2/(1-zeta^2) = beta mu,
+        # dmu/dzeta = 4 zeta/(beta (1-zeta^2)^2) = beta zeta mu^2 and dmu/dbeta = -mu/beta.
+        e1 = named("e_1", rf"e_{{{i},1}}", sp.log((1 + zeta) / (1 - zeta)), "e", 1)
+        mu = named("mu", rf"\mu_{{{i}}}", 2 / (b0 * (1 - zeta ** 2)), "mu", 1)
+        cr.local[e1] = {zeta: b0 * mu}
+        cr.local[mu] = {zeta: b0 * zeta * mu ** 2, b0: -mu / b0}
+        first = [-c[0] * e1 / mu]
     e = [e1]
+    drift = [zeta * beta[1]] if mu != 1 else []
     alpha = [named("alpha_1", rf"\alpha_{{{i},1}}", None, "alpha", 1,
-                   terms=[-c[0] * e1 / mu, *[-p * q for p, q in zip(th, phi[0])], zeta * beta[1]])]
+                   terms=[*first, *[-p * q for p, q in zip(th, phi[0])], *drift])]
     omega = [tuple(phi[0])]
     tau = [vec("tau_1", f"{i},1", [mu * e1 * p for p in phi[0]], "tau", 1)]
     dth_syms: list[tuple[sp.Symbol, ...]] = []
