@@ -5,7 +5,10 @@ the operation count of ubar and its growth per order, for synth's CasADi derivat
 (one reverse-mode gradient per step on a shared graph). Beside it, for n = 2..4, the
 baseline users would otherwise write: SymPy with one diff call per variable, then cse.
 
-    python benchmarks/derive.py [--max-order 10] [--naive-max 4]
+Then a row per tracking-law family (synth.families): the operations of u against n = 1..8 on
+the same plant, with the nominal gain 1 + 0.1 cos(x1) for the known-gain families.
+
+    python benchmarks/derive.py [--max-order 10] [--naive-max 4] [--family-max 8]
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from pathlib import Path
 import sympy as sp
 
 import synth
+from synth import families
 from synth.law.backstepping import operation_count
 from synth.spec import expr as ex
 
@@ -66,10 +70,31 @@ def naive_sympy(design: synth.Design) -> tuple[float, int]:
     return time.perf_counter() - t0, int(ops)
 
 
+def family_spec(family: str) -> synth.PlantSpec:
+    """bench_chain under ``law: family``, with a nominal gain b = 1 + 0.1 cos(x1)."""
+    text = SPEC.read_text().replace("\nagents:", f"\nlaw: {family}\nagents:", 1)
+    text = text.replace("    filter_c: 4\n", "    filter_c: 4\n    gain: 1 + 0.1*cos(x1)\n", 1)
+    return synth.loads_spec(text, SPEC.name)
+
+
+def family_rows(max_order: int) -> None:
+    """Operations of u per family against n = 1..max_order, and the growth per order at the end."""
+    print(f"\nOperations of u per law family for {SPEC.name} (d = 2)\n")
+    print("| law | " + " | ".join(f"n = {n}" for n in range(1, max_order + 1)) + " | growth |")
+    print("|---|" + "---|" * (max_order + 1))
+    for name in families.names():
+        spec = family_spec(name)
+        ops = [operation_count(synth.derive(spec, order=n).agents[0].control_raw, "u")
+               for n in range(1, max_order + 1)]
+        growth = (ops[-1] / ops[-2]) if len(ops) > 1 else float("nan")
+        print(f"| {name} | " + " | ".join(str(v) for v in ops) + f" | {growth:.2f}x |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--max-order", type=int, default=10)
     ap.add_argument("--naive-max", type=int, default=4)
+    ap.add_argument("--family-max", type=int, default=8, help="largest order of the per-family rows (0: none)")
     args = ap.parse_args()
     spec = synth.load_spec(SPEC)
     print(f"Derivation of the law for {SPEC.name} (d = 2), ubar operation counts\n")
@@ -89,6 +114,8 @@ def main() -> None:
             naive = [f"{ns:.2f}", str(nops), f"{nops / prev_naive:.2f}x" if prev_naive else "-"]
             prev_naive = nops
         print(f"| {n} | {secs:.3f} | {ops} | {growth} | " + " | ".join(naive) + " |", flush=True)
+    if args.family_max:
+        family_rows(args.family_max)
 
 
 if __name__ == "__main__":

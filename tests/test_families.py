@@ -326,3 +326,30 @@ def test_c_withdraws_u_where_the_known_gain_vanishes(family, tmp_path):
         point = {"t": 0.5, "x": [0.0, 0.1], "yhat": [math.sin(0.5), math.cos(0.5)], "theta_hat": [0.1, 0.2]}
         rec = evaluate(law.design, 1, point, backend=backend)
         assert rec["status"] == "nonfinite_output" and rec["u"] == 0.0 and "chi_dot" not in rec, (backend, rec)
+
+
+# ----------------------------------------------------------------------------- report, benchmark
+
+@pytest.mark.parametrize("family", KNOWN_GAIN + ("nussbaum",))
+def test_report_states_the_family_and_its_certificate(family):
+    from synth.analysis.report import render_report
+    law = synth.derive(chain_spec(family), order=2)
+    text = render_report(law, samples=5)
+    f = families.get(family)
+    assert f"## The tracking law: `{family}`" in text and f.certificate_tex in text
+    agent = text.split("## Agent 1")[1]
+    assert (r"u_{1} = -\frac{\bar u_{1}}{b_{1}}" in agent) == f.needs_gain
+    assert (r"u_{1} = N(\chi_{1})" in agent) == f.has_chi
+    assert (r"\zeta_{1} =" in agent) == f.has_funnel
+
+
+def test_derive_benchmark_prints_a_row_per_family():
+    import subprocess
+    import sys
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, str(root / "benchmarks" / "derive.py"), "--max-order", "2", "--naive-max", "0",
+                        "--family-max", "2"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    rows = [line for line in r.stdout.splitlines() if line.startswith("| ") and "n = 1" not in line]
+    for name in families.names():
+        assert any(row.startswith(f"| {name} |") for row in rows), r.stdout
