@@ -141,7 +141,8 @@ def derive(design: Design) -> DerivedLaw:
         raise TypeError(f"derive() takes a Design, not {type(design).__name__}; use synth.derive() "
                         "or PlantSpec.at_order() to fix the order first")
     # Refuse a law predicted too large before spending minutes and gigabytes on it.
-    budget.check(design.n, [key[0] for key in {_control_key(a) for a in design.agents}])
+    keyed = get_family(design.law).needs_gain
+    budget.check(design.n, [key[0] for key in {_control_key(a, keyed) for a in design.agents}])
     # Agents with the same regressors and gains share one control kernel, and agents with the
     # same in-weights, pinning and filter gain share one filter kernel: one C function each,
     # which keeps large networks cheap to derive and to compile.
@@ -149,7 +150,7 @@ def derive(design: Design) -> DerivedLaw:
     filters: dict[tuple, tuple[ca.Function, ca.Function]] = {}
     agents = []
     for a in design.agents:
-        ckey = _control_key(a)
+        ckey = _control_key(a, keyed)
         if ckey not in controls:
             controls[ckey] = _control_functions(design, a, f"control_k{len(controls)}")
         weights = tuple(w for _, w in a.neighbors)
@@ -167,9 +168,9 @@ def derive(design: Design) -> DerivedLaw:
     return DerivedLaw(design=design, agents=tuple(agents))
 
 
-def _control_key(a: Agent) -> tuple:
-    """Agents with equal keys share one control kernel."""
-    return (a.d, a.phi_source, a.c, a.gamma, a.gain_source)
+def _control_key(a: Agent, with_gain: bool = False) -> tuple:
+    """Agents with equal keys share one control kernel (and equal gains, when the law reads them)."""
+    return (a.d, a.phi_source, a.c, a.gamma) + ((a.gain_source,) if with_gain else ())
 
 
 # ----------------------------------------------------------------------------- tracking law
