@@ -1,7 +1,7 @@
 """The ``synth`` command line: a thin layer over the library.
 
     synth [--order N] --plant P [--out DIR] [--precision double|float] [--force]
-          [--sample-period-result FILE]
+          [--sample-period-result FILE] [--node dds]
     synth report   --plant P [--order N] [--out FILE] [--force]
     synth eval     --plant P [--order N] --agent I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
@@ -16,6 +16,8 @@
     synth campaign --plant P --config campaign.yaml [--out DIR] [--scheduler ADDRESS | --workers N]
                    [--resume] [--quiet] [--samples N]
     synth campaign report DIR
+    synth deploy-test --plant P --case C --sample-period Ts --horizon T [--out DIR] [--free-run]
+                   [--timeout S]
 
 Every :class:`synth.errors.SynthError` becomes a one-line message on stderr and exit code 2.
 """
@@ -35,7 +37,7 @@ from synth.errors import SynthError
 from synth.version import __version__
 
 COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "sample-period", "pil", "init", "schema",
-            "campaign")
+            "campaign", "deploy-test")
 
 
 def _plant_args(p: argparse.ArgumentParser) -> None:
@@ -79,6 +81,22 @@ def _add_generate(sub) -> None:
     g.add_argument("--sample-period-result", type=Path, default=None, metavar="FILE",
                    help="record the JSON of `synth sample-period --json` (this spec and precision) in "
                         "manifest.json and the header (default: none recorded)")
+    g.add_argument("--node", choices=("dds",), default=None,
+                   help="also write a node program per agent over Eclipse Cyclone DDS (`make nodes`)")
+
+
+def _add_deploy_test(sub) -> None:
+    d = sub.add_parser("deploy-test", help="run the agents as processes over Cyclone DDS on loopback and "
+                                          "compare them with the host's sampled run")
+    _plant_args(d)
+    d.add_argument("--case", required=True, metavar="C", help="the simulation case")
+    d.add_argument("--sample-period", type=float, required=True, metavar="Ts", help="every agent's period")
+    d.add_argument("--horizon", type=float, required=True, metavar="T", help="seconds of virtual time")
+    d.add_argument("--out", type=Path, default=None, help="folder for summary.json and the processes' logs")
+    d.add_argument("--free-run", action="store_true",
+                   help="run on the wall clock with best-effort delivery and report the measured delays")
+    d.add_argument("--timeout", type=float, default=60.0, metavar="S",
+                   help="seconds any one wait of a process may take (default: 60)")
 
 
 def _add_report(sub) -> None:
@@ -189,6 +207,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_init(sub)
     _add_schema(sub)
     _campaign_args(sub)
+    _add_deploy_test(sub)
     return top
 
 
@@ -200,7 +219,7 @@ def _load(args: argparse.Namespace):
 def _generate(args: argparse.Namespace) -> int:
     from synth.emit import generate
     result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force,
-                      sample_period_result=args.sample_period_result)
+                      sample_period_result=args.sample_period_result, node=args.node)
     print(f"wrote {len(result.files)} files to {result.out_dir}")
     return 0
 
@@ -304,9 +323,18 @@ def _campaign(args: argparse.Namespace) -> int:
     return 0
 
 
+def _deploy_test(args: argparse.Namespace) -> int:
+    from synth.nodes.deploy import deploy_test, format_deploy
+    r = deploy_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
+                    free_run=args.free_run, timeout=args.timeout)
+    print(format_deploy(r))
+    return 0 if (r.agree or r.free_run) else 1
+
+
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
     "sample-period": _sample_period, "pil": _pil, "init": _init, "schema": _schema, "campaign": _campaign,
+    "deploy-test": _deploy_test,
 }
 
 

@@ -12,6 +12,7 @@ from synth.emit.backends.c.config import check_precision
 from synth.emit.package import GenerationResult, RenderedPackage, render, write_package
 from synth.emit.period_record import load_sample_period_record
 from synth.law.backstepping import derive
+from synth.nodes.render import check_node_kind
 from synth.spec.model import Design, PlantSpec, as_design
 
 __all__ = ["GenerationResult", "RenderedPackage", "generate", "render", "write_package"]
@@ -20,7 +21,7 @@ __all__ = ["GenerationResult", "RenderedPackage", "generate", "render", "write_p
 def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
              out: str | Path | None = None, precision: str = "double", force: bool = False,
              *, compile_check: bool = True,
-             sample_period_result: str | Path | None = None) -> GenerationResult:
+             sample_period_result: str | Path | None = None, node: str | None = None) -> GenerationResult:
     """``synth --order N --plant P [--out DIR] [--precision P] [--force]``.
 
     Loads and validates the spec, derives the law once, renders everything in memory,
@@ -43,6 +44,9 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     sample_period_result : str or Path, optional
         The JSON of ``synth sample-period --json`` for this spec and precision: the measured
         safe sample period is recorded in manifest.json and in the header's comment.
+    node : {"dds"}, optional
+        Also write a node program per agent that runs its ``step()`` as a process and exchanges
+        filter states over Eclipse Cyclone DDS (``make nodes`` builds them).
 
     Returns
     -------
@@ -55,6 +59,7 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
         Nothing is written then.
     """
     check_precision(precision)               # every argument before the (slow) derivation
+    check_node_kind(node)
     # The output folder is checked under its lock, after the derivation: a check before it,
     # outside the lock, would race with another run writing the same folder.
     design = as_design(plant, order)
@@ -62,4 +67,4 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
               if sample_period_result is not None else None)
     law = derive(design)
     return _package.generate(law, out=out, precision=precision, force=force, compile_check=compile_check,
-                             sample_period=record)
+                             sample_period=record, node=node)

@@ -38,6 +38,7 @@ from synth.emit.backends.c.config import precision as get_precision
 from synth.emit.build import check_compiles
 from synth.errors import GenerationError, OutputError
 from synth.law.backstepping import DerivedLaw
+from synth.nodes.render import check_node_kind, node_files, require_dds
 from synth.spec.model import Design
 from synth.version import __version__
 
@@ -92,7 +93,7 @@ def _environment() -> jinja2.Environment:
 
 
 def render(law: DerivedLaw, precision: str = "double",
-           sample_period: Mapping[str, Any] | None = None) -> RenderedPackage:
+           sample_period: Mapping[str, Any] | None = None, node: str | None = None) -> RenderedPackage:
     """Render the whole output folder of a derived law in memory (nothing is derived here).
 
     Parameters
@@ -104,6 +105,8 @@ def render(law: DerivedLaw, precision: str = "double",
     sample_period : mapping, optional
         A measured safe sample period (:func:`synth.emit.period_record.load_sample_period_record`),
         recorded in the manifest and the header's comment; None (the default) records nothing.
+    node : {"dds"}, optional
+        Add a node program per agent (:mod:`synth.nodes`) and a ``nodes`` target to the Makefile.
 
     Returns
     -------
@@ -113,20 +116,25 @@ def render(law: DerivedLaw, precision: str = "double",
     design = law.design
     prec = get_precision(precision)
     model = api_model(law, prec)
-    ctx = {**model.context(banner(design.source)), "sample_period": sample_period}
+    check_node_kind(node)
+    ctx = {**model.context(banner(design.source)), "sample_period": sample_period, "node": node}
     env = _environment()
-    files: dict[str, str] = {}
-    for spec in (f for backend in registered() for f in backend.files(model)):
-        template = spec.template
+
+    def render_one(template: str, context: Mapping[str, Any]) -> str:
         try:
-            text = env.get_template(template).render({**ctx, **spec.context})
+            return env.get_template(template).render(context)
         except jinja2.TemplateNotFound as exc:
             raise GenerationError(f"template {exc.name} is missing from the synth installation") from None
         except jinja2.UndefinedError as exc:
             raise GenerationError(f"template {template}: {exc.message}") from None
         except jinja2.TemplateError as exc:
             raise GenerationError(f"template {template}: {exc}") from None
-        files[spec.name] = text
+
+    files: dict[str, str] = {}
+    for spec in (f for backend in registered() for f in backend.files(model)):
+        files[spec.name] = render_one(spec.template, {**ctx, **spec.context})
+    if node == "dds":
+        files.update(node_files(model, render_one, ctx))
     manifest = _manifest(design, model, files)
     if sample_period is not None:           # only when known: packages without it are unchanged
         manifest["sample_period"] = dict(sample_period)
@@ -172,6 +180,9 @@ def build_products(prefix: str, sources: Iterable[str] = ()) -> tuple[frozenset[
     files = {f"build/lib{p}.so", f"build/lib{p}.a", "build/.lock", BUILD_RECORD}
     for source in sources:
         s = source[:-2]
+        if s.endswith("_node") or s == f"{p}_node_common":     # `make nodes` (synth --node dds)
+            files |= {f"build/nodes/{s}.o"} | ({f"build/{s}"} if s.endswith("_node") else set())
+            continue
         files |= {f"build/pic/{s}.o", f"build/static/{s}.o", f"build/cortex-m4/{s}.o", f"build/cortex-m4/{s}.su"}
     return frozenset(files), re.compile(rf"__pycache__/{re.escape(p)}\.[A-Za-z0-9_.-]+\.pyc")
 
@@ -314,7 +325,7 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
 
 def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "double",
              force: bool = False, *, compile_check: bool = True,
-             sample_period: Mapping[str, Any] | None = None) -> GenerationResult:
+             sample_period: Mapping[str, Any] | None = None, node: str | None = None) -> GenerationResult:
     """Render ``law``, compile it in a temporary folder, and only then replace ``out``.
 
     The stage function behind ``synth --plant P``; :func:`synth.emit.generate` is the public
@@ -335,6 +346,8 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
         Compile the rendered C once before writing it (default True).
     sample_period : mapping, optional
         A measured safe sample period to record (see :func:`render`).
+    node : {"dds"}, optional
+        Add a node program per agent over Cyclone DDS (see :func:`render`).
 
     Returns
     -------
@@ -352,6 +365,9 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
     """
     if precision not in PRECISIONS:
         raise GenerationError(f"unknown precision {precision!r}; use one of: {', '.join(PRECISIONS)}")
-    package = render(law, precision, sample_period)
+    check_node_kind(node)
+    if node is not None:
+        require_dds()
+    package = render(law, precision, sample_period, node=node)
     target = Path(out) if out is not None else Path("generated") / law.design.name
     return write_package(package, target, force=force, compile_check=compile_check)

@@ -30,10 +30,13 @@ from synth.status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
 THIN_ABOVE = 20000      # samples; a longer record is stored on the output grid only
 
 
-def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[Callable, np.ndarray]:
-    """The plants alone over one sample with u held: classical RK4 in substeps of at most
-    1e-4 s. With u held the plants are not stiff (the stiffness is the law's), and the
-    local error, O(h^5) per substep, stays far below the controller's own sampling error.
+def plant_step_function(cl: ClosedLoop, Ts: float) -> tuple[ca.Function, int, np.ndarray]:
+    """The plants alone over one sample with u held, as (G, reps, xi): ``reps`` calls of the
+    CasADi Function ``G(z) -> z``, z = [x[xi]; t; u], advance the plant states x[xi] over one
+    sample. Classical RK4 in substeps of at most 1e-4 s: with u held the plants are not stiff
+    (the stiffness is the law's), and the local error, O(h^5) per substep, stays far below the
+    controller's own sampling error. The DDS plant process (:mod:`synth.nodes.plant`) runs
+    CasADi's C of this same Function.
 
     The substeps are not unrolled into one graph (Ts = 15 s would be 150000 copies of the
     plants: gigabytes): one substep is folded ``_CHUNK`` times by CasADi and that Function
@@ -58,7 +61,13 @@ def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[Callable, np.ndarray]:
     k3 = f(t + h / 2, x + h / 2 * k2, uz)
     k4 = f(t + h, x + h * k3, uz)
     one = ca.Function("plant_substep", [z], [ca.vertcat(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h, uz)])
-    G = one.fold(chunk) if chunk > 1 else one
+    return (one.fold(chunk) if chunk > 1 else one), reps, xi
+
+
+def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[Callable, np.ndarray]:
+    """:func:`plant_step_function` as a function F(x0, t0, u0) -> x over one sample."""
+    G, reps, xi = plant_step_function(cl, Ts)
+    nx = len(xi)
 
     def F(x0: np.ndarray, t0: float, u0: np.ndarray) -> np.ndarray:
         zz = np.concatenate([np.asarray(x0, dtype=float), [t0], np.asarray(u0, dtype=float)])

@@ -1,0 +1,334 @@
+"""``synth deploy-test``: the plant process and one node process per agent over Cyclone DDS on
+the loopback interface, compared sample by sample with the host's sampled run.
+
+Lock-step (the default) runs in virtual time: each sample waits for every message of that
+sample, so the processes compute exactly what the host's sampled run computes (the nodes run
+the package's ``step()``, the plant runs CasADi's C of the host's plant step) and u agrees to
+the last bits in double. ``free_run`` runs the same processes on the wall clock with best-effort
+delivery, for people to watch: the values then differ from the host's by the real latencies,
+which are reported per input.
+
+Every process started here is ended on success, on failure and on Ctrl-C: they run in their
+own process group, which is killed in a ``finally``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import secrets
+import shutil
+import signal
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from synth.analysis.bounds import guaranteed_bounds
+from synth.atomic import staged_write
+from synth.emit.build import compiler, make
+from synth.emit.package import render
+from synth.errors import GenerationError, OutputError, SpecError, SynthError
+from synth.law.backstepping import derive
+from synth.nodes.plant import write_plant
+from synth.nodes.render import require_dds
+from synth.simulate.adapters.c_runtime import CBackend
+from synth.simulate.closed_loop import build_closed_loop
+from synth.simulate.options import check_horizon, check_sample_period
+from synth.simulate.sampled import THIN_ABOVE, integrate_sampled
+from synth.simulate.signals import trajectory_signals
+from synth.spec.model import Design, as_design, load_spec
+
+MAX_SAMPLES = THIN_ABOVE        # every sample of the host run is kept, to compare them all
+DOMAINS = range(1, 200)         # a random DDS domain per run: concurrent runs never meet
+# Unicast discovery on lo only: multicast is off and 127.0.0.1 the one peer (Cyclone 0.10).
+DDS_CONFIG = ("<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterface name=\"lo\"/>"
+              "</Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery>"
+              "<ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>{maxp}"
+              "</MaxAutoParticipantIndex><Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery>"
+              "</Domain></CycloneDDS>")
+
+
+@dataclass(frozen=True)
+class AgentAgreement:
+    """One agent's node against the host's sampled run."""
+    name: str
+    samples: int            # samples the node ran
+    max_du: float           # max_k |u_node(k) - u_host(k)|
+    max_rel_du: float       # max_k |du| / max(|u_host(k)|, 1e-300)
+    max_dstate: float       # largest relative difference of the controller state after a step
+    max_dx: float           # largest relative difference of the plant state x_i
+    delays: tuple[tuple[str, int, float, float], ...] = ()   # free-run: (topic, received, mean, max)
+
+
+@dataclass(frozen=True)
+class DeployResult:
+    """What :func:`deploy_test` measured."""
+    design: str
+    case: str
+    sample_period: float
+    horizon: float
+    samples: int
+    processes: int
+    free_run: bool
+    wall_per_sample: float          # seconds of wall time per sample, the slowest node's loop
+    agents: tuple[AgentAgreement, ...]
+    host_failure: str | None
+
+    @property
+    def agree(self) -> bool:
+        """Lock-step agreement: every node ran every sample, u to 1e-12 relative."""
+        return (not self.free_run and all(a.samples == self.samples and a.max_rel_du <= 1e-12
+                                          for a in self.agents))
+
+    def to_json(self) -> dict:
+        return {"design": self.design, "case": self.case, "sample_period": self.sample_period,
+                "horizon": self.horizon, "samples": self.samples, "processes": self.processes,
+                "mode": "free-run" if self.free_run else "lock-step", "transport": "cyclonedds, loopback",
+                "wall_per_sample": self.wall_per_sample, "agree": self.agree,
+                "host_failure": self.host_failure,
+                "agents": {a.name: {"samples": a.samples, "max_du": a.max_du, "max_rel_du": a.max_rel_du,
+                                    "max_dstate": a.max_dstate, "max_dx": a.max_dx,
+                                    **({"delays": [{"topic": t, "received": r, "mean_age": m, "max_age": x}
+                                                   for t, r, m, x in a.delays]} if a.delays else {})}
+                           for a in self.agents}}
+
+
+def format_deploy(r: DeployResult) -> str:
+    lines = [f"{r.design} {r.case}: {r.processes} processes over Cyclone DDS on loopback, "
+             f"{'free-running' if r.free_run else 'lock-step'}, {r.samples} samples of {r.sample_period:g} s, "
+             f"{r.wall_per_sample * 1e6:.1f} us wall per sample"]
+    for a in r.agents:
+        line = (f"  {a.name:<12} {a.samples} samples  max |du| {a.max_du:.3g}  rel {a.max_rel_du:.3g}  "
+                f"state rel {a.max_dstate:.3g}  x rel {a.max_dx:.3g}")
+        lines.append(line)
+        for topic, rec, mean, mx in a.delays:
+            lines.append(f"    {topic:<24} received {rec}, age of the value used: mean {mean * 1e6:.1f} us, "
+                         f"max {mx * 1e6:.1f} us")
+    if not r.free_run:
+        lines.append("agrees with the host's sampled run" if r.agree
+                     else "DIFFERS from the host's sampled run")
+    if r.host_failure:
+        lines.append(f"the host's run stopped: {r.host_failure}")
+    return "\n".join(lines)
+
+
+def _hex(values) -> str:
+    return ",".join(float(v).hex() for v in values)
+
+
+def _samples(Ts: float, T: float) -> int:
+    K = int(math.floor(T / Ts + 1e-9))
+    if K < 1:
+        raise SpecError(f"the horizon {T:g} s is shorter than one sample of {Ts:g} s", field="--horizon")
+    if K > MAX_SAMPLES:
+        raise SpecError(f"{K} samples exceed deploy-test's cap of {MAX_SAMPLES} (it keeps every sample of the "
+                        f"host run to compare them); use a horizon of at most {MAX_SAMPLES * Ts:.3g} s",
+                        field="--horizon")
+    return K
+
+
+def _is_own(folder: Path) -> bool:
+    folder = Path(folder)
+    return all(e.is_file() and not e.is_symlink() and (e.name == "summary.json" or e.name.endswith(".log"))
+               for e in folder.iterdir())
+
+
+def _check_out(out: Path) -> None:
+    if out.is_symlink():
+        raise OutputError(f"{out} is a symbolic link; pass the folder it points to, or another --out")
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out} exists and is not a folder; choose another --out")
+    if out.exists() and any(out.iterdir()):
+        try:
+            own = json.loads((out / "summary.json").read_text(encoding="utf-8")).get("transport")
+        except (OSError, ValueError, AttributeError):
+            own = None
+        if own is None or not _is_own(out):
+            raise OutputError(f"{out} holds files that synth deploy-test did not write; choose another --out "
+                              "or an empty folder")
+
+
+def _kill_all(procs: list[subprocess.Popen]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+    for p in procs:
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+def _run_processes(cmds: list[tuple[str, list[str]]], env: dict, logs: Path, deadline: float) -> None:
+    """Start every command in its own process group, wait for all, end them all in any case."""
+    procs: list[subprocess.Popen] = []
+    try:
+        for name, cmd in cmds:
+            with open(logs / f"{name}.out", "wb") as out, open(logs / f"{name}.err", "wb") as err:
+                procs.append(subprocess.Popen(cmd, stdout=out, stderr=err, env=env, start_new_session=True,
+                                              stdin=subprocess.DEVNULL))
+        while True:
+            codes = [p.poll() for p in procs]
+            failed = [(cmds[i][0], c) for i, c in enumerate(codes) if c not in (None, 0)]
+            if failed:
+                name, code = failed[0]
+                tail = (logs / f"{name}.err").read_text(errors="replace").strip().splitlines()[-1:] or [""]
+                raise GenerationError(f"the {name} process exited with status {code}: {tail[0]}")
+            if all(c == 0 for c in codes):
+                return
+            if time.monotonic() > deadline:
+                raise GenerationError("the deploy-test processes did not finish in time; they were stopped")
+            time.sleep(0.01)
+    finally:
+        _kill_all(procs)
+
+
+def _parse_node(text: str, n: int, d: int):
+    rows, delays, wall = [], [], None
+    for line in text.splitlines():
+        f = line.split()
+        if not f:
+            continue
+        if f[0] == "delay":
+            delays.append((f[1], int(f[2]), float.fromhex(f[3]), float.fromhex(f[4])))
+        elif f[0] == "wall":
+            wall = float.fromhex(f[1])
+        else:
+            rows.append((int(f[0]), int(f[1]), [float.fromhex(v) for v in f[2:]]))
+    return rows, tuple(delays), wall
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    if a.size == 0:
+        return 0.0
+    return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300)))
+
+
+def deploy_test(plant: str | Path | Design, case: str, sample_period: float, horizon: float, *,
+                order: int | None = None, out: str | Path | None = None, free_run: bool = False,
+                timeout: float = 60.0) -> DeployResult:
+    """Run the agents as processes over Cyclone DDS and compare them with the host.
+
+    Parameters
+    ----------
+    plant : str, Path or Design
+        The spec (with a ``simulation:`` section).
+    case : str
+        The simulation case.
+    sample_period : float
+        Ts, every agent's period.
+    horizon : float
+        Seconds of virtual time; the run takes floor(horizon / Ts) samples.
+    order : int, optional
+        The system order, when the spec leaves it open.
+    out : str or Path, optional
+        A folder for ``summary.json`` and the processes' logs (written atomically).
+    free_run : bool
+        Run on the wall clock with best-effort delivery instead of in lock-step.
+    timeout : float
+        Seconds any one wait of a process may take before it gives up (exit 3).
+
+    Returns
+    -------
+    DeployResult
+        Agreement per agent, wall time per sample, and in free-run the measured delays.
+    """
+    check_sample_period(sample_period)
+    check_horizon(horizon, "--horizon")
+    if not (math.isfinite(timeout) and timeout > 0):
+        raise SpecError(f"the timeout must be a positive number of seconds, not {timeout!r}", field="--timeout")
+    K = _samples(sample_period, horizon)
+    if out is not None:
+        _check_out(Path(out))
+    design = as_design(load_spec(plant) if isinstance(plant, (str, Path)) else plant, order)
+    law = derive(design)
+    cl = build_closed_loop(law, case)
+    if compiler() is None or shutil.which("make") is None:
+        raise GenerationError("deploy-test needs a C compiler and make (Debian: gcc, make)")
+    require_dds()
+    names = tuple(a.name for a in design.agents)
+    P, n = design.name, law.n
+    L = cl.layout
+    with tempfile.TemporaryDirectory(prefix="synth-deploy-") as tmpname:
+        tmp = Path(tmpname)
+        pkg, logs = tmp / "pkg", tmp / "logs"
+        pkg.mkdir()
+        logs.mkdir()
+        for name, text in render(law, "double", node="dds").files.items():
+            (pkg / name).write_text(text, encoding="utf-8")
+        make(pkg, "nodes", extra=("-j2",))
+        prog = write_plant(pkg, P, design.source, case, names, n, cl, sample_period)
+        cc = compiler()
+        assert cc is not None
+        build = subprocess.run([cc, "-O2", "-std=c99", "-o", str(pkg / "build" / f"{P}_plant"), prog.main.name,
+                                prog.function.name, f"{P}_node_common.c", "-lddsc", "-lm"],
+                               cwd=pkg, capture_output=True, text=True)
+        if build.returncode != 0:
+            raise GenerationError(f"the plant process does not compile:\n{build.stderr.strip()[-2000:]}")
+        domain = secrets.choice(DOMAINS)
+        env = {**os.environ, "CYCLONEDDS_URI": DDS_CONFIG.format(maxp=len(names) + 10)}
+        common = ["--domain", str(domain), "--samples", str(K), "--period", float(sample_period).hex(),
+                  "--timeout", repr(float(timeout))] + (["--free-run"] if free_run else [])
+        x0 = cl.x0
+        cmds = [("plant", [str(pkg / "build" / f"{P}_plant"), *common, "--state",
+                           _hex(np.concatenate([x0[L.x(i)] for i in range(L.N)]))])]
+        for i, a in enumerate(design.agents):
+            st = np.concatenate([x0[L.yhat(i)], x0[L.theta_hat(i)], [x0[L.chi(i)]]])
+            cmds.append((a.name, [str(pkg / "build" / f"{P}_{a.name}_node"), *common, "--state", _hex(st)]))
+        budget = 30.0 + 3 * timeout + (K * sample_period * 2 if free_run else K * 0.05)
+        _run_processes(cmds, env, logs, time.monotonic() + budget)
+        texts = {name: (logs / f"{name}.out").read_text(encoding="utf-8") for name, _ in cmds}
+        # The host's sampled run of the same case, through the same package's C.
+        be = CBackend(law)
+        grid = np.linspace(0.0, K * sample_period, K + 1)
+        run = integrate_sampled(design, law, cl, be, names, K * sample_period, sample_period, grid)
+        sig = trajectory_signals(design, law, cl, guaranteed_bounds(design), run.t, run.y, be)
+        plant_rows = [[float.fromhex(v) for v in line.split()[1:]] for line in texts["plant"].splitlines()
+                      if line.strip()]
+        agents = []
+        walls = []
+        for i, a in enumerate(design.agents):
+            rows, delays, wall = _parse_node(texts[a.name], n, a.d)
+            if wall is not None:
+                walls.append(wall)
+            m = min(len(rows), len(run.t) - 1)
+            u_node = np.array([r[2][0] for r in rows[:m]])
+            u_host = np.asarray(sig["u"][:m, i], dtype=float)
+            q_node = np.array([r[2][1:] for r in rows[:m]]).reshape(m, -1)
+            q_host = np.concatenate([run.y[1:m + 1, L.yhat(i)], run.y[1:m + 1, L.theta_hat(i)],
+                                     run.y[1:m + 1, L.chi(i)][:, None]], axis=1)
+            mx = min(m, len(plant_rows))
+            x_node = np.array([r[i * n:(i + 1) * n] for r in plant_rows[:mx]]).reshape(mx, n)
+            x_host = run.y[1:mx + 1, L.x(i)]
+            agents.append(AgentAgreement(
+                name=a.name, samples=len(rows),
+                max_du=float(np.max(np.abs(u_node - u_host))) if m else math.inf,
+                max_rel_du=_rel(u_node, u_host) if m else math.inf,
+                max_dstate=_rel(q_node, q_host), max_dx=_rel(x_node, x_host), delays=delays))
+        result = DeployResult(design=P, case=case, sample_period=float(sample_period), horizon=float(horizon),
+                              samples=K, processes=len(cmds), free_run=free_run,
+                              wall_per_sample=(max(walls) / K) if walls else math.nan, agents=tuple(agents),
+                              host_failure=run.failure.message if run.failure is not None else None)
+        if out is not None:
+            _write(Path(out), result, logs)
+    return result
+
+
+def _write(out: Path, result: DeployResult, logs: Path) -> None:
+    with staged_write(out, _is_own, lambda: _check_out(out),
+                      "wrote {target}, but files that synth did not write appeared in the previous folder "
+                      "while it ran; they are kept in {kept}") as tmp:
+        (tmp / "summary.json").write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
+        for f in sorted(logs.iterdir()):
+            (tmp / f"{f.stem}_{f.suffix[1:]}.log").write_bytes(f.read_bytes())
+
+
+__all__ = ["AgentAgreement", "DeployResult", "SynthError", "deploy_test", "format_deploy"]

@@ -1,0 +1,68 @@
+"""The DDS node programs of a package: ``<P>_node.h``, ``<P>_node_common.c`` and one
+``<P>_<agent>_node.c`` per agent, from templates/dds/.
+
+They are part of the package only with ``synth --plant P --node dds`` (the Makefile then has
+a ``nodes`` target). The node runs its agent's generated ``step()`` unchanged: what a node
+computes is what the package computes.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from collections.abc import Callable
+
+from synth.emit.backends.c.api import ApiModel
+from synth.errors import GenerationError, SpecError
+
+NODE_KINDS = ("dds",)
+MSG_V = 16          # the message payload of templates/dds/node.h.j2: n + 1 values must fit
+DEBIAN_PACKAGE = "cyclonedds-dev"
+
+
+def check_node_kind(kind: str | None) -> None:
+    if kind is not None and kind not in NODE_KINDS:
+        raise SpecError(f"unknown node kind {kind!r}; use one of {', '.join(NODE_KINDS)}", field="--node")
+
+
+def require_dds(cc: str | None = None) -> None:
+    """Refuse in one line, naming the Debian package, when Cyclone DDS's C headers or library
+    are missing."""
+    cc = cc or shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        raise GenerationError("no C compiler found; the DDS nodes need one (gcc)")
+    probe = subprocess.run([cc, "-x", "c", "-", "-o", "/dev/null", "-lddsc"], input=(
+        "#include <dds/dds.h>\nint main(void){return dds_create_participant(0,0,0) < 0;}\n"),
+        capture_output=True, text=True)
+    if probe.returncode != 0:
+        raise GenerationError(f"Cyclone DDS (dds/dds.h, libddsc) is not installed: install the Debian "
+                              f"package {DEBIAN_PACKAGE} (apt-get install {DEBIAN_PACKAGE})")
+
+
+def out_degrees(model: ApiModel) -> dict[int, int]:
+    """How many agents hear each agent (the readers of its topic, besides the plant)."""
+    deg = {a.index: 0 for a in model.agents}
+    for a in model.agents:
+        for j in a.neighbors:
+            deg[j] += 1
+    return deg
+
+
+def node_files(model: ApiModel, render: Callable[[str, dict], str], ctx: dict) -> dict[str, str]:
+    """The node programs' files by name; ``render(template, context)`` renders one template."""
+    if model.n + 1 > MSG_V:
+        raise SpecError(f"a DDS node carries n + 1 <= {MSG_V} values per message; order {model.n} is too high",
+                        field="--node")
+    if model.leader_input:
+        raise SpecError("the DDS nodes compute the leader's y0(t) themselves; 'leader: input' specs are not "
+                        "supported with --node dds", field="leader")
+    if model.precision.name != "double":
+        raise SpecError("the DDS nodes are generated in double precision; drop --precision float",
+                        field="--precision")
+    P = model.prefix
+    deg = out_degrees(model)
+    files = {f"{P}_node.h": render("dds/node.h.j2", ctx),
+             f"{P}_node_common.c": render("dds/node_common.c.j2", ctx)}
+    for a in model.agents:
+        files[f"{a.ident}_node.c"] = render("dds/node.c.j2", {**ctx, "a": a, "out_degree": deg[a.index]})
+    return files
