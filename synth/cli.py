@@ -82,7 +82,8 @@ def _add_generate(sub) -> None:
                    help="record the JSON of `synth sample-period --json` (this spec and precision) in "
                         "manifest.json and the header (default: none recorded)")
     g.add_argument("--node", choices=("dds",), default=None,
-                   help="also write a node program per agent over Eclipse Cyclone DDS (`make nodes`)")
+                   help="also write a node program per agent over Eclipse Cyclone DDS, built by `make nodes` "
+                        "(default: none)")
 
 
 def _add_deploy_test(sub) -> None:
@@ -92,7 +93,7 @@ def _add_deploy_test(sub) -> None:
     d.add_argument("--case", required=True, metavar="C", help="the simulation case")
     d.add_argument("--sample-period", type=float, required=True, metavar="Ts", help="every agent's period")
     d.add_argument("--horizon", type=float, required=True, metavar="T", help="seconds of virtual time")
-    d.add_argument("--out", type=Path, default=None, help="folder for summary.json and the processes' logs")
+    d.add_argument("--out", type=Path, default=None, help="folder for summary.json and the processes' logs (default: none written)")
     d.add_argument("--free-run", action="store_true",
                    help="run on the wall clock with best-effort delivery and report the measured delays")
     d.add_argument("--timeout", type=float, default=60.0, metavar="S",

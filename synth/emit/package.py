@@ -225,7 +225,7 @@ def classify(folder: Path) -> tuple[list[str], list[str]]:
 
     synth's own files are its manifest, the files the manifest records under the names synth
     writes (``Makefile``, ``CMakeLists.txt``, ``cortex-m4.cmake``, ``<name>.h/.py``,
-    ``<name>_<unit>.c``; a hostile manifest cannot claim other files),
+    ``<name>_<unit>.c``, and with ``--node dds`` ``<name>_node.h``; a hostile manifest cannot claim other files),
     and the build products of :func:`build_products`. Everything else (any symlink, a
     folder of another name, a file in ``build/`` that make did not write) is foreign.
     Edited files are synth's files whose sha256 no longer matches the manifest.
@@ -238,10 +238,10 @@ def classify(folder: Path) -> tuple[list[str], list[str]]:
     c_file = re.compile(rf"{re.escape(p)}_[A-Za-z0-9_]+\.c")     # <name>_<agent>.c, _sim.c, _status.c
     recorded = {k: v for k, v in manifest["files"].items()
                 if isinstance(k, str) and isinstance(v, str)
-                and (k in {"Makefile", "CMakeLists.txt", "cortex-m4.cmake", f"{p}.h", f"{p}.py"}
+                and (k in {"Makefile", "CMakeLists.txt", "cortex-m4.cmake", f"{p}.h", f"{p}.py", f"{p}_node.h"}
                      or c_file.fullmatch(k))}
     products, pyc = build_products(p, [k for k in recorded if k.endswith(".c")])
-    own_dirs = {"build", "build/pic", "build/static", "build/cortex-m4", "__pycache__"}
+    own_dirs = {"build", "build/pic", "build/static", "build/cortex-m4", "build/nodes", "__pycache__"}
     foreign, edited = [], []
     for f in files:
         path = folder / f

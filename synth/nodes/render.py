@@ -8,11 +8,11 @@ computes is what the package computes.
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 from collections.abc import Callable
 
 from synth.emit.backends.c.api import ApiModel
+from synth.emit.build import compiler
 from synth.errors import GenerationError, SpecError
 
 NODE_KINDS = ("dds",)
@@ -25,10 +25,10 @@ def check_node_kind(kind: str | None) -> None:
         raise SpecError(f"unknown node kind {kind!r}; use one of {', '.join(NODE_KINDS)}", field="--node")
 
 
-def require_dds(cc: str | None = None) -> None:
+def require_dds() -> None:
     """Refuse in one line, naming the Debian package, when Cyclone DDS's C headers or library
-    are missing."""
-    cc = cc or shutil.which("cc") or shutil.which("gcc")
+    are missing (probed with the compiler synth uses: $CC, else cc, gcc or clang)."""
+    cc = compiler()
     if cc is None:
         raise GenerationError("no C compiler found; the DDS nodes need one (gcc)")
     probe = subprocess.run([cc, "-x", "c", "-", "-o", "/dev/null", "-lddsc"], input=(
