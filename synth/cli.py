@@ -5,7 +5,7 @@
     synth report   --plant P [--order N] [--out FILE] [--force]
     synth eval     --plant P [--order N] --agent I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
-                   [--quiet] [--sample-period Ts] [--max-steps N] [--horizon T]
+                   [--quiet] [--sample-period Ts] [--max-steps N] [--horizon T] [--network FILE]
     synth bounds   --plant P [--order N]
     synth pil      --plant P [--case C|all] --sample-period Ts [--precision float|double]
                    [--agents all|NAME,...] [--horizon T] [--out DIR] [--quiet]
@@ -93,7 +93,8 @@ def _add_deploy_test(sub) -> None:
     d.add_argument("--case", required=True, metavar="C", help="the simulation case")
     d.add_argument("--sample-period", type=float, required=True, metavar="Ts", help="every agent's period")
     d.add_argument("--horizon", type=float, required=True, metavar="T", help="seconds of virtual time")
-    d.add_argument("--out", type=Path, default=None, help="folder for summary.json and the processes' logs (default: none written)")
+    d.add_argument("--out", type=Path, default=None, help="folder for summary.json and the processes' logs "
+                                                          "(default: none written)")
     d.add_argument("--free-run", action="store_true",
                    help="run on the wall clock with best-effort delivery and report the measured delays")
     d.add_argument("--timeout", type=float, default=60.0, metavar="S",
@@ -137,6 +138,9 @@ def _add_simulate(sub) -> None:
     s.add_argument("--horizon", type=float, default=None, metavar="T",
                    help="simulated time in seconds, overriding the spec's simulation.horizon "
                         "(default: the spec's, 20 when it gives none)")
+    s.add_argument("--network", type=Path, default=None, metavar="FILE",
+                   help="a YAML file of the network between the agents (delay, loss, periods, clocks) for a "
+                        "sampled run; it replaces simulation.network (default: the spec's, else none)")
 
 
 def _add_bounds(sub) -> None:
@@ -245,7 +249,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from synth.simulate import simulate
     from synth.simulate.results import format_result
     tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol), ("max_steps", args.max_steps),
-                             ("horizon", args.horizon)) if v is not None}
+                             ("horizon", args.horizon), ("network", args.network)) if v is not None}
     spec = _load(args)
     out = args.out if args.out is not None else Path("results") / spec.name
     result = simulate(spec, case=args.case, order=args.order, out=out, quiet=args.quiet,

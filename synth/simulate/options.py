@@ -127,6 +127,10 @@ class SimulationOptions:
     measurement_noise : callable, optional
         ``noise(t, x) -> x_measured`` (x is N x n): what the controllers read of the plants'
         states at each sample; sampled mode only, where x is sampled (campaigns use it).
+    network : str, Path, mapping or NetworkModel, optional
+        The communication model (:mod:`synth.network.model`): a YAML file (``--network``), a
+        mapping, or a parsed model; it replaces the spec's ``simulation.network``. Sampled
+        mode only.
     """
     case: str = "all"
     out: Path | None = None
@@ -142,6 +146,7 @@ class SimulationOptions:
     backend_options: Mapping[str, Any] = field(default_factory=dict)
     max_steps: int = MAX_STEPS
     measurement_noise: Callable[[float, Any], Any] | None = None
+    network: Any = None
 
     def __post_init__(self) -> None:
         check_tolerances(self.rtol, self.atol)
@@ -154,6 +159,9 @@ class SimulationOptions:
         if self.measurement_noise is not None and self.sample_period is None:
             raise SpecError("measurement noise is added where the controllers sample x: give a sample "
                             "period too", field="measurement_noise")
+        if self.network is not None and self.sample_period is None:
+            raise SpecError("a network carries the packets of sampled controllers: give --sample-period too",
+                            field="--network")
         if self.horizon is not None:
             check_horizon(float(self.horizon), "horizon")
         if self.out is not None:
@@ -187,3 +195,17 @@ class SimulationOptions:
         check_grid(T, float(self.dt_out if self.dt_out is not None else T / 2000))
         if self.sample_period is not None:
             check_sampling(float(self.sample_period), T)
+            net = self.network_of(design)
+            if net is not None:
+                net.check_periods(float(self.sample_period), tuple(a.name for a in design.agents), design.source,
+                                  "--network" if self.network is not None else "simulation.network")
+
+    def network_of(self, design: Design):
+        """The run's network model (``network``, else the spec's), or None for none."""
+        from synth.network.model import NetworkModel, load_network
+        assert design.simulation is not None
+        if self.network is None:
+            return design.simulation.network
+        if isinstance(self.network, NetworkModel):
+            return self.network
+        return load_network(self.network, design)

@@ -82,6 +82,7 @@ class CaseResult:
     failure: Failure | None
     trajectory: Trajectory
     summary: tuple[AgentSummary, ...]
+    network: dict | None = None     # a networked run: its seed and per-edge packet statistics
 
     @property
     def ok(self) -> bool:

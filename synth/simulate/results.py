@@ -62,6 +62,7 @@ def summary_dict(result) -> dict:
                 "t_end": float(c.trajectory.t[-1]),
                 "agents": {a.agent: {k: v for k, v in asdict(a).items() if k != "agent"}
                            for a in c.summary},
+                **({"network": c.network} if c.network is not None else {}),
             } for c in result.cases},
     })
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from synth.analysis.bounds import guaranteed_bounds
+from synth.errors import SpecError
 from synth.law.backstepping import DerivedLaw
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
@@ -89,7 +90,20 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
     results = []
     for cname in cases:
         cl = build_closed_loop(law, cname)
-        if o.sample_period is not None:
+        Ts = o.sample_period
+        net = o.network_of(design) if Ts is not None else None
+        network_stats = None
+        if net is not None and Ts is not None and not net.is_ideal(float(Ts)):
+            from synth.network.loop import integrate_networked
+            if o.measurement_noise is not None:
+                raise SpecError("measurement noise is not modelled in a networked run; drop one of the two",
+                                field="network")
+            run, network_stats = integrate_networked(
+                law, cl, be if be is not None else make_backend("c", law), names, T, float(Ts), grid,
+                net, quiet=o.quiet, desc=cname,
+                summarize_rows=lambda t, y: summarize(
+                    names, trajectory_signals(design, law, cl, bounds, t, y, be)))
+        elif o.sample_period is not None:
             run = integrate_sampled(
                 design, law, cl, be, names, T, float(o.sample_period), grid, quiet=o.quiet, desc=cname,
                 noise=o.measurement_noise,
@@ -104,7 +118,7 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         # A thinned sampled run brings its own summary, taken at every sample.
         summary = run.summary if run.summary is not None else summarize(names, sig)
         results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=run.failure,
-                                  trajectory=traj, summary=summary))
+                                  trajectory=traj, summary=summary, network=network_stats))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),
                               sample_period=o.sample_period, out=o.out)
     if o.out is not None:

@@ -16,6 +16,6 @@ SECTIONS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "agent": (frozenset({"name", "d", "phi", "c", "gamma", "filter_c"}), frozenset()),
     "graph": (frozenset({"leader"}), frozenset({"edges"})),
     "edge": (frozenset({"from", "to"}), frozenset({"weight"})),
-    "simulation": (frozenset({"agents", "cases"}), frozenset({"horizon", "reference"})),
+    "simulation": (frozenset({"agents", "cases"}), frozenset({"horizon", "reference", "network"})),
     "agent_sim": (frozenset({"theta", "x0"}), frozenset({"yhat0", "theta_hat0", "chi0"})),
 }

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from synth.spec import expr as ex
 
@@ -56,6 +57,8 @@ class Simulation:
     horizon: float
     agents: tuple[AgentSim, ...]
     cases: tuple[Case, ...]
+    # simulation.network: a synth.network.model.NetworkModel (typed loosely: records sit below it)
+    network: Any = None
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from synth.network.model import parse_network
 from synth.spec import expr as ex
 from synth.spec import probe
 from synth.spec.checks import C_IDENT, X_NAME, Ctx, check_order, check_strict_feedback, states_upto
@@ -230,7 +231,13 @@ def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: Ctx,
         g = tuple(ex.parse(gm[nm], allowed=lambda sym: sym in state_names, field=f"{f}.{nm}", path=ctx.path,
                            line=gm.lines.get(nm), expected=f"{states_upto(n)} and t") for nm in names)
         cases.append(Case(name=cname, g=tuple(p.tree for p in g), g_source=tuple(p.source for p in g)))
-    sim = Simulation(horizon=horizon, agents=tuple(sims), cases=tuple(cases))
+    network = None
+    if "network" in s:
+        network = parse_network(s["network"], path=ctx.path, field="simulation.network",
+                                line=s.lines.get("network"), names=tuple(names),
+                                in_neighbors=tuple(tuple(j for j, _w in a.neighbors) for a in agents),
+                                pinned=tuple(a.b > 0 for a in agents), leader_input=spec.leader_input)
+    sim = Simulation(horizon=horizon, agents=tuple(sims), cases=tuple(cases), network=network)
     _check_initial_funnels(spec, agents, sim, n, ctx, lines, y0d)
     return sim
 

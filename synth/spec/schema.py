@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from synth.network.schema import network_schema
 from synth.spec.fields import SECTIONS
 from synth.spec.model import MAX_AGENTS, MAX_DIM, MAX_MAGNITUDE, MAX_ORDER, MIN_FUNNEL, MIN_HORIZON
 
@@ -79,6 +80,7 @@ def spec_schema() -> dict[str, Any]:
     simulation = _section("simulation", {
         "horizon": {**_POS, "minimum": MIN_HORIZON, "description": "simulated time in seconds (default 20)"},
         "reference": {**_EXPR, "description": "with `leader: input`: the y0(t) the simulator feeds in"},
+        "network": network_schema(),
         "agents": {"type": "object", "additionalProperties": agent_sim},
         "cases": {"type": "object", "minProperties": 1,
                   "propertyNames": {"pattern": _IDENT},

@@ -142,6 +142,32 @@ class CBackend:
         return (status, out["u"].copy(), st["yhat"].copy(), st["theta_hat"].copy(), st["chi"].copy(),
                 out["zeta_filter"].copy(), out["zeta_track"].copy())
 
+    def step_agent(self, i: int, t: float, dt: float, x, y_nbr, yhat, theta_hat, chi, y0=None):
+        """One agent's ``step()`` through the buffers prepared once (a networked run steps the
+        agents one at a time, each on its own clock and with its own neighbour values).
+        Returns (status, u, yhat, theta_hat (d_i), chi, zeta_filter, zeta_track)."""
+        if not hasattr(self, "_sargs"):
+            self._prepare_steps()
+            # The state and control structs hold reals only: flat views of them make a step's
+            # arguments a few slice copies instead of structured-field accesses.
+            self._sq = self._sst.view(self._sx.dtype).reshape(len(self._sst), -1)
+            self._so = self._sout.view(self._sx.dtype).reshape(len(self._sout), -1)
+        fn, ref, xp, nb, sp, op = self._sargs[i]
+        n, d, dmax = self.mod.N, self.law.agents[i].d, self.mod.D_MAX
+        q = self._sq[i]
+        self._sx[i] = x
+        q[:n] = yhat
+        q[n:n + d] = theta_hat
+        q[n + dmax] = chi
+        if self._snb[i].size:
+            self._snb[i][:] = y_nbr
+        if ref:
+            self._sy0[:] = y0
+        status = fn(t, dt, *ref, xp, nb, sp, op)
+        o = self._so[i]
+        return (status, float(o[0]), q[:n].copy(), q[n:n + d].copy(), float(q[n + dmax]), float(o[-2]),
+                float(o[-1]))
+
     # -- the whole network in one call
     def network(self, t: float, x: np.ndarray, yhat: np.ndarray, theta_hat: np.ndarray, chi: np.ndarray):
         """``<name>_network_eval``: x and yhat (N x n), theta_hat (N x d_max), chi (N).

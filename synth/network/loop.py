@@ -1,0 +1,229 @@
+"""The sampled loop with a network between the agents: each agent on its own clock, each
+neighbour value as the last packet that arrived.
+
+Agent i samples at the true times offset_i + k Ts_i and runs its generated ``step()`` with its
+own clock's time k Ts_i and period Ts_i. At each of its samples it measures x_i, reads the
+value each in-edge holds (the newest packet that has arrived; the initial filter states until
+the first one), steps, and sends its filter states at the start of that sample on every
+out-edge whose period is due. Between samples the plants run continuously with the held
+inputs (classical RK4 in substeps of at most 1e-4 s, as in the synchronous loop). Events of the
+same instant are taken in this order: send, deliver, read and step, so a zero-delay edge
+delivers within the instant, as the synchronous loop does.
+
+The funnel ratios of the summary are those of the network's true states, evaluated on the
+run's own time axis (as every other run is summarised).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+
+import casadi as ca
+import numpy as np
+from tqdm import tqdm
+
+from synth.network.channel import Channel, generators
+from synth.network.model import NetworkModel
+from synth.simulate.closed_loop import ClosedLoop, state_label
+from synth.simulate.options import SUBSTEP
+from synth.simulate.records import Failure, Run, SolverStats
+from synth.simulate.sampled import THIN_ABOVE, _FullRate
+from synth.status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
+
+MAX_EVENTS = 20_000_000
+
+
+def _plant_substep(cl: ClosedLoop) -> tuple[Callable[[np.ndarray, float, np.ndarray, float], np.ndarray],
+                                             np.ndarray]:
+    """x(t + h) from x(t) with u held, one RK4 step of length h (an argument), evaluated
+    through CasADi's buffer interface (a plain call from Python costs about 70 us)."""
+    L = cl.layout
+    xi = L.index_arrays()["x"].ravel()
+    nx = len(xi)
+    tt, h = ca.SX.sym("t"), ca.SX.sym("h")
+    u = ca.SX.sym("u", L.N)
+    X = ca.SX.sym("x", nx)
+    s = ca.SX.zeros(L.size)
+    for k, j in enumerate(xi):
+        s[int(j)] = X[k]
+    f = ca.Function("f", [tt, X, u], [cl.plant(tt, s, u)[xi.tolist()]])
+    k1 = f(tt, X, u)
+    k2 = f(tt + h / 2, X + h / 2 * k1, u)
+    k3 = f(tt + h / 2, X + h / 2 * k2, u)
+    k4 = f(tt + h, X + h * k3, u)
+    fn = ca.Function("plant_rk4", [X, tt, u, h], [X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    xin, tin, uin, hin, xout = np.zeros(nx), np.zeros(1), np.zeros(L.N), np.zeros(1), np.zeros(nx)
+    buf, call = fn.buffer()
+    for k, a in enumerate((xin, tin, uin, hin)):
+        buf.set_arg(k, memoryview(a))  # type: ignore[arg-type]
+    buf.set_res(0, memoryview(xout))  # type: ignore[arg-type]
+
+    def step(x: np.ndarray, t0: float, uu: np.ndarray, dt: float, _keep=(buf, xin, tin, uin, hin, xout)) -> np.ndarray:
+        # _keep: the buffer and its arrays live as long as this function (CasADi holds raw pointers)
+        m = max(1, math.ceil(dt / SUBSTEP - 1e-9))
+        hh = dt / m
+        xin[:] = x
+        uin[:] = uu
+        hin[0] = hh
+        for r in range(m):
+            tin[0] = t0 + r * hh
+            call()
+            xin[:] = xout
+        return xin.copy()
+
+    return step, xi
+
+
+def _failure(name: str, st: int, t: float, zf: float, zt: float) -> Failure:
+    if st == PERFORMANCE_VIOLATED:
+        if not abs(zf) < 1:
+            sig, v = "zeta_filter = zbar/rho", zf
+        elif not abs(zt) < 1:
+            sig, v = "zeta_track = eps/beta_2", zt
+        else:
+            return Failure("funnel left", name, t, None, f"a performance funnel was left within the controller's "
+                           f"step from t = {t:.6g} s: agent {name} (which funnel is not known: both were inside "
+                           "at the sample; a stage of the step left one)")
+        return Failure("funnel left", name, t, sig, f"a performance funnel was left at t = {t:.6g} s: agent {name}, "
+                       f"|{sig}| = {abs(v):.6g} (networked run)")
+    what = DESCRIPTIONS.get(st, f"status {st}")
+    return Failure("backend", name, t, what, f"the controller of agent {name} reported {what} at t = {t:.6g} s")
+
+
+# long: the event loop with its bookkeeping (clocks, channels, recording); one agent's sample is its body.
+def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: float, Ts: float,
+                        grid: np.ndarray, network: NetworkModel, *, quiet: bool = True, desc: str = "",
+                        summarize_rows: Callable | None = None) -> tuple[Run, dict]:
+    """Run the networked sampled loop; returns the run record and the network's statistics
+    (``{"seed": ..., "edges": [EdgeStats as dicts]}``) for summary.json.
+
+    ``be`` is the C backend (:class:`synth.simulate.adapters.c_runtime.CBackend`): each agent
+    runs the package's ``step()``."""
+    L = cl.layout
+    N = L.N
+    periods = [network.sample_period(i, Ts) for i in range(N)]
+    offsets = [c.offset for c in network.clocks]
+    events = sum(max(0, math.ceil((t_end - offsets[i]) / periods[i] - 1e-9)) for i in range(N))
+    if events > MAX_EVENTS:
+        raise ValueError(f"{events} agent samples exceed the cap of {MAX_EVENTS}")
+    plant, xi = _plant_substep(cl)
+    s = cl.x0.copy()
+    rngs = generators(network)
+    out_edges: list[list[Channel]] = [[] for _ in range(N)]
+    in_edges: list[list[Channel]] = [[] for _ in range(N)]
+    leader_in: list[Channel | None] = [None] * N
+    y0_zero = be.reference(0.0)
+    for e, rng in zip(network.edges, rngs):
+        every = network.send_every(e, Ts)
+        if e.sender is None:
+            ch = Channel(e, every, rng, y0_zero)
+            leader_in[e.receiver] = ch
+        else:
+            ch = Channel(e, every, rng, s[L.yhat(e.sender)])
+            out_edges[e.sender].append(ch)
+        in_edges[e.receiver].append(ch)
+    # each agent's in-edges in y_nbr order (the graph's neighbour order)
+    nbr_channels = []
+    for i, a in enumerate(law.agents):
+        by_sender = {ch.edge.sender: ch for ch in in_edges[i] if ch.edge.sender is not None}
+        nbr_channels.append([by_sender[j] for j in a.neighbors])
+    leaders = [c for c in leader_in if c is not None]
+    sl_x = [L.x(i) for i in range(N)]
+    sl_y = [L.yhat(i) for i in range(N)]
+    sl_th = [L.theta_hat(i) for i in range(N)]
+    ix_chi = [L.chi(i) for i in range(N)]
+    y0_input = [bool(law.agents[i].y0_input) for i in range(N)]
+    u = np.zeros(N)
+    k_of = [0] * N
+    heap = [(offsets[i], i) for i in range(N)]
+    heapq.heapify(heap)
+    leader_k, t_prev = 0, 0.0
+    every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and events > THIN_ABOVE else 1
+    full = _FullRate(summarize_rows) if every > 1 and summarize_rows is not None else None
+    ts, ys = [0.0], [s.copy()]
+    if full is not None:
+        full.add(0.0, s.copy())
+    failure, calls, recorded = None, 0, 0
+    wall = time.perf_counter()
+    tol = 1e-12 * max(1.0, t_end)
+    with tqdm(total=events, disable=quiet, unit="sample", desc=desc or None, leave=False) as bar:
+        while heap and failure is None:
+            t = heap[0][0]
+            if t >= t_end - tol:            # as the synchronous loop: no sample at the horizon itself
+                break
+            if t > t_prev:
+                s[xi] = plant(s[xi], t_prev, u, t - t_prev)
+                if not np.all(np.isfinite(s)):
+                    bad = int(np.flatnonzero(~np.isfinite(s))[0])
+                    i, label = state_label(L, bad)
+                    failure = Failure("non-finite state", names[i], t, f"state[{bad}]",
+                                      f"non-finite state at t = {t:.6g} s: agent {names[i]}, state[{bad}] ({label})")
+                    break
+                t_prev = t
+            due = []
+            while heap and heap[0][0] <= t + tol:
+                due.append(heapq.heappop(heap)[1])
+            due.sort()
+            # 1. send: the due agents' filter states at the start of their sample; the leader's
+            #    reference on the base clock
+            for i in due:
+                for ch in out_edges[i]:
+                    ch.send(t, k_of[i], s[sl_y[i]])
+            while leaders and leader_k * Ts <= t + tol:
+                y0 = be.reference(leader_k * Ts)
+                for ch in leaders:
+                    ch.send(leader_k * Ts, leader_k, y0)
+                leader_k += 1
+            # 2. deliver, 3. read and step
+            for ch in (c for i in due for c in in_edges[i]):
+                ch.deliver(t)
+            new = {}
+            for i in due:
+                tl = k_of[i] * periods[i]
+                y_nbr = (np.concatenate([ch.read(t) for ch in nbr_channels[i]]) if nbr_channels[i]
+                         else np.zeros(0))
+                lead = leader_in[i]
+                y0 = lead.read(t) if (y0_input[i] and lead is not None) else (
+                    be.reference(tl) if y0_input[i] else None)
+                st, ui, yh, th, chi, zf, zt = be.step_agent(i, tl, periods[i], s[sl_x[i]], y_nbr, s[sl_y[i]],
+                                                            s[sl_th[i]], s[ix_chi[i]], y0)
+                calls += 1
+                if st != OK:
+                    failure = _failure(names[i], int(st), t, zf, zt)
+                    break
+                new[i] = (ui, yh, th, chi)
+            if failure is not None:
+                break
+            for i, (ui, yh, th, chi) in new.items():
+                u[i] = ui
+                s[sl_y[i]] = yh
+                s[sl_th[i]] = th
+                s[ix_chi[i]] = chi
+                k_of[i] += 1
+                heapq.heappush(heap, (offsets[i] + k_of[i] * periods[i], i))
+            bar.update(len(due))
+            recorded += 1
+            if full is not None:
+                full.add(t, s.copy())
+            if recorded % every == 0:
+                ts.append(t)
+                ys.append(s.copy())
+    if failure is None and t_prev < t_end - tol:
+        s[xi] = plant(s[xi], t_prev, u, t_end - t_prev)
+        t_prev = t_end
+    if ts[-1] < t_prev:
+        ts.append(t_prev)
+        ys.append(s.copy())
+        if full is not None:
+            full.add(t_prev, s.copy())
+    stats = SolverStats(method=f"networked sampled Ts={Ts:g} (C step + RK4 plant, seed {network.seed})",
+                        nfev=calls, njev=0, nlu=0, steps=calls, wall_time=time.perf_counter() - wall)
+    t_arr = np.array(ts)
+    run = Run(t=t_arr, y=np.array(ys), on_grid=np.ones(len(t_arr), dtype=bool), stats=stats, failure=failure,
+              summary=full.flush() if full is not None else None)
+    edges = [asdict(ch.stats(names)) for i in range(N) for ch in in_edges[i]]
+    return run, {"seed": network.seed, "edges": edges}
