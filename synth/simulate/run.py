@@ -106,14 +106,14 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         elif o.sample_period is not None:
             run = integrate_sampled(
                 design, law, cl, be, names, T, float(o.sample_period), grid, quiet=o.quiet, desc=cname,
-                noise=o.measurement_noise,
+                noise=o.measurement_noise, loop=o.sampled_loop, progress=o.progress,
                 summarize_rows=lambda t, y: summarize(
                     names, trajectory_signals(design, law, cl, bounds, t, y, be)))
         else:
             rhs = CasadiRhs(cl) if be is None else BackendRhs(cl, law, be)
             run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
                             quiet=o.quiet, desc=cname, max_steps=o.max_steps)
-        sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be)
+        sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be, law_signals=run.law_signals)
         traj = Trajectory(t=run.t, on_grid=run.on_grid, signals=sig)
         # A thinned sampled run brings its own summary, taken at every sample.
         summary = run.summary if run.summary is not None else summarize(names, sig)
