@@ -183,3 +183,17 @@ def test_the_schema_knows_the_network(tmp_path):
     bad = as_json(_spec_with(tmp_path, "  network: {colour: red}\n"))
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(bad, spec_schema())
+
+
+def test_the_compiled_loop_and_the_event_loop_agree_on_one_clock(tmp_path):
+    spec = _spec_with(tmp_path, "  network: {delay: {fixed: 1.0e-4, random: 2.0e-4}, loss: 0.2, reorder: true,\n"
+                                "            period: 7.956e-5, seed: 12}\n")
+    fast = simulate(spec, case="case2", sample_period=TS, horizon=0.03, quiet=True, figures=False)
+    ref = simulate(spec, case="case2", sample_period=TS, horizon=0.03, quiet=True, figures=False,
+                   sampled_loop="python")
+    assert "compiled" in fast.cases[0].stats.method and "networked" in ref.cases[0].stats.method
+    assert fast.cases[0].network == ref.cases[0].network
+    assert fast.cases[0].network["edges"][0]["lost"] > 0
+    for a, b in zip(fast.cases[0].summary, ref.cases[0].summary):
+        for key in ("zbar_over_rho", "eps_over_beta2", "peak_u", "peak_chi", "final_e"):
+            assert getattr(a, key) == pytest.approx(getattr(b, key), rel=1e-12, abs=1e-15), key

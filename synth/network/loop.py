@@ -20,7 +20,7 @@ import heapq
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import casadi as ca
 import numpy as np
@@ -78,6 +78,12 @@ def _plant_substep(cl: ClosedLoop) -> tuple[Callable[[np.ndarray, float, np.ndar
     return step, xi
 
 
+def _magnitude(v: float) -> float:
+    """|v|, a non-finite value counting as infinite (as the summary counts it)."""
+    a = abs(v)
+    return a if math.isfinite(a) else math.inf
+
+
 def _failure(name: str, st: int, t: float, zf: float, zt: float) -> Failure:
     if st == PERFORMANCE_VIOLATED:
         if not abs(zf) < 1:
@@ -97,7 +103,7 @@ def _failure(name: str, st: int, t: float, zf: float, zt: float) -> Failure:
 # long: the event loop with its bookkeeping (clocks, channels, recording); one agent's sample is its body.
 def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: float, Ts: float,
                         grid: np.ndarray, network: NetworkModel, *, quiet: bool = True, desc: str = "",
-                        summarize_rows: Callable | None = None) -> tuple[Run, dict]:
+                        summarize_rows: Callable) -> tuple[Run, dict]:
     """Run the networked sampled loop; returns the run record and the network's statistics
     (``{"seed": ..., "edges": [EdgeStats as dicts]}``) for summary.json.
 
@@ -105,6 +111,8 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
     runs the package's ``step()``."""
     L = cl.layout
     N = L.N
+    # The run ends where the synchronous loop ends: after its round(t_end / Ts) samples.
+    t_end = int(round(t_end / Ts)) * Ts
     periods = [network.sample_period(i, Ts) for i in range(N)]
     offsets = [c.offset for c in network.clocks]
     events = sum(max(0, math.ceil((t_end - offsets[i]) / periods[i] - 1e-9)) for i in range(N))
@@ -143,11 +151,15 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
     heapq.heapify(heap)
     leader_k, t_prev = 0, 0.0
     every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and events > THIN_ABOVE else 1
-    full = _FullRate(summarize_rows) if every > 1 and summarize_rows is not None else None
-    ts, ys = [0.0], [s.copy()]
-    if full is not None:
-        full.add(0.0, s.copy())
+    # The summary, as the compiled loop takes it: the states' ratios at every sample's start
+    # (full rate), |zbar|/rho and |u| as each agent's step computed and applied them, and the
+    # law through the whole network at the last row.
+    full = _FullRate(summarize_rows)
+    zf_max, u_max = np.zeros(N), np.zeros(N)
+    ts: list[float] = []
+    ys: list[np.ndarray] = []
     failure, calls, recorded = None, 0, 0
+    last = (0.0, s.copy())
     wall = time.perf_counter()
     tol = 1e-12 * max(1.0, t_end)
     with tqdm(total=events, disable=quiet, unit="sample", desc=desc or None, leave=False) as bar:
@@ -164,6 +176,12 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
                                       f"non-finite state at t = {t:.6g} s: agent {names[i]}, state[{bad}] ({label})")
                     break
                 t_prev = t
+            last = (t, s.copy())                 # the row of this instant, before any step
+            full.add(t, last[1])
+            if recorded % every == 0:
+                ts.append(t)
+                ys.append(last[1])
+            recorded += 1
             due = []
             while heap and heap[0][0] <= t + tol:
                 due.append(heapq.heappop(heap)[1])
@@ -181,7 +199,7 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
             # 2. deliver, 3. read and step
             for ch in (c for i in due for c in in_edges[i]):
                 ch.deliver(t)
-            new = {}
+            new, new_zf = {}, {}
             for i in due:
                 tl = k_of[i] * periods[i]
                 y_nbr = (np.concatenate([ch.read(t) for ch in nbr_channels[i]]) if nbr_channels[i]
@@ -196,34 +214,38 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
                     failure = _failure(names[i], int(st), t, zf, zt)
                     break
                 new[i] = (ui, yh, th, chi)
+                new_zf[i] = zf
             if failure is not None:
                 break
             for i, (ui, yh, th, chi) in new.items():
                 u[i] = ui
+                zf_max[i] = max(zf_max[i], _magnitude(new_zf[i]))
+                u_max[i] = max(u_max[i], _magnitude(ui))
                 s[sl_y[i]] = yh
                 s[sl_th[i]] = th
                 s[ix_chi[i]] = chi
                 k_of[i] += 1
                 heapq.heappush(heap, (offsets[i] + k_of[i] * periods[i], i))
             bar.update(len(due))
-            recorded += 1
-            if full is not None:
-                full.add(t, s.copy())
-            if recorded % every == 0:
-                ts.append(t)
-                ys.append(s.copy())
-    if failure is None and t_prev < t_end - tol:
-        s[xi] = plant(s[xi], t_prev, u, t_end - t_prev)
+    if failure is None:
+        if t_prev < t_end - tol:
+            s[xi] = plant(s[xi], t_prev, u, t_end - t_prev)
         t_prev = t_end
-    if ts[-1] < t_prev:
-        ts.append(t_prev)
-        ys.append(s.copy())
-        if full is not None:
-            full.add(t_prev, s.copy())
+        last = (t_end, s.copy())
+        full.add(*last)
+        ts.append(t_end)
+        ys.append(last[1])
+    elif not ts or ts[-1] < last[0]:
+        ts.append(last[0])                       # the failing sample's row, for the plots
+        ys.append(last[1])
     stats = SolverStats(method=f"networked sampled Ts={Ts:g} (C step + RK4 plant, seed {network.seed})",
                         nfev=calls, njev=0, nlu=0, steps=calls, wall_time=time.perf_counter() - wall)
     t_arr = np.array(ts)
+    rows = full.flush()
+    at_last = summarize_rows(np.array([last[0]]), last[1][None, :])
+    summary = tuple(replace(r, zbar_over_rho=max(float(z), f.zbar_over_rho), peak_u=max(float(m), f.peak_u))
+                    for r, f, z, m in zip(rows, at_last, zf_max, u_max))
     run = Run(t=t_arr, y=np.array(ys), on_grid=np.ones(len(t_arr), dtype=bool), stats=stats, failure=failure,
-              summary=full.flush() if full is not None else None)
+              summary=summary)
     edges = [asdict(ch.stats(names)) for i in range(N) for ch in in_edges[i]]
     return run, {"seed": network.seed, "edges": edges}

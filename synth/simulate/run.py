@@ -24,6 +24,7 @@ import numpy as np
 from synth.analysis.bounds import guaranteed_bounds
 from synth.errors import SpecError
 from synth.law.backstepping import DerivedLaw
+from synth.simulate import sampled_c
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.closed_loop import build_closed_loop
@@ -52,6 +53,24 @@ def make_backend(name: str | LawBackend, law: DerivedLaw, **options: Any) -> Law
     if name == "casadi":
         return None
     return CBackend(law, **options)
+
+
+def _networked(design, law, cl, be, names, T: float, Ts: float, grid, net, o: SimulationOptions, cname: str,
+               summarize_rows):
+    """A sampled run with a network: on one clock, the compiled loop with the network's lag
+    table; with own periods or offsets (or the Python loop asked for), the event loop."""
+    from synth.network.lags import lag_table, one_clock
+    from synth.network.loop import integrate_networked
+    be_c = be if be is not None else make_backend("c", law)
+    if one_clock(net, Ts) and o.sampled_loop == "compiled" and sampled_c.supports(be_c, None):
+        K = int(round(T / Ts))
+        lags, stats = lag_table(net, Ts, K, [tuple(a.neighbors) for a in law.agents],
+                                [bool(a.y0_input) for a in law.agents], names)
+        run = integrate_sampled(design, law, cl, be_c, names, T, Ts, grid, quiet=o.quiet, desc=cname,
+                                loop="compiled", progress=o.progress, summarize_rows=summarize_rows, lags=lags)
+        return run, stats
+    return integrate_networked(law, cl, be_c, names, T, Ts, grid, net, quiet=o.quiet, desc=cname,
+                               summarize_rows=summarize_rows)
 
 
 def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> SimulationResult:
@@ -94,15 +113,12 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         net = o.network_of(design) if Ts is not None else None
         network_stats = None
         if net is not None and Ts is not None and not net.is_ideal(float(Ts)):
-            from synth.network.loop import integrate_networked
             if o.measurement_noise is not None:
                 raise SpecError("measurement noise is not modelled in a networked run; drop one of the two",
                                 field="network")
-            run, network_stats = integrate_networked(
-                law, cl, be if be is not None else make_backend("c", law), names, T, float(Ts), grid,
-                net, quiet=o.quiet, desc=cname,
-                summarize_rows=lambda t, y: summarize(
-                    names, trajectory_signals(design, law, cl, bounds, t, y, be)))
+            run, network_stats = _networked(design, law, cl, be, names, T, float(Ts), grid, net, o, cname,
+                                            lambda t, y: summarize(
+                                                names, trajectory_signals(design, law, cl, bounds, t, y, be)))
         elif o.sample_period is not None:
             run = integrate_sampled(
                 design, law, cl, be, names, T, float(o.sample_period), grid, quiet=o.quiet, desc=cname,

@@ -194,13 +194,15 @@ def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: f
 def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
                       grid: np.ndarray, *, quiet: bool = True, desc: str = "",
                       summarize_rows: Callable | None = None, noise: Callable | None = None,
-                      loop: str = "compiled", progress: Callable[[float], None] | None = None):
+                      loop: str = "compiled", progress: Callable[[float], None] | None = None,
+                      lags: np.ndarray | None = None):
     """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`.
 
     ``loop="compiled"`` runs it in C (:mod:`synth.simulate.sampled_c`) when the backend is the
     generated C and there is no noise; ``"python"`` (and any other backend) runs the loop below,
     the reference the compiled loop is tested against. ``progress(t)`` gets the simulated time
-    reached, block by block (compiled loop only).
+    reached, block by block (compiled loop only). ``lags``: a network's lag table on one clock
+    (:func:`synth.network.lags.lag_table`; compiled loop only).
 
     When the stored record is thinned to the output grid, ``summarize_rows(t, y)`` (the
     per-agent summary of rows of states) is applied to every sample instead, and the
@@ -220,7 +222,9 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                     progress(t)
             return sampled_c.integrate_compiled(law, cl, be, names, t_end, Ts, grid, case=desc, m=substeps(Ts),
                                                 thin_above=THIN_ABOVE, step_failure=_step_failure,
-                                                progress=advance)
+                                                progress=advance, lags=lags)
+    if lags is not None:
+        raise ValueError("integrate_sampled(): a lag table needs the compiled loop (the generated C, no noise)")
     L = cl.layout
     F, xi = _plant_integrator(cl, Ts)
     nbr = [np.concatenate([np.arange(L.yhat(j).start, L.yhat(j).stop) for j in a.neighbors])

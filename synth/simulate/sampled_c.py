@@ -95,8 +95,13 @@ def render_sources(law: DerivedLaw, cl: ClosedLoop, module, case: str) -> dict[s
                "#ifndef casadi_int\n#define casadi_int long long int\n#endif\n"
                + "".join(_declaration(fn) for fn in funcs))
     L = cl.layout
+    # the network's edges (synth.network.lags): every agent's in-edges in y_nbr order, then the
+    # leader edges of the pinned agents under `leader: input`
+    edge0 = np.cumsum([0] + [len(a.neighbors) for a in law.agents]).tolist()
+    pinned = [i for i, w in enumerate(module.AGENTS) if w.y0_input]
     agents = [{"name": a.name, "c_name": w.c_name, "d": a.d, "offset": L.offset[i],
-               "neighbors": list(a.neighbors), "y0_input": bool(w.y0_input)}
+               "neighbors": list(a.neighbors), "y0_input": bool(w.y0_input), "edge0": edge0[i],
+               "leader_edge": edge0[-1] + pinned.index(i) if i in pinned else None}
               for i, (a, w) in enumerate(zip(law.agents, module.AGENTS))]
     P = law.design.name
     ctx = {"P": P, "M": P.upper(), "case": case, "n": L.n, "N": L.N, "size": L.size, "agents": agents,
@@ -195,7 +200,7 @@ class CompiledLoop:
         fn = lib.synth_sampled_run
         fn.restype = ctypes.c_int32
         fn.argtypes = [ctypes.c_double, _I64, _I64, _I64, _I64, _I64, _PD, _PD, _PD, _PD,
-                       ctypes.POINTER(_I64), _PD]
+                       ctypes.POINTER(_I64), _PD, ctypes.POINTER(ctypes.c_int32), _PD, _I64]
         self._fn = fn
         rows = lib.synth_network_rows
         rows.restype = None
@@ -206,14 +211,19 @@ class CompiledLoop:
                                dtype=float)
 
     def run(self, Ts: float, k0: int, k1: int, K: int, m: int, every: int, s: np.ndarray,
-            summary: np.ndarray, rec: np.ndarray, fail: np.ndarray) -> tuple[int, int]:
-        """Samples k0..k1-1; returns (code, rows stored in rec). ``s`` and ``summary`` are updated."""
+            summary: np.ndarray, rec: np.ndarray, fail: np.ndarray, lags=None) -> tuple[int, int]:
+        """Samples k0..k1-1; returns (code, rows stored in rec). ``s`` and ``summary`` are updated.
+        ``lags``: a network's (lag table (E x K int32), history buffer (depth x N n)), or None."""
         n_rec = _I64(0)
 
         def p(a: np.ndarray):
             return a.ctypes.data_as(_PD)
+        lag_p, hist_p, depth = None, None, 0
+        if lags is not None:
+            lag_p = lags[0].ctypes.data_as(ctypes.POINTER(ctypes.c_int32))
+            hist_p, depth = p(lags[1]), len(lags[1])
         code = self._fn(Ts, k0, k1, K, m, every, p(self.bounds), p(s), p(summary), p(rec),
-                        ctypes.byref(n_rec), p(fail))
+                        ctypes.byref(n_rec), p(fail), lag_p, hist_p, depth)
         return int(code), int(n_rec.value)
 
     def law_signals(self, t: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
@@ -243,12 +253,14 @@ def supports(be, noise) -> bool:
 # long: one loop over blocks with its record, progress and the failure's wording.
 def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, t_end: float, Ts: float,
                        grid: np.ndarray, *, case: str, m: int, thin_above: int,
-                       step_failure: Callable, progress: Callable[[float], None] | None = None) -> Run:
+                       step_failure: Callable, progress: Callable[[float], None] | None = None,
+                       lags: np.ndarray | None = None) -> Run:
     """The sampled-data loop of :func:`synth.simulate.sampled.integrate_sampled`, compiled.
 
     ``m`` is the plants' substeps per sample; ``progress(t)`` is called after every block with
     the simulated time reached. Returns the same record as the Python loop, with ``summary``
-    taken at every sample."""
+    taken at every sample. ``lags`` (E x K, int32): a network's lag table
+    (:func:`synth.network.lags.lag_table`)."""
     loop = CompiledLoop(law, cl, be, case)
     L = cl.layout
     K = int(round(t_end / Ts))
@@ -261,9 +273,14 @@ def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, t_end: float,
     ts, ys = [np.zeros(1)], [s[None, :].copy()]
     wall = time.perf_counter()
     failure, k_end, code = None, K, 0
+    net = None
+    if lags is not None:
+        lags = np.ascontiguousarray(lags, dtype=np.int32)
+        depth = int(lags.max(initial=0)) + 1
+        net = (lags, np.zeros((depth, L.N * L.n)))
     for k0 in range(0, K, block):
         k1 = min(K, k0 + block)
-        code, nrec = loop.run(Ts, k0, k1, K, m, every, s, summary, rec, fail)
+        code, nrec = loop.run(Ts, k0, k1, K, m, every, s, summary, rec, fail, net)
         if nrec:
             ts.append(rec[:nrec, 0].copy())
             ys.append(rec[:nrec, 1:].copy())
