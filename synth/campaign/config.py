@@ -16,6 +16,10 @@ The format (campaigns/paper_robustness.yaml and campaigns/paper_ts_sweep.yaml ar
       initial: {fraction: 0.5}   # yhat(0), x(0) drawn inside this fraction of each initial funnel
       noise: {sigma: 0.001}      # Gaussian noise on the sampled x (needs a sample period)
       sample_period: 0.001       # Ts of the firmware; absent: continuous-time controllers
+      network: {delay: {low: 0, high: 1.0e-3}, loss: {low: 0, high: 0.2}}
+                                 # every edge's delay (s) and loss probability drawn per sample
+                                 # (the spec's simulation.network, or an ideal one, otherwise);
+                                 # its seed is the sample's (needs a sample period)
     sweep:                  # optional: design points; every point gets `samples` draws
       mode: grid            # grid: every combination; random: `points` draws in [low, high]
       points: 8             # random only
@@ -23,10 +27,12 @@ The format (campaigns/paper_robustness.yaml and campaigns/paper_ts_sweep.yaml ar
         sample_period: [0.0005, 0.001]       # grid: a list of values; random: {low: , high: }
         beta2.pinf: [0.03, 0.1]
         nussbaum: ["exp(chi**2)*sin(pi*chi/2)", "chi**2*cos(chi)"]   # lists only
+        network.delay: [0, 1.0e-4, 1.0e-3]   # also network.loss and network.period (s)
 
 Sweepable: ``c`` (every c_{i,k}), ``gamma``, ``filter_c`` (every agent), ``rho.pinf``,
-``beta2.pinf``, ``lambda``, ``u_max``, ``nussbaum`` and ``sample_period`` (the only one that
-needs no new derivation and build).
+``beta2.pinf``, ``lambda``, ``u_max``, ``nussbaum``, and ``sample_period``, ``network.delay``,
+``network.loss`` and ``network.period`` (these four need no new derivation and build; the
+network ones set every edge of the spec's ``simulation.network``, see synth.network.model).
 """
 
 from __future__ import annotations
@@ -41,7 +47,8 @@ from synth.simulate.options import MAX_STEPS, check_sampling
 from synth.spec.yamlio import LineDict, LineList, load_yaml
 
 DESIGN_PARAMETERS = ("c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum")
-SWEEP_PARAMETERS = DESIGN_PARAMETERS + ("sample_period",)
+NETWORK_PARAMETERS = ("network.delay", "network.loss", "network.period")
+SWEEP_PARAMETERS = DESIGN_PARAMETERS + ("sample_period",) + NETWORK_PARAMETERS
 MAX_SAMPLES = 1_000_000
 MAX_POINTS = 10_000
 MAX_HORIZON = 1e4
@@ -64,12 +71,20 @@ class GDraw:
 
 
 @dataclass(frozen=True)
+class NetworkDraw:
+    """Every edge's delay and loss probability, each fixed or drawn uniformly per sample."""
+    delay: tuple[float, float] | None = None        # (low, high) in seconds
+    loss: tuple[float, float] | None = None          # (low, high), high < 1
+
+
+@dataclass(frozen=True)
 class Draws:
     theta: ThetaDraw = ThetaDraw()
     g: GDraw = GDraw()
     initial_fraction: float | None = None
     noise_sigma: float = 0.0
     sample_period: float | None = None
+    network: NetworkDraw | None = None
 
 
 @dataclass(frozen=True)
@@ -176,7 +191,7 @@ class _Check:
 
 def _draws(c: _Check, raw: Any, line: int | None, horizon: float) -> Draws:
     m = c.mapping(raw, "draws", line)
-    c.keys(m, "draws", set(), {"theta", "g", "initial", "noise", "sample_period"})
+    c.keys(m, "draws", set(), {"theta", "g", "initial", "noise", "sample_period", "network"})
     ln = m.lines.get
     theta = ThetaDraw()
     if "theta" in m:
@@ -217,7 +232,39 @@ def _draws(c: _Check, raw: Any, line: int | None, horizon: float) -> Draws:
         ts = c.number(m["sample_period"], "draws.sample_period", ln("sample_period"), low=0, high=MAX_HORIZON,
                       strict_low=True)
         _period(c, ts, horizon, "draws.sample_period", ln("sample_period"))
-    return Draws(theta=theta, g=g, initial_fraction=frac, noise_sigma=sigma, sample_period=ts)
+    net = None
+    if "network" in m:
+        nm = c.mapping(m["network"], "draws.network", ln("network"))
+        c.keys(nm, "draws.network", set(), {"delay", "loss"})
+        bounds = {}
+        for key in ("delay", "loss"):
+            if key not in nm:
+                continue
+            fld, v, vl = f"draws.network.{key}", nm[key], nm.lines.get(key)
+            if isinstance(v, dict):
+                r = c.mapping(v, fld, vl)
+                c.keys(r, fld, {"low", "high"}, set())
+                lo = _network_value(c, key, r["low"], f"{fld}.low", r.lines.get("low"))
+                hi = _network_value(c, key, r["high"], f"{fld}.high", r.lines.get("high"))
+                if hi < lo:
+                    raise c.error(f"{fld}.high", f"must be at least low = {lo:g}, not {hi:g}", r.lines.get("high"))
+            else:
+                lo = hi = _network_value(c, key, v, fld, vl)
+            bounds[key] = (lo, hi)
+        net = NetworkDraw(**bounds)
+    return Draws(theta=theta, g=g, initial_fraction=frac, noise_sigma=sigma, sample_period=ts, network=net)
+
+
+def _network_value(c: _Check, key: str, v: Any, fld: str, ln: int | None) -> float:
+    """A network parameter: delay and period in seconds (period > 0), loss a probability below 1."""
+    if key in ("delay", "network.delay"):
+        return c.number(v, fld, ln, low=0, high=1e3)
+    if key in ("loss", "network.loss"):
+        x = c.number(v, fld, ln, low=0, high=1)
+        if x >= 1:
+            raise c.error(fld, "a loss of 1 drops every packet; give a probability below 1", ln)
+        return x
+    return c.number(v, fld, ln, low=0, high=1e3, strict_low=True)
 
 
 def _sweep(c: _Check, raw: Any, line: int | None, horizon: float) -> Sweep:
@@ -286,6 +333,8 @@ def _period(c: _Check, ts: float, horizon: float, fld: str, ln: int | None) -> N
 
 
 def _swept_number(c: _Check, name: str, v: Any, fld: str, ln: int | None) -> float:
+    if name in NETWORK_PARAMETERS:
+        return _network_value(c, name, v, fld, ln)
     # The spec's own validation re-checks every value in context (pinf < p0, lambda > iota, ...).
     return c.number(v, fld, ln, low=0, high=1e12, strict_low=True)
 
@@ -320,6 +369,10 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
     sweep = _sweep(c, m["sweep"], ln("sweep"), horizon) if "sweep" in m else Sweep()
     swept = {k for k, _ in sweep.parameters}
     has_ts = draws.sample_period is not None or "sample_period" in swept
+    if (draws.network is not None or swept & set(NETWORK_PARAMETERS)) and not has_ts:
+        raise c.error("draws.network" if draws.network is not None else "sweep.parameters",
+                      "a network carries the packets of sampled controllers: give draws.sample_period "
+                      "(or sweep it)", ln("draws") if draws.network is not None else ln("sweep"))
     if draws.noise_sigma > 0 and not has_ts:
         raise c.error("draws.noise", "measurement noise is added where the firmware samples x: give "
                       "draws.sample_period (or sweep it)", ln("draws"))

@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from synth.campaign.config import DESIGN_PARAMETERS, CampaignConfig, Range
+from synth.network.model import parse_network, with_overrides
 from synth.spec import expr as ex
 from synth.spec import probe
 from synth.spec.model import Case, Design, Simulation, initial_z, loads_spec, zbar_from_z
@@ -94,11 +95,18 @@ class Draw:
     sample_period: float | None
     noise_sigma: float
     noise_seed: int
+    # a network on every edge: {"delay", "loss", "period" (each a number or None), "seed"}
+    network: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        return {"case": self.case, "theta": [list(v) for v in self.theta], "x0": [list(v) for v in self.x0],
-                "yhat0": [list(v) for v in self.yhat0], "g": list(self.g), "sample_period": self.sample_period,
-                "noise_sigma": self.noise_sigma, "noise_seed": self.noise_seed}
+        d: dict[str, Any] = {"case": self.case, "theta": [list(v) for v in self.theta],
+                             "x0": [list(v) for v in self.x0],
+                             "yhat0": [list(v) for v in self.yhat0], "g": list(self.g),
+                             "sample_period": self.sample_period, "noise_sigma": self.noise_sigma,
+                             "noise_seed": self.noise_seed}
+        if self.network is not None:            # absent otherwise: the rows of other studies are unchanged
+            d["network"] = dict(self.network)
+        return d
 
 
 def _g_sign(design: Design, case: Case, i: int) -> float:
@@ -111,8 +119,10 @@ def _g_sign(design: Design, case: Case, i: int) -> float:
     return 1.0 if v >= 0 else -1.0
 
 
-def draw_sample(design: Design, cfg: CampaignConfig, point: int, j: int, sample_period: float | None) -> Draw:
-    """Sample j of design point ``point`` (deterministic in (seed, point, j))."""
+def draw_sample(design: Design, cfg: CampaignConfig, point: int, j: int, sample_period: float | None,
+                network: dict[str, float] | None = None) -> Draw:
+    """Sample j of design point ``point`` (deterministic in (seed, point, j)); ``network``: the
+    point's swept network parameters (``network.delay`` ...)."""
     sim = design.simulation
     assert sim is not None
     ss = np.random.SeedSequence([cfg.seed, point, j])
@@ -148,9 +158,19 @@ def draw_sample(design: Design, cfg: CampaignConfig, point: int, j: int, sample_
     if d.initial_fraction is not None:
         yhat0, x0 = _draw_initial(design, rng, d.initial_fraction)
     noise_seed = int(ss.generate_state(1, dtype=np.uint32)[0])
+    net: dict[str, Any] | None = None
+    if d.network is not None or network:
+        # Drawn after everything else, so that a study without a network draws what it drew before.
+        net = {"delay": None, "loss": None, "period": None}
+        for key in ("delay", "loss"):
+            rng_b = getattr(d.network, key, None) if d.network is not None else None
+            if rng_b is not None:
+                net[key] = float(rng.uniform(*rng_b)) if rng_b[1] > rng_b[0] else float(rng_b[0])
+        net.update({key.split(".", 1)[1]: float(value) for key, value in (network or {}).items()})
+        net["seed"] = int(ss.generate_state(3, dtype=np.uint32)[2])
     return Draw(point=point, index=j, seed=int(ss.generate_state(2, dtype=np.uint32)[1]), case=case.name,
                 theta=tuple(thetas), x0=tuple(x0), yhat0=tuple(yhat0), g=tuple(gs),
-                sample_period=sample_period, noise_sigma=d.noise_sigma, noise_seed=noise_seed)
+                sample_period=sample_period, noise_sigma=d.noise_sigma, noise_seed=noise_seed, network=net)
 
 
 def _draw_initial(design: Design, rng: np.random.Generator, f: float):
@@ -193,7 +213,26 @@ def sample_design(design: Design, draw: Draw) -> Design:
     case = Case(name=draw.case, g=tuple(trees), g_source=draw.g)
     agents = tuple(replace(a, theta=draw.theta[i], x0=draw.x0[i], yhat0=draw.yhat0[i])
                    for i, a in enumerate(sim.agents))
-    return replace(design, simulation=Simulation(horizon=sim.horizon, agents=agents, cases=(case,)))
+    return replace(design, simulation=Simulation(horizon=sim.horizon, agents=agents, cases=(case,),
+                                                 network=sample_network(design, draw)))
+
+
+def sample_network(design: Design, draw: Draw):
+    """The sample's network model: the spec's ``simulation.network`` (or an ideal one) with every
+    edge's drawn or swept delay, loss and period, and the sample's own seed; None without one."""
+    sim = design.simulation
+    assert sim is not None
+    if draw.network is None:
+        return sim.network
+    base = sim.network
+    if base is None:
+        base = parse_network({}, path=design.source, field="simulation.network", line=None,
+                             names=tuple(a.name for a in design.agents),
+                             in_neighbors=tuple(tuple(j for j, _w in a.neighbors) for a in design.agents),
+                             pinned=tuple(a.b > 0 for a in design.agents), leader_input=design.leader_input)
+    net = draw.network
+    return replace(with_overrides(base, delay=net["delay"], loss=net["loss"], period=net["period"]),
+                   seed=int(net["seed"]))
 
 
 def replay_spec(design_data: dict, design: Design, draw: Draw, horizon: float) -> str:
@@ -206,9 +245,28 @@ def replay_spec(design_data: dict, design: Design, draw: Draw, horizon: float) -
         a = design.simulation.agents[i]
         agents[nm] = {"theta": list(draw.theta[i]), "x0": list(draw.x0[i]), "yhat0": list(draw.yhat0[i]),
                       "theta_hat0": list(a.theta_hat0), "chi0": a.chi0}
+    old_network = (design_data.get("simulation") or {}).get("network")
     data["simulation"] = {"horizon": horizon, "agents": agents,
-                          "cases": {draw.case: dict(zip(names, draw.g))}}
+                          "cases": {draw.case: dict(zip(names, draw.g))},
+                          **replay_network(old_network, draw.as_dict().get("network"))}
     return dump_spec(data)
+
+
+def replay_network(old: Any, net: dict[str, Any] | None) -> dict[str, Any]:
+    """The ``network:`` entry of a replayed sample's spec: the spec's own mapping with the
+    sample's delay, loss, period and seed written over every edge (``{}``: none)."""
+    if net is None:
+        return {"network": old} if old is not None else {}
+    m = copy.deepcopy(old) if isinstance(old, dict) else {}
+    edges = m.get("edges")
+    for key in ("delay", "loss", "period"):
+        if net.get(key) is not None:
+            m[key] = net[key]
+            for e in (edges or {}).values():
+                if isinstance(e, dict):
+                    e.pop(key, None)
+    m["seed"] = int(net["seed"])
+    return {"network": m}
 
 
 def design_from_data(data: dict, name: str, order: int | None) -> Design:

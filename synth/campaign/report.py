@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
-from synth.campaign.draws import plain  # noqa: E402
+from synth.campaign.draws import plain, replay_network  # noqa: E402
 from synth.campaign.files import check_folder, subfolder, write_file, write_text  # noqa: E402
 from synth.campaign.store import RATIOS, SampleRow, Store  # noqa: E402
 from synth.campaign.stored import MAX_BLOB, trajectory  # noqa: E402
@@ -97,7 +97,8 @@ def _replay(out: Path, row: SampleRow, spec: dict[str, Any], horizon: float, spe
             if k in old.get(nm, {}):
                 a[k] = old[nm][k]
         agents[nm] = a
-    data["simulation"] = {"horizon": horizon, "agents": agents, "cases": {p["case"]: dict(zip(names, p["g"]))}}
+    data["simulation"] = {"horizon": horizon, "agents": agents, "cases": {p["case"]: dict(zip(names, p["g"]))},
+                          **replay_network((data.get("simulation") or {}).get("network"), p.get("network"))}
     folder = subfolder(out, "replay")
     # The name is made of the two checked integers of the sample id, never of stored text.
     stem = f"point{int(row.point)}_sample{int(row.j)}"

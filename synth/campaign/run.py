@@ -26,7 +26,7 @@ from typing import Any, overload
 
 from tqdm import tqdm
 
-from synth.campaign.config import CampaignConfig
+from synth.campaign.config import NETWORK_PARAMETERS, CampaignConfig
 from synth.campaign.draws import (
     Draw,
     apply_design,
@@ -82,8 +82,9 @@ class LazyDraws(Sequence[Draw]):
     """Every sample's draw, made when asked for (a million draws are never all in memory)."""
 
     def __init__(self, designs: tuple[Design, ...], cfg: CampaignConfig, periods: tuple[float | None, ...],
-                 samples: int) -> None:
+                 samples: int, points: tuple[dict[str, Any], ...] = ()) -> None:
         self._designs, self._cfg, self._periods, self._samples = designs, cfg, periods, samples
+        self._points = points or tuple({} for _ in designs)
 
     def __len__(self) -> int:
         return len(self._designs) * self._samples
@@ -100,12 +101,15 @@ class LazyDraws(Sequence[Draw]):
         if not -len(self) <= i < len(self):
             raise IndexError(i)
         p, j = divmod(i % len(self), self._samples)
-        return draw_sample(self._designs[p], self._cfg, p, j, self._periods[p])
+        return draw_sample(self._designs[p], self._cfg, p, j, self._periods[p], self._network(p))
 
     def __iter__(self) -> Iterator[Draw]:
         for p, design in enumerate(self._designs):
             for j in range(self._samples):
-                yield draw_sample(design, self._cfg, p, j, self._periods[p])
+                yield draw_sample(design, self._cfg, p, j, self._periods[p], self._network(p))
+
+    def _network(self, p: int) -> dict[str, float]:
+        return {k: v for k, v in self._points[p].items() if k in NETWORK_PARAMETERS}
 
 
 @dataclass(frozen=True)
@@ -194,7 +198,7 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
         designs.append(design)
         periods.append(point.get("sample_period", cfg.draws.sample_period))
     return Plan(payloads=tuple(payloads), points=tuple(points),
-                draws=LazyDraws(tuple(designs), cfg, tuple(periods), n_samples),
+                draws=LazyDraws(tuple(designs), cfg, tuple(periods), n_samples, tuple(points)),
                 spec_sha256=hashlib.sha256(raw).hexdigest())
 
 

@@ -30,7 +30,9 @@ MAX_ROWS = 1_000_000           # samples x design points of one study (the campa
 RATIOS = ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta")
 META_KEYS = ("format", "config", "spec_sha256", "spec", "samples", "horizon", "points", "backend")
 PARAM_KEYS = {"case", "theta", "x0", "yhat0", "g", "sample_period", "noise_sigma", "noise_seed"}
-SWEPT = {"c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum", "sample_period"}
+SWEPT = {"c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum", "sample_period",
+         "network.delay", "network.loss", "network.period"}
+NETWORK_KEYS = {"delay", "loss", "period", "seed"}
 
 
 @dataclass(frozen=True)
@@ -122,7 +124,10 @@ def parameters(p: Any, bad: Bad, fld: str) -> dict[str, Any]:
     for k, v in p.items():
         if k not in SWEPT:
             raise bad(f"{fld} names {k!r}, which is not a sweep parameter", fld)
-        if not (_finite(v) and v > 0) and not (k == "nussbaum" and isinstance(v, str)):
+        if k in ("network.delay", "network.loss"):
+            if not (_finite(v) and 0 <= v and (k == "network.delay" or v < 1)):
+                raise bad(f"{fld}.{k} is {v!r}, not a number in range", fld)
+        elif not (_finite(v) and v > 0) and not (k == "nussbaum" and isinstance(v, str)):
             raise bad(f"{fld}.{k} is {v!r}, not a positive number", fld)
     return p
 
@@ -178,8 +183,18 @@ def _vectors(v: Any, bad: Bad, fld: str) -> list[list[float]]:
 
 def sample_params(p: Any, bad: Bad, fld: str) -> dict[str, Any]:
     """A sample's draw (:meth:`synth.campaign.draws.Draw.as_dict`)."""
-    if not isinstance(p, dict) or set(p) != PARAM_KEYS:
-        raise bad(f"{fld} does not hold exactly the keys {', '.join(sorted(PARAM_KEYS))}", fld)
+    if not isinstance(p, dict) or set(p) - {"network"} != PARAM_KEYS:
+        raise bad(f"{fld} does not hold exactly the keys {', '.join(sorted(PARAM_KEYS))} (and network)", fld)
+    if "network" in p:
+        net = p["network"]
+        if not isinstance(net, dict) or set(net) != NETWORK_KEYS:
+            raise bad(f"{fld}.network does not hold exactly the keys {', '.join(sorted(NETWORK_KEYS))}",
+                      f"{fld}.network")
+        for k in ("delay", "loss", "period"):
+            v = net[k]
+            if v is not None and not (_finite(v) and v >= 0 and (k != "loss" or v < 1) and (k != "period" or v > 0)):
+                raise bad(f"{fld}.network.{k} is {v!r}, not a number in range or null", f"{fld}.network.{k}")
+        _integer(net["seed"], bad, f"{fld}.network.seed", 0, 2**63 - 1)
     _text(p["case"], bad, f"{fld}.case", empty=False, line=True)
     n = len(_vectors(p["theta"], bad, f"{fld}.theta"))
     for k in ("x0", "yhat0"):

@@ -301,14 +301,15 @@ def parse_network(raw: Any, *, path: str, field: str, line: int | None, names: t
 
 def with_overrides(model: NetworkModel, *, delay: float | None = None, loss: float | None = None,
                    period: float | None = None) -> NetworkModel:
-    """Every edge with its delay (fixed part), loss probability or send period replaced: what a
-    campaign's draws and sweeps of ``network.delay``, ``network.loss`` and ``network.period`` set."""
+    """Every edge with its delay (a fixed delay), loss probability (independent losses) or send
+    period replaced: what a campaign's draws and sweeps of ``network.delay``, ``network.loss`` and
+    ``network.period`` set."""
     edges = []
     for e in model.edges:
         if delay is not None:
             if not (math.isfinite(delay) and 0 <= delay <= MAX_DELAY):
                 raise ValueError(f"network.delay must be in [0, {MAX_DELAY:g}] s, not {delay!r}")
-            e = replace(e, delay=replace(e.delay, fixed=float(delay)))
+            e = replace(e, delay=Delay(fixed=float(delay)))
         if loss is not None:
             if not (math.isfinite(loss) and 0 <= loss < 1):
                 raise ValueError(f"network.loss must be in [0, 1), not {loss!r}")
