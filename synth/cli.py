@@ -1,11 +1,11 @@
 """The ``synth`` command line: a thin layer over the library.
 
     synth [--order N] --plant P [--out DIR] [--precision double|float] [--force]
-          [--sample-period-result FILE]
+          [--sample-period-result FILE] [--node dds]
     synth report   --plant P [--order N] [--out FILE] [--force]
     synth eval     --plant P [--order N] --agent NAME|I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
-                   [--quiet] [--sample-period Ts] [--max-steps N] [--horizon T]
+                   [--quiet] [--sample-period Ts] [--max-steps N] [--horizon T] [--network FILE]
     synth bounds   --plant P [--order N]
     synth pil      --plant P [--case C|all] --sample-period Ts [--precision float|double]
                    [--agents all|NAME,...] [--horizon T] [--out DIR] [--quiet]
@@ -16,6 +16,8 @@
     synth campaign --plant P --config campaign.yaml [--out DIR] [--scheduler ADDRESS | --workers N]
                    [--resume] [--quiet] [--samples N]
     synth campaign report DIR
+    synth deploy-test --plant P --case C --sample-period Ts --horizon T [--out DIR] [--free-run]
+                   [--timeout S]
 
 Every :class:`synth.errors.SynthError` becomes a one-line message on stderr and exit code 2.
 """
@@ -37,7 +39,7 @@ from synth.version import __version__
 from synth.words import plural
 
 COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "sample-period", "pil", "init", "schema",
-            "campaign")
+            "campaign", "deploy-test")
 
 
 def _plant_args(p: argparse.ArgumentParser) -> None:
@@ -81,6 +83,24 @@ def _add_generate(sub) -> None:
     g.add_argument("--sample-period-result", type=Path, default=None, metavar="FILE",
                    help="record the JSON of `synth sample-period --json` (this spec and precision) in "
                         "manifest.json and the header (default: none recorded)")
+    g.add_argument("--node", choices=("dds",), default=None,
+                   help="also write a node program per agent over Eclipse Cyclone DDS, built by `make nodes` "
+                        "(default: none)")
+
+
+def _add_deploy_test(sub) -> None:
+    d = sub.add_parser("deploy-test", help="run the agents as processes over Cyclone DDS on loopback and "
+                                          "compare them with the host's sampled run")
+    _plant_args(d)
+    d.add_argument("--case", required=True, metavar="C", help="the simulation case")
+    d.add_argument("--sample-period", type=float, required=True, metavar="Ts", help="every agent's period")
+    d.add_argument("--horizon", type=float, required=True, metavar="T", help="seconds of virtual time")
+    d.add_argument("--out", type=Path, default=None, help="folder for summary.json and the processes' logs "
+                                                          "(default: none written)")
+    d.add_argument("--free-run", action="store_true",
+                   help="run on the wall clock with best-effort delivery and report the measured delays")
+    d.add_argument("--timeout", type=float, default=60.0, metavar="S",
+                   help="seconds any one wait of a process may take (default: 60)")
 
 
 def _add_report(sub) -> None:
@@ -122,6 +142,9 @@ def _add_simulate(sub) -> None:
     s.add_argument("--horizon", type=float, default=None, metavar="T",
                    help="simulated time in seconds, overriding the spec's simulation.horizon "
                         "(default: the spec's, 20 when it gives none)")
+    s.add_argument("--network", type=Path, default=None, metavar="FILE",
+                   help="a YAML file of the network between the agents (delay, loss, periods, clocks) for a "
+                        "sampled run; it replaces simulation.network (default: the spec's, else none)")
 
 
 def _add_bounds(sub) -> None:
@@ -197,6 +220,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_init(sub)
     _add_schema(sub)
     _campaign_args(sub)
+    _add_deploy_test(sub)
     return top
 
 
@@ -208,7 +232,7 @@ def _load(args: argparse.Namespace):
 def _generate(args: argparse.Namespace) -> int:
     from synth.emit import generate
     result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force,
-                      sample_period_result=args.sample_period_result)
+                      sample_period_result=args.sample_period_result, node=args.node)
     print(f"wrote {plural(len(result.files), 'file')} to {result.out_dir}")
     return 0
 
@@ -233,7 +257,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from synth.simulate import simulate
     from synth.simulate.results import format_result
     tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol), ("max_steps", args.max_steps),
-                             ("horizon", args.horizon)) if v is not None}
+                             ("horizon", args.horizon), ("network", args.network)) if v is not None}
     spec = _load(args)
     out = args.out if args.out is not None else Path("results") / spec.name
     result = simulate(spec, case=args.case, order=args.order, out=out, quiet=args.quiet,
@@ -328,9 +352,18 @@ def _campaign(args: argparse.Namespace) -> int:
     return 0
 
 
+def _deploy_test(args: argparse.Namespace) -> int:
+    from synth.nodes.deploy import deploy_test, format_deploy
+    r = deploy_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
+                    free_run=args.free_run, timeout=args.timeout)
+    print(format_deploy(r))
+    return 0 if (r.agree or r.free_run) else 1
+
+
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
     "sample-period": _sample_period, "pil": _pil, "init": _init, "schema": _schema, "campaign": _campaign,
+    "deploy-test": _deploy_test,
 }
 
 

@@ -38,6 +38,7 @@ from synth.emit.backends.c.config import precision as get_precision
 from synth.emit.build import check_all_compile
 from synth.errors import GenerationError, OutputError
 from synth.law.backstepping import DerivedLaw
+from synth.nodes.render import check_node_kind, node_files, require_dds
 from synth.safe_read import read_json
 from synth.spec.model import Design
 from synth.version import __version__
@@ -95,7 +96,7 @@ def _environment() -> jinja2.Environment:
 
 
 def render(law: DerivedLaw, precision: str = "double",
-           sample_period: Mapping[str, Any] | None = None) -> RenderedPackage:
+           sample_period: Mapping[str, Any] | None = None, node: str | None = None) -> RenderedPackage:
     """Render the whole output folder of a derived law in memory (nothing is derived here).
 
     Parameters
@@ -107,6 +108,8 @@ def render(law: DerivedLaw, precision: str = "double",
     sample_period : mapping, optional
         A measured safe sample period (:func:`synth.emit.period_record.load_sample_period_record`),
         recorded in the manifest and the header's comment; None (the default) records nothing.
+    node : {"dds"}, optional
+        Add a node program per agent (:mod:`synth.nodes`) and a ``nodes`` target to the Makefile.
 
     Returns
     -------
@@ -116,20 +119,25 @@ def render(law: DerivedLaw, precision: str = "double",
     design = law.design
     prec = get_precision(precision)
     model = api_model(law, prec)
-    ctx = {**model.context(banner(design.source)), "sample_period": sample_period}
+    check_node_kind(node)
+    ctx = {**model.context(banner(design.source)), "sample_period": sample_period, "node": node}
     env = _environment()
-    files: dict[str, str] = {}
-    for spec in (f for backend in registered() for f in backend.files(model)):
-        template = spec.template
+
+    def render_one(template: str, context: Mapping[str, Any]) -> str:
         try:
-            text = env.get_template(template).render({**ctx, **spec.context})
+            return env.get_template(template).render(context)
         except jinja2.TemplateNotFound as exc:
             raise GenerationError(f"template {exc.name} is missing from the synth installation") from None
         except jinja2.UndefinedError as exc:
             raise GenerationError(f"template {template}: {exc.message}") from None
         except jinja2.TemplateError as exc:
             raise GenerationError(f"template {template}: {exc}") from None
-        files[spec.name] = text
+
+    files: dict[str, str] = {}
+    for spec in (f for backend in registered() for f in backend.files(model)):
+        files[spec.name] = render_one(spec.template, {**ctx, **spec.context})
+    if node == "dds":
+        files.update(node_files(model, render_one, ctx))
     manifest = _manifest(design, model, files)
     if sample_period is not None:           # only when known: packages without it are unchanged
         manifest["sample_period"] = dict(sample_period)
@@ -175,6 +183,9 @@ def build_products(prefix: str, sources: Iterable[str] = ()) -> tuple[frozenset[
     files = {f"build/lib{p}.so", f"build/lib{p}.a", "build/.lock", BUILD_RECORD}
     for source in sources:
         s = source[:-2]
+        if s.endswith("_node") or s == f"{p}_node_common":     # `make nodes` (synth --node dds)
+            files |= {f"build/nodes/{s}.o"} | ({f"build/{s}"} if s.endswith("_node") else set())
+            continue
         files |= {f"build/pic/{s}.o", f"build/static/{s}.o", f"build/cortex-m4/{s}.o", f"build/cortex-m4/{s}.su"}
     return frozenset(files), re.compile(rf"__pycache__/{re.escape(p)}\.[A-Za-z0-9_.-]+\.pyc")
 
@@ -218,7 +229,7 @@ def classify(folder: Path) -> tuple[list[str], list[str]]:
 
     synth's own files are its manifest, the files the manifest records under the names synth
     writes (``Makefile``, ``CMakeLists.txt``, ``cortex-m4.cmake``, ``<name>.h/.py``,
-    ``<name>_<unit>.c``; a hostile manifest cannot claim other files),
+    ``<name>_<unit>.c``, and with ``--node dds`` ``<name>_node.h``; a hostile manifest cannot claim other files),
     and the build products of :func:`build_products`. Everything else (any symlink, a
     folder of another name, a file in ``build/`` that make did not write) is foreign.
     Edited files are synth's files whose sha256 no longer matches the manifest.
@@ -231,10 +242,10 @@ def classify(folder: Path) -> tuple[list[str], list[str]]:
     c_file = re.compile(rf"{re.escape(p)}_[A-Za-z0-9_]+\.c")     # <name>_<agent>.c, _sim.c, _status.c
     recorded = {k: v for k, v in manifest["files"].items()
                 if isinstance(k, str) and isinstance(v, str)
-                and (k in {"Makefile", "CMakeLists.txt", "cortex-m4.cmake", f"{p}.h", f"{p}.py"}
+                and (k in {"Makefile", "CMakeLists.txt", "cortex-m4.cmake", f"{p}.h", f"{p}.py", f"{p}_node.h"}
                      or c_file.fullmatch(k))}
     products, pyc = build_products(p, [k for k in recorded if k.endswith(".c")])
-    own_dirs = {"build", "build/pic", "build/static", "build/cortex-m4", "__pycache__"}
+    own_dirs = {"build", "build/pic", "build/static", "build/cortex-m4", "build/nodes", "__pycache__"}
     foreign, edited = [], []
     for f in files:
         path = folder / f
@@ -319,7 +330,7 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
 
 def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "double",
              force: bool = False, *, compile_check: bool = True,
-             sample_period: Mapping[str, Any] | None = None) -> GenerationResult:
+             sample_period: Mapping[str, Any] | None = None, node: str | None = None) -> GenerationResult:
     """Render ``law``, compile it in a temporary folder, and only then replace ``out``.
 
     The stage function behind ``synth --plant P``; :func:`synth.emit.generate` is the public
@@ -340,6 +351,8 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
         Compile the rendered C once before writing it (default True).
     sample_period : mapping, optional
         A measured safe sample period to record (see :func:`render`).
+    node : {"dds"}, optional
+        Add a node program per agent over Cyclone DDS (see :func:`render`).
 
     Returns
     -------
@@ -357,6 +370,9 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
     """
     if precision not in PRECISIONS:
         raise GenerationError(f"unknown precision {precision!r}; use one of: {', '.join(PRECISIONS)}")
-    package = render(law, precision, sample_period)
+    check_node_kind(node)
+    if node is not None:
+        require_dds()
+    package = render(law, precision, sample_period, node=node)
     target = Path(out) if out is not None else Path("generated") / law.design.name
     return write_package(package, target, force=force, compile_check=compile_check)

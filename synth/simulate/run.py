@@ -22,13 +22,15 @@ from typing import Any
 import numpy as np
 
 from synth.analysis.bounds import guaranteed_bounds
+from synth.errors import SpecError
 from synth.law.backstepping import DerivedLaw
+from synth.simulate import sampled_c
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.integrator import DENSE_LIMIT, integrate
-from synth.simulate.options import CASADI_METHODS, SimulationOptions, check_backend
+from synth.simulate.options import CASADI_METHODS, SimulationOptions, check_backend, sample_count
 from synth.simulate.records import CaseResult, SimulationResult, Trajectory
 from synth.simulate.results import kept_cases, run_identity, write_results
 from synth.simulate.rhs import BackendRhs, CasadiRhs, make_rhs
@@ -52,6 +54,24 @@ def make_backend(name: str | LawBackend, law: DerivedLaw, **options: Any) -> Law
     if name == "casadi":
         return None
     return CBackend(law, **options)
+
+
+def _networked(design, law, cl, be, names, T: float, Ts: float, grid, net, o: SimulationOptions, cname: str,
+               summarize_rows):
+    """A sampled run with a network: on one clock, the compiled loop with the network's lag
+    table; with own periods or offsets (or the Python loop asked for), the event loop."""
+    from synth.network.lags import lag_table, one_clock
+    from synth.network.loop import integrate_networked
+    be_c = be if be is not None else make_backend("c", law)
+    if one_clock(net, Ts) and o.sampled_loop == "compiled" and sampled_c.supports(be_c, None):
+        K = sample_count(Ts, T)
+        lags, stats = lag_table(net, Ts, K, [tuple(a.neighbors) for a in law.agents],
+                                [bool(a.y0_input) for a in law.agents], names)
+        run = integrate_sampled(design, law, cl, be_c, names, T, Ts, grid, quiet=o.quiet, desc=cname,
+                                loop="compiled", progress=o.progress, summarize_rows=summarize_rows, lags=lags)
+        return run, stats
+    return integrate_networked(law, cl, be_c, names, T, Ts, grid, net, quiet=o.quiet, desc=cname,
+                               summarize_rows=summarize_rows)
 
 
 def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> SimulationResult:
@@ -93,7 +113,17 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
     results = []
     for cname in cases:
         cl = build_closed_loop(law, cname)
-        if o.sample_period is not None:
+        Ts = o.sample_period
+        net = o.network_of(design) if Ts is not None else None
+        network_stats = None
+        if net is not None and Ts is not None and not net.is_ideal(float(Ts)):
+            if o.measurement_noise is not None:
+                raise SpecError("measurement noise is not modelled in a networked run; drop one of the two",
+                                field="network")
+            run, network_stats = _networked(design, law, cl, be, names, T, float(Ts), grid, net, o, cname,
+                                            lambda t, y: summarize(
+                                                names, trajectory_signals(design, law, cl, bounds, t, y, be)))
+        elif o.sample_period is not None:
             run = integrate_sampled(
                 design, law, cl, be, names, T, float(o.sample_period), grid, quiet=o.quiet, desc=cname,
                 noise=o.measurement_noise, loop=o.sampled_loop, progress=o.progress,
@@ -111,7 +141,7 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         # A thinned sampled run brings its own summary, taken at every sample.
         summary = run.summary if run.summary is not None else summarize(names, sig)
         results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=run.failure,
-                                  trajectory=traj, summary=summary))
+                                  trajectory=traj, summary=summary, network=network_stats))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),
                               sample_period=o.sample_period, out=o.out, spec_digest=design.digest,
                               order=design.n, kept=kept)

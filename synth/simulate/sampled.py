@@ -35,10 +35,13 @@ from synth.status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
 THIN_ABOVE = 20000      # samples; a longer record is stored on the output grid only
 
 
-def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[Callable, np.ndarray]:
-    """The plants alone over one sample with u held: classical RK4 in substeps of at most
-    1e-4 s. With u held the plants are not stiff (the stiffness is the law's), and the
-    local error, O(h^5) per substep, stays far below the controller's own sampling error.
+def plant_step_function(cl: ClosedLoop, Ts: float) -> tuple[ca.Function, int, np.ndarray]:
+    """The plants alone over one sample with u held, as (G, reps, xi): ``reps`` calls of the
+    CasADi Function ``G(z) -> z``, z = [x[xi]; t; u], advance the plant states x[xi] over one
+    sample. Classical RK4 in substeps of at most 1e-4 s: with u held the plants are not stiff
+    (the stiffness is the law's), and the local error, O(h^5) per substep, stays far below the
+    controller's own sampling error. The DDS plant process (:mod:`synth.nodes.plant`) runs
+    CasADi's C of this same Function.
 
     The substeps are not unrolled into one graph (Ts = 15 s would be 150000 copies of the
     plants: gigabytes): one substep is folded ``_CHUNK`` times by CasADi and that Function
@@ -63,7 +66,13 @@ def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[Callable, np.ndarray]:
     k3 = f(t + h / 2, x + h / 2 * k2, uz)
     k4 = f(t + h, x + h * k3, uz)
     one = ca.Function("plant_substep", [z], [ca.vertcat(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h, uz)])
-    G = one.fold(chunk) if chunk > 1 else one
+    return (one.fold(chunk) if chunk > 1 else one), reps, xi
+
+
+def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[Callable, np.ndarray]:
+    """:func:`plant_step_function` as a function F(x0, t0, u0) -> x over one sample."""
+    G, reps, xi = plant_step_function(cl, Ts)
+    nx = len(xi)
 
     def F(x0: np.ndarray, t0: float, u0: np.ndarray) -> np.ndarray:
         zz = np.concatenate([np.asarray(x0, dtype=float), [t0], np.asarray(u0, dtype=float)])
@@ -203,13 +212,15 @@ def _failure_of_sample(names, statuses, t: float, Ts: float, zf, zt):
 def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
                       grid: np.ndarray, *, quiet: bool = True, desc: str = "",
                       summarize_rows: Callable | None = None, noise: Callable | None = None,
-                      loop: str = "compiled", progress: Callable[[float], None] | None = None):
+                      loop: str = "compiled", progress: Callable[[float], None] | None = None,
+                      lags: np.ndarray | None = None):
     """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`.
 
     ``loop="compiled"`` runs it in C (:mod:`synth.simulate.sampled_c`) when the backend is the
     generated C and there is no noise; ``"python"`` (and any other backend) runs the loop below,
     the reference the compiled loop is tested against. ``progress(t)`` gets the simulated time
-    reached, block by block (compiled loop only).
+    reached, block by block (compiled loop only). ``lags``: a network's lag table on one clock
+    (:func:`synth.network.lags.lag_table`; compiled loop only).
 
     When the stored record is thinned to the output grid, ``summarize_rows(t, y)`` (the
     per-agent summary of rows of states) is applied to every sample instead, and the
@@ -230,7 +241,9 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                     progress(t)
             return sampled_c.integrate_compiled(law, cl, be, names, K, Ts, grid, m=substeps(Ts),
                                                 thin_above=THIN_ABOVE, step_failure=_failure_of_sample,
-                                                progress=advance)
+                                                progress=advance, lags=lags)
+    if lags is not None:
+        raise ValueError("integrate_sampled(): a lag table needs the compiled loop (the generated C, no noise)")
     L = cl.layout
     F, xi = _plant_integrator(cl, Ts)
     nbr = [np.concatenate([np.arange(L.yhat(j).start, L.yhat(j).stop) for j in a.neighbors])

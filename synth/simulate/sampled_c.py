@@ -98,8 +98,13 @@ def render_sources(law: DerivedLaw, cl: ClosedLoop, module) -> dict[str, str]:
                "#ifndef casadi_int\n#define casadi_int long long int\n#endif\n"
                + "".join(_declaration(fn) for fn in funcs))
     L = cl.layout
+    # the network's edges (synth.network.lags): every agent's in-edges in y_nbr order, then the
+    # leader edges of the pinned agents under `leader: input`
+    edge0 = np.cumsum([0] + [len(a.neighbors) for a in law.agents]).tolist()
+    pinned = [i for i, w in enumerate(module.AGENTS) if w.y0_input]
     agents = [{"c_name": w.c_name, "d": a.d, "offset": L.offset[i],
-               "neighbors": list(a.neighbors), "y0_input": bool(w.y0_input)}
+               "neighbors": list(a.neighbors), "y0_input": bool(w.y0_input), "edge0": edge0[i],
+               "leader_edge": edge0[-1] + pinned.index(i) if i in pinned else None}
               for i, (a, w) in enumerate(zip(law.agents, module.AGENTS))]
     P = law.design.name
     # Only C identifiers reach the C (the design and agent names are; a case name need not be).
@@ -216,7 +221,7 @@ class CompiledLoop:
         fn = lib.synth_sampled_run
         fn.restype = ctypes.c_int32
         fn.argtypes = [ctypes.c_double, _I64, _I64, _I64, _I64, _I64, _PD, _PD, _PD, _PD,
-                       ctypes.POINTER(_I64), _PD]
+                       ctypes.POINTER(_I64), _PD, ctypes.POINTER(ctypes.c_int32), _PD, _I64]
         self._fn = fn
         rows = lib.synth_network_rows
         rows.restype = None
@@ -227,14 +232,19 @@ class CompiledLoop:
                                dtype=float)
 
     def run(self, Ts: float, k0: int, k1: int, K: int, m: int, every: int, s: np.ndarray,
-            summary: np.ndarray, rec: np.ndarray, fail: np.ndarray) -> tuple[int, int]:
-        """Samples k0..k1-1; returns (code, rows stored in rec). ``s`` and ``summary`` are updated."""
+            summary: np.ndarray, rec: np.ndarray, fail: np.ndarray, lags=None) -> tuple[int, int]:
+        """Samples k0..k1-1; returns (code, rows stored in rec). ``s`` and ``summary`` are updated.
+        ``lags``: a network's (lag table (E x K int32), history buffer (depth x N n)), or None."""
         n_rec = _I64(0)
 
         def p(a: np.ndarray):
             return a.ctypes.data_as(_PD)
+        lag_p, hist_p, depth = None, None, 0
+        if lags is not None:
+            lag_p = lags[0].ctypes.data_as(ctypes.POINTER(ctypes.c_int32))
+            hist_p, depth = p(lags[1]), len(lags[1])
         code = self._fn(Ts, k0, k1, K, m, every, p(self.bounds), p(s), p(summary), p(rec),
-                        ctypes.byref(n_rec), p(fail))
+                        ctypes.byref(n_rec), p(fail), lag_p, hist_p, depth)
         return int(code), int(n_rec.value)
 
     def law_signals(self, t: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
@@ -267,7 +277,7 @@ def supports(be, noise) -> bool:
 def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: float,
                        grid: np.ndarray, *, m: int, thin_above: int,
                        step_failure: Callable, progress: Callable[[float], None] | None = None,
-                       loop: CompiledLoop | None = None) -> Run:
+                       loop: CompiledLoop | None = None, lags: np.ndarray | None = None) -> Run:
     """The sampled-data loop of :func:`synth.simulate.sampled.integrate_sampled`, compiled.
 
     ``K`` samples of period ``Ts``; ``m`` is the plants' substeps per sample; a failed step is
@@ -275,7 +285,8 @@ def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: f
     agent's values at the failing sample; ``progress(t)`` is called after every block with the
     simulated time reached; ``loop`` is the compiled loop of this case when the caller has it
     (benchmarks/sampled.py times the run without the build). Returns the same record as the
-    Python loop, with ``summary`` taken at every sample."""
+    Python loop, with ``summary`` taken at every sample. ``lags`` (E x K, int32): a network's lag
+    table (:func:`synth.network.lags.lag_table`)."""
     loop = loop if loop is not None else CompiledLoop(law, cl, be)
     L = cl.layout
     every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > thin_above else 1
@@ -287,9 +298,14 @@ def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: f
     ts, ys = [np.zeros(1)], [s[None, :].copy()]
     wall = time.perf_counter()
     failure, k_end, code = None, K, 0
+    net = None
+    if lags is not None:
+        lags = np.ascontiguousarray(lags, dtype=np.int32)
+        depth = int(lags.max(initial=0)) + 1
+        net = (lags, np.zeros((depth, L.N * L.n)))
     for k0 in range(0, K, block):
         k1 = min(K, k0 + block)
-        code, nrec = loop.run(Ts, k0, k1, K, m, every, s, summary, rec, fail)
+        code, nrec = loop.run(Ts, k0, k1, K, m, every, s, summary, rec, fail, net)
         if nrec:
             ts.append(rec[:nrec, 0].copy())
             ys.append(rec[:nrec, 1:].copy())
