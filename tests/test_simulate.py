@@ -70,7 +70,7 @@ def test_summary_json_matches_result(study):
         for a in c.summary:
             got = sc["agents"][a.agent]
             assert got["e_over_beta"] == pytest.approx(a.e_over_beta)
-            assert set(got) == set(RATIOS) | {"peak_u", "peak_chi", "final_e"}
+            assert set(got) == set(RATIOS) | {"peak_u", "peak_chi", "final_e", "u_total_variation", "u_sign_changes"}
 
 
 @pytest.mark.slow

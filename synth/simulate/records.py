@@ -37,7 +37,12 @@ class Failure:
 
 @dataclass(frozen=True)
 class AgentSummary:
-    """Maxima over the horizon of the ratios the theory keeps below 1, and magnitudes."""
+    """Maxima over the horizon of the ratios the theory keeps below 1, and magnitudes.
+
+    ``u_total_variation`` (sum of |u_{k+1} - u_k| over the stored record, per second) and
+    ``u_sign_changes`` (sign changes of u per second over the last quarter of the record) are the
+    chattering measure of :func:`synth.simulate.signals.chattering`; NaN until it is taken.
+    """
     agent: str
     zbar_over_rho: float
     delta_over_beta1: float
@@ -46,6 +51,8 @@ class AgentSummary:
     peak_u: float
     peak_chi: float
     final_e: float
+    u_total_variation: float = float("nan")
+    u_sign_changes: float = float("nan")
 
     @property
     def ok(self) -> bool:

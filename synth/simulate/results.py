@@ -27,6 +27,7 @@ from synth.atomic import current_umask, staged_write
 from synth.errors import OutputError
 from synth.safe_read import read_json
 from synth.simulate.records import VERDICT_BROKEN
+from synth.simulate.signals import CHATTER_SIGN_CHANGES
 from synth.spec.paper import is_paper
 from synth.words import plural
 
@@ -284,6 +285,13 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
     return sorted(out.iterdir())
 
 
+def chatter_warning(a) -> str:
+    """The console's warning column: "chatter" when u changes sign more than
+    :data:`synth.simulate.signals.CHATTER_SIGN_CHANGES` times a second over the last quarter of
+    the record. A warning, not a verdict: the bounds may hold while u chatters."""
+    return "chatter" if a.u_sign_changes > CHATTER_SIGN_CHANGES else ""
+
+
 def format_result(result) -> str:
     """A short human-readable account of a run, for ``synth simulate``."""
     lines = []
@@ -293,11 +301,12 @@ def format_result(result) -> str:
         lines.append(f"{c.case} ({c.backend}): {verdict}; {st.method}: "
                      f"{plural(st.steps, 'step')}, nfev {st.nfev}, njev {st.njev}, nlu {st.nlu}, {st.wall_time:.2f} s")
         lines.append(f"  {'agent':10} {'|zbar|/rho':>10} {'|delta|/b1':>10} {'|eps|/b2':>10} {'|e|/beta':>10} "
-                     f"{'peak |u|':>10} {'peak chi':>9} {'final |e|':>10}")
+                     f"{'peak |u|':>10} {'peak chi':>9} {'final |e|':>10} {'TV(u)/s':>9} {'u sgn/s':>8}  warning")
         for a in c.summary:
             lines.append(f"  {a.agent:10} {a.zbar_over_rho:10.4f} {a.delta_over_beta1:10.4f} "
                          f"{a.eps_over_beta2:10.4f} {a.e_over_beta:10.4f} {a.peak_u:10.4g} "
-                         f"{a.peak_chi:9.4f} {a.final_e:10.3g}")
+                         f"{a.peak_chi:9.4f} {a.final_e:10.3g} {a.u_total_variation:9.3g} "
+                         f"{a.u_sign_changes:8.3g}  {chatter_warning(a)}".rstrip())
         if c.failure is not None:
             lines.append(f"  stopped: {c.failure.message}")
     if result.out is not None:

@@ -35,7 +35,7 @@ from synth.simulate.records import CaseResult, SimulationResult, Trajectory
 from synth.simulate.results import kept_cases, run_identity, write_results
 from synth.simulate.rhs import BackendRhs, CasadiRhs, make_rhs
 from synth.simulate.sampled import integrate_sampled
-from synth.simulate.signals import summarize, trajectory_signals
+from synth.simulate.signals import summarize, trajectory_signals, with_chattering
 from synth.spec.model import Design
 
 __all__ = ["DENSE_LIMIT", "BackendRhs", "CasadiRhs", "integrate", "make_backend", "simulate", "summarize",
@@ -140,6 +140,7 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         traj = Trajectory(t=run.t, on_grid=run.on_grid, signals=sig)
         # A thinned sampled run brings its own summary, taken at every sample.
         summary = run.summary if run.summary is not None else summarize(names, sig)
+        summary = with_chattering(summary, run.t, sig["u"])
         results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=run.failure,
                                   trajectory=traj, summary=summary, network=network_stats))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import casadi as ca
 import numpy as np
 
@@ -99,4 +101,48 @@ def summarize(names, sig: dict[str, np.ndarray]) -> tuple[AgentSummary, ...]:
             e_over_beta=peak(sig["e"][:, i] / sig["beta"]),
             peak_u=peak(sig["u"][:, i]), peak_chi=peak(sig["chi"][:, i]),
             final_e=float(abs(sig["e"][-1, i]))))
+    return tuple(out)
+
+
+# The console's chattering warning (synth simulate's "chatter" column, format_result): u changes
+# sign more than CHATTER_SIGN_CHANGES times per second over the last quarter of the record. A
+# smooth u that follows the paper's leader sin(t) changes sign about 1/pi = 0.32 times a second;
+# 5 per second is well above any tracking motion of a leader slower than about 15 rad/s.
+CHATTER_SIGN_CHANGES = 5.0
+
+
+def chattering(t: np.ndarray, u: np.ndarray) -> tuple[float, float]:
+    """The chattering measure of one agent's u over a stored record (times ``t``, values ``u``).
+
+    Returns ``(total variation per second, sign changes per second over the last quarter)``:
+    ``sum |u[k+1] - u[k]| / (t[-1] - t[0])``, and the number of sign changes of u (zeros skipped)
+    among the rows with ``t >= t[0] + 3/4 (t[-1] - t[0])``, divided by that quarter's length.
+    Rows where u is not finite (the law failed there) are left out. Both are measured on the
+    rows given: on a record thinned to an output grid they see only that grid, so a chatter
+    faster than the grid is missed (or aliased), never invented. NaN for a record shorter than
+    two rows or of zero length in time.
+    """
+    t, u = np.asarray(t, dtype=float), np.asarray(u, dtype=float)
+    keep = np.isfinite(u)
+    t, u = t[keep], u[keep]
+    if len(t) < 2 or not t[-1] > t[0]:
+        return float("nan"), float("nan")
+    span = float(t[-1] - t[0])
+    tv = float(np.sum(np.abs(np.diff(u)))) / span
+    tail = u[t >= t[0] + 0.75 * span]
+    sg = np.sign(tail)
+    sg = sg[sg != 0]
+    changes = int(np.count_nonzero(sg[1:] != sg[:-1])) if len(sg) > 1 else 0
+    return tv, changes / (0.25 * span)
+
+
+def with_chattering(summary: tuple[AgentSummary, ...], t: np.ndarray, u: np.ndarray) -> tuple[AgentSummary, ...]:
+    """``summary`` with each agent's chattering measure taken on the stored record (``u``: (T, N)).
+
+    Every kind of run (continuous, sampled in Python or compiled, networked) goes through here
+    with its stored record, so the measure means the same thing whatever loop made the run."""
+    out = []
+    for i, a in enumerate(summary):
+        tv, sc = chattering(t, u[:, i])
+        out.append(replace(a, u_total_variation=tv, u_sign_changes=sc))
     return tuple(out)
