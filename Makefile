@@ -1,13 +1,14 @@
 # synth: the two commands of README.md, plus maintenance targets.
 #   make demo   - set up, generate and simulate the paper's example, write figures (results/paper/)
 #   make test   - set up and run the test suite but its slow tests (the development default)
-#   make test-all - set up and run the whole test suite (what CI runs, through .ci/run)
+#   make test-all - set up, build the docs and run the whole test suite (what CI runs, through .ci/run)
+#   make docs   - build the documentation site in docs/_build/html, warnings as errors
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo test test-all lint generate bench clean
+.PHONY: all demo test test-all lint docs generate bench clean
 
 all: test
 
@@ -34,8 +35,14 @@ endef
 test: $(STAMP) lint
 	$(call pytest,-m "not slow")
 
-test-all: $(STAMP) lint
+test-all: $(STAMP) lint docs
 	$(call pytest,)
+
+# The documentation site (docs/_build/html). Warnings are errors (-W), every one is reported
+# (--keep-going), and -E rereads every page so that a warning of an unchanged page is not hidden
+# by the cache. The references of docs/ are written from synth's tables during the build.
+docs: $(STAMP)
+	$(VENV)/bin/sphinx-build -W --keep-going -E -q -b html docs docs/_build/html
 
 # Rewrite generated/ from specs/ (each folder's manifest names its spec and order).
 # ruff and mypy, configured in pyproject.toml; part of `make test`.
@@ -53,4 +60,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/sampled.py
 
 clean:
-	rm -rf results build dist *.egg-info .pytest_cache
+	rm -rf results build dist *.egg-info .pytest_cache docs/_build docs/_generated

@@ -50,6 +50,54 @@ DESIGN_PARAMETERS = ("c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda
 NETWORK_PARAMETERS = ("network.delay", "network.loss", "network.period")
 SWEEP_PARAMETERS = DESIGN_PARAMETERS + ("sample_period",) + NETWORK_PARAMETERS
 MAX_SAMPLES = 1_000_000
+
+# Every mapping of campaign.yaml: (required keys, optional keys), and each key's meaning. The
+# validator below checks each mapping against this table and docs/ prints its reference from
+# it (docs/gen_reference.py), so the two cannot disagree on which keys exist.
+SECTIONS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
+    "": (frozenset({"samples", "seed", "horizon"}), frozenset({"backend", "cases", "draws", "sweep", "max_steps"})),
+    "draws": (frozenset(), frozenset({"theta", "g", "initial", "noise", "sample_period", "network"})),
+    "draws.theta": (frozenset({"dist", "spread"}), frozenset()),
+    "draws.g": (frozenset({"family"}), frozenset({"low", "high", "both_signs", "amplitude", "omega"})),
+    "draws.initial": (frozenset({"fraction"}), frozenset()),
+    "draws.noise": (frozenset({"sigma"}), frozenset()),
+    "draws.network": (frozenset(), frozenset({"delay", "loss"})),
+    "sweep": (frozenset({"parameters"}), frozenset({"mode", "points"})),
+}
+DESCRIPTIONS: dict[str, str] = {
+    "samples": "random draws per design point (1..1000000; --samples overrides it)",
+    "seed": "the master seed: sample k's draws depend on (seed, k) only",
+    "horizon": "simulated seconds per sample",
+    "backend": "c (the generated C, built once per design; default) or casadi",
+    "cases": "the spec's cases whose g a sample starts from (default: all)",
+    "max_steps": "solver steps per sample; past it the sample fails with \"step limit\"",
+    "draws": "what is drawn per sample; every entry is optional",
+    "draws.theta": "the true parameters: uniform: theta (1 + U(-s, s)); normal: theta (1 + s N(0, 1))",
+    "draws.theta.dist": "none, uniform or normal",
+    "draws.theta.spread": "s, the relative spread (0..10)",
+    "draws.g": "the control gain g of a sample",
+    "draws.g.family": "none; scale: g = a g_spec(x, t), a ~ U(low, high); "
+                      "smooth: g = sign (a + b sin(w t + p)), b = amplitude a, w ~ U(0, omega)",
+    "draws.g.low": "lower end of a's range (> 0; default 1)",
+    "draws.g.high": "upper end of a's range (>= low; default low)",
+    "draws.g.both_signs": "scale: a random sign too (default false)",
+    "draws.g.amplitude": "smooth: b = amplitude a, 0 <= amplitude < 1 keeps the sign (default 0.2)",
+    "draws.g.omega": "smooth: w ~ U(0, omega), rad/s (default 1)",
+    "draws.initial": "draw yhat(0) and x(0) inside a fraction of each initial funnel",
+    "draws.initial.fraction": "that fraction (0..0.99)",
+    "draws.noise": "Gaussian noise on the sampled x (needs a sample period)",
+    "draws.noise.sigma": "its standard deviation",
+    "draws.sample_period": "Ts of the firmware, s; absent: continuous-time controllers",
+    "draws.network": "every edge's delay and loss drawn per sample on the spec's simulation.network "
+                     "(or an ideal one); needs a sample period",
+    "draws.network.delay": "s: a number, or {low, high} drawn uniformly",
+    "draws.network.loss": "drop probability below 1: a number, or {low, high} drawn uniformly",
+    "sweep": "design points; every point gets `samples` draws",
+    "sweep.mode": "grid (every combination; default) or random (`points` draws in [low, high])",
+    "sweep.points": "random only: the number of design points",
+    "sweep.parameters": "name: a list of values (grid), or {low, high} (random; not nussbaum); "
+                        "names: " + ", ".join(SWEEP_PARAMETERS),
+}
 MAX_POINTS = 10_000
 MAX_HORIZON = 1e4
 
@@ -154,7 +202,8 @@ class _Check:
             raise self.error(fld, f"must be a mapping (key: value), not {type(value).__name__}", line)
         return value if isinstance(value, LineDict) else LineDict(value)
 
-    def keys(self, m: LineDict, fld: str, required: set[str], optional: set[str]) -> None:
+    def keys(self, m: LineDict, fld: str, required: set[str] | frozenset[str],
+             optional: set[str] | frozenset[str]) -> None:
         for k in m:
             if k not in required | optional:
                 allowed = ", ".join(sorted(required | optional))
@@ -191,12 +240,12 @@ class _Check:
 
 def _draws(c: _Check, raw: Any, line: int | None, horizon: float) -> Draws:
     m = c.mapping(raw, "draws", line)
-    c.keys(m, "draws", set(), {"theta", "g", "initial", "noise", "sample_period", "network"})
+    c.keys(m, "draws", *SECTIONS["draws"])
     ln = m.lines.get
     theta = ThetaDraw()
     if "theta" in m:
         t = c.mapping(m["theta"], "draws.theta", ln("theta"))
-        c.keys(t, "draws.theta", {"dist", "spread"}, set())
+        c.keys(t, "draws.theta", *SECTIONS["draws.theta"])
         theta = ThetaDraw(dist=c.choice(t["dist"], "draws.theta.dist", t.lines.get("dist"),
                                         ("none", "uniform", "normal")),
                           spread=c.number(t["spread"], "draws.theta.spread", t.lines.get("spread"), low=0,
@@ -204,7 +253,7 @@ def _draws(c: _Check, raw: Any, line: int | None, horizon: float) -> Draws:
     g = GDraw()
     if "g" in m:
         gm = c.mapping(m["g"], "draws.g", ln("g"))
-        c.keys(gm, "draws.g", {"family"}, {"low", "high", "both_signs", "amplitude", "omega"})
+        c.keys(gm, "draws.g", *SECTIONS["draws.g"])
         gl = gm.lines.get
         fam = c.choice(gm["family"], "draws.g.family", gl("family"), ("none", "scale", "smooth"))
         low = c.number(gm.get("low", 1.0), "draws.g.low", gl("low"), low=0, high=1e6, strict_low=True)
@@ -220,12 +269,12 @@ def _draws(c: _Check, raw: Any, line: int | None, horizon: float) -> Draws:
     frac = None
     if "initial" in m:
         im = c.mapping(m["initial"], "draws.initial", ln("initial"))
-        c.keys(im, "draws.initial", {"fraction"}, set())
+        c.keys(im, "draws.initial", *SECTIONS["draws.initial"])
         frac = c.number(im["fraction"], "draws.initial.fraction", im.lines.get("fraction"), low=0, high=0.99)
     sigma = 0.0
     if "noise" in m:
         nm = c.mapping(m["noise"], "draws.noise", ln("noise"))
-        c.keys(nm, "draws.noise", {"sigma"}, set())
+        c.keys(nm, "draws.noise", *SECTIONS["draws.noise"])
         sigma = c.number(nm["sigma"], "draws.noise.sigma", nm.lines.get("sigma"), low=0, high=1e3)
     ts = None
     if "sample_period" in m:
@@ -235,7 +284,7 @@ def _draws(c: _Check, raw: Any, line: int | None, horizon: float) -> Draws:
     net = None
     if "network" in m:
         nm = c.mapping(m["network"], "draws.network", ln("network"))
-        c.keys(nm, "draws.network", set(), {"delay", "loss"})
+        c.keys(nm, "draws.network", *SECTIONS["draws.network"])
         bounds = {}
         for key in ("delay", "loss"):
             if key not in nm:
@@ -269,7 +318,7 @@ def _network_value(c: _Check, key: str, v: Any, fld: str, ln: int | None) -> flo
 
 def _sweep(c: _Check, raw: Any, line: int | None, horizon: float) -> Sweep:
     m = c.mapping(raw, "sweep", line)
-    c.keys(m, "sweep", {"parameters"}, {"mode", "points"})
+    c.keys(m, "sweep", *SECTIONS["sweep"])
     mode = c.choice(m.get("mode", "grid"), "sweep.mode", m.lines.get("mode"), ("grid", "random"))
     if mode == "grid" and "points" in m:
         raise c.error("sweep.points", "is for mode: random; a grid has every combination of the lists",
@@ -356,7 +405,7 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
     """
     c = _Check(path)
     m = c.mapping(data, "", None)
-    c.keys(m, "", {"samples", "seed", "horizon"}, {"backend", "cases", "draws", "sweep", "max_steps"})
+    c.keys(m, "", *SECTIONS[""])
     ln = m.lines.get
     cases = None
     if "cases" in m:
