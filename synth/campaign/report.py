@@ -219,15 +219,30 @@ def write_report(out: str | Path) -> dict[str, Any]:
         v = np.array([r.ratios[k] for r in rows], dtype=float)
         v = v[np.isfinite(v)]
         ax.hist(np.minimum(v, 1.5), bins=30, color="tab:blue")
-        ax.axvline(1.0, color="tab:red", lw=1)
-        ax.set_xlabel(f"worst {LABELS[k]}")
+        ax.axvline(1.0, color="tab:red", lw=1, label="bound (ratio 1)")
+        ax.set_xlabel(f"worst {LABELS[k]} over the horizon")
     axes[0].set_ylabel("samples")
+    axes[-1].legend(fontsize=8, loc="upper right")
+    fig.suptitle(f"Worst funnel ratio per sample ({len(rows)} samples; right of the red line: bound broken, "
+                 "values above 1.5 drawn at 1.5)", fontsize=10)
     fig.tight_layout()
     _save(fig, out, "worst_ratios.png")
     _hold_map(out, data.designs, rows)
     if tr is not None and w is not None:
         _worst_figure(out, tr, w)
     return summary
+
+
+# The swept parameters as the axes of the hold-rate map call them (units where they have one).
+_AXIS_LABELS = {"sample_period": "sample period Ts [s]", "rho.pinf": "rho.pinf (steady width of rho)",
+                "beta2.pinf": "beta2.pinf (steady width of beta_2)", "lambda": "lambda [1/s]",
+                "network.delay": "network delay [s]", "network.loss": "network loss probability",
+                "network.period": "network send period [s]", "u_max": "u_max (actuator limit)",
+                "c": "c (backstepping gains)", "gamma": "gamma (adaptation gain)", "filter_c": "filter_c (filter gain)"}
+
+
+def _axis_label(name: str) -> str:
+    return _AXIS_LABELS.get(name, name)
 
 
 def _hold_map(out: Path, designs: dict, rows: list[SampleRow]) -> None:
@@ -240,21 +255,23 @@ def _hold_map(out: Path, designs: dict, rows: list[SampleRow]) -> None:
     xs = sorted({designs[p][0][names[0]] for p in designs})
     ys = sorted({designs[p][0][names[1]] for p in designs})
     rate = np.full((len(ys), len(xs)), np.nan)
+    count = np.zeros((len(ys), len(xs)), dtype=int)
     for p, (params, _s, _e) in designs.items():
         rs = [r for r in rows if r.point == p]
         if rs:
             rate[ys.index(params[names[1]]), xs.index(params[names[0]])] = sum(r.held for r in rs) / len(rs)
+            count[ys.index(params[names[1]]), xs.index(params[names[0]])] = len(rs)
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
     im = ax.imshow(rate, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
     ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], rotation=45)
     ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
-    ax.set_xlabel(names[0])
-    ax.set_ylabel(names[1])
+    ax.set_xlabel(_axis_label(names[0]))
+    ax.set_ylabel(_axis_label(names[1]))
     for (i, j), v in np.ndenumerate(rate):
         if np.isfinite(v):
-            ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=8)
-    fig.colorbar(im, ax=ax, label="hold rate")
-    ax.set_title("hold rate")
+            ax.text(j, i, f"{v:.2f}\nn = {count[i, j]}", ha="center", va="center", fontsize=7)
+    fig.colorbar(im, ax=ax, label="hold rate (samples that kept every funnel)")
+    ax.set_title("Hold rate per design point (n: samples in the cell)", fontsize=10)
     fig.tight_layout()
     _save(fig, out, "hold_rate_map.png")
 
@@ -263,17 +280,20 @@ def _worst_figure(out: Path, tr, w: dict) -> None:
     t = tr["t"]
     fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
     with np.errstate(all="ignore"):
-        panels = ((axes[0, 0], tr["zbar"] / tr["rho"][:, None], "zbar/rho"),
-                  (axes[0, 1], tr["eps"] / tr["beta2"][:, None], "eps/beta_2"),
-                  (axes[1, 0], tr["u"], "u"), (axes[1, 1], tr["chi"], "chi"))
+        panels = ((axes[0, 0], tr["zbar"] / tr["rho"][:, None], "$\\bar z_i / \\rho$"),
+                  (axes[0, 1], tr["eps"] / tr["beta2"][:, None], "$\\varepsilon_i / \\beta_2$"),
+                  (axes[1, 0], tr["u"], "$u_i$"), (axes[1, 1], tr["chi"], "$\\chi_i$"))
+    names = [str(a) for a in tr["agents"]] if "agents" in tr else [f"agent {i + 1}" for i in range(tr["u"].shape[1])]
     for ax, v, label in panels:
-        ax.plot(t, v)
+        lines = ax.plot(t, v)
         if "/" in label:
             ax.axhline(1, color="k", lw=0.6, ls="--")
             ax.axhline(-1, color="k", lw=0.6, ls="--")
         ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(lines, names, fontsize=7, ncol=2, loc="best")
     for ax in axes[1]:
-        ax.set_xlabel("t (s)")
+        ax.set_xlabel("t [s]")
     fig.suptitle(f"worst sample: point {w['point']}, sample {w['sample']} (agent {w['agent']})")
     fig.tight_layout()
     _save(fig, out, "worst_sample.png")

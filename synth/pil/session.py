@@ -150,14 +150,20 @@ def _u_figure(names, p: dict, h: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     K = min(len(p["t"]), len(h["t"]))
+    # u is held over each sample (zero-order hold): drawn as steps, each value from its sample on.
     for i, nm in enumerate(names):
-        line, = axes[0].plot(h["t"][:K], h["u"][:K, i], lw=2.5, alpha=0.4, label=f"{nm} host")
-        axes[0].plot(p["t"][:K], p["u"][:K, i], lw=1.0, ls="--", color=line.get_color(), label=f"{nm} PIL")
-        axes[1].plot(p["t"][:K], p["u"][:K, i] - h["u"][:K, i], lw=1.0, color=line.get_color(), label=nm)
-    axes[0].set_ylabel("u_i")
+        line, = axes[0].step(h["t"][:K], h["u"][:K, i], where="post", lw=2.5, alpha=0.4, label=f"{nm}, host build")
+        axes[0].step(p["t"][:K], p["u"][:K, i], where="post", lw=1.0, ls="--", color=line.get_color(),
+                     label=f"{nm}, PIL")
+        axes[1].step(p["t"][:K], p["u"][:K, i] - h["u"][:K, i], where="post", lw=1.0, color=line.get_color(),
+                     label=nm)
+    axes[0].set_ylabel("$u_i$ (held; the plant's input units)")
     axes[0].legend(fontsize=7, ncol=2)
-    axes[0].set_title("u_i: PIL (Cortex-M4, QEMU) over the host build")
-    axes[1].set_ylabel("u_i PIL - host")
+    axes[0].set_title("$u_i$: PIL (Cortex-M4, QEMU) over the host build")
+    axes[1].set_ylabel("$u_i^{PIL} - u_i^{host}$")
+    axes[1].legend(fontsize=7, ncol=4)
+    axes[1].grid(True, alpha=0.3)
+    axes[0].grid(True, alpha=0.3)
     axes[1].set_xlabel("t [s]")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

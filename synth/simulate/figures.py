@@ -70,19 +70,50 @@ def _agents(ax, t, Y, names, lw=1.3):
               label=None if many else nm)
 
 
+def _make_room(ax, lo: float, hi: float, share: float = 0.58) -> None:
+    """Limits that put the data range [lo, hi] in the top ``share`` of the axis (on its own
+    scale: linear or symlog), so that the strip below it is empty for an inset and a legend:
+    an inset there never covers data."""
+    tr = ax.yaxis.get_transform()
+    a, b = (float(v) for v in tr.transform([lo, hi]))
+    span = (b - a) if b > a else 1.0
+    bottom = b - span / share
+    ax.set_ylim(float(tr.inverted().transform([bottom])[0]), hi)
+
+
+def _mark_off_axis(ax, t, bound, top, blabel, below: bool = False):
+    """Where the bound leaves the data's range [-top, top]: a mark there (and, at the top, its
+    value at t = 0)."""
+    above = bound > top
+    if not (above.size and above[0]):
+        return
+    k = int(np.argmin(above)) if not above.all() else len(bound) - 1
+    y = -top if below else top
+    ax.plot([t[k]], [y], marker="v" if below else "^", color="k", ms=5)
+    if blabel is not None:
+        ax.annotate(f"{blabel}(0) = {bound[0]:.3g}", xy=(t[k], y), xytext=(5, -10), textcoords="offset points",
+                    fontsize=8)
+
+
 def _bounded(ax, t, Y, bound, names, label, blabel, zoom_from):
     _agents(ax, t, Y, names)
-    (h,) = ax.plot(*thin(t, bound), "k--", lw=1.1)
-    _line(ax, t, -bound, "k--", lw=1.1)
-    ax.legend([h], [f"$\\pm${blabel}"], loc="upper right", fontsize=9)
     finite = np.abs(Y[np.isfinite(Y)])
-    m = max(float(finite.max()) if finite.size else 1.0, float(bound[-1]))
-    ax.set_ylim(-1.25 * m, 1.25 * m)
+    m = 1.15 * max(float(finite.max()) if finite.size else 1.0, float(bound[-1]))
+    # The bound is drawn from where it enters the data's range (marked, with its value at t = 0,
+    # where it leaves the axis): so it never crosses the strip below, where the legend and the inset sit.
+    inside = np.where(bound <= m, bound, np.nan)
+    (h,) = ax.plot(*thin(t, inside), "k--", lw=1.1)
+    _line(ax, t, -inside, "k--", lw=1.1)
+    _make_room(ax, -m, m)
+    _mark_off_axis(ax, t, bound, m, blabel)
+    _mark_off_axis(ax, t, bound, m, None, below=True)
+    # The legend and the inset sit in the empty strip below the data (see _make_room).
+    ax.legend([h], [f"$\\pm${blabel}"], loc="lower left", fontsize=9)
     ax.set_ylabel(label)
     # Inset: the tail, where the bound has converged to its floor.
     tail = t >= zoom_from
     if tail.sum() > 10:
-        ins = ax.inset_axes([0.55, 0.08, 0.42, 0.32])
+        ins = ax.inset_axes([0.55, 0.03, 0.42, 0.3])
         for i in range(Y.shape[1]):
             _line(ins, t[tail], Y[tail, i], lw=0.9, color=COLORS[i % len(COLORS)])
         _line(ins, t[tail], bound[tail], "k--", lw=0.9)
@@ -112,11 +143,17 @@ def _decade_ticks(ax, lin, Y, most=3):
         lambda v, _: "0" if v == 0 else f"{'-' if v < 0 else ''}$10^{{{round(np.log10(abs(v)))}}}$"))
 
 
-def _early(ax, t, Y, until, symlog=None, where=(0.6, 0.6, 0.37, 0.33)):
-    """Inset on the first ``until`` seconds, where the Nussbaum gain does its search."""
+def _early(ax, t, Y, until, symlog=None, where=(0.6, 0.03, 0.37, 0.3)):
+    """Inset on the first ``until`` seconds, where the Nussbaum gain does its search; it sits
+    in an empty strip below the data (the axis is first given room, see _make_room)."""
     head = t <= until
     if head.sum() < 5:
         return
+    finite = Y[np.isfinite(Y)]
+    if finite.size:
+        lo, hi = float(finite.min()), float(finite.max())
+        pad = 0.05 * (hi - lo) if symlog is None and hi > lo else 0.0
+        _make_room(ax, lo - pad, (hi + pad) * (1.5 if symlog and hi > 0 else 1.0) if hi > lo else hi + 1)
     ins = ax.inset_axes(list(where))
     for i in range(Y.shape[1]):
         _line(ins, t[head], Y[head, i], lw=0.9, color=COLORS[i % len(COLORS)])
@@ -166,7 +203,7 @@ def filter_figure(case, names, path: Path, paper: bool = False) -> None:
     _agents(ax, t, tr["yhat"], names)
     _line(ax, t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
     ax.set_ylabel("$\\hat y_i$ and $y_0$")
-    ax.legend(loc="lower left", fontsize=8, ncol=2)
+    ax.legend(loc="best", fontsize=8, ncol=2)
     _bounded(axes[0, 1], t, tr["zbar"], tr["rho"], names, "$\\bar z_i$", "$\\rho$", zoom)
     _bounded(axes[1, 0], t, tr["delta"], tr["beta1"], names, "$\\delta_i = \\hat y_i - y_0$",
              "$\\beta_{i1}$", zoom)
@@ -188,7 +225,7 @@ def controller_figure(case, names, path: Path, paper: bool = False) -> None:
     _bounded(axes[0, 1], t, tr["e"], tr["beta"], names, "$e_i = y_i - y_0$", "$\\beta_i$", zoom)
     _agents(axes[1, 0], t, tr["chi"], names)
     axes[1, 0].set_ylabel("$\\chi_i$")
-    _early(axes[1, 0], t, tr["chi"], 0.05 * t[-1], where=(0.6, 0.1, 0.37, 0.3))
+    _early(axes[1, 0], t, tr["chi"], 0.05 * t[-1])
     ax = axes[1, 1]
     _agents(ax, t, tr["u"], names)
     u = np.abs(tr["u"][np.isfinite(tr["u"])])
@@ -201,8 +238,25 @@ def controller_figure(case, names, path: Path, paper: bool = False) -> None:
     plt.close(fig)
 
 
+def _spread_scale(ax, Y) -> str:
+    """A symlog axis when one agent's peak dwarfs the others' (more than 10x the median peak),
+    so that every agent stays readable; returns the label's note."""
+    peaks = np.array([np.nanmax(np.abs(c)) if np.isfinite(c).any() else 0.0 for c in Y.T])
+    peaks = peaks[peaks > 0]
+    if peaks.size < 2:
+        return ""
+    med = float(np.median(peaks))
+    if not peaks.max() > 10 * med:
+        return ""
+    ax.set_yscale("symlog", linthresh=med)
+    _decade_ticks(ax, med, Y, most=3)
+    return " (symlog)"
+
+
 def states_figure(case, names, path: Path, n: int, paper: bool = False) -> None:
-    """The plant states x_{i,1..n} (x_1 against y0) and the parameter estimates theta_hat_i."""
+    """The plant states x_{i,1..n} (x_1 against y0), the parameter estimates theta_hat_i and,
+    when the grid has a slot left, the tracking error e_i = x_{i,1} - y0. A state panel where
+    one agent's peak dwarfs the others' is drawn on a symlog axis."""
     plt = _plt()
     tr = case.trajectory
     t = tr.t
@@ -216,8 +270,8 @@ def states_figure(case, names, path: Path, n: int, paper: bool = False) -> None:
         _agents(ax, t, x[:, :, k], names)
         if k == 0:
             _line(ax, t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
-            ax.legend(loc="lower left", fontsize=8, ncol=2)
-        ax.set_ylabel(f"$x_{{i,{k + 1}}}$")
+            ax.legend(loc="best", fontsize=8, ncol=2)
+        ax.set_ylabel(f"$x_{{i,{k + 1}}}$" + _spread_scale(ax, x[:, :, k]))
     ax = axes.flat[n]
     th = tr["thhat"]
     many = len(names) > len(COLORS)
@@ -228,9 +282,15 @@ def states_figure(case, names, path: Path, n: int, paper: bool = False) -> None:
             _line(ax, t, th[:, i, j], lw=0.6 if many else 1.3, color=None if many else COLORS[i],
                     ls=("-", "--", ":", "-.")[j % 4])
     ax.set_ylabel("$\\hat\\theta_i$ (one line per entry)")
-    for extra in list(axes.flat)[panels:]:
+    used = panels
+    if rows * cols > panels:
+        ax = axes.flat[panels]          # the slot left: the tracking error, on its own scale
+        _agents(ax, t, tr["e"], names)
+        ax.set_ylabel("$e_i = x_{i,1} - y_0$" + _spread_scale(ax, tr["e"]))
+        used += 1
+    for extra in list(axes.flat)[used:]:
         extra.set_visible(False)
-    for ax, letter in zip(axes.flat, "abcdefghijklm"):
+    for ax, letter in zip(list(axes.flat)[:used], "abcdefghijklm"):
         ax.grid(True, alpha=0.3)
         if t[-1] > t[0]:
             ax.set_xlim(t[0], t[-1])
