@@ -146,3 +146,17 @@ def test_makefile_builds_docs_with_warnings_as_errors_in_test_all():
     rule = re.search(r"^docs:.*\n((?:\t.*\n)+)", mk, flags=re.M)
     assert rule and "-W" in rule.group(1) and "--keep-going" in rule.group(1)
     assert re.search(r"^test-all:.*\bdocs\b", mk, flags=re.M)
+
+
+def test_bounds_output_in_the_docs_is_what_synth_prints(capsys):
+    from synth.cli import main
+    assert main(["bounds", "--plant", str(ROOT / "specs" / "paper.yaml")]) == 0
+    printed = [ln for ln in capsys.readouterr().out.splitlines() if ln.strip()]
+    after = (ROOT / "docs" / "simulation.md").read_text().split("that this is what it prints):\n\n", 1)[1]
+    shown = []
+    for ln in after.split("\n"):
+        if ln.strip() and not ln.startswith("    "):
+            break                       # the block ends at the first line of prose
+        if ln.strip():
+            shown.append(ln[4:])
+    assert shown == printed
