@@ -21,6 +21,7 @@ from synth.pil.scratch import LOCK, PREFIX, build_folder, clean_stale
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "specs" / "paper.yaml"
 SCRIPT = Path(sys.executable).parent / "synth"
+SCRATCH = ROOT / "synth" / "pil" / "scratch.py"
 DEADLINE = 120.0
 
 needs_tools = pytest.mark.skipif(
@@ -30,10 +31,14 @@ needs_tools = pytest.mark.skipif(
 
 def _holder(base: Path) -> tuple[subprocess.Popen, Path]:
     """A process inside build_folder() in ``base``, and its folder."""
-    code = ("import sys, tempfile, time\n"
+    # scratch.py alone (it needs only the standard library): importing the synth package would
+    # cost seconds of CasADi and NumPy start-up on a loaded machine.
+    code = ("import importlib.util, sys, tempfile, time\n"
             f"tempfile.tempdir = {str(base)!r}\n"
-            "from synth.pil.scratch import build_folder\n"
-            "with build_folder() as f:\n"
+            f"spec = importlib.util.spec_from_file_location('scratch', {str(SCRATCH)!r})\n"
+            "scratch = importlib.util.module_from_spec(spec)\n"
+            "spec.loader.exec_module(scratch)\n"
+            "with scratch.build_folder() as f:\n"
             "    print(f, flush=True)\n"
             "    time.sleep(600)\n")
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
