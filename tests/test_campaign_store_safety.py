@@ -472,12 +472,15 @@ def test_the_summary_names_each_signals_own_worst_agent(camp, tmp_path):
     summary = write_report(camp)
     named = {k: w["agent"] for k, w in summary["worst"].items()}
     assert len(set(named.values())) > 1, named      # else this campaign could not show the fault
+    replayed: dict[str, dict] = {}
     for k, w in summary["worst"].items():
         cmd = w["replay"].split("  #")[0].split()
-        out = tmp_path / f"replay_{k}"
-        args = cmd[1:cmd.index("--out")] + ["--out", str(out), "--quiet"] + cmd[cmd.index("--out") + 2:]
-        assert main(args) == 0
-        agents = json.loads((out / "summary.json").read_text())["cases"][cmd[cmd.index("--case") + 1]]["agents"]
+        if w["replay"] not in replayed:         # one simulation per sample, whichever signals it is worst in
+            out = tmp_path / f"replay_{len(replayed)}"
+            args = cmd[1:cmd.index("--out")] + ["--out", str(out), "--quiet"] + cmd[cmd.index("--out") + 2:]
+            assert main(args) == 0
+            replayed[w["replay"]] = json.loads((out / "summary.json").read_text())["cases"]
+        agents = replayed[w["replay"]][cmd[cmd.index("--case") + 1]]["agents"]
         top = max(agents, key=lambda a: agents[a][k])
         assert named[k] == top, (k, {a: agents[a][k] for a in agents})
         assert abs(agents[top][k] - w["ratio"]) <= 1e-9 * max(1.0, w["ratio"])
