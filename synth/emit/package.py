@@ -43,7 +43,7 @@ from synth.spec.model import Design
 from synth.version import __version__
 
 MANIFEST = "manifest.json"
-MANIFEST_MAX_BYTES = 1 << 20      # synth's manifests are a few kilobytes
+MANIFEST_MAX_BYTES = 4 << 20      # a few kB; 5000 agents (one .c file each) about 0.6 MB
 MANIFEST_MAX_DEPTH = 8
 # The sha256 of the built library, written by synth's cache after it built it (synth.emit.cache).
 BUILD_RECORD = "build/.synth-library.sha256"

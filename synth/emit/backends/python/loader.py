@@ -46,7 +46,7 @@ def load_wrapper(folder: str | Path) -> ModuleType:
     """
     folder = Path(folder).resolve()
     try:
-        manifest = read_json(folder / "manifest.json", max_bytes=1 << 20, max_depth=8)
+        manifest = read_json(folder / "manifest.json", max_bytes=4 << 20, max_depth=8)     # as package.py reads it
         name = manifest["name"]
         if not (isinstance(name, str) and name.isidentifier()):
             raise ValueError(f"its name {name!r} is not a C identifier")
