@@ -71,8 +71,8 @@ def read_capped(path: str | Path, max_bytes: int, *, what: str = "the file", fie
     where = str(path) if name is None else name
     tail = f"; {hint}" if hint else ""
 
-    def refuse(why: str) -> SpecError:
-        return SpecError(why + tail, path=where, field=field)
+    def refuse(why: str, hinted: bool = True) -> SpecError:
+        return SpecError(why + (tail if hinted else ""), path=where, field=field)
 
     try:
         kind = _kind(os.stat(path).st_mode)
@@ -80,7 +80,7 @@ def read_capped(path: str | Path, max_bytes: int, *, what: str = "the file", fie
             raise refuse(f"{what} is {kind}, not a regular file")
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | getattr(os, "O_CLOEXEC", 0))
     except OSError as exc:
-        raise refuse(f"cannot read {what}: {exc.strerror or exc}") from None
+        raise refuse(f"cannot read {what}: {exc.strerror or exc}", hinted=False) from None
     try:
         st = os.fstat(fd)
         kind = _kind(st.st_mode)          # swapped between the stat and the open
@@ -90,7 +90,7 @@ def read_capped(path: str | Path, max_bytes: int, *, what: str = "the file", fie
             raise refuse(f"{what} is larger than {max_bytes} bytes ({st.st_size} bytes)")
         data = _read_at_most(fd, max_bytes + 1)
     except OSError as exc:
-        raise refuse(f"cannot read {what}: {exc.strerror or exc}") from None
+        raise refuse(f"cannot read {what}: {exc.strerror or exc}", hinted=False) from None
     finally:
         os.close(fd)
     if len(data) > max_bytes:             # it grew after the fstat
