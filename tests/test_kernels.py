@@ -109,6 +109,37 @@ def test_changed_casadi_text_is_refused(monkeypatch, edit, message):
         K.print_kernels([tiny()], "p", DOUBLE)
 
 
+@settings(max_examples=200, deadline=None)
+@given(parts=st.lists(st.sampled_from(["w", "iw", "w2", "_w", "casadi_sq", "xcasadi_sq", "casadi_sq2", " ", "[",
+                                       "]", "(", "*", "\n", "0", "arg[1]", "arg[12]", "warg[1]"]), max_size=12))
+def test_literal_first_word_matches_like_word_boundaries(parts):
+    """casadi_text.word(name) finds ``name`` as a whole token exactly where \\b...\\b does."""
+    from synth.emit.backends.c.casadi_text import word
+    text = "".join(parts)
+    for name in ("w", "iw", "casadi_sq", "arg[1]"):
+        want = [m.start() for m in re.finditer(rf"\b{re.escape(name)}" + (r"\b" if name[-1].isalnum() else ""), text)]
+        assert [m.start() for m in word(name).finditer(text)] == want
+
+
+@pytest.mark.parametrize("text, message", [
+    ("static int p_k_f(void) { return 0; }\nint p_leak(void) { return 1; }", "unexpected external function p_leak"),
+    ("static int p_k_f(void) { return 0; }\nstatic double counter;\n", "unexpected static state: static double"),
+    ("static int p_k_f(void) {\n  static int calls = 0;\n  return calls;\n}\n", "static variable inside a function"),
+    ("static int p_k_f(void) { return (int)time(0); }\n", "uses 'time'"),
+    ("#include <stdio.h>\nstatic int p_k_f(void) { return 0; }\n", "includes a header"),
+])
+def test_plain_c_check_refuses_each_unsafe_form(text, message):
+    """check_plain_c finds the lines it refuses by searching, not by reading every line: each
+    form is still refused, on the last line without a newline too."""
+    from synth.emit.backends.c.casadi_text import check_plain_c
+    with pytest.raises(GenerationError, match=message):
+        check_plain_c(text, "p")
+    # what the kernels are made of passes, as do the unit's own external functions
+    check_plain_c("static const int casadi_s0[3] = {1, 1, 1};\nstatic int p_k_f(void) { return 0; }\n"
+                  "static p_real p_casadi_sq(p_real x) { return x*x; }\nint p_a_k_g(void) { return 0; }",
+                  "p", external=("p_a_k_g",))
+
+
 @pytest.mark.parametrize("expr", [lambda x: 1 / (x[1] - x[1]), lambda x: ca.log(x[0] - x[0]),
                                   lambda x: x[0] * (ca.inf - ca.inf)])
 def test_constant_inf_or_nan_names_the_kernel_and_agent(expr):
