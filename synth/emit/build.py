@@ -18,6 +18,9 @@ from pathlib import Path
 from synth.errors import GenerationError
 
 LARGE_SOURCE = 256 * 1024      # bytes of C
+# Compilers the check runs at once by default: one per CPU, but no more than this, so that the
+# check's memory stays bounded on a many-core machine (a high order's file takes gcc ~200 MB).
+MAX_CHECK_JOBS = 4
 WARNINGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wdouble-promotion")
 
 
@@ -48,12 +51,12 @@ def check_compiles(folder: Path, source: str) -> bool:
 
 def check_all_compile(folder: Path, sources: Iterable[str], jobs: int | None = None) -> bool:
     """:func:`check_compiles` for every file of ``sources``, ``jobs`` compilers at a time
-    (default: one per CPU). The first failure in the order of ``sources`` is raised, so the
-    message does not depend on which compiler finished first."""
+    (default: one per CPU, at most :data:`MAX_CHECK_JOBS`). The first failure in the order of
+    ``sources`` is raised, so the message does not depend on which compiler finished first."""
     sources = list(sources)
     if compiler() is None:
         return False
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(sources) or 1))
+    jobs = max(1, min(jobs or min(os.cpu_count() or 1, MAX_CHECK_JOBS), len(sources) or 1))
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         futures = [pool.submit(check_compiles, Path(folder), s) for s in sources]
         for future in futures:          # in order; a failure propagates once all are done
