@@ -9,12 +9,11 @@ than scipy's Radau (benchmarks/simulate.py). It is an option, not the default, b
   between two grid points is located at the grid point after it (Radau: at the step), and
   the summary's peaks are taken on the grid (Radau's also at every solver step);
 * its step limit counts per output interval (SUNDIALS' ``max_num_steps``);
-* it is less robust on this loop: at the default tolerances CVODES and IDAS both fail the
-  paper's case 1 (the error test fails repeatedly near t = 6 s, after the Nussbaum burst of
-  |u| = 3.5e10 at 0.8 s), which Radau integrates and which holds.
+* restarted in the middle of the horizon it can fail where one call succeeds (case 1 of the
+  paper restarted every 2 s failed the error test near t = 6 s), so only a failure splits it.
 
-The horizon is integrated in blocks of output points; a block that fails is integrated again
-point by point, so that a failure keeps the trajectory up to the last grid point before it.
+The horizon is one integrator call; a call that fails is halved and each half integrated again
+from the last state kept, so that a failure keeps the trajectory up to the output point before it.
 """
 
 from __future__ import annotations
@@ -29,7 +28,6 @@ from synth.simulate.records import Failure, Run, SolverStats
 from synth.simulate.rhs import Buffered
 
 PLUGINS = {"CVODES": "cvodes", "IDAS": "idas"}
-BLOCK = 200                 # output points per integrator call
 
 
 def _integrator(cl: ClosedLoop, plugin: str, t0: float, ts: np.ndarray, rtol: float, atol: float,
@@ -52,7 +50,6 @@ def _edge(mon: Buffered, t: float, y: np.ndarray) -> tuple[float, int, str]:
     return float(zt[i_t]), i_t, "zeta_track = eps/beta_2"
 
 
-# long: one loop over blocks of the output grid, each block's failure located point by point.
 def integrate_casadi(cl: ClosedLoop, names, t_end: float, grid: np.ndarray, *, rtol: float, atol: float,
                      method: str = "CVODES", max_steps: int = 50_000) -> Run:
     """Integrate the all-CasADi closed loop over ``grid`` with CasADi's ``method``, checking the
@@ -60,54 +57,42 @@ def integrate_casadi(cl: ClosedLoop, names, t_end: float, grid: np.ndarray, *, r
     wall = time.perf_counter()
     mon = Buffered(cl.monitor)
     ts, ys = [0.0], [cl.x0.copy()]
-    failure: Failure | None = None
     counts = {"nfevals": 0, "n_call_jacF": 0, "nlinsetups": 0, "nsteps": 0}
 
-    def add(F: ca.Function) -> None:
-        st = F.stats()
-        for k in counts:
-            counts[k] += int(st.get(k, 0) or 0)
-
-    k = 0
-    while k < len(grid) - 1 and failure is None:
-        block = grid[k + 1:k + 1 + BLOCK]
-        F = _integrator(cl, method, grid[k], block, rtol, atol, max_steps)
-        try:
-            X = np.asarray(F(x0=ys[-1])["xf"]).reshape(cl.layout.size, -1)
-            add(F)
-            pts = list(zip(block, X.T))
-        except RuntimeError:
-            pts = []
-            for tb in block:                 # again point by point, to keep what was reached
-                G = _integrator(cl, method, ts[-1], np.array([tb]), rtol, atol, max_steps)
-                try:
-                    x = np.asarray(G(x0=ys[-1] if not pts else pts[-1][1])["xf"]).ravel()
-                except RuntimeError as exc:
-                    why = str(exc).strip().splitlines()[-1][-160:]
-                    v, i, sig = _edge(mon, pts[-1][0] if pts else ts[-1], pts[-1][1] if pts else ys[-1])
-                    t_last = float(pts[-1][0] if pts else ts[-1])
-                    kind = "funnel left" if v > 0.999 else "step size collapse"
-                    failure = Failure(kind, names[i], float(tb), sig,
-                                      f"{method} failed between t = {t_last:.6g} s and {tb:.6g} s ({why}); "
-                                      f"nearest its funnel edge at t = {t_last:.6g} s: agent {names[i]}, "
-                                      f"|{sig}| = {v:.6g}")
-                    break
-                add(G)
-                pts.append((tb, x))
+    def keep(pts) -> Failure | None:
         for tb, x in pts:
             if not np.all(np.isfinite(x)):
-                failure = Failure("non-finite state", names[0], float(tb), "state",
-                                  f"non-finite state at t = {tb:.6g} s")
-                break
+                return Failure("non-finite state", names[0], float(tb), "state", f"non-finite state at t = {tb:.6g} s")
             v, i, sig = _edge(mon, tb, x)
             ts.append(float(tb))
             ys.append(np.array(x, dtype=float))
             if not v < 1:
-                failure = Failure("funnel left", names[i], float(tb), sig,
-                                  f"a performance funnel was left at t = {tb:.6g} s: agent {names[i]}, "
-                                  f"|{sig}| = {v:.6g}")
-                break
-        k += len(block)
+                return Failure("funnel left", names[i], float(tb), sig,
+                               f"a performance funnel was left at t = {tb:.6g} s: agent {names[i]}, |{sig}| = {v:.6g}")
+        return None
+
+    def span(k0: int, k1: int) -> Failure | None:
+        """Integrate from grid[k0] (the last state kept) through grid[k0+1..k1]; a failing span is
+        halved, so a failure is located at one output interval with about 2 log2(points) calls."""
+        F = _integrator(cl, method, grid[k0], grid[k0 + 1:k1 + 1], rtol, atol, max_steps)
+        try:
+            X = np.asarray(F(x0=ys[-1])["xf"]).reshape(cl.layout.size, -1)
+        except RuntimeError as exc:
+            if k1 - k0 > 1:
+                mid = (k0 + k1) // 2
+                return span(k0, mid) or span(mid, k1)
+            why = str(exc).strip().splitlines()[-1][-160:]
+            v, i, sig = _edge(mon, ts[-1], ys[-1])
+            kind = "funnel left" if v > 0.999 else "step size collapse"
+            return Failure(kind, names[i], float(grid[k1]), sig,
+                           f"{method} failed between t = {ts[-1]:.6g} s and {grid[k1]:.6g} s ({why}); nearest "
+                           f"its funnel edge at t = {ts[-1]:.6g} s: agent {names[i]}, |{sig}| = {v:.6g}")
+        st = F.stats()
+        for key in counts:
+            counts[key] += int(st.get(key, 0) or 0)
+        return keep(zip(grid[k0 + 1:k1 + 1], X.T))
+
+    failure = span(0, len(grid) - 1) if len(grid) > 1 else None
     stats = SolverStats(method=method, nfev=counts["nfevals"], njev=counts["n_call_jacF"],
                         nlu=counts["nlinsetups"], steps=counts["nsteps"], wall_time=time.perf_counter() - wall)
     return Run(t=np.array(ts), y=np.array(ys), on_grid=np.ones(len(ts), dtype=bool), stats=stats,
