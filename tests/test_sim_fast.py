@@ -162,3 +162,15 @@ def test_cvodes_is_an_option_on_the_casadi_law_only(design, law) -> None:
         for a, b in zip(c.summary, radau.cases[0].summary):
             for k in ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta", "peak_chi"):
                 assert getattr(a, k) == pytest.approx(getattr(b, k), rel=2e-3, abs=1e-4), (method, a.agent, k)
+
+
+def test_a_cvodes_failure_keeps_the_trajectory_up_to_it_and_names_an_agent() -> None:
+    # Agent 1 without an actuator (g = 0): its Nussbaum search runs away (Radau: "law overflow").
+    text = PAPER.read_text().replace("agent1: -0.5 - 0.1*sin(x1*x2)", "agent1: 0")
+    d = synth.loads_spec(text, "broken.yaml").at_order()
+    r = simulate(d, case="case1", quiet=True, horizon=3.0, backend="casadi", method="CVODES")
+    c = r.cases[0]
+    assert not r.ok and c.failure is not None
+    assert c.failure.agent in r.agents and c.failure.agent in c.failure.message
+    assert 0.1 < c.failure.time <= 3.0 and len(c.trajectory.t) > 10
+    assert c.trajectory.t[-1] <= c.failure.time
