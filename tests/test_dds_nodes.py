@@ -107,7 +107,8 @@ def test_missing_dds_is_one_line_naming_the_debian_package(tmp_path):
     fake = tmp_path / "cc"
     fake.write_text("#!/bin/sh\nexit 1\n")
     fake.chmod(0o755)
-    r = _run(["--plant", str(PAPER), "--node", "dds", "--out", str(tmp_path / "out")], env={**os.environ, "CC": str(fake)})
+    r = _run(["--plant", str(PAPER), "--node", "dds", "--out", str(tmp_path / "out")],
+             env={**os.environ, "CC": str(fake)})
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "cyclonedds-dev" in lines[0]
