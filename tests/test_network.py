@@ -45,10 +45,17 @@ def test_an_ideal_network_is_the_synchronous_run(tmp_path):
                  figures=False)
     b = simulate(spec, case="case2", sample_period=TS, horizon=0.05, out=tmp_path / "ideal", quiet=True,
                  figures=False)
-    assert a.ok and b.ok
-    sa, sb = _summary(tmp_path / "plain"), _summary(tmp_path / "ideal")
+    net = tmp_path / "ideal.yaml"
+    net.write_text("network: {delay: 0, loss: 0, period: 3.978e-5, seed: 5}\n")
+    c = simulate(PAPER, case="case2", sample_period=TS, horizon=0.05, out=tmp_path / "file", quiet=True,
+                 figures=False, network=net)
+    assert a.ok and b.ok and c.ok
+    sa, sb, sc = _summary(tmp_path / "plain"), _summary(tmp_path / "ideal"), _summary(tmp_path / "file")
+    assert sa == sc                               # the same spec, an ideal --network: the same summary
+    sa.pop("spec_digest", None)                   # the spec with a network: section is another file
+    sb.pop("spec_digest", None)
     assert sa == sb
-    assert "network" not in sb["cases"]["case2"]
+    assert "network" not in sb["cases"]["case2"] and "network" not in sc["cases"]["case2"]
 
 
 def test_a_delay_changes_the_run_and_is_reported_per_edge(tmp_path):
