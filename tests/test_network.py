@@ -16,6 +16,7 @@ from synth import cli
 from synth.network.channel import Channel, generators
 from synth.network.model import Delay, EdgeModel, Loss, NetworkModel, load_network
 from synth.simulate import simulate
+from synth.simulate.options import sample_count
 from synth.spec.model import as_design, load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,7 +70,7 @@ def test_a_delay_changes_the_run_and_is_reported_per_edge(tmp_path):
     assert net["seed"] == 3
     edges = {e["edge"]: e for e in net["edges"]}
     assert set(edges) == {"agent3->agent1", "agent3->agent2", "agent2->agent4"}   # the paper's graph
-    samples = int(round(0.05 / TS))
+    samples = sample_count(TS, 0.05)
     for e in edges.values():
         assert e["sent"] == samples and e["lost"] == 0 and e["stale"] == 0
         assert e["late"] > 0.9 * samples               # 2e-4 s is about five samples
@@ -136,8 +137,8 @@ def test_in_order_delivery_keeps_the_send_order():
 def test_asynchronous_clocks_step_each_agent_at_its_own_period(tmp_path):
     spec = _spec_with(tmp_path, "  network:\n    agents:\n      agent4: {sample_period: 7.956e-5, offset: 1.0e-5}\n")
     r = simulate(spec, case="case2", sample_period=TS, horizon=0.02, quiet=True, figures=False)
-    K = int(round(0.02 / TS))
-    slow = len([k for k in range(K) if 1.0e-5 + k * 7.956e-5 < 0.02 - 1e-12])
+    K = sample_count(TS, 0.02)
+    slow = len([k for k in range(K) if 1.0e-5 + k * 7.956e-5 < K * TS - 1e-12])   # the run ends at K Ts
     assert r.cases[0].stats.nfev == 3 * K + slow
     assert r.ok
 
