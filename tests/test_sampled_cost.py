@@ -13,6 +13,7 @@ import synth
 from synth.cli import main
 from synth.errors import SpecError
 from synth.simulate import cost, period
+from synth.simulate.options import sample_count
 from synth.simulate.records import AgentSummary, CaseResult, Failure, SolverStats
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -86,7 +87,7 @@ def test_every_simulation_is_announced_with_its_samples_and_an_estimate(design, 
     assert "us/sample assumed" in first
     # after one run the estimate is the measured 50 us per sample, scaled by the substeps
     assert "us/sample measured" in second
-    assert [p.samples for p in r.probes] == [int(round(20.0 / p.sample_period)) for p in r.probes]
+    assert [p.samples for p in r.probes] == [sample_count(p.sample_period, 20.0) for p in r.probes]
     assert all("samples" in p for p in r.to_json()["probes"])
 
 
@@ -143,4 +144,4 @@ def test_the_json_of_a_real_search_lists_the_probe_sizes(capsys):
                "--quiet", "--max-simulations", "3"])
     out = json.loads(capsys.readouterr().out)
     assert rc in (0, 1) and out["probes"]
-    assert all(p["samples"] == round(0.05 / p["sample_period"]) for p in out["probes"])
+    assert all(p["samples"] == sample_count(p["sample_period"], 0.05) for p in out["probes"])

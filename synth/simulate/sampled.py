@@ -202,12 +202,6 @@ def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: f
     return u, calls, None
 
 
-def _failure_of_sample(names, statuses, t: float, Ts: float, zf, zt):
-    """The failure of one sample from every agent's status and diagnostics (the compiled loop's
-    report): worded by :func:`_step_failure` for the first failed agent, as the loop below does."""
-    return _step_failure(names, [int(v) for v in statuses], t, Ts, [float(v) for v in zf], [float(v) for v in zt])
-
-
 # long: the sample loop with its bookkeeping (thinning, full-rate summary, progress); the law is _sample_law.
 def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: float,
                       grid: np.ndarray, *, quiet: bool = True, desc: str = "",
@@ -240,7 +234,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                 if progress is not None:
                     progress(t)
             return sampled_c.integrate_compiled(law, cl, be, names, K, Ts, grid, m=substeps(Ts),
-                                                thin_above=THIN_ABOVE, step_failure=_failure_of_sample,
+                                                thin_above=THIN_ABOVE, step_failure=_step_failure,
                                                 progress=advance, lags=lags)
     if lags is not None:
         raise ValueError("integrate_sampled(): a lag table needs the compiled loop (the generated C, no noise)")
