@@ -118,6 +118,7 @@ def harness_config(pkg: Package) -> str:
              f"#define H_NETWORK {p}_network_eval",
              *_chi_macros(pkg),
              f"#define H_HAS_FUNNEL {int(families.get(d.law).has_funnel)}",
+             f"#define H_LATER_FUNNELS {int(families.get(d.law).recursion == 'low-complexity')}",
              "typedef struct {",
              "    const char *name;",
              "    status_t (*filter)(real, const real *, const real *, filter_out_t *);",

@@ -31,7 +31,8 @@ CASES = [("paper", None, "double", None), ("paper", None, "float", None),
          ("paper", None, "float", 0.5),       # with an actuator limit |u| <= u_max
          # the other tracking-law families, on the 3-agent n = 3 cycle with known gains
          ("family:tuning-functions", None, "double", None), ("family:nussbaum", None, "double", None),
-         ("family:ppc-known-gain", None, "double", None), ("family:tuning-functions", None, "float", 0.5)]
+         ("family:ppc-known-gain", None, "double", None), ("family:tuning-functions", None, "float", 0.5),
+         ("family:low-complexity", None, "double", None)]
 FAMILY_SPEC = Path(__file__).resolve().parent / "data" / "families_n3.yaml"
 ITERATIONS = 4000
 
@@ -89,7 +90,10 @@ def test_fuzz_under_sanitizers(package, tmp_path):
     funnel = families.get(package.design.law).has_funnel
     assert ok > ITERATIONS // 10 and nfi > ITERATIONS // 20, counts
     assert perf > ITERATIONS // 20 if funnel else perf == 0, counts
-    assert nfo > 0, f"no input drove control to NONFINITE_OUTPUT: {counts}"
+    # The low-complexity law cannot overflow from finite inputs inside its funnels (logs of
+    # (1+xi)/(1-xi) with |xi| < 1, times c): it has no NONFINITE_OUTPUT to reach.
+    if families.get(package.design.law).recursion != "low-complexity":
+        assert nfo > 0, f"no input drove control to NONFINITE_OUTPUT: {counts}"
     for entry in ("filter", "step"):
         assert counts[entry][0] > 0 and counts[entry][1] > 0 and counts[entry][2] > 0, counts
 

@@ -109,6 +109,24 @@ Here $n = {n}$.{one}
 
 def _family_recursion(n: int, f: families.Family) -> str:
     """The recursion of a family other than the paper's: its step 1 and its input channel."""
+    if f.recursion == "low-complexity":
+        return f"""## The recursion
+
+Every step $k = 1, \\dots, n$ keeps its own error inside its funnel $\\pm\\rho_k(t)$, with no derivative
+of anything and no estimator (Bechlioulis and Rovithakis, Automatica 2014):
+
+$$
+\\xi_{{i,1}} = \\frac{{x_{{i,1}} - \\hat y_i}}{{\\rho_1(t)}}, \\qquad
+\\xi_{{i,k}} = \\frac{{x_{{i,k}} - \\alpha_{{i,k-1}}}}{{\\rho_k(t)}}, \\qquad
+e_{{i,k}} = \\ln\\frac{{1 + \\xi_{{i,k}}}}{{1 - \\xi_{{i,k}}}}, \\qquad \\alpha_{{i,k}} = -c_{{i,k}} e_{{i,k}}
+$$
+
+$$
+u_i = \\sigma \\alpha_{{i,n}}, \\qquad \\sigma = \\pm 1 \\text{{ (law.direction: the known sign of }} g_i)
+$$
+
+Certificate: {f.certificate}. Here $n = {n}$.
+"""
     if f.transform == "identity":
         first = ("Step 1 uses the tracking error itself, without a funnel:\n\n$$\ne_{i,1} = x_{i,1} - \\hat y_i, "
                  "\\qquad \\mu_i = 1, \\qquad \\alpha_{i,1} = -c_{i,1} e_{i,1} - \\hat\\theta_i^\\top \\varphi_{i,1}, "
@@ -144,6 +162,8 @@ obeys ${f.certificate_tex}$ exactly. Here $n = {n}$.
 
 def agent_section(design: Design, a: Agent) -> str:
     i, n = a.index + 1, design.n
+    if families.get(design.law).recursion == "low-complexity":
+        return _low_complexity_agent(design, a)
     law = structured_law(design, a)
     names = dict(law.names)
     s = law.symbols
@@ -277,4 +297,20 @@ $$
 $$
 \\dot{{\\hat\\theta}}_{{{i}}} = \\Gamma_{{{i}}} \\tau_{{{i},{n}}} = {gamma_tex(a)} {tau_n}
 $$
+"""
+
+
+def _low_complexity_agent(design: Design, a: Agent) -> str:
+    """The funnels and gains of one agent under the low-complexity law (its formulas are the
+    recursion's: nothing agent-specific is derived)."""
+    i = a.index + 1
+    rows = "\n".join(f"| {k} | ${num_tex(f.p0)}$ | ${num_tex(f.pinf)}$ | ${num_tex(c)}$ |"
+                     for k, (f, c) in enumerate(zip(design.law_funnels, a.c), 1))
+    return f"""## Agent {i}: `{a.name}`
+
+The funnels $\\rho_k(t) = (p_0 - p_\\infty) e^{{-\\iota t}} + p_\\infty$ and gains of its steps:
+
+| step $k$ | $p_0$ | $p_\\infty$ | $c_{{{i},k}}$ |
+|---|---|---|---|
+{rows}
 """

@@ -41,4 +41,5 @@ def evaluate_c(law: DerivedLaw, agent_index: int, point: Point,
         theta_hat_dot=[float(v) for v in c.theta_hat_dot], e=[float(v) for v in c.e],
         alpha=[float(v) for v in c.alpha])
     return record(code, law.n, agent.d, zbar=float(f.zbar), zeta_filter=float(f.zeta_filter),
-                  zeta_track=float(c.zeta_track) if c is not None else 0.0, has_chi=has_chi, **law_out)
+                  zeta_track=float(c.zeta_track) if c is not None else 0.0, has_chi=has_chi,
+                  adapts=law.agents[agent_index - 1].adapts, **law_out)

@@ -43,12 +43,12 @@ def evaluate_with(backend: AgentBackend, law: AgentLaw, point: Point, *,
     actuator limit ``|u| <= u_max`` (the design's; None: none), as the generated C does."""
     n, d = law.n, law.d
     if not status.all_finite(point.t, point.yhat, point.y_nbr, point.y0 or ()):
-        return record(status.NONFINITE_INPUT, n, d, has_chi=law.has_chi)
+        return record(status.NONFINITE_INPUT, n, d, has_chi=law.has_chi, adapts=law.adapts)
     with np.errstate(all="ignore"):
         nu, zbar, zf = (float(_flat(v)[0]) for v in backend.filter(point.t, point.yhat, point.y_nbr))
     if not status.all_finite(point.x, point.theta_hat, point.chi if law.has_chi else 0.0):
         # As in the C: the filter's diagnostics survive a bad control input.
-        return record(status.NONFINITE_INPUT, n, d, zbar=zbar, zeta_filter=zf, has_chi=law.has_chi)
+        return record(status.NONFINITE_INPUT, n, d, zbar=zbar, zeta_filter=zf, has_chi=law.has_chi, adapts=law.adapts)
     fstatus = status.law_status(zf, nu, zbar)
     with np.errstate(all="ignore"):
         res = backend.control(point.t, point.x, point.yhat, point.theta_hat, point.chi,
@@ -60,7 +60,7 @@ def evaluate_with(backend: AgentBackend, law: AgentLaw, point: Point, *,
     cstatus = status.law_status(zt, *(outs[k] for k in ("u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha")))
     code = status.combine((fstatus, cstatus))
     outs["u"] = status.saturate(outs["u"], u_max)
-    return record(code, n, d, zbar=zbar, zeta_filter=zf, zeta_track=zt, has_chi=law.has_chi, **outs)
+    return record(code, n, d, zbar=zbar, zeta_filter=zf, zeta_track=zt, has_chi=law.has_chi, adapts=law.adapts, **outs)
 
 
 class _CasadiBackend:

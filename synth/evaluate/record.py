@@ -11,14 +11,18 @@ KEYS = ("nu", "u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "zbar", "ze
 
 
 def record(code: int, n: int, d: int, *, zbar: float = 0.0, zeta_filter: float = 0.0,
-           zeta_track: float = 0.0, has_chi: bool = True, **law_out: Any) -> dict[str, Any]:
+           zeta_track: float = 0.0, has_chi: bool = True, adapts: bool = True,
+           **law_out: Any) -> dict[str, Any]:
     """The ``synth eval`` record: the law's outputs when ``code`` is OK, else zeros (the
     outputs of :data:`synth.status.WITHDRAWN`), and the finite diagnostics. A law without a
-    Nussbaum gain (``has_chi`` False) has no chi_dot key."""
+    Nussbaum gain (``has_chi`` False) has no chi_dot key; one without an estimator (``adapts``
+    False) an empty theta_hat_dot."""
     out: dict[str, Any] = {"nu": 0.0, "u": 0.0, "ubar": 0.0, "chi_dot": 0.0, "theta_hat_dot": [0.0] * d,
                            "e": [0.0] * n, "alpha": [0.0] * (n - 1)}
     if code == status.OK:
         out.update(law_out)
+    if not adapts:
+        out["theta_hat_dot"] = []
     out.update(zbar=status.or_zero(zbar), zeta_filter=status.or_zero(zeta_filter),
                zeta_track=status.or_zero(zeta_track), status=status.NAMES[code])
     return {k: out[k] for k in KEYS if has_chi or k != "chi_dot"}

@@ -7,8 +7,11 @@ from dataclasses import dataclass, field
 
 # The error transforms and input channels the one recursion knows (synth.law.strategies
 # implements each). Data here, so that the spec stage can read a family without the law stage.
-TRANSFORMS = ("identity", "ppc")
-CHANNELS = ("known-gain", "nussbaum")
+TRANSFORMS = ("identity", "ppc", "funnels")
+CHANNELS = ("known-gain", "nussbaum", "known-sign")
+# The recursions: the tuning-function backstepping (with a transform and a channel above), or the
+# low-complexity funnel chain of Bechlioulis and Rovithakis (transform "funnels", channel "known-sign").
+RECURSIONS = ("tuning-functions", "low-complexity")
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,10 @@ class Family:
         The same identity in LaTeX.
     params : mapping
         The parameters a ``law: {family: NAME, ...}`` mapping may set, with their defaults.
+    recursion : str
+        ``tuning-functions`` (the default) or ``low-complexity``, one of :data:`RECURSIONS`.
+    takes_funnels : bool
+        The mapping may give ``funnels: [{p0, pinf}, ...]``, one per step.
     """
     name: str
     summary: str
@@ -48,12 +55,17 @@ class Family:
     certificate: str
     certificate_tex: str
     params: Mapping[str, float] = field(default_factory=dict)
+    recursion: str = "tuning-functions"
+    takes_funnels: bool = False
 
     def __post_init__(self) -> None:
         if self.transform not in TRANSFORMS or self.channel not in CHANNELS:
             raise ValueError(f"family {self.name!r}: transform {self.transform!r} or channel {self.channel!r} "
                              f"is not one of {TRANSFORMS} and {CHANNELS}")
-        want = ("yhat", "theta_hat") + (("chi",) if self.has_chi else ())
+        if self.recursion not in RECURSIONS or (self.recursion == "low-complexity") != (self.transform == "funnels"):
+            raise ValueError(f"family {self.name!r}: recursion {self.recursion!r} does not fit transform "
+                             f"{self.transform!r}")
+        want = ("yhat",) + (("theta_hat",) if self.adapts else ()) + (("chi",) if self.has_chi else ())
         if self.states != want:
             raise ValueError(f"family {self.name!r}: states {self.states} do not match its channel ({want})")
 
@@ -63,6 +75,11 @@ class Family:
         return self.channel == "nussbaum"
 
     @property
+    def adapts(self) -> bool:
+        """The law estimates theta (theta_hat' = Gamma tau_n); the low-complexity law does not."""
+        return self.recursion == "tuning-functions"
+
+    @property
     def needs_gain(self) -> bool:
         """The spec must give every agent ``gain:``."""
         return self.channel == "known-gain"
@@ -70,4 +87,4 @@ class Family:
     @property
     def has_funnel(self) -> bool:
         """The law itself keeps |x_1 - yhat| < beta_2 (zeta_track is its coordinate)."""
-        return self.transform == "ppc"
+        return self.transform in ("ppc", "funnels")

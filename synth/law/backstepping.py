@@ -84,6 +84,9 @@ class AgentLaw:
     has_chi : bool
         The law has a Nussbaum gain (chi is a controller state). Without one, ``control``
         still takes chi (ignored) and returns chi_dot = 0, so every consumer has one signature.
+    adapts : bool
+        The law estimates theta; without (low-complexity) theta_hat' is 0 and ``synth eval``
+        prints it empty.
     """
     index: int
     name: str
@@ -100,6 +103,7 @@ class AgentLaw:
     filter_kernel: ca.Function
     y0_input: bool
     has_chi: bool = True
+    adapts: bool = True
 
 
 @dataclass(frozen=True)
@@ -164,7 +168,8 @@ def derive(design: Design) -> DerivedLaw:
                                c=a.c, gamma=a.gamma, filter=closed, control=control,
                                control_raw=control_raw, filter_kernel=kernel,
                                y0_input=bool(a.b and design.leader_input),
-                               has_chi=get_family(design.law).has_chi))
+                               has_chi=get_family(design.law).has_chi,
+                               adapts=get_family(design.law).adapts))
     return DerivedLaw(design=design, agents=tuple(agents))
 
 
@@ -298,6 +303,36 @@ def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[floa
                        ubar=ubar, u=u, chi_dot=chi_dot, theta_hat_dot=theta_hat_dot)
 
 
+def low_complexity_law(n: int, d: int, c: tuple[float, ...], funnels: Iterable, iota: float,
+                       direction: float) -> TrackingLaw:
+    """Bechlioulis and Rovithakis (2014), tracking yhat: xi_1 = (x_1 - yhat)/rho_1(t),
+    xi_k = (x_k - alpha_{k-1})/rho_k(t), eps_k = ln((1+xi_k)/(1-xi_k)), alpha_k = -c_k eps_k and
+    u = direction * alpha_n. No derivative of anything, no estimator (theta_hat' = 0), no chi.
+
+    ``e`` holds eps_1..eps_n; ``zeta`` is the xi_k of largest magnitude, so the one funnel test
+    of the C (|zeta| < 1) covers every step.
+    """
+    x = ca.SX.sym("x", n)
+    yhat = ca.SX.sym("yhat", n)
+    sym = Symbols(x=x, yhat=yhat, nu=ca.SX.sym("nu"), beta=ca.SX.sym("beta", n + 1),
+                  theta_hat=ca.SX.sym("theta_hat", d), chi=ca.SX.sym("chi"), t=ca.SX.sym("t"))
+    target = yhat[0]
+    eps, alpha, xis = [], [], []
+    for k, f in enumerate(funnels):
+        rho = performance_derivatives(sym.t, f.p0, f.pinf, iota, 1)[0]
+        xi = (x[k] - target) / rho
+        eps.append(ca.log((1 + xi) / (1 - xi)))
+        target = -c[k] * eps[-1]
+        alpha.append(target)
+        xis.append(xi)
+    zeta = xis[0]
+    for xi in xis[1:]:
+        zeta = ca.if_else(ca.fabs(xi) > ca.fabs(zeta), xi, zeta)
+    ubar = alpha[-1]
+    return TrackingLaw(sym=sym, zeta=zeta, mu=ca.SX(1), e=eps, alpha=alpha[:-1], omega=[], tau=[],
+                       ubar=ubar, u=direction * ubar, chi_dot=ca.SX(0), theta_hat_dot=ca.SX.zeros(d, 1))
+
+
 def performance_derivatives(t: ca.SX, p0: float, pinf: float, iota: float, count: int) -> ca.SX:
     """p(t), p'(t), ..., p^(count-1)(t) in closed form."""
     decay = (p0 - pinf) * ca.exp(-iota * t)
@@ -307,8 +342,12 @@ def performance_derivatives(t: ca.SX, p0: float, pinf: float, iota: float, count
 def _control_functions(design: Design, a: Agent, name: str) -> tuple[ca.Function, ca.Function]:
     n = design.n
     family = get_family(design.law)
-    law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum, transform=TRANSFORMS[family.transform],
-                       channel=CHANNELS[family.channel], gain=a.gain)
+    if family.recursion == "low-complexity":
+        law = low_complexity_law(n, a.d, a.c, design.law_funnels, design.iota,
+                                 dict(design.law_params).get("direction", 1.0))
+    else:
+        law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum, transform=TRANSFORMS[family.transform],
+                           channel=CHANNELS[family.channel], gain=a.gain)
     s = law.sym
     outs = [law.u, law.ubar, law.chi_dot, law.theta_hat_dot, ca.vertcat(*law.e),
             ca.vertcat(*law.alpha) if law.alpha else ca.SX(0, 1), law.zeta]

@@ -207,6 +207,25 @@ def _raw_tracking(agent: Agent, n: int, s: SympySymbols, transform: str = "ppc")
                        tau=tuple(tau), ubar=ubar)
 
 
+def _low_complexity(design: Design, agent: Agent, s: SympySymbols) -> RawTracking:
+    """Bechlioulis and Rovithakis (2014): xi_1 = (x_1 - yhat)/rho_1(t), xi_k = (x_k - alpha_{k-1})/rho_k(t),
+    e_k = ln((1+xi_k)/(1-xi_k)), alpha_k = -c_k e_k; ubar = alpha_n. zeta is the xi_k of largest magnitude."""
+    target: sp.Expr = s.yhat[0]
+    e, alpha, xis = [], [], []
+    for k, f in enumerate(design.law_funnels):
+        rho = performance_t(f.p0, f.pinf, design.iota, s.t, 1)[0]
+        xi = (s.x[k] - target) / rho
+        e.append(sp.log((1 + xi) / (1 - xi)))
+        target = -number(agent.c[k]) * e[-1]
+        alpha.append(target)
+        xis.append(xi)
+    zeta = xis[0]
+    for xi in xis[1:]:
+        zeta = sp.Piecewise((xi, sp.Abs(xi) > sp.Abs(zeta)), (zeta, True))
+    return RawTracking(zeta=zeta, mu=sp.Integer(1), e=tuple(e), alpha=tuple(alpha), omega=(), tau=(),
+                       ubar=alpha[-1])
+
+
 def filter_law(design: Design, agent: Agent, s: SympySymbols, y0_given: Sequence[sp.Expr] | None = None):
     """(y0^(m)(t), z^(m), rho(t), zbar, zbar/rho, nu) of eqs. 3, 4 and 7, in t, yhat and y_nbr.
 
@@ -242,7 +261,10 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     n, d = design.n, agent.d
     s = make_symbols(n, d, len(agent.neighbors))
     family = families.get(design.law)
-    raw = _raw_tracking(agent, n, s, family.transform)
+    if family.recursion == "low-complexity":
+        raw = _low_complexity(design, agent, s)
+    else:
+        raw = _raw_tracking(agent, n, s, family.transform)
     beta_t = performance_t(design.beta2.p0, design.beta2.pinf, design.iota, s.t, n + 1)
     in_t = dict(zip(s.beta, beta_t))
 
@@ -253,16 +275,21 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     N = ex.to_sympy(design.nussbaum, {"chi": s.chi})
     ubar = T(raw.ubar)
     e = tuple(T(v) for v in raw.e)
-    thd = tuple(T(v) for v in matvec(G, raw.tau[-1]))
+    thd = tuple(T(v) for v in matvec(G, raw.tau[-1])) if raw.tau else (sp.Integer(0),) * d
     alpha = tuple(T(v) for v in raw.alpha[:-1])
     zeta = T(raw.zeta)
     gain = None
-    if family.channel == "known-gain":
+    chi_dot: sp.Expr
+    if family.recursion == "low-complexity":
+        thd = (sp.Integer(0),) * d
+        u = number(dict(design.law_params).get("direction", 1.0)) * ubar
+        chi_dot = sp.Integer(0)
+    elif family.channel == "known-gain":
         # u = -ubar / b_i(x, t), no chi; a gain below GAIN_MIN in magnitude withdraws u (as synth.derive).
         assert agent.gain is not None, "the spec parser requires gain: for known-gain families"
         gain = ex.to_sympy(agent.gain, {**{f"x{k + 1}": s.x[k] for k in range(n)}, "t": s.t})
         u = -ubar / gain
-        chi_dot: sp.Expr = sp.Integer(0)
+        chi_dot = sp.Integer(0)
     else:
         chi_dot = (T(raw.mu) * e[0] if n == 1 else e[-1]) * ubar
         u = N * ubar

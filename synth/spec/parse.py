@@ -147,7 +147,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
         seen[a.name] = i
 
     neighbors, b = parse_graph(top["graph"], seen, ctx, top.lines.get("graph"))
-    law, law_params = _law(top, ctx)
+    law, law_params, law_funnels = _law(top, ctx)
     for i, a in enumerate(agents):
         if law_needs_gain(law) and a.gain is None:
             raise ctx.error(f"agents[{i}] ({a.name}).gain",
@@ -159,15 +159,17 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
                      iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
                      simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
                      order_line=top.lines.get("order"), y0_line=y0_line, leader_input=leader_input,
-                     filter_law=_filter_law(top, ctx), law=law, law_params=law_params)
+                     filter_law=_filter_law(top, ctx), law=law, law_params=law_params,
+                     law_funnels=law_funnels)
 
 
 def law_needs_gain(law: str) -> bool:
     return families.get(law).needs_gain
 
 
-def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...]]:
-    """``law:``: a family name, or ``{family: NAME, parameter: value, ...}``."""
+def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...], tuple[Performance, ...]]:
+    """``law:``: a family name, or ``{family: NAME, parameter: value, ...}``; with the funnels
+    (``funnels: [{p0, pinf}, ...]``, step 1 first) of a family that takes them."""
     known = families.families()
     DEFAULT = families.DEFAULT
     value = top.get("law", DEFAULT)
@@ -187,13 +189,24 @@ def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...]]:
                         f"unknown law family {shown}; use one of: {', '.join(known)}", line)
     family = known[name]
     params = dict(family.params)
+    funnels: tuple[Performance, ...] = ()
+    if family.takes_funnels and "funnels" in given:
+        raw = given.pop("funnels")
+        fline = value.lines.get("funnels") if isinstance(value, LineDict) else line
+        if not isinstance(raw, list) or not raw:
+            raise ctx.error("law.funnels", "expected a list of funnels, one per step: [{p0: 2.4, pinf: 0.03}, ...]",
+                            fline)
+        funnels = tuple(_performance(f, f"law.funnels[{k}]", fline, ctx) for k, f in enumerate(raw))
+    if "direction" in params and "direction" in given and given["direction"] not in (1, -1):
+        raise ctx.error("law.direction", f"expected 1 or -1 (the known sign of g), got {given['direction']!r}", line)
     for key, v in given.items():
         if key not in params:
-            takes = (f"it takes {', '.join(sorted(params))}" if params else "it takes no parameters")
+            names = sorted(params) + (["funnels"] if family.takes_funnels else [])
+            takes = (f"it takes {', '.join(names)}" if names else "it takes no parameters")
             raise ctx.error(f"law.{key}", f"unknown parameter of law family {name}; {takes}",
                             value.lines.get(key) if isinstance(value, LineDict) else line)
         params[key] = float(ctx.number(v, f"law.{key}", line))
-    return name, tuple(sorted(params.items()))
+    return name, tuple(sorted(params.items())), funnels
 
 
 # The filter input nu_i. "proof": -(c_i/rho) M_i O_i, the form eqs. (9) and (12) use and the

@@ -33,6 +33,10 @@ class Performance:
             self.pinf if derivative == 0 else 0.0)
 
 
+# The funnel of a low-complexity step k >= 2 the spec does not give (law.funnels).
+DEFAULT_STEP_FUNNEL = Performance(10.0, 1.0)
+
+
 @dataclass(frozen=True)
 class AgentSim:
     """One agent's simulation data: true theta and initial conditions."""
@@ -131,6 +135,9 @@ class Design:
         by default.
     law_params : tuple of (str, float)
         The family's parameters, sorted by name (defaults filled in).
+    law_funnels : tuple of Performance
+        The funnels rho_k(t) of a family that takes them (low-complexity): n of them, step 1
+        first (default: beta2 for step 1, :data:`DEFAULT_STEP_FUNNEL` for the others); else empty.
     """
     name: str
     source: str                 # spec file name (no directories), for file headers
@@ -151,6 +158,7 @@ class Design:
     filter_law: str = "proof"   # FILTER_LAWS; a default so that hand-built Designs keep working
     law: str = "paper"
     law_params: tuple[tuple[str, float], ...] = ()
+    law_funnels: tuple[Performance, ...] = ()
 
     @property
     def N(self) -> int:

@@ -15,11 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from synth import families
 from synth.spec import expr as ex
 from synth.spec import probe
 from synth.spec.checks import C_IDENT, X_NAME, Ctx, check_order, check_strict_feedback, states_upto
 from synth.spec.fields import SECTIONS
 from synth.spec.records import (
+    DEFAULT_STEP_FUNNEL,
     MIN_HORIZON,
     Agent,
     AgentSim,
@@ -83,6 +85,8 @@ class PlantSpec:
         The tracking-law family (see Design).
     law_params : tuple of (str, float)
         The family's parameters, defaults filled in.
+    law_funnels : tuple of Performance
+        The funnels a low-complexity law gives, step 1 first (as written; at most n).
     """
     path: str
     name: str
@@ -106,6 +110,7 @@ class PlantSpec:
     filter_law: str = "proof"
     law: str = "paper"
     law_params: tuple[tuple[str, float], ...] = ()
+    law_funnels: tuple[Performance, ...] = ()
 
     def at_order(self, order: int | None = None) -> Design:
         """Fix the order n and check everything that depends on it.
@@ -184,15 +189,23 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
                             gain=ra.gain.tree if ra.gain is not None else None,
                             gain_source=ra.gain.source if ra.gain is not None else ""))
     agents_t = tuple(agents)
+    funnels: tuple[Performance, ...] = ()
+    if families.get(spec.law).takes_funnels:
+        # a generic spec may list more funnels than the order it is fixed at uses: the first n serve
+        funnels = tuple(spec.law_funnels[:n]) + tuple(
+            spec.beta2 if k == 0 else DEFAULT_STEP_FUNNEL for k in range(len(spec.law_funnels), n))
     y0d = _leader_at_zero(spec, n, ctx)
     sim = None
     if spec.simulation is not None:
         sim = _simulation(spec, agents_t, n, ctx, y0d)
+        if funnels:
+            _check_step_funnels(spec, agents_t, sim, funnels, ctx)
     return Design(name=spec.name, source=Path(spec.path).name, digest=spec.digest, n=n, agents=agents_t,
                   y0=spec.y0.tree, y0_source=spec.y0.source, rho=spec.rho, beta2=spec.beta2, iota=spec.iota,
                   lam=spec.lam, nussbaum=spec.nussbaum.tree, nussbaum_source=spec.nussbaum.source,
                   u_max=spec.u_max, simulation=sim, leader_input=spec.leader_input,
-                  filter_law=spec.filter_law, law=spec.law, law_params=spec.law_params)
+                  filter_law=spec.filter_law, law=spec.law, law_params=spec.law_params,
+                  law_funnels=funnels)
 
 
 def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: Ctx,
@@ -304,3 +317,20 @@ def _check_initial_funnels(spec: PlantSpec, agents, sim: Simulation, n: int, ctx
                             f"{abs(eps):.6g} >= beta2.p0 = {spec.beta2.p0:g} (Theorem 2); raise "
                             f"performance.beta2.p0 above {abs(eps):.6g} (any p0 > {abs(eps):.6g} will do) "
                             "or move x0", lines.get(a.name, (None, spec.sim_line))[1])
+
+
+def _check_step_funnels(spec: PlantSpec, agents: tuple[Agent, ...], sim: Simulation,
+                        funnels: tuple[Performance, ...], ctx: Ctx) -> None:
+    """The low-complexity law starts inside every funnel: |x_k(0) - alpha_{k-1}(0)| < rho_k(0) = p0,
+    alpha_k = -c_k ln((1+xi_k)/(1-xi_k)), xi_1 = (x_1 - yhat)/rho_1 (its closed form at t = 0)."""
+    for a, s in zip(agents, sim.agents):
+        alpha = s.yhat0[0]             # step 1 tracks yhat
+        for k, f in enumerate(funnels):
+            gap = s.x0[k] - alpha
+            if not abs(gap) < f.p0:
+                raise ctx.error(f"law.funnels[{k}].p0",
+                                f"agent {a.name} starts outside the funnel of step {k + 1}: |x{k + 1}(0) - "
+                                f"{'yhat(0)' if k == 0 else f'alpha_{k}(0)'}| = {abs(gap):.6g} >= p0 = {f.p0:g}; "
+                                f"raise p0 above {abs(gap):.6g} (any p0 > {abs(gap):.6g} will do) or move x0", None)
+            xi = gap / f.p0
+            alpha = -a.c[k] * float(np.log((1 + xi) / (1 - xi)))

@@ -29,6 +29,9 @@
 #include "harness_config.h"
 
 #define H_NSTATUS 4
+#ifndef H_LATER_FUNNELS
+#define H_LATER_FUNNELS 0       /* every step has its own funnel (the low-complexity law) */
+#endif
 #ifndef H_HAS_FUNNEL
 #define H_HAS_FUNNEL 1          /* the law's first error is the funnel transform (PPC) */
 #endif
@@ -400,6 +403,8 @@ static void h_control_case(const h_agent *a, h_inputs *in, int kind)
     if (kind == 2) in->zeta_class = 1;
     if (kind == 3) in->zeta_class = 0;
     if (!H_HAS_FUNNEL) in->zeta_class = 0;  /* e_1 = x_1 - yhat: no tracking funnel, never PERF */
+    /* low-complexity: inside the first funnel a later one may still be left (PERF is right) */
+    if (H_LATER_FUNNELS && in->zeta_class == 0) in->zeta_class = -1;
 }
 
 static int h_fuzz_agent(const h_agent *a, long iterations)
