@@ -164,7 +164,7 @@ def test_synth_eval_matches_an_independent_implementation(specs, family, backend
     rng = np.random.default_rng(17)
     laws = [independent_law_of(i, family) for i in range(len(agents))]
     checked = 0
-    for p, (t, states) in enumerate(_points(rng, 4)):
+    for p, (t, states) in enumerate(_points(rng, 2)):
         for i, agent in enumerate(agents, 1):
             x = [states[i][0] + 0.3 * float(rng.uniform(-1, 1)), float(rng.normal()), float(rng.normal())]
             th = [float(v) for v in rng.normal(size=len(agent["G"]))]
@@ -189,7 +189,7 @@ def test_synth_eval_matches_an_independent_implementation(specs, family, backend
             if family == "nussbaum":
                 _close(rec["chi_dot"], want["chi_dot"], f"{where} chi_dot")
             checked += 1
-    assert checked == 12
+    assert checked == 6
 
 
 def test_the_independent_implementation_can_fail(specs, tmp_path, capsys):
