@@ -15,7 +15,7 @@ Signal names, for agent ``A`` (its controller is the system ``A_ctrl``, its plan
   diagnostics ``nu``, ``zbar``, ``zeta_filter``, ``zeta_track``, ``e1 .. en``;
 * plant states and outputs ``x1 .. xn``, input ``u``.
 
-``control`` is an optional dependency: ``pip install synth[control]``.
+``control`` is an optional dependency: ``pip install -e '.[control]'`` from a clone.
 """
 
 from __future__ import annotations
@@ -41,7 +41,8 @@ def _control() -> Any:
     try:
         import control
     except ImportError:
-        raise ControlMissingError("synth.control needs python-control: pip install 'synth[control]'") from None
+        raise ControlMissingError("synth.control needs python-control: "
+                                  "pip install -e '.[control]' (from a clone)") from None
     return control
 
 

@@ -97,6 +97,6 @@ def test_linearize_about_the_trajectory(paper) -> None:
 def test_missing_control_names_the_extra(monkeypatch) -> None:
     # None in sys.modules makes `import control` raise ImportError, as when it is not installed.
     monkeypatch.setitem(sys.modules, "control", None)
-    with pytest.raises(ControlMissingError, match=r"pip install 'synth\[control\]'"):
+    with pytest.raises(ControlMissingError, match=r"pip install -e '\.\[control\]'"):
         controller(PAPER, 1)
     assert issubclass(ControlMissingError, ImportError)
