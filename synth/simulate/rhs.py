@@ -144,12 +144,14 @@ class NetworkRhs:
         x_flat, st_flat = net.flat("x"), net.flat("state")
         self._x_src = np.concatenate([np.arange(L.x(i).start, L.x(i).stop) for i in range(L.N)])
         st_src = np.full(st_flat.size, -1, dtype=np.intp)
+        has_chi = "chi" in (net.state.dtype.names or ())
         for i in range(L.N):
             for k in range(L.n):
                 st_src[net.field_index("state", "yhat", i, k)] = L.yhat(i).start + k
             for k in range(L.d[i]):
                 st_src[net.field_index("state", "theta_hat", i, k)] = L.theta_hat(i).start + k
-            st_src[net.field_index("state", "chi", i)] = L.chi(i)
+            if has_chi:                              # a law without a Nussbaum gain has no chi in C
+                st_src[net.field_index("state", "chi", i)] = L.chi(i)
         self._pads = np.flatnonzero(st_src < 0)       # unused theta_hat slots (d_i < d_max), kept 0
         self._st_src = np.where(st_src < 0, 0, st_src)
         self._x_flat, self._st_flat = x_flat, st_flat
@@ -173,7 +175,7 @@ class NetworkRhs:
             rows[yh.stop - 1] = F[net.field_index("filt", "nu", i)]
             for k in range(L.d[i]):
                 rows[L.theta_hat(i).start + k] = C[net.field_index("ctrl", "theta_hat_dot", i, k)]
-            rows[L.chi(i)] = C[net.field_index("ctrl", "chi_dot", i)]
+            rows[L.chi(i)] = C[net.field_index("ctrl", "chi_dot", i)] if has_chi else ca.SX(0)
         assemble = ca.Function("cl_assemble", [t, s, F, C], [ca.vertcat(*rows)])
         if self._same:
             self._asm = Buffered(assemble, [None, None, f_flat, c_flat])

@@ -50,7 +50,9 @@ def trajectory_signals(design: Design, law: DerivedLaw, cl: ClosedLoop, bounds: 
             bad = c.status != OK
             f, o = c.filt, c.ctrl
             zbar[k], zf[k] = f["zbar"], f["zeta_filter"]
-            for arr, v in ((nu, f["nu"]), (u, o["u"]), (ubar, o["ubar"]), (chi_dot, o["chi_dot"]),
+            # a law without a Nussbaum gain has no chi_dot: it stays 0 (chi is constant)
+            cd = o["chi_dot"] if "chi_dot" in (o.dtype.names or ()) else np.zeros(N)
+            for arr, v in ((nu, f["nu"]), (u, o["u"]), (ubar, o["ubar"]), (chi_dot, cd),
                            (zt, o["zeta_track"])):
                 arr[k] = np.where(bad, np.nan, v)
     elif hasattr(backend, "network"):

@@ -166,15 +166,16 @@ class CBackend:
         self._sx[i] = x
         q[:n] = yhat
         q[n:n + d] = theta_hat
-        q[n + dmax] = chi
+        if self._has_chi:
+            q[n + dmax] = chi
         if self._snb[i].size:
             self._snb[i][:] = y_nbr
         if ref:
             self._sy0[:] = y0
         status = fn(t, dt, *ref, xp, nb, sp, op)
         o = self._so[i]
-        return (status, float(o[0]), q[:n].copy(), q[n:n + d].copy(), float(q[n + dmax]), float(o[-2]),
-                float(o[-1]))
+        return (status, float(o[0]), q[:n].copy(), q[n:n + d].copy(), float(q[n + dmax]) if self._has_chi else chi,
+                float(o[-2]), float(o[-1]))
 
     # -- the whole network in one call
     def network(self, t: float, x: np.ndarray, yhat: np.ndarray, theta_hat: np.ndarray, chi: np.ndarray):
