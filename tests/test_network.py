@@ -205,3 +205,23 @@ def test_the_compiled_loop_and_the_event_loop_agree_on_one_clock(tmp_path):
     for a, b in zip(fast.cases[0].summary, ref.cases[0].summary):
         for key in ("zbar_over_rho", "eps_over_beta2", "peak_u", "peak_chi", "final_e"):
             assert getattr(a, key) == pytest.approx(getattr(b, key), rel=1e-12, abs=1e-15), key
+
+
+def test_the_leaders_reference_travels_through_a_leader_edge(tmp_path):
+    """Under `leader: input` the pinned agent's reference is a packet like any other: delayed, it
+    changes the run, and the compiled loop and the event loop deliver it alike."""
+    spec = ROOT / "tests" / "data" / "paper_input.yaml"
+    net = {"edges": {"leader->agent3": {"delay": 2.0e-3}}, "seed": 4}
+    plain = simulate(spec, case="case2", sample_period=TS, horizon=0.03, quiet=True, figures=False)
+    fast = simulate(spec, case="case2", sample_period=TS, horizon=0.03, quiet=True, figures=False, network=net)
+    ref = simulate(spec, case="case2", sample_period=TS, horizon=0.03, quiet=True, figures=False, network=net,
+                   sampled_loop="python")
+    edges = {e["edge"]: e for e in fast.cases[0].network["edges"]}
+    assert edges["leader->agent3"]["max_age"] >= 2.0e-3
+    assert edges["agent3->agent1"]["max_age"] == 0.0          # the other edges stay ideal
+    assert fast.cases[0].network == ref.cases[0].network
+    a3 = lambda r: next(a for a in r.cases[0].summary if a.agent == "agent3")
+    assert a3(fast).zbar_over_rho != a3(plain).zbar_over_rho
+    for key in ("zbar_over_rho", "eps_over_beta2", "peak_u", "final_e"):
+        assert getattr(a3(fast), key) == pytest.approx(getattr(a3(ref), key), rel=1e-12, abs=1e-15), key
+
