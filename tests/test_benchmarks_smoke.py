@@ -36,7 +36,9 @@ SMOKE = {
 
 def test_every_benchmark_script_has_a_smoke_run() -> None:
     scripts = {p.name for p in BENCH.glob("*.py")}
-    assert scripts <= set(SMOKE) | {"sampled.py"}, f"add a smoke row for {sorted(scripts - set(SMOKE))}"
+    # sampled.py and orders.py have smoke runs of their own (test_sampled_bench.py, test_bench_orders_smoke.py)
+    own = {"sampled.py", "orders.py"}
+    assert scripts <= set(SMOKE) | own, f"add a smoke row for {sorted(scripts - set(SMOKE) - own)}"
 
 
 @pytest.mark.parametrize("script", sorted(SMOKE))
