@@ -160,3 +160,18 @@ def test_bounds_output_in_the_docs_is_what_synth_prints(capsys):
         if ln.strip():
             shown.append(ln[4:])
     assert shown == printed
+
+
+def test_readme_is_a_users_page():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 300
+    for word in ("issue", "release"):
+        assert not re.search(rf"\b{word}", text, flags=re.I), f"README.md says {word!r}"
+
+
+def test_readme_links_and_figures_exist():
+    text = (ROOT / "README.md").read_text()
+    targets = re.findall(r"\]\(([^)#]+)\)", text)
+    assert targets
+    for target in targets:
+        assert (ROOT / target).is_file(), f"README.md links to {target}, which does not exist"
