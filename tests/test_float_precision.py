@@ -13,7 +13,7 @@ Two figures per output (u, nu, theta_hat_dot, chi_dot):
   below.
 The bounds below are twice the measured median and 99th percentile of the relative error and
 twice the measured maximum of the scaled error (tests/test_float_precision.py run as a script
-prints the measurement; the README quotes it).
+prints the measurement; docs/benchmarks.md quotes it).
 
     .venv/bin/python tests/test_float_precision.py
 """

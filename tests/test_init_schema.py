@@ -107,7 +107,7 @@ def test_cli_init_writes_a_spec_that_simulates(tmp_path: Path, monkeypatch, caps
 
 
 # Orders, agent counts and graphs a newcomer tries first: each starter simulates its whole horizon
-# and keeps every funnel (measured for n = 1..6, N = 2, 3, 5 and every topology: README). Orders 5
+# and keeps every funnel (measured for n = 1..6, N = 2, 3, 5 and every topology: docs/integration.md). Orders 5
 # and 6 run the gentler numbers; order 6 on 2 agents is its cheapest measured case (about 20 s).
 @pytest.mark.parametrize("order,agents,topology", [(3, 3, "chain"), (4, 3, "ring"), (1, 5, "star"),
                                                    (5, 3, "ring"), (6, 2, "chain")])

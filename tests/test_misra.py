@@ -105,6 +105,6 @@ def test_generated_c_keeps_to_misra_but_the_documented_deviations(tmp_path, monk
         if where == "kernels" and not line < _kernel_end(path):
             misplaced.append(f"{rule} at {path.name}:{line}")
     assert not misplaced, f"deviations outside the place they are documented for: {misplaced[:20]}"
-    # the figures of the README's deviations table (paper, double)
+    # the figures of the deviations table in docs/generated-code.md (paper, double)
     paper = Counter(rule for path, _, rule in found if path.parent == folders[0])
     print("MISRA deviations, specs/paper.yaml double:", dict(sorted(paper.items())))

@@ -1,4 +1,4 @@
-"""The README's linearisation snippet runs as written and prints the poles the README quotes."""
+"""The linearisation snippet of docs/integration.md runs as written and prints the poles it quotes."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ SECTION = "**Linearised poles.**"
 
 
 def _section() -> str:
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    text = (ROOT / "docs" / "integration.md").read_text(encoding="utf-8")
     start = text.index(SECTION)
     return text[start:text.index("\n**", start + len(SECTION))]
 
@@ -31,13 +31,13 @@ def _poles(lines: str) -> list[tuple[float, complex, float]]:
 def test_readme_snippet_prints_the_quoted_poles(monkeypatch) -> None:
     section = _section()
     code = re.search(r"```python\n(.*?)```", section, re.S)
-    assert code is not None, "the README's poles section lost its snippet"
+    assert code is not None, "the poles section of docs/integration.md lost its snippet"
     quoted = _poles(section[code.end():])
     assert [t for t, _, _ in quoted] == [0, 1, 10, 17.3]
     monkeypatch.chdir(ROOT)                       # the snippet names specs/paper.yaml
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        exec(compile(code.group(1), "README.md", "exec"), {"__name__": "readme"})
+        exec(compile(code.group(1), "docs/integration.md", "exec"), {"__name__": "readme"})
     printed = _poles(out.getvalue())
     assert [t for t, _, _ in printed] == [t for t, _, _ in quoted]
     for (t, p, r), (_, q, s) in zip(printed, quoted):
