@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from synth.emit.build import compiler
-from synth.nodes.render import require_dds
+from synth.emit.nodes import require_dds
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"

@@ -468,7 +468,8 @@ def test_random_grammar_expressions_parse_or_are_refused_cleanly(source):
         out = ex.parse(source, allowed=states)
     except ExpressionError as err:
         assert any(w in err.reason for w in ("undefined", "division by zero", "overflows", "not real",
-                                              "larger than", "nested symbolic")), err.reason
+                                              "larger than", "nested symbolic", "simplifies to the constant")), \
+            err.reason
         return
     env_s = {"x1": sp.Symbol("x1"), "x2": sp.Symbol("x2"), "t": sp.Symbol("t")}
     env_c = {k: ca.SX.sym(k) for k in env_s}

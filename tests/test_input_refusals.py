@@ -5,7 +5,6 @@ numbers in exponent form that argparse took for options."""
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import pytest
@@ -53,9 +52,13 @@ def test_init_in_a_folder_without_write_permission(tmp_path, monkeypatch, capsys
     """As a user (root ignores the mode, so the refusal is simulated as the kernel gives it)."""
     monkeypatch.chdir(tmp_path)
 
-    def refused(*a, **k):
-        raise PermissionError(13, "Permission denied")
-    monkeypatch.setattr(tempfile, "mkstemp", refused)
+    real_open = os.open
+
+    def refused(path, *a, **k):         # the temporary file beside mine.yaml is refused
+        if ".mine.yaml." in str(path):
+            raise PermissionError(13, "Permission denied")
+        return real_open(path, *a, **k)
+    monkeypatch.setattr(os, "open", refused)
     rc = main(["init", "mine"])
     err = capsys.readouterr().err
     assert rc == 2 and "Permission denied" in err and "folder you can write to" in err and _one_line(err), err

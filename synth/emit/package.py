@@ -36,9 +36,9 @@ from synth.emit.backends.c.api import ApiModel, api_model
 from synth.emit.backends.c.config import PRECISIONS
 from synth.emit.backends.c.config import precision as get_precision
 from synth.emit.build import check_all_compile
+from synth.emit.nodes import check_node_kind, node_files, require_dds
 from synth.errors import GenerationError, OutputError
 from synth.law.backstepping import DerivedLaw
-from synth.nodes.render import check_node_kind, node_files, require_dds
 from synth.safe_read import read_json
 from synth.spec.model import Design
 from synth.version import __version__
@@ -93,6 +93,11 @@ def _environment() -> jinja2.Environment:
     return jinja2.Environment(loader=jinja2.FunctionLoader(load), undefined=jinja2.StrictUndefined,
                               trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
                               autoescape=False)
+
+
+def template_environment() -> jinja2.Environment:
+    """The Jinja2 environment of synth's templates (strict, as every generated file is rendered)."""
+    return _environment()
 
 
 def render(law: DerivedLaw, precision: str = "double",

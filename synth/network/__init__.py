@@ -1,8 +1,9 @@
 """The network between the agents of a sampled run: delay, loss, send periods and clocks.
 
-:mod:`.model` parses and validates a ``network:`` mapping, :mod:`.channel` draws each edge's
-packets from a seed, :mod:`.loop` runs the agents on their own clocks, and :mod:`.schema`
-is the mapping's part of ``synth schema``.
+The ``network:`` mapping is parsed with the spec (:mod:`synth.spec.network`, re-exported by
+:mod:`.model`); :mod:`.channel` draws each edge's packets from a seed; the sampled loops run
+it (:mod:`synth.simulate.lags` on one clock, :mod:`synth.simulate.networked` on the agents'
+own clocks).
 """
 
 from __future__ import annotations

@@ -31,11 +31,11 @@ import numpy as np
 from synth.analysis.bounds import guaranteed_bounds
 from synth.atomic import staged_write
 from synth.emit.build import compiler, make
+from synth.emit.nodes import require_dds
 from synth.emit.package import render
 from synth.errors import GenerationError, OutputError, SpecError, SynthError
 from synth.law.backstepping import derive
 from synth.nodes.plant import write_plant
-from synth.nodes.render import require_dds
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.options import check_horizon, check_sample_period

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from synth.emit.package import _environment, banner
+from synth.emit.package import banner, template_environment
 from synth.simulate.closed_loop import ClosedLoop
 from synth.simulate.options import substeps
 from synth.simulate.sampled import plant_step_function
@@ -41,5 +41,5 @@ def write_plant(folder: Path, prefix: str, source: str, case: str, names: tuple[
            "case": case, "fn": fn, "reps": reps, "substeps": substeps(Ts), "nx": len(xi),
            "sz_w": G.sz_w(), "sz_iw": G.sz_iw(), "sz_arg": G.sz_arg(), "sz_res": G.sz_res()}
     main = folder / f"{prefix}_plant.c"
-    main.write_text(_environment().get_template("dds/plant.c.j2").render(ctx), encoding="utf-8")
+    main.write_text(template_environment().get_template("dds/plant.c.j2").render(ctx), encoding="utf-8")
     return PlantProgram(main=main, function=fpath, nx=len(xi))

@@ -30,6 +30,8 @@ from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.integrator import DENSE_LIMIT, integrate
+from synth.simulate.lags import lag_table, one_clock
+from synth.simulate.networked import integrate_networked
 from synth.simulate.options import CASADI_METHODS, SimulationOptions, check_backend, sample_count
 from synth.simulate.records import CaseResult, SimulationResult, Trajectory
 from synth.simulate.results import kept_cases, run_identity, write_results
@@ -60,8 +62,6 @@ def _networked(design, law, cl, be, names, T: float, Ts: float, grid, net, o: Si
                summarize_rows):
     """A sampled run with a network: on one clock, the compiled loop with the network's lag
     table; with own periods or offsets (or the Python loop asked for), the event loop."""
-    from synth.network.lags import lag_table, one_clock
-    from synth.network.loop import integrate_networked
     be_c = be if be is not None else make_backend("c", law)
     if one_clock(net, Ts) and o.sampled_loop == "compiled" and sampled_c.supports(be_c, None):
         K = sample_count(Ts, T)

@@ -139,7 +139,7 @@ def _step_failure(names, statuses, t: float, Ts: float, zf, zt):
                    f"t = {t:.6g} s (sample period {Ts:g} s)")
 
 
-class _FullRate:
+class FullRate:
     """Every sample's state, summarised in chunks as it comes: the stored record may be
     thinned to the output grid, but a peak of u between two grid points must still count."""
 
@@ -214,7 +214,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     generated C and there is no noise; ``"python"`` (and any other backend) runs the loop below,
     the reference the compiled loop is tested against. ``progress(t)`` gets the simulated time
     reached, block by block (compiled loop only). ``lags``: a network's lag table on one clock
-    (:func:`synth.network.lags.lag_table`; compiled loop only).
+    (:func:`synth.simulate.lags.lag_table`; compiled loop only).
 
     When the stored record is thinned to the output grid, ``summarize_rows(t, y)`` (the
     per-agent summary of rows of states) is applied to every sample instead, and the
@@ -245,7 +245,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > THIN_ABOVE else 1
     s = cl.x0.copy()
     ts, ys = [0.0], [s.copy()]
-    full = _FullRate(summarize_rows) if every > 1 and summarize_rows is not None else None
+    full = FullRate(summarize_rows) if every > 1 and summarize_rows is not None else None
     if full is not None:
         full.add(0.0, s.copy())
     failure = None

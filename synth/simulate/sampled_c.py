@@ -98,7 +98,7 @@ def render_sources(law: DerivedLaw, cl: ClosedLoop, module) -> dict[str, str]:
                "#ifndef casadi_int\n#define casadi_int long long int\n#endif\n"
                + "".join(_declaration(fn) for fn in funcs))
     L = cl.layout
-    # the network's edges (synth.network.lags): every agent's in-edges in y_nbr order, then the
+    # the network's edges (synth.simulate.lags): every agent's in-edges in y_nbr order, then the
     # leader edges of the pinned agents under `leader: input`
     edge0 = np.cumsum([0] + [len(a.neighbors) for a in law.agents]).tolist()
     pinned = [i for i, w in enumerate(module.AGENTS) if w.y0_input]
@@ -288,7 +288,7 @@ def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: f
     simulated time reached; ``loop`` is the compiled loop of this case when the caller has it
     (benchmarks/sampled.py times the run without the build). Returns the same record as the
     Python loop, with ``summary`` taken at every sample. ``lags`` (E x K, int32): a network's lag
-    table (:func:`synth.network.lags.lag_table`)."""
+    table (:func:`synth.simulate.lags.lag_table`)."""
     loop = loop if loop is not None else CompiledLoop(law, cl, be)
     L = cl.layout
     every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > thin_above else 1

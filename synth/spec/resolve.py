@@ -16,11 +16,11 @@ from typing import Any
 import numpy as np
 
 from synth import families
-from synth.network.model import parse_network
 from synth.spec import expr as ex
 from synth.spec import probe
 from synth.spec.checks import C_IDENT, X_NAME, Ctx, check_order, check_strict_feedback, states_upto
 from synth.spec.fields import SECTIONS
+from synth.spec.network import parse_network
 from synth.spec.records import (
     DEFAULT_STEP_FUNNEL,
     MIN_HORIZON,

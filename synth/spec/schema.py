@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from synth.network.schema import network_schema
 from synth.spec.fields import SECTIONS
 from synth.spec.model import MAX_AGENTS, MAX_DIM, MAX_MAGNITUDE, MAX_ORDER, MIN_FUNNEL, MIN_HORIZON
+from synth.spec.network_schema import network_schema
 
 _IDENT = "^[A-Za-z_][A-Za-z0-9_]{0,31}$"
 _NUM = {"type": "number", "minimum": -MAX_MAGNITUDE, "maximum": MAX_MAGNITUDE}

@@ -5,7 +5,7 @@ sample k is the sender's filter state of some earlier sample m(k) <= k: the newe
 has arrived by k Ts, or sample 0's value (the initial filter states) before the first. The
 packets depend on the seed and the model only, never on the states, so m(k) is drawn here
 before the run, with the same channels (and the same draws, in the same order) as the event
-loop of :mod:`synth.network.loop`; the compiled loop then reads yhat_j(m(k)) from a history of
+loop of :mod:`synth.simulate.networked`; the compiled loop then reads yhat_j(m(k)) from a history of
 the last few samples. The two paths agree (tests/test_network.py).
 """
 

@@ -31,7 +31,7 @@ from synth.network.model import NetworkModel
 from synth.simulate.closed_loop import ClosedLoop, state_label
 from synth.simulate.options import SUBSTEP, sample_count
 from synth.simulate.records import Failure, Run, SolverStats
-from synth.simulate.sampled import THIN_ABOVE, _FullRate
+from synth.simulate.sampled import THIN_ABOVE, FullRate
 from synth.status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
 
 MAX_EVENTS = 20_000_000
@@ -154,7 +154,7 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
     # The summary, as the compiled loop takes it: the states' ratios at every sample's start
     # (full rate), |zbar|/rho and |u| as each agent's step computed and applied them, and the
     # law through the whole network at the last row.
-    full = _FullRate(summarize_rows)
+    full = FullRate(summarize_rows)
     zf_max, u_max = np.zeros(N), np.zeros(N)
     ts: list[float] = []
     ys: list[np.ndarray] = []
