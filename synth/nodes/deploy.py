@@ -212,6 +212,7 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300)))
 
 
+# long: the run in order: check, build in a temporary folder, start and reap the processes, compare with the host.
 def deploy_test(plant: str | Path | Design, case: str, sample_period: float, horizon: float, *,
                 order: int | None = None, out: str | Path | None = None, free_run: bool = False,
                 timeout: float = 60.0) -> DeployResult:

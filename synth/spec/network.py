@@ -211,6 +211,7 @@ def _edge_params(ctx: Ctx, m: LineDict, field: str, base: EdgeModel) -> EdgeMode
     return out
 
 
+# long: one pass over the mapping, key by key, each checked where the user wrote it (defaults, edges, clocks).
 def parse_network(raw: Any, *, path: str, field: str, line: int | None, names: tuple[str, ...],
                   in_neighbors: tuple[tuple[int, ...], ...], pinned: tuple[bool, ...],
                   leader_input: bool) -> NetworkModel:
