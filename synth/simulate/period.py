@@ -210,8 +210,7 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
         Refuse (a result with ``refusal``) rather than start a simulation estimated longer than
         this many seconds; None: no refusal, a warning past ``WARN_SECONDS``.
     report : callable, optional
-        Gets one line before each simulation (its samples and estimated time; unless ``quiet``)
-        and every warning.
+        Gets one line before each simulation (its samples and estimated time; unless ``quiet``) and every warning.
 
     Returns
     -------

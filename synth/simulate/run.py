@@ -74,6 +74,7 @@ def _networked(design, law, cl, be, names, T: float, Ts: float, grid, net, o: Si
                                summarize_rows=summarize_rows)
 
 
+# long: a numpy docstring, then one dispatch per case over the four integrators (networked, sampled, casadi, scipy)
 def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> SimulationResult:
     """Simulate the closed loop of the cases ``options.case`` of the spec's ``simulation:``.
 

@@ -23,6 +23,7 @@ def _leader(design: Design) -> ca.Function:
     return ca.Function("y0", [t], [ex.to_casadi(design.y0, {"t": t})])
 
 
+# long: one branch per backend kind (given signals, casadi map, network call, network, per-agent calls)
 def trajectory_signals(design: Design, law: DerivedLaw, cl: ClosedLoop, bounds: Bounds,
                        t: np.ndarray, y: np.ndarray, backend: LawBackend | None,
                        law_signals: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:

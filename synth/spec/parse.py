@@ -160,8 +160,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
                      iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
                      simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
                      order_line=top.lines.get("order"), y0_line=y0_line, leader_input=leader_input,
-                     filter_law=_filter_law(top, ctx), law=law, law_params=law_params,
-                     law_funnels=law_funnels)
+                     filter_law=_filter_law(top, ctx), law=law, law_params=law_params, law_funnels=law_funnels)
 
 
 def law_needs_gain(law: str) -> bool:
@@ -249,8 +248,7 @@ def _leader(top: LineDict, path: str, ctx: Ctx) -> tuple[ex.ParsedExpr, int | No
         return y0, ref_line, True
     if has_ref:
         raise ctx.error("simulation.reference", "the leader is an expression of the spec; drop "
-                        "simulation.reference, or write `leader: input` to feed the reference at run time",
-                        ref_line)
+                        "simulation.reference, or write `leader: input` to feed the reference at run time", ref_line)
     return ex.parse(top["leader"], allowed=lambda s: s == "t", field="leader", path=path, line=line,
                     expected="the time t (the leader's y0(t)), or the word input"), line, False
 

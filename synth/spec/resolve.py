@@ -137,6 +137,7 @@ class PlantSpec:
 
 # ----------------------------------------------------------------------------- fixing n
 
+# long: one pass over the agents checks every order-dependent field (phi per step, c, gain) and builds the Design
 def _resolve(spec: PlantSpec, order: int | None) -> Design:
     ctx = Ctx(spec.path)
     if order is not None:
