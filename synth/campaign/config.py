@@ -37,102 +37,36 @@ network ones set every edge of the spec's ``simulation.network``, see synth.netw
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from synth.errors import SpecError
-from synth.simulate.options import MAX_STEPS, check_sampling
-from synth.spec.yamlio import LineDict, LineList, load_yaml
+from synth.campaign.config_check import Check, check_period
+from synth.campaign.config_draws import (
+    Draws,
+    GDraw,
+    NetworkDraw,
+    ThetaDraw,
+    network_value,
+    parse_draws,
+)
+from synth.campaign.config_schema import (
+    DESCRIPTIONS,
+    DESIGN_PARAMETERS,
+    MAX_HORIZON,
+    MAX_POINTS,
+    MAX_SAMPLES,
+    NETWORK_PARAMETERS,
+    SECTIONS,
+    SWEEP_PARAMETERS,
+)
+from synth.simulate.options import MAX_STEPS
+from synth.spec.yamlio import LineList, load_yaml
 
-DESIGN_PARAMETERS = ("c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum")
-NETWORK_PARAMETERS = ("network.delay", "network.loss", "network.period")
-SWEEP_PARAMETERS = DESIGN_PARAMETERS + ("sample_period",) + NETWORK_PARAMETERS
-MAX_SAMPLES = 1_000_000
-
-# Every mapping of campaign.yaml: (required keys, optional keys), and each key's meaning. The
-# validator below checks each mapping against this table and docs/ prints its reference from
-# it (docs/gen_reference.py), so the two cannot disagree on which keys exist.
-SECTIONS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
-    "": (frozenset({"samples", "seed", "horizon"}), frozenset({"backend", "cases", "draws", "sweep", "max_steps"})),
-    "draws": (frozenset(), frozenset({"theta", "g", "initial", "noise", "sample_period", "network"})),
-    "draws.theta": (frozenset({"dist", "spread"}), frozenset()),
-    "draws.g": (frozenset({"family"}), frozenset({"low", "high", "both_signs", "amplitude", "omega"})),
-    "draws.initial": (frozenset({"fraction"}), frozenset()),
-    "draws.noise": (frozenset({"sigma"}), frozenset()),
-    "draws.network": (frozenset(), frozenset({"delay", "loss"})),
-    "sweep": (frozenset({"parameters"}), frozenset({"mode", "points"})),
-}
-DESCRIPTIONS: dict[str, str] = {
-    "samples": "random draws per design point (1..1000000; --samples overrides it)",
-    "seed": "the master seed: sample k's draws depend on (seed, k) only",
-    "horizon": "simulated seconds per sample",
-    "backend": "c (the generated C, built once per design; default) or casadi",
-    "cases": "the spec's cases whose g a sample starts from (default: all)",
-    "max_steps": "solver steps per sample; past it the sample fails with \"step limit\"",
-    "draws": "what is drawn per sample; every entry is optional",
-    "draws.theta": "the true parameters: uniform: theta (1 + U(-s, s)); normal: theta (1 + s N(0, 1))",
-    "draws.theta.dist": "none, uniform or normal",
-    "draws.theta.spread": "s, the relative spread (0..10)",
-    "draws.g": "the control gain g of a sample",
-    "draws.g.family": "none; scale: g = a g_spec(x, t), a ~ U(low, high); "
-                      "smooth: g = sign (a + b sin(w t + p)), b = amplitude a, w ~ U(0, omega)",
-    "draws.g.low": "lower end of a's range (> 0; default 1)",
-    "draws.g.high": "upper end of a's range (>= low; default low)",
-    "draws.g.both_signs": "scale: a random sign too (default false)",
-    "draws.g.amplitude": "smooth: b = amplitude a, 0 <= amplitude < 1 keeps the sign (default 0.2)",
-    "draws.g.omega": "smooth: w ~ U(0, omega), rad/s (default 1)",
-    "draws.initial": "draw yhat(0) and x(0) inside a fraction of each initial funnel",
-    "draws.initial.fraction": "that fraction (0..0.99)",
-    "draws.noise": "Gaussian noise on the sampled x (needs a sample period)",
-    "draws.noise.sigma": "its standard deviation",
-    "draws.sample_period": "Ts of the firmware, s; absent: continuous-time controllers",
-    "draws.network": "every edge's delay and loss drawn per sample on the spec's simulation.network "
-                     "(or an ideal one); needs a sample period",
-    "draws.network.delay": "s: a number, or {low, high} drawn uniformly",
-    "draws.network.loss": "drop probability below 1: a number, or {low, high} drawn uniformly",
-    "sweep": "design points; every point gets `samples` draws",
-    "sweep.mode": "grid (every combination; default) or random (`points` draws in [low, high])",
-    "sweep.points": "random only: the number of design points",
-    "sweep.parameters": "name: a list of values (grid), or {low, high} (random; not nussbaum); "
-                        "names: " + ", ".join(SWEEP_PARAMETERS),
-}
-MAX_POINTS = 10_000
-MAX_HORIZON = 1e4
-
-
-@dataclass(frozen=True)
-class ThetaDraw:
-    dist: str = "none"          # none, uniform, normal
-    spread: float = 0.0
-
-
-@dataclass(frozen=True)
-class GDraw:
-    family: str = "none"        # none, scale, smooth
-    low: float = 1.0
-    high: float = 1.0
-    both_signs: bool = False
-    amplitude: float = 0.2      # smooth: b = amplitude * a (0 <= amplitude < 1 keeps the sign)
-    omega: float = 1.0          # smooth: w ~ U(0, omega)
-
-
-@dataclass(frozen=True)
-class NetworkDraw:
-    """Every edge's delay and loss probability, each fixed or drawn uniformly per sample."""
-    delay: tuple[float, float] | None = None        # (low, high) in seconds
-    loss: tuple[float, float] | None = None          # (low, high), high < 1
-
-
-@dataclass(frozen=True)
-class Draws:
-    theta: ThetaDraw = ThetaDraw()
-    g: GDraw = GDraw()
-    initial_fraction: float | None = None
-    noise_sigma: float = 0.0
-    sample_period: float | None = None
-    network: NetworkDraw | None = None
+# Re-exported: the names this module held before the schema, the checks and the draws moved out.
+__all__ = ["DESCRIPTIONS", "DESIGN_PARAMETERS", "MAX_HORIZON", "MAX_POINTS", "MAX_SAMPLES", "NETWORK_PARAMETERS",
+           "SECTIONS", "SWEEP_PARAMETERS", "CampaignConfig", "Draws", "GDraw", "NetworkDraw", "Range", "Sweep",
+           "ThetaDraw", "load_config", "parse_config"]
 
 
 @dataclass(frozen=True)
@@ -190,133 +124,7 @@ class CampaignConfig:
     cases_line: int | None = None
 
 
-class _Check:
-    def __init__(self, path: str) -> None:
-        self.path = path
-
-    def error(self, fld: str, message: str, line: int | None) -> SpecError:
-        return SpecError(message, path=self.path, field=fld, line=line)
-
-    def mapping(self, value: Any, fld: str, line: int | None) -> LineDict:
-        if not isinstance(value, dict):
-            raise self.error(fld, f"must be a mapping (key: value), not {type(value).__name__}", line)
-        return value if isinstance(value, LineDict) else LineDict(value)
-
-    def keys(self, m: LineDict, fld: str, required: set[str] | frozenset[str],
-             optional: set[str] | frozenset[str]) -> None:
-        for k in m:
-            if k not in required | optional:
-                allowed = ", ".join(sorted(required | optional))
-                raise self.error(f"{fld}.{k}" if fld else str(k), f"unknown key; use one of {allowed}",
-                                 m.lines.get(k, m.line))
-        for k in sorted(required - set(m)):
-            raise self.error(f"{fld}.{k}" if fld else k, "is missing", m.line)
-
-    def number(self, value: Any, fld: str, line: int | None, *, low: float | None = None,
-               high: float | None = None, strict_low: bool = False) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(fld, f"must be a number, not {value!r}", line)
-        v = float(value)
-        if not math.isfinite(v):
-            raise self.error(fld, f"must be finite, not {value!r}", line)
-        if low is not None and (v < low or (strict_low and v == low)):
-            raise self.error(fld, f"must be {'>' if strict_low else '>='} {low:g}, not {v:g}", line)
-        if high is not None and v > high:
-            raise self.error(fld, f"must be at most {high:g}, not {v:g}", line)
-        return v
-
-    def integer(self, value: Any, fld: str, line: int | None, low: int, high: int) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(fld, f"must be a whole number, not {value!r}", line)
-        if not low <= value <= high:
-            raise self.error(fld, f"must be in {low}..{high}, not {value}", line)
-        return int(value)
-
-    def choice(self, value: Any, fld: str, line: int | None, options: tuple[str, ...]) -> str:
-        if value not in options:
-            raise self.error(fld, f"{value!r} is not one of {', '.join(options)}", line)
-        return str(value)
-
-
-def _draws(c: _Check, raw: Any, line: int | None, horizon: float) -> Draws:
-    m = c.mapping(raw, "draws", line)
-    c.keys(m, "draws", *SECTIONS["draws"])
-    ln = m.lines.get
-    theta = ThetaDraw()
-    if "theta" in m:
-        t = c.mapping(m["theta"], "draws.theta", ln("theta"))
-        c.keys(t, "draws.theta", *SECTIONS["draws.theta"])
-        theta = ThetaDraw(dist=c.choice(t["dist"], "draws.theta.dist", t.lines.get("dist"),
-                                        ("none", "uniform", "normal")),
-                          spread=c.number(t["spread"], "draws.theta.spread", t.lines.get("spread"), low=0,
-                                          high=10))
-    g = GDraw()
-    if "g" in m:
-        gm = c.mapping(m["g"], "draws.g", ln("g"))
-        c.keys(gm, "draws.g", *SECTIONS["draws.g"])
-        gl = gm.lines.get
-        fam = c.choice(gm["family"], "draws.g.family", gl("family"), ("none", "scale", "smooth"))
-        low = c.number(gm.get("low", 1.0), "draws.g.low", gl("low"), low=0, high=1e6, strict_low=True)
-        high = c.number(gm.get("high", low), "draws.g.high", gl("high"), low=0, high=1e6, strict_low=True)
-        if high < low:
-            raise c.error("draws.g.high", f"must be at least low = {low:g}, not {high:g}", gl("high"))
-        both = gm.get("both_signs", False)
-        if not isinstance(both, bool):
-            raise c.error("draws.g.both_signs", f"must be true or false, not {both!r}", gl("both_signs"))
-        amp = c.number(gm.get("amplitude", 0.2), "draws.g.amplitude", gl("amplitude"), low=0, high=0.99)
-        omega = c.number(gm.get("omega", 1.0), "draws.g.omega", gl("omega"), low=0, high=1e4)
-        g = GDraw(family=fam, low=low, high=high, both_signs=both, amplitude=amp, omega=omega)
-    frac = None
-    if "initial" in m:
-        im = c.mapping(m["initial"], "draws.initial", ln("initial"))
-        c.keys(im, "draws.initial", *SECTIONS["draws.initial"])
-        frac = c.number(im["fraction"], "draws.initial.fraction", im.lines.get("fraction"), low=0, high=0.99)
-    sigma = 0.0
-    if "noise" in m:
-        nm = c.mapping(m["noise"], "draws.noise", ln("noise"))
-        c.keys(nm, "draws.noise", *SECTIONS["draws.noise"])
-        sigma = c.number(nm["sigma"], "draws.noise.sigma", nm.lines.get("sigma"), low=0, high=1e3)
-    ts = None
-    if "sample_period" in m:
-        ts = c.number(m["sample_period"], "draws.sample_period", ln("sample_period"), low=0, high=MAX_HORIZON,
-                      strict_low=True)
-        _period(c, ts, horizon, "draws.sample_period", ln("sample_period"))
-    net = None
-    if "network" in m:
-        nm = c.mapping(m["network"], "draws.network", ln("network"))
-        c.keys(nm, "draws.network", *SECTIONS["draws.network"])
-        bounds = {}
-        for key in ("delay", "loss"):
-            if key not in nm:
-                continue
-            fld, v, vl = f"draws.network.{key}", nm[key], nm.lines.get(key)
-            if isinstance(v, dict):
-                r = c.mapping(v, fld, vl)
-                c.keys(r, fld, {"low", "high"}, set())
-                lo = _network_value(c, key, r["low"], f"{fld}.low", r.lines.get("low"))
-                hi = _network_value(c, key, r["high"], f"{fld}.high", r.lines.get("high"))
-                if hi < lo:
-                    raise c.error(f"{fld}.high", f"must be at least low = {lo:g}, not {hi:g}", r.lines.get("high"))
-            else:
-                lo = hi = _network_value(c, key, v, fld, vl)
-            bounds[key] = (lo, hi)
-        net = NetworkDraw(**bounds)
-    return Draws(theta=theta, g=g, initial_fraction=frac, noise_sigma=sigma, sample_period=ts, network=net)
-
-
-def _network_value(c: _Check, key: str, v: Any, fld: str, ln: int | None) -> float:
-    """A network parameter: delay and period in seconds (period > 0), loss a probability below 1."""
-    if key in ("delay", "network.delay"):
-        return c.number(v, fld, ln, low=0, high=1e3)
-    if key in ("loss", "network.loss"):
-        x = c.number(v, fld, ln, low=0, high=1)
-        if x >= 1:
-            raise c.error(fld, "a loss of 1 drops every packet; give a probability below 1", ln)
-        return x
-    return c.number(v, fld, ln, low=0, high=1e3, strict_low=True)
-
-
-def _sweep(c: _Check, raw: Any, line: int | None, horizon: float) -> Sweep:
+def _sweep(c: Check, raw: Any, line: int | None, horizon: float) -> Sweep:
     m = c.mapping(raw, "sweep", line)
     c.keys(m, "sweep", *SECTIONS["sweep"])
     mode = c.choice(m.get("mode", "grid"), "sweep.mode", m.lines.get("mode"), ("grid", "random"))
@@ -347,7 +155,7 @@ def _sweep(c: _Check, raw: Any, line: int | None, horizon: float) -> Sweep:
                 raise c.error(fld, "lists a value twice", ln)
             if name == "sample_period":
                 for v in vals:
-                    _period(c, v, horizon, fld, ln)
+                    check_period(c, v, horizon, fld, ln)
             params.append((name, vals))
             total *= len(vals)
         elif isinstance(val, dict):
@@ -362,8 +170,8 @@ def _sweep(c: _Check, raw: Any, line: int | None, horizon: float) -> Sweep:
             if hi <= lo:
                 raise c.error(f"{fld}.high", f"must be above low = {lo:g}", r.lines.get("high"))
             if name == "sample_period":
-                _period(c, lo, horizon, f"{fld}.low", r.lines.get("low"))
-                _period(c, hi, horizon, f"{fld}.high", r.lines.get("high"))
+                check_period(c, lo, horizon, f"{fld}.low", r.lines.get("low"))
+                check_period(c, hi, horizon, f"{fld}.high", r.lines.get("high"))
             params.append((name, Range(lo, hi)))
         else:
             raise c.error(fld, "give a list of values (or {low, high} with mode: random)", ln)
@@ -373,17 +181,9 @@ def _sweep(c: _Check, raw: Any, line: int | None, horizon: float) -> Sweep:
     return Sweep(mode=mode, points=points, parameters=tuple(params))
 
 
-def _period(c: _Check, ts: float, horizon: float, fld: str, ln: int | None) -> None:
-    """A sample period the simulator runs over the horizon (each sample would refuse it otherwise)."""
-    try:
-        check_sampling(ts, horizon)
-    except SpecError as exc:
-        raise c.error(fld, exc.reason, ln) from None
-
-
-def _swept_number(c: _Check, name: str, v: Any, fld: str, ln: int | None) -> float:
+def _swept_number(c: Check, name: str, v: Any, fld: str, ln: int | None) -> float:
     if name in NETWORK_PARAMETERS:
-        return _network_value(c, name, v, fld, ln)
+        return network_value(c, name, v, fld, ln)
     # The spec's own validation re-checks every value in context (pinf < p0, lambda > iota, ...).
     return c.number(v, fld, ln, low=0, high=1e12, strict_low=True)
 
@@ -403,7 +203,7 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
     CampaignConfig
         The validated study.
     """
-    c = _Check(path)
+    c = Check(path)
     m = c.mapping(data, "", None)
     c.keys(m, "", *SECTIONS[""])
     ln = m.lines.get
@@ -414,7 +214,7 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
             raise c.error("cases", "give a list of case names of the spec, such as [case1, case2]", ln("cases"))
         cases = tuple(cv)
     horizon = c.number(m["horizon"], "horizon", ln("horizon"), low=1e-6, high=MAX_HORIZON)
-    draws = _draws(c, m["draws"], ln("draws"), horizon) if "draws" in m else Draws()
+    draws = parse_draws(c, m["draws"], ln("draws"), horizon) if "draws" in m else Draws()
     sweep = _sweep(c, m["sweep"], ln("sweep"), horizon) if "sweep" in m else Sweep()
     swept = {k for k, _ in sweep.parameters}
     has_ts = draws.sample_period is not None or "sample_period" in swept
