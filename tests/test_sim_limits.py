@@ -220,8 +220,10 @@ def test_sampled_summary_is_taken_at_every_sample_not_on_the_thinned_record(desi
     assert len(thin.trajectory.t) == 61 and len(full.trajectory.t) == 601
     stored_peak = float(np.max(np.abs(thin.trajectory["u"][:, 3])))
     assert stored_peak < 0.95 * full.summary[3].peak_u            # the thinned record misses it
+    # The chattering measure is taken on the stored record (docs/simulation.md): not compared here.
+    grid_only = {"u_total_variation": 0.0, "u_sign_changes": 0.0}
     for a, b in zip(thin.summary, full.summary):
-        assert a == b
+        assert dataclasses.replace(a, **grid_only) == dataclasses.replace(b, **grid_only)
 
 
 @pytest.mark.slow
