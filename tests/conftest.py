@@ -26,3 +26,13 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 @pytest.fixture
 def update_golden(request: pytest.FixtureRequest) -> bool:
     return bool(request.config.getoption("--update-golden"))
+
+
+@pytest.fixture(autouse=True)
+def _sigint_handler_restored():
+    """Every test starts with Python's own Ctrl-C handler: a test that leaves SIGINT ignored would
+    make every later subprocess start with it ignored (the interrupt tests then see no signal)."""
+    import signal
+    yield
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
