@@ -183,3 +183,16 @@ def test_deploy_test_refuses_bad_arguments_in_one_line():
         r = _run(["deploy-test", "--plant", str(PAPER), "--case", "case2", *args])
         assert r.returncode == 2, (args, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1 and field in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("summary", ["[" * 100000 + "]" * 100000, "{}" + " " * (2 << 20)])
+def test_an_out_folder_with_a_foreign_summary_is_refused_before_any_work(tmp_path, capsys, summary):
+    from synth import cli
+    out = tmp_path / "dep"
+    out.mkdir()
+    (out / "summary.json").write_text(summary)
+    code = cli.main(["deploy-test", "--plant", str(PAPER), "--case", "case2", "--sample-period", "4e-5",
+                     "--horizon", "0.02", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "did not write" in err[0], err
+    assert (out / "summary.json").read_text() == summary

@@ -36,6 +36,7 @@ from synth.emit.package import render
 from synth.errors import GenerationError, OutputError, SpecError, SynthError
 from synth.law.backstepping import derive
 from synth.nodes.plant import write_plant
+from synth.safe_read import read_json
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.options import check_horizon, check_sample_period
@@ -145,8 +146,9 @@ def _check_out(out: Path) -> None:
         raise OutputError(f"{out} exists and is not a folder; choose another --out")
     if out.exists() and any(out.iterdir()):
         try:
-            own = json.loads((out / "summary.json").read_text(encoding="utf-8")).get("transport")
-        except (OSError, ValueError, AttributeError):
+            # bounded: a huge, deep or special summary.json is not one deploy-test wrote
+            own = read_json(out / "summary.json", max_bytes=1 << 20, max_depth=8).get("transport")
+        except (OSError, ValueError, AttributeError):     # SpecError is a ValueError
             own = None
         if own is None or not _is_own(out):
             raise OutputError(f"{out} holds files that synth deploy-test did not write; choose another --out "
