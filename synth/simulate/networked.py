@@ -22,7 +22,6 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, replace
 
-import casadi as ca
 import numpy as np
 from tqdm import tqdm
 
@@ -32,48 +31,37 @@ from synth.simulate.closed_loop import ClosedLoop, state_label
 from synth.simulate.options import SUBSTEP, sample_count
 from synth.simulate.records import Failure, Run, SolverStats
 from synth.simulate.sampled import THIN_ABOVE, FullRate
+from synth.simulate.sampled_c import plant_functions
 from synth.status import DESCRIPTIONS, OK, PERFORMANCE_VIOLATED
 
 MAX_EVENTS = 20_000_000
 
 
-def _plant_substep(cl: ClosedLoop) -> tuple[Callable[[np.ndarray, float, np.ndarray, float], np.ndarray],
-                                             np.ndarray]:
-    """x(t + h) from x(t) with u held, one RK4 step of length h (an argument), evaluated
-    through CasADi's buffer interface (a plain call from Python costs about 70 us)."""
+def _plant_substep(law, cl: ClosedLoop) -> tuple[Callable[[np.ndarray, float, np.ndarray, float], np.ndarray],
+                                                  np.ndarray]:
+    """x(t + dt) from x(t) with u held: the compiled loop's own RK4 substep of the plants
+    (:func:`synth.simulate.sampled_c.plant_functions`, z = [x; t; u] -> z', h an input), taken in
+    substeps of at most 1e-4 s and evaluated through CasADi's buffer interface (a plain call
+    from Python costs about 70 us)."""
     L = cl.layout
     xi = L.index_arrays()["x"].ravel()
     nx = len(xi)
-    tt, h = ca.SX.sym("t"), ca.SX.sym("h")
-    u = ca.SX.sym("u", L.N)
-    X = ca.SX.sym("x", nx)
-    s = ca.SX.zeros(L.size)
-    for k, j in enumerate(xi):
-        s[int(j)] = X[k]
-    f = ca.Function("f", [tt, X, u], [cl.plant(tt, s, u)[xi.tolist()]])
-    k1 = f(tt, X, u)
-    k2 = f(tt + h / 2, X + h / 2 * k1, u)
-    k3 = f(tt + h / 2, X + h / 2 * k2, u)
-    k4 = f(tt + h, X + h * k3, u)
-    fn = ca.Function("plant_rk4", [X, tt, u, h], [X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
-    xin, tin, uin, hin, xout = np.zeros(nx), np.zeros(1), np.zeros(L.N), np.zeros(1), np.zeros(nx)
+    fn = plant_functions(law, cl)[0]
+    zin, hin, zout = np.zeros(nx + 1 + L.N), np.zeros(1), np.zeros(nx + 1 + L.N)
     buf, call = fn.buffer()
-    for k, a in enumerate((xin, tin, uin, hin)):
-        buf.set_arg(k, memoryview(a))  # type: ignore[arg-type]
-    buf.set_res(0, memoryview(xout))  # type: ignore[arg-type]
+    buf.set_arg(0, memoryview(zin))  # type: ignore[arg-type]
+    buf.set_arg(1, memoryview(hin))  # type: ignore[arg-type]
+    buf.set_res(0, memoryview(zout))  # type: ignore[arg-type]
 
-    def step(x: np.ndarray, t0: float, uu: np.ndarray, dt: float, _keep=(buf, xin, tin, uin, hin, xout)) -> np.ndarray:
+    def step(x: np.ndarray, t0: float, uu: np.ndarray, dt: float, _keep=(buf, zin, hin, zout)) -> np.ndarray:
         # _keep: the buffer and its arrays live as long as this function (CasADi holds raw pointers)
         m = max(1, math.ceil(dt / SUBSTEP - 1e-9))
-        hh = dt / m
-        xin[:] = x
-        uin[:] = uu
-        hin[0] = hh
-        for r in range(m):
-            tin[0] = t0 + r * hh
+        hin[0] = dt / m
+        zin[:nx], zin[nx], zin[nx + 1:] = x, t0, uu
+        for _ in range(m):
             call()
-            xin[:] = xout
-        return xin.copy()
+            zin[:] = zout
+        return zin[:nx].copy()
 
     return step, xi
 
@@ -118,7 +106,7 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
     events = sum(max(0, math.ceil((t_end - offsets[i]) / periods[i] - 1e-9)) for i in range(N))
     if events > MAX_EVENTS:
         raise ValueError(f"{events} agent samples exceed the cap of {MAX_EVENTS}")
-    plant, xi = _plant_substep(cl)
+    plant, xi = _plant_substep(law, cl)
     s = cl.x0.copy()
     rngs = generators(network)
     out_edges: list[list[Channel]] = [[] for _ in range(N)]
