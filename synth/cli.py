@@ -18,6 +18,8 @@
     synth campaign report DIR
     synth deploy-test --plant P --case C --sample-period Ts --horizon T [--out DIR] [--free-run]
                    [--timeout S]
+    synth compare  SPEC... [--case C|all] [--out DIR] [--sample-period-search] [--horizon T]
+                   [--host-only] [--quiet]
 
 Every :class:`synth.errors.SynthError` becomes a one-line message on stderr and exit code 2.
 """
@@ -39,7 +41,7 @@ from synth.version import __version__
 from synth.words import plural
 
 COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "sample-period", "pil", "init", "schema",
-            "campaign", "deploy-test")
+            "campaign", "deploy-test", "compare")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -190,10 +192,21 @@ def _deploy_test(args: argparse.Namespace) -> int:
     return 0 if (r.agree or r.free_run) else 1
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from synth.compare import compare, markdown
+    out = args.out if args.out is not None else Path("results") / "compare"
+    r = compare(args.specs, case=args.case, out=out, order=args.order, horizon=args.horizon,
+                sample_period_search=args.sample_period_search, on_target=not args.host_only, quiet=args.quiet,
+                report=None if args.quiet else _progress_line)
+    print(markdown(r.doc).split("\n\n", 2)[2].rstrip())
+    print(f"results in {out}")
+    return 0
+
+
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
     "sample-period": _sample_period, "pil": _pil, "init": _init, "schema": _schema, "campaign": _campaign,
-    "deploy-test": _deploy_test,
+    "deploy-test": _deploy_test, "compare": _compare,
 }
 
 

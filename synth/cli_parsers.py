@@ -168,6 +168,25 @@ def _add_sample_period(sub) -> None:
                     help="refuse a simulation estimated longer than S seconds (default: warn past 60 s)")
 
 
+def _add_compare(sub) -> None:
+    c = sub.add_parser("compare", help="simulate one plant under several tracking laws and tabulate them "
+                                       "(compare.json, compare.md, overlays)")
+    c.add_argument("specs", nargs="+", metavar="SPEC", help="spec files alike in all but law: and the agents' gain:")
+    c.add_argument("--case", default="all", metavar="C|all", help="the simulation case, or all (default: all)")
+    c.add_argument("--out", type=Path, default=None, help="results folder (default results/compare)")
+    c.add_argument("--order", type=int, default=None, metavar="N",
+                   help="system order n (default: the specs' own; required when they leave it open)")
+    c.add_argument("--horizon", type=float, default=None, metavar="T",
+                   help="simulated time in seconds (default: the specs' simulation.horizon)")
+    c.add_argument("--sample-period-search", action="store_true",
+                   help="also find each law's largest safe sample period (slow: a search per law and case)")
+    c.add_argument("--host-only", action="store_true",
+                   help="skip the Cortex-M4 figures (.text bytes, instructions per step under QEMU)")
+    c.add_argument("--quiet", action="store_true", help="no progress bars")
+    c.add_argument("--allow-large", action="store_true",
+                   help="derive even when a law is predicted past the size budget (see synth.law.budget)")
+
+
 def add_commands(sub) -> None:
     """Add every command's sub-parser to ``sub`` (from ``add_subparsers``), in help order."""
     _add_generate(sub)
@@ -181,3 +200,4 @@ def add_commands(sub) -> None:
     _add_schema(sub)
     _campaign_args(sub)
     _add_deploy_test(sub)
+    _add_compare(sub)

@@ -304,3 +304,10 @@ def states_figure(case, names, path: Path, n: int, paper: bool = False) -> None:
     _fixed_layout(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+# The helpers other figures (synth.compare.overlay) draw with, by their public names.
+pyplot = _plt
+line = _line
+decade_ticks = _decade_ticks
+fixed_layout = _fixed_layout

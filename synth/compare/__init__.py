@@ -1,0 +1,134 @@
+"""``synth compare``: the same plant under several tracking laws, simulated and measured side by side.
+
+:func:`compare` loads and checks the specs (:mod:`synth.compare.specs`: alike but for the
+law), simulates each through :func:`synth.simulate.simulate` (the generated C, continuous
+time), measures each run (:mod:`synth.compare.metrics`) and each law's firmware cost
+(:mod:`synth.compare.target`), and writes compare.json, compare.md and the overlays
+(:mod:`synth.compare.write`, :mod:`synth.compare.overlay`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from synth.compare import metrics, target
+from synth.compare.specs import ComparedSpec, law_rank, load_compared
+from synth.compare.write import check_compare_out, markdown, write_compare
+from synth.law.backstepping import derive
+from synth.simulate import simulate
+from synth.simulate.options import SimulationOptions
+
+__all__ = ["CompareResult", "compare", "markdown"]
+
+DEFINITIONS = (
+    "one row per law and case, worst agent unless said; eps = x_1 - yhat (the law's own tracking error); "
+    "peak_u = max |u|; rms_u = sqrt(mean u^2) over time; tv_u = sum |u[k+1] - u[k]| over the stored record "
+    "per second; worst_eps_ratio = max |eps|/beta_2; worst_zbar_ratio = max |zbar|/rho (the filter, alike "
+    "for every law); ise = sum over agents of int eps^2 dt; settle_s = time from which every |eps| stays "
+    "within beta_2's pinf; ops = operations of agent 1's u (CasADi graph); text_bytes = Cortex-M4F .text of "
+    "agent 1's object (float, -Os); pil_instructions = median instructions of agent 1's step() under QEMU "
+    f"over {target.PIL_HORIZON:g} s at Ts = {target.PIL_PERIOD:g} s (or safe_ts); safe_ts = the largest "
+    "sample period synth sample-period confirms")
+
+
+@dataclass(frozen=True)
+class CompareResult:
+    """The comparison: ``doc`` is compare.json's content; ``runs`` the simulations by (law, case)."""
+    doc: dict
+    runs: dict
+    out: Path | None
+
+    @property
+    def held(self) -> bool:
+        return all(r["held"] for r in self.doc["rows"])
+
+
+def _firmware(law, case: str, *, on_target: bool, ts: float | None) -> tuple[dict, dict]:
+    row: dict = {"ops": target.ops(law)}
+    notes: dict = {}
+    if not on_target:
+        row["text_bytes"] = row["pil_instructions"] = None
+        notes["text_bytes"] = notes["pil_instructions"] = "not measured (--host-only)"
+        return row, notes
+    for key, (v, why) in (("text_bytes", target.text_bytes(law)),
+                          ("pil_instructions", target.pil_instructions(law, case, ts))):
+        row[key] = v
+        if why is not None:
+            notes[key] = why
+    return row, notes
+
+
+# long: a numpy docstring, then one loop over specs and cases that fills a row each
+def compare(specs: Sequence[str | Path], case: str = "all", out: str | Path | None = None, *,
+            order: int | None = None, horizon: float | None = None, sample_period_search: bool = False,
+            on_target: bool = True, quiet: bool = True,
+            report: Callable[[str], None] | None = None) -> CompareResult:
+    """Simulate every spec on ``case`` and measure each law.
+
+    Parameters
+    ----------
+    specs : sequence of str or Path
+        Spec files alike in all but ``law:``, ``name:``, ``description:`` and the agents' ``gain:``.
+    case : str
+        A case of the specs' ``simulation.cases``, or ``"all"``.
+    out : str or Path, optional
+        Write compare.json, compare.md and ``overlay_<case>.png`` there, atomically.
+    order : int, optional
+        The system order n, when the specs leave it open.
+    horizon : float, optional
+        Overrides the specs' ``simulation.horizon``.
+    sample_period_search : bool
+        Also find each law's largest safe sample period (one search per law and case: slow).
+    on_target : bool
+        Measure .text (arm-none-eabi-gcc) and instructions per step (QEMU); False: those are None.
+    quiet : bool
+        No progress bars.
+    report : callable, optional
+        Called with one line as each law starts.
+
+    Returns
+    -------
+    CompareResult
+        Its ``doc`` is what compare.json holds.
+    """
+    if out is not None:
+        check_compare_out(Path(out))                 # before any work
+    compared = load_compared(list(specs), order)
+    first = compared[0].design
+    opts = SimulationOptions(case=case, horizon=horizon)
+    opts.check_design(first)
+    cases = opts.cases_of(first)
+    rows, runs = [], {}
+    for cs in sorted(compared, key=lambda c: law_rank(c.law)):
+        if report is not None:
+            report(f"{cs.file}: law {cs.law}")
+        law = derive(cs.design)
+        res = simulate(cs.design, case=case, quiet=quiet, horizon=horizon, law=law, figures=False)
+        for cres in res.cases:
+            runs[(cs.law, cres.case)] = cres
+            ts, ts_note = (target.safe_period(law, cres.case, horizon) if sample_period_search else (None, None))
+            fw, notes = _firmware(law, cres.case, on_target=on_target, ts=ts)
+            if ts_note is not None:
+                notes["safe_ts"] = ts_note
+            rows.append({"law": cs.law, "case": cres.case, "spec": cs.file,
+                         **metrics.case_row(cs.design, cres), **fw, "safe_ts": ts, "notes": notes})
+    rows.sort(key=lambda r: (r["case"], law_rank(r["law"])))
+    doc = {"specs": [_spec_entry(c) for c in sorted(compared, key=lambda c: law_rank(c.law))],
+           "cases": list(cases), "horizon": opts.horizon_of(first), "rows": rows, "definitions": DEFINITIONS}
+    if out is not None:
+        from synth.compare.overlay import overlay_figure
+        names = tuple(a.name for a in first.agents)
+
+        def draw(folder: Path) -> None:
+            for c in cases:
+                overlay_figure(c, [(law, r) for (law, cn), r in sorted(runs.items(), key=lambda kv: law_rank(kv[0][0]))
+                                   if cn == c], names, folder / f"overlay_{c}.png")
+        write_compare(Path(out), doc, draw)
+    return CompareResult(doc=doc, runs=runs, out=Path(out) if out is not None else None)
+
+
+def _spec_entry(c: ComparedSpec) -> dict:
+    return {"file": c.file, "law": c.law, "name": c.design.name, "spec_digest": c.design.digest}
+

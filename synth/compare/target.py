@@ -1,0 +1,76 @@
+"""What one law costs in firmware: operations per call, Cortex-M4 .text, instructions per step().
+
+Each figure is for the first agent (one node of the network). A figure that needs a tool the
+machine lacks is None with the reason beside it, never a guess.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+from synth.errors import SynthError
+from synth.law.backstepping import DerivedLaw, operation_count
+from synth.pil.build import ARM_CC, QEMU
+
+# The PIL probe: a short stretch of the loop at a fixed period, enough samples for a median.
+PIL_PERIOD = 1e-3
+PIL_HORIZON = 0.05
+
+
+def ops(law: DerivedLaw) -> int:
+    """The elementary operations of the first agent's u (as benchmarks/derive.py counts them)."""
+    return operation_count(law.agents[0].control_raw, "u")
+
+
+def text_bytes(law: DerivedLaw) -> tuple[int | None, str | None]:
+    """The Cortex-M4F ``.text`` bytes of the first agent's object, single precision, from the
+    generated package's own ``make cortex-m4`` (arm-none-eabi-size); (None, reason) without the
+    cross compiler or when the build fails."""
+    from synth.emit.package import render
+    if shutil.which(ARM_CC) is None:
+        return None, f"{ARM_CC} not found"
+    if shutil.which("make") is None:
+        return None, "make not found"
+    pkg = render(law, "float")
+    node = f"{law.design.name}_{law.agents[0].name}"
+    with tempfile.TemporaryDirectory(prefix="synth-compare-") as tmp:
+        for name, text in pkg.files.items():
+            (Path(tmp) / name).write_text(text, encoding="utf-8")
+        r = subprocess.run(["make", "-s", "-C", tmp, "cortex-m4"], capture_output=True, text=True)
+    m = re.search(rf"^\s*(\d+)\s+\d+\s+\d+\s+\d+\s+[0-9a-f]+\s+\S*\b{re.escape(node)}\.o\s*$", r.stdout, re.M)
+    if r.returncode != 0 or m is None:
+        return None, f"make cortex-m4 failed (exit {r.returncode})"
+    return int(m.group(1)), None
+
+
+def pil_instructions(law: DerivedLaw, case: str, sample_period: float | None) -> tuple[float | None, str | None]:
+    """The median instructions of the first agent's ``step()`` on the emulated Cortex-M4F
+    (float), over the first :data:`PIL_HORIZON` s of ``case`` at ``sample_period`` (default
+    :data:`PIL_PERIOD`); (None, reason) without QEMU or the cross compiler, or when the run
+    failed before a sample."""
+    from synth.pil import pil
+    for tool in (ARM_CC, QEMU):
+        if shutil.which(tool) is None:
+            return None, f"{tool} not found"
+    Ts = PIL_PERIOD if sample_period is None else sample_period
+    horizon = max(PIL_HORIZON, 20 * Ts)
+    agent = law.agents[0].name
+    try:
+        r = pil(law.design, Ts, case=case, precision="float", agents=agent, horizon=horizon, quiet=True, law=law)
+    except SynthError as exc:
+        return None, f"PIL run failed: {exc}"
+    cost = r.block["pil"]["cases"].get(case, {}).get("instructions_per_step", {}).get(agent)
+    if not cost:
+        return None, "the PIL run stopped before its first sample"
+    return float(cost["median"]), None
+
+
+def safe_period(law: DerivedLaw, case: str, horizon: float | None) -> tuple[float | None, str | None]:
+    """The largest sample period :func:`synth.simulate.sample_period` confirms for ``case``."""
+    from synth.simulate import sample_period
+    r = sample_period(law.design, case=case, law=law, quiet=True, horizon=horizon)
+    return (r.sample_period, None) if r.refusal is None else (None, r.refusal)

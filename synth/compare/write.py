@@ -1,0 +1,89 @@
+"""The comparison's folder: compare.json, compare.md and one overlay per case, written atomically.
+
+The folder is replaced as a whole (synth.atomic: a staging folder, then one swap), so it
+holds one comparison or the one before, never part of either; nothing is left on a failure
+or an interrupt. A folder that holds anything but synth's comparison files is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+from synth.atomic import current_umask, staged_write
+from synth.errors import OutputError
+
+_OWN = re.compile(r"compare\.json|compare\.md|overlay_[A-Za-z_][A-Za-z0-9_]*\.png")
+
+# The table's columns: (key, heading, format).
+COLUMNS = (("law", "law", "{}"), ("case", "case", "{}"), ("held", "held", "{}"),
+           ("peak_u", "peak abs(u)", "{:.3g}"), ("rms_u", "RMS u", "{:.3g}"), ("tv_u", "TV(u)/s", "{:.3g}"),
+           ("worst_eps_ratio", "max abs(eps)/beta_2", "{:.3f}"),
+           ("worst_zbar_ratio", "max abs(zbar)/rho", "{:.3f}"),
+           ("ise", "ISE", "{:.3g}"), ("settle_s", "settle [s]", "{:.2f}"), ("ops", "ops", "{}"),
+           ("text_bytes", ".text [B]", "{}"), ("pil_instructions", "instr/step", "{:.0f}"),
+           ("safe_ts", "safe Ts [s]", "{:.3g}"))
+
+
+def is_own_compare(folder: Path) -> bool:
+    """True when ``folder`` holds only files ``synth compare`` writes (no folders, no links)."""
+    return all(e.is_file() and not e.is_symlink() and _OWN.fullmatch(e.name) for e in Path(folder).iterdir())
+
+
+def check_compare_out(out: Path) -> None:
+    """Refuse, before any work, an ``--out`` that is a link, a file, or a folder with files
+    that are not an earlier comparison's. An empty folder is fine."""
+    out = Path(out)
+    if out.is_symlink():
+        raise OutputError(f"{out} is a symbolic link; pass the folder it points to, or another --out")
+    if out.exists():
+        if not out.is_dir():
+            raise OutputError(f"{out} exists and is not a folder; choose another --out")
+        if any(out.iterdir()) and not ((out / "compare.json").is_file() and is_own_compare(out)):
+            raise OutputError(f"{out} holds files that synth compare did not write; synth never deletes them: "
+                              "move them away or choose another --out")
+    if out.parent.exists() and not out.parent.is_dir():
+        raise OutputError(f"{out.parent} is not a folder; choose another --out")
+
+
+def _cell(row: dict, key: str, fmt: str) -> str:
+    v = row.get(key)
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    return fmt.format(v)
+
+
+def markdown(doc: dict, columns=COLUMNS) -> str:
+    """The Markdown table of ``doc`` (compare.json's content), with the notes below it."""
+    cols = [c for c in columns if c[0] != "safe_ts" or any(r.get("safe_ts") is not None for r in doc["rows"])]
+    lines = ["| " + " | ".join(h for _, h, _ in cols) + " |", "|" + "---|" * len(cols)]
+    for r in doc["rows"]:
+        lines.append("| " + " | ".join(_cell(r, k, f) for k, _, f in cols) + " |")
+    notes = sorted({f"{k}: {v}" for r in doc["rows"] for k, v in r.get("notes", {}).items()})
+    fails = [f"{r['law']}, {r['case']}: {r['failure']}" for r in doc["rows"] if r.get("failure")]
+    out = ["# Tracking laws compared", "", "Specs: " + ", ".join(f"{s['file']} ({s['law']})" for s in doc["specs"]),
+           "", *lines, ""]
+    if fails:
+        out += ["Runs that stopped early:", "", *[f"- {f}" for f in fails], ""]
+    if notes:
+        out += ["Not measured:", "", *[f"- {n}" for n in notes], ""]
+    out += ["Definitions: " + doc["definitions"], ""]
+    return "\n".join(out)
+
+
+def write_compare(out: Path, doc: dict, draw) -> list[Path]:
+    """Write compare.json, compare.md and (``draw(folder)``) the overlays into ``out`` atomically."""
+    out = Path(out)
+    with staged_write(out, is_own_compare, lambda: check_compare_out(out),
+                      "wrote {target}, but files that synth did not write appeared in the previous "
+                      "folder while it ran; they are kept in {kept}") as tmp:
+        draw(tmp)
+        (tmp / "compare.md").write_text(markdown(doc), encoding="utf-8")
+        with open(tmp / "compare.json", "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, indent=2, sort_keys=True, allow_nan=False)
+            fh.write("\n")
+        tmp.chmod(0o777 & ~current_umask())         # the staging folder was made 0700
+    return sorted(out.iterdir())
