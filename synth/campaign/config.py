@@ -27,10 +27,12 @@ The format (campaigns/paper_robustness.yaml and campaigns/paper_ts_sweep.yaml ar
         sample_period: [0.0005, 0.001]       # grid: a list of values; random: {low: , high: }
         beta2.pinf: [0.03, 0.1]
         nussbaum: ["exp(chi**2)*sin(pi*chi/2)", "chi**2*cos(chi)"]   # lists only
+        law: [paper, nussbaum]               # tracking-law families (lists only), each with its defaults
         network.delay: [0, 1.0e-4, 1.0e-3]   # also network.loss and network.period (s)
 
 Sweepable: ``c`` (every c_{i,k}), ``gamma``, ``filter_c`` (every agent), ``rho.pinf``,
-``beta2.pinf``, ``lambda``, ``u_max``, ``nussbaum``, and ``sample_period``, ``network.delay``,
+``beta2.pinf``, ``lambda``, ``u_max``, ``nussbaum``, ``law`` (family names of synth.families; a
+family that needs ``gain:`` needs it on every agent of the spec), and ``sample_period``, ``network.delay``,
 ``network.loss`` and ``network.period`` (these four need no new derivation and build; the
 network ones set every edge of the spec's ``simulation.network``, see synth.network.model).
 """
@@ -59,6 +61,7 @@ from synth.campaign.config_schema import (
     NETWORK_PARAMETERS,
     SECTIONS,
     SWEEP_PARAMETERS,
+    TEXT_PARAMETERS,
 )
 from synth.simulate.options import MAX_STEPS
 from synth.spec.yamlio import LineList, load_yaml
@@ -149,6 +152,8 @@ def _sweep(c: Check, raw: Any, line: int | None, horizon: float) -> Sweep:
                 if not all(isinstance(v, str) for v in val):
                     raise c.error(fld, "give Nussbaum functions of chi as strings", ln)
                 vals: tuple[Any, ...] = tuple(val)
+            elif name == "law":
+                vals = tuple(_law_name(c, v, fld, ln) for v in val)
             else:
                 vals = tuple(_swept_number(c, name, v, fld, ln) for v in val)
             if len(set(vals)) != len(vals):
@@ -161,8 +166,9 @@ def _sweep(c: Check, raw: Any, line: int | None, horizon: float) -> Sweep:
         elif isinstance(val, dict):
             if mode != "random":
                 raise c.error(fld, "a grid needs a list of values; {low, high} is for mode: random", ln)
-            if name == "nussbaum":
-                raise c.error(fld, "give a list of Nussbaum functions", ln)
+            if name in TEXT_PARAMETERS:
+                raise c.error(fld, "give a list of Nussbaum functions" if name == "nussbaum"
+                              else "give a list of law family names", ln)
             r = c.mapping(val, fld, ln)
             c.keys(r, fld, {"low", "high"}, set())
             lo = _swept_number(c, name, r["low"], f"{fld}.low", r.lines.get("low"))
@@ -179,6 +185,14 @@ def _sweep(c: Check, raw: Any, line: int | None, horizon: float) -> Sweep:
         raise c.error("sweep.parameters", f"the grid has {total} points, more than {MAX_POINTS}",
                       m.lines.get("parameters"))
     return Sweep(mode=mode, points=points, parameters=tuple(params))
+
+
+def _law_name(c: Check, v: Any, fld: str, ln: int | None) -> str:
+    from synth import families
+    if not isinstance(v, str) or v not in families.names():
+        shown = repr(v) if isinstance(v, str | int | float) and len(repr(v)) <= 40 else "this value"
+        raise c.error(fld, f"{shown} is not a law family; use one of: {', '.join(families.names())}", ln)
+    return v
 
 
 def _swept_number(c: Check, name: str, v: Any, fld: str, ln: int | None) -> float:

@@ -6,7 +6,9 @@ it (docs/gen_reference.py), so the two cannot disagree on which keys exist.
 
 from __future__ import annotations
 
-DESIGN_PARAMETERS = ("c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum")
+DESIGN_PARAMETERS = ("c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum", "law")
+# Swept as lists of strings only (a Nussbaum function of chi; a tracking-law family's name).
+TEXT_PARAMETERS = ("nussbaum", "law")
 NETWORK_PARAMETERS = ("network.delay", "network.loss", "network.period")
 SWEEP_PARAMETERS = DESIGN_PARAMETERS + ("sample_period",) + NETWORK_PARAMETERS
 MAX_SAMPLES = 1_000_000
@@ -55,7 +57,7 @@ DESCRIPTIONS: dict[str, str] = {
     "sweep": "design points; every point gets `samples` draws",
     "sweep.mode": "grid (every combination; default) or random (`points` draws in [low, high])",
     "sweep.points": "random only: the number of design points",
-    "sweep.parameters": "name: a list of values (grid), or {low, high} (random; not nussbaum); "
+    "sweep.parameters": "name: a list of values (grid), or {low, high} (random; not nussbaum or law); "
                         "names: " + ", ".join(SWEEP_PARAMETERS),
 }
 MAX_POINTS = 10_000

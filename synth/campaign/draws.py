@@ -71,6 +71,8 @@ def apply_design(raw: dict, point: dict[str, Any]) -> dict:
             data["performance"]["lambda"] = value
         elif name in ("u_max", "nussbaum"):
             data[name] = value
+        elif name == "law":                     # the family with its default parameters
+            data["law"] = value
         else:                                   # c, gamma, filter_c: every agent
             for a in data["agents"]:
                 a[name] = value

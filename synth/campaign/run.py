@@ -146,6 +146,22 @@ def _check_cases(cfg: CampaignConfig, design: Design) -> None:
                             field="cases", line=cfg.cases_line)
 
 
+def _check_law_needs(cfg: CampaignConfig, spec: dict) -> None:
+    """Refuse a sweep over a law family whose needs the spec does not meet (the known gain)."""
+    from synth import families
+    laws = next((v for k, v in cfg.sweep.parameters if k == "law"), ())
+    agents = spec.get("agents") if isinstance(spec.get("agents"), list) else []
+    for fam in laws:
+        if not families.get(fam).needs_gain:
+            continue
+        for i, a in enumerate(agents):
+            if isinstance(a, dict) and "gain" not in a:
+                raise SpecError(f"sweeps law over {fam}, which needs every agent's nominal control gain, but "
+                                f"agents[{i}] ({a.get('name', '?')}).gain is missing in the spec; add gain: to "
+                                f"every agent or drop {fam} from the sweep", path=cfg.path,
+                                field="sweep.parameters.law")
+
+
 def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order: int | None = None) -> Plan:
     """Validate every design point and prepare every sample's draw, before anything runs.
 
@@ -179,6 +195,7 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
         raise SpecError("the spec has no 'simulation:' section; a campaign draws around its theta, g "
                         "and initial conditions", path=str(spec_path), field="simulation")
     _check_cases(cfg, plain_design)
+    _check_law_needs(cfg, base)
     built: dict[Any, tuple[Design, str, str]] = {}
     payloads, designs, periods = [], [], []
     for p, point in enumerate(points):

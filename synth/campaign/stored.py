@@ -30,7 +30,7 @@ MAX_ROWS = 1_000_000           # samples x design points of one study (the campa
 RATIOS = ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta")
 META_KEYS = ("format", "config", "spec_sha256", "spec", "samples", "horizon", "points", "backend")
 PARAM_KEYS = {"case", "theta", "x0", "yhat0", "g", "sample_period", "noise_sigma", "noise_seed"}
-SWEPT = {"c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum", "sample_period",
+SWEPT = {"c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum", "law", "sample_period",
          "network.delay", "network.loss", "network.period"}
 NETWORK_KEYS = {"delay", "loss", "period", "seed"}
 
@@ -127,6 +127,9 @@ def parameters(p: Any, bad: Bad, fld: str) -> dict[str, Any]:
         if k in ("network.delay", "network.loss"):
             if not (_finite(v) and 0 <= v and (k == "network.delay" or v < 1)):
                 raise bad(f"{fld}.{k} is {v!r}, not a number in range", fld)
+        elif k == "law":
+            if not isinstance(v, str):
+                raise bad(f"{fld}.law is {v!r}, not the name of a law family", fld)
         elif not (_finite(v) and v > 0) and not (k == "nussbaum" and isinstance(v, str)):
             raise bad(f"{fld}.{k} is {v!r}, not a positive number", fld)
     return p

@@ -3,7 +3,8 @@
 Every figure is a worst case over the agents, except ``ise``, which sums them. The tracking
 error is the law's own, eps_i = x_{i,1} - yhat_i: the filter (and so yhat_i - y0) is the same
 for every law, so eps is where the laws differ. Samples where the law failed (u not finite)
-are left out of the integrals; the run's verdict says that it failed.
+are left out of the integrals; the run's verdict says that it failed. ``ise`` and ``settle_s``
+are None for a run that stopped before the horizon.
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ def case_row(design: Design, result: CaseResult) -> dict:
         "worst_eps_ratio": _finite(max(a.eps_over_beta2 for a in s)),
         "worst_zbar_ratio": _finite(max(a.zbar_over_rho for a in s)),
         "peak_chi": _finite(max(a.peak_chi for a in s)),
-        "ise": _finite(sum(_integral(t, eps[:, i] ** 2) for i in range(N))),
+        # Over the whole horizon only: a run that stopped early would look better for it.
+        "ise": _finite(sum(_integral(t, eps[:, i] ** 2) for i in range(N))) if result.failure is None else None,
         "settle_s": None if any(v is None for v in settle) else max(v for v in settle if v is not None),
     }
