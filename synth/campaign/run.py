@@ -150,8 +150,9 @@ def _check_law_needs(cfg: CampaignConfig, spec: dict) -> None:
     """Refuse a sweep over a law family whose needs the spec does not meet (the known gain)."""
     from synth import families
     laws = next((v for k, v in cfg.sweep.parameters if k == "law"), ())
-    agents = spec.get("agents") if isinstance(spec.get("agents"), list) else []
-    for fam in laws:
+    raw = spec.get("agents")
+    agents: list = raw if isinstance(raw, list) else []
+    for fam in laws if isinstance(laws, tuple) else ():          # law is swept from a list only
         if not families.get(fam).needs_gain:
             continue
         for i, a in enumerate(agents):
