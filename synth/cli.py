@@ -193,13 +193,15 @@ def _deploy_test(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from synth.compare import compare, markdown
+    from synth.compare import compare, stopped, table
     out = args.out if args.out is not None else Path("results") / "compare"
     r = compare(args.specs, case=args.case, out=out, order=args.order, horizon=args.horizon,
                 sample_period_search=args.sample_period_search, on_target=not args.host_only, quiet=args.quiet,
                 report=None if args.quiet else _progress_line)
-    print(markdown(r.doc).split("\n\n", 2)[2].rstrip())
-    print(f"results in {out}")
+    print("\n".join(table(r.doc)))
+    for line in stopped(r.doc):
+        print(f"synth: stopped early: {line[2:]}", file=sys.stderr)
+    print(f"results in {out} (compare.md has the definitions)")
     return 0
 
 

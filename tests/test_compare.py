@@ -175,3 +175,21 @@ def test_the_firmware_figures_are_null_with_a_reason_without_the_tools(monkeypat
     law = derive(as_design(STUDY / "ppc-known-gain.yaml"))
     assert target.text_bytes(law) == (None, "arm-none-eabi-gcc not found")
     assert target.pil_instructions(law, "case1", None)[0] is None
+
+
+def test_the_same_specs_give_the_same_compare_json(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out in (a, b):
+        compare([STUDY / "tuning-functions.yaml"], case="case1", out=out, horizon=0.05, on_target=False)
+    assert (a / "compare.json").read_bytes() == (b / "compare.json").read_bytes()
+    assert (a / "compare.md").read_bytes() == (b / "compare.md").read_bytes()
+
+
+def test_the_cli_prints_the_table_and_searches_the_sample_period(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["compare", str(STUDY / "ppc-known-gain.yaml"), "--case", "case1", "--horizon", "0.1",
+                     "--host-only", "--sample-period-search", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "| ppc-known-gain | case1 | yes |" in printed and "safe Ts" in printed
+    row = json.loads((out / "compare.json").read_text())["rows"][0]
+    assert 0 < row["safe_ts"] <= 0.1

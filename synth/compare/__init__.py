@@ -15,12 +15,12 @@ from pathlib import Path
 
 from synth.compare import metrics, target
 from synth.compare.specs import ComparedSpec, law_rank, load_compared
-from synth.compare.write import check_compare_out, markdown, write_compare
+from synth.compare.write import check_compare_out, markdown, stopped, table, write_compare
 from synth.law.backstepping import derive
 from synth.simulate import simulate
 from synth.simulate.options import SimulationOptions
 
-__all__ = ["CompareResult", "compare", "markdown"]
+__all__ = ["CompareResult", "compare", "markdown", "stopped", "table"]
 
 DEFINITIONS = (
     "one row per law and case, worst agent unless said; eps = x_1 - yhat (the law's own tracking error); "

@@ -56,20 +56,28 @@ def _cell(row: dict, key: str, fmt: str) -> str:
     return fmt.format(v)
 
 
-def markdown(doc: dict, columns=COLUMNS) -> str:
-    """The Markdown table of ``doc`` (compare.json's content), with the notes below it."""
+def table(doc: dict, columns=COLUMNS) -> list[str]:
+    """The Markdown table of ``doc``'s rows (the safe Ts column only when it was searched)."""
     cols = [c for c in columns if c[0] != "safe_ts" or any(r.get("safe_ts") is not None for r in doc["rows"])]
     lines = ["| " + " | ".join(h for _, h, _ in cols) + " |", "|" + "---|" * len(cols)]
-    for r in doc["rows"]:
-        lines.append("| " + " | ".join(_cell(r, k, f) for k, _, f in cols) + " |")
-    notes = sorted({f"{k}: {v}" for r in doc["rows"] for k, v in r.get("notes", {}).items()})
-    fails = [f"{r['law']}, {r['case']}: {r['failure']}" for r in doc["rows"] if r.get("failure")]
+    return lines + ["| " + " | ".join(_cell(r, k, f) for k, _, f in cols) + " |" for r in doc["rows"]]
+
+
+def stopped(doc: dict) -> list[str]:
+    """One line per run that stopped before the horizon."""
+    return [f"- {r['law']}, {r['case']}: {r['failure']}" for r in doc["rows"] if r.get("failure")]
+
+
+def markdown(doc: dict) -> str:
+    """compare.md: the table of ``doc`` (compare.json's content), the runs that stopped early,
+    what was not measured and why, and the definitions."""
+    notes = sorted({f"- {k}: {v}" for r in doc["rows"] for k, v in r.get("notes", {}).items()})
     out = ["# Tracking laws compared", "", "Specs: " + ", ".join(f"{s['file']} ({s['law']})" for s in doc["specs"]),
-           "", *lines, ""]
-    if fails:
-        out += ["Runs that stopped early:", "", *[f"- {f}" for f in fails], ""]
+           "", *table(doc), ""]
+    if stopped(doc):
+        out += ["Runs that stopped early:", "", *stopped(doc), ""]
     if notes:
-        out += ["Not measured:", "", *[f"- {n}" for n in notes], ""]
+        out += ["Not measured:", "", *notes, ""]
     out += ["Definitions: " + doc["definitions"], ""]
     return "\n".join(out)
 
