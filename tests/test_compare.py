@@ -193,3 +193,22 @@ def test_the_cli_prints_the_table_and_searches_the_sample_period(tmp_path, capsy
     assert "| ppc-known-gain | case1 | yes |" in printed and "safe Ts" in printed
     row = json.loads((out / "compare.json").read_text())["rows"][0]
     assert 0 < row["safe_ts"] <= 0.1
+
+
+@pytest.mark.slow
+def test_the_shipped_study_over_the_full_horizon(tmp_path):
+    """The command of the docs on case 1 (host only): a row per spec, and the paper row's peak |u|
+    (3.5e10, the Nussbaum search) is synth simulate's to 1e-6."""
+    specs = sorted(STUDY.glob("*.yaml"))
+    out = tmp_path / "out"
+    assert cli.main(["compare", *map(str, specs), "--case", "case1", "--out", str(out), "--host-only",
+                     "--quiet"]) == 0
+    doc = json.loads((out / "compare.json").read_text())
+    assert len(doc["rows"]) == len(specs) and doc["horizon"] == 20.0
+    sim = tmp_path / "sim"
+    cli.main(["simulate", "--plant", str(STUDY / "paper.yaml"), "--case", "case1", "--out", str(sim), "--quiet",
+              "--no-figures"])
+    summary = json.loads((sim / "summary.json").read_text())
+    want = max(a["peak_u"] for a in summary["cases"]["case1"]["agents"].values())
+    paper = next(r for r in doc["rows"] if r["law"] == "paper")
+    assert want > 1e9 and paper["peak_u"] == pytest.approx(want, rel=1e-6) and paper["held"]
