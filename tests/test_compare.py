@@ -212,3 +212,28 @@ def test_the_shipped_study_over_the_full_horizon(tmp_path):
     want = max(a["peak_u"] for a in summary["cases"]["case1"]["agents"].values())
     paper = next(r for r in doc["rows"] if r["law"] == "paper")
     assert want > 1e9 and paper["peak_u"] == pytest.approx(want, rel=1e-6) and paper["held"]
+
+
+@pytest.mark.slow
+def test_a_sigint_mid_run_exits_130_and_writes_nothing(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    script = Path(sys.executable).parent / "synth"
+    if not script.exists():
+        pytest.skip("the synth console script is not installed")
+    proc = subprocess.Popen([str(script), "compare", *map(str, sorted(STUDY.glob("*.yaml"))), "--out", "out",
+                             "--host-only", "--quiet"], cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(4.0)                    # in the derivations or the first simulations (the run takes minutes)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert (proc.returncode, err) == (130, "synth: interrupted\n")
+    assert [n for n in os.listdir(tmp_path) if not n.endswith(".synth-lock")] == []
