@@ -37,7 +37,11 @@ def _cfg(tmp: Path, text: str) -> Path:
 def test_law_is_a_sweep_parameter_over_family_names():
     cfg = _parse(SWEEP.format(laws="[paper, nussbaum]"))
     assert [p["law"] for p in design_points(cfg)] == ["paper", "nussbaum"]
-    assert apply_design({"law": {"family": "x"}, "agents": []}, {"law": "nussbaum"})["law"] == "nussbaum"
+    own = {"family": "low-complexity", "direction": -1}
+    assert apply_design({"law": own, "agents": []}, {"law": "nussbaum"})["law"] == "nussbaum"
+    # The spec's own parameters stay for the family it names; a spec without law: is the paper's.
+    assert apply_design({"law": own, "agents": []}, {"law": "low-complexity"})["law"] == own
+    assert "law" not in apply_design({"agents": []}, {"law": "paper"})
 
 
 @pytest.mark.parametrize(("laws", "words"), [

@@ -27,7 +27,8 @@ The format (campaigns/paper_robustness.yaml and campaigns/paper_ts_sweep.yaml ar
         sample_period: [0.0005, 0.001]       # grid: a list of values; random: {low: , high: }
         beta2.pinf: [0.03, 0.1]
         nussbaum: ["exp(chi**2)*sin(pi*chi/2)", "chi**2*cos(chi)"]   # lists only
-        law: [paper, nussbaum]               # tracking-law families (lists only), each with its defaults
+        law: [paper, nussbaum]               # tracking-law families (lists only), with their defaults
+                                             # (the spec's own law: mapping for the family it names)
         network.delay: [0, 1.0e-4, 1.0e-3]   # also network.loss and network.period (s)
 
 Sweepable: ``c`` (every c_{i,k}), ``gamma``, ``filter_c`` (every agent), ``rho.pinf``,

@@ -71,8 +71,11 @@ def apply_design(raw: dict, point: dict[str, Any]) -> dict:
             data["performance"]["lambda"] = value
         elif name in ("u_max", "nussbaum"):
             data[name] = value
-        elif name == "law":                     # the family with its default parameters
-            data["law"] = value
+        elif name == "law":
+            # The family with its defaults, or the spec's own parameters when it names that family.
+            cur = data.get("law", "paper")
+            if not (cur == value or (isinstance(cur, dict) and cur.get("family") == value)):
+                data["law"] = value
         else:                                   # c, gamma, filter_c: every agent
             for a in data["agents"]:
                 a[name] = value
