@@ -117,6 +117,24 @@ def test_the_direction_flips_u():
     assert float(a.control(*pt)[0]) == -float(b.control(*pt)[0]) != 0.0
 
 
+def test_each_agent_takes_its_known_sign_from_its_gain():
+    """Agents of one network may have opposite signs of g: gain: gives each its own sign,
+    in CasADi, SymPy and C alike, and overrides law.direction for that agent."""
+    plain = synth.derive(spec(2)).agents[0]
+    text = SPEC.format(n=2, law=LAW, c=C[:2], x0=[0.5, 0.0], yhat0=[0.0, 1.0]).replace(
+        "filter_c: 4}", "filter_c: 4, gain: -(2 + x1**2)}")
+    law = synth.derive(synth.loads_spec(text, "lc2.yaml").at_order())
+    flipped, sym = law.agents[0], derive_sympy(law.design)[0]
+    wrapper = cached_wrapper(law).AGENTS[0]
+    pt = (0.4, [0.3, 0.1], [0.1, 0.0], [0.0], 0.0, 0.0)
+    want = -float(plain.control(*pt)[0])
+    assert want != 0.0
+    assert float(flipped.control(*pt)[0]) == pytest.approx(want, rel=1e-14)
+    assert float(sym.control(*pt)[0]) == pytest.approx(want, rel=1e-12)
+    st, c = wrapper.control_status(*pt)
+    assert st == 0 and c.u == pytest.approx(want, rel=1e-12)
+
+
 @pytest.mark.parametrize("law, field, words", [
     ("{family: low-complexity, direction: 2}", "law.direction", ["1 or -1"]),
     ("{family: low-complexity, funnels: 3}", "law.funnels", ["list of funnels"]),

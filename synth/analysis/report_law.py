@@ -122,7 +122,7 @@ e_{{i,k}} = \\ln\\frac{{1 + \\xi_{{i,k}}}}{{1 - \\xi_{{i,k}}}}, \\qquad \\alpha_
 $$
 
 $$
-u_i = \\sigma \\alpha_{{i,n}}, \\qquad \\sigma = \\pm 1 \\text{{ (law.direction: the known sign of }} g_i)
+u_i = \\sigma_i \\alpha_{{i,n}}, \\qquad \\sigma_i = \\operatorname{{sign}} b_i(x, t) \\text{{ where the agent gives gain:, else law.direction}}
 $$
 
 Certificate: {f.certificate}. Here $n = {n}$.

@@ -85,6 +85,12 @@ class Family:
         return self.channel == "known-gain"
 
     @property
+    def reads_gain(self) -> bool:
+        """The law reads the agent's ``gain:`` where given: the known gain divides ubar, and the
+        known-sign channel takes its sign (one control kernel per distinct gain)."""
+        return self.channel in ("known-gain", "known-sign")
+
+    @property
     def has_funnel(self) -> bool:
         """The law itself keeps |x_1 - yhat| < beta_2 (zeta_track is its coordinate)."""
         return self.transform in ("ppc", "funnels")

@@ -11,7 +11,7 @@ FAMILY = Family(
     states=("yhat",),
     steps=("xi_1 = (x_1 - yhat)/rho_1(t), xi_k = (x_k - alpha_{k-1})/rho_k(t)",
            "eps_k = ln((1+xi_k)/(1-xi_k)), alpha_k = -c_k eps_k",
-           "u = direction * alpha_n (direction: the known sign of g)"),
+           "u = sigma * alpha_n, sigma the known sign of g: sign(gain:) where the agent gives one, else direction"),
     certificate="none algebraic: every funnel |xi_k| < 1 is checked in closed loop",
     certificate_tex=r"|\xi_{i,k}(t)| < 1 \text{ for every step } k \text{ (checked in closed loop)}",
     params={"direction": 1.0},

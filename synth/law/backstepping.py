@@ -61,7 +61,7 @@ def derive(design: Design) -> DerivedLaw:
         raise TypeError(f"derive() takes a Design, not {type(design).__name__}; use synth.derive() "
                         "or PlantSpec.at_order() to fix the order first")
     # Refuse a law predicted too large before spending minutes and gigabytes on it.
-    keyed = get_family(design.law).needs_gain
+    keyed = get_family(design.law).reads_gain
     budget.check(design.n, [key[0] for key in {_control_key(a, keyed) for a in design.agents}])
     # Agents with the same regressors and gains share one control kernel, and agents with the
     # same in-weights, pinning and filter gain share one filter kernel: one C function each,
@@ -220,10 +220,13 @@ def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[floa
 
 
 def low_complexity_law(n: int, d: int, c: tuple[float, ...], funnels: Iterable, iota: float,
-                       direction: float) -> TrackingLaw:
+                       direction: float, gain: ex.Expr | None = None) -> TrackingLaw:
     """Bechlioulis and Rovithakis (2014), tracking yhat: xi_1 = (x_1 - yhat)/rho_1(t),
     xi_k = (x_k - alpha_{k-1})/rho_k(t), eps_k = ln((1+xi_k)/(1-xi_k)), alpha_k = -c_k eps_k and
-    u = direction * alpha_n. No derivative of anything, no estimator (theta_hat' = 0), no chi.
+    u = sigma * alpha_n. No derivative of anything, no estimator (theta_hat' = 0), no chi.
+
+    sigma is the known sign of g: sign(b_i(x, t)) when the agent gives ``gain:`` (agents of one
+    network may have opposite signs), else ``direction`` (law.direction, one for every agent).
 
     ``e`` holds eps_1..eps_n; ``zeta`` is the xi_k of largest magnitude, so the one funnel test
     of the C (|zeta| < 1) covers every step.
@@ -245,8 +248,10 @@ def low_complexity_law(n: int, d: int, c: tuple[float, ...], funnels: Iterable, 
     for xi in xis[1:]:
         zeta = ca.if_else(ca.fabs(xi) > ca.fabs(zeta), xi, zeta)
     ubar = alpha[-1]
+    sigma = (ca.sign(ex.to_casadi(gain, {**{f"x{k + 1}": x[k] for k in range(n)}, "t": sym.t}))
+             if gain is not None else ca.SX(direction))
     return TrackingLaw(sym=sym, zeta=zeta, mu=ca.SX(1), e=eps, alpha=alpha[:-1], omega=[], tau=[],
-                       ubar=ubar, u=direction * ubar, chi_dot=ca.SX(0), theta_hat_dot=ca.SX.zeros(d, 1))
+                       ubar=ubar, u=sigma * ubar, chi_dot=ca.SX(0), theta_hat_dot=ca.SX.zeros(d, 1))
 
 
 def performance_derivatives(t: ca.SX, p0: float, pinf: float, iota: float, count: int) -> ca.SX:
@@ -260,7 +265,7 @@ def _control_functions(design: Design, a: Agent, name: str) -> tuple[ca.Function
     family = get_family(design.law)
     if family.recursion == "low-complexity":
         law = low_complexity_law(n, a.d, a.c, design.law_funnels, design.iota,
-                                 dict(design.law_params).get("direction", 1.0))
+                                 dict(design.law_params).get("direction", 1.0), a.gain)
     else:
         law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum, transform=TRANSFORMS[family.transform],
                            channel=CHANNELS[family.channel], gain=a.gain)

@@ -282,7 +282,10 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     chi_dot: sp.Expr
     if family.recursion == "low-complexity":
         thd = (sp.Integer(0),) * d
-        u = number(dict(design.law_params).get("direction", 1.0)) * ubar
+        # the known sign: sign(b_i(x, t)) where the agent gives gain:, else law.direction
+        sigma = (sp.sign(ex.to_sympy(agent.gain, {**{f"x{k + 1}": s.x[k] for k in range(n)}, "t": s.t}))
+                 if agent.gain is not None else number(dict(design.law_params).get("direction", 1.0)))
+        u = sigma * ubar
         chi_dot = sp.Integer(0)
     elif family.channel == "known-gain":
         # u = -ubar / b_i(x, t), no chi; a gain below GAIN_MIN in magnitude withdraws u (as synth.derive).
