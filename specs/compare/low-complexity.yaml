@@ -1,5 +1,6 @@
 # The comparison study (docs/compare.md): the paper's plant (specs/paper.yaml) under the
 # low-complexity tracking law. Only law: and the agents' gain: differ between the files of specs/compare/.
+# gain: only its sign is read (case1's sign of g_i); the values match ppc-known-gain.yaml.
 name: low_complexity
 description: Four second-order agents with unknown, non-identical control directions.
 order: 2
@@ -10,12 +11,12 @@ performance:
   iota: 1
   lambda: 2
 nussbaum: exp(chi**2)*sin(pi*chi/2)
-law: low-complexity
+law: low-complexity  # each agent's known sign: the sign of its gain:
 agents:
-  - {name: agent1, d: 1, phi: {1: [sin(x1)], 2: [x2]},    c: [1, 1],     gamma: 0.5, filter_c: 4}
-  - {name: agent2, d: 1, phi: {1: [sin(x1)], 2: [x2]},    c: [2, 2],     gamma: 0.1, filter_c: 4}
-  - {name: agent3, d: 1, phi: {1: [sin(x1)], 2: [x1*x2]}, c: [1.5, 1.5], gamma: 2,   filter_c: 4}
-  - {name: agent4, d: 1, phi: {1: [sin(x1)], 2: [x1*x2]}, c: [1.2, 1.2], gamma: 0.5, filter_c: 4}
+  - {name: agent1, d: 1, phi: {1: [sin(x1)], 2: [x2]},    c: [1, 1],     gamma: 0.5, filter_c: 4, gain: -0.65}
+  - {name: agent2, d: 1, phi: {1: [sin(x1)], 2: [x2]},    c: [2, 2],     gamma: 0.1, filter_c: 4, gain: -0.78}
+  - {name: agent3, d: 1, phi: {1: [sin(x1)], 2: [x1*x2]}, c: [1.5, 1.5], gamma: 2,   filter_c: 4, gain: 1.3}
+  - {name: agent4, d: 1, phi: {1: [sin(x1)], 2: [x1*x2]}, c: [1.2, 1.2], gamma: 0.5, filter_c: 4, gain: 1.3}
 graph:
   edges:                            # 'to' hears 'from' with weight a_ij
     - {from: agent3, to: agent1, weight: 1}
