@@ -10,8 +10,10 @@ from dataclasses import dataclass, field
 TRANSFORMS = ("identity", "ppc", "funnels")
 CHANNELS = ("known-gain", "nussbaum", "known-sign")
 # The recursions: the tuning-function backstepping (with a transform and a channel above), or the
-# low-complexity funnel chain of Bechlioulis and Rovithakis (transform "funnels", channel "known-sign").
-RECURSIONS = ("tuning-functions", "low-complexity")
+# low-complexity funnel chain of Bechlioulis and Rovithakis (transform "funnels", channel "known-sign"),
+# or the command-filtered backstepping of Farrell, Polycarpou, Sharma and Dong (transform "identity",
+# channel "known-gain"), whose filters and compensating signals are controller states.
+RECURSIONS = ("tuning-functions", "low-complexity", "command-filtered")
 
 
 @dataclass(frozen=True)
@@ -42,9 +44,17 @@ class Family:
     params : mapping
         The parameters a ``law: {family: NAME, ...}`` mapping may set, with their defaults.
     recursion : str
-        ``tuning-functions`` (the default) or ``low-complexity``, one of :data:`RECURSIONS`.
+        ``tuning-functions`` (the default), ``low-complexity`` or ``command-filtered``, one of
+        :data:`RECURSIONS`.
     takes_funnels : bool
         The mapping may give ``funnels: [{p0, pinf}, ...]``, one per step.
+    positive : tuple of str
+        The parameters that must be > 0 (the spec refuses others, naming the field).
+    step_states : tuple of str
+        The controller's extra states of each step k = 1..n-1, in the order the C state's
+        ``w`` vector stores them (step 1's first): ``w`` has ``len(step_states) * (n - 1)``
+        entries and the law returns their derivative ``w_dot``. Empty for a law whose only
+        states are yhat, theta_hat and chi (its C has no ``w``).
     """
     name: str
     summary: str
@@ -57,6 +67,8 @@ class Family:
     params: Mapping[str, float] = field(default_factory=dict)
     recursion: str = "tuning-functions"
     takes_funnels: bool = False
+    positive: tuple[str, ...] = ()
+    step_states: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.transform not in TRANSFORMS or self.channel not in CHANNELS:
@@ -65,7 +77,8 @@ class Family:
         if self.recursion not in RECURSIONS or (self.recursion == "low-complexity") != (self.transform == "funnels"):
             raise ValueError(f"family {self.name!r}: recursion {self.recursion!r} does not fit transform "
                              f"{self.transform!r}")
-        want = ("yhat",) + (("theta_hat",) if self.adapts else ()) + (("chi",) if self.has_chi else ())
+        want = (("yhat",) + (("theta_hat",) if self.adapts else ()) + (("chi",) if self.has_chi else ())
+                + (("w",) if self.step_states else ()))
         if self.states != want:
             raise ValueError(f"family {self.name!r}: states {self.states} do not match its channel ({want})")
 
@@ -77,7 +90,11 @@ class Family:
     @property
     def adapts(self) -> bool:
         """The law estimates theta (theta_hat' = Gamma tau_n); the low-complexity law does not."""
-        return self.recursion == "tuning-functions"
+        return self.recursion in ("tuning-functions", "command-filtered")
+
+    def nw(self, n: int) -> int:
+        """The length of the extra state vector ``w`` at order n (0: the law has none)."""
+        return len(self.step_states) * (n - 1)
 
     @property
     def needs_gain(self) -> bool:

@@ -22,14 +22,14 @@ variable.
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
 from math import comb
 
 import casadi as ca
 
 from synth.families import get as get_family
 from synth.law import budget
-from synth.law.records import AgentLaw, DerivedLaw
+from synth.law.command_filtered import command_filtered_law
+from synth.law.records import AgentLaw, DerivedLaw, Symbols, TrackingLaw
 from synth.law.strategies import CHANNELS, NUSSBAUM, PPC, TRANSFORMS, Channel, Transform
 from synth.spec import expr as ex
 from synth.spec.model import Agent, Design
@@ -66,7 +66,7 @@ def derive(design: Design) -> DerivedLaw:
     # Agents with the same regressors and gains share one control kernel, and agents with the
     # same in-weights, pinning and filter gain share one filter kernel: one C function each,
     # which keeps large networks cheap to derive and to compile.
-    controls: dict[tuple, tuple[ca.Function, ca.Function]] = {}
+    controls: dict[tuple, tuple[ca.Function, ca.Function, ca.Function | None]] = {}
     filters: dict[tuple, tuple[ca.Function, ca.Function]] = {}
     agents = []
     for a in design.agents:
@@ -77,7 +77,7 @@ def derive(design: Design) -> DerivedLaw:
         fkey = (weights, a.b, a.filter_c)
         if fkey not in filters:
             filters[fkey] = _filter_function(design, a, f"filter_k{len(filters)}")
-        control_raw, control = controls[ckey]
+        control_raw, control, w0 = controls[ckey]
         kernel, closed = filters[fkey]
         agents.append(AgentLaw(index=a.index, name=a.name, n=design.n, d=a.d,
                                neighbors=tuple(j for j, _ in a.neighbors), weights=weights, b=a.b,
@@ -85,7 +85,8 @@ def derive(design: Design) -> DerivedLaw:
                                control_raw=control_raw, filter_kernel=kernel,
                                y0_input=bool(a.b and design.leader_input),
                                has_chi=get_family(design.law).has_chi,
-                               adapts=get_family(design.law).adapts))
+                               adapts=get_family(design.law).adapts, nw=get_family(design.law).nw(design.n),
+                               w0=w0))
     return DerivedLaw(design=design, agents=tuple(agents))
 
 
@@ -95,34 +96,6 @@ def _control_key(a: Agent, with_gain: bool = False) -> tuple:
 
 
 # ----------------------------------------------------------------------------- tracking law
-
-@dataclass(frozen=True)
-class Symbols:
-    """The raw inputs of the tracking law."""
-    x: ca.SX
-    yhat: ca.SX
-    nu: ca.SX
-    beta: ca.SX
-    theta_hat: ca.SX
-    chi: ca.SX
-    t: ca.SX                # only the known gain b_i(x, t) reads it
-
-
-@dataclass(frozen=True)
-class TrackingLaw:
-    """Every intermediate quantity of the backstepping recursion, as SX on ``Symbols``."""
-    sym: Symbols
-    zeta: ca.SX
-    mu: ca.SX
-    e: list
-    alpha: list            # alpha_1..alpha_{n-1} (alpha_n is folded into ubar)
-    omega: list
-    tau: list
-    ubar: ca.SX
-    u: ca.SX
-    chi_dot: ca.SX
-    theta_hat_dot: ca.SX
-
 
 # long: Table I's recursion kept whole: step k reads the e, tau and dalpha/dthhat lists of every earlier step.
 def tracking_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[float, ...],
@@ -255,26 +228,39 @@ def performance_derivatives(t: ca.SX, p0: float, pinf: float, iota: float, count
     return ca.vertcat(*[decay * (-iota) ** j + (pinf if j == 0 else 0) for j in range(count)])
 
 
-def _control_functions(design: Design, a: Agent, name: str) -> tuple[ca.Function, ca.Function]:
+def family_law(design: Design, a: Agent) -> TrackingLaw:
+    """The tracking law of agent ``a`` under the design's family, as SX."""
     n = design.n
     family = get_family(design.law)
+    params = dict(design.law_params)
     if family.recursion == "low-complexity":
-        law = low_complexity_law(n, a.d, a.c, design.law_funnels, design.iota,
-                                 dict(design.law_params).get("direction", 1.0))
-    else:
-        law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum, transform=TRANSFORMS[family.transform],
-                           channel=CHANNELS[family.channel], gain=a.gain)
+        return low_complexity_law(n, a.d, a.c, design.law_funnels, design.iota, params.get("direction", 1.0))
+    if family.recursion == "command-filtered":
+        return command_filtered_law(n, a.d, a.phi, a.c, a.gamma, a.gain, params["omega_n"], params["zeta"])
+    return tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum, transform=TRANSFORMS[family.transform],
+                        channel=CHANNELS[family.channel], gain=a.gain)
+
+
+def _control_functions(design: Design, a: Agent, name: str) -> tuple[ca.Function, ca.Function, ca.Function | None]:
+    """(control_raw, control, w0); a law with extra states w takes w last and returns w_dot last."""
+    n = design.n
+    law = family_law(design, a)
     s = law.sym
+    has_w = s.w.numel() > 0
+    extra_in, extra_out = ([s.w], [law.w_dot]) if has_w else ([], [])
+    names_in, names_out = (["w"], ["w_dot"]) if has_w else ([], [])
     outs = [law.u, law.ubar, law.chi_dot, law.theta_hat_dot, ca.vertcat(*law.e),
-            ca.vertcat(*law.alpha) if law.alpha else ca.SX(0, 1), law.zeta]
-    raw = ca.Function(f"{name}_raw", [s.x, s.yhat, s.nu, s.beta, s.theta_hat, s.chi, s.t], outs,
-                      list(RAW_INPUTS), list(CONTROL_OUTPUTS))
+            ca.vertcat(*law.alpha) if law.alpha else ca.SX(0, 1), law.zeta] + extra_out
+    raw = ca.Function(f"{name}_raw", [s.x, s.yhat, s.nu, s.beta, s.theta_hat, s.chi, s.t] + extra_in, outs,
+                      list(RAW_INPUTS) + names_in, list(CONTROL_OUTPUTS) + names_out)
     t = s.t
     beta_t = performance_derivatives(t, design.beta2.p0, design.beta2.pinf, design.iota, n + 1)
-    res = raw(s.x, s.yhat, s.nu, beta_t, s.theta_hat, s.chi, t)
-    control = ca.Function(name, [t, s.x, s.yhat, s.theta_hat, s.chi, s.nu], list(res),
-                          list(CONTROL_INPUTS), list(CONTROL_OUTPUTS))
-    return raw, control
+    res = raw(s.x, s.yhat, s.nu, beta_t, s.theta_hat, s.chi, t, *extra_in)
+    control = ca.Function(name, [t, s.x, s.yhat, s.theta_hat, s.chi, s.nu] + extra_in, list(res),
+                          list(CONTROL_INPUTS) + names_in, list(CONTROL_OUTPUTS) + names_out)
+    w0 = (ca.Function(f"{name}_w0", [t, s.x, s.yhat, s.theta_hat], [law.w0], ["t", "x", "yhat", "theta_hat"], ["w"])
+          if has_w else None)
+    return raw, control, w0
 
 
 # ----------------------------------------------------------------------------- filter

@@ -4,11 +4,42 @@ re-exports both."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 
 from synth.spec.model import Design
+
+
+@dataclass(frozen=True)
+class Symbols:
+    """The raw inputs of the tracking law."""
+    x: ca.SX
+    yhat: ca.SX
+    nu: ca.SX
+    beta: ca.SX
+    theta_hat: ca.SX
+    chi: ca.SX
+    t: ca.SX                # only the known gain b_i(x, t) reads it
+    w: ca.SX = field(default_factory=lambda: ca.SX(0, 1))   # the family's extra states (Family.step_states)
+
+
+@dataclass(frozen=True)
+class TrackingLaw:
+    """Every intermediate quantity of the backstepping recursion, as SX on ``Symbols``."""
+    sym: Symbols
+    zeta: ca.SX
+    mu: ca.SX
+    e: list
+    alpha: list            # alpha_1..alpha_{n-1} (alpha_n is folded into ubar)
+    omega: list
+    tau: list
+    ubar: ca.SX
+    u: ca.SX
+    chi_dot: ca.SX
+    theta_hat_dot: ca.SX
+    w_dot: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    w0: ca.SX = field(default_factory=lambda: ca.SX(0, 1))   # w at the start, in (t, x, yhat, theta_hat)
 
 
 @dataclass(frozen=True)
@@ -56,6 +87,12 @@ class AgentLaw:
     adapts : bool
         The law estimates theta; without (low-complexity) theta_hat' is 0 and ``synth eval``
         prints it empty.
+    nw : int
+        The length of the family's extra controller state ``w`` (``Family.step_states``; 0 for
+        most families). When it is positive, ``control`` and ``control_raw`` take ``w[nw]`` as
+        their last input and return ``w_dot[nw]`` as their last output.
+    w0 : casadi.Function or None
+        (t, x[n], yhat[n], theta_hat[d]) -> w[nw]: where the law starts w (None when nw = 0).
     """
     index: int
     name: str
@@ -73,6 +110,8 @@ class AgentLaw:
     y0_input: bool
     has_chi: bool = True
     adapts: bool = True
+    nw: int = 0
+    w0: ca.Function | None = None
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,175 @@
+"""The command-filtered law family (Farrell, Polycarpou, Sharma and Dong, IEEE TAC 2009).
+
+The certificate, with v_k = ztilde_k - xi_k the compensated errors and
+V = 1/2 sum v_k^2 + 1/2 (theta - thhat)^T Gamma^-1 (theta - thhat): V' = -sum c_k v_k^2 when g = b.
+V' is taken here by differentiating V in the whole controller state (x, yhat, the filters' and
+compensators' w, thhat) along the closed loop, so every term of the law is checked at once.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import synth
+from synth import families
+from synth.errors import SpecError
+from synth.spec import expr as ex
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = ROOT / "specs"
+FAMILY = "command-filtered"
+GAIN = "1.5 + 0.3*cos(x1) + 0.1*sin(t)"
+
+
+def chain_spec(law: str = FAMILY, gain: str | None = GAIN) -> synth.PlantSpec:
+    text = (SPECS / "bench_chain.yaml").read_text().replace("\nagents:", f"\nlaw: {law}\nagents:", 1)
+    if gain is not None:
+        text = text.replace("    filter_c: 4\n", f"    filter_c: 4\n    gain: {gain}\n", 1)
+    return synth.loads_spec(text, "bench_chain.yaml")
+
+
+# ----------------------------------------------------------------------------- the spec
+
+def test_the_family_is_registered_with_its_states_and_parameters():
+    f = families.get(FAMILY)
+    assert f.needs_gain and f.adapts and not f.has_chi and not f.has_funnel
+    assert f.step_states == ("x_c", "x_c_dot", "xi") and [f.nw(n) for n in (1, 2, 3)] == [0, 3, 6]
+    assert set(f.params) == {"omega_n", "zeta"} and all(v > 0 for v in f.params.values())
+    assert "v_k" in f.certificate and "g = b" in f.certificate
+
+
+@pytest.mark.parametrize("law, field", [
+    ("{family: command-filtered, omega_n: 0}", "law.omega_n"),
+    ("{family: command-filtered, zeta: -0.5}", "law.zeta"),
+    ("{family: command-filtered, omega_n: fast}", "law.omega_n"),
+    ("{family: command-filtered, wn: 3}", "law.wn"),
+])
+def test_bad_filter_parameters_are_one_clear_line(law, field):
+    with pytest.raises(SpecError) as info:
+        chain_spec(law)
+    assert info.value.field == field and "\n" not in str(info.value), str(info.value)
+
+
+def test_the_family_refuses_a_spec_without_gain():
+    with pytest.raises(SpecError) as info:
+        chain_spec(gain=None)
+    assert FAMILY in str(info.value) and "gain" in info.value.field
+
+
+def test_parameters_reach_the_design():
+    d = chain_spec("{family: command-filtered, omega_n: 30, zeta: 0.8}").at_order(2)
+    assert dict(d.law_params) == {"omega_n": 30.0, "zeta": 0.8}
+
+
+# ----------------------------------------------------------------------------- a law by hand, n = 2
+
+HAND = """
+name: hand2
+order: 2
+leader: sin(t)
+law: {family: command-filtered, omega_n: 40, zeta: 0.7}
+performance:
+  rho:   {p0: 2.0, pinf: 0.03}
+  beta2: {p0: 2.4, pinf: 0.03}
+  iota: 1
+  lambda: 2
+agents:
+  - {name: a, d: 1, phi: {1: [sin(x1)], 2: [x1*x2]}, c: [1.5, 0.7], gamma: 2, filter_c: 4,
+     gain: 1 + 0.2*cos(x2**2)}
+graph:
+  leader: {a: 1}
+"""
+
+
+def hand_law_n2(x, yh, th, nu, w):
+    """HAND's agent written out: w = (x_2^c, xdot_2^c, xi_1), phi_1 = sin x1, phi_2 = x1 x2,
+    c = (1.5, 0.7), Gamma = 2, b = 1 + 0.2 cos(x2^2), omega_n = 40, zeta = 0.7."""
+    c1, c2, G, wn, z = 1.5, 0.7, 2.0, 40.0, 0.7
+    x1, x2 = x
+    xc2, xcd2, xi1 = w
+    zt1 = x1 - yh[0]
+    v1 = zt1 - xi1
+    alpha1 = -c1 * zt1 - th * math.sin(x1) + yh[1]
+    v2 = x2 - xc2
+    ubar = c2 * v2 + th * x1 * x2 - xcd2 + v1
+    u = -ubar / (1 + 0.2 * math.cos(x2 * x2))
+    thd = G * (math.sin(x1) * v1 + x1 * x2 * v2)
+    w_dot = [xcd2, wn * wn * (alpha1 - xc2) - 2 * z * wn * xcd2, -c1 * xi1 + (xc2 - alpha1)]
+    return np.array([u, ubar, 0.0, thd, v1, v2, alpha1, 0.0, *w_dot])
+
+
+def _flat(values) -> np.ndarray:
+    return np.concatenate([np.array(v, dtype=float).ravel() for v in values])
+
+
+def test_derived_law_equals_the_law_written_by_hand():
+    law = synth.derive(synth.loads_spec(HAND, "hand2.yaml")).agents[0]
+    assert law.nw == 3
+    rng = np.random.default_rng(17)
+    for _ in range(60):
+        t, x, yh, w = rng.uniform(0, 3), rng.normal(size=2), rng.normal(size=2), rng.normal(size=3)
+        th, chi, nu = rng.normal(), rng.normal(), rng.normal()
+        got = _flat(law.control(t, x, yh, [th], chi, nu, w))
+        want = hand_law_n2(x, yh, th, nu, w)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+
+
+def test_the_filters_start_at_the_raw_virtual_controls():
+    law = synth.derive(synth.loads_spec(HAND, "hand2.yaml")).agents[0]
+    x, yh, th = np.array([0.3, -0.2]), np.array([0.1, 0.5]), 0.4
+    w0 = np.array(law.w0(0.0, x, yh, [th])).ravel()
+    alpha1 = hand_law_n2(x, yh, th, 0.0, [0, 0, 0])[6]
+    np.testing.assert_allclose(w0, [alpha1, 0.0, 0.0], rtol=1e-14)
+
+
+# ----------------------------------------------------------------------------- the certificate
+
+def residuals(law, agent, rng, points=60, g_scale=1.0):
+    """Relative residuals of V' = -sum c_k v_k^2 along the loop with g = g_scale * b(x, t)."""
+    n, d, nw = law.n, law.d, law.nw
+    x, yh, nu, t = ca.SX.sym("x", n), ca.SX.sym("y", n), ca.SX.sym("nu"), ca.SX.sym("t")
+    th, theta, w = ca.SX.sym("th", d), ca.SX.sym("theta", d), ca.SX.sym("w", nw)
+    args = [t, x, yh, th, 0, nu] + ([w] if nw else [])
+    out = dict(zip(law.control.name_out(), law.control(*args)))
+    v = out["e"]
+    tt = theta - th
+    V = 0.5 * ca.dot(v, v) + 0.5 * ca.mtimes([tt.T, ca.DM(np.linalg.inv(np.array(law.gamma))), tt])
+    env = {f"x{k + 1}": x[k] for k in range(n)}
+    phi = [ca.vertcat(*[ex.to_casadi(p, env) for p in row]) for row in agent.phi]
+    g = g_scale * ex.to_casadi(agent.gain, {**env, "t": t})
+    xdot = [x[k + 1] + ca.dot(theta, phi[k]) for k in range(n - 1)] + [g * out["u"] + ca.dot(theta, phi[-1])]
+    state = ca.vertcat(x, yh, w, th)
+    field = ca.vertcat(*xdot, *[yh[k + 1] for k in range(n - 1)], nu, out["w_dot"] if nw else ca.SX(0, 1),
+                       out["theta_hat_dot"])
+    # v_n ubar: the size of the terms that cancel (g u = -ubar), what the residual is measured against
+    check = ca.Function("check", [t, x, yh, nu, th, theta, w],
+                        [ca.jtimes(V, state, field), v, v[n - 1] * out["ubar"]])
+    c = np.array(law.c)
+    res = []
+    while len(res) < points:
+        vdot, vv, scale = check(rng.uniform(0, 2), rng.uniform(-1, 1, n), rng.uniform(-1, 1, n),
+                                   rng.uniform(-3, 3), rng.uniform(-1, 1, d), rng.uniform(-1, 1, d),
+                                   rng.uniform(-1, 1, nw))
+        vdot, vv, scale = float(vdot), np.array(vv).ravel(), float(scale)
+        rhs = -float(np.sum(c * vv ** 2))
+        res.append(abs(vdot - rhs) / max(abs(vdot), abs(rhs), abs(scale), 1e-300))
+    return np.array(res)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6])
+def test_identity_in_the_compensated_errors(n):
+    law = synth.derive(chain_spec(), order=n)
+    res = residuals(law.agents[0], law.design.agents[0], np.random.default_rng(n))
+    assert res.max() < 1e-12, f"n = {n}: max relative residual {res.max():.3g}"
+
+
+def test_identity_detects_a_wrong_gain():
+    """Not vacuous: the true g 2 % off the nominal b breaks the identity."""
+    law = synth.derive(chain_spec(), order=3)
+    res = residuals(law.agents[0], law.design.agents[0], np.random.default_rng(1), points=30, g_scale=1.02)
+    assert np.median(res) > 1e-4
