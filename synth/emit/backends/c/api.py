@@ -38,6 +38,7 @@ class AgentApi:
     filter_kernel: Kernel
     control_kernel: Kernel
     kernels: PrintedKernels         # this agent's kernels only: its file is one translation unit
+    nw: int = 0                     # the family's extra controller states w (Family.step_states)
 
     @property
     def file(self) -> str:
@@ -68,7 +69,8 @@ class AgentApi:
         return (("out->u", "out->ubar") + (("out->chi_dot",) if self.has_chi else ())
                 + tuple(f"out->theta_hat_dot[{k}]" for k in range(self.d))
                 + tuple(f"out->e[{k}]" for k in range(self.n))
-                + tuple(f"out->alpha[{k}]" for k in range(self.n - 1)))
+                + tuple(f"out->alpha[{k}]" for k in range(self.n - 1))
+                + tuple(f"out->w_dot[{k}]" for k in range(self.nw)))
 
 
 @dataclass(frozen=True)
@@ -96,6 +98,15 @@ class ApiModel:
         return families.get(self.family).has_chi
 
     @property
+    def nw(self) -> int:
+        """The length of the family's extra state ``w`` (0: the state and result have no w)."""
+        return families.get(self.family).nw(self.n)
+
+    @property
+    def step_states(self) -> tuple[str, ...]:
+        return families.get(self.family).step_states
+
+    @property
     def d_max(self) -> int:
         return max(a.d for a in self.agents)
 
@@ -121,6 +132,7 @@ class ApiModel:
             "d_max": self.d_max, "alpha_len": self.alpha_len, "y_nbr_max": self.y_nbr_max,
             "theta_hat_len": self.theta_hat_len, "u_max": self.u_max, "leader_input": self.leader_input,
             "filter_law": self.filter_law, "family": self.family, "has_chi": self.has_chi,
+            "nw": self.nw, "step_states": self.step_states,
             "family_summary": families.get(self.family).summary,
             "family_certificate": families.get(self.family).certificate, "gain_min": f"{GAIN_MIN:g}",
             "u_max_literal": p.literal(self.u_max) if self.u_max is not None else "",
@@ -163,7 +175,7 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
             neighbor_names=tuple(names[j] for j in a.neighbors), weights=tuple(a.weights), b=a.b,
             y_nbr_len=len(a.neighbors) * design.n, filter_kernel=kernels[a.filter_kernel.name()],
             y0_input=a.y0_input, has_chi=families.get(design.law).has_chi,
-            control_kernel=kernels[a.control.name()], kernels=kernels, n=design.n))
+            control_kernel=kernels[a.control.name()], kernels=kernels, n=design.n, nw=a.nw))
     model = ApiModel(prefix=prefix, macro=prefix.upper(), source=design.source, n=design.n,
                      precision=prec, agents=tuple(agents), u_max=design.u_max,
                      leader_input=any(a.y0_input for a in agents), filter_law=design.filter_law,
@@ -172,7 +184,7 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
     return model
 
 
-_GLOBAL_MACROS = ("H", "NOINLINE", "N", "N_AGENTS", "X_LEN", "D_MAX", "ALPHA_LEN", "Y_NBR_MAX", "THETA_HAT_LEN",
+_GLOBAL_MACROS = ("H", "NOINLINE", "N", "N_AGENTS", "X_LEN", "D_MAX", "ALPHA_LEN", "Y_NBR_MAX", "THETA_HAT_LEN", "NW",
                   "Y0_LEN", "U_MAX", "OK", "PERFORMANCE_VIOLATED", "NONFINITE_INPUT", "NONFINITE_OUTPUT")
 _AGENT_MACROS = ("INDEX", "D", "N_NBR", "Y_NBR_LEN")
 _GLOBAL_SYMBOLS = ("real", "status", "state", "filter_out", "control_out", "status_name", "network_eval",
