@@ -33,7 +33,7 @@ PRIORITY = (NONFINITE_INPUT, PERFORMANCE_VIOLATED, NONFINITE_OUTPUT)
 
 # The control outputs a non-OK result withdraws (set to 0); the diagnostics zbar,
 # zeta_filter and zeta_track are kept when finite (``or_zero``).
-WITHDRAWN = ("nu", "u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha")
+WITHDRAWN = ("nu", "u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha", "w_dot")
 
 
 def all_finite(*values: object) -> bool:

@@ -8,6 +8,7 @@ compensators' w, thhat) along the closed loop, so every term of the law is check
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -17,7 +18,10 @@ import pytest
 
 import synth
 from synth import families
+from synth.cli import main
+from synth.emit.cache import cached_wrapper
 from synth.errors import SpecError
+from synth.law import sympy_law
 from synth.spec import expr as ex
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -173,3 +177,104 @@ def test_identity_detects_a_wrong_gain():
     law = synth.derive(chain_spec(), order=3)
     res = residuals(law.agents[0], law.design.agents[0], np.random.default_rng(1), points=30, g_scale=1.02)
     assert np.median(res) > 1e-4
+
+
+# ----------------------------------------------------------------------------- SymPy, n <= 3
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_sympy_derivation_agrees(n):
+    design = chain_spec().at_order(n)
+    law = synth.derive(design)
+    rng = np.random.default_rng(40 + n)
+    for s_agent, c_agent in zip(sympy_law.derive_sympy(design), law.agents):
+        assert len(s_agent.w_dot) == c_agent.nw == 3 * (n - 1)
+        for _ in range(25):
+            point = (rng.uniform(0, 2), rng.normal(size=n), rng.normal(size=n), rng.normal(size=c_agent.d),
+                     0.0, rng.normal())
+            w = (rng.normal(size=c_agent.nw),) if c_agent.nw else ()
+            got, want = _flat(s_agent.control(*point, *w)), _flat(c_agent.control(*point, *w))
+            np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-13 * np.abs(want).max())
+
+
+# ----------------------------------------------------------------------------- the C
+
+def family_n3(law: str = FAMILY) -> synth.DerivedLaw:
+    text = (ROOT / "tests" / "data" / "families_n3.yaml").read_text()
+    return synth.derive(synth.loads_spec(text.replace("law: tuning-functions", f"law: {law}", 1), "fam3.yaml"))
+
+
+def test_c_matches_casadi():
+    law = family_n3()
+    mod = cached_wrapper(law)
+    assert mod.NW == 6 and "w" in mod.STATE_DTYPE.names and "w_dot" in mod.CONTROL_DTYPE.names
+    assert "chi" not in mod.STATE_DTYPE.names
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for a, cw in zip(law.agents, mod.AGENTS):
+        for _ in range(40):
+            t, x, yh, w = rng.uniform(0, 2), rng.normal(size=3), rng.normal(size=3), rng.normal(size=a.nw)
+            th, nu = rng.normal(size=a.d), rng.normal()
+            want = [np.array(v, dtype=float).ravel() for v in a.control(t, x, yh, th, 0.0, nu, w)]
+            st, got = cw.control_status(t, x, yh, th, 0.0, nu, w)
+            assert st == 0
+            for g, wv in [(got.u, want[0]), (got.ubar, want[1]), (got.theta_hat_dot, want[3]), (got.e, want[4]),
+                          (got.alpha, want[5]), (got.w_dot, want[7])]:
+                g = np.atleast_1d(np.asarray(g, float))
+                worst = max(worst, float(np.max(np.abs(g - wv) / np.maximum(np.abs(wv), 1e-12))))
+    assert worst < 1e-12, worst
+
+
+def test_c_step_advances_w_and_refuses_a_nonfinite_w():
+    law = family_n3()
+    cw = cached_wrapper(law).AGENTS[0]
+    a = law.agents[0]
+    x, yh, th, nbr = [0.5, 0.2, 0.0], [0.0, 1.0, 0.0], [0.1], [0.0, 1.0, 0.0]
+    w0 = np.array(a.w0(0.0, x, yh, th)).ravel()
+    w = w0 + np.array([0.0, 0.3, 0.1, 0.0, -0.2, 0.05])
+    st, r = cw.step_status(0.0, 1e-5, x, nbr, yh, th, 0.0, w=w)
+    assert st == 0
+    w_dot = np.array(a.control(0.0, x, yh, th, 0.0, float(a.filter(0.0, yh, nbr)[0]), w)[7]).ravel()
+    # one RK4 step of 10 us moves w by dt * w_dot to first order (omega_n dt = 5e-4)
+    np.testing.assert_allclose(r.w - w, 1e-5 * w_dot, rtol=2e-3, atol=1e-7)
+    for bad in (math.nan, math.inf):
+        st, r = cw.step_status(0.0, 1e-3, x, nbr, yh, th, 0.0, w=[bad, 0, 0, 0, 0, 0])
+        assert st == 2 and r.control.u == 0.0 and np.all(r.control.w_dot == 0.0), (st, r)
+        st, c = cw.control_status(0.0, x, yh, th, 0.0, 0.1, [0, 0, 0, 0, bad, 0])
+        assert st == 2 and c.u == 0.0
+
+
+@pytest.mark.parametrize("backend", ["casadi", "c", "sympy"])
+def test_synth_eval_prints_u_theta_hat_dot_nu_and_w_dot(backend, tmp_path, capsys):
+    """synth eval on tests/data/families_n3.yaml against the law written out by hand here."""
+    spec = tmp_path / "cf3.yaml"
+    spec.write_text((ROOT / "tests" / "data" / "families_n3.yaml").read_text().replace(
+        "law: tuning-functions", "law: command-filtered", 1))
+    rng = np.random.default_rng(3)
+    c, G = [1.0, 1.5, 2.0], 0.5
+    for p in range(2):
+        t = float(rng.uniform(0, 2))
+        ref = [math.sin(t + m * math.pi / 2) for m in range(3)]
+        yh, nb = [r + 0.05 * float(rng.normal()) for r in ref], [r + 0.05 * float(rng.normal()) for r in ref]
+        x, th, w = [float(v) for v in rng.normal(size=3)], [float(rng.normal())], [float(v) for v in rng.normal(size=6)]
+        point = tmp_path / f"p{p}.json"
+        point.write_text(json.dumps({"t": t, "x": x, "yhat": yh, "theta_hat": th, "w": w, "neighbors": {"3": nb}}))
+        assert main(["eval", "--plant", str(spec), "--agent", "1", "--at", str(point), "--backend", backend]) == 0
+        rec = json.loads(capsys.readouterr().out)
+        assert rec["status"] == "ok" and "chi_dot" not in rec, rec
+        # agent1: phi = (sin x1, x2, x1 x3), b = 1 + 0.2 cos(x1 x2), omega_n = 50, zeta = 1
+        phi = [math.sin(x[0]), x[1], x[0] * x[2]]
+        xc, xcd, xi = [yh[0], w[0], w[3]], [yh[1], w[1], w[4]], [w[2], w[5], 0.0]
+        v, alpha = [], []
+        for k in range(3):
+            alpha.append(-c[k] * (x[k] - xc[k]) - th[0] * phi[k] + xcd[k] - (v[-1] if v else 0.0))
+            v.append(x[k] - xc[k] - xi[k])
+        u = alpha[2] / (1 + 0.2 * math.cos(x[0] * x[1]))
+        w_dot = []
+        for k in range(2):
+            w_dot += [xcd[k + 1], 2500 * (alpha[k] - xc[k + 1]) - 100 * xcd[k + 1],
+                      -c[k] * xi[k] + xi[k + 1] + xc[k + 1] - alpha[k]]
+        np.testing.assert_allclose(rec["u"], u, rtol=1e-9)
+        np.testing.assert_allclose(rec["theta_hat_dot"], [G * sum(f * vk for f, vk in zip(phi, v))], rtol=1e-9)
+        np.testing.assert_allclose(rec["w_dot"], w_dot, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(rec["e"], v, rtol=1e-9, atol=1e-12)
+        assert math.isfinite(rec["nu"]) and rec["nu"] != 0.0

@@ -31,7 +31,8 @@ def evaluate_c(law: DerivedLaw, agent_index: int, point: Point,
     if fstatus == status.NONFINITE_INPUT:
         code, c = fstatus, None
     else:
-        cstatus, c = agent.control_status(point.t, point.x, point.yhat, point.theta_hat, point.chi, f)
+        w = {"w": list(point.w)} if point.w else {}
+        cstatus, c = agent.control_status(point.t, point.x, point.yhat, point.theta_hat, point.chi, f, **w)
         code = status.combine((fstatus, cstatus))
     if code not in status.NAMES:
         raise GenerationError(f"the generated C returned the unknown status {code}")
@@ -40,6 +41,8 @@ def evaluate_c(law: DerivedLaw, agent_index: int, point: Point,
         nu=float(f.nu), u=float(c.u), ubar=float(c.ubar), chi_dot=float(c.chi_dot),
         theta_hat_dot=[float(v) for v in c.theta_hat_dot], e=[float(v) for v in c.e],
         alpha=[float(v) for v in c.alpha])
+    if c is not None and point.w:
+        law_out["w_dot"] = [float(v) for v in c.w_dot]
     return record(code, law.n, agent.d, zbar=float(f.zbar), zeta_filter=float(f.zeta_filter),
                   zeta_track=float(c.zeta_track) if c is not None else 0.0, has_chi=has_chi,
-                  adapts=law.agents[agent_index - 1].adapts, **law_out)
+                  adapts=law.agents[agent_index - 1].adapts, nw=law.agents[agent_index - 1].nw, **law_out)

@@ -30,7 +30,7 @@ class AgentBackend(Protocol):
     def filter(self, t: float, yhat: Sequence[float], y_nbr: Sequence[float]) -> Sequence[Any]: ...
 
     def control(self, t: float, x: Sequence[float], yhat: Sequence[float], theta_hat: Sequence[float],
-                chi: float, nu: float) -> Sequence[Any]: ...
+                chi: float, nu: float, *w: Sequence[float]) -> Sequence[Any]: ...
 
 
 def _flat(v: Any) -> list[float]:
@@ -42,25 +42,29 @@ def evaluate_with(backend: AgentBackend, law: AgentLaw, point: Point, *,
     """Evaluate filter then control with ``backend`` and apply the status rules and the
     actuator limit ``|u| <= u_max`` (the design's; None: none), as the generated C does."""
     n, d = law.n, law.d
+    kinds: dict[str, Any] = dict(has_chi=law.has_chi, adapts=law.adapts, nw=law.nw)
     if not status.all_finite(point.t, point.yhat, point.y_nbr, point.y0 or ()):
-        return record(status.NONFINITE_INPUT, n, d, has_chi=law.has_chi, adapts=law.adapts)
+        return record(status.NONFINITE_INPUT, n, d, **kinds)
     with np.errstate(all="ignore"):
         nu, zbar, zf = (float(_flat(v)[0]) for v in backend.filter(point.t, point.yhat, point.y_nbr))
-    if not status.all_finite(point.x, point.theta_hat, point.chi if law.has_chi else 0.0):
+    if not status.all_finite(point.x, point.theta_hat, point.chi if law.has_chi else 0.0, point.w):
         # As in the C: the filter's diagnostics survive a bad control input.
-        return record(status.NONFINITE_INPUT, n, d, zbar=zbar, zeta_filter=zf, has_chi=law.has_chi, adapts=law.adapts)
+        return record(status.NONFINITE_INPUT, n, d, zbar=zbar, zeta_filter=zf, **kinds)
     fstatus = status.law_status(zf, nu, zbar)
     with np.errstate(all="ignore"):
         res = backend.control(point.t, point.x, point.yhat, point.theta_hat, point.chi,
-                              nu if fstatus == status.OK else 0.0)
-    u, ubar, chi_dot, thd, e, alpha, zt = res
+                              nu if fstatus == status.OK else 0.0, *((point.w,) if law.nw else ()))
+    u, ubar, chi_dot, thd, e, alpha, zt = res[:7]
     zt = _flat(zt)[0]
-    outs = dict(nu=nu, u=_flat(u)[0], ubar=_flat(ubar)[0], chi_dot=_flat(chi_dot)[0],
+    outs: dict[str, Any] = dict(nu=nu, u=_flat(u)[0], ubar=_flat(ubar)[0], chi_dot=_flat(chi_dot)[0],
                 theta_hat_dot=_flat(thd), e=_flat(e), alpha=_flat(alpha))
-    cstatus = status.law_status(zt, *(outs[k] for k in ("u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha")))
+    if law.nw:
+        outs["w_dot"] = _flat(res[7])
+    cstatus = status.law_status(zt, *(outs[k] for k in ("u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha")),
+                                outs.get("w_dot", ()))
     code = status.combine((fstatus, cstatus))
     outs["u"] = status.saturate(outs["u"], u_max)
-    return record(code, n, d, zbar=zbar, zeta_filter=zf, zeta_track=zt, has_chi=law.has_chi, adapts=law.adapts, **outs)
+    return record(code, n, d, zbar=zbar, zeta_filter=zf, zeta_track=zt, **kinds, **outs)
 
 
 class _CasadiBackend:
@@ -73,8 +77,8 @@ class _CasadiBackend:
             return self.law.filter_kernel(t, list(self.y0), list(yhat), list(y_nbr))
         return self.law.filter(t, list(yhat), list(y_nbr))
 
-    def control(self, t, x, yhat, theta_hat, chi, nu):
-        return self.law.control(t, list(x), list(yhat), list(theta_hat), chi, nu)
+    def control(self, t, x, yhat, theta_hat, chi, nu, *w):
+        return self.law.control(t, list(x), list(yhat), list(theta_hat), chi, nu, *(list(v) for v in w))
 
 
 class _FedSympy:
@@ -87,8 +91,8 @@ class _FedSympy:
     def filter(self, t, yhat, y_nbr):
         return self.impl.filter_y0(t, self.y0, yhat, y_nbr)
 
-    def control(self, t, x, yhat, theta_hat, chi, nu):
-        return self.impl.control(t, x, yhat, theta_hat, chi, nu)
+    def control(self, t, x, yhat, theta_hat, chi, nu, *w):
+        return self.impl.control(t, x, yhat, theta_hat, chi, nu, *w)
 
 
 def point_reference(law: DerivedLaw, agent: AgentLaw, point: Point) -> tuple[float, ...] | None:

@@ -1,8 +1,9 @@
 """The evaluation point of ``synth eval``: read, checked against one agent's sizes.
 
 A point is ``{"t", "x": [n], "yhat": [n], "neighbors": {"<1-based j>": [n]},
-"theta_hat": [d], "chi"}``, plus ``"y0": [n+1]`` (y0, y0', ..., y0^(n) at t) for an agent pinned
-under ``leader: input``; without it the spec's ``simulation.reference`` at t is fed in.
+"theta_hat": [d], "chi"}``, plus ``"w": [nw]`` (the law's own states, for a family that has them;
+without it they start where the simulator starts them) and ``"y0": [n+1]`` (y0, y0', ..., y0^(n)
+at t) for an agent pinned under ``leader: input``; without it the spec's ``simulation.reference`` at t is fed in.
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from synth.errors import SpecError
 from synth.evaluate.jsonio import Refused, read_json
@@ -28,6 +31,7 @@ class Point:
     theta_hat: tuple[float, ...]
     chi: float
     y0: tuple[float, ...] | None = None   # the reference at t, for `leader: input` agents
+    w: tuple[float, ...] = ()             # the family's extra states (AgentLaw.nw entries)
 
 
 def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -> Point:
@@ -38,7 +42,8 @@ def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -
     p = source
     if not isinstance(p, dict):
         raise SpecError("the point must be a JSON object", path=where)
-    allowed = {"t", "x", "yhat", "neighbors", "theta_hat", "chi"} | ({"y0"} if law.y0_input else set())
+    allowed = ({"t", "x", "yhat", "neighbors", "theta_hat", "chi"} | ({"y0"} if law.y0_input else set())
+               | ({"w"} if law.nw else set()))
     for key in p:
         if key not in allowed:
             raise SpecError(f"unknown key; expected {', '.join(sorted(allowed))}", path=where, field=key)
@@ -85,7 +90,13 @@ def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -
                             field=f"neighbors.{key}")
         y_nbr.extend(vec(nb[key], f"neighbors.{key}", n))
     y0 = vec(p["y0"], "y0", n + 1) if "y0" in p else None
-    return Point(t=num(p["t"], "t"), x=vec(p["x"], "x", n), yhat=vec(p["yhat"], "yhat", n),
-                 y_nbr=tuple(y_nbr), theta_hat=vec(p["theta_hat"], "theta_hat", law.d),
-                 chi=num(p.get("chi", 0.0), "chi"),
-                 y0=y0)
+    t, x, yhat = num(p["t"], "t"), vec(p["x"], "x", n), vec(p["yhat"], "yhat", n)
+    theta_hat = vec(p["theta_hat"], "theta_hat", law.d)
+    w: tuple[float, ...] = ()
+    if "w" in p:
+        w = vec(p["w"], "w", law.nw)
+    elif law.w0 is not None:
+        with np.errstate(all="ignore"):
+            w = tuple(float(v) for v in np.asarray(law.w0(t, list(x), list(yhat), list(theta_hat))).ravel())
+    return Point(t=t, x=x, yhat=yhat, y_nbr=tuple(y_nbr), theta_hat=theta_hat, chi=num(p.get("chi", 0.0), "chi"),
+                 y0=y0, w=w)

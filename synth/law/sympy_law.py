@@ -33,6 +33,7 @@ import numpy as np
 import sympy as sp
 
 from synth import families
+from synth.law.sympy_command_filtered import command_filtered_sympy
 from synth.law.sympy_common import (
     MAX_SYMPY_ORDER,
     SympyOrderError,
@@ -106,6 +107,7 @@ class SympyAgentLaw:
     _filter_fn: Callable = field(repr=False, compare=False)
     _control_fn: Callable = field(repr=False, compare=False)
     _filter_y0_fn: Callable = field(repr=False, compare=False)
+    w_dot: tuple[sp.Expr, ...] = ()        # a law with extra states (command-filtered): w'
 
     def filter_y0(self, t: float, y0: Sequence[float], yhat: Sequence[float],
                   y_nbr: Sequence[float]) -> tuple[float, float, float]:
@@ -124,7 +126,7 @@ class SympyAgentLaw:
         return self._filter_fn(float(t), *yh, *yn)
 
     def control(self, t: float, x: Sequence[float], yhat: Sequence[float], theta_hat: Sequence[float],
-                chi: float, nu: float):
+                chi: float, nu: float, *w: Sequence[float]):
         """(u, ubar, chi_dot, theta_hat_dot[d], e[n], alpha[n-1], zeta_track) at one point.
 
         Mirrors synth.derive's ``control`` Function; outside the funnel (|zeta_track| >= 1)
@@ -132,7 +134,8 @@ class SympyAgentLaw:
         """
         args = [float(t), *np.asarray(x, dtype=float).reshape(self.n),
                 *np.asarray(yhat, dtype=float).reshape(self.n),
-                *np.asarray(theta_hat, dtype=float).reshape(self.d), float(chi), float(nu)]
+                *np.asarray(theta_hat, dtype=float).reshape(self.d), float(chi), float(nu),
+                *(float(v) for ws in w for v in ws)]
         return self._control_fn(*args)
 
 
@@ -261,8 +264,13 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     n, d = design.n, agent.d
     s = make_symbols(n, d, len(agent.neighbors))
     family = families.get(design.law)
+    cf = None
     if family.recursion == "low-complexity":
         raw = _low_complexity(design, agent, s)
+    elif family.recursion == "command-filtered":
+        cf = command_filtered_sympy(design, agent, s)
+        raw = RawTracking(zeta=sp.Integer(0), mu=sp.Integer(1), e=cf.v, alpha=cf.alpha, omega=(), tau=(cf.tau,),
+                          ubar=cf.ubar)
     else:
         raw = _raw_tracking(agent, n, s, family.transform)
     beta_t = performance_t(design.beta2.p0, design.beta2.pinf, design.iota, s.t, n + 1)
@@ -315,8 +323,9 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
         zb, zfv = (float(v) for v in zf_num_y(*a))
         return (float(nu_num_y(*a)) if abs(zfv) < 1 else math.nan), zb, zfv
 
-    cargs = [s.t, *s.x, *s.yhat, *s.theta_hat, s.chi, s.nu]
-    outs = [u, ubar, chi_dot, *thd, *e, *alpha, zeta]
+    w_syms, w_dot = (cf.w, cf.w_dot) if cf is not None else ((), ())
+    cargs = [s.t, *s.x, *s.yhat, *s.theta_hat, s.chi, s.nu, *w_syms]
+    outs = [u, ubar, chi_dot, *thd, *e, *alpha, *w_dot, zeta]
     c_num = sp.lambdify(cargs, outs, modules="math", cse=True)
     zeta_num = sp.lambdify(cargs, zeta, modules="math")
     gain_num = sp.lambdify(cargs, gain, modules="math") if gain is not None else None
@@ -330,7 +339,8 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
         thd_v = np.array(vals[3:3 + d])
         e_v = np.array(vals[3 + d:3 + d + n])
         al_v = np.array(vals[3 + d + n:3 + d + n + n - 1])
-        return vals[0], vals[1], vals[2], thd_v, e_v, al_v, vals[-1]
+        rest = (np.array(vals[3 + d + 2 * n - 1:-1]),) if w_dot else ()
+        return (vals[0], vals[1], vals[2], thd_v, e_v, al_v, vals[-1]) + rest
 
     return SympyAgentLaw(
         index=agent.index, name=agent.name, n=n, d=d, neighbors=tuple(j for j, _ in agent.neighbors),
@@ -339,7 +349,7 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
         mu=T(raw.mu), e=e, alpha=alpha, omega=tuple(tuple(T(v) for v in om) for om in raw.omega),
         tau=tuple(tuple(T(v) for v in ta) for ta in raw.tau), ubar=ubar, u=u, chi_dot=chi_dot,
         theta_hat_dot=thd, nussbaum=N, raw=raw, _filter_fn=filter_fn, _control_fn=control_fn,
-        _filter_y0_fn=filter_y0_fn)
+        _filter_y0_fn=filter_y0_fn, w_dot=w_dot)
 
 
 def derive_sympy(design: Design) -> tuple[SympyAgentLaw, ...]:
