@@ -1,6 +1,7 @@
 """The networked closed loop as CasADi Functions: right-hand side, sparse Jacobian, monitors.
 
-State layout, agent by agent: s_i = [x_i (n), yhat_i..yhat_i^(n-1) (n), thhat_i (d_i), chi_i].
+State layout, agent by agent: s_i = [x_i (n), yhat_i..yhat_i^(n-1) (n), thhat_i (d_i), chi_i, w_i (nw_i)],
+w_i the family's own controller states (command filters, compensators; most families have none).
 The closed loop (paper eq. 15 with the law of eq. 7 and Table I):
 
 * plant:  x_k' = x_{k+1} + theta^T phi_k(x_1..x_k) (k < n),  x_n' = g(x, t) u + theta^T phi_n(x)
@@ -35,6 +36,7 @@ class Layout:
     d: tuple[int, ...]
     offset: tuple[int, ...]
     size: int
+    nw: tuple[int, ...] = ()        # per agent; empty: none has extra states
 
     @classmethod
     def of(cls, law: DerivedLaw) -> Layout:
@@ -42,8 +44,10 @@ class Layout:
         offs, pos = [], 0
         for a in law.agents:
             offs.append(pos)
-            pos += 2 * n + a.d + 1
-        return cls(n=n, d=tuple(a.d for a in law.agents), offset=tuple(offs), size=pos)
+            pos += 2 * n + a.d + 1 + a.nw
+        nw = tuple(a.nw for a in law.agents)
+        return cls(n=n, d=tuple(a.d for a in law.agents), offset=tuple(offs), size=pos,
+                   nw=nw if any(nw) else ())
 
     @property
     def N(self) -> int:
@@ -64,16 +68,24 @@ class Layout:
     def chi(self, i: int) -> int:
         return self.offset[i] + 2 * self.n + self.d[i]
 
+    def w(self, i: int) -> slice:
+        """Agent i's extra controller states (empty for a family without them)."""
+        o = self.chi(i) + 1
+        return slice(o, o + (self.nw[i] if self.nw else 0))
+
     def index_arrays(self) -> dict[str, np.ndarray]:
         """Index arrays that gather x, yhat (N x n), theta_hat (N x d_max; -1 pads agents
         with d_i < d_max) and chi (N) out of a state vector."""
         th = np.full((self.N, max(self.d)), -1, dtype=int)
         for i in range(self.N):
             th[i, :self.d[i]] = np.arange(self.theta_hat(i).start, self.theta_hat(i).stop)
-        return {"x": np.array([np.arange(self.n) + o for o in self.offset]),
-                "yhat": np.array([np.arange(self.n) + o + self.n for o in self.offset]),
-                "theta_hat": th,
-                "chi": np.array([self.chi(i) for i in range(self.N)])}
+        out = {"x": np.array([np.arange(self.n) + o for o in self.offset]),
+               "yhat": np.array([np.arange(self.n) + o + self.n for o in self.offset]),
+               "theta_hat": th,
+               "chi": np.array([self.chi(i) for i in range(self.N)])}
+        if self.nw:         # the family's own states (every agent has as many): N x nw
+            out["w"] = np.array([np.arange(self.w(i).start, self.w(i).stop) for i in range(self.N)])
+        return out
 
 
 @dataclass(frozen=True)
@@ -136,7 +148,9 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
         x, yh, th, chi = s[L.x(i)], s[L.yhat(i)], s[L.theta_hat(i)], s[L.chi(i)]
         y_nbr = ca.vertcat(*[s[L.yhat(j)] for j in a.neighbors]) if a.neighbors else ca.SX(0, 1)
         nu, zbar, zf = a.filter(t, yh, y_nbr)
-        u, ubar, chi_dot, th_dot, _e, _alpha, zt = a.control(t, x, yh, th, chi, nu)
+        w = s[L.w(i)]
+        outs = a.control(t, x, yh, th, chi, nu, *((w,) if a.nw else ()))
+        u, ubar, chi_dot, th_dot, _e, _alpha, zt = outs[:7]
         u = saturate(u, design.u_max)      # as the generated C: u only, |u| <= u_max
         theta, g = sim.agents[i].theta, case.g[i]
         xr = _plant_rows(law, i, x, t, u, theta, g)
@@ -149,6 +163,8 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
         for k in range(a.d):
             rows[L.theta_hat(i).start + k] = th_dot[k]
         rows[L.chi(i)] = chi_dot
+        for k in range(a.nw):
+            rows[L.w(i).start + k] = outs[7][k]
         for key, val in zip(("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt"),
                             (nu, zbar, zf, u, ubar, chi_dot, zt)):
             sig[key].append(val)
@@ -166,6 +182,9 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
         x0[L.yhat(i)] = ag.yhat0
         x0[L.theta_hat(i)] = ag.theta_hat0
         x0[L.chi(i)] = ag.chi0
+        w0 = law.agents[i].w0
+        if w0 is not None:                  # the family's own states start where its law says
+            x0[L.w(i)] = np.asarray(w0(0.0, ag.x0, ag.yhat0, ag.theta_hat0)).ravel()
     return ClosedLoop(layout=L, rhs=rhs, jac=jac, plant=plant, monitor=monitor, signals=signals,
                       x0=x0)
 
@@ -180,4 +199,6 @@ def state_label(L, k: int) -> tuple[int, str]:
         return i, "yhat" + "'" * (r - L.n)
     if r < 2 * L.n + L.d[i]:
         return i, f"theta_hat[{r - 2 * L.n}]"
-    return i, "chi"
+    if r == 2 * L.n + L.d[i]:
+        return i, "chi"
+    return i, f"w[{r - 2 * L.n - L.d[i] - 1}]"

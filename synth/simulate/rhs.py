@@ -71,6 +71,7 @@ class BackendRhs:
         self.cl, self.law, self.backend = cl, law, backend
         L = cl.layout
         self.sl = [(L.x(i), L.yhat(i), L.theta_hat(i), L.chi(i)) for i in range(L.N)]
+        self.sw = [L.w(i) for i in range(L.N)]
         self.nbr = [np.concatenate([np.arange(L.yhat(j).start, L.yhat(j).stop) for j in a.neighbors])
                     if a.neighbors else np.zeros(0, dtype=int) for a in law.agents]
         self.ix = L.index_arrays()
@@ -83,7 +84,7 @@ class BackendRhs:
         assert self.network is not None         # only called for a backend that has one
         ix = self.ix
         th = np.where(self.th_mask, s[ix["theta_hat"]], 0.0)
-        return self.network(t, s[ix["x"]], s[ix["yhat"]], th, s[ix["chi"]])
+        return self.network(t, s[ix["x"]], s[ix["yhat"]], th, s[ix["chi"]], *((s[ix["w"]],) if "w" in ix else ()))
 
     def __call__(self, t: float, s: np.ndarray) -> np.ndarray:
         if self.network is not None:
@@ -96,7 +97,8 @@ class BackendRhs:
             if st != OK:
                 self.status = (i, st)
                 return np.full_like(s, np.nan)
-            c = self.backend.control(i, t, s[sx], yh, s[sth], s[sc], nu)
+            c = self.backend.control(i, t, s[sx], yh, s[sth], s[sc], nu, *((s[self.sw[i]],) if self.law.agents[i].nw
+                                                                            else ()))
             if c.status != OK:
                 self.status = (i, c.status)
                 return np.full_like(s, np.nan)
@@ -105,6 +107,7 @@ class BackendRhs:
             out[sy.stop - 1] = nu
             out[sth] = c.theta_hat_dot
             out[sc] = c.chi_dot
+            out[self.sw[i]] = c.w_dot
         px = np.asarray(self.plant(t, s, u)).ravel()
         for sx, *_ in self.sl:
             out[sx] = px[sx]
@@ -122,6 +125,8 @@ class BackendRhs:
         out[yi[:, -1]] = r.nu
         out[ix["theta_hat"][self.th_mask]] = r.theta_hat_dot[self.th_mask]
         out[ix["chi"]] = r.chi_dot
+        if "w" in ix:
+            out[ix["w"]] = r.w_dot
         return out
 
 
@@ -152,6 +157,8 @@ class NetworkRhs:
                 st_src[net.field_index("state", "theta_hat", i, k)] = L.theta_hat(i).start + k
             if has_chi:                              # a law without a Nussbaum gain has no chi in C
                 st_src[net.field_index("state", "chi", i)] = L.chi(i)
+            for k in range(L.w(i).stop - L.w(i).start):     # the family's own states, where it has them
+                st_src[net.field_index("state", "w", i, k)] = L.w(i).start + k
         self._pads = np.flatnonzero(st_src < 0)       # unused theta_hat slots (d_i < d_max), kept 0
         self._st_src = np.where(st_src < 0, 0, st_src)
         self._x_flat, self._st_flat = x_flat, st_flat
@@ -176,6 +183,8 @@ class NetworkRhs:
             for k in range(L.d[i]):
                 rows[L.theta_hat(i).start + k] = C[net.field_index("ctrl", "theta_hat_dot", i, k)]
             rows[L.chi(i)] = C[net.field_index("ctrl", "chi_dot", i)] if has_chi else ca.SX(0)
+            for k in range(L.w(i).stop - L.w(i).start):
+                rows[L.w(i).start + k] = C[net.field_index("ctrl", "w_dot", i, k)]
         assemble = ca.Function("cl_assemble", [t, s, F, C], [ca.vertcat(*rows)])
         if self._same:
             self._asm = Buffered(assemble, [None, None, f_flat, c_flat])

@@ -83,23 +83,24 @@ def _plant_integrator(cl: ClosedLoop, Ts: float) -> tuple[Callable, np.ndarray]:
     return F, xi
 
 
-def _rk4_step(be, i, t, dt, x, y_nbr, yhat, th, chi):
-    """The generated step's method, for a backend without one: RK4 on (yhat, thhat, chi)."""
-    n = len(yhat)
+def _rk4_step(be, i, t, dt, x, y_nbr, yhat, th, chi, w=()):
+    """The generated step's method, for a backend without one: RK4 on (yhat, thhat, chi, w)."""
+    n, d, nw = len(yhat), len(th), len(w)
+    extra = (lambda q: (q[n + d + 1:],)) if nw else (lambda q: ())
 
     def f(tt, q):
-        yh, tq, cq = q[:n], q[n:-1], q[-1]
+        yh, tq, cq = q[:n], q[n:n + d], q[n + d]
         nu, _zb, zf, st = be.filter(i, tt, yh, y_nbr)
         if st != OK:
             return None, st
-        c = be.control(i, tt, x, yh, tq, cq, nu)
+        c = be.control(i, tt, x, yh, tq, cq, nu, *extra(q))
         if c.status != OK:
             return None, c.status
-        return np.concatenate([yh[1:], [nu], c.theta_hat_dot, [c.chi_dot]]), OK
+        return np.concatenate([yh[1:], [nu], c.theta_hat_dot, [c.chi_dot], c.w_dot]), OK
 
-    q = np.concatenate([yhat, th, [chi]])
+    q = np.concatenate([yhat, th, [chi], w])
     nu, _zb, zf0, st = be.filter(i, t, yhat, y_nbr)
-    c0 = be.control(i, t, x, yhat, th, chi, nu) if st == OK else None
+    c0 = be.control(i, t, x, yhat, th, chi, nu, *extra(q)) if st == OK else None
     if st != OK or c0.status != OK:
         return (st if st != OK else c0.status), None, zf0, (c0.zeta_track if c0 else np.nan), q
     k1, _ = f(t, q)
@@ -184,21 +185,23 @@ def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: f
         else:
             return u, calls, _step_failure(names, [int(v) for v in st], t, Ts, zf, zt)
     for i in range(0 if not fast else L.N, L.N):
-        x, yh, th, chi = xm[i], snap[L.yhat(i)], snap[L.theta_hat(i)], snap[L.chi(i)]
+        x, yh, th, chi, w = xm[i], snap[L.yhat(i)], snap[L.theta_hat(i)], snap[L.chi(i)], snap[L.w(i)]
         if has_step:
-            st, r = be.step(i, t, Ts, x, snap[nbr[i]], yh, th, chi)
+            st, r = be.step(i, t, Ts, x, snap[nbr[i]], yh, th, chi, *((w,) if w.size else ()))
             zf, zt = r.control.zeta_filter, r.control.zeta_track
-            q = np.concatenate([r.yhat, r.theta_hat, [r.chi]])
+            q = np.concatenate([r.yhat, r.theta_hat, [r.chi], r.w if w.size else ()])
             ui = r.control.u
         else:
-            st, ui, zf, zt, q = _rk4_step(be, i, t, Ts, x, snap[nbr[i]], yh, th, chi)
+            st, ui, zf, zt, q = _rk4_step(be, i, t, Ts, x, snap[nbr[i]], yh, th, chi, w)
         calls += 1
         if st != OK:
             return u, calls, _step_failure([names[i]], [st], t, Ts, [zf], [zt])
         u[i] = ui
+        d = L.d[i]
         s[L.yhat(i)] = q[:L.n]
-        s[L.theta_hat(i)] = q[L.n:-1]
-        s[L.chi(i)] = q[-1]
+        s[L.theta_hat(i)] = q[L.n:L.n + d]
+        s[L.chi(i)] = q[L.n + d]
+        s[L.w(i)] = q[L.n + d + 1:]
     return u, calls, None
 
 
@@ -251,7 +254,8 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     failure = None
     wall = time.perf_counter()
     calls = 0
-    has_step, fast = hasattr(be, "step"), hasattr(be, "step_network")
+    # step_network carries no w: a law with its own states steps agent by agent
+    has_step, fast = hasattr(be, "step"), hasattr(be, "step_network") and not L.nw
     ix = L.index_arrays()
     th_mask = ix["theta_hat"] >= 0
     with tqdm(total=K, disable=quiet, unit="sample", desc=desc or None, leave=False) as bar:

@@ -78,7 +78,8 @@ def trajectory_signals(design: Design, law: DerivedLaw, cl: ClosedLoop, bounds: 
                 nu[k, i], zbar[k, i], zf[k, i] = v, zb, f
                 if st != OK:
                     continue
-                c = backend.control(i, t[k], s[L.x(i)], s[L.yhat(i)], s[L.theta_hat(i)], s[L.chi(i)], v)
+                w = (s[L.w(i)],) if law.agents[i].nw else ()
+                c = backend.control(i, t[k], s[L.x(i)], s[L.yhat(i)], s[L.theta_hat(i)], s[L.chi(i)], v, *w)
                 u[k, i], ubar[k, i], chi_dot[k, i], zt[k, i] = c.u, c.ubar, c.chi_dot, c.zeta_track
     return {
         "x": x, "yhat_d": yh, "yhat": yh[:, :, 0], "y0": y0,

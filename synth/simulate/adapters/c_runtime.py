@@ -52,6 +52,7 @@ class CBackend:
         self._agents = m.AGENTS
         self._state = np.zeros(m.N_AGENTS, dtype=m.STATE_DTYPE)
         self._has_chi = "chi" in (m.STATE_DTYPE.names or ())
+        self._has_w = "w" in (m.STATE_DTYPE.names or ())     # the family's own states
         self._network = getattr(m, f"{law.design.name}_network_eval_status")
         # `leader: input`: the simulator feeds the spec's simulation.reference in, as firmware would.
         self._ref = None
@@ -92,13 +93,16 @@ class CBackend:
         st, f = self._agents[i].filter_status(t, yhat, y_nbr, self._y0(i, t))
         return f.nu, f.zbar, f.zeta_filter, st
 
-    def control(self, i, t, x, yhat, theta_hat, chi, nu):
-        st, c = self._agents[i].control_status(t, x, yhat, theta_hat, chi, float(nu))
-        return ControlOut(c.u, c.ubar, c.chi_dot, c.theta_hat_dot, c.e, c.alpha, c.zeta_track, st)
+    def control(self, i, t, x, yhat, theta_hat, chi, nu, w=None):
+        extra = {"w": w} if self._has_w else {}
+        st, c = self._agents[i].control_status(t, x, yhat, theta_hat, chi, float(nu), **extra)
+        return ControlOut(c.u, c.ubar, c.chi_dot, c.theta_hat_dot, c.e, c.alpha, c.zeta_track, st,
+                          np.asarray(c.w_dot) if self._has_w else np.zeros(0))
 
-    def step(self, i, t, dt, x, y_nbr, yhat, theta_hat, chi):
+    def step(self, i, t, dt, x, y_nbr, yhat, theta_hat, chi, w=None):
         """One controller sample (RK4 in C, x and y_nbr held): (status, StepResult)."""
-        return self._agents[i].step_status(t, dt, x, y_nbr, yhat, theta_hat, chi, self._y0(i, t))
+        extra = {"w": w} if self._has_w else {}
+        return self._agents[i].step_status(t, dt, x, y_nbr, yhat, theta_hat, chi, self._y0(i, t), **extra)
 
     # -- one sample of every agent's generated step, with preallocated ctypes arguments
     def _prepare_steps(self) -> None:
@@ -178,14 +182,17 @@ class CBackend:
                 float(o[-2]), float(o[-1]))
 
     # -- the whole network in one call
-    def network(self, t: float, x: np.ndarray, yhat: np.ndarray, theta_hat: np.ndarray, chi: np.ndarray):
-        """``<name>_network_eval``: x and yhat (N x n), theta_hat (N x d_max), chi (N).
-        Returns (first non-OK status or OK, NetworkResult)."""
+    def network(self, t: float, x: np.ndarray, yhat: np.ndarray, theta_hat: np.ndarray, chi: np.ndarray,
+                w: np.ndarray | None = None):
+        """``<name>_network_eval``: x and yhat (N x n), theta_hat (N x d_max), chi (N), and the
+        family's own states w (N x NW) where it has them. Returns (first non-OK status or OK, NetworkResult)."""
         st = self._state
         st["yhat"] = yhat
         st["theta_hat"] = theta_hat
         if self._has_chi:
             st["chi"] = chi
+        if self._has_w and w is not None:
+            st["w"] = w
         return self._network(t, x, st, self._y0(None, t))
 
     def network_call(self) -> NetworkCall:

@@ -3,7 +3,8 @@
 Per agent i, a backend offers exactly the generated C API's two calls:
 
 * ``filter(i, t, yhat[n], y_nbr[m n]) -> (nu, zbar, zeta_filter, status)``
-* ``control(i, t, x[n], yhat[n], theta_hat[d], chi, nu) -> ControlOut``
+* ``control(i, t, x[n], yhat[n], theta_hat[d], chi, nu[, w[nw]]) -> ControlOut``, w the family's
+  own states where it has them (``AgentLaw.nw``), their derivative in ``ControlOut.w_dot``
 
 ``status`` is 0 when the law is defined (|zeta| < 1 and finite); anything else means the
 outputs must not be used. ``CasadiBackend`` evaluates the derived CasADi Functions;
@@ -12,7 +13,7 @@ outputs must not be used. ``CasadiBackend`` evaluates the derived CasADi Functio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -31,6 +32,7 @@ class ControlOut:
     alpha: np.ndarray
     zeta_track: float
     status: int
+    w_dot: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 class LawBackend(Protocol):
@@ -40,7 +42,7 @@ class LawBackend(Protocol):
                ) -> tuple[float, float, float, int]: ...
 
     def control(self, i: int, t: float, x: np.ndarray, yhat: np.ndarray, theta_hat: np.ndarray,
-                chi: float, nu: float) -> ControlOut: ...
+                chi: float, nu: float, w: np.ndarray | None = None) -> ControlOut: ...
 
 
 class CasadiBackend:
@@ -57,13 +59,16 @@ class CasadiBackend:
             return 0.0, status.or_zero(zbar), status.or_zero(zf), code
         return nu, zbar, zf, code
 
-    def control(self, i, t, x, yhat, theta_hat, chi, nu):
-        u, ubar, chid, thd, e, alpha, zt = self.law.agents[i].control(t, x, yhat, theta_hat, chi, nu)
+    def control(self, i, t, x, yhat, theta_hat, chi, nu, w=None):
+        a = self.law.agents[i]
+        outs = a.control(t, x, yhat, theta_hat, chi, nu, *((w,) if a.nw else ()))
+        u, ubar, chid, thd, e, alpha, zt = outs[:7]
         zt = float(zt)
         thd, e, alpha = (np.asarray(v, dtype=float).ravel() for v in (thd, e, alpha))
-        code = status.law_status(zt, u, ubar, chid, thd, e, alpha)
+        w_dot = np.asarray(outs[7], dtype=float).ravel() if a.nw else np.zeros(0)
+        code = status.law_status(zt, u, ubar, chid, thd, e, alpha, w_dot)
         if code != status.OK:       # the outputs of status.WITHDRAWN are zeroed, as in the C
             return ControlOut(0.0, 0.0, 0.0, np.zeros_like(thd), np.zeros_like(e), np.zeros_like(alpha),
-                              status.or_zero(zt), code)
+                              status.or_zero(zt), code, np.zeros_like(w_dot))
         return ControlOut(status.saturate(float(u), self.law.design.u_max), float(ubar), float(chid),
-                          thd, e, alpha, zt, code)
+                          thd, e, alpha, zt, code, w_dot)
