@@ -22,6 +22,7 @@ from synth.cli import main
 from synth.emit.cache import cached_wrapper
 from synth.errors import SpecError
 from synth.law import sympy_law
+from synth.simulate import simulate
 from synth.spec import expr as ex
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -278,3 +279,50 @@ def test_synth_eval_prints_u_theta_hat_dot_nu_and_w_dot(backend, tmp_path, capsy
         np.testing.assert_allclose(rec["w_dot"], w_dot, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(rec["e"], v, rtol=1e-9, atol=1e-12)
         assert math.isfinite(rec["nu"]) and rec["nu"] != 0.0
+
+
+# ----------------------------------------------------------------------------- closed loop
+
+def paper_spec(tmp_path, law: str = FAMILY) -> Path:
+    """specs/paper.yaml under ``law``, each agent with a nominal gain of case 1's sign and 30 %
+    above the magnitude of its true gain's mean (-0.5, -0.6, 1, 1)."""
+    text = (SPECS / "paper.yaml").read_text().replace("nussbaum: exp(chi**2)*sin(pi*chi/2)\n", f"law: {law}\n")
+    for name, b in (("agent1", -0.65), ("agent2", -0.78), ("agent3", 1.3), ("agent4", 1.3)):
+        text = text.replace(f"  - {{name: {name}, ", f"  - {{name: {name}, gain: {b}, ")
+    path = tmp_path / "paper_cf.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_the_paper_plant_tracks_under_a_30_percent_gain_error(tmp_path):
+    """20 s of case 1 through the generated C: every controller status OK, the filter's funnels
+    (the family keeps the paper's filter) hold, and x_1 settles onto yhat. The law has no funnel
+    of its own, so |eps| is held to a tolerance of the gain error's size, not to beta_2."""
+    r = simulate(paper_spec(tmp_path), case="case1", quiet=True, figures=False)
+    c = r.cases[0]
+    assert c.failure is None, c.failure
+    for a in c.summary:
+        assert a.zbar_over_rho < 1 and a.delta_over_beta1 < 1, a
+        assert 0 < a.peak_u < 20, a            # measured: 10.65 (agent1); the paper's law: 3.5e10
+    t, eps = c.trajectory.t, c.trajectory["eps"]
+    assert np.abs(eps[t > 15]).max() < 0.2, np.abs(eps[t > 15]).max(axis=0)
+    assert np.all(np.isfinite(c.trajectory["u"]))
+
+
+@pytest.mark.parametrize("options", [
+    {"backend": "casadi"},
+    {"sample_period": 1e-3},
+    {"sample_period": 1e-3, "backend": "casadi"},
+    {"sample_period": 1e-3, "network": {"delay": 1.0e-4, "seed": 2}},
+])
+def test_every_loop_integrates_the_controller_states(tmp_path, options):
+    """The continuous loop through the C's w_dot and the sampled loops through step() give the
+    loop of the CasADi law; a loop that froze w (the filters) would not track at all."""
+    spec = paper_spec(tmp_path)
+    ref = simulate(spec, case="case1", horizon=1.0, quiet=True, figures=False).cases[0]
+    got = simulate(spec, case="case1", horizon=1.0, quiet=True, figures=False, **options).cases[0]
+    assert got.failure is None
+    tol = 1e-6 if "sample_period" not in options else 5e-3
+    for a, b in zip(ref.summary, got.summary):
+        assert abs(a.peak_u - b.peak_u) <= tol * a.peak_u, (a.peak_u, b.peak_u)
+    np.testing.assert_allclose(got.trajectory["x"][-1], ref.trajectory["x"][-1], rtol=tol * 10, atol=tol)

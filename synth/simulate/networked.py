@@ -132,6 +132,7 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
     sl_y = [L.yhat(i) for i in range(N)]
     sl_th = [L.theta_hat(i) for i in range(N)]
     ix_chi = [L.chi(i) for i in range(N)]
+    sl_w = [L.w(i) for i in range(N)]       # the family's own states (empty for most)
     y0_input = [bool(law.agents[i].y0_input) for i in range(N)]
     u = np.zeros(N)
     k_of = [0] * N
@@ -195,23 +196,26 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
                 lead = leader_in[i]
                 y0 = lead.read(t) if (y0_input[i] and lead is not None) else (
                     be.reference(tl) if y0_input[i] else None)
-                st, ui, yh, th, chi, zf, zt = be.step_agent(i, tl, periods[i], s[sl_x[i]], y_nbr, s[sl_y[i]],
-                                                            s[sl_th[i]], s[ix_chi[i]], y0)
+                w = s[sl_w[i]]
+                res = be.step_agent(i, tl, periods[i], s[sl_x[i]], y_nbr, s[sl_y[i]], s[sl_th[i]], s[ix_chi[i]],
+                                    y0, *((w,) if w.size else ()))
+                st, ui, yh, th, chi, zf, zt = res[:7]
                 calls += 1
                 if st != OK:
                     failure = _failure(names[i], int(st), t, zf, zt)
                     break
-                new[i] = (ui, yh, th, chi)
+                new[i] = (ui, yh, th, chi, res[7] if w.size else w)
                 new_zf[i] = zf
             if failure is not None:
                 break
-            for i, (ui, yh, th, chi) in new.items():
+            for i, (ui, yh, th, chi, w) in new.items():
                 u[i] = ui
                 zf_max[i] = max(zf_max[i], _magnitude(new_zf[i]))
                 u_max[i] = max(u_max[i], _magnitude(ui))
                 s[sl_y[i]] = yh
                 s[sl_th[i]] = th
                 s[ix_chi[i]] = chi
+                s[sl_w[i]] = w
                 k_of[i] += 1
                 heapq.heappush(heap, (offsets[i] + k_of[i] * periods[i], i))
             bar.update(len(due))

@@ -175,13 +175,16 @@ def _sample_law(be, L, ix, th_mask, nbr, names, fast: bool, has_step: bool, t: f
     u = np.zeros(L.N)
     if fast:
         th = np.where(th_mask, snap[ix["theta_hat"]], 0.0)
-        st, u, yh, th, chi, zf, zt = be.step_network(t, Ts, xm, snap[ix["yhat"]], th,
-                                                     snap[ix["chi"]])
+        res = be.step_network(t, Ts, xm, snap[ix["yhat"]], th, snap[ix["chi"]],
+                              *((snap[ix["w"]],) if "w" in ix else ()))
+        st, u, yh, th, chi, zf, zt = res[:7]
         calls += L.N
         if np.all(st == OK):
             s[ix["yhat"]] = yh
             s[ix["theta_hat"][th_mask]] = th[th_mask]
             s[ix["chi"]] = chi
+            if "w" in ix:
+                s[ix["w"]] = res[7]
         else:
             return u, calls, _step_failure(names, [int(v) for v in st], t, Ts, zf, zt)
     for i in range(0 if not fast else L.N, L.N):
@@ -254,8 +257,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     failure = None
     wall = time.perf_counter()
     calls = 0
-    # step_network carries no w: a law with its own states steps agent by agent
-    has_step, fast = hasattr(be, "step"), hasattr(be, "step_network") and not L.nw
+    has_step, fast = hasattr(be, "step"), hasattr(be, "step_network")
     ix = L.index_arrays()
     th_mask = ix["theta_hat"] >= 0
     with tqdm(total=K, disable=quiet, unit="sample", desc=desc or None, leave=False) as bar:

@@ -130,10 +130,11 @@ class CBackend:
                 ctypes.cast(self._sst.ctypes.data + i * m.STATE_DTYPE.itemsize, ctypes.POINTER(m.State)),
                 ctypes.cast(self._sout.ctypes.data + i * m.CONTROL_DTYPE.itemsize, ctypes.POINTER(m.ControlOut))))
 
-    def step_network(self, t: float, dt: float, x, yhat, theta_hat, chi):
+    def step_network(self, t: float, dt: float, x, yhat, theta_hat, chi, w=None):
         """Every agent's ``<name>_<agent>_step(t, dt, ...)`` on the network's states at t
         (synchronous: all neighbour states are read before any agent advances).
-        Returns (status[N], u[N], yhat, theta_hat (N x d_max), chi, zeta_filter, zeta_track)."""
+        Returns (status[N], u[N], yhat, theta_hat (N x d_max), chi, zeta_filter, zeta_track), and
+        the advanced w (N x NW) last when ``w`` (the family's own states) is given."""
         if not hasattr(self, "_sargs"):
             self._prepare_steps()
         self._sx[:] = x
@@ -142,6 +143,8 @@ class CBackend:
         st["theta_hat"] = theta_hat
         if self._has_chi:               # a law without a Nussbaum gain has no chi in its C state
             st["chi"] = chi
+        if w is not None:
+            st["w"] = w
         for buf, rows in zip(self._snb, self._snb_rows):
             if buf.size:
                 buf[:] = yhat[rows].ravel()
@@ -150,14 +153,16 @@ class CBackend:
             self._sy0[:] = y0
         status = np.array([fn(t, dt, *ref, xp, nb, sp, op) for fn, ref, xp, nb, sp, op in self._sargs])
         out = self._sout
-        return (status, out["u"].copy(), st["yhat"].copy(), st["theta_hat"].copy(),
-                st["chi"].copy() if self._has_chi else np.array(chi, dtype=float).copy(),
-                out["zeta_filter"].copy(), out["zeta_track"].copy())
+        res = (status, out["u"].copy(), st["yhat"].copy(), st["theta_hat"].copy(),
+               st["chi"].copy() if self._has_chi else np.array(chi, dtype=float).copy(),
+               out["zeta_filter"].copy(), out["zeta_track"].copy())
+        return res + (st["w"].copy(),) if w is not None else res
 
-    def step_agent(self, i: int, t: float, dt: float, x, y_nbr, yhat, theta_hat, chi, y0=None):
+    def step_agent(self, i: int, t: float, dt: float, x, y_nbr, yhat, theta_hat, chi, y0=None, w=None):
         """One agent's ``step()`` through the buffers prepared once (a networked run steps the
         agents one at a time, each on its own clock and with its own neighbour values).
-        Returns (status, u, yhat, theta_hat (d_i), chi, zeta_filter, zeta_track)."""
+        Returns (status, u, yhat, theta_hat (d_i), chi, zeta_filter, zeta_track), and the advanced
+        w last when ``w`` (the family's own states) is given."""
         if not hasattr(self, "_sargs"):
             self._prepare_steps()
             # The state and control structs hold reals only: flat views of them make a step's
@@ -172,14 +177,20 @@ class CBackend:
         q[n:n + d] = theta_hat
         if self._has_chi:
             q[n + dmax] = chi
+        if w is not None:
+            self._sst[i]["w"] = w
         if self._snb[i].size:
             self._snb[i][:] = y_nbr
         if ref:
             self._sy0[:] = y0
         status = fn(t, dt, *ref, xp, nb, sp, op)
         o = self._so[i]
-        return (status, float(o[0]), q[:n].copy(), q[n:n + d].copy(), float(q[n + dmax]) if self._has_chi else chi,
-                float(o[-2]), float(o[-1]))
+        # zeta_filter and zeta_track close the control struct, unless the law's w_dot follows them
+        zf, zt = ((float(o[-2]), float(o[-1])) if not self._has_w
+                  else (float(self._sout[i]["zeta_filter"]), float(self._sout[i]["zeta_track"])))
+        res = (status, float(o[0]), q[:n].copy(), q[n:n + d].copy(), float(q[n + dmax]) if self._has_chi else chi,
+               zf, zt)
+        return res + (self._sst[i]["w"].copy(),) if w is not None else res
 
     # -- the whole network in one call
     def network(self, t: float, x: np.ndarray, yhat: np.ndarray, theta_hat: np.ndarray, chi: np.ndarray,
