@@ -5,8 +5,12 @@ the operation count of ubar and its growth per order, for synth's CasADi derivat
 (one reverse-mode gradient per step on a shared graph). Beside it, for n = 2..4, the
 baseline users would otherwise write: SymPy with one diff call per variable, then cse.
 
-Then a row per tracking-law family (synth.families): the operations of u against n = 1..8 on
-the same plant, with the nominal gain 1 + 0.1 cos(x1) for the known-gain families.
+Then a row per tracking-law family (synth.families) against n = 1..8 on the same plant, with the
+nominal gain 1 + 0.1 cos(x1) for the known-gain families: the operations of u, and those of one whole
+control call (u, theta_hat_dot and, for a law with its own states such as command-filtered, their
+derivative w_dot: what the C computes per call). Both count the instructions of the outputs that are
+not input reads or output writes (a law reading few of its inputs, as command-filtered's u, is not
+undercounted).
 
     python benchmarks/derive.py [--max-order 10] [--naive-max 4] [--family-max 8]
 """
@@ -17,6 +21,7 @@ import argparse
 import time
 from pathlib import Path
 
+import casadi as ca
 import sympy as sp
 
 import synth
@@ -77,17 +82,40 @@ def family_spec(family: str) -> synth.PlantSpec:
     return synth.loads_spec(text, SPEC.name)
 
 
-def family_rows(max_order: int) -> None:
-    """Operations of u per family against n = 1..max_order, and the growth per order at the end."""
-    print(f"\nOperations of u per law family for {SPEC.name} (d = 2)\n")
+def operations(f: ca.Function, outputs: tuple[str, ...]) -> int:
+    """Elementary operations of ``outputs`` of ``f``: its instructions but input reads and output writes."""
+    args = f.sx_in()
+    res = f.call(args)
+    g = ca.Function("g", args, [res[f.index_out(o)] for o in outputs])
+    skip = (ca.OP_INPUT, ca.OP_OUTPUT)
+    return sum(1 for k in range(g.n_instructions()) if g.instruction_id(k) not in skip)
+
+
+def _table(title: str, rows: dict[str, list[int]], max_order: int) -> None:
+    print(f"\n{title}\n")
     print("| law | " + " | ".join(f"n = {n}" for n in range(1, max_order + 1)) + " | growth |")
     print("|---|" + "---|" * (max_order + 1))
-    for name in families.names():
-        spec = family_spec(name)
-        ops = [operation_count(synth.derive(spec, order=n).agents[0].control_raw, "u")
-               for n in range(1, max_order + 1)]
+    for name, ops in rows.items():
         growth = (ops[-1] / ops[-2]) if len(ops) > 1 else float("nan")
         print(f"| {name} | " + " | ".join(str(v) for v in ops) + f" | {growth:.2f}x |", flush=True)
+
+
+def family_rows(max_order: int) -> None:
+    """Operations of u and of one control call per family against n = 1..max_order, with the
+    growth per order at the end."""
+    u_rows: dict[str, list[int]] = {}
+    call_rows: dict[str, list[int]] = {}
+    for name in families.names():
+        spec = family_spec(name)
+        u_rows[name], call_rows[name] = [], []
+        for n in range(1, max_order + 1):
+            f = synth.derive(spec, order=n).agents[0].control_raw
+            call = ("u", "theta_hat_dot") + (("w_dot",) if "w_dot" in f.name_out() else ())
+            u_rows[name].append(operations(f, ("u",)))
+            call_rows[name].append(operations(f, call))
+    _table(f"Operations of u per law family for {SPEC.name} (d = 2)", u_rows, max_order)
+    _table("Operations of one control call (u, theta_hat_dot and w_dot where the law has its own states)",
+           call_rows, max_order)
 
 
 def main() -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 import casadi as ca
@@ -18,6 +19,7 @@ import pytest
 
 import synth
 from synth import families
+from synth.analysis import render_report
 from synth.cli import main
 from synth.emit.cache import cached_wrapper
 from synth.errors import SpecError
@@ -26,6 +28,7 @@ from synth.simulate import simulate
 from synth.spec import expr as ex
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))     # derive.py's operation count
 SPECS = ROOT / "specs"
 FAMILY = "command-filtered"
 GAIN = "1.5 + 0.3*cos(x1) + 0.1*sin(t)"
@@ -326,3 +329,27 @@ def test_every_loop_integrates_the_controller_states(tmp_path, options):
     for a, b in zip(ref.summary, got.summary):
         assert abs(a.peak_u - b.peak_u) <= tol * a.peak_u, (a.peak_u, b.peak_u)
     np.testing.assert_allclose(got.trajectory["x"][-1], ref.trajectory["x"][-1], rtol=tol * 10, atol=tol)
+
+
+# ----------------------------------------------------------------------------- report and size
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_report_states_the_equations_and_the_certificate(n):
+    text = render_report(chain_spec("{family: command-filtered, omega_n: 30, zeta: 0.8}"), order=n)
+    f = families.get(FAMILY)
+    assert "## The tracking law: `command-filtered`" in text and f.certificate_tex in text
+    assert r"\omega_n^2 (\alpha_{i,k}^0 - x_{i,k+1}^c)" in text and r"\dot\xi_{i,k}" in text
+    assert r"\omega_n = 30" in text and r"\zeta = 0.8" in text and "(omega_n = 30, zeta = 0.8)" in text
+    assert "1.5 + 0.3" in text or r"0.3 \cos" in text           # the agent's nominal gain b_i
+
+
+def test_the_control_call_grows_linearly_with_the_order():
+    """One control call (u, theta_hat_dot, w_dot) costs a constant more per order (measured: 21);
+    benchmarks/derive.py prints the same count for n = 1..8."""
+    import derive as bench
+    ops = []
+    for n in range(1, 7):
+        f = synth.derive(chain_spec(), order=n).agents[0].control_raw
+        ops.append(bench.operations(f, ("u", "theta_hat_dot", "w_dot") if n > 1 else ("u", "theta_hat_dot")))
+    steps = np.diff(ops[1:])
+    assert np.all(steps == steps[0]) and 0 < steps[0] < 40, ops

@@ -17,7 +17,7 @@ from synth.analysis.report_tex import (
     vec_tex,
     vector_display,
 )
-from synth.law.sympy_law import Definition, filter_law, number, structured_law
+from synth.law.sympy_law import Definition, base_latex_names, filter_law, make_symbols, number, structured_law
 from synth.spec import expr as ex
 from synth.spec.model import Agent, Design
 
@@ -127,6 +127,8 @@ $$
 
 Certificate: {f.certificate}. Here $n = {n}$.
 """
+    if f.recursion == "command-filtered":
+        return _command_filtered_recursion(n, f)
     if f.transform == "identity":
         first = ("Step 1 uses the tracking error itself, without a funnel:\n\n$$\ne_{i,1} = x_{i,1} - \\hat y_i, "
                  "\\qquad \\mu_i = 1, \\qquad \\alpha_{i,1} = -c_{i,1} e_{i,1} - \\hat\\theta_i^\\top \\varphi_{i,1}, "
@@ -160,10 +162,56 @@ obeys ${f.certificate_tex}$ exactly. Here $n = {n}$.
 """
 
 
+def _command_filtered_recursion(n: int, f: families.Family) -> str:
+    """Farrell, Polycarpou, Sharma and Dong (2009): no partial derivative of any alpha."""
+    return rf"""## The recursion
+
+Every step tracks a command: $x_{{i,1}}^c = \hat y_i$ with $\dot x_{{i,1}}^c = \dot{{\hat y}}_i$, and for
+$k = 1, \dots, n-1$ the raw virtual control passes a second-order command filter whose two states are the
+next command and its derivative, so no virtual control is ever differentiated (Farrell, Polycarpou, Sharma and
+Dong, IEEE TAC 2009). With $\tilde z_{{i,k}} = x_{{i,k}} - x_{{i,k}}^c$, the compensated errors
+$v_{{i,k}} = \tilde z_{{i,k}} - \xi_{{i,k}}$ ($\xi_{{i,n}} = 0$, $v_{{i,0}} = 0$):
+
+$$
+\alpha_{{i,k}}^0 = -c_{{i,k}} \tilde z_{{i,k}} - \hat\theta_i^\top \varphi_{{i,k}} + \dot x_{{i,k}}^c - v_{{i,k-1}},
+\qquad \ddot x_{{i,k+1}}^c = \omega_n^2 (\alpha_{{i,k}}^0 - x_{{i,k+1}}^c) - 2 \zeta \omega_n \dot x_{{i,k+1}}^c
+$$
+
+$$
+\dot\xi_{{i,k}} = -c_{{i,k}} \xi_{{i,k}} + \xi_{{i,k+1}} + (x_{{i,k+1}}^c - \alpha_{{i,k}}^0), \qquad
+u_i = \frac{{-c_{{i,n}} \tilde z_{{i,n}} - \hat\theta_i^\top \varphi_{{i,n}} + \dot x_{{i,n}}^c - v_{{i,n-1}}}}{{b_i(x_i, t)}},
+\qquad \dot{{\hat\theta}}_i = \Gamma_i \sum_k \varphi_{{i,k}} v_{{i,k}}
+$$
+
+The filters' states and the compensators are controller states ($3(n-1)$ per agent). The couplings
+$\pm v_{{i,k}} v_{{i,k+1}}$ cancel in pairs and the filters' error enters only through $\xi$, so
+${f.certificate_tex}$ exactly (with $g_i \ne b_i$ the extra term is $v_{{i,n}} (g_i - b_i) u_i$). Here $n = {n}$.
+"""
+
+
+def _command_filtered_agent(design: Design, a: Agent) -> str:
+    """The regressors, gains, nominal gain and filter of one agent (the recursion is generic)."""
+    i, n = a.index + 1, design.n
+    s = make_symbols(n, a.d, len(a.neighbors))
+    names = base_latex_names(s, i, [j for j, _ in a.neighbors])
+    env = {f"x{k + 1}": s.x[k] for k in range(n)}
+    phis = ", ".join(rf"\varphi_{{{i},{k}}} = {vec_tex([ex.to_sympy(p, env) for p in a.phi[k - 1]], names)}"
+                     for k in range(1, n + 1))
+    gains = ", ".join(f"c_{{{i},{k}}} = {num_tex(v)}" for k, v in enumerate(a.c, 1))
+    b = latex_of(ex.to_sympy(a.gain, {**env, "t": s.t}), names) if a.gain is not None else f"b_{{{i}}}"
+    p = dict(design.law_params)
+    return "\n".join([f"## Agent {i}: `{a.name}`", "", f"$${phis}$$", "",
+                      rf"Gains: ${gains}$, $\Gamma_{{{i}}} = {gamma_tex(a)}$, $b_{{{i}}} = {b}$, command filters "
+                      rf"$\omega_n = {num_tex(p['omega_n'])}$, $\zeta = {num_tex(p['zeta'])}$.", "",
+                      _filter_section(design, a, s, names)])
+
+
 def agent_section(design: Design, a: Agent) -> str:
     i, n = a.index + 1, design.n
     if families.get(design.law).recursion == "low-complexity":
         return _low_complexity_agent(design, a)
+    if families.get(design.law).recursion == "command-filtered":
+        return _command_filtered_agent(design, a)
     law = structured_law(design, a)
     names = dict(law.names)
     s = law.symbols

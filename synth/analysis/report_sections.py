@@ -98,7 +98,8 @@ def topology_section(design: Design) -> str:
     return "\n".join(out) + "\n"
 
 
-def _sample_points(rng, design: Design, d: int, m: int):
+def _sample_points(rng, design: Design, d: int, m: int, nw: int = 0):
+    """``m`` points of the control's inputs; a law's own states w (``nw``) standard normal."""
     n = design.n
     t = rng.uniform(0.0, 1.0, m)
     beta = (design.beta2.p0 - design.beta2.pinf) * np.exp(-design.iota * t) + design.beta2.pinf
@@ -106,7 +107,7 @@ def _sample_points(rng, design: Design, d: int, m: int):
     x = rng.normal(size=(n, m))
     x[0] = yhat[0] + beta * rng.uniform(-0.9, 0.9, m)
     return [t[None, :], x, yhat, rng.normal(size=(d, m)), rng.uniform(-1, 1, m)[None, :],
-            rng.normal(size=m)[None, :]]
+            rng.normal(size=m)[None, :]] + ([rng.normal(size=(nw, m))] if nw else [])
 
 
 def warnings_section(design: Design, law, samples: int, seed: int) -> str:
@@ -125,7 +126,7 @@ def warnings_section(design: Design, law, samples: int, seed: int) -> str:
             rng = np.random.default_rng(seed)
             f = al.control.map(samples)
             with np.errstate(all="ignore"):
-                res = f(*_sample_points(rng, design, a.d, samples))
+                res = f(*_sample_points(rng, design, a.d, samples, al.nw))
             u, ubar = np.abs(np.asarray(res[0]).ravel()), np.abs(np.asarray(res[1]).ravel())
             ok = np.isfinite(u)
             stats = (np.median(u[ok]) if ok.any() else np.inf, np.percentile(u[ok], 90) if ok.any() else np.inf,
