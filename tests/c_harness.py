@@ -93,6 +93,16 @@ def _chi_macros(pkg: Package) -> list[str]:
             "#define H_CHI(s) (*h_chi_slot())", "#define H_CHI_DOT(o) (*h_chi_slot())"]
 
 
+def _w_macros(pkg: Package) -> list[str]:
+    """H_W(s) and H_W_DOT(o): a law's own states w[H_NW] and their derivative; for a law without
+    them (no w in the C) one slot that reads 0 and swallows writes."""
+    if pkg.law.agents[0].nw:
+        P = pkg.prefix.upper()
+        return [f"#define H_NW {P}_NW", "#define H_W(s) ((s).w)", "#define H_W_DOT(o) ((o).w_dot)"]
+    return ["#define H_NW 1", "static real *h_w_slot(void) { static real v[1]; v[0] = 0; return v; }",
+            "#define H_W(s) (h_w_slot())", "#define H_W_DOT(o) (h_w_slot())"]
+
+
 def harness_config(pkg: Package) -> str:
     """harness_config.h for tests/c/fuzz_harness.c: types, sizes, constants, the agent table."""
     p, P = pkg.prefix, pkg.prefix.upper()
@@ -117,6 +127,7 @@ def harness_config(pkg: Package) -> str:
              f"#define H_U_MAX {P}_U_MAX" if d.u_max is not None else "#define H_U_MAX 0.0",
              f"#define H_NETWORK {p}_network_eval",
              *_chi_macros(pkg),
+             *_w_macros(pkg),
              f"#define H_HAS_FUNNEL {int(families.get(d.law).has_funnel)}",
              f"#define H_LATER_FUNNELS {int(families.get(d.law).recursion == 'low-complexity')}",
              "typedef struct {",

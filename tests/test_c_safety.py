@@ -32,7 +32,8 @@ CASES = [("paper", None, "double", None), ("paper", None, "float", None),
          # the other tracking-law families, on the 3-agent n = 3 cycle with known gains
          ("family:tuning-functions", None, "double", None), ("family:nussbaum", None, "double", None),
          ("family:ppc-known-gain", None, "double", None), ("family:tuning-functions", None, "float", 0.5),
-         ("family:low-complexity", None, "double", None)]
+         ("family:low-complexity", None, "double", None), ("family:command-filtered", None, "double", None),
+         ("family:command-filtered", None, "float", 0.5)]
 FAMILY_SPEC = Path(__file__).resolve().parent / "data" / "families_n3.yaml"
 ITERATIONS = 4000
 

@@ -175,6 +175,9 @@ static void h_random_inputs(const h_agent *a, h_inputs *in, double p_adv)
         in->state.theta_hat[k] = k < a->d ? h_value(h_normal(), p_adv) : (real)0.0;
     }
     H_CHI(in->state) = h_value(h_normal(), p_adv);
+    for (k = 0; k < H_NW; ++k) {           /* the law's own states (command filters), where it has them */
+        H_W(in->state)[k] = h_value(h_normal(), p_adv);
+    }
     in->filter.nu = h_value(h_normal(), p_adv);
     /* zbar and zeta_filter of the filter result are copied into the control result */
     in->filter.zbar = H_FUZZ_FILTER_DIAG ? h_value(0.1 * h_normal(), p_adv) : (real)0.0;
@@ -211,7 +214,7 @@ static int h_inputs_finite_control(const h_agent *a, const h_inputs *in)
 {
     return h_finite(in->t) && h_all_finite(in->x, H_N) && h_all_finite(in->state.yhat, H_N)
         && h_all_finite(in->state.theta_hat, a->d) && h_finite(H_CHI(in->state))
-        && h_finite(in->filter.nu);
+        && h_all_finite(H_W(in->state), H_NW) && h_finite(in->filter.nu);
 }
 
 static int h_inputs_finite_filter(const h_agent *a, const h_inputs *in)
@@ -228,6 +231,7 @@ static void h_dump(const h_agent *a, const h_inputs *in)
     h_print("yhat", in->state.yhat, H_N);
     h_print("theta_hat", in->state.theta_hat, a->d);
     h_print("chi", &H_CHI(in->state), 1);
+    h_print("w", H_W(in->state), H_NW);
     h_print("filter.nu/zbar/zeta_filter", &in->filter.nu, 1);
     h_print("filter.zbar", &in->filter.zbar, 1);
     h_print("filter.zeta_filter", &in->filter.zeta_filter, 1);
@@ -270,14 +274,14 @@ static int h_control_out_finite(const control_out_t *o)
     return h_finite(o->u) && h_finite(o->ubar) && h_finite(H_CHI_DOT(*o))
         && h_all_finite(o->theta_hat_dot, H_D_MAX) && h_all_finite(o->e, H_N)
         && h_all_finite(o->alpha, H_ALPHA_LEN) && h_finite(o->zbar) && h_finite(o->zeta_filter)
-        && h_finite(o->zeta_track);
+        && h_finite(o->zeta_track) && h_all_finite(H_W_DOT(*o), H_NW);
 }
 
 static int h_control_out_zero(const control_out_t *o)
 {
     return o->u == (real)0.0 && o->ubar == (real)0.0 && H_CHI_DOT(*o) == (real)0.0
         && h_all_zero(o->theta_hat_dot, H_D_MAX) && h_all_zero(o->e, H_N)
-        && h_all_zero(o->alpha, H_ALPHA_LEN);
+        && h_all_zero(o->alpha, H_ALPHA_LEN) && h_all_zero(H_W_DOT(*o), H_NW);
 }
 
 static void h_dump_control_out(const control_out_t *o)
@@ -332,7 +336,8 @@ static int h_check_step(const h_agent *a, const h_inputs *in, int s, const state
 {
     int finite_in = h_finite(in->t) && h_finite(in->dt) && h_all_finite(in->x, H_N)
         && h_all_finite(in->state.yhat, H_N) && h_all_finite(in->state.theta_hat, a->d)
-        && h_finite(H_CHI(in->state)) && h_all_finite(in->y_nbr, a->y_nbr_len);
+        && h_finite(H_CHI(in->state)) && h_all_finite(H_W(in->state), H_NW)
+        && h_all_finite(in->y_nbr, a->y_nbr_len);
     /* step evaluates its own filter first, whose status may come first: only "outside the
      * tracking funnel is never OK" carries over from the control point. */
     h_inputs loose = *in;
@@ -345,7 +350,8 @@ static int h_check_step(const h_agent *a, const h_inputs *in, int s, const state
     if (!why && s != H_OK && memcmp(after, &in->state, sizeof *after) != 0)
         why = "state changed on a non-OK status";
     if (!why && s == H_OK && !(h_all_finite(after->yhat, H_N)
-                               && h_all_finite(after->theta_hat, H_D_MAX) && h_finite(H_CHI(*after))))
+                               && h_all_finite(after->theta_hat, H_D_MAX) && h_finite(H_CHI(*after))
+                               && h_all_finite(H_W(*after), H_NW)))
         why = "non-finite state after an OK step";
     if (why) {
         h_fail(a->name, "step", why, s);
@@ -386,6 +392,9 @@ static void h_control_case(const h_agent *a, h_inputs *in, int kind)
             if (h_chance(0.5)) in->state.yhat[k] = h_chance(0.5) ? H_HUGE : -H_HUGE;
         }
         if (h_chance(0.5)) H_CHI(in->state) = h_chance(0.5) ? (real)30.0 : H_HUGE;
+        for (k = 0; k < H_NW; ++k) {
+            if (h_chance(0.3)) H_W(in->state)[k] = h_chance(0.5) ? H_HUGE : -H_HUGE;
+        }
         if (h_chance(0.5)) in->filter.nu = -H_HUGE;
         if (h_chance(0.3)) in->t = h_chance(0.5) ? H_HUGE : -H_HUGE;
         snprintf(h_case, sizeof h_case, "huge finite values");
@@ -478,7 +487,7 @@ static int h_fuzz_network(long iterations)
             states[i] = in.state;
             if (!(h_all_finite(in.x, H_N) && h_all_finite(in.state.yhat, H_N)
                   && h_all_finite(in.state.theta_hat, h_agents[i].d)
-                  && h_finite(H_CHI(in.state)))) any_nonfinite = 1;
+                  && h_finite(H_CHI(in.state)) && h_all_finite(H_W(in.state), H_NW))) any_nonfinite = 1;
         }
         snprintf(h_case, sizeof h_case, "network random");
         memset(fo, 0xff, sizeof fo);
