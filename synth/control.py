@@ -26,6 +26,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from synth import families
 from synth.emit.cache import cached_wrapper
 from synth.errors import SimulationError, SpecError, SynthError
 from synth.law.backstepping import DerivedLaw, derive
@@ -76,16 +77,20 @@ def _controller(law: DerivedLaw, wrapper: Any, i: int) -> Any:
     n, d = law.n, a.d
     nbrs = [design.agents[j].name for j, _ in a.neighbors]
     inputs = [f"x{k}" for k in range(1, n + 1)] + [f"{b}_yhat{m}" for b in nbrs for m in range(n)]
-    states = [f"yhat{m}" for m in range(n)] + [f"theta_hat{k}" for k in range(1, d + 1)] + ["chi"]
+    nw = law.agents[i].nw                  # the law's own states (command filters), where it has them
+    steps = families.get(design.law).step_states
+    states = ([f"yhat{m}" for m in range(n)] + [f"theta_hat{k}" for k in range(1, d + 1)] + ["chi"]
+              + [f"{steps[k % len(steps)]}{k // len(steps) + 1}" for k in range(nw)])
     outputs = (["u"] + [f"yhat{m}" for m in range(n)] + ["nu", "zbar", "zeta_filter", "zeta_track"]
                + [f"e{k}" for k in range(1, n + 1)])
 
     def evaluate(t: float, s: np.ndarray, v: np.ndarray, strict: bool = True) -> tuple[Any, Any]:
         yhat, theta_hat, chi = s[:n], s[n:n + d], float(s[n + d])
         x, y_nbr = v[:n], v[n:]
+        extra = {"w": s[n + d + 1:]} if nw else {}
         status, filt = agent.filter_status(t, yhat, y_nbr)
         if status == wrapper.OK or not strict:
-            status, ctrl = agent.control_status(t, x, yhat, theta_hat, chi, filt)
+            status, ctrl = agent.control_status(t, x, yhat, theta_hat, chi, filt, **extra)
         if status != wrapper.OK and strict:
             # The C refuses a point outside a funnel (or with a non-finite value) rather than
             # return a control there; the solver must not integrate through it.
@@ -95,7 +100,8 @@ def _controller(law: DerivedLaw, wrapper: Any, i: int) -> Any:
 
     def updfcn(t: float, s: np.ndarray, v: np.ndarray, params: Any = None) -> np.ndarray:
         filt, ctrl = evaluate(t, s, v)
-        return np.concatenate([s[1:n], [filt.nu], ctrl.theta_hat_dot[:d], [ctrl.chi_dot]])
+        return np.concatenate([s[1:n], [filt.nu], ctrl.theta_hat_dot[:d], [ctrl.chi_dot]]
+                              + ([ctrl.w_dot] if nw else []))
 
     def outfcn(t: float, s: np.ndarray, v: np.ndarray, params: Any = None) -> np.ndarray:
         # Not strict: interconnect() solves the controller-plant loop by fixed-point iteration,
@@ -197,23 +203,32 @@ def closed_loop(design: str | Path | PlantSpec | Design, case: str, *, law: Deri
                                 check_unused=False)   # the diagnostics e1..en, nu are for the user
 
 
-def initial_state(design: str | Path | PlantSpec | Design) -> np.ndarray:
+def initial_state(design: str | Path | PlantSpec | Design, *, law: DerivedLaw | None = None) -> np.ndarray:
     """The start of :func:`closed_loop` from the spec's ``simulation.agents``.
 
     Parameters
     ----------
     design : str, Path, PlantSpec or Design
         The spec (its simulation section gives x0, yhat0, theta_hat0 and chi0).
+    law : DerivedLaw, optional
+        A law already derived from the same design (only a law with its own states needs one).
 
     Returns
     -------
     numpy.ndarray
-        x0, yhat0, theta_hat0, chi0 of every agent in turn.
+        x0, yhat0, theta_hat0, chi0 of every agent in turn, each followed by the start of the law's own
+        states w where the family has them (where ``synth simulate`` starts them).
     """
     d = as_design(design)
     if d.simulation is None:
         raise SpecError("the spec has no 'simulation:' section", field="simulation")
-    return np.concatenate([np.r_[s.x0, s.yhat0, s.theta_hat0, s.chi0] for s in d.simulation.agents])
+    if families.get(d.law).nw(d.n):
+        law = law if law is not None else derive(d)
+        w0 = [np.asarray(a.w0(0.0, s.x0, s.yhat0, s.theta_hat0)).ravel() if a.w0 is not None else np.zeros(0)
+              for a, s in zip(law.agents, d.simulation.agents)]
+    else:
+        w0 = [np.zeros(0)] * len(d.simulation.agents)
+    return np.concatenate([np.r_[s.x0, s.yhat0, s.theta_hat0, s.chi0, w] for s, w in zip(d.simulation.agents, w0)])
 
 
 def state_at(result: Any, t: float) -> np.ndarray:
@@ -238,6 +253,7 @@ def state_at(result: Any, t: float) -> np.ndarray:
         raise SimulationError(f"t = {t:g} s is outside the run's [{tr.t[0]:g}, {tr.t[-1]:g}] s")
     parts = []
     for i in range(tr["x"].shape[1]):
-        for arr in (tr["x"][:, i, :], tr["yhat_d"][:, i, :], tr["thhat"][:, i, :], tr["chi"][:, i, None]):
+        own = (tr["w"][:, i, :],) if "w" in tr.signals else ()       # a law's own states, where it has them
+        for arr in (tr["x"][:, i, :], tr["yhat_d"][:, i, :], tr["thhat"][:, i, :], tr["chi"][:, i, None], *own):
             parts += [np.interp(t, tr.t, arr[:, m]) for m in range(arr.shape[1])]
     return np.array(parts)

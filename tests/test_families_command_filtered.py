@@ -353,3 +353,30 @@ def test_the_control_call_grows_linearly_with_the_order():
         ops.append(bench.operations(f, ("u", "theta_hat_dot", "w_dot") if n > 1 else ("u", "theta_hat_dot")))
     steps = np.diff(ops[1:])
     assert np.all(steps == steps[0]) and 0 < steps[0] < 40, ops
+
+
+# ----------------------------------------------------------------------------- synth.control
+
+def test_synth_control_carries_the_controller_states(tmp_path):
+    control = pytest.importorskip("control")
+    from synth.control import closed_loop, controller, initial_state, state_at
+    spec = paper_spec(tmp_path)
+    design = synth.load_spec(spec).at_order()
+    law = synth.derive(design)
+    sys_ = controller(design, "agent1", law=law)
+    assert sys_.state_labels == ["yhat0", "yhat1", "theta_hat1", "chi", "x_c1", "x_c_dot1", "xi1"]
+    w = cached_wrapper(law).AGENTS[0]
+    s = np.array([0.3, 0.2, 0.1, 0.0, 0.4, -0.2, 0.05])
+    v = np.array([0.5, 0.1, 0.2, 0.4])
+    filt = w.filter(0.5, s[:2], v[2:])
+    ctrl = w.control(0.5, v[:2], s[:2], s[2:3], 0.0, filt, s[4:])
+    assert sys_.output(0.5, s, v)[0] == ctrl.u
+    assert np.array_equal(sys_.dynamics(0.5, s, v), [s[1], filt.nu, ctrl.theta_hat_dot[0], 0.0, *ctrl.w_dot])
+    # the interconnection starts where synth simulate starts, and its field there is the simulator's
+    x0 = initial_state(design, law=law)
+    cl = closed_loop(design, "case1", law=law)
+    assert cl.nstates == x0.size == 4 * (2 * 2 + 1 + 1 + 3)
+    run = simulate(design, case="case1", horizon=0.2, quiet=True, figures=False, law=law).cases[0]
+    np.testing.assert_allclose(state_at(run, 0.0), x0, rtol=1e-12, atol=1e-12)
+    assert np.all(np.isfinite(cl.dynamics(0.0, x0, [])))
+    assert control is not None

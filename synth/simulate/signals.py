@@ -87,6 +87,7 @@ def trajectory_signals(design: Design, law: DerivedLaw, cl: ClosedLoop, bounds: 
         "eps": x[:, :, 0] - yh[:, :, 0], "zeta_track": zt, "e": x[:, :, 0] - y0[:, None],
         "chi": chi, "thhat": th, "u": u, "ubar": ubar, "chi_dot": chi_dot,
         "rho": bounds.rho(t), "beta1": bounds.beta1(t), "beta2": bounds.beta2(t), "beta": bounds.beta(t),
+        **({"w": np.stack([y[:, L.w(i)] for i in range(N)], axis=1)} if L.nw else {}),
     }
 
 
