@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import sys
 from pathlib import Path
 
@@ -380,3 +381,29 @@ def test_synth_control_carries_the_controller_states(tmp_path):
     np.testing.assert_allclose(state_at(run, 0.0), x0, rtol=1e-12, atol=1e-12)
     assert np.all(np.isfinite(cl.dynamics(0.0, x0, [])))
     assert control is not None
+
+
+# ----------------------------------------------------------------------------- PIL
+
+def test_the_protocol_carries_the_controller_states():
+    from synth.pil.protocol import decode_reply, encode_sample
+    w = np.array([[0.1, -2.5, 3.0], [1e-3, 7.0, -0.25]])
+    req = encode_sample("double", 0.5, 1e-3, np.zeros((2, 2)), np.ones((2, 2)), np.zeros((2, 1)), np.zeros(2), w=w)
+    vals = [int(v, 16) for v in req.decode().split()[1:]]
+    assert len(vals) == 2 + 2 * (2 + 2 + 1 + 1 + 3)
+    assert np.array(vals[2 + 6:2 + 9], dtype=np.uint64).view(np.float64).tolist() == w[0].tolist()
+    bits = [f"{int(v):016x}" for v in np.array([1.0, 0, 0, 0, 0, 0, 0, *w[1]]).view(np.uint64)]
+    r = decode_reply("double", "R " + " ".join(["0", "40", *bits] * 2), 2, 2, 1, nw=3)
+    assert r.w.tolist() == [w[1].tolist()] * 2 and r.u.tolist() == [1.0, 1.0]
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-system-arm") is None,
+                    reason="arm-none-eabi-gcc or qemu-system-arm not on PATH")
+def test_pil_steps_the_controller_states_on_the_target(tmp_path):
+    out = tmp_path / "pil"
+    assert main(["pil", "--plant", str(paper_spec(tmp_path)), "--case", "case1", "--sample-period", "1e-3",
+                 "--horizon", "0.05", "--precision", "double", "--out", str(out), "--quiet"]) == 0
+    c = json.loads((out / "summary.json").read_text())["pil"]["cases"]["case1"]
+    assert c["failure"] is None and c["agreement"]["samples_compared"] == 50
+    for name, v in c["agreement"]["agents"].items():
+        assert v["u"]["rel"] <= 1e-9, (name, v["u"])     # double on both sides; measured 0

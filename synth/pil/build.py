@@ -65,6 +65,7 @@ class PilImage:
     d_max: int
     precision: str
     y0_len: int = 0          #: n + 1 with ``leader: input`` (y0 travels in every request), else 0
+    nw: int = 0              #: the law's own states per agent (they travel both ways), else 0
 
 
 def _environment() -> jinja2.Environment:
@@ -109,9 +110,10 @@ def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = No
     d_max = max(a.d for a in law.agents)
     hexdigits = 8 if precision == "float" else 16
     y0_len = _y0_len(law)
-    ctx = dict(name=name, n=n, n_agents=N, d_max=d_max, hexdigits=hexdigits, y0_len=y0_len,
+    nw = law.agents[0].nw
+    ctx = dict(name=name, n=n, n_agents=N, d_max=d_max, hexdigits=hexdigits, y0_len=y0_len, nw=nw,
                uint="uint32_t" if precision == "float" else "uint64_t",
-               line_max=(3 + y0_len + N * (2 * n + d_max + 6)) * (hexdigits + 2) + 64,
+               line_max=(3 + y0_len + N * (2 * n + d_max + 6 + nw)) * (hexdigits + 2) + 64,
                agents=[dict(c_name=f"{name}_{a.name}", index=i, neighbors=list(a.neighbors),
                             y0_input=bool(a.y0_input)) for i, a in enumerate(law.agents)],
                fault_at=fault_at, hang_at=hang_at, has_chi=families.get(law.design.law).has_chi)
@@ -156,4 +158,4 @@ def build_image(law: DerivedLaw, precision: str, folder: Path, *, fault_at: int 
         first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:300])
         raise GenerationError(f"cross-compiling the PIL image failed: {first}")
     return PilImage(elf=elf, n=law.n, n_agents=len(law.agents), d_max=max(a.d for a in law.agents),
-                    precision=precision, y0_len=_y0_len(law))
+                    precision=precision, y0_len=_y0_len(law), nw=law.agents[0].nw)

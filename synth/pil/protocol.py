@@ -5,12 +5,13 @@ so the host sends exactly the value the target computes with and reads back exac
 the target computed: the comparison with the host build measures the arithmetic, not the
 transport. With ``leader: input`` each request also carries the reference (y0, y0', ...,
 y0^(n)) at t, right after dt, for the pinned agents; with an expression leader the line is
-as before.
+as before. A law with its own states (``w``, e.g. command-filtered) sends them after chi and gets
+them back, advanced, at the end of each agent's reply.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,14 +21,16 @@ def _dtypes(precision: str) -> tuple[type, type, int]:
 
 
 def encode_sample(precision: str, t: float, dt: float, x: np.ndarray, yhat: np.ndarray,
-                  theta_hat: np.ndarray, chi: np.ndarray, y0: np.ndarray | None = None) -> bytes:
+                  theta_hat: np.ndarray, chi: np.ndarray, y0: np.ndarray | None = None,
+                  w: np.ndarray | None = None) -> bytes:
     """One request line: ``S t dt``, then y0[0..n] if given (``leader: input``), then per
-    agent x, yhat, theta_hat (d_max), chi."""
+    agent x, yhat, theta_hat (d_max), chi and, for a law with its own states, w (N x nw)."""
     real, uint, digits = _dtypes(precision)
     N = x.shape[0]
+    own = [np.asarray(w, float).reshape(N, -1)] if w is not None else []
     rows = np.concatenate([np.asarray(x, float).reshape(N, -1), np.asarray(yhat, float).reshape(N, -1),
-                           np.asarray(theta_hat, float).reshape(N, -1), np.asarray(chi, float).reshape(N, 1)],
-                          axis=1).ravel()
+                           np.asarray(theta_hat, float).reshape(N, -1), np.asarray(chi, float).reshape(N, 1),
+                           *own], axis=1).ravel()
     head = [t, dt] if y0 is None else [t, dt, *np.asarray(y0, float).ravel()]
     vals: np.ndarray = np.concatenate([head, rows]).astype(real).view(uint)
     return ("S " + " ".join(f"{int(v):0{digits}x}" for v in vals) + "\n").encode("ascii")
@@ -44,13 +47,14 @@ class SampleReply:
     chi: np.ndarray
     zeta_filter: np.ndarray
     zeta_track: np.ndarray
+    w: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))     # N x nw, advanced
 
 
-def decode_reply(precision: str, line: str, n: int, n_agents: int, d_max: int) -> SampleReply:
-    """Parse one ``R ...`` line; ValueError on a malformed one."""
+def decode_reply(precision: str, line: str, n: int, n_agents: int, d_max: int, nw: int = 0) -> SampleReply:
+    """Parse one ``R ...`` line (``nw``: the law's own states per agent); ValueError on a malformed one."""
     real, uint, _ = _dtypes(precision)
     f = line.split()
-    per = 2 + 1 + n + d_max + 3
+    per = 2 + 1 + n + d_max + 3 + nw
     if not f or f[0] != "R" or len(f) != 1 + n_agents * per:
         raise ValueError(f"malformed reply: {line[:80]!r}")
     a = np.array(f[1:], dtype=object).reshape(n_agents, per)
@@ -59,4 +63,5 @@ def decode_reply(precision: str, line: str, n: int, n_agents: int, d_max: int) -
     vals = np.array([[int(v, 16) for v in row] for row in a[:, 2:]], dtype=uint).view(real).astype(float)
     return SampleReply(status=st, ticks=ticks, u=vals[:, 0], yhat=vals[:, 1:1 + n],
                        theta_hat=vals[:, 1 + n:1 + n + d_max], chi=vals[:, 1 + n + d_max],
-                       zeta_filter=vals[:, 2 + n + d_max], zeta_track=vals[:, 3 + n + d_max])
+                       zeta_filter=vals[:, 2 + n + d_max], zeta_track=vals[:, 3 + n + d_max],
+                       w=vals[:, 4 + n + d_max:])

@@ -147,7 +147,7 @@ class PilTarget:
         return text
 
     # -- one sample
-    def step(self, t: float, dt: float, x, yhat, theta_hat, chi, y0=None) -> SampleReply:
+    def step(self, t: float, dt: float, x, yhat, theta_hat, chi, y0=None, w=None) -> SampleReply:
         """Send one sample's inputs for every agent (and, with ``leader: input``, the
         reference y0[0..n] at t for the pinned agents); the target's reply."""
         what = f"sample {self.samples} (t = {t:.6g} s)"
@@ -155,7 +155,7 @@ class PilTarget:
             raise ValueError(f"the PIL image takes {self.image.y0_len} reference values per sample, "
                              f"not {0 if y0 is None else np.size(y0)}")
         req = encode_sample(self.image.precision, t, dt, np.asarray(x), np.asarray(yhat),
-                            np.asarray(theta_hat), np.asarray(chi), y0)
+                            np.asarray(theta_hat), np.asarray(chi), y0, w)
         try:
             assert self.proc.stdin is not None
             self.proc.stdin.write(req)
@@ -165,7 +165,8 @@ class PilTarget:
                                  f"{self._stderr_tail()}") from None
         line = self._readline(self.timeout, what)
         try:
-            r = decode_reply(self.image.precision, line, self.image.n, self.image.n_agents, self.image.d_max)
+            r = decode_reply(self.image.precision, line, self.image.n, self.image.n_agents, self.image.d_max,
+                             self.image.nw)
         except ValueError as exc:
             raise PilTargetError(f"the PIL target's reply at {what} is malformed: {exc}") from None
         bad = [int(s) for s in r.status if s != OK]
@@ -226,14 +227,14 @@ class _LoggedBackend:
     def filter(self, i, t, yhat, y_nbr):
         return self.host.filter(i, t, yhat, y_nbr)
 
-    def control(self, i, t, x, yhat, theta_hat, chi, nu):
-        return self.host.control(i, t, x, yhat, theta_hat, chi, nu)
+    def control(self, i, t, x, yhat, theta_hat, chi, nu, w=None):
+        return self.host.control(i, t, x, yhat, theta_hat, chi, nu, w)
 
-    def network(self, t, x, yhat, theta_hat, chi):
-        return self.host.network(t, x, yhat, theta_hat, chi)
+    def network(self, t, x, yhat, theta_hat, chi, w=None):
+        return self.host.network(t, x, yhat, theta_hat, chi, w)
 
-    def step_network(self, t, dt, x, yhat, theta_hat, chi):
-        r = self.host.step_network(t, dt, x, yhat, theta_hat, chi)
+    def step_network(self, t, dt, x, yhat, theta_hat, chi, w=None):
+        r = self.host.step_network(t, dt, x, yhat, theta_hat, chi, w)
         self.log.add(t, x, yhat, theta_hat, chi, r[0], r[1], r[5], r[6])
         return r
 
@@ -253,14 +254,16 @@ class PilBackend(_LoggedBackend):
         self.target = target
         self.on_target = on_target          # bool per agent; None: every agent on the target
 
-    def step_network(self, t, dt, x, yhat, theta_hat, chi):
+    def step_network(self, t, dt, x, yhat, theta_hat, chi, w=None):
         # leader: input: the y0 the host build is fed at t (simulation.reference), same bits
-        r = self.target.step(t, dt, x, yhat, theta_hat, chi, self.host.reference(t))
+        r = self.target.step(t, dt, x, yhat, theta_hat, chi, self.host.reference(t), w)
         out = [r.status, r.u, r.yhat, r.theta_hat, r.chi, r.zeta_filter, r.zeta_track]
+        if w is not None:                   # a law's own states, advanced on the target
+            out.append(r.w)
         if self.on_target is not None and not self.on_target.all():
             # The agents left on the host take the host build's step; the target still runs
             # them (the harness steps every agent) but its answer for them is not used.
-            h = self.host.step_network(t, dt, x, yhat, theta_hat, chi)
+            h = self.host.step_network(t, dt, x, yhat, theta_hat, chi, w)
             m = ~self.on_target
             for k in range(len(out)):
                 out[k] = np.array(out[k], copy=True)
