@@ -407,3 +407,29 @@ def test_pil_steps_the_controller_states_on_the_target(tmp_path):
     assert c["failure"] is None and c["agreement"]["samples_compared"] == 50
     for name, v in c["agreement"]["agents"].items():
         assert v["u"]["rel"] <= 1e-9, (name, v["u"])     # double on both sides; measured 0
+
+
+# ----------------------------------------------------------------------------- DDS nodes
+
+def _have_dds() -> bool:
+    from synth.emit.nodes import require_dds
+    try:
+        require_dds()
+    except Exception:
+        return False
+    return shutil.which("cc") is not None or shutil.which("gcc") is not None
+
+
+@pytest.mark.skipif(not _have_dds(), reason="Cyclone DDS (Debian: cyclonedds-dev) or a C compiler missing")
+def test_dds_nodes_carry_the_controller_states_bit_for_bit(tmp_path):
+    """Every node starts its w where the host starts it and steps it in its own process: the
+    lock-step run equals the host's sampled run to the bit, w included in the compared state."""
+    out = tmp_path / "dep"
+    assert main(["deploy-test", "--plant", str(paper_spec(tmp_path)), "--case", "case1", "--sample-period", "1e-3",
+                 "--horizon", "0.03", "--out", str(out), "--timeout", "120"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["agree"] is True and summary["samples"] == 30
+    for name, a in summary["agents"].items():
+        assert a["max_du"] == 0.0 and a["max_dstate"] == 0.0, (name, a)
+    first = (out / "agent1_out.log").read_text().split("\n", 1)[0].split()
+    assert len(first) == 3 + 2 + 1 + 3, first           # k, status, u, yhat (2), theta_hat (1), w (3)

@@ -53,6 +53,9 @@ def node_files(model: ApiModel, render: Callable[[str, dict], str], ctx: dict) -
     if model.n + 1 > MSG_V:
         raise SpecError(f"a DDS node carries n + 1 <= {MSG_V} values per message; order {model.n} is too high",
                         field="--node")
+    if model.n + model.d_max + 1 + model.nw > 4 * MSG_V:
+        raise SpecError(f"a DDS node takes at most {4 * MSG_V} initial state values; this law's controller has "
+                        f"{model.n + model.d_max + 1 + model.nw}: lower the order", field="--node")
     if model.leader_input:
         raise SpecError("the DDS nodes compute the leader's y0(t) themselves; 'leader: input' specs are not "
                         "supported with --node dds", field="leader")

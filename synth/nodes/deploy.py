@@ -285,7 +285,7 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
         cmds = [("plant", [str(pkg / "build" / f"{P}_plant"), *common, "--state",
                            _hex(np.concatenate([x0[L.x(i)] for i in range(L.N)]))])]
         for i, a in enumerate(design.agents):
-            st = np.concatenate([x0[L.yhat(i)], x0[L.theta_hat(i)], [x0[L.chi(i)]] if has_chi else []])
+            st = np.concatenate([x0[L.yhat(i)], x0[L.theta_hat(i)], [x0[L.chi(i)]] if has_chi else [], x0[L.w(i)]])
             cmds.append((a.name, [str(pkg / "build" / f"{P}_{a.name}_node"), *common, "--state", _hex(st)]))
         budget = 30.0 + 3 * timeout + (K * sample_period * 2 if free_run else K * 0.05)
         _run_processes(cmds, env, logs, time.monotonic() + budget)
@@ -308,7 +308,8 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
             u_host = np.asarray(sig["u"][:m, i], dtype=float)
             q_node = np.array([r[2][1:] for r in rows[:m]]).reshape(m, -1)
             q_host = np.concatenate([run.y[1:m + 1, L.yhat(i)], run.y[1:m + 1, L.theta_hat(i)]]
-                                    + ([run.y[1:m + 1, L.chi(i)][:, None]] if has_chi else []), axis=1)
+                                    + ([run.y[1:m + 1, L.chi(i)][:, None]] if has_chi else [])
+                                    + [run.y[1:m + 1, L.w(i)]], axis=1)
             mx = min(m, len(plant_rows))
             x_node = np.array([r[i * n:(i + 1) * n] for r in plant_rows[:mx]]).reshape(mx, n)
             x_host = run.y[1:mx + 1, L.x(i)]
