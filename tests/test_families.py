@@ -29,6 +29,8 @@ from synth.spec import expr as ex
 SPECS = Path(__file__).resolve().parents[1] / "specs"
 FOUR = ("paper", "tuning-functions", "nussbaum", "ppc-known-gain")
 KNOWN_GAIN = ("tuning-functions", "ppc-known-gain")
+# every family that divides by the nominal gain b_i (command-filtered: tests/test_families_command_filtered.py)
+DIVIDES_BY_GAIN = KNOWN_GAIN + ("command-filtered",)
 GAIN = "1.5 + 0.3*cos(x1) + 0.1*sin(t)"
 
 
@@ -78,7 +80,7 @@ def test_bad_law_is_one_clear_line(law, field, words):
         assert w in msg, msg
 
 
-@pytest.mark.parametrize("family", KNOWN_GAIN)
+@pytest.mark.parametrize("family", DIVIDES_BY_GAIN)
 def test_known_gain_families_refuse_a_spec_without_gain(family):
     with pytest.raises(SpecError) as info:
         chain_spec(family, gain=None)
@@ -304,7 +306,7 @@ def test_c_matches_casadi(family):
     assert worst < 1e-12, worst
 
 
-@pytest.mark.parametrize("family", KNOWN_GAIN)
+@pytest.mark.parametrize("family", DIVIDES_BY_GAIN)
 def test_c_withdraws_u_where_the_known_gain_vanishes(family, tmp_path):
     """b_i = x1: at x1 = 0 (or tiny) the C returns NONFINITE_OUTPUT with u = 0, never NaN."""
     text = (SPECS / "bench_chain.yaml").read_text().replace("\nagents:", f"\nlaw: {family}\nagents:", 1)
