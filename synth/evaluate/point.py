@@ -34,12 +34,18 @@ class Point:
     w: tuple[float, ...] = ()             # the family's extra states (AgentLaw.nw entries)
 
 
+def _start_of_w(law: AgentLaw, t: float, x, yhat, theta_hat) -> tuple[float, ...]:
+    """A law's own states where the point gives none: where the simulator starts them."""
+    if law.w0 is None:
+        return ()
+    with np.errstate(all="ignore"):
+        return tuple(float(v) for v in np.asarray(law.w0(t, list(x), list(yhat), list(theta_hat))).ravel())
+
+
 def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -> Point:
     """Check a point against the agent's sizes; errors name the field."""
-    if not isinstance(source, dict):
-        # Size, depth and number literals are bounded by the reader (the file is untrusted).
-        source = read_json(source, where=str(where))
-    p = source
+    # Size, depth and number literals are bounded by the reader (the file is untrusted).
+    p = source if isinstance(source, dict) else read_json(source, where=str(where))
     if not isinstance(p, dict):
         raise SpecError("the point must be a JSON object", path=where)
     allowed = ({"t", "x", "yhat", "neighbors", "theta_hat", "chi"} | ({"y0"} if law.y0_input else set())
@@ -90,13 +96,8 @@ def load_point(source: str | Path | dict, law: AgentLaw, where: str = "point") -
                             field=f"neighbors.{key}")
         y_nbr.extend(vec(nb[key], f"neighbors.{key}", n))
     y0 = vec(p["y0"], "y0", n + 1) if "y0" in p else None
-    t, x, yhat = num(p["t"], "t"), vec(p["x"], "x", n), vec(p["yhat"], "yhat", n)
-    theta_hat = vec(p["theta_hat"], "theta_hat", law.d)
-    w: tuple[float, ...] = ()
-    if "w" in p:
-        w = vec(p["w"], "w", law.nw)
-    elif law.w0 is not None:
-        with np.errstate(all="ignore"):
-            w = tuple(float(v) for v in np.asarray(law.w0(t, list(x), list(yhat), list(theta_hat))).ravel())
+    t, x, yhat, theta_hat = num(p["t"], "t"), vec(p["x"], "x", n), vec(p["yhat"], "yhat", n), vec(
+        p["theta_hat"], "theta_hat", law.d)
+    w = vec(p["w"], "w", law.nw) if "w" in p else _start_of_w(law, t, x, yhat, theta_hat)
     return Point(t=t, x=x, yhat=yhat, y_nbr=tuple(y_nbr), theta_hat=theta_hat, chi=num(p.get("chi", 0.0), "chi"),
                  y0=y0, w=w)

@@ -176,6 +176,12 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
                           ["t", "s"], ["zeta_filter", "zeta_track"])
     signals = ca.Function("cl_signals", [t, s], [ca.vertcat(*sig[k]) for k in sig], ["t", "s"],
                           list(sig))
+    return ClosedLoop(layout=L, rhs=rhs, jac=jac, plant=plant, monitor=monitor, signals=signals,
+                      x0=_initial_state(law, L, sim))
+
+
+def _initial_state(law: DerivedLaw, L: Layout, sim) -> np.ndarray:
+    """The stacked start of the simulation section's agents (a family's own states w where its law starts them)."""
     x0 = np.zeros(L.size)
     for i, ag in enumerate(sim.agents):
         x0[L.x(i)] = ag.x0
@@ -183,10 +189,9 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
         x0[L.theta_hat(i)] = ag.theta_hat0
         x0[L.chi(i)] = ag.chi0
         w0 = law.agents[i].w0
-        if w0 is not None:                  # the family's own states start where its law says
+        if w0 is not None:
             x0[L.w(i)] = np.asarray(w0(0.0, ag.x0, ag.yhat0, ag.theta_hat0)).ravel()
-    return ClosedLoop(layout=L, rhs=rhs, jac=jac, plant=plant, monitor=monitor, signals=signals,
-                      x0=x0)
+    return x0
 
 
 def state_label(L, k: int) -> tuple[int, str]:

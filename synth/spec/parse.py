@@ -205,11 +205,7 @@ def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...], t
             takes = (f"it takes {', '.join(names)}" if names else "it takes no parameters")
             raise ctx.error(f"law.{key}", f"unknown parameter of law family {name}; {takes}",
                             value.lines.get(key) if isinstance(value, LineDict) else line)
-        params[key] = float(ctx.number(v, f"law.{key}", line))
-        if key in family.positive and not params[key] > 0:
-            where = value.lines.get(key) if isinstance(value, LineDict) else line
-            raise ctx.error(f"law.{key}", f"must be positive, got {params[key]:g}; e.g. the default "
-                            f"{dict(family.params)[key]:g}", where)
+        params[key] = float(ctx.number(v, f"law.{key}", line, positive=key in family.positive))
     return name, tuple(sorted(params.items())), funnels
 
 
