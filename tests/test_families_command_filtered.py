@@ -433,3 +433,13 @@ def test_dds_nodes_carry_the_controller_states_bit_for_bit(tmp_path):
         assert a["max_du"] == 0.0 and a["max_dstate"] == 0.0, (name, a)
     first = (out / "agent1_out.log").read_text().split("\n", 1)[0].split()
     assert len(first) == 3 + 2 + 1 + 3, first           # k, status, u, yhat (2), theta_hat (1), w (3)
+
+
+def test_sample_period_search_runs_the_controller_states(tmp_path, capsys):
+    spec = tmp_path / "cf3.yaml"
+    spec.write_text((ROOT / "tests" / "data" / "families_n3.yaml").read_text().replace(
+        "law: tuning-functions", "law: command-filtered", 1))
+    assert main(["sample-period", "--plant", str(spec), "--quiet", "--horizon", "0.3", "--max-simulations", "12",
+                 "--json"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["sample_period"] > 0, rec
