@@ -78,7 +78,8 @@ def trajectory_signals(design: Design, law: DerivedLaw, cl: ClosedLoop, bounds: 
                 nu[k, i], zbar[k, i], zf[k, i] = v, zb, f
                 if st != OK:
                     continue
-                c = backend.control(i, t[k], s[L.x(i)], s[L.yhat(i)], s[L.theta_hat(i)], s[L.chi(i)], v)
+                w = (s[L.w(i)],) if law.agents[i].nw else ()
+                c = backend.control(i, t[k], s[L.x(i)], s[L.yhat(i)], s[L.theta_hat(i)], s[L.chi(i)], v, *w)
                 u[k, i], ubar[k, i], chi_dot[k, i], zt[k, i] = c.u, c.ubar, c.chi_dot, c.zeta_track
     return {
         "x": x, "yhat_d": yh, "yhat": yh[:, :, 0], "y0": y0,
@@ -86,6 +87,7 @@ def trajectory_signals(design: Design, law: DerivedLaw, cl: ClosedLoop, bounds: 
         "eps": x[:, :, 0] - yh[:, :, 0], "zeta_track": zt, "e": x[:, :, 0] - y0[:, None],
         "chi": chi, "thhat": th, "u": u, "ubar": ubar, "chi_dot": chi_dot,
         "rho": bounds.rho(t), "beta1": bounds.beta1(t), "beta2": bounds.beta2(t), "beta": bounds.beta(t),
+        **({"w": np.stack([y[:, L.w(i)] for i in range(N)], axis=1)} if L.nw else {}),
     }
 
 

@@ -205,7 +205,7 @@ def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...], t
             takes = (f"it takes {', '.join(names)}" if names else "it takes no parameters")
             raise ctx.error(f"law.{key}", f"unknown parameter of law family {name}; {takes}",
                             value.lines.get(key) if isinstance(value, LineDict) else line)
-        params[key] = float(ctx.number(v, f"law.{key}", line))
+        params[key] = float(ctx.number(v, f"law.{key}", line, positive=key in family.positive))
     return name, tuple(sorted(params.items())), funnels
 
 
