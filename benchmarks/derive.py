@@ -21,12 +21,11 @@ import argparse
 import time
 from pathlib import Path
 
-import casadi as ca
 import sympy as sp
 
 import synth
 from synth import families
-from synth.law.backstepping import operation_count
+from synth.law.backstepping import operation_count, operations
 from synth.spec import expr as ex
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "bench_chain.yaml"
@@ -80,15 +79,6 @@ def family_spec(family: str) -> synth.PlantSpec:
     text = SPEC.read_text().replace("\nagents:", f"\nlaw: {family}\nagents:", 1)
     text = text.replace("    filter_c: 4\n", "    filter_c: 4\n    gain: 1 + 0.1*cos(x1)\n", 1)
     return synth.loads_spec(text, SPEC.name)
-
-
-def operations(f: ca.Function, outputs: tuple[str, ...]) -> int:
-    """Elementary operations of ``outputs`` of ``f``: its instructions but input reads and output writes."""
-    args = f.sx_in()
-    res = f.call(args)
-    g = ca.Function("g", args, [res[f.index_out(o)] for o in outputs])
-    skip = (ca.OP_INPUT, ca.OP_OUTPUT)
-    return sum(1 for k in range(g.n_instructions()) if g.instruction_id(k) not in skip)
 
 
 def _table(title: str, rows: dict[str, list[int]], max_order: int) -> None:

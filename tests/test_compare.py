@@ -237,3 +237,15 @@ def test_a_sigint_mid_run_exits_130_and_writes_nothing(tmp_path):
             proc.wait()
     assert (proc.returncode, err) == (130, "synth: interrupted\n")
     assert [n for n in os.listdir(tmp_path) if not n.endswith(".synth-lock")] == []
+
+
+def test_operations_count_every_computed_output_and_no_unused_input():
+    """ops must not shrink as a law gains state inputs its outputs leave unread (the
+    subtracting counter gave command-filtered's u 2 operations)."""
+    import casadi as ca
+
+    from synth.law.backstepping import operations
+    x, w = ca.SX.sym("x"), ca.SX.sym("w", 9)
+    f = ca.Function("f", [x, w], [x * x + 1, ca.sin(x)], ["x", "w"], ["u", "v"])
+    assert operations(f, ("u",)) == 3              # x*x, the constant 1, the sum
+    assert operations(f, ("u", "v")) == 4

@@ -27,7 +27,8 @@ DEFINITIONS = (
     "peak_u = max |u|; rms_u = sqrt(mean u^2) over time; tv_u = sum |u[k+1] - u[k]| over the stored record "
     "per second; worst_eps_ratio = max |eps|/beta_2; worst_zbar_ratio = max |zbar|/rho (the filter, alike "
     "for every law); ise = sum over agents of int eps^2 dt; settle_s = time from which every |eps| stays "
-    "within beta_2's pinf; ops = operations of agent 1's u (CasADi graph); text_bytes = Cortex-M4F .text of "
+    "within beta_2's pinf; ops = operations of one control call of agent 1 "
+    "(every output of its CasADi graph); text_bytes = Cortex-M4F .text of "
     "agent 1's object (float, -Os); pil_instructions = median instructions of agent 1's step() under QEMU "
     f"over {target.PIL_HORIZON:g} s at Ts = {target.PIL_PERIOD:g} s (or safe_ts); safe_ts = the largest "
     "sample period synth sample-period confirms")

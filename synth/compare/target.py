@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 
 from synth.errors import SynthError
-from synth.law.backstepping import DerivedLaw, operation_count
+from synth.law.backstepping import DerivedLaw, operations
 from synth.pil.build import ARM_CC, QEMU
 
 # The PIL probe: a short stretch of the loop at a fixed period, enough samples for a median.
@@ -22,8 +22,11 @@ PIL_HORIZON = 0.05
 
 
 def ops(law: DerivedLaw) -> int:
-    """The elementary operations of the first agent's u (as benchmarks/derive.py counts them)."""
-    return operation_count(law.agents[0].control_raw, "u")
+    """The elementary operations of one control call of the first agent: every output the C's
+    control function computes (u, ubar, theta_hat', chi', the errors, the funnel coordinate and,
+    for a law with its own states, w'), counted as benchmarks/derive.py counts them."""
+    f = law.agents[0].control_raw
+    return operations(f, tuple(f.name_out()))
 
 
 def text_bytes(law: DerivedLaw) -> tuple[int | None, str | None]:

@@ -338,6 +338,17 @@ def _filter_function(design: Design, a: Agent, name: str) -> tuple[ca.Function, 
     return kernel, closed
 
 
+def operations(f: ca.Function, outputs: tuple[str, ...]) -> int:
+    """Elementary operations of ``outputs`` of ``f``: its instructions but input reads and output
+    writes. Unlike :func:`operation_count` it does not subtract inputs the outputs never read, so
+    a law with many state inputs (command-filtered) is not undercounted."""
+    args = f.sx_in()
+    res = f.call(args)
+    g = ca.Function("g", args, [res[f.index_out(o)] for o in outputs])
+    skip = (ca.OP_INPUT, ca.OP_OUTPUT)
+    return sum(1 for k in range(g.n_instructions()) if g.instruction_id(k) not in skip)
+
+
 def operation_count(f: ca.Function, output: str = "ubar") -> int:
     """Number of elementary operations needed for one output of ``f``."""
     args = f.sx_in()
