@@ -175,3 +175,13 @@ def test_readme_links_and_figures_exist():
     assert targets
     for target in targets:
         assert (ROOT / target).is_file(), f"README.md links to {target}, which does not exist"
+
+
+def test_the_readmes_family_example_is_the_module_itself():
+    """The README shows the smallest family as the way to add one: it must be the code that runs."""
+    def block(text: str) -> str:
+        start = text.index("FAMILY = Family(")
+        return text[start:text.index("\n)\n", start) + 2]
+    module = (ROOT / "synth" / "families" / "tuning_functions.py").read_text()
+    readme = (ROOT / "README.md").read_text()
+    assert block(readme) == block(module)
