@@ -262,12 +262,14 @@ def staged_write(target: Path, is_own: OwnCheck, check: Callable[[], None], kept
     into place, or discard it if the body failed. ``kept_note`` (formatted with ``target`` and
     ``kept``) is the error when foreign files appeared in the old folder while it ran."""
     target = Path(target)
+
+    probe(target)
     try:
         check()
     except OutputError:
         # Unlocked, check() can catch another run mid-swap (files of one package, manifest of the
         # next). Only a run that has a lock file can be doing that: then the locked check decides.
-        if not _lock_path(target).exists():
+        if not os.path.lexists(_lock_path(target)):   # lexists: an OSError of its own is "no"
             raise
     with locked_target(target, is_own) as swap:
         check()
@@ -283,6 +285,17 @@ def staged_write(target: Path, is_own: OwnCheck, check: Callable[[], None], kept
                 swap.discard(tmp)
     if kept is not None:
         raise OutputError(kept_note.format(target=target, kept=kept))
+
+
+def probe(path: Path) -> None:
+    """Refuse an output path that no file can have (a name too long for the file system, a loop
+    of links in its parents) with one line, before the first check's stat raises it."""
+    try:
+        os.lstat(path)
+    except (FileNotFoundError, NotADirectoryError):
+        pass
+    except OSError as exc:
+        raise OutputError(f"cannot use {path} ({exc.strerror or exc}); choose another --out") from None
 
 
 def current_umask() -> int:

@@ -33,7 +33,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from synth import interrupt
-from synth.cli_parsers import add_commands
+from synth.cli_parsers import Parser, add_commands
 from synth.errors import OutputError, SynthError
 from synth.version import __version__
 from synth.words import plural
@@ -44,7 +44,7 @@ COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "sample-period",
 
 def _parser() -> argparse.ArgumentParser:
     usage = __doc__.split("\n\n")[1]
-    top = argparse.ArgumentParser(prog="synth", formatter_class=argparse.RawDescriptionHelpFormatter,
+    top = Parser(prog="synth", formatter_class=argparse.RawDescriptionHelpFormatter,
                                   description="Derive, generate and simulate distributed adaptive "
                                               "prescribed-performance controllers.",
                                   epilog="commands:\n" + usage + "\n\nErrors in a spec exit with code 2.")

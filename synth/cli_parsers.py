@@ -4,8 +4,17 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import NoReturn
 
 from synth.spec.starter import RING_MIN_AGENTS, STARTER_MAX_ORDER, TOPOLOGIES
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with synth's refusal: one line and exit 2. argparse's own printed the usage block
+    above the error, several lines for a mistyped option value."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}; see `{self.prog} --help`\n")
 
 
 def _plant_args(p: argparse.ArgumentParser) -> None:

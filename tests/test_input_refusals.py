@@ -140,3 +140,43 @@ def test_a_negative_number_in_exponent_form_reaches_the_command(tmp_path, capsys
     err = capsys.readouterr().err
     assert rc == 2 and f"field '{field}'" in err and "positive" in err and _one_line(err), err
     assert "expected one argument" not in err and not (tmp_path / "o").exists()
+
+
+# ----------------------------------------------------------------------------- the attack replay (outside the project)
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "--plant", str(PAPER), "--rtol", "x"],
+    ["eval", "--plant", str(PAPER), "--agent", "1", "--at", "p.json", "--backend", "fortran"],
+    ["init"],
+    ["--plant", str(PAPER), "--precision", "half"],
+])
+def test_a_mistyped_option_is_one_line(capsys, argv):
+    """argparse printed its usage block above the error: four lines for one refusal."""
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and _one_line(err) and "error: " in err and "--help" in err, err
+
+
+@pytest.mark.parametrize("argv", [
+    ["--plant", str(PAPER)],
+    ["simulate", "--plant", str(PAPER), "--quiet", "--no-figures"],
+    ["deploy-test", "--plant", str(PAPER), "--case", "case1", "--sample-period", "1e-3", "--horizon", "0.01"],
+])
+def test_an_out_name_too_long_for_the_file_system(tmp_path, monkeypatch, capsys, argv):
+    """A 300-character --out was an OSError traceback (File name too long) from the first stat."""
+    monkeypatch.chdir(tmp_path)
+    rc = main(argv + ["--out", "x" * 300])
+    err = capsys.readouterr().err
+    assert rc == 2 and "File name too long" in err and "--out" in err and _one_line(err), err
+    assert os.listdir(tmp_path) == []
+
+
+def test_init_onto_a_dangling_link_of_that_name(tmp_path, monkeypatch, capsys):
+    """exists() is False for a dangling link: init replaced the user's link without --force."""
+    monkeypatch.chdir(tmp_path)
+    os.symlink(tmp_path / "elsewhere.yaml", tmp_path / "mine.yaml")
+    rc = main(["init", "mine"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "mine.yaml exists (a symbolic link)" in err and _one_line(err), err
+    assert os.path.islink(tmp_path / "mine.yaml") and not (tmp_path / "elsewhere.yaml").exists()

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from synth.analysis.bounds import guaranteed_bounds
-from synth.atomic import staged_write
+from synth.atomic import probe, staged_write
 from synth.emit.build import compiler, make
 from synth.emit.nodes import require_dds
 from synth.emit.package import render
@@ -140,6 +140,7 @@ def _is_own(folder: Path) -> bool:
 
 
 def _check_out(out: Path) -> None:
+    probe(out)
     if out.is_symlink():
         raise OutputError(f"{out} is a symbolic link; pass the folder it points to, or another --out")
     if out.exists() and not out.is_dir():

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from synth.atomic import current_umask, staged_write
+from synth.atomic import current_umask, probe, staged_write
 from synth.errors import OutputError
 from synth.safe_read import read_json
 from synth.simulate.records import VERDICT_BROKEN
@@ -150,6 +150,7 @@ def check_out(out: Path) -> None:
     """Refuse a target that holds anything but a previous run's results (before any work).
     An empty folder is fine."""
     out = Path(out)
+    probe(out)
     if out.is_symlink():
         raise OutputError(f"{out} is a symbolic link; pass the folder it points to, or another --out")
     if out.exists():
@@ -190,6 +191,7 @@ def _identity(summary: dict) -> dict:
 
 def _kept(out: Path, identity: dict, cases: list[str]) -> tuple[list[str], dict | None]:
     out = Path(out)
+    probe(out)
     summary = _read_summary(out) if out.is_dir() and not out.is_symlink() else None
     if summary is None:
         return [], None

@@ -8,6 +8,7 @@ control gains g of both signs (the control directions are unknown to the control
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -268,8 +269,11 @@ def write_starter(name: str, folder: Path, *, agents: int = 3, order: int = 2, t
     if path.is_dir():
         raise OutputError(f"{path} is a folder; --force replaces only a file: choose another NAME or move the "
                           "folder away")
-    if path.exists() and not force:
-        raise OutputError(f"{path} exists; edit it, remove it, or pass --force to replace it")
+    # lexists: a dangling symbolic link of that name is the user's too (exists() said no, and init
+    # replaced the link without --force).
+    if os.path.lexists(path) and not force:
+        link = " (a symbolic link)" if path.is_symlink() else ""
+        raise OutputError(f"{path} exists{link}; edit it, remove it, or pass --force to replace it")
     try:
         return replace_file(path, text)
     except OSError as exc:              # a full disk, an unwritable folder: nothing is left half-written
