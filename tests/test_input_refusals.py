@@ -180,3 +180,12 @@ def test_init_onto_a_dangling_link_of_that_name(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "mine.yaml exists (a symbolic link)" in err and _one_line(err), err
     assert os.path.islink(tmp_path / "mine.yaml") and not (tmp_path / "elsewhere.yaml").exists()
+
+
+@pytest.mark.parametrize("rtol", ["1e-300", "1e-15", "1", "10"])
+def test_a_relative_tolerance_the_solver_cannot_use(tmp_path, capsys, rtol):
+    """--rtol 1e-300 ran at SciPy's 2.2e-14 and printed SciPy's UserWarning; 10 asked for nothing."""
+    rc = main(["simulate", "--plant", str(PAPER), "--rtol", rtol, "--quiet", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "field '--rtol'" in err and "machine epsilon" in err and _one_line(err), err
+    assert not (tmp_path / "o").exists()

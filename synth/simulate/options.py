@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -97,10 +98,19 @@ def check_grid(T: float, dt: float) -> None:
                         field="dt_out")
 
 
+# SciPy's implicit solvers raise a smaller rtol to 100 eps with a UserWarning on the console
+# (measured: --rtol 1e-300 ran at 2.2e-14 and printed two lines of SciPy's source); an rtol of 1
+# or more asks for no accuracy at all.
+RTOL_MIN = 100 * sys.float_info.epsilon
+
+
 def check_tolerances(rtol: float, atol: float) -> None:
     for name, v in (("--rtol", rtol), ("--atol", atol)):
         if not (math.isfinite(v) and v > 0):
             raise SpecError(f"the solver tolerance must be a positive number, not {v!r}", field=name)
+    if not RTOL_MIN <= rtol < 1:
+        raise SpecError(f"the relative tolerance must be at least {RTOL_MIN:.3g} (100 times the machine epsilon) "
+                        f"and below 1, not {rtol!r}", field="--rtol")
 
 
 @dataclass(frozen=True)
