@@ -106,6 +106,7 @@ BAD = [
      "sweep.points", 6),
     ("samples: 3\nseed: 1\nhorizon: 1\nsweep: {parameters: {lambda: [2, 2]}}\n", "sweep.parameters.lambda", 4),
     ("samples: 3\nseed: 1\nhorizon: 1\ncases: []\n", "cases", 4),
+    ("samples: 3\nseed: 1\nhorizon: 1\ncases: [case1, case1]\n", "cases", 4),   # would weigh double
     ("samples: 3\nseed: 1\nhorizon: 1\nmax_steps: 0\n", "max_steps", 4),
     ("- 1\n- 2\n", "", None),
 ]

@@ -212,6 +212,9 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
         cv = m["cases"]
         if not isinstance(cv, LineList | list) or not cv or not all(isinstance(x, str) for x in cv):
             raise c.error("cases", "give a list of case names of the spec, such as [case1, case2]", ln("cases"))
+        if len(set(cv)) < len(cv):      # a repeated case would weigh double in every hold rate
+            twice = next(x for x in cv if list(cv).count(x) > 1)
+            raise c.error("cases", f"names the case {twice!r} twice; list each case once", ln("cases"))
         cases = tuple(cv)
     horizon = c.number(m["horizon"], "horizon", ln("horizon"), low=1e-6, high=MAX_HORIZON)
     draws = parse_draws(c, m["draws"], ln("draws"), horizon) if "draws" in m else Draws()
