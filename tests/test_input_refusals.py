@@ -189,3 +189,11 @@ def test_a_relative_tolerance_the_solver_cannot_use(tmp_path, capsys, rtol):
     err = capsys.readouterr().err
     assert rc == 2 and "field '--rtol'" in err and "machine epsilon" in err and _one_line(err), err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_horizon_past_a_specs_own_cap(tmp_path, capsys):
+    """--horizon 1e300 (the spec refuses simulation.horizon past 1e12) ran 60 s to the step limit."""
+    rc = main(["simulate", "--plant", str(PAPER), "--horizon", "1e300", "--quiet", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "field 'horizon'" in err and "at most 1e+12" in err and _one_line(err), err
+    assert not (tmp_path / "o").exists()

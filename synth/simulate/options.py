@@ -15,6 +15,7 @@ from synth.errors import SpecError
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.results import check_out
 from synth.spec.model import MIN_HORIZON, Design
+from synth.spec.records import MAX_MAGNITUDE
 
 METHODS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
 # CasADi's SUNDIALS integrators: the whole horizon in C, on the CasADi law (synth.simulate.casadi_integrator)
@@ -65,6 +66,9 @@ def check_horizon(T: float, field: str) -> None:
     """A horizon the output grid (T/2000) and the solver can work with."""
     if not (math.isfinite(T) and T >= MIN_HORIZON):
         raise SpecError(f"the horizon must be at least {MIN_HORIZON:g} s, not {T!r}", field=field)
+    # The spec's own simulation.horizon is capped there; --horizon 1e300 ran 60 s to the step limit.
+    if T > MAX_MAGNITUDE:
+        raise SpecError(f"the horizon must be at most {MAX_MAGNITUDE:g} s (as in a spec), not {T!r}", field=field)
 
 
 def sample_count(Ts: float, T: float) -> int:
