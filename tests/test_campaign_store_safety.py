@@ -382,6 +382,11 @@ HOSTILE = {
                                                   (_npz({"t": np.zeros(3)}),))), "trajectory"),
     "an object array blob": (lambda d: _sql(d, ("UPDATE samples SET trajectory = ?", (_bad_dtype(),))),
                              "float64"),
+    # summary.json would name them as the agent that came closest to a funnel, or that failed
+    "a signal's agent the spec lacks": (lambda d: _sql(d, ("UPDATE samples SET e_over_beta_agent = "
+                                                           "'0/../../../victim'",)), "e_over_beta_agent"),
+    "a failed agent the spec lacks": (lambda d: _sql(d, ("UPDATE samples SET held = 0, failure_kind = 'funnel', "
+                                                         "failure_agent = 'nobody'",)), "failure_agent"),
     "list-valued sweep parameters": (lambda d: _sql(
         d, ("UPDATE designs SET params = '{\"u_max\": [1, 2], \"lambda\": [3]}'",),
         ("UPDATE meta SET value = '[{\"u_max\": [1, 2], \"lambda\": [3]}]' WHERE key = 'points'",)), "u_max"),

@@ -68,19 +68,26 @@ def _read(store: Store) -> Stored:
             raise store._bad(f"{fld} is not the study's design point {p}", fld)
         if text not in parsed:
             try:
-                n = len(loads_spec(text, meta["spec"]).agents)
+                names = tuple(a.name for a in loads_spec(text, meta["spec"]).agents)
             except SpecError as exc:
                 raise store._bad(f"{fld}.spec is not a valid spec ({exc.reason})", f"{fld}.spec") from None
-            parsed[text] = (plain(loads_yaml(text.encode("utf-8"), meta["spec"])), n)
+            parsed[text] = (plain(loads_yaml(text.encode("utf-8"), meta["spec"])), names)
         specs[p] = parsed[text][0]
     lost = sorted(drawn - set(designs))
     if lost:
         raise store._bad(f"samples of design point {lost[0]}, which the store does not hold", "samples.point")
-    count = {p: parsed[designs[p][1]][1] for p in designs}
+    agents = {p: parsed[designs[p][1]][1] for p in designs}
     for r in rows:
-        if len(r.params["theta"]) != count[r.point]:
+        if len(r.params["theta"]) != len(agents[r.point]):
             raise store._bad(f"sample {r.j} of point {r.point} draws for {len(r.params['theta'])} agents, "
-                             f"its spec has {count[r.point]}", "samples.params")
+                             f"its spec has {len(agents[r.point])}", "samples.params")
+        # summary.json names these agents as the ones that failed or came closest to a funnel
+        named = {"failure_agent": r.failure_agent, "worst_agent": r.worst_agent,
+                 **{f"{k}_agent": v for k, v in r.agents.items()}}
+        for col, name in named.items():
+            if name is not None and name not in agents[r.point]:
+                raise store._bad(f"sample {r.j} of point {r.point} names the agent {name[:40]!r} in {col}, "
+                                 "which its spec does not have", f"samples.{col}")
     return Stored(meta=meta, designs=designs, specs=specs, rows=rows)
 
 
