@@ -60,7 +60,7 @@ def _read(store: Store) -> Stored:
     points = json.loads(meta["points"])
     rows = list(store.rows(limit=int(meta["samples"])))
     specs: dict[int, dict[str, Any]] = {}
-    parsed: dict[str, tuple[dict[str, Any], int]] = {}
+    parsed: dict[str, tuple[dict[str, Any], tuple[str, ...]]] = {}
     drawn = {r.point for r in rows}
     for p, (params, text, _err) in designs.items():
         fld = f"designs (point {p})"
@@ -83,7 +83,7 @@ def _read(store: Store) -> Stored:
                              f"its spec has {len(agents[r.point])}", "samples.params")
         # summary.json names these agents as the ones that failed or came closest to a funnel
         named = {"failure_agent": r.failure_agent, "worst_agent": r.worst_agent,
-                 **{f"{k}_agent": v for k, v in r.agents.items()}}
+                 **{f"{k}_agent": v for k, v in (r.agents or {}).items()}}
         for col, name in named.items():
             if name is not None and name not in agents[r.point]:
                 raise store._bad(f"sample {r.j} of point {r.point} names the agent {name[:40]!r} in {col}, "
