@@ -129,3 +129,38 @@ def test_the_next_pil_run_removes_what_a_killed_one_left(tmp_path: Path, monkeyp
     assert main(["pil", "--plant", str(SPEC), "--case", "case1", "--sample-period", "2e-5", "--horizon", "0.002",
                  "--quiet"]) == 0
     assert list(base.iterdir()) == []
+
+
+@pytest.mark.skipif(not Path("/proc/self").exists(), reason="reads /proc")
+def test_a_silent_qemu_wrapper_leaves_no_process(tmp_path, monkeypatch):
+    """A qemu-system-arm that is a script starting the real emulator: the boot timeout killed
+    the script and left its child running for good (the attack replay's only orphan)."""
+    from types import SimpleNamespace
+
+    from synth.pil.run import PilTarget, PilTargetError
+
+    fake = tmp_path / "bin" / "qemu-system-arm"
+    fake.parent.mkdir()
+    fake.write_text("#!/bin/sh\nsleep 1000 &\necho $! > child.pid\nwait\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{fake.parent}{os.pathsep}{os.environ['PATH']}")
+    elf = tmp_path / "image.elf"
+    elf.write_bytes(b"")
+    image = SimpleNamespace(elf=elf, n=2, n_agents=1, precision="double", y0_len=0)
+    with pytest.raises(PilTargetError):
+        PilTarget(image, boot_timeout=2.0)   # type: ignore[arg-type]
+    deadline = time.monotonic() + 60
+    while not (tmp_path / "child.pid").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    child = int((tmp_path / "child.pid").read_text())
+
+    def alive() -> bool:
+        try:
+            return Path(f"/proc/{child}/stat").read_text().split(")")[-1].split()[0] != "Z"
+        except OSError:
+            return False
+    while alive() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if alive():
+        os.kill(child, signal.SIGKILL)
+        pytest.fail("the wrapper's child outlived the PIL target")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import selectors
+import signal
 import subprocess
 import tempfile
 import time
@@ -67,8 +68,11 @@ class PilTarget:
         self.image = image
         self.timeout = float(timeout)
         self._err = tempfile.TemporaryFile()
+        # Its own process group, ended as a whole: a qemu-system-arm that is a wrapper script
+        # (seen with a silent one) kept its real QEMU running after the wrapper was killed.
+        # A dead synth still ends QEMU: its stdin closes.
         self.proc = subprocess.Popen(qemu_command(image.elf), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=self._err, cwd=image.elf.parent)
+                                     stderr=self._err, cwd=image.elf.parent, process_group=0)
         self._buf = b""
         self._sel = selectors.DefaultSelector()
         self.samples = 0
@@ -98,7 +102,10 @@ class PilTarget:
             except (OSError, ValueError, subprocess.TimeoutExpired):
                 pass
         if p.poll() is None:
-            p.kill()
+            try:
+                os.killpg(p.pid, signal.SIGKILL)     # unreaped, so the group is still QEMU's
+            except OSError:
+                p.kill()
         p.wait()
         for f in (p.stdin, p.stdout):
             try:
