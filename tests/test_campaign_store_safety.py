@@ -387,6 +387,10 @@ HOSTILE = {
                                                            "'0/../../../victim'",)), "e_over_beta_agent"),
     "a failed agent the spec lacks": (lambda d: _sql(d, ("UPDATE samples SET held = 0, failure_kind = 'funnel', "
                                                          "failure_agent = 'nobody'",)), "failure_agent"),
+    # a trigger runs on each row a resume inserts: this one would mark every sample held
+    "a trigger": (lambda d: _sql(d, ("CREATE TRIGGER t AFTER INSERT ON samples BEGIN "
+                                     "UPDATE samples SET held = 1; END",)), "trigger t"),
+    "a view": (lambda d: _sql(d, ("CREATE VIEW v AS SELECT 1",)), "view v"),
     "list-valued sweep parameters": (lambda d: _sql(
         d, ("UPDATE designs SET params = '{\"u_max\": [1, 2], \"lambda\": [3]}'",),
         ("UPDATE meta SET value = '[{\"u_max\": [1, 2], \"lambda\": [3]}]' WHERE key = 'points'",)), "u_max"),

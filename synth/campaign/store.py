@@ -130,6 +130,13 @@ class Store:
         if tables != set(_TABLES):
             raise self._bad(f"its tables are {', '.join(sorted(tables)) or 'none'}, not "
                             f"{', '.join(sorted(_TABLES))}")
+        # A trigger runs on every row a resume inserts (it could rewrite `held` of the others); a
+        # view or an index of its own is no part of the format either. SQLite's automatic
+        # indexes of the primary keys are.
+        extra = [f"{k} {n}" for k, n in self.db.execute("SELECT type, name FROM sqlite_master WHERE type != 'table'")
+                 if not (k == "index" and n.startswith("sqlite_autoindex_"))]
+        if extra:
+            raise self._bad(f"it holds {', '.join(sorted(extra))}, which synth never writes")
         for t, cols in _TABLES.items():
             got = tuple((r[1], r[2].upper()) for r in self.db.execute(f"PRAGMA table_info({t})"))
             if got != cols:
