@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,6 +15,7 @@ from synth.errors import SpecError
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.results import check_out
 from synth.spec.model import MIN_HORIZON, Design
+from synth.spec.records import MAX_MAGNITUDE
 
 METHODS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
 # CasADi's SUNDIALS integrators: the whole horizon in C, on the CasADi law (synth.simulate.casadi_integrator)
@@ -64,6 +66,9 @@ def check_horizon(T: float, field: str) -> None:
     """A horizon the output grid (T/2000) and the solver can work with."""
     if not (math.isfinite(T) and T >= MIN_HORIZON):
         raise SpecError(f"the horizon must be at least {MIN_HORIZON:g} s, not {T!r}", field=field)
+    # The spec's own simulation.horizon is capped there; --horizon 1e300 ran 60 s to the step limit.
+    if T > MAX_MAGNITUDE:
+        raise SpecError(f"the horizon must be at most {MAX_MAGNITUDE:g} s (as in a spec), not {T!r}", field=field)
 
 
 def sample_count(Ts: float, T: float) -> int:
@@ -97,10 +102,19 @@ def check_grid(T: float, dt: float) -> None:
                         field="dt_out")
 
 
+# SciPy's implicit solvers raise a smaller rtol to 100 eps with a UserWarning on the console
+# (measured: --rtol 1e-300 ran at 2.2e-14 and printed two lines of SciPy's source); an rtol of 1
+# or more asks for no accuracy at all.
+RTOL_MIN = 100 * sys.float_info.epsilon
+
+
 def check_tolerances(rtol: float, atol: float) -> None:
     for name, v in (("--rtol", rtol), ("--atol", atol)):
         if not (math.isfinite(v) and v > 0):
             raise SpecError(f"the solver tolerance must be a positive number, not {v!r}", field=name)
+    if not RTOL_MIN <= rtol < 1:
+        raise SpecError(f"the relative tolerance must be at least {RTOL_MIN:.3g} (100 times the machine epsilon) "
+                        f"and below 1, not {rtol!r}", field="--rtol")
 
 
 @dataclass(frozen=True)
