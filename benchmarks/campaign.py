@@ -2,6 +2,7 @@
 the scheduling overhead per task, and the scaling efficiency.
 
     .venv/bin/python benchmarks/campaign.py [--samples 48] [--horizon 0.5] [--empty-tasks 200]
+        [--ceiling-seconds 2]
 
 The study is campaigns/paper_robustness.yaml (the paper's example under random theta, g and
 initial conditions) with the given sample count and horizon. Each row runs the same samples
@@ -11,7 +12,7 @@ warm-up task per worker), so that it measures the campaign's steady state. "CPU/
 CPU time a worker spent in one sample (its process time): when it stays put from 1 to 2 workers
 while the speed-up falls short, the workers did not get a core each (a shared, loaded machine),
 rather than doing more work per sample. The overhead is an empty task's round trip on the
-LocalCluster against a real sample's wall time.
+LocalCluster (the one the campaign row ran on) against a real sample's wall time.
 Targets (issue 11): overhead per task < 5% of a sample; 2 local workers >= 1.7x one.
 """
 
@@ -55,17 +56,16 @@ def local(pl, horizon: float, workers: int) -> tuple[float, list]:
         return time.perf_counter() - t0, rows
 
 
-def cluster(pl, horizon: float, workers: int, empty: bool = False) -> tuple[float, list]:
-    from dask.distributed import Client, LocalCluster, as_completed
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=40) as lc, Client(lc) as client:
-        payload = client.scatter(pl.payloads[0], broadcast=True)
-        client.run(_warm, pl.payloads[0])     # returns a pid: the loaded design stays on the worker
-        fn = empty_task if empty else _timed
-        t0 = time.perf_counter()
-        futs = [client.submit(fn, payload, d, horizon, pure=False) for d in pl.draws]
-        rows = [f.result() for f in as_completed(futs)]
-        return time.perf_counter() - t0, rows
+def cluster(client, pl, horizon: float, empty: bool = False) -> tuple[float, list]:
+    """One timed campaign on ``client``'s LocalCluster (its workers already up and warm)."""
+    from dask.distributed import as_completed
+    payload = client.scatter(pl.payloads[0], broadcast=True)
+    client.run(_warm, pl.payloads[0])     # returns a pid: the loaded design stays on the worker
+    fn = empty_task if empty else _timed
+    t0 = time.perf_counter()
+    futs = [client.submit(fn, payload, d, horizon, pure=False) for d in pl.draws]
+    rows = [f.result() for f in as_completed(futs)]
+    return time.perf_counter() - t0, rows
 
 
 def _burn(seconds: float) -> float:
@@ -96,18 +96,36 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=48)
     ap.add_argument("--horizon", type=float, default=0.5)
     ap.add_argument("--empty-tasks", type=int, default=200, help="empty tasks timed for the overhead")
+    ap.add_argument("--ceiling-seconds", type=float, default=2.0,
+                    help="busy work per process when measuring the machine's 2-process ceiling")
     args = ap.parse_args()
     cfg = replace(load_config(ROOT / "campaigns" / "paper_robustness.yaml"), horizon=args.horizon)
     pl = plan(ROOT / "specs" / "paper.yaml", cfg, samples=args.samples)
     print(f"paper example, {args.samples} samples of {args.horizon:g} s, C backend, {os.cpu_count()} cores "
           f"(load average {os.getloadavg()[0]:.1f})\n")
-    ceiling = machine_ceiling()
+    ceiling = machine_ceiling(args.ceiling_seconds)
     print(f"machine ceiling: 2 processes of busy work run {ceiling:.2f}x one (the most any 2-worker row "
           "below can reach here)\n")
     runs = {}
     runs["local, 1 worker"] = local(pl, args.horizon, 1)
     runs["local, 2 workers"] = local(pl, args.horizon, 2)
-    runs["LocalCluster, 2 workers"] = cluster(pl, args.horizon, 2)
+    from dask.distributed import Client, LocalCluster
+    # One cluster for the campaign row and the empty tasks: both time only after it is up.
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=40) as lc, Client(lc) as client:
+        runs["LocalCluster, 2 workers"] = cluster(client, pl, args.horizon)
+        report(args, pl, runs)
+        n_empty = args.empty_tasks
+        pl_empty = replace(pl, draws=tuple(pl.draws[i % len(pl.draws)] for i in range(n_empty)))
+        wall, _ = cluster(client, pl_empty, args.horizon, empty=True)
+    per_task = wall / n_empty * 2          # two workers share the tasks: the cost of one task
+    sample_wall = sum(r.wall_time for r, _ in runs["local, 1 worker"][1]) / args.samples
+    print(f"\nscheduling overhead per task (LocalCluster, {n_empty} empty tasks): {per_task * 1e3:.2f} ms; "
+          f"a real sample: {sample_wall * 1e3:.0f} ms; overhead {per_task / sample_wall:.2%} (target < 5%)")
+
+
+def report(args, pl, runs: dict) -> None:
+    """The table of the campaign rows, checked against the 1-worker row's outcomes."""
     ref = sorted(r.outcome() for r, _ in runs["local, 1 worker"][1])
     print(f"{'run':<26} {'wall (s)':>9} {'samples/s':>10} {'speed-up':>9} {'efficiency':>11} "
           f"{'CPU/sample (ms)':>16} {'same table':>11}")
@@ -120,14 +138,6 @@ def main() -> None:
         print(f"{name:<26} {wall:>9.2f} {rate:>10.3f} {rate / base:>8.2f}x {rate / base / w:>10.0%} "
               f"{cpu * 1e3:>16.0f} {same!s:>11}")
     print(f"(load average {os.getloadavg()[0]:.1f} after these runs)")
-    sample_wall = sum(r.wall_time for r, _ in runs["local, 1 worker"][1]) / args.samples
-    n_empty = args.empty_tasks
-    pl_empty = replace(pl, draws=tuple(pl.draws[i % len(pl.draws)] for i in range(n_empty)))
-    wall, _ = cluster(pl_empty, args.horizon, 2, empty=True)
-    per_task = wall / n_empty * 2          # two workers share the tasks: the cost of one task
-    print(f"\nscheduling overhead per task (LocalCluster, {n_empty} empty tasks): {per_task * 1e3:.2f} ms; "
-          f"a real sample: {sample_wall * 1e3:.0f} ms; overhead {per_task / sample_wall:.2%} (target < 5%)")
-
 
 if __name__ == "__main__":
     main()

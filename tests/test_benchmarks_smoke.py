@@ -22,7 +22,8 @@ DEADLINE = 1800        # seconds per script: generous, for a loaded 2-core host
 # script -> (tiny-size arguments, a line of the table it prints, tools it needs)
 SMOKE = {
     "simulate.py": (["--smoke"], "Integrators: specs/paper.yaml", ()),
-    "campaign.py": (["--samples", "2", "--horizon", "0.02", "--empty-tasks", "4"], "samples/s", ()),
+    "campaign.py": (["--samples", "2", "--horizon", "0.02", "--empty-tasks", "4", "--ceiling-seconds", "0.05"],
+                    "samples/s", ()),
     "codegen.py": (["--quick", "--min-order", "2", "--max-order", "2"], "| n |", ("gcc",)),
     "derivations.py": (["--orders", "2", "--horizon", "0.01"], "| n | derivations per", ()),
     "derive.py": (["--max-order", "2", "--naive-max", "2"], "| n | synth s |", ()),
