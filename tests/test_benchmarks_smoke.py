@@ -26,7 +26,7 @@ SMOKE = {
                     "samples/s", ()),
     "codegen.py": (["--quick", "--min-order", "2", "--max-order", "2"], "| n |", ("gcc",)),
     "derivations.py": (["--orders", "2", "--horizon", "0.01"], "| n | derivations per", ()),
-    "derive.py": (["--max-order", "2", "--naive-max", "2"], "| n | synth s |", ()),
+    "derive.py": (["--max-order", "2", "--naive-max", "2", "--family-max", "2"], "| n | synth s |", ()),
     "float_time.py": ([], "|", ()),
     "pil.py": (["--horizon", "0.0002", "--samples", "3", "--max-order", "2"], "| spec | agent |",
                ("qemu-system-arm", "arm-none-eabi-gcc")),
