@@ -25,9 +25,14 @@ demo: $(STAMP)
 	$(VENV)/bin/synth bounds --plant specs/paper.yaml
 	$(VENV)/bin/synth simulate --plant specs/paper.yaml --case all --out results/paper
 
+# The tests run in JOBS processes (pytest-xdist), each test file whole in one of them
+# (--dist loadfile: a file's module fixtures are made once, and a file's tests that watch the
+# machine's processes see no other test of their file run beside them). JOBS=0 runs them all in
+# this process. The figures: docs/test-durations.md.
+JOBS ?= 2
 # pytest exits 5 when it collected no test (or deselected every one): that is a failure here.
 define pytest
-	$(PY) -m pytest -q $(1); rc=$$?; \
+	$(PY) -m pytest -q -n $(JOBS) --dist loadfile $(1); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "no tests were collected"; exit 1; fi; exit $$rc
 endef
 
