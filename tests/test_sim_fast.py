@@ -168,7 +168,10 @@ def test_a_cvodes_failure_keeps_the_trajectory_up_to_it_and_names_an_agent() -> 
     # Agent 1 without an actuator (g = 0): its Nussbaum search runs away (Radau: "law overflow").
     text = PAPER.read_text().replace("agent1: -0.5 - 0.1*sin(x1*x2)", "agent1: 0")
     d = synth.loads_spec(text, "broken.yaml").at_order()
-    r = simulate(d, case="case1", quiet=True, horizon=3.0, backend="casadi", method="CVODES")
+    # max_steps counts per output interval: the run needs 1 or 2 steps in each before the
+    # collapse at t = 0.439 s, and the same failure is found at the same output point with 2000
+    # as with the default 50 000, whose exhausted calls (one per halving) took 22 s of CPU.
+    r = simulate(d, case="case1", quiet=True, horizon=3.0, backend="casadi", method="CVODES", max_steps=2000)
     c = r.cases[0]
     assert not r.ok and c.failure is not None
     assert c.failure.agent in r.agents and c.failure.agent in c.failure.message
