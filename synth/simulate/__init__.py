@@ -13,6 +13,7 @@ from typing import Any
 from synth.law.backstepping import DerivedLaw, derive
 from synth.simulate import run as _run
 from synth.simulate.adapters.casadi_law import LawBackend
+from synth.simulate.cost import check_search_horizon
 from synth.simulate.options import SimulationOptions
 from synth.simulate.period import SamplePeriodResult, find_sample_period
 from synth.simulate.records import CaseResult, Failure, SimulationResult
@@ -98,6 +99,7 @@ def sample_period(plant: str | Path | PlantSpec | Design, case: str = "all", ord
         ``exit_status`` is 1 when no period could be confirmed (``refusal`` says why).
     """
     design = as_design(plant, order)
+    check_search_horizon(options.get("horizon"))
     SimulationOptions(case=case, horizon=options.get("horizon")).check_design(design)
     if law is None or law.design is not design:
         law = derive(design)

@@ -7,6 +7,7 @@ search predicts its time from the us per sample measured on the runs so far (:cl
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from synth.errors import SpecError
@@ -27,6 +28,13 @@ def check_search_cost(T: float) -> None:
         raise SpecError(f"a horizon of {T:g} s takes at least {least:.3g} RK4 substeps of the plants (of at most "
                         f"{SUBSTEP:g} s) at any sample period, beyond the cap of {MAX_PLANT_SUBSTEPS}; use a "
                         f"horizon of at most {MAX_PLANT_SUBSTEPS * SUBSTEP:g} s", field="--horizon")
+
+
+def check_search_horizon(horizon: float | None) -> None:
+    """The search's own cap on --horizon (tighter than a simulation's 1e12 s), checked first so
+    that its refusal names --horizon and the horizon the search can take."""
+    if horizon is not None and math.isfinite(horizon):
+        check_search_cost(float(horizon))
 
 
 @dataclass

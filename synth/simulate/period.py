@@ -41,7 +41,7 @@ from synth.law.backstepping import DerivedLaw
 from synth.simulate import run as _run
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
-from synth.simulate.cost import WARN_SECONDS, Cost, OverBudget, check_search_cost, duration
+from synth.simulate.cost import WARN_SECONDS, Cost, OverBudget, check_search_cost, check_search_horizon, duration
 from synth.simulate.options import MAX_SAMPLES, SimulationOptions, check_sampling, sample_count, substeps
 from synth.simulate.records import CaseResult
 from synth.simulate.stiffness import Stiffness, case_stiffness
@@ -231,8 +231,8 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                                                                               and time_budget > 0))):
         if not ok:
             raise SpecError(f"invalid value {v!r}", field=name)
-    base = SimulationOptions(case=case, quiet=True, horizon=horizon)
-    base.check_design(design)
+    check_search_horizon(horizon)
+    (base := SimulationOptions(case=case, quiet=True, horizon=horizon)).check_design(design)
     cases = base.cases_of(design)
     T = base.horizon_of(design)
     floor = T / MAX_SAMPLES              # the shortest period a simulation of T takes (its sample cap)
