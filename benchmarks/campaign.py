@@ -59,7 +59,9 @@ def local(pl, horizon: float, workers: int) -> tuple[float, list]:
 def cluster(client, pl, horizon: float, empty: bool = False) -> tuple[float, list]:
     """One timed campaign on ``client``'s LocalCluster (its workers already up and warm)."""
     from dask.distributed import as_completed
-    payload = client.scatter(pl.payloads[0], broadcast=True)
+    # hash=False: a unique key per call. With the content's hash, this call's scatter raced the release
+    # of the previous call's future for the same key, and the tasks were cancelled (lost dependencies).
+    payload = client.scatter(pl.payloads[0], broadcast=True, hash=False)
     client.run(_warm, pl.payloads[0])     # returns a pid: the loaded design stays on the worker
     fn = empty_task if empty else _timed
     t0 = time.perf_counter()
