@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from synth import families
+from synth.compose import check, design_features, require
 from synth.emit.cache import cached_wrapper
 from synth.errors import SimulationError, SpecError, SynthError
 from synth.law.backstepping import DerivedLaw, derive
@@ -155,6 +156,8 @@ def controller(design: str | Path | PlantSpec | Design, agent: int | str, *, law
     """
     _control()
     d = as_design(design)
+    # One block: a network lies between the blocks, in the caller's own interconnection.
+    check("api-control", [f for f in design_features(d) if f != "network"], path=d.source)   # synth.compose
     law = law if law is not None else derive(d)
     return _controller(law, cached_wrapper(law), _agent_index(d, agent))
 
@@ -181,6 +184,7 @@ def closed_loop(design: str | Path | PlantSpec | Design, case: str, *, law: Deri
     """
     control = _control()
     d = as_design(design)
+    require("api-control", d)                       # what composes (synth.compose), before deriving
     c = _case(d, case)
     law = law if law is not None else derive(d)
     wrapper = cached_wrapper(law)

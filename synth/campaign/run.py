@@ -41,6 +41,7 @@ from synth.campaign.files import check_folder, member
 from synth.campaign.store import DB_NAME, SampleRow, Store
 from synth.campaign.stored import MAX_ROWS
 from synth.campaign.task import DesignPayload, empty_task, manifest_digest, run_sample
+from synth.compose import check, design_features
 from synth.emit.cache import KEEP, cached_folder
 from synth.errors import OutputError, SpecError
 from synth.law.backstepping import derive
@@ -163,6 +164,20 @@ def _check_law_needs(cfg: CampaignConfig, spec: dict) -> None:
                                 field="sweep.parameters.law")
 
 
+def _compose(cfg: CampaignConfig, design: Design, points: list[dict[str, Any]]) -> None:
+    """What composes (:mod:`synth.compose`): a campaign's samples are sampled runs when it draws
+    or sweeps a sample period; the network is the spec's, or the one it draws or sweeps."""
+    sampled = cfg.draws.sample_period is not None or any("sample_period" in p for p in points)
+    drawn = cfg.draws.network is not None or any(k.startswith("network.") for p in points for k in p)
+    present = list(design_features(design))
+    if drawn and "network" not in present:
+        present.append("network")
+    if cfg.draws.noise_sigma > 0:
+        present.append("noise")
+    check("campaign-sampled" if sampled else "campaign", present, path=design.source,
+          fields={"network": "draws.network"} if drawn else None)
+
+
 def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order: int | None = None) -> Plan:
     """Validate every design point and prepare every sample's draw, before anything runs.
 
@@ -197,6 +212,7 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
                         "and initial conditions", path=str(spec_path), field="simulation")
     _check_cases(cfg, plain_design)
     _check_law_needs(cfg, base)
+    _compose(cfg, plain_design, points)
     built: dict[Any, tuple[Design, str, str]] = {}
     payloads, designs, periods = [], [], []
     for p, point in enumerate(points):

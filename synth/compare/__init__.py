@@ -99,7 +99,8 @@ def compare(specs: Sequence[str | Path], case: str = "all", out: str | Path | No
     compared = load_compared(list(specs), order)
     first = compared[0].design
     opts = SimulationOptions(case=case, horizon=horizon)
-    opts.check_design(first)
+    for cs in compared:
+        opts.check_design(cs.design, command="compare")        # what composes: synth.compose
     cases = opts.cases_of(first)
     rows, runs = [], {}
     for cs in sorted(compared, key=lambda c: law_rank(c.law)):

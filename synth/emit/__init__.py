@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from synth.compose import require
 from synth.emit import package as _package
 from synth.emit.backends.c.config import check_precision
 from synth.emit.nodes import check_node_kind
@@ -63,6 +64,7 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     # The output folder is checked under its lock, after the derivation: a check before it,
     # outside the lock, would race with another run writing the same folder.
     design = as_design(plant, order)
+    require("node-dds" if node is not None else "generate", design, precision=precision)   # what composes
     record = (load_sample_period_record(sample_period_result, design, precision)
               if sample_period_result is not None else None)
     law = derive(design)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import subprocess
 from collections.abc import Callable
 
+from synth.compose import check
 from synth.emit.backends.c.api import ApiModel
 from synth.emit.build import compiler
 from synth.errors import GenerationError, SpecError
@@ -56,12 +57,9 @@ def node_files(model: ApiModel, render: Callable[[str, dict], str], ctx: dict) -
     if model.n + model.d_max + 1 + model.nw > 4 * MSG_V:
         raise SpecError(f"a DDS node takes at most {4 * MSG_V} initial state values; this law's controller has "
                         f"{model.n + model.d_max + 1 + model.nw}: lower the order", field="--node")
-    if model.leader_input:
-        raise SpecError("the DDS nodes compute the leader's y0(t) themselves; 'leader: input' specs are not "
-                        "supported with --node dds", field="leader")
-    if model.precision.name != "double":
-        raise SpecError("the DDS nodes are generated in double precision; drop --precision float",
-                        field="--precision")
+    # What the nodes cannot carry (leader: input, float) is the composition table's (synth.compose);
+    # generate and deploy-test ask it before the derivation, this is for a caller of render().
+    check("node-dds", (["leader-input"] if model.leader_input else []) + [model.precision.name])
     P = model.prefix
     deg = out_degrees(model)
     files = {f"{P}_node.h": render("dds/node.h.j2", ctx),

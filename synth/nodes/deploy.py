@@ -30,6 +30,7 @@ import numpy as np
 
 from synth.analysis.bounds import guaranteed_bounds
 from synth.atomic import probe, staged_write
+from synth.compose import require
 from synth.emit.build import compiler, make
 from synth.emit.nodes import require_dds
 from synth.emit.package import render
@@ -253,6 +254,7 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
     if out is not None:
         _check_out(Path(out))
     design = as_design(load_spec(plant) if isinstance(plant, (str, Path)) else plant, order)
+    require("deploy-test", design, sample_period=float(sample_period))     # what composes (synth.compose)
     law = derive(design)
     cl = build_closed_loop(law, case)
     if compiler() is None or shutil.which("make") is None:

@@ -56,6 +56,7 @@ def pil(plant: str | Path | PlantSpec | Design, sample_period: float, case: str 
     opts = PilOptions(sample_period=sample_period, case=case, precision=precision, agents=agents,
                       horizon=horizon, out=Path(out) if out is not None else None, quiet=quiet, **options)
     design = as_design(plant, order)
+    opts.sim_options(None).check_design(design, command="pil", precision=opts.precision)   # synth.compose
     if law is None or law.design is not design:
         law = derive(design)
     return run_pil(design, law, opts)

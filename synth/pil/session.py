@@ -194,7 +194,7 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
     o = options
     for tool in (ARM_CC, QEMU):                     # before anything is built or run
         require_tool(tool)
-    o.sim_options(None).check_design(design)
+    o.sim_options(None).check_design(design, command="pil", precision=o.precision)
     mask = o.agent_mask(design)
     names = [a.name for a in design.agents]
     on_target = [nm for nm, m in zip(names, mask) if m]

@@ -100,7 +100,8 @@ def sample_period(plant: str | Path | PlantSpec | Design, case: str = "all", ord
     """
     design = as_design(plant, order)
     check_search_horizon(options.get("horizon"))
-    SimulationOptions(case=case, horizon=options.get("horizon")).check_design(design)
+    SimulationOptions(case=case, horizon=options.get("horizon")).check_design(design, command="sample-period",
+                                                                               precision=precision)
     if law is None or law.design is not design:
         law = derive(design)
     return find_sample_period(design, law, case=case, precision=precision, **options)

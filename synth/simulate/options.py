@@ -228,8 +228,10 @@ class SimulationOptions:
                             path=design.source, field="--case")
         return [self.case]
 
-    def check_design(self, design: Design) -> None:
-        """The checks that need the spec (its horizon), still before any derivation."""
+    def check_design(self, design: Design, *, command: str | None = None, precision: str = "double") -> None:
+        """The checks that need the spec (its horizon, and what composes with the command that
+        runs it: :mod:`synth.compose`, default ``simulate`` or ``simulate-sampled``), still
+        before any derivation."""
         if design.simulation is None:
             raise SpecError("the spec has no 'simulation:' section; add true theta, g and initial "
                             "conditions to simulate it", path=design.source, field="simulation")
@@ -243,6 +245,15 @@ class SimulationOptions:
             if net is not None:
                 net.check_periods(float(self.sample_period), tuple(a.name for a in design.agents), design.source,
                                   "--network" if self.network is not None else "simulation.network")
+        self._compose(design, command, precision)
+
+    def _compose(self, design: Design, command: str | None, precision: str) -> None:
+        from synth.compose import require
+        sampled = self.sample_period is not None
+        require(command or ("simulate-sampled" if sampled else "simulate"), design,
+                network=self.network_of(design) if sampled else None,
+                network_field="--network" if self.network is not None else None,
+                sample_period=self.sample_period, precision=precision, noise=self.measurement_noise is not None)
 
     def network_of(self, design: Design):
         """The run's network model (``network``, else the spec's), or None for none."""

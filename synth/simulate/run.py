@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from synth.analysis.bounds import guaranteed_bounds
-from synth.errors import SpecError
+from synth.compose import network_words
 from synth.law.backstepping import DerivedLaw
 from synth.simulate import sampled_c
 from synth.simulate.adapters.c_runtime import CBackend
@@ -118,12 +118,11 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         net = o.network_of(design) if Ts is not None else None
         network_stats = None
         if net is not None and Ts is not None and not net.is_ideal(float(Ts)):
-            if o.measurement_noise is not None:
-                raise SpecError("measurement noise is not modelled in a networked run; drop one of the two",
-                                field="network")
+            # measurement noise with a network: refused by o.check_design (synth.compose)
             run, network_stats = _networked(design, law, cl, be, names, T, float(Ts), grid, net, o, cname,
                                             lambda t, y: summarize(
                                                 names, trajectory_signals(design, law, cl, bounds, t, y, be)))
+            network_stats = {"model": network_words(net, float(Ts), names), **network_stats}
         elif o.sample_period is not None:
             run = integrate_sampled(
                 design, law, cl, be, names, T, float(o.sample_period), grid, quiet=o.quiet, desc=cname,
