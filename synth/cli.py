@@ -61,6 +61,14 @@ def _load(args: argparse.Namespace):
     return load_spec(args.plant)
 
 
+def _design(args: argparse.Namespace, command: str):
+    """The spec at its order, with what composes checked for ``command`` (synth.compose)."""
+    from synth.compose import require
+    design = _load(args).at_order(args.order)
+    require(command, design)
+    return design
+
+
 def _generate(args: argparse.Namespace) -> int:
     from synth.emit import generate
     result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force,
@@ -71,7 +79,7 @@ def _generate(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace) -> int:
     from synth.analysis import write_report
-    design = _load(args).at_order(args.order)
+    design = _design(args, "report")
     out = args.out or Path(f"{design.name}_report.md")
     write_report(design, out, force=args.force)
     print(f"wrote {out}")
@@ -80,7 +88,7 @@ def _report(args: argparse.Namespace) -> int:
 
 def _eval(args: argparse.Namespace) -> int:
     from synth.evaluate import evaluate
-    record = evaluate(_load(args), args.agent, args.at, order=args.order, backend=args.backend)
+    record = evaluate(_design(args, "eval"), args.agent, args.at, order=args.order, backend=args.backend)
     print(json.dumps(record))
     return 0
 
@@ -103,7 +111,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _bounds(args: argparse.Namespace) -> int:
     from synth.analysis import format_bounds, guaranteed_bounds
-    print(format_bounds(guaranteed_bounds(_load(args).at_order(args.order))))
+    print(format_bounds(guaranteed_bounds(_design(args, "bounds"))))
     return 0
 
 

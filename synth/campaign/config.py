@@ -64,6 +64,7 @@ from synth.campaign.config_schema import (
     SWEEP_PARAMETERS,
     TEXT_PARAMETERS,
 )
+from synth.compose import COMMANDS, cell, conflicts, features
 from synth.simulate.options import MAX_STEPS
 from synth.spec.yamlio import LineList, load_yaml
 
@@ -238,11 +239,12 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
     has_ts = draws.sample_period is not None or "sample_period" in swept
     if (draws.network is not None or swept & set(NETWORK_PARAMETERS)) and not has_ts:
         raise c.error("draws.network" if draws.network is not None else "sweep.parameters",
-                      "a network carries the packets of sampled controllers: give draws.sample_period "
-                      "(or sweep it)", ln("draws") if draws.network is not None else ln("sweep"))
+                      _refusal("campaign", "network"), ln("draws") if draws.network is not None else ln("sweep"))
     if draws.noise_sigma > 0 and not has_ts:
-        raise c.error("draws.noise", "measurement noise is added where the firmware samples x: give "
-                      "draws.sample_period (or sweep it)", ln("draws"))
+        raise c.error("draws.noise", _refusal("campaign", "noise"), ln("draws"))
+    if draws.noise_sigma > 0 and draws.network is not None:
+        raise c.error("draws.noise", f"{COMMANDS['campaign-sampled']}: {conflicts()[frozenset({'noise', 'network'})]}",
+                      ln("draws"))
     return CampaignConfig(
         samples=c.integer(m["samples"], "samples", ln("samples"), 1, MAX_SAMPLES),
         seed=c.integer(m["seed"], "seed", ln("seed"), 0, 2**63 - 1),
@@ -250,6 +252,11 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
         backend=c.choice(m.get("backend", "c"), "backend", ln("backend"), ("c", "casadi")),
         cases=cases, cases_line=ln("cases"), draws=draws, sweep=sweep, path=path,
         max_steps=c.integer(m.get("max_steps", MAX_STEPS), "max_steps", ln("max_steps"), 1, MAX_STEPS))
+
+
+def _refusal(command: str, feature: str) -> str:
+    """The composition table's refusal (synth.compose), told where the campaign file says it."""
+    return f"{COMMANDS[command]} does not combine with {features()[feature][0]}: {cell(command, feature).note}"
 
 
 def load_config(path: str | Path) -> CampaignConfig:

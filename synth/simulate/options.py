@@ -11,6 +11,7 @@ from typing import Any
 
 from scipy.integrate import BDF, LSODA, Radau
 
+from synth.compose import check, require
 from synth.errors import SpecError
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.results import check_out
@@ -200,12 +201,11 @@ class SimulationOptions:
                             field="method")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise SpecError(f"max_steps must be a positive integer, not {self.max_steps!r}", field="--max-steps")
+        # Before the spec is read (synth.compose's table again, with the spec, in check_design).
         if self.measurement_noise is not None and self.sample_period is None:
-            raise SpecError("measurement noise is added where the controllers sample x: give a sample "
-                            "period too", field="measurement_noise")
+            check("simulate", ["noise"])
         if self.network is not None and self.sample_period is None:
-            raise SpecError("a network carries the packets of sampled controllers: give --sample-period too",
-                            field="--network")
+            check("simulate", ["network"], fields={"network": "--network"})
         if self.horizon is not None:
             check_horizon(float(self.horizon), "horizon")
         if self.out is not None:
@@ -248,7 +248,6 @@ class SimulationOptions:
         self._compose(design, command, precision)
 
     def _compose(self, design: Design, command: str | None, precision: str) -> None:
-        from synth.compose import require
         sampled = self.sample_period is not None
         require(command or ("simulate-sampled" if sampled else "simulate"), design,
                 network=self.network_of(design) if sampled else None,
