@@ -1,12 +1,13 @@
 """Sphinx extension: the spec, campaign and CLI references, written from synth's own tables.
 
-On ``builder-inited`` it writes ``docs/_generated/{spec,campaign,cli}.rst`` from
+On ``builder-inited`` it writes ``docs/_generated/{spec,campaign,cli,composition}.rst`` from
 
 * :func:`synth.spec.schema.spec_schema` (whose keys are :data:`synth.spec.fields.SECTIONS`, the
   validator's table, and whose ``simulation.network`` part is built from the tables of
   :mod:`synth.network.model`);
 * :data:`synth.campaign.config.SECTIONS` and ``DESCRIPTIONS`` (the campaign validator's table);
-* the argument parser of ``synth`` (``synth.cli._parser()``).
+* the argument parser of ``synth`` (``synth.cli._parser()``);
+* the composition table of :mod:`synth.compose` (what composes with what).
 
 The pages of docs/ include those files, so the references cannot drift from the code: a key or
 an option added to synth appears in the next ``make docs``. ``python docs/_ext/synth_reference.py``
@@ -170,10 +171,37 @@ def cli_rst() -> str:
     return "\n".join(lines) + "\n"
 
 
+def composition_rst() -> str:
+    """The composition table of :mod:`synth.compose`: a grid of every command against every
+    feature, then each cell that is refused, n/a or applied with a note, with its reason."""
+    from synth import compose
+    feats = compose.features()
+    rows = [(compose.COMMANDS[c], *[x.kind for _, x in cells]) for c, cells in compose.matrix()]
+    head = (".. This file is written by docs/_ext/synth_reference.py from synth.compose; do not edit.\n\n")
+    lines = [f".. list-table:: What composes: every command against every feature", "   :header-rows: 1",
+             "   :stub-columns: 1", ""]
+    lines.append("   * - command")
+    lines += [f"     - {_esc(label)}" for label, _ in feats.values()]
+    for row in rows:
+        lines.append(f"   * - {_esc(row[0])}")
+        lines += [f"     - {k}" for k in row[1:]]
+    notes = ["", "Why, for every cell that is not plainly applied:", ""]
+    for c, cells in compose.matrix():
+        for f, x in cells:
+            if x.note:
+                notes.append(f"* **{_esc(compose.COMMANDS[c])}** with **{_esc(feats[f][0])}** ({x.kind}): "
+                             f"{_esc(x.note)}")
+    notes += ["", "Pairs of features that no command combines:", ""]
+    notes += [f"* {' and '.join(_esc(feats[f][0]) for f in sorted(pair))}: {_esc(why)}"
+              for pair, why in compose.conflicts().items()]
+    return head + "\n".join(lines) + "\n" + "\n".join(notes) + "\n"
+
+
 def write_all(out: Path = OUT) -> list[Path]:
     out.mkdir(exist_ok=True)
     written = []
-    for name, text in (("spec", spec_rst()), ("campaign", campaign_rst()), ("cli", cli_rst())):
+    for name, text in (("spec", spec_rst()), ("campaign", campaign_rst()), ("cli", cli_rst()),
+                       ("composition", composition_rst())):
         path = out / f"{name}.rst"
         if not path.exists() or path.read_text() != text:     # unchanged files keep Sphinx's cache
             path.write_text(text)
