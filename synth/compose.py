@@ -80,9 +80,8 @@ _CELLS: dict[tuple[str, str], Cell] = {
     ("node-dds", "network"): Cell(NA, "the nodes exchange samples over DDS; a network model is what "
                                   "synth simulate --sample-period emulates"),
     ("node-dds", "noise"): Cell(NA, _NO_NOISE),
-    ("node-dds", "leader-input"): Cell(REFUSED, "the DDS nodes compute the leader's y0(t) themselves; "
-                                       "give the leader as an expression of t (leader: sin(t)), or run "
-                                       "leader: input with synth simulate --sample-period or synth pil"),
+    ("node-dds", "leader-input"): Cell(APPLIED, "the pinned nodes read y0..y0^(n) from the topic "
+                                       "<name>_leader, which whatever makes the reference publishes"),
     ("node-dds", "float"): Cell(REFUSED, "the DDS nodes are generated in double precision; drop --precision float"),
     ("report", "network"): Cell(NA, _NO_PACKETS),
     ("report", "noise"): Cell(NA, _NO_NOISE),
@@ -128,9 +127,8 @@ _CELLS: dict[tuple[str, str], Cell] = {
                                      "not describe; drop simulation.network, or run it with synth simulate "
                                      "--sample-period"),
     ("deploy-test", "noise"): Cell(NA, _NO_NOISE),
-    ("deploy-test", "leader-input"): Cell(REFUSED, "the DDS nodes compute the leader's y0(t) themselves; give "
-                                          "the leader as an expression of t, or run leader: input with synth "
-                                          "simulate --sample-period or synth pil"),
+    ("deploy-test", "leader-input"): Cell(APPLIED, "the plant process publishes simulation.reference on "
+                                          "<name>_leader, the host's own bits"),
     ("deploy-test", "float"): Cell(NA, "deploy-test runs the double build (the DDS nodes are double)"),
     ("api-control", "network"): Cell(REFUSED, "synth.control's blocks are continuous-time controllers, which "
                                      "have no packets; drop simulation.network, or put your own delays "

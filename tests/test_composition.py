@@ -308,3 +308,37 @@ def test_a_network_file_under_a_continuous_run_names_the_option(tmp_path, capsys
     rc = main(["simulate", "--plant", str(spec(tmp_path)), "--network", str(net), "--quiet"])
     err = capsys.readouterr().err
     assert rc == 2 and "'--network'" in err and "--sample-period" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_docs_table_is_the_composition_table():
+    import importlib.util
+    root = Path(__file__).resolve().parents[1]
+    s = importlib.util.spec_from_file_location("synth_reference", root / "docs" / "_ext" / "synth_reference.py")
+    assert s is not None and s.loader is not None
+    ref = importlib.util.module_from_spec(s)
+    s.loader.exec_module(ref)
+    text = ref.composition_rst()
+    for command, row in compose.matrix():
+        assert compose.COMMANDS[command].replace("_", "\\_") in text
+        for f, c in row:
+            if c.note:
+                assert c.note.split(";")[0].replace("_", "\\_").replace("*", "\\*")[:40] in text, (command, f)
+    assert "_generated/composition.rst" in (root / "docs" / "composition.md").read_text()
+    assert "\ncomposition\n" in (root / "docs" / "index.md").read_text()
+
+
+@pytest.mark.slow
+def test_deploy_test_of_a_leader_input_spec_agrees_with_the_host(tmp_path):
+    """`leader: input` on DDS: the reference travels on <name>_leader from the plant process, and
+    the lock-step run is the host's sampled run to the last bit (a node fed no reference, or
+    another one, would differ: y0' = cos(0) = 1 at the first sample)."""
+    from synth.nodes.deploy import deploy_test
+    from tests.test_dds_nodes import _have_dds
+    if compiler() is None or not _have_dds():
+        pytest.skip("Cyclone DDS is not installed")
+    paper_input = Path(__file__).resolve().parent / "data" / "paper_input.yaml"
+    r = deploy_test(paper_input, "case1", 1e-3, 0.02, out=tmp_path / "dep")
+    assert r.agree and r.host_failure is None, r
+    assert all(a.samples == 20 and a.max_du == 0.0 for a in r.agents)
+    logs = {p.name for p in (tmp_path / "dep").iterdir()}
+    assert "plant_out.log" in logs

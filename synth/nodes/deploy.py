@@ -26,6 +26,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from synth.analysis.bounds import guaranteed_bounds
@@ -35,7 +36,7 @@ from synth.emit.build import compiler, make
 from synth.emit.nodes import require_dds
 from synth.emit.package import render
 from synth.errors import GenerationError, OutputError, SpecError, SynthError
-from synth.law.backstepping import derive
+from synth.law.backstepping import derive, reference_function
 from synth.nodes.plant import write_plant
 from synth.safe_read import read_json
 from synth.simulate.adapters.c_runtime import CBackend
@@ -117,6 +118,15 @@ def format_deploy(r: DeployResult) -> str:
     if r.host_failure:
         lines.append(f"the host's run stopped: {r.host_failure}")
     return "\n".join(lines)
+
+
+def _reference(design: Design):
+    """``leader: input``: the reference Function the host's compiled loop prints (so the plant
+    process publishes the very bits the host feeds its pinned agents); None for an expression."""
+    if not design.leader_input:
+        return None
+    ts = ca.SX.sym("t")             # built as synth.simulate.sampled_c.plant_functions builds it
+    return ca.Function("synth_plant_reference", [ts], [reference_function(design)(ts)])
 
 
 def _hex(values) -> str:
@@ -272,7 +282,8 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
         for name, text in render(law, "double", node="dds").files.items():
             (pkg / name).write_text(text, encoding="utf-8")
         make(pkg, "nodes", extra=("-j2",))
-        prog = write_plant(pkg, P, design.source, case, names, n, cl, sample_period)
+        prog = write_plant(pkg, P, design.source, case, names, n, cl, sample_period,
+                           reference=_reference(design), pinned=sum(bool(a.y0_input) for a in law.agents))
         cc = compiler()
         assert cc is not None
         build = subprocess.run([cc, "-O2", "-std=c99", "-o", str(pkg / "build" / f"{P}_plant"), prog.main.name,

@@ -27,19 +27,31 @@ class PlantProgram:
 
 
 def write_plant(folder: Path, prefix: str, source: str, case: str, names: tuple[str, ...], n: int,
-                cl: ClosedLoop, Ts: float) -> PlantProgram:
-    """Print the plant process of ``case`` at period ``Ts`` into ``folder``."""
+                cl: ClosedLoop, Ts: float, *, reference: ca.Function | None = None,
+                pinned: int = 0) -> PlantProgram:
+    """Print the plant process of ``case`` at period ``Ts`` into ``folder``.
+
+    ``reference`` (``leader: input``): the host's t -> (y0, ..., y0^(n)) Function, printed
+    beside the plant step; the process publishes it on the leader's topic, read by the
+    ``pinned`` nodes."""
     G, reps, xi = plant_step_function(cl, Ts)
     fn = G.name()                       # "plant_substep", or CasADi's name for its fold
     gen = ca.CodeGenerator(f"{fn}.c", {"with_header": False, "casadi_real": "double",
                                        "casadi_int": "long long int"})
     gen.add(G)
+    funcs = [G]
+    ref_fn = None
+    if reference is not None:
+        gen.add(reference)
+        funcs.append(reference)
+        ref_fn = reference.name()
     text = gen.dump()
     fpath = folder / f"{fn}.c"
     fpath.write_text(text, encoding="utf-8")
     ctx = {"banner": banner(source), "P": prefix, "M": prefix.upper(), "n": n, "names": names,
            "case": case, "fn": fn, "reps": reps, "substeps": substeps(Ts), "nx": len(xi),
-           "sz_w": G.sz_w(), "sz_iw": G.sz_iw(), "sz_arg": G.sz_arg(), "sz_res": G.sz_res()}
+           "ref_fn": ref_fn, "n_pinned": pinned,
+           **{f"sz_{k}": max(getattr(f, f"sz_{k}")() for f in funcs) for k in ("w", "iw", "arg", "res")}}
     main = folder / f"{prefix}_plant.c"
     main.write_text(template_environment().get_template("dds/plant.c.j2").render(ctx), encoding="utf-8")
     return PlantProgram(main=main, function=fpath, nx=len(xi))
