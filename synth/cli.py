@@ -155,12 +155,17 @@ def _progress_line(line: str) -> None:
 
 
 def _sample_period(args: argparse.Namespace) -> int:
+    from synth.compose import network_summary
     from synth.simulate import sample_period
     from synth.simulate.period import format_sample_period
-    r = sample_period(_load(args), case=args.case, order=args.order, precision=args.precision,
+    spec = _load(args)
+    r = sample_period(spec, case=args.case, order=args.order, precision=args.precision,
                       quiet=args.quiet, max_simulations=args.max_simulations, min_period=args.min_period,
                       horizon=args.horizon, time_budget=args.time_budget, report=_progress_line)
     print(json.dumps(r.to_json()) if args.json else format_sample_period(r), end="\n" if args.json else "")
+    words = None if args.json else network_summary(spec.at_order(args.order))
+    if words is not None:
+        print(f"networked: {words} (every simulation of the search)")
     if r.refusal is not None:
         # The text account already gave the reason on stdout; JSON has it in "refusal" only.
         print("synth: no safe sample period confirmed" + (f": {r.refusal}" if args.json else " (see above)"),

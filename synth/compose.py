@@ -188,7 +188,7 @@ def check(command: str, present: Iterable[str], *, path: str | None = None,
                             path=path, field=fields.get(f, table[f][1]))
 
 
-def _is_trivial(net) -> bool:
+def trivial_network(net) -> bool:
     """No delay, no loss, no send period, no own clock: the synchronous run whatever Ts is."""
     return (all(e.delay.zero and e.loss.zero and e.period is None for e in net.edges)
             and all(c.sample_period is None and c.offset == 0.0 for c in net.clocks))
@@ -205,7 +205,7 @@ def design_features(design, *, network=None, sample_period: float | None = None,
     net = network if network is not None else (design.simulation.network if design.simulation is not None
                                                else None)
     if net is not None and not (net.is_ideal(float(sample_period)) if sample_period is not None
-                                else _is_trivial(net)):
+                                else trivial_network(net)):
         out.append("network")
     if noise:
         out.append("noise")
@@ -223,9 +223,17 @@ def require(command: str, design, *, network=None, network_field: str | None = N
           fields={"network": network_field} if network_field is not None else None)
 
 
-def network_words(net, Ts: float, names: tuple[str, ...]) -> str:
+def network_summary(design) -> str | None:
+    """The words of the spec's own network for every period (None: none, or an ideal one)."""
+    net = design.simulation.network if design.simulation is not None else None
+    if net is None or trivial_network(net):
+        return None
+    return network_words(net, None, tuple(a.name for a in design.agents))
+
+
+def network_words(net, Ts: float | None, names: tuple[str, ...]) -> str:
     """The network of a run in a few words, for its console line: the delays, the losses,
-    the send periods and the agents' own clocks, and the seed."""
+    the send periods and the agents' own clocks, and the seed (``Ts`` None: of every period)."""
     parts = []
     fixed = sorted({e.delay.fixed for e in net.edges})
     rand = sorted({(e.delay.random, e.delay.distribution) for e in net.edges if e.delay.random > 0})
@@ -244,11 +252,12 @@ def network_words(net, Ts: float, names: tuple[str, ...]) -> str:
         if ge:
             words.append(f"Gilbert-Elliott bursts on {ge} edge{'s' if ge != 1 else ''}")
         parts.append("loss " + ", ".join(words))
-    periods = sorted({e.period for e in net.edges if e.period is not None and net.send_every(e, Ts) > 1})
+    periods = sorted({e.period for e in net.edges
+                      if e.period is not None and (Ts is None or net.send_every(e, Ts) > 1)})
     if periods:
         parts.append(f"send period {_span(periods, 's')}")
     own = [names[i] for i, c in enumerate(net.clocks)
-           if (c.sample_period is not None and c.sample_period != Ts) or c.offset != 0.0]
+           if (c.sample_period is not None and (Ts is None or c.sample_period != Ts)) or c.offset != 0.0]
     if own:
         parts.append(f"own clocks: {', '.join(own[:4])}{' ...' if len(own) > 4 else ''}")
     if any(e.reorder for e in net.edges):

@@ -266,6 +266,8 @@ def test_an_applied_pair_runs_with_the_feature(command, feature, tmp_path, capsy
     rc, out, err = _applied(command, feature, tmp_path, capsys)
     assert rc in (0, 1), err                  # 1: a bound broken, which is a result
     assert "Traceback" not in err
+    if command == "sample-period" and feature == "network":
+        assert "networked: delay 0.002 s, loss 50 %, seed 3" in out, out
     if command.startswith("simulate") and feature != "noise":
         summary = json.loads((tmp_path / "out" / "summary.json").read_text())
         case = summary["cases"]["nominal"]

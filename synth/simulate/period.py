@@ -232,8 +232,7 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
         if not ok:
             raise SpecError(f"invalid value {v!r}", field=name)
     check_search_horizon(horizon)
-    (base := SimulationOptions(case=case, quiet=True, horizon=horizon)).check_design(design, command="sample-period",
-                                                                                      precision=precision)
+    (base := SimulationOptions(case=case, quiet=True, horizon=horizon)).check_design(design, command="sample-period")
     cases = base.cases_of(design)
     T = base.horizon_of(design)
     floor = T / MAX_SAMPLES              # the shortest period a simulation of T takes (its sample cap)
