@@ -26,15 +26,17 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from synth.analysis.bounds import guaranteed_bounds
 from synth.atomic import probe, staged_write
+from synth.compose import require
 from synth.emit.build import compiler, make
 from synth.emit.nodes import require_dds
 from synth.emit.package import render
 from synth.errors import GenerationError, OutputError, SpecError, SynthError
-from synth.law.backstepping import derive
+from synth.law.backstepping import derive, reference_function
 from synth.nodes.plant import write_plant
 from synth.safe_read import read_json
 from synth.simulate.adapters.c_runtime import CBackend
@@ -116,6 +118,15 @@ def format_deploy(r: DeployResult) -> str:
     if r.host_failure:
         lines.append(f"the host's run stopped: {r.host_failure}")
     return "\n".join(lines)
+
+
+def _reference(design: Design):
+    """``leader: input``: the reference Function the host's compiled loop prints (so the plant
+    process publishes the very bits the host feeds its pinned agents); None for an expression."""
+    if not design.leader_input:
+        return None
+    ts = ca.SX.sym("t")             # built as synth.simulate.sampled_c.plant_functions builds it
+    return ca.Function("synth_plant_reference", [ts], [reference_function(design)(ts)])
 
 
 def _hex(values) -> str:
@@ -253,6 +264,7 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
     if out is not None:
         _check_out(Path(out))
     design = as_design(load_spec(plant) if isinstance(plant, (str, Path)) else plant, order)
+    require("deploy-test", design, sample_period=float(sample_period))     # what composes (synth.compose)
     law = derive(design)
     cl = build_closed_loop(law, case)
     if compiler() is None or shutil.which("make") is None:
@@ -270,7 +282,8 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
         for name, text in render(law, "double", node="dds").files.items():
             (pkg / name).write_text(text, encoding="utf-8")
         make(pkg, "nodes", extra=("-j2",))
-        prog = write_plant(pkg, P, design.source, case, names, n, cl, sample_period)
+        prog = write_plant(pkg, P, design.source, case, names, n, cl, sample_period,
+                           reference=_reference(design), pinned=sum(bool(a.y0_input) for a in law.agents))
         cc = compiler()
         assert cc is not None
         build = subprocess.run([cc, "-O2", "-std=c99", "-o", str(pkg / "build" / f"{P}_plant"), prog.main.name,
