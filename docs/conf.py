@@ -6,8 +6,14 @@ import sys
 from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
-sys.path.insert(0, str(DOCS / "_ext"))
-sys.path.insert(0, str(DOCS.parent))          # synth itself, also from a clone without `pip install`
+# Appended, never put first: a file planted beside conf.py or in the clone (a casadi.py, a
+# numpy.py) must not shadow the installed libraries while Sphinx imports them. The clone is
+# appended only when synth is not installed, so the installed one is what the docs describe.
+sys.path.append(str(DOCS / "_ext"))
+try:
+    import synth  # noqa: F401
+except ImportError:
+    sys.path.append(str(DOCS.parent))       # synth itself, from a clone without `pip install`
 
 from synth.version import __version__  # noqa: E402
 
