@@ -150,7 +150,11 @@ def check_c_identifier(name: Any, field: str, ctx: Ctx, line: int | None) -> str
 def refuse_collision(name: str, field: str, ctx: Ctx, line: int | None, *, plant: bool) -> None:
     why = names.collision(name, plant=plant)
     if why:
-        raise ctx.error(field, f"{why}; choose another name, e.g. {name}_{'plant' if plant else 'agent'}", line)
+        kind = "plant" if plant else "agent"
+        # the first of two spellings that is itself free ("plant" -> "agent_plant", not "plant_agent")
+        hint = next(c for c in (f"{name}_{kind}", f"{kind}_{name}", f"my_{name}_{kind}")
+                    if names.collision(c, plant=plant) is None)
+        raise ctx.error(field, f"{why}; choose another name, e.g. {hint}", line)
 
 
 # ----------------------------------------------------------------------------- loading

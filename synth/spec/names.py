@@ -36,6 +36,24 @@ _C_LATER_KEYWORDS = frozenset({"alignas", "alignof", "bool", "constexpr", "false
                                "static_assert", "thread_local", "true", "typeof", "typeof_unqual"})
 
 
+# Names synth gives its own parts beside the agents': the plant process and its topics
+# ("P_plant_<agent>"), the DDS node files ("P_node.h", "P_node_common.c", "P_<agent>_node.c")
+# and their C types, and the reference of a network ("leader->agent"). An agent named like one
+# of them would share a topic, overwrite a file or make an edge ambiguous.
+_AGENT_RESERVED = frozenset({"plant", "leader", "node", "node_common", "msg", "inbox"})
+_AGENT_RESERVED_PREFIXES = ("plant_", "node_")
+_AGENT_RESERVED_SUFFIXES = ("_node",)
+
+
+def _agent_collision(name: str) -> str | None:
+    low = name.lower()
+    if (low in _AGENT_RESERVED or low.startswith(_AGENT_RESERVED_PREFIXES)
+            or low.endswith(_AGENT_RESERVED_SUFFIXES)):
+        return (f"{name!r} collides with a name synth gives its own parts (the plant process and its topics "
+                "plant_<agent>, the DDS node files node*, <agent>_node, the network's leader)")
+    return None
+
+
 def collision(name: str, *, plant: bool) -> str | None:
     """Why ``name`` may not be used, or None. ``plant`` is False for an agent name: it only
     follows ``P_`` today, but is kept clear of the package's own file names in case a
@@ -45,7 +63,7 @@ def collision(name: str, *, plant: bool) -> str | None:
         return (f"{name!r} collides with a file, folder or make target of the generated package "
                 "(Makefile, manifest.json, build/, make all/clean/...)")
     if not plant:
-        return None
+        return _agent_collision(name)
     if name in _PY_MODULES:
         return (f"{name!r} is a Python module name, so 'import {name}' would not load the generated "
                 f"wrapper {name}.py (or the wrapper would hide that module)")
