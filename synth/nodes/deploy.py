@@ -44,6 +44,7 @@ from synth.simulate.sampled import THIN_ABOVE, integrate_sampled
 from synth.simulate.signals import trajectory_signals
 from synth.spec.model import Design, as_design, load_spec
 
+TRANSPORT = "cyclonedds, loopback"   # summary.json's mark of a deploy-test folder
 MAX_SAMPLES = THIN_ABOVE        # every sample of the host run is kept, to compare them all
 DOMAINS = range(1, 200)         # a random DDS domain per run: concurrent runs never meet
 # Unicast discovery on lo only: multicast is off and 127.0.0.1 the one peer (Cyclone 0.10).
@@ -89,7 +90,7 @@ class DeployResult:
     def to_json(self) -> dict:
         return {"design": self.design, "case": self.case, "sample_period": self.sample_period,
                 "horizon": self.horizon, "samples": self.samples, "processes": self.processes,
-                "mode": "free-run" if self.free_run else "lock-step", "transport": "cyclonedds, loopback",
+                "mode": "free-run" if self.free_run else "lock-step", "transport": TRANSPORT,
                 "wall_per_sample": self.wall_per_sample, "agree": self.agree,
                 "host_failure": self.host_failure,
                 "agents": {a.name: {"samples": a.samples, "max_du": a.max_du, "max_rel_du": a.max_rel_du,
@@ -133,10 +134,32 @@ def _samples(Ts: float, T: float) -> int:
     return K
 
 
+LOG_STREAMS = ("out", "err")
+
+
+def _own_names(folder: Path) -> set[str] | None:
+    """The files deploy-test writes into ``folder`` by its summary.json: the summary and each
+    process's two logs (the plant and the agents it names); None when there is no summary that
+    deploy-test wrote (bounded: a huge, deep or special summary.json is not one it wrote)."""
+    try:
+        summary = read_json(folder / "summary.json", max_bytes=1 << 20, max_depth=8)
+    except (OSError, ValueError):     # SpecError is a ValueError
+        return None
+    if not (isinstance(summary, dict) and summary.get("transport") == TRANSPORT
+            and isinstance(summary.get("agents"), dict)):
+        return None
+    procs = ["plant", *(str(a) for a in summary["agents"])]
+    return {"summary.json"} | {f"{p}_{s}.log" for p in procs for s in LOG_STREAMS}
+
+
 def _is_own(folder: Path) -> bool:
-    folder = Path(folder)
-    return all(e.is_file() and not e.is_symlink() and (e.name == "summary.json" or e.name.endswith(".log"))
-               for e in folder.iterdir())
+    """True when ``folder`` holds only what deploy-test wrote there: the files its summary.json
+    names (never a user's other .log file), or nothing (a staging folder before the summary)."""
+    entries = list(Path(folder).iterdir())
+    if not entries:
+        return True
+    own = _own_names(Path(folder))
+    return own is not None and all(e.is_file() and not e.is_symlink() and e.name in own for e in entries)
 
 
 def _check_out(out: Path) -> None:
@@ -145,15 +168,9 @@ def _check_out(out: Path) -> None:
         raise OutputError(f"{out} is a symbolic link; pass the folder it points to, or another --out")
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out} exists and is not a folder; choose another --out")
-    if out.exists() and any(out.iterdir()):
-        try:
-            # bounded: a huge, deep or special summary.json is not one deploy-test wrote
-            own = read_json(out / "summary.json", max_bytes=1 << 20, max_depth=8).get("transport")
-        except (OSError, ValueError, AttributeError):     # SpecError is a ValueError
-            own = None
-        if own is None or not _is_own(out):
-            raise OutputError(f"{out} holds files that synth deploy-test did not write; choose another --out "
-                              "or an empty folder")
+    if out.exists() and any(out.iterdir()) and not _is_own(out):
+        raise OutputError(f"{out} holds files that synth deploy-test did not write; synth never deletes them: "
+                          "move them away or choose another --out")
 
 
 def _kill_all(procs: list[subprocess.Popen]) -> None:
