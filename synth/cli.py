@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
@@ -35,7 +36,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from synth import interrupt
-from synth.cli_parsers import Parser, add_commands
+from synth.cli_parsers import Parser, add_commands, did_you_mean, unknown_options
 from synth.errors import OutputError, SynthError
 from synth.version import __version__
 from synth.words import plural
@@ -54,6 +55,14 @@ def _parser() -> argparse.ArgumentParser:
     sub = top.add_subparsers(dest="command", metavar="COMMAND")
     add_commands(sub)
     return top
+
+
+def _subparser(parser: argparse.ArgumentParser, command: str | None) -> argparse.ArgumentParser | None:
+    """The sub-parser of ``command`` (None for none)."""
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            return a.choices.get(command) if command else None
+    return None
 
 
 def _load(args: argparse.Namespace):
@@ -223,6 +232,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sys.unraisablehook = lambda u: interrupt.unraisable(hook, u)
     try:
         return _main(argv)
+    except BrokenPipeError:
+        return _pipe_closed()
     except BaseException as exc:
         if not interrupt.caused_by_interrupt(exc):
             raise
@@ -232,6 +243,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         sys.unraisablehook = hook
         signal.signal(signal.SIGINT, previous)
+
+
+# The exit status of a command whose reader went away (`synth bounds | head -1`): a shell's for a
+# process ended by SIGPIPE, 128 + 13.
+PIPE_CLOSED = 141
+
+
+def _pipe_closed() -> int:
+    """The reader of stdout closed the pipe: end quietly. stdout is pointed at /dev/null so that
+    the interpreter's flush at exit does not fail a second time with its own traceback."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):       # no file descriptor behind sys.stdout
+        pass
+    return PIPE_CLOSED
 
 
 # Options that take a number. argparse reads "-1e-3" (a negative number in exponent form, or
@@ -258,11 +285,17 @@ def _join_negative_numbers(argv: list[str]) -> list[str]:
 
 def _main(argv: Sequence[str] | None) -> int:
     argv = _join_negative_numbers(list(sys.argv[1:] if argv is None else argv))
-    # `synth --order 3 --plant spec.yaml` is the generate command.
+    parser = _parser()
+    # `synth --order 3 --plant spec.yaml` is the generate command; a first word that is no option
+    # and no command is a mistyped command (generate takes no positional argument).
+    if argv and argv[0] not in COMMANDS and not argv[0].startswith("-"):
+        parser.error(f"unknown command '{argv[0]}'{did_you_mean(argv[0], list(COMMANDS))}")
     if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help", "--version"):
         argv.insert(0, "generate")
-    parser = _parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        sub = _subparser(parser, args.command)
+        (sub or parser).error(unknown_options(sub or parser, extra))
     if args.command is None:
         parser.print_help()
         return 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 from pathlib import Path
 from typing import NoReturn
 
@@ -15,6 +16,24 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message}; see `{self.prog} --help`\n")
+
+
+def did_you_mean(word: str, known: list[str]) -> str:
+    """" (did you mean 'X'?)" for the known word closest to ``word``, or "" (difflib's ratio >= 0.6)."""
+    close = difflib.get_close_matches(word, known, n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def option_strings(parser: argparse.ArgumentParser) -> list[str]:
+    """The long options ``parser`` takes (``--plant``, ...)."""
+    return [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+
+
+def unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
+    """argparse's "unrecognized arguments" message with a suggestion for the first mistyped option."""
+    first = next((a for a in extra if a.startswith("--")), None)
+    hint = did_you_mean(first.split("=", 1)[0], option_strings(parser)) if first is not None else ""
+    return f"unrecognized arguments: {' '.join(extra)}{hint}"
 
 
 def _plant_args(p: argparse.ArgumentParser) -> None:
@@ -86,10 +105,14 @@ def _add_report(sub) -> None:
 
 
 def _add_eval(sub) -> None:
-    e = sub.add_parser("eval", help="evaluate one agent's law at a point; prints JSON")
+    e = sub.add_parser("eval", help="evaluate one agent's law at a point; prints JSON",
+                       epilog="The point file (its format: docs/cli.md, the paragraph on `synth eval`): "
+                              '{"t": 0.3, "x": [...], "yhat": [...], "neighbors": {"3": [...]}, "theta_hat": [...], '
+                              '"chi": 0.2}.')
     _plant_args(e)
     e.add_argument("--agent", required=True, metavar="NAME|I", help="the agent: its name or its 1-based number")
-    e.add_argument("--at", required=True, metavar="POINT.json", help="the point (see README)")
+    e.add_argument("--at", required=True, metavar="POINT.json",
+                   help="the point: a JSON file of t, x, yhat, neighbors, theta_hat, chi (format: docs/cli.md)")
     e.add_argument("--backend", choices=("casadi", "sympy", "c"), default="casadi",
                    help="what evaluates the law: casadi (synth's derivation), sympy (an independent "
                         "derivation, n <= 3) or c (the generated C) (default: casadi)")

@@ -1,0 +1,58 @@
+"""The command line's messages: a mistyped command or option gets a suggestion, a pipe closed
+early ends quietly, and --help points to where a format is documented."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from synth.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = str(ROOT / "specs" / "paper.yaml")
+
+
+@pytest.mark.parametrize("argv, want", [
+    (["simulat", "--plant", PAPER], "unknown command 'simulat' (did you mean 'simulate'?)"),
+    (["simulate", "--plant", PAPER, "--sampleperiod", "0.01"], "did you mean '--sample-period'?"),
+    (["--plant", PAPER, "--ordr", "2"], "did you mean '--order'?"),
+    (["compare", PAPER, "--sample-period-serch"], "did you mean '--sample-period-search'?"),
+])
+def test_a_mistyped_command_or_option_gets_did_you_mean(argv, want, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    err = capsys.readouterr().err
+    assert info.value.code == 2
+    assert want in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_an_option_far_from_every_known_one_gets_no_guess(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["bounds", "--plant", PAPER, "--zzzzzz"])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and "unrecognized arguments: --zzzzzz" in err and "did you mean" not in err
+
+
+@pytest.mark.parametrize("argv", [["bounds", "--plant", PAPER], ["schema"]])
+def test_a_reader_that_closes_the_pipe_ends_the_command_quietly(argv):
+    """`synth bounds | head -1`: no BrokenPipeError traceback, the shell's status of SIGPIPE."""
+    synth = Path(sys.executable).with_name("synth")     # the installed entry point, as a user runs it
+    p = subprocess.Popen([str(synth), *argv], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, cwd=ROOT)
+    assert p.stdout is not None
+    p.stdout.close()                    # the reader is gone before the first line
+    _, err = p.communicate(timeout=300)
+    assert err.decode() == "" and p.returncode in (0, 141), (p.returncode, err.decode())
+
+
+def test_eval_help_says_where_the_point_format_is_documented(capsys):
+    with pytest.raises(SystemExit):
+        main(["eval", "--help"])
+    out = capsys.readouterr().out
+    assert "docs/cli.md" in out and "README" not in out
+    assert "the paragraph on `synth eval`" in out
+    doc = (ROOT / "docs" / "cli.md").read_text()
+    assert "`synth eval` prints" in doc and '"neighbors"' in doc
