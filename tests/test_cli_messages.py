@@ -56,3 +56,39 @@ def test_eval_help_says_where_the_point_format_is_documented(capsys):
     assert "the paragraph on `synth eval`" in out
     doc = (ROOT / "docs" / "cli.md").read_text()
     assert "`synth eval` prints" in doc and '"neighbors"' in doc
+
+
+# ----------------------------------------------------------------------------- the validators' suggestions
+
+CAMPAIGN = "samples: 2\nseed: 1\nhorizon: 1.0\n"
+
+
+@pytest.mark.parametrize("extra, field, want", [
+    ("sampels: 3\n", "sampels", "did you mean 'samples'?"),
+    ("draws: {thetta: {dist: uniform, spread: 0.1}}\n", "draws.thetta", "did you mean 'theta'?"),
+    ("sweep: {parameters: {beta2.pinff: [0.03, 0.1]}}\n", "sweep.parameters.beta2.pinff", "did you mean 'beta2.pinf'?"),
+    ("sweep: {parameters: {law: [paper, low-complexty]}}\n", "sweep.parameters.law", "did you mean 'low-complexity'?"),
+])
+def test_a_campaign_key_gets_the_spec_validators_suggestion(extra, field, want):
+    from synth.campaign.config import parse_config
+    from synth.errors import SpecError
+    from synth.spec.yamlio import loads_yaml
+    with pytest.raises(SpecError) as info:
+        parse_config(loads_yaml((CAMPAIGN + extra).encode(), "c.yaml"), "c.yaml")
+    assert info.value.field == field and want in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("law, field, want", [
+    ("{family: low-complexity, directon: -1}", "law.directon", "did you mean 'direction'?"),
+    ("{family: low-complexity, funels: [{p0: 2.4, pinf: 0.1}]}", "law.funels", "did you mean 'funnels'?"),
+    ("{famly: low-complexity}", "law.famly", "did you mean 'family'?"),
+    ("low-complexty", "law", "did you mean 'low-complexity'?"),
+])
+def test_a_law_mapping_key_gets_the_spec_validators_suggestion(law, field, want):
+    import synth
+    from synth.errors import SpecError
+    text = (ROOT / "specs" / "paper.yaml").read_text()
+    assert "\nlaw:" not in text
+    with pytest.raises(SpecError) as info:
+        synth.loads_spec(text + f"\nlaw: {law}\n", "p.yaml")
+    assert info.value.field == field and want in str(info.value), str(info.value)

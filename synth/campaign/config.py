@@ -65,6 +65,7 @@ from synth.campaign.config_schema import (
     TEXT_PARAMETERS,
 )
 from synth.simulate.options import MAX_STEPS
+from synth.spec.checks import did_you_mean
 from synth.spec.yamlio import LineList, load_yaml
 
 # Re-exported: the names this module held before the schema, the checks and the draws moved out.
@@ -145,7 +146,8 @@ def _sweep(c: Check, raw: Any, line: int | None, horizon: float) -> Sweep:
         fld = f"sweep.parameters.{name}"
         ln = pm.lines.get(name)
         if name not in SWEEP_PARAMETERS:
-            raise c.error(fld, f"cannot be swept; use one of {', '.join(SWEEP_PARAMETERS)}", ln)
+            raise c.error(fld, f"cannot be swept; {did_you_mean(name, SWEEP_PARAMETERS)}use one of "
+                          f"{', '.join(SWEEP_PARAMETERS)}", ln)
         if isinstance(val, list) and not isinstance(val, dict):
             if not val:
                 raise c.error(fld, "give at least one value", ln)
@@ -192,7 +194,8 @@ def _law_name(c: Check, v: Any, fld: str, ln: int | None) -> str:
     from synth import families
     if not isinstance(v, str) or v not in families.names():
         shown = repr(v) if isinstance(v, str | int | float) and len(repr(v)) <= 40 else "this value"
-        raise c.error(fld, f"{shown} is not a law family; use one of: {', '.join(families.names())}", ln)
+        raise c.error(fld, f"{shown} is not a law family; {did_you_mean(v, families.names())}use one of: "
+                      f"{', '.join(families.names())}", ln)
     return v
 
 

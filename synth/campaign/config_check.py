@@ -7,6 +7,7 @@ from typing import Any
 
 from synth.errors import SpecError
 from synth.simulate.options import check_sampling
+from synth.spec.checks import did_you_mean
 from synth.spec.yamlio import LineDict
 
 
@@ -26,8 +27,9 @@ class Check:
              optional: set[str] | frozenset[str]) -> None:
         for k in m:
             if k not in required | optional:
-                allowed = ", ".join(sorted(required | optional))
-                raise self.error(f"{fld}.{k}" if fld else str(k), f"unknown key; use one of {allowed}",
+                known = sorted(required | optional)
+                raise self.error(f"{fld}.{k}" if fld else str(k),
+                                 f"unknown key; {did_you_mean(k, known)}use one of {', '.join(known)}",
                                  m.lines.get(k, m.line))
         for k in sorted(required - set(m)):
             raise self.error(f"{fld}.{k}" if fld else k, "is missing", m.line)

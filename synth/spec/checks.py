@@ -32,6 +32,13 @@ X_NAME = re.compile(r"^x([1-9][0-9]?)$")
 
 # ----------------------------------------------------------------------------- helpers
 
+def did_you_mean(key: Any, known: Sequence[str]) -> str:
+    """"did you mean 'K'? " for the known key closest to a mistyped ``key`` (difflib), or "":
+    every validator (spec, law mapping, campaign file) words its suggestion so."""
+    close = difflib.get_close_matches(str(key), list(known), n=1)
+    return f"did you mean '{close[0]}'? " if close else ""
+
+
 class Ctx:
     """Carries the file name so every check can raise a located SpecError."""
 
@@ -50,8 +57,7 @@ class Ctx:
         for key in m:
             if key not in required | optional:
                 known = sorted(required | optional)
-                close = difflib.get_close_matches(str(key), known, n=1)
-                guess = f"did you mean '{close[0]}'? " if close else ""
+                guess = did_you_mean(key, known)
                 raise self.error(f"{field}.{key}" if field else str(key),
                                  f"unknown key; {guess}expected one of: {', '.join(known)}", m.lines.get(key))
         for key in sorted(required):

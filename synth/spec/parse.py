@@ -24,6 +24,7 @@ from synth.spec.checks import (
     check_c_identifier,
     check_order,
     check_strict_feedback,
+    did_you_mean,
     kind,
     refuse_collision,
     states_upto,
@@ -178,6 +179,10 @@ def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...], t
     if isinstance(value, dict):
         m = ctx.mapping(value, "law", line)
         if "family" not in m:
+            typo = next((k for k in m if did_you_mean(k, ["family"])), None)
+            if typo is not None:
+                raise ctx.error(f"law.{typo}", "unknown key; did you mean 'family'? name the family, as in "
+                                "{family: tuning-functions}", m.lines.get(typo, line))
             raise ctx.error("law.family", "is missing; name the family, as in {family: tuning-functions}", line)
         name = m["family"]
         given = {k: v for k, v in m.items() if k != "family"}
@@ -185,8 +190,9 @@ def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...], t
         name = value
     if not isinstance(name, str) or name not in known:
         shown = repr(name) if isinstance(name, str) else kind(name)
+        guess = did_you_mean(name, list(known)) if isinstance(name, str) else ""
         raise ctx.error("law" if not isinstance(value, dict) else "law.family",
-                        f"unknown law family {shown}; use one of: {', '.join(known)}", line)
+                        f"unknown law family {shown}; {guess}use one of: {', '.join(known)}", line)
     family = known[name]
     params = dict(family.params)
     funnels: tuple[Performance, ...] = ()
@@ -203,7 +209,7 @@ def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...], t
         if key not in params:
             names = sorted(params) + (["funnels"] if family.takes_funnels else [])
             takes = (f"it takes {', '.join(names)}" if names else "it takes no parameters")
-            raise ctx.error(f"law.{key}", f"unknown parameter of law family {name}; {takes}",
+            raise ctx.error(f"law.{key}", f"unknown parameter of law family {name}; {did_you_mean(key, names)}{takes}",
                             value.lines.get(key) if isinstance(value, LineDict) else line)
         params[key] = float(ctx.number(v, f"law.{key}", line, positive=key in family.positive))
     return name, tuple(sorted(params.items())), funnels
