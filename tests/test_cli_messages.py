@@ -92,3 +92,21 @@ def test_a_law_mapping_key_gets_the_spec_validators_suggestion(law, field, want)
     with pytest.raises(SpecError) as info:
         synth.loads_spec(text + f"\nlaw: {law}\n", "p.yaml")
     assert info.value.field == field and want in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("text, want", [
+    ("delay: -1\n", ":1, field 'network.delay'"),
+    ("delay: [1\n", ":2: malformed YAML"),
+    (None, "cannot read the network file"),
+])
+def test_the_network_file_is_named_as_the_network_file(tmp_path, text, want):
+    import synth
+    from synth.errors import SpecError
+    from synth.spec.network import load_network
+    f = tmp_path / "net.yaml"
+    if text is not None:
+        f.write_text(text)
+    with pytest.raises(SpecError) as info:
+        load_network(f, synth.load_spec(PAPER).at_order())
+    msg = str(info.value)
+    assert msg.startswith(f"the network file {f}") and want in msg and "spec" not in msg, msg

@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass, replace
 from typing import Any
 
+from synth.errors import SpecError
 from synth.spec.checks import Ctx
 from synth.spec.yamlio import LineDict
 
@@ -328,15 +329,21 @@ def load_network(source: Any, design: Any) -> NetworkModel:
 
     from synth.spec.yamlio import load_yaml
     path, line = "network", None
-    if isinstance(source, (str, Path)):
-        path = str(source)
-        raw, _bytes = load_yaml(source)
-        if isinstance(raw, dict) and set(raw) == {"network"}:
-            line = raw.lines.get("network") if isinstance(raw, LineDict) else None
-            raw = raw["network"]
-    else:
-        raw = source
     agents = design.agents
-    return parse_network(raw, path=path, field="network", line=line, names=tuple(a.name for a in agents),
-                         in_neighbors=tuple(tuple(j for j, _w in a.neighbors) for a in agents),
-                         pinned=tuple(a.b > 0 for a in agents), leader_input=bool(design.leader_input))
+    try:
+        if isinstance(source, (str, Path)):
+            path = str(source)
+            raw, _bytes = load_yaml(source, what="the network file")
+            if isinstance(raw, dict) and set(raw) == {"network"}:
+                line = raw.lines.get("network") if isinstance(raw, LineDict) else None
+                raw = raw["network"]
+        else:
+            raw = source
+        return parse_network(raw, path=path, field="network", line=line, names=tuple(a.name for a in agents),
+                             in_neighbors=tuple(tuple(j for j, _w in a.neighbors) for a in agents),
+                             pinned=tuple(a.b > 0 for a in agents), leader_input=bool(design.leader_input))
+    except SpecError as exc:
+        if not isinstance(source, (str, Path)) or exc.path != path:
+            raise
+        # Named as what it is: the file of --network, not a spec (its errors read like the spec's).
+        raise SpecError(exc.reason, path=f"the network file {path}", field=exc.field, line=exc.line) from None
