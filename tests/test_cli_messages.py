@@ -110,3 +110,23 @@ def test_the_network_file_is_named_as_the_network_file(tmp_path, text, want):
         load_network(f, synth.load_spec(PAPER).at_order())
     msg = str(info.value)
     assert msg.startswith(f"the network file {f}") and want in msg and "spec" not in msg, msg
+
+
+# ----------------------------------------------------------------------------- progress bars in logs
+
+def test_a_progress_bar_writes_no_carriage_returns_into_a_log(tmp_path):
+    """stderr is a pipe (a log, CI): no bar redrawn with \\r; the run's own lines still come."""
+    synth = Path(sys.executable).with_name("synth")
+    p = subprocess.run([str(synth), "simulate", "--plant", PAPER, "--case", "case1", "--horizon", "0.5",
+                        "--no-figures", "--out", str(tmp_path / "r")], capture_output=True, timeout=600, cwd=ROOT)
+    assert p.returncode == 0, p.stderr.decode()
+    assert b"\r" not in p.stderr and b"case1" in p.stdout, p.stderr.decode()
+
+
+def test_every_progress_bar_of_synth_is_drawn_on_a_terminal_only():
+    import re
+    calls = [(f.relative_to(ROOT), m.group(0)) for f in sorted((ROOT / "synth").rglob("*.py"))
+             for m in re.finditer(r"\btqdm\((?:[^()]|\([^()]*\))*\)", f.read_text())]
+    assert len(calls) >= 7
+    bad = [c for c in calls if "disable=disabled(" not in c[1]]
+    assert not bad, bad

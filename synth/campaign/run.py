@@ -44,6 +44,7 @@ from synth.campaign.task import DesignPayload, empty_task, manifest_digest, run_
 from synth.emit.cache import KEEP, cached_folder
 from synth.errors import OutputError, SpecError
 from synth.law.backstepping import derive
+from synth.progress import disabled
 from synth.spec.model import Design, load_spec
 from synth.spec.yamlio import load_yaml
 
@@ -351,7 +352,7 @@ def _run(pl: Plan, cfg: CampaignConfig, out: Path, spec_path: Path, workers: int
     try:
         done = store.done()
         ran = failed = lost = 0
-        with tqdm(total=len(pl.draws), initial=len(done), disable=quiet, unit="sample",
+        with tqdm(total=len(pl.draws), initial=len(done), disable=disabled(quiet), unit="sample",
                   desc="campaign") as bar:
             # closing(): an interrupt stops the pool here and now, not when the traceback is freed.
             with closing(execute(pl, cfg.horizon, workers=workers, scheduler=scheduler, skip=done)) as rows:

@@ -12,6 +12,7 @@ import numpy as np
 from scipy.linalg import get_lapack_funcs
 from tqdm import tqdm
 
+from synth.progress import disabled
 from synth.simulate.closed_loop import ClosedLoop, state_label
 from synth.simulate.options import MAX_STEPS, METHODS, check_method
 from synth.simulate.records import Failure, Run, SolverStats
@@ -172,7 +173,7 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
     gi = 1                              # next grid point to fill (grid[0] = 0)
     failure = None
     steps = 0
-    with tqdm(total=t_end, disable=quiet, unit="s", desc=desc or None, leave=False,
+    with tqdm(total=t_end, disable=disabled(quiet), unit="s", desc=desc or None, leave=False,
               bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]") as bar:
         while solver.status == "running":
             if steps >= max_steps:

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from synth.network.channel import Channel, generators
 from synth.network.model import NetworkModel
+from synth.progress import disabled
 from synth.simulate.closed_loop import ClosedLoop, state_label
 from synth.simulate.options import SUBSTEP, sample_count
 from synth.simulate.records import Failure, Run, SolverStats
@@ -151,7 +152,7 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
     last = (0.0, s.copy())
     wall = time.perf_counter()
     tol = 1e-12 * max(1.0, t_end)
-    with tqdm(total=events, disable=quiet, unit="sample", desc=desc or None, leave=False) as bar:
+    with tqdm(total=events, disable=disabled(quiet), unit="sample", desc=desc or None, leave=False) as bar:
         while heap and failure is None:
             t = heap[0][0]
             if t >= t_end - tol:            # as the synchronous loop: no sample at the horizon itself

@@ -38,6 +38,7 @@ from tqdm import tqdm
 
 from synth.errors import SpecError
 from synth.law.backstepping import DerivedLaw
+from synth.progress import disabled
 from synth.simulate import run as _run
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
@@ -269,7 +270,7 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                                   wall_time=time.perf_counter() - wall, refusal=refusal)
 
     try:
-        with tqdm(total=max_simulations, disable=quiet, unit="sim", desc="sample period", leave=False) as bar:
+        with tqdm(total=max_simulations, disable=disabled(quiet), unit="sim", desc="sample period", leave=False) as bar:
             def probe(ts: float) -> Probe | None:
                 """Run every case at ts (stopping at the first that breaks); None past the budget."""
                 t0 = time.perf_counter()
@@ -290,7 +291,8 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                     elif not quiet:
                         say(line)
                     bar.set_postfix_str(f"Ts={ts:.3g} {c}")
-                    with tqdm(total=T, disable=quiet, unit="s", desc=f"{c} Ts={ts:.3g}", leave=False, position=1,
+                    with tqdm(total=T, disable=disabled(quiet), unit="s", desc=f"{c} Ts={ts:.3g}", leave=False,
+                              position=1,
                               bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}<{remaining}]"
                               ) as sim_bar:
                         def advance(t: float) -> None:

@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 from tqdm import tqdm
 
+from synth.progress import disabled
 from synth.simulate import sampled_c
 from synth.simulate.adapters.casadi_law import CasadiBackend
 from synth.simulate.attribution import describe_inside, funnel_left
@@ -233,7 +234,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
         raise ValueError(f"integrate_sampled(): loop must be 'compiled' or 'python', not {loop!r}")
     K = sample_count(Ts, t_end)
     if loop == "compiled" and sampled_c.supports(be, noise):
-        with tqdm(total=t_end, disable=quiet, unit="s", desc=desc or None, leave=False,
+        with tqdm(total=t_end, disable=disabled(quiet), unit="s", desc=desc or None, leave=False,
                   bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}<{remaining}]") as bar:
             def advance(t: float) -> None:
                 bar.update(min(t, bar.total) - bar.n)
@@ -260,7 +261,7 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
     has_step, fast = hasattr(be, "step"), hasattr(be, "step_network")
     ix = L.index_arrays()
     th_mask = ix["theta_hat"] >= 0
-    with tqdm(total=K, disable=quiet, unit="sample", desc=desc or None, leave=False) as bar:
+    with tqdm(total=K, disable=disabled(quiet), unit="sample", desc=desc or None, leave=False) as bar:
         for k in range(K):
             t = k * Ts
             snap = s.copy()
