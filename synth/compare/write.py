@@ -13,6 +13,7 @@ from pathlib import Path
 
 from synth.atomic import current_umask, staged_write
 from synth.errors import OutputError
+from synth.numfmt import HUGE, engineering
 
 _OWN = re.compile(r"compare\.json|compare\.md|overlay_[A-Za-z_][A-Za-z0-9_]*\.png")
 
@@ -53,6 +54,8 @@ def _cell(row: dict, key: str, fmt: str) -> str:
         return "-"
     if isinstance(v, bool):
         return "yes" if v else "no"
+    if isinstance(v, float) and abs(v) >= HUGE:
+        return engineering(v)
     return fmt.format(v)
 
 

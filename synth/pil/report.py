@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from synth.numfmt import cell
 from synth.pil.session import PilResult
 from synth.words import plural
 
@@ -37,8 +38,9 @@ def format_pil(result: PilResult) -> str:
             cost = c["instructions_per_step"].get(nm)
             cs = (f"{cost['min']:>9.0f} {cost['median']:>8.0f} {cost['max']:>8.0f}" if cost
                   else f"{'(host)':>9} {'':>8} {'':>8}")
-            lines.append(f"  {nm:<12} {v['u']['abs']:>10.3g} {v['u']['rel']:>10.3g} {ds:>10.3g} "
-                         f"{f.get('zeta_filter', float('nan')):>7.3f} {f.get('zeta_track', float('nan')):>7.3f} {cs}")
+            lines.append(f"  {nm:<12} {cell(v['u']['abs'], '>10.3g')} {cell(v['u']['rel'], '>10.3g')} "
+                         f"{cell(ds, '>10.3g')} {cell(f.get('zeta_filter', float('nan')), '>7.3f')} "
+                         f"{cell(f.get('zeta_track', float('nan')), '>7.3f')} {cs}")
         if c["failure"]:
             lines.append(f"  stopped: {c['failure']}")
     return "\n".join(lines)

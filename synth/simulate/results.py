@@ -25,6 +25,7 @@ import numpy as np
 
 from synth.atomic import current_umask, probe, staged_write
 from synth.errors import OutputError
+from synth.numfmt import cell
 from synth.safe_read import read_json
 from synth.simulate.records import VERDICT_BROKEN
 from synth.simulate.signals import CHATTER_SIGN_CHANGES
@@ -305,10 +306,10 @@ def format_result(result) -> str:
         lines.append(f"  {'agent':10} {'|zbar|/rho':>10} {'|delta|/b1':>10} {'|eps|/b2':>10} {'|e|/beta':>10} "
                      f"{'peak |u|':>10} {'peak chi':>9} {'final |e|':>10} {'TV(u)/s':>9} {'u sgn/s':>8}  warning")
         for a in c.summary:
-            lines.append(f"  {a.agent:10} {a.zbar_over_rho:10.4f} {a.delta_over_beta1:10.4f} "
-                         f"{a.eps_over_beta2:10.4f} {a.e_over_beta:10.4f} {a.peak_u:10.4g} "
-                         f"{a.peak_chi:9.4f} {a.final_e:10.3g} {a.u_total_variation:9.3g} "
-                         f"{a.u_sign_changes:8.3g}  {chatter_warning(a)}".rstrip())
+            lines.append(f"  {a.agent:10} {cell(a.zbar_over_rho, '10.4f')} {cell(a.delta_over_beta1, '10.4f')} "
+                         f"{cell(a.eps_over_beta2, '10.4f')} {cell(a.e_over_beta, '10.4f')} {cell(a.peak_u, '10.4g')} "
+                         f"{cell(a.peak_chi, '9.4f')} {cell(a.final_e, '10.3g')} {cell(a.u_total_variation, '9.3g')} "
+                         f"{cell(a.u_sign_changes, '8.3g')}  {chatter_warning(a)}".rstrip())
         if c.failure is not None:
             lines.append(f"  stopped: {c.failure.message}")
     if result.out is not None:
