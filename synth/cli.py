@@ -188,8 +188,14 @@ def _campaign(args: argparse.Namespace) -> int:
                   "with --resume", file=sys.stderr)
     lo, hi = summary["wilson95"]
     rate = summary["hold_rate"]
-    print(f"{summary['held']}/{summary['samples']} samples held"
-          + (f" ({rate:.1%}, 95% Wilson interval {lo:.1%}..{hi:.1%})" if rate is not None else ""))
+    errors = summary.get("errors", 0)
+    print(f"{summary['held']}/{summary['samples'] - errors} samples held"
+          + (f" ({rate:.1%}, 95% Wilson interval {lo:.1%}..{hi:.1%})" if rate is not None else "")
+          + (f"; {plural(errors, 'sample')} could not run (errors, not counted)" if errors else ""))
+    if errors:
+        first = (summary.get("error_messages") or ["?"])[0]
+        print(f"synth: {plural(errors, 'sample')} of the campaign could not run: {first}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -309,9 +309,10 @@ def test_an_error_sample_does_not_break_the_report(camp, capsys):
     _sql(camp, ("UPDATE samples SET held = 0, failure_kind = 'error', peak_u = NULL, peak_chi = NULL, "
                 "zbar_over_rho = NULL, delta_over_beta1 = NULL, eps_over_beta2 = NULL, e_over_beta = NULL, "
                 "trajectory = NULL WHERE j = 0",))
-    assert main(["campaign", "report", str(camp)]) == 0, capsys.readouterr().err
+    # A sample that could not run is an error, counted apart from the failures (and exit 1).
+    assert main(["campaign", "report", str(camp)]) == 1, capsys.readouterr().err
     summary = json.loads((camp / "summary.json").read_text())
-    assert summary["failures"] == {"error": 1} and summary["peak_u"] > 0
+    assert summary["errors"] == 1 and "error" not in summary["failures"] and summary["peak_u"] > 0
     assert {w["sample"] for w in summary["worst"].values()} == {1}
 
 

@@ -47,3 +47,80 @@ def test_the_compare_table_writes_huge_numbers_in_engineering_notation():
 
 def test_an_ordinary_cell_is_unchanged():
     assert cell(0.61, "10.4f") == f"{0.61:10.4f}" and cell(float("inf"), "10.4g") == f"{float('inf'):10.4g}"
+
+
+# ----------------------------------------------------------------------------- campaigns
+
+CAMPAIGN = """\
+samples: 2
+seed: 3
+horizon: 0.05
+cases: [case1]
+draws:
+  sample_period: 0.001
+"""
+
+
+def test_a_campaign_refuses_up_front_a_network_period_that_simulate_refuses(tmp_path, monkeypatch):
+    """network.period 1.5 ms over Ts = 1 ms: simulate refuses it; the campaign did too, but sample by
+    sample, storing each as a failed sample ("1/2 held", exit 0). Now: one line before anything runs."""
+    import synth.campaign.run as run
+    from synth.campaign import load_config, run_campaign
+    from synth.errors import SpecError
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(CAMPAIGN + "sweep:\n  parameters:\n    network.period: [0.002, 0.0015]\n")
+    monkeypatch.setattr(run, "derive", lambda *a: pytest.fail("derived before the refusal"))
+    with pytest.raises(SpecError) as info:
+        run_campaign(PAPER, load_config(cfg), tmp_path / "out", workers=1, quiet=True)
+    msg = str(info.value)
+    assert info.value.field == "sweep.parameters.network.period", msg
+    assert "network.period = 0.0015" in msg and "not a whole multiple" in msg and "use 0.002 s" in msg, msg
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_sample_period_swept_under_the_specs_network_period_is_refused_too(tmp_path):
+    from synth.campaign.config import parse_config
+    from synth.campaign.run import plan
+    from synth.errors import SpecError
+    from synth.spec.yamlio import loads_yaml
+    spec = tmp_path / "p.yaml"
+    spec.write_text(PAPER.read_text().replace("  horizon: 20\n", "  horizon: 20\n  network: {period: 0.002}\n"))
+    assert "network: {period: 0.002}" in spec.read_text()
+    swept = "sweep:\n  parameters:\n    sample_period: [0.001, 0.0015]\n"
+    text = CAMPAIGN.replace("draws:\n  sample_period: 0.001\n", swept)
+    with pytest.raises(SpecError) as info:
+        plan(spec, parse_config(loads_yaml(text.encode(), "c.yaml"), "c.yaml"))
+    assert info.value.field == "sweep.parameters.sample_period" and "sample_period = 0.0015" in str(info.value)
+
+
+@pytest.fixture(scope="module")
+def tiny_campaign(tmp_path_factory):
+    from synth.campaign import load_config, run_campaign
+    tmp = tmp_path_factory.mktemp("camp")
+    cfg = tmp / "c.yaml"
+    cfg.write_text(CAMPAIGN)
+    run_campaign(PAPER, load_config(cfg), tmp / "out", workers=1, quiet=True)
+    return tmp / "out"
+
+
+def test_errors_and_failures_are_separate_counts(tiny_campaign, tmp_path, capsys):
+    import shutil
+    import sqlite3
+
+    from synth.cli import main
+    camp = tmp_path / "camp"
+    shutil.copytree(tiny_campaign, camp, symlinks=True)
+    db = sqlite3.connect(camp / "campaign.sqlite")
+    db.execute("UPDATE samples SET held = 0, failure_kind = 'error', message = 'field x: refused' WHERE j = 0")
+    db.execute("UPDATE samples SET held = 1, failure_kind = NULL WHERE j = 1")
+    db.commit()
+    db.close()
+    assert main(["campaign", "report", str(camp)]) == 1
+    out, err = capsys.readouterr()
+    import json
+    s = json.loads((camp / "summary.json").read_text())
+    assert (s["samples"], s["held"], s["failed"], s["errors"], s["hold_rate"]) == (2, 1, 0, 1, 1.0), s
+    assert s["failures"] == {} and s["error_messages"] == ["field x: refused"]
+    assert s["per_design"][0]["errors"] == 1 and s["per_design"][0]["hold_rate"] == 1.0
+    assert out.startswith("1/1 samples held (100.0%") and "1 sample could not run (errors, not counted)" in out, out
+    assert "field x: refused" in err

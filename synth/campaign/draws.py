@@ -240,6 +240,23 @@ def sample_network(design: Design, draw: Draw):
                    seed=int(net["seed"]))
 
 
+def point_network(design: Design, period: float | None):
+    """The network of a design point's samples as far as their clocks go: the spec's
+    ``simulation.network`` (an ideal one when it has none) with every edge's swept
+    ``network.period``; None when there is neither."""
+    sim = design.simulation
+    assert sim is not None
+    if period is None:
+        return sim.network
+    base = sim.network
+    if base is None:
+        base = parse_network({}, path=design.source, field="simulation.network", line=None,
+                             names=tuple(a.name for a in design.agents),
+                             in_neighbors=tuple(tuple(j for j, _w in a.neighbors) for a in design.agents),
+                             pinned=tuple(a.b > 0 for a in design.agents), leader_input=design.leader_input)
+    return with_overrides(base, period=float(period))
+
+
 def replay_spec(design_data: dict, design: Design, draw: Draw, horizon: float) -> str:
     """The YAML of a spec whose simulation section is this sample (for ``synth simulate``)."""
     data = copy.deepcopy(design_data)

@@ -25,6 +25,11 @@ from synth.errors import SpecError  # noqa: E402
 from synth.spec.parse import loads_spec  # noqa: E402
 from synth.spec.yamlio import loads_yaml  # noqa: E402
 
+# The failure kind of a sample that could not run (synth.campaign.task.run_sample), and how many
+# of their distinct messages summary.json keeps.
+ERROR = "error"
+ERROR_MESSAGES = 5
+
 LABELS = {"zbar_over_rho": "|zbar|/rho", "delta_over_beta1": "|delta|/beta_1",
           "eps_over_beta2": "|eps|/beta_2", "e_over_beta": "|e|/beta"}
 
@@ -162,14 +167,19 @@ def _summary(out: Path, data: Stored) -> dict[str, Any]:
     horizon = float(meta["horizon"])
     n = len(rows)
     held = sum(r.held for r in rows)
-    lo, hi = wilson(held, n)
+    # A sample that could not run (an error: its set-up was refused) is no outcome of the law;
+    # the hold rate is over the samples that ran, and the errors are counted apart.
+    errors = [r for r in rows if r.failure_kind == ERROR]
+    ran = n - len(errors)
+    lo, hi = wilson(held, ran)
     per = []
     for p, (params, _spec, _err) in designs.items():
         rs = [r for r in rows if r.point == p]
         h = sum(r.held for r in rs)
-        wl, wh = wilson(h, len(rs))
-        per.append({"point": p, "parameters": params, "samples": len(rs), "held": h,
-                    "hold_rate": h / len(rs) if rs else None, "wilson95": [wl, wh]})
+        e = sum(r.failure_kind == ERROR for r in rs)
+        wl, wh = wilson(h, len(rs) - e)
+        per.append({"point": p, "parameters": params, "samples": len(rs), "held": h, "failed": len(rs) - e - h,
+                    "errors": e, "hold_rate": h / (len(rs) - e) if len(rs) > e else None, "wilson95": [wl, wh]})
     worst = {}
     for k, r in _worst_rows(rows).items():
         # The agent of this signal's worst ratio, not of the sample's worst signal.
@@ -177,10 +187,12 @@ def _summary(out: Path, data: Stored) -> dict[str, Any]:
                     "held": r.held, "replay": _replay(out, r, data.specs[r.point], horizon, meta["spec"])}
     failures: dict[str, int] = {}
     for r in rows:
-        if not r.held:
+        if not r.held and r.failure_kind != ERROR:
             failures[r.failure_kind or "?"] = failures.get(r.failure_kind or "?", 0) + 1
-    return {"samples": n, "expected": int(meta["samples"]), "held": held,
-            "hold_rate": held / n if n else None, "wilson95": [lo, hi], "failures": failures,
+    messages = list(dict.fromkeys(r.message or "?" for r in errors))[:ERROR_MESSAGES]
+    return {"samples": n, "expected": int(meta["samples"]), "held": held, "failed": ran - held,
+            "errors": len(errors), "error_messages": messages,
+            "hold_rate": held / ran if ran else None, "wilson95": [lo, hi], "failures": failures,
             "peak_u": _finite(max((r.peak_u for r in rows if not math.isnan(r.peak_u)), default=math.nan)),
             "peak_chi": _finite(max((r.peak_chi for r in rows if not math.isnan(r.peak_chi)), default=math.nan)),
             "wall_time_per_sample": sum(r.wall_time for r in rows) / n if n else None,

@@ -30,6 +30,7 @@ from synth.campaign.draws import (
     draw_sample,
     dump_spec,
     plain,
+    point_network,
 )
 from synth.campaign.execute import IN_FLIGHT as IN_FLIGHT
 from synth.campaign.execute import RETRIES as RETRIES
@@ -66,7 +67,9 @@ class CampaignRun:
     ran : int
         Samples run now (the others were stored already).
     failed : int
-        Samples run now that did not hold.
+        Samples run now that did not hold (a funnel left, a bound broken, the run failed).
+    errors : int
+        Samples run now that could not run at all (their set-up was refused); not counted in ``failed``.
     lost : int
         Samples without a result (their worker died past the retries); resume runs them.
     """
@@ -75,6 +78,7 @@ class CampaignRun:
     ran: int
     failed: int
     lost: int
+    errors: int = 0
 
 
 class LazyDraws(Sequence[Draw]):
@@ -164,6 +168,24 @@ def _check_law_needs(cfg: CampaignConfig, spec: dict) -> None:
                                 field="sweep.parameters.law")
 
 
+def _check_point_clocks(cfg: CampaignConfig, design: Design, point: dict[str, Any]) -> None:
+    """Refuse, before anything runs, a design point whose sample period and network periods
+    ``synth simulate`` would refuse (a send period that is not a whole multiple of the sender's
+    sample period): each of its samples would otherwise be stored as an error."""
+    ts = point.get("sample_period", cfg.draws.sample_period)
+    net = point_network(design, point.get("network.period"))
+    if ts is None or net is None:
+        return
+    try:
+        net.check_periods(float(ts), tuple(a.name for a in design.agents), design.source, "simulation.network")
+    except SpecError as exc:
+        swept = [k for k in ("network.period", "sample_period") if k in point]
+        shown = ", ".join(f"{k} = {point[k]:g}" for k in swept)
+        where = f"the sweep point {shown}" if swept else f"draws.sample_period = {ts:g}"
+        raise SpecError(f"{where} is one that synth simulate refuses: {exc.reason}", path=cfg.path,
+                        field=f"sweep.parameters.{swept[0]}" if swept else "draws.sample_period") from None
+
+
 def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order: int | None = None) -> Plan:
     """Validate every design point and prepare every sample's draw, before anything runs.
 
@@ -198,6 +220,8 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
                         "and initial conditions", path=str(spec_path), field="simulation")
     _check_cases(cfg, plain_design)
     _check_law_needs(cfg, base)
+    for point in points:        # before any derivation: the clocks do not depend on the design's gains
+        _check_point_clocks(cfg, plain_design, point)
     built: dict[Any, tuple[Design, str, str]] = {}
     payloads, designs, periods = [], [], []
     for p, point in enumerate(points):
@@ -351,7 +375,7 @@ def _run(pl: Plan, cfg: CampaignConfig, out: Path, spec_path: Path, workers: int
     store = _open_store(out, cfg, pl, spec_path, resume)
     try:
         done = store.done()
-        ran = failed = lost = 0
+        ran = failed = lost = errors = 0
         with tqdm(total=len(pl.draws), initial=len(done), disable=disabled(quiet), unit="sample",
                   desc="campaign") as bar:
             # closing(): an interrupt stops the pool here and now, not when the traceback is freed.
@@ -362,9 +386,11 @@ def _run(pl: Plan, cfg: CampaignConfig, out: Path, spec_path: Path, workers: int
                         continue
                     if store.add(row):
                         ran += 1
-                        failed += not row.held
+                        is_error = row.failure_kind == "error"
+                        errors += is_error
+                        failed += not row.held and not is_error
                     bar.update(1)
-                    bar.set_postfix(failures=failed, refresh=False)
+                    bar.set_postfix(failures=failed, errors=errors, refresh=False)
     finally:
         store.close()
-    return CampaignRun(out=out, total=len(pl.draws), ran=ran, failed=failed, lost=lost)
+    return CampaignRun(out=out, total=len(pl.draws), ran=ran, failed=failed, lost=lost, errors=errors)
