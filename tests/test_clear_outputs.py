@@ -1,0 +1,126 @@
+"""Outputs that do not mislead: huge numbers readable in the console tables, failure labels that
+name the funnel that was left, campaign errors counted apart from failures, warnings on set-ups
+that cannot mean what they say."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from synth.numfmt import cell, engineering
+from synth.simulate.records import AgentSummary, SolverStats
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "specs" / "paper.yaml"
+
+
+@pytest.mark.parametrize("v, want", [(1e4, "10e+03"), (12345.6, "12.3e+03"), (999999.9, "1e+06"),
+                                     (1.234e15, "1.23e+15"), (-3.2e30, "-3.2e+30"), (2.5e-5, "25e-06")])
+def test_engineering_notation_has_an_exponent_that_is_a_multiple_of_three(v, want):
+    assert engineering(v) == want
+
+
+def test_the_simulate_table_keeps_its_columns_for_huge_numbers():
+    from synth.simulate.results import format_result
+    a = AgentSummary("agent1", 3.7e30, 0.5, 0.61, 2.5e12, 1.234e15, 8.0e7, 1e20, 4.4e9, 1.0)
+    b = AgentSummary("agent2", 0.25, 0.5, 0.61, 0.3, 3.5, 0.2, 0.01, 4.0, 1.0)
+    case = SimpleNamespace(case="case1", backend="c", verdict="bound broken", failure=None, summary=(a, b),
+                           stats=SolverStats("Radau", 1, 1, 1, 1, 0.1))
+    text = format_result(SimpleNamespace(cases=(case,), out=None))
+    rows = text.splitlines()
+    head, r1, r2 = rows[1], rows[2], rows[3]
+    assert "3.7e+30" in r1 and "1.23e+15" in r1 and "80e+06" in r1 and "100e+18" in r1, r1
+    assert "e+" not in r2
+    # every cell of the huge row ends where the ordinary row's cell ends
+    assert len(r1.rstrip()) == len(r2.rstrip()) and len(head) >= len(r2.rstrip()), (head, r1, r2)
+
+
+def test_the_compare_table_writes_huge_numbers_in_engineering_notation():
+    from synth.compare.write import table
+    doc = {"rows": [{"law": "paper", "case": "case1", "held": False, "peak_u": 3.2e30, "rms_u": 1.5e12,
+                     "worst_eps_ratio": 2.0e9, "ise": 12.5}]}
+    row = table(doc)[2]
+    assert "3.2e+30" in row and "1.5e+12" in row and "2e+09" in row and "12.5" in row, row
+
+
+def test_an_ordinary_cell_is_unchanged():
+    assert cell(0.61, "10.4f") == f"{0.61:10.4f}" and cell(float("inf"), "10.4g") == f"{float('inf'):10.4g}"
+
+
+# ----------------------------------------------------------------------------- campaigns
+
+CAMPAIGN = """\
+samples: 2
+seed: 3
+horizon: 0.05
+cases: [case1]
+draws:
+  sample_period: 0.001
+"""
+
+
+def test_a_campaign_refuses_up_front_a_network_period_that_simulate_refuses(tmp_path, monkeypatch):
+    """network.period 1.5 ms over Ts = 1 ms: simulate refuses it; the campaign did too, but sample by
+    sample, storing each as a failed sample ("1/2 held", exit 0). Now: one line before anything runs."""
+    import synth.campaign.run as run
+    from synth.campaign import load_config, run_campaign
+    from synth.errors import SpecError
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(CAMPAIGN + "sweep:\n  parameters:\n    network.period: [0.002, 0.0015]\n")
+    monkeypatch.setattr(run, "derive", lambda *a: pytest.fail("derived before the refusal"))
+    with pytest.raises(SpecError) as info:
+        run_campaign(PAPER, load_config(cfg), tmp_path / "out", workers=1, quiet=True)
+    msg = str(info.value)
+    assert info.value.field == "sweep.parameters.network.period", msg
+    assert "network.period = 0.0015" in msg and "not a whole multiple" in msg and "use 0.002 s" in msg, msg
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_sample_period_swept_under_the_specs_network_period_is_refused_too(tmp_path):
+    from synth.campaign.config import parse_config
+    from synth.campaign.run import plan
+    from synth.errors import SpecError
+    from synth.spec.yamlio import loads_yaml
+    spec = tmp_path / "p.yaml"
+    spec.write_text(PAPER.read_text().replace("  horizon: 20\n", "  horizon: 20\n  network: {period: 0.002}\n"))
+    assert "network: {period: 0.002}" in spec.read_text()
+    swept = "sweep:\n  parameters:\n    sample_period: [0.001, 0.0015]\n"
+    text = CAMPAIGN.replace("draws:\n  sample_period: 0.001\n", swept)
+    with pytest.raises(SpecError) as info:
+        plan(spec, parse_config(loads_yaml(text.encode(), "c.yaml"), "c.yaml"))
+    assert info.value.field == "sweep.parameters.sample_period" and "sample_period = 0.0015" in str(info.value)
+
+
+@pytest.fixture(scope="module")
+def tiny_campaign(tmp_path_factory):
+    from synth.campaign import load_config, run_campaign
+    tmp = tmp_path_factory.mktemp("camp")
+    cfg = tmp / "c.yaml"
+    cfg.write_text(CAMPAIGN)
+    run_campaign(PAPER, load_config(cfg), tmp / "out", workers=1, quiet=True)
+    return tmp / "out"
+
+
+def test_errors_and_failures_are_separate_counts(tiny_campaign, tmp_path, capsys):
+    import shutil
+    import sqlite3
+
+    from synth.cli import main
+    camp = tmp_path / "camp"
+    shutil.copytree(tiny_campaign, camp, symlinks=True)
+    db = sqlite3.connect(camp / "campaign.sqlite")
+    db.execute("UPDATE samples SET held = 0, failure_kind = 'error', message = 'field x: refused' WHERE j = 0")
+    db.execute("UPDATE samples SET held = 1, failure_kind = NULL WHERE j = 1")
+    db.commit()
+    db.close()
+    assert main(["campaign", "report", str(camp)]) == 1
+    out, err = capsys.readouterr()
+    import json
+    s = json.loads((camp / "summary.json").read_text())
+    assert (s["samples"], s["held"], s["failed"], s["errors"], s["hold_rate"]) == (2, 1, 0, 1, 1.0), s
+    assert s["failures"] == {} and s["error_messages"] == ["field x: refused"]
+    assert s["per_design"][0]["errors"] == 1 and s["per_design"][0]["hold_rate"] == 1.0
+    assert out.startswith("1/1 samples held (100.0%") and "1 sample could not run (errors, not counted)" in out, out
+    assert "field x: refused" in err
