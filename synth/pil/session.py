@@ -241,5 +241,5 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
         def extra(folder: Path) -> None:
             for c, p, h in zip(pil_res.cases, p_cases, h_cases):
                 _u_figure(names, p, h, folder / f"{c.case}_pil_u.png")
-        write_results(pil_res, o.out, extra=block, extra_files=extra)
+        write_results(pil_res, o.out, extra=block, extra_files=extra, design=design)
     return PilResult(pil=pil_res, host=host_res, block=block)

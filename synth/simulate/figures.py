@@ -18,8 +18,16 @@ fixed height (``y=1.0``): matplotlib otherwise measures every axis' tick labels 
 to lift a title clear of them, and none of these axes has labels on top.
 
 The bounds start far above the signals (beta_i1(0) is about 12 for the paper), so each
-bounded panel is scaled to its signals, with the bound drawn dashed and an inset that
-zooms on the tail where the bound is tight.
+bounded panel is scaled to its signals, with both branches of the bound drawn dashed wherever
+they lie inside the axes (the upper one marked where it leaves the top, with its value at
+t = 0) and an inset that zooms on the tail where the bound is tight. Insets sit in an empty
+strip below the data, high enough that their tick labels clear the main axis' ones, and
+their titles give round times (t >= 10 s, not 9.935 s).
+
+Beside the record (synth.simulate.figure_marks): +-u_max on the u panel, the failure that
+stopped a run (a dotted line at its time on every panel, a cross on the failing agent's
+signal, and the title says what), and the true theta behind theta_hat with a key. chi gets a
+symlog axis when it spans decades.
 """
 
 from __future__ import annotations
@@ -28,9 +36,22 @@ from pathlib import Path
 
 import numpy as np
 
-MAX_POINTS = 2000          # per plotted line: about two per pixel column of a panel
+from synth.simulate.figure_axes import branch, chi_scale, decade_ticks, make_room, spread_scale, thin
+from synth.simulate.figure_marks import (
+    FigureMarks,
+    draw_u_max,
+    failure_label,
+    limit_values,
+    mark_failure,
+    nice,
+    panel_of,
+)
+
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
           "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+# An inset, in axes fraction: in the strip below the data (the top 58 %, see _make_room), its
+# bottom 0.11 up so that its own tick labels stay inside the main axes, above their ticks.
+INSET = (0.55, 0.11, 0.42, 0.24)
 
 
 def _plt():
@@ -40,27 +61,8 @@ def _plt():
     return plt
 
 
-def thin(t: np.ndarray, y: np.ndarray, most: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
-    """(t, y) with at most about ``most`` points: each bucket's minimum and maximum, in order,
-    and the first and last sample (NaNs are kept out of the extremes but not invented)."""
-    n = len(t)
-    if n <= most:
-        return t, y
-    b = max(1, most // 2)
-    m = -(-n // b)
-    pad = b * m - n
-    v = np.concatenate([np.asarray(y, dtype=float), np.full(pad, np.nan)]).reshape(b, m)
-    finite = np.isfinite(v)
-    lo = np.argmin(np.where(finite, v, np.inf), axis=1)
-    hi = np.argmax(np.where(finite, v, -np.inf), axis=1)
-    base = np.arange(b) * m
-    idx = np.unique(np.concatenate([[0, n - 1], base + lo, base + hi]))
-    idx = idx[idx < n]
-    return t[idx], y[idx]
-
-
 def _line(ax, t, y, *args, **kw):
-    ax.plot(*thin(t, y), *args, **kw)
+    return ax.plot(*thin(t, y), *args, **kw)
 
 
 def _agents(ax, t, Y, names, lw=1.3):
@@ -70,20 +72,9 @@ def _agents(ax, t, Y, names, lw=1.3):
               label=None if many else nm)
 
 
-def _make_room(ax, lo: float, hi: float, share: float = 0.58) -> None:
-    """Limits that put the data range [lo, hi] in the top ``share`` of the axis (on its own
-    scale: linear or symlog), so that the strip below it is empty for an inset and a legend:
-    an inset there never covers data."""
-    tr = ax.yaxis.get_transform()
-    a, b = (float(v) for v in tr.transform([lo, hi]))
-    span = (b - a) if b > a else 1.0
-    bottom = b - span / share
-    ax.set_ylim(float(tr.inverted().transform([bottom])[0]), hi)
-
-
 def _mark_off_axis(ax, t, bound, top, blabel, below: bool = False):
-    """Where the bound leaves the data's range [-top, top]: a mark there (and, at the top, its
-    value at t = 0)."""
+    """Where the bound leaves the axis (above ``top``, or below ``-top``): a mark there (and, at
+    the top, its value at t = 0, written on the side of the mark that stays inside the axes)."""
     above = bound > top
     if not (above.size and above[0]):
         return
@@ -91,84 +82,78 @@ def _mark_off_axis(ax, t, bound, top, blabel, below: bool = False):
     y = -top if below else top
     ax.plot([t[k]], [y], marker="v" if below else "^", color="k", ms=5)
     if blabel is not None:
-        ax.annotate(f"{blabel}(0) = {bound[0]:.3g}", xy=(t[k], y), xytext=(5, -10), textcoords="offset points",
-                    fontsize=8)
+        right = len(t) > 1 and t[k] > 0.5 * (t[0] + t[-1])
+        ax.annotate(f"{blabel}(0) = {bound[0]:.3g}", xy=(t[k], y), xytext=(-5 if right else 5, -10),
+                    textcoords="offset points", fontsize=8, ha="right" if right else "left")
+
+
+def _inset(ax, title: str):
+    """An inset in the empty strip below the data (see _make_room), raised above the main
+    axis' bottom so that its own tick labels stay inside the main axes, clear of their ticks."""
+    ins = ax.inset_axes(list(INSET))
+    ins.tick_params(labelsize=7)
+    ins.set_title(title, fontsize=7, pad=2, y=1.0)
+    return ins
 
 
 def _bounded(ax, t, Y, bound, names, label, blabel, zoom_from):
+    """Signals within a funnel: the axis is scaled to the signals, and both branches of the
+    funnel are drawn wherever they lie inside it (the lower one runs through the empty strip
+    below the data while the funnel is wide; the upper one leaves the top, marked there with
+    its value at t = 0). The dashed line is named in the axis label, so no legend sits in the strip."""
     _agents(ax, t, Y, names)
     finite = np.abs(Y[np.isfinite(Y)])
     m = 1.15 * max(float(finite.max()) if finite.size else 1.0, float(bound[-1]))
-    # The bound is drawn from where it enters the data's range (marked, with its value at t = 0,
-    # where it leaves the axis): so it never crosses the strip below, where the legend and the inset sit.
-    inside = np.where(bound <= m, bound, np.nan)
-    (h,) = ax.plot(*thin(t, inside), "k--", lw=1.1)
-    _line(ax, t, -inside, "k--", lw=1.1)
-    _make_room(ax, -m, m)
-    _mark_off_axis(ax, t, bound, m, blabel)
-    _mark_off_axis(ax, t, bound, m, None, below=True)
-    # The legend and the inset sit in the empty strip below the data (see _make_room).
-    ax.legend([h], [f"$\\pm${blabel}"], loc="lower left", fontsize=9)
-    ax.set_ylabel(label)
+    make_room(ax, -m, m)
+    lo, hi = ax.get_ylim()
+    _line(ax, t, branch(bound, lo, hi), "k--", lw=1.1, gid="funnel-upper")
+    _line(ax, t, branch(-bound, lo, hi), "k--", lw=1.1, gid="funnel-lower")
+    ax.set_ylim(lo, hi)
+    _mark_off_axis(ax, t, bound, hi, blabel)
+    _mark_off_axis(ax, t, bound, -lo, None, below=True)
+    ax.set_ylabel(f"{label} within $\\pm${blabel}")
     # Inset: the tail, where the bound has converged to its floor.
     tail = t >= zoom_from
     if tail.sum() > 10:
-        ins = ax.inset_axes([0.55, 0.03, 0.42, 0.3])
+        ins = _inset(ax, f"t $\\geq$ {zoom_from:g} s")
         for i in range(Y.shape[1]):
             _line(ins, t[tail], Y[tail, i], lw=0.9, color=COLORS[i % len(COLORS)])
         _line(ins, t[tail], bound[tail], "k--", lw=0.9)
         _line(ins, t[tail], -bound[tail], "k--", lw=0.9)
         ins.set_ylim(-1.3 * bound[tail].max(), 1.3 * bound[tail].max())
-        ins.tick_params(labelsize=7)
-        ins.set_title(f"t $\\geq$ {zoom_from:g} s", fontsize=7, pad=2, y=1.0)
 
 
-def _decade_ticks(ax, lin, Y, most=3):
-    """Symlog ticks at 0 and +-10^k, at most ``most`` decades a sign (every m-th one), no minors.
-
-    matplotlib's default symlog locator labels every decade and its minor ticks crowd them;
-    u spans up to 20 decades of both signs.
-    """
-    from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
-    finite = np.abs(Y[np.isfinite(Y)])
-    top = float(finite.max()) if finite.size else lin
-    lo = int(np.ceil(np.log10(lin)))
-    hi = max(lo, int(np.floor(np.log10(max(top, lin)))))
-    step = max(1, int(np.ceil((hi - lo + 1) / most)))
-    ks = list(range(hi, lo - 1, -step))[::-1]
-    ticks = [-(10.0 ** k) for k in ks[::-1]] + [0.0] + [10.0 ** k for k in ks]
-    ax.yaxis.set_major_locator(FixedLocator(ticks))
-    ax.yaxis.set_minor_locator(NullLocator())
-    ax.yaxis.set_major_formatter(FuncFormatter(
-        lambda v, _: "0" if v == 0 else f"{'-' if v < 0 else ''}$10^{{{round(np.log10(abs(v)))}}}$"))
-
-
-def _early(ax, t, Y, until, symlog=None, where=(0.6, 0.03, 0.37, 0.3)):
+def _early(ax, t, Y, until, symlog=None, extra=()):
     """Inset on the first ``until`` seconds, where the Nussbaum gain does its search; it sits
-    in an empty strip below the data (the axis is first given room, see _make_room)."""
+    in an empty strip below the data (the axis is first given room, see _make_room, over the
+    data and the ``extra`` values, such as +-u_max, that the axis must show)."""
     head = t <= until
-    if head.sum() < 5:
-        return
-    finite = Y[np.isfinite(Y)]
+    finite = np.concatenate([Y[np.isfinite(Y)], np.asarray(extra, dtype=float)])
     if finite.size:
         lo, hi = float(finite.min()), float(finite.max())
         pad = 0.05 * (hi - lo) if symlog is None and hi > lo else 0.0
-        _make_room(ax, lo - pad, (hi + pad) * (1.5 if symlog and hi > 0 else 1.0) if hi > lo else hi + 1)
-    ins = ax.inset_axes(list(where))
+        make_room(ax, lo - pad, (hi + pad) * (1.5 if symlog and hi > 0 else 1.0) if hi > lo else hi + 1)
+    if head.sum() < 5:
+        return
+    ins = _inset(ax, f"t $\\leq$ {until:g} s")
     for i in range(Y.shape[1]):
         _line(ins, t[head], Y[head, i], lw=0.9, color=COLORS[i % len(COLORS)])
     if symlog:
         ins.set_yscale("symlog", linthresh=symlog)
-        _decade_ticks(ins, symlog, Y[head], most=2)
-    ins.tick_params(labelsize=7)
-    ins.set_title(f"t $\\leq$ {until:g} s", fontsize=7, pad=2, y=1.0)
+        decade_ticks(ins, symlog, Y[head], most=2)
 
 
-def _finish(fig, axes, t, title, path: Path, names):
+def _time_axis(ax, t, failure) -> None:
+    """The record's time span; a failed run's a little past its end, so that the failure's
+    marks at the last sample are not drawn on the axis' edge."""
+    if t[-1] > t[0]:            # a run that failed at t = 0 has a single sample
+        ax.set_xlim(t[0], t[-1] + (0.02 * (t[-1] - t[0]) if failure is not None else 0.0))
+
+
+def _finish(fig, axes, t, title: str, names, failure=None) -> None:
     for ax, letter in zip(axes.flat, "abcd"):
         ax.grid(True, alpha=0.3)
-        if t[-1] > t[0]:            # a run that failed at t = 0 has a single sample
-            ax.set_xlim(t[0], t[-1])
+        _time_axis(ax, t, failure)
         ax.set_title(f"({letter})", loc="left", fontsize=10, y=1.0)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
@@ -178,7 +163,6 @@ def _finish(fig, axes, t, title, path: Path, names):
                    ncol=min(len(names), 6), frameon=False, bbox_to_anchor=(0.5, 0.955))
     fig.suptitle(title, fontsize=12, y=0.995)
     _fixed_layout(fig)
-    fig.savefig(path, dpi=110)
 
 
 def _fixed_layout(fig, top: float = 0.95, bottom: float = 0.5) -> None:
@@ -189,15 +173,31 @@ def _fixed_layout(fig, top: float = 0.95, bottom: float = 0.5) -> None:
 
 
 def _title(what: str, case, paper: bool, cite: str) -> str:
-    return f"{what}, {case.case}" + (f" (cf. paper {cite})" if paper else "")
+    head = f"{what}, {case.case}" + (f" (cf. paper {cite})" if paper else "")
+    return head + (f"; {failure_label(case.failure)}" if case.failure is not None else "")
 
 
-def filter_figure(case, names, path: Path, paper: bool = False) -> None:
-    """Paper Fig. 3: the distributed filter."""
+def _fail_marks(axes_keys, case, t, names) -> None:
+    """The failure's time on every panel, and a cross on the panel of the signal it names."""
+    key = panel_of(case.failure)
+    for ax, k, Y in axes_keys:
+        mark_failure(ax, case.failure, t, Y if k == key else None, names)
+
+
+def _save(fig, path: Path) -> None:
+    plt = _plt()
+    try:
+        fig.savefig(path, dpi=110)
+    finally:
+        plt.close(fig)
+
+
+def draw_filter(case, names, paper: bool = False, marks: FigureMarks | None = None):
+    """Paper Fig. 3: the distributed filter (the figure, not yet saved)."""
     plt = _plt()
     tr = case.trajectory
     t = tr.t
-    zoom = 0.5 * t[-1]
+    zoom = nice(0.5 * t[-1])
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
     ax = axes[0, 0]
     _agents(ax, t, tr["yhat"], names)
@@ -209,51 +209,87 @@ def filter_figure(case, names, path: Path, paper: bool = False) -> None:
              "$\\beta_{i1}$", zoom)
     _agents(axes[1, 1], t, tr["nu"], names)
     axes[1, 1].set_ylabel("$\\nu_i$")
-    _finish(fig, axes, t, _title("Filter response", case, paper, "Fig. 3"), path, names)
-    plt.close(fig)
+    _fail_marks([(axes[0, 0], "yhat", tr["yhat"]), (axes[0, 1], "zbar", tr["zbar"]),
+                 (axes[1, 0], "delta", tr["delta"]), (axes[1, 1], "nu", tr["nu"])], case, t, names)
+    _finish(fig, axes, t, _title("Filter response", case, paper, "Fig. 3"), names, case.failure)
+    return fig
 
 
-def controller_figure(case, names, path: Path, paper: bool = False) -> None:
-    """Paper Figs. 4/5: the tracking controllers."""
+def filter_figure(case, names, path: Path, paper: bool = False, marks: FigureMarks | None = None) -> None:
+    """Paper Fig. 3, written to ``path`` (PNG)."""
+    _save(draw_filter(case, names, paper, marks), path)
+
+
+def draw_controller(case, names, paper: bool = False, marks: FigureMarks | None = None):
+    """Paper Figs. 4/5: the tracking controllers (the figure, not yet saved)."""
     plt = _plt()
     tr = case.trajectory
     t = tr.t
-    zoom = 0.5 * t[-1]
+    zoom = nice(0.5 * t[-1])
+    early = nice(0.05 * t[-1])
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
     _bounded(axes[0, 0], t, tr["eps"], tr["beta2"], names, "$\\varepsilon_i = y_i - \\hat y_i$",
              "$\\beta_{i2}$", zoom)
     _bounded(axes[0, 1], t, tr["e"], tr["beta"], names, "$e_i = y_i - y_0$", "$\\beta_i$", zoom)
-    _agents(axes[1, 0], t, tr["chi"], names)
-    axes[1, 0].set_ylabel("$\\chi_i$")
-    _early(axes[1, 0], t, tr["chi"], 0.05 * t[-1])
+    ax = axes[1, 0]
+    _agents(ax, t, tr["chi"], names)
+    lin_chi = chi_scale(ax, tr["chi"])
+    ax.set_ylabel("$\\chi_i$" + (" (symlog)" if lin_chi else ""))
+    _early(ax, t, tr["chi"], early, symlog=lin_chi)
     ax = axes[1, 1]
     _agents(ax, t, tr["u"], names)
+    limits = limit_values(marks)
     u = np.abs(tr["u"][np.isfinite(tr["u"])])
     lin = max(1.0, float(np.percentile(u, 50)) if u.size else 1.0)
     ax.set_yscale("symlog", linthresh=lin)
-    _decade_ticks(ax, lin, tr["u"], most=4)
-    _early(ax, t, tr["u"], 0.05 * t[-1], symlog=lin)
+    decade_ticks(ax, lin, np.concatenate([tr["u"].ravel(), limits]), most=4)
+    _early(ax, t, tr["u"], early, symlog=lin, extra=np.concatenate([limits, -limits]))
+    handles = draw_u_max(ax, marks, COLORS)
+    if handles:
+        ax.legend(handles=handles, loc="lower left", fontsize=8)
     ax.set_ylabel("$u_i$ (symlog)")
-    _finish(fig, axes, t, _title("Controller response", case, paper, "Figs. 4-5"), path, names)
-    plt.close(fig)
+    _fail_marks([(axes[0, 0], "eps", tr["eps"]), (axes[0, 1], "e", tr["e"]),
+                 (axes[1, 0], "chi", tr["chi"]), (axes[1, 1], "u", tr["u"])], case, t, names)
+    _finish(fig, axes, t, _title("Controller response", case, paper, "Figs. 4-5"), names, case.failure)
+    return fig
 
 
-def _spread_scale(ax, Y) -> str:
-    """A symlog axis when one agent's peak dwarfs the others' (more than 10x the median peak),
-    so that every agent stays readable; returns the label's note."""
-    peaks = np.array([np.nanmax(np.abs(c)) if np.isfinite(c).any() else 0.0 for c in Y.T])
-    peaks = peaks[peaks > 0]
-    if peaks.size < 2:
-        return ""
-    med = float(np.median(peaks))
-    if not peaks.max() > 10 * med:
-        return ""
-    ax.set_yscale("symlog", linthresh=med)
-    _decade_ticks(ax, med, Y, most=3)
-    return " (symlog)"
+def controller_figure(case, names, path: Path, paper: bool = False, marks: FigureMarks | None = None) -> None:
+    """Paper Figs. 4/5, written to ``path`` (PNG)."""
+    _save(draw_controller(case, names, paper, marks), path)
 
 
-def states_figure(case, names, path: Path, n: int, paper: bool = False) -> None:
+ENTRY_STYLES = ("-", "--", ":", "-.")
+
+
+def _estimates(ax, t, th, names, marks: FigureMarks | None) -> None:
+    """theta_hat_i, one line style per entry, the agent's colour; the true theta_i (where the
+    spec's simulation gives it) as a faint wide line of the same colour; and a key to both."""
+    from matplotlib.lines import Line2D
+    many = len(names) > len(COLORS)
+    used: set[int] = set()
+    truth = marks.theta if marks is not None and len(marks.theta) == len(names) else None
+    for i in range(len(names)):
+        for j in range(th.shape[2]):
+            if np.all(th[:, i, j] == 0.0):
+                continue        # an unused slot of an agent with d_i < d_max, or a law without estimates
+            used.add(j)
+            col = None if many else COLORS[i]
+            (h,) = _line(ax, t, th[:, i, j], lw=0.6 if many else 1.3, color=col, ls=ENTRY_STYLES[j % 4])
+            if truth is not None and j < len(truth[i]):
+                ax.axhline(truth[i][j], color=h.get_color(), lw=3.0, alpha=0.3, gid="true-theta")
+    keys = [Line2D([], [], color="k", lw=1.3, ls=ENTRY_STYLES[j % 4],
+                   label=f"$\\hat\\theta_{{i,{j + 1}}}$" if len(used) > 1 else "$\\hat\\theta_i$")
+            for j in sorted(used)]
+    if truth is not None and used:
+        keys.append(Line2D([], [], color="k", lw=3.0, alpha=0.3, label="true $\\theta_i$ (faint)"))
+    if keys:
+        ax.legend(handles=keys, loc="best", fontsize=8, ncol=min(len(keys), 3))
+    ax.set_ylabel("$\\hat\\theta_i$ (agent's colour)")
+
+
+# long: the grid of n state panels, the estimates and the tracking error, then the shared labels
+def draw_states(case, names, n: int, paper: bool = False, marks: FigureMarks | None = None):
     """The plant states x_{i,1..n} (x_1 against y0), the parameter estimates theta_hat_i and,
     when the grid has a slot left, the tracking error e_i = x_{i,1} - y0. A state panel where
     one agent's peak dwarfs the others' is drawn on a symlog axis."""
@@ -271,43 +307,41 @@ def states_figure(case, names, path: Path, n: int, paper: bool = False) -> None:
         if k == 0:
             _line(ax, t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
             ax.legend(loc="best", fontsize=8, ncol=2)
-        ax.set_ylabel(f"$x_{{i,{k + 1}}}$" + _spread_scale(ax, x[:, :, k]))
-    ax = axes.flat[n]
-    th = tr["thhat"]
-    many = len(names) > len(COLORS)
-    for i in range(len(names)):
-        for j in range(th.shape[2]):
-            if np.all(th[:, i, j] == 0.0):
-                continue        # an unused slot of an agent with d_i < d_max
-            _line(ax, t, th[:, i, j], lw=0.6 if many else 1.3, color=None if many else COLORS[i],
-                    ls=("-", "--", ":", "-.")[j % 4])
-    ax.set_ylabel("$\\hat\\theta_i$ (one line per entry)")
+        ax.set_ylabel(f"$x_{{i,{k + 1}}}$" + spread_scale(ax, x[:, :, k]))
+    _estimates(axes.flat[n], t, tr["thhat"], names, marks)
     used = panels
     if rows * cols > panels:
         ax = axes.flat[panels]          # the slot left: the tracking error, on its own scale
         _agents(ax, t, tr["e"], names)
-        ax.set_ylabel("$e_i = x_{i,1} - y_0$" + _spread_scale(ax, tr["e"]))
+        ax.set_ylabel("$e_i = x_{i,1} - y_0$" + spread_scale(ax, tr["e"]))
         used += 1
     for extra in list(axes.flat)[used:]:
         extra.set_visible(False)
     for ax, letter in zip(list(axes.flat)[:used], "abcdefghijklm"):
         ax.grid(True, alpha=0.3)
-        if t[-1] > t[0]:
-            ax.set_xlim(t[0], t[-1])
+        mark_failure(ax, case.failure, t)
+        _time_axis(ax, t, case.failure)
         ax.set_title(f"({letter})", loc="left", fontsize=10, y=1.0)
         ax.set_xlabel("t [s]")
     handles, labels = axes.flat[0].get_legend_handles_labels()
     if len(names) <= len(COLORS):
         fig.legend(handles[:len(names)], labels[:len(names)], loc="upper center",
                    ncol=min(len(names), 6), frameon=False, bbox_to_anchor=(0.5, 0.955))
-    fig.suptitle(f"States and estimates, {case.case}", fontsize=12, y=0.995)
+    fig.suptitle(_title("States and estimates", case, False, ""), fontsize=12, y=0.995)
     _fixed_layout(fig)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
-# The helpers other figures (synth.compare.overlay) draw with, by their public names.
+def states_figure(case, names, path: Path, n: int, paper: bool = False, marks: FigureMarks | None = None) -> None:
+    """The states figure, written to ``path`` (PNG)."""
+    _save(draw_states(case, names, n, paper, marks), path)
+
+
+# The helpers other figures (synth.compare.overlay) draw with, by their public names, and the
+# old private names the tests use.
+_make_room = make_room
+_spread_scale = spread_scale
+_decade_ticks = decade_ticks
 pyplot = _plt
 line = _line
-decade_ticks = _decade_ticks
 fixed_layout = _fixed_layout

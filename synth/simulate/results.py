@@ -247,14 +247,15 @@ def _merged(old: dict, new: dict, kept: list[str]) -> dict:
 
 
 def write_results(result, out: Path, *, figures: bool = True, extra: dict | None = None,
-                  extra_files: Callable[[Path], None] | None = None) -> list[Path]:
+                  extra_files: Callable[[Path], None] | None = None, design=None) -> list[Path]:
     """Write every case of ``result`` into ``out`` atomically; returns the files written.
 
     The cases of a previous run in ``out`` that this one does not redo are kept: their files
     and summary.json entries are carried into the new folder before the swap (refused when
     they come from another kind of run: :func:`kept_cases`).
     ``extra`` is merged into summary.json (``synth pil`` adds its ``pil`` block), and
-    ``extra_files(folder)`` writes more files into the staging folder before the swap."""
+    ``extra_files(folder)`` writes more files into the staging folder before the swap; the
+    figures mark ``design``'s actuator limits and true theta (None: neither)."""
     out = Path(out)
     summary = {**summary_dict(result), **(extra or {})}
     with staged_write(out, is_own_results, lambda: check_out(out),
@@ -272,12 +273,14 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
         for c in result.cases:
             _write_case(c, result.agents, tmp)
             if figures:
+                from synth.simulate.figure_marks import marks_of
                 from synth.simulate.figures import controller_figure, filter_figure, states_figure
                 paper = is_paper(result.design)
-                filter_figure(c, result.agents, tmp / f"{c.case}_filter.png", paper)
-                controller_figure(c, result.agents, tmp / f"{c.case}_controller.png", paper)
+                marks = marks_of(design) if design is not None else None
+                filter_figure(c, result.agents, tmp / f"{c.case}_filter.png", paper, marks)
+                controller_figure(c, result.agents, tmp / f"{c.case}_controller.png", paper, marks)
                 states_figure(c, result.agents, tmp / f"{c.case}_states.png", c.trajectory["x"].shape[2],
-                              paper)
+                              paper, marks)
         if extra_files is not None:
             extra_files(tmp)
         with open(tmp / "summary.json", "w") as fh:

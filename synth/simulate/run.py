@@ -148,5 +148,5 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
                               sample_period=o.sample_period, out=o.out, spec_digest=design.digest,
                               order=design.n, kept=kept)
     if o.out is not None:
-        write_results(result, o.out, figures=o.figures)
+        write_results(result, o.out, figures=o.figures, design=design)
     return result
