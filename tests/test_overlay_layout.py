@@ -50,3 +50,11 @@ def test_laws_alike_keep_one_scale_over_all():
     assert fig.axes[2].get_ylim()[1] >= 5.0
     assert not any(ln.get_gid() == "off-scale" for ax in fig.axes for ln in ax.get_lines())
     pyplot().close(fig)
+
+
+def test_each_laws_u_max_is_drawn_on_the_u_panel():
+    mk = lambda a: _run(2.0, lambda t: a * np.sin(5 * t), lambda t: 0 * t + 0.5, lambda t: 0 * t)  # noqa: E731
+    fig = draw_overlay("case1", [("a", mk(3.0)), ("b", mk(5.0))], ("a",), limits=[(10.0,), (10.0,)])
+    flat = sorted(float(ln.get_ydata()[0]) for ln in fig.axes[1].get_lines() if ln.get_linestyle() == "-.")
+    assert flat == [-10.0, 10.0]
+    pyplot().close(fig)

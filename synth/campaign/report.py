@@ -17,11 +17,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
+from synth.campaign.design_figures import design_label, per_design_figure, wanted  # noqa: E402
 from synth.campaign.draws import plain, replay_network  # noqa: E402
 from synth.campaign.files import check_folder, subfolder, write_file, write_text  # noqa: E402
 from synth.campaign.store import RATIOS, SampleRow, Store  # noqa: E402
 from synth.campaign.stored import MAX_BLOB, trajectory  # noqa: E402
 from synth.errors import SpecError  # noqa: E402
+from synth.simulate.figure_marks import FAIL_COLOR, u_limits_of_data  # noqa: E402
 from synth.spec.parse import loads_spec  # noqa: E402
 from synth.spec.yamlio import loads_yaml  # noqa: E402
 
@@ -235,8 +237,11 @@ def write_report(out: str | Path) -> dict[str, Any]:
     fig.tight_layout()
     _save(fig, out, "worst_ratios.png")
     _hold_map(out, data.designs, rows)
+    if wanted(data.designs):
+        per_design_figure(summary["per_design"], rows, lambda fig, name: _save(fig, out, name), plt)
     if tr is not None and w is not None:
-        _worst_figure(out, tr, w)
+        _worst_figure(out, tr, w, pick, u_limits_of_data(data.specs[pick.point]) if pick is not None else (),
+                      design_label(data.designs[pick.point][0]) if pick is not None else "")
     return summary
 
 
@@ -283,7 +288,8 @@ def _hold_map(out: Path, designs: dict, rows: list[SampleRow]) -> None:
     _save(fig, out, "hold_rate_map.png")
 
 
-def _worst_figure(out: Path, tr, w: dict) -> None:
+def _worst_figure(out: Path, tr, w: dict, row: SampleRow | None = None, limits=(), design_name: str = "") -> None:
+    """The worst sample's ratios, u (with +-u_max) and chi, and when its run stopped."""
     t = tr["t"]
     fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
     with np.errstate(all="ignore"):
@@ -298,9 +304,18 @@ def _worst_figure(out: Path, tr, w: dict) -> None:
             ax.axhline(-1, color="k", lw=0.6, ls="--")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
+    for v in sorted({v for v in limits if v is not None}):
+        axes[1, 0].axhline(v, color="k", ls="-.", lw=0.8, gid="u_max")
+        axes[1, 0].axhline(-v, color="k", ls="-.", lw=0.8, gid="u_max")
+    if row is not None and row.failure_time is not None and math.isfinite(row.failure_time):
+        for ax in axes.flat:
+            ax.axvline(row.failure_time, color=FAIL_COLOR, ls=":", lw=1.2, gid="failure")
     axes[0, 0].legend(lines, names, fontsize=7, ncol=2, loc="best")
     for ax in axes[1]:
         ax.set_xlabel("t [s]")
-    fig.suptitle(f"worst sample: point {w['point']}, sample {w['sample']} (agent {w['agent']})")
+    stop = (f"; stopped at t = {row.failure_time:.4g} s ({row.failure_kind})"
+            if row is not None and row.failure_time is not None and math.isfinite(row.failure_time) else "")
+    design = f" [{design_name.replace(chr(10), ', ')}]" if design_name else ""
+    fig.suptitle(f"worst sample: point {w['point']}{design}, sample {w['sample']} (agent {w['agent']}){stop}")
     fig.tight_layout()
     _save(fig, out, "worst_sample.png")

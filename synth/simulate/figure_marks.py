@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -34,6 +35,13 @@ def u_limits(design) -> tuple[float | None, ...]:
         own = getattr(a, "u_max", None)
         out.append(float(own) if own is not None else (float(default) if default is not None else None))
     return tuple(out)
+
+
+def u_limits_of_data(spec: dict) -> tuple[float | None, ...]:
+    """:func:`u_limits` of a spec as plain YAML data (a campaign's stored design)."""
+    agents = [SimpleNamespace(u_max=a.get("u_max")) if isinstance(a, dict) else SimpleNamespace()
+              for a in spec.get("agents") or ()]
+    return u_limits(SimpleNamespace(u_max=spec.get("u_max"), agents=agents))
 
 
 def marks_of(design) -> FigureMarks:
