@@ -26,7 +26,7 @@ RATIO_TOP = 1.5            # the worst ratio is drawn at most here (as worst_rat
 def design_label(params: dict[str, Any]) -> str:
     """A design point's name: the law's family name as it is, every other parameter as
     ``name = value``, one per line."""
-    parts = []
+    parts: list[str] = []
     for k, v in params.items():
         if k == "law":
             parts.insert(0, str(v))
