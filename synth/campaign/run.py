@@ -181,6 +181,8 @@ def _compose(cfg: CampaignConfig, design: Design, points: list[dict[str, Any]]) 
         present.append("noise")
     check("campaign-sampled" if sampled else "campaign", present, path=design.source,
           fields={"network": "draws.network"} if drawn else None)
+
+
 def _check_point_clocks(cfg: CampaignConfig, design: Design, point: dict[str, Any]) -> None:
     """Refuse, before anything runs, a design point whose sample period and network periods
     ``synth simulate`` would refuse (a send period that is not a whole multiple of the sender's
