@@ -64,7 +64,7 @@ def parameters_section(design: Design) -> str:
         ("decay rate", r"$\iota$", f"${num_tex(design.iota)}$"),
         ("filter pole", r"$\lambda$", f"${num_tex(design.lam)}$"),
         ("Nussbaum function", r"$N(\chi)$", f"${N}$"),
-        ("actuator limit", r"$u_{\max}$", "none" if design.u_max is None else f"${num_tex(design.u_max)}$"),
+        ("actuator limit", r"$u_{\max}$", _limit_text(design)),
     ]
     out = ["## Spec parameters", "", "| quantity | symbol | value |", "|---|---|---|"]
     out += [f"| {a} | {b} | {c} |" for a, b, c in rows]
@@ -161,3 +161,10 @@ def sizes_section(design: Design, law) -> str:
         out.append(f"| {a.index + 1}: `{a.name}` | `{al.control.name()}` | {counts[al.control.name()]} | "
                    f"`{al.filter.name()}` | {counts[al.filter.name()]} |")
     return "\n".join(out) + "\n"
+
+
+def _limit_text(design) -> str:
+    """The report's actuator limit: the global one, and each agent's own where it has one."""
+    own = [f"{a.name}: ${num_tex(a.u_max)}$" for a in design.agents if a.u_max is not None]
+    base = "none" if design.u_max is None else f"${num_tex(design.u_max)}$"
+    return base if not own else f"{base} ({', '.join(own)})"

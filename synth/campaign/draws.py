@@ -69,7 +69,12 @@ def apply_design(raw: dict, point: dict[str, Any]) -> dict:
             data["performance"][name.split(".")[0]]["pinf"] = value
         elif name == "lambda":
             data["performance"]["lambda"] = value
-        elif name in ("u_max", "nussbaum"):
+        elif name == "u_max":
+            # The swept limit is every agent's: an agent's own agents[i].u_max would override it.
+            data["u_max"] = value
+            for a in data["agents"]:
+                a.pop("u_max", None)
+        elif name == "nussbaum":
             data[name] = value
         elif name == "law":
             # The family with its defaults, or the spec's own parameters when it names that family.

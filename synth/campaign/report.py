@@ -182,6 +182,10 @@ def _summary(out: Path, data: Stored) -> dict[str, Any]:
     return {"samples": n, "expected": int(meta["samples"]), "held": held,
             "hold_rate": held / n if n else None, "wilson95": [lo, hi], "failures": failures,
             "peak_u": _finite(max((r.peak_u for r in rows if not math.isnan(r.peak_u)), default=math.nan)),
+            "peak_u_command": _finite(max((r.peak_u_command for r in rows if not math.isnan(r.peak_u_command)),
+                                          default=math.nan)),
+            "u_saturated_fraction": _finite(max((r.u_saturated_fraction for r in rows
+                                                 if not math.isnan(r.u_saturated_fraction)), default=math.nan)),
             "peak_chi": _finite(max((r.peak_chi for r in rows if not math.isnan(r.peak_chi)), default=math.nan)),
             "wall_time_per_sample": sum(r.wall_time for r in rows) / n if n else None,
             "per_design": per, "worst": worst}

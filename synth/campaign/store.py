@@ -29,7 +29,9 @@ from synth.campaign.stored import RATIOS, SampleRow
 from synth.errors import OutputError, SpecError
 
 DB_NAME = "campaign.sqlite"
-FORMAT = "synth campaign store 2"      # 2: the agent of each signal's worst ratio (1 kept one per sample)
+# 3: the actuator columns peak_u_command and u_saturated_fraction; 2: the agent of each signal's
+# worst ratio (1 kept one per sample)
+FORMAT = "synth campaign store 3"
 AGENTS = tuple(f"{k}_agent" for k in RATIOS)
 
 _TABLES: dict[str, tuple[tuple[str, str], ...]] = {
@@ -39,7 +41,8 @@ _TABLES: dict[str, tuple[tuple[str, str], ...]] = {
                 ("held", "INTEGER"), ("failure_kind", "TEXT"), ("failure_agent", "TEXT"),
                 ("failure_time", "REAL"), ("failure_signal", "TEXT"), ("message", "TEXT"),
                 *((k, "REAL") for k in RATIOS), ("worst_agent", "TEXT"), *((a, "TEXT") for a in AGENTS),
-                ("peak_u", "REAL"), ("peak_chi", "REAL"), ("wall_time", "REAL"), ("trajectory", "BLOB")),
+                ("peak_u", "REAL"), ("peak_u_command", "REAL"), ("u_saturated_fraction", "REAL"),
+                ("peak_chi", "REAL"), ("wall_time", "REAL"), ("trajectory", "BLOB")),
 }
 _COLUMNS = [c for c, _ in _TABLES["samples"]]
 _ROW_COLUMNS = ", ".join(c for c in _COLUMNS if c != "trajectory")
@@ -53,7 +56,8 @@ CREATE TABLE samples (
     message TEXT,
     zbar_over_rho REAL, delta_over_beta1 REAL, eps_over_beta2 REAL, e_over_beta REAL,
     worst_agent TEXT, zbar_over_rho_agent TEXT, delta_over_beta1_agent TEXT, eps_over_beta2_agent TEXT,
-    e_over_beta_agent TEXT, peak_u REAL, peak_chi REAL, wall_time REAL NOT NULL, trajectory BLOB,
+    e_over_beta_agent TEXT, peak_u REAL, peak_u_command REAL, u_saturated_fraction REAL, peak_chi REAL,
+    wall_time REAL NOT NULL, trajectory BLOB,
     PRIMARY KEY (point, j));
 """
 
@@ -140,9 +144,13 @@ class Store:
         for t, cols in _TABLES.items():
             got = tuple((r[1], r[2].upper()) for r in self.db.execute(f"PRAGMA table_info({t})"))
             if got != cols:
-                old = t == "samples" and "worst_agent" in {c for c, _ in got} and AGENTS[0] not in dict(got)
-                raise self._bad("it was written by an older synth (one agent per sample, not per signal)"
-                                if old else f"its table {t} has other columns", t)
+                names = {c for c, _ in got}
+                old = t == "samples" and "worst_agent" in names and AGENTS[0] not in names
+                v2 = t == "samples" and AGENTS[0] in names and "peak_u_command" not in names
+                raise self._bad("it was written by an older synth (one agent per sample, not per signal)" if old
+                                else "it was written by an older synth (without the actuator columns "
+                                "peak_u_command and u_saturated_fraction)" if v2
+                                else f"its table {t} has other columns", t)
         fmt = self.db.execute("SELECT value FROM meta WHERE key = 'format'").fetchone()
         if fmt is None or fmt[0] != FORMAT:
             raise self._bad(f"its format is {fmt[0] if fmt else 'not given'!r}, not {FORMAT!r}", "meta.format")
@@ -177,7 +185,8 @@ class Store:
         values = (row.point, row.j, row.seed, json.dumps(row.params, sort_keys=True), int(row.held),
                   row.failure_kind, row.failure_agent, row.failure_time, row.failure_signal, row.message,
                   *(row.ratios[k] for k in RATIOS), row.worst_agent, *(row.agent_of(k) for k in RATIOS),
-                  row.peak_u, row.peak_chi, row.wall_time, row.trajectory)
+                  row.peak_u, row.peak_u_command, row.u_saturated_fraction, row.peak_chi, row.wall_time,
+                  row.trajectory)
         cur = self.db.execute(f"INSERT OR IGNORE INTO samples ({', '.join(_COLUMNS)}) "
                               f"VALUES ({', '.join('?' * len(_COLUMNS))})", values)
         return cur.rowcount == 1

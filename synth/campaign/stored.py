@@ -59,6 +59,10 @@ class SampleRow:
     wall_time: float
     trajectory: bytes | None = None
     agents: dict[str, str | None] | None = None
+    # the worst over the agents of the law's command before the actuator limit, and of the share
+    # of the run u sat at the limit (synth.simulate.records.AgentSummary); NaN for an error row
+    peak_u_command: float = float("nan")
+    u_saturated_fraction: float = float("nan")
 
     def agent_of(self, k: str) -> str | None:
         """The agent whose ratio ``k`` is this sample's worst."""
@@ -69,7 +73,8 @@ class SampleRow:
         return (self.point, self.j, self.seed, json.dumps(self.params, sort_keys=True), self.held,
                 self.failure_kind, self.failure_agent, self.failure_time, self.failure_signal,
                 tuple(self.ratios[k] for k in RATIOS), self.worst_agent,
-                tuple(self.agent_of(k) for k in RATIOS), self.peak_u, self.peak_chi)
+                tuple(self.agent_of(k) for k in RATIOS), self.peak_u, self.peak_chi, self.peak_u_command,
+                self.u_saturated_fraction)
 
 
 def _json(text: Any, bad: Bad, fld: str) -> Any:
@@ -107,6 +112,14 @@ def _real(v: Any, bad: Bad, fld: str, *, empty: bool = True, inf: bool = False) 
     if not (_finite(v) or (inf and isinstance(v, float) and math.isinf(v))):
         raise bad(f"{fld} is {v!r}, not a number", fld)
     return float(v)
+
+
+def _fraction(v: Any, bad: Bad, fld: str) -> float:
+    """A share in [0, 1], or NULL (an error row)."""
+    x = _real(v, bad, fld)
+    if not (math.isnan(x) or 0 <= x <= 1):
+        raise bad(f"{fld} is {v!r}, not a share between 0 and 1", fld)
+    return x
 
 
 def check_lengths(query: Callable[[str], list[tuple]], table: str, cols: tuple[str, ...], bad: Bad) -> None:
@@ -235,6 +248,8 @@ def row(r: dict[str, Any], bad: Bad) -> SampleRow:
         worst_agent=_text(r["worst_agent"], bad, f"{fld}.worst_agent", line=True),
         agents={k: _text(r[f"{k}_agent"], bad, f"{fld}.{k}_agent", line=True) for k in RATIOS},
         peak_u=_real(r["peak_u"], bad, f"{fld}.peak_u", inf=True),
+        peak_u_command=_real(r["peak_u_command"], bad, f"{fld}.peak_u_command", inf=True),
+        u_saturated_fraction=_fraction(r["u_saturated_fraction"], bad, f"{fld}.u_saturated_fraction"),
         peak_chi=_real(r["peak_chi"], bad, f"{fld}.peak_chi", inf=True),
         wall_time=_real(r["wall_time"], bad, f"{fld}.wall_time", empty=False))
 

@@ -152,6 +152,8 @@ def run_sample(payload: DesignPayload, draw: Draw, horizon: float, keep_trajecto
         failure_signal=f.signal if f is not None else None, message=msg,
         ratios=ratios, worst_agent=worst.agent, agents={k: tops[k].agent for k in RATIOS},
         peak_u=max(a.peak_u for a in case.summary),
+        peak_u_command=max(a.peak_u_command for a in case.summary),
+        u_saturated_fraction=max(a.u_saturated_fraction for a in case.summary),
         peak_chi=max(a.peak_chi for a in case.summary), wall_time=time.perf_counter() - wall,
         trajectory=_trajectory(case) if keep_trajectory else None)
 

@@ -24,7 +24,9 @@ __all__ = ["CompareResult", "compare", "markdown", "stopped", "table"]
 
 DEFINITIONS = (
     "one row per law and case, worst agent unless said; eps = x_1 - yhat (the law's own tracking error); "
-    "peak_u = max |u|; rms_u = sqrt(mean u^2) over time; tv_u = sum |u[k+1] - u[k]| over the stored record "
+    "peak_u = max |u| (u as applied: within u_max, 0 after a non-OK status); peak_u_command = max |u| the "
+    "law asked for before the actuator limit; u_saturated_fraction = share of the simulated time u sat at "
+    "the limit (time-weighted, worst agent); rms_u = sqrt(mean u^2) over time; tv_u = sum |u[k+1] - u[k]| over the stored record "
     "per second; worst_eps_ratio = max |eps|/beta_2; worst_zbar_ratio = max |zbar|/rho (the filter, alike "
     "for every law); ise = sum over agents of int eps^2 dt; settle_s = time from which every |eps| stays "
     "within beta_2's pinf; ops = operations of one control call of agent 1 "

@@ -18,7 +18,9 @@ _OWN = re.compile(r"compare\.json|compare\.md|overlay_[A-Za-z_][A-Za-z0-9_]*\.pn
 
 # The table's columns: (key, heading, format).
 COLUMNS = (("law", "law", "{}"), ("case", "case", "{}"), ("held", "held", "{}"),
-           ("peak_u", "peak abs(u)", "{:.3g}"), ("rms_u", "RMS u", "{:.3g}"), ("tv_u", "TV(u)/s", "{:.3g}"),
+           ("peak_u", "peak abs(u)", "{:.3g}"), ("peak_u_command", "peak abs(command)", "{:.3g}"),
+           ("u_saturated_fraction", "u at limit", "{:.0%}"),
+           ("rms_u", "RMS u", "{:.3g}"), ("tv_u", "TV(u)/s", "{:.3g}"),
            ("worst_eps_ratio", "max abs(eps)/beta_2", "{:.3f}"),
            ("worst_zbar_ratio", "max abs(zbar)/rho", "{:.3f}"),
            ("ise", "ISE", "{:.3g}"), ("settle_s", "settle [s]", "{:.2f}"), ("ops", "ops", "{}"),
@@ -57,8 +59,11 @@ def _cell(row: dict, key: str, fmt: str) -> str:
 
 
 def table(doc: dict, columns=COLUMNS) -> list[str]:
-    """The Markdown table of ``doc``'s rows (the safe Ts column only when it was searched)."""
-    cols = [c for c in columns if c[0] != "safe_ts" or any(r.get("safe_ts") is not None for r in doc["rows"])]
+    """The Markdown table of ``doc``'s rows (the safe Ts column only when it was searched, the
+    actuator columns only when a law ran under an actuator limit)."""
+    limited = any(r.get("u_limited") for r in doc["rows"])
+    cols = [c for c in columns if (c[0] != "safe_ts" or any(r.get("safe_ts") is not None for r in doc["rows"]))
+            and (limited or c[0] not in ("peak_u_command", "u_saturated_fraction"))]
     lines = ["| " + " | ".join(h for _, h, _ in cols) + " |", "|" + "---|" * len(cols)]
     return lines + ["| " + " | ".join(_cell(r, k, f) for k, _, f in cols) + " |" for r in doc["rows"]]
 

@@ -165,6 +165,8 @@ def _manifest(design: Design, model: ApiModel, files: Mapping[str, str]) -> dict
         "order": design.n,
         "precision": model.precision.name,
         "u_max": design.u_max,
+        # only when an agent has its own limit, so that the manifests of other specs are unchanged
+        **({"u_limits": list(design.u_limits)} if any(a.u_max is not None for a in design.agents) else {}),
         "filter_law": design.filter_law,
         # only under `leader: input`, so that the manifests of expression leaders are unchanged
         **({"leader": "input"} if model.leader_input else {}),

@@ -43,6 +43,10 @@ def evaluate_c(law: DerivedLaw, agent_index: int, point: Point,
         alpha=[float(v) for v in c.alpha])
     if c is not None and point.w:
         law_out["w_dot"] = [float(v) for v in c.w_dot]
+    limited = law.design.u_max_of(agent_index - 1) is not None
+    if c is not None and limited:
+        law_out["u_command"] = float(c.u_command)
     return record(code, law.n, agent.d, zbar=float(f.zbar), zeta_filter=float(f.zeta_filter),
                   zeta_track=float(c.zeta_track) if c is not None else 0.0, has_chi=has_chi,
-                  adapts=law.agents[agent_index - 1].adapts, nw=law.agents[agent_index - 1].nw, **law_out)
+                  adapts=law.agents[agent_index - 1].adapts, nw=law.agents[agent_index - 1].nw,
+                  limited=limited, **law_out)

@@ -63,8 +63,10 @@ def evaluate_with(backend: AgentBackend, law: AgentLaw, point: Point, *,
     cstatus = status.law_status(zt, *(outs[k] for k in ("u", "ubar", "chi_dot", "theta_hat_dot", "e", "alpha")),
                                 outs.get("w_dot", ()))
     code = status.combine((fstatus, cstatus))
+    outs["u_command"] = outs["u"]
     outs["u"] = status.saturate(outs["u"], u_max)
-    return record(code, n, d, zbar=zbar, zeta_filter=zf, zeta_track=zt, **kinds, **outs)
+    return record(code, n, d, zbar=zbar, zeta_filter=zf, zeta_track=zt, limited=u_max is not None, **kinds,
+                  **outs)
 
 
 class _CasadiBackend:
@@ -153,4 +155,4 @@ def evaluate(law: DerivedLaw, agent: int, point: Point, backend: str = "casadi")
         impl = derive_sympy_agent(law.design, agent - 1)
         if y0 is not None:
             impl = _FedSympy(impl, y0)
-    return evaluate_with(impl, a, point, u_max=law.design.u_max)
+    return evaluate_with(impl, a, point, u_max=law.design.u_max_of(agent - 1))

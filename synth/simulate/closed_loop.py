@@ -96,7 +96,10 @@ class ClosedLoop:
     * ``plant(t, s, u[N]) -> s'`` with the law's outputs replaced by inputs: only the plant rows
       (x') are filled, for a backend that computes the law elsewhere (the generated C);
     * ``monitor(t, s) -> (zeta_filter[N], zeta_track[N])``: the funnel coordinates;
-    * ``signals(t, s) -> (nu, zbar, zeta_filter, u, ubar, chi_dot, zeta_track)``, each [N].
+    * ``signals(t, s) -> (nu, zbar, zeta_filter, u, ubar, chi_dot, zeta_track, u_command, ok)``,
+      each [N]: u is the applied input (the law's command u_command saturated to the agent's
+      u_max); ``ok`` is 1 where the law is defined as the C decides it (|zeta| < 1 and every
+      output finite), 0 where the C would return a non-OK status (and apply u = 0).
     """
     layout: Layout
     rhs: ca.Function
@@ -143,15 +146,21 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
     s = ca.SX.sym("s", L.size)
     uin = ca.SX.sym("u", L.N)
     rows, plant_rows = [None] * L.size, [ca.SX(0)] * L.size
-    sig: dict[str, list] = {k: [] for k in ("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt")}
+    sig: dict[str, list] = {k: [] for k in ("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt", "u_command", "ok")}
     for i, a in enumerate(law.agents):
         x, yh, th, chi = s[L.x(i)], s[L.yhat(i)], s[L.theta_hat(i)], s[L.chi(i)]
         y_nbr = ca.vertcat(*[s[L.yhat(j)] for j in a.neighbors]) if a.neighbors else ca.SX(0, 1)
         nu, zbar, zf = a.filter(t, yh, y_nbr)
         w = s[L.w(i)]
         outs = a.control(t, x, yh, th, chi, nu, *((w,) if a.nw else ()))
-        u, ubar, chi_dot, th_dot, _e, _alpha, zt = outs[:7]
-        u = saturate(u, design.u_max)      # as the generated C: u only, |u| <= u_max
+        u_command, ubar, chi_dot, th_dot, _e, _alpha, zt = outs[:7]
+        u = saturate(u_command, design.u_max_of(i))     # as the generated C: u only, |u| <= u_max
+        # The C's status rule (synth.status.law_status): |zeta| < 1 and every output finite
+        # (|v| < inf is false for NaN and +-inf; CasADi would fold the C's v - v to 0).
+        ok = (ca.fabs(zf) < 1) * (ca.fabs(zt) < 1)
+        for v in (nu, zbar, u_command, ubar, chi_dot, th_dot, _e, _alpha, *((outs[7],) if a.nw else ())):
+            for k in range(v.numel()):
+                ok = ok * (ca.fabs(v[k]) < ca.inf)
         theta, g = sim.agents[i].theta, case.g[i]
         xr = _plant_rows(law, i, x, t, u, theta, g)
         pr = _plant_rows(law, i, x, t, uin[i], theta, g)
@@ -165,8 +174,8 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
         rows[L.chi(i)] = chi_dot
         for k in range(a.nw):
             rows[L.w(i).start + k] = outs[7][k]
-        for key, val in zip(("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt"),
-                            (nu, zbar, zf, u, ubar, chi_dot, zt)):
+        for key, val in zip(("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt", "u_command", "ok"),
+                            (nu, zbar, zf, u, ubar, chi_dot, zt, u_command, ok)):
             sig[key].append(val)
     f = ca.vertcat(*rows)
     rhs = ca.Function("cl_rhs", [t, s], [f], ["t", "s"], ["sdot"])

@@ -86,9 +86,10 @@ def _funnel_failure(cl: ClosedLoop, names, t: float, s: np.ndarray, kind: str, p
 
 
 def _law_overflow(cl: ClosedLoop, names, t: float, y: np.ndarray, last, tail: str) -> Failure | None:
-    """A "law overflow" failure when some agent's u is beyond double range at (t, y)."""
+    """A "law overflow" failure when some agent's u (the law's command, before any actuator
+    limit) is beyond double range at (t, y)."""
     with np.errstate(all="ignore"):
-        u_last = np.abs(np.asarray(cl.signals(t, y)[3]).ravel())
+        u_last = np.abs(np.asarray(cl.signals(t, y)[7]).ravel())
     big = np.flatnonzero(~(u_last < 1e150))
     if not (big.size or (last is not None and last[1] == NONFINITE_OUTPUT)):
         return None

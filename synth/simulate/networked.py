@@ -144,7 +144,9 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
     # (full rate), |zbar|/rho and |u| as each agent's step computed and applied them, and the
     # law through the whole network at the last row.
     full = FullRate(summarize_rows)
-    zf_max, u_max = np.zeros(N), np.zeros(N)
+    zf_max, u_peak, cmd_peak = np.zeros(N), np.zeros(N), np.zeros(N)
+    # The time each agent's applied u sat at its limit: from each step, u held until its next one.
+    sat_time, step_t, at_limit = np.zeros(N), np.zeros(N), np.zeros(N, dtype=bool)
     ts: list[float] = []
     ys: list[np.ndarray] = []
     failure, calls, recorded = None, 0, 0
@@ -204,14 +206,18 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
                 if st != OK:
                     failure = _failure(names[i], int(st), t, zf, zt)
                     break
-                new[i] = (ui, yh, th, chi, res[7] if w.size else w)
+                new[i] = (ui, yh, th, chi, res[7] if w.size else w, res[-1])
                 new_zf[i] = zf
             if failure is not None:
                 break
-            for i, (ui, yh, th, chi, w) in new.items():
+            for i, (ui, yh, th, chi, w, ci) in new.items():
                 u[i] = ui
                 zf_max[i] = max(zf_max[i], _magnitude(new_zf[i]))
-                u_max[i] = max(u_max[i], _magnitude(ui))
+                u_peak[i] = max(u_peak[i], _magnitude(ui))
+                cmd_peak[i] = max(cmd_peak[i], _magnitude(ci))
+                if at_limit[i]:
+                    sat_time[i] += t - step_t[i]
+                step_t[i], at_limit[i] = t, ui != ci
                 s[sl_y[i]] = yh
                 s[sl_th[i]] = th
                 s[ix_chi[i]] = chi
@@ -235,8 +241,10 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
     t_arr = np.array(ts)
     rows = full.flush()
     at_last = summarize_rows(np.array([last[0]]), last[1][None, :])
-    summary = tuple(replace(r, zbar_over_rho=max(float(z), f.zbar_over_rho), peak_u=max(float(m), f.peak_u))
-                    for r, f, z, m in zip(rows, at_last, zf_max, u_max))
+    sat_time += np.where(at_limit, max(last[0], 0.0) - step_t, 0.0)     # the last held u, to the run's end
+    summary = tuple(replace(r, zbar_over_rho=max(float(z), f.zbar_over_rho), peak_u=max(float(m), f.peak_u),
+                            peak_u_command=max(float(c), f.peak_u_command), u_saturated_time=float(st))
+                    for r, f, z, m, c, st in zip(rows, at_last, zf_max, u_peak, cmd_peak, sat_time))
     run = Run(t=t_arr, y=np.array(ys), on_grid=np.ones(len(t_arr), dtype=bool), stats=stats, failure=failure,
               summary=summary)
     edges = [asdict(ch.stats(names)) for i in range(N) for ch in in_edges[i]]

@@ -33,6 +33,10 @@ class Failure:
     time: float
     signal: str | None
     message: str
+    # The run failed while u sat at the actuator limit (synth.simulate.saturation): the agent
+    # and the share of the window before the failure it sat there; None otherwise.
+    saturated_agent: str | None = None
+    saturated_share: float | None = None
 
 
 @dataclass(frozen=True)
@@ -42,6 +46,12 @@ class AgentSummary:
     ``u_total_variation`` (sum of |u_{k+1} - u_k| over the stored record, per second) and
     ``u_sign_changes`` (sign changes of u per second over the last quarter of the record) are the
     chattering measure of :func:`synth.simulate.signals.chattering`; NaN until it is taken.
+
+    ``peak_u`` is the peak of the applied u (what the C returned: saturated to the agent's u_max,
+    0 after a non-OK status); ``peak_u_command`` the peak of the law's command before the limit
+    (equal to ``peak_u`` without a limit). ``u_saturated_time`` is how long u sat at the limit
+    (seconds, time-weighted: :func:`synth.simulate.signals.saturated_time`) and
+    ``u_saturated_fraction`` that time over the time the run covered.
     """
     agent: str
     zbar_over_rho: float
@@ -53,6 +63,9 @@ class AgentSummary:
     final_e: float
     u_total_variation: float = float("nan")
     u_sign_changes: float = float("nan")
+    peak_u_command: float = 0.0
+    u_saturated_fraction: float = 0.0
+    u_saturated_time: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -62,8 +75,10 @@ class AgentSummary:
 
 def merge_summaries(a: tuple[AgentSummary, ...], b: tuple[AgentSummary, ...]) -> tuple[AgentSummary, ...]:
     """The summary of two consecutive stretches of one run (``b`` after ``a``)."""
-    peaks = ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta", "peak_u", "peak_chi")
-    return tuple(replace(y, **{f: max(getattr(x, f), getattr(y, f)) for f in peaks}) for x, y in zip(a, b))
+    peaks = ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta", "peak_u", "peak_chi",
+             "peak_u_command")
+    return tuple(replace(y, **{f: max(getattr(x, f), getattr(y, f)) for f in peaks},
+                         u_saturated_time=x.u_saturated_time + y.u_saturated_time) for x, y in zip(a, b))
 
 
 @dataclass(frozen=True)
@@ -128,6 +143,7 @@ class SimulationResult:
     spec_digest: str | None = None       # sha256 of the spec file
     order: int | None = None
     kept: tuple[str, ...] = ()           # cases of an earlier run kept in ``out`` beside these
+    u_limited: bool = False              # some agent has an actuator limit (the console shows its columns)
 
     @property
     def ok(self) -> bool:

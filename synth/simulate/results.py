@@ -297,18 +297,24 @@ def chatter_warning(a) -> str:
 def format_result(result) -> str:
     """A short human-readable account of a run, for ``synth simulate``."""
     lines = []
+    # The actuator columns (peak of the law's command, share of time at the limit) only for a
+    # design with a limit: without one they repeat peak |u| and 0.
+    limited = bool(getattr(result, "u_limited", False))
     for c in result.cases:
         st = c.stats
         verdict = c.verdict if c.verdict != VERDICT_BROKEN else c.verdict.upper()
         lines.append(f"{c.case} ({c.backend}): {verdict}; {st.method}: "
                      f"{plural(st.steps, 'step')}, nfev {st.nfev}, njev {st.njev}, nlu {st.nlu}, {st.wall_time:.2f} s")
         lines.append(f"  {'agent':10} {'|zbar|/rho':>10} {'|delta|/b1':>10} {'|eps|/b2':>10} {'|e|/beta':>10} "
-                     f"{'peak |u|':>10} {'peak chi':>9} {'final |e|':>10} {'TV(u)/s':>9} {'u sgn/s':>8}  warning")
+                     f"{'peak |u|':>10} {'peak chi':>9} {'final |e|':>10} {'TV(u)/s':>9} {'u sgn/s':>8}"
+                     + (f" {'peak |cmd|':>10} {'u sat %':>7}" if limited else "") + "  warning")
         for a in c.summary:
             lines.append(f"  {a.agent:10} {a.zbar_over_rho:10.4f} {a.delta_over_beta1:10.4f} "
                          f"{a.eps_over_beta2:10.4f} {a.e_over_beta:10.4f} {a.peak_u:10.4g} "
                          f"{a.peak_chi:9.4f} {a.final_e:10.3g} {a.u_total_variation:9.3g} "
-                         f"{a.u_sign_changes:8.3g}  {chatter_warning(a)}".rstrip())
+                         f"{a.u_sign_changes:8.3g}"
+                         + (f" {a.peak_u_command:10.4g} {100 * a.u_saturated_fraction:7.1f}" if limited else "")
+                         + f"  {chatter_warning(a)}".rstrip())
         if c.failure is not None:
             lines.append(f"  stopped: {c.failure.message}")
     if result.out is not None:

@@ -37,7 +37,8 @@ from synth.simulate.records import CaseResult, SimulationResult, Trajectory
 from synth.simulate.results import kept_cases, run_identity, write_results
 from synth.simulate.rhs import BackendRhs, CasadiRhs, make_rhs
 from synth.simulate.sampled import integrate_sampled
-from synth.simulate.signals import summarize, trajectory_signals, with_chattering
+from synth.simulate.saturation import saturation_note
+from synth.simulate.signals import summarize, trajectory_signals, with_chattering, with_saturation
 from synth.spec.model import Design
 
 __all__ = ["DENSE_LIMIT", "BackendRhs", "CasadiRhs", "integrate", "make_backend", "simulate", "summarize",
@@ -123,13 +124,13 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
                                 field="network")
             run, network_stats = _networked(design, law, cl, be, names, T, float(Ts), grid, net, o, cname,
                                             lambda t, y: summarize(
-                                                names, trajectory_signals(design, law, cl, bounds, t, y, be)))
+                                                names, trajectory_signals(design, law, cl, bounds, t, y, be), t))
         elif o.sample_period is not None:
             run = integrate_sampled(
                 design, law, cl, be, names, T, float(o.sample_period), grid, quiet=o.quiet, desc=cname,
                 noise=o.measurement_noise, loop=o.sampled_loop, progress=o.progress,
                 summarize_rows=lambda t, y: summarize(
-                    names, trajectory_signals(design, law, cl, bounds, t, y, be)))
+                    names, trajectory_signals(design, law, cl, bounds, t, y, be), t))
         elif o.method in CASADI_METHODS:
             run = integrate_casadi(cl, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
                                    max_steps=o.max_steps)
@@ -140,13 +141,14 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be, law_signals=run.law_signals)
         traj = Trajectory(t=run.t, on_grid=run.on_grid, signals=sig)
         # A thinned sampled run brings its own summary, taken at every sample.
-        summary = run.summary if run.summary is not None else summarize(names, sig)
-        summary = with_chattering(summary, run.t, sig["u"])
-        results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=run.failure,
+        summary = run.summary if run.summary is not None else summarize(names, sig, run.t)
+        summary = with_saturation(with_chattering(summary, run.t, sig["u"]), run.t)
+        failure = saturation_note(run.failure, run.t, sig, names, design.u_limits)
+        results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=failure,
                                   trajectory=traj, summary=summary, network=network_stats))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),
                               sample_period=o.sample_period, out=o.out, spec_digest=design.digest,
-                              order=design.n, kept=kept)
+                              order=design.n, kept=kept, u_limited=design.has_u_max)
     if o.out is not None:
         write_results(result, o.out, figures=o.figures)
     return result

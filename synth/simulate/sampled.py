@@ -151,18 +151,22 @@ class FullRate:
         self.t: list[float] = []
         self.y: list[np.ndarray] = []
         self.summary = None
+        self.new = 0            # rows added since the last flush
 
     def add(self, t: float, y: np.ndarray) -> None:
         self.t.append(t)
         self.y.append(y)
+        self.new += 1
         if len(self.t) >= self.CHUNK:
             self.flush()
 
     def flush(self):
-        if self.t:
+        if self.new:
             part = self.summarize_rows(np.array(self.t), np.array(self.y))
             self.summary = part if self.summary is None else merge_summaries(self.summary, part)
-            self.t, self.y = [], []
+            # The last row opens the next chunk: the time u is held after it (until the next row)
+            # belongs to that chunk's saturated time, so the chunks' times add up to the run's.
+            self.t, self.y, self.new = self.t[-1:], self.y[-1:], 0
         return self.summary
 
 

@@ -113,6 +113,7 @@ def render_sources(law: DerivedLaw, cl: ClosedLoop, module) -> dict[str, str]:
             raise GenerationError(f"{ident!r} is not a C identifier; the compiled loop cannot name it")
     ctx = {"P": P, "M": P.upper(), "n": L.n, "N": L.N, "size": L.size, "agents": agents,
            "leader_input": bool(law.design.leader_input),
+           "has_u_max": "u_command" in (module.CONTROL_DTYPE.names or ()),
            "sz_arg": max(fn.sz_arg() for fn in funcs), "sz_res": max(fn.sz_res() for fn in funcs),
            "sz_iw": max(fn.sz_iw() for fn in funcs), "sz_w": max(fn.sz_w() for fn in funcs)}
     text = resources.files("synth.templates").joinpath("sim", "sampled_loop.c.j2").read_text(encoding="utf-8")
@@ -250,19 +251,20 @@ class CompiledLoop:
     def law_signals(self, t: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
         """The law's signals at the rows (t, y) through ``<name>_network_eval``, as
         :func:`synth.simulate.signals.trajectory_signals` takes them from the backend: (T, N)
-        each, NaN where an agent's law failed (zbar and zeta_filter keep their value)."""
+        each, NaN where an agent's law failed (zbar and zeta_filter keep their value; u and
+        u_command are the C's, 0 there)."""
         T, N = len(t), self.layout.N
         tt = np.ascontiguousarray(t, dtype=float)
         yy = np.ascontiguousarray(y, dtype=float)
-        out = np.zeros((T, 7, N))
+        out = np.zeros((T, 8, N))
         st = np.zeros((T, N), dtype=np.int32)
         self._rows(T, tt.ctypes.data_as(_PD), yy.ctypes.data_as(_PD), out.ctypes.data_as(_PD),
                    st.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)))
         bad = st != 0
         sig = {}
-        for j, key in enumerate(("nu", "zbar", "zeta_filter", "u", "ubar", "chi_dot", "zeta_track")):
+        for j, key in enumerate(("nu", "zbar", "zeta_filter", "u", "ubar", "chi_dot", "zeta_track", "u_command")):
             v = out[:, j, :]
-            sig[key] = v if key in ("zbar", "zeta_filter") else np.where(bad, np.nan, v)
+            sig[key] = v if key in ("zbar", "zeta_filter", "u", "u_command") else np.where(bad, np.nan, v)
         return sig
 
 
@@ -293,7 +295,7 @@ def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: f
     L = cl.layout
     every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > thin_above else 1
     s = cl.x0.astype(float).copy()
-    summary = np.zeros(L.N * 7)
+    summary = np.zeros(L.N * 9)
     fail = np.zeros(2 + 3 * L.N)
     block = max(1, BLOCK_WORK // (1 + m))
     rec = np.zeros((block // every + 2, L.size + 1))
@@ -334,9 +336,10 @@ def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: f
     stats = SolverStats(method=f"sampled Ts={Ts:g} (C step + RK4 plant, compiled loop)",
                         nfev=L.N * (K if failure is None else k_end + 1), njev=0, nlu=0,
                         steps=K if failure is None else k_end, wall_time=time.perf_counter() - wall)
-    sm = summary.reshape(L.N, 7)
+    sm = summary.reshape(L.N, 9)
     agents = tuple(AgentSummary(agent=nm, zbar_over_rho=float(r[0]), delta_over_beta1=float(r[1]),
                                 eps_over_beta2=float(r[2]), e_over_beta=float(r[3]), peak_u=float(r[4]),
-                                peak_chi=float(r[5]), final_e=float(r[6])) for nm, r in zip(names, sm))
+                                peak_chi=float(r[5]), final_e=float(r[6]), peak_u_command=float(r[7]),
+                                u_saturated_time=float(r[8])) for nm, r in zip(names, sm))
     return Run(t=t_arr, y=y_arr, on_grid=np.ones(len(t_arr), dtype=bool), stats=stats, failure=failure,
                summary=agents, law_signals=loop.law_signals(t_arr, y_arr))

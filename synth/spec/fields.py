@@ -13,7 +13,7 @@ SECTIONS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
             frozenset({"order", "nussbaum", "u_max", "simulation", "description", "filter_law", "law"})),
     "performance": (frozenset({"rho", "beta2", "iota", "lambda"}), frozenset()),
     "funnel": (frozenset({"p0", "pinf"}), frozenset()),
-    "agent": (frozenset({"name", "d", "phi", "c", "gamma", "filter_c"}), frozenset({"gain"})),
+    "agent": (frozenset({"name", "d", "phi", "c", "gamma", "filter_c"}), frozenset({"gain", "u_max"})),
     "graph": (frozenset({"leader"}), frozenset({"edges"})),
     "edge": (frozenset({"from", "to"}), frozenset({"weight"})),
     "simulation": (frozenset({"agents", "cases"}), frozenset({"horizon", "reference", "network"})),

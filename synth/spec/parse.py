@@ -341,8 +341,14 @@ def _agent(value: Any, i: int, line: int, order: int | None, ctx: Ctx) -> RawAge
         gain = ex.parse(m["gain"], allowed=lambda sym: bool(X_NAME.match(sym)) or sym == "t",
                         field=f"{field}.gain", path=ctx.path, line=m.lines.get("gain"),
                         expected="x1..xn and t (the nominal control gain b_i)")
+    u_max = None
+    if "u_max" in m:
+        if m["u_max"] is None:
+            raise ctx.error(f"{field}.u_max", "is empty; give this agent's actuator limit as a positive number, "
+                            "or drop the key to use the spec's global u_max", m.lines.get("u_max"))
+        u_max = float(ctx.number(m["u_max"], f"{field}.u_max", m.lines.get("u_max"), positive=True))
     return RawAgent(name=name, d=d, phi=phi, phi_line=m.lines.get("phi"), c=c, c_line=m.lines.get("c"),
-                     gamma=gamma, filter_c=filter_c, gain=gain)
+                     gamma=gamma, filter_c=filter_c, gain=gain, u_max=u_max)
 
 
 def _phi_allowed(key: Any) -> Callable[[str], bool]:

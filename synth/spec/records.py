@@ -73,7 +73,8 @@ class Agent:
     gamma is Gamma_i (d x d, positive definite); filter_c is the filter gain c_i;
     neighbors lists the in-neighbours (j, a_ij) by 0-based index; b is b_i;
     gain is the nominal control gain b_i(x, t) of the known-gain law families (None when the
-    spec gives no ``gain:``), gain_source its text.
+    spec gives no ``gain:``), gain_source its text. u_max is the agent's own actuator limit
+    (``agents[i].u_max``; None: the spec's global ``u_max`` applies, see :meth:`Design.u_max_of`).
     """
     index: int
     name: str
@@ -87,6 +88,7 @@ class Agent:
     b: float
     gain: ex.Expr | None = None
     gain_source: str = ""
+    u_max: float | None = None
 
 
 @dataclass(frozen=True)
@@ -124,7 +126,8 @@ class Design:
     nussbaum_source : str
         The Nussbaum function as written in the spec.
     u_max : float or None
-        The actuator limit |u| <= u_max, or None for no limit.
+        The global actuator limit |u| <= u_max, or None for no limit. An agent's own
+        ``agents[i].u_max`` overrides it (:meth:`u_max_of`, :attr:`u_limits`).
     simulation : Simulation or None
         The spec's ``simulation:`` section, checked at order n, or None.
     leader_input : bool
@@ -167,6 +170,22 @@ class Design:
     def N(self) -> int:
         return len(self.agents)
 
+    def u_max_of(self, i: int) -> float | None:
+        """Agent i's actuator limit: its own ``agents[i].u_max``, else the global ``u_max``
+        (None: no limit). Every loop, the C and the wrapper apply this one value."""
+        own = self.agents[i].u_max
+        return own if own is not None else self.u_max
+
+    @property
+    def u_limits(self) -> tuple[float | None, ...]:
+        """Every agent's actuator limit (:meth:`u_max_of`), in network order."""
+        return tuple(self.u_max_of(i) for i in range(len(self.agents)))
+
+    @property
+    def has_u_max(self) -> bool:
+        """Whether any agent has an actuator limit."""
+        return any(v is not None for v in self.u_limits)
+
 
 
 @dataclass(frozen=True)
@@ -180,3 +199,4 @@ class RawAgent:
     gamma: tuple[tuple[float, ...], ...]
     filter_c: float
     gain: ex.ParsedExpr | None = None
+    u_max: float | None = None          # agents[i].u_max: the agent's own actuator limit

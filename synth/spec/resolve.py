@@ -189,7 +189,7 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
         agents.append(Agent(index=i, name=ra.name, d=ra.d, phi=tuple(phi), phi_source=tuple(src), c=c,
                             gamma=ra.gamma, filter_c=ra.filter_c, neighbors=spec.neighbors[i], b=spec.b[i],
                             gain=ra.gain.tree if ra.gain is not None else None,
-                            gain_source=ra.gain.source if ra.gain is not None else ""))
+                            gain_source=ra.gain.source if ra.gain is not None else "", u_max=ra.u_max))
     agents_t = tuple(agents)
     funnels: tuple[Performance, ...] = ()
     if families.get(spec.law).takes_funnels:

@@ -60,6 +60,7 @@ def spec_schema() -> dict[str, Any]:
                   "description": "adaptation gain Gamma: a number, its diagonal, or a symmetric d x d matrix"},
         "filter_c": {**_POS, "description": "gain of the reference filter chain"},
         "gain": {**_EXPR, "description": "nominal control gain b_i(x1..xn, t) of the known-gain law families"},
+        "u_max": {**_POS, "description": "this agent's actuator limit |u_i| <= u_max (overrides the global u_max)"},
     }, "one agent's plant and gains")
     edge = _section("edge", {
         "from": {"type": "string", "description": "the agent that is heard"},

@@ -53,6 +53,7 @@ class CBackend:
         self._state = np.zeros(m.N_AGENTS, dtype=m.STATE_DTYPE)
         self._has_chi = "chi" in (m.STATE_DTYPE.names or ())
         self._has_w = "w" in (m.STATE_DTYPE.names or ())     # the family's own states
+        self._has_u_command = "u_command" in (m.CONTROL_DTYPE.names or ())    # an agent has an actuator limit
         self._network = getattr(m, f"{law.design.name}_network_eval_status")
         # `leader: input`: the simulator feeds the spec's simulation.reference in, as firmware would.
         self._ref = None
@@ -97,7 +98,7 @@ class CBackend:
         extra = {"w": w} if self._has_w else {}
         st, c = self._agents[i].control_status(t, x, yhat, theta_hat, chi, float(nu), **extra)
         return ControlOut(c.u, c.ubar, c.chi_dot, c.theta_hat_dot, c.e, c.alpha, c.zeta_track, st,
-                          np.asarray(c.w_dot) if self._has_w else np.zeros(0))
+                          np.asarray(c.w_dot) if self._has_w else np.zeros(0), getattr(c, "u_command", c.u))
 
     def step(self, i, t, dt, x, y_nbr, yhat, theta_hat, chi, w=None):
         """One controller sample (RK4 in C, x and y_nbr held): (status, StepResult)."""
@@ -161,8 +162,9 @@ class CBackend:
     def step_agent(self, i: int, t: float, dt: float, x, y_nbr, yhat, theta_hat, chi, y0=None, w=None):
         """One agent's ``step()`` through the buffers prepared once (a networked run steps the
         agents one at a time, each on its own clock and with its own neighbour values).
-        Returns (status, u, yhat, theta_hat (d_i), chi, zeta_filter, zeta_track), and the advanced
-        w last when ``w`` (the family's own states) is given."""
+        Returns (status, u, yhat, theta_hat (d_i), chi, zeta_filter, zeta_track), the advanced
+        w when ``w`` (the family's own states) is given, and last the law's command u_command
+        (u before the actuator limit; u itself for a package without limits)."""
         if not hasattr(self, "_sargs"):
             self._prepare_steps()
             # The state and control structs hold reals only: flat views of them make a step's
@@ -186,11 +188,14 @@ class CBackend:
         status = fn(t, dt, *ref, xp, nb, sp, op)
         o = self._so[i]
         # zeta_filter and zeta_track close the control struct, unless the law's w_dot follows them
-        zf, zt = ((float(o[-2]), float(o[-1])) if not self._has_w
+        # (or u_command, which an actuator limit adds last)
+        zf, zt = ((float(o[-2]), float(o[-1])) if not (self._has_w or self._has_u_command)
                   else (float(self._sout[i]["zeta_filter"]), float(self._sout[i]["zeta_track"])))
         res = (status, float(o[0]), q[:n].copy(), q[n:n + d].copy(), float(q[n + dmax]) if self._has_chi else chi,
                zf, zt)
-        return res + (self._sst[i]["w"].copy(),) if w is not None else res
+        if w is not None:
+            res = res + (self._sst[i]["w"].copy(),)
+        return res + (float(self._sout[i]["u_command"]) if self._has_u_command else float(o[0]),)
 
     # -- the whole network in one call
     def network(self, t: float, x: np.ndarray, yhat: np.ndarray, theta_hat: np.ndarray, chi: np.ndarray,

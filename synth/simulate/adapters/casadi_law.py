@@ -33,6 +33,7 @@ class ControlOut:
     zeta_track: float
     status: int
     w_dot: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    u_command: float | None = None      # the law's u before the actuator limit (None: u itself)
 
 
 class LawBackend(Protocol):
@@ -70,5 +71,5 @@ class CasadiBackend:
         if code != status.OK:       # the outputs of status.WITHDRAWN are zeroed, as in the C
             return ControlOut(0.0, 0.0, 0.0, np.zeros_like(thd), np.zeros_like(e), np.zeros_like(alpha),
                               status.or_zero(zt), code, np.zeros_like(w_dot))
-        return ControlOut(status.saturate(float(u), self.law.design.u_max), float(ubar), float(chid),
-                          thd, e, alpha, zt, code, w_dot)
+        return ControlOut(status.saturate(float(u), self.law.design.u_max_of(i)), float(ubar), float(chid),
+                          thd, e, alpha, zt, code, w_dot, float(u))

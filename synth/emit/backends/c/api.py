@@ -39,6 +39,8 @@ class AgentApi:
     control_kernel: Kernel
     kernels: PrintedKernels         # this agent's kernels only: its file is one translation unit
     nw: int = 0                     # the family's extra controller states w (Family.step_states)
+    u_max: float | None = None      # the agent's actuator limit (Design.u_max_of): its own or the global one
+    u_max_literal: str = ""         # u_max as a C literal of the package's precision ("" without a limit)
 
     @property
     def file(self) -> str:
@@ -88,6 +90,11 @@ class ApiModel:
     family: str = "paper"           # Design.law: the tracking-law family (synth.families)
 
     @property
+    def has_u_max(self) -> bool:
+        """Some agent has an actuator limit: the control result then carries ``u_command``."""
+        return any(a.u_max is not None for a in self.agents)
+
+    @property
     def c_files(self) -> tuple[str, ...]:
         """Every C file of the package: one per agent, then the network and status files."""
         return tuple(f for a in self.agents for f in a.files) + (f"{self.prefix}_sim.c", f"{self.prefix}_status.c")
@@ -130,13 +137,16 @@ class ApiModel:
             "precision": p.name, "real": p.c_type, "math": p.math, "agents": self.agents,
             "max_file_len": max(len(f) for f in self.c_files),
             "d_max": self.d_max, "alpha_len": self.alpha_len, "y_nbr_max": self.y_nbr_max,
-            "theta_hat_len": self.theta_hat_len, "u_max": self.u_max, "leader_input": self.leader_input,
+            "theta_hat_len": self.theta_hat_len, "u_max": self.u_max, "has_u_max": self.has_u_max,
+            "leader_input": self.leader_input,
             "filter_law": self.filter_law, "family": self.family, "has_chi": self.has_chi,
             "nw": self.nw, "step_states": self.step_states,
             "family_summary": families.get(self.family).summary,
             "family_certificate": families.get(self.family).certificate, "gain_min": f"{GAIN_MIN:g}",
             "u_max_literal": p.literal(self.u_max) if self.u_max is not None else "",
             "u_max_python": repr(self.u_max) if self.u_max is not None else "None",
+            "u_limits_python": "(" + "".join(f"{a.u_max!r}, " if a.u_max is not None else "None, "
+                                             for a in self.agents) + ")",
             "finite_sum": finite_sum, "lit": p.literal,
         }
 
@@ -175,7 +185,9 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
             neighbor_names=tuple(names[j] for j in a.neighbors), weights=tuple(a.weights), b=a.b,
             y_nbr_len=len(a.neighbors) * design.n, filter_kernel=kernels[a.filter_kernel.name()],
             y0_input=a.y0_input, has_chi=families.get(design.law).has_chi,
-            control_kernel=kernels[a.control.name()], kernels=kernels, n=design.n, nw=a.nw))
+            control_kernel=kernels[a.control.name()], kernels=kernels, n=design.n, nw=a.nw,
+            u_max=design.u_max_of(a.index),
+            u_max_literal=prec.literal(design.u_max_of(a.index)) if design.u_max_of(a.index) is not None else ""))
     model = ApiModel(prefix=prefix, macro=prefix.upper(), source=design.source, n=design.n,
                      precision=prec, agents=tuple(agents), u_max=design.u_max,
                      leader_input=any(a.y0_input for a in agents), filter_law=design.filter_law,
@@ -186,7 +198,7 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
 
 _GLOBAL_MACROS = ("H", "NOINLINE", "N", "N_AGENTS", "X_LEN", "D_MAX", "ALPHA_LEN", "Y_NBR_MAX", "THETA_HAT_LEN", "NW",
                   "Y0_LEN", "U_MAX", "OK", "PERFORMANCE_VIOLATED", "NONFINITE_INPUT", "NONFINITE_OUTPUT")
-_AGENT_MACROS = ("INDEX", "D", "N_NBR", "Y_NBR_LEN")
+_AGENT_MACROS = ("INDEX", "D", "N_NBR", "Y_NBR_LEN", "U_MAX")
 _GLOBAL_SYMBOLS = ("real", "status", "state", "filter_out", "control_out", "status_name", "network_eval",
                    "control_withdrawn", "nonfinite_sum", "or_zero", "failure_status",
                    "filter_inputs_finite", "control_inputs_finite", "step_inputs_finite", "filter_fail", "reference_at",
