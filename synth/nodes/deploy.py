@@ -64,6 +64,12 @@ class AgentAgreement:
     max_dstate: float       # largest relative difference of the controller state after a step
     max_dx: float           # largest relative difference of the plant state x_i
     delays: tuple[tuple[str, int, float, float], ...] = ()   # free-run: (topic, received, mean, max)
+    # The actuator: the peak of the u the node applied, the share of its samples with u at the
+    # agent's limit (|u| = u_max), and the peak of the law's command before the limit (the host's
+    # run of the same package: the node publishes the applied u only).
+    peak_u: float = 0.0
+    u_saturated_fraction: float = 0.0
+    peak_u_command: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -93,7 +99,9 @@ class DeployResult:
                 "wall_per_sample": self.wall_per_sample, "agree": self.agree,
                 "host_failure": self.host_failure,
                 "agents": {a.name: {"samples": a.samples, "max_du": a.max_du, "max_rel_du": a.max_rel_du,
-                                    "max_dstate": a.max_dstate, "max_dx": a.max_dx,
+                                    "max_dstate": a.max_dstate, "max_dx": a.max_dx, "peak_u": a.peak_u,
+                                    "peak_u_command": a.peak_u_command,
+                                    "u_saturated_fraction": a.u_saturated_fraction,
                                     **({"delays": [{"topic": t, "received": r, "mean_age": m, "max_age": x}
                                                    for t, r, m, x in a.delays]} if a.delays else {})}
                            for a in self.agents}}
@@ -314,11 +322,15 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
             mx = min(m, len(plant_rows))
             x_node = np.array([r[i * n:(i + 1) * n] for r in plant_rows[:mx]]).reshape(mx, n)
             x_host = run.y[1:mx + 1, L.x(i)]
+            lim = design.u_max_of(i)
             agents.append(AgentAgreement(
                 name=a.name, samples=len(rows),
                 max_du=float(np.max(np.abs(u_node - u_host))) if m else math.inf,
                 max_rel_du=_rel(u_node, u_host) if m else math.inf,
-                max_dstate=_rel(q_node, q_host), max_dx=_rel(x_node, x_host), delays=delays))
+                max_dstate=_rel(q_node, q_host), max_dx=_rel(x_node, x_host), delays=delays,
+                peak_u=float(np.max(np.abs(u_node))) if m else 0.0,
+                u_saturated_fraction=float(np.mean(np.abs(u_node) >= lim)) if m and lim is not None else 0.0,
+                peak_u_command=float(np.max(np.abs(sig["u_command"][:m, i]))) if m else 0.0))
         result = DeployResult(design=P, case=case, sample_period=float(sample_period), horizon=float(horizon),
                               samples=K, processes=len(cmds), free_run=free_run,
                               wall_per_sample=(max(walls) / K) if walls else math.nan, agents=tuple(agents),
