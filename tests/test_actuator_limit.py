@@ -296,7 +296,7 @@ def test_pil_applies_each_agents_limit_on_the_target(tmp_path):
     spec.write_text(paper_text(u_max=100.0, agent1=5.0))
     out = tmp_path / "pil"
     code = cli.main(["pil", "--plant", str(spec), "--case", "case2", "--horizon", "0.05", "--sample-period",
-                     "0.001", "--out", str(out), "--quiet", "--no-figures"])
+                     "0.001", "--out", str(out), "--quiet"])
     assert code in (0, 1)
     npz = np.load(out / "case2.npz")
     assert np.all(np.abs(npz["u"]) <= LIMITS) and np.isfinite(npz["u"]).all()

@@ -183,3 +183,24 @@ def check_strict_feedback(items: tuple, k: int, field: str, line: int | None, ct
 def states_upto(k: int) -> str:
     """'x1' or 'x1..xk' (never 'x1..x1'): the first k states, for messages."""
     return "x1" if k == 1 else f"x1..x{k}"
+
+
+def agent_limit(m: Any, field: str, ctx: Ctx) -> float | None:
+    """``agents[i].u_max``: the agent's own actuator limit (None when the key is absent: the
+    spec's global ``u_max`` applies). A positive number; an empty value is refused, since it
+    would read as "no limit" beside a global one."""
+    if "u_max" not in m:
+        return None
+    line = m.lines.get("u_max")
+    if m["u_max"] is None:
+        raise ctx.error(f"{field}.u_max", "is empty; give this agent's actuator limit as a positive number, "
+                        "or drop the key to use the spec's global u_max", line)
+    return float(ctx.number(m["u_max"], f"{field}.u_max", line, positive=True))
+
+
+def global_limit(top: Any, ctx: Ctx) -> float | None:
+    """The top-level ``u_max``: every agent's actuator limit unless it has its own (None, or
+    ``u_max: null``: no limit)."""
+    if top.get("u_max") is None:
+        return None
+    return float(ctx.number(top["u_max"], "u_max", top.lines.get("u_max"), positive=True))

@@ -21,7 +21,9 @@ from synth.spec import probe
 from synth.spec.checks import (
     X_NAME,
     Ctx,
+    agent_limit,
     check_c_identifier,
+    global_limit,
     check_order,
     check_strict_feedback,
     kind,
@@ -128,9 +130,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
         probe.check_nussbaum(nussbaum.tree)
     except probe.ProbeError as exc:
         raise ctx.error("nussbaum", str(exc), top.lines.get("nussbaum")) from None
-    u_max = None
-    if top.get("u_max") is not None:
-        u_max = float(ctx.number(top["u_max"], "u_max", top.lines.get("u_max"), positive=True))
+    u_max = global_limit(top, ctx)
 
     agents_raw: LineList = top["agents"]
     if not isinstance(agents_raw, list) or not agents_raw:
@@ -341,12 +341,7 @@ def _agent(value: Any, i: int, line: int, order: int | None, ctx: Ctx) -> RawAge
         gain = ex.parse(m["gain"], allowed=lambda sym: bool(X_NAME.match(sym)) or sym == "t",
                         field=f"{field}.gain", path=ctx.path, line=m.lines.get("gain"),
                         expected="x1..xn and t (the nominal control gain b_i)")
-    u_max = None
-    if "u_max" in m:
-        if m["u_max"] is None:
-            raise ctx.error(f"{field}.u_max", "is empty; give this agent's actuator limit as a positive number, "
-                            "or drop the key to use the spec's global u_max", m.lines.get("u_max"))
-        u_max = float(ctx.number(m["u_max"], f"{field}.u_max", m.lines.get("u_max"), positive=True))
+    u_max = agent_limit(m, field, ctx)
     return RawAgent(name=name, d=d, phi=phi, phi_line=m.lines.get("phi"), c=c, c_line=m.lines.get("c"),
                      gamma=gamma, filter_c=filter_c, gain=gain, u_max=u_max)
 
@@ -380,7 +375,6 @@ def _check_generic_feedback(phi: dict, order: int | None, field: str, line: int 
                                     f"a state below x1; list phi_{k0} explicitly", line)
     check_strict_feedback(tuple(ex.substitute_k(p.tree, k0) for p in phi["k"]), k0,
                            field, line, ctx, generic=True)
-
 
 
 def _gamma(value: Any, d: int, field: str, line: int | None, ctx: Ctx) -> tuple[tuple[float, ...], ...]:
