@@ -253,14 +253,17 @@ def test_unknown_method_or_backend_is_a_spec_error_before_any_work(design, kw, f
 
 
 def test_summary_json_of_a_failed_run_is_strict_json(tmp_path):
-    """A run whose law overflowed has an infinite peak |u|: summary.json writes it as null."""
+    """A run whose law overflowed: u where the law's status is not OK is what the C applies
+    there (0), so every peak |u| is finite (it was inf, and null in summary.json: issue 23), and
+    summary.json stays strict JSON."""
     text = PAPER.read_text().replace("agent1: -0.5 - 0.1*sin(x1*x2)", "agent1: 0")
     d = synth.loads_spec(text, "broken.yaml").at_order()
     r = simulate(d, case="case1", quiet=True, horizon=3.0, backend="casadi", out=tmp_path / "res",
                  figures=False)
     assert not r.ok
+    assert r.cases[0].failure is not None and "overflowed" in r.cases[0].failure.message
     peaks = [a.peak_u for a in r.cases[0].summary]
-    assert not all(np.isfinite(peaks))                  # the run did produce a non-finite value
+    assert all(np.isfinite(peaks)) and np.isfinite(r.cases[0].trajectory["u"]).all()
 
     def refuse(token):
         raise AssertionError(f"summary.json holds {token}")
@@ -268,7 +271,7 @@ def test_summary_json_of_a_failed_run_is_strict_json(tmp_path):
     s = json.loads((tmp_path / "res" / "summary.json").read_text(), parse_constant=refuse)
     case = s["cases"]["case1"]
     assert case["ok"] is False and case["failure"]["agent"] == "agent1"
-    assert None in [a["peak_u"] for a in case["agents"].values()]
+    assert [a["peak_u"] for a in case["agents"].values()] == pytest.approx(peaks, rel=1e-15)
 
 
 def test_sampled_non_finite_state_names_the_agent(design, law):
