@@ -307,8 +307,8 @@ def test_pil_applies_each_agents_limit_on_the_target(tmp_path):
 
 @pytest.mark.slow
 def test_dds_nodes_apply_each_agents_limit(tmp_path):
-    from tests.test_dds_nodes import _have_dds
     from synth.emit.build import compiler
+    from tests.test_dds_nodes import _have_dds
     if compiler() is None or not _have_dds():
         pytest.skip("Cyclone DDS (Debian cyclonedds-dev) is not installed")
     spec = tmp_path / "limited.yaml"

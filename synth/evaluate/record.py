@@ -21,8 +21,8 @@ def record(code: int, n: int, d: int, *, zbar: float = 0.0, zeta_filter: float =
     Nussbaum gain (``has_chi`` False) has no chi_dot key; one without an estimator (``adapts``
     False) an empty theta_hat_dot; only a law with extra states (``nw`` > 0) has w_dot, and only
     an agent with an actuator limit (``limited``) has u_command."""
-    out: dict[str, Any] = {"nu": 0.0, "u": 0.0, "u_command": 0.0, "ubar": 0.0, "chi_dot": 0.0, "theta_hat_dot": [0.0] * d,
-                           "e": [0.0] * n, "alpha": [0.0] * (n - 1), "w_dot": [0.0] * nw}
+    out: dict[str, Any] = {"nu": 0.0, "u": 0.0, "u_command": 0.0, "ubar": 0.0, "chi_dot": 0.0,
+                           "theta_hat_dot": [0.0] * d, "e": [0.0] * n, "alpha": [0.0] * (n - 1), "w_dot": [0.0] * nw}
     if code == status.OK:
         out.update(law_out)
     if not adapts:

@@ -191,8 +191,8 @@ class CBackend:
         # (or u_command, which an actuator limit adds last)
         zf, zt = ((float(o[-2]), float(o[-1])) if not (self._has_w or self._has_u_command)
                   else (float(self._sout[i]["zeta_filter"]), float(self._sout[i]["zeta_track"])))
-        res = (status, float(o[0]), q[:n].copy(), q[n:n + d].copy(), float(q[n + dmax]) if self._has_chi else chi,
-               zf, zt)
+        res: tuple = (status, float(o[0]), q[:n].copy(), q[n:n + d].copy(),
+                      float(q[n + dmax]) if self._has_chi else chi, zf, zt)
         if w is not None:
             res = res + (self._sst[i]["w"].copy(),)
         return res + (float(self._sout[i]["u_command"]) if self._has_u_command else float(o[0]),)

@@ -173,6 +173,7 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
     names = [a.name for a in design.agents]
     agents = []
     for a in law.agents:
+        lim = design.u_max_of(a.index)
         # Printed per agent, so that each agent's file holds its own kernels: agents that share
         # a kernel get a static copy each, and a node links nothing of another agent. The pieces
         # of a split kernel are the agent's too: external, but under the agent's prefix.
@@ -186,8 +187,7 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
             y_nbr_len=len(a.neighbors) * design.n, filter_kernel=kernels[a.filter_kernel.name()],
             y0_input=a.y0_input, has_chi=families.get(design.law).has_chi,
             control_kernel=kernels[a.control.name()], kernels=kernels, n=design.n, nw=a.nw,
-            u_max=design.u_max_of(a.index),
-            u_max_literal=prec.literal(design.u_max_of(a.index)) if design.u_max_of(a.index) is not None else ""))
+            u_max=lim, u_max_literal=prec.literal(lim) if lim is not None else ""))
     model = ApiModel(prefix=prefix, macro=prefix.upper(), source=design.source, n=design.n,
                      precision=prec, agents=tuple(agents), u_max=design.u_max,
                      leader_input=any(a.y0_input for a in agents), filter_law=design.filter_law,
