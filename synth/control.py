@@ -78,9 +78,8 @@ def _controller(law: DerivedLaw, wrapper: Any, i: int) -> Any:
     nbrs = [design.agents[j].name for j, _ in a.neighbors]
     inputs = [f"x{k}" for k in range(1, n + 1)] + [f"{b}_yhat{m}" for b in nbrs for m in range(n)]
     nw = law.agents[i].nw                  # the law's own states (command filters), where it has them
-    steps = families.get(design.law).step_states
     states = ([f"yhat{m}" for m in range(n)] + [f"theta_hat{k}" for k in range(1, d + 1)] + ["chi"]
-              + [f"{steps[k % len(steps)]}{k // len(steps) + 1}" for k in range(nw)])
+              + list(families.of(design.law, design.law_saturation).w_names(n)[:nw]))
     outputs = (["u"] + [f"yhat{m}" for m in range(n)] + ["nu", "zbar", "zeta_filter", "zeta_track"]
                + [f"e{k}" for k in range(1, n + 1)])
 
@@ -222,7 +221,7 @@ def initial_state(design: str | Path | PlantSpec | Design, *, law: DerivedLaw | 
     d = as_design(design)
     if d.simulation is None:
         raise SpecError("the spec has no 'simulation:' section", field="simulation")
-    if families.get(d.law).nw(d.n):
+    if families.of(d.law, d.law_saturation).nw(d.n):
         law = law if law is not None else derive(d)
         w0 = [np.asarray(a.w0(0.0, s.x0, s.yhat0, s.theta_hat0)).ravel() if a.w0 is not None else np.zeros(0)
               for a, s in zip(law.agents, d.simulation.agents)]

@@ -16,7 +16,7 @@ from synth.families.base import Family
 
 DEFAULT = "paper"
 
-__all__ = ["DEFAULT", "Family", "families", "get", "names"]
+__all__ = ["DEFAULT", "Family", "families", "get", "names", "of"]
 
 
 @cache
@@ -41,3 +41,11 @@ def names() -> tuple[str, ...]:
 def get(name: str) -> Family:
     """The family called ``name`` (KeyError when there is none)."""
     return families()[name]
+
+
+@cache
+def of(name: str, saturation: str = "") -> Family:
+    """The family called ``name`` under the saturation strategy ``saturation`` ("": none), as a
+    design names them (``Design.law``, ``Design.law_saturation``): what every stage reads."""
+    from synth.families.saturation import saturated
+    return saturated(get(name), saturation)

@@ -55,6 +55,9 @@ class Family:
         ``w`` vector stores them (step 1's first): ``w`` has ``len(step_states) * (n - 1)``
         entries and the law returns their derivative ``w_dot``. Empty for a law whose only
         states are yhat, theta_hat and chi (its C has no ``w``).
+    saturation : str
+        The saturation strategy (``law: {family: F, saturation: S}``; :mod:`synth.families.saturation`),
+        "" for none. ``auxiliary`` appends its n states lambda_1..lambda_n to ``w``.
     """
     name: str
     summary: str
@@ -69,6 +72,7 @@ class Family:
     takes_funnels: bool = False
     positive: tuple[str, ...] = ()
     step_states: tuple[str, ...] = ()
+    saturation: str = ""
 
     def __post_init__(self) -> None:
         if self.transform not in TRANSFORMS or self.channel not in CHANNELS:
@@ -78,7 +82,7 @@ class Family:
             raise ValueError(f"family {self.name!r}: recursion {self.recursion!r} does not fit transform "
                              f"{self.transform!r}")
         want = (("yhat",) + (("theta_hat",) if self.adapts else ()) + (("chi",) if self.has_chi else ())
-                + (("w",) if self.step_states else ()))
+                + (("w",) if self.step_states or self.saturation == "auxiliary" else ()))
         if self.states != want:
             raise ValueError(f"family {self.name!r}: states {self.states} do not match its channel ({want})")
 
@@ -94,7 +98,13 @@ class Family:
 
     def nw(self, n: int) -> int:
         """The length of the extra state vector ``w`` at order n (0: the law has none)."""
-        return len(self.step_states) * (n - 1)
+        return len(self.step_states) * (n - 1) + (n if self.saturation == "auxiliary" else 0)
+
+    def w_names(self, n: int) -> tuple[str, ...]:
+        """The names of the entries of ``w`` at order n: the step states, step 1's first, then
+        the auxiliary system's lambda_1..lambda_n of ``saturation: auxiliary``."""
+        steps = tuple(f"{s}{k}" for k in range(1, n) for s in self.step_states)
+        return steps + (tuple(f"lambda{k}" for k in range(1, n + 1)) if self.saturation == "auxiliary" else ())
 
     @property
     def needs_gain(self) -> bool:

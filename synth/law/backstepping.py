@@ -26,9 +26,11 @@ from math import comb
 
 import casadi as ca
 
-from synth.families import get as get_family
+from synth.families import of as family_of
+from synth.families.saturation import C_LAMBDA, C_LAMBDA_DEFAULT
 from synth.law import budget
 from synth.law.command_filtered import command_filtered_law
+from synth.law.saturation import saturate
 from synth.law.records import AgentLaw, DerivedLaw, Symbols, TrackingLaw
 from synth.law.strategies import CHANNELS, NUSSBAUM, PPC, TRANSFORMS, Channel, Transform
 from synth.spec import expr as ex
@@ -61,7 +63,8 @@ def derive(design: Design) -> DerivedLaw:
         raise TypeError(f"derive() takes a Design, not {type(design).__name__}; use synth.derive() "
                         "or PlantSpec.at_order() to fix the order first")
     # Refuse a law predicted too large before spending minutes and gigabytes on it.
-    keyed = get_family(design.law).reads_gain
+    family = family_of(design.law, design.law_saturation)
+    keyed = family.reads_gain
     budget.check(design.n, [key[0] for key in {_control_key(a, keyed) for a in design.agents}])
     # Agents with the same regressors and gains share one control kernel, and agents with the
     # same in-weights, pinning and filter gain share one filter kernel: one C function each,
@@ -84,8 +87,7 @@ def derive(design: Design) -> DerivedLaw:
                                c=a.c, gamma=a.gamma, filter=closed, control=control,
                                control_raw=control_raw, filter_kernel=kernel,
                                y0_input=bool(a.b and design.leader_input),
-                               has_chi=get_family(design.law).has_chi,
-                               adapts=get_family(design.law).adapts, nw=get_family(design.law).nw(design.n),
+                               has_chi=family.has_chi, adapts=family.adapts, nw=family.nw(design.n),
                                w0=w0))
     return DerivedLaw(design=design, agents=tuple(agents))
 
@@ -236,15 +238,20 @@ def performance_derivatives(t: ca.SX, p0: float, pinf: float, iota: float, count
 def family_law(design: Design, a: Agent) -> TrackingLaw:
     """The tracking law of agent ``a`` under the design's family, as SX."""
     n = design.n
-    family = get_family(design.law)
+    family = family_of(design.law)
     params = dict(design.law_params)
     if family.recursion == "low-complexity":
         return low_complexity_law(n, a.d, a.c, design.law_funnels, design.iota, params.get("direction", 1.0),
                                   a.gain)
     if family.recursion == "command-filtered":
         return command_filtered_law(n, a.d, a.phi, a.c, a.gamma, a.gain, params["omega_n"], params["zeta"])
-    return tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum, transform=TRANSFORMS[family.transform],
-                        channel=CHANNELS[family.channel], gain=a.gain)
+    law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum, transform=TRANSFORMS[family.transform],
+                       channel=CHANNELS[family.channel], gain=a.gain)
+    if not design.law_saturation:
+        return law
+    assert design.u_max is not None, "the spec parser refuses a saturation strategy without u_max"
+    return saturate(law, design.law_saturation, design.u_max, params.get(C_LAMBDA, C_LAMBDA_DEFAULT),
+                    nussbaum=family.has_chi)
 
 
 def _control_functions(design: Design, a: Agent, name: str) -> tuple[ca.Function, ca.Function, ca.Function | None]:

@@ -46,6 +46,7 @@ from synth.law.sympy_common import (
     performance_t,
     phi_exprs,
 )
+from synth.law.sympy_saturation import on_reference, saturate_sympy
 from synth.law.sympy_structured import Definition, StructuredLaw, base_latex_names, expand_structured, structured_law
 from synth.spec import expr as ex
 from synth.spec.model import Agent, Design
@@ -263,7 +264,7 @@ def filter_law(design: Design, agent: Agent, s: SympySymbols, y0_given: Sequence
 def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     n, d = design.n, agent.d
     s = make_symbols(n, d, len(agent.neighbors))
-    family = families.get(design.law)
+    family = families.of(design.law, design.law_saturation)
     cf = None
     if family.recursion == "low-complexity":
         raw = _low_complexity(design, agent, s)
@@ -304,6 +305,17 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     else:
         chi_dot = (T(raw.mu) * e[0] if n == 1 else e[-1]) * ubar
         u = N * ubar
+    sat_w: tuple = ()
+    sat_w_dot: tuple = ()
+    mu_t = T(raw.mu)
+    if design.law_saturation:
+        assert design.u_max is not None, "the spec parser refuses a saturation strategy without u_max"
+        sat = saturate_sympy(design.law_saturation, s, u, ubar, mu_t * e[0] if n == 1 else e[-1], chi_dot,
+                             design.u_max, dict(design.law_params).get("c_lambda", 0.0), family.has_chi)
+        sat_w, sat_w_dot = sat.w, sat.w_dot
+        u, chi_dot = on_reference(sat, (sat.u, sat.chi_dot))
+        ubar, zeta, mu_t = on_reference(sat, (ubar, zeta, mu_t))
+        e, thd, alpha = on_reference(sat, e), on_reference(sat, thd), on_reference(sat, alpha)
     y0d, z, rho, zbar, zf, nu = filter_law(design, agent, s)
 
     fargs = [s.t, *s.yhat, *[v for row in s.y_nbr for v in row]]
@@ -326,7 +338,7 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
         zb, zfv = (float(v) for v in zf_num_y(*a))
         return (float(nu_num_y(*a)) if abs(zfv) < 1 else math.nan), zb, zfv
 
-    w_syms, w_dot = (cf.w, cf.w_dot) if cf is not None else ((), ())
+    w_syms, w_dot = (cf.w, cf.w_dot) if cf is not None else (sat_w, sat_w_dot)
     cargs = [s.t, *s.x, *s.yhat, *s.theta_hat, s.chi, s.nu, *w_syms]
     outs = [u, ubar, chi_dot, *thd, *e, *alpha, *w_dot, zeta]
     c_num = sp.lambdify(cargs, outs, modules="math", cse=True)
@@ -349,7 +361,7 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
         index=agent.index, name=agent.name, n=n, d=d, neighbors=tuple(j for j, _ in agent.neighbors),
         weights=tuple(w for _, w in agent.neighbors), b=agent.b, c=agent.c, gamma=agent.gamma, symbols=s,
         rho=rho, y0=y0d, z=z, nu=nu, zbar=zbar, zeta_filter=zf, beta_t=beta_t, zeta_track=zeta,
-        mu=T(raw.mu), e=e, alpha=alpha, omega=tuple(tuple(T(v) for v in om) for om in raw.omega),
+        mu=mu_t, e=e, alpha=alpha, omega=tuple(tuple(T(v) for v in om) for om in raw.omega),
         tau=tuple(tuple(T(v) for v in ta) for ta in raw.tau), ubar=ubar, u=u, chi_dot=chi_dot,
         theta_hat_dot=thd, nussbaum=N, raw=raw, _filter_fn=filter_fn, _control_fn=control_fn,
         _filter_y0_fn=filter_y0_fn, w_dot=w_dot)

@@ -28,6 +28,8 @@ from synth.spec.checks import (
     refuse_collision,
     states_upto,
 )
+from synth.families.saturation import C_LAMBDA, C_LAMBDA_DEFAULT, SATURATIONS
+from synth.families.saturation import refusal as saturation_refusal
 from synth.spec.fields import SECTIONS
 from synth.spec.graph import parse_graph
 from synth.spec.records import DEFAULT_NUSSBAUM, MAX_AGENTS, MAX_DIM, MIN_FUNNEL, Performance, RawAgent
@@ -148,7 +150,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
         seen[a.name] = i
 
     neighbors, b = parse_graph(top["graph"], seen, ctx, top.lines.get("graph"))
-    law, law_params, law_funnels = _law(top, ctx)
+    law, law_params, law_funnels, law_saturation = _law(top, ctx, u_max)
     for i, a in enumerate(agents):
         if law_needs_gain(law) and a.gain is None:
             raise ctx.error(f"agents[{i}] ({a.name}).gain",
@@ -160,16 +162,20 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
                      iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
                      simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
                      order_line=top.lines.get("order"), y0_line=y0_line, leader_input=leader_input,
-                     filter_law=_filter_law(top, ctx), law=law, law_params=law_params, law_funnels=law_funnels)
+                     filter_law=_filter_law(top, ctx), law=law, law_params=law_params, law_funnels=law_funnels,
+                     law_saturation=law_saturation)
 
 
 def law_needs_gain(law: str) -> bool:
     return families.get(law).needs_gain
 
 
-def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...], tuple[Performance, ...]]:
+# long: the law mapping's keys in turn (family, funnels, saturation, parameters), each with its own refusal.
+def _law(top: LineDict, ctx: Ctx, u_max: float | None = None
+         ) -> tuple[str, tuple[tuple[str, float], ...], tuple[Performance, ...], str]:
     """``law:``: a family name, or ``{family: NAME, parameter: value, ...}``; with the funnels
-    (``funnels: [{p0, pinf}, ...]``, step 1 first) of a family that takes them."""
+    (``funnels: [{p0, pinf}, ...]``, step 1 first) of a family that takes them, and the saturation
+    strategy (``saturation: auxiliary | smooth``, which needs ``u_max``)."""
     known = families.families()
     DEFAULT = families.DEFAULT
     value = top.get("law", DEFAULT)
@@ -197,6 +203,22 @@ def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...], t
             raise ctx.error("law.funnels", "expected a list of funnels, one per step: [{p0: 2.4, pinf: 0.03}, ...]",
                             fline)
         funnels = tuple(_performance(f, f"law.funnels[{k}]", fline, ctx) for k, f in enumerate(raw))
+    saturation = ""
+    if "saturation" in given:
+        sline = value.lines.get("saturation") if isinstance(value, LineDict) else line
+        saturation = given.pop("saturation")
+        if not isinstance(saturation, str) or saturation not in SATURATIONS:
+            shown = repr(saturation) if isinstance(saturation, str) else kind(saturation)
+            raise ctx.error("law.saturation", f"expected one of {', '.join(SATURATIONS)}, got {shown}", sline)
+        why = saturation_refusal(family, saturation)
+        if why is not None:
+            raise ctx.error("law.saturation", why, sline)
+        if u_max is None:
+            raise ctx.error("law.saturation", f"saturation: {saturation} needs the actuator limit; add u_max "
+                            "(for example u_max: 100) to the spec", sline)
+        if saturation == "auxiliary":
+            params[C_LAMBDA] = C_LAMBDA_DEFAULT
+    positive = family.positive + ((C_LAMBDA,) if saturation == "auxiliary" else ())
     if "direction" in params and "direction" in given and given["direction"] not in (1, -1):
         raise ctx.error("law.direction", f"expected 1 or -1 (the known sign of g), got {given['direction']!r}", line)
     for key, v in given.items():
@@ -205,8 +227,8 @@ def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...], t
             takes = (f"it takes {', '.join(names)}" if names else "it takes no parameters")
             raise ctx.error(f"law.{key}", f"unknown parameter of law family {name}; {takes}",
                             value.lines.get(key) if isinstance(value, LineDict) else line)
-        params[key] = float(ctx.number(v, f"law.{key}", line, positive=key in family.positive))
-    return name, tuple(sorted(params.items())), funnels
+        params[key] = float(ctx.number(v, f"law.{key}", line, positive=key in positive))
+    return name, tuple(sorted(params.items())), funnels, saturation
 
 
 # The filter input nu_i. "proof": -(c_i/rho) M_i O_i, the form eqs. (9) and (12) use and the

@@ -138,6 +138,9 @@ class Design:
         by default.
     law_params : tuple of (str, float)
         The family's parameters, sorted by name (defaults filled in).
+    law_saturation : str
+        The law's saturation strategy (``law: {family: F, saturation: S}``; ``auxiliary`` or
+        ``smooth``, :mod:`synth.families.saturation`), "" for none. It needs ``u_max``.
     law_funnels : tuple of Performance
         The funnels rho_k(t) of a family that takes them (low-complexity): n of them, step 1
         first (default: beta2 for step 1, :data:`DEFAULT_STEP_FUNNEL` for the others); else empty.
@@ -162,6 +165,7 @@ class Design:
     law: str = "paper"
     law_params: tuple[tuple[str, float], ...] = ()
     law_funnels: tuple[Performance, ...] = ()
+    law_saturation: str = ""    # the saturation strategy (synth.families.saturation), "" for none
 
     @property
     def N(self) -> int:

@@ -86,6 +86,9 @@ class PlantSpec:
         The tracking-law family (see Design).
     law_params : tuple of (str, float)
         The family's parameters, defaults filled in.
+    law_saturation : str
+        The law's saturation strategy (``law: {family: F, saturation: S}``; ``auxiliary`` or
+        ``smooth``, :mod:`synth.families.saturation`), "" for none. It needs ``u_max``.
     law_funnels : tuple of Performance
         The funnels a low-complexity law gives, step 1 first (as written; at most n).
     """
@@ -112,6 +115,7 @@ class PlantSpec:
     law: str = "paper"
     law_params: tuple[tuple[str, float], ...] = ()
     law_funnels: tuple[Performance, ...] = ()
+    law_saturation: str = ""    # the saturation strategy (synth.families.saturation), "" for none
 
     def at_order(self, order: int | None = None) -> Design:
         """Fix the order n and check everything that depends on it.
@@ -207,7 +211,7 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
                   lam=spec.lam, nussbaum=spec.nussbaum.tree, nussbaum_source=spec.nussbaum.source,
                   u_max=spec.u_max, simulation=sim, leader_input=spec.leader_input,
                   filter_law=spec.filter_law, law=spec.law, law_params=spec.law_params,
-                  law_funnels=funnels)
+                  law_funnels=funnels, law_saturation=spec.law_saturation)
 
 
 def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: Ctx,

@@ -86,6 +86,7 @@ class ApiModel:
     leader_input: bool = False      # `leader: input`: network_eval takes y0[N+1] too
     filter_law: str = "proof"       # Design.filter_law: stated in the header and the manifest
     family: str = "paper"           # Design.law: the tracking-law family (synth.families)
+    saturation: str = ""            # Design.law_saturation: its saturation strategy, "" for none
 
     @property
     def c_files(self) -> tuple[str, ...]:
@@ -95,16 +96,16 @@ class ApiModel:
     @property
     def has_chi(self) -> bool:
         """The law has a Nussbaum gain: chi is a controller state and chi_dot an output."""
-        return families.get(self.family).has_chi
+        return families.of(self.family, self.saturation).has_chi
 
     @property
     def nw(self) -> int:
         """The length of the family's extra state ``w`` (0: the state and result have no w)."""
-        return families.get(self.family).nw(self.n)
+        return families.of(self.family, self.saturation).nw(self.n)
 
     @property
     def step_states(self) -> tuple[str, ...]:
-        return families.get(self.family).step_states
+        return families.of(self.family, self.saturation).step_states
 
     @property
     def d_max(self) -> int:
@@ -132,9 +133,10 @@ class ApiModel:
             "d_max": self.d_max, "alpha_len": self.alpha_len, "y_nbr_max": self.y_nbr_max,
             "theta_hat_len": self.theta_hat_len, "u_max": self.u_max, "leader_input": self.leader_input,
             "filter_law": self.filter_law, "family": self.family, "has_chi": self.has_chi,
-            "nw": self.nw, "step_states": self.step_states,
-            "family_summary": families.get(self.family).summary,
-            "family_certificate": families.get(self.family).certificate, "gain_min": f"{GAIN_MIN:g}",
+            "nw": self.nw, "step_states": self.step_states, "saturation": self.saturation,
+            "w_names": families.of(self.family, self.saturation).w_names(self.n),
+            "family_summary": families.of(self.family, self.saturation).summary,
+            "family_certificate": families.of(self.family, self.saturation).certificate, "gain_min": f"{GAIN_MIN:g}",
             "u_max_literal": p.literal(self.u_max) if self.u_max is not None else "",
             "u_max_python": repr(self.u_max) if self.u_max is not None else "None",
             "finite_sum": finite_sum, "lit": p.literal,
@@ -174,12 +176,12 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
             macro=f"{prefix}_{a.name}".upper(), d=a.d, neighbors=tuple(a.neighbors),
             neighbor_names=tuple(names[j] for j in a.neighbors), weights=tuple(a.weights), b=a.b,
             y_nbr_len=len(a.neighbors) * design.n, filter_kernel=kernels[a.filter_kernel.name()],
-            y0_input=a.y0_input, has_chi=families.get(design.law).has_chi,
+            y0_input=a.y0_input, has_chi=families.of(design.law, design.law_saturation).has_chi,
             control_kernel=kernels[a.control.name()], kernels=kernels, n=design.n, nw=a.nw))
     model = ApiModel(prefix=prefix, macro=prefix.upper(), source=design.source, n=design.n,
                      precision=prec, agents=tuple(agents), u_max=design.u_max,
                      leader_input=any(a.y0_input for a in agents), filter_law=design.filter_law,
-                     family=design.law)
+                     family=design.law, saturation=design.law_saturation)
     _check_names(model)
     return model
 
