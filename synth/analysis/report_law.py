@@ -25,15 +25,21 @@ from synth.spec.model import Agent, Design
 def family_section(design: Design) -> list[str]:
     """The tracking-law family and its certificate; nothing for the paper's law (the default),
     whose report the title section already describes."""
-    if design.law == families.DEFAULT:
+    if design.law == families.DEFAULT and not design.law_saturation:
         return []
-    f = families.get(design.law)
+    f = families.of(design.law, design.law_saturation)
     steps = "\n".join(f"{k}. {s}" for k, s in enumerate(f.steps, 1))
     params = ", ".join(f"{k} = {v:g}" for k, v in design.law_params)
-    return [f"""## The tracking law: `{f.name}`
+    sat = "" if not f.saturation else (
+        f"\n\nWith `saturation: {f.saturation}` and $u_{{\max}} = {design.u_max:g}$ the law respects the actuator "
+        "limit itself: the equations of each agent below give the designed command $v_i$ (printed as $u_i$)"
+        + (" on the reference $\\hat y_i + \\lambda_{i,1}$ of the auxiliary system" if f.saturation == "auxiliary"
+           else "") + ", and the steps here say how the applied $u_i$ follows from it (docs/saturation.md).")
+    return [f"""## The tracking law: `{f.name}`{f" with saturation: {f.saturation}" if f.saturation else ""}
 
-This spec replaces the paper's tracking law by `law: {f.name}`: {f.summary}{f" ({params})" if params else ""}.
-The filter is the paper's. The controller's own states are {", ".join(f"`{s}`" for s in f.states)}.
+This spec {"replaces the paper's tracking law by" if f.name != families.DEFAULT else "uses"} `law: {f.name}`: \
+{f.summary}{f" ({params})" if params else ""}.
+The filter is the paper's. The controller's own states are {", ".join(f"`{s}`" for s in f.states)}.{sat}
 
 {steps}
 

@@ -92,10 +92,11 @@ def load_compared(paths: list[str | Path], order: int | None = None) -> tuple[Co
                             field="SPEC")
         seen_files[key] = str(p)
         spec = load_spec(path)              # every check of a spec first, with its own messages
-        if spec.law in seen_laws:
-            raise SpecError(f"uses law: {spec.law}, as {seen_laws[spec.law]} does; the rows are labelled by "
+        label = law_label(spec.law, spec.law_saturation)
+        if label in seen_laws:
+            raise SpecError(f"uses law: {label}, as {seen_laws[label]} does; the rows are labelled by "
                             "law, so compare one spec per law family", path=str(p), field="law")
-        seen_laws[spec.law] = str(p)
+        seen_laws[label] = str(p)
         data = _comparable(load_yaml(path)[0])
         if ref is None:
             ref = (str(p), data)
@@ -105,11 +106,19 @@ def load_compared(paths: list[str | Path], order: int | None = None) -> tuple[Co
                 raise SpecError(f"differs from {ref[0]}; compared specs may differ only in law:, name:, "
                                 f"description: and the agents' gain:, so make {diff} the same as there",
                                 path=str(p), field=diff)
-        out.append(ComparedSpec(file=path.name, law=spec.law, design=as_design(spec, order)))
+        out.append(ComparedSpec(file=path.name, law=label, design=as_design(spec, order)))
     return tuple(out)
 
 
+def law_label(law: str, saturation: str = "") -> str:
+    """A row's law: the family, with its saturation strategy as ``family+strategy``."""
+    return f"{law}+{saturation}" if saturation else law
+
+
 def law_rank(law: str) -> tuple[int, str]:
-    """The sort key of a row's law: the registry's order (the paper's law first), then by name."""
+    """The sort key of a row's law: the registry's order (the paper's law first; a saturated
+    law after its family), then by name."""
+    law_key = law
+    law = law.split("+", 1)[0]
     names = families.names()
-    return (names.index(law) if law in names else len(names), law)
+    return (names.index(law) if law in names else len(names), law_key)

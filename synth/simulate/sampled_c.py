@@ -270,8 +270,9 @@ def supports(be, noise) -> bool:
     """True when the compiled loop can run this backend: the generated C built by its Makefile
     (its objects are what the loop links), and no measurement noise (a Python callable)."""
     return (noise is None and hasattr(be, "mod") and hasattr(be, "folder") and hasattr(be.mod, "AGENTS")
-            # the loop's C reads and writes the Nussbaum state chi: a law without one runs the Python loop
-            and "chi" in (be.mod.STATE_DTYPE.names or ())
+            # the loop's C reads and writes the Nussbaum state chi and no other: a law without chi, or
+            # with states w of its own (saturation: auxiliary), runs the Python loop
+            and "chi" in (be.mod.STATE_DTYPE.names or ()) and "w" not in (be.mod.STATE_DTYPE.names or ())
             and any((Path(be.folder) / "build" / "pic").glob("*.o")))
 
 
