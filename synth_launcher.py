@@ -40,6 +40,7 @@ _MODULES = {
     "eval": ("synth.evaluate",),
     "simulate": ("synth.simulate", "synth.simulate.figures", "matplotlib"),
     "bounds": ("synth.analysis",),
+    "tune": ("synth.tune", "synth.simulate", "optuna", "matplotlib"),
 }
 
 

@@ -19,7 +19,9 @@
     synth deploy-test --plant P --case C --sample-period Ts --horizon T [--out DIR] [--free-run]
                    [--timeout S]
     synth compare  SPEC... [--case C|all] [--out DIR] [--sample-period-search] [--horizon T]
-                   [--host-only] [--quiet]
+                   [--host-only] [--quiet] [--tune] [--trials N]
+    synth tune     --plant P [--case C|all] [--config TUNE.yaml] [--trials N]
+                   [--workers K | --scheduler tcp://HOST:PORT] [--seed S] [--horizon T] --out DIR
 
 Every :class:`synth.errors.SynthError` becomes a one-line message on stderr and exit code 2.
 """
@@ -41,7 +43,7 @@ from synth.version import __version__
 from synth.words import plural
 
 COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "sample-period", "pil", "init", "schema",
-            "campaign", "deploy-test", "compare")
+            "campaign", "deploy-test", "compare", "tune")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -205,10 +207,30 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tune(args: argparse.Namespace) -> int:
+    from synth.tune import load_tune_config, tune
+    from synth.tune.write import markdown
+    cfg = load_tune_config(args.config)
+    r = tune(args.plant, cfg, args.out, case=args.case, trials=args.trials, seed=args.seed, horizon=args.horizon,
+             order=args.order, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet)
+    if r.doc is None:
+        print("synth: interrupted before the first trial finished; nothing written", file=sys.stderr)
+        return 130
+    best = r.doc["best"]
+    print(markdown(r.doc).split("\n\n", 2)[1])
+    print(f"best: trial {best['number']}, " + ("holds" if best["feasible"] else f"does not hold: {best['failure']}"))
+    print(f"results in {args.out} (tuned.yaml, tune.json, tune.md, convergence.png)")
+    if r.interrupted:
+        print(f"synth: interrupted after {plural(r.doc['trials_run'], 'trial')}; {args.out} holds the best so far",
+              file=sys.stderr)
+        return 130
+    return r.exit_status
+
+
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
     "sample-period": _sample_period, "pil": _pil, "init": _init, "schema": _schema, "campaign": _campaign,
-    "deploy-test": _deploy_test, "compare": _compare,
+    "deploy-test": _deploy_test, "compare": _compare, "tune": _tune,
 }
 
 
@@ -238,7 +260,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 # -inf) after one of them as an option of its own and says "expected one argument"; joined as
 # --opt=-1e-3 the value reaches the command, which says what range it needs.
 _NUMERIC = frozenset({"--sample-period", "--min-period", "--horizon", "--rtol", "--atol", "--max-steps",
-                      "--max-simulations", "--order", "--agents", "--agent", "--workers", "--samples"})
+                      "--max-simulations", "--order", "--agents", "--agent", "--workers", "--samples",
+                      "--trials", "--seed"})
 
 
 def _join_negative_numbers(argv: list[str]) -> list[str]:

@@ -196,6 +196,30 @@ def _add_compare(sub) -> None:
                    help="derive even when a law is predicted past the size budget (see synth.law.budget)")
 
 
+def _add_tune(sub) -> None:
+    t = sub.add_parser("tune", help="search the design gains for a law that holds every funnel within the limits "
+                                    "(tuned.yaml, tune.json, tune.md)")
+    _plant_args(t)
+    t.add_argument("--case", default=None, metavar="C|all",
+                   help="the case to hold, or all (default: the config's cases, else all)")
+    t.add_argument("--config", type=Path, default=None, metavar="TUNE.yaml",
+                   help="what to tune, in which ranges, and the objective (default: every gain, a decade either "
+                        "side; see docs/tune.md)")
+    t.add_argument("--trials", type=int, default=None, metavar="N",
+                   help="trials, the spec's own gains first (default: the config's, else 40)")
+    where = t.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="K",
+                       help="local worker processes (default: the number of cores)")
+    where.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                       help="run the trials on this Dask distributed scheduler (default: a local pool)")
+    t.add_argument("--seed", type=int, default=None, metavar="S", help="the sampler's seed (default: the config's, else 0)")
+    t.add_argument("--horizon", type=float, default=None, metavar="T",
+                   help="simulated time in seconds (default: the config's, else the spec's)")
+    t.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="folder for tuned.yaml, tune.json, tune.md and convergence.png")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def add_commands(sub) -> None:
     """Add every command's sub-parser to ``sub`` (from ``add_subparsers``), in help order."""
     _add_generate(sub)
@@ -210,3 +234,4 @@ def add_commands(sub) -> None:
     _campaign_args(sub)
     _add_deploy_test(sub)
     _add_compare(sub)
+    _add_tune(sub)
