@@ -19,7 +19,7 @@
     synth deploy-test --plant P --case C --sample-period Ts --horizon T [--out DIR] [--free-run]
                    [--timeout S]
     synth compare  SPEC... [--case C|all] [--out DIR] [--sample-period-search] [--horizon T]
-                   [--host-only] [--quiet] [--tune] [--trials N]
+                   [--host-only] [--quiet] [--tune [--trials N] [--tune-config TUNE.yaml] [--workers K]]
     synth tune     --plant P [--case C|all] [--config TUNE.yaml] [--trials N]
                    [--workers K | --scheduler tcp://HOST:PORT] [--seed S] [--horizon T] --out DIR
 
@@ -197,9 +197,16 @@ def _deploy_test(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     from synth.compare import compare, stopped, table
     out = args.out if args.out is not None else Path("results") / "compare"
+    if not args.tune and (args.trials is not None or args.tune_config is not None or args.workers is not None):
+        raise SynthError("--trials, --tune-config and --workers are options of --tune; add --tune or drop them")
+    trials = None
+    if args.tune:
+        from synth.tune import load_tune_config
+        trials = args.trials if args.trials is not None else load_tune_config(args.tune_config).trials
     r = compare(args.specs, case=args.case, out=out, order=args.order, horizon=args.horizon,
                 sample_period_search=args.sample_period_search, on_target=not args.host_only, quiet=args.quiet,
-                report=None if args.quiet else _progress_line)
+                report=None if args.quiet else _progress_line, tune_trials=trials, tune_config=args.tune_config,
+                workers=args.workers)
     print("\n".join(table(r.doc)))
     for line in stopped(r.doc):
         print(f"synth: stopped early: {line[2:]}", file=sys.stderr)

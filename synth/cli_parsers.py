@@ -194,6 +194,14 @@ def _add_compare(sub) -> None:
     c.add_argument("--quiet", action="store_true", help="no progress bars")
     c.add_argument("--allow-large", action="store_true",
                    help="derive even when a law is predicted past the size budget (see synth.law.budget)")
+    c.add_argument("--tune", action="store_true",
+                   help="tune every law with synth tune first (the same --trials each) and compare the tuned designs")
+    c.add_argument("--trials", type=int, default=None, metavar="N",
+                   help="with --tune: trials per law (default: the --tune-config's, else 40)")
+    c.add_argument("--tune-config", type=Path, default=None, metavar="TUNE.yaml",
+                   help="with --tune: the search every law gets (default: each law's own gains; see docs/tune.md)")
+    c.add_argument("--workers", type=int, default=None, metavar="K",
+                   help="with --tune: local worker processes (default: the number of cores)")
 
 
 def _add_tune(sub) -> None:
@@ -212,7 +220,8 @@ def _add_tune(sub) -> None:
                        help="local worker processes (default: the number of cores)")
     where.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                        help="run the trials on this Dask distributed scheduler (default: a local pool)")
-    t.add_argument("--seed", type=int, default=None, metavar="S", help="the sampler's seed (default: the config's, else 0)")
+    t.add_argument("--seed", type=int, default=None, metavar="S",
+                   help="the sampler's seed (default: the config's, else 0)")
     t.add_argument("--horizon", type=float, default=None, metavar="T",
                    help="simulated time in seconds (default: the config's, else the spec's)")
     t.add_argument("--out", type=Path, required=True, metavar="DIR",

@@ -32,6 +32,8 @@ SMOKE = {
                ("qemu-system-arm", "arm-none-eabi-gcc")),
     "sample_period.py": (["--case", "case2", "--horizon", "0.02", "--beta2", "1", "--rho", "",
                           "--max-simulations", "2"], "| variant | largest safe Ts [s] |", ()),
+    "tune.py": (["--trials", "2", "--workers", "1", "--horizon", "0.05", "--backend", "casadi"],
+                "| workers | wall [s] | trials/min |", ()),
 }
 
 

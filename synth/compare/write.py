@@ -14,7 +14,7 @@ from pathlib import Path
 from synth.atomic import current_umask, staged_write
 from synth.errors import OutputError
 
-_OWN = re.compile(r"compare\.json|compare\.md|overlay_[A-Za-z_][A-Za-z0-9_]*\.png")
+_OWN = re.compile(r"compare\.json|compare\.md|overlay_[A-Za-z_][A-Za-z0-9_]*\.png|tuned_[a-z0-9-]+\.yaml")
 
 # The table's columns: (key, heading, format).
 COLUMNS = (("law", "law", "{}"), ("case", "case", "{}"), ("held", "held", "{}"),
@@ -78,6 +78,13 @@ def markdown(doc: dict) -> str:
         out += ["Runs that stopped early:", "", *stopped(doc), ""]
     if notes:
         out += ["Not measured:", "", *notes, ""]
+    if doc.get("tune"):
+        out += ["Tuned first by synth tune, the same budget for every law (tuned_<law>.yaml holds each design):", ""]
+        for law, t in doc["tune"].items():
+            factors = ", ".join(f"{k} x{v:.4g}" for k, v in t["params"].items())
+            out.append(f"- {law}: {t['trials']} trials (seed {t['seed']}), best trial {t['best_trial']} ({factors}), "
+                       + ("feasible" if t["feasible"] else f"none feasible: {t['failure']}"))
+        out.append("")
     out += ["Definitions: " + doc["definitions"], ""]
     return "\n".join(out)
 

@@ -72,18 +72,18 @@ def _robust_jobs(cfg: TuneConfig, design: Design, start: int) -> tuple[Job, ...]
     from synth.campaign import load_config
     from synth.campaign.draws import draw_sample
     camp = load_config(cfg.robust)
-    where = dict(path=str(cfg.robust))
+    where = str(cfg.robust)
     if camp.sweep.parameters:
         raise SpecError("has a sweep:; synth tune draws the samples of one design, so drop sweep: from the "
-                        "campaign file it uses as robust:", field="sweep", **where)
+                        "campaign file it uses as robust:", field="sweep", path=where)
     if camp.samples > MAX_ROBUST_SAMPLES:
         raise SpecError(f"has {camp.samples} samples; every trial runs every sample, so give at most "
-                        f"{MAX_ROBUST_SAMPLES}", field="samples", **where)
+                        f"{MAX_ROBUST_SAMPLES}", field="samples", path=where)
     assert design.simulation is not None
     names = [c.name for c in design.simulation.cases]
     for c in camp.cases or ():
         if c not in names:
-            raise SpecError(f"the spec has no case {c!r}; its cases are {', '.join(names)}", field="cases", **where)
+            raise SpecError(f"the spec has no case {c!r}; its cases are {', '.join(names)}", field="cases", path=where)
     draws = [draw_sample(design, camp, 0, j, camp.draws.sample_period) for j in range(camp.samples)]
     return tuple(Job(point=0, index=start + j, case=d.case, horizon=camp.horizon, sample=d)
                  for j, d in enumerate(draws))
@@ -138,7 +138,8 @@ def _doc(problem: Problem, design: Design, cases: list, cfg: TuneConfig, found: 
            "trials": [_trial_doc(t, cfg) for t in found]}
     head = (f"# synth tune: {problem.spec_name} with the gains of trial {best.number} "
             + ", ".join(f"{k} x{v:.6g}" for k, v in best.factors) + "\n"
-            + ("# it holds every case tuned for\n" if best.score.feasible else f"# it does NOT hold: {best.score.failure}\n"))
+            + ("# it holds every case tuned for\n" if best.score.feasible
+               else f"# it does NOT hold: {best.score.failure}\n"))
     return doc, head + best.spec_text
 
 
@@ -179,8 +180,8 @@ def tune(plant: str | Path, config: TuneConfig | None = None, out: str | Path | 
     """
     from tqdm import tqdm
     cfg = config or TuneConfig()
-    over = {k: v for k, v in (("trials", trials), ("seed", seed), ("horizon", horizon)) if v is not None}
-    cfg = replace(cfg, **over)
+    cfg = replace(cfg, trials=cfg.trials if trials is None else trials, seed=cfg.seed if seed is None else seed,
+                  horizon=cfg.horizon if horizon is None else horizon)
     if trials is not None and not (isinstance(trials, int) and 1 <= trials <= 100_000):
         raise SpecError(f"must be in 1..100000, not {trials!r}", field="--trials")
     if out is not None:

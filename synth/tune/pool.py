@@ -55,7 +55,9 @@ class Runner:
             if done is not None:
                 done(r)
         if self.scheduler is not None:
-            with closing(run_dask(list(tasks), 0.0, self.scheduler, run_job)) as rows:
+            # run_dask is typed for the campaign's rows; it keys and runs any payload with .point and a job.
+            rows: Any = run_dask(list(tasks), 0.0, self.scheduler, run_job)     # type: ignore[arg-type]
+            with closing(rows):
                 for r in rows:
                     if r is not None:
                         got(r)

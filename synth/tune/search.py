@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from synth.campaign.draws import design_from_data, dump_spec
 from synth.errors import SpecError
 from synth.tune.config import Range
-from synth.tune.params import all_tunables
+from synth.tune.params import all_tunables, rounded
 from synth.tune.pool import Runner
 from synth.tune.score import PENALTY, Score, score
 from synth.tune.task import Job, RunResult, TrialPayload
@@ -90,9 +90,10 @@ def search(problem: Problem, trials: int, batch: int, seed: int, runner: Runner,
     """Run ``trials`` trials, appending each finished one to ``found`` (so that an interrupt keeps
     every trial told so far)."""
     import optuna
-    from optuna.distributions import FloatDistribution
+    from optuna.distributions import BaseDistribution, FloatDistribution
     study = optuna.create_study(direction="minimize", sampler=_sampler(seed))
-    dists = {r.name: FloatDistribution(r.low, r.high, log=True) for r in problem.ranges}
+    dists: dict[str, BaseDistribution] = {r.name: FloatDistribution(r.low, r.high, log=True)
+                                          for r in problem.ranges}
     study.enqueue_trial({r.name: 1.0 for r in problem.ranges})
     number = 0
     while number < trials:
@@ -100,7 +101,7 @@ def search(problem: Problem, trials: int, batch: int, seed: int, runner: Runner,
         prepared = []
         tasks: list[tuple[TrialPayload, Job]] = []
         for k, t in enumerate(asked):
-            factors = tuple((r.name, float(t.params[r.name])) for r in problem.ranges)
+            factors = tuple((r.name, rounded(float(t.params[r.name]))) for r in problem.ranges)
             text, invalid = _prepare(problem, number + k, factors)
             prepared.append((number + k, factors, text, invalid))
             if invalid is None:

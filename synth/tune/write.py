@@ -68,7 +68,8 @@ def markdown(doc: dict) -> str:
               "is shown")
     out = ["# synth tune", "", f"Spec {doc['spec']}, cases {', '.join(doc['cases'])}"
            + (f", {doc['samples']} samples of {doc['robust']}" if doc.get("robust") else "")
-           + f"; {doc['trials_run']} of {doc['trials_asked']} trials (seed {doc['seed']}, batch {doc['batch']}): {status}"
+           + f"; {doc['trials_run']} of {doc['trials_asked']} trials (seed {doc['seed']}, batch {doc['batch']}): "
+           + status
            + (" (interrupted: the trials that finished)" if doc["interrupted"] else "") + ".", "",
            "| | baseline (trial 0) | best (trial " + str(t["number"]) + ") |", "|---|---|---|"]
     for key in ("held", "feasible", "objective"):
