@@ -208,3 +208,28 @@ def test_ctrl_c_keeps_the_best_so_far(tmp_path):
     assert doc["best"]["number"] < doc["trials_run"] and (out / "tuned.yaml").is_file()
     assert "holds the best so far" in err and "Traceback" not in err
     assert math.isfinite(doc["baseline"]["objective"])
+
+
+@pytest.mark.slow
+def test_compare_tune_tunes_every_law_with_the_same_budget(tmp_path, capsys):
+    cfg = _config(tmp_path, FAST)
+    out = tmp_path / "cmp"
+    rc = cli.main(["compare", str(TF), str(CF), "--case", "case1", "--horizon", str(HORIZON), "--host-only",
+                   "--quiet", "--tune", "--trials", "3", "--tune-config", str(cfg), "--workers", "1",
+                   "--out", str(out)])
+    capsys.readouterr()
+    assert rc == 0
+    doc = json.loads((out / "compare.json").read_text())
+    assert set(doc["tune"]) == {"tuning-functions", "command-filtered"}
+    assert {t["trials"] for t in doc["tune"].values()} == {3}
+    assert "law.omega_n" in doc["tune"]["command-filtered"]["params"]
+    for law in doc["tune"]:
+        tuned = yaml.safe_load((out / f"tuned_{law}.yaml").read_text())
+        spec = yaml.safe_load((TF if law == "tuning-functions" else CF).read_text())
+        assert tuned["performance"] == spec["performance"]
+    assert "Tuned first by synth tune" in (out / "compare.md").read_text()
+
+
+def test_compare_refuses_tune_options_without_tune(tmp_path, capsys):
+    assert cli.main(["compare", str(TF), "--trials", "3", "--out", str(tmp_path / "c")]) == 2
+    assert "--tune" in capsys.readouterr().err

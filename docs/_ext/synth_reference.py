@@ -1,12 +1,13 @@
 """Sphinx extension: the spec, campaign and CLI references, written from synth's own tables.
 
-On ``builder-inited`` it writes ``docs/_generated/{spec,campaign,cli}.rst`` from
+On ``builder-inited`` it writes ``docs/_generated/{spec,campaign,cli,tune}.rst`` from
 
 * :func:`synth.spec.schema.spec_schema` (whose keys are :data:`synth.spec.fields.SECTIONS`, the
   validator's table, and whose ``simulation.network`` part is built from the tables of
   :mod:`synth.network.model`);
 * :data:`synth.campaign.config.SECTIONS` and ``DESCRIPTIONS`` (the campaign validator's table);
-* the argument parser of ``synth`` (``synth.cli._parser()``).
+* the argument parser of ``synth`` (``synth.cli._parser()``);
+* :data:`synth.tune.config.KEYS` and :func:`synth.tune.params.all_tunables` (TUNE.yaml and what it tunes).
 
 The pages of docs/ include those files, so the references cannot drift from the code: a key or
 an option added to synth appears in the next ``make docs``. ``python docs/_ext/synth_reference.py``
@@ -121,6 +122,24 @@ def campaign_rst() -> str:
     return out
 
 
+def tune_keys() -> list[tuple[str, str]]:
+    from synth.tune.config import KEYS
+    return list(KEYS.items())
+
+
+def tune_parameters() -> list[tuple[str, str, str]]:
+    from synth.tune.params import all_tunables
+    return [(t.name, f"{t.low:g} .. {t.high:g}", t.what) for t in all_tunables().values()]
+
+
+def tune_rst() -> str:
+    head = (".. This file is written by docs/_ext/synth_reference.py from synth.tune.config and "
+            "synth.tune.params; do not edit.\n\n")
+    return (head + _table("TUNE.yaml keys (every one optional)", ("key", "meaning"), tune_keys(), "25 75")
+            + "\n" + _table("Tunable parameters (factors on the spec's values)", ("name", "default factors", "what"),
+                            tune_parameters(), "20 20 60"))
+
+
 def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
     for a in parser._actions:
         if isinstance(a, argparse._SubParsersAction):
@@ -173,7 +192,7 @@ def cli_rst() -> str:
 def write_all(out: Path = OUT) -> list[Path]:
     out.mkdir(exist_ok=True)
     written = []
-    for name, text in (("spec", spec_rst()), ("campaign", campaign_rst()), ("cli", cli_rst())):
+    for name, text in (("spec", spec_rst()), ("campaign", campaign_rst()), ("cli", cli_rst()), ("tune", tune_rst())):
         path = out / f"{name}.rst"
         if not path.exists() or path.read_text() != text:     # unchanged files keep Sphinx's cache
             path.write_text(text)

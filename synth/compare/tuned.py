@@ -36,6 +36,6 @@ def tune_each(compared: Sequence[ComparedSpec], paths: Sequence[str | Path], *, 
                            "feasible": best["feasible"], "params": best["params"], "objective": best["objective"],
                            "baseline_held": r.doc["baseline"]["held"], "failure": best["failure"]}
         texts[cs.law] = r.tuned
-        design = loads_spec(r.tuned, f"tuned {cs.file}").at_order(cs.design.n)
+        design = loads_spec(r.tuned, cs.file).at_order(cs.design.n)
         out.append(replace(cs, design=design))
     return tuple(out), section, texts
