@@ -64,7 +64,7 @@ def _load(args: argparse.Namespace):
 def _generate(args: argparse.Namespace) -> int:
     from synth.emit import generate
     result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force,
-                      sample_period_result=args.sample_period_result, node=args.node)
+                      sample_period_result=args.sample_period_result, node=args.node, proof=args.proof)
     print(f"wrote {plural(len(result.files), 'file')} to {result.out_dir}")
     return 0
 

@@ -61,6 +61,9 @@ def _add_generate(sub) -> None:
     g.add_argument("--node", choices=("dds",), default=None,
                    help="also write a node program per agent over Eclipse Cyclone DDS, built by `make nodes` "
                         "(default: none)")
+    g.add_argument("--proof", choices=("eva",), default=None,
+                   help="also write a Frama-C Eva harness per agent over the spec's proof: box and `make prove`, "
+                        "which proves step() free of run-time errors there (default: none; docs/reliability.md)")
 
 
 def _add_deploy_test(sub) -> None:

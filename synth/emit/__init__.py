@@ -10,6 +10,7 @@ from pathlib import Path
 from synth.emit import package as _package
 from synth.emit.backends.c.config import check_precision
 from synth.emit.nodes import check_node_kind
+from synth.emit.proof import check_proof_kind
 from synth.emit.package import GenerationResult, RenderedPackage, render, write_package
 from synth.emit.period_record import load_sample_period_record
 from synth.law.backstepping import derive
@@ -21,7 +22,8 @@ __all__ = ["GenerationResult", "RenderedPackage", "generate", "render", "write_p
 def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
              out: str | Path | None = None, precision: str = "double", force: bool = False,
              *, compile_check: bool = True,
-             sample_period_result: str | Path | None = None, node: str | None = None) -> GenerationResult:
+             sample_period_result: str | Path | None = None, node: str | None = None,
+             proof: str | None = None) -> GenerationResult:
     """``synth --order N --plant P [--out DIR] [--precision P] [--force]``.
 
     Loads and validates the spec, derives the law once, renders everything in memory,
@@ -47,6 +49,9 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     node : {"dds"}, optional
         Also write a node program per agent that runs its ``step()`` as a process and exchanges
         filter states over Eclipse Cyclone DDS (``make nodes`` builds them).
+    proof : {"eva"}, optional
+        Also write a Frama-C Eva harness per agent over the spec's ``proof:`` box and a
+        ``make prove`` target that counts the alarms (docs/reliability.md).
 
     Returns
     -------
@@ -60,6 +65,7 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     """
     check_precision(precision)               # every argument before the (slow) derivation
     check_node_kind(node)
+    check_proof_kind(proof)
     # The output folder is checked under its lock, after the derivation: a check before it,
     # outside the lock, would race with another run writing the same folder.
     design = as_design(plant, order)
@@ -67,4 +73,4 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
               if sample_period_result is not None else None)
     law = derive(design)
     return _package.generate(law, out=out, precision=precision, force=force, compile_check=compile_check,
-                             sample_period=record, node=node)
+                             sample_period=record, node=node, proof=proof)

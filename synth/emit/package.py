@@ -37,6 +37,7 @@ from synth.emit.backends.c.config import PRECISIONS
 from synth.emit.backends.c.config import precision as get_precision
 from synth.emit.build import check_all_compile
 from synth.emit.nodes import check_node_kind, node_files, require_dds
+from synth.emit.proof import check_proof_kind, proof_context, proof_files
 from synth.errors import GenerationError, OutputError
 from synth.law.backstepping import DerivedLaw
 from synth.safe_read import read_json
@@ -101,7 +102,8 @@ def template_environment() -> jinja2.Environment:
 
 
 def render(law: DerivedLaw, precision: str = "double",
-           sample_period: Mapping[str, Any] | None = None, node: str | None = None) -> RenderedPackage:
+           sample_period: Mapping[str, Any] | None = None, node: str | None = None,
+           proof: str | None = None) -> RenderedPackage:
     """Render the whole output folder of a derived law in memory (nothing is derived here).
 
     Parameters
@@ -115,6 +117,8 @@ def render(law: DerivedLaw, precision: str = "double",
         recorded in the manifest and the header's comment; None (the default) records nothing.
     node : {"dds"}, optional
         Add a node program per agent (:mod:`synth.nodes`) and a ``nodes`` target to the Makefile.
+    proof : {"eva"}, optional
+        Add an analysis harness per agent and a ``prove`` target (:mod:`synth.emit.proof`).
 
     Returns
     -------
@@ -125,7 +129,9 @@ def render(law: DerivedLaw, precision: str = "double",
     prec = get_precision(precision)
     model = api_model(law, prec)
     check_node_kind(node)
-    ctx = {**model.context(banner(design.source)), "sample_period": sample_period, "node": node}
+    check_proof_kind(proof)
+    ctx = {**model.context(banner(design.source)), "sample_period": sample_period, "node": node,
+           **proof_context(model, design.proof, proof)}
     env = _environment()
 
     def render_one(template: str, context: Mapping[str, Any]) -> str:
@@ -143,6 +149,8 @@ def render(law: DerivedLaw, precision: str = "double",
         files[spec.name] = render_one(spec.template, {**ctx, **spec.context})
     if node == "dds":
         files.update(node_files(model, render_one, ctx))
+    if proof is not None:
+        files.update(proof_files(model, render_one, ctx))
     manifest = _manifest(design, model, files)
     if sample_period is not None:           # only when known: packages without it are unchanged
         manifest["sample_period"] = dict(sample_period)
@@ -188,6 +196,9 @@ def build_products(prefix: str, sources: Iterable[str] = ()) -> tuple[frozenset[
     files = {f"build/lib{p}.so", f"build/lib{p}.a", "build/.lock", BUILD_RECORD}
     for source in sources:
         s = source[:-2]
+        if s.endswith("_eva"):                                  # `make prove` (synth --proof eva)
+            files |= {f"build/prove/{s}.log", f"build/prove/{s}.alarms"}
+            continue
         if s.endswith("_node") or s == f"{p}_node_common":     # `make nodes` (synth --node dds)
             files |= {f"build/nodes/{s}.o"} | ({f"build/{s}"} if s.endswith("_node") else set())
             continue
@@ -335,7 +346,8 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
 
 def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "double",
              force: bool = False, *, compile_check: bool = True,
-             sample_period: Mapping[str, Any] | None = None, node: str | None = None) -> GenerationResult:
+             sample_period: Mapping[str, Any] | None = None, node: str | None = None,
+             proof: str | None = None) -> GenerationResult:
     """Render ``law``, compile it in a temporary folder, and only then replace ``out``.
 
     The stage function behind ``synth --plant P``; :func:`synth.emit.generate` is the public
@@ -358,6 +370,8 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
         A measured safe sample period to record (see :func:`render`).
     node : {"dds"}, optional
         Add a node program per agent over Cyclone DDS (see :func:`render`).
+    proof : {"eva"}, optional
+        Add a Frama-C Eva harness per agent and ``make prove`` (see :func:`render`).
 
     Returns
     -------
@@ -376,8 +390,9 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
     if precision not in PRECISIONS:
         raise GenerationError(f"unknown precision {precision!r}; use one of: {', '.join(PRECISIONS)}")
     check_node_kind(node)
+    check_proof_kind(proof)
     if node is not None:
         require_dds()
-    package = render(law, precision, sample_period, node=node)
+    package = render(law, precision, sample_period, node=node, proof=proof)
     target = Path(out) if out is not None else Path("generated") / law.design.name
     return write_package(package, target, force=force, compile_check=compile_check)

@@ -30,6 +30,7 @@ from synth.spec.checks import (
 )
 from synth.spec.fields import SECTIONS
 from synth.spec.graph import parse_graph
+from synth.spec.proof import parse_proof
 from synth.spec.records import DEFAULT_NUSSBAUM, MAX_AGENTS, MAX_DIM, MIN_FUNNEL, Performance, RawAgent
 from synth.spec.resolve import PlantSpec
 from synth.spec.yamlio import LineDict, LineList, load_yaml, loads_yaml
@@ -160,7 +161,8 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
                      iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
                      simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
                      order_line=top.lines.get("order"), y0_line=y0_line, leader_input=leader_input,
-                     filter_law=_filter_law(top, ctx), law=law, law_params=law_params, law_funnels=law_funnels)
+                     filter_law=_filter_law(top, ctx), law=law, law_params=law_params, law_funnels=law_funnels,
+                     proof=parse_proof(top.get("proof"), top.lines.get("proof"), ctx))
 
 
 def law_needs_gain(law: str) -> bool:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from synth.spec import expr as ex
+from synth.spec.proof import DEFAULT_BOX, ProofBox
 
 DEFAULT_NUSSBAUM = "exp(chi**2)*sin(pi*chi/2)"
 MAX_ORDER = 12
@@ -162,6 +163,7 @@ class Design:
     law: str = "paper"
     law_params: tuple[tuple[str, float], ...] = ()
     law_funnels: tuple[Performance, ...] = ()
+    proof: ProofBox = DEFAULT_BOX   # `proof:`, the box of synth --proof eva (synth.spec.proof)
 
     @property
     def N(self) -> int:

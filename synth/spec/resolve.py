@@ -21,6 +21,7 @@ from synth.spec import probe
 from synth.spec.checks import C_IDENT, X_NAME, Ctx, check_order, check_strict_feedback, states_upto
 from synth.spec.fields import SECTIONS
 from synth.spec.network import parse_network
+from synth.spec.proof import DEFAULT_BOX, ProofBox
 from synth.spec.records import (
     DEFAULT_STEP_FUNNEL,
     MIN_HORIZON,
@@ -112,6 +113,7 @@ class PlantSpec:
     law: str = "paper"
     law_params: tuple[tuple[str, float], ...] = ()
     law_funnels: tuple[Performance, ...] = ()
+    proof: ProofBox = DEFAULT_BOX   # `proof:` (synth.spec.proof)
 
     def at_order(self, order: int | None = None) -> Design:
         """Fix the order n and check everything that depends on it.
@@ -207,7 +209,7 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
                   lam=spec.lam, nussbaum=spec.nussbaum.tree, nussbaum_source=spec.nussbaum.source,
                   u_max=spec.u_max, simulation=sim, leader_input=spec.leader_input,
                   filter_law=spec.filter_law, law=spec.law, law_params=spec.law_params,
-                  law_funnels=funnels)
+                  law_funnels=funnels, proof=spec.proof)
 
 
 def _simulation(spec: PlantSpec, agents: tuple[Agent, ...], n: int, ctx: Ctx,

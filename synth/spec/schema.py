@@ -93,6 +93,10 @@ def spec_schema() -> dict[str, Any]:
         "iota": {**_POS, "description": "decay rate of the funnels"},
         "lambda": {**_POS, "description": "rate of zbar's filter (lambda > iota)"},
     }, "the prescribed-performance funnels")
+    interval = {"type": "array", "items": _NUM, "minItems": 2, "maxItems": 2,
+                "description": "[lo, hi], lo < hi"}
+    proof = _section("proof", {key: interval for key in SECTIONS["proof"][1]},
+                     "synth --proof eva: the interval of every input of step() (docs/reliability.md)")
     top = _section("top", {
         "name": {"type": "string", "pattern": _IDENT, "description": "plant name, prefix of every C symbol"},
         "description": {"type": "string"},
@@ -110,6 +114,7 @@ def spec_schema() -> dict[str, Any]:
         "agents": {"type": "array", "items": agent, "minItems": 1, "maxItems": MAX_AGENTS},
         "graph": graph,
         "simulation": simulation,
+        "proof": proof,
     }, "a synth plant spec")
     return {"$schema": "https://json-schema.org/draft/2020-12/schema",
             "title": "synth plant spec", **top}

@@ -62,6 +62,7 @@ from synth.emit.backends.c.casadi_text import (
     word,
 )
 from synth.emit.backends.c.config import Precision
+from synth.emit.backends.c.guards import guard_kernel
 from synth.emit.backends.c.split import Piece, operations, split_function
 from synth.errors import GenerationError
 from synth.law.backstepping import CONTROL_OUTPUTS
@@ -216,7 +217,10 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
                     "1/(x2-x2) or log(x1-x1); change that phi or nussbaum expression in the spec")
             if fname not in n_ops:
                 n_ops[fname] = operations(g)
-            text = f"/* {fname}: {n_ops[fname]} operations */\n" + rewrite_kernel(item, g, gather.get(fname))
+            text = rewrite_kernel(item, g, gather.get(fname))
+            if parent[fname] == fname:          # a whole kernel: guarded (a split one's pieces are not)
+                text = guard_kernel(text, g, prec)
+            text = f"/* {fname}: {n_ops[fname]} operations */\n" + text
             if external:
                 pieces_text[fname] = text
             else:
