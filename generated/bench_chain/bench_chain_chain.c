@@ -26,6 +26,12 @@ static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_rea
   a1=1.9700000000000000e+00;
   a2=arg[0][0];
   a3=(-a2);
+  if (!(a3 <= 709.78)) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    return 1;
+  }
   a3=exp(a3);
   a1=(a1*a3);
   a3=2.9999999999999999e-02;
@@ -46,9 +52,21 @@ static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_rea
   a0=(a0*a6);
   a5=(a5+a0);
   a1=(a5/a1);
+  if (!((a1 > -1.) && (a1 < 1.))) {
+    res[0][0]=0.;
+    res[1][0]=a5;
+    res[2][0]=a1;
+    return 1;
+  }
   a0=(a4+a1);
   a6=(a4-a1);
   a0=(a0/a6);
+  if (!(a0 > 0.)) {
+    res[0][0]=0.;
+    res[1][0]=a5;
+    res[2][0]=a1;
+    return 1;
+  }
   a0=log(a0);
   a3=(a3*a0);
   a0=bench_chain_casadi_sq(a1);
@@ -70,6 +88,20 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   bench_chain_real a36, a37, a38, a39;
   a00=arg[4][0];
   a01=bench_chain_casadi_sq(a00);
+  if (!(a01 <= 709.78)) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[3][1]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[4][2]=0.;
+    res[5][0]=0.;
+    res[5][1]=0.;
+    res[6][0]=0.;
+    return 1;
+  }
   a01=exp(a01);
   a02=3.1415926535897931e+00;
   a02=(a02*a00);
@@ -83,6 +115,20 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   a05=2.3700000000000001e+00;
   a06=arg[0][0];
   a06=(-a06);
+  if (!(a06 <= 709.78)) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[3][1]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[4][2]=0.;
+    res[5][0]=0.;
+    res[5][1]=0.;
+    res[6][0]=0.;
+    return 1;
+  }
   a06=exp(a06);
   a05=(a05*a06);
   a06=2.9999999999999999e-02;
@@ -93,9 +139,37 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   a10=arg[2][0];
   a10=(a02-a10);
   a10=(a10/a06);
+  if (!((a10 > -1.) && (a10 < 1.))) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[3][1]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[4][2]=0.;
+    res[5][0]=0.;
+    res[5][1]=0.;
+    res[6][0]=a10;
+    return 1;
+  }
   a11=(a09+a10);
   a12=(a09-a10);
   a11=(a11/a12);
+  if (!(a11 > 0.)) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[3][1]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[4][2]=0.;
+    res[5][0]=0.;
+    res[5][1]=0.;
+    res[6][0]=a10;
+    return 1;
+  }
   a11=log(a11);
   a12=(a11*a10);
   a08=(a08+a12);
@@ -441,7 +515,8 @@ static bench_chain_status bench_chain_derivative(int32_t d, bench_chain_real t,
 {
     bench_chain_filter_out filter = { 0.0, 0.0, 0.0 };   /* written by the filter; initialised for the analysers */
     int32_t k;
-    bench_chain_status status = bench_chain_chain_filter(t, s->yhat, y_nbr, &filter);
+    bench_chain_status status;
+    status = bench_chain_chain_filter(t, s->yhat, y_nbr, &filter);
     if (status != BENCH_CHAIN_OK) {
         return bench_chain_control_fail(out, filter.zbar, filter.zeta_filter, 0, status);
     }
@@ -560,7 +635,11 @@ bench_chain_status bench_chain_chain_filter(bench_chain_real t, const bench_chai
     res[0] = &out->nu;
     res[1] = &out->zbar;
     res[2] = &out->zeta_filter;
-    (void)bench_chain_k_filter_k0(arg, res, NULL);
+    /* a non-zero return: a guard in the kernel stopped it before a transform outside the
+     * funnel or an overflowing exp (synth/emit/backends/c/guards.py); zbar and zeta are written */
+    if (bench_chain_k_filter_k0(arg, res, NULL) != 0) {
+        return bench_chain_filter_fail(out, bench_chain_failure_status(out->zeta_filter));
+    }
     return bench_chain_filter_finish(out);
 }
 
@@ -570,6 +649,7 @@ bench_chain_status bench_chain_chain_control(bench_chain_real t, const bench_cha
     const bench_chain_real *arg[6];
     bench_chain_real *res[7];
     bench_chain_real zeta;
+    int guarded;
     if (!bench_chain_control_inputs_finite(t, x, state, BENCH_CHAIN_CHAIN_D, filter)) {
         return bench_chain_control_fail(out, filter->zbar, filter->zeta_filter, 0, BENCH_CHAIN_NONFINITE_INPUT);
     }
@@ -586,10 +666,11 @@ bench_chain_status bench_chain_chain_control(bench_chain_real t, const bench_cha
     res[4] = out->e;
     res[5] = out->alpha;
     res[6] = &out->zeta_track;
-    (void)bench_chain_k_control_k0(arg, res, NULL);
-    /* the kernel has written every used entry; one test covers the funnel and all of them */
+    /* the kernel has written every used entry; its guards' return (as for the filter) and one
+     * test cover the funnel and all of them */
+    guarded = bench_chain_k_control_k0(arg, res, NULL);
     zeta = out->zeta_track;
-    if (!((fabs(zeta) < 1.0)
+    if ((guarded != 0) || !((fabs(zeta) < 1.0)
           && ((((out->u - out->u) + (out->ubar - out->ubar))
           + ((out->chi_dot - out->chi_dot) + (out->theta_hat_dot[0] - out->theta_hat_dot[0]))
           + ((out->theta_hat_dot[1] - out->theta_hat_dot[1]) + (out->e[0] - out->e[0]))

@@ -46,14 +46,32 @@ static int counterexample_filter_k_filter_k3(const counterexample_filter_real** 
   a1=4.9500000000000002e+00;
   a4=arg[0][0];
   a4=(-a4);
+  if (!(a4 <= 709.78)) {
+    res[0][0]=0.;
+    res[1][0]=a3;
+    res[2][0]=0.;
+    return 1;
+  }
   a4=exp(a4);
   a1=(a1*a4);
   a4=5.0000000000000003e-02;
   a1=(a1+a4);
   a4=(a3/a1);
+  if (!((a4 > -1.) && (a4 < 1.))) {
+    res[0][0]=0.;
+    res[1][0]=a3;
+    res[2][0]=a4;
+    return 1;
+  }
   a2=(a0+a4);
   a5=(a0-a4);
   a2=(a2/a5);
+  if (!(a2 > 0.)) {
+    res[0][0]=0.;
+    res[1][0]=a3;
+    res[2][0]=a4;
+    return 1;
+  }
   a2=log(a2);
   a2=(a2/a1);
   a1=counterexample_filter_casadi_sq(a4);
@@ -73,6 +91,17 @@ static int counterexample_filter_k_control_k0(const counterexample_filter_real**
   counterexample_filter_real a12, a13, a14, a15;
   a00=arg[4][0];
   a01=counterexample_filter_casadi_sq(a00);
+  if (!(a01 <= 709.78)) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[5][0]=0.;
+    res[6][0]=0.;
+    return 1;
+  }
   a01=exp(a01);
   a02=3.1415926535897931e+00;
   a02=(a02*a00);
@@ -84,6 +113,17 @@ static int counterexample_filter_k_control_k0(const counterexample_filter_real**
   a03=2.9500000000000002e+00;
   a04=arg[0][0];
   a04=(-a04);
+  if (!(a04 <= 709.78)) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[5][0]=0.;
+    res[6][0]=0.;
+    return 1;
+  }
   a04=exp(a04);
   a03=(a03*a04);
   a04=5.0000000000000003e-02;
@@ -95,9 +135,31 @@ static int counterexample_filter_k_control_k0(const counterexample_filter_real**
   a07=arg[2][0];
   a07=(a06-a07);
   a07=(a07/a04);
+  if (!((a07 > -1.) && (a07 < 1.))) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[5][0]=0.;
+    res[6][0]=a07;
+    return 1;
+  }
   a08=(a05+a07);
   a09=(a05-a07);
   a08=(a08/a09);
+  if (!(a08 > 0.)) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[5][0]=0.;
+    res[6][0]=a07;
+    return 1;
+  }
   a08=log(a08);
   a09=(a08*a07);
   a02=(a02+a09);
@@ -279,7 +341,8 @@ static counterexample_filter_status counterexample_filter_derivative(int32_t d, 
 {
     counterexample_filter_filter_out filter = { 0.0, 0.0, 0.0 };   /* written by the filter; initialised for the analysers */
     int32_t k;
-    counterexample_filter_status status = counterexample_filter_agent4_filter(t, s->yhat, y_nbr, &filter);
+    counterexample_filter_status status;
+    status = counterexample_filter_agent4_filter(t, s->yhat, y_nbr, &filter);
     if (status != COUNTEREXAMPLE_FILTER_OK) {
         return counterexample_filter_control_fail(out, filter.zbar, filter.zeta_filter, 0, status);
     }
@@ -398,7 +461,11 @@ counterexample_filter_status counterexample_filter_agent4_filter(counterexample_
     res[0] = &out->nu;
     res[1] = &out->zbar;
     res[2] = &out->zeta_filter;
-    (void)counterexample_filter_k_filter_k3(arg, res, NULL);
+    /* a non-zero return: a guard in the kernel stopped it before a transform outside the
+     * funnel or an overflowing exp (synth/emit/backends/c/guards.py); zbar and zeta are written */
+    if (counterexample_filter_k_filter_k3(arg, res, NULL) != 0) {
+        return counterexample_filter_filter_fail(out, counterexample_filter_failure_status(out->zeta_filter));
+    }
     return counterexample_filter_filter_finish(out);
 }
 
@@ -408,6 +475,7 @@ counterexample_filter_status counterexample_filter_agent4_control(counterexample
     const counterexample_filter_real *arg[6];
     counterexample_filter_real *res[7];
     counterexample_filter_real zeta;
+    int guarded;
     if (!counterexample_filter_control_inputs_finite(t, x, state, COUNTEREXAMPLE_FILTER_AGENT4_D, filter)) {
         return counterexample_filter_control_fail(out, filter->zbar, filter->zeta_filter, 0, COUNTEREXAMPLE_FILTER_NONFINITE_INPUT);
     }
@@ -424,10 +492,11 @@ counterexample_filter_status counterexample_filter_agent4_control(counterexample
     res[4] = out->e;
     res[5] = out->alpha;
     res[6] = &out->zeta_track;
-    (void)counterexample_filter_k_control_k0(arg, res, NULL);
-    /* the kernel has written every used entry; one test covers the funnel and all of them */
+    /* the kernel has written every used entry; its guards' return (as for the filter) and one
+     * test cover the funnel and all of them */
+    guarded = counterexample_filter_k_control_k0(arg, res, NULL);
     zeta = out->zeta_track;
-    if (!((fabs(zeta) < 1.0)
+    if ((guarded != 0) || !((fabs(zeta) < 1.0)
           && ((((out->u - out->u) + (out->ubar - out->ubar))
           + ((out->chi_dot - out->chi_dot) + (out->theta_hat_dot[0] - out->theta_hat_dot[0]))
           + ((out->e[0] - out->e[0]) + (out->e[1] - out->e[1]))

@@ -26,6 +26,12 @@ static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_rea
   a1=1.9700000000000000e+00;
   a2=arg[0][0];
   a2=(-a2);
+  if (!(a2 <= 709.78)) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    return 1;
+  }
   a2=exp(a2);
   a1=(a1*a2);
   a2=2.9999999999999999e-02;
@@ -41,9 +47,21 @@ static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_rea
   a4=(2.*a4);
   a3=(a3+a4);
   a1=(a3/a1);
+  if (!((a1 > -1.) && (a1 < 1.))) {
+    res[0][0]=0.;
+    res[1][0]=a3;
+    res[2][0]=a1;
+    return 1;
+  }
   a4=(a2+a1);
   a5=(a2-a1);
   a4=(a4/a5);
+  if (!(a4 > 0.)) {
+    res[0][0]=0.;
+    res[1][0]=a3;
+    res[2][0]=a1;
+    return 1;
+  }
   a4=log(a4);
   a0=(a0*a4);
   a4=paper_casadi_sq(a1);
@@ -63,6 +81,17 @@ static int paper_k_control_k1(const paper_real** arg, paper_real** res, paper_re
   paper_real a12, a13, a14, a15, a16, a17;
   a00=arg[4][0];
   a01=paper_casadi_sq(a00);
+  if (!(a01 <= 709.78)) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[5][0]=0.;
+    res[6][0]=0.;
+    return 1;
+  }
   a01=exp(a01);
   a02=3.1415926535897931e+00;
   a02=(a02*a00);
@@ -79,14 +108,47 @@ static int paper_k_control_k1(const paper_real** arg, paper_real** res, paper_re
   a07=2.3700000000000001e+00;
   a08=arg[0][0];
   a08=(-a08);
+  if (!(a08 <= 709.78)) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[5][0]=0.;
+    res[6][0]=0.;
+    return 1;
+  }
   a08=exp(a08);
   a07=(a07*a08);
   a08=2.9999999999999999e-02;
   a08=(a07+a08);
   a06=(a06/a08);
+  if (!((a06 > -1.) && (a06 < 1.))) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[5][0]=0.;
+    res[6][0]=a06;
+    return 1;
+  }
   a09=(a04+a06);
   a10=(a04-a06);
   a09=(a09/a10);
+  if (!(a09 > 0.)) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[5][0]=0.;
+    res[6][0]=a06;
+    return 1;
+  }
   a09=log(a09);
   a10=(a02*a09);
   a11=paper_casadi_sq(a06);
@@ -270,7 +332,8 @@ static paper_status paper_derivative(int32_t d, paper_real t,
 {
     paper_filter_out filter = { 0.0, 0.0, 0.0 };   /* written by the filter; initialised for the analysers */
     int32_t k;
-    paper_status status = paper_agent2_filter(t, s->yhat, y_nbr, &filter);
+    paper_status status;
+    status = paper_agent2_filter(t, s->yhat, y_nbr, &filter);
     if (status != PAPER_OK) {
         return paper_control_fail(out, filter.zbar, filter.zeta_filter, 0, status);
     }
@@ -389,7 +452,11 @@ paper_status paper_agent2_filter(paper_real t, const paper_real yhat[PAPER_N], c
     res[0] = &out->nu;
     res[1] = &out->zbar;
     res[2] = &out->zeta_filter;
-    (void)paper_k_filter_k0(arg, res, NULL);
+    /* a non-zero return: a guard in the kernel stopped it before a transform outside the
+     * funnel or an overflowing exp (synth/emit/backends/c/guards.py); zbar and zeta are written */
+    if (paper_k_filter_k0(arg, res, NULL) != 0) {
+        return paper_filter_fail(out, paper_failure_status(out->zeta_filter));
+    }
     return paper_filter_finish(out);
 }
 
@@ -399,6 +466,7 @@ paper_status paper_agent2_control(paper_real t, const paper_real x[PAPER_N], con
     const paper_real *arg[6];
     paper_real *res[7];
     paper_real zeta;
+    int guarded;
     if (!paper_control_inputs_finite(t, x, state, PAPER_AGENT2_D, filter)) {
         return paper_control_fail(out, filter->zbar, filter->zeta_filter, 0, PAPER_NONFINITE_INPUT);
     }
@@ -415,10 +483,11 @@ paper_status paper_agent2_control(paper_real t, const paper_real x[PAPER_N], con
     res[4] = out->e;
     res[5] = out->alpha;
     res[6] = &out->zeta_track;
-    (void)paper_k_control_k1(arg, res, NULL);
-    /* the kernel has written every used entry; one test covers the funnel and all of them */
+    /* the kernel has written every used entry; its guards' return (as for the filter) and one
+     * test cover the funnel and all of them */
+    guarded = paper_k_control_k1(arg, res, NULL);
     zeta = out->zeta_track;
-    if (!((fabs(zeta) < 1.0)
+    if ((guarded != 0) || !((fabs(zeta) < 1.0)
           && ((((out->u - out->u) + (out->ubar - out->ubar))
           + ((out->chi_dot - out->chi_dot) + (out->theta_hat_dot[0] - out->theta_hat_dot[0]))
           + ((out->e[0] - out->e[0]) + (out->e[1] - out->e[1]))
