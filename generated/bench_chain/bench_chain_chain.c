@@ -20,6 +20,7 @@ static bench_chain_real bench_chain_casadi_sq(bench_chain_real x) { return x*x;}
 
 /* filter_k0: 25 operations */
 static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_real** res, bench_chain_real* w) {
+  int fail = 0;
   (void)w;
   bench_chain_real a0, a1, a2, a3, a4, a5, a6, a7;
   a0=4.;
@@ -27,10 +28,8 @@ static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_rea
   a2=arg[0][0];
   a3=(-a2);
   if (!(a3 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    return 1;
+    fail = 1;
+    a3 = 709.78;
   }
   a3=exp(a3);
   a1=(a1*a3);
@@ -62,10 +61,8 @@ static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_rea
   a6=(a4-a1);
   a0=(a0/a6);
   if (!(a0 > 0.)) {
-    res[0][0]=0.;
-    res[1][0]=a5;
-    res[2][0]=a1;
-    return 1;
+    fail = 1;
+    a0 = 1.;
   }
   a0=log(a0);
   a3=(a3*a0);
@@ -76,11 +73,12 @@ static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_rea
   res[0][0]=a3;
   res[1][0]=a5;
   res[2][0]=a1;
-  return 0;
+  return fail;
 }
 
 /* control_k0: 227 operations */
 static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_real** res, bench_chain_real* w) {
+  int fail = 0;
   (void)w;
   bench_chain_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   bench_chain_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -89,18 +87,8 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   a00=arg[4][0];
   a01=bench_chain_casadi_sq(a00);
   if (!(a01 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[3][1]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[4][2]=0.;
-    res[5][0]=0.;
-    res[5][1]=0.;
-    res[6][0]=0.;
-    return 1;
+    fail = 1;
+    a01 = 709.78;
   }
   a01=exp(a01);
   a02=3.1415926535897931e+00;
@@ -116,18 +104,8 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   a06=arg[0][0];
   a06=(-a06);
   if (!(a06 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[3][1]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[4][2]=0.;
-    res[5][0]=0.;
-    res[5][1]=0.;
-    res[6][0]=0.;
-    return 1;
+    fail = 1;
+    a06 = 709.78;
   }
   a06=exp(a06);
   a05=(a05*a06);
@@ -157,18 +135,8 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   a12=(a09-a10);
   a11=(a11/a12);
   if (!(a11 > 0.)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[3][1]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[4][2]=0.;
-    res[5][0]=0.;
-    res[5][1]=0.;
-    res[6][0]=a10;
-    return 1;
+    fail = 1;
+    a11 = 1.;
   }
   a11=log(a11);
   a12=(a11*a10);
@@ -397,7 +365,7 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
   res[5][0]=a18;
   res[5][1]=a14;
   res[6][0]=a10;
-  return 0;
+  return fail;
 }
 
 /* ------------------------------------------------------------------ API layer */

@@ -20,6 +20,7 @@ static counterexample_filter_real counterexample_filter_casadi_sq(counterexample
 
 /* filter_k4: 21 operations */
 static int counterexample_filter_k_filter_k4(const counterexample_filter_real** arg, counterexample_filter_real** res, counterexample_filter_real* w) {
+  int fail = 0;
   (void)w;
   counterexample_filter_real a0, a1, a2, a3, a4, a5;
   a0=1.;
@@ -38,10 +39,8 @@ static int counterexample_filter_k_filter_k4(const counterexample_filter_real** 
   a2=4.9500000000000002e+00;
   a3=(-a3);
   if (!(a3 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=a1;
-    res[2][0]=0.;
-    return 1;
+    fail = 1;
+    a3 = 709.78;
   }
   a3=exp(a3);
   a2=(a2*a3);
@@ -58,10 +57,8 @@ static int counterexample_filter_k_filter_k4(const counterexample_filter_real** 
   a5=(a0-a3);
   a4=(a4/a5);
   if (!(a4 > 0.)) {
-    res[0][0]=0.;
-    res[1][0]=a1;
-    res[2][0]=a3;
-    return 1;
+    fail = 1;
+    a4 = 1.;
   }
   a4=log(a4);
   a4=(a4/a2);
@@ -72,26 +69,20 @@ static int counterexample_filter_k_filter_k4(const counterexample_filter_real** 
   res[0][0]=a4;
   res[1][0]=a1;
   res[2][0]=a3;
-  return 0;
+  return fail;
 }
 
 /* control_k0: 67 operations */
 static int counterexample_filter_k_control_k0(const counterexample_filter_real** arg, counterexample_filter_real** res, counterexample_filter_real* w) {
+  int fail = 0;
   (void)w;
   counterexample_filter_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   counterexample_filter_real a12, a13, a14, a15;
   a00=arg[4][0];
   a01=counterexample_filter_casadi_sq(a00);
   if (!(a01 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[5][0]=0.;
-    res[6][0]=0.;
-    return 1;
+    fail = 1;
+    a01 = 709.78;
   }
   a01=exp(a01);
   a02=3.1415926535897931e+00;
@@ -105,15 +96,8 @@ static int counterexample_filter_k_control_k0(const counterexample_filter_real**
   a04=arg[0][0];
   a04=(-a04);
   if (!(a04 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[5][0]=0.;
-    res[6][0]=0.;
-    return 1;
+    fail = 1;
+    a04 = 709.78;
   }
   a04=exp(a04);
   a03=(a03*a04);
@@ -141,15 +125,8 @@ static int counterexample_filter_k_control_k0(const counterexample_filter_real**
   a09=(a05-a07);
   a08=(a08/a09);
   if (!(a08 > 0.)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[5][0]=0.;
-    res[6][0]=a07;
-    return 1;
+    fail = 1;
+    a08 = 1.;
   }
   a08=log(a08);
   a09=(a08*a07);
@@ -214,7 +191,7 @@ static int counterexample_filter_k_control_k0(const counterexample_filter_real**
   a03=(-a03);
   res[5][0]=a03;
   res[6][0]=a07;
-  return 0;
+  return fail;
 }
 
 /* ------------------------------------------------------------------ API layer */

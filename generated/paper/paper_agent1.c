@@ -20,6 +20,7 @@ static paper_real paper_casadi_sq(paper_real x) { return x*x;}
 
 /* filter_k0: 19 operations */
 static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_real* w) {
+  int fail = 0;
   (void)w;
   paper_real a0, a1, a2, a3, a4, a5;
   a0=4.;
@@ -27,10 +28,8 @@ static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_rea
   a2=arg[0][0];
   a2=(-a2);
   if (!(a2 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    return 1;
+    fail = 1;
+    a2 = 709.78;
   }
   a2=exp(a2);
   a1=(a1*a2);
@@ -57,10 +56,8 @@ static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_rea
   a5=(a2-a1);
   a4=(a4/a5);
   if (!(a4 > 0.)) {
-    res[0][0]=0.;
-    res[1][0]=a3;
-    res[2][0]=a1;
-    return 1;
+    fail = 1;
+    a4 = 1.;
   }
   a4=log(a4);
   a0=(a0*a4);
@@ -71,26 +68,20 @@ static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_rea
   res[0][0]=a0;
   res[1][0]=a3;
   res[2][0]=a1;
-  return 0;
+  return fail;
 }
 
 /* control_k0: 67 operations */
 static int paper_k_control_k0(const paper_real** arg, paper_real** res, paper_real* w) {
+  int fail = 0;
   (void)w;
   paper_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   paper_real a12, a13, a14, a15;
   a00=arg[4][0];
   a01=paper_casadi_sq(a00);
   if (!(a01 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[5][0]=0.;
-    res[6][0]=0.;
-    return 1;
+    fail = 1;
+    a01 = 709.78;
   }
   a01=exp(a01);
   a02=3.1415926535897931e+00;
@@ -104,15 +95,8 @@ static int paper_k_control_k0(const paper_real** arg, paper_real** res, paper_re
   a04=arg[0][0];
   a04=(-a04);
   if (!(a04 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[5][0]=0.;
-    res[6][0]=0.;
-    return 1;
+    fail = 1;
+    a04 = 709.78;
   }
   a04=exp(a04);
   a03=(a03*a04);
@@ -140,15 +124,8 @@ static int paper_k_control_k0(const paper_real** arg, paper_real** res, paper_re
   a09=(a05-a07);
   a08=(a08/a09);
   if (!(a08 > 0.)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[5][0]=0.;
-    res[6][0]=a07;
-    return 1;
+    fail = 1;
+    a08 = 1.;
   }
   a08=log(a08);
   a09=(a08*a07);
@@ -213,7 +190,7 @@ static int paper_k_control_k0(const paper_real** arg, paper_real** res, paper_re
   a03=(-a03);
   res[5][0]=a03;
   res[6][0]=a07;
-  return 0;
+  return fail;
 }
 
 /* ------------------------------------------------------------------ API layer */

@@ -20,6 +20,7 @@ static paper_real paper_casadi_sq(paper_real x) { return x*x;}
 
 /* filter_k1: 21 operations */
 static int paper_k_filter_k1(const paper_real** arg, paper_real** res, paper_real* w) {
+  int fail = 0;
   (void)w;
   paper_real a0, a1, a2, a3, a4, a5;
   a0=4.;
@@ -27,10 +28,8 @@ static int paper_k_filter_k1(const paper_real** arg, paper_real** res, paper_rea
   a2=arg[0][0];
   a3=(-a2);
   if (!(a3 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    return 1;
+    fail = 1;
+    a3 = 709.78;
   }
   a3=exp(a3);
   a1=(a1*a3);
@@ -57,10 +56,8 @@ static int paper_k_filter_k1(const paper_real** arg, paper_real** res, paper_rea
   a2=(a3-a1);
   a5=(a5/a2);
   if (!(a5 > 0.)) {
-    res[0][0]=0.;
-    res[1][0]=a4;
-    res[2][0]=a1;
-    return 1;
+    fail = 1;
+    a5 = 1.;
   }
   a5=log(a5);
   a0=(a0*a5);
@@ -71,26 +68,20 @@ static int paper_k_filter_k1(const paper_real** arg, paper_real** res, paper_rea
   res[0][0]=a0;
   res[1][0]=a4;
   res[2][0]=a1;
-  return 0;
+  return fail;
 }
 
 /* control_k2: 69 operations */
 static int paper_k_control_k2(const paper_real** arg, paper_real** res, paper_real* w) {
+  int fail = 0;
   (void)w;
   paper_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   paper_real a12, a13, a14, a15, a16, a17, a18;
   a00=arg[4][0];
   a01=paper_casadi_sq(a00);
   if (!(a01 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[5][0]=0.;
-    res[6][0]=0.;
-    return 1;
+    fail = 1;
+    a01 = 709.78;
   }
   a01=exp(a01);
   a02=3.1415926535897931e+00;
@@ -109,15 +100,8 @@ static int paper_k_control_k2(const paper_real** arg, paper_real** res, paper_re
   a08=arg[0][0];
   a08=(-a08);
   if (!(a08 <= 709.78)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[5][0]=0.;
-    res[6][0]=0.;
-    return 1;
+    fail = 1;
+    a08 = 709.78;
   }
   a08=exp(a08);
   a07=(a07*a08);
@@ -139,15 +123,8 @@ static int paper_k_control_k2(const paper_real** arg, paper_real** res, paper_re
   a10=(a04-a06);
   a09=(a09/a10);
   if (!(a09 > 0.)) {
-    res[0][0]=0.;
-    res[1][0]=0.;
-    res[2][0]=0.;
-    res[3][0]=0.;
-    res[4][0]=0.;
-    res[4][1]=0.;
-    res[5][0]=0.;
-    res[6][0]=a06;
-    return 1;
+    fail = 1;
+    a09 = 1.;
   }
   a09=log(a09);
   a10=(a02*a09);
@@ -214,7 +191,7 @@ static int paper_k_control_k2(const paper_real** arg, paper_real** res, paper_re
   res[4][1]=a14;
   res[5][0]=a13;
   res[6][0]=a06;
-  return 0;
+  return fail;
 }
 
 /* ------------------------------------------------------------------ API layer */

@@ -13,9 +13,12 @@ it uses, and the kernel returns 1 when the test fails:
 * ``exp(y)``: y <= log(largest finite real), so the result is finite;
 * ``log(y)``: y > 0.
 
-An early return writes every output: those already computed with their values (zeta among
-them, so the API layer reports a funnel left as PERFORMANCE_VIOLATED as before), the others
-0. The API layer then takes its failure path, which withdraws the outputs as it always did.
+The funnel guard returns at once, writing every output: those already computed with their
+values (zeta among them, so the API layer reports a funnel left as PERFORMANCE_VIOLATED as
+before), the others 0. An ``exp`` or ``log`` guard that fails notes it and puts its bound in
+place of y (the largest exp argument, 1 for log), and the kernel runs to its end and returns 1:
+every output is then written, zeta with its own value, and the API layer's failure path
+decides the status from zeta as it did when the overflow reached the outputs.
 
 Only CasADi's straight-line text is guarded: every output written once as
 ``res[i][k]=<value>;``. A kernel in another form (a split kernel's pieces) is left as it is.
@@ -71,12 +74,21 @@ def guard_kernel(text: str, f: ca.Function, prec: Precision) -> str:
             indent = re.match(r"\s*", lines[last]).group(0)
             inserts.setdefault(p, []).extend(
                 [f"{indent}if (!(({value} > -1.) && ({value} < 1.))) {{"] + exit_at(p, indent))
+    flagged = False
     for p, line in enumerate(lines):
         m = _CALL.match(line)
         if m:
             indent, func, arg = m.groups()
-            test = f"{arg} <= {EXP_MAX[prec.name]}" if func == "exp" else f"{arg} > 0."
-            inserts.setdefault(p, []).extend([f"{indent}if (!({test})) {{"] + exit_at(p, indent))
+            bound = EXP_MAX[prec.name] if func == "exp" else "1."
+            test = f"{arg} <= {bound}" if func == "exp" else f"{arg} > 0."
+            inserts.setdefault(p, []).extend([f"{indent}if (!({test})) {{", f"{indent}  fail = 1;",
+                                              f"{indent}  {arg} = {bound};", f"{indent}}}"])
+            flagged = True
+    end = max(k for k, line in enumerate(lines) if line.strip() == "return 0;")
+    if flagged:
+        lines[end] = lines[end].replace("return 0;", "return fail;")
+        # the flag is the function's first declaration, after its header line
+        inserts.setdefault(1, []).insert(0, "  int fail = 0;")
     out: list[str] = []
     for p, line in enumerate(lines):
         out.extend(inserts.get(p, ()))
