@@ -31,8 +31,6 @@ DEFAULTS: dict[str, tuple[float, float]] = {
 # The controller's own state, which step() advances through RK4 stages: with --proof eva each
 # stage checks it against the box before the law is evaluated there.
 STATE_KEYS = ("yhat", "theta_hat", "chi", "w")
-# Bounds beyond this magnitude say nothing a proof can use (and would overflow float).
-MAX_BOUND = 1e30
 
 
 @dataclass(frozen=True)
@@ -73,9 +71,6 @@ def _interval(value: Any, field: str, line: int | None, ctx: Ctx) -> tuple[float
     lo, hi = (float(ctx.number(v, field, line)) for v in value)
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise ctx.error(field, f"[{lo:g}, {hi:g}] is empty; write it as [lo, hi] with lo < hi", line)
-    if max(abs(lo), abs(hi)) > MAX_BOUND:
-        raise ctx.error(field, f"[{lo:g}, {hi:g}] reaches beyond +-{MAX_BOUND:g}; give the range the "
-                        "inputs actually take", line)
     if field == "proof.dt" and lo <= 0:
         raise ctx.error(field, f"the sample period's interval must be positive, got lo = {lo:g}", line)
     return lo, hi
