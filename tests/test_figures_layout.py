@@ -196,3 +196,19 @@ def test_theta_hat_has_a_key_and_the_true_theta():
     assert sorted(float(ln.get_ydata()[0]) for ln in truth) == [0.7, 0.8]
     assert [ln.get_color() for ln in truth] == [F.COLORS[0], F.COLORS[1]]
     F._plt().close(fig)
+
+
+def test_the_pil_u_figure_draws_u_max(monkeypatch, tmp_path):
+    import matplotlib.pyplot as plt
+
+    from synth.pil import session
+    from synth.simulate.figure_marks import FigureMarks
+    figs = []
+    monkeypatch.setattr(plt, "close", lambda f=None: figs.append(f))
+    t = np.arange(10) * 0.01
+    u = {"t": t, "u": np.ones((10, 2))}
+    session._u_figure(["a", "b"], u, u, tmp_path / "u.png", FigureMarks(u_max=(5.0, 5.0)))
+    flat = sorted(float(ln.get_ydata()[0]) for ln in figs[0].axes[0].get_lines() if ln.get_linestyle() == "-.")
+    assert flat == [-5.0, 5.0]
+    monkeypatch.undo()
+    plt.close(figs[0])

@@ -144,11 +144,15 @@ def _cost(names, mask, p: dict) -> dict:
     return out
 
 
-def _u_figure(names, p: dict, h: dict, path: Path) -> None:
+def _u_figure(names, p: dict, h: dict, path: Path, marks=None) -> None:
+    """u on the target over the host build, and their difference; +-u_max of ``marks``."""
     import matplotlib
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
+
+    from synth.simulate.figure_marks import draw_u_max
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    draw_u_max(axes[0], marks, [f"C{i}" for i in range(10)])
     K = min(len(p["t"]), len(h["t"]))
     # u is held over each sample (zero-order hold): drawn as steps, each value from its sample on.
     for i, nm in enumerate(names):
@@ -238,8 +242,10 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
         "wall_s": {"pil": pil_wall, "host": host_wall},
         "cases": cases}}
     if o.out is not None:
+        from synth.simulate.figure_marks import marks_of
+
         def extra(folder: Path) -> None:
             for c, p, h in zip(pil_res.cases, p_cases, h_cases):
-                _u_figure(names, p, h, folder / f"{c.case}_pil_u.png")
+                _u_figure(names, p, h, folder / f"{c.case}_pil_u.png", marks_of(design))
         write_results(pil_res, o.out, extra=block, extra_files=extra, design=design)
     return PilResult(pil=pil_res, host=host_res, block=block)
