@@ -212,3 +212,21 @@ def test_the_pil_u_figure_draws_u_max(monkeypatch, tmp_path):
     assert flat == [-5.0, 5.0]
     monkeypatch.undo()
     plt.close(figs[0])
+
+
+def test_the_funnels_value_at_zero_is_written_clear_of_the_funnel():
+    # A 3 s run: the funnel comes into the axis at t = 0.6 s and runs down to its right; the
+    # label goes on the left of the mark (it used to sit on the dashed line).
+    plt, fig, ax = _axes()
+    t = np.linspace(0, 3, 601)
+    bound = 2.37 * np.exp(-t) + 0.03
+    Y = np.stack([1.05 * np.exp(-t), -1.1 * np.exp(-t)], axis=1)
+    F._bounded(ax, t, Y, bound, ["a", "b"], "y", "$\\beta$", 2.0)
+    (note,) = [a for a in ax.texts if "(0) = 2.4" in a.get_text()]
+    assert note.get_ha() == "right" and note.xy[0] > 0.5
+    fig.canvas.draw()
+    box = note.get_window_extent()
+    (upper,) = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--" and np.nanmax(ln.get_ydata()) > 0]
+    pts = ax.transData.transform(np.column_stack([upper.get_xdata(), upper.get_ydata()]))
+    assert not any(box.contains(x, y) for x, y in pts)
+    plt.close(fig)

@@ -74,7 +74,7 @@ def _agents(ax, t, Y, names, lw=1.3):
 
 def _mark_off_axis(ax, t, bound, top, blabel, below: bool = False):
     """Where the bound leaves the axis (above ``top``, or below ``-top``): a mark there (and, at
-    the top, its value at t = 0, written on the side of the mark that stays inside the axes)."""
+    the top, its value at t = 0)."""
     above = bound > top
     if not (above.size and above[0]):
         return
@@ -82,9 +82,11 @@ def _mark_off_axis(ax, t, bound, top, blabel, below: bool = False):
     y = -top if below else top
     ax.plot([t[k]], [y], marker="v" if below else "^", color="k", ms=5)
     if blabel is not None:
-        right = len(t) > 1 and t[k] > 0.5 * (t[0] + t[-1])
-        ax.annotate(f"{blabel}(0) = {bound[0]:.3g}", xy=(t[k], y), xytext=(-5 if right else 5, -10),
-                    textcoords="offset points", fontsize=8, ha="right" if right else "left")
+        # Left of the mark, where the bound is above the axis, when there is room: on its right
+        # the bound comes down into the axes and would run through the text.
+        left = len(t) > 1 and t[k] > t[0] + 0.2 * (t[-1] - t[0])
+        ax.annotate(f"{blabel}(0) = {bound[0]:.3g}", xy=(t[k], y), xytext=(-5 if left else 5, -10),
+                    textcoords="offset points", fontsize=8, ha="right" if left else "left")
 
 
 def _inset(ax, title: str):
