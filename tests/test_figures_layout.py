@@ -230,3 +230,21 @@ def test_the_funnels_value_at_zero_is_written_clear_of_the_funnel():
     pts = ax.transData.transform(np.column_stack([upper.get_xdata(), upper.get_ydata()]))
     assert not any(box.contains(x, y) for x, y in pts)
     plt.close(fig)
+
+
+def test_inset_tick_labels_do_not_overlap_each_other():
+    # The early inset of u (symlog) used to label two decades a sign in 0.6 inch: 10^2 sat on 10^1.
+    case = _case()
+    t = case.trajectory.t
+    spike = 150.0 * np.exp(-((t - 0.05) / 0.01) ** 2)
+    case.trajectory.signals["u"] = np.column_stack([3 * np.sin(9 * t) + spike, -3 * np.cos(9 * t) - spike])
+    fig = F.draw_controller(case, ["a", "b"])
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        for ins in ax.child_axes:
+            boxes = [lab.get_window_extent(r) for lab in ins.get_yticklabels() if lab.get_visible() and lab.get_text()]
+            frame = ins.get_window_extent(r)
+            ys = [b for b in boxes if frame.y0 - 1 <= (b.y0 + b.y1) / 2 <= frame.y1 + 1]     # the shown ticks
+            assert not any(_overlap(a, b) for k, a in enumerate(ys) for b in ys[k + 1:]), ins.get_title()
+    F._plt().close(fig)

@@ -142,7 +142,7 @@ def _early(ax, t, Y, until, symlog=None, extra=()):
         _line(ins, t[head], Y[head, i], lw=0.9, color=COLORS[i % len(COLORS)])
     if symlog:
         ins.set_yscale("symlog", linthresh=symlog)
-        decade_ticks(ins, symlog, Y[head], most=2)
+        decade_ticks(ins, symlog, Y[head], most=1)     # a low inset: one decade a sign
 
 
 def _time_axis(ax, t, failure) -> None:
