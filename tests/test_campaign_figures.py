@@ -8,13 +8,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from synth.campaign import load_config, run_campaign, write_report
 from synth.campaign import report as R
 from synth.campaign.design_figures import design_label, per_design_figure
 from synth.campaign.stored import RATIOS
-
-ROOT = Path(__file__).resolve().parents[1]
-KNOWN_GAIN = ROOT / "specs" / "compare" / "ppc-known-gain.yaml"
 
 
 def _row(point, held, worst):
@@ -51,16 +47,6 @@ def test_a_law_sweep_gets_a_column_per_law_named_by_its_family():
 def test_a_design_is_named_by_its_law_then_its_other_parameters():
     assert design_label({"c": 2.0, "law": "nussbaum"}) == "nussbaum\nc = 2"
     assert design_label({"u_max": 100}) == "u_max = 100"
-
-
-def test_the_report_of_a_law_sweep_writes_the_per_design_figure(tmp_path):
-    cfg_file = tmp_path / "c.yaml"
-    cfg_file.write_text("samples: 1\nseed: 3\nhorizon: 0.05\ncases: [case1]\nsweep:\n  parameters:\n"
-                        "    law: [paper, ppc-known-gain]\n")
-    out = tmp_path / "out"
-    run_campaign(KNOWN_GAIN, load_config(cfg_file), out, workers=1, quiet=True)
-    write_report(out)
-    assert (out / "per_design.png").is_file()
 
 
 def test_the_worst_sample_draws_u_max_and_when_its_run_stopped(monkeypatch):

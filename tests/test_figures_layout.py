@@ -248,3 +248,20 @@ def test_inset_tick_labels_do_not_overlap_each_other():
             ys = [b for b in boxes if frame.y0 - 1 <= (b.y0 + b.y1) / 2 <= frame.y1 + 1]     # the shown ticks
             assert not any(_overlap(a, b) for k, a in enumerate(ys) for b in ys[k + 1:]), ins.get_title()
     F._plt().close(fig)
+
+
+def test_a_run_that_failed_at_t0_still_draws_every_figure():
+    from types import SimpleNamespace
+
+    from synth.simulate.figure_marks import FigureMarks
+    from synth.simulate.records import Failure, Trajectory
+    full = _case(failure=Failure("non-finite state", "a", 0.0, "state[0]", "non-finite state at t = 0 s"))
+    sig = {k: v[:1] for k, v in full.trajectory.signals.items()}
+    case = SimpleNamespace(case="case1", failure=full.failure,
+                           trajectory=Trajectory(t=full.trajectory.t[:1], on_grid=np.ones(1, bool), signals=sig))
+    marks = FigureMarks(u_max=(5.0, None), theta=((0.7,), (0.8,)))
+    for fig in (F.draw_filter(case, ["a", "b"], marks=marks), F.draw_controller(case, ["a", "b"], marks=marks),
+                F.draw_states(case, ["a", "b"], 2, marks=marks)):
+        fig.canvas.draw()
+        assert "stopped at t = 0 s" in fig._suptitle.get_text()
+        F._plt().close(fig)
