@@ -58,3 +58,12 @@ def test_each_laws_u_max_is_drawn_on_the_u_panel():
     flat = sorted(float(ln.get_ydata()[0]) for ln in fig.axes[1].get_lines() if ln.get_linestyle() == "-.")
     assert flat == [-10.0, 10.0]
     pyplot().close(fig)
+
+
+def test_the_true_theta_is_drawn_beside_the_estimates():
+    mk = lambda a: _run(2.0, lambda t: a * np.sin(5 * t), lambda t: 0 * t + 0.5, lambda t: 0 * t)  # noqa: E731
+    fig = draw_overlay("case1", [("a", mk(3.0)), ("b", mk(5.0))], ("a",), theta=((0.7,),))
+    ax_s = fig.axes[2]
+    assert [float(ln.get_ydata()[0]) for ln in ax_s.get_lines() if ln.get_gid() == "true-theta"] == [0.7]
+    assert "true" in ax_s.get_ylabel()
+    pyplot().close(fig)

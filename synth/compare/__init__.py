@@ -120,14 +120,15 @@ def compare(specs: Sequence[str | Path], case: str = "all", out: str | Path | No
            "cases": list(cases), "horizon": opts.horizon_of(first), "rows": rows, "definitions": DEFINITIONS}
     if out is not None:
         from synth.compare.overlay import overlay_figure
-        from synth.simulate.figure_marks import u_limits
+        from synth.simulate.figure_marks import marks_of, u_limits
         names = tuple(a.name for a in first.agents)
         limits = {cs.law: u_limits(cs.design) for cs in compared}
 
         def draw(folder: Path) -> None:
             for c in cases:
                 seq = [(law, r) for (law, cn), r in sorted(runs.items(), key=lambda kv: law_rank(kv[0][0])) if cn == c]
-                overlay_figure(c, seq, names, folder / f"overlay_{c}.png", limits=[limits[law] for law, _ in seq])
+                overlay_figure(c, seq, names, folder / f"overlay_{c}.png", limits=[limits[law] for law, _ in seq],
+                               theta=marks_of(first).theta)
         write_compare(Path(out), doc, draw)
     return CompareResult(doc=doc, runs=runs, out=Path(out) if out is not None else None)
 

@@ -2,7 +2,8 @@
 
 Columns: (a) the tracking error eps_i = x_{i,1} - yhat_i within +-beta_2, (b) u_i on a symlog
 axis (the Nussbaum gain spans decades), (c) the adaptive states theta_hat_i (solid) and chi_i
-(dashed), where the law has them. One colour per law, in the rows' order.
+(dashed), where the law has them, and the true theta_i of the specs' simulation as a faint
+grey line. One colour per law, in the rows' order.
 
 A law that diverges must not flatten the others: panel (b) (symlog) is scaled to the laws but
 any whose peak dwarfs the others' (the paper's law reaches |u| = 3.5e10 on case 1, and holds),
@@ -110,10 +111,12 @@ def _states(r, i) -> list[tuple[np.ndarray, str]]:
     return out
 
 
-def _state_panel(ax, runs, i) -> set[int]:
-    """theta_hat_i and chi_i of every law, scaled to the reference laws (:func:`_reference`);
-    returns the laws (by index) drawn off scale."""
+def _state_panel(ax, runs, i, truth=()) -> set[int]:
+    """theta_hat_i and chi_i of every law, scaled to the reference laws (:func:`_reference`),
+    and the true theta_i (``truth``) as faint grey lines; returns the laws (by index) drawn off scale."""
     off: set[int] = set()
+    for v in truth:
+        ax.axhline(v, color="gray", lw=3.0, alpha=0.35, gid="true-theta")
     for k, (_, r) in enumerate(runs):
         for y, ls in _states(r, i):
             line(ax, r.trajectory.t, y, color=COLORS[k % len(COLORS)], lw=1.1, ls=ls)
@@ -122,7 +125,7 @@ def _state_panel(ax, runs, i) -> set[int]:
                        OUTLIER_LINEAR)
     if len(ref_k) == len(runs):
         return off
-    ref = _finite([y for k, (_, r) in enumerate(runs) if k in ref_k for y, _ls in _states(r, i)])
+    ref = _finite([y for k, (_, r) in enumerate(runs) if k in ref_k for y, _ls in _states(r, i)] + [list(truth)])
     if not ref.size:
         return off
     lo, hi = float(ref.min()), float(ref.max())
@@ -170,11 +173,12 @@ def _key(law: str, r, off: bool) -> str:
     return f"{law} (broke{when}{', off scale' if off else ''})"
 
 
-def overlay_figure(case: str, runs, names: tuple[str, ...], path: Path, limits=()) -> None:
+def overlay_figure(case: str, runs, names: tuple[str, ...], path: Path, limits=(), theta=()) -> None:
     """Draw ``runs`` (a sequence of (law, CaseResult) of ``case``) into ``path`` (PNG);
-    ``limits``: per law, its agents' actuator limits (synth.simulate.figure_marks.u_limits)."""
+    ``limits``: per law, its agents' actuator limits (synth.simulate.figure_marks.u_limits);
+    ``theta``: per agent, the true theta of the specs' simulation (empty: not drawn)."""
     plt = pyplot()
-    fig = draw_overlay(case, runs, names, limits)
+    fig = draw_overlay(case, runs, names, limits, theta)
     try:
         fig.savefig(path, dpi=100)
     finally:
@@ -182,7 +186,7 @@ def overlay_figure(case: str, runs, names: tuple[str, ...], path: Path, limits=(
 
 
 # long: one row per agent (three panels each), then the shared labels and the key
-def draw_overlay(case: str, runs, names: tuple[str, ...], limits=()):
+def draw_overlay(case: str, runs, names: tuple[str, ...], limits=(), theta=()):
     """The overlay figure (not yet saved); see :func:`overlay_figure`."""
     plt = pyplot()
     shown = names[:MAX_ROWS]
@@ -196,11 +200,12 @@ def draw_overlay(case: str, runs, names: tuple[str, ...], limits=()):
         for k, (_, r) in enumerate(runs):
             line(ax_u, r.trajectory.t, r.trajectory["u"][:, i], color=COLORS[k % len(COLORS)], lw=1.0)
         off |= _u_panel(ax_u, runs, i, limits)
-        off |= _state_panel(ax_s, runs, i)
+        off |= _state_panel(ax_s, runs, i, theta[i] if i < len(theta) else ())
         _stop_marks(axes[i], runs, held)
         ax_e.set_ylabel(f"{nm}\n$\\varepsilon$ within $\\pm\\beta_2$", fontsize=9)
         ax_u.set_ylabel("$u$ (symlog)", fontsize=9)
-        ax_s.set_ylabel("$\\hat\\theta$ (solid), $\\chi$ (dashed)", fontsize=9)
+        ax_s.set_ylabel("$\\hat\\theta$ solid, $\\chi$ dashed" + (", true $\\theta$ grey" if theta else ""),
+                        fontsize=9)
     for ax, letter in zip(axes[0], "abc"):
         ax.set_title(f"({letter})", loc="left", fontsize=10, y=1.0)
     for ax in axes.flat:
