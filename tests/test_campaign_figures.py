@@ -65,3 +65,29 @@ def test_the_worst_sample_draws_u_max_and_when_its_run_stopped(monkeypatch):
     title = fig._suptitle.get_text()
     assert "[nussbaum]" in title and "stopped at t = 0.8 s (law overflow)" in title
     R.plt.close(fig)
+
+
+def test_a_law_sweep_draws_each_laws_worst_sample_in_a_row_named_by_it():
+    from synth.campaign.design_figures import law_sweep, worst_of_each, worst_per_design_figure
+    designs = {0: ({"law": "paper"}, "", None), 1: ({"law": "nussbaum"}, "", None)}
+    assert law_sweep(designs) and not law_sweep({0: ({"c": 1.0}, "", None), 1: ({"c": 2.0}, "", None)})
+    rows = [_row(0, True, 0.6), _row(0, True, 0.9), _row(1, False, 3.0)]
+    for j, r in enumerate(rows):
+        r.j, r.failure_time, r.failure_kind = j, (0.5 if not r.held else None), (None if r.held else "law overflow")
+    picked = worst_of_each(rows)
+    assert picked[0] is rows[1] and picked[1] is rows[2]
+    t = np.linspace(0, 1, 51)
+    one = np.ones((t.size, 2))
+    tr = {"t": t, "eps": 0.2 * one, "beta2": np.ones(t.size), "u": 50 * one, "chi": one}
+    figs, save = _capture()
+    worst_per_design_figure({p: (r, tr) for p, r in picked.items()}, {0: "paper", 1: "nussbaum"},
+                            {0: (100.0, 100.0), 1: (None, None)}, save, R.plt, ("a", "b"))
+    fig = figs["worst_per_design.png"]
+    rows_axes = np.array(fig.axes).reshape(2, 3)
+    assert rows_axes[0, 0].get_ylabel().startswith("paper") and rows_axes[1, 0].get_ylabel().startswith("nussbaum")
+    assert sorted(float(ln.get_ydata()[0]) for ln in rows_axes[0, 1].get_lines() if ln.get_gid() == "u_max") == [-100.0,
+                                                                                                              100.0]
+    assert all(any(ln.get_gid() == "failure" for ln in ax.get_lines()) for ax in rows_axes[1])
+    assert "broke (law overflow)" in rows_axes[1, 0].get_title(loc="left")
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["a", "b"]
+    R.plt.close(fig)

@@ -84,6 +84,7 @@ def test_the_swept_law_is_stored_and_replayed(tmp_path):
     per = summary["per_design"]
     assert {d["parameters"]["law"] for d in per} == {"paper", "ppc-known-gain"}
     assert (out / "per_design.png").is_file()          # a column per law (tests/test_campaign_figures.py)
+    assert (out / "worst_per_design.png").is_file()    # a row per law
     # Each sample's replay spec is a valid spec under its own law.
     replays = sorted((out / "replay").glob("*.yaml"))
     assert replays and {load_spec(p).law for p in replays} <= {"paper", "ppc-known-gain"}

@@ -89,3 +89,75 @@ def per_design_figure(per_design: list[dict[str, Any]], rows, save: Callable[[An
     fig.tight_layout()
     save(fig, "per_design.png")
 
+
+
+# A figure of each design's worst sample, for a sweep of laws of at most this many design points.
+MAX_WORST_ROWS = 8
+
+
+def law_sweep(designs: dict) -> bool:
+    """The sweep varies the tracking law (and has few enough points for a row each)."""
+    return wanted(designs) and len(designs) <= MAX_WORST_ROWS and any(
+        "law" in params for params, _s, _e in designs.values())
+
+
+def worst_of_each(rows) -> dict[int, Any]:
+    """Each design point's sample with the largest |eps|/beta_2 (a NaN ratio is no candidate)."""
+    best: dict[int, Any] = {}
+    for r in rows:
+        v = r.ratios["eps_over_beta2"]
+        if not math.isnan(v) and (r.point not in best or v > best[r.point].ratios["eps_over_beta2"]):
+            best[r.point] = r
+    return best
+
+
+# long: one row of three panels per design point, then the shared labels
+def worst_per_design_figure(worst: dict[int, tuple[Any, dict]], labels: dict[int, str],
+                            limits: dict[int, tuple], save: Callable[[Any, str], None], plt,
+                            names: tuple[str, ...] = ()) -> None:
+    """Draw worst_per_design.png: per design point (a row, named by its law), its worst sample's
+    eps_i/beta_2 within +-1, u_i (symlog, with +-u_max) and chi_i, and when its run stopped.
+    ``worst``: point -> (row, stored trajectory); ``names``: the agents, for the key."""
+    from synth.simulate.figure_axes import chi_scale, decade_ticks
+    from synth.simulate.figure_marks import FAIL_COLOR
+    points = sorted(worst)
+    fig, axes = plt.subplots(len(points), 3, figsize=(13, 2.3 * len(points) + 1.0), squeeze=False)
+    for ax_row, p in zip(axes, points):
+        row, tr = worst[p]
+        t = tr["t"]
+        with np.errstate(all="ignore"):
+            ratio = tr["eps"] / tr["beta2"][:, None]
+        ax_e, ax_u, ax_c = ax_row
+        ax_e.plot(t, ratio, lw=1.0)
+        for s in (1, -1):
+            ax_e.axhline(s, color="k", ls="--", lw=0.7)
+        u = np.asarray(tr["u"], dtype=float)
+        ax_u.plot(t, u, lw=1.0)
+        fin = np.abs(u[np.isfinite(u)])
+        lin = max(1.0, float(np.median(fin)) if fin.size else 1.0)
+        ax_u.set_yscale("symlog", linthresh=lin)
+        lim = np.array(sorted({v for v in limits.get(p, ()) if v is not None}), dtype=float)
+        decade_ticks(ax_u, lin, np.concatenate([u.ravel(), lim]), most=3)
+        for v in lim:
+            ax_u.axhline(v, color="k", ls="-.", lw=0.8, gid="u_max")
+            ax_u.axhline(-v, color="k", ls="-.", lw=0.8, gid="u_max")
+        ax_c.plot(t, tr["chi"], lw=1.0)
+        ax_c.set_ylabel("$\\chi_i$" + (" (symlog)" if chi_scale(ax_c, np.asarray(tr["chi"], float)) else ""),
+                        fontsize=9)
+        if row.failure_time is not None and math.isfinite(row.failure_time):
+            for ax in ax_row:
+                ax.axvline(row.failure_time, color=FAIL_COLOR, ls=":", lw=1.2, gid="failure")
+        verdict = "held" if row.held else f"broke ({row.failure_kind or 'a funnel left'})"
+        ax_e.set_ylabel(f"{labels[p]}\n$\\varepsilon_i / \\beta_2$", fontsize=9)
+        ax_u.set_ylabel("$u_i$ (symlog)", fontsize=9)
+        ax_e.set_title(f"point {p}, sample {row.j}: {verdict}", loc="left", fontsize=9)
+        for ax in ax_row:
+            ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle("Each design point's worst sample (largest |eps|/beta_2)", fontsize=11)
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_figheight()))
+    if names:
+        fig.legend(axes[0, 0].get_lines()[:len(names)], names, loc="upper center", ncol=min(len(names), 8),
+                   frameon=False, fontsize=8, bbox_to_anchor=(0.5, 1 - 0.3 / fig.get_figheight()))
+    save(fig, "worst_per_design.png")

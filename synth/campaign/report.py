@@ -17,7 +17,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
-from synth.campaign.design_figures import design_label, per_design_figure, wanted  # noqa: E402
+from synth.campaign.design_figures import (  # noqa: E402
+    design_label,
+    law_sweep,
+    per_design_figure,
+    wanted,
+    worst_of_each,
+    worst_per_design_figure,
+)
 from synth.campaign.draws import plain, replay_network  # noqa: E402
 from synth.campaign.files import check_folder, subfolder, write_file, write_text  # noqa: E402
 from synth.campaign.store import RATIOS, SampleRow, Store  # noqa: E402
@@ -217,6 +224,12 @@ def write_report(out: str | Path) -> dict[str, Any]:
         pick = worst.get("eps_over_beta2") or next(iter(worst.values()), None)
         blob = store.trajectory(pick.point, pick.j, MAX_BLOB) if pick is not None else None
         tr = trajectory(blob, store._bad) if blob else None      # checked before anything is written
+        each = {}
+        if law_sweep(data.designs):
+            for p, r in worst_of_each(data.rows).items():
+                b = store.trajectory(p, r.j, MAX_BLOB)
+                if b:
+                    each[p] = (r, trajectory(b, store._bad))
     finally:
         store.close()
     summary = _summary(out, data)
@@ -239,6 +252,11 @@ def write_report(out: str | Path) -> dict[str, Any]:
     _hold_map(out, data.designs, rows)
     if wanted(data.designs):
         per_design_figure(summary["per_design"], rows, lambda fig, name: _save(fig, out, name), plt)
+    if each:
+        worst_per_design_figure(each, {p: design_label(data.designs[p][0]) for p in each},
+                                {p: u_limits_of_data(data.specs[p]) for p in each},
+                                lambda fig, name: _save(fig, out, name), plt,
+                                tuple(str(a.get("name")) for a in data.specs[min(each)].get("agents") or ()))
     if tr is not None and w is not None:
         _worst_figure(out, tr, w, pick, u_limits_of_data(data.specs[pick.point]) if pick is not None else (),
                       design_label(data.designs[pick.point][0]) if pick is not None else "")
