@@ -196,3 +196,72 @@ def test_theta_hat_has_a_key_and_the_true_theta():
     assert sorted(float(ln.get_ydata()[0]) for ln in truth) == [0.7, 0.8]
     assert [ln.get_color() for ln in truth] == [F.COLORS[0], F.COLORS[1]]
     F._plt().close(fig)
+
+
+def test_the_pil_u_figure_draws_u_max(monkeypatch, tmp_path):
+    import matplotlib.pyplot as plt
+
+    from synth.pil import session
+    from synth.simulate.figure_marks import FigureMarks
+    figs = []
+    monkeypatch.setattr(plt, "close", lambda f=None: figs.append(f))
+    t = np.arange(10) * 0.01
+    u = {"t": t, "u": np.ones((10, 2))}
+    session._u_figure(["a", "b"], u, u, tmp_path / "u.png", FigureMarks(u_max=(5.0, 5.0)))
+    flat = sorted(float(ln.get_ydata()[0]) for ln in figs[0].axes[0].get_lines() if ln.get_linestyle() == "-.")
+    assert flat == [-5.0, 5.0]
+    monkeypatch.undo()
+    plt.close(figs[0])
+
+
+def test_the_funnels_value_at_zero_is_written_clear_of_the_funnel():
+    # A 3 s run: the funnel comes into the axis at t = 0.6 s and runs down to its right; the
+    # label goes on the left of the mark (it used to sit on the dashed line).
+    plt, fig, ax = _axes()
+    t = np.linspace(0, 3, 601)
+    bound = 2.37 * np.exp(-t) + 0.03
+    Y = np.stack([1.05 * np.exp(-t), -1.1 * np.exp(-t)], axis=1)
+    F._bounded(ax, t, Y, bound, ["a", "b"], "y", "$\\beta$", 2.0)
+    (note,) = [a for a in ax.texts if "(0) = 2.4" in a.get_text()]
+    assert note.get_ha() == "right" and note.xy[0] > 0.5
+    fig.canvas.draw()
+    box = note.get_window_extent()
+    (upper,) = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--" and np.nanmax(ln.get_ydata()) > 0]
+    pts = ax.transData.transform(np.column_stack([upper.get_xdata(), upper.get_ydata()]))
+    assert not any(box.contains(x, y) for x, y in pts)
+    plt.close(fig)
+
+
+def test_inset_tick_labels_do_not_overlap_each_other():
+    # The early inset of u (symlog) used to label two decades a sign in 0.6 inch: 10^2 sat on 10^1.
+    case = _case()
+    t = case.trajectory.t
+    spike = 150.0 * np.exp(-((t - 0.05) / 0.01) ** 2)
+    case.trajectory.signals["u"] = np.column_stack([3 * np.sin(9 * t) + spike, -3 * np.cos(9 * t) - spike])
+    fig = F.draw_controller(case, ["a", "b"])
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        for ins in ax.child_axes:
+            boxes = [lab.get_window_extent(r) for lab in ins.get_yticklabels() if lab.get_visible() and lab.get_text()]
+            frame = ins.get_window_extent(r)
+            ys = [b for b in boxes if frame.y0 - 1 <= (b.y0 + b.y1) / 2 <= frame.y1 + 1]     # the shown ticks
+            assert not any(_overlap(a, b) for k, a in enumerate(ys) for b in ys[k + 1:]), ins.get_title()
+    F._plt().close(fig)
+
+
+def test_a_run_that_failed_at_t0_still_draws_every_figure():
+    from types import SimpleNamespace
+
+    from synth.simulate.figure_marks import FigureMarks
+    from synth.simulate.records import Failure, Trajectory
+    full = _case(failure=Failure("non-finite state", "a", 0.0, "state[0]", "non-finite state at t = 0 s"))
+    sig = {k: v[:1] for k, v in full.trajectory.signals.items()}
+    case = SimpleNamespace(case="case1", failure=full.failure,
+                           trajectory=Trajectory(t=full.trajectory.t[:1], on_grid=np.ones(1, bool), signals=sig))
+    marks = FigureMarks(u_max=(5.0, None), theta=((0.7,), (0.8,)))
+    for fig in (F.draw_filter(case, ["a", "b"], marks=marks), F.draw_controller(case, ["a", "b"], marks=marks),
+                F.draw_states(case, ["a", "b"], 2, marks=marks)):
+        fig.canvas.draw()
+        assert "stopped at t = 0 s" in fig._suptitle.get_text()
+        F._plt().close(fig)
