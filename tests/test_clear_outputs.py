@@ -124,3 +124,45 @@ def test_errors_and_failures_are_separate_counts(tiny_campaign, tmp_path, capsys
     assert s["per_design"][0]["errors"] == 1 and s["per_design"][0]["hold_rate"] == 1.0
     assert out.startswith("1/1 samples held (100.0%") and "1 sample could not run (errors, not counted)" in out, out
     assert "field x: refused" in err
+
+
+# ----------------------------------------------------------------------------- gain: that vanishes
+
+COMPARE = ROOT / "specs" / "compare"
+
+
+@pytest.mark.parametrize("spec, gain, where", [
+    ("low-complexity.yaml", "0", "at t = 0, x = (2, 0.6)"),
+    ("ppc-known-gain.yaml", "0", "at t = 0, x = (2, 0.6)"),
+    ("ppc-known-gain.yaml", "x1 - 2", "at t = 0, x = (2, 0.6)"),       # agent1 starts at x1 = 2
+])
+def test_a_gain_that_vanishes_where_the_agent_starts_is_refused(spec, gain, where):
+    import re
+
+    import synth
+    from synth.errors import SpecError
+    text = (COMPARE / spec).read_text()
+    text, k = re.subn(r"(name: agent1,.*gain: )[^}]+}", lambda m: m.group(1) + gain + "}", text, count=1)
+    assert k == 1
+    line = next(i for i, ln in enumerate(text.splitlines(), 1) if "name: agent1," in ln)
+    with pytest.raises(SpecError) as info:
+        synth.loads_spec(text, spec).at_order()
+    e = info.value
+    assert e.field == "agents[0] (agent1).gain" and e.line == line and e.path == spec, str(e)
+    assert where in e.reason and ("sign(0)" in e.reason) == spec.startswith("low"), e.reason
+
+
+def test_a_gain_that_does_not_vanish_where_the_agents_start_is_accepted():
+    import synth
+    for spec in ("low-complexity.yaml", "ppc-known-gain.yaml"):
+        synth.loads_spec((COMPARE / spec).read_text(), spec).at_order()
+
+
+def test_a_constant_zero_gain_is_refused_without_a_simulation_section():
+    import synth
+    from synth.errors import SpecError
+    text = (COMPARE / "ppc-known-gain.yaml").read_text().replace("gain: -0.65", "gain: 0.0")
+    text = text[:text.index("simulation:")]
+    with pytest.raises(SpecError) as info:
+        synth.loads_spec(text, "k.yaml").at_order()
+    assert info.value.field == "agents[0] (agent1).gain" and "is 0 at t = 0" in info.value.reason

@@ -348,7 +348,7 @@ def _agent(value: Any, i: int, line: int, order: int | None, ctx: Ctx) -> RawAge
                         field=f"{field}.gain", path=ctx.path, line=m.lines.get("gain"),
                         expected="x1..xn and t (the nominal control gain b_i)")
     return RawAgent(name=name, d=d, phi=phi, phi_line=m.lines.get("phi"), c=c, c_line=m.lines.get("c"),
-                     gamma=gamma, filter_c=filter_c, gain=gain)
+                     gamma=gamma, filter_c=filter_c, gain=gain, gain_line=m.lines.get("gain"))
 
 
 def _phi_allowed(key: Any) -> Callable[[str], bool]:

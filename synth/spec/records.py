@@ -180,3 +180,4 @@ class RawAgent:
     gamma: tuple[tuple[float, ...], ...]
     filter_c: float
     gain: ex.ParsedExpr | None = None
+    gain_line: int | None = None

@@ -20,6 +20,7 @@ from synth.spec import expr as ex
 from synth.spec import probe
 from synth.spec.checks import C_IDENT, X_NAME, Ctx, check_order, check_strict_feedback, states_upto
 from synth.spec.fields import SECTIONS
+from synth.spec.gain_check import check_gain_points
 from synth.spec.network import parse_network
 from synth.spec.records import (
     DEFAULT_STEP_FUNNEL,
@@ -202,6 +203,12 @@ def _resolve(spec: PlantSpec, order: int | None) -> Design:
         sim = _simulation(spec, agents_t, n, ctx, y0d)
         if funnels:
             _check_step_funnels(spec, agents_t, sim, funnels, ctx)
+    family = families.get(spec.law)
+    for i, (a, ra) in enumerate(zip(agents_t, spec.agents)):
+        if family.reads_gain and a.gain is not None:
+            starts = [sim.agents[i].x0] if sim is not None else []
+            check_gain_points(ctx, f"agents[{i}] ({a.name}).gain", ra.gain_line, a.gain, n, starts, spec.law,
+                              divides=family.needs_gain)
     return Design(name=spec.name, source=Path(spec.path).name, digest=spec.digest, n=n, agents=agents_t,
                   y0=spec.y0.tree, y0_source=spec.y0.source, rho=spec.rho, beta2=spec.beta2, iota=spec.iota,
                   lam=spec.lam, nussbaum=spec.nussbaum.tree, nussbaum_source=spec.nussbaum.source,
