@@ -42,3 +42,26 @@ def test_the_readme_names_the_system_packages_of_pil_and_dds():
     assert {"cyclonedds-dev", "qemu-system-arm", "gcc-arm-none-eabi", "libnewlib-arm-none-eabi"} <= wanted
     for pkg in wanted:
         assert f"`{pkg}`" in readme, pkg
+
+
+def _reference():
+    sys.path.insert(0, str(DOCS / "_ext"))
+    import synth_reference
+    return synth_reference
+
+
+def test_every_key_of_the_spec_reference_has_a_meaning():
+    empty = [row[0] for row in _reference().spec_keys() if not row[3].strip()]
+    assert not empty, empty
+
+
+def test_every_law_family_parameter_is_in_the_spec_reference_with_its_meaning():
+    from synth import families
+    ref = _reference()
+    rows = {(f, k): m for f, k, _d, m in ref.law_rows()}
+    for name, fam in families.families().items():
+        keys = [*fam.params, *(["funnels"] if fam.takes_funnels else [])] or ["(none)"]
+        for k in keys:
+            assert rows.get((name, k), "").strip(), (name, k)
+    rst = ref.spec_rst()
+    assert "Law family parameters" in rst and "omega\\_n" in rst and "direction" in rst

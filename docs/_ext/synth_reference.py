@@ -91,13 +91,35 @@ def spec_keys() -> list[tuple[str, str, str, str]]:
     return rows
 
 
+def law_rows() -> list[tuple[str, str, str, str]]:
+    """Every tracking-law family with the parameters its ``law: {family: NAME, ...}`` mapping takes,
+    as (family, key, default, meaning); a family without parameters has one row of its own."""
+    from synth import families
+    from synth.spec.records import DEFAULT_STEP_FUNNEL
+    rows = []
+    for name, fam in families.families().items():
+        keys = [(k, f"{v:g}", fam.meanings[k] + (" (> 0)" if k in fam.positive and "> 0" not in fam.meanings[k]
+                                                  else "")) for k, v in sorted(fam.params.items())]
+        if fam.takes_funnels:
+            keys.append(("funnels", "see meaning",
+                         "one funnel {p0, pinf} per step k, rho_k(t) = (p0 - pinf) exp(-iota t) + pinf bounding xi_k "
+                         f"(0 < pinf < p0); steps not given take beta2 (step 1) and p0 = {DEFAULT_STEP_FUNNEL.p0:g}, "
+                         f"pinf = {DEFAULT_STEP_FUNNEL.pinf:g} (the others)"))
+        rows += [(name, k, d, m) for k, d, m in keys] or [(name, "(none)", "none", fam.summary)]
+    return rows
+
+
 def spec_rst() -> str:
     rows = spec_keys()
     head = (".. This file is written by docs/_ext/synth_reference.py from synth.spec.schema; do not edit.\n\n"
             "Every key the validator accepts, with its type and meaning (the JSON Schema that\n"
             "``synth schema`` prints holds the same). ``<name>`` stands for a name you choose (an agent,\n"
             "a case, an edge ``FROM->TO``); ``[]`` for every entry of a list. Times are in seconds.\n\n")
-    return head + _table("Plant spec keys", ("key", "required", "type", "meaning"), rows, "28 8 24 40")
+    laws = ("\nThe parameters of each tracking-law family, given as ``law: {family: NAME, key: value}``\n"
+            "(``law: NAME`` takes every default):\n\n")
+    return (head + _table("Plant spec keys", ("key", "required", "type", "meaning"), rows, "28 8 24 40")
+            + laws + _table("Law family parameters", ("family", "key", "default", "meaning"), law_rows(),
+                            "20 12 10 58"))
 
 
 def campaign_keys() -> list[tuple[str, str, str]]:

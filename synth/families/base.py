@@ -50,6 +50,8 @@ class Family:
         The mapping may give ``funnels: [{p0, pinf}, ...]``, one per step.
     positive : tuple of str
         The parameters that must be > 0 (the spec refuses others, naming the field).
+    meanings : mapping
+        What each of ``params`` means and its range, one line each (the spec reference prints them).
     step_states : tuple of str
         The controller's extra states of each step k = 1..n-1, in the order the C state's
         ``w`` vector stores them (step 1's first): ``w`` has ``len(step_states) * (n - 1)``
@@ -69,6 +71,7 @@ class Family:
     takes_funnels: bool = False
     positive: tuple[str, ...] = ()
     step_states: tuple[str, ...] = ()
+    meanings: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.transform not in TRANSFORMS or self.channel not in CHANNELS:

@@ -30,4 +30,7 @@ FAMILY = Family(
     recursion="command-filtered",
     positive=("omega_n", "zeta"),
     step_states=("x_c", "x_c_dot", "xi"),
+    meanings={"omega_n": "natural frequency of each second-order command filter, rad/s (> 0); well above "
+                         "the loop's bandwidth",
+              "zeta": "damping ratio of each command filter (> 0; 1 is critically damped)"},
 )

@@ -17,4 +17,6 @@ FAMILY = Family(
     params={"direction": 1.0},
     recursion="low-complexity",
     takes_funnels=True,
+    meanings={"direction": "the known sign of every g_i, 1 or -1, used for an agent without gain: "
+                           "(an agent's gain: gives its own sign)"},
 )

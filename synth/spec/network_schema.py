@@ -25,7 +25,9 @@ def network_schema() -> dict[str, Any]:
         "fixed": {**_SECONDS, "description": "the fixed part, s (default 0)"},
         "random": {**_SECONDS, "description": "uniform: the width of the random part; exponential: its mean (s)"},
         "distribution": {"enum": list(DISTRIBUTIONS), "description": "of the random part (default uniform)"},
-    }, DELAY_KEYS, "a fixed delay plus a random part")]}
+    }, DELAY_KEYS, "a fixed delay plus a random part")],
+             "description": f"each packet's delay, s: a number (fixed) or a mapping (fixed plus random), 0 to "
+                            f"{MAX_DELAY:g} (default 0)"}
     loss = {"oneOf": [{**_PROB, "exclusiveMaximum": 1, "description": "drop probability per packet"}, _object({
         "model": {"enum": ["bernoulli", "gilbert-elliott"], "description": "independent, or two-state bursts"},
         "p": {**_PROB, "description": "bernoulli: drop probability per packet"},
@@ -33,7 +35,9 @@ def network_schema() -> dict[str, Any]:
         "p_bg": {**_PROB, "description": "gilbert-elliott: bad -> good per packet (default 1)"},
         "loss_good": {**_PROB, "description": "gilbert-elliott: drop probability when good (default 0)"},
         "loss_bad": {**_PROB, "description": "gilbert-elliott: drop probability when bad (default 1)"},
-    }, LOSS_KEYS, "a loss model")]}
+    }, LOSS_KEYS, "a loss model")],
+            "description": "drop probability per packet, 0 <= p < 1 (independent), or a loss model mapping "
+                           "(default 0)"}
     edge_props = {
         "period": {"type": "number", "exclusiveMinimum": 0,
                    "description": "s between packets: a whole multiple of the sender's sample period"},

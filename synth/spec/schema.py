@@ -69,7 +69,8 @@ def spec_schema() -> dict[str, Any]:
     graph = _section("graph", {
         "leader": {"type": "object", "minProperties": 1, "additionalProperties": _POS,
                    "description": "pinning gains b_i of the agents that hear the leader"},
-        "edges": {"type": ["array", "null"], "items": edge},
+        "edges": {"type": ["array", "null"], "items": edge,
+                  "description": "the directed edges FROM -> TO (TO hears FROM); none: only the leader's"},
     }, "the communication graph; every agent needs a directed path from the leader")
     agent_sim = _section("agent_sim", {
         "theta": {**_VEC, "description": "the true parameters (d numbers)"},
@@ -82,8 +83,11 @@ def spec_schema() -> dict[str, Any]:
         "horizon": {**_POS, "minimum": MIN_HORIZON, "description": "simulated time in seconds (default 20)"},
         "reference": {**_EXPR, "description": "with `leader: input`: the y0(t) the simulator feeds in"},
         "network": network_schema(),
-        "agents": {"type": "object", "additionalProperties": agent_sim},
+        "agents": {"type": "object", "additionalProperties": agent_sim,
+                   "description": "every agent's true parameters and initial state, by agent name"},
         "cases": {"type": "object", "minProperties": 1,
+                  "description": "the simulated cases by name (a C identifier), each the true g_i(x, t) of every "
+                                 "agent: an expression of x1..xn and t, nonzero",
                   "propertyNames": {"pattern": _IDENT},
                   "additionalProperties": {"type": "object", "additionalProperties": _EXPR,
                                            "description": "the control gain g_i(x) of every agent"}},
@@ -95,19 +99,24 @@ def spec_schema() -> dict[str, Any]:
     }, "the prescribed-performance funnels")
     top = _section("top", {
         "name": {"type": "string", "pattern": _IDENT, "description": "plant name, prefix of every C symbol"},
-        "description": {"type": "string"},
+        "description": {"type": "string", "description": "free text for the report and the headers"},
         "order": {"type": ["integer", "null"], "minimum": 1, "maximum": MAX_ORDER,
                   "description": "system order n (leave out to pass --order N)"},
         "leader": {**_EXPR, "description": "the leader's output y0(t), or `input` (fed at run time)"},
-        "nussbaum": {**_EXPR, "description": "Nussbaum function of chi"},
+        "nussbaum": {**_EXPR, "description": "Nussbaum function N(chi), an expression of chi whose running "
+                                              "integral swings unboundedly both ways (default "
+                                              "exp(chi**2)*sin(pi*chi/2)); checked numerically"},
         "filter_law": {"enum": ["proof", "printed"],
                        "description": "the filter input: proof (M O, eqs. 9 and 12; default) or printed (eq. 7)"},
         "law": {"oneOf": [{"type": "string"},
-                          {"type": "object", "required": ["family"], "properties": {"family": {"type": "string"}}}],
+                          {"type": "object", "required": ["family"],
+                           "properties": {"family": {"type": "string", "description": "the family's name; its "
+                                                     "parameters are in the table of law families below"}}}],
                 "description": "the tracking-law family: a name (default paper), or {family: NAME, ...parameters}"},
         "u_max": {"oneOf": [_POS, {"type": "null"}], "description": "optional actuator limit |u| <= u_max"},
         "performance": performance,
-        "agents": {"type": "array", "items": agent, "minItems": 1, "maxItems": MAX_AGENTS},
+        "agents": {"type": "array", "items": agent, "minItems": 1, "maxItems": MAX_AGENTS,
+                   "description": f"the agents, 1 to {MAX_AGENTS}, in the network's order"},
         "graph": graph,
         "simulation": simulation,
     }, "a synth plant spec")
