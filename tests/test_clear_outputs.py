@@ -166,3 +166,33 @@ def test_a_constant_zero_gain_is_refused_without_a_simulation_section():
     with pytest.raises(SpecError) as info:
         synth.loads_spec(text, "k.yaml").at_order()
     assert info.value.field == "agents[0] (agent1).gain" and "is 0 at t = 0" in info.value.reason
+
+
+# ----------------------------------------------------------------------------- failure labels
+
+@pytest.mark.parametrize("ts", [None, 0.001])
+def test_a_low_complexity_failure_names_the_step_funnel_that_was_left(ts):
+    """The n = 3 chain of tests/test_families_low_complexity.py leaves a funnel near t = 2.17 s
+    while |eps|/beta_2 stays near 0.53: the label blamed zeta_track = eps/beta_2. It is xi_3's."""
+    import math
+    import sys
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_families_low_complexity import FUNNELS, C, spec
+
+    from synth.simulate import simulate
+    r = simulate(spec(3), quiet=True, backend="c", sample_period=ts, figures=False)
+    c = r.cases[0]
+    f = c.failure
+    assert f is not None and f.kind == "funnel left" and c.summary[0].eps_over_beta2 < 0.6, (f, c.summary)
+    assert f.signal == "xi_3 = (x_3 - alpha_2)/rho_3", f
+    assert "zeta_track" not in f.message and "step 3's funnel (law: low-complexity)" in f.message, f.message
+    # by hand, at the last row: steps 1 and 2 inside, step 3 at (or past) its edge
+    tr = c.trajectory
+    t, x, target = float(tr.t[-1]), tr["x"][-1, 0, :], float(tr["yhat_d"][-1, 0, 0])
+    xis = []
+    for k in range(3):
+        p0, pinf = FUNNELS[k]
+        xi = (x[k] - target) / ((p0 - pinf) * math.exp(-t) + pinf)
+        xis.append(abs(xi))
+        target = -C[k] * math.log((1 + xi) / (1 - xi)) if abs(xi) < 1 else math.nan
+    assert xis[0] < 1 and xis[1] < 1 and xis[2] > 0.99, xis

@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
+
 FILTER_SIGNAL = "zeta_filter = zbar/rho"
 TRACK_SIGNAL = "zeta_track = eps/beta_2"
 
@@ -53,3 +55,52 @@ def describe_inside(zeta_filter: float, zeta_track: float) -> str:
     """The two ratios of an agent at t, for a message whose funnel is not known."""
     show = lambda v: f"{abs(v):.6g}" if math.isfinite(v) else "not finite"
     return f"|zbar/rho| = {show(float(zeta_filter))}, |eps/beta_2| = {show(float(zeta_track))}"
+
+
+def step_label(k: int) -> str:
+    """The name of the low-complexity law's step-k funnel coordinate (k from 1)."""
+    return "xi_1 = (x_1 - yhat)/rho_1" if k == 1 else f"xi_{k} = (x_{k} - alpha_{k - 1})/rho_{k}"
+
+
+def low_complexity_xis(funnels, c, iota: float, t: float, x, yhat: float) -> list[float]:
+    """|xi_1|, |xi_2|, ... of the low-complexity law at (t, x) tracking ``yhat``, step by step
+    (synth.law.backstepping.low_complexity_law): a step at or past its funnel's edge is the last,
+    since the steps after it are not defined there."""
+    target, out = float(yhat), []
+    for k, f in enumerate(funnels):
+        rho = (f.p0 - f.pinf) * math.exp(-iota * t) + f.pinf
+        xi = (float(x[k]) - target) / rho
+        out.append(abs(xi))
+        if not abs(xi) < 1:
+            break
+        target = -c[k] * math.log((1 + xi) / (1 - xi))
+    return out
+
+
+def name_step_funnel(design, failure, trajectory):
+    """``failure`` with the low-complexity law's step funnel named: its one funnel test reads the
+    largest |xi_k| of every step (zeta_track), which is not eps/beta_2 (eps/beta_2 may be at 0.6
+    while xi_2 leaves its funnel). The step is found from the states at the failure; any other
+    failure, or another law, is returned as it is."""
+    from dataclasses import replace
+
+    from synth import families
+    if (failure is None or failure.signal != TRACK_SIGNAL or failure.agent is None
+            or families.get(design.law).recursion != "low-complexity"):
+        return failure
+    names = [a.name for a in design.agents]
+    if failure.agent not in names:
+        return failure
+    i = names.index(failure.agent)
+    t = np.asarray(trajectory.t)
+    rows = np.flatnonzero(t <= failure.time)
+    if not rows.size:
+        return failure
+    r = int(rows[-1])
+    xis = low_complexity_xis(design.law_funnels, design.agents[i].c, design.iota, float(t[r]),
+                             trajectory["x"][r, i, :], float(trajectory["yhat_d"][r, i, 0]))
+    finite = [v if math.isfinite(v) else math.inf for v in xis]
+    k = int(np.argmax(finite)) + 1
+    label = step_label(k)
+    return replace(failure, signal=label, message=failure.message.replace(
+        f"|{TRACK_SIGNAL}|", f"step {k}'s funnel (law: low-complexity): |{label}|"))

@@ -27,6 +27,7 @@ from synth.law.backstepping import DerivedLaw
 from synth.simulate import sampled_c
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
+from synth.simulate.attribution import name_step_funnel
 from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.integrator import DENSE_LIMIT, integrate
@@ -142,7 +143,8 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         # A thinned sampled run brings its own summary, taken at every sample.
         summary = run.summary if run.summary is not None else summarize(names, sig)
         summary = with_chattering(summary, run.t, sig["u"])
-        results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=run.failure,
+        results.append(CaseResult(case=cname, backend=be_name, stats=run.stats,
+                                  failure=name_step_funnel(design, run.failure, traj),
                                   trajectory=traj, summary=summary, network=network_stats))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),
                               sample_period=o.sample_period, out=o.out, spec_digest=design.digest,
