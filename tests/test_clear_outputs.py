@@ -196,3 +196,35 @@ def test_a_low_complexity_failure_names_the_step_funnel_that_was_left(ts):
         xis.append(abs(xi))
         target = -C[k] * math.log((1 + xi) / (1 - xi)) if abs(xi) < 1 else math.nan
     assert xis[0] < 1 and xis[1] < 1 and xis[2] > 0.99, xis
+
+
+# ----------------------------------------------------------------------------- compare
+
+def test_compare_searches_no_sample_period_for_a_law_that_broke_in_continuous_time(monkeypatch, tmp_path):
+    """The search of a law whose continuous run already broke a bound only finds failing periods
+    (13.6 min for three laws, almost all on such a law): skipped, with the reason in the notes."""
+    from dataclasses import replace
+
+    import synth.compare as cmp
+    from synth.simulate.records import Failure
+    searched = []
+    def safe_period(law, case, horizon):
+        searched.append(law.design.law)
+        return 0.01, None
+    monkeypatch.setattr(cmp.target, "safe_period", safe_period)
+    real = cmp.simulate
+
+    def simulate(design, **kw):     # the nussbaum law's run breaks its bound (a funnel left at 0.1 s)
+        r = real(design, **kw)
+        if design.law != "nussbaum":
+            return r
+        broken = Failure("funnel left", "agent1", 0.1, "zeta_filter = zbar/rho", "a funnel was left at t = 0.1 s")
+        return replace(r, cases=tuple(replace(c, failure=broken) for c in r.cases))
+    monkeypatch.setattr(cmp, "simulate", simulate)
+    specs = [COMPARE / "paper.yaml", COMPARE / "nussbaum.yaml"]
+    r = cmp.compare(specs, case="case1", horizon=0.2, sample_period_search=True, on_target=False)
+    rows = {row["law"]: row for row in r.doc["rows"]}
+    assert searched == ["paper"], searched
+    assert rows["paper"]["safe_ts"] == 0.01 and rows["nussbaum"]["safe_ts"] is None
+    note = rows["nussbaum"]["notes"]["safe_ts"]
+    assert note.startswith("not searched: the continuous-time run is bound broken") and "t = 0.1 s" in note, note

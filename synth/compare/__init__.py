@@ -61,6 +61,17 @@ def _firmware(law, case: str, *, on_target: bool, ts: float | None) -> tuple[dic
     return row, notes
 
 
+def _period_search(law, cres, horizon: float | None) -> tuple[float | None, str | None]:
+    """The law's safe sample period on the case, unless its continuous-time run already broke a
+    bound: no sampled run can then hold, and the search would spend its whole budget (minutes a
+    law) on periods that all fail."""
+    if not cres.ok:
+        return None, (f"not searched: the continuous-time run is {cres.verdict}"
+                      + (f" ({cres.failure.message})" if cres.failure is not None else "")
+                      + ", so no sample period can keep the funnels")
+    return target.safe_period(law, cres.case, horizon)
+
+
 # long: a numpy docstring, then one loop over specs and cases that fills a row each
 def compare(specs: Sequence[str | Path], case: str = "all", out: str | Path | None = None, *,
             order: int | None = None, horizon: float | None = None, sample_period_search: bool = False,
@@ -109,7 +120,7 @@ def compare(specs: Sequence[str | Path], case: str = "all", out: str | Path | No
         res = simulate(cs.design, case=case, quiet=quiet, horizon=horizon, law=law, figures=False)
         for cres in res.cases:
             runs[(cs.law, cres.case)] = cres
-            ts, ts_note = (target.safe_period(law, cres.case, horizon) if sample_period_search else (None, None))
+            ts, ts_note = _period_search(law, cres, horizon) if sample_period_search else (None, None)
             fw, notes = _firmware(law, cres.case, on_target=on_target, ts=ts)
             if ts_note is not None:
                 notes["safe_ts"] = ts_note
