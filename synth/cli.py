@@ -120,6 +120,13 @@ def _pil(args: argparse.Namespace) -> int:
     from synth.pil import pil
     from synth.pil.report import format_pil
     spec = _load(args)
+    if args.sample_period_result is not None:
+        from synth.emit.period_record import load_sample_period_record
+        from synth.simulate.setup_warnings import pil_period_warning
+        record = load_sample_period_record(args.sample_period_result, spec.at_order(args.order), args.precision)
+        warning = pil_period_warning(args.sample_period, record, str(args.sample_period_result))
+        if warning is not None:
+            print(f"synth: warning: {warning}", file=sys.stderr, flush=True)
     out = args.out if args.out is not None else Path("results") / f"{spec.name}_pil"
     result = pil(spec, args.sample_period, case=args.case, order=args.order, precision=args.precision,
                  agents=args.agents, horizon=args.horizon, out=out, quiet=args.quiet)

@@ -164,6 +164,9 @@ def _add_pil(sub) -> None:
                     help="simulated time (default: the spec's simulation.horizon)")
     pl.add_argument("--out", type=Path, default=None, help="results folder (default results/<plant name>_pil)")
     pl.add_argument("--quiet", action="store_true", help="no progress bar")
+    pl.add_argument("--sample-period-result", type=Path, default=None, metavar="FILE",
+                    help="the JSON of `synth sample-period --json` for this spec and precision: warn when Ts is "
+                         "more than twice the safe period it recorded (default: no check)")
 
 
 def _add_init(sub) -> None:

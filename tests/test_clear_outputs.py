@@ -228,3 +228,45 @@ def test_compare_searches_no_sample_period_for_a_law_that_broke_in_continuous_ti
     assert rows["paper"]["safe_ts"] == 0.01 and rows["nussbaum"]["safe_ts"] is None
     note = rows["nussbaum"]["notes"]["safe_ts"]
     assert note.startswith("not searched: the continuous-time run is bound broken") and "t = 0.1 s" in note, note
+
+
+# ----------------------------------------------------------------------------- set-ups warned
+
+def test_a_network_delay_past_the_horizon_is_warned(tmp_path, capsys):
+    from synth.cli import main
+    net = tmp_path / "late.yaml"
+    net.write_text("delay: 30\n")
+    main(["simulate", "--plant", str(PAPER), "--case", "case1", "--sample-period", "0.01", "--network", str(net),
+          "--horizon", "0.05", "--quiet", "--no-figures", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    warned = [ln for ln in err.splitlines() if ln.startswith("synth: warning: case1: the network's delay of edge")]
+    assert len(warned) == 3 and "agent3->agent1 (30 s fixed)" in err and "horizon (0.05 s)" in err, err
+
+
+def test_a_network_delay_within_the_horizon_is_not_warned():
+    from synth.simulate.setup_warnings import delay_warnings
+    from synth.spec.network import Delay
+    edge = SimpleNamespace(sender=0, receiver=1, delay=Delay(fixed=0.5))
+    assert delay_warnings(SimpleNamespace(edges=(edge,)), 1.0, ("a", "b")) == []
+    assert len(delay_warnings(SimpleNamespace(edges=(edge,)), 0.5, ("a", "b"))) == 1
+
+
+def test_a_pil_sample_period_far_above_the_recorded_safe_period_is_warned(monkeypatch, tmp_path, capsys):
+    import synth.emit.period_record as pr
+    import synth.pil as pil
+    from synth.cli import main
+    from synth.errors import SynthError
+    seen = []
+    monkeypatch.setattr(pr, "load_sample_period_record", lambda path, design, precision: (
+        seen.append((design.name, precision)), {"sample_period": 0.001})[1])
+
+    def stop(*a, **k):
+        raise SynthError("stopped before the run")
+    monkeypatch.setattr(pil, "pil", stop)
+    rec = tmp_path / "sp.json"
+    for ts, warned in (("0.01", True), ("0.0015", False)):
+        rc = main(["pil", "--plant", str(PAPER), "--sample-period", ts, "--sample-period-result", str(rec)])
+        err = capsys.readouterr().err
+        assert rc == 2 and ("synth: warning: --sample-period 0.01 s is 10 times the safe sample period 0.001 s "
+                            f"recorded in {rec}" in err) == warned, err
+    assert seen == [("paper", "float")] * 2

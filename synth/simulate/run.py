@@ -17,6 +17,7 @@ reference the C is tested against.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -38,6 +39,7 @@ from synth.simulate.records import CaseResult, SimulationResult, Trajectory
 from synth.simulate.results import kept_cases, run_identity, write_results
 from synth.simulate.rhs import BackendRhs, CasadiRhs, make_rhs
 from synth.simulate.sampled import integrate_sampled
+from synth.simulate.setup_warnings import delay_warnings
 from synth.simulate.signals import summarize, trajectory_signals, with_chattering
 from synth.spec.model import Design
 
@@ -73,6 +75,14 @@ def _networked(design, law, cl, be, names, T: float, Ts: float, grid, net, o: Si
         return run, stats
     return integrate_networked(law, cl, be_c, names, T, Ts, grid, net, quiet=o.quiet, desc=cname,
                                summarize_rows=summarize_rows)
+
+
+def _warn(o: SimulationOptions, message: str) -> None:
+    """A warning through the options' ``on_warning`` (the CLI's one line), else Python's warnings."""
+    if o.on_warning is not None:
+        o.on_warning(message)
+    else:
+        warnings.warn(message, UserWarning, stacklevel=3)
 
 
 # long: a numpy docstring, then one dispatch per case over the four integrators (networked, sampled, casadi, scipy)
@@ -122,6 +132,8 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
             if o.measurement_noise is not None:
                 raise SpecError("measurement noise is not modelled in a networked run; drop one of the two",
                                 field="network")
+            for line in delay_warnings(net, T, names):
+                _warn(o, f"{cname}: {line}")
             run, network_stats = _networked(design, law, cl, be, names, T, float(Ts), grid, net, o, cname,
                                             lambda t, y: summarize(
                                                 names, trajectory_signals(design, law, cl, bounds, t, y, be)))
