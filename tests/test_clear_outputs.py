@@ -270,3 +270,37 @@ def test_a_pil_sample_period_far_above_the_recorded_safe_period_is_warned(monkey
         assert rc == 2 and ("synth: warning: --sample-period 0.01 s is 10 times the safe sample period 0.001 s "
                             f"recorded in {rec}" in err) == warned, err
     assert seen == [("paper", "float")] * 2
+
+
+# ----------------------------------------------------------------------------- deploy-test --free-run
+
+def _deploy(faults, samples=(50, 50)):
+    from synth.nodes.deploy import AgentAgreement, DeployResult
+    agents = tuple(AgentAgreement(name=f"agent{i + 1}", samples=s, max_du=0.0, max_rel_du=0.0, max_dstate=0.0,
+                                  max_dx=0.0, first_fault=f) for i, (s, f) in enumerate(zip(samples, faults)))
+    return DeployResult(design="paper", case="case2", sample_period=2e-3, horizon=0.1, samples=50, processes=3,
+                        free_run=True, wall_per_sample=1e-4, agents=agents, host_failure=None)
+
+
+def test_a_free_run_says_whether_the_funnels_held():
+    from synth.nodes.deploy import format_deploy
+    ok = _deploy([None, None])
+    assert ok.held and ok.to_json()["held"] is True
+    assert "the funnels held in the free-running loop: every node ran all 50 samples" in format_deploy(ok)
+    bad = _deploy([None, (12, 1)])
+    assert not bad.held and bad.to_json()["agents"]["agent2"]["first_fault"] == {"sample": 12,
+                                                                                 "status": "performance_violated"}
+    assert ("a funnel was NOT held in the free-running loop: agent agent2 reported performance_violated at "
+            "sample 12 (t = 0.024 s)") in format_deploy(bad)
+    short = _deploy([None, None], samples=(50, 30))
+    assert not short.held and "NOT decided: agent agent2 ran 30 of the 50 samples" in format_deploy(short)
+
+
+def test_a_free_run_whose_funnels_broke_exits_1(monkeypatch, capsys):
+    import synth.nodes.deploy as dep
+    from synth.cli import main
+    for faults, rc in (([None, None], 0), (([None, (3, 1)]), 1)):
+        monkeypatch.setattr(dep, "deploy_test", lambda *a, f=faults, **k: _deploy(f))
+        assert main(["deploy-test", "--plant", str(PAPER), "--case", "case2", "--sample-period", "2e-3",
+                     "--horizon", "0.1", "--free-run"]) == rc
+        capsys.readouterr()

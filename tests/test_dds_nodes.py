@@ -152,6 +152,9 @@ def test_deploy_test_free_run_reports_measured_delays(tmp_path):
     assert [d["topic"] for d in delays] == ["paper_plant_agent1", "paper_agent3"]
     assert all(d["received"] >= 1 and d["max_age"] >= d["mean_age"] >= 0 for d in delays)
     assert "age of the value used" in r.stdout
+    # the verdict of the free run: did the funnels hold in the loop the nodes ran
+    assert summary["held"] is True and all(a["first_fault"] is None for a in summary["agents"].values())
+    assert "the funnels held in the free-running loop: every node ran all 50 samples with status ok" in r.stdout
     assert _wait_for(lambda: not _deploy_processes(), 60.0)
 
 

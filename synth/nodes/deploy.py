@@ -43,6 +43,7 @@ from synth.simulate.options import check_horizon, check_sample_period
 from synth.simulate.sampled import THIN_ABOVE, integrate_sampled
 from synth.simulate.signals import trajectory_signals
 from synth.spec.model import Design, as_design, load_spec
+from synth.status import NAMES, OK
 
 MAX_SAMPLES = THIN_ABOVE        # every sample of the host run is kept, to compare them all
 DOMAINS = range(1, 200)         # a random DDS domain per run: concurrent runs never meet
@@ -64,6 +65,7 @@ class AgentAgreement:
     max_dstate: float       # largest relative difference of the controller state after a step
     max_dx: float           # largest relative difference of the plant state x_i
     delays: tuple[tuple[str, int, float, float], ...] = ()   # free-run: (topic, received, mean, max)
+    first_fault: tuple[int, int] | None = None      # (sample, status) of the node's first non-OK step
 
 
 @dataclass(frozen=True)
@@ -86,14 +88,24 @@ class DeployResult:
         return (not self.free_run and all(a.samples == self.samples and a.max_rel_du <= 1e-12
                                           for a in self.agents))
 
+    @property
+    def held(self) -> bool:
+        """The funnels held in the loop the nodes ran: every node ran every sample and its step()
+        reported OK at each (PERFORMANCE_VIOLATED is the controller's own funnel test). The
+        verdict of a free run, which has no host run to agree with."""
+        return all(a.samples == self.samples and a.first_fault is None for a in self.agents)
+
     def to_json(self) -> dict:
         return {"design": self.design, "case": self.case, "sample_period": self.sample_period,
                 "horizon": self.horizon, "samples": self.samples, "processes": self.processes,
                 "mode": "free-run" if self.free_run else "lock-step", "transport": "cyclonedds, loopback",
-                "wall_per_sample": self.wall_per_sample, "agree": self.agree,
+                "wall_per_sample": self.wall_per_sample, "agree": self.agree, "held": self.held,
                 "host_failure": self.host_failure,
                 "agents": {a.name: {"samples": a.samples, "max_du": a.max_du, "max_rel_du": a.max_rel_du,
                                     "max_dstate": a.max_dstate, "max_dx": a.max_dx,
+                                    "first_fault": (None if a.first_fault is None else
+                                                    {"sample": a.first_fault[0], "status": NAMES.get(
+                                                        a.first_fault[1], str(a.first_fault[1]))}),
                                     **({"delays": [{"topic": t, "received": r, "mean_age": m, "max_age": x}
                                                    for t, r, m, x in a.delays]} if a.delays else {})}
                            for a in self.agents}}
@@ -113,9 +125,26 @@ def format_deploy(r: DeployResult) -> str:
     if not r.free_run:
         lines.append("agrees with the host's sampled run" if r.agree
                      else "DIFFERS from the host's sampled run")
+    else:
+        lines.append(_free_run_verdict(r))
     if r.host_failure:
         lines.append(f"the host's run stopped: {r.host_failure}")
     return "\n".join(lines)
+
+
+def _free_run_verdict(r: DeployResult) -> str:
+    """The free run's verdict in one line: did the funnels hold in the loop the nodes ran."""
+    if r.held:
+        return f"the funnels held in the free-running loop: every node ran all {r.samples} samples with status ok"
+    short = next((a for a in r.agents if a.samples < r.samples), None)
+    fault = next((a for a in r.agents if a.first_fault is not None), None)
+    if fault is not None and fault.first_fault is not None:
+        k, st = fault.first_fault
+        return (f"a funnel was NOT held in the free-running loop: agent {fault.name} reported "
+                f"{NAMES.get(st, str(st))} at sample {k} (t = {k * r.sample_period:g} s)")
+    assert short is not None
+    return (f"NOT decided: agent {short.name} ran {short.samples} of the {r.samples} samples, so the "
+            "free-running loop was not watched to the horizon")
 
 
 def _hex(values) -> str:
@@ -318,7 +347,8 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
                 name=a.name, samples=len(rows),
                 max_du=float(np.max(np.abs(u_node - u_host))) if m else math.inf,
                 max_rel_du=_rel(u_node, u_host) if m else math.inf,
-                max_dstate=_rel(q_node, q_host), max_dx=_rel(x_node, x_host), delays=delays))
+                max_dstate=_rel(q_node, q_host), max_dx=_rel(x_node, x_host), delays=delays,
+                first_fault=next(((k, st) for k, st, _v in rows if st != OK), None)))
         result = DeployResult(design=P, case=case, sample_period=float(sample_period), horizon=float(horizon),
                               samples=K, processes=len(cmds), free_run=free_run,
                               wall_per_sample=(max(walls) / K) if walls else math.nan, agents=tuple(agents),
