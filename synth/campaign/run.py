@@ -168,10 +168,15 @@ def _check_law_needs(cfg: CampaignConfig, spec: dict) -> None:
                                 field="sweep.parameters.law")
 
 
-def _check_point_clocks(cfg: CampaignConfig, design: Design, point: dict[str, Any]) -> None:
+def _check_clocks(cfg: CampaignConfig, design: Design, points: list[dict[str, Any]]) -> None:
     """Refuse, before anything runs, a design point whose sample period and network periods
     ``synth simulate`` would refuse (a send period that is not a whole multiple of the sender's
     sample period): each of its samples would otherwise be stored as an error."""
+    for point in points:
+        _check_point_clocks(cfg, design, point)
+
+
+def _check_point_clocks(cfg: CampaignConfig, design: Design, point: dict[str, Any]) -> None:
     ts = point.get("sample_period", cfg.draws.sample_period)
     net = point_network(design, point.get("network.period"))
     if ts is None or net is None:
@@ -220,8 +225,7 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
                         "and initial conditions", path=str(spec_path), field="simulation")
     _check_cases(cfg, plain_design)
     _check_law_needs(cfg, base)
-    for point in points:        # before any derivation: the clocks do not depend on the design's gains
-        _check_point_clocks(cfg, plain_design, point)
+    _check_clocks(cfg, plain_design, points)      # before any derivation: no gain changes a clock
     built: dict[Any, tuple[Design, str, str]] = {}
     payloads, designs, periods = [], [], []
     for p, point in enumerate(points):

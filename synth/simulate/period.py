@@ -122,8 +122,7 @@ class SamplePeriodResult:
                           for s in self.stiffness],
             "probes": [{"sample_period": p.sample_period, "holds": p.holds, "worst_ratio": num(p.worst_ratio),
                         "samples": p.samples, "first_failure": fail(p.failure)} for p in self.probes],
-            "simulations": self.simulations, "wall_time": round(self.wall_time, 3), "refusal": self.refusal,
-        }
+            "simulations": self.simulations, "wall_time": round(self.wall_time, 3), "refusal": self.refusal}
 
 
 def run_case(design: Design, law: DerivedLaw, options: SimulationOptions) -> CaseResult:
@@ -292,9 +291,8 @@ def find_sample_period(design: Design, law: DerivedLaw, *, case: str = "all", pr
                         say(line)
                     bar.set_postfix_str(f"Ts={ts:.3g} {c}")
                     with tqdm(total=T, disable=disabled(quiet), unit="s", desc=f"{c} Ts={ts:.3g}", leave=False,
-                              position=1,
-                              bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}<{remaining}]"
-                              ) as sim_bar:
+                              position=1, bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated "
+                                                     "[{elapsed}<{remaining}]") as sim_bar:
                         def advance(t: float) -> None:
                             sim_bar.update(min(t, sim_bar.total) - sim_bar.n)
                         opts = SimulationOptions(case=c, quiet=True, horizon=T, sample_period=ts, backend=be,

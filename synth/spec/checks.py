@@ -103,6 +103,20 @@ class Ctx:
         return out
 
 
+# The filter input nu_i. "proof": -(c_i/rho) M_i O_i, the form eqs. (9) and (12) use and the
+# only one that grows without bound at the funnel's edge (Theorem 1 needs it); "printed":
+# -(c_i/rho) O_i / M_i, eq. (7) literally, which tends to 0 at the edge (docs/paper-corrections.md).
+FILTER_LAWS = ("proof", "printed")
+
+
+def filter_law_of(top: LineDict, ctx: Ctx) -> str:
+    filter_law = top.get("filter_law", "proof")
+    if not isinstance(filter_law, str) or filter_law not in FILTER_LAWS:
+        raise ctx.error("filter_law", f"expected 'proof' (the form Theorem 1 covers, the default) or 'printed' "
+                        f"(eq. (7) as printed), got {filter_law!r}", top.lines.get("filter_law"))
+    return filter_law
+
+
 def _nested_key(m: Any, key: str, field: str, depth: int = 0) -> tuple[str, int | None] | None:
     """Where ``key`` sits deeper inside ``m`` (the field path and its YAML line), if anywhere: a
     required key indented one level too far reads as missing."""

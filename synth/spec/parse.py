@@ -25,6 +25,7 @@ from synth.spec.checks import (
     check_order,
     check_strict_feedback,
     did_you_mean,
+    filter_law_of,
     kind,
     refuse_collision,
     states_upto,
@@ -161,7 +162,7 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
                      iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
                      simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
                      order_line=top.lines.get("order"), y0_line=y0_line, leader_input=leader_input,
-                     filter_law=_filter_law(top, ctx), law=law, law_params=law_params, law_funnels=law_funnels)
+                     filter_law=filter_law_of(top, ctx), law=law, law_params=law_params, law_funnels=law_funnels)
 
 
 def law_needs_gain(law: str) -> bool:
@@ -179,11 +180,10 @@ def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...], t
     if isinstance(value, dict):
         m = ctx.mapping(value, "law", line)
         if "family" not in m:
-            typo = next((k for k in m if did_you_mean(k, ["family"])), None)
-            if typo is not None:
-                raise ctx.error(f"law.{typo}", "unknown key; did you mean 'family'? name the family, as in "
-                                "{family: tuning-functions}", m.lines.get(typo, line))
-            raise ctx.error("law.family", "is missing; name the family, as in {family: tuning-functions}", line)
+            typo = next((k for k in m if did_you_mean(k, ["family"])), None)     # {famly: ...}
+            what = "unknown key; did you mean 'family'?" if typo else "is missing;"
+            raise ctx.error(f"law.{typo or 'family'}", f"{what} name the family, as in {{family: tuning-functions}}",
+                            m.lines.get(typo, line))
         name = m["family"]
         given = {k: v for k, v in m.items() if k != "family"}
     else:
@@ -213,20 +213,6 @@ def _law(top: LineDict, ctx: Ctx) -> tuple[str, tuple[tuple[str, float], ...], t
                             value.lines.get(key) if isinstance(value, LineDict) else line)
         params[key] = float(ctx.number(v, f"law.{key}", line, positive=key in family.positive))
     return name, tuple(sorted(params.items())), funnels
-
-
-# The filter input nu_i. "proof": -(c_i/rho) M_i O_i, the form eqs. (9) and (12) use and the
-# only one that grows without bound at the funnel's edge (Theorem 1 needs it); "printed":
-# -(c_i/rho) O_i / M_i, eq. (7) literally, which tends to 0 at the edge (docs/paper-corrections.md).
-FILTER_LAWS = ("proof", "printed")
-
-
-def _filter_law(top: LineDict, ctx: Ctx) -> str:
-    filter_law = top.get("filter_law", "proof")
-    if not isinstance(filter_law, str) or filter_law not in FILTER_LAWS:
-        raise ctx.error("filter_law", f"expected 'proof' (the form Theorem 1 covers, the default) or 'printed' "
-                        f"(eq. (7) as printed), got {filter_law!r}", top.lines.get("filter_law"))
-    return filter_law
 
 
 # `leader: input`: the reference is an argument of the generated code, not a constant of it.
