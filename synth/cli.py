@@ -130,6 +130,13 @@ def _pil(args: argparse.Namespace) -> int:
     from synth.pil import pil
     from synth.pil.report import format_pil
     spec = _load(args)
+    if args.sample_period_result is not None:
+        from synth.emit.period_record import load_sample_period_record
+        from synth.simulate.setup_warnings import pil_period_warning
+        record = load_sample_period_record(args.sample_period_result, spec.at_order(args.order), args.precision)
+        warning = pil_period_warning(args.sample_period, record, str(args.sample_period_result))
+        if warning is not None:
+            print(f"synth: warning: {warning}", file=sys.stderr, flush=True)
     out = args.out if args.out is not None else Path("results") / f"{spec.name}_pil"
     result = pil(spec, args.sample_period, case=args.case, order=args.order, precision=args.precision,
                  agents=args.agents, horizon=args.horizon, out=out, quiet=args.quiet)
@@ -219,7 +226,7 @@ def _deploy_test(args: argparse.Namespace) -> int:
     r = deploy_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
                     free_run=args.free_run, timeout=args.timeout)
     print(format_deploy(r))
-    return 0 if (r.agree or r.free_run) else 1
+    return 0 if (r.held if r.free_run else r.agree) else 1
 
 
 def _compare(args: argparse.Namespace) -> int:

@@ -124,3 +124,183 @@ def test_errors_and_failures_are_separate_counts(tiny_campaign, tmp_path, capsys
     assert s["per_design"][0]["errors"] == 1 and s["per_design"][0]["hold_rate"] == 1.0
     assert out.startswith("1/1 samples held (100.0%") and "1 sample could not run (errors, not counted)" in out, out
     assert "field x: refused" in err
+
+
+# ----------------------------------------------------------------------------- gain: that vanishes
+
+COMPARE = ROOT / "specs" / "compare"
+
+
+@pytest.mark.parametrize("spec, gain, where", [
+    ("low-complexity.yaml", "0", "at t = 0, x = (2, 0.6)"),
+    ("ppc-known-gain.yaml", "0", "at t = 0, x = (2, 0.6)"),
+    ("ppc-known-gain.yaml", "x1 - 2", "at t = 0, x = (2, 0.6)"),       # agent1 starts at x1 = 2
+])
+def test_a_gain_that_vanishes_where_the_agent_starts_is_refused(spec, gain, where):
+    import re
+
+    import synth
+    from synth.errors import SpecError
+    text = (COMPARE / spec).read_text()
+    text, k = re.subn(r"(name: agent1,.*gain: )[^}]+}", lambda m: m.group(1) + gain + "}", text, count=1)
+    assert k == 1
+    line = next(i for i, ln in enumerate(text.splitlines(), 1) if "name: agent1," in ln)
+    with pytest.raises(SpecError) as info:
+        synth.loads_spec(text, spec).at_order()
+    e = info.value
+    assert e.field == "agents[0] (agent1).gain" and e.line == line and e.path == spec, str(e)
+    assert where in e.reason and ("sign(0)" in e.reason) == spec.startswith("low"), e.reason
+
+
+def test_a_gain_that_does_not_vanish_where_the_agents_start_is_accepted():
+    import synth
+    for spec in ("low-complexity.yaml", "ppc-known-gain.yaml"):
+        synth.loads_spec((COMPARE / spec).read_text(), spec).at_order()
+
+
+def test_a_constant_zero_gain_is_refused_without_a_simulation_section():
+    import synth
+    from synth.errors import SpecError
+    text = (COMPARE / "ppc-known-gain.yaml").read_text().replace("gain: -0.65", "gain: 0.0")
+    text = text[:text.index("simulation:")]
+    with pytest.raises(SpecError) as info:
+        synth.loads_spec(text, "k.yaml").at_order()
+    assert info.value.field == "agents[0] (agent1).gain" and "is 0 at t = 0" in info.value.reason
+
+
+# ----------------------------------------------------------------------------- failure labels
+
+@pytest.mark.parametrize("ts", [None, 0.001])
+def test_a_low_complexity_failure_names_the_step_funnel_that_was_left(ts):
+    """The n = 3 chain of tests/test_families_low_complexity.py leaves a funnel near t = 2.17 s
+    while |eps|/beta_2 stays near 0.53: the label blamed zeta_track = eps/beta_2. It is xi_3's."""
+    import math
+    import sys
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_families_low_complexity import FUNNELS, C, spec
+
+    from synth.simulate import simulate
+    r = simulate(spec(3), quiet=True, backend="c", sample_period=ts, figures=False)
+    c = r.cases[0]
+    f = c.failure
+    assert f is not None and f.kind == "funnel left" and c.summary[0].eps_over_beta2 < 0.6, (f, c.summary)
+    assert f.signal == "xi_3 = (x_3 - alpha_2)/rho_3", f
+    assert "zeta_track" not in f.message and "step 3's funnel (law: low-complexity)" in f.message, f.message
+    # by hand, at the last row: steps 1 and 2 inside, step 3 at (or past) its edge
+    tr = c.trajectory
+    t, x, target = float(tr.t[-1]), tr["x"][-1, 0, :], float(tr["yhat_d"][-1, 0, 0])
+    xis = []
+    for k in range(3):
+        p0, pinf = FUNNELS[k]
+        xi = (x[k] - target) / ((p0 - pinf) * math.exp(-t) + pinf)
+        xis.append(abs(xi))
+        target = -C[k] * math.log((1 + xi) / (1 - xi)) if abs(xi) < 1 else math.nan
+    assert xis[0] < 1 and xis[1] < 1 and xis[2] > 0.99, xis
+
+
+# ----------------------------------------------------------------------------- compare
+
+def test_compare_searches_no_sample_period_for_a_law_that_broke_in_continuous_time(monkeypatch, tmp_path):
+    """The search of a law whose continuous run already broke a bound only finds failing periods
+    (13.6 min for three laws, almost all on such a law): skipped, with the reason in the notes."""
+    from dataclasses import replace
+
+    import synth.compare as cmp
+    from synth.simulate.records import Failure
+    searched = []
+    def safe_period(law, case, horizon):
+        searched.append(law.design.law)
+        return 0.01, None
+    monkeypatch.setattr(cmp.target, "safe_period", safe_period)
+    real = cmp.simulate
+
+    def simulate(design, **kw):     # the nussbaum law's run breaks its bound (a funnel left at 0.1 s)
+        r = real(design, **kw)
+        if design.law != "nussbaum":
+            return r
+        broken = Failure("funnel left", "agent1", 0.1, "zeta_filter = zbar/rho", "a funnel was left at t = 0.1 s")
+        return replace(r, cases=tuple(replace(c, failure=broken) for c in r.cases))
+    monkeypatch.setattr(cmp, "simulate", simulate)
+    specs = [COMPARE / "paper.yaml", COMPARE / "nussbaum.yaml"]
+    r = cmp.compare(specs, case="case1", horizon=0.2, sample_period_search=True, on_target=False)
+    rows = {row["law"]: row for row in r.doc["rows"]}
+    assert searched == ["paper"], searched
+    assert rows["paper"]["safe_ts"] == 0.01 and rows["nussbaum"]["safe_ts"] is None
+    note = rows["nussbaum"]["notes"]["safe_ts"]
+    assert note.startswith("not searched: the continuous-time run is bound broken") and "t = 0.1 s" in note, note
+
+
+# ----------------------------------------------------------------------------- set-ups warned
+
+def test_a_network_delay_past_the_horizon_is_warned(tmp_path, capsys):
+    from synth.cli import main
+    net = tmp_path / "late.yaml"
+    net.write_text("delay: 30\n")
+    main(["simulate", "--plant", str(PAPER), "--case", "case1", "--sample-period", "0.01", "--network", str(net),
+          "--horizon", "0.05", "--quiet", "--no-figures", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    warned = [ln for ln in err.splitlines() if ln.startswith("synth: warning: case1: the network's delay of edge")]
+    assert len(warned) == 3 and "agent3->agent1 (30 s fixed)" in err and "horizon (0.05 s)" in err, err
+
+
+def test_a_network_delay_within_the_horizon_is_not_warned():
+    from synth.simulate.setup_warnings import delay_warnings
+    from synth.spec.network import Delay
+    edge = SimpleNamespace(sender=0, receiver=1, delay=Delay(fixed=0.5))
+    assert delay_warnings(SimpleNamespace(edges=(edge,)), 1.0, ("a", "b")) == []
+    assert len(delay_warnings(SimpleNamespace(edges=(edge,)), 0.5, ("a", "b"))) == 1
+
+
+def test_a_pil_sample_period_far_above_the_recorded_safe_period_is_warned(monkeypatch, tmp_path, capsys):
+    import synth.emit.period_record as pr
+    import synth.pil as pil
+    from synth.cli import main
+    from synth.errors import SynthError
+    seen = []
+    monkeypatch.setattr(pr, "load_sample_period_record", lambda path, design, precision: (
+        seen.append((design.name, precision)), {"sample_period": 0.001})[1])
+
+    def stop(*a, **k):
+        raise SynthError("stopped before the run")
+    monkeypatch.setattr(pil, "pil", stop)
+    rec = tmp_path / "sp.json"
+    for ts, warned in (("0.01", True), ("0.0015", False)):
+        rc = main(["pil", "--plant", str(PAPER), "--sample-period", ts, "--sample-period-result", str(rec)])
+        err = capsys.readouterr().err
+        assert rc == 2 and ("synth: warning: --sample-period 0.01 s is 10 times the safe sample period 0.001 s "
+                            f"recorded in {rec}" in err) == warned, err
+    assert seen == [("paper", "float")] * 2
+
+
+# ----------------------------------------------------------------------------- deploy-test --free-run
+
+def _deploy(faults, samples=(50, 50)):
+    from synth.nodes.deploy import AgentAgreement, DeployResult
+    agents = tuple(AgentAgreement(name=f"agent{i + 1}", samples=s, max_du=0.0, max_rel_du=0.0, max_dstate=0.0,
+                                  max_dx=0.0, first_fault=f) for i, (s, f) in enumerate(zip(samples, faults)))
+    return DeployResult(design="paper", case="case2", sample_period=2e-3, horizon=0.1, samples=50, processes=3,
+                        free_run=True, wall_per_sample=1e-4, agents=agents, host_failure=None)
+
+
+def test_a_free_run_says_whether_the_funnels_held():
+    from synth.nodes.deploy import format_deploy
+    ok = _deploy([None, None])
+    assert ok.held and ok.to_json()["held"] is True
+    assert "the funnels held in the free-running loop: every node ran all 50 samples" in format_deploy(ok)
+    bad = _deploy([None, (12, 1)])
+    assert not bad.held and bad.to_json()["agents"]["agent2"]["first_fault"] == {"sample": 12,
+                                                                                 "status": "performance_violated"}
+    assert ("a funnel was NOT held in the free-running loop: agent agent2 reported performance_violated at "
+            "sample 12 (t = 0.024 s)") in format_deploy(bad)
+    short = _deploy([None, None], samples=(50, 30))
+    assert not short.held and "NOT decided: agent agent2 ran 30 of the 50 samples" in format_deploy(short)
+
+
+def test_a_free_run_whose_funnels_broke_exits_1(monkeypatch, capsys):
+    import synth.nodes.deploy as dep
+    from synth.cli import main
+    for faults, rc in (([None, None], 0), (([None, (3, 1)]), 1)):
+        monkeypatch.setattr(dep, "deploy_test", lambda *a, f=faults, **k: _deploy(f))
+        assert main(["deploy-test", "--plant", str(PAPER), "--case", "case2", "--sample-period", "2e-3",
+                     "--horizon", "0.1", "--free-run"]) == rc
+        capsys.readouterr()

@@ -45,6 +45,7 @@ from synth.simulate.options import check_horizon, check_sample_period
 from synth.simulate.sampled import THIN_ABOVE, integrate_sampled
 from synth.simulate.signals import trajectory_signals
 from synth.spec.model import Design, as_design, load_spec
+from synth.status import NAMES, OK
 
 TRANSPORT = "cyclonedds, loopback"   # summary.json's mark of a deploy-test folder
 MAX_SAMPLES = THIN_ABOVE        # every sample of the host run is kept, to compare them all
@@ -73,6 +74,7 @@ class AgentAgreement:
     peak_u: float = 0.0
     u_saturated_fraction: float = 0.0
     peak_u_command: float = 0.0
+    first_fault: tuple[int, int] | None = None      # (sample, status) of the node's first non-OK step
 
 
 @dataclass(frozen=True)
@@ -95,16 +97,26 @@ class DeployResult:
         return (not self.free_run and all(a.samples == self.samples and a.max_rel_du <= 1e-12
                                           for a in self.agents))
 
+    @property
+    def held(self) -> bool:
+        """The funnels held in the loop the nodes ran: every node ran every sample and its step()
+        reported OK at each (PERFORMANCE_VIOLATED is the controller's own funnel test). The
+        verdict of a free run, which has no host run to agree with."""
+        return all(a.samples == self.samples and a.first_fault is None for a in self.agents)
+
     def to_json(self) -> dict:
         return {"design": self.design, "case": self.case, "sample_period": self.sample_period,
                 "horizon": self.horizon, "samples": self.samples, "processes": self.processes,
                 "mode": "free-run" if self.free_run else "lock-step", "transport": TRANSPORT,
-                "wall_per_sample": self.wall_per_sample, "agree": self.agree,
+                "wall_per_sample": self.wall_per_sample, "agree": self.agree, "held": self.held,
                 "host_failure": self.host_failure,
                 "agents": {a.name: {"samples": a.samples, "max_du": a.max_du, "max_rel_du": a.max_rel_du,
                                     "max_dstate": a.max_dstate, "max_dx": a.max_dx, "peak_u": a.peak_u,
                                     "peak_u_command": a.peak_u_command,
                                     "u_saturated_fraction": a.u_saturated_fraction,
+                                    "first_fault": (None if a.first_fault is None else
+                                                    {"sample": a.first_fault[0], "status": NAMES.get(
+                                                        a.first_fault[1], str(a.first_fault[1]))}),
                                     **({"delays": [{"topic": t, "received": r, "mean_age": m, "max_age": x}
                                                    for t, r, m, x in a.delays]} if a.delays else {})}
                            for a in self.agents}}
@@ -124,6 +136,8 @@ def format_deploy(r: DeployResult) -> str:
     if not r.free_run:
         lines.append("agrees with the host's sampled run" if r.agree
                      else "DIFFERS from the host's sampled run")
+    else:
+        lines.append(_free_run_verdict(r))
     if r.host_failure:
         lines.append(f"the host's run stopped: {r.host_failure}")
     return "\n".join(lines)
@@ -136,6 +150,21 @@ def _reference(design: Design):
         return None
     ts = ca.SX.sym("t")             # built as synth.simulate.sampled_c.plant_functions builds it
     return ca.Function("synth_plant_reference", [ts], [reference_function(design)(ts)])
+
+
+def _free_run_verdict(r: DeployResult) -> str:
+    """The free run's verdict in one line: did the funnels hold in the loop the nodes ran."""
+    if r.held:
+        return f"the funnels held in the free-running loop: every node ran all {r.samples} samples with status ok"
+    short = next((a for a in r.agents if a.samples < r.samples), None)
+    fault = next((a for a in r.agents if a.first_fault is not None), None)
+    if fault is not None and fault.first_fault is not None:
+        k, st = fault.first_fault
+        return (f"a funnel was NOT held in the free-running loop: agent {fault.name} reported "
+                f"{NAMES.get(st, str(st))} at sample {k} (t = {k * r.sample_period:g} s)")
+    assert short is not None
+    return (f"NOT decided: agent {short.name} ran {short.samples} of the {r.samples} samples, so the "
+            "free-running loop was not watched to the horizon")
 
 
 def _hex(values) -> str:
@@ -360,7 +389,8 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
                 max_dstate=_rel(q_node, q_host), max_dx=_rel(x_node, x_host), delays=delays,
                 peak_u=float(np.max(np.abs(u_node))) if m else 0.0,
                 u_saturated_fraction=float(np.mean(np.abs(u_node) >= lim)) if m and lim is not None else 0.0,
-                peak_u_command=float(np.max(np.abs(sig["u_command"][:m, i]))) if m else 0.0))
+                peak_u_command=float(np.max(np.abs(sig["u_command"][:m, i]))) if m else 0.0,
+                first_fault=next(((k, st) for k, st, _v in rows if st != OK), None)))
         result = DeployResult(design=P, case=case, sample_period=float(sample_period), horizon=float(horizon),
                               samples=K, processes=len(cmds), free_run=free_run,
                               wall_per_sample=(max(walls) / K) if walls else math.nan, agents=tuple(agents),

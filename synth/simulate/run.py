@@ -17,6 +17,7 @@ reference the C is tested against.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,7 @@ from synth.law.backstepping import DerivedLaw
 from synth.simulate import sampled_c
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
+from synth.simulate.attribution import name_step_funnel
 from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.integrator import DENSE_LIMIT, integrate
@@ -38,6 +40,7 @@ from synth.simulate.results import kept_cases, run_identity, write_results
 from synth.simulate.rhs import BackendRhs, CasadiRhs, make_rhs
 from synth.simulate.sampled import integrate_sampled
 from synth.simulate.saturation import saturation_note
+from synth.simulate.setup_warnings import delay_warnings
 from synth.simulate.signals import summarize, trajectory_signals, with_chattering, with_saturation
 from synth.spec.model import Design
 
@@ -73,6 +76,14 @@ def _networked(design, law, cl, be, names, T: float, Ts: float, grid, net, o: Si
         return run, stats
     return integrate_networked(law, cl, be_c, names, T, Ts, grid, net, quiet=o.quiet, desc=cname,
                                summarize_rows=summarize_rows)
+
+
+def _warn(o: SimulationOptions, message: str) -> None:
+    """A warning through the options' ``on_warning`` (the CLI's one line), else Python's warnings."""
+    if o.on_warning is not None:
+        o.on_warning(message)
+    else:
+        warnings.warn(message, UserWarning, stacklevel=3)
 
 
 # long: a numpy docstring, then one dispatch per case over the four integrators (networked, sampled, casadi, scipy)
@@ -120,6 +131,8 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         network_stats = None
         if net is not None and Ts is not None and not net.is_ideal(float(Ts)):
             # measurement noise with a network: refused by o.check_design (synth.compose)
+            for line in delay_warnings(net, T, names):
+                _warn(o, f"{cname}: {line}")
             run, network_stats = _networked(design, law, cl, be, names, T, float(Ts), grid, net, o, cname,
                                             lambda t, y: summarize(
                                                 names, trajectory_signals(design, law, cl, bounds, t, y, be), t))
@@ -142,7 +155,7 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         # A thinned sampled run brings its own summary, taken at every sample.
         summary = run.summary if run.summary is not None else summarize(names, sig, run.t)
         summary = with_saturation(with_chattering(summary, run.t, sig["u"]), run.t)
-        failure = saturation_note(run.failure, run.t, sig, names, design.u_limits)
+        failure = saturation_note(name_step_funnel(design, run.failure, traj), run.t, sig, names, design.u_limits)
         results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=failure,
                                   trajectory=traj, summary=summary, network=network_stats))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),

@@ -206,3 +206,4 @@ class RawAgent:
     filter_c: float
     gain: ex.ParsedExpr | None = None
     u_max: float | None = None          # agents[i].u_max: the agent's own actuator limit
+    gain_line: int | None = None
