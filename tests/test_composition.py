@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -104,8 +105,8 @@ def argv(command: str, path: Path, tmp_path: Path, feature: str) -> list[str]:
         cfg = _campaign_file(tmp_path, sampled=command == "campaign-sampled", noise=feature == "noise")
         return ["campaign", "--plant", str(path), "--config", str(cfg), "--out", out, "--workers", "1", "--quiet"]
     if command == "deploy-test":
-        return ["deploy-test", "--plant", str(path), "--case", "nominal", "--sample-period", "0.01",
-                "--horizon", "0.05"]
+        return ["deploy-test", "--plant", str(path), "--case", "nominal", "--sample-period", "0.001",
+                "--horizon", "0.02"]
     raise AssertionError(command)
 
 
@@ -129,14 +130,22 @@ def run(command: str, path: Path, tmp_path: Path, feature: str, capsys) -> tuple
     return rc, out, err
 
 
+# The heavy rows' applied cells one by one take about half an hour: the suite runs each heavy row
+# once with all its applied features together (test_a_heavy_row_runs_with_its_features_at_once),
+# and SYNTH_MATRIX=full walks them cell by cell.
+FULL = os.environ.get("SYNTH_MATRIX") == "full"
+ONE_BY_ONE = pytest.mark.skipif(not FULL, reason="a heavy row cell by cell: SYNTH_MATRIX=full (the suite runs "
+                                "the row once with its features together)")
+
+
 def _cells(kind: str) -> list:
     out = []
     for command, row in compose.matrix():
         for feature, c in row:
             if c.kind != kind:
                 continue
-            marks = [pytest.mark.slow] if (command in SLOW_ROWS or (kind == compose.APPLIED and feature.startswith(
-                "law:") and command not in ("simulate", "eval"))) else []
+            marks = [pytest.mark.slow, ONE_BY_ONE] if command in SLOW_ROWS else (
+                [pytest.mark.slow] if feature.startswith("law:") and command not in ("simulate", "eval") else [])
             out.append(pytest.param(command, feature, marks=marks, id=f"{command}-{feature}"))
     return out
 
@@ -278,6 +287,40 @@ def test_an_applied_pair_runs_with_the_feature(command, feature, tmp_path, capsy
             assert "network" in case
 
 
+# A heavy row's spec features tried together, and the law family with its own controller states.
+TOGETHER = ("leader-input", "u_max", "network", "law:command-filtered")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", sorted(SLOW_ROWS))
+def test_a_heavy_row_runs_with_its_features_at_once(command, tmp_path, capsys):
+    feats = [f for f in TOGETHER if compose.cell(command, f).kind == compose.APPLIED]
+    precision = "float" if compose.cell(command, "float").kind == compose.APPLIED else "double"
+    if command in ("node-dds", "deploy-test"):
+        from tests.test_dds_nodes import _have_dds
+        if compiler() is None or not _have_dds():
+            pytest.skip("Cyclone DDS is not installed")
+    if command == "pil":
+        from synth.pil.build import ARM_CC, QEMU
+        if not (shutil.which(ARM_CC) and shutil.which(QEMU)):
+            pytest.skip("the PIL tools are not installed")
+    if command == "api-control":
+        pytest.importorskip("control")
+    path = spec(tmp_path, law="command-filtered" if "law:command-filtered" in feats else None,
+                leader_input="leader-input" in feats, u_max=U_MAX if "u_max" in feats else None,
+                network="network" in feats)
+    rc, out, err = run(command, path, tmp_path, precision, capsys)
+    assert rc in (0, 1), err
+    assert "Traceback" not in err
+    if "network" in feats and command == "sample-period":
+        assert "networked: delay 0.002 s, loss 50 %, seed 3" in out, out
+    if command == "deploy-test":
+        # leader: input on DDS: the reference travels on comp_leader from the plant process, and the
+        # lock-step run is the host's to the last bit (a node fed no reference would differ: y0' = 1 at t = 0)
+        assert "leader-input" in feats and rc == 0 and "agrees with the host's sampled run" in out, out
+        assert all(" max |du| 0  rel 0 " in line for line in out.splitlines() if " samples  max |du|" in line), out
+
+
 @pytest.fixture(scope="module")
 def sampled_runs(tmp_path_factory):
     """The small spec sampled at 1 ms, without and with the network, through the library."""
@@ -327,20 +370,3 @@ def test_the_docs_table_is_the_composition_table():
                 assert c.note.split(";")[0].replace("_", "\\_").replace("*", "\\*")[:40] in text, (command, f)
     assert "_generated/composition.rst" in (root / "docs" / "composition.md").read_text()
     assert "\ncomposition\n" in (root / "docs" / "index.md").read_text()
-
-
-@pytest.mark.slow
-def test_deploy_test_of_a_leader_input_spec_agrees_with_the_host(tmp_path):
-    """`leader: input` on DDS: the reference travels on <name>_leader from the plant process, and
-    the lock-step run is the host's sampled run to the last bit (a node fed no reference, or
-    another one, would differ: y0' = cos(0) = 1 at the first sample)."""
-    from synth.nodes.deploy import deploy_test
-    from tests.test_dds_nodes import _have_dds
-    if compiler() is None or not _have_dds():
-        pytest.skip("Cyclone DDS is not installed")
-    paper_input = Path(__file__).resolve().parent / "data" / "paper_input.yaml"
-    r = deploy_test(paper_input, "case1", 1e-3, 0.02, out=tmp_path / "dep")
-    assert r.agree and r.host_failure is None, r
-    assert all(a.samples == 20 and a.max_du == 0.0 for a in r.agents)
-    logs = {p.name for p in (tmp_path / "dep").iterdir()}
-    assert "plant_out.log" in logs
