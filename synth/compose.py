@@ -131,8 +131,8 @@ _CELLS: dict[tuple[str, str], Cell] = {
                                           "<name>_leader, the host's own bits"),
     ("deploy-test", "float"): Cell(NA, "deploy-test runs the double build (the DDS nodes are double)"),
     ("api-control", "network"): Cell(REFUSED, "synth.control's blocks are continuous-time controllers, which "
-                                     "have no packets; drop simulation.network, or put your own delays "
-                                     "between the blocks"),
+                                     "have no packets; drop simulation.network, or interconnect "
+                                     "controller() blocks (one agent each) with your own delays"),
     ("api-control", "noise"): Cell(NA, "add noise to the blocks' inputs in your own interconnection"),
     ("api-control", "leader-input"): Cell(REFUSED, "synth.control's blocks evaluate the leader's y0(t) in the "
                                           "C and have no reference input; give the leader as an expression of "
