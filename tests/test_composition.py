@@ -370,3 +370,14 @@ def test_the_docs_table_is_the_composition_table():
                 assert c.note.split(";")[0].replace("_", "\\_").replace("*", "\\*")[:40] in text, (command, f)
     assert "_generated/composition.rst" in (root / "docs" / "composition.md").read_text()
     assert "\ncomposition\n" in (root / "docs" / "index.md").read_text()
+
+
+@pytest.mark.slow
+def test_one_controller_block_leaves_the_network_to_the_caller(tmp_path):
+    pytest.importorskip("control")
+    from synth.control import closed_loop, controller
+    path = spec(tmp_path, network=True)
+    block = controller(path, "agent2")              # one agent: the network lies between blocks
+    assert block.ninputs == 4 and block.noutputs > 0
+    with pytest.raises(SynthError, match="synth.control .* does not combine with a network"):
+        closed_loop(path, "nominal")
