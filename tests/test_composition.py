@@ -202,8 +202,7 @@ def test_a_refused_pair_is_one_line_naming_both(command, feature, tmp_path, caps
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in err, err
     label, field = compose.features()[feature]
-    assert compose.COMMANDS[command].split(" (")[0].split(" with ")[0] in lines[0] or command.startswith(
-        "campaign"), lines[0]
+    assert compose.COMMANDS[command].split(" (")[0].split(" with ")[0] in lines[0], lines[0]
     assert label in lines[0] or field in lines[0], lines[0]
 
 
