@@ -55,10 +55,11 @@ class Package:
 
 
 def make_package(tmp: Path, plant: str, order: int | None, precision: str,
-                 u_max: float | None = None) -> Package:
+                 u_max: float | tuple[float, float] | None = None) -> Package:
     """Generate specs/<plant>.yaml (optionally with an actuator limit u_max) into ``tmp``.
 
-    ``plant`` may also be a path to a spec file (the law families' specs)."""
+    ``plant`` may also be a path to a spec file (the law families' specs). ``u_max`` is the
+    global limit, or (global, agent1's own) for a spec whose first agent is ``{name: agent1, ...}``."""
     spec_path = Path(plant) if plant.endswith(".yaml") else SPECS / f"{plant}.yaml"
     plant = spec_path.stem
     out = tmp / (f"{plant}_{order or 'spec'}_{precision}" + ("" if u_max is None else "_umax"))
@@ -66,6 +67,11 @@ def make_package(tmp: Path, plant: str, order: int | None, precision: str,
         text = spec_path.read_text()
         assert "\nu_max:" not in text
         spec_path = tmp / f"{plant}_umax.yaml"
+        own = None
+        if isinstance(u_max, tuple):
+            u_max, own = u_max
+            assert "{name: agent1," in text
+            text = text.replace("{name: agent1,", f"{{name: agent1, u_max: {own!r},", 1)
         spec_path.write_text(text.replace("\nagents:", f"\nu_max: {u_max!r}\nagents:", 1))
     generate(spec_path, order=order, out=out, precision=precision, compile_check=False)
     design = load_spec(spec_path).at_order(order)
@@ -123,8 +129,10 @@ def harness_config(pkg: Package) -> str:
              f"#define H_NEXTAFTER {'nextafterf' if is_float else 'nextafter'}",
              f"#define H_BETA_P0 {d.beta2.p0!r}", f"#define H_BETA_PINF {d.beta2.pinf!r}",
              f"#define H_IOTA {float(d.iota)!r}", f"#define H_RHO_PINF {d.rho.pinf!r}",
-             f"#define H_HAS_U_MAX {0 if d.u_max is None else 1}",
-             f"#define H_U_MAX {P}_U_MAX" if d.u_max is not None else "#define H_U_MAX 0.0",
+             # an agent's own limit (h_agents[i].u_max) is checked per agent; with any limit the
+             # control result has u_command, the law's u before it
+             f"#define H_HAS_U_COMMAND {int(d.has_u_max)}",
+             "#define H_U_COMMAND(o) ((o).u_command)" if d.has_u_max else "#define H_U_COMMAND(o) ((o).u)",
              f"#define H_NETWORK {p}_network_eval",
              *_chi_macros(pkg),
              *_w_macros(pkg),
@@ -139,14 +147,20 @@ def harness_config(pkg: Package) -> str:
              "    int y_nbr_len;",
              "    int unit_unpinned;   /* b = 0 and in-weights summing to exactly 1 */",
              "    int pinned;          /* b > 0: hears the leader */",
+             "    int limited;         /* the agent has an actuator limit */",
+             "    real u_max;          /* its limit (0 without one) */",
              "} h_agent;",
              "static const h_agent h_agents[H_N_AGENTS] = {"]
     rows = []
     for a in pkg.law.agents:
         A = f"{P}_{a.name.upper()}"
         unit = int(a.b == 0 and len(a.weights) > 0 and sum(a.weights) == 1.0)
+        lim = d.u_max_of(a.index)
         rows.append(f'    {{"{a.name}", {p}_{a.name}_filter, {p}_{a.name}_control, {p}_{a.name}_step, '
-                    f"{A}_D, {A}_Y_NBR_LEN, {unit}, {int(a.b > 0)}}}")
+                    f"{A}_D, {A}_Y_NBR_LEN, {unit}, {int(a.b > 0)}, {int(lim is not None)}, "
+                    f"{A}_U_MAX}}" if lim is not None else
+                    f'    {{"{a.name}", {p}_{a.name}_filter, {p}_{a.name}_control, {p}_{a.name}_step, '
+                    f"{A}_D, {A}_Y_NBR_LEN, {unit}, {int(a.b > 0)}, 0, 0}}")
     lines.append(",\n".join(rows))
     lines.append("};")
     # The leader's y0^(m)(t), m = 0..n-1, at a few times, so that the harness can put a

@@ -29,6 +29,7 @@ from synth import families
 CASES = [("paper", None, "double", None), ("paper", None, "float", None),
          ("bench_chain", 3, "double", None), ("bench_chain", 3, "float", None),
          ("paper", None, "float", 0.5),       # with an actuator limit |u| <= u_max
+         ("paper", None, "double", (0.5, 0.25)),     # and agent1 with its own, tighter one
          # the other tracking-law families, on the 3-agent n = 3 cycle with known gains
          ("family:tuning-functions", None, "double", None), ("family:nussbaum", None, "double", None),
          ("family:ppc-known-gain", None, "double", None), ("family:tuning-functions", None, "float", 0.5),

@@ -309,8 +309,14 @@ static const char *h_control_problem(const h_agent *a, int finite_in, const h_in
     if (s == H_OK && !(fabs((double)o->zeta_track) < 1.0)) return "OK with |zeta_track| >= 1";
     if (finite_in && in->zeta_class == 0 && s == H_PERF) return "PERFORMANCE_VIOLATED with |zeta| < 1";
     if (finite_in && in->zeta_class == 1 && s != H_PERF) return "|zeta| >= 1 not reported as PERFORMANCE_VIOLATED";
-    if (H_HAS_U_MAX && !(fabs((double)o->u) <= (double)H_U_MAX)) return "|u| > u_max";
-    (void)a;
+    if (a->limited && !(fabs((double)o->u) <= (double)a->u_max)) return "|u| > u_max";
+    if (!h_finite(H_U_COMMAND(*o))) return "non-finite u_command";
+    if (s != H_OK && H_U_COMMAND(*o) != 0) return "u_command != 0 on a non-OK status";
+    /* u is the command, clipped to the agent's limit where it has one */
+    if (s == H_OK && !(a->limited && !(fabs((double)H_U_COMMAND(*o)) <= (double)a->u_max))
+        && o->u != H_U_COMMAND(*o)) return "u != u_command within the limit";
+    if (s == H_OK && a->limited && fabs((double)H_U_COMMAND(*o)) > (double)a->u_max
+        && fabs((double)o->u) != (double)a->u_max) return "a command past the limit not saturated to it";
     return NULL;
 }
 
