@@ -322,3 +322,18 @@ def test_dds_nodes_apply_each_agents_limit(tmp_path):
     assert a1["peak_u"] == 5.0 and a1["u_saturated_fraction"] > 0.5 and a1["peak_u_command"] > 5.0
     for name, lim in zip(("agent1", "agent2", "agent3", "agent4"), LIMITS):
         assert summary["agents"][name]["peak_u"] <= lim
+
+
+def test_the_wrapper_carries_each_agents_limit_and_the_command():
+    from synth.emit.cache import cached_wrapper
+    from synth.law.backstepping import derive
+    m = cached_wrapper(derive(design(u_max=100.0, agent1=0.25)))
+    assert m.U_MAX == 100.0 and m.U_LIMITS == (0.25, 100.0, 100.0, 100.0)
+    assert "u_command" in m.CONTROL_DTYPE.names
+    st, r = m.AGENTS[0].control_status(0.3, [0.9, 0.2], [0.5, 0.4], [0.1], 0.2, 3.0)
+    assert st == m.OK and abs(r.u_command) > 0.25 and r.u == math.copysign(0.25, r.u_command)
+    x = np.zeros((4, 2))
+    first, net = getattr(m, "paper_network_eval_status")(0.3, x, m.states(np.full((4, 2), 5.0), np.zeros((4, 1)),
+                                                                          np.zeros(4)))
+    assert first != m.OK and (net.status != m.OK).any()        # the pinned agent is far off the leader
+    assert np.all(net.u_command[net.status != m.OK] == 0) and np.all(net.u[net.status != m.OK] == 0)

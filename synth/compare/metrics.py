@@ -2,8 +2,9 @@
 
 Every figure is a worst case over the agents, except ``ise``, which sums them. The tracking
 error is the law's own, eps_i = x_{i,1} - yhat_i: the filter (and so yhat_i - y0) is the same
-for every law, so eps is where the laws differ. Samples where the law failed (u not finite)
-are left out of the integrals; the run's verdict says that it failed. ``ise`` and ``settle_s``
+for every law, so eps is where the laws differ. u is the applied input (within u_max, 0 where
+the law's status was not OK, as the C applies it); samples that are not finite are left out of
+the integrals; the run's verdict says that it failed. ``ise`` and ``settle_s``
 are None for a run that stopped before the horizon.
 """
 
