@@ -70,7 +70,10 @@ def test_summary_json_matches_result(study):
         for a in c.summary:
             got = sc["agents"][a.agent]
             assert got["e_over_beta"] == pytest.approx(a.e_over_beta)
-            assert set(got) == set(RATIOS) | {"peak_u", "peak_chi", "final_e", "u_total_variation", "u_sign_changes"}
+            assert set(got) == set(RATIOS) | {"peak_u", "peak_chi", "final_e", "u_total_variation", "u_sign_changes",
+                                              "peak_u_command", "u_saturated_fraction", "u_saturated_time"}
+            # without an actuator limit the command is the applied u, never at a limit
+            assert got["peak_u_command"] == got["peak_u"] and got["u_saturated_fraction"] == 0.0
 
 
 @pytest.mark.slow
