@@ -333,7 +333,7 @@ def test_the_wrapper_carries_each_agents_limit_and_the_command():
     st, r = m.AGENTS[0].control_status(0.3, [0.9, 0.2], [0.5, 0.4], [0.1], 0.2, 3.0)
     assert st == m.OK and abs(r.u_command) > 0.25 and r.u == math.copysign(0.25, r.u_command)
     x = np.zeros((4, 2))
-    first, net = getattr(m, "paper_network_eval_status")(0.3, x, m.states(np.full((4, 2), 5.0), np.zeros((4, 1)),
+    first, net = m.paper_network_eval_status(0.3, x, m.states(np.full((4, 2), 5.0), np.zeros((4, 1)),
                                                                           np.zeros(4)))
     assert first != m.OK and (net.status != m.OK).any()        # the pinned agent is far off the leader
     assert np.all(net.u_command[net.status != m.OK] == 0) and np.all(net.u[net.status != m.OK] == 0)
