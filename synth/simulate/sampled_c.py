@@ -202,7 +202,10 @@ def _prune(root: Path, keep: Path) -> None:
     entries = sorted((e for e in root.iterdir() if e.is_dir() and not e.is_symlink() and not e.name.startswith(".")
                       and e != keep), key=lambda e: e.stat().st_mtime, reverse=True)
     for e in entries[KEEP - 1:]:
-        remove_tree(e)
+        try:
+            remove_tree(e)
+        except FileNotFoundError:       # another synth process pruned it at the same moment
+            pass
 
 
 _LIBS: dict[Path, ctypes.CDLL] = {}
