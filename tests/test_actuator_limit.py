@@ -338,3 +338,10 @@ def test_the_wrapper_carries_each_agents_limit_and_the_command():
                                                                           np.zeros(4)))
     assert first != m.OK and (net.status != m.OK).any()        # the pinned agent is far off the leader
     assert np.all(net.u_command[net.status != m.OK] == 0) and np.all(net.u[net.status != m.OK] == 0)
+
+
+def test_the_report_names_each_agents_own_limit(tmp_path):
+    spec = tmp_path / "limited.yaml"
+    spec.write_text(paper_text())
+    assert cli.main(["report", "--plant", str(spec), "--out", str(tmp_path / "r.md")]) == 0
+    assert "| actuator limit | $u_{\\max}$ | $100$ (agent1: $5$) |" in (tmp_path / "r.md").read_text()
