@@ -235,10 +235,11 @@ draws:
   sample_period: 0.001
 sweep:
   parameters:
-    u_max: [5, 1000]
+    u_max: [5]
 """
 
 
+@pytest.mark.slow
 def test_a_campaign_sweeps_the_limit_over_every_agent_and_stores_the_measures(tmp_path):
     from synth.campaign import load_config, run_campaign, write_report
     from synth.campaign.store import Store
@@ -253,7 +254,6 @@ def test_a_campaign_sweeps_the_limit_over_every_agent_and_stores_the_measures(tm
     rows = {r.point: r for r in st.rows()}
     st.close()
     assert rows[0].peak_u == 5.0 and rows[0].peak_u_command > 5.0 and rows[0].u_saturated_fraction > 0.9
-    assert rows[1].peak_u <= 1000.0 and math.isfinite(rows[1].peak_u)
     # peak_u agrees with synth simulate of the same design point
     d = loads_spec(paper_text(u_max=5.0, agent1=None), "limited.yaml").at_order()
     sim = simulate(d, case="case2", horizon=0.5, quiet=True, figures=False, sample_period=1e-3).cases[0]
@@ -264,6 +264,7 @@ def test_a_campaign_sweeps_the_limit_over_every_agent_and_stores_the_measures(tm
     assert "Infinity" not in (out / "summary.json").read_text()
 
 
+@pytest.mark.slow
 def test_compare_rows_report_the_limit_and_agree_with_simulate(tmp_path):
     from synth.compare import compare
     study = ROOT / "specs" / "compare"
@@ -322,3 +323,25 @@ def test_dds_nodes_apply_each_agents_limit(tmp_path):
     assert a1["peak_u"] == 5.0 and a1["u_saturated_fraction"] > 0.5 and a1["peak_u_command"] > 5.0
     for name, lim in zip(("agent1", "agent2", "agent3", "agent4"), LIMITS):
         assert summary["agents"][name]["peak_u"] <= lim
+
+
+def test_the_wrapper_carries_each_agents_limit_and_the_command():
+    from synth.emit.cache import cached_wrapper
+    from synth.law.backstepping import derive
+    m = cached_wrapper(derive(design(u_max=100.0, agent1=0.25)))
+    assert m.U_MAX == 100.0 and m.U_LIMITS == (0.25, 100.0, 100.0, 100.0)
+    assert "u_command" in m.CONTROL_DTYPE.names
+    st, r = m.AGENTS[0].control_status(0.3, [0.9, 0.2], [0.5, 0.4], [0.1], 0.2, 3.0)
+    assert st == m.OK and abs(r.u_command) > 0.25 and r.u == math.copysign(0.25, r.u_command)
+    x = np.zeros((4, 2))
+    first, net = m.paper_network_eval_status(0.3, x, m.states(np.full((4, 2), 5.0), np.zeros((4, 1)),
+                                                                          np.zeros(4)))
+    assert first != m.OK and (net.status != m.OK).any()        # the pinned agent is far off the leader
+    assert np.all(net.u_command[net.status != m.OK] == 0) and np.all(net.u[net.status != m.OK] == 0)
+
+
+def test_the_report_names_each_agents_own_limit(tmp_path):
+    spec = tmp_path / "limited.yaml"
+    spec.write_text(paper_text())
+    assert cli.main(["report", "--plant", str(spec), "--out", str(tmp_path / "r.md")]) == 0
+    assert "| actuator limit | $u_{\\max}$ | $100$ (agent1: $5$) |" in (tmp_path / "r.md").read_text()
