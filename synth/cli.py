@@ -213,12 +213,16 @@ HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one command; Ctrl-C anywhere in it exits 130 with one line."""
+    """Run one command; Ctrl-C anywhere in it exits 130 with one line, SIGTERM 143."""
     if threading.current_thread() is not threading.main_thread():
         return _main(argv)
     interrupt.Interrupt.seen = False
+    interrupt.Interrupt.signum, interrupt.Interrupt.deferred = signal.SIGINT, None
     interrupt.arm()
     previous = signal.signal(signal.SIGINT, interrupt.handler)
+    # SIGTERM (what timeout, CI and systemd send) unwinds like Ctrl-C: without it Python dies at
+    # once, and the processes and temporary folders a command made stay behind.
+    previous_term = signal.signal(signal.SIGTERM, interrupt.handler)
     hook = sys.unraisablehook
     sys.unraisablehook = lambda u: interrupt.unraisable(hook, u)
     try:
@@ -227,11 +231,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not interrupt.caused_by_interrupt(exc):
             raise
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        print("synth: interrupted", file=sys.stderr)
-        return 130
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        term = interrupt.Interrupt.signum == signal.SIGTERM
+        print("synth: terminated (SIGTERM)" if term else "synth: interrupted", file=sys.stderr)
+        return 128 + int(interrupt.Interrupt.signum)
     finally:
         sys.unraisablehook = hook
         signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGTERM, previous_term)
 
 
 # Options that take a number. argparse reads "-1e-3" (a negative number in exponent form, or

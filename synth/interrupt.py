@@ -22,6 +22,8 @@ class Interrupt:
     """Whether this process has seen its first Ctrl-C: set by the handler, so that an interrupt
     that surfaced in another form still ends the command as an interrupt."""
     seen = False
+    signum: int = signal.SIGINT         # the signal that ended it: SIGINT, or SIGTERM (same handling)
+    deferred: int | None = None         # the signal whose re-delivery (as SIGINT) is pending
 
 
 class _Later:
@@ -56,17 +58,23 @@ def _in_casadi(frame) -> bool:
 
 
 def handler(signum, frame) -> None:
-    """The SIGINT handler: raise KeyboardInterrupt once, in ordinary code; ignore later ones."""
+    """The SIGINT (and SIGTERM) handler: raise KeyboardInterrupt once, in ordinary code; ignore later ones."""
     # CasADi's SWIG glue calls back into Python (DM_from_array, DM.__array__) while it converts
     # arguments, and drops or mangles an exception raised there: measured, 1 in 10 Ctrl-Cs during
     # a sampled run was lost and the run went on to its end. Raise it once control is back in
     # ordinary code, from another thread (a signal raised here would land here again).
     if _in_casadi(frame):
+        if Interrupt.deferred is None:
+            Interrupt.deferred = signum     # re-delivered as SIGINT: remember what it was
         _Later.wake.set()
         return
     # The first Ctrl-C unwinds (the writers' clean-up removes their temporary files); any
     # further one is ignored so that the clean-up cannot itself be cut short.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if signal.getsignal(signal.SIGTERM) is handler:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if not Interrupt.seen:
+        Interrupt.signum = Interrupt.deferred if Interrupt.deferred is not None else signum
     Interrupt.seen = True
     raise KeyboardInterrupt
 

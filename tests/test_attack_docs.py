@@ -10,8 +10,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 PLANT = "from pathlib import Path\nPath({marker!r}).write_text('ran')\n"
-# What Sphinx does with conf.py (-P: sphinx-build, a script, does not put its folder first either): exec it with the current folder changed to the docs folder,
-# then import the extensions (synth_reference imports synth, which imports casadi).
+# What Sphinx does with conf.py: exec it with the current folder changed to the docs folder, then
+# import the extensions (synth_reference imports synth, which imports casadi). -P: sphinx-build, a
+# script, does not put the current folder on sys.path either.
 EXEC_CONF = """
 import os, sys
 os.chdir({docs!r})

@@ -8,8 +8,9 @@ the last bits in double. ``free_run`` runs the same processes on the wall clock 
 delivery, for people to watch: the values then differ from the host's by the real latencies,
 which are reported per input.
 
-Every process started here is ended on success, on failure and on Ctrl-C: they run in their
-own process group, which is killed in a ``finally``.
+Every process started here is ended on success, on failure, on Ctrl-C and SIGTERM: they run in
+their own process groups, which are killed in a ``finally``; after SIGKILL of synth, by the
+run's watchdog (synth.nodes.watchdog), which also removes the run's temporary folder.
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ import secrets
 import shutil
 import signal
 import subprocess
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +36,7 @@ from synth.emit.package import render
 from synth.errors import GenerationError, OutputError, SpecError, SynthError
 from synth.law.backstepping import derive
 from synth.nodes.plant import write_plant
+from synth.nodes.watchdog import Watchdog, run_folder
 from synth.safe_read import read_json
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.closed_loop import build_closed_loop
@@ -187,14 +188,17 @@ def _kill_all(procs: list[subprocess.Popen]) -> None:
             pass
 
 
-def _run_processes(cmds: list[tuple[str, list[str]]], env: dict, logs: Path, deadline: float) -> None:
-    """Start every command in its own process group, wait for all, end them all in any case."""
+def _run_processes(cmds: list[tuple[str, list[str]]], env: dict, logs: Path, deadline: float,
+                   dog: Watchdog) -> None:
+    """Start every command in its own process group (named to the watchdog), wait for all, end them
+    all in any case."""
     procs: list[subprocess.Popen] = []
     try:
         for name, cmd in cmds:
             with open(logs / f"{name}.out", "wb") as out, open(logs / f"{name}.err", "wb") as err:
                 procs.append(subprocess.Popen(cmd, stdout=out, stderr=err, env=env, start_new_session=True,
                                               stdin=subprocess.DEVNULL))
+            dog.started(procs[-1].pid)
         while True:
             codes = [p.poll() for p in procs]
             failed = [(cmds[i][0], c) for i, c in enumerate(codes) if c not in (None, 0)]
@@ -279,8 +283,7 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
     P, n = design.name, law.n
     has_chi = all(a.has_chi for a in law.agents)
     L = cl.layout
-    with tempfile.TemporaryDirectory(prefix="synth-deploy-") as tmpname:
-        tmp = Path(tmpname)
+    with run_folder("synth-deploy-") as (tmp, dog):
         pkg, logs = tmp / "pkg", tmp / "logs"
         pkg.mkdir()
         logs.mkdir()
@@ -296,7 +299,8 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
         if build.returncode != 0:
             raise GenerationError(f"the plant process does not compile:\n{build.stderr.strip()[-2000:]}")
         domain = secrets.choice(DOMAINS)
-        env = {**os.environ, "CYCLONEDDS_URI": DDS_CONFIG.format(maxp=len(names) + 10)}
+        env = {**os.environ, "CYCLONEDDS_URI": DDS_CONFIG.format(maxp=len(names) + 10),
+               "SYNTH_DEPLOY_PARENT": str(os.getpid())}
         common = ["--domain", str(domain), "--samples", str(K), "--period", float(sample_period).hex(),
                   "--timeout", repr(float(timeout))] + (["--free-run"] if free_run else [])
         x0 = cl.x0
@@ -306,7 +310,7 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
             st = np.concatenate([x0[L.yhat(i)], x0[L.theta_hat(i)], [x0[L.chi(i)]] if has_chi else [], x0[L.w(i)]])
             cmds.append((a.name, [str(pkg / "build" / f"{P}_{a.name}_node"), *common, "--state", _hex(st)]))
         budget = 30.0 + 3 * timeout + (K * sample_period * 2 if free_run else K * 0.05)
-        _run_processes(cmds, env, logs, time.monotonic() + budget)
+        _run_processes(cmds, env, logs, time.monotonic() + budget, dog)
         texts = {name: (logs / f"{name}.out").read_text(encoding="utf-8") for name, _ in cmds}
         # The host's sampled run of the same case, through the same package's C.
         be = CBackend(law)
