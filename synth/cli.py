@@ -189,7 +189,7 @@ def _deploy_test(args: argparse.Namespace) -> int:
     r = deploy_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
                     free_run=args.free_run, timeout=args.timeout)
     print(format_deploy(r))
-    return 0 if (r.agree or r.free_run) else 1
+    return 0 if (r.agree or r.free_run) and not r.silent else 1
 
 
 def _compare(args: argparse.Namespace) -> int:

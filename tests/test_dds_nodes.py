@@ -135,7 +135,9 @@ def test_deploy_test_lock_step_agrees_with_the_host_bit_for_bit(tmp_path):
         assert a["max_rel_du"] <= 1e-12 and a["max_du"] == 0.0, (name, a)    # double, perfect network
         assert a["max_dstate"] == 0.0 and a["max_dx"] == 0.0, (name, a)
     assert summary["wall_per_sample"] > 0
-    assert (out / "plant_out.log").read_text().count("\n") == 500
+    plant_log = (out / "plant_out.log").read_text().splitlines()
+    assert sum(line.split()[0].isdigit() for line in plant_log) == 500
+    assert summary["dropped_foreign"] == 0 and all(a["status"] == 0 for a in summary["agents"].values())
     assert _wait_for(lambda: not _deploy_processes(), 60.0)
 
 

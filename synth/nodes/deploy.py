@@ -47,7 +47,9 @@ from synth.spec.model import Design, as_design, load_spec
 
 TRANSPORT = "cyclonedds, loopback"   # summary.json's mark of a deploy-test folder
 MAX_SAMPLES = THIN_ABOVE        # every sample of the host run is kept, to compare them all
-DOMAINS = range(1, 200)         # a random DDS domain per run: concurrent runs never meet
+DOMAINS = range(1, 200)         # a random DDS domain per run, to spread the discovery traffic
+# ... and a random token: the run's own DDS partition and the mark of its every sample, so that
+# two runs never meet even on one domain (1 in 199 did), and a foreign writer's samples are dropped.
 # Unicast discovery on lo only: multicast is off and 127.0.0.1 the one peer (Cyclone 0.10).
 DDS_CONFIG = ("<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterface name=\"lo\"/>"
               "</Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery>"
@@ -66,6 +68,8 @@ class AgentAgreement:
     max_dstate: float       # largest relative difference of the controller state after a step
     max_dx: float           # largest relative difference of the plant state x_i
     delays: tuple[tuple[str, int, float, float], ...] = ()   # free-run: (topic, received, mean, max)
+    status: int | None = None   # the status of the node's last step; None: it reported none
+    dropped: tuple[tuple[str, int], ...] = ()    # (topic, samples of a foreign writer it dropped)
 
 
 @dataclass(frozen=True)
@@ -81,6 +85,17 @@ class DeployResult:
     wall_per_sample: float          # seconds of wall time per sample, the slowest node's loop
     agents: tuple[AgentAgreement, ...]
     host_failure: str | None
+    plant_dropped: tuple[tuple[str, int], ...] = ()     # the plant's inputs, as AgentAgreement.dropped
+
+    @property
+    def silent(self) -> tuple[str, ...]:
+        """The agents whose node reported no status at all (it never stepped)."""
+        return tuple(a.name for a in self.agents if a.status is None)
+
+    @property
+    def dropped(self) -> int:
+        """Samples of foreign writers that the processes dropped."""
+        return sum(n for a in self.agents for _t, n in a.dropped) + sum(n for _t, n in self.plant_dropped)
 
     @property
     def agree(self) -> bool:
@@ -93,8 +108,10 @@ class DeployResult:
                 "horizon": self.horizon, "samples": self.samples, "processes": self.processes,
                 "mode": "free-run" if self.free_run else "lock-step", "transport": TRANSPORT,
                 "wall_per_sample": self.wall_per_sample, "agree": self.agree,
-                "host_failure": self.host_failure,
-                "agents": {a.name: {"samples": a.samples, "max_du": a.max_du, "max_rel_du": a.max_rel_du,
+                "host_failure": self.host_failure, "dropped_foreign": self.dropped,
+                "plant_dropped": dict(self.plant_dropped),
+                "agents": {a.name: {"samples": a.samples, "status": a.status, "dropped": dict(a.dropped),
+                                    "max_du": a.max_du, "max_rel_du": a.max_rel_du,
                                     "max_dstate": a.max_dstate, "max_dx": a.max_dx,
                                     **({"delays": [{"topic": t, "received": r, "mean_age": m, "max_age": x}
                                                    for t, r, m, x in a.delays]} if a.delays else {})}
@@ -117,11 +134,22 @@ def format_deploy(r: DeployResult) -> str:
                      else "DIFFERS from the host's sampled run")
     if r.host_failure:
         lines.append(f"the host's run stopped: {r.host_failure}")
+    for name, drops in [("the plant", r.plant_dropped)] + [(f"agent {a.name}", a.dropped) for a in r.agents]:
+        for topic, k in drops:
+            if k:
+                lines.append(f"{name} dropped {k} sample(s) of a foreign writer on {topic}")
+    if r.silent:
+        lines.append(f"no status from the node(s) of {', '.join(r.silent)}: they never stepped")
     return "\n".join(lines)
 
 
 def _hex(values) -> str:
     return ",".join(float(v).hex() for v in values)
+
+
+def _run_ids() -> tuple[int, str]:
+    """A run's DDS domain and its token (16 hex digits: the partition synth-<token>)."""
+    return secrets.choice(DOMAINS), secrets.token_hex(8)
 
 
 def _samples(Ts: float, T: float) -> int:
@@ -215,11 +243,16 @@ def _run_processes(cmds: list[tuple[str, list[str]]], env: dict, logs: Path, dea
         _kill_all(procs)
 
 
+def _dropped(text: str) -> tuple[tuple[str, int], ...]:
+    return tuple((f[1], int(f[2])) for f in (line.split() for line in text.splitlines())
+                 if len(f) == 3 and f[0] == "dropped")
+
+
 def _parse_node(text: str, n: int, d: int):
     rows, delays, wall = [], [], None
     for line in text.splitlines():
         f = line.split()
-        if not f:
+        if not f or f[0] == "dropped":
             continue
         if f[0] == "delay":
             delays.append((f[1], int(f[2]), float.fromhex(f[3]), float.fromhex(f[4])))
@@ -298,10 +331,10 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
                                cwd=pkg, capture_output=True, text=True)
         if build.returncode != 0:
             raise GenerationError(f"the plant process does not compile:\n{build.stderr.strip()[-2000:]}")
-        domain = secrets.choice(DOMAINS)
+        domain, token = _run_ids()
         env = {**os.environ, "CYCLONEDDS_URI": DDS_CONFIG.format(maxp=len(names) + 10),
                "SYNTH_DEPLOY_PARENT": str(os.getpid())}
-        common = ["--domain", str(domain), "--samples", str(K), "--period", float(sample_period).hex(),
+        common = ["--domain", str(domain), "--run", token, "--samples", str(K), "--period", float(sample_period).hex(),
                   "--timeout", repr(float(timeout))] + (["--free-run"] if free_run else [])
         x0 = cl.x0
         cmds = [("plant", [str(pkg / "build" / f"{P}_plant"), *common, "--state",
@@ -318,7 +351,7 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
         run = integrate_sampled(design, law, cl, be, names, K * sample_period, sample_period, grid)
         sig = trajectory_signals(design, law, cl, guaranteed_bounds(design), run.t, run.y, be)
         plant_rows = [[float.fromhex(v) for v in line.split()[1:]] for line in texts["plant"].splitlines()
-                      if line.strip()]
+                      if line.strip() and line.split()[0].isdigit()]
         agents = []
         walls = []
         for i, a in enumerate(design.agents):
@@ -339,11 +372,13 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
                 name=a.name, samples=len(rows),
                 max_du=float(np.max(np.abs(u_node - u_host))) if m else math.inf,
                 max_rel_du=_rel(u_node, u_host) if m else math.inf,
-                max_dstate=_rel(q_node, q_host), max_dx=_rel(x_node, x_host), delays=delays))
+                max_dstate=_rel(q_node, q_host), max_dx=_rel(x_node, x_host), delays=delays,
+                status=rows[-1][1] if rows else None, dropped=_dropped(texts[a.name])))
         result = DeployResult(design=P, case=case, sample_period=float(sample_period), horizon=float(horizon),
                               samples=K, processes=len(cmds), free_run=free_run,
                               wall_per_sample=(max(walls) / K) if walls else math.nan, agents=tuple(agents),
-                              host_failure=run.failure.message if run.failure is not None else None)
+                              host_failure=run.failure.message if run.failure is not None else None,
+                              plant_dropped=_dropped(texts["plant"]))
         if out is not None:
             _write(Path(out), result, logs)
     return result
