@@ -15,8 +15,24 @@ from dataclasses import asdict
 
 import numpy as np
 
+from synth.errors import SpecError
 from synth.network.channel import Channel, generators
 from synth.network.model import NetworkModel
+
+# The table is E x K int32, drawn packet by packet in Python (about 10 us an entry, measured):
+# a 23-agent complete graph at Ts = 1e-5 s over 20 s asked for 3.8 GiB, or an hour of drawing.
+MAX_LAG_CELLS = 20_000_000          # 76 MiB, a few minutes of drawing
+
+
+def check_lag_table(n_edges: int, K: int) -> None:
+    """Refuse, before anything is allocated, a lag table beyond :data:`MAX_LAG_CELLS`."""
+    cells = n_edges * K
+    if cells > MAX_LAG_CELLS:
+        raise SpecError(f"the network's lag table would hold {n_edges} edges x {K} samples = {cells:.3g} entries "
+                        f"({cells * 4 / 2 ** 20:.0f} MiB, about {cells * 1e-5 / 60:.0f} min of drawing packets), "
+                        f"beyond the cap of {MAX_LAG_CELLS:.3g}; shorten the horizon to at most "
+                        f"{MAX_LAG_CELLS // max(n_edges, 1)} samples, lengthen --sample-period, or give the "
+                        "network fewer edges", field="--horizon")
 
 
 def one_clock(model: NetworkModel, Ts: float) -> bool:
@@ -38,6 +54,7 @@ def lag_table(model: NetworkModel, Ts: float, K: int, in_neighbors: list[tuple[i
     """(lags, statistics): lags[e, k] = k - m(k) for every edge e of :func:`edge_order` and
     sample k < K, and the seed and per-edge statistics for summary.json."""
     order = edge_order(model, in_neighbors, y0_input)
+    check_lag_table(len(order), K)
     rngs = generators(model)
     lags = np.zeros((len(order), K), dtype=np.int32)
     stats = {}

@@ -25,6 +25,7 @@ from dataclasses import asdict, replace
 import numpy as np
 from tqdm import tqdm
 
+from synth.errors import SpecError
 from synth.network.channel import Channel, generators
 from synth.network.model import NetworkModel
 from synth.simulate.closed_loop import ClosedLoop, state_label
@@ -88,6 +89,17 @@ def _failure(name: str, st: int, t: float, zf: float, zt: float) -> Failure:
     return Failure("backend", name, t, what, f"the controller of agent {name} reported {what} at t = {t:.6g} s")
 
 
+def _refuse_events(network: NetworkModel, names: tuple[str, ...], per_agent: list[int], periods: list[float],
+                   t_end: float) -> None:
+    """One line naming the clock that asks for the most samples (an agent period of 1e-12 s)."""
+    i = max(range(len(per_agent)), key=per_agent.__getitem__)
+    own = network.clocks[i].sample_period is not None
+    field = f"network.agents.{names[i]}.sample_period" if own else "--sample-period"
+    raise SpecError(f"{sum(per_agent):.3g} agent samples over {t_end:g} s ({per_agent[i]:.3g} of agent {names[i]} "
+                    f"at {periods[i]:g} s) exceed the networked loop's cap of {MAX_EVENTS:.3g}; use a longer "
+                    "sample period or a shorter horizon", field=field)
+
+
 # long: the event loop with its bookkeeping (clocks, channels, recording); one agent's sample is its body.
 def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: float, Ts: float,
                         grid: np.ndarray, network: NetworkModel, *, quiet: bool = True, desc: str = "",
@@ -103,9 +115,10 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
     t_end = sample_count(Ts, t_end) * Ts
     periods = [network.sample_period(i, Ts) for i in range(N)]
     offsets = [c.offset for c in network.clocks]
-    events = sum(max(0, math.ceil((t_end - offsets[i]) / periods[i] - 1e-9)) for i in range(N))
+    per_agent = [max(0, math.ceil((t_end - offsets[i]) / periods[i] - 1e-9)) for i in range(N)]
+    events = sum(per_agent)
     if events > MAX_EVENTS:
-        raise ValueError(f"{events} agent samples exceed the cap of {MAX_EVENTS}")
+        _refuse_events(network, names, per_agent, periods, t_end)
     plant, xi = _plant_substep(law, cl)
     s = cl.x0.copy()
     rngs = generators(network)

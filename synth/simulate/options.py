@@ -241,8 +241,10 @@ class SimulationOptions:
             check_sampling(float(self.sample_period), T)
             net = self.network_of(design)
             if net is not None:
-                net.check_periods(float(self.sample_period), tuple(a.name for a in design.agents), design.source,
-                                  "--network" if self.network is not None else "simulation.network")
+                Ts = float(self.sample_period)
+                net.check_periods(Ts, tuple(a.name for a in design.agents), design.source,
+                                  "--network" if self.network is not None else "simulation.network",
+                                  t_end=sample_count(Ts, T) * Ts)
 
     def network_of(self, design: Design):
         """The run's network model (``network``, else the spec's), or None for none."""

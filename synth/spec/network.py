@@ -115,9 +115,11 @@ class NetworkModel:
         return (all(e.delay.zero and e.loss.zero and self.send_every(e, Ts) == 1 for e in self.edges)
                 and all((c.sample_period is None or c.sample_period == Ts) and c.offset == 0.0 for c in self.clocks))
 
-    def check_periods(self, Ts: float, names: tuple[str, ...], path: str, field: str) -> None:
+    def check_periods(self, Ts: float, names: tuple[str, ...], path: str, field: str,
+                      t_end: float | None = None) -> None:
         """A send period must be a whole multiple of its sender's sample period, and an
-        agent's offset shorter than its period (checked once Ts is known)."""
+        agent's offset shorter than its period (checked once Ts is known); with the run's end
+        ``t_end``, every agent must sample within the run, and more than once."""
         ctx = Ctx(path)
         for i, c in enumerate(self.clocks):
             p = self.sample_period(i, Ts)
@@ -125,6 +127,14 @@ class NetworkModel:
                 raise ctx.error(f"{field}.agents.{names[i]}.offset",
                                 f"offset {c.offset:g} s is not shorter than the agent's sample period {p:g} s; "
                                 "give an offset in [0, sample_period)")
+            if t_end is not None and c.offset >= t_end:
+                raise ctx.error(f"{field}.agents.{names[i]}.offset",
+                                f"offset {c.offset:g} s is not before the run's end at {t_end:g} s: agent "
+                                f"{names[i]} would never sample; give an offset below {t_end:g} s")
+            if t_end is not None and c.sample_period is not None and p > t_end:
+                raise ctx.error(f"{field}.agents.{names[i]}.sample_period",
+                                f"the sample period {p:g} s is longer than the run ({t_end:g} s): agent {names[i]} "
+                                f"would sample once at most; give at most {t_end:g} s, or a longer horizon")
         for e in self.edges:
             if e.period is None:
                 continue
@@ -192,6 +202,12 @@ def _loss(ctx: Ctx, v: Any, field: str, line: int | None) -> Loss:
     if vals["p_bg"] == 0.0 and vals["p_gb"] > 0.0 and vals["loss_bad"] == 1.0:
         raise ctx.error(f"{field}.p_bg", "with p_bg = 0 the chain never leaves the bad state, where every packet "
                         "is lost; give p_bg > 0", m.lines.get("p_bg"))
+    # The chain starts in the good state: like `loss: 1`, a chain that loses every packet is refused.
+    if vals["loss_good"] == 1.0 and (vals["loss_bad"] == 1.0 or vals["p_gb"] == 0.0):
+        why = ("both states lose every packet" if vals["loss_bad"] == 1.0
+               else "with p_gb = 0 the chain never leaves the good state, where every packet is lost")
+        raise ctx.error(f"{field}.loss_good", f"{why}: the edge would never deliver; give loss_good below 1",
+                        m.lines.get("loss_good"))
     return Loss(gilbert_elliott=True, **vals)
 
 
@@ -257,6 +273,7 @@ def parse_network(raw: Any, *, path: str, field: str, line: int | None, names: t
                 edges[(None, i)] = replace(default, sender=None, receiver=i)
     if "edges" in m:
         em = ctx.mapping(m["edges"], f"{field}.edges", m.lines.get("edges"))
+        given: dict[tuple[int | None, int], str] = {}
         for key, val in em.items():
             f = f"{field}.edges.{key}"
             ln = em.lines.get(key)
@@ -279,6 +296,9 @@ def parse_network(raw: Any, *, path: str, field: str, line: int | None, names: t
                 k = (index[a], index[b])
                 if k not in edges:
                     raise ctx.error(f, f"{b} does not hear {a} in the graph: no such edge", ln)
+            if k in given:      # "agent3->agent1" and "agent3 -> agent1": the last one won silently
+                raise ctx.error(f, f"the edge {a}->{b} is given twice (also as {given[k]!r}); give it once", ln)
+            given[k] = str(key)
             em_one = ctx.mapping(val, f, ln)
             ctx.keys(em_one, f, frozenset(), EDGE_KEYS)
             edges[k] = _edge_params(ctx, em_one, f, edges[k])
