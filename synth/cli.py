@@ -31,6 +31,7 @@ import json
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -212,6 +213,12 @@ HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
 }
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning raised while a command runs, as synth's one line (a library's too: the user
+    wants what happened, not Python's file, line and source of the ``warnings.warn`` call)."""
+    print(f"synth: warning: {message}", file=sys.stderr if file is None else file, flush=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; Ctrl-C anywhere in it exits 130 with one line, SIGTERM 143."""
     if threading.current_thread() is not threading.main_thread():
@@ -225,6 +232,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous_term = signal.signal(signal.SIGTERM, interrupt.handler)
     hook = sys.unraisablehook
     sys.unraisablehook = lambda u: interrupt.unraisable(hook, u)
+    shown = warnings.showwarning
+    warnings.showwarning = _show_warning
     try:
         return _main(argv)
     except BaseException as exc:
@@ -237,6 +246,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 128 + int(interrupt.Interrupt.signum)
     finally:
         sys.unraisablehook = hook
+        warnings.showwarning = shown
         signal.signal(signal.SIGINT, previous)
         signal.signal(signal.SIGTERM, previous_term)
 

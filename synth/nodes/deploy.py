@@ -40,7 +40,7 @@ from synth.nodes.watchdog import Watchdog, run_folder
 from synth.safe_read import read_json
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.closed_loop import build_closed_loop
-from synth.simulate.options import check_horizon, check_sample_period
+from synth.simulate.options import check_horizon, check_sample_period, check_sampling
 from synth.simulate.sampled import THIN_ABOVE, integrate_sampled
 from synth.simulate.signals import trajectory_signals
 from synth.spec.model import Design, as_design, load_spec
@@ -301,6 +301,7 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
     """
     check_sample_period(sample_period)
     check_horizon(horizon, "--horizon")
+    check_sampling(sample_period, horizon)      # Ts <= horizon, and the samples within their cap
     if not (math.isfinite(timeout) and timeout > 0):
         raise SpecError(f"the timeout must be a positive number of seconds, not {timeout!r}", field="--timeout")
     K = _samples(sample_period, horizon)
@@ -361,10 +362,11 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
             m = min(len(rows), len(run.t) - 1)
             u_node = np.array([r[2][0] for r in rows[:m]])
             u_host = np.asarray(sig["u"][:m, i], dtype=float)
-            q_node = np.array([r[2][1:] for r in rows[:m]]).reshape(m, -1)
             q_host = np.concatenate([run.y[1:m + 1, L.yhat(i)], run.y[1:m + 1, L.theta_hat(i)]]
                                     + ([run.y[1:m + 1, L.chi(i)][:, None]] if has_chi else [])
                                     + [run.y[1:m + 1, L.w(i)]], axis=1)
+            # the host's width: a node that ran no sample the host kept has no row to tell it
+            q_node = np.array([r[2][1:] for r in rows[:m]]).reshape(m, q_host.shape[1])
             mx = min(m, len(plant_rows))
             x_node = np.array([r[i * n:(i + 1) * n] for r in plant_rows[:mx]]).reshape(mx, n)
             x_host = run.y[1:mx + 1, L.x(i)]
