@@ -182,6 +182,13 @@ def _campaign(args: argparse.Namespace) -> int:
     rate = summary["hold_rate"]
     print(f"{summary['held']}/{summary['samples']} samples held"
           + (f" ({rate:.1%}, 95% Wilson interval {lo:.1%}..{hi:.1%})" if rate is not None else ""))
+    # A sample that ended in an error (a refusal, a crash) has no result: the study did not run
+    # as asked, so it does not exit 0 as if it had ("0/1 held" with every sample an error).
+    errors = int((summary.get("failures") or {}).get("error", 0))
+    if errors:
+        print(f"synth: {plural(errors, 'sample')} ended in an error, not a result (summary.json: failures.error)",
+              file=sys.stderr)
+        return 1
     return 0
 
 

@@ -163,6 +163,22 @@ def _check_law_needs(cfg: CampaignConfig, spec: dict) -> None:
                                 field="sweep.parameters.law")
 
 
+def _check_noise_network(cfg: CampaignConfig, design: Design) -> None:
+    """Measurement noise and a network do not compose (synth.simulate.run refuses the pair in
+    every sample): refuse the study up front instead of running every sample as an error."""
+    if cfg.draws.noise_sigma <= 0:
+        return
+    swept = [k for k, _v in cfg.sweep.parameters if k.startswith("network.")]
+    net = design.simulation.network if design.simulation is not None else None
+    ts = cfg.draws.sample_period
+    where = ("draws.network" if cfg.draws.network is not None else f"sweep.parameters.{swept[0]}" if swept
+             else "the spec's simulation.network" if net is not None and ts is not None and not net.is_ideal(ts)
+             else None)
+    if where is not None:
+        raise SpecError(f"draws.noise adds measurement noise, which a networked run does not model, and {where} "
+                        "gives the samples a network; drop one of the two", path=cfg.path, field="draws.noise")
+
+
 def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order: int | None = None) -> Plan:
     """Validate every design point and prepare every sample's draw, before anything runs.
 
@@ -197,6 +213,7 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
                         "and initial conditions", path=str(spec_path), field="simulation")
     _check_cases(cfg, plain_design)
     _check_law_needs(cfg, base)
+    _check_noise_network(cfg, plain_design)
     built: dict[Any, tuple[Design, str, str]] = {}
     payloads, designs, periods = [], [], []
     for p, point in enumerate(points):
