@@ -10,7 +10,7 @@ which are reported per input.
 
 Every process started here is ended on success, on failure, on Ctrl-C and SIGTERM: they run in
 their own process groups, which are killed in a ``finally``; after SIGKILL of synth, by the
-run's watchdog (synth.nodes.watchdog), which also removes the run's temporary folder.
+run's watchdog (synth.watchdog), which also removes the run's temporary folder.
 """
 
 from __future__ import annotations
@@ -36,7 +36,6 @@ from synth.emit.package import render
 from synth.errors import GenerationError, OutputError, SpecError, SynthError
 from synth.law.backstepping import derive
 from synth.nodes.plant import write_plant
-from synth.nodes.watchdog import Watchdog, run_folder
 from synth.safe_read import read_json
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.closed_loop import build_closed_loop
@@ -44,6 +43,7 @@ from synth.simulate.options import check_horizon, check_sample_period, check_sam
 from synth.simulate.sampled import THIN_ABOVE, integrate_sampled
 from synth.simulate.signals import trajectory_signals
 from synth.spec.model import Design, as_design, load_spec
+from synth.watchdog import Watchdog, run_folder
 
 TRANSPORT = "cyclonedds, loopback"   # summary.json's mark of a deploy-test folder
 MAX_SAMPLES = THIN_ABOVE        # every sample of the host run is kept, to compare them all

@@ -7,7 +7,9 @@ read end of a pipe of which synth holds the only write end. synth writes the pro
 every process it starts into the pipe, and ``done`` once it has cleaned up itself. When the pipe
 ends without ``done`` (the kernel closes synth's end however synth dies), the watchdog kills those
 process groups and removes the folder. The node and plant programs also ask the kernel to kill
-them when synth dies (``prctl(PR_SET_PDEATHSIG)``, templates/dds/node_common.c.j2).
+them when synth dies (``prctl(PR_SET_PDEATHSIG)``, templates/dds/node_common.c.j2). (``synth pil``
+removes a killed run's build folder at its next run, synth/pil/scratch.py; its QEMU ends when its
+stdin closes.)
 
 Run as a script: ``python watchdog.py FOLDER`` (so it starts without importing synth).
 """
@@ -72,17 +74,22 @@ class Watchdog:
                 self.proc.wait()
 
 
-@contextmanager
-def run_folder(prefix: str) -> Iterator[tuple[Path, Watchdog]]:
-    """A new folder in the temporary directory, removed at the end, with its watchdog."""
-    folder = Path(tempfile.mkdtemp(prefix=prefix))
+def watch(folder: Path) -> Watchdog:
+    """Start the watchdog of ``folder`` (removed if synth dies before :meth:`Watchdog.done`)."""
     try:
         proc: subprocess.Popen | None = subprocess.Popen(
             [sys.executable, "-S", "-P", str(Path(__file__).resolve()), str(folder)], stdin=subprocess.PIPE,
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     except OSError:
         proc = None                     # no watchdog: Ctrl-C and SIGTERM still clean up
-    dog = Watchdog(proc)
+    return Watchdog(proc)
+
+
+@contextmanager
+def run_folder(prefix: str) -> Iterator[tuple[Path, Watchdog]]:
+    """A new folder in the temporary directory, removed at the end, with its watchdog."""
+    folder = Path(tempfile.mkdtemp(prefix=prefix))
+    dog = watch(folder)
     try:
         yield folder, dog
     finally:
