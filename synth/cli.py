@@ -184,8 +184,9 @@ def _campaign(args: argparse.Namespace) -> int:
           + (f" ({rate:.1%}, 95% Wilson interval {lo:.1%}..{hi:.1%})" if rate is not None else ""))
     # A sample that ended in an error (a refusal, a crash) has no result: the study did not run
     # as asked, so it does not exit 0 as if it had ("0/1 held" with every sample an error).
+    # (`campaign report` only reports a store: its exit says whether the report was written.)
     errors = int((summary.get("failures") or {}).get("error", 0))
-    if errors:
+    if errors and not args.report:
         print(f"synth: {plural(errors, 'sample')} ended in an error, not a result (summary.json: failures.error)",
               file=sys.stderr)
         return 1
