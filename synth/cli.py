@@ -34,6 +34,7 @@ import os
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -226,7 +227,7 @@ def _deploy_test(args: argparse.Namespace) -> int:
     r = deploy_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
                     free_run=args.free_run, timeout=args.timeout)
     print(format_deploy(r))
-    return 0 if (r.held if r.free_run else r.agree) else 1
+    return 0 if (r.held if r.free_run else r.agree) and not r.silent else 1
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -276,15 +277,27 @@ HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
 }
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning raised while a command runs, as synth's one line (a library's too: the user
+    wants what happened, not Python's file, line and source of the ``warnings.warn`` call)."""
+    print(f"synth: warning: {message}", file=sys.stderr if file is None else file, flush=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one command; Ctrl-C anywhere in it exits 130 with one line."""
+    """Run one command; Ctrl-C anywhere in it exits 130 with one line, SIGTERM 143."""
     if threading.current_thread() is not threading.main_thread():
         return _main(argv)
     interrupt.Interrupt.seen = False
+    interrupt.Interrupt.signum, interrupt.Interrupt.deferred = signal.SIGINT, None
     interrupt.arm()
     previous = signal.signal(signal.SIGINT, interrupt.handler)
+    # SIGTERM (what timeout, CI and systemd send) unwinds like Ctrl-C: without it Python dies at
+    # once, and the processes and temporary folders a command made stay behind.
+    previous_term = signal.signal(signal.SIGTERM, interrupt.handler)
     hook = sys.unraisablehook
     sys.unraisablehook = lambda u: interrupt.unraisable(hook, u)
+    shown = warnings.showwarning
+    warnings.showwarning = _show_warning
     try:
         return _main(argv)
     except BrokenPipeError:
@@ -293,11 +306,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not interrupt.caused_by_interrupt(exc):
             raise
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        print("synth: interrupted", file=sys.stderr)
-        return 130
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        term = interrupt.Interrupt.signum == signal.SIGTERM
+        print("synth: terminated (SIGTERM)" if term else "synth: interrupted", file=sys.stderr)
+        return 128 + int(interrupt.Interrupt.signum)
     finally:
         sys.unraisablehook = hook
+        warnings.showwarning = shown
         signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGTERM, previous_term)
 
 
 # The exit status of a command whose reader went away (`synth bounds | head -1`): a shell's for a

@@ -8,8 +8,9 @@ the last bits in double. ``free_run`` runs the same processes on the wall clock 
 delivery, for people to watch: the values then differ from the host's by the real latencies,
 which are reported per input.
 
-Every process started here is ended on success, on failure and on Ctrl-C: they run in their
-own process group, which is killed in a ``finally``.
+Every process started here is ended on success, on failure, on Ctrl-C and SIGTERM: they run in
+their own process groups, which are killed in a ``finally``; after SIGKILL of synth, by the
+run's watchdog (synth.watchdog), which also removes the run's temporary folder.
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ import secrets
 import shutil
 import signal
 import subprocess
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,15 +41,18 @@ from synth.nodes.plant import write_plant
 from synth.safe_read import read_json
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.closed_loop import build_closed_loop
-from synth.simulate.options import check_horizon, check_sample_period
+from synth.simulate.options import check_horizon, check_sample_period, check_sampling
 from synth.simulate.sampled import THIN_ABOVE, integrate_sampled
 from synth.simulate.signals import trajectory_signals
 from synth.spec.model import Design, as_design, load_spec
 from synth.status import NAMES, OK
+from synth.watchdog import Watchdog, run_folder
 
 TRANSPORT = "cyclonedds, loopback"   # summary.json's mark of a deploy-test folder
 MAX_SAMPLES = THIN_ABOVE        # every sample of the host run is kept, to compare them all
-DOMAINS = range(1, 200)         # a random DDS domain per run: concurrent runs never meet
+DOMAINS = range(1, 200)         # a random DDS domain per run, to spread the discovery traffic
+# ... and a random token: the run's own DDS partition and the mark of its every sample, so that
+# two runs never meet even on one domain (1 in 199 did), and a foreign writer's samples are dropped.
 # Unicast discovery on lo only: multicast is off and 127.0.0.1 the one peer (Cyclone 0.10).
 DDS_CONFIG = ("<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterface name=\"lo\"/>"
               "</Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery>"
@@ -75,6 +78,8 @@ class AgentAgreement:
     u_saturated_fraction: float = 0.0
     peak_u_command: float = 0.0
     first_fault: tuple[int, int] | None = None      # (sample, status) of the node's first non-OK step
+    status: int | None = None   # the status of the node's last step; None: it reported none
+    dropped: tuple[tuple[str, int], ...] = ()    # (topic, samples of a foreign writer it dropped)
 
 
 @dataclass(frozen=True)
@@ -90,6 +95,17 @@ class DeployResult:
     wall_per_sample: float          # seconds of wall time per sample, the slowest node's loop
     agents: tuple[AgentAgreement, ...]
     host_failure: str | None
+    plant_dropped: tuple[tuple[str, int], ...] = ()     # the plant's inputs, as AgentAgreement.dropped
+
+    @property
+    def silent(self) -> tuple[str, ...]:
+        """The agents whose node reported no status at all (it never stepped)."""
+        return tuple(a.name for a in self.agents if a.status is None)
+
+    @property
+    def dropped(self) -> int:
+        """Samples of foreign writers that the processes dropped."""
+        return sum(n for a in self.agents for _t, n in a.dropped) + sum(n for _t, n in self.plant_dropped)
 
     @property
     def agree(self) -> bool:
@@ -109,8 +125,10 @@ class DeployResult:
                 "horizon": self.horizon, "samples": self.samples, "processes": self.processes,
                 "mode": "free-run" if self.free_run else "lock-step", "transport": TRANSPORT,
                 "wall_per_sample": self.wall_per_sample, "agree": self.agree, "held": self.held,
-                "host_failure": self.host_failure,
-                "agents": {a.name: {"samples": a.samples, "max_du": a.max_du, "max_rel_du": a.max_rel_du,
+                "host_failure": self.host_failure, "dropped_foreign": self.dropped,
+                "plant_dropped": dict(self.plant_dropped),
+                "agents": {a.name: {"samples": a.samples, "status": a.status, "dropped": dict(a.dropped),
+                                    "max_du": a.max_du, "max_rel_du": a.max_rel_du,
                                     "max_dstate": a.max_dstate, "max_dx": a.max_dx, "peak_u": a.peak_u,
                                     "peak_u_command": a.peak_u_command,
                                     "u_saturated_fraction": a.u_saturated_fraction,
@@ -140,6 +158,12 @@ def format_deploy(r: DeployResult) -> str:
         lines.append(_free_run_verdict(r))
     if r.host_failure:
         lines.append(f"the host's run stopped: {r.host_failure}")
+    for name, drops in [("the plant", r.plant_dropped)] + [(f"agent {a.name}", a.dropped) for a in r.agents]:
+        for topic, k in drops:
+            if k:
+                lines.append(f"{name} dropped {k} sample(s) of a foreign writer on {topic}")
+    if r.silent:
+        lines.append(f"no status from the node(s) of {', '.join(r.silent)}: they never stepped")
     return "\n".join(lines)
 
 
@@ -169,6 +193,11 @@ def _free_run_verdict(r: DeployResult) -> str:
 
 def _hex(values) -> str:
     return ",".join(float(v).hex() for v in values)
+
+
+def _run_ids() -> tuple[int, str]:
+    """A run's DDS domain and its token (16 hex digits: the partition synth-<token>)."""
+    return secrets.choice(DOMAINS), secrets.token_hex(8)
 
 
 def _samples(Ts: float, T: float) -> int:
@@ -235,14 +264,17 @@ def _kill_all(procs: list[subprocess.Popen]) -> None:
             pass
 
 
-def _run_processes(cmds: list[tuple[str, list[str]]], env: dict, logs: Path, deadline: float) -> None:
-    """Start every command in its own process group, wait for all, end them all in any case."""
+def _run_processes(cmds: list[tuple[str, list[str]]], env: dict, logs: Path, deadline: float,
+                   dog: Watchdog) -> None:
+    """Start every command in its own process group (named to the watchdog), wait for all, end them
+    all in any case."""
     procs: list[subprocess.Popen] = []
     try:
         for name, cmd in cmds:
             with open(logs / f"{name}.out", "wb") as out, open(logs / f"{name}.err", "wb") as err:
                 procs.append(subprocess.Popen(cmd, stdout=out, stderr=err, env=env, start_new_session=True,
                                               stdin=subprocess.DEVNULL))
+            dog.started(procs[-1].pid)
         while True:
             codes = [p.poll() for p in procs]
             failed = [(cmds[i][0], c) for i, c in enumerate(codes) if c not in (None, 0)]
@@ -259,11 +291,16 @@ def _run_processes(cmds: list[tuple[str, list[str]]], env: dict, logs: Path, dea
         _kill_all(procs)
 
 
+def _dropped(text: str) -> tuple[tuple[str, int], ...]:
+    return tuple((f[1], int(f[2])) for f in (line.split() for line in text.splitlines())
+                 if len(f) == 3 and f[0] == "dropped")
+
+
 def _parse_node(text: str, n: int, d: int):
     rows, delays, wall = [], [], None
     for line in text.splitlines():
         f = line.split()
-        if not f:
+        if not f or f[0] == "dropped":
             continue
         if f[0] == "delay":
             delays.append((f[1], int(f[2]), float.fromhex(f[3]), float.fromhex(f[4])))
@@ -312,6 +349,7 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
     """
     check_sample_period(sample_period)
     check_horizon(horizon, "--horizon")
+    check_sampling(sample_period, horizon)      # Ts <= horizon, and the samples within their cap
     if not (math.isfinite(timeout) and timeout > 0):
         raise SpecError(f"the timeout must be a positive number of seconds, not {timeout!r}", field="--timeout")
     K = _samples(sample_period, horizon)
@@ -328,8 +366,7 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
     P, n = design.name, law.n
     has_chi = all(a.has_chi for a in law.agents)
     L = cl.layout
-    with tempfile.TemporaryDirectory(prefix="synth-deploy-") as tmpname:
-        tmp = Path(tmpname)
+    with run_folder("synth-deploy-") as (tmp, dog):
         pkg, logs = tmp / "pkg", tmp / "logs"
         pkg.mkdir()
         logs.mkdir()
@@ -345,9 +382,10 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
                                cwd=pkg, capture_output=True, text=True)
         if build.returncode != 0:
             raise GenerationError(f"the plant process does not compile:\n{build.stderr.strip()[-2000:]}")
-        domain = secrets.choice(DOMAINS)
-        env = {**os.environ, "CYCLONEDDS_URI": DDS_CONFIG.format(maxp=len(names) + 10)}
-        common = ["--domain", str(domain), "--samples", str(K), "--period", float(sample_period).hex(),
+        domain, token = _run_ids()
+        env = {**os.environ, "CYCLONEDDS_URI": DDS_CONFIG.format(maxp=len(names) + 10),
+               "SYNTH_DEPLOY_PARENT": str(os.getpid())}
+        common = ["--domain", str(domain), "--run", token, "--samples", str(K), "--period", float(sample_period).hex(),
                   "--timeout", repr(float(timeout))] + (["--free-run"] if free_run else [])
         x0 = cl.x0
         cmds = [("plant", [str(pkg / "build" / f"{P}_plant"), *common, "--state",
@@ -356,7 +394,7 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
             st = np.concatenate([x0[L.yhat(i)], x0[L.theta_hat(i)], [x0[L.chi(i)]] if has_chi else [], x0[L.w(i)]])
             cmds.append((a.name, [str(pkg / "build" / f"{P}_{a.name}_node"), *common, "--state", _hex(st)]))
         budget = 30.0 + 3 * timeout + (K * sample_period * 2 if free_run else K * 0.05)
-        _run_processes(cmds, env, logs, time.monotonic() + budget)
+        _run_processes(cmds, env, logs, time.monotonic() + budget, dog)
         texts = {name: (logs / f"{name}.out").read_text(encoding="utf-8") for name, _ in cmds}
         # The host's sampled run of the same case, through the same package's C.
         be = CBackend(law)
@@ -364,7 +402,7 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
         run = integrate_sampled(design, law, cl, be, names, K * sample_period, sample_period, grid)
         sig = trajectory_signals(design, law, cl, guaranteed_bounds(design), run.t, run.y, be)
         plant_rows = [[float.fromhex(v) for v in line.split()[1:]] for line in texts["plant"].splitlines()
-                      if line.strip()]
+                      if line.strip() and line.split()[0].isdigit()]
         agents = []
         walls = []
         for i, a in enumerate(design.agents):
@@ -374,10 +412,11 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
             m = min(len(rows), len(run.t) - 1)
             u_node = np.array([r[2][0] for r in rows[:m]])
             u_host = np.asarray(sig["u"][:m, i], dtype=float)
-            q_node = np.array([r[2][1:] for r in rows[:m]]).reshape(m, -1)
             q_host = np.concatenate([run.y[1:m + 1, L.yhat(i)], run.y[1:m + 1, L.theta_hat(i)]]
                                     + ([run.y[1:m + 1, L.chi(i)][:, None]] if has_chi else [])
                                     + [run.y[1:m + 1, L.w(i)]], axis=1)
+            # the host's width: a node that ran no sample the host kept has no row to tell it
+            q_node = np.array([r[2][1:] for r in rows[:m]]).reshape(m, q_host.shape[1])
             mx = min(m, len(plant_rows))
             x_node = np.array([r[i * n:(i + 1) * n] for r in plant_rows[:mx]]).reshape(mx, n)
             x_host = run.y[1:mx + 1, L.x(i)]
@@ -390,11 +429,13 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
                 peak_u=float(np.max(np.abs(u_node))) if m else 0.0,
                 u_saturated_fraction=float(np.mean(np.abs(u_node) >= lim)) if m and lim is not None else 0.0,
                 peak_u_command=float(np.max(np.abs(sig["u_command"][:m, i]))) if m else 0.0,
-                first_fault=next(((k, st) for k, st, _v in rows if st != OK), None)))
+                first_fault=next(((k, st) for k, st, _v in rows if st != OK), None),
+                status=rows[-1][1] if rows else None, dropped=_dropped(texts[a.name])))
         result = DeployResult(design=P, case=case, sample_period=float(sample_period), horizon=float(horizon),
                               samples=K, processes=len(cmds), free_run=free_run,
                               wall_per_sample=(max(walls) / K) if walls else math.nan, agents=tuple(agents),
-                              host_failure=run.failure.message if run.failure is not None else None)
+                              host_failure=run.failure.message if run.failure is not None else None,
+                              plant_dropped=_dropped(texts["plant"]))
         if out is not None:
             _write(Path(out), result, logs)
     return result
