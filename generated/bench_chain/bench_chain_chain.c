@@ -55,7 +55,7 @@ static int bench_chain_k_filter_k0(const bench_chain_real** arg, bench_chain_rea
     res[0][0]=0.;
     res[1][0]=a5;
     res[2][0]=a1;
-    return 1;
+    return 2;
   }
   a0=(a4+a1);
   a6=(a4-a1);
@@ -129,7 +129,7 @@ static int bench_chain_k_control_k0(const bench_chain_real** arg, bench_chain_re
     res[5][0]=0.;
     res[5][1]=0.;
     res[6][0]=a10;
-    return 1;
+    return 2;
   }
   a11=(a09+a10);
   a12=(a09-a10);
@@ -411,6 +411,14 @@ static bench_chain_status bench_chain_failure_status(bench_chain_real zeta)
     return (isnan(zeta) || fabs(zeta) < 1) ? BENCH_CHAIN_NONFINITE_OUTPUT : BENCH_CHAIN_PERFORMANCE_VIOLATED;
 }
 
+/* A kernel's guard stopped it (synth/emit/backends/c/guards.py): 2 is a funnel guard, which the
+ * spec's proof.zeta may set below 1 (synth --proof eva), so a finite zeta it refused is a funnel
+ * left whatever its size; 1 is an exp or log out of its domain, decided from zeta as an overflow. */
+static bench_chain_status bench_chain_guard_status(int guard, bench_chain_real zeta)
+{
+    return ((guard == 2) && !isnan(zeta)) ? BENCH_CHAIN_PERFORMANCE_VIOLATED : bench_chain_failure_status(zeta);
+}
+
 BENCH_CHAIN_NOINLINE static int bench_chain_filter_inputs_finite(bench_chain_real t, const bench_chain_real *yhat,
         const bench_chain_real *y_nbr, int32_t y_nbr_len)
 {
@@ -591,6 +599,7 @@ bench_chain_status bench_chain_chain_filter(bench_chain_real t, const bench_chai
 {
     const bench_chain_real *arg[3];
     bench_chain_real *res[3];
+    int guard;
     if (!bench_chain_filter_inputs_finite(t, yhat, y_nbr, BENCH_CHAIN_CHAIN_Y_NBR_LEN)) {
         out->nu = 0;
         out->zbar = 0;
@@ -605,8 +614,9 @@ bench_chain_status bench_chain_chain_filter(bench_chain_real t, const bench_chai
     res[2] = &out->zeta_filter;
     /* a non-zero return: a guard in the kernel stopped it before a transform outside the
      * funnel or an overflowing exp (synth/emit/backends/c/guards.py); zbar and zeta are written */
-    if (bench_chain_k_filter_k0(arg, res, NULL) != 0) {
-        return bench_chain_filter_fail(out, bench_chain_failure_status(out->zeta_filter));
+    guard = bench_chain_k_filter_k0(arg, res, NULL);
+    if (guard != 0) {
+        return bench_chain_filter_fail(out, bench_chain_guard_status(guard, out->zeta_filter));
     }
     return bench_chain_filter_finish(out);
 }
@@ -644,7 +654,7 @@ bench_chain_status bench_chain_chain_control(bench_chain_real t, const bench_cha
           + ((out->theta_hat_dot[1] - out->theta_hat_dot[1]) + (out->e[0] - out->e[0]))
           + ((out->e[1] - out->e[1]) + (out->e[2] - out->e[2]))
           + ((out->alpha[0] - out->alpha[0]) + (out->alpha[1] - out->alpha[1]))) == 0.0))) {
-        return bench_chain_control_fail(out, filter->zbar, filter->zeta_filter, zeta, bench_chain_failure_status(zeta));
+        return bench_chain_control_fail(out, filter->zbar, filter->zeta_filter, zeta, bench_chain_guard_status(guarded, zeta));
     }
     out->zbar = filter->zbar;
     out->zeta_filter = filter->zeta_filter;

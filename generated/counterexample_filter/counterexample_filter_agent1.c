@@ -51,7 +51,7 @@ static int counterexample_filter_k_filter_k0(const counterexample_filter_real** 
     res[0][0]=0.;
     res[1][0]=a1;
     res[2][0]=a3;
-    return 1;
+    return 2;
   }
   a4=(a0+a3);
   a5=(a0-a3);
@@ -119,7 +119,7 @@ static int counterexample_filter_k_control_k0(const counterexample_filter_real**
     res[4][1]=0.;
     res[5][0]=0.;
     res[6][0]=a07;
-    return 1;
+    return 2;
   }
   a08=(a05+a07);
   a09=(a05-a07);
@@ -235,6 +235,14 @@ static counterexample_filter_real counterexample_filter_or_zero(counterexample_f
 static counterexample_filter_status counterexample_filter_failure_status(counterexample_filter_real zeta)
 {
     return (isnan(zeta) || fabs(zeta) < 1) ? COUNTEREXAMPLE_FILTER_NONFINITE_OUTPUT : COUNTEREXAMPLE_FILTER_PERFORMANCE_VIOLATED;
+}
+
+/* A kernel's guard stopped it (synth/emit/backends/c/guards.py): 2 is a funnel guard, which the
+ * spec's proof.zeta may set below 1 (synth --proof eva), so a finite zeta it refused is a funnel
+ * left whatever its size; 1 is an exp or log out of its domain, decided from zeta as an overflow. */
+static counterexample_filter_status counterexample_filter_guard_status(int guard, counterexample_filter_real zeta)
+{
+    return ((guard == 2) && !isnan(zeta)) ? COUNTEREXAMPLE_FILTER_PERFORMANCE_VIOLATED : counterexample_filter_failure_status(zeta);
 }
 
 COUNTEREXAMPLE_FILTER_NOINLINE static int counterexample_filter_filter_inputs_finite(counterexample_filter_real t, const counterexample_filter_real *yhat,
@@ -417,6 +425,7 @@ counterexample_filter_status counterexample_filter_agent1_filter(counterexample_
 {
     const counterexample_filter_real *arg[3];
     counterexample_filter_real *res[3];
+    int guard;
     if (!counterexample_filter_filter_inputs_finite(t, yhat, y_nbr, COUNTEREXAMPLE_FILTER_AGENT1_Y_NBR_LEN)) {
         out->nu = 0;
         out->zbar = 0;
@@ -431,8 +440,9 @@ counterexample_filter_status counterexample_filter_agent1_filter(counterexample_
     res[2] = &out->zeta_filter;
     /* a non-zero return: a guard in the kernel stopped it before a transform outside the
      * funnel or an overflowing exp (synth/emit/backends/c/guards.py); zbar and zeta are written */
-    if (counterexample_filter_k_filter_k0(arg, res, NULL) != 0) {
-        return counterexample_filter_filter_fail(out, counterexample_filter_failure_status(out->zeta_filter));
+    guard = counterexample_filter_k_filter_k0(arg, res, NULL);
+    if (guard != 0) {
+        return counterexample_filter_filter_fail(out, counterexample_filter_guard_status(guard, out->zeta_filter));
     }
     return counterexample_filter_filter_finish(out);
 }
@@ -469,7 +479,7 @@ counterexample_filter_status counterexample_filter_agent1_control(counterexample
           + ((out->chi_dot - out->chi_dot) + (out->theta_hat_dot[0] - out->theta_hat_dot[0]))
           + ((out->e[0] - out->e[0]) + (out->e[1] - out->e[1]))
           + (out->alpha[0] - out->alpha[0])) == 0.0))) {
-        return counterexample_filter_control_fail(out, filter->zbar, filter->zeta_filter, zeta, counterexample_filter_failure_status(zeta));
+        return counterexample_filter_control_fail(out, filter->zbar, filter->zeta_filter, zeta, counterexample_filter_guard_status(guarded, zeta));
     }
     out->zbar = filter->zbar;
     out->zeta_filter = filter->zeta_filter;

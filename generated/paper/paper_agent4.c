@@ -50,7 +50,7 @@ static int paper_k_filter_k0(const paper_real** arg, paper_real** res, paper_rea
     res[0][0]=0.;
     res[1][0]=a3;
     res[2][0]=a1;
-    return 1;
+    return 2;
   }
   a4=(a2+a1);
   a5=(a2-a1);
@@ -117,7 +117,7 @@ static int paper_k_control_k3(const paper_real** arg, paper_real** res, paper_re
     res[4][1]=0.;
     res[5][0]=0.;
     res[6][0]=a06;
-    return 1;
+    return 2;
   }
   a09=(a04+a06);
   a10=(a04-a06);
@@ -236,6 +236,14 @@ static paper_real paper_or_zero(paper_real v)
 static paper_status paper_failure_status(paper_real zeta)
 {
     return (isnan(zeta) || fabs(zeta) < 1) ? PAPER_NONFINITE_OUTPUT : PAPER_PERFORMANCE_VIOLATED;
+}
+
+/* A kernel's guard stopped it (synth/emit/backends/c/guards.py): 2 is a funnel guard, which the
+ * spec's proof.zeta may set below 1 (synth --proof eva), so a finite zeta it refused is a funnel
+ * left whatever its size; 1 is an exp or log out of its domain, decided from zeta as an overflow. */
+static paper_status paper_guard_status(int guard, paper_real zeta)
+{
+    return ((guard == 2) && !isnan(zeta)) ? PAPER_PERFORMANCE_VIOLATED : paper_failure_status(zeta);
 }
 
 PAPER_NOINLINE static int paper_filter_inputs_finite(paper_real t, const paper_real *yhat,
@@ -418,6 +426,7 @@ paper_status paper_agent4_filter(paper_real t, const paper_real yhat[PAPER_N], c
 {
     const paper_real *arg[3];
     paper_real *res[3];
+    int guard;
     if (!paper_filter_inputs_finite(t, yhat, y_nbr, PAPER_AGENT4_Y_NBR_LEN)) {
         out->nu = 0;
         out->zbar = 0;
@@ -432,8 +441,9 @@ paper_status paper_agent4_filter(paper_real t, const paper_real yhat[PAPER_N], c
     res[2] = &out->zeta_filter;
     /* a non-zero return: a guard in the kernel stopped it before a transform outside the
      * funnel or an overflowing exp (synth/emit/backends/c/guards.py); zbar and zeta are written */
-    if (paper_k_filter_k0(arg, res, NULL) != 0) {
-        return paper_filter_fail(out, paper_failure_status(out->zeta_filter));
+    guard = paper_k_filter_k0(arg, res, NULL);
+    if (guard != 0) {
+        return paper_filter_fail(out, paper_guard_status(guard, out->zeta_filter));
     }
     return paper_filter_finish(out);
 }
@@ -470,7 +480,7 @@ paper_status paper_agent4_control(paper_real t, const paper_real x[PAPER_N], con
           + ((out->chi_dot - out->chi_dot) + (out->theta_hat_dot[0] - out->theta_hat_dot[0]))
           + ((out->e[0] - out->e[0]) + (out->e[1] - out->e[1]))
           + (out->alpha[0] - out->alpha[0])) == 0.0))) {
-        return paper_control_fail(out, filter->zbar, filter->zeta_filter, zeta, paper_failure_status(zeta));
+        return paper_control_fail(out, filter->zbar, filter->zeta_filter, zeta, paper_guard_status(guarded, zeta));
     }
     out->zbar = filter->zbar;
     out->zeta_filter = filter->zeta_filter;

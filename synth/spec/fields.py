@@ -19,6 +19,7 @@ SECTIONS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "edge": (frozenset({"from", "to"}), frozenset({"weight"})),
     "simulation": (frozenset({"agents", "cases"}), frozenset({"horizon", "reference", "network"})),
     # synth --proof eva: the interval of every input of step() (synth.spec.proof)
-    "proof": (frozenset(), frozenset({"t", "dt", "x", "yhat", "y_nbr", "theta_hat", "chi", "w", "y0"})),
+    "proof": (frozenset(), frozenset({"t", "dt", "x", "yhat", "y_nbr", "theta_hat", "chi", "w", "y0",
+                                      "zeta"})),
     "agent_sim": (frozenset({"theta", "x0"}), frozenset({"yhat0", "theta_hat0", "chi0"})),
 }

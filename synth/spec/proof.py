@@ -35,8 +35,10 @@ STATE_KEYS = ("yhat", "theta_hat", "chi", "w")
 
 @dataclass(frozen=True)
 class ProofBox:
-    """The interval [lo, hi] of every input of step(), by name (:data:`DEFAULTS`' keys)."""
+    """The interval [lo, hi] of every input of step(), by name (:data:`DEFAULTS`' keys), and the
+    proven funnel: the kernels' guards refuse |zeta| >= zeta (1: the funnel itself)."""
     bounds: tuple[tuple[str, float, float], ...]
+    zeta: float = 1.0
 
     def __getitem__(self, key: str) -> tuple[float, float]:
         for name, lo, hi in self.bounds:
@@ -55,13 +57,19 @@ def parse_proof(value: Any, line: int | None, ctx: Ctx) -> ProofBox:
     m = ctx.mapping(value, "proof", line)
     ctx.keys(m, "proof", *SECTIONS["proof"])
     bounds = []
+    zeta = 1.0
+    if "zeta" in m:
+        zeta = float(ctx.number(m["zeta"], "proof.zeta", m.lines.get("zeta"), positive=True))
+        if zeta > 1:
+            raise ctx.error("proof.zeta", f"the proven funnel |zeta| < {zeta:g} must lie within the funnel: "
+                            "give a number in (0, 1]", m.lines.get("zeta"))
     for key, default in DEFAULTS.items():
         if key not in m:
             bounds.append((key, *default))
             continue
         bounds.append((key, *_interval(m[key], f"proof.{key}", m.lines.get(key) if isinstance(m, LineDict) else line,
                                        ctx)))
-    return ProofBox(tuple(bounds))
+    return ProofBox(tuple(bounds), zeta)
 
 
 def _interval(value: Any, field: str, line: int | None, ctx: Ctx) -> tuple[float, float]:

@@ -95,7 +95,9 @@ def spec_schema() -> dict[str, Any]:
     }, "the prescribed-performance funnels")
     interval = {"type": "array", "items": _NUM, "minItems": 2, "maxItems": 2,
                 "description": "[lo, hi], lo < hi"}
-    proof = _section("proof", {key: interval for key in SECTIONS["proof"][1]},
+    proof = _section("proof", {**{key: interval for key in SECTIONS["proof"][1] - {"zeta"}},
+                               "zeta": {"type": "number", "exclusiveMinimum": 0, "maximum": 1,
+                                        "description": "the proven funnel: |zeta| < zeta (default 1)"}},
                      "synth --proof eva: the interval of every input of step() (docs/reliability.md)")
     top = _section("top", {
         "name": {"type": "string", "pattern": _IDENT, "description": "plant name, prefix of every C symbol"},

@@ -156,8 +156,9 @@ def finite_sum(values: tuple[str, ...], indent: int = 10) -> str:
     return ("\n" + " " * indent + "+ ").join(f"({p})" if " + " in p else p for p in pairs)
 
 
-def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
-    """Print the kernels of ``law`` and lay out the API of every agent."""
+def api_model(law: DerivedLaw, prec: Precision, funnel_bound: float = 1.0) -> ApiModel:
+    """Print the kernels of ``law`` and lay out the API of every agent; the kernels' funnel guards
+    test |zeta| < ``funnel_bound`` (synth --proof eva: the spec's proof.zeta, else 1)."""
     design = law.design
     prefix = design.name
     names = [a.name for a in design.agents]
@@ -168,7 +169,7 @@ def api_model(law: DerivedLaw, prec: Precision) -> ApiModel:
         # of a split kernel are the agent's too: external, but under the agent's prefix.
         kernels = print_kernels([a.filter_kernel, a.control], prefix, prec,
                                 owners={f.name(): f"agent {a.name!r}" for f in (a.filter_kernel, a.control)},
-                                unit_prefix=f"{prefix}_{a.name}")
+                                unit_prefix=f"{prefix}_{a.name}", funnel_bound=funnel_bound)
         agents.append(AgentApi(
             index=a.index, number=a.index + 1, name=a.name, ident=f"{prefix}_{a.name}",
             macro=f"{prefix}_{a.name}".upper(), d=a.d, neighbors=tuple(a.neighbors),
@@ -188,7 +189,7 @@ _GLOBAL_MACROS = ("H", "NOINLINE", "N", "N_AGENTS", "X_LEN", "D_MAX", "ALPHA_LEN
                   "Y0_LEN", "U_MAX", "OK", "PERFORMANCE_VIOLATED", "NONFINITE_INPUT", "NONFINITE_OUTPUT")
 _AGENT_MACROS = ("INDEX", "D", "N_NBR", "Y_NBR_LEN")
 _GLOBAL_SYMBOLS = ("real", "status", "state", "filter_out", "control_out", "status_name", "network_eval",
-                   "control_withdrawn", "nonfinite_sum", "or_zero", "failure_status",
+                   "control_withdrawn", "nonfinite_sum", "or_zero", "failure_status", "guard_status", "bounded",
                    "filter_inputs_finite", "control_inputs_finite", "step_inputs_finite", "filter_fail", "reference_at",
                    "filter_finish", "control_fail", "derivative", "advance", "stage_status", "step_fail",
                    "step")

@@ -13,9 +13,10 @@ it uses, and the kernel returns 1 when the test fails:
 * ``exp(y)``: y <= log(largest finite real), so the result is finite;
 * ``log(y)``: y > 0.
 
-The funnel guard returns at once, writing every output: those already computed with their
-values (zeta among them, so the API layer reports a funnel left as PERFORMANCE_VIOLATED as
-before), the others 0. An ``exp`` or ``log`` guard that fails notes it and puts its bound in
+The funnel guard returns 2 at once, writing every output: those already computed with their
+values (zeta among them), a funnel output not yet computed with the value tested, the others 0;
+the API layer reports PERFORMANCE_VIOLATED (NONFINITE_OUTPUT for a NaN zeta), as before.
+Under ``synth --proof eva`` the bound may be the spec's ``proof.zeta`` < 1: the proven funnel. An ``exp`` or ``log`` guard that fails notes it and puts its bound in
 place of y (the largest exp argument, 1 for log), and the kernel runs to its end and returns 1:
 every output is then written, zeta with its own value, and the API layer's failure path
 decides the status from zeta as it did when the overflow reached the outputs.
@@ -39,41 +40,71 @@ EXP_MAX = {"double": "709.78", "float": "88.72"}
 _OUT = re.compile(r"^\s*res\[(\d+)\]\[(\d+)\]=([^;]+);$")
 _CALL = re.compile(r"^(\s*)[A-Za-z_]\w*=(exp|log)\(([A-Za-z_]\w*)\);$")
 _REG = re.compile(r"[A-Za-z_]\w*")
+# The transform log((1 + xi)/(1 - xi)) as CasADi prints it: three lines, with `one` holding 1.
+_PLUS = re.compile(r"^\s*(\w+)=\((\w+)\+(\w+)\);$")
+_MINUS = re.compile(r"^\s*(\w+)=\((\w+)-(\w+)\);$")
+_RATIO = re.compile(r"^\s*(\w+)=\((\w+)/(\w+)\);$")
 
 
 def _assigns(line: str, reg: str) -> bool:
     return line.lstrip().startswith(reg + "=")
 
 
-def guard_kernel(text: str, f: ca.Function, prec: Precision) -> str:
-    """``text`` (one rewritten kernel) with the guards of the module docstring."""
+def _last_assignment(lines: list[str], reg: str, before: int) -> int:
+    return max((k for k in range(before) if _assigns(lines[k], reg)), default=-1)
+
+
+def _transforms(lines: list[str]) -> list[tuple[int, str]]:
+    """The error transforms log((1 + xi)/(1 - xi)) of the text: (line of ``1 + xi``, xi's register)."""
+    found = []
+    for p in range(len(lines) - 2):
+        m1, m2, m3 = _PLUS.match(lines[p]), _MINUS.match(lines[p + 1]), _RATIO.match(lines[p + 2])
+        if not (m1 and m2 and m3):
+            continue
+        one, xi = m1.group(2), m1.group(3)
+        if (m2.group(2), m2.group(3)) != (one, xi) or m3.groups() != (m1.group(1), m1.group(1), m2.group(1)):
+            continue
+        if lines[_last_assignment(lines, one, p)].strip() == f"{one}=1.;":
+            found.append((p, xi))
+    return found
+
+
+def guard_kernel(text: str, f: ca.Function, prec: Precision, funnel_bound: float = 1.0) -> str:
+    """``text`` (one rewritten kernel) with the guards of the module docstring; the funnel guards
+    test |zeta| < ``funnel_bound`` (1: the funnel itself)."""
+    bound = "1." if funnel_bound == 1.0 else repr(float(funnel_bound))
     lines = text.split("\n")
     outs = [(i, m) for i, line in enumerate(lines) if (m := _OUT.match(line))]
     expected = sum(f.nnz_out(i) for i in range(f.n_out()))
     if len(outs) != expected or len({(m.group(1), m.group(2)) for _, m in outs}) != expected:
         return text
-    # each output: (its line, the line that last assigned its value before it, the value)
-    written = []
-    for i, m in outs:
-        value = m.group(3)
-        reg = _REG.fullmatch(value)
-        last = max((k for k in range(i) if _assigns(lines[k], value)), default=-1) if reg else -1
-        written.append((i, last, f"res[{m.group(1)}][{m.group(2)}]", value))
-
-    def exit_at(p: int, indent: str) -> list[str]:
-        """The early return before line ``p``: every output not yet written."""
-        body = [f"{indent}  {lhs}={value if last < p else '0.'};"
-                for line, last, lhs, value in written if line >= p]
-        return body + [f"{indent}  return 1;", f"{indent}}}"]
-
+    funnels = {str(f.index_out(name)) for name in f.name_out() if name.startswith("zeta")}
+    # each output: (its line, the line that last assigned its value before it, lhs, value, a funnel's)
+    written = [(i, _last_assignment(lines, m.group(3), i) if _REG.fullmatch(m.group(3)) else -1,
+                f"res[{m.group(1)}][{m.group(2)}]", m.group(3), m.group(1) in funnels) for i, m in outs]
     inserts: dict[int, list[str]] = {}
-    funnels = [f.index_out(name) for name in f.name_out() if name.startswith("zeta")]
-    for line, last, lhs, value in written:
-        if int(lhs[4:lhs.index("]")]) in funnels and last >= 0:
-            p = last + 1
-            indent = re.match(r"\s*", lines[last]).group(0)
-            inserts.setdefault(p, []).extend(
-                [f"{indent}if (!(({value} > -1.) && ({value} < 1.))) {{"] + exit_at(p, indent))
+    guarded: set[tuple[str, int]] = set()
+
+    def funnel_guard(reg: str, defined: int) -> None:
+        """|reg| < 1 tested right after line ``defined``, else return with every output written:
+        those computed with their values, a funnel output not yet computed with reg, the rest 0."""
+        if (reg, defined) in guarded:
+            return
+        guarded.add((reg, defined))
+        p = defined + 1
+        indent = re.match(r"\s*", lines[defined]).group(0)
+        body = [f"{indent}  {lhs}={value if last < p else (reg if funnel else '0.')};"
+                for line, last, lhs, value, funnel in written if line >= p]
+        inserts.setdefault(p, []).extend([f"{indent}if (!(({reg} > -{bound}) && ({reg} < {bound}))) {{", *body,
+                                          f"{indent}  return 2;", f"{indent}}}"])
+
+    for _line, last, _lhs, value, funnel in written:
+        if funnel and last >= 0:
+            funnel_guard(value, last)
+    for p, xi in _transforms(lines):
+        defined = _last_assignment(lines, xi, p)
+        if defined >= 0:
+            funnel_guard(xi, defined)
     flagged = False
     for p, line in enumerate(lines):
         m = _CALL.match(line)
@@ -84,8 +115,8 @@ def guard_kernel(text: str, f: ca.Function, prec: Precision) -> str:
             inserts.setdefault(p, []).extend([f"{indent}if (!({test})) {{", f"{indent}  fail = 1;",
                                               f"{indent}  {arg} = {bound};", f"{indent}}}"])
             flagged = True
-    end = max(k for k, line in enumerate(lines) if line.strip() == "return 0;")
     if flagged:
+        end = max(k for k, line in enumerate(lines) if line.strip() == "return 0;")
         lines[end] = lines[end].replace("return 0;", "return fail;")
         # the flag is the function's first declaration, after its header line
         inserts.setdefault(1, []).insert(0, "  int fail = 0;")
