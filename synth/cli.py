@@ -1,7 +1,7 @@
 """The ``synth`` command line: a thin layer over the library.
 
     synth [--order N] --plant P [--out DIR] [--precision double|float] [--force]
-          [--sample-period-result FILE] [--node dds]
+          [--sample-period-result FILE] [--node dds] [--proof eva]
     synth report   --plant P [--order N] [--out FILE] [--force]
     synth eval     --plant P [--order N] --agent NAME|I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]

@@ -30,6 +30,8 @@ SMOKE = {
     "float_time.py": ([], "|", ()),
     "pil.py": (["--horizon", "0.0002", "--samples", "3", "--max-order", "2"], "| spec | agent |",
                ("qemu-system-arm", "arm-none-eabi-gcc")),
+    "prove.py": (["--specs", "specs/compare/paper.yaml", "--orders", "--precisions", "double", "--agents", "1"],
+                 "| spec | precision | agent | CPU s |", ("frama-c", "make")),
     "sample_period.py": (["--case", "case2", "--horizon", "0.02", "--beta2", "1", "--rho", "",
                           "--max-simulations", "2"], "| variant | largest safe Ts [s] |", ()),
 }

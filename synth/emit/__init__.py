@@ -10,9 +10,9 @@ from pathlib import Path
 from synth.emit import package as _package
 from synth.emit.backends.c.config import check_precision
 from synth.emit.nodes import check_node_kind
-from synth.emit.proof import check_proof_kind
 from synth.emit.package import GenerationResult, RenderedPackage, render, write_package
 from synth.emit.period_record import load_sample_period_record
+from synth.emit.proof import check_proof_kind
 from synth.law.backstepping import derive
 from synth.spec.model import Design, PlantSpec, as_design
 

@@ -17,7 +17,7 @@ import numpy as np
 from synth import families
 from synth.errors import SpecError
 from synth.spec import expr as ex
-from synth.spec import probe
+from synth.spec import probe, proof
 from synth.spec.checks import (
     X_NAME,
     Ctx,
@@ -30,7 +30,6 @@ from synth.spec.checks import (
 )
 from synth.spec.fields import SECTIONS
 from synth.spec.graph import parse_graph
-from synth.spec.proof import parse_proof
 from synth.spec.records import DEFAULT_NUSSBAUM, MAX_AGENTS, MAX_DIM, MIN_FUNNEL, Performance, RawAgent
 from synth.spec.resolve import PlantSpec
 from synth.spec.yamlio import LineDict, LineList, load_yaml, loads_yaml
@@ -156,13 +155,12 @@ def _parse(data: Any, raw: bytes, path: str) -> PlantSpec:
                             f"is missing; agent {a.name} needs its nominal control gain b_i(x, t) under "
                             f"law: {law}, e.g. gain: 1 + 0.1*cos(x1)", agents_raw.lines[i])
 
-    return PlantSpec(path=path, name=name, digest=hashlib.sha256(raw).hexdigest(), order=order,
-                     agents=tuple(agents), neighbors=neighbors, b=b, y0=y0, rho=rho, beta2=beta2,
-                     iota=float(iota), lam=float(lam), nussbaum=nussbaum, u_max=u_max,
-                     simulation=top.get("simulation"), sim_line=top.lines.get("simulation"),
-                     order_line=top.lines.get("order"), y0_line=y0_line, leader_input=leader_input,
-                     filter_law=_filter_law(top, ctx), law=law, law_params=law_params, law_funnels=law_funnels,
-                     proof=parse_proof(top.get("proof"), top.lines.get("proof"), ctx))
+    return PlantSpec(path=path, name=name, digest=hashlib.sha256(raw).hexdigest(), order=order, law=law,
+                     agents=tuple(agents), neighbors=neighbors, b=b, y0=y0, rho=rho, beta2=beta2, iota=float(iota),
+                     lam=float(lam), nussbaum=nussbaum, u_max=u_max, simulation=top.get("simulation"),
+                     sim_line=top.lines.get("simulation"), order_line=top.lines.get("order"), y0_line=y0_line,
+                     leader_input=leader_input, filter_law=_filter_law(top, ctx), law_params=law_params,
+                     law_funnels=law_funnels, proof=proof.parse_proof(top.get("proof"), top.lines.get("proof"), ctx))
 
 
 def law_needs_gain(law: str) -> bool:

@@ -142,6 +142,9 @@ class Design:
     law_funnels : tuple of Performance
         The funnels rho_k(t) of a family that takes them (low-complexity): n of them, step 1
         first (default: beta2 for step 1, :data:`DEFAULT_STEP_FUNNEL` for the others); else empty.
+    proof : ProofBox
+        The spec's ``proof:`` box, defaults filled in: the inputs over which ``synth --proof eva``
+        proves step() free of run-time errors (:mod:`synth.spec.proof`).
     """
     name: str
     source: str                 # spec file name (no directories), for file headers

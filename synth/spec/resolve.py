@@ -89,6 +89,8 @@ class PlantSpec:
         The family's parameters, defaults filled in.
     law_funnels : tuple of Performance
         The funnels a low-complexity law gives, step 1 first (as written; at most n).
+    proof : ProofBox
+        The ``proof:`` box of ``synth --proof eva``, defaults filled in.
     """
     path: str
     name: str

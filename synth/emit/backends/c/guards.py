@@ -5,21 +5,24 @@ which keeps NaN and Inf from the actuator but lets the kernel compute them first
 logarithm of the error transform at |zeta| >= 1, an ``exp`` that overflows (the Nussbaum
 gain exp(chi^2) of a large chi). A sound analysis (Frama-C Eva, docs/reliability.md) flags
 every such operation. So each risky operation gets a test just before it, on the very value
-it uses, and the kernel returns 1 when the test fails:
+it uses:
 
-* the funnel: right after the value of an output named ``zeta*`` is computed, |zeta| < 1 is
-  tested before any use, so no transform runs outside its funnel (the test is spelled as two
-  comparisons, not ``fabs``, so that the analysis narrows zeta by it);
+* the funnel: right after each normalised error is computed (an output named ``zeta*``, and
+  the xi of every transform log((1 + xi)/(1 - xi))), |xi| < 1 is tested before any use, so no
+  transform runs outside its funnel (spelled as two comparisons, not ``fabs``, so that the
+  analysis narrows xi by it);
 * ``exp(y)``: y <= log(largest finite real), so the result is finite;
 * ``log(y)``: y > 0.
 
-The funnel guard returns 2 at once, writing every output: those already computed with their
-values (zeta among them), a funnel output not yet computed with the value tested, the others 0;
-the API layer reports PERFORMANCE_VIOLATED (NONFINITE_OUTPUT for a NaN zeta), as before.
-Under ``synth --proof eva`` the bound may be the spec's ``proof.zeta`` < 1: the proven funnel. An ``exp`` or ``log`` guard that fails notes it and puts its bound in
-place of y (the largest exp argument, 1 for log), and the kernel runs to its end and returns 1:
-every output is then written, zeta with its own value, and the API layer's failure path
-decides the status from zeta as it did when the overflow reached the outputs.
+A funnel guard returns 2 at once, writing every output: those already computed with their
+values (zeta among them), a funnel output not yet computed with the value tested, the others
+0; the API layer reports PERFORMANCE_VIOLATED (NONFINITE_OUTPUT for a NaN zeta), as before.
+Under ``synth --proof eva`` the bound may be the spec's ``proof.zeta`` < 1: the proven funnel.
+
+An ``exp`` or ``log`` guard that fails notes it and puts its bound in place of y (the largest
+exp argument, 1 for log); the kernel runs to its end and returns 1. Every output is then
+written, zeta with its own value, and the API layer's failure path decides the status from
+zeta as it did when the overflow reached the outputs.
 
 Only CasADi's straight-line text is guarded: every output written once as
 ``res[i][k]=<value>;``. A kernel in another form (a split kernel's pieces) is left as it is.
@@ -92,7 +95,7 @@ def guard_kernel(text: str, f: ca.Function, prec: Precision, funnel_bound: float
             return
         guarded.add((reg, defined))
         p = defined + 1
-        indent = re.match(r"\s*", lines[defined]).group(0)
+        indent = lines[defined][:len(lines[defined]) - len(lines[defined].lstrip())]
         body = [f"{indent}  {lhs}={value if last < p else (reg if funnel else '0.')};"
                 for line, last, lhs, value, funnel in written if line >= p]
         inserts.setdefault(p, []).extend([f"{indent}if (!(({reg} > -{bound}) && ({reg} < {bound}))) {{", *body,
