@@ -120,3 +120,39 @@ def test_a_removed_guard_is_an_alarm(proof_package, tmp_path, mutation):
     m = re.fullmatch(r"agent1: (\d+) alarms", line)
     assert m and int(m.group(1)) > 0, line
     assert _prove(copy).returncode != 0
+
+
+_STAGE_C = r"""
+#include <stdio.h>
+#include <string.h>
+#include "paper.h"
+int main(void)
+{
+    paper_state s = { { 0.2, 0.1 }, { 0.5 }, 7.0 };   /* chi = 7: outside the default box [-5, 5] */
+    paper_state before;
+    paper_control_out out;
+    const paper_real x[2] = { 0.25, 0.1 };
+    const paper_real y_nbr[2] = { 0.1, 0.0 };
+    paper_status st;
+    before = s;
+    st = paper_agent1_step(0.0, 1e-3, x, y_nbr, &s, &out);
+    printf("%d %d %g\n", (int)st, memcmp(&s, &before, sizeof s) == 0, out.u);
+    s.chi = 0.5;                                    /* inside: an ordinary step */
+    st = paper_agent1_step(0.0, 1e-3, x, y_nbr, &s, &out);
+    printf("%d\n", (int)st);
+    return 0;
+}
+"""
+
+
+def test_stage_guard_refuses_a_state_outside_the_box(tmp_path):
+    """With --proof eva a controller state outside the proof box is nonfinite_output (3), u = 0 and
+    the state unchanged; inside it the step is OK."""
+    out = tmp_path / "pkg"
+    generate(PAPER, out=out, proof="eva")
+    (tmp_path / "t.c").write_text(_STAGE_C)
+    exe = tmp_path / "t"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-I", str(out), str(tmp_path / "t.c"),
+                    str(out / "paper_agent1.c"), "-lm", "-o", str(exe)], check=True)
+    lines = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+    assert lines == ["3", "1", "0", "0"], lines
