@@ -93,6 +93,8 @@ class PlantSpec:
         ``smooth``, :mod:`synth.families.saturation`), "" for none. It needs ``u_max``.
     law_funnels : tuple of Performance
         The funnels a low-complexity law gives, step 1 first (as written; at most n).
+    proof : ProofBox
+        The ``proof:`` box of ``synth --proof eva``, defaults filled in.
     """
     path: str
     name: str
