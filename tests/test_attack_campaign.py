@@ -48,13 +48,16 @@ def test_noise_alone_still_plans(tmp_path):
 def test_a_campaign_whose_samples_errored_does_not_exit_0(tmp_path, monkeypatch, capsys):
     class Ran:
         out, lost = tmp_path, 0
-    summary = {"samples": 1, "held": 0, "hold_rate": 0.0, "wilson95": [0.0, 0.79], "failures": {"error": 1}}
+    # The report's format: a sample that could not run is an error, counted apart from failures.
+    summary = {"samples": 1, "held": 0, "failed": 0, "errors": 1, "error_messages": ["refused"],
+               "hold_rate": None, "wilson95": [0.0, 1.0], "failures": {}}
     monkeypatch.setattr(campaign, "run_campaign", lambda *a, **k: Ran())
     monkeypatch.setattr(campaign, "write_report", lambda out: summary)
     cfg_path = _config(tmp_path, BASE + "draws:\n  sample_period: 4.0e-5\n")
     code = cli.main(["campaign", "--plant", str(PAPER), "--config", str(cfg_path), "--quiet"])
     captured = capsys.readouterr()
-    assert code == 1 and "0/1 samples held" in captured.out
-    assert "1 sample ended in an error" in captured.err
-    summary["failures"] = {"funnel left": 1}          # a sample that ran and failed is a result
+    assert code == 1 and "1 sample could not run" in captured.out
+    assert "1 sample of the campaign could not run: refused" in captured.err
+    summary.update(failed=1, errors=0, error_messages=[], hold_rate=0.0,
+                   failures={"funnel left": 1})          # a sample that ran and failed is a result
     assert cli.main(["campaign", "--plant", str(PAPER), "--config", str(cfg_path), "--quiet"]) == 0

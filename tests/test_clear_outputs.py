@@ -277,7 +277,8 @@ def test_a_pil_sample_period_far_above_the_recorded_safe_period_is_warned(monkey
 def _deploy(faults, samples=(50, 50)):
     from synth.nodes.deploy import AgentAgreement, DeployResult
     agents = tuple(AgentAgreement(name=f"agent{i + 1}", samples=s, max_du=0.0, max_rel_du=0.0, max_dstate=0.0,
-                                  max_dx=0.0, first_fault=f) for i, (s, f) in enumerate(zip(samples, faults)))
+                                  max_dx=0.0, first_fault=f, status=0 if f is None else f[1])
+                   for i, (s, f) in enumerate(zip(samples, faults)))
     return DeployResult(design="paper", case="case2", sample_period=2e-3, horizon=0.1, samples=50, processes=3,
                         free_run=True, wall_per_sample=1e-4, agents=agents, host_failure=None)
 

@@ -246,8 +246,8 @@ def parse_config(data: Any, path: str) -> CampaignConfig:
     if draws.noise_sigma > 0 and not has_ts:
         raise c.error("draws.noise", _refusal("campaign", "noise"), ln("draws"))
     if draws.noise_sigma > 0 and draws.network is not None:
-        raise c.error("draws.noise", f"{COMMANDS['campaign-sampled']}: {conflicts()[frozenset({'noise', 'network'})]}",
-                      ln("draws"))
+        raise c.error("draws.noise", f"{COMMANDS['campaign-sampled']}: draws.noise with draws.network: "
+                      f"{conflicts()[frozenset({'noise', 'network'})]}", ln("draws"))
     return CampaignConfig(
         samples=c.integer(m["samples"], "samples", ln("samples"), 1, MAX_SAMPLES),
         seed=c.integer(m["seed"], "seed", ln("seed"), 0, 2**63 - 1),

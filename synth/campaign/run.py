@@ -256,9 +256,9 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
                         "and initial conditions", path=str(spec_path), field="simulation")
     _check_cases(cfg, plain_design)
     _check_law_needs(cfg, base)
+    _check_noise_network(cfg, plain_design)       # before the table: its message names both fields
     _compose(cfg, plain_design, points)
     _check_clocks(cfg, plain_design, points)      # before any derivation: no gain changes a clock
-    _check_noise_network(cfg, plain_design)
     built: dict[Any, tuple[Design, str, str]] = {}
     payloads, designs, periods = [], [], []
     for p, point in enumerate(points):

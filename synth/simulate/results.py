@@ -309,7 +309,7 @@ def format_result(result) -> str:
         verdict = c.verdict if c.verdict != VERDICT_BROKEN else c.verdict.upper()
         lines.append(f"{c.case} ({c.backend}): {verdict}; {st.method}: "
                      f"{plural(st.steps, 'step')}, nfev {st.nfev}, njev {st.njev}, nlu {st.nlu}, {st.wall_time:.2f} s")
-        if c.network is not None:
+        if getattr(c, "network", None) is not None:
             lines.append(f"  networked: {c.network.get('model', 'see summary.json')}")
         lines.append(f"  {'agent':10} {'|zbar|/rho':>10} {'|delta|/b1':>10} {'|eps|/b2':>10} {'|e|/beta':>10} "
                      f"{'peak |u|':>10} {'peak chi':>9} {'final |e|':>10} {'TV(u)/s':>9} {'u sgn/s':>8}"
