@@ -44,8 +44,9 @@ def main() -> None:
         bests.add((best["number"], tuple(sorted(best["params"].items()))))
         held = sum(t["feasible"] for t in r.doc["trials"])
         rows.append((w, wall, 60 * args.trials / wall, best["number"], best["feasible"], held))
+    horizon = f"{args.horizon:g} s" if args.horizon is not None else "the spec's"
     print(f"synth tune: {Path(args.plant).name}, {args.case}, {args.trials} trials, backend {args.backend}, "
-          f"horizon {args.horizon if args.horizon is not None else 'the spec s'}, {os.cpu_count()} cores")
+          f"horizon {horizon}, {os.cpu_count()} cores")
     print("| workers | wall [s] | trials/min | best trial | best feasible | feasible trials |")
     print("|---|---|---|---|---|---|")
     for w, wall, rate, num, ok, held in rows:

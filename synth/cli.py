@@ -199,14 +199,14 @@ def _compare(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("results") / "compare"
     if not args.tune and (args.trials is not None or args.tune_config is not None or args.workers is not None):
         raise SynthError("--trials, --tune-config and --workers are options of --tune; add --tune or drop them")
-    trials = None
+    options = dict(case=args.case, out=out, order=args.order, horizon=args.horizon,
+                   sample_period_search=args.sample_period_search, on_target=not args.host_only, quiet=args.quiet,
+                   report=None if args.quiet else _progress_line)
     if args.tune:
-        from synth.tune import load_tune_config
-        trials = args.trials if args.trials is not None else load_tune_config(args.tune_config).trials
-    r = compare(args.specs, case=args.case, out=out, order=args.order, horizon=args.horizon,
-                sample_period_search=args.sample_period_search, on_target=not args.host_only, quiet=args.quiet,
-                report=None if args.quiet else _progress_line, tune_trials=trials, tune_config=args.tune_config,
-                workers=args.workers)
+        from synth.tune.compare import compare_tuned
+        r = compare_tuned(args.specs, trials=args.trials, config=args.tune_config, workers=args.workers, **options)
+    else:
+        r = compare(args.specs, **options)
     print("\n".join(table(r.doc)))
     for line in stopped(r.doc):
         print(f"synth: stopped early: {line[2:]}", file=sys.stderr)

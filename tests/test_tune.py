@@ -233,3 +233,54 @@ def test_compare_tune_tunes_every_law_with_the_same_budget(tmp_path, capsys):
 def test_compare_refuses_tune_options_without_tune(tmp_path, capsys):
     assert cli.main(["compare", str(TF), "--trials", "3", "--out", str(tmp_path / "c")]) == 2
     assert "--tune" in capsys.readouterr().err
+
+
+ROBUST = """samples: 2
+seed: 3
+horizon: 0.2
+draws:
+  theta: {dist: uniform, spread: 0.2}
+  initial: {fraction: 0.3}
+"""
+
+
+def test_robust_runs_every_sample_of_the_campaigns_draws_in_every_trial(tmp_path):
+    (tmp_path / "robust.yaml").write_text(ROBUST)
+    cfg = load_tune_config(_config(tmp_path, FAST + "trials: 2\nrobust: robust.yaml\n"))
+    r = tune(TF, cfg, None, case="case1", horizon=HORIZON, workers=1)
+    assert r.doc is not None and r.doc["samples"] == 2 and r.doc["robust"] == "robust.yaml"
+    for t in r.doc["trials"]:
+        labels = [run["label"] for run in t["runs"]]
+        assert labels[0] == "case1" and len(labels) == 3
+        assert all(re.fullmatch(rf"sample {j} \(case[12]\)", lab) for j, lab in enumerate(labels[1:]))
+    # The same samples in every trial: the draws depend on the campaign's seed and the index only.
+    assert len({tuple(run["label"] for run in t["runs"]) for t in r.doc["trials"]}) == 1
+
+
+def test_a_robust_campaign_with_a_sweep_or_a_missing_file_is_refused(tmp_path, capsys):
+    (tmp_path / "robust.yaml").write_text(ROBUST + "sweep: {parameters: {c: [1, 2]}}\n")
+    cfg = _config(tmp_path, "robust: robust.yaml\n")
+    err = _refused(capsys, ["--plant", TF, "--config", cfg, "--out", tmp_path / "o"])
+    assert "robust.yaml" in err and "sweep" in err
+    cfg = _config(tmp_path, "robust: nowhere.yaml\n", "t2.yaml")
+    err = _refused(capsys, ["--plant", TF, "--config", cfg, "--out", tmp_path / "o"])
+    assert "nowhere.yaml" in err
+
+
+def test_a_config_case_the_spec_lacks_is_refused_naming_the_config(tmp_path, capsys):
+    cfg = _config(tmp_path, "cases: [case1, case7]\n")
+    err = _refused(capsys, ["--plant", TF, "--config", cfg, "--out", tmp_path / "o"])
+    assert "field 'cases'" in err and "case7" in err and "tune.yaml" in err
+
+
+@pytest.mark.slow
+def test_a_search_on_dask_gives_the_local_result(tiny):
+    distributed = pytest.importorskip("distributed")
+    r, _ = tiny
+    cfg = load_tune_config(None)
+    from dataclasses import replace
+    cfg = replace(cfg, backend="casadi", batch=2, max_steps=5000, trials=4)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=40) as cluster:
+        again = tune(TF, cfg, None, case="case1", horizon=HORIZON, scheduler=cluster.scheduler_address)
+    assert _trials(again.doc) == _trials(r.doc)

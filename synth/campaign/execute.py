@@ -29,7 +29,7 @@ IN_FLIGHT = 2          # samples submitted per local worker ahead of the results
 WORKER_MB = 170                 # measured: VmRSS of a pool worker running a paper.yaml sample
 
 
-def _die_with_parent(parent: int) -> None:
+def die_with_parent(parent: int) -> None:
     """Pool-worker initializer: on Linux the kernel kills this worker when its parent dies.
 
     Without it a SIGKILLed campaign leaves its workers running their queued samples for nobody.
@@ -46,7 +46,7 @@ def _die_with_parent(parent: int) -> None:
     tqdm.set_lock(threading.RLock())
 
 
-def _stop(pool: cf.ProcessPoolExecutor) -> None:
+def stop_pool(pool: cf.ProcessPoolExecutor) -> None:
     """End a pool now: drop its queued samples and terminate its workers (an interrupted campaign
     must not wait for samples nobody will store; a worker writes nothing, so nothing is half-written)."""
     procs = list((getattr(pool, "_processes", None) or {}).values())
@@ -73,7 +73,7 @@ def run_local(tasks: Iterable[tuple[DesignPayload, Draw]], horizon: float, worke
         return
     # spawn, not fork: CasADi and the ctypes library must not be shared with a forked child.
     ctx = multiprocessing.get_context("spawn")
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_die_with_parent,
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=die_with_parent,
                                   initargs=(os.getpid(),))
     todo = iter(tasks)
     pending: set[cf.Future] = set()
@@ -102,7 +102,7 @@ def run_local(tasks: Iterable[tuple[DesignPayload, Draw]], horizon: float, worke
         if finished:
             pool.shutdown(wait=True)
         else:
-            _stop(pool)
+            stop_pool(pool)
 
 
 def cores() -> int:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from synth.compare import metrics, target
 from synth.compare.specs import ComparedSpec, law_rank, load_compared
+from synth.compare.tuned import TunedLaws, with_tuned
 from synth.compare.write import check_compare_out, markdown, stopped, table, write_compare
 from synth.law.backstepping import derive
 from synth.simulate import simulate
@@ -65,8 +66,7 @@ def _firmware(law, case: str, *, on_target: bool, ts: float | None) -> tuple[dic
 def compare(specs: Sequence[str | Path], case: str = "all", out: str | Path | None = None, *,
             order: int | None = None, horizon: float | None = None, sample_period_search: bool = False,
             on_target: bool = True, quiet: bool = True,
-            report: Callable[[str], None] | None = None, tune_trials: int | None = None,
-            tune_config: str | Path | None = None, workers: int | None = None) -> CompareResult:
+            report: Callable[[str], None] | None = None, tuned: TunedLaws | None = None) -> CompareResult:
     """Simulate every spec on ``case`` and measure each law.
 
     Parameters
@@ -89,13 +89,9 @@ def compare(specs: Sequence[str | Path], case: str = "all", out: str | Path | No
         No progress bars.
     report : callable, optional
         Called with one line as each law starts.
-    tune_trials : int, optional
-        Tune every law first (:func:`synth.tune.tune`, this many trials each, on ``case``) and
-        compare the tuned designs; compare.json's ``tune`` says what each search found.
-    tune_config : str or Path, optional
-        The TUNE.yaml every law's search uses (default: each law's own gains, a decade either side).
-    workers : int, optional
-        Local worker processes of the searches (default: the cores).
+    tuned : TunedLaws, optional
+        Each law's tuned design (:func:`synth.tune.compare.compare_tuned` makes it): those are
+        compared, compare.json gets its ``tune`` section and the folder each ``tuned_<law>.yaml``.
 
     Returns
     -------
@@ -109,13 +105,8 @@ def compare(specs: Sequence[str | Path], case: str = "all", out: str | Path | No
     opts = SimulationOptions(case=case, horizon=horizon)
     opts.check_design(first)
     cases = opts.cases_of(first)
-    tuned_section: dict | None = None
-    tuned_texts: dict[str, str] = {}
-    if tune_trials is not None:
-        from synth.compare.tuned import tune_each
-        compared, tuned_section, tuned_texts = tune_each(
-            compared, list(specs), case=case, horizon=horizon, order=order, trials=tune_trials, config=tune_config,
-            workers=workers, quiet=quiet, report=report)
+    if tuned is not None:
+        compared = with_tuned(compared, tuned)
     rows, runs = [], {}
     for cs in sorted(compared, key=lambda c: law_rank(c.law)):
         if report is not None:
@@ -133,8 +124,8 @@ def compare(specs: Sequence[str | Path], case: str = "all", out: str | Path | No
     rows.sort(key=lambda r: (r["case"], law_rank(r["law"])))
     doc = {"specs": [_spec_entry(c) for c in sorted(compared, key=lambda c: law_rank(c.law))],
            "cases": list(cases), "horizon": opts.horizon_of(first), "rows": rows, "definitions": DEFINITIONS}
-    if tuned_section is not None:
-        doc["tune"] = tuned_section
+    if tuned is not None:
+        doc["tune"] = tuned.section
     if out is not None:
         from synth.compare.overlay import overlay_figure
         names = tuple(a.name for a in first.agents)
@@ -143,7 +134,7 @@ def compare(specs: Sequence[str | Path], case: str = "all", out: str | Path | No
             for c in cases:
                 overlay_figure(c, [(law, r) for (law, cn), r in sorted(runs.items(), key=lambda kv: law_rank(kv[0][0]))
                                    if cn == c], names, folder / f"overlay_{c}.png")
-            for law, text in tuned_texts.items():
+            for law, text in (tuned.texts if tuned is not None else {}).items():
                 (folder / f"tuned_{law}.yaml").write_text(text, encoding="utf-8")
         write_compare(Path(out), doc, draw)
     return CompareResult(doc=doc, runs=runs, out=Path(out) if out is not None else None)

@@ -95,9 +95,12 @@ def _problem(plant: Path, cfg: TuneConfig, case: str | None, order: int | None) 
     opts = SimulationOptions(case=cases_arg or "all", horizon=cfg.horizon)
     opts.check_design(design)
     cases = opts.cases_of(design) if cases_arg is not None else list(cfg.cases or ())
-    if cases_arg is None:
-        for c in cases:
-            SimulationOptions(case=c).cases_of(design)
+    assert design.simulation is not None
+    names = [c.name for c in design.simulation.cases]
+    for c in cases:
+        if c not in names:
+            raise SpecError(f"the spec has no case {c!r}; its cases are {', '.join(names)}", path=cfg.path,
+                            field="cases", line=cfg.lines.get("cases"))
     T = opts.horizon_of(design)
     data = plain(load_yaml(plant)[0])
     jobs = tuple(Job(point=0, index=k, case=c, horizon=T) for k, c in enumerate(cases))

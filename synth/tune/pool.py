@@ -2,8 +2,8 @@
 
 One pool serves the whole search (starting worker processes per batch would cost more than a
 trial). The local pool is the campaign's: spawned processes that die with this one
-(:func:`synth.campaign.execute._die_with_parent`) and are terminated at once on an interrupt
-(:func:`synth.campaign.execute._stop`). On Dask a batch goes through the campaign's
+(:func:`synth.campaign.execute.die_with_parent`) and are terminated at once on an interrupt
+(:func:`synth.campaign.execute.stop_pool`). On Dask a batch goes through the campaign's
 :func:`synth.campaign.execute.run_dask`. Each batch's results come back in the order of its jobs,
 whatever order they finished in, so the search sees the same sequence wherever it ran.
 """
@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from contextlib import closing
 from typing import Any
 
-from synth.campaign.execute import _die_with_parent, _stop, check_workers, run_dask
+from synth.campaign.execute import check_workers, die_with_parent, run_dask, stop_pool
 from synth.tune.task import Job, RunResult, TrialPayload, run_job
 
 Task = tuple[TrialPayload, Job]
@@ -36,7 +36,7 @@ class Runner:
         if self.scheduler is None and self.workers > 1:
             ctx = multiprocessing.get_context("spawn")
             self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
-                                                initializer=_die_with_parent, initargs=(os.getpid(),))
+                                                initializer=die_with_parent, initargs=(os.getpid(),))
         return self
 
     def __exit__(self, kind, exc, tb) -> None:
@@ -44,7 +44,7 @@ class Runner:
             if kind is None:
                 self._pool.shutdown(wait=True)
             else:
-                _stop(self._pool)           # an interrupt: drop the queued runs, end the workers now
+                stop_pool(self._pool)           # an interrupt: drop the queued runs, end the workers now
 
     def run(self, tasks: Sequence[Task], done: Callable[[RunResult], None] | None = None) -> list[RunResult]:
         """Every task's result, in the order of ``tasks``; ``done`` is called as each finishes."""

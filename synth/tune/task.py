@@ -14,8 +14,10 @@ import math
 from dataclasses import dataclass, replace
 from typing import Any
 
+import numpy as np
+
 from synth.campaign.draws import Draw, sample_design
-from synth.campaign.task import _noise, one_thread
+from synth.campaign.task import one_thread
 from synth.compare.metrics import case_row
 from synth.errors import SynthError
 from synth.law.backstepping import DerivedLaw, derive
@@ -84,6 +86,13 @@ def _load(payload: TrialPayload) -> tuple[Design, DerivedLaw, Any]:
             backend = "casadi"
         _LOADED[key] = (design, law, backend)
     return _LOADED[key]
+
+
+def _noise(draw: Draw):
+    """The campaign's measurement noise of a sample (synth.campaign.task): a function of its seed."""
+    rng = np.random.default_rng(draw.noise_seed)
+    sigma = draw.noise_sigma
+    return lambda t, x: x + sigma * rng.standard_normal(np.shape(x))
 
 
 def _finite(v: Any) -> float:
