@@ -56,6 +56,8 @@ def _refused(capsys, argv) -> str:
     ("backend: fortran\n", "'backend'", "is not one of c, casadi"),
     ("parameters: {rho.pinf: {}}\n", "'parameters.rho.pinf'", "unknown key"),
     ("parameters: {law.omega_n: {}}\n", "'parameters.law.omega_n'", "has no law.omega_n"),
+    ("parameters: {law.c_lambda: {}}\n", "'parameters.law.c_lambda'", "has no law.c_lambda"),
+    ("parameters: {law.direction: {}}\n", "'parameters.law.direction'", "unknown key"),
 ])
 def test_a_bad_config_is_refused_in_one_line_naming_the_key(tmp_path, capsys, text, field, words):
     cfg = _config(tmp_path, text)
@@ -87,6 +89,16 @@ def test_the_table_never_holds_a_funnel_and_finds_a_familys_own_parameters():
     assert data["agents"][0]["filter_c"] == 2.0
     assert data["law"] == {"family": "command-filtered", "omega_n": 5.0}     # the family's default x 0.1
     design_from_data(data, "cf.yaml", None)                                   # still a valid spec
+
+
+def test_a_gain_the_laws_mapping_gives_is_tunable_without_a_table_entry():
+    # A saturation strategy's gain (issue 24's c_lambda) written in law: is found from the spec's data;
+    # the strategy's name, a known sign and the step funnels are not gains.
+    data = {"agents": [{"c": [1.0], "gamma": 1.0, "filter_c": 4.0}],
+            "law": {"family": "paper", "saturation": "auxiliary", "c_lambda": 2.0, "direction": 1}}
+    names = [t.name for t in tunables_of(data)]
+    assert names == ["c", "gamma", "filter_c", "law.c_lambda"]
+    assert apply_factors(data, [("law.c_lambda", 3.0)])["law"]["c_lambda"] == 6.0
 
 
 def test_a_full_gamma_matrix_is_scaled_entry_by_entry():

@@ -23,7 +23,7 @@ from synth.simulate.options import SimulationOptions
 from synth.spec.model import Design, load_spec
 from synth.spec.yamlio import load_yaml
 from synth.tune.config import Range, TuneConfig, load_tune_config
-from synth.tune.params import all_tunables, spec_value, tunables_of
+from synth.tune.params import spec_value, tunable, tunables_of
 from synth.tune.pool import Runner
 from synth.tune.score import CONSTRAINTS
 from synth.tune.search import Problem, Trial, best_of, search
@@ -58,7 +58,7 @@ def _ranges(cfg: TuneConfig, data: dict, path: str) -> tuple[Range, ...]:
         found = tunables_of(data)
         return tuple(Range(t.name, t.low, t.high) for t in found)
     for r in cfg.parameters:
-        if not all_tunables()[r.name].present(data):
+        if not tunable(r.name).present(data):
             raise SpecError(f"the spec ({path}) has no {r.name} to tune (its law takes "
                             f"{', '.join(t.name for t in tunables_of(data))}); remove it from parameters",
                             path=cfg.path, field=f"parameters.{r.name}", line=cfg.lines.get("parameters"))
@@ -135,7 +135,7 @@ def _doc(problem: Problem, design: Design, cases: list, cfg: TuneConfig, found: 
            "trials_run": len(found), "interrupted": interrupted, "backend": cfg.backend,
            "sampler": "optuna TPESampler with constraints_func", "optuna": importlib.metadata.version("optuna"),
            "objective": dict(cfg.weights), "constraints": list(CONSTRAINTS), "u_max": problem.u_max,
-           "parameters": [{"name": r.name, "low": r.low, "high": r.high, "what": all_tunables()[r.name].what,
+           "parameters": [{"name": r.name, "low": r.low, "high": r.high, "what": tunable(r.name).what,
                            "spec_value": spec_value(problem.data, r.name)} for r in problem.ranges],
            "baseline": _trial_doc(found[0], cfg), "best": _trial_doc(best, cfg),
            "trials": [_trial_doc(t, cfg) for t in found]}

@@ -33,7 +33,7 @@ from typing import Any
 from synth.campaign.config_check import Check
 from synth.simulate.options import MAX_STEPS
 from synth.spec.yamlio import LineDict, LineList, load_yaml
-from synth.tune.params import DEFAULT_HIGH, DEFAULT_LOW, all_tunables
+from synth.tune.params import DEFAULT_HIGH, DEFAULT_LOW, all_tunables, tunable
 
 METRICS = ("ise", "rms_u", "peak_u", "tv_u")
 DEFAULT_WEIGHTS = (("ise", 1.0), ("rms_u", 0.01), ("peak_u", 0.001), ("tv_u", 0.001))
@@ -97,18 +97,19 @@ def _parameters(c: _Check, raw: Any, line: int | None) -> tuple[Range, ...]:
     m = c.mapping(raw, "parameters", line)
     if not m:
         raise c.error("parameters", "give at least one parameter to tune, or leave parameters: out", line)
-    known = all_tunables()
     out = []
     for name, val in m.items():
         ln = m.lines.get(name, line)
-        if name not in known:
-            c.unknown(name, list(known), "parameters", ln)
+        try:
+            t = tunable(str(name))
+        except KeyError:
+            c.unknown(name, list(all_tunables()), "parameters", ln)
+            raise                       # pragma: no cover - unknown() raises
         fld = f"parameters.{name}"
         r = c.mapping({} if val is None else val, fld, ln)
         for k in r:
             if k not in ("low", "high"):
                 c.unknown(k, ["high", "low"], fld, r.lines.get(k, ln))
-        t = known[name]
         lo = c.number(r.get("low", t.low), f"{fld}.low", r.lines.get("low", ln), low=1 / MAX_FACTOR,
                       high=1.0)
         hi = c.number(r.get("high", t.high), f"{fld}.high", r.lines.get("high", ln), low=1.0, high=MAX_FACTOR)

@@ -3,9 +3,10 @@
 Every parameter is tuned as a *factor* on the spec's own values (factor 1 is the spec as written),
 so that one number moves a whole set of gains and keeps the user's ratios between agents and
 steps: ``c`` multiplies every c_{i,k}, ``gamma`` every entry of every Gamma_i, ``filter_c`` every
-agent's filter gain. A family's own positive parameters (``law.omega_n`` of command-filtered, and
-any a family or a saturation strategy adds to its ``params``/``positive``) are found in the
-registry, so a new family parameter is tunable without an edit here. The performance funnels
+agent's filter gain. A law's own parameters are tuned as ``law.NAME``: every positive parameter a family
+lists (``law.omega_n`` of command-filtered), and any positive number the spec's ``law:`` mapping
+gives (a saturation strategy's gain such as ``c_lambda``), so a new family or strategy parameter is
+tunable without an edit here (:data:`FIXED_LAW_KEYS` are never tuned). The performance funnels
 (rho, beta_2, lambda, iota) are never in the table: they are the user's requirement.
 
 Adding a parameter of another kind is one entry of :data:`TUNABLES`: its name, what it is, its
@@ -14,6 +15,7 @@ default factor range, whether a spec has it and how a factor is written into the
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -79,16 +81,29 @@ def _family_of(data: dict) -> families.Family:
     return families.get(str(name))
 
 
+# Keys of a ``law:`` mapping that are not gains: the family, a known sign, the step funnels (a
+# requirement, like the performance funnels) and the saturation strategy's name.
+FIXED_LAW_KEYS = frozenset({"family", "direction", "funnels", "saturation"})
+LAW_KEY = re.compile(r"law\.([A-Za-z_][A-Za-z0-9_]*)")
+
+
+def _written(data: dict, key: str) -> bool:
+    """The spec's ``law:`` mapping gives ``key`` as a positive number."""
+    law = data.get("law")
+    v = law.get(key) if isinstance(law, dict) else None
+    return key not in FIXED_LAW_KEYS and isinstance(v, int | float) and not isinstance(v, bool) and v > 0
+
+
 def _law_param(key: str) -> tuple[Callable[[dict], bool], Callable[[dict, float], None]]:
     def present(data: dict) -> bool:
         fam = _family_of(data)
-        return key in fam.params and key in fam.positive
+        return (key in fam.params and key in fam.positive) or _written(data, key)
 
     def apply(data: dict, factor: float) -> None:
         fam = _family_of(data)
         law = data.get("law", families.DEFAULT)
         m = dict(law) if isinstance(law, dict) else {"family": fam.name}
-        m[key] = rounded(float(m.get(key, fam.params[key])) * factor)
+        m[key] = rounded(float(m[key] if key in m else fam.params[key]) * factor)
         data["law"] = m
     return present, apply
 
@@ -112,13 +127,34 @@ def law_tunables() -> tuple[Tunable, ...]:
 
 
 def all_tunables() -> dict[str, Tunable]:
-    """Every tunable parameter by name, the table's first."""
+    """Every tunable parameter known without a spec by name, the table's first (``law.NAME`` of a
+    parameter only a spec's ``law:`` mapping gives is found by :func:`tunable`)."""
     return {t.name: t for t in TUNABLES + law_tunables()}
+
+
+def tunable(name: str) -> Tunable:
+    """The parameter called ``name``: the table's, or ``law.NAME`` of any law parameter (KeyError:
+    no such parameter)."""
+    t = all_tunables().get(name)
+    m = LAW_KEY.fullmatch(name)
+    if t is None and m is not None and m.group(1) not in FIXED_LAW_KEYS:
+        t = Tunable(name, f"the law's own parameter {m.group(1)}", *_law_param(m.group(1)))
+    if t is None:
+        raise KeyError(name)
+    return t
 
 
 def tunables_of(data: dict) -> tuple[Tunable, ...]:
     """The parameters this spec's data has (what ``synth tune`` tunes by default)."""
-    return tuple(t for t in all_tunables().values() if t.present(data))
+    found = [t for t in all_tunables().values() if t.present(data)]
+    law = data.get("law")
+    for key in sorted(law) if isinstance(law, dict) else ():
+        if key in FIXED_LAW_KEYS or not LAW_KEY.fullmatch(f"law.{key}"):
+            continue
+        t = tunable(f"law.{key}")
+        if t.name not in {f.name for f in found} and t.present(data):
+            found.append(t)
+    return tuple(found)
 
 
 def spec_value(data: dict, name: str) -> Any:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from synth.campaign.draws import design_from_data, dump_spec
 from synth.errors import SpecError
 from synth.tune.config import Range
-from synth.tune.params import all_tunables, rounded
+from synth.tune.params import rounded, tunable
 from synth.tune.pool import Runner
 from synth.tune.score import PENALTY, Score, score
 from synth.tune.task import Job, RunResult, TrialPayload
@@ -56,10 +56,9 @@ class Trial:
 def apply_factors(data: dict, factors: Sequence[tuple[str, float]]) -> dict:
     """A copy of the spec's data with every factor written in (factor 1 leaves the spec's value)."""
     out = copy.deepcopy(data)
-    table = all_tunables()
     for name, f in factors:
         if f != 1.0:
-            table[name].apply(out, f)
+            tunable(name).apply(out, f)
     return out
 
 
