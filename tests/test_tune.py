@@ -66,6 +66,14 @@ def test_a_bad_config_is_refused_in_one_line_naming_the_key(tmp_path, capsys, te
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("option, value", [("--trials", "0"), ("--seed", "-1"), ("--horizon", "-2"),
+                                           ("--workers", "0")])
+def test_a_bad_option_is_refused_in_one_line_naming_it(tmp_path, capsys, option, value):
+    err = _refused(capsys, ["--plant", TF, option, value, "--out", tmp_path / "o"])
+    assert option in err or "horizon" in err, err
+    assert not (tmp_path / "o").exists()
+
+
 def test_a_bad_case_and_a_foreign_out_folder_are_refused_before_any_trial(tmp_path, capsys):
     err = _refused(capsys, ["--plant", TF, "--case", "case9", "--out", tmp_path / "o"])
     assert "--case" in err and "case9" in err

@@ -18,6 +18,7 @@ from typing import Any
 
 from synth import interrupt
 from synth.campaign.draws import plain
+from synth.campaign.execute import check_workers
 from synth.errors import SpecError
 from synth.simulate.options import SimulationOptions
 from synth.spec.model import Design, load_spec
@@ -187,6 +188,10 @@ def tune(plant: str | Path, config: TuneConfig | None = None, out: str | Path | 
                   horizon=cfg.horizon if horizon is None else horizon)
     if trials is not None and not (isinstance(trials, int) and 1 <= trials <= 100_000):
         raise SpecError(f"must be in 1..100000, not {trials!r}", field="--trials")
+    if seed is not None and not (isinstance(seed, int) and 0 <= seed <= 2**32 - 1):
+        raise SpecError(f"must be in 0..4294967295, not {seed!r}", field="--seed")
+    if scheduler is None:
+        check_workers(workers)
     if out is not None:
         check_tune_out(Path(out))
     if isinstance(scheduler, str):
