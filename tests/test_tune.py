@@ -304,3 +304,21 @@ def test_a_search_on_dask_gives_the_local_result(tiny):
                                   silence_logs=40) as cluster:
         again = tune(TF, cfg, None, case="case1", horizon=HORIZON, scheduler=cluster.scheduler_address)
     assert _trials(again.doc) == _trials(r.doc)
+
+
+@pytest.mark.slow
+def test_a_search_finds_a_design_that_holds_where_the_specs_gains_do_not(tmp_path, capsys):
+    # Case 1 over 2 s: the spec's gains leave beta_2 (max ratio 1.17); larger c hold it.
+    cfg = _config(tmp_path, FAST + "trials: 4\nparameters: {c: {low: 0.9, high: 10}}\n")
+    out = tmp_path / "o"
+    rc = cli.main(["tune", "--plant", str(TF), "--case", "case1", "--config", str(cfg), "--horizon", "2",
+                   "--workers", "1", "--quiet", "--out", str(out)])
+    capsys.readouterr()
+    doc = json.loads((out / "tune.json").read_text())
+    assert rc == 0 and not doc["baseline"]["held"] and doc["best"]["held"] and doc["best"]["feasible"]
+    assert doc["best"]["params"]["c"] > 1
+    # The tuned spec holds under synth simulate, through the generated C (the search ran CasADi).
+    rc = cli.main(["simulate", "--plant", str(out / "tuned.yaml"), "--case", "case1", "--horizon", "2", "--quiet",
+                   "--no-figures", "--out", str(tmp_path / "sim")])
+    capsys.readouterr()
+    assert rc == 0
