@@ -322,3 +322,15 @@ def test_a_search_finds_a_design_that_holds_where_the_specs_gains_do_not(tmp_pat
                    "--no-figures", "--out", str(tmp_path / "sim")])
     capsys.readouterr()
     assert rc == 0
+
+
+def test_a_second_search_replaces_the_folder_whole(tmp_path):
+    cfg = load_tune_config(_config(tmp_path, FAST))
+    out = tmp_path / "o"
+    tune(TF, cfg, out, case="case1", horizon=HORIZON, workers=1, trials=3)
+    first = (out / "tune.json").read_text()
+    tune(TF, cfg, out, case="case1", horizon=HORIZON, workers=1, trials=2)
+    assert json.loads((out / "tune.json").read_text())["trials_run"] == 2 and (out / "tune.json").read_text() != first
+    assert sorted(p.name for p in out.iterdir()) == ["convergence.png", "tune.json", "tune.md", "tuned.yaml"]
+    # Nothing of either run is left beside it: the staging folders are gone, the lock file is synth's own.
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".o.synth-lock", "o", "tune.yaml"]
