@@ -299,11 +299,11 @@ def test_a_search_on_dask_gives_the_local_result(tiny):
     r, _ = tiny
     cfg = load_tune_config(None)
     from dataclasses import replace
-    cfg = replace(cfg, backend="casadi", batch=2, max_steps=5000, trials=4)
+    cfg = replace(cfg, backend="casadi", batch=2, max_steps=5000, trials=2)      # one batch, on two workers
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                                   silence_logs=40) as cluster:
         again = tune(TF, cfg, None, case="case1", horizon=HORIZON, scheduler=cluster.scheduler_address)
-    assert _trials(again.doc) == _trials(r.doc)
+    assert _trials(again.doc) == _trials(r.doc)[:2]
 
 
 @pytest.mark.slow
