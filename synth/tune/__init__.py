@@ -26,7 +26,7 @@ from synth.spec.yamlio import load_yaml
 from synth.tune.config import Range, TuneConfig, load_tune_config
 from synth.tune.params import spec_value, tunable, tunables_of
 from synth.tune.pool import Runner
-from synth.tune.score import CONSTRAINTS
+from synth.tune.score import CONSTRAINTS, limit_aware
 from synth.tune.search import Problem, Trial, best_of, search
 from synth.tune.task import Job, RunResult
 from synth.tune.write import check_tune_out, write_tune
@@ -106,10 +106,9 @@ def _problem(plant: Path, cfg: TuneConfig, case: str | None, order: int | None) 
     data = plain(load_yaml(plant)[0])
     jobs = tuple(Job(point=0, index=k, case=c, horizon=T) for k, c in enumerate(cases))
     jobs += _robust_jobs(cfg, design, len(jobs))
-    limit_aware = getattr(design, "saturation", None) not in (None, "none")
     return Problem(data=data, spec_name=plant.name, order=design.n, backend=cfg.backend, max_steps=cfg.max_steps,
                    ranges=_ranges(cfg, data, str(plant)), jobs=jobs, weights=cfg.weights, u_max=design.u_max,
-                   limit_aware=limit_aware), design, cases
+                   limit_aware=limit_aware(design)), design, cases
 
 
 def _trial_doc(t: Trial, cfg: TuneConfig) -> dict[str, Any]:

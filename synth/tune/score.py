@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from synth.tune.task import RunResult
 
@@ -40,6 +41,13 @@ class Score:
     @property
     def violation(self) -> float:
         return float(sum(max(0.0, v) for v in self.constraints))
+
+
+def limit_aware(design: Any) -> bool:
+    """Whether the design's law has a saturation strategy (``law: {family: F, saturation: S}``): then a
+    command past u_max is the design, and only a failed run breaks the limit constraint. The one place
+    that reads the strategy off a design: an attribute ``saturation`` other than None or "none"."""
+    return getattr(design, "saturation", None) not in (None, "none")
 
 
 def _run_objective(r: RunResult, weights: Sequence[tuple[str, float]]) -> float | None:
