@@ -88,6 +88,10 @@ def _load(payload: TrialPayload) -> tuple[Design, DerivedLaw, Any]:
     return _LOADED[key]
 
 
+def _quiet(message: str) -> None:
+    """A run's warning (a projected step limit): the run's outcome says it, a worker prints nothing."""
+
+
 def _noise(draw: Draw):
     """The campaign's measurement noise of a sample (synth.campaign.task): a function of its seed."""
     rng = np.random.default_rng(draw.noise_seed)
@@ -113,7 +117,7 @@ def run_job(payload: TrialPayload, job: Job, horizon: float | None = None) -> Ru
             ds, ts = sample_design(design, job.sample), job.sample.sample_period
             law = replace(law, design=ds)
         opts = SimulationOptions(case=case, quiet=True, backend=backend, horizon=job.horizon, sample_period=ts,
-                                 figures=False, max_steps=payload.max_steps,
+                                 figures=False, max_steps=payload.max_steps, on_warning=_quiet,
                                  measurement_noise=_noise(job.sample) if job.sample and job.sample.noise_sigma > 0
                                  else None)
         with one_thread():
