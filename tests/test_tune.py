@@ -56,11 +56,21 @@ def _refused(capsys, argv) -> str:
     ("backend: fortran\n", "'backend'", "is not one of c, casadi"),
     ("parameters: {rho.pinf: {}}\n", "'parameters.rho.pinf'", "unknown key"),
     ("parameters: {law.omega_n: {}}\n", "'parameters.law.omega_n'", "has no law.omega_n"),
+    ("parameters: {law.c_lambda: {}}\n", "'parameters.law.c_lambda'", "has no law.c_lambda"),
+    ("parameters: {law.direction: {}}\n", "'parameters.law.direction'", "unknown key"),
 ])
 def test_a_bad_config_is_refused_in_one_line_naming_the_key(tmp_path, capsys, text, field, words):
     cfg = _config(tmp_path, text)
     err = _refused(capsys, ["--plant", TF, "--config", cfg, "--out", tmp_path / "o"])
     assert f"field {field}" in err and words in err, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("option, value", [("--trials", "0"), ("--seed", "-1"), ("--horizon", "-2"),
+                                           ("--workers", "0")])
+def test_a_bad_option_is_refused_in_one_line_naming_it(tmp_path, capsys, option, value):
+    err = _refused(capsys, ["--plant", TF, option, value, "--out", tmp_path / "o"])
+    assert option in err or "horizon" in err, err
     assert not (tmp_path / "o").exists()
 
 
@@ -87,6 +97,16 @@ def test_the_table_never_holds_a_funnel_and_finds_a_familys_own_parameters():
     assert data["agents"][0]["filter_c"] == 2.0
     assert data["law"] == {"family": "command-filtered", "omega_n": 5.0}     # the family's default x 0.1
     design_from_data(data, "cf.yaml", None)                                   # still a valid spec
+
+
+def test_a_gain_the_laws_mapping_gives_is_tunable_without_a_table_entry():
+    # A saturation strategy's gain (issue 24's c_lambda) written in law: is found from the spec's data;
+    # the strategy's name, a known sign and the step funnels are not gains.
+    data = {"agents": [{"c": [1.0], "gamma": 1.0, "filter_c": 4.0}],
+            "law": {"family": "paper", "saturation": "auxiliary", "c_lambda": 2.0, "direction": 1}}
+    names = [t.name for t in tunables_of(data)]
+    assert names == ["c", "gamma", "filter_c", "law.c_lambda"]
+    assert apply_factors(data, [("law.c_lambda", 3.0)])["law"]["c_lambda"] == 6.0
 
 
 def test_a_full_gamma_matrix_is_scaled_entry_by_entry():
@@ -233,3 +253,84 @@ def test_compare_tune_tunes_every_law_with_the_same_budget(tmp_path, capsys):
 def test_compare_refuses_tune_options_without_tune(tmp_path, capsys):
     assert cli.main(["compare", str(TF), "--trials", "3", "--out", str(tmp_path / "c")]) == 2
     assert "--tune" in capsys.readouterr().err
+
+
+ROBUST = """samples: 2
+seed: 3
+horizon: 0.2
+draws:
+  theta: {dist: uniform, spread: 0.2}
+  initial: {fraction: 0.3}
+"""
+
+
+def test_robust_runs_every_sample_of_the_campaigns_draws_in_every_trial(tmp_path):
+    (tmp_path / "robust.yaml").write_text(ROBUST)
+    cfg = load_tune_config(_config(tmp_path, FAST + "trials: 2\nrobust: robust.yaml\n"))
+    r = tune(TF, cfg, None, case="case1", horizon=HORIZON, workers=1)
+    assert r.doc is not None and r.doc["samples"] == 2 and r.doc["robust"] == "robust.yaml"
+    for t in r.doc["trials"]:
+        labels = [run["label"] for run in t["runs"]]
+        assert labels[0] == "case1" and len(labels) == 3
+        assert all(re.fullmatch(rf"sample {j} \(case[12]\)", lab) for j, lab in enumerate(labels[1:]))
+    # The same samples in every trial: the draws depend on the campaign's seed and the index only.
+    assert len({tuple(run["label"] for run in t["runs"]) for t in r.doc["trials"]}) == 1
+
+
+def test_a_robust_campaign_with_a_sweep_or_a_missing_file_is_refused(tmp_path, capsys):
+    (tmp_path / "robust.yaml").write_text(ROBUST + "sweep: {parameters: {c: [1, 2]}}\n")
+    cfg = _config(tmp_path, "robust: robust.yaml\n")
+    err = _refused(capsys, ["--plant", TF, "--config", cfg, "--out", tmp_path / "o"])
+    assert "robust.yaml" in err and "sweep" in err
+    cfg = _config(tmp_path, "robust: nowhere.yaml\n", "t2.yaml")
+    err = _refused(capsys, ["--plant", TF, "--config", cfg, "--out", tmp_path / "o"])
+    assert "nowhere.yaml" in err
+
+
+def test_a_config_case_the_spec_lacks_is_refused_naming_the_config(tmp_path, capsys):
+    cfg = _config(tmp_path, "cases: [case1, case7]\n")
+    err = _refused(capsys, ["--plant", TF, "--config", cfg, "--out", tmp_path / "o"])
+    assert "field 'cases'" in err and "case7" in err and "tune.yaml" in err
+
+
+@pytest.mark.slow
+def test_a_search_on_dask_gives_the_local_result(tiny):
+    distributed = pytest.importorskip("distributed")
+    r, _ = tiny
+    cfg = load_tune_config(None)
+    from dataclasses import replace
+    cfg = replace(cfg, backend="casadi", batch=2, max_steps=5000, trials=2)      # one batch, on two workers
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=40) as cluster:
+        again = tune(TF, cfg, None, case="case1", horizon=HORIZON, scheduler=cluster.scheduler_address)
+    assert _trials(again.doc) == _trials(r.doc)[:2]
+
+
+@pytest.mark.slow
+def test_a_search_finds_a_design_that_holds_where_the_specs_gains_do_not(tmp_path, capsys):
+    # Case 1 over 2 s: the spec's gains leave beta_2 (max ratio 1.17); larger c hold it.
+    cfg = _config(tmp_path, FAST + "trials: 4\nparameters: {c: {low: 0.9, high: 10}}\n")
+    out = tmp_path / "o"
+    rc = cli.main(["tune", "--plant", str(TF), "--case", "case1", "--config", str(cfg), "--horizon", "2",
+                   "--workers", "1", "--quiet", "--out", str(out)])
+    capsys.readouterr()
+    doc = json.loads((out / "tune.json").read_text())
+    assert rc == 0 and not doc["baseline"]["held"] and doc["best"]["held"] and doc["best"]["feasible"]
+    assert doc["best"]["params"]["c"] > 1
+    # The tuned spec holds under synth simulate, through the generated C (the search ran CasADi).
+    rc = cli.main(["simulate", "--plant", str(out / "tuned.yaml"), "--case", "case1", "--horizon", "2", "--quiet",
+                   "--no-figures", "--out", str(tmp_path / "sim")])
+    capsys.readouterr()
+    assert rc == 0
+
+
+def test_a_second_search_replaces_the_folder_whole(tmp_path):
+    cfg = load_tune_config(_config(tmp_path, FAST))
+    out = tmp_path / "o"
+    tune(TF, cfg, out, case="case1", horizon=HORIZON, workers=1, trials=3)
+    first = (out / "tune.json").read_text()
+    tune(TF, cfg, out, case="case1", horizon=HORIZON, workers=1, trials=2)
+    assert json.loads((out / "tune.json").read_text())["trials_run"] == 2 and (out / "tune.json").read_text() != first
+    assert sorted(p.name for p in out.iterdir()) == ["convergence.png", "tune.json", "tune.md", "tuned.yaml"]
+    # Nothing of either run is left beside it: the staging folders are gone, the lock file is synth's own.
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".o.synth-lock", "o", "tune.yaml"]

@@ -18,14 +18,15 @@ from typing import Any
 
 from synth import interrupt
 from synth.campaign.draws import plain
+from synth.campaign.execute import check_workers
 from synth.errors import SpecError
 from synth.simulate.options import SimulationOptions
 from synth.spec.model import Design, load_spec
 from synth.spec.yamlio import load_yaml
 from synth.tune.config import Range, TuneConfig, load_tune_config
-from synth.tune.params import all_tunables, spec_value, tunables_of
+from synth.tune.params import spec_value, tunable, tunables_of
 from synth.tune.pool import Runner
-from synth.tune.score import CONSTRAINTS
+from synth.tune.score import CONSTRAINTS, limit_aware
 from synth.tune.search import Problem, Trial, best_of, search
 from synth.tune.task import Job, RunResult
 from synth.tune.write import check_tune_out, write_tune
@@ -58,7 +59,7 @@ def _ranges(cfg: TuneConfig, data: dict, path: str) -> tuple[Range, ...]:
         found = tunables_of(data)
         return tuple(Range(t.name, t.low, t.high) for t in found)
     for r in cfg.parameters:
-        if not all_tunables()[r.name].present(data):
+        if not tunable(r.name).present(data):
             raise SpecError(f"the spec ({path}) has no {r.name} to tune (its law takes "
                             f"{', '.join(t.name for t in tunables_of(data))}); remove it from parameters",
                             path=cfg.path, field=f"parameters.{r.name}", line=cfg.lines.get("parameters"))
@@ -95,17 +96,19 @@ def _problem(plant: Path, cfg: TuneConfig, case: str | None, order: int | None) 
     opts = SimulationOptions(case=cases_arg or "all", horizon=cfg.horizon)
     opts.check_design(design)
     cases = opts.cases_of(design) if cases_arg is not None else list(cfg.cases or ())
-    if cases_arg is None:
-        for c in cases:
-            SimulationOptions(case=c).cases_of(design)
+    assert design.simulation is not None
+    names = [c.name for c in design.simulation.cases]
+    for c in cases:
+        if c not in names:
+            raise SpecError(f"the spec has no case {c!r}; its cases are {', '.join(names)}", path=cfg.path,
+                            field="cases", line=cfg.lines.get("cases"))
     T = opts.horizon_of(design)
     data = plain(load_yaml(plant)[0])
     jobs = tuple(Job(point=0, index=k, case=c, horizon=T) for k, c in enumerate(cases))
     jobs += _robust_jobs(cfg, design, len(jobs))
-    limit_aware = getattr(design, "saturation", None) not in (None, "none")
     return Problem(data=data, spec_name=plant.name, order=design.n, backend=cfg.backend, max_steps=cfg.max_steps,
                    ranges=_ranges(cfg, data, str(plant)), jobs=jobs, weights=cfg.weights, u_max=design.u_max,
-                   limit_aware=limit_aware), design, cases
+                   limit_aware=limit_aware(design)), design, cases
 
 
 def _trial_doc(t: Trial, cfg: TuneConfig) -> dict[str, Any]:
@@ -132,7 +135,7 @@ def _doc(problem: Problem, design: Design, cases: list, cfg: TuneConfig, found: 
            "trials_run": len(found), "interrupted": interrupted, "backend": cfg.backend,
            "sampler": "optuna TPESampler with constraints_func", "optuna": importlib.metadata.version("optuna"),
            "objective": dict(cfg.weights), "constraints": list(CONSTRAINTS), "u_max": problem.u_max,
-           "parameters": [{"name": r.name, "low": r.low, "high": r.high, "what": all_tunables()[r.name].what,
+           "parameters": [{"name": r.name, "low": r.low, "high": r.high, "what": tunable(r.name).what,
                            "spec_value": spec_value(problem.data, r.name)} for r in problem.ranges],
            "baseline": _trial_doc(found[0], cfg), "best": _trial_doc(best, cfg),
            "trials": [_trial_doc(t, cfg) for t in found]}
@@ -184,6 +187,10 @@ def tune(plant: str | Path, config: TuneConfig | None = None, out: str | Path | 
                   horizon=cfg.horizon if horizon is None else horizon)
     if trials is not None and not (isinstance(trials, int) and 1 <= trials <= 100_000):
         raise SpecError(f"must be in 1..100000, not {trials!r}", field="--trials")
+    if seed is not None and not (isinstance(seed, int) and 0 <= seed <= 2**32 - 1):
+        raise SpecError(f"must be in 0..4294967295, not {seed!r}", field="--seed")
+    if scheduler is None:
+        check_workers(workers)
     if out is not None:
         check_tune_out(Path(out))
     if isinstance(scheduler, str):

@@ -14,8 +14,10 @@ import math
 from dataclasses import dataclass, replace
 from typing import Any
 
+import numpy as np
+
 from synth.campaign.draws import Draw, sample_design
-from synth.campaign.task import _noise, one_thread
+from synth.campaign.task import one_thread
 from synth.compare.metrics import case_row
 from synth.errors import SynthError
 from synth.law.backstepping import DerivedLaw, derive
@@ -86,6 +88,17 @@ def _load(payload: TrialPayload) -> tuple[Design, DerivedLaw, Any]:
     return _LOADED[key]
 
 
+def _quiet(message: str) -> None:
+    """A run's warning (a projected step limit): the run's outcome says it, a worker prints nothing."""
+
+
+def _noise(draw: Draw):
+    """The campaign's measurement noise of a sample (synth.campaign.task): a function of its seed."""
+    rng = np.random.default_rng(draw.noise_seed)
+    sigma = draw.noise_sigma
+    return lambda t, x: x + sigma * rng.standard_normal(np.shape(x))
+
+
 def _finite(v: Any) -> float:
     return float(v) if v is not None and math.isfinite(float(v)) else float("nan")
 
@@ -104,7 +117,7 @@ def run_job(payload: TrialPayload, job: Job, horizon: float | None = None) -> Ru
             ds, ts = sample_design(design, job.sample), job.sample.sample_period
             law = replace(law, design=ds)
         opts = SimulationOptions(case=case, quiet=True, backend=backend, horizon=job.horizon, sample_period=ts,
-                                 figures=False, max_steps=payload.max_steps,
+                                 figures=False, max_steps=payload.max_steps, on_warning=_quiet,
                                  measurement_noise=_noise(job.sample) if job.sample and job.sample.noise_sigma > 0
                                  else None)
         with one_thread():
