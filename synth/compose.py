@@ -43,6 +43,7 @@ COMMANDS: dict[str, str] = {
     "sample-period": "synth sample-period",
     "pil": "synth pil",
     "compare": "synth compare",
+    "tune": "synth tune",
     "campaign": "synth campaign (continuous time)",
     "campaign-sampled": "synth campaign with draws.sample_period",
     "deploy-test": "synth deploy-test",
@@ -113,6 +114,11 @@ _CELLS: dict[tuple[str, str], Cell] = {
                                  "simulate --sample-period"),
     ("compare", "noise"): Cell(NA, _NO_NOISE),
     ("compare", "float"): Cell(NA, "compare simulates the double build and measures .text in float itself"),
+    ("tune", "network"): Cell(REFUSED, "synth tune scores continuous-time runs, which have no packets; drop "
+                              "simulation.network, tune without it, then check the tuned spec networked with "
+                              "synth simulate --sample-period"),
+    ("tune", "noise"): Cell(NA, _NO_NOISE),
+    ("tune", "float"): Cell(NA, "synth tune simulates the double build; the tuned spec generates either precision"),
     ("campaign", "network"): Cell(REFUSED, "a network carries the packets of sampled controllers: give "
                                   "draws.sample_period (or sweep it)"),
     ("campaign", "noise"): Cell(REFUSED, "measurement noise is added where the controllers sample x: give "

@@ -29,12 +29,12 @@ NETWORK = "  network: {seed: 3, delay: 0.002, loss: 0.5}\n"
 POINT = {"t": 0.3, "x": [0.4, 0.1], "yhat": [0.2, 0.9], "neighbors": {"1": [0.1, 0.9]},
          "theta_hat": [0.1], "chi": 0.2}
 # the heavy rows: a derivation and a build or a process per cell
-SLOW_ROWS = {"generate", "node-dds", "sample-period", "pil", "compare", "campaign", "campaign-sampled",
+SLOW_ROWS = {"generate", "node-dds", "sample-period", "pil", "compare", "tune", "campaign", "campaign-sampled",
              "deploy-test", "api-control"}
 # the CLI command of each row (None: the Python API)
 CLI = {"generate": "generate", "node-dds": "generate", "report": "report", "eval": "eval", "bounds": "bounds",
        "simulate": "simulate", "simulate-sampled": "simulate", "sample-period": "sample-period", "pil": "pil",
-       "compare": "compare", "campaign": "campaign", "campaign-sampled": "campaign",
+       "compare": "compare", "tune": "tune", "campaign": "campaign", "campaign-sampled": "campaign",
        "deploy-test": "deploy-test", "api-control": None}
 
 
@@ -101,6 +101,9 @@ def argv(command: str, path: Path, tmp_path: Path, feature: str) -> list[str]:
         return ["pil", "--plant", str(path), "--sample-period", "0.01", "--horizon", "0.05", "--quiet", *prec]
     if command == "compare":
         return ["compare", str(path), "--host-only", "--quiet", "--out", out]
+    if command == "tune":
+        return ["tune", "--plant", str(path), "--trials", "2", "--workers", "1", "--seed", "1", "--horizon", "0.2",
+                "--out", out]
     if command in ("campaign", "campaign-sampled"):
         cfg = _campaign_file(tmp_path, sampled=command == "campaign-sampled", noise=feature == "noise")
         return ["campaign", "--plant", str(path), "--config", str(cfg), "--out", out, "--workers", "1", "--quiet"]

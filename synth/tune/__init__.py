@@ -66,6 +66,12 @@ def _ranges(cfg: TuneConfig, data: dict, path: str) -> tuple[Range, ...]:
     return cfg.parameters
 
 
+def _tightest_limit(design: Design) -> float | None:
+    # The constraint compares the trial's peak command over every agent with one limit: with
+    # limits per agent (agents[i].u_max), the tightest, so no agent's command passes its own.
+    return min((lim for lim in design.u_limits if lim is not None), default=None)
+
+
 def _robust_jobs(cfg: TuneConfig, design: Design, start: int) -> tuple[Job, ...]:
     """The robustness runs: every sample of the campaign file's draws (its seed, its samples)."""
     if cfg.robust is None:
@@ -94,7 +100,7 @@ def _problem(plant: Path, cfg: TuneConfig, case: str | None, order: int | None) 
     design = load_spec(plant).at_order(order)
     cases_arg = case if case is not None else ("all" if cfg.cases is None else None)
     opts = SimulationOptions(case=cases_arg or "all", horizon=cfg.horizon)
-    opts.check_design(design)
+    opts.check_design(design, command="tune")        # what composes: synth.compose
     cases = opts.cases_of(design) if cases_arg is not None else list(cfg.cases or ())
     assert design.simulation is not None
     names = [c.name for c in design.simulation.cases]
@@ -107,7 +113,7 @@ def _problem(plant: Path, cfg: TuneConfig, case: str | None, order: int | None) 
     jobs = tuple(Job(point=0, index=k, case=c, horizon=T) for k, c in enumerate(cases))
     jobs += _robust_jobs(cfg, design, len(jobs))
     return Problem(data=data, spec_name=plant.name, order=design.n, backend=cfg.backend, max_steps=cfg.max_steps,
-                   ranges=_ranges(cfg, data, str(plant)), jobs=jobs, weights=cfg.weights, u_max=design.u_max,
+                   ranges=_ranges(cfg, data, str(plant)), jobs=jobs, weights=cfg.weights, u_max=_tightest_limit(design),
                    limit_aware=limit_aware(design)), design, cases
 
 
@@ -182,6 +188,8 @@ def tune(plant: str | Path, config: TuneConfig | None = None, out: str | Path | 
         output then holds the trials that finished).
     """
     from tqdm import tqdm
+
+    from synth.progress import disabled
     cfg = config or TuneConfig()
     cfg = replace(cfg, trials=cfg.trials if trials is None else trials, seed=cfg.seed if seed is None else seed,
                   horizon=cfg.horizon if horizon is None else horizon)
@@ -202,7 +210,7 @@ def tune(plant: str | Path, config: TuneConfig | None = None, out: str | Path | 
     interrupted = False
     per_trial = len(problem.jobs)
     counts: dict[int, int] = {}
-    bar = tqdm(total=cfg.trials, disable=quiet, unit="trial", desc="tune")
+    bar = tqdm(total=cfg.trials, disable=disabled(quiet), unit="trial", desc="tune")
     best_obj = [float("inf")]
 
     def on_run(r: RunResult) -> None:

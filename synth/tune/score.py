@@ -46,8 +46,8 @@ class Score:
 def limit_aware(design: Any) -> bool:
     """Whether the design's law has a saturation strategy (``law: {family: F, saturation: S}``): then a
     command past u_max is the design, and only a failed run breaks the limit constraint. The one place
-    that reads the strategy off a design: an attribute ``saturation`` other than None or "none"."""
-    return getattr(design, "saturation", None) not in (None, "none")
+    that reads the strategy off a design: its ``law_saturation``, "" for none."""
+    return bool(getattr(design, "law_saturation", ""))
 
 
 def _run_objective(r: RunResult, weights: Sequence[tuple[str, float]]) -> float | None:
