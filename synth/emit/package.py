@@ -168,6 +168,8 @@ def _manifest(design: Design, model: ApiModel, files: Mapping[str, str]) -> dict
         "filter_law": design.filter_law,
         # only under `leader: input`, so that the manifests of expression leaders are unchanged
         **({"leader": "input"} if model.leader_input else {}),
+        # only for a law with a saturation strategy, so that the other manifests are unchanged
+        **({"law": design.law, "saturation": design.law_saturation} if design.law_saturation else {}),
         "agents": [{"index": a.index, "name": a.name, "d": a.d, "neighbors": list(a.neighbor_names),
                     "b": a.b, "filter_kernel": a.filter_kernel.c_name, "control_kernel": a.control_kernel.c_name}
                    for a in model.agents],
