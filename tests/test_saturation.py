@@ -212,8 +212,10 @@ def test_sympy_and_casadi_agree(family, saturation, n):
     law, sym = synth.derive(design), derive_sympy(design)[0]
     for t, x, yh, th, chi, nu, lam in _points(law, np.random.default_rng(n), 25):
         extra = (lam,) if law.agents[0].nw else ()
-        want = np.concatenate([np.array(v, float).ravel() for v in law.agents[0].control(t, x, yh, th, chi, nu, *extra)])
-        got = np.concatenate([np.atleast_1d(np.array(v, float)).ravel() for v in sym.control(t, x, yh, th, chi, nu, *extra)])
+        want = np.concatenate([np.array(v, float).ravel()
+                               for v in law.agents[0].control(t, x, yh, th, chi, nu, *extra)])
+        got = np.concatenate([np.atleast_1d(np.array(v, float)).ravel()
+                              for v in sym.control(t, x, yh, th, chi, nu, *extra)])
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(want).max()))
 
 
@@ -277,7 +279,8 @@ def test_the_family_states_its_strategy_and_certificate():
     f = families.of("paper", "auxiliary")
     assert f.saturation == "auxiliary" and f.nw(3) == 3 and f.w_names(2) == ("lambda1", "lambda2")
     assert "chi' = e_n q" in f.certificate and families.of("paper") is families.get("paper")
-    assert "h in (0, 1]" in families.of("nussbaum", "smooth").certificate and families.of("nussbaum", "smooth").nw(3) == 0
+    smooth = families.of("nussbaum", "smooth")
+    assert "h in (0, 1]" in smooth.certificate and smooth.nw(3) == 0
 
 
 # ----------------------------------------------------------------------------- downstream

@@ -31,7 +31,7 @@ def family_section(design: Design) -> list[str]:
     steps = "\n".join(f"{k}. {s}" for k, s in enumerate(f.steps, 1))
     params = ", ".join(f"{k} = {v:g}" for k, v in design.law_params)
     sat = "" if not f.saturation else (
-        f"\n\nWith `saturation: {f.saturation}` and $u_{{\max}} = {design.u_max:g}$ the law respects the actuator "
+        f"\n\nWith `saturation: {f.saturation}` and $u_{{\\max}} = {design.u_max:g}$ the law respects the actuator "
         "limit itself: the equations of each agent below give the designed command $v_i$ (printed as $u_i$)"
         + (" on the reference $\\hat y_i + \\lambda_{i,1}$ of the auxiliary system" if f.saturation == "auxiliary"
            else "") + ", and the steps here say how the applied $u_i$ follows from it (docs/saturation.md).")

@@ -31,6 +31,7 @@ are outside both derivations: those combinations are refused, naming the family 
 from __future__ import annotations
 
 from dataclasses import replace
+
 from synth.families.base import Family
 
 SATURATIONS = ("auxiliary", "smooth")
@@ -46,7 +47,8 @@ COVERED = {
 
 _CERTIFICATES = {
     ("auxiliary", "nussbaum"): (
-        "lambda' = A lambda + e_n (ubar - q), q = s ubar, u = N(chi) q = s N(chi) ubar, s = min(1, u_max/|N(chi) ubar|), "
+        "lambda' = A lambda + e_n (ubar - q), q = s ubar, u = N(chi) q = s N(chi) ubar, "
+        "s = min(1, u_max/|N(chi) ubar|), "
         "chi' = e_n q; e_1 of x_1 - yhat - lambda_1: V' = (g N(chi) + 1) chi' - sum_k c_k e_k^2 for any g "
         "(V = 1/2 sum e_k^2 + 1/2 theta_tilde^T Gamma^-1 theta_tilde; |x_1 - yhat| <= beta_2 + |lambda_1|, "
         "lambda bounded while ubar - q is)",

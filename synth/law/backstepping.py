@@ -30,8 +30,8 @@ from synth.families import of as family_of
 from synth.families.saturation import C_LAMBDA, C_LAMBDA_DEFAULT
 from synth.law import budget
 from synth.law.command_filtered import command_filtered_law
-from synth.law.saturation import saturate
 from synth.law.records import AgentLaw, DerivedLaw, Symbols, TrackingLaw
+from synth.law.saturation import saturate
 from synth.law.strategies import CHANNELS, NUSSBAUM, PPC, TRANSFORMS, Channel, Transform
 from synth.spec import expr as ex
 from synth.spec.model import Agent, Design

@@ -116,7 +116,8 @@ def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = No
                line_max=(3 + y0_len + N * (2 * n + d_max + 6 + nw)) * (hexdigits + 2) + 64,
                agents=[dict(c_name=f"{name}_{a.name}", index=i, neighbors=list(a.neighbors),
                             y0_input=bool(a.y0_input)) for i, a in enumerate(law.agents)],
-               fault_at=fault_at, hang_at=hang_at, has_chi=families.of(law.design.law, law.design.law_saturation).has_chi)
+               fault_at=fault_at, hang_at=hang_at,
+               has_chi=families.of(law.design.law, law.design.law_saturation).has_chi)
     env = _environment()
     return {out: env.get_template(tpl).render(**ctx) for out, tpl in (
         ("pil_main.c", "main.c.j2"), ("pil_startup.c", "startup.c.j2"),
