@@ -205,8 +205,18 @@ def _points(law, rng, count):
         yield t, x, yh, rng.normal(size=a.d), rng.uniform(-1.5, 1.5), rng.normal(), lam
 
 
-@pytest.mark.parametrize("n", [1, 2, 3])
-@pytest.mark.parametrize("family,saturation", COVERED)
+# n = 3: slow; and the PPC transform with the auxiliary system (paper, ppc-known-gain) is left at n <= 2:
+# SymPy needs about 4 minutes each to lambdify its law on the moved reference (the certificate test
+# above covers them at n = 3).
+_PPC_AUX = {("paper", "auxiliary"), ("ppc-known-gain", "auxiliary")}
+SYMPY_CASES = ([(f, s, 1) for f, s in COVERED]
+               + [pytest.param(f, s, 2, marks=pytest.mark.slow) if (f, s) in _PPC_AUX else (f, s, 2)
+                  for f, s in COVERED]
+               + [pytest.param(f, s, 3, marks=pytest.mark.slow) for f, s in COVERED
+                  if (f, s) not in _PPC_AUX])
+
+
+@pytest.mark.parametrize("family,saturation,n", SYMPY_CASES)
 def test_sympy_and_casadi_agree(family, saturation, n):
     design = chain_spec(family, saturation).at_order(n)
     law, sym = synth.derive(design), derive_sympy(design)[0]
@@ -315,6 +325,7 @@ def test_synth_eval_takes_and_prints_lambda(backend, tmp_path, capsys):
     assert rec["status"] == "ok" and abs(rec["u"]) <= 5.0 and len(rec["w_dot"]) == 2, rec
 
 
+@pytest.mark.slow
 def test_campaign_and_compare_run_a_saturated_law(tmp_path):
     spec = paper_u(tmp_path, "{family: paper, saturation: auxiliary}", u_max=1000.0)
     plain = tmp_path / "plain.yaml"
