@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from pathlib import Path
 
 import casadi as ca
@@ -340,3 +341,56 @@ def test_campaign_and_compare_run_a_saturated_law(tmp_path):
     assert main(["campaign", "--plant", str(spec), "--config", str(camp), "--out", str(tmp_path / "c"),
                  "--workers", "1", "--quiet"]) in (0, 1)
     assert (tmp_path / "c" / "summary.json").exists()
+
+
+def test_the_report_states_the_strategy_and_its_certificate(tmp_path):
+    from synth.analysis.report import render_report
+    law = synth.derive(synth.load_spec(paper_u(tmp_path, "{family: paper, saturation: auxiliary}", 100.0)))
+    text = render_report(law, samples=3)
+    assert "## The tracking law: `paper` with saturation: auxiliary" in text
+    assert families.of("paper", "auxiliary").certificate_tex in text and "c_lambda = 2" in text
+
+
+def test_sample_period_search_runs_a_saturated_law(tmp_path, capsys):
+    spec = paper_u(tmp_path, "{family: paper, saturation: auxiliary}", 100.0)
+    assert main(["sample-period", "--plant", str(spec), "--case", "case2", "--quiet", "--horizon", "0.3",
+                 "--max-simulations", "12", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["sample_period"] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-system-arm") is None,
+                    reason="arm-none-eabi-gcc or qemu-system-arm not on PATH")
+def test_pil_steps_lambda_on_the_target(tmp_path):
+    out = tmp_path / "pil"
+    spec = paper_u(tmp_path, "{family: paper, saturation: auxiliary}", 100.0)
+    assert main(["pil", "--plant", str(spec), "--case", "case2", "--sample-period", "1e-3", "--horizon", "0.05",
+                 "--precision", "double", "--out", str(out), "--quiet"]) == 0
+    c = json.loads((out / "summary.json").read_text())["pil"]["cases"]["case2"]
+    assert c["failure"] is None and c["agreement"]["samples_compared"] == 50
+    for name, v in c["agreement"]["agents"].items():
+        assert v["u"]["rel"] <= 1e-9, (name, v["u"])
+
+
+def _have_dds() -> bool:
+    from synth.emit.nodes import require_dds
+    try:
+        require_dds()
+    except Exception:
+        return False
+    return shutil.which("cc") is not None or shutil.which("gcc") is not None
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _have_dds(), reason="Cyclone DDS (Debian: cyclonedds-dev) or a C compiler missing")
+def test_dds_nodes_carry_chi_and_lambda_bit_for_bit(tmp_path):
+    out = tmp_path / "dep"
+    spec = paper_u(tmp_path, "{family: paper, saturation: auxiliary}", 100.0)
+    assert main(["deploy-test", "--plant", str(spec), "--case", "case2", "--sample-period", "1e-3",
+                 "--horizon", "0.03", "--out", str(out), "--timeout", "120"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["agree"] is True and summary["samples"] == 30
+    for name, a in summary["agents"].items():
+        assert a["max_du"] == 0.0 and a["max_dstate"] == 0.0, (name, a)
+    first = (out / "agent1_out.log").read_text().split("\n", 1)[0].split()
+    assert len(first) == 3 + 2 + 1 + 1 + 2, first       # k, status, u, yhat (2), theta_hat, chi, lambda (2)
