@@ -73,6 +73,8 @@ def parse_law(top: LineDict, ctx: Ctx, u_max: float | None = None
         if key not in params:
             names = sorted(params) + (["funnels"] if family.takes_funnels else [])
             takes = (f"it takes {', '.join(names)}" if names else "it takes no parameters")
+            if key == C_LAMBDA:
+                takes += " (c_lambda is the parameter of saturation: auxiliary)"
             raise ctx.error(f"law.{key}", f"unknown parameter of law family {name}; {takes}",
                             value.lines.get(key) if isinstance(value, LineDict) else line)
         params[key] = float(ctx.number(v, f"law.{key}", line, positive=key in positive))

@@ -103,7 +103,12 @@ def spec_schema() -> dict[str, Any]:
         "filter_law": {"enum": ["proof", "printed"],
                        "description": "the filter input: proof (M O, eqs. 9 and 12; default) or printed (eq. 7)"},
         "law": {"oneOf": [{"type": "string"},
-                          {"type": "object", "required": ["family"], "properties": {"family": {"type": "string"}}}],
+                          {"type": "object", "required": ["family"],
+                           "properties": {"family": {"type": "string"},
+                                          "saturation": {"enum": ["auxiliary", "smooth"],
+                                                         "description": "make the law respect u_max "
+                                                                        "(docs/saturation.md)"},
+                                          "c_lambda": {**_POS, "description": "the auxiliary system's pole"}}}],
                 "description": "the tracking-law family: a name (default paper), or {family: NAME, ...parameters}"},
         "u_max": {"oneOf": [_POS, {"type": "null"}], "description": "optional actuator limit |u| <= u_max"},
         "performance": performance,
