@@ -394,3 +394,31 @@ def test_dds_nodes_carry_chi_and_lambda_bit_for_bit(tmp_path):
         assert a["max_du"] == 0.0 and a["max_dstate"] == 0.0, (name, a)
     first = (out / "agent1_out.log").read_text().split("\n", 1)[0].split()
     assert len(first) == 3 + 2 + 1 + 1 + 2, first       # k, status, u, yhat (2), theta_hat, chi, lambda (2)
+
+
+# ----------------------------------------------------------------------------- the study (docs/saturation.md)
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", ["paper_u1000.yaml", "paper_u100.yaml"])
+def test_the_shipped_specs_hold_both_cases_within_the_limit(spec):
+    from synth.simulate import simulate
+    r = simulate(SPECS / spec, case="all", quiet=True, figures=False)
+    u_max = synth.load_spec(SPECS / spec).u_max
+    assert r.exit_status == 0 and [c.verdict for c in r.cases] == ["ok", "ok"]
+    for c in r.cases:
+        assert all(a.peak_u <= u_max and a.peak_chi < 5.0 for a in c.summary), c.summary   # no windup
+
+
+@pytest.mark.slow
+def test_the_auxiliary_system_holds_where_the_clamp_winds_chi_up(tmp_path):
+    """u_max = 30, case 1, N at half speed: the clamp alone lets chi wind up until exp overflows
+    (chi 52.9 at 0.36 s, docs/saturation.md); the auxiliary system keeps chi at 4.5 and holds."""
+    from synth.simulate import simulate
+    text = (SPECS / "paper_u100.yaml").read_text().replace("u_max: 100\n", "u_max: 30\n", 1)
+    aux, clamp = tmp_path / "aux.yaml", tmp_path / "clamp.yaml"
+    aux.write_text(text)
+    clamp.write_text(text.replace("law: {family: paper, saturation: auxiliary}", "law: paper", 1))
+    held = simulate(aux, case="case1", horizon=2.0, quiet=True, figures=False).cases[0]
+    wound = simulate(clamp, case="case1", horizon=2.0, quiet=True, figures=False).cases[0]
+    assert held.verdict == "ok" and max(a.peak_chi for a in held.summary) < 5.0
+    assert wound.verdict != "ok" and max(a.peak_chi for a in wound.summary) > 20.0
