@@ -34,7 +34,10 @@ SPECS = ROOT / "specs"
 GAIN = "1.5 + 0.3*cos(x1)"
 U_MAX = 5.0                      # small, so that a good share of the random points saturate
 COVERED = [("paper", "auxiliary"), ("nussbaum", "auxiliary"), ("tuning-functions", "auxiliary"),
-           ("ppc-known-gain", "auxiliary"), ("paper", "smooth"), ("nussbaum", "smooth")]
+           ("ppc-known-gain", "auxiliary"), ("paper", "smooth"), ("nussbaum", "smooth"),
+           ("command-filtered", "auxiliary")]
+# the tuning-function recursion's strategies (the hand-written base law of tests/test_families.py)
+RECURSION = [fs for fs in COVERED if fs[0] != "command-filtered"]
 
 
 def chain_spec(family: str, saturation: str, u_max: float = U_MAX, extra: str = "") -> synth.PlantSpec:
@@ -119,7 +122,8 @@ def test_the_certificate_holds_at_random_points(family, saturation, n):
 
 @pytest.mark.parametrize("family,saturation,perturb", [
     ("paper", "auxiliary", {"w_scale": 1.02}), ("paper", "auxiliary", {"chi_scale": 1.02}),
-    ("tuning-functions", "auxiliary", {"w_scale": 1.02}), ("nussbaum", "smooth", {"chi_scale": 1.02})])
+    ("tuning-functions", "auxiliary", {"w_scale": 1.02}), ("nussbaum", "smooth", {"chi_scale": 1.02}),
+    ("command-filtered", "auxiliary", {"w_scale": 1.02})])
 def test_the_certificate_check_fails_for_a_perturbed_law(family, saturation, perturb):
     law = synth.derive(chain_spec(family, saturation), order=2)
     res, _ = residuals(law, np.random.default_rng(3), points=30, **perturb)
@@ -166,7 +170,7 @@ def hand_saturated_n2(family: str, saturation: str, u_max: float, c_lam: float, 
     return out, np.array([-c_lam * l1 + l2, -c_lam * l2 + ubar - s * ubar])
 
 
-@pytest.mark.parametrize("family,saturation", COVERED)
+@pytest.mark.parametrize("family,saturation", RECURSION)
 def test_the_derived_law_equals_the_law_written_by_hand(family, saturation):
     u_max, c_lam = 3.0, 1.7
     text = PAPER_LIKE.format(family=f"{{family: {family}, saturation: {saturation}"
@@ -190,6 +194,34 @@ def test_the_derived_law_equals_the_law_written_by_hand(family, saturation):
         if a.nw:
             np.testing.assert_allclose(got[7], w_dot, rtol=1e-10, atol=1e-12)
         clamped += abs(want[0]) >= 0.999 * u_max
+    assert clamped >= 10
+
+
+def test_command_filtered_under_the_limit_equals_the_law_written_by_hand():
+    """Farrell et al.'s magnitude limit on PAPER_LIKE's agent, n = 2: w = (x_2^c, xdot_2^c, xi_1, xi_2)."""
+    u_max, c1, c2, G = 1.0, 1.5, 0.7, 2.0
+    text = PAPER_LIKE.format(family="{family: command-filtered, saturation: auxiliary}")
+    a = synth.derive(synth.loads_spec(text.replace("order: 2\n", f"order: 2\nu_max: {u_max}\n"), "h.yaml")).agents[0]
+    assert a.nw == 4
+    rng = np.random.default_rng(9)
+    clamped = 0
+    for _ in range(40):
+        t, x, yh, th, nu = rng.uniform(0, 3), rng.normal(size=2), rng.normal(size=2), rng.normal(), rng.normal()
+        w = rng.normal(size=4)
+        b = 1 + 0.2 * math.cos(x[1] ** 2)
+        v1 = x[0] - yh[0] - w[2]
+        alpha1 = -c1 * (x[0] - yh[0]) - th * math.sin(x[0]) + yh[1]
+        v2 = x[1] - w[0] - w[3]
+        alpha2 = -c2 * (x[1] - w[0]) - th * x[0] * x[1] + w[1] - v1
+        u0 = alpha2 / b
+        u = min(max(u0, -u_max), u_max)
+        w_dot = [w[1], 2500 * (alpha1 - w[0]) - 100 * w[1], -c1 * w[2] + w[3] + (w[0] - alpha1),
+                 -c2 * w[3] + b * (u - u0)]
+        got = [np.array(o, float).ravel() for o in a.control(t, x, yh, [th], 0.0, nu, w)]
+        want = [u, -alpha2, 0.0, G * (math.sin(x[0]) * v1 + x[0] * x[1] * v2), v1, v2, alpha1]
+        np.testing.assert_allclose(np.concatenate(got[:6]), want, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(got[7], w_dot, rtol=1e-10, atol=1e-12)
+        clamped += abs(u0) > u_max
     assert clamped >= 10
 
 
@@ -231,7 +263,7 @@ def test_sympy_and_casadi_agree(family, saturation, n):
 
 
 @pytest.mark.parametrize("family,saturation", [("paper", "auxiliary"), ("tuning-functions", "auxiliary"),
-                                               ("paper", "smooth")])
+                                               ("paper", "smooth"), ("command-filtered", "auxiliary")])
 def test_c_matches_casadi(family, saturation):
     law = synth.derive(chain_spec(family, saturation), order=2)
     mod = cached_wrapper(law)
@@ -257,7 +289,6 @@ def test_c_matches_casadi(family, saturation):
 @pytest.mark.parametrize("family,saturation,words", [
     ("low-complexity", "auxiliary", "law family low-complexity cannot take saturation: auxiliary"),
     ("command-filtered", "smooth", "law family command-filtered cannot take saturation: smooth"),
-    ("command-filtered", "auxiliary", "law family command-filtered cannot take saturation: auxiliary"),
     ("tuning-functions", "smooth", "law family tuning-functions cannot take saturation: smooth"),
     ("paper", "clamp", "expected one of auxiliary, smooth"),
 ])
@@ -289,6 +320,8 @@ def test_a_strategy_needs_u_max_and_a_positive_c_lambda():
 def test_the_family_states_its_strategy_and_certificate():
     f = families.of("paper", "auxiliary")
     assert f.saturation == "auxiliary" and f.nw(3) == 3 and f.w_names(2) == ("lambda1", "lambda2")
+    cf = families.of("command-filtered", "auxiliary")
+    assert cf.nw(3) == 7 and cf.w_names(2) == ("x_c1", "x_c_dot1", "xi1", "xi2") and "b (u - u^0)" in cf.certificate
     assert "chi' = e_n q" in f.certificate and families.of("paper") is families.get("paper")
     smooth = families.of("nussbaum", "smooth")
     assert "h in (0, 1]" in smooth.certificate and smooth.nw(3) == 0

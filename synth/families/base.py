@@ -98,13 +98,22 @@ class Family:
 
     def nw(self, n: int) -> int:
         """The length of the extra state vector ``w`` at order n (0: the law has none)."""
-        return len(self.step_states) * (n - 1) + (n if self.saturation == "auxiliary" else 0)
+        return len(self.step_states) * (n - 1) + len(self._saturation_states(n))
+
+    def _saturation_states(self, n: int) -> tuple[str, ...]:
+        """The states ``saturation: auxiliary`` appends to ``w``: lambda_1..lambda_n on the
+        tuning-function recursion, the last compensator xi_n on the command-filtered one."""
+        if self.saturation != "auxiliary":
+            return ()
+        if self.recursion == "command-filtered":
+            return (f"xi{n}",)
+        return tuple(f"lambda{k}" for k in range(1, n + 1))
 
     def w_names(self, n: int) -> tuple[str, ...]:
         """The names of the entries of ``w`` at order n: the step states, step 1's first, then
-        the auxiliary system's lambda_1..lambda_n of ``saturation: auxiliary``."""
+        the states of ``saturation: auxiliary``."""
         steps = tuple(f"{s}{k}" for k in range(1, n) for s in self.step_states)
-        return steps + (tuple(f"lambda{k}" for k in range(1, n + 1)) if self.saturation == "auxiliary" else ())
+        return steps + self._saturation_states(n)
 
     @property
     def needs_gain(self) -> bool:

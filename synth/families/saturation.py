@@ -23,9 +23,12 @@ e_n (mu e_1 at n = 1), and ubar is affine in nu with slope -1.
   from 0, i.e. |v| <= vbar on the interval considered (h >= tanh(vbar/u_max) u_max/vbar): that is
   the certificate's condition, and it is what fails when chi winds up.
 
-A known gain with the smooth model has no exact identity (V' gains (1 - h) L ubar, of no sign:
-Wen et al. need an adaptive bound on 1/h), and the low-complexity and command-filtered recursions
-are outside both derivations: those combinations are refused, naming the family and the strategy.
+The command-filtered recursion takes ``auxiliary`` as Farrell, Polycarpou, Sharma and Dong (2009)
+do: u = sat(u^0), and the last compensator, a state then, xi_n' = -c_n xi_n + b (u - u^0), keeps
+V' = -sum c_k v_k^2 (g = b) exactly. A known gain with the smooth model has no exact identity (V'
+gains (1 - h) L ubar, of no sign: Wen et al. need an adaptive bound on 1/h), and the low-complexity
+recursion is outside both derivations: those combinations are refused, naming the family and the
+strategy.
 """
 
 from __future__ import annotations
@@ -41,7 +44,8 @@ C_LAMBDA_DEFAULT = 2.0
 
 # (recursion, channel) pairs each strategy's proof covers.
 COVERED = {
-    "auxiliary": {("tuning-functions", "nussbaum"), ("tuning-functions", "known-gain")},
+    "auxiliary": {("tuning-functions", "nussbaum"), ("tuning-functions", "known-gain"),
+                  ("command-filtered", "known-gain")},
     "smooth": {("tuning-functions", "nussbaum")},
 }
 
@@ -65,6 +69,15 @@ _CERTIFICATES = {
         r"\dot V_i = (g_i h_i N(\chi_i) + 1) \dot\chi_i - \sum_k c_{i,k} e_{i,k}^2, \quad"
         r" h_i = \frac{u_{\max} \tanh(v_i/u_{\max})}{v_i} \in (0, 1]"),
 }
+
+# Farrell, Polycarpou, Sharma and Dong (2009) take a magnitude limit into the last compensator.
+_CF_CERTIFICATE = (
+    "u = sat(u^0), xi_n' = -c_n xi_n + b (u - u^0), v_n = ztilde_n - xi_n: V' = -sum_k c_k v_k^2 when g = b "
+    "(|x_1 - yhat| <= |v_1| + |xi_1|, xi bounded while u - u^0 is)",
+    r"\dot V_i = -\sum_k c_{i,k} v_{i,k}^2 \quad (g_i = b_i), \quad \dot\xi_{i,n} = -c_{i,n} \xi_{i,n}"
+    r" + b_i (u_i - u_i^0)")
+_CF_STEPS = ("magnitude limit (Farrell et al. 2009): u = sat(u^0) with u^0 the designed command, and the last "
+             "compensator xi_n' = -c_n xi_n + b_i (u - u^0) takes the deficit (xi_n is a state)",)
 
 _STEPS = {
     "auxiliary": ("auxiliary system (Chen, Ge, Ren 2011, in ubar coordinates): lambda_k' = -c_lambda lambda_k "
@@ -104,8 +117,10 @@ def saturated(family: Family, saturation: str) -> Family:
     reason = refusal(family, saturation)
     if reason is not None:
         raise ValueError(reason)
-    text, tex = _CERTIFICATES[(saturation, family.channel)]
+    cf = family.recursion == "command-filtered"
+    text, tex = _CF_CERTIFICATE if cf else _CERTIFICATES[(saturation, family.channel)]
     states = family.states + (("w",) if saturation == "auxiliary" and "w" not in family.states else ())
-    return replace(family, saturation=saturation, states=states, steps=family.steps + _STEPS[saturation],
+    return replace(family, saturation=saturation, states=states,
+                   steps=family.steps + (_CF_STEPS if cf else _STEPS[saturation]),
                    certificate=text, certificate_tex=tex,
                    summary=f"{family.summary}; saturation: {saturation}")

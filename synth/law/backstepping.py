@@ -244,7 +244,8 @@ def family_law(design: Design, a: Agent) -> TrackingLaw:
         return low_complexity_law(n, a.d, a.c, design.law_funnels, design.iota, params.get("direction", 1.0),
                                   a.gain)
     if family.recursion == "command-filtered":
-        return command_filtered_law(n, a.d, a.phi, a.c, a.gamma, a.gain, params["omega_n"], params["zeta"])
+        return command_filtered_law(n, a.d, a.phi, a.c, a.gamma, a.gain, params["omega_n"], params["zeta"],
+                                    design.u_max if design.law_saturation == "auxiliary" else None)
     law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum, transform=TRANSFORMS[family.transform],
                        channel=CHANNELS[family.channel], gain=a.gain)
     if not design.law_saturation:

@@ -28,11 +28,15 @@ PER_STEP = 3        # x_{k+1}^c, xdot_{k+1}^c, xi_k
 
 def command_filtered_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tuple[float, ...],
                          gamma: tuple[tuple[float, ...], ...], gain: ex.Expr | None,
-                         omega_n: float, zeta: float) -> TrackingLaw:
+                         omega_n: float, zeta: float, u_max: float | None = None) -> TrackingLaw:
     """The law of one agent as SX; ``e`` holds the compensated errors v_1..v_n, ``alpha`` the
     raw virtual controls alpha_1^0..alpha_{n-1}^0, ``w0`` the filters started at alpha_k^0 at
-    rest with xi = 0 (step by step: alpha_k^0 reads only the states of steps before k)."""
-    nw = PER_STEP * (n - 1)
+    rest with xi = 0 (step by step: alpha_k^0 reads only the states of steps before k).
+
+    ``u_max`` (``saturation: auxiliary``): u = sat(u^0), and the last compensator is a state,
+    xi_n' = -c_n xi_n + b (u - u^0), stored last in w (Farrell et al. 2009, magnitude limit)."""
+    limited = u_max is not None
+    nw = PER_STEP * (n - 1) + (1 if limited else 0)
     sym = Symbols(x=ca.SX.sym("x", n), yhat=ca.SX.sym("yhat", n), nu=ca.SX.sym("nu"),
                   beta=ca.SX.sym("beta", n + 1), theta_hat=ca.SX.sym("theta_hat", d), chi=ca.SX.sym("chi"),
                   t=ca.SX.sym("t"), w=ca.SX.sym("w", nw))
@@ -43,7 +47,7 @@ def command_filtered_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tu
         raise ValueError("the command-filtered law needs the agent's gain")
     xc = [sym.yhat[0]] + [w[PER_STEP * k] for k in range(n - 1)]
     xcd = [sym.yhat[1] if n > 1 else sym.nu] + [w[PER_STEP * k + 1] for k in range(n - 1)]
-    xi = [w[PER_STEP * k + 2] for k in range(n - 1)] + [ca.SX(0)]
+    xi = [w[PER_STEP * k + 2] for k in range(n - 1)] + [w[nw - 1] if limited else ca.SX(0)]
     v, alpha, zt = [], [], []
     for k in range(n):
         zt.append(x[k] - xc[k])
@@ -51,17 +55,22 @@ def command_filtered_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tu
         # at k = n - 1 this is -ubar: the control before the known gain
         alpha.append(-c[k] * zt[k] - ca.dot(th, phis[k]) + xcd[k] - (v[k - 1] if k else 0))
     ubar = -alpha[-1]
-    u, _ = KNOWN_GAIN.close(ubar, v[-1], sym.chi, ex.Num(0.0), ex.to_casadi(gain, {**env, "t": sym.t}))
+    b = ex.to_casadi(gain, {**env, "t": sym.t})
+    u, _ = KNOWN_GAIN.close(ubar, v[-1], sym.chi, ex.Num(0.0), b)
     w_dot = []
     for k in range(n - 1):
         w_dot += [xcd[k + 1], omega_n ** 2 * (alpha[k] - xc[k + 1]) - 2 * zeta * omega_n * xcd[k + 1],
                   -c[k] * xi[k] + xi[k + 1] + (xc[k + 1] - alpha[k])]
+    if limited:
+        # the clamp by comparisons, not fmin/fmax: a NaN u^0 (the gain's guard) must stay NaN
+        u0, u = u, ca.if_else(u > u_max, u_max, ca.if_else(u < -u_max, -u_max, u))
+        w_dot.append(-c[n - 1] * xi[n - 1] + b * (u - u0))
     tau = phis[0] * v[0]
     for k in range(1, n):
         tau = tau + phis[k] * v[k]
     w0 = ca.SX.zeros(nw, 1)
     for k in range(n - 1):
-        w0[PER_STEP * k] = ca.substitute(alpha[k], w, w0)
+        w0[PER_STEP * k] = ca.substitute(alpha[k], w, w0)     # xi_n (limited) starts at 0 too
     return TrackingLaw(sym=sym, zeta=ca.SX(0), mu=ca.SX(1), e=v, alpha=alpha[:-1], omega=phis, tau=[tau],
                        ubar=ubar, u=u, chi_dot=ca.SX(0), theta_hat_dot=ca.mtimes(ca.DM(gamma), tau),
                        w_dot=ca.vertcat(*w_dot) if w_dot else ca.SX(0, 1), w0=w0)

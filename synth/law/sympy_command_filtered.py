@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from synth.law.sympy_common import SympySymbols, dot, number, phi_exprs
+from synth.spec import expr as ex
 from synth.spec.model import Agent, Design
 
 
@@ -30,18 +31,21 @@ class CommandFiltered:
     ubar: sp.Expr
     tau: tuple[sp.Expr, ...]
     w_dot: tuple[sp.Expr, ...]
+    u: sp.Expr | None = None        # the limited u (saturation: auxiliary), else None: -ubar / b
 
 
 def command_filtered_sympy(design: Design, agent: Agent, s: SympySymbols) -> CommandFiltered:
     n, d = design.n, agent.d
     params = dict(design.law_params)
     wn, zeta = number(params["omega_n"]), number(params["zeta"])
-    w = sp.symbols(f"w_0:{3 * (n - 1)}") if n > 1 else ()
+    limited = design.law_saturation == "auxiliary"
+    count = 3 * (n - 1) + (1 if limited else 0)
+    w = sp.symbols(f"w_0:{count}") if count else ()
     phi = phi_exprs(agent, s)
     c = [number(v) for v in agent.c]
     # (x_c, xdot_c) of step k + 1 and xi_k, from the state w
     commands = [(s.yhat[0], s.yhat[1] if n > 1 else s.nu)] + [(w[3 * k], w[3 * k + 1]) for k in range(n - 1)]
-    xis = [w[3 * k + 2] for k in range(n - 1)] + [sp.Integer(0)]
+    xis = [w[3 * k + 2] for k in range(n - 1)] + [w[-1] if limited else sp.Integer(0)]
     v: list[sp.Expr] = []
     alpha: list[sp.Expr] = []
     previous: sp.Expr = sp.Integer(0)
@@ -55,4 +59,14 @@ def command_filtered_sympy(design: Design, agent: Agent, s: SympySymbols) -> Com
     for k in range(n - 1):
         xc, xcd = commands[k + 1]
         w_dot += [xcd, wn ** 2 * (alpha[k] - xc) - 2 * zeta * wn * xcd, -c[k] * xis[k] + xis[k + 1] + (xc - alpha[k])]
-    return CommandFiltered(w=tuple(w), v=tuple(v), alpha=tuple(alpha), ubar=-alpha[-1], tau=tau, w_dot=tuple(w_dot))
+    u = None
+    if limited:
+        # Farrell et al.'s magnitude limit: u = sat(u0), u0 = -ubar / b, xi_n' = -c_n xi_n + b (u - u0)
+        assert design.u_max is not None and agent.gain is not None
+        b = ex.to_sympy(agent.gain, {**{f"x{k + 1}": s.x[k] for k in range(n)}, "t": s.t})
+        U = number(design.u_max)
+        u0 = alpha[-1] / b
+        u = sp.Piecewise((U, u0 > U), (-U, u0 < -U), (u0, True))
+        w_dot.append(-c[n - 1] * xis[n - 1] + b * (u - u0))
+    return CommandFiltered(w=tuple(w), v=tuple(v), alpha=tuple(alpha), ubar=-alpha[-1], tau=tau, w_dot=tuple(w_dot),
+                           u=u)

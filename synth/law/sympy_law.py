@@ -308,7 +308,9 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     sat_w: tuple = ()
     sat_w_dot: tuple = ()
     mu_t = T(raw.mu)
-    if design.law_saturation:
+    if cf is not None and cf.u is not None:
+        u = cf.u                            # the command-filtered law's own magnitude limit
+    elif design.law_saturation:
         assert design.u_max is not None, "the spec parser refuses a saturation strategy without u_max"
         sat = saturate_sympy(design.law_saturation, s, u, ubar, mu_t * e[0] if n == 1 else e[-1], chi_dot,
                              design.u_max, dict(design.law_params).get("c_lambda", 0.0), family.has_chi)
