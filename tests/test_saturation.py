@@ -455,3 +455,24 @@ def test_the_auxiliary_system_holds_where_the_clamp_winds_chi_up(tmp_path):
     wound = simulate(clamp, case="case1", horizon=2.0, quiet=True, figures=False).cases[0]
     assert held.verdict == "ok" and max(a.peak_chi for a in held.summary) < 5.0
     assert wound.verdict != "ok" and max(a.peak_chi for a in wound.summary) > 20.0
+
+
+@pytest.mark.parametrize("options", [{}, {"sample_period": 1e-3}])
+def test_command_filtered_under_the_limit_runs(options, tmp_path):
+    """The paper's plant under command-filtered with nominal gains 30 % off (case 1's signs), |u| <= 5."""
+    from synth.simulate import simulate
+    text = (SPECS / "paper.yaml").read_text().replace(
+        "name: paper\n", "name: paper_cf\nu_max: 5\nlaw: {family: command-filtered, saturation: auxiliary}\n", 1)
+    for name, b in (("agent1", -0.65), ("agent2", -0.78), ("agent3", 1.3), ("agent4", 1.3)):
+        text = text.replace(f"  - {{name: {name}, ", f"  - {{name: {name}, gain: {b}, ")
+    spec = tmp_path / "cf.yaml"
+    spec.write_text(text)
+    r = simulate(spec, case="case1", horizon=0.2, quiet=True, figures=False, **options)
+    assert r.cases[0].failure is None
+    assert max(a.peak_u for a in r.cases[0].summary) == pytest.approx(5.0)      # the limit is reached
+
+
+def test_command_filtered_takes_no_c_lambda():
+    text = PAPER_LIKE.format(family="{family: command-filtered, saturation: auxiliary, c_lambda: 3}")
+    with pytest.raises(SpecError, match="law.c_lambda"):
+        synth.loads_spec(text.replace("order: 2\n", "order: 2\nu_max: 5\n"), "h.yaml")

@@ -33,8 +33,9 @@ def family_section(design: Design) -> list[str]:
     sat = "" if not f.saturation else (
         f"\n\nWith `saturation: {f.saturation}` and $u_{{\\max}} = {design.u_max:g}$ the law respects the actuator "
         "limit itself: the equations of each agent below give the designed command $v_i$ (printed as $u_i$)"
-        + (" on the reference $\\hat y_i + \\lambda_{i,1}$ of the auxiliary system" if f.saturation == "auxiliary"
-           else "") + ", and the steps here say how the applied $u_i$ follows from it (docs/saturation.md).")
+        + (" on the reference $\\hat y_i + \\lambda_{i,1}$ of the auxiliary system"
+           if f.saturation == "auxiliary" and f.recursion == "tuning-functions" else "")
+        + ", and the steps here say how the applied $u_i$ follows from it (docs/saturation.md).")
     return [f"""## The tracking law: `{f.name}`{f" with saturation: {f.saturation}" if f.saturation else ""}
 
 This spec {"replaces the paper's tracking law by" if f.name != families.DEFAULT else "uses"} `law: {f.name}`: \

@@ -64,9 +64,9 @@ def parse_law(top: LineDict, ctx: Ctx, u_max: float | None = None
         if u_max is None:
             raise ctx.error("law.saturation", f"saturation: {saturation} needs the actuator limit; add u_max "
                             "(for example u_max: 100) to the spec", sline)
-        if saturation == "auxiliary":
-            params[C_LAMBDA] = C_LAMBDA_DEFAULT
-    positive = family.positive + ((C_LAMBDA,) if saturation == "auxiliary" else ())
+        if saturation == "auxiliary" and family.recursion == "tuning-functions":
+            params[C_LAMBDA] = C_LAMBDA_DEFAULT     # the lambda chain's pole (command-filtered: its c_n)
+    positive = family.positive + ((C_LAMBDA,) if C_LAMBDA in params else ())
     if "direction" in params and "direction" in given and given["direction"] not in (1, -1):
         raise ctx.error("law.direction", f"expected 1 or -1 (the known sign of g), got {given['direction']!r}", line)
     for key, v in given.items():
@@ -74,7 +74,7 @@ def parse_law(top: LineDict, ctx: Ctx, u_max: float | None = None
             names = sorted(params) + (["funnels"] if family.takes_funnels else [])
             takes = (f"it takes {', '.join(names)}" if names else "it takes no parameters")
             if key == C_LAMBDA:
-                takes += " (c_lambda is the parameter of saturation: auxiliary)"
+                takes += " (c_lambda is the parameter of saturation: auxiliary on the tuning-function laws)"
             raise ctx.error(f"law.{key}", f"unknown parameter of law family {name}; {takes}",
                             value.lines.get(key) if isinstance(value, LineDict) else line)
         params[key] = float(ctx.number(v, f"law.{key}", line, positive=key in positive))
