@@ -61,7 +61,7 @@ def command_filtered_law(n: int, d: int, phi: Iterable[Iterable[ex.Expr]], c: tu
     for k in range(n - 1):
         w_dot += [xcd[k + 1], omega_n ** 2 * (alpha[k] - xc[k + 1]) - 2 * zeta * omega_n * xcd[k + 1],
                   -c[k] * xi[k] + xi[k + 1] + (xc[k + 1] - alpha[k])]
-    if limited:
+    if u_max is not None:
         # the clamp by comparisons, not fmin/fmax: a NaN u^0 (the gain's guard) must stay NaN
         u0, u = u, ca.if_else(u > u_max, u_max, ca.if_else(u < -u_max, -u_max, u))
         w_dot.append(-c[n - 1] * xi[n - 1] + b * (u - u0))

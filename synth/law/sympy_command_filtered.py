@@ -40,12 +40,13 @@ def command_filtered_sympy(design: Design, agent: Agent, s: SympySymbols) -> Com
     wn, zeta = number(params["omega_n"]), number(params["zeta"])
     limited = design.law_saturation == "auxiliary"
     count = 3 * (n - 1) + (1 if limited else 0)
-    w = sp.symbols(f"w_0:{count}") if count else ()
+    w: tuple[sp.Symbol, ...] = tuple(sp.symbols(f"w_0:{count}")) if count else ()
     phi = phi_exprs(agent, s)
     c = [number(v) for v in agent.c]
     # (x_c, xdot_c) of step k + 1 and xi_k, from the state w
     commands = [(s.yhat[0], s.yhat[1] if n > 1 else s.nu)] + [(w[3 * k], w[3 * k + 1]) for k in range(n - 1)]
-    xis = [w[3 * k + 2] for k in range(n - 1)] + [w[-1] if limited else sp.Integer(0)]
+    xis: list[sp.Expr] = [w[3 * k + 2] for k in range(n - 1)]
+    xis.append(w[count - 1] if limited else sp.Integer(0))
     v: list[sp.Expr] = []
     alpha: list[sp.Expr] = []
     previous: sp.Expr = sp.Integer(0)
