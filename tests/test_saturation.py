@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from pathlib import Path
 
 import casadi as ca
@@ -33,7 +34,10 @@ SPECS = ROOT / "specs"
 GAIN = "1.5 + 0.3*cos(x1)"
 U_MAX = 5.0                      # small, so that a good share of the random points saturate
 COVERED = [("paper", "auxiliary"), ("nussbaum", "auxiliary"), ("tuning-functions", "auxiliary"),
-           ("ppc-known-gain", "auxiliary"), ("paper", "smooth"), ("nussbaum", "smooth")]
+           ("ppc-known-gain", "auxiliary"), ("paper", "smooth"), ("nussbaum", "smooth"),
+           ("command-filtered", "auxiliary")]
+# the tuning-function recursion's strategies (the hand-written base law of tests/test_families.py)
+RECURSION = [fs for fs in COVERED if fs[0] != "command-filtered"]
 
 
 def chain_spec(family: str, saturation: str, u_max: float = U_MAX, extra: str = "") -> synth.PlantSpec:
@@ -118,7 +122,8 @@ def test_the_certificate_holds_at_random_points(family, saturation, n):
 
 @pytest.mark.parametrize("family,saturation,perturb", [
     ("paper", "auxiliary", {"w_scale": 1.02}), ("paper", "auxiliary", {"chi_scale": 1.02}),
-    ("tuning-functions", "auxiliary", {"w_scale": 1.02}), ("nussbaum", "smooth", {"chi_scale": 1.02})])
+    ("tuning-functions", "auxiliary", {"w_scale": 1.02}), ("nussbaum", "smooth", {"chi_scale": 1.02}),
+    ("command-filtered", "auxiliary", {"w_scale": 1.02})])
 def test_the_certificate_check_fails_for_a_perturbed_law(family, saturation, perturb):
     law = synth.derive(chain_spec(family, saturation), order=2)
     res, _ = residuals(law, np.random.default_rng(3), points=30, **perturb)
@@ -165,7 +170,7 @@ def hand_saturated_n2(family: str, saturation: str, u_max: float, c_lam: float, 
     return out, np.array([-c_lam * l1 + l2, -c_lam * l2 + ubar - s * ubar])
 
 
-@pytest.mark.parametrize("family,saturation", COVERED)
+@pytest.mark.parametrize("family,saturation", RECURSION)
 def test_the_derived_law_equals_the_law_written_by_hand(family, saturation):
     u_max, c_lam = 3.0, 1.7
     text = PAPER_LIKE.format(family=f"{{family: {family}, saturation: {saturation}"
@@ -192,6 +197,34 @@ def test_the_derived_law_equals_the_law_written_by_hand(family, saturation):
     assert clamped >= 10
 
 
+def test_command_filtered_under_the_limit_equals_the_law_written_by_hand():
+    """Farrell et al.'s magnitude limit on PAPER_LIKE's agent, n = 2: w = (x_2^c, xdot_2^c, xi_1, xi_2)."""
+    u_max, c1, c2, G = 1.0, 1.5, 0.7, 2.0
+    text = PAPER_LIKE.format(family="{family: command-filtered, saturation: auxiliary}")
+    a = synth.derive(synth.loads_spec(text.replace("order: 2\n", f"order: 2\nu_max: {u_max}\n"), "h.yaml")).agents[0]
+    assert a.nw == 4
+    rng = np.random.default_rng(9)
+    clamped = 0
+    for _ in range(40):
+        t, x, yh, th, nu = rng.uniform(0, 3), rng.normal(size=2), rng.normal(size=2), rng.normal(), rng.normal()
+        w = rng.normal(size=4)
+        b = 1 + 0.2 * math.cos(x[1] ** 2)
+        v1 = x[0] - yh[0] - w[2]
+        alpha1 = -c1 * (x[0] - yh[0]) - th * math.sin(x[0]) + yh[1]
+        v2 = x[1] - w[0] - w[3]
+        alpha2 = -c2 * (x[1] - w[0]) - th * x[0] * x[1] + w[1] - v1
+        u0 = alpha2 / b
+        u = min(max(u0, -u_max), u_max)
+        w_dot = [w[1], 2500 * (alpha1 - w[0]) - 100 * w[1], -c1 * w[2] + w[3] + (w[0] - alpha1),
+                 -c2 * w[3] + b * (u - u0)]
+        got = [np.array(o, float).ravel() for o in a.control(t, x, yh, [th], 0.0, nu, w)]
+        want = [u, -alpha2, 0.0, G * (math.sin(x[0]) * v1 + x[0] * x[1] * v2), v1, v2, alpha1]
+        np.testing.assert_allclose(np.concatenate(got[:6]), want, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(got[7], w_dot, rtol=1e-10, atol=1e-12)
+        clamped += abs(u0) > u_max
+    assert clamped >= 10
+
+
 # ----------------------------------------------------------------------------- SymPy, CasADi, C
 
 def _points(law, rng, count):
@@ -205,20 +238,32 @@ def _points(law, rng, count):
         yield t, x, yh, rng.normal(size=a.d), rng.uniform(-1.5, 1.5), rng.normal(), lam
 
 
-@pytest.mark.parametrize("n", [1, 2, 3])
-@pytest.mark.parametrize("family,saturation", COVERED)
+# n = 3: slow; and the PPC transform with the auxiliary system (paper, ppc-known-gain) is left at n <= 2:
+# SymPy needs about 4 minutes each to lambdify its law on the moved reference (the certificate test
+# above covers them at n = 3).
+_PPC_AUX = {("paper", "auxiliary"), ("ppc-known-gain", "auxiliary")}
+SYMPY_CASES = ([(f, s, 1) for f, s in COVERED]
+               + [pytest.param(f, s, 2, marks=pytest.mark.slow) if (f, s) in _PPC_AUX else (f, s, 2)
+                  for f, s in COVERED]
+               + [pytest.param(f, s, 3, marks=pytest.mark.slow) for f, s in COVERED
+                  if (f, s) not in _PPC_AUX])
+
+
+@pytest.mark.parametrize("family,saturation,n", SYMPY_CASES)
 def test_sympy_and_casadi_agree(family, saturation, n):
     design = chain_spec(family, saturation).at_order(n)
     law, sym = synth.derive(design), derive_sympy(design)[0]
     for t, x, yh, th, chi, nu, lam in _points(law, np.random.default_rng(n), 25):
         extra = (lam,) if law.agents[0].nw else ()
-        want = np.concatenate([np.array(v, float).ravel() for v in law.agents[0].control(t, x, yh, th, chi, nu, *extra)])
-        got = np.concatenate([np.atleast_1d(np.array(v, float)).ravel() for v in sym.control(t, x, yh, th, chi, nu, *extra)])
+        want = np.concatenate([np.array(v, float).ravel()
+                               for v in law.agents[0].control(t, x, yh, th, chi, nu, *extra)])
+        got = np.concatenate([np.atleast_1d(np.array(v, float)).ravel()
+                              for v in sym.control(t, x, yh, th, chi, nu, *extra)])
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(want).max()))
 
 
 @pytest.mark.parametrize("family,saturation", [("paper", "auxiliary"), ("tuning-functions", "auxiliary"),
-                                               ("paper", "smooth")])
+                                               ("paper", "smooth"), ("command-filtered", "auxiliary")])
 def test_c_matches_casadi(family, saturation):
     law = synth.derive(chain_spec(family, saturation), order=2)
     mod = cached_wrapper(law)
@@ -244,7 +289,6 @@ def test_c_matches_casadi(family, saturation):
 @pytest.mark.parametrize("family,saturation,words", [
     ("low-complexity", "auxiliary", "law family low-complexity cannot take saturation: auxiliary"),
     ("command-filtered", "smooth", "law family command-filtered cannot take saturation: smooth"),
-    ("command-filtered", "auxiliary", "law family command-filtered cannot take saturation: auxiliary"),
     ("tuning-functions", "smooth", "law family tuning-functions cannot take saturation: smooth"),
     ("paper", "clamp", "expected one of auxiliary, smooth"),
 ])
@@ -276,8 +320,11 @@ def test_a_strategy_needs_u_max_and_a_positive_c_lambda():
 def test_the_family_states_its_strategy_and_certificate():
     f = families.of("paper", "auxiliary")
     assert f.saturation == "auxiliary" and f.nw(3) == 3 and f.w_names(2) == ("lambda1", "lambda2")
+    cf = families.of("command-filtered", "auxiliary")
+    assert cf.nw(3) == 7 and cf.w_names(2) == ("x_c1", "x_c_dot1", "xi1", "xi2") and "b (u - u^0)" in cf.certificate
     assert "chi' = e_n q" in f.certificate and families.of("paper") is families.get("paper")
-    assert "h in (0, 1]" in families.of("nussbaum", "smooth").certificate and families.of("nussbaum", "smooth").nw(3) == 0
+    smooth = families.of("nussbaum", "smooth")
+    assert "h in (0, 1]" in smooth.certificate and smooth.nw(3) == 0
 
 
 # ----------------------------------------------------------------------------- downstream
@@ -312,6 +359,7 @@ def test_synth_eval_takes_and_prints_lambda(backend, tmp_path, capsys):
     assert rec["status"] == "ok" and abs(rec["u"]) <= 5.0 and len(rec["w_dot"]) == 2, rec
 
 
+@pytest.mark.slow
 def test_campaign_and_compare_run_a_saturated_law(tmp_path):
     spec = paper_u(tmp_path, "{family: paper, saturation: auxiliary}", u_max=1000.0)
     plain = tmp_path / "plain.yaml"
@@ -326,3 +374,105 @@ def test_campaign_and_compare_run_a_saturated_law(tmp_path):
     assert main(["campaign", "--plant", str(spec), "--config", str(camp), "--out", str(tmp_path / "c"),
                  "--workers", "1", "--quiet"]) in (0, 1)
     assert (tmp_path / "c" / "summary.json").exists()
+
+
+def test_the_report_states_the_strategy_and_its_certificate(tmp_path):
+    from synth.analysis.report import render_report
+    law = synth.derive(synth.load_spec(paper_u(tmp_path, "{family: paper, saturation: auxiliary}", 100.0)))
+    text = render_report(law, samples=3)
+    assert "## The tracking law: `paper` with saturation: auxiliary" in text
+    assert families.of("paper", "auxiliary").certificate_tex in text and "c_lambda = 2" in text
+
+
+def test_sample_period_search_runs_a_saturated_law(tmp_path, capsys):
+    spec = paper_u(tmp_path, "{family: paper, saturation: auxiliary}", 100.0)
+    assert main(["sample-period", "--plant", str(spec), "--case", "case2", "--quiet", "--horizon", "0.3",
+                 "--max-simulations", "12", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["sample_period"] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-system-arm") is None,
+                    reason="arm-none-eabi-gcc or qemu-system-arm not on PATH")
+def test_pil_steps_lambda_on_the_target(tmp_path):
+    out = tmp_path / "pil"
+    spec = paper_u(tmp_path, "{family: paper, saturation: auxiliary}", 100.0)
+    assert main(["pil", "--plant", str(spec), "--case", "case2", "--sample-period", "1e-3", "--horizon", "0.05",
+                 "--precision", "double", "--out", str(out), "--quiet"]) == 0
+    c = json.loads((out / "summary.json").read_text())["pil"]["cases"]["case2"]
+    assert c["failure"] is None and c["agreement"]["samples_compared"] == 50
+    for name, v in c["agreement"]["agents"].items():
+        assert v["u"]["rel"] <= 1e-9, (name, v["u"])
+
+
+def _have_dds() -> bool:
+    from synth.emit.nodes import require_dds
+    try:
+        require_dds()
+    except Exception:
+        return False
+    return shutil.which("cc") is not None or shutil.which("gcc") is not None
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _have_dds(), reason="Cyclone DDS (Debian: cyclonedds-dev) or a C compiler missing")
+def test_dds_nodes_carry_chi_and_lambda_bit_for_bit(tmp_path):
+    out = tmp_path / "dep"
+    spec = paper_u(tmp_path, "{family: paper, saturation: auxiliary}", 100.0)
+    assert main(["deploy-test", "--plant", str(spec), "--case", "case2", "--sample-period", "1e-3",
+                 "--horizon", "0.03", "--out", str(out), "--timeout", "120"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["agree"] is True and summary["samples"] == 30
+    for name, a in summary["agents"].items():
+        assert a["max_du"] == 0.0 and a["max_dstate"] == 0.0, (name, a)
+    first = (out / "agent1_out.log").read_text().split("\n", 1)[0].split()
+    assert len(first) == 3 + 2 + 1 + 1 + 2, first       # k, status, u, yhat (2), theta_hat, chi, lambda (2)
+
+
+# ----------------------------------------------------------------------------- the study (docs/saturation.md)
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", ["paper_u1000.yaml", "paper_u100.yaml"])
+def test_the_shipped_specs_hold_both_cases_within_the_limit(spec):
+    from synth.simulate import simulate
+    r = simulate(SPECS / spec, case="all", quiet=True, figures=False)
+    u_max = synth.load_spec(SPECS / spec).u_max
+    assert r.exit_status == 0 and [c.verdict for c in r.cases] == ["ok", "ok"]
+    for c in r.cases:
+        assert all(a.peak_u <= u_max and a.peak_chi < 5.0 for a in c.summary), c.summary   # no windup
+
+
+@pytest.mark.slow
+def test_the_auxiliary_system_holds_where_the_clamp_winds_chi_up(tmp_path):
+    """u_max = 30, case 1, N at half speed: the clamp alone lets chi wind up until exp overflows
+    (chi 52.9 at 0.36 s, docs/saturation.md); the auxiliary system keeps chi at 4.5 and holds."""
+    from synth.simulate import simulate
+    text = (SPECS / "paper_u100.yaml").read_text().replace("u_max: 100\n", "u_max: 30\n", 1)
+    aux, clamp = tmp_path / "aux.yaml", tmp_path / "clamp.yaml"
+    aux.write_text(text)
+    clamp.write_text(text.replace("law: {family: paper, saturation: auxiliary}", "law: paper", 1))
+    held = simulate(aux, case="case1", horizon=2.0, quiet=True, figures=False).cases[0]
+    wound = simulate(clamp, case="case1", horizon=2.0, quiet=True, figures=False).cases[0]
+    assert held.verdict == "ok" and max(a.peak_chi for a in held.summary) < 5.0
+    assert wound.verdict != "ok" and max(a.peak_chi for a in wound.summary) > 20.0
+
+
+@pytest.mark.parametrize("options", [{}, {"sample_period": 1e-3}])
+def test_command_filtered_under_the_limit_runs(options, tmp_path):
+    """The paper's plant under command-filtered with nominal gains 30 % off (case 1's signs), |u| <= 5."""
+    from synth.simulate import simulate
+    text = (SPECS / "paper.yaml").read_text().replace(
+        "name: paper\n", "name: paper_cf\nu_max: 5\nlaw: {family: command-filtered, saturation: auxiliary}\n", 1)
+    for name, b in (("agent1", -0.65), ("agent2", -0.78), ("agent3", 1.3), ("agent4", 1.3)):
+        text = text.replace(f"  - {{name: {name}, ", f"  - {{name: {name}, gain: {b}, ")
+    spec = tmp_path / "cf.yaml"
+    spec.write_text(text)
+    r = simulate(spec, case="case1", horizon=0.2, quiet=True, figures=False, **options)
+    assert r.cases[0].failure is None
+    assert max(a.peak_u for a in r.cases[0].summary) == pytest.approx(5.0)      # the limit is reached
+
+
+def test_command_filtered_takes_no_c_lambda():
+    text = PAPER_LIKE.format(family="{family: command-filtered, saturation: auxiliary, c_lambda: 3}")
+    with pytest.raises(SpecError, match="law.c_lambda"):
+        synth.loads_spec(text.replace("order: 2\n", "order: 2\nu_max: 5\n"), "h.yaml")

@@ -30,8 +30,8 @@ from synth.families import of as family_of
 from synth.families.saturation import C_LAMBDA, C_LAMBDA_DEFAULT
 from synth.law import budget
 from synth.law.command_filtered import command_filtered_law
-from synth.law.saturation import saturate
 from synth.law.records import AgentLaw, DerivedLaw, Symbols, TrackingLaw
+from synth.law.saturation import saturate
 from synth.law.strategies import CHANNELS, NUSSBAUM, PPC, TRANSFORMS, Channel, Transform
 from synth.spec import expr as ex
 from synth.spec.model import Agent, Design
@@ -244,7 +244,8 @@ def family_law(design: Design, a: Agent) -> TrackingLaw:
         return low_complexity_law(n, a.d, a.c, design.law_funnels, design.iota, params.get("direction", 1.0),
                                   a.gain)
     if family.recursion == "command-filtered":
-        return command_filtered_law(n, a.d, a.phi, a.c, a.gamma, a.gain, params["omega_n"], params["zeta"])
+        return command_filtered_law(n, a.d, a.phi, a.c, a.gamma, a.gain, params["omega_n"], params["zeta"],
+                                    design.u_max if design.law_saturation == "auxiliary" else None)
     law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum, transform=TRANSFORMS[family.transform],
                        channel=CHANNELS[family.channel], gain=a.gain)
     if not design.law_saturation:

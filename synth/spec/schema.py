@@ -118,7 +118,11 @@ def spec_schema() -> dict[str, Any]:
         "law": {"oneOf": [{"type": "string"},
                           {"type": "object", "required": ["family"],
                            "properties": {"family": {"type": "string", "description": "the family's name; its "
-                                                     "parameters are in the table of law families below"}}}],
+                                                     "parameters are in the table of law families below"},
+                                          "saturation": {"enum": ["auxiliary", "smooth"],
+                                                         "description": "make the law respect u_max "
+                                                                        "(docs/saturation.md)"},
+                                          "c_lambda": {**_POS, "description": "the auxiliary system's pole"}}}],
                 "description": "the tracking-law family: a name (default paper), or {family: NAME, ...parameters}"},
         "u_max": {"oneOf": [_POS, {"type": "null"}], "description": "optional actuator limit |u| <= u_max"},
         "performance": performance,
