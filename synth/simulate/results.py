@@ -319,7 +319,8 @@ def format_result(result) -> str:
                          f"{cell(a.eps_over_beta2, '10.4f')} {cell(a.e_over_beta, '10.4f')} {cell(a.peak_u, '10.4g')} "
                          f"{cell(a.peak_chi, '9.4f')} {cell(a.final_e, '10.3g')} {cell(a.u_total_variation, '9.3g')} "
                          f"{cell(a.u_sign_changes, '8.3g')}"
-                         + (f" {cell(a.peak_u_command, '10.4g')} {100 * a.u_saturated_fraction:7.1f}" if limited else "")
+                         + (f" {cell(a.peak_u_command, '10.4g')} {100 * a.u_saturated_fraction:7.1f}"
+                            if limited else "")
                          + f"  {chatter_warning(a)}".rstrip())
         if c.failure is not None:
             lines.append(f"  stopped: {c.failure.message}")
