@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 from synth.emit.backends.c.api import ApiModel
 from synth.errors import SpecError
-from synth.spec.proof import ProofBox
+from synth.spec.proof_box import ProofBox
 
 PROOF_KINDS = ("eva",)
 # Debian's package of the analyser (frama-c -eva), named in refusals and docs.

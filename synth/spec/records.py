@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from synth.spec import expr as ex
-from synth.spec.proof import DEFAULT_BOX, ProofBox
+from synth.spec.proof_box import DEFAULT_BOX, ProofBox
 
 DEFAULT_NUSSBAUM = "exp(chi**2)*sin(pi*chi/2)"
 MAX_ORDER = 12

@@ -22,7 +22,7 @@ from synth.spec.checks import C_IDENT, X_NAME, Ctx, check_order, check_strict_fe
 from synth.spec.fields import SECTIONS
 from synth.spec.gain_check import check_gain_points
 from synth.spec.network import parse_network
-from synth.spec.proof import DEFAULT_BOX, ProofBox
+from synth.spec.proof_box import DEFAULT_BOX, ProofBox
 from synth.spec.records import (
     DEFAULT_STEP_FUNNEL,
     MIN_HORIZON,
