@@ -476,3 +476,38 @@ def test_command_filtered_takes_no_c_lambda():
     text = PAPER_LIKE.format(family="{family: command-filtered, saturation: auxiliary, c_lambda: 3}")
     with pytest.raises(SpecError, match="law.c_lambda"):
         synth.loads_spec(text.replace("order: 2\n", "order: 2\nu_max: 5\n"), "h.yaml")
+
+
+# ----------------------------------------------------------------------------- a limit of the agent's own
+
+@pytest.mark.parametrize("family,saturation", [("paper", "auxiliary"), ("paper", "smooth"),
+                                               ("command-filtered", "auxiliary")])
+def test_a_saturated_law_respects_each_agents_own_limit(family, saturation):
+    """agents[i].u_max over the global u_max: the law (CasADi, SymPy and C) saturates at the
+    agent's own limit, so its auxiliary states see the shortfall the actuator really has."""
+    own = 2.0
+    text = (SPECS / "bench_chain.yaml").read_text()
+    text = text.replace("\nagents:", f"\nu_max: {U_MAX}\nlaw: {{family: {family}, saturation: {saturation}}}"
+                        "\nagents:", 1)
+    text = text.replace("    filter_c: 4\n", f"    filter_c: 4\n    gain: {GAIN}\n    u_max: {own}\n", 1)
+    spec = synth.loads_spec(text, "bench_chain.yaml")
+    design = spec.at_order(1)
+    assert design.u_max_of(0) == own and design.u_max == U_MAX
+    law, sym = synth.derive(design), derive_sympy(design)[0]
+    mod = cached_wrapper(law)
+    a, cw = law.agents[0], mod.AGENTS[0]
+    at_limit = 0
+    for t, x, yh, th, chi, nu, lam in _points(law, np.random.default_rng(11), 40):
+        extra = (lam,) if a.nw else ()
+        want = [np.array(v, float).ravel() for v in a.control(t, x, yh, th, chi, nu, *extra)]
+        got = [np.atleast_1d(np.array(v, float)).ravel() for v in sym.control(t, x, yh, th, chi, nu, *extra)]
+        for g, wv in zip(got, want):
+            np.testing.assert_allclose(g, wv, rtol=1e-9, atol=1e-12 * max(1.0, float(np.abs(wv).max(initial=0))))
+        assert abs(want[0][0]) <= own * (1 + 1e-12)
+        at_limit += abs(want[0][0]) > 0.9 * own       # smooth: tanh comes near the limit, never on it
+        st, c = cw.control_status(t, x, yh, th, chi, nu, **({"w": lam} if a.nw else {}))
+        assert st == 0 and abs(c.u) <= own
+        np.testing.assert_allclose(c.u, want[0][0], rtol=1e-12, atol=1e-300)
+        if a.nw:
+            np.testing.assert_allclose(np.asarray(c.w_dot, float), want[7], rtol=1e-12, atol=1e-12)
+    assert at_limit >= 3, at_limit          # the points reach the agent's own limit, not only the global one

@@ -60,6 +60,7 @@ N_AGENTS = 4
 D_MAX = 1
 ALPHA_LEN = 1
 NW = 2                # the law's own states w: lambda1, lambda2U_MAX = 100.0
+U_LIMITS = (100.0, 100.0, 100.0, 100.0, )   # per agent: its own u_max, else U_MAX (None: no limit)
 LEADER_INPUT = False       # pinned agents take y0 = (y0, y0', ..., y0^(n)) at run time
 Y0_LEN = N + 1
 OK = 0
@@ -90,7 +91,7 @@ class ControlOut(ctypes.Structure):
     """paper_u100_control_out."""
     _fields_ = [("u", real), ("ubar", real), ("chi_dot", real), ("theta_hat_dot", real * D_MAX),
                 ("e", real * N), ("alpha", real * ALPHA_LEN), ("zbar", real), ("zeta_filter", real),
-                ("zeta_track", real), ("w_dot", real * NW)]
+                ("zeta_track", real), ("w_dot", real * NW), ("u_command", real)]
 
 
 # numpy views of the same layouts, for the network call
@@ -101,7 +102,8 @@ FILTER_DTYPE = np.dtype([("nu", _np_real), ("zbar", _np_real), ("zeta_filter", _
 CONTROL_DTYPE = np.dtype([("u", _np_real), ("ubar", _np_real), ("chi_dot", _np_real),
                           ("theta_hat_dot", _np_real, (D_MAX,)), ("e", _np_real, (N,)),
                           ("alpha", _np_real, (ALPHA_LEN,)), ("zbar", _np_real), ("zeta_filter", _np_real),
-                          ("zeta_track", _np_real), ("w_dot", _np_real, (NW,))], align=True)
+                          ("zeta_track", _np_real), ("w_dot", _np_real, (NW,)),
+                          ("u_command", _np_real)], align=True)
 
 
 class FilterResult(NamedTuple):
@@ -121,6 +123,7 @@ class ControlResult(NamedTuple):
     zeta_filter: float
     zeta_track: float
     w_dot: np.ndarray
+    u_command: float            # the law's u before the actuator limit (0 on a non-OK status)
 
 
 class StepResult(NamedTuple):
@@ -146,6 +149,7 @@ class NetworkResult(NamedTuple):
     zeta_track: np.ndarray
     status: np.ndarray
     w_dot: np.ndarray
+    u_command: np.ndarray
 
 
 def build(force=False):
@@ -253,7 +257,8 @@ def _control_result(out, d):
                          e=np.array(out.e[:N], dtype=_np_real),
                          alpha=np.array(out.alpha[:N - 1], dtype=_np_real),
                          zbar=out.zbar, zeta_filter=out.zeta_filter, zeta_track=out.zeta_track,
-                         w_dot=np.array(out.w_dot[:NW], dtype=_np_real))
+                         w_dot=np.array(out.w_dot[:NW], dtype=_np_real),
+                         u_command=out.u_command)
 
 
 class Agent:
@@ -410,7 +415,8 @@ def paper_u100_network_eval_status(t, x, state, y0=None):
     return first, NetworkResult(nu=filt["nu"], zbar=filt["zbar"], zeta_filter=filt["zeta_filter"],
                                 u=ctrl["u"], ubar=ctrl["ubar"], chi_dot=ctrl["chi_dot"],
                                 theta_hat_dot=ctrl["theta_hat_dot"], e=ctrl["e"], alpha=ctrl["alpha"][:, :N - 1],
-                                zeta_track=ctrl["zeta_track"], status=status, w_dot=ctrl["w_dot"])
+                                zeta_track=ctrl["zeta_track"], status=status, w_dot=ctrl["w_dot"],
+                                u_command=ctrl["u_command"])
 
 
 def paper_u100_network_eval(t, x, state, y0=None):

@@ -29,12 +29,17 @@ static paper_u100_real paper_u100_casadi_fabs(paper_u100_real x) {
 
 /* filter_k0: 19 operations */
 static int paper_u100_k_filter_k0(const paper_u100_real** arg, paper_u100_real** res, paper_u100_real* w) {
+  int fail = 0;
   (void)w;
   paper_u100_real a0, a1, a2, a3, a4, a5;
   a0=4.;
   a1=1.9700000000000000e+00;
   a2=arg[0][0];
   a2=(-a2);
+  if (!(a2 <= 709.78)) {
+    fail = 1;
+    a2 = 709.78;
+  }
   a2=exp(a2);
   a1=(a1*a2);
   a2=2.9999999999999999e-02;
@@ -50,9 +55,19 @@ static int paper_u100_k_filter_k0(const paper_u100_real** arg, paper_u100_real**
   a4=(2.*a4);
   a3=(a3+a4);
   a1=(a3/a1);
+  if (!((a1 > -1.) && (a1 < 1.))) {
+    res[0][0]=0.;
+    res[1][0]=a3;
+    res[2][0]=a1;
+    return 2;
+  }
   a4=(a2+a1);
   a5=(a2-a1);
   a4=(a4/a5);
+  if (!(a4 > 0.)) {
+    fail = 1;
+    a4 = 1.;
+  }
   a4=log(a4);
   a0=(a0*a4);
   a4=paper_u100_casadi_sq(a1);
@@ -62,11 +77,12 @@ static int paper_u100_k_filter_k0(const paper_u100_real** arg, paper_u100_real**
   res[0][0]=a0;
   res[1][0]=a3;
   res[2][0]=a1;
-  return 0;
+  return fail;
 }
 
 /* control_k1: 92 operations */
 static int paper_u100_k_control_k1(const paper_u100_real** arg, paper_u100_real** res, paper_u100_real* w) {
+  int fail = 0;
   (void)w;
   paper_u100_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   paper_u100_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
@@ -74,6 +90,10 @@ static int paper_u100_k_control_k1(const paper_u100_real** arg, paper_u100_real*
   a01=2.;
   a02=(a00/a01);
   a02=paper_u100_casadi_sq(a02);
+  if (!(a02 <= 709.78)) {
+    fail = 1;
+    a02 = 709.78;
+  }
   a02=exp(a02);
   a03=3.1415926535897931e+00;
   a03=(a03*a00);
@@ -92,14 +112,35 @@ static int paper_u100_k_control_k1(const paper_u100_real** arg, paper_u100_real*
   a09=2.3700000000000001e+00;
   a10=arg[0][0];
   a10=(-a10);
+  if (!(a10 <= 709.78)) {
+    fail = 1;
+    a10 = 709.78;
+  }
   a10=exp(a10);
   a09=(a09*a10);
   a10=2.9999999999999999e-02;
   a10=(a09+a10);
   a07=(a07/a10);
+  if (!((a07 > -1.) && (a07 < 1.))) {
+    res[0][0]=0.;
+    res[1][0]=0.;
+    res[2][0]=0.;
+    res[3][0]=0.;
+    res[4][0]=0.;
+    res[4][1]=0.;
+    res[5][0]=0.;
+    res[6][0]=a07;
+    res[7][0]=0.;
+    res[7][1]=0.;
+    return 2;
+  }
   a11=(a05+a07);
   a12=(a05-a07);
   a11=(a11/a12);
+  if (!(a11 > 0.)) {
+    fail = 1;
+    a11 = 1.;
+  }
   a11=log(a11);
   a12=(a03*a11);
   a13=paper_u100_casadi_sq(a07);
@@ -192,7 +233,7 @@ static int paper_u100_k_control_k1(const paper_u100_real** arg, paper_u100_real*
   a05=(a05-a19);
   a03=(a03+a05);
   res[7][1]=a03;
-  return 0;
+  return fail;
 }
 
 /* ------------------------------------------------------------------ API layer */
@@ -236,6 +277,14 @@ static paper_u100_real paper_u100_or_zero(paper_u100_real v)
 static paper_u100_status paper_u100_failure_status(paper_u100_real zeta)
 {
     return (isnan(zeta) || fabs(zeta) < 1) ? PAPER_U100_NONFINITE_OUTPUT : PAPER_U100_PERFORMANCE_VIOLATED;
+}
+
+/* A kernel's guard stopped it (synth/emit/backends/c/guards.py): 2 is a funnel guard, which the
+ * spec's proof.zeta may set below 1 (synth --proof eva), so a finite zeta it refused is a funnel
+ * left whatever its size; 1 is an exp or log out of its domain, decided from zeta as an overflow. */
+static paper_u100_status paper_u100_guard_status(int guard, paper_u100_real zeta)
+{
+    return ((guard == 2) && !isnan(zeta)) ? PAPER_U100_PERFORMANCE_VIOLATED : paper_u100_failure_status(zeta);
 }
 
 PAPER_U100_NOINLINE static int paper_u100_filter_inputs_finite(paper_u100_real t, const paper_u100_real *yhat,
@@ -299,6 +348,7 @@ static paper_u100_status paper_u100_control_fail(paper_u100_control_out *out, pa
     for (k = 0; k < PAPER_U100_NW; ++k) {
         out->w_dot[k] = 0;
     }
+    out->u_command = 0;
     out->zbar = paper_u100_or_zero(zbar);
     out->zeta_filter = paper_u100_or_zero(zeta_filter);
     out->zeta_track = paper_u100_or_zero(zeta_track);
@@ -313,7 +363,8 @@ static paper_u100_status paper_u100_derivative(int32_t d, paper_u100_real t,
 {
     paper_u100_filter_out filter = { 0.0, 0.0, 0.0 };   /* written by the filter; initialised for the analysers */
     int32_t k;
-    paper_u100_status status = paper_u100_agent2_filter(t, s->yhat, y_nbr, &filter);
+    paper_u100_status status;
+    status = paper_u100_agent2_filter(t, s->yhat, y_nbr, &filter);
     if (status != PAPER_U100_OK) {
         return paper_u100_control_fail(out, filter.zbar, filter.zeta_filter, 0, status);
     }
@@ -429,6 +480,7 @@ paper_u100_status paper_u100_agent2_filter(paper_u100_real t, const paper_u100_r
 {
     const paper_u100_real *arg[3];
     paper_u100_real *res[3];
+    int guard;
     if (!paper_u100_filter_inputs_finite(t, yhat, y_nbr, PAPER_U100_AGENT2_Y_NBR_LEN)) {
         out->nu = 0;
         out->zbar = 0;
@@ -441,7 +493,12 @@ paper_u100_status paper_u100_agent2_filter(paper_u100_real t, const paper_u100_r
     res[0] = &out->nu;
     res[1] = &out->zbar;
     res[2] = &out->zeta_filter;
-    (void)paper_u100_k_filter_k0(arg, res, NULL);
+    /* a non-zero return: a guard in the kernel stopped it before a transform outside the
+     * funnel or an overflowing exp (synth/emit/backends/c/guards.py); zbar and zeta are written */
+    guard = paper_u100_k_filter_k0(arg, res, NULL);
+    if (guard != 0) {
+        return paper_u100_filter_fail(out, paper_u100_guard_status(guard, out->zeta_filter));
+    }
     return paper_u100_filter_finish(out);
 }
 
@@ -451,6 +508,7 @@ paper_u100_status paper_u100_agent2_control(paper_u100_real t, const paper_u100_
     const paper_u100_real *arg[7];
     paper_u100_real *res[8];
     paper_u100_real zeta;
+    int guarded;
     if (!paper_u100_control_inputs_finite(t, x, state, PAPER_U100_AGENT2_D, filter)) {
         return paper_u100_control_fail(out, filter->zbar, filter->zeta_filter, 0, PAPER_U100_NONFINITE_INPUT);
     }
@@ -469,24 +527,26 @@ paper_u100_status paper_u100_agent2_control(paper_u100_real t, const paper_u100_
     res[6] = &out->zeta_track;
     arg[6] = state->w;
     res[7] = out->w_dot;
-    (void)paper_u100_k_control_k1(arg, res, NULL);
-    /* the kernel has written every used entry; one test covers the funnel and all of them */
+    /* the kernel has written every used entry; its guards' return (as for the filter) and one
+     * test cover the funnel and all of them */
+    guarded = paper_u100_k_control_k1(arg, res, NULL);
     zeta = out->zeta_track;
-    if (!((fabs(zeta) < 1.0)
+    if ((guarded != 0) || !((fabs(zeta) < 1.0)
           && ((((out->u - out->u) + (out->ubar - out->ubar))
           + ((out->chi_dot - out->chi_dot) + (out->theta_hat_dot[0] - out->theta_hat_dot[0]))
           + ((out->e[0] - out->e[0]) + (out->e[1] - out->e[1]))
           + ((out->alpha[0] - out->alpha[0]) + (out->w_dot[0] - out->w_dot[0]))
           + (out->w_dot[1] - out->w_dot[1])) == 0.0))) {
-        return paper_u100_control_fail(out, filter->zbar, filter->zeta_filter, zeta, paper_u100_failure_status(zeta));
+        return paper_u100_control_fail(out, filter->zbar, filter->zeta_filter, zeta, paper_u100_guard_status(guarded, zeta));
     }
     out->zbar = filter->zbar;
     out->zeta_filter = filter->zeta_filter;
+    out->u_command = out->u;   /* the law's command, before the actuator limit */
     /* The actuator limit acts on u only: the adaptation sees the law's ubar. */
-    if (out->u > PAPER_U100_U_MAX) {
-        out->u = PAPER_U100_U_MAX;
-    } else if (out->u < -PAPER_U100_U_MAX) {
-        out->u = -PAPER_U100_U_MAX;
+    if (out->u > PAPER_U100_AGENT2_U_MAX) {
+        out->u = PAPER_U100_AGENT2_U_MAX;
+    } else if (out->u < -PAPER_U100_AGENT2_U_MAX) {
+        out->u = -PAPER_U100_AGENT2_U_MAX;
     } else {
         /* within the limit: u as the law computed it */
     }

@@ -73,6 +73,7 @@
  * u = s v with s = min(1, U_MAX/|v|), v the designed command; the auxiliary states w take the
  * deficit (1 - s) ubar, chi_dot = e_n s ubar, and e, alpha and zeta_track are taken on
  * the reference yhat + lambda_1 (the true tracking error is x_1 - yhat). u is clamped after that too.
+ * u_command is the law's u before the final clamp (0 on any non-OK status, like u).
  */
 #ifndef PAPER_U1000_H
 #define PAPER_U1000_H
@@ -129,6 +130,7 @@ typedef struct {
     paper_u1000_real zeta_filter;                  /* copied from the filter result */
     paper_u1000_real zeta_track;                   /* (x_{i,1} - yhat_i) / beta_2(t) */
     paper_u1000_real w_dot[PAPER_U1000_NW];              /* the derivative of state->w */
+    paper_u1000_real u_command;                    /* the law's u before the actuator limit (u is it, saturated) */
 } paper_u1000_control_out;
 
 /* Name of a status code ("ok", "performance_violated", ...). Never returns a null pointer. */
@@ -139,6 +141,7 @@ const char *paper_u1000_status_name(paper_u1000_status status);
 #define PAPER_U1000_AGENT1_D 1
 #define PAPER_U1000_AGENT1_N_NBR 1
 #define PAPER_U1000_AGENT1_Y_NBR_LEN 2
+#define PAPER_U1000_AGENT1_U_MAX 1000.0   /* the actuator limit |u| of this agent */
 
 /*
  * nu_i of agent agent1.
@@ -179,6 +182,7 @@ paper_u1000_status paper_u1000_agent1_step(paper_u1000_real t, paper_u1000_real 
 #define PAPER_U1000_AGENT2_D 1
 #define PAPER_U1000_AGENT2_N_NBR 1
 #define PAPER_U1000_AGENT2_Y_NBR_LEN 2
+#define PAPER_U1000_AGENT2_U_MAX 1000.0   /* the actuator limit |u| of this agent */
 
 /*
  * nu_i of agent agent2.
@@ -219,6 +223,7 @@ paper_u1000_status paper_u1000_agent2_step(paper_u1000_real t, paper_u1000_real 
 #define PAPER_U1000_AGENT3_D 1
 #define PAPER_U1000_AGENT3_N_NBR 0
 #define PAPER_U1000_AGENT3_Y_NBR_LEN 0
+#define PAPER_U1000_AGENT3_U_MAX 1000.0   /* the actuator limit |u| of this agent */
 
 /*
  * nu_i of agent agent3.
@@ -259,6 +264,7 @@ paper_u1000_status paper_u1000_agent3_step(paper_u1000_real t, paper_u1000_real 
 #define PAPER_U1000_AGENT4_D 1
 #define PAPER_U1000_AGENT4_N_NBR 1
 #define PAPER_U1000_AGENT4_Y_NBR_LEN 2
+#define PAPER_U1000_AGENT4_U_MAX 1000.0   /* the actuator limit |u| of this agent */
 
 /*
  * nu_i of agent agent4.

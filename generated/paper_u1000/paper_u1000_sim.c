@@ -30,6 +30,7 @@ static void paper_u1000_control_withdrawn(paper_u1000_control_out *out, const pa
     for (k = 0; k < PAPER_U1000_NW; ++k) {
         out->w_dot[k] = 0;
     }
+    out->u_command = 0;
     out->zbar = isfinite(filter->zbar) ? filter->zbar : 0.0;
     out->zeta_filter = isfinite(filter->zeta_filter) ? filter->zeta_filter : 0.0;
     out->zeta_track = 0;

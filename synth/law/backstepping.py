@@ -65,7 +65,9 @@ def derive(design: Design) -> DerivedLaw:
     # Refuse a law predicted too large before spending minutes and gigabytes on it.
     family = family_of(design.law, design.law_saturation)
     keyed = family.reads_gain
-    budget.check(design.n, [key[0] for key in {_control_key(a, keyed) for a in design.agents}])
+    limit = bool(design.law_saturation)       # a limit-aware law reads each agent's own u_max
+    budget.check(design.n, [key[0] for key in {_control_key(a, keyed, design.u_max if limit else None)
+                                              for a in design.agents}])
     # Agents with the same regressors and gains share one control kernel, and agents with the
     # same in-weights, pinning and filter gain share one filter kernel: one C function each,
     # which keeps large networks cheap to derive and to compile.
@@ -73,7 +75,7 @@ def derive(design: Design) -> DerivedLaw:
     filters: dict[tuple, tuple[ca.Function, ca.Function]] = {}
     agents = []
     for a in design.agents:
-        ckey = _control_key(a, keyed)
+        ckey = _control_key(a, keyed, design.u_max if limit else None)
         if ckey not in controls:
             controls[ckey] = _control_functions(design, a, f"control_k{len(controls)}")
         weights = tuple(w for _, w in a.neighbors)
@@ -92,9 +94,16 @@ def derive(design: Design) -> DerivedLaw:
     return DerivedLaw(design=design, agents=tuple(agents))
 
 
-def _control_key(a: Agent, with_gain: bool = False) -> tuple:
-    """Agents with equal keys share one control kernel (and equal gains, when the law reads them)."""
-    return (a.d, a.phi_source, a.c, a.gamma) + ((a.gain_source,) if with_gain else ())
+def _control_key(a: Agent, with_gain: bool = False, u_max: float | None = None) -> tuple:
+    """Agents with equal keys share one control kernel (and equal gains, when the law reads them;
+    equal actuator limits, when a saturation strategy reads them: ``u_max`` the global limit)."""
+    key = (a.d, a.phi_source, a.c, a.gamma) + ((a.gain_source,) if with_gain else ())
+    return key + ((_limit_of(a, u_max),) if u_max is not None else ())
+
+
+def _limit_of(a: Agent, u_max: float | None) -> float | None:
+    """Agent ``a``'s actuator limit: its own ``agents[i].u_max``, else the global one."""
+    return a.u_max if a.u_max is not None else u_max
 
 
 # ----------------------------------------------------------------------------- tracking law
@@ -245,13 +254,14 @@ def family_law(design: Design, a: Agent) -> TrackingLaw:
                                   a.gain)
     if family.recursion == "command-filtered":
         return command_filtered_law(n, a.d, a.phi, a.c, a.gamma, a.gain, params["omega_n"], params["zeta"],
-                                    design.u_max if design.law_saturation == "auxiliary" else None)
+                                    _limit_of(a, design.u_max) if design.law_saturation == "auxiliary" else None)
     law = tracking_law(n, a.d, a.phi, a.c, a.gamma, design.nussbaum, transform=TRANSFORMS[family.transform],
                        channel=CHANNELS[family.channel], gain=a.gain)
     if not design.law_saturation:
         return law
-    assert design.u_max is not None, "the spec parser refuses a saturation strategy without u_max"
-    return saturate(law, design.law_saturation, design.u_max, params.get(C_LAMBDA, C_LAMBDA_DEFAULT),
+    u_max = _limit_of(a, design.u_max)
+    assert u_max is not None, "the spec parser refuses a saturation strategy without u_max"
+    return saturate(law, design.law_saturation, u_max, params.get(C_LAMBDA, C_LAMBDA_DEFAULT),
                     nussbaum=family.has_chi)
 
 

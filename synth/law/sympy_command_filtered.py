@@ -65,7 +65,7 @@ def command_filtered_sympy(design: Design, agent: Agent, s: SympySymbols) -> Com
         # Farrell et al.'s magnitude limit: u = sat(u0), u0 = -ubar / b, xi_n' = -c_n xi_n + b (u - u0)
         assert design.u_max is not None and agent.gain is not None
         b = ex.to_sympy(agent.gain, {**{f"x{k + 1}": s.x[k] for k in range(n)}, "t": s.t})
-        U = number(design.u_max)
+        U = number(agent.u_max if agent.u_max is not None else design.u_max)
         u0 = alpha[-1] / b
         u = sp.Piecewise((U, u0 > U), (-U, u0 < -U), (u0, True))
         w_dot.append(-c[n - 1] * xis[n - 1] + b * (u - u0))

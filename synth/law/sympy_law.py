@@ -311,9 +311,10 @@ def _agent_law(design: Design, agent: Agent) -> SympyAgentLaw:
     if cf is not None and cf.u is not None:
         u = cf.u                            # the command-filtered law's own magnitude limit
     elif design.law_saturation:
-        assert design.u_max is not None, "the spec parser refuses a saturation strategy without u_max"
+        limit = agent.u_max if agent.u_max is not None else design.u_max       # the agent's own first
+        assert limit is not None, "the spec parser refuses a saturation strategy without u_max"
         sat = saturate_sympy(design.law_saturation, s, u, ubar, mu_t * e[0] if n == 1 else e[-1], chi_dot,
-                             design.u_max, dict(design.law_params).get("c_lambda", 0.0), family.has_chi)
+                             limit, dict(design.law_params).get("c_lambda", 0.0), family.has_chi)
         sat_w, sat_w_dot = sat.w, sat.w_dot
         u, chi_dot = on_reference(sat, (sat.u, sat.chi_dot))
         ubar, zeta, mu_t = on_reference(sat, (ubar, zeta, mu_t))
