@@ -3,12 +3,18 @@
 
 from __future__ import annotations
 
+import fcntl
 import json
 import math
+import os
+import pty
 import re
+import select
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import time
 from pathlib import Path
 
@@ -209,19 +215,43 @@ def test_ctrl_c_keeps_the_best_so_far(tmp_path):
     cfg = _config(tmp_path, "backend: casadi\nbatch: 1\ntrials: 500\n")
     out = tmp_path / "o"
     synth = str(Path(sys.executable).with_name("synth"))
-    log = tmp_path / "stderr.txt"
-    with open(log, "w") as fh:
-        proc = subprocess.Popen([synth, "tune", "--plant", str(TF), "--case", "case1",
-                                 "--config", str(cfg), "--horizon", "0.2", "--workers", "1", "--out", str(out)],
-                                stdout=subprocess.DEVNULL, stderr=fh, cwd=tmp_path)
+    # stderr on a terminal (a pty): the progress bar, drawn only there, counts the trials told.
+    master, slave = pty.openpty()
+    # a pty starts 0 columns wide, and tqdm draws nothing in 0 columns
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 120, 0, 0))
+    proc = subprocess.Popen([synth, "tune", "--plant", str(TF), "--case", "case1",
+                             "--config", str(cfg), "--horizon", "0.2", "--workers", "1", "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=slave, cwd=tmp_path)
+    os.close(slave)
+    err = ""
+
+    def read(wait: float) -> str:
+        chunks = []
+        while select.select([master], [], [], wait)[0]:
+            try:
+                data = os.read(master, 65536)
+            except OSError:                 # the pty closed: the process ended
+                break
+            if not data:
+                break
+            chunks.append(data.decode(errors="replace"))
+            wait = 0
+        return "".join(chunks)
+
+    try:
         deadline = time.monotonic() + 600         # generous: a loaded machine
-        # The progress bar counts the trials told: 3 of them, then Ctrl-C.
-        while time.monotonic() < deadline and not re.search(r"\b([3-9]|\d\d+)/500\b", log.read_text()):
-            assert proc.poll() is None, log.read_text()
-            time.sleep(0.2)
+        # 4 trials' runs done (the 4th may not be told when the signal lands), then Ctrl-C.
+        while time.monotonic() < deadline and not re.search(r"\b([4-9]|\d\d+)/500\b", err):
+            assert proc.poll() is None, err
+            err += read(0.2)
         proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=600)
-    err = log.read_text()
+        end = time.monotonic() + 600
+        while proc.poll() is None and time.monotonic() < end:
+            err += read(0.2)
+        proc.wait(timeout=60)
+        err += read(0)
+    finally:
+        os.close(master)
     assert proc.returncode == 130, err[-2000:]
     doc = json.loads((out / "tune.json").read_text())
     assert doc["interrupted"] and 3 <= doc["trials_run"] < 500
