@@ -7,9 +7,8 @@ read end of a pipe of which synth holds the only write end. synth writes the pro
 every process it starts into the pipe, and ``done`` once it has cleaned up itself. When the pipe
 ends without ``done`` (the kernel closes synth's end however synth dies), the watchdog kills those
 process groups and removes the folder. The node and plant programs also ask the kernel to kill
-them when synth dies (``prctl(PR_SET_PDEATHSIG)``, templates/dds/node_common.c.j2). (``synth pil``
-removes a killed run's build folder at its next run, synth/pil/scratch.py; its QEMU ends when its
-stdin closes.)
+them when synth dies (``prctl(PR_SET_PDEATHSIG)``, templates/dds/node_common.c.j2). ``synth pil``
+has one too, for its build folder and QEMU's process group (synth/pil/scratch.py).
 
 Run as a script: ``python watchdog.py FOLDER`` (so it starts without importing synth).
 """

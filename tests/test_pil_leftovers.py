@@ -1,6 +1,8 @@
-"""`synth pil` builds in a folder of the temporary directory. SIGKILL or SIGTERM during a run once
-left that folder behind for good (about 200 KB each); the next run now removes the folders of
-runs that have ended, and only those (synth/pil/scratch.py)."""
+"""`synth pil` builds in a folder of the temporary directory and runs QEMU in a process group of
+its own. SIGKILL during a run once left that folder behind for good (about 200 KB each), until the
+next run; each run now has a watchdog (synth/watchdog.py) that kills QEMU and removes the folder as
+soon as synth dies, and the next run still removes the folders of runs whose watchdog died too, and
+only those (synth/pil/scratch.py): a live concurrent run's folder is never touched."""
 
 from __future__ import annotations
 
@@ -15,7 +17,6 @@ from pathlib import Path
 
 import pytest
 
-from synth.cli import main
 from synth.pil.scratch import LOCK, PREFIX, build_folder, clean_stale
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,22 +30,26 @@ needs_tools = pytest.mark.skipif(
     reason="arm-none-eabi-gcc or qemu-system-arm not on PATH; .ci/run installs both")
 
 
-def _holder(base: Path) -> tuple[subprocess.Popen, Path]:
-    """A process inside build_folder() in ``base``, and its folder."""
-    # scratch.py alone (it needs only the standard library): importing the synth package would
-    # cost seconds of CasADi and NumPy start-up on a loaded machine.
-    code = ("import importlib.util, sys, tempfile, time\n"
+def _holder(base: Path) -> tuple[subprocess.Popen, Path, int]:
+    """A process inside build_folder() in ``base``, its folder, and its watchdog's pid."""
+    # scratch.py and watchdog.py alone (both need only the standard library), synth a bare
+    # package: importing synth's __init__ would cost seconds of CasADi and NumPy start-up on a
+    # loaded machine.
+    code = ("import importlib.util, sys, tempfile, time, types\n"
             f"tempfile.tempdir = {str(base)!r}\n"
+            "pkg = types.ModuleType('synth')\n"
+            f"pkg.__path__ = [{str(SCRATCH.parents[1])!r}]\n"
+            "sys.modules['synth'] = pkg\n"
             f"spec = importlib.util.spec_from_file_location('scratch', {str(SCRATCH)!r})\n"
             "scratch = importlib.util.module_from_spec(spec)\n"
             "spec.loader.exec_module(scratch)\n"
-            "with scratch.build_folder() as f:\n"
-            "    print(f, flush=True)\n"
+            "with scratch.build_folder() as (f, dog):\n"
+            "    print(f, dog.proc.pid, flush=True)\n"
             "    time.sleep(600)\n")
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
-    line = proc.stdout.readline().strip() if proc.stdout else ""    # blocks until it is inside
+    line = proc.stdout.readline().split() if proc.stdout else []    # blocks until it is inside
     assert line, "the holder ended before it made its folder"
-    return proc, Path(line)
+    return proc, Path(line[0]), int(line[1])
 
 
 def _end(proc: subprocess.Popen, sig: int) -> None:
@@ -54,20 +59,49 @@ def _end(proc: subprocess.Popen, sig: int) -> None:
         proc.stdout.close()
 
 
+def _gone(path: Path) -> bool:
+    deadline = time.monotonic() + DEADLINE
+    while path.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return not path.exists()
+
+
+def _kill_pid(pid: int) -> None:
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except OSError:
+        pass
+
+
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
-def test_the_folder_of_a_killed_run_is_removed_and_a_live_one_kept(tmp_path: Path, sig: int) -> None:
-    live, live_dir = _holder(tmp_path)
-    dead, dead_dir = _holder(tmp_path)
+def test_the_watchdog_removes_a_killed_runs_folder_and_keeps_a_live_one(tmp_path: Path, sig: int) -> None:
+    live, live_dir, live_dog = _holder(tmp_path)
+    dead, dead_dir, _ = _holder(tmp_path)
     try:
         (dead_dir / "pil.elf").write_bytes(b"x" * 1000)
-        _end(dead, sig)
-        assert dead_dir.is_dir() and (dead_dir / LOCK).exists()      # what a killed run leaves
+        _end(dead, sig)                   # the holder does not unwind on SIGTERM: SIGKILL's case
+        assert _gone(dead_dir), "a killed run's folder stayed"
+        assert live_dir.is_dir() and (live_dir / LOCK).exists()
+        assert clean_stale(tmp_path) == [] and live_dir.is_dir()
+    finally:
+        _end(live, signal.SIGKILL)
+    assert _gone(live_dir)
+
+
+def test_the_next_run_removes_a_folder_whose_watchdog_died_too(tmp_path: Path) -> None:
+    live, live_dir, _ = _holder(tmp_path)
+    dead, dead_dir, dead_dog = _holder(tmp_path)
+    try:
+        (dead_dir / "pil.elf").write_bytes(b"x" * 1000)
+        _kill_pid(dead_dog)               # SIGKILL of every process of the run
+        _end(dead, signal.SIGKILL)
+        assert dead_dir.is_dir() and (dead_dir / LOCK).exists()      # what such a run leaves
         assert clean_stale(tmp_path) == [dead_dir]
         assert not dead_dir.exists() and live_dir.is_dir()
         assert clean_stale(tmp_path) == []
     finally:
         _end(live, signal.SIGKILL)
-    assert clean_stale(tmp_path) == [live_dir]
+    assert _gone(live_dir)
 
 
 def test_folders_that_are_not_a_runs_are_never_touched(tmp_path: Path) -> None:
@@ -85,50 +119,94 @@ def test_folders_that_are_not_a_runs_are_never_touched(tmp_path: Path) -> None:
 
 def test_build_folder_removes_its_own_folder(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    with build_folder() as folder:
+    with build_folder() as (folder, _):
         assert folder.parent == tmp_path and sorted(p.name for p in folder.iterdir()) == [LOCK]
     assert list(tmp_path.iterdir()) == []
 
 
-def _qemu_child(pid: int) -> bool:
+def _qemu(base: Path) -> list[int]:
+    """The QEMU processes (not zombies) whose command line names a folder in ``base``."""
+    found = []
     for d in Path("/proc").iterdir():
         try:
-            stat = (d / "stat").read_text() if d.name.isdigit() else ""
+            argv = (d / "cmdline").read_bytes() if d.name.isdigit() else b""
+            stat = (d / "stat").read_text() if argv else ""
         except OSError:
             continue
-        if stat and "qemu-system" in stat[:stat.rindex(")")] and int(stat[stat.rindex(")") + 2:].split()[1]) == pid:
-            return True
-    return False
+        if b"qemu-system" in argv.split(b"\0")[0] and str(base).encode() in argv \
+                and stat.rsplit(")", 1)[1].split()[0] != "Z":
+            found.append(int(d.name))
+    return found
 
 
-@pytest.mark.slow
-@needs_tools
-@pytest.mark.skipif(not SCRIPT.exists(), reason="no synth console script")
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
-def test_the_next_pil_run_removes_what_a_killed_one_left(tmp_path: Path, monkeypatch, sig: int) -> None:
+def _left(base: Path) -> tuple[list[int], list[str]]:
+    """What a run left once it settled: QEMU processes, and entries of TMPDIR (generous deadline)."""
+    deadline = time.monotonic() + DEADLINE
+    while (_qemu(base) or any(base.iterdir())) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return _qemu(base), sorted(p.name for p in base.iterdir())
+
+
+def _pil_run(tmp_path: Path) -> tuple[subprocess.Popen, Path, int]:
+    """A ``synth pil`` run in its own TMPDIR, once its QEMU runs; and that QEMU's pid."""
     base = tmp_path / "tmp"
     base.mkdir()
     proc = subprocess.Popen([str(SCRIPT), "pil", "--plant", str(SPEC), "--case", "case1", "--sample-period",
                              "2e-5", "--horizon", "5", "--quiet"], cwd=tmp_path,
                             env={**os.environ, "TMPDIR": str(base)},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + DEADLINE
+    while not _qemu(base) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    qemu = _qemu(base)
+    if not qemu:
+        proc.kill()
+        proc.communicate()
+        pytest.fail("QEMU never started")
+    time.sleep(0.5)                      # mid-run: samples are going back and forth
+    return proc, base, qemu[0]
+
+
+def _finish(proc: subprocess.Popen) -> tuple[int, str]:
     try:
-        deadline = time.monotonic() + DEADLINE
-        while not _qemu_child(proc.pid) and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert _qemu_child(proc.pid), "QEMU never started"
-        proc.send_signal(sig)
-        proc.wait(timeout=DEADLINE)
+        _, err = proc.communicate(timeout=DEADLINE)
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.wait()
-    left = [p for p in base.iterdir() if p.name.startswith(PREFIX)]
-    assert len(left) == 1 and (left[0] / "pil.elf").exists()           # what the killed run left
-    monkeypatch.setattr(tempfile, "tempdir", str(base))
-    assert main(["pil", "--plant", str(SPEC), "--case", "case1", "--sample-period", "2e-5", "--horizon", "0.002",
-                 "--quiet"]) == 0
-    assert list(base.iterdir()) == []
+            proc.communicate()
+    return proc.returncode, err
+
+
+@pytest.mark.slow
+@needs_tools
+@pytest.mark.skipif(not SCRIPT.exists(), reason="no synth console script")
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
+def test_a_pil_run_whose_synth_is_signalled_leaves_nothing(tmp_path: Path, sig: int) -> None:
+    """SIGKILL of synth left its build folder until the next run (and QEMU ran on in its own group)."""
+    proc, base, qemu = _pil_run(tmp_path)
+    proc.send_signal(sig)
+    rc, err = _finish(proc)
+    qemus, entries = _left(base)
+    for pid in qemus:
+        os.kill(pid, signal.SIGKILL)
+    assert qemus == [] and entries == [], (qemus, entries)
+    if sig != signal.SIGKILL:
+        assert rc == 128 + sig and err.count("\n") <= 1, err
+    assert clean_stale(base) == []           # and the next run has nothing left to remove
+
+
+@pytest.mark.slow
+@needs_tools
+@pytest.mark.skipif(not SCRIPT.exists(), reason="no synth console script")
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_pil_run_whose_qemu_is_signalled_says_so_in_one_line_and_leaves_nothing(tmp_path: Path,
+                                                                                    sig: int) -> None:
+    proc, base, qemu = _pil_run(tmp_path)
+    os.kill(qemu, sig)
+    rc, err = _finish(proc)
+    qemus, entries = _left(base)
+    assert qemus == [] and entries == [], (qemus, entries)
+    assert rc != 0 and err.count("\n") == 1 and "PIL target" in err and "Traceback" not in err, err
 
 
 @pytest.mark.skipif(not Path("/proc/self").exists(), reason="reads /proc")

@@ -19,6 +19,7 @@ import signal
 import subprocess
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -64,15 +65,18 @@ def qemu_command(elf: Path) -> list[str]:
 class PilTarget:
     """One QEMU process running a PIL image; use as a context manager."""
 
-    def __init__(self, image: PilImage, *, timeout: float = 10.0, boot_timeout: float = 60.0) -> None:
+    def __init__(self, image: PilImage, *, timeout: float = 10.0, boot_timeout: float = 60.0,
+                 started: Callable[[int], None] | None = None) -> None:
         self.image = image
         self.timeout = float(timeout)
         self._err = tempfile.TemporaryFile()
         # Its own process group, ended as a whole: a qemu-system-arm that is a wrapper script
         # (seen with a silent one) kept its real QEMU running after the wrapper was killed.
-        # A dead synth still ends QEMU: its stdin closes.
+        # A killed synth's watchdog ends that group (``started`` names it to the watchdog).
         self.proc = subprocess.Popen(qemu_command(image.elf), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=self._err, cwd=image.elf.parent, process_group=0)
+        if started is not None:
+            started(self.proc.pid)
         self._buf = b""
         self._sel = selectors.DefaultSelector()
         self.samples = 0

@@ -1,12 +1,15 @@
 """The build folder of one ``synth pil`` run, in the temporary directory, and the clean-up of the
 folders that killed runs left there.
 
-A run that ends normally removes its folder. SIGKILL (or SIGTERM, which Python does not turn into
-an exception) ends the process before any clean-up, and the folder (about 200 KB of sources, objects
-and the ELF) stays. So each folder carries a lock file that its run holds with ``flock`` for as long
-as it lives: the kernel releases the lock when the process ends, however it ends. The next run
-removes every folder whose lock it can take. A folder without the lock file (another program's, or
-one a run has only just made) or held by a live run is never touched, nor one of another user.
+A run that ends normally (or by Ctrl-C or SIGTERM, which synth.cli unwinds) removes its folder.
+SIGKILL ends the process before any clean-up, and the folder (about 200 KB of sources, objects and
+the ELF) stayed, with QEMU. So each run has a watchdog (synth/watchdog.py): when synth dies without
+cleaning up, it kills QEMU's process group and removes the folder at once. Should the watchdog die
+too (SIGKILL of every process of the session), a second net: each folder carries a lock file that
+its run holds with ``flock`` for as long as it lives (the kernel releases the lock when the process
+ends, however it ends), and the next run removes every folder whose lock it can take. A folder
+without the lock file (another program's, or one a run has only just made) or held by a live run is
+never touched, nor one of another user.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from synth.watchdog import Watchdog, watch
 
 PREFIX = "synth-pil-"
 LOCK = ".synth-pil-lock"
@@ -58,9 +63,10 @@ def clean_stale(base: Path | None = None) -> list[Path]:
 
 
 @contextmanager
-def build_folder() -> Iterator[Path]:
-    """A new empty folder for this run's build, locked while the run lives and removed after it;
-    the folders of killed runs are removed first."""
+def build_folder() -> Iterator[tuple[Path, Watchdog]]:
+    """A new empty folder for this run's build, locked while the run lives and removed after it
+    (by its watchdog if synth is killed: name QEMU's process group to it); the folders of killed
+    runs whose watchdog died too are removed first."""
     clean_stale()
     folder = Path(tempfile.mkdtemp(prefix=PREFIX))
     try:
@@ -74,7 +80,16 @@ def build_folder() -> Iterator[Path]:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
         os.rename(pending, folder / LOCK)
-        yield folder
-    finally:
+        dog = watch(folder)
+    except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         os.close(fd)
+        raise
+    try:
+        yield folder, dog
+    finally:
+        try:
+            shutil.rmtree(folder, ignore_errors=True)
+            os.close(fd)
+        finally:
+            dog.done()

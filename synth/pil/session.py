@@ -208,10 +208,10 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
                                         "sample_period": o.sample_period, "agents_on_target": on_target}),
                    o.sim_options(None).cases_of(design))
     host_c = CBackend(law, precision=o.precision)
-    with build_folder() as tmp:                   # removes what killed runs left, too
+    with build_folder() as (tmp, dog):            # removes what killed runs left, too
         image = build_image(law, o.precision, tmp, fault_at=o.fault_at, hang_at=o.hang_at)
         wall = time.perf_counter()
-        with PilTarget(image, timeout=o.timeout) as target:
+        with PilTarget(image, timeout=o.timeout, started=dog.started) as target:
             pil_be = PilBackend(host_c, target, mask)
             pil_res = _run.simulate(design, law, o.sim_options(pil_be))
         pil_wall = time.perf_counter() - wall
