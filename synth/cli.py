@@ -256,17 +256,20 @@ def _tune(args: argparse.Namespace) -> int:
     cfg = load_tune_config(args.config)
     r = tune(args.plant, cfg, args.out, case=args.case, trials=args.trials, seed=args.seed, horizon=args.horizon,
              order=args.order, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet)
+    # The search keeps the best so far on an interrupt, and says which signal it was (130 or 143).
+    how = "terminated (SIGTERM)" if interrupt.Interrupt.signum == signal.SIGTERM else "interrupted"
+    code = 128 + int(interrupt.Interrupt.signum)
     if r.doc is None:
-        print("synth: interrupted before the first trial finished; nothing written", file=sys.stderr)
-        return 130
+        print(f"synth: {how} before the first trial finished; nothing written", file=sys.stderr)
+        return code
     best = r.doc["best"]
     print(markdown(r.doc).split("\n\n", 2)[1])
     print(f"best: trial {best['number']}, " + ("holds" if best["feasible"] else f"does not hold: {best['failure']}"))
     print(f"results in {args.out} (tuned.yaml, tune.json, tune.md, convergence.png)")
     if r.interrupted:
-        print(f"synth: interrupted after {plural(r.doc['trials_run'], 'trial')}; {args.out} holds the best so far",
+        print(f"synth: {how} after {plural(r.doc['trials_run'], 'trial')}; {args.out} holds the best so far",
               file=sys.stderr)
-        return 130
+        return code
     return r.exit_status
 
 
