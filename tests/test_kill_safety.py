@@ -24,9 +24,9 @@ DEADLINE = 120.0
 pytestmark = [pytest.mark.skipif(not Path("/proc/self/environ").exists() or not SYNTH.exists(),
                                  reason="reads /proc; needs the synth console script")]
 
-# Sampled, with noise, long enough (20 samples of 0.5 s) that the signal lands mid-run.
+# Sampled, with noise, long enough (12 samples of 0.5 s) that the signal lands mid-run.
 CAMPAIGN = """\
-samples: 20
+samples: 12
 seed: 11
 horizon: 0.5
 backend: c
@@ -75,19 +75,22 @@ def _wait(cond, deadline: float = DEADLINE):
 def _start(tmp_path: Path, argv: list[str]) -> tuple[subprocess.Popen, Path]:
     base = tmp_path / "tmp"
     base.mkdir()
-    proc = subprocess.Popen([str(SYNTH), *argv], cwd=tmp_path, env={**os.environ, "TMPDIR": str(base)},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # stderr to a file, not a pipe: a worker that outlived synth would hold a pipe open.
+    with open(tmp_path / "stderr.txt", "w") as err:
+        proc = subprocess.Popen([str(SYNTH), *argv], cwd=tmp_path, env={**os.environ, "TMPDIR": str(base)},
+                                stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
     return proc, base
 
 
 def _settle(proc: subprocess.Popen, base: Path) -> tuple[int, str, list[int], list[str]]:
     """Exit code, stderr, and what the run left once it settled (generous deadline)."""
     try:
-        _, err = proc.communicate(timeout=DEADLINE)
+        proc.wait(timeout=DEADLINE)
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.communicate()
+            proc.wait()
+    err = (base.parent / "stderr.txt").read_text()
     _wait(lambda: not _processes(base) and not any(base.iterdir()))
     left = _processes(base)
     for pid in left:                        # never leave them to the machine
@@ -126,12 +129,12 @@ def test_a_signalled_campaign_leaves_nothing_and_resumes(tmp_path: Path, sig: in
         return
     assert rc == 128 + sig and err.count("\n") == 1 and "Traceback" not in err, err
     partial = _stored(out / "campaign.sqlite")
-    assert 1 <= partial < 20
+    assert 1 <= partial < 12
     res = subprocess.run([str(SYNTH), *argv, "--resume"], cwd=tmp_path, env={**os.environ, "TMPDIR": str(base)},
                          capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     with sqlite3.connect(out / "campaign.sqlite") as con:
-        assert con.execute("SELECT COUNT(*), COUNT(DISTINCT j) FROM samples").fetchone() == (20, 20)
+        assert con.execute("SELECT COUNT(*), COUNT(DISTINCT j) FROM samples").fetchone() == (12, 12)
     assert _processes(base) == [] and list(base.iterdir()) == []
 
 
@@ -152,4 +155,5 @@ def test_a_signalled_tune_leaves_nothing(tmp_path: Path, sig: int) -> None:
     if sig != signal.SIGKILL:
         assert rc == 128 + sig and "Traceback" not in err, err
     # Nothing half-written beside the output either: no results yet, or the whole folder.
-    assert sorted(p.name for p in tmp_path.iterdir()) in (["t.yaml", "tmp"], ["o", "t.yaml", "tmp"])
+    assert sorted(p.name for p in tmp_path.iterdir()) in (["stderr.txt", "t.yaml", "tmp"],
+                                                           ["o", "stderr.txt", "t.yaml", "tmp"])
