@@ -86,9 +86,12 @@ def _stall_after_the_probe() -> Callable[[socket.socket, threading.Event], None]
     seen = []
 
     def behave(conn: socket.socket, stop: threading.Event) -> None:
+        # Only the first connection is the probe's: Dask's client may connect more than once
+        # (a retry under load), and by parity a retry made the next probe's handshake the cut one.
         seen.append(conn)
-        conn.sendall(REAL if len(seen) % 2 else REAL[:8])
+        conn.sendall(REAL if len(seen) == 1 else REAL[:8])
         stop.wait()
+    behave.fresh = _stall_after_the_probe      # type: ignore[attr-defined]  # a new peer per address
     return behave
 
 
@@ -168,8 +171,10 @@ def _within_deadline(fn: Callable[[], object]) -> dict:
 ], ids=["silent", "2GiB-frame", "http", "echo", "bad-frames", "not-dask", "handshake-then-silent",
         "stall-after-probe"])
 def test_a_peer_that_is_not_a_dask_scheduler_is_one_line(short_timeouts, behave, why):
-    with fake_peer(behave) as address:
-        for addr in (address, "tcp://" + address):
+    for tcp in (False, True):
+        peer = behave.fresh() if hasattr(behave, "fresh") else behave
+        with fake_peer(peer) as address:
+            addr = "tcp://" + address if tcp else address
             box = _within_deadline(lambda: campaign_run._connect(addr))
             err = box.get("error")
             if "value" in box:
