@@ -53,6 +53,32 @@ def test_the_shipped_study_is_one_plant_under_every_family():
     assert {"paper", "tuning-functions", "nussbaum", "ppc-known-gain", "low-complexity"} <= {s.law for s in specs}
 
 
+@pytest.mark.parametrize("limit", [100, 1000])
+def test_the_limit_study_is_the_shipped_study_with_u_max_and_every_allowed_strategy(limit):
+    # specs/compare/limits/u<L>/ (docs/compare.md, "Under an actuator limit"): each file is its
+    # family's specs/compare/ file with u_max: L and law: changed, nothing else; and every strategy
+    # docs/saturation.md allows is there once.
+    from synth.compare.specs import first_difference as diff
+    from synth.compare.specs import load_compared
+    from synth.spec.yamlio import load_yaml
+    folder = STUDY / "limits" / f"u{limit}"
+    specs = load_compared(sorted(folder.glob("*.yaml")))
+    allowed = {"paper": ["auxiliary", "smooth"], "nussbaum": ["auxiliary", "smooth"],
+               "tuning-functions": ["auxiliary"], "ppc-known-gain": ["auxiliary"],
+               "command-filtered": ["auxiliary"], "low-complexity": []}
+    want = sorted(x for f, ss in allowed.items() for x in [f, *(f"{f}+{s}" for s in ss)])
+    assert sorted(s.law for s in specs) == want
+    for path in folder.glob("*.yaml"):
+        data = load_yaml(path)[0]
+        family = data["law"] if isinstance(data["law"], str) else data["law"]["family"]
+        base = load_yaml(STUDY / f"{family}.yaml")[0]
+        assert data.pop("u_max") == limit
+        for k in ("law", "name", "description"):
+            data.pop(k)
+            base.pop(k)
+        assert diff(base, data) is None, path.name
+
+
 def test_a_spec_that_differs_in_the_plant_is_refused_naming_file_and_field(tmp_path, capsys):
     a = _copy(tmp_path, "paper")
     b = _copy(tmp_path, "nussbaum", lambda t: t.replace("c: [2, 2]", "c: [3, 3]"))
