@@ -334,3 +334,34 @@ def test_a_second_search_replaces_the_folder_whole(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["convergence.png", "tune.json", "tune.md", "tuned.yaml"]
     # Nothing of either run is left beside it: the staging folders are gone, the lock file is synth's own.
     assert sorted(p.name for p in tmp_path.iterdir()) == [".o.synth-lock", "o", "tune.yaml"]
+
+
+def test_without_a_feasible_trial_the_best_is_the_one_that_ran_furthest():
+    """A run that crashed at once misses the horizon (violation about 1); a full run whose error is
+    16 beta_2 violates the funnel by 15. The full run is nearer to a design that holds: ranked by
+    total violation alone, the crash was taken, and compare --tune compared it."""
+    from synth.tune.score import Score
+    from synth.tune.search import Trial, best_of
+
+    def trial(number, funnel, horizon):
+        return Trial(number=number, factors=(), spec_text="", runs=(),
+                     score=Score(objective=None, constraints=(funnel, horizon, -1.0), held=False, failure="x"))
+
+    full, crash = trial(0, 15.0, 0.0), trial(1, 0.0, 0.998)
+    assert best_of([full, crash]) is full and best_of([crash, full]) is full
+    nearer = trial(2, 0.5, 0.0)
+    assert best_of([full, crash, nearer]) is nearer
+
+
+def test_the_auxiliary_systems_pole_is_tuned_by_default():
+    data = plain(load_yaml(TF)[0])
+    assert "law.c_lambda" not in {t.name for t in tunables_of(data)}
+    data["u_max"] = 100.0
+    data["law"] = {"family": "tuning-functions", "saturation": "auxiliary"}
+    found = {t.name: t for t in tunables_of(data)}
+    assert "law.c_lambda" in found
+    found["law.c_lambda"].apply(data, 2.0)
+    assert data["law"]["c_lambda"] == 4.0            # twice the default 2
+    design_from_data(data, "tf.yaml", None)          # still a valid spec
+    data["law"] = {"family": "command-filtered", "saturation": "auxiliary"}
+    assert "law.c_lambda" not in {t.name for t in tunables_of(data)}

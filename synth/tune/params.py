@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from synth import families
+from synth.families.saturation import C_LAMBDA, C_LAMBDA_DEFAULT
 
 # The default search range of every factor: a decade either side of the spec's value, log-uniform.
 DEFAULT_LOW = 0.1
@@ -94,16 +95,26 @@ def _written(data: dict, key: str) -> bool:
     return key not in FIXED_LAW_KEYS and isinstance(v, int | float) and not isinstance(v, bool) and v > 0
 
 
+def _strategy_params(data: dict) -> dict[str, float]:
+    """The positive parameters the law's saturation strategy adds, with their defaults: the
+    auxiliary system's pole c_lambda on the tuning-function laws (command-filtered has none)."""
+    law = data.get("law")
+    if not (isinstance(law, dict) and law.get("saturation") == "auxiliary"):
+        return {}
+    return {C_LAMBDA: C_LAMBDA_DEFAULT} if _family_of(data).recursion == "tuning-functions" else {}
+
+
 def _law_param(key: str) -> tuple[Callable[[dict], bool], Callable[[dict, float], None]]:
     def present(data: dict) -> bool:
         fam = _family_of(data)
-        return (key in fam.params and key in fam.positive) or _written(data, key)
+        return (key in fam.params and key in fam.positive) or key in _strategy_params(data) or _written(data, key)
 
     def apply(data: dict, factor: float) -> None:
         fam = _family_of(data)
         law = data.get("law", families.DEFAULT)
         m = dict(law) if isinstance(law, dict) else {"family": fam.name}
-        m[key] = rounded(float(m[key] if key in m else fam.params[key]) * factor)
+        default = {**fam.params, **_strategy_params(data)}
+        m[key] = rounded(float(m[key] if key in m else default[key]) * factor)
         data["law"] = m
     return present, apply
 
@@ -148,7 +159,8 @@ def tunables_of(data: dict) -> tuple[Tunable, ...]:
     """The parameters this spec's data has (what ``synth tune`` tunes by default)."""
     found = [t for t in all_tunables().values() if t.present(data)]
     law = data.get("law")
-    for key in sorted(law) if isinstance(law, dict) else ():
+    keys = set(law) | set(_strategy_params(data)) if isinstance(law, dict) else set()
+    for key in sorted(keys):
         if key in FIXED_LAW_KEYS or not LAW_KEY.fullmatch(f"law.{key}"):
             continue
         t = tunable(f"law.{key}")

@@ -24,7 +24,7 @@ from synth.errors import SpecError
 from synth.tune.config import Range
 from synth.tune.params import rounded, tunable
 from synth.tune.pool import Runner
-from synth.tune.score import PENALTY, Score, score
+from synth.tune.score import CONSTRAINTS, PENALTY, Score, score
 from synth.tune.task import Job, RunResult, TrialPayload
 
 
@@ -125,13 +125,20 @@ def search(problem: Problem, trials: int, batch: int, seed: int, runner: Runner,
         number += len(asked)
 
 
+HORIZON = CONSTRAINTS.index("horizon")    # the share of the horizon a trial's worst run missed
+
+
 def best_of(trials: Sequence[Trial]) -> Trial | None:
     """The feasible trial of least objective (the first of equals); without one, the trial nearest to
-    feasible (least total violation, then least objective)."""
+    feasible: the one that ran furthest through the horizon, then of least total violation, then of
+    least objective. (A run that crashed at once has a total violation of about 1, a full run whose
+    error is 16 beta_2 one of 15: by total violation alone the crash ranked first, and compare
+    --tune compared a design worse than the spec's own.)"""
     feasible = [t for t in trials if t.score.feasible and t.score.objective is not None]
     if feasible:
         return min(feasible, key=lambda t: (t.score.objective, t.number))
     if not trials:
         return None
-    return min(trials, key=lambda t: (t.score.violation, t.score.objective if t.score.objective is not None
-                                      else float("inf"), t.number))
+    return min(trials, key=lambda t: (max(0.0, t.score.constraints[HORIZON]), t.score.violation,
+                                      t.score.objective if t.score.objective is not None else float("inf"),
+                                      t.number))
