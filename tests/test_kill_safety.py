@@ -110,8 +110,12 @@ def _stored(db: Path) -> int:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
-@pytest.mark.parametrize("group", [False, True], ids=["synth", "group"])
+# Each signal, and each target, at least once: the TERM and INT cases cost about 15 s each
+# (two runs of synth, for the resume), so the two pairs left out are the ones other tests hold
+# (SIGINT to the campaign alone: test_campaign_store_safety; a group's TERM unwinds as its INT).
+@pytest.mark.parametrize(("group", "sig"), [(False, signal.SIGTERM), (True, signal.SIGINT),
+                                            (False, signal.SIGKILL), (True, signal.SIGKILL)],
+                         ids=["synth-TERM", "group-INT", "synth-KILL", "group-KILL"])
 def test_a_signalled_campaign_leaves_nothing_and_resumes(tmp_path: Path, sig: int, group: bool) -> None:
     """``group``: the whole process group (Ctrl-C in a terminal, ``kill -- -PGID``), else synth
     alone (``timeout``, systemd, the OOM killer)."""
