@@ -287,6 +287,22 @@ def staged_write(target: Path, is_own: OwnCheck, check: Callable[[], None], kept
         raise OutputError(kept_note.format(target=target, kept=kept))
 
 
+
+def check_out_folder(out: Path, marker: str, is_own: OwnCheck, command: str) -> None:
+    """Refuse, before any work, an ``--out`` that is a link, a file, or a folder with files that
+    ``command`` did not write (its own hold ``marker`` and pass ``is_own``). An empty folder is fine."""
+    out = Path(out)
+    if out.is_symlink():
+        raise OutputError(f"{out} is a symbolic link; pass the folder it points to, or another --out")
+    if out.exists():
+        if not out.is_dir():
+            raise OutputError(f"{out} exists and is not a folder; choose another --out")
+        if any(out.iterdir()) and not ((out / marker).is_file() and is_own(out)):
+            raise OutputError(f"{out} holds files that {command} did not write; synth never deletes them: "
+                              "move them away or choose another --out")
+    if out.parent.exists() and not out.parent.is_dir():
+        raise OutputError(f"{out.parent} is not a folder; choose another --out")
+
 def probe(path: Path) -> None:
     """Refuse an output path that no file can have (a name too long for the file system, a loop
     of links in its parents) with one line, before the first check's stat raises it."""

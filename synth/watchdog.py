@@ -65,7 +65,10 @@ class Watchdog:
         self._say("done")
         if self.proc is not None:
             if self.proc.stdin is not None:
-                self.proc.stdin.close()
+                try:
+                    self.proc.stdin.close()
+                except OSError:         # a failed write left bytes for a pipe already gone
+                    pass
             try:
                 self.proc.wait(timeout=30)
             except subprocess.TimeoutExpired:

@@ -72,6 +72,23 @@ def _wait(cond, deadline: float = DEADLINE):
     return value
 
 
+@pytest.fixture
+def reaper():
+    """Ends at teardown whatever a test started and left running: synth runs in its own session
+    (a Ctrl-C of pytest does not reach it), and a failed assertion must not leave it and its workers."""
+    started: list[tuple[subprocess.Popen, Path]] = []
+    yield lambda proc, base: started.append((proc, base))
+    for proc, base in started:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        for pid in _processes(base):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
 def _start(tmp_path: Path, argv: list[str]) -> tuple[subprocess.Popen, Path]:
     base = tmp_path / "tmp"
     base.mkdir()
@@ -116,7 +133,7 @@ def _stored(db: Path) -> int:
 @pytest.mark.parametrize(("group", "sig"), [(False, signal.SIGTERM), (True, signal.SIGINT),
                                             (False, signal.SIGKILL), (True, signal.SIGKILL)],
                          ids=["synth-TERM", "group-INT", "synth-KILL", "group-KILL"])
-def test_a_signalled_campaign_leaves_nothing_and_resumes(tmp_path: Path, sig: int, group: bool) -> None:
+def test_a_signalled_campaign_leaves_nothing_and_resumes(tmp_path: Path, sig: int, group: bool, reaper) -> None:
     """``group``: the whole process group (Ctrl-C in a terminal, ``kill -- -PGID``), else synth
     alone (``timeout``, systemd, the OOM killer)."""
     cfg = tmp_path / "c.yaml"
@@ -124,6 +141,7 @@ def test_a_signalled_campaign_leaves_nothing_and_resumes(tmp_path: Path, sig: in
     out = tmp_path / "out"
     argv = ["campaign", "--plant", str(PAPER), "--config", str(cfg), "--out", str(out), "--workers", "2", "--quiet"]
     proc, base = _start(tmp_path, argv)
+    reaper(proc, base)
     started = _wait(lambda: _stored(out / "campaign.sqlite") >= 1 or proc.poll() is not None)
     assert started and proc.poll() is None and len(_workers(base)) == 2, "the campaign was not mid-run"
     (os.killpg if group else os.kill)(proc.pid, sig)
@@ -144,12 +162,13 @@ def test_a_signalled_campaign_leaves_nothing_and_resumes(tmp_path: Path, sig: in
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
-def test_a_signalled_tune_leaves_nothing(tmp_path: Path, sig: int) -> None:
+def test_a_signalled_tune_leaves_nothing(tmp_path: Path, sig: int, reaper) -> None:
     cfg = tmp_path / "t.yaml"
     cfg.write_text("backend: casadi\nbatch: 2\ntrials: 2000\n")
     out = tmp_path / "o"
     proc, base = _start(tmp_path, ["tune", "--plant", str(TF), "--case", "case1", "--config", str(cfg),
                                    "--horizon", "0.2", "--workers", "2", "--quiet", "--out", str(out)])
+    reaper(proc, base)
     assert _wait(lambda: len(_workers(base)) == 2 or proc.poll() is not None) and proc.poll() is None
     time.sleep(2.0)                         # the workers are in their trials
     assert proc.poll() is None, "the search ended before the signal"

@@ -251,6 +251,9 @@ def test_ctrl_c_keeps_the_best_so_far(tmp_path):
         proc.wait(timeout=60)
         err += read(0)
     finally:
+        if proc.poll() is None:             # a failed wait must not leave the search running
+            proc.kill()
+            proc.wait()
         os.close(master)
     assert proc.returncode == 130, err[-2000:]
     doc = json.loads((out / "tune.json").read_text())

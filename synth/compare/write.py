@@ -11,8 +11,7 @@ import json
 import re
 from pathlib import Path
 
-from synth.atomic import current_umask, staged_write
-from synth.errors import OutputError
+from synth.atomic import check_out_folder, current_umask, staged_write
 from synth.numfmt import HUGE, engineering
 
 _OWN = re.compile(r"compare\.json|compare\.md|overlay_[A-Za-z_][A-Za-z0-9_]*\.png|tuned_[a-z0-9-]+\.yaml")
@@ -37,17 +36,7 @@ def is_own_compare(folder: Path) -> bool:
 def check_compare_out(out: Path) -> None:
     """Refuse, before any work, an ``--out`` that is a link, a file, or a folder with files
     that are not an earlier comparison's. An empty folder is fine."""
-    out = Path(out)
-    if out.is_symlink():
-        raise OutputError(f"{out} is a symbolic link; pass the folder it points to, or another --out")
-    if out.exists():
-        if not out.is_dir():
-            raise OutputError(f"{out} exists and is not a folder; choose another --out")
-        if any(out.iterdir()) and not ((out / "compare.json").is_file() and is_own_compare(out)):
-            raise OutputError(f"{out} holds files that synth compare did not write; synth never deletes them: "
-                              "move them away or choose another --out")
-    if out.parent.exists() and not out.parent.is_dir():
-        raise OutputError(f"{out.parent} is not a folder; choose another --out")
+    check_out_folder(out, "compare.json", is_own_compare, "synth compare")
 
 
 def _cell(row: dict, key: str, fmt: str) -> str:

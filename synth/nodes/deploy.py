@@ -158,7 +158,7 @@ def _run_processes(cmds: list[tuple[str, list[str]]], env: dict, logs: Path, dea
             failed = [(cmds[i][0], c) for i, c in enumerate(codes) if c not in (None, 0)]
             if failed:
                 name, code = failed[0]
-                tail = (logs / f"{name}.err").read_text(errors="replace").strip().splitlines()[-1:] or [""]
+                tail = _last_line(logs / f"{name}.err")
                 raise GenerationError(f"the {name} process exited with status {code}: {tail[0]}")
             if all(c == 0 for c in codes):
                 return
@@ -167,6 +167,15 @@ def _run_processes(cmds: list[tuple[str, list[str]]], env: dict, logs: Path, dea
             time.sleep(0.01)
     finally:
         _kill_all(procs)
+
+
+def _last_line(path: Path, window: int = 4096) -> list[str]:
+    """The last line of a process's log (in a one-item list), read from its end only: a log has no
+    size limit."""
+    with open(path, "rb") as fh:
+        fh.seek(max(0, fh.seek(0, os.SEEK_END) - window))
+        text = fh.read().decode(errors="replace")
+    return text.strip().splitlines()[-1:] or [""]
 
 
 def _dropped(text: str) -> tuple[tuple[str, int], ...]:

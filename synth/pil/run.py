@@ -73,15 +73,16 @@ class PilTarget:
         # Its own process group, ended as a whole: a qemu-system-arm that is a wrapper script
         # (seen with a silent one) kept its real QEMU running after the wrapper was killed.
         # A killed synth's watchdog ends that group (``started`` names it to the watchdog).
-        self.proc = subprocess.Popen(qemu_command(image.elf), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=self._err, cwd=image.elf.parent, process_group=0)
-        if started is not None:
-            started(self.proc.pid)
         self._buf = b""
         self._sel = selectors.DefaultSelector()
         self.samples = 0
         self.last_status = "none (no sample answered yet)"
+        self.proc = subprocess.Popen(qemu_command(image.elf), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=self._err, cwd=image.elf.parent, process_group=0)
         try:
+            # inside the try: a Ctrl-C while the watchdog is told still ends QEMU's group
+            if started is not None:
+                started(self.proc.pid)
             assert self.proc.stdout is not None
             self._sel.register(self.proc.stdout, selectors.EVENT_READ)
             line = self._readline(boot_timeout, "boot")

@@ -13,8 +13,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from synth.atomic import current_umask, staged_write
-from synth.errors import OutputError
+from synth.atomic import check_out_folder, current_umask, staged_write
 
 FILES = ("tuned.yaml", "tune.json", "tune.md", "convergence.png")
 _OWN = re.compile("|".join(re.escape(f) for f in FILES))
@@ -27,17 +26,7 @@ def is_own_tune(folder: Path) -> bool:
 
 def check_tune_out(out: Path) -> None:
     """Refuse, before any work, an ``--out`` that is a link, a file, or a folder of other files."""
-    out = Path(out)
-    if out.is_symlink():
-        raise OutputError(f"{out} is a symbolic link; pass the folder it points to, or another --out")
-    if out.exists():
-        if not out.is_dir():
-            raise OutputError(f"{out} exists and is not a folder; choose another --out")
-        if any(out.iterdir()) and not ((out / "tune.json").is_file() and is_own_tune(out)):
-            raise OutputError(f"{out} holds files that synth tune did not write; synth never deletes them: "
-                              "move them away or choose another --out")
-    if out.parent.exists() and not out.parent.is_dir():
-        raise OutputError(f"{out.parent} is not a folder; choose another --out")
+    check_out_folder(out, "tune.json", is_own_tune, "synth tune")
 
 
 def clean(v: Any) -> Any:
