@@ -310,6 +310,10 @@ def test_a_strategy_needs_u_max_and_a_positive_c_lambda():
         "\nagents:", "\nlaw: {family: paper, saturation: smooth}\nagents:", 1)
     with pytest.raises(SpecError, match="law.saturation.*u_max"):
         synth.loads_spec(text, "b.yaml")
+    # agents' own limits alone: the message says where the spec's limit goes, not to add one given
+    own = text.replace("    filter_c: 4\n", "    filter_c: 4\n    u_max: 5\n")
+    with pytest.raises(SpecError, match="at the top of the spec.*agents\\[i\\].u_max"):
+        synth.loads_spec(own, "b.yaml")
     with pytest.raises(SpecError, match="law.c_lambda"):
         chain_spec("paper", "auxiliary", extra=", c_lambda: -1")
     with pytest.raises(SpecError, match="law.c_lambda"):        # only the auxiliary system has it

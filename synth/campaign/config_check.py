@@ -7,7 +7,7 @@ from typing import Any
 
 from synth.errors import SpecError
 from synth.simulate.options import check_sampling
-from synth.spec.checks import did_you_mean
+from synth.spec.checks import did_you_mean, kind
 from synth.spec.yamlio import LineDict
 
 
@@ -20,7 +20,7 @@ class Check:
 
     def mapping(self, value: Any, fld: str, line: int | None) -> LineDict:
         if not isinstance(value, dict):
-            raise self.error(fld, f"must be a mapping (key: value), not {type(value).__name__}", line)
+            raise self.error(fld, f"must be a mapping (key: value), not {kind(value)}", line)
         return value if isinstance(value, LineDict) else LineDict(value)
 
     def keys(self, m: LineDict, fld: str, required: set[str] | frozenset[str],

@@ -66,8 +66,9 @@ def parse_law(top: LineDict, ctx: Ctx, u_max: float | None = None
         if why is not None:
             raise ctx.error("law.saturation", why, sline)
         if u_max is None:
-            raise ctx.error("law.saturation", f"saturation: {saturation} needs the actuator limit; add u_max "
-                            "(for example u_max: 100) to the spec", sline)
+            raise ctx.error("law.saturation", f"saturation: {saturation} needs the spec's own actuator limit; add "
+                            "u_max (for example u_max: 100) at the top of the spec (agents[i].u_max, where given, "
+                            "still overrides it per agent)", sline)
         if saturation == "auxiliary" and family.recursion == "tuning-functions":
             params[C_LAMBDA] = C_LAMBDA_DEFAULT     # the lambda chain's pole (command-filtered: its c_n)
     positive = family.positive + ((C_LAMBDA,) if C_LAMBDA in params else ())
