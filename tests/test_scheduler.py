@@ -140,6 +140,7 @@ def short_timeouts(monkeypatch):
         return
     monkeypatch.setattr(scheduler, "PROBE_TIMEOUT", 2.0)
     monkeypatch.setattr(scheduler, "CONNECT_TIMEOUT", 5.0)
+    monkeypatch.setattr(scheduler, "CLOSE_GRACE", 5.0)
 
 
 def _within_deadline(fn: Callable[[], object]) -> dict:
@@ -182,6 +183,25 @@ def test_a_peer_that_is_not_a_dask_scheduler_is_one_line(short_timeouts, behave,
             assert isinstance(err, SpecError), repr(err)
             assert err.field == "--scheduler" and why in str(err) and "\n" not in str(err), str(err)
             assert "tcp://HOST:PORT" in str(err)
+
+
+def test_a_dask_client_that_never_returns_is_cut_at_the_deadline(short_timeouts, monkeypatch):
+    """Dask's own deadline did not hold under load (CI saw its client outlast 60 s after a stalled
+    handshake): synth's hard deadline must end the wait however long Dask's client hangs."""
+    from distributed import Client
+    from synth.campaign import scheduler
+    release = threading.Event()
+    monkeypatch.setattr(Client, "__init__", lambda self, *a, **k: release.wait(3 * DEADLINE) and None)
+    monkeypatch.setattr(Client, "__del__", lambda self: None)
+    monkeypatch.setattr(scheduler, "CONNECT_TIMEOUT", 1.0)
+    monkeypatch.setattr(scheduler, "CLOSE_GRACE", 1.0)
+    try:
+        with fake_peer(_handshake_then_silent) as address:
+            box = _within_deadline(lambda: campaign_run._connect(address))
+    finally:
+        release.set()
+    err = box.get("error")
+    assert isinstance(err, SpecError) and "could not connect within 1 s (no answer)" in str(err), repr(err)
 
 
 def test_nobody_listening_is_one_line(short_timeouts):

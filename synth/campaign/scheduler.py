@@ -24,6 +24,7 @@ from __future__ import annotations
 import re
 import socket
 import struct
+import threading
 import time
 from typing import Any
 
@@ -33,6 +34,7 @@ FIELD = "--scheduler"
 ACCEPTED = "tcp://HOST:PORT or HOST:PORT"
 PROBE_TIMEOUT = 10.0          # s, for the TCP connect and for the scheduler's handshake
 CONNECT_TIMEOUT = 30.0        # s, for Dask's client to connect and register
+CLOSE_GRACE = 5.0             # s past CONNECT_TIMEOUT before synth stops waiting on Dask
 MAX_HANDSHAKE = 1 << 16       # bytes; a scheduler's handshake is about 60
 MAX_FRAMES = 16
 
@@ -163,9 +165,26 @@ def connect(address: str, *, probe_timeout: float | None = None, timeout: float 
 
     _Bounded.__name__ = "Client"        # the scheduler's log names clients by their class
 
-    try:
-        return _Bounded(url, timeout=timeout)
-    except Exception as exc:      # noqa: BLE001 - the peer is untrusted: any failure of Dask is one line
-        first = (str(exc).splitlines() or [""])[0][:200] or type(exc).__name__
-        raise _refuse(address, f"Dask's client could not connect within {timeout:g} s ({first}); check that "
-                      f"a Dask scheduler of a compatible version runs there, at {ACCEPTED}") from None
+    # Dask's own deadline is not enough: when its start times out, the half-built client's
+    # close (run by its __del__) waits again, and under load that wait was seen to outlast a 60 s
+    # deadline. So the client is built on a thread of its own and waited for with a hard
+    # deadline; a failed client is dropped (and closed) on that thread, never on the caller's.
+    box: dict[str, Any] = {}
+    done = threading.Event()
+
+    def build() -> None:
+        try:
+            client = _Bounded(url, timeout=timeout)
+        except Exception as exc:  # noqa: BLE001 - the peer is untrusted: any failure of Dask is one line
+            box["error"] = (str(exc).splitlines() or [""])[0][:200] or type(exc).__name__
+            done.set()
+            return                 # the failed client is released here, on this thread
+        box["client"] = client
+        done.set()
+
+    threading.Thread(target=build, name="synth-dask-connect", daemon=True).start()
+    if done.wait(timeout + CLOSE_GRACE) and "client" in box:
+        return box["client"]
+    first = box.get("error", "no answer")
+    raise _refuse(address, f"Dask's client could not connect within {timeout:g} s ({first}); check that "
+                  f"a Dask scheduler of a compatible version runs there, at {ACCEPTED}")
