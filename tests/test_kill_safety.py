@@ -177,6 +177,9 @@ def test_a_signalled_tune_leaves_nothing(tmp_path: Path, sig: int, reaper) -> No
     assert left == [] and entries == [], (left, entries)
     if sig != signal.SIGKILL:
         assert rc == 128 + sig and "Traceback" not in err, err
-    # Nothing half-written beside the output either: no results yet, or the whole folder.
+    # Nothing half-written beside the output either: no results yet, or the whole folder (with the
+    # lock file every write takes beside its target and leaves, by design: synth.atomic).
     assert sorted(p.name for p in tmp_path.iterdir()) in (["stderr.txt", "t.yaml", "tmp"],
-                                                           ["o", "stderr.txt", "t.yaml", "tmp"])
+                                                           [".o.synth-lock", "o", "stderr.txt", "t.yaml", "tmp"])
+    if (tmp_path / "o").exists():
+        assert sorted(p.name for p in out.iterdir()) == ["convergence.png", "tune.json", "tune.md", "tuned.yaml"]
