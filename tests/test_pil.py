@@ -208,10 +208,11 @@ def test_a_hard_fault_is_reported_not_hung() -> None:
 @pytest.mark.slow
 @needs_tools
 def test_a_hung_target_is_detected_by_the_timeout() -> None:
-    # The samples before the hang must answer within the timeout on a loaded machine too: 60 s
-    # (the test then waits that long for the hang to be declared).
-    with pytest.raises(PilTargetError, match=r"stopped answering at sample 3 .*within 60 s.*last status: ok"):
-        pil(SPEC, TS, case="case1", horizon=0.002, hang_at=3, timeout=60.0)
+    # The one sample before the hang must answer within the timeout on a loaded machine too: one
+    # exchange costs microseconds of QEMU, so 15 s is generous (the test then waits that long for
+    # the hang to be declared; it waited 60 s behind three samples).
+    with pytest.raises(PilTargetError, match=r"stopped answering at sample 1 .*within 15 s.*last status: ok"):
+        pil(SPEC, TS, case="case1", horizon=0.002, hang_at=1, timeout=15.0)
     assert not _qemu_children()
 
 
