@@ -45,7 +45,7 @@ from synth.version import __version__
 from synth.words import plural
 
 COMMANDS = ("generate", "report", "eval", "simulate", "bounds", "sample-period", "pil", "init", "schema",
-            "campaign", "deploy-test", "compare", "tune")
+            "campaign", "deploy-test", "compare", "tune", "fmu-test")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -84,8 +84,11 @@ def _design(args: argparse.Namespace, command: str):
 def _generate(args: argparse.Namespace) -> int:
     from synth.emit import generate
     result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force,
-                      sample_period_result=args.sample_period_result, node=args.node, proof=args.proof)
-    print(f"wrote {plural(len(result.files), 'file')} to {result.out_dir}")
+                      sample_period_result=args.sample_period_result, node=args.node, proof=args.proof,
+                      fmu=args.fmu, fmi=args.fmi, sample_period=args.sample_period)
+    fmus = result.manifest.get("fmu", {}).get("files", [])
+    print(f"wrote {plural(len(result.files), 'file')} to {result.out_dir}"
+          + (f" and {plural(len(fmus), 'FMU')} (FMI {result.manifest['fmu']['fmi']}.0)" if fmus else ""))
     return 0
 
 
@@ -230,6 +233,14 @@ def _deploy_test(args: argparse.Namespace) -> int:
     return 0 if (r.held if r.free_run else r.agree) and not r.silent else 1
 
 
+def _fmu_test(args: argparse.Namespace) -> int:
+    from synth.fmu.run import fmu_test, format_fmu_test
+    r = fmu_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
+                 fmi=args.fmi)
+    print(format_fmu_test(r))
+    return 0 if r.agree else 1
+
+
 def _compare(args: argparse.Namespace) -> int:
     from synth.compare import compare, stopped, table
     out = args.out if args.out is not None else Path("results") / "compare"
@@ -276,7 +287,7 @@ def _tune(args: argparse.Namespace) -> int:
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
     "sample-period": _sample_period, "pil": _pil, "init": _init, "schema": _schema, "campaign": _campaign,
-    "deploy-test": _deploy_test, "compare": _compare, "tune": _tune,
+    "deploy-test": _deploy_test, "compare": _compare, "tune": _tune, "fmu-test": _fmu_test,
 }
 
 

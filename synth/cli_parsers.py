@@ -83,6 +83,14 @@ def _add_generate(sub) -> None:
     g.add_argument("--proof", choices=("eva",), default=None,
                    help="also write a Frama-C Eva harness per agent over the spec's proof: box and `make prove`, "
                         "which proves step() free of run-time errors there (default: none; docs/reliability.md)")
+    g.add_argument("--fmu", action="store_true",
+                   help="also write a co-simulation FMU per agent, <P>_<agent>.fmu, for x86_64-linux "
+                        "(default: none; docs/integration.md)")
+    g.add_argument("--fmi", type=int, default=None, metavar="3|2",
+                   help="the FMI version of --fmu's FMUs (default: 3)")
+    g.add_argument("--sample-period", type=float, default=None, metavar="Ts",
+                   help="the FMUs' fixed step, the controllers' period (default: the safe period of "
+                        "--sample-period-result; --fmu needs one of the two)")
 
 
 def _add_deploy_test(sub) -> None:
@@ -98,6 +106,18 @@ def _add_deploy_test(sub) -> None:
                    help="run on the wall clock with best-effort delivery and report the measured delays")
     d.add_argument("--timeout", type=float, default=60.0, metavar="S",
                    help="seconds any one wait of a process may take (default: 60)")
+
+
+def _add_fmu_test(sub) -> None:
+    f = sub.add_parser("fmu-test", help="run the closed loop with every agent as its FMU under fmpy and compare "
+                                        "it with the host's sampled run")
+    _plant_args(f)
+    f.add_argument("--case", required=True, metavar="C", help="the simulation case")
+    f.add_argument("--sample-period", type=float, required=True, metavar="Ts", help="every agent's period")
+    f.add_argument("--horizon", type=float, required=True, metavar="T", help="seconds of simulated time")
+    f.add_argument("--fmi", type=int, default=3, metavar="3|2", help="the FMI version of the FMUs (default: 3)")
+    f.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="folder for summary.json and the FMUs it ran")
 
 
 def _add_report(sub) -> None:
@@ -273,3 +293,4 @@ def add_commands(sub) -> None:
     _add_deploy_test(sub)
     _add_compare(sub)
     _add_tune(sub)
+    _add_fmu_test(sub)

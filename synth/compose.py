@@ -48,6 +48,8 @@ COMMANDS: dict[str, str] = {
     "campaign-sampled": "synth campaign with draws.sample_period",
     "deploy-test": "synth deploy-test",
     "api-control": "synth.control (python-control blocks)",
+    "fmu": "synth --plant --fmu",
+    "fmu-test": "synth fmu-test",
 }
 
 # The spec features besides the law families: key -> (label, the field that names it)
@@ -144,6 +146,18 @@ _CELLS: dict[tuple[str, str], Cell] = {
                                           "C and have no reference input; give the leader as an expression of "
                                           "t, or simulate leader: input with synth.simulate"),
     ("api-control", "float"): Cell(NA, "synth.control wraps the double build"),
+    ("fmu", "network"): Cell(NA, _NO_PACKETS),
+    ("fmu", "noise"): Cell(NA, _NO_NOISE),
+    ("fmu", "leader-input"): Cell(APPLIED, "a pinned agent's FMU takes the reference y0..y0^(n) as its inputs "
+                                  "y0_0..y0_n"),
+    ("fmu", "float"): Cell(REFUSED, "an FMU exchanges FMI's Float64 and wraps the double build; drop "
+                           "--precision float"),
+    ("fmu-test", "network"): Cell(REFUSED, "fmu-test steps every FMU at each sample with its neighbours' "
+                                  "current filter states and emulates no delay or loss; drop simulation.network, "
+                                  "or run it with synth simulate --sample-period"),
+    ("fmu-test", "noise"): Cell(NA, _NO_NOISE),
+    ("fmu-test", "leader-input"): Cell(APPLIED, "the FMUs' y0 inputs get simulation.reference, the host's own bits"),
+    ("fmu-test", "float"): Cell(NA, "fmu-test runs the double build (the FMUs are double)"),
 }
 
 # Pairs of features that do not combine in any command that takes both.

@@ -14,6 +14,8 @@ from synth.emit.nodes import check_node_kind
 from synth.emit.package import GenerationResult, RenderedPackage, render, write_package
 from synth.emit.period_record import load_sample_period_record
 from synth.emit.proof import check_proof_kind
+from synth.fmu.build import require_toolchain
+from synth.fmu.package import check_fmu_options
 from synth.law.backstepping import derive
 from synth.spec.model import Design, PlantSpec, as_design
 
@@ -24,7 +26,8 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
              out: str | Path | None = None, precision: str = "double", force: bool = False,
              *, compile_check: bool = True,
              sample_period_result: str | Path | None = None, node: str | None = None,
-             proof: str | None = None) -> GenerationResult:
+             proof: str | None = None, fmu: bool = False, fmi: int | None = None,
+             sample_period: float | None = None) -> GenerationResult:
     """``synth --order N --plant P [--out DIR] [--precision P] [--force]``.
 
     Loads and validates the spec, derives the law once, renders everything in memory,
@@ -53,6 +56,12 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     proof : {"eva"}, optional
         Also write a Frama-C Eva harness per agent over the spec's ``proof:`` box and a
         ``make prove`` target that counts the alarms (docs/reliability.md).
+    fmu : bool
+        Also write a co-simulation FMU per agent, ``<P>_<agent>.fmu`` (docs/integration.md).
+    fmi : {3, 2}, optional
+        The FMI version of the FMUs (default 3).
+    sample_period : float, optional
+        The FMUs' fixed step Ts (default: the safe period of ``sample_period_result``).
 
     Returns
     -------
@@ -67,12 +76,20 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     check_precision(precision)               # every argument before the (slow) derivation
     check_node_kind(node)
     check_proof_kind(proof)
+    check_fmu_options(fmi, sample_period, fmu, recorded=sample_period_result is not None)
+    if fmu:
+        require_toolchain()
     # The output folder is checked under its lock, after the derivation: a check before it,
     # outside the lock, would race with another run writing the same folder.
     design = as_design(plant, order)
     require("node-dds" if node is not None else "generate", design, precision=precision)   # what composes
+    if fmu:
+        require("fmu", design, precision=precision)
     record = (load_sample_period_record(sample_period_result, design, precision)
               if sample_period_result is not None else None)
+    fmu_options = ({"fmi": fmi if fmi is not None else 3,
+                    "sample_period": sample_period if sample_period is not None else record["sample_period"]}
+                   if fmu and (sample_period is not None or record is not None) else None)
     law = derive(design)
     return _package.generate(law, out=out, precision=precision, force=force, compile_check=compile_check,
-                             sample_period=record, node=node, proof=proof)
+                             sample_period=record, node=node, proof=proof, fmu=fmu_options)

@@ -100,6 +100,7 @@ def classify(folder: Path) -> tuple[list[str], list[str]]:
                 and (k in {"Makefile", "CMakeLists.txt", "cortex-m4.cmake", f"{p}.h", f"{p}.py", f"{p}_node.h"}
                      or c_file.fullmatch(k))}
     products, pyc = build_products(p, [k for k in recorded if k.endswith(".c")])
+    products |= _fmus(manifest, p)
     own_dirs = {"build", "build/pic", "build/static", "build/cortex-m4", "build/nodes", "__pycache__"}
     foreign, edited = [], []
     for f in files:
@@ -116,6 +117,16 @@ def classify(folder: Path) -> tuple[list[str], list[str]]:
         foreign.append(f)
     foreign += [d + "/" for d in dirs if d not in own_dirs and not any(f.startswith(d + "/") for f in files)]
     return sorted(foreign), edited
+
+
+def _fmus(manifest: dict, prefix: str) -> frozenset[str]:
+    """The FMUs the manifest names (synth --fmu), under the names synth gives them only: built
+    when the folder is written, so recorded by name, not by digest."""
+    fmu = manifest.get("fmu")
+    names = fmu.get("files") if isinstance(fmu, dict) else None
+    pattern = re.compile(rf"{re.escape(prefix)}_[A-Za-z0-9_]+\.fmu")
+    return frozenset(n for n in names if isinstance(n, str) and pattern.fullmatch(n)) \
+        if isinstance(names, list) else frozenset()
 
 
 def is_own_package(folder: Path) -> bool:

@@ -44,6 +44,8 @@ from synth.emit.ownership import build_products as build_products
 from synth.emit.ownership import classify as classify
 from synth.emit.ownership import sha256_of as _sha256
 from synth.emit.proof import check_proof_kind, proof_context, proof_files
+from synth.fmu.build import build_fmu
+from synth.fmu.package import fmu_files
 from synth.errors import GenerationError
 from synth.law.backstepping import DerivedLaw
 from synth.spec.model import Design
@@ -56,6 +58,7 @@ class RenderedPackage:
     name: str
     files: Mapping[str, str]
     manifest: Mapping
+    fmus: tuple = ()            # synth.fmu.render.RenderedFmu per agent (synth --fmu); built when written
 
     @property
     def c_files(self) -> tuple[str, ...]:
@@ -106,7 +109,7 @@ def template_environment() -> jinja2.Environment:
 
 def render(law: DerivedLaw, precision: str = "double",
            sample_period: Mapping[str, Any] | None = None, node: str | None = None,
-           proof: str | None = None) -> RenderedPackage:
+           proof: str | None = None, fmu: Mapping[str, Any] | None = None) -> RenderedPackage:
     """Render the whole output folder of a derived law in memory (nothing is derived here).
 
     Parameters
@@ -122,6 +125,9 @@ def render(law: DerivedLaw, precision: str = "double",
         Add a node program per agent (:mod:`synth.nodes`) and a ``nodes`` target to the Makefile.
     proof : {"eva"}, optional
         Add an analysis harness per agent and a ``prove`` target (:mod:`synth.emit.proof`).
+    fmu : mapping, optional
+        ``{"fmi": 3 or 2, "sample_period": Ts}``: add a co-simulation FMU per agent
+        (:mod:`synth.fmu`), built by :func:`write_package`.
 
     Returns
     -------
@@ -154,11 +160,15 @@ def render(law: DerivedLaw, precision: str = "double",
         files.update(node_files(model, render_one, ctx))
     if proof is not None:
         files.update(proof_files(model, render_one, ctx))
+    fmus = fmu_files(model, files, fmu, design, render_one) if fmu is not None else ()
     manifest = _manifest(design, model, files)
+    if fmus:                                # only with --fmu: the other manifests are unchanged
+        manifest["fmu"] = {"fmi": int(fmu["fmi"]), "sample_period": float(fmu["sample_period"]),
+                           "files": [f.name for f in fmus]}
     if sample_period is not None:           # only when known: packages without it are unchanged
         manifest["sample_period"] = dict(sample_period)
     files[MANIFEST] = json.dumps(manifest, indent=2) + "\n"
-    return RenderedPackage(name=design.name, files=dict(sorted(files.items())), manifest=manifest)
+    return RenderedPackage(name=design.name, files=dict(sorted(files.items())), manifest=manifest, fmus=fmus)
 
 
 def _manifest(design: Design, model: ApiModel, files: Mapping[str, str]) -> dict:
@@ -210,6 +220,8 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
                 fh.write(package.files[name])
         if compile_check:
             check_all_compile(tmp, package.c_files)
+        for fmu in package.fmus:            # built here, beside the package: the binary is not a render
+            (tmp / fmu.name).write_bytes(build_fmu(fmu))
     return GenerationResult(out_dir=target, files=tuple(package.files), manifest=package.manifest)
 
 
@@ -218,7 +230,7 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
 def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "double",
              force: bool = False, *, compile_check: bool = True,
              sample_period: Mapping[str, Any] | None = None, node: str | None = None,
-             proof: str | None = None) -> GenerationResult:
+             proof: str | None = None, fmu: Mapping[str, Any] | None = None) -> GenerationResult:
     """Render ``law``, compile it in a temporary folder, and only then replace ``out``.
 
     The stage function behind ``synth --plant P``; :func:`synth.emit.generate` is the public
@@ -243,6 +255,8 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
         Add a node program per agent over Cyclone DDS (see :func:`render`).
     proof : {"eva"}, optional
         Add a Frama-C Eva harness per agent and ``make prove`` (see :func:`render`).
+    fmu : mapping, optional
+        Add a co-simulation FMU per agent (see :func:`render`).
 
     Returns
     -------
@@ -264,6 +278,6 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
     check_proof_kind(proof)
     if node is not None:
         require_dds()
-    package = render(law, precision, sample_period, node=node, proof=proof)
+    package = render(law, precision, sample_period, node=node, proof=proof, fmu=fmu)
     target = Path(out) if out is not None else Path("generated") / law.design.name
     return write_package(package, target, force=force, compile_check=compile_check)
