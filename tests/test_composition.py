@@ -30,12 +30,12 @@ POINT = {"t": 0.3, "x": [0.4, 0.1], "yhat": [0.2, 0.9], "neighbors": {"1": [0.1,
          "theta_hat": [0.1], "chi": 0.2}
 # the heavy rows: a derivation and a build or a process per cell
 SLOW_ROWS = {"generate", "node-dds", "sample-period", "pil", "compare", "tune", "campaign", "campaign-sampled",
-             "deploy-test", "api-control"}
+             "deploy-test", "api-control", "fmu", "fmu-test"}
 # the CLI command of each row (None: the Python API)
 CLI = {"generate": "generate", "node-dds": "generate", "report": "report", "eval": "eval", "bounds": "bounds",
        "simulate": "simulate", "simulate-sampled": "simulate", "sample-period": "sample-period", "pil": "pil",
        "compare": "compare", "tune": "tune", "campaign": "campaign", "campaign-sampled": "campaign",
-       "deploy-test": "deploy-test", "api-control": None}
+       "deploy-test": "deploy-test", "api-control": None, "fmu": "generate", "fmu-test": "fmu-test"}
 
 
 def spec(tmp_path: Path, *, law: str | None = None, leader_input: bool = False, u_max: float | None = None,
@@ -110,6 +110,11 @@ def argv(command: str, path: Path, tmp_path: Path, feature: str) -> list[str]:
     if command == "deploy-test":
         return ["deploy-test", "--plant", str(path), "--case", "nominal", "--sample-period", "0.001",
                 "--horizon", "0.02"]
+    if command == "fmu":
+        return ["--plant", str(path), "--fmu", "--sample-period", "0.001", "--out", out, *prec]
+    if command == "fmu-test":
+        return ["fmu-test", "--plant", str(path), "--case", "nominal", "--sample-period", "0.001",
+                "--horizon", "0.02", "--out", out]
     raise AssertionError(command)
 
 
@@ -321,6 +326,9 @@ def test_a_heavy_row_runs_with_its_features_at_once(command, tmp_path, capsys):
         # lock-step run is the host's to the last bit (a node fed no reference would differ: y0' = 1 at t = 0)
         assert "leader-input" in feats and rc == 0 and "agrees with the host's sampled run" in out, out
         assert all(" max |du| 0  rel 0 " in line for line in out.splitlines() if " samples  max |du|" in line), out
+    if command == "fmu-test":
+        # leader: input into the FMUs' y0 inputs, the host's own bits: the FMUs are the host's run exactly
+        assert "leader-input" in feats and rc == 0 and "agrees with the host's sampled run (max |du| = 0," in out, out
 
 
 @pytest.fixture(scope="module")

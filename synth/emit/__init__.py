@@ -87,9 +87,8 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
         require("fmu", design, precision=precision)
     record = (load_sample_period_record(sample_period_result, design, precision)
               if sample_period_result is not None else None)
-    fmu_options = ({"fmi": fmi if fmi is not None else 3,
-                    "sample_period": sample_period if sample_period is not None else record["sample_period"]}
-                   if fmu and (sample_period is not None or record is not None) else None)
+    fmu_ts = sample_period if sample_period is not None else (record or {}).get("sample_period")
+    fmu_options = {"fmi": fmi if fmi is not None else 3, "sample_period": fmu_ts} if fmu else None
     law = derive(design)
     return _package.generate(law, out=out, precision=precision, force=force, compile_check=compile_check,
                              sample_period=record, node=node, proof=proof, fmu=fmu_options)

@@ -44,9 +44,9 @@ from synth.emit.ownership import build_products as build_products
 from synth.emit.ownership import classify as classify
 from synth.emit.ownership import sha256_of as _sha256
 from synth.emit.proof import check_proof_kind, proof_context, proof_files
+from synth.errors import GenerationError
 from synth.fmu.build import build_fmu
 from synth.fmu.package import fmu_files
-from synth.errors import GenerationError
 from synth.law.backstepping import DerivedLaw
 from synth.spec.model import Design
 from synth.version import __version__
@@ -162,7 +162,7 @@ def render(law: DerivedLaw, precision: str = "double",
         files.update(proof_files(model, render_one, ctx))
     fmus = fmu_files(model, files, fmu, design, render_one) if fmu is not None else ()
     manifest = _manifest(design, model, files)
-    if fmus:                                # only with --fmu: the other manifests are unchanged
+    if fmu is not None and fmus:            # only with --fmu: the other manifests are unchanged
         manifest["fmu"] = {"fmi": int(fmu["fmi"]), "sample_period": float(fmu["sample_period"]),
                            "files": [f.name for f in fmus]}
     if sample_period is not None:           # only when known: packages without it are unchanged

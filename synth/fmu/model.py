@@ -81,7 +81,8 @@ def layout(model: ApiModel, a: AgentApi, ts: float, yhat0=None) -> Layout:
     add("x", [f"x{k + 1}" for k in range(n)], "input", "continuous",
         lambda k: f"measured plant state x_{{{a.number},{k + 1}}}")
     add("y_nbr", [f"{nb}_yhat{k + 1}" for nb in a.neighbor_names for k in range(n)], "input", "continuous",
-        lambda k: f"in-neighbour {a.neighbor_names[k // n]}'s filter state yhat{deriv(k % n)} (its output yhat{k % n + 1})")
+        lambda k: f"in-neighbour {a.neighbor_names[k // n]}'s filter state yhat{deriv(k % n)} "
+                  f"(its output yhat{k % n + 1})")
     add("y0", [f"y0_{m}" for m in range(n + 1)] if a.y0_input else [], "input", "continuous",
         lambda k: f"the leader's reference y0{deriv(k)} (leader: input)")
     add("ts", ["Ts"], "parameter", "fixed", lambda k: "sample period: the fixed step of every doStep", [ts])

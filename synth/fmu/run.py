@@ -22,6 +22,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from synth import families
 from synth.analysis.bounds import guaranteed_bounds
 from synth.atomic import check_out_folder, probe, staged_write
 from synth.compose import require
@@ -111,7 +112,8 @@ def _co_simulate(slaves: list[Slave], design: Design, law, cl, K: int, Ts: float
         ts = ca.SX.sym("t")
         ref = ca.Function("synth_plant_reference", [ts], [reference_function(design)(ts)])
     x = cl.x0[xi].astype(float)
-    us, sts, qs, xs = np.zeros((K, N)), np.zeros((K, N), dtype=int), [[] for _ in range(N)], []
+    us, sts, xs = np.zeros((K, N)), np.zeros((K, N), dtype=int), []
+    qs: list[list[list[float]]] = [[] for _ in range(N)]
     done = 0
     for k in range(K):
         t = k * Ts
@@ -121,7 +123,7 @@ def _co_simulate(slaves: list[Slave], design: Design, law, cl, K: int, Ts: float
             values = {f"x{j + 1}": float(v) for j, v in enumerate(x[i * n:(i + 1) * n])}
             for nb in a.neighbors:
                 values |= {f"{design.agents[nb].name}_yhat{j + 1}": yh[nb][j] for j in range(n)}
-            if a.y0_input:
+            if a.y0_input and y0 is not None:
                 values |= {f"y0_{m}": float(y0[m]) for m in range(n + 1)}
             s.set(values)
         u = np.array([s.get(["u"])[0] for s in slaves])
@@ -204,7 +206,7 @@ def fmu_test(plant: str | Path | Design, case: str, sample_period: float, horizo
     law = derive(design)
     cl = build_closed_loop(law, case)
     package = render(law, "double", fmu={"fmi": fmi, "sample_period": float(sample_period)})
-    has_chi = all(f"chi_start" in f.files["modelDescription.xml"] for f in package.fmus)
+    has_chi = families.of(design.law, design.law_saturation).has_chi
     with tempfile.TemporaryDirectory(prefix="synth-fmu-test-") as tmp:
         blobs = {f.name: build_fmu(f) for f in package.fmus}
         for name, data in blobs.items():
