@@ -94,8 +94,8 @@ def test_the_fmus_are_synths_own_files_and_recorded_in_the_manifest(packages):
 
 
 def test_the_same_spec_gives_a_byte_identical_fmu(law, packages):
+    from synth.emit.fmu.build import build_fmu
     from synth.emit.package import render
-    from synth.fmu.build import build_fmu
     again = render(law, "double", fmu={"fmi": 3, "sample_period": TS}).fmus[0]
     assert again.name == "paper_agent1.fmu"
     assert build_fmu(again) == (packages[3] / "paper_agent1.fmu").read_bytes()

@@ -10,18 +10,18 @@ from pathlib import Path
 from synth.compose import require
 from synth.emit import package as _package
 from synth.emit.backends.c.config import check_precision
+from synth.emit.fmu.package import check_fmu_options, fmu_settings
 from synth.emit.nodes import check_node_kind
 from synth.emit.package import GenerationResult, RenderedPackage, render, write_package
 from synth.emit.period_record import load_sample_period_record
 from synth.emit.proof import check_proof_kind
-from synth.fmu.build import require_toolchain
-from synth.fmu.package import check_fmu_options
 from synth.law.backstepping import derive
 from synth.spec.model import Design, PlantSpec, as_design
 
 __all__ = ["GenerationResult", "RenderedPackage", "generate", "render", "write_package"]
 
 
+# long: the public entry point; its docstring names every option of `synth --plant P`.
 def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
              out: str | Path | None = None, precision: str = "double", force: bool = False,
              *, compile_check: bool = True,
@@ -56,12 +56,9 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     proof : {"eva"}, optional
         Also write a Frama-C Eva harness per agent over the spec's ``proof:`` box and a
         ``make prove`` target that counts the alarms (docs/reliability.md).
-    fmu : bool
-        Also write a co-simulation FMU per agent, ``<P>_<agent>.fmu`` (docs/integration.md).
-    fmi : {3, 2}, optional
-        The FMI version of the FMUs (default 3).
-    sample_period : float, optional
-        The FMUs' fixed step Ts (default: the safe period of ``sample_period_result``).
+    fmu, fmi, sample_period : bool, {3, 2} and float, optional
+        Also write a co-simulation FMU per agent, ``<P>_<agent>.fmu``, of FMI ``fmi`` (default 3) at
+        the fixed step ``sample_period`` (default: ``sample_period_result``'s safe period).
 
     Returns
     -------
@@ -77,18 +74,13 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     check_node_kind(node)
     check_proof_kind(proof)
     check_fmu_options(fmi, sample_period, fmu, recorded=sample_period_result is not None)
-    if fmu:
-        require_toolchain()
     # The output folder is checked under its lock, after the derivation: a check before it,
     # outside the lock, would race with another run writing the same folder.
     design = as_design(plant, order)
     require("node-dds" if node is not None else "generate", design, precision=precision)   # what composes
-    if fmu:
-        require("fmu", design, precision=precision)
     record = (load_sample_period_record(sample_period_result, design, precision)
               if sample_period_result is not None else None)
-    fmu_ts = sample_period if sample_period is not None else (record or {}).get("sample_period")
-    fmu_options = {"fmi": fmi if fmi is not None else 3, "sample_period": fmu_ts} if fmu else None
+    fmu_options = fmu_settings(design, precision, fmu, fmi, sample_period, record)
     law = derive(design)
     return _package.generate(law, out=out, precision=precision, force=force, compile_check=compile_check,
                              sample_period=record, node=node, proof=proof, fmu=fmu_options)

@@ -35,6 +35,8 @@ from synth.emit.backends.c.api import ApiModel, api_model
 from synth.emit.backends.c.config import PRECISIONS
 from synth.emit.backends.c.config import precision as get_precision
 from synth.emit.build import check_all_compile
+from synth.emit.fmu.build import build_fmu
+from synth.emit.fmu.package import fmu_files, fmu_record
 from synth.emit.nodes import check_node_kind, node_files, require_dds
 
 # Re-exported: the cache, the campaign's workers and the tests read a package folder through them.
@@ -45,8 +47,6 @@ from synth.emit.ownership import classify as classify
 from synth.emit.ownership import sha256_of as _sha256
 from synth.emit.proof import check_proof_kind, proof_context, proof_files
 from synth.errors import GenerationError
-from synth.fmu.build import build_fmu
-from synth.fmu.package import fmu_files
 from synth.law.backstepping import DerivedLaw
 from synth.spec.model import Design
 from synth.version import __version__
@@ -58,7 +58,7 @@ class RenderedPackage:
     name: str
     files: Mapping[str, str]
     manifest: Mapping
-    fmus: tuple = ()            # synth.fmu.render.RenderedFmu per agent (synth --fmu); built when written
+    fmus: tuple = ()            # synth.emit.fmu.render.RenderedFmu per agent (synth --fmu); built when written
 
     @property
     def c_files(self) -> tuple[str, ...]:
@@ -126,8 +126,7 @@ def render(law: DerivedLaw, precision: str = "double",
     proof : {"eva"}, optional
         Add an analysis harness per agent and a ``prove`` target (:mod:`synth.emit.proof`).
     fmu : mapping, optional
-        ``{"fmi": 3 or 2, "sample_period": Ts}``: add a co-simulation FMU per agent
-        (:mod:`synth.fmu`), built by :func:`write_package`.
+        ``{"fmi": 3 or 2, "sample_period": Ts}``: an FMU per agent (:mod:`synth.emit.fmu`).
 
     Returns
     -------
@@ -160,11 +159,8 @@ def render(law: DerivedLaw, precision: str = "double",
         files.update(node_files(model, render_one, ctx))
     if proof is not None:
         files.update(proof_files(model, render_one, ctx))
-    fmus = fmu_files(model, files, fmu, design, render_one) if fmu is not None else ()
-    manifest = _manifest(design, model, files)
-    if fmu is not None and fmus:            # only with --fmu: the other manifests are unchanged
-        manifest["fmu"] = {"fmi": int(fmu["fmi"]), "sample_period": float(fmu["sample_period"]),
-                           "files": [f.name for f in fmus]}
+    fmus = fmu_files(model, files, fmu, design, render_one, banner(design.source))
+    manifest = _manifest(design, model, files) | fmu_record(fmu, fmus)
     if sample_period is not None:           # only when known: packages without it are unchanged
         manifest["sample_period"] = dict(sample_period)
     files[MANIFEST] = json.dumps(manifest, indent=2) + "\n"

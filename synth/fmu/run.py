@@ -26,10 +26,10 @@ from synth import families
 from synth.analysis.bounds import guaranteed_bounds
 from synth.atomic import check_out_folder, probe, staged_write
 from synth.compose import require
+from synth.emit.fmu.build import build_fmu, require_toolchain
+from synth.emit.fmu.model import check_fmi
 from synth.emit.package import render
 from synth.errors import SpecError
-from synth.fmu.build import build_fmu, require_toolchain
-from synth.fmu.model import check_fmi
 from synth.fmu.result import TOLERANCE, FmuAgreement, FmuTestResult, format_fmu_test
 from synth.fmu.slave import Slave, load_slave
 from synth.law.backstepping import derive, reference_function

@@ -14,8 +14,8 @@ import zipfile
 from pathlib import Path
 
 from synth.emit.build import WARNINGS, compiler
+from synth.emit.fmu.render import RenderedFmu
 from synth.errors import GenerationError
-from synth.fmu.render import RenderedFmu
 
 ZIP_TIME = (1980, 1, 1, 0, 0, 0)       # the earliest a zip can record: no build time in the archive
 HEADERS = {3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),

@@ -2,7 +2,7 @@
 FMI wrapper in C (sources/<P>_<agent>_fmi3.c or _fmi2.c) beside the package's own header and
 the agent's C files, and for FMI 3 sources/buildDescription.xml. A pure value, like the
 package: the same spec, period and FMI version give the same text. The binary is
-:mod:`synth.fmu.build`'s."""
+:mod:`synth.emit.fmu.build`'s."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from synth.emit.backends.c.api import AgentApi, ApiModel
-from synth.fmu.model import Layout, Variable, layout
-from synth.fmu.stubs import stubs
+from synth.emit.fmu.model import Layout, Variable, layout
+from synth.emit.fmu.stubs import stubs
 from synth.version import __version__
 
 PLATFORM = {3: "x86_64-linux", 2: "linux64"}       # the binaries/ folder of each FMI version
