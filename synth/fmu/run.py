@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import tempfile
 import time
 from pathlib import Path
 
@@ -41,6 +40,7 @@ from synth.simulate.sampled import THIN_ABOVE, integrate_sampled, plant_step_fun
 from synth.simulate.signals import trajectory_signals
 from synth.spec.model import Design, as_design, load_spec
 from synth.status import OK
+from synth.watchdog import run_folder
 
 MARKER = "summary.json"
 
@@ -207,12 +207,13 @@ def fmu_test(plant: str | Path | Design, case: str, sample_period: float, horizo
     cl = build_closed_loop(law, case)
     package = render(law, "double", fmu={"fmi": fmi, "sample_period": float(sample_period)})
     has_chi = families.of(design.law, design.law_saturation).has_chi
-    with tempfile.TemporaryDirectory(prefix="synth-fmu-test-") as tmp:
+    # The FMUs and fmpy's unpacked copies in a run folder: removed at the end, by its watchdog after a SIGKILL.
+    with run_folder("synth-fmu-test-") as (tmp, _dog):
         blobs = {f.name: build_fmu(f) for f in package.fmus}
         for name, data in blobs.items():
-            (Path(tmp) / name).write_bytes(data)
+            (tmp / name).write_bytes(data)
         wall = time.perf_counter()
-        slaves = [load_slave(Path(tmp) / f.name, Path(tmp) / f.model_identifier, fmi) for f in package.fmus]
+        slaves = [load_slave(tmp / f.name, tmp / f.model_identifier, fmi) for f in package.fmus]
         try:
             for i, s in enumerate(slaves):
                 s.initialize(_start(cl, i, has_chi))
