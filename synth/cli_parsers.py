@@ -90,7 +90,8 @@ def _add_generate(sub) -> None:
                    help="the FMI version of --fmu's FMUs (default: 3)")
     g.add_argument("--sample-period", type=float, default=None, metavar="Ts",
                    help="the FMUs' fixed step, the controllers' period (default: the safe period of "
-                        "--sample-period-result; --fmu needs one of the two)")
+                        "--sample-period-result; with neither, each doStep(h) of the master is one sample "
+                        "of Ts = h)")
 
 
 def _add_deploy_test(sub) -> None:

@@ -149,12 +149,11 @@ def test_fmu_test_agrees_with_the_host_to_the_bit(version, tmp_path, capsys):
 
 @pytest.mark.parametrize(("args", "words"), [
     (["--fmu", "--fmi", "4", "--sample-period", "1e-4"], "--fmi"),
-    (["--fmu"], "--sample-period"),
     (["--fmi", "2"], "add --fmu"),
     (["--sample-period", "1e-4"], "add --fmu"),
     (["--fmu", "--sample-period", "-1"], "positive"),
     (["--fmu", "--sample-period", "1e-4", "--precision", "float"], "precision float"),
-], ids=["fmi-4", "no-period", "fmi-without-fmu", "period-without-fmu", "negative-period", "float"])
+], ids=["fmi-4", "fmi-without-fmu", "period-without-fmu", "negative-period", "float"])
 def test_bad_fmu_options_are_refused_in_one_line(args, words, tmp_path, capsys):
     rc = main(["--plant", str(PAPER), "--out", str(tmp_path / "o"), *args])
     err = capsys.readouterr().err

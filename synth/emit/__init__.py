@@ -58,7 +58,8 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
         ``make prove`` target that counts the alarms (docs/reliability.md).
     fmu, fmi, sample_period : bool, {3, 2} and float, optional
         Also write a co-simulation FMU per agent, ``<P>_<agent>.fmu``, of FMI ``fmi`` (default 3) at
-        the fixed step ``sample_period`` (default: ``sample_period_result``'s safe period).
+        the fixed step ``sample_period`` (default: ``sample_period_result``'s safe period; with
+        neither, each FMU takes its sample period from the master: doStep(h) is one sample of h).
 
     Returns
     -------
@@ -73,7 +74,7 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     check_precision(precision)               # every argument before the (slow) derivation
     check_node_kind(node)
     check_proof_kind(proof)
-    check_fmu_options(fmi, sample_period, fmu, recorded=sample_period_result is not None)
+    check_fmu_options(fmi, sample_period, fmu)
     # The output folder is checked under its lock, after the derivation: a check before it,
     # outside the lock, would race with another run writing the same folder.
     design = as_design(plant, order)

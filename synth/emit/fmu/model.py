@@ -2,7 +2,8 @@
 wrapper's C indexes. Every Float64 variable's value reference is its slot in the wrapper's one
 array ``v[]`` (0 is time); the status is the one Int32, after them. The layout is the C API's:
 the plant state x, the in-neighbours' filter states in y_nbr order, and under ``leader: input``
-the reference y0..y0^(n) for a pinned agent; the parameters are the sample period and the
+the reference y0..y0^(n) for a pinned agent; the parameters are the sample period (a
+fixed-step FMU's only: without one, each doStep(h) takes one sample of Ts = h) and the
 controller state's start; the outputs are u, the controller state (what neighbours read) and
 the status of the last step."""
 
@@ -33,7 +34,7 @@ class Layout:
     model_identifier: str
     agent: AgentApi
     n: int
-    ts: float
+    ts: float | None        # None: no fixed step, each doStep(h) is one sample of Ts = h
     inputs: tuple[Variable, ...]
     parameters: tuple[Variable, ...]
     outputs: tuple[Variable, ...]
@@ -62,8 +63,9 @@ def _vars(names, causality, variability, description, first, starts=None) -> tup
                           None if starts is None else starts[k]) for k, nm in enumerate(names))
 
 
-def layout(model: ApiModel, a: AgentApi, ts: float, yhat0=None) -> Layout:
-    """The variables of agent ``a``'s FMU at sample period ``ts``."""
+def layout(model: ApiModel, a: AgentApi, ts: float | None, yhat0=None) -> Layout:
+    """The variables of agent ``a``'s FMU at sample period ``ts`` (None: the master's
+    communication step; then there is no Ts parameter)."""
     n, d, nw = model.n, a.d, model.nw
     groups: dict[str, tuple[Variable, ...]] = {}
     vr = 1
@@ -85,7 +87,8 @@ def layout(model: ApiModel, a: AgentApi, ts: float, yhat0=None) -> Layout:
                   f"(its output yhat{k % n + 1})")
     add("y0", [f"y0_{m}" for m in range(n + 1)] if a.y0_input else [], "input", "continuous",
         lambda k: f"the leader's reference y0{deriv(k)} (leader: input)")
-    add("ts", ["Ts"], "parameter", "fixed", lambda k: "sample period: the fixed step of every doStep", [ts])
+    add("ts", ["Ts"] if ts is not None else [], "parameter", "fixed",
+        lambda k: "sample period: the fixed step of every doStep", [ts])
     add("yhat0", [f"yhat{k + 1}_start" for k in range(n)], "parameter", "fixed",
         lambda k: f"filter state yhat{deriv(k)} at the start", list(yhat0) if yhat0 is not None else [0.0] * n)
     add("theta0", [f"theta_hat{k + 1}_start" for k in range(d)], "parameter", "fixed",
@@ -102,7 +105,7 @@ def layout(model: ApiModel, a: AgentApi, ts: float, yhat0=None) -> Layout:
     add("chi", ["chi"] if a.has_chi else [], "output", "discrete", lambda k: "Nussbaum argument chi")
     add("w", [f"w{k + 1}" for k in range(nw)], "output", "discrete", lambda k: f"the law's own state w_{k + 1}")
     g = groups
-    return Layout(model_identifier=a.ident, agent=a, n=n, ts=float(ts),
+    return Layout(model_identifier=a.ident, agent=a, n=n, ts=None if ts is None else float(ts),
                   inputs=g["x"] + g["y_nbr"] + g["y0"],
                   parameters=g["ts"] + g["yhat0"] + g["theta0"] + g["chi0"] + g["w0"],
                   outputs=g["u"] + g["yhat"] + g["theta"] + g["chi"] + g["w"], status_vr=vr,

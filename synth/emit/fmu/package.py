@@ -15,9 +15,10 @@ from synth.emit.fmu.render import RenderedFmu, render_fmu
 from synth.errors import SpecError
 
 
-def check_fmu_options(fmi: int | None, sample_period: float | None, enabled: bool, *, recorded: bool = False) -> None:
+def check_fmu_options(fmi: int | None, sample_period: float | None, enabled: bool) -> None:
     """Refuse, before any derivation, FMU options that cannot make an FMU (one line, exit 2),
-    and a host that cannot build one; ``recorded``: a sample-period record will give the period."""
+    and a host that cannot build one. Without a sample period (given or from
+    --sample-period-result) the FMUs take theirs from the master: each doStep(h) is one sample of Ts = h."""
     check_fmi(fmi)
     if not enabled:
         if fmi is not None:
@@ -26,9 +27,6 @@ def check_fmu_options(fmi: int | None, sample_period: float | None, enabled: boo
             raise SpecError("--sample-period is the fixed step of --fmu's FMUs; add --fmu or drop it",
                             field="--sample-period")
         return
-    if sample_period is None and not recorded:
-        raise SpecError("--fmu needs the controllers' sample period, the FMUs' fixed step: give --sample-period "
-                        "Ts (or --sample-period-result FILE, whose safe period is used)", field="--sample-period")
     if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
         raise SpecError(f"the sample period must be a positive number of seconds, not {sample_period!r}",
                         field="--sample-period")
@@ -50,7 +48,8 @@ def fmu_record(fmu: Mapping[str, Any] | None, fmus: tuple[RenderedFmu, ...]) -> 
     """The manifest's ``fmu`` entry (nothing without --fmu: the other manifests are unchanged)."""
     if fmu is None or not fmus:
         return {}
-    return {"fmu": {"fmi": int(fmu["fmi"]), "sample_period": float(fmu["sample_period"]),
+    ts = fmu.get("sample_period")
+    return {"fmu": {"fmi": int(fmu["fmi"]), "sample_period": None if ts is None else float(ts),
                     "files": [f.name for f in fmus]}}
 
 
@@ -62,10 +61,11 @@ def fmu_files(model: ApiModel, files: Mapping[str, str], fmu: Mapping[str, Any] 
     version = int(fmu.get("fmi", 3))
     ts = fmu.get("sample_period")
     check_fmi(version)
-    if not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
+    if ts is not None and not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
         raise SpecError(f"the sample period must be a positive number of seconds, not {ts!r}", field="--sample-period")
     # What the FMUs cannot carry is the composition table's (synth.compose); generate asks it
     # before the derivation, this is for a caller of render().
     check("fmu", (["leader-input"] if model.leader_input else []) + [model.precision.name])
-    return tuple(render_fmu(model, a, files, version=version, ts=float(ts), digest=design.digest,
+    return tuple(render_fmu(model, a, files, version=version,
+                                 ts=None if ts is None else float(ts), digest=design.digest,
                             banner=banner, render=render) for a in model.agents)

@@ -38,9 +38,10 @@ def _num(x: float) -> str:
     return repr(float(x))
 
 
-def token(digest: str, a: AgentApi, version: int, ts: float) -> str:
+def token(digest: str, a: AgentApi, version: int, ts: float | None) -> str:
     """The instantiation token (FMI 3) or GUID (FMI 2): a digest of what the FMU is, as a GUID."""
-    h = hashlib.sha256(f"{digest}|{a.name}|fmi{version}|{_num(ts)}".encode()).hexdigest()
+    period = "variable" if ts is None else _num(ts)
+    h = hashlib.sha256(f"{digest}|{a.name}|fmi{version}|{period}".encode()).hexdigest()
     return f"{{{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}}}"
 
 
@@ -50,10 +51,11 @@ def _fmi2_variables(L: Layout) -> tuple[Variable, ...]:
     return L.inputs + L.parameters + L.outputs + (status,)
 
 
-def render_fmu(model: ApiModel, a: AgentApi, package_files: Mapping[str, str], *, version: int, ts: float,
+def render_fmu(model: ApiModel, a: AgentApi, package_files: Mapping[str, str], *, version: int, ts: float | None,
                digest: str, banner: str, render: Callable[[str, dict], str], yhat0=None) -> RenderedFmu:
     """Agent ``a``'s FMU files; ``package_files`` are the rendered package's, ``render(template,
-    context)`` renders one template (synth.emit.package's strict environment)."""
+    context)`` renders one template (synth.emit.package's strict environment); ``ts`` None:
+    no fixed step, each doStep(h) takes one sample of Ts = h."""
     L = layout(model, a, ts, yhat0)
     P = model.prefix
     wrapper = f"{a.ident}_fmi{version}.c"
@@ -81,11 +83,13 @@ def render_fmu(model: ApiModel, a: AgentApi, package_files: Mapping[str, str], *
     for v in L.inputs + L.parameters + L.outputs:
         reals[v.vr] = v.start if v.start is not None else 0.0
     ctx = {"banner": safe_banner, "P": P, "M": model.macro, "a": a, "L": L, "n": model.n, "nw": model.nw,
-           "token": tok, "ts": _num(ts), "num": _num, "version": __version__, "sources": sources,
+           "token": tok, "ts": None if ts is None else _num(ts), "num": _num, "version": __version__,
+           "sources": sources,
            "stubs": stubs(version), "starts": [_num(x) for x in reals], "deps3": deps3, "deps2": deps2,
            "variables2": variables2, "index2": index2,
-           "description": f"agent {a.name} of plant {P}: the distributed adaptive controller's step() at a "
-                          f"fixed sample period, from {model.source}"}
+           "description": f"agent {a.name} of plant {P}: the distributed adaptive controller's step() at "
+                          + ("a fixed sample period" if ts is not None else "the communication step size")
+                          + f", from {model.source}"}
     files = {"modelDescription.xml": render(f"fmu/model_description{version}.xml.j2", ctx),
              f"sources/{wrapper}": render(f"fmu/fmi{version}.c.j2", ctx),
              f"sources/{P}.h": package_files[f"{P}.h"]}
