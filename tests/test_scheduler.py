@@ -189,6 +189,7 @@ def test_a_dask_client_that_never_returns_is_cut_at_the_deadline(short_timeouts,
     """Dask's own deadline did not hold under load (CI saw its client outlast 60 s after a stalled
     handshake): synth's hard deadline must end the wait however long Dask's client hangs."""
     from distributed import Client
+
     from synth.campaign import scheduler
     release = threading.Event()
     monkeypatch.setattr(Client, "__init__", lambda self, *a, **k: release.wait(3 * DEADLINE) and None)
