@@ -5,10 +5,10 @@
     synth report   --plant P [--order N] [--out FILE] [--force]
     synth eval     --plant P [--order N] --agent NAME|I --at POINT.json [--backend casadi|sympy|c]
     synth simulate --plant P [--case NAME|all] [--order N] [--out DIR] [--rtol R --atol A]
-                   [--quiet] [--sample-period Ts] [--max-steps N] [--horizon T] [--network FILE]
+                   [--quiet] [--sample-period Ts] [--max-steps N] [--horizon T] [--network FILE] [--mcap]
     synth bounds   --plant P [--order N]
     synth pil      --plant P [--case C|all] --sample-period Ts [--precision float|double]
-                   [--agents all|NAME,...] [--horizon T] [--out DIR] [--quiet]
+                   [--agents all|NAME,...] [--horizon T] [--out DIR] [--quiet] [--mcap]
     synth init     NAME [--agents N] [--order n] [--topology chain|star|ring] [--force]
     synth schema
     synth sample-period --plant P [--case NAME|all] [--precision float] [--json] [--quiet]
@@ -17,7 +17,7 @@
                    [--resume] [--quiet] [--samples N]
     synth campaign report DIR
     synth deploy-test --plant P --case C --sample-period Ts --horizon T [--out DIR] [--free-run]
-                   [--timeout S]
+                   [--timeout S] [--mcap]
     synth compare  SPEC... [--case C|all] [--out DIR] [--sample-period-search] [--horizon T]
                    [--host-only] [--quiet] [--tune [--trials N] [--tune-config TUNE.yaml] [--workers K]]
     synth tune     --plant P [--case C|all] [--config TUNE.yaml] [--trials N]
@@ -113,7 +113,7 @@ def _simulate(args: argparse.Namespace) -> int:
     spec = _load(args)
     out = args.out if args.out is not None else Path("results") / spec.name
     result = simulate(spec, case=args.case, order=args.order, out=out, quiet=args.quiet,
-                      sample_period=args.sample_period, figures=not args.no_figures,
+                      sample_period=args.sample_period, figures=not args.no_figures, mcap=args.mcap,
                       on_warning=lambda m: print(f"synth: warning: {m}", file=sys.stderr, flush=True), **tol)
     print(format_result(result))
     for line in result.messages():
@@ -140,7 +140,7 @@ def _pil(args: argparse.Namespace) -> int:
             print(f"synth: warning: {warning}", file=sys.stderr, flush=True)
     out = args.out if args.out is not None else Path("results") / f"{spec.name}_pil"
     result = pil(spec, args.sample_period, case=args.case, order=args.order, precision=args.precision,
-                 agents=args.agents, horizon=args.horizon, out=out, quiet=args.quiet)
+                 agents=args.agents, horizon=args.horizon, out=out, quiet=args.quiet, mcap=args.mcap)
     print(format_pil(result))
     for line in result.pil.messages():
         print(f"synth: {line}", file=sys.stderr)
@@ -225,7 +225,7 @@ def _campaign(args: argparse.Namespace) -> int:
 def _deploy_test(args: argparse.Namespace) -> int:
     from synth.nodes.deploy import deploy_test, format_deploy
     r = deploy_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
-                    free_run=args.free_run, timeout=args.timeout)
+                    free_run=args.free_run, timeout=args.timeout, mcap=args.mcap)
     print(format_deploy(r))
     return 0 if (r.held if r.free_run else r.agree) and not r.silent else 1
 

@@ -98,6 +98,10 @@ def _add_deploy_test(sub) -> None:
                    help="run on the wall clock with best-effort delivery and report the measured delays")
     d.add_argument("--timeout", type=float, default=60.0, metavar="S",
                    help="seconds any one wait of a process may take (default: 60)")
+    d.add_argument("--mcap", action="store_true",
+                   help="also write what the nodes and the plant process logged as <case>.mcap in --out, one "
+                        "channel per agent and signal, for Foxglove and PlotJuggler (needs the mcap package; "
+                        "default: none)")
 
 
 def _add_report(sub) -> None:
@@ -146,6 +150,9 @@ def _add_simulate(sub) -> None:
     s.add_argument("--network", type=Path, default=None, metavar="FILE",
                    help="a YAML file of the network between the agents (delay, loss, periods, clocks) for a "
                         "sampled run; it replaces simulation.network (default: the spec's, else none)")
+    s.add_argument("--mcap", action="store_true",
+                   help="also write each case's record (the NPZ's arrays) as <case>.mcap in --out, one channel per "
+                        "agent and signal, for Foxglove and PlotJuggler (needs the mcap package; default: none)")
 
 
 def _add_bounds(sub) -> None:
@@ -170,6 +177,9 @@ def _add_pil(sub) -> None:
     pl.add_argument("--sample-period-result", type=Path, default=None, metavar="FILE",
                     help="the JSON of `synth sample-period --json` for this spec and precision: warn when Ts is "
                          "more than twice the safe period it recorded (default: no check)")
+    pl.add_argument("--mcap", action="store_true",
+                    help="also write each case's record of the PIL run as <case>.mcap in --out, one channel per "
+                         "agent and signal, for Foxglove and PlotJuggler (needs the mcap package; default: none)")
 
 
 def _add_init(sub) -> None:

@@ -59,6 +59,7 @@ _OTHER_FEATURES: dict[str, tuple[str, str]] = {
     "u_max": ("u_max", "u_max"),
     "double": ("precision double", "--precision"),
     "float": ("precision float", "--precision"),
+    "mcap": ("--mcap (the record as MCAP)", "--mcap"),
 }
 
 
@@ -72,6 +73,8 @@ _CONTINUOUS_NET = ("a network carries the packets of sampled controllers and a c
                    "give --sample-period Ts to run it networked")
 _NO_NOISE = "the command takes no measurement noise (only a sampled run does: the Python API or a campaign)"
 _DOUBLE_ONLY = "the command has no --precision: it runs the double build"
+_NO_MCAP = "the command has no --mcap: it keeps no record of a run over time"
+_NO_MCAP_CELLS = {(c, "mcap"): Cell(NA, _NO_MCAP) for c in ("generate", "node-dds", "report", "eval", "bounds")}
 
 # Every pair that is not applied as it stands; absent pairs are applied.
 _CELLS: dict[tuple[str, str], Cell] = {
@@ -144,6 +147,24 @@ _CELLS: dict[tuple[str, str], Cell] = {
                                           "C and have no reference input; give the leader as an expression of "
                                           "t, or simulate leader: input with synth.simulate"),
     ("api-control", "float"): Cell(NA, "synth.control wraps the double build"),
+    # --mcap: the commands that keep a run's record over time write it (synth.mcap_log)
+    **_NO_MCAP_CELLS,
+    ("sample-period", "mcap"): Cell(NA, "the command has no --mcap: its search keeps no run's record; simulate "
+                                    "the period it finds with synth simulate --sample-period Ts --mcap"),
+    ("compare", "mcap"): Cell(NA, "the command has no --mcap: simulate a law of the comparison with synth "
+                              "simulate --mcap"),
+    ("tune", "mcap"): Cell(NA, "the command has no --mcap: simulate the tuned spec with synth simulate --mcap"),
+    ("campaign", "mcap"): Cell(NA, "the command has no --mcap: a campaign stores each sample's figures, not "
+                               "its trajectory"),
+    ("campaign-sampled", "mcap"): Cell(NA, "the command has no --mcap: a campaign stores each sample's "
+                                       "figures, not its trajectory"),
+    ("api-control", "mcap"): Cell(NA, "python-control's simulation results are the caller's to log"),
+    ("simulate", "mcap"): Cell(APPLIED, "<case>.mcap beside <case>.npz: the same arrays, one channel per "
+                               "agent and signal"),
+    ("simulate-sampled", "mcap"): Cell(APPLIED, "<case>.mcap beside <case>.npz, stamped at the samples"),
+    ("pil", "mcap"): Cell(APPLIED, "<case>.mcap of the PIL run beside its <case>.npz"),
+    ("deploy-test", "mcap"): Cell(APPLIED, "<case>.mcap of what the nodes and the plant process logged "
+                                  "(needs --out)"),
 }
 
 # Pairs of features that do not combine in any command that takes both.
@@ -201,10 +222,10 @@ def trivial_network(net) -> bool:
 
 
 def design_features(design, *, network=None, sample_period: float | None = None, precision: str = "double",
-                    noise: bool = False) -> tuple[str, ...]:
+                    noise: bool = False, mcap: bool = False) -> tuple[str, ...]:
     """The features a run of ``design`` has: its law family, its leader mode, ``u_max``, the
     network (``network``, a parsed model that replaces the spec's, else the spec's own, when it
-    is not the synchronous run itself), measurement noise and the precision."""
+    is not the synchronous run itself), measurement noise, the precision and ``--mcap``."""
     out = [f"law:{design.law}", "leader-input" if design.leader_input else "leader-expression"]
     if design.u_max is not None:
         out.append("u_max")
@@ -217,14 +238,17 @@ def design_features(design, *, network=None, sample_period: float | None = None,
         out.append("noise")
     if precision in ("double", "float"):        # another value is refused by the command's own check
         out.append(precision)
+    if mcap:
+        out.append("mcap")
     return tuple(out)
 
 
 def require(command: str, design, *, network=None, network_field: str | None = None,
-            sample_period: float | None = None, precision: str = "double", noise: bool = False) -> None:
+            sample_period: float | None = None, precision: str = "double", noise: bool = False,
+            mcap: bool = False) -> None:
     """:func:`check` the features of ``design`` (and of the command's options) for ``command``."""
     present = design_features(design, network=network, sample_period=sample_period, precision=precision,
-                              noise=noise)
+                              noise=noise, mcap=mcap)
     check(command, present, path=design.source,
           fields={"network": network_field} if network_field is not None else None)
 

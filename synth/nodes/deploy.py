@@ -36,12 +36,14 @@ from synth.emit.nodes import require_dds
 from synth.emit.package import render
 from synth.errors import GenerationError, OutputError, SpecError, SynthError
 from synth.law.backstepping import derive, reference_function
+from synth.mcap_log import write_mcap
+from synth.nodes.deploy_record import deploy_signals
 from synth.nodes.deploy_result import TRANSPORT, AgentAgreement, DeployResult, format_deploy
 from synth.nodes.plant import write_plant
 from synth.safe_read import read_json
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.closed_loop import build_closed_loop
-from synth.simulate.options import check_horizon, check_sample_period, check_sampling
+from synth.simulate.options import check_horizon, check_mcap, check_sample_period, check_sampling
 from synth.simulate.sampled import THIN_ABOVE, integrate_sampled
 from synth.simulate.signals import trajectory_signals
 from synth.spec.model import Design, as_design, load_spec
@@ -104,7 +106,8 @@ def _own_names(folder: Path) -> set[str] | None:
             and isinstance(summary.get("agents"), dict)):
         return None
     procs = ["plant", *(str(a) for a in summary["agents"])]
-    return {"summary.json"} | {f"{p}_{s}.log" for p in procs for s in LOG_STREAMS}
+    mcap = {f"{summary['case']}.mcap"} if isinstance(summary.get("case"), str) else set()
+    return {"summary.json"} | mcap | {f"{p}_{s}.log" for p in procs for s in LOG_STREAMS}
 
 
 def _is_own(folder: Path) -> bool:
@@ -207,7 +210,7 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 # long: the run in order: check, build in a temporary folder, start and reap the processes, compare with the host.
 def deploy_test(plant: str | Path | Design, case: str, sample_period: float, horizon: float, *,
                 order: int | None = None, out: str | Path | None = None, free_run: bool = False,
-                timeout: float = 60.0) -> DeployResult:
+                timeout: float = 60.0, mcap: bool = False) -> DeployResult:
     """Run the agents as processes over Cyclone DDS and compare them with the host.
 
     Parameters
@@ -228,6 +231,9 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
         Run on the wall clock with best-effort delivery instead of in lock-step.
     timeout : float
         Seconds any one wait of a process may take before it gives up (exit 3).
+    mcap : bool
+        Also write what the processes logged as ``<case>.mcap`` into ``out``
+        (:mod:`synth.nodes.deploy_record`).
 
     Returns
     -------
@@ -240,10 +246,12 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
     if not (math.isfinite(timeout) and timeout > 0):
         raise SpecError(f"the timeout must be a positive number of seconds, not {timeout!r}", field="--timeout")
     K = _samples(sample_period, horizon)
+    if mcap:
+        check_mcap(Path(out) if out is not None else None)
     if out is not None:
         _check_out(Path(out))
     design = as_design(load_spec(plant) if isinstance(plant, (str, Path)) else plant, order)
-    require("deploy-test", design, sample_period=float(sample_period))     # what composes (synth.compose)
+    require("deploy-test", design, sample_period=float(sample_period), mcap=mcap)     # what composes (synth.compose)
     law = derive(design)
     cl = build_closed_loop(law, case)
     if compiler() is None or shutil.which("make") is None:
@@ -275,10 +283,12 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
         common = ["--domain", str(domain), "--run", token, "--samples", str(K), "--period", float(sample_period).hex(),
                   "--timeout", repr(float(timeout))] + (["--free-run"] if free_run else [])
         x0 = cl.x0
+        states0 = []
         cmds = [("plant", [str(pkg / "build" / f"{P}_plant"), *common, "--state",
                            _hex(np.concatenate([x0[L.x(i)] for i in range(L.N)]))])]
         for i, a in enumerate(design.agents):
             st = np.concatenate([x0[L.yhat(i)], x0[L.theta_hat(i)], [x0[L.chi(i)]] if has_chi else [], x0[L.w(i)]])
+            states0.append(st)
             cmds.append((a.name, [str(pkg / "build" / f"{P}_{a.name}_node"), *common, "--state", _hex(st)]))
         budget = 30.0 + 3 * timeout + (K * sample_period * 2 if free_run else K * 0.05)
         _run_processes(cmds, env, logs, time.monotonic() + budget, dog)
@@ -292,8 +302,10 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
                       if line.strip() and line.split()[0].isdigit()]
         agents = []
         walls = []
+        node_rows = []
         for i, a in enumerate(design.agents):
             rows, delays, wall = _parse_node(texts[a.name], n, a.d)
+            node_rows.append(rows)
             if wall is not None:
                 walls.append(wall)
             m = min(len(rows), len(run.t) - 1)
@@ -324,17 +336,27 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
                               host_failure=run.failure.message if run.failure is not None else None,
                               plant_dropped=_dropped(texts["plant"]))
         if out is not None:
-            _write(Path(out), result, logs)
+            signals = None
+            if mcap:
+                widths = [(L.yhat(i).stop - L.yhat(i).start, law.agents[i].d, int(has_chi),
+                           L.w(i).stop - L.w(i).start) for i in range(L.N)]
+                signals = deploy_signals(names, float(sample_period), [x0[L.x(i)] for i in range(L.N)], states0,
+                                         widths, node_rows, plant_rows, n)
+            _write(Path(out), result, logs, signals)
     return result
 
 
-def _write(out: Path, result: DeployResult, logs: Path) -> None:
+def _write(out: Path, result: DeployResult, logs: Path, signals=None) -> None:
     with staged_write(out, _is_own, lambda: _check_out(out),
                       "wrote {target}, but files that synth did not write appeared in the previous folder "
                       "while it ran; they are kept in {kept}") as tmp:
         (tmp / "summary.json").write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
         for f in sorted(logs.iterdir()):
             (tmp / f"{f.stem}_{f.suffix[1:]}.log").write_bytes(f.read_bytes())
+        if signals is not None:
+            write_mcap(tmp / f"{result.case}.mcap", signals, metadata={
+                "command": "deploy-test", "design": result.design, "case": result.case,
+                "sample_period": repr(result.sample_period), "mode": "free-run" if result.free_run else "lock-step"})
 
 
 __all__ = ["AgentAgreement", "DeployResult", "SynthError", "deploy_test", "format_deploy"]

@@ -21,7 +21,7 @@ from synth.pil.run import INSTRUCTIONS_PER_TICK, HostBackend, PilBackend, PilTar
 from synth.pil.scratch import build_folder
 from synth.simulate import run as _run
 from synth.simulate.adapters.c_runtime import CBackend
-from synth.simulate.options import SimulationOptions
+from synth.simulate.options import SimulationOptions, check_mcap
 from synth.simulate.records import SimulationResult
 from synth.simulate.results import kept_cases, run_identity, write_results
 from synth.spec.checks import choose_agent
@@ -56,6 +56,8 @@ class PilOptions:
         Seconds the target may take to answer one sample.
     fault_at, hang_at : int, optional
         Test hooks: the harness faults, or hangs, at that sample.
+    mcap : bool
+        Also write each case's record of the PIL run as ``<case>.mcap`` into ``out``.
     """
     sample_period: float
     case: str = "all"
@@ -67,6 +69,7 @@ class PilOptions:
     timeout: float = 10.0
     fault_at: int | None = None
     hang_at: int | None = None
+    mcap: bool = False
 
     def __post_init__(self) -> None:
         if self.precision not in PRECISIONS:
@@ -74,6 +77,8 @@ class PilOptions:
         if not (isinstance(self.timeout, (int, float)) and self.timeout > 0):
             raise SpecError(f"the timeout must be positive, not {self.timeout!r}", field="timeout")
         self.sim_options(None)                      # every simulate check, before any build
+        if self.mcap:
+            check_mcap(self.out)
 
     def sim_options(self, backend, out: Path | None = None) -> SimulationOptions:
         """The :class:`SimulationOptions` of one of the two runs."""
@@ -198,7 +203,7 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
     o = options
     for tool in (ARM_CC, QEMU):                     # before anything is built or run
         require_tool(tool)
-    o.sim_options(None).check_design(design, command="pil", precision=o.precision)
+    o.sim_options(None).check_design(design, command="pil", precision=o.precision, mcap=o.mcap)
     mask = o.agent_mask(design)
     names = [a.name for a in design.agents]
     on_target = [nm for nm, m in zip(names, mask) if m]
@@ -247,5 +252,6 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
         def extra(folder: Path) -> None:
             for c, p, h in zip(pil_res.cases, p_cases, h_cases):
                 _u_figure(names, p, h, folder / f"{c.case}_pil_u.png", marks_of(design))
-        write_results(pil_res, o.out, extra=block, extra_files=extra, design=design)
+        write_results(pil_res, o.out, extra=block, extra_files=extra, design=design, mcap=o.mcap,
+                      command="pil")
     return PilResult(pil=pil_res, host=host_res, block=block)

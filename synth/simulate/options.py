@@ -97,6 +97,14 @@ def check_sampling(Ts: float, T: float) -> None:
                         f"{MAX_PLANT_SUBSTEPS * SUBSTEP:g} s", field="--sample-period")
 
 
+def check_mcap(out: Path | None, field: str = "--out") -> None:
+    """``mcap``: the mcap package is installed, and there is a folder to write the file into."""
+    from synth.mcap_log import require_mcap
+    require_mcap()
+    if out is None:
+        raise SpecError("--mcap writes <case>.mcap into the results folder; give one", field=field)
+
+
 def check_grid(T: float, dt: float) -> None:
     if not (math.isfinite(dt) and 0 < dt <= T and T / dt <= MAX_GRID):
         raise SpecError(f"the output step must be in (0, horizon] with at most {MAX_GRID} points, not {dt!r}",
@@ -166,6 +174,9 @@ class SimulationOptions:
         The communication model (:mod:`synth.network.model`): a YAML file (``--network``), a
         mapping, or a parsed model; it replaces the spec's ``simulation.network``. Sampled
         mode only.
+    mcap : bool
+        Also write each case's record as ``<case>.mcap`` into ``out`` (:mod:`synth.mcap_log`;
+        needs the optional mcap package and an ``out``).
     """
     case: str = "all"
     out: Path | None = None
@@ -185,6 +196,7 @@ class SimulationOptions:
     progress: Callable[[float], None] | None = None
     on_warning: Callable[[str], None] | None = None
     network: Any = None
+    mcap: bool = False
 
     def __post_init__(self) -> None:
         check_tolerances(self.rtol, self.atol)
@@ -208,6 +220,8 @@ class SimulationOptions:
             check("simulate", ["network"], fields={"network": "--network"})
         if self.horizon is not None:
             check_horizon(float(self.horizon), "horizon")
+        if self.mcap:
+            check_mcap(self.out)
         if self.out is not None:
             object.__setattr__(self, "out", Path(self.out))
             check_out(self.out)
@@ -228,7 +242,8 @@ class SimulationOptions:
                             path=design.source, field="--case")
         return [self.case]
 
-    def check_design(self, design: Design, *, command: str | None = None, precision: str = "double") -> None:
+    def check_design(self, design: Design, *, command: str | None = None, precision: str = "double",
+                     mcap: bool | None = None) -> None:
         """The checks that need the spec (its horizon, and what composes with the command that
         runs it: :mod:`synth.compose`, default ``simulate`` or ``simulate-sampled``), still
         before any derivation."""
@@ -247,14 +262,15 @@ class SimulationOptions:
                 net.check_periods(Ts, tuple(a.name for a in design.agents), design.source,
                                   "--network" if self.network is not None else "simulation.network",
                                   t_end=sample_count(Ts, T) * Ts)
-        self._compose(design, command, precision)
+        self._compose(design, command, precision, self.mcap if mcap is None else mcap)
 
-    def _compose(self, design: Design, command: str | None, precision: str) -> None:
+    def _compose(self, design: Design, command: str | None, precision: str, mcap: bool) -> None:
         sampled = self.sample_period is not None
         require(command or ("simulate-sampled" if sampled else "simulate"), design,
                 network=self.network_of(design) if sampled else None,
                 network_field="--network" if self.network is not None else None,
-                sample_period=self.sample_period, precision=precision, noise=self.measurement_noise is not None)
+                sample_period=self.sample_period, precision=precision, noise=self.measurement_noise is not None,
+                mcap=mcap)
 
     def network_of(self, design: Design):
         """The run's network model (``network``, else the spec's), or None for none."""

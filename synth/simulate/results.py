@@ -82,11 +82,24 @@ def summary_dict(result) -> dict:
     })
 
 
-def _write_case(case, agents, folder: Path) -> None:
+def case_arrays(case, agents) -> dict:
+    """What a case's NPZ holds: t, on_grid, the agents' names and every signal of its trajectory."""
     tr = case.trajectory
     arrays = {"t": tr.t, "on_grid": tr.on_grid, "agents": np.array(agents)}
     arrays.update({k: v for k, v in tr.signals.items()})
-    np.savez_compressed(folder / f"{case.case}.npz", **arrays)
+    return arrays
+
+
+def _write_mcap(case, agents, folder: Path, metadata: dict) -> None:
+    """The case's NPZ record as ``<case>.mcap`` (synth.mcap_log): one channel per array and agent."""
+    from synth.mcap_log import record_signals, write_mcap
+    write_mcap(folder / f"{case.case}.mcap", record_signals(agents, case_arrays(case, agents)),
+               metadata={**metadata, "case": case.case, "backend": case.backend})
+
+
+def _write_case(case, agents, folder: Path) -> None:
+    tr = case.trajectory
+    np.savez_compressed(folder / f"{case.case}.npz", **case_arrays(case, agents))
     header = ["t", *COMMON]
     cols = [tr.t] + [tr[k] for k in COMMON]
     for key in PER_AGENT:
@@ -107,8 +120,9 @@ def _write_case(case, agents, folder: Path) -> None:
 
 
 _CASE = r"[A-Za-z0-9_.-]+"
-CASE_SUFFIXES = (".npz", ".csv", "_filter.png", "_controller.png", "_states.png", "_pil_u.png")
-_RESULT_FILE = re.compile(rf"{_CASE}(?:\.npz|\.csv|_filter\.png|_controller\.png|_states\.png|_pil_u\.png)")
+CASE_SUFFIXES = (".npz", ".csv", "_filter.png", "_controller.png", "_states.png", "_pil_u.png", ".mcap")
+_RESULT_FILE = re.compile(rf"{_CASE}(?:\.npz|\.csv|_filter\.png|_controller\.png|_states\.png|_pil_u\.png"
+                          r"|\.mcap)")
 
 
 def _read_summary(folder: Path) -> dict | None:
@@ -248,7 +262,8 @@ def _merged(old: dict, new: dict, kept: list[str]) -> dict:
 
 
 def write_results(result, out: Path, *, figures: bool = True, extra: dict | None = None,
-                  extra_files: Callable[[Path], None] | None = None, design=None) -> list[Path]:
+                  extra_files: Callable[[Path], None] | None = None, design=None, mcap: bool = False,
+                  command: str = "simulate") -> list[Path]:
     """Write every case of ``result`` into ``out`` atomically; returns the files written.
 
     The cases of a previous run in ``out`` that this one does not redo are kept: their files
@@ -256,7 +271,9 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
     they come from another kind of run: :func:`kept_cases`).
     ``extra`` is merged into summary.json (``synth pil`` adds its ``pil`` block), and
     ``extra_files(folder)`` writes more files into the staging folder before the swap; the
-    figures mark ``design``'s actuator limits and true theta (None: neither)."""
+    figures mark ``design``'s actuator limits and true theta (None: neither). ``mcap`` writes
+    each case's record as ``<case>.mcap`` too (:mod:`synth.mcap_log`; ``command`` names the
+    command in its metadata)."""
     out = Path(out)
     summary = {**summary_dict(result), **(extra or {})}
     with staged_write(out, is_own_results, lambda: check_out(out),
@@ -273,6 +290,10 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
             summary = _merged(old, summary, kept)
         for c in result.cases:
             _write_case(c, result.agents, tmp)
+            if mcap:
+                _write_mcap(c, result.agents, tmp, {"command": command, "design": result.design,
+                                                    "spec_digest": str(result.spec_digest),
+                                                    "sample_period": repr(result.sample_period)})
             if figures:
                 from synth.simulate.figure_marks import marks_of
                 from synth.simulate.figures import controller_figure, filter_figure, states_figure

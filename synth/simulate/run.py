@@ -162,5 +162,5 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
                               sample_period=o.sample_period, out=o.out, spec_digest=design.digest,
                               order=design.n, kept=kept, u_limited=design.has_u_max)
     if o.out is not None:
-        write_results(result, o.out, figures=o.figures, design=design)
+        write_results(result, o.out, figures=o.figures, design=design, mcap=o.mcap)
     return result
