@@ -113,6 +113,15 @@ def argv(command: str, path: Path, tmp_path: Path, feature: str) -> list[str]:
     raise AssertionError(command)
 
 
+def argv_with(command: str, path: Path, tmp_path: Path, feature: str) -> list[str]:
+    """:func:`argv`, and ``--mcap`` (with the --out it writes into) for the feature ``mcap``."""
+    args = argv(command, path, tmp_path, feature)
+    if feature != "mcap":
+        return args
+    out = [] if "--out" in args else ["--out", str(tmp_path / "out")]
+    return [*args, "--mcap", *out]
+
+
 def run(command: str, path: Path, tmp_path: Path, feature: str, capsys) -> tuple[int, str, str]:
     """Run one cell; (exit code, stdout, stderr). Noise and the Python API go through the library."""
     if command == "api-control" or (feature == "noise" and command.startswith("simulate")):
@@ -128,7 +137,7 @@ def run(command: str, path: Path, tmp_path: Path, feature: str, capsys) -> tuple
         except SynthError as exc:
             return 2, "", f"synth: error: {exc}\n"
         return 0, "", ""
-    rc = main(argv(command, path, tmp_path, feature))
+    rc = main(argv_with(command, path, tmp_path, feature))
     out, err = capsys.readouterr()
     return rc, out, err
 
@@ -157,7 +166,7 @@ def test_the_table_has_every_command_and_every_feature():
     from synth import families
     feats = compose.features()
     assert {f"law:{n}" for n in families.names()} <= set(feats)
-    assert {"network", "leader-expression", "leader-input", "noise", "u_max", "double", "float"} <= set(feats)
+    assert {"network", "leader-expression", "leader-input", "noise", "u_max", "double", "float", "mcap"} <= set(feats)
     spec_commands = {c for c in CLI.values() if c is not None}
     # every command of the CLI that reads a spec has a row (init and schema read none)
     assert spec_commands | {"init", "schema"} == set(__import__("synth.cli").cli.COMMANDS)
@@ -251,6 +260,8 @@ def test_an_na_pair_is_one_the_command_cannot_take_or_runs_unchanged(command, fe
         assert "--precision" not in _options(CLI[command]) if CLI[command] else True
     elif feature == "noise":
         assert not any("noise" in o for o in _options(CLI[command])) if CLI[command] else True
+    elif feature == "mcap":
+        assert "--mcap" not in _options(CLI[command]) if CLI[command] else True
     else:
         assert feature == "network", "only a network is a spec feature a command may leave alone"
         if command == "node-dds" and not shutil.which("make"):
@@ -287,6 +298,8 @@ def test_an_applied_pair_runs_with_the_feature(command, feature, tmp_path, capsy
         if feature == "network":
             assert "networked: delay 0.002 s, loss 50 %, seed 3" in out
             assert "network" in case
+    if feature == "mcap":                   # the record, beside the NPZ (tests/test_mcap.py reads it)
+        assert (tmp_path / "out" / "nominal.mcap").stat().st_size > 0
 
 
 # A heavy row's spec features tried together, and the law family with its own controller states.
