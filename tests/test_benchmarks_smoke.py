@@ -36,6 +36,7 @@ SMOKE = {
                           "--max-simulations", "2"], "| variant | largest safe Ts [s] |", ()),
     "tune.py": (["--trials", "2", "--workers", "1", "--horizon", "0.05", "--backend", "casadi"],
                 "| workers | wall [s] | trials/min |", ()),
+    "mcap_record.py": (["--horizon", "0.01", "--sample-period", "0.001"], "| rows | channels | messages |", ()),
 }
 
 
