@@ -103,11 +103,19 @@ def test_log_times_are_the_simulated_times_in_nanoseconds(case2, raw):
     assert all(lt == pt == round(t[k] * 1e9) for k, lt, pt in stamps)
     assert meta["synth"]["command"] == "simulate" and meta["synth"]["case"] == "case2"
     assert meta["synth"]["design"] == "paper"
+    # what the record is, and nothing of when it was written
+    assert set(meta) == {"synth"} and set(meta["synth"]) == {"command", "design", "spec_digest", "sample_period",
+                                                             "case", "backend"}
 
 
-def test_the_same_run_writes_the_same_bytes(case2, tmp_path):
-    assert _simulate(tmp_path / "again") == 0
-    assert (tmp_path / "again" / "case2.mcap").read_bytes() == (case2 / "case2.mcap").read_bytes()
+def test_the_file_is_the_same_bytes_for_the_same_record(case2, raw, tmp_path):
+    # Rewritten from the run's NPZ (with the file's own metadata): the same bytes, so the same run
+    # (whose NPZ is the same) writes the same file. No wall-clock time, no set order, in it.
+    npz = np.load(case2 / "case2.npz")
+    arrays = {k: npz[k] for k in npz.files}
+    again = write_mcap(tmp_path / "again.mcap", record_signals([str(a) for a in arrays["agents"]], arrays),
+                       metadata=raw[1]["synth"])
+    assert again.read_bytes() == (case2 / "case2.mcap").read_bytes()
 
 
 def test_every_message_is_valid_against_a_schema_foxglove_reads(raw):
