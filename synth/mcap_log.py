@@ -124,16 +124,22 @@ def _schema(s: Signal) -> bytes:
                       sort_keys=False, separators=(",", ":")).encode()
 
 
-def _cells(s: Signal) -> list[list[str]]:
-    """Each row's fields as JSON text (``"x1":0.5``), non-finite numbers left out."""
+def _encoder(s: Signal):
+    """``row -> the message's JSON bytes`` for row k of ``s`` (``{"t":0.5,"x1":...}``), made as
+    each message is written (a record's text at once would be several times its arrays' size);
+    non-finite numbers are left out."""
     keys = [json.dumps(f) + ":" for f in s.fields]
     kind = _kind(s.values)
-    rows = s.values.tolist()
-    if kind == "boolean":
-        return [[k + ("true" if v else "false") for k, v in zip(keys, row)] for row in rows]
-    if kind == "integer":
-        return [[k + str(int(v)) for k, v in zip(keys, row)] for row in rows]
-    return [[k + repr(float(v)) for k, v in zip(keys, row) if math.isfinite(v)] for row in rows]
+    t, values = s.t, s.values
+
+    def cells(row: list) -> list[str]:
+        if kind == "boolean":
+            return [k + ("true" if v else "false") for k, v in zip(keys, row)]
+        if kind == "integer":
+            return [k + str(int(v)) for k, v in zip(keys, row)]
+        return [k + repr(float(v)) for k, v in zip(keys, row) if math.isfinite(v)]
+
+    return lambda k: ("{" + ",".join(['"t":' + repr(float(t[k])), *cells(values[k].tolist())]) + "}").encode()
 
 
 def _nanoseconds(t: np.ndarray) -> np.ndarray:
@@ -157,8 +163,7 @@ def write_mcap(path: str | Path, signals: Sequence[Signal], *, metadata: Mapping
         sig_o, row_o, ns_o = sig[order].tolist(), row[order].tolist(), keys[order].tolist()
     else:
         sig_o = row_o = ns_o = []
-    cells = [_cells(s) for s in signals]
-    times = [[repr(v) for v in s.t.tolist()] for s in signals]
+    encode = [_encoder(s) for s in signals]
     with open(path, "wb") as fh:
         w = Writer(fh, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         w.start(profile=PROFILE, library="synth (python mcap)")
@@ -171,9 +176,7 @@ def write_mcap(path: str | Path, signals: Sequence[Signal], *, metadata: Mapping
             channels.append(w.register_channel(topic=s.topic, message_encoding=MESSAGE_ENCODING,
                                                schema_id=schema_ids[data]))
         for j, k, stamp in zip(sig_o, row_o, ns_o):
-            body = ",".join(['"t":' + times[j][k], *cells[j][k]])
-            w.add_message(channels[j], log_time=stamp, data=("{" + body + "}").encode(), publish_time=stamp,
-                          sequence=k)
+            w.add_message(channels[j], log_time=stamp, data=encode[j](k), publish_time=stamp, sequence=k)
         if metadata:
             w.add_metadata("synth", {str(a): str(b) for a, b in metadata.items()})
         w.finish()
