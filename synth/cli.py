@@ -236,7 +236,7 @@ def _deploy_test(args: argparse.Namespace) -> int:
 def _fmu_test(args: argparse.Namespace) -> int:
     from synth.fmu.run import fmu_test, format_fmu_test
     r = fmu_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
-                 fmi=args.fmi)
+                 fmi=args.fmi, mcap=args.mcap)
     print(format_fmu_test(r))
     return 0 if r.agree else 1
 

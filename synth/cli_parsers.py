@@ -123,6 +123,9 @@ def _add_fmu_test(sub) -> None:
     f.add_argument("--fmi", type=int, default=3, metavar="3|2", help="the FMI version of the FMUs (default: 3)")
     f.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="folder for summary.json and the FMUs it ran")
+    f.add_argument("--mcap", action="store_true",
+                   help="also write what the FMUs and the plants did as <case>.mcap in --out, one channel per "
+                        "agent and signal, for Foxglove and PlotJuggler (needs the mcap package; default: none)")
 
 
 def _add_report(sub) -> None:

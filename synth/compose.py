@@ -161,6 +161,7 @@ _CELLS: dict[tuple[str, str], Cell] = {
     ("fmu-test", "noise"): Cell(NA, _NO_NOISE),
     ("fmu-test", "leader-input"): Cell(APPLIED, "the FMUs' y0 inputs get simulation.reference, the host's own bits"),
     ("fmu-test", "float"): Cell(NA, "fmu-test runs the double build (the FMUs are double)"),
+    ("fmu-test", "mcap"): Cell(APPLIED, "<case>.mcap of what the FMUs and the plants did, beside summary.json"),
     # --mcap: the commands that keep a run's record over time write it (synth.mcap_log)
     **_NO_MCAP_CELLS,
     ("sample-period", "mcap"): Cell(NA, "the command has no --mcap: its search keeps no run's record; simulate "

@@ -135,7 +135,7 @@ def test_an_fmu_steps_as_the_packages_step_and_follows_its_input(law, packages, 
 def test_fmu_test_agrees_with_the_host_to_the_bit(version, tmp_path, capsys):
     out = tmp_path / "run"
     rc = main(["fmu-test", "--plant", str(PAPER), "--case", "case2", "--sample-period", str(TS), "--horizon", "0.002",
-               "--fmi", str(version), "--out", str(out)])
+               "--fmi", str(version), "--out", str(out), *(["--mcap"] if version == 3 else [])])
     text = capsys.readouterr().out
     assert rc == 0, text
     summary = json.loads((out / "summary.json").read_text())
@@ -145,6 +145,28 @@ def test_fmu_test_agrees_with_the_host_to_the_bit(version, tmp_path, capsys):
                for a in summary["agents"].values())
     assert sorted(p.name for p in out.glob("*.fmu")) == [f"paper_{a}.fmu" for a in AGENTS]
     assert "agrees with the host's sampled run" in text
+    if version == 3:
+        _the_mcap_is_the_sampled_runs(out / "case2.mcap", tmp_path / "host")
+        # the folder with its MCAP is fmu-test's own: a second run may replace it
+        assert main(["fmu-test", "--plant", str(PAPER), "--case", "case2", "--sample-period", str(TS),
+                     "--horizon", "0.0002", "--out", str(out)]) == 0
+        assert not (out / "case2.mcap").exists()
+
+
+def _the_mcap_is_the_sampled_runs(path, host) -> None:
+    """fmu-test --mcap: the FMUs' u and x over time equal the host's own sampled record."""
+    from synth.mcap_log import read_mcap
+    assert main(["simulate", "--plant", str(PAPER), "--case", "case2", "--sample-period", str(TS), "--horizon",
+                 "0.002", "--quiet", "--no-figures", "--out", str(host)]) == 0
+    rec = np.load(host / "case2.npz")
+    got = read_mcap(path)
+    names = [str(a) for a in rec["agents"]]
+    for i, a in enumerate(names):
+        t, f = got[f"/{a}/u"]
+        assert len(t) == 50 and np.array_equal(t, rec["t"][:50]) and np.array_equal(f["u"], rec["u"][:50, i])
+        t, f = got[f"/{a}/x"]
+        assert np.array_equal(t, rec["t"][:51]) and np.array_equal(f["x1"], rec["x"][:51, i, 0])
+        assert set(got[f"/{a}/state"][1]) >= {"yhat1", "yhat2", "chi"}
 
 
 @pytest.mark.parametrize(("args", "words"), [

@@ -32,10 +32,11 @@ from synth.errors import SpecError
 from synth.fmu.result import TOLERANCE, FmuAgreement, FmuTestResult, format_fmu_test
 from synth.fmu.slave import Slave, load_slave
 from synth.law.backstepping import derive, reference_function
+from synth.mcap_log import signal, write_mcap
 from synth.safe_read import read_json
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.closed_loop import build_closed_loop
-from synth.simulate.options import check_horizon, check_sample_period, check_sampling, sample_count
+from synth.simulate.options import check_horizon, check_mcap, check_sample_period, check_sampling, sample_count
 from synth.simulate.sampled import THIN_ABOVE, integrate_sampled, plant_step_function
 from synth.simulate.signals import trajectory_signals
 from synth.spec.model import Design, as_design, load_spec
@@ -46,7 +47,7 @@ MARKER = "summary.json"
 
 
 def _is_own(folder: Path) -> bool:
-    """Only what fmu-test wrote: its summary.json and the FMUs that summary names."""
+    """Only what fmu-test wrote: its summary.json, the FMUs that summary names and its case's MCAP."""
     entries = list(Path(folder).iterdir())
     if not entries:
         return True
@@ -58,6 +59,8 @@ def _is_own(folder: Path) -> bool:
             and isinstance(summary.get("fmus"), list)):
         return False
     own = {MARKER} | {f for f in summary["fmus"] if isinstance(f, str) and f.endswith(".fmu") and "/" not in f}
+    if isinstance(summary.get("case"), str) and "/" not in summary["case"]:
+        own.add(f"{summary['case']}.mcap")
     return all(e.is_file() and not e.is_symlink() and e.name in own for e in entries)
 
 
@@ -171,7 +174,7 @@ def _agreement(design: Design, cl, rec: dict, run, u_host: np.ndarray, has_chi: 
 
 # long: the command in order: check, derive, build the FMUs, co-simulate, the host's run, compare, write.
 def fmu_test(plant: str | Path | Design, case: str, sample_period: float, horizon: float, *, out: str | Path,
-             order: int | None = None, fmi: int = 3) -> FmuTestResult:
+             order: int | None = None, fmi: int = 3, mcap: bool = False) -> FmuTestResult:
     """Run the closed loop with every agent as its FMU (FMI ``fmi``) under fmpy and compare it
     with the host's sampled run; writes ``out``/summary.json and the FMUs.
 
@@ -191,6 +194,9 @@ def fmu_test(plant: str | Path | Design, case: str, sample_period: float, horizo
         The system order, when the spec leaves it open.
     fmi : {3, 2}
         The FMI version of the FMUs.
+    mcap : bool
+        Also write the FMUs' record (u and status at t_k, the controller states and the plants'
+        x from t_{k+1}) as ``<case>.mcap`` into ``out`` (:mod:`synth.mcap_log`).
 
     Returns
     -------
@@ -199,8 +205,10 @@ def fmu_test(plant: str | Path | Design, case: str, sample_period: float, horizo
     """
     out = Path(out)
     K = _check(sample_period, horizon, fmi, out)
+    if mcap:
+        check_mcap(out)
     design = as_design(load_spec(plant) if isinstance(plant, (str, Path)) else plant, order)
-    require("fmu-test", design, sample_period=float(sample_period))     # what composes (synth.compose)
+    require("fmu-test", design, sample_period=float(sample_period), mcap=mcap)     # what composes (synth.compose)
     require("fmu", design)
     require_toolchain()
     law = derive(design)
@@ -234,7 +242,30 @@ def fmu_test(plant: str | Path | Design, case: str, sample_period: float, horizo
         (folder / MARKER).write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
         for name, data in blobs.items():
             (folder / name).write_bytes(data)
+        if mcap:
+            write_mcap(folder / f"{case}.mcap", _signals(design, cl, rec, slaves, float(sample_period)),
+                       metadata={"command": "fmu-test", "design": design.name, "case": case,
+                                 "sample_period": repr(float(sample_period)), "fmi": str(fmi)})
     return result
+
+
+def _signals(design: Design, cl, rec: dict, slaves: list[Slave], Ts: float) -> list:
+    """The FMU run's record as MCAP signals: u and status as the FMUs gave them at t_k = k Ts, the
+    controller state after each step and the plants' x from t_{k+1}, after their start at 0."""
+    L = cl.layout
+    k = np.arange(len(rec["u"]))
+    m = rec["done"]
+    out = []
+    for i, (a, s) in enumerate(zip(design.agents, slaves)):
+        out.append(signal(f"/{a.name}/u", "u", k * Ts, rec["u"][:, i]))
+        out.append(signal(f"/{a.name}/status", "status", k * Ts, rec["status"][:len(k), i].astype(np.int64)))
+        tq = Ts * np.arange(m + 1)
+        x = np.vstack([cl.x0[L.x(i)][None, :].astype(float)] + ([rec["x"][:m, L.n * i:L.n * (i + 1)]] if m else []))
+        out.append(signal(f"/{a.name}/x", "x", tq, x))
+        q0 = np.array([_start(cl, i, "chi" in s.state_names).get(f"{nm}_start", math.nan) for nm in s.state_names])
+        q = np.vstack([q0[None, :]] + ([rec["q"][i][:m]] if m else []))
+        out.append(signal(f"/{a.name}/state", "state", tq, q, fields=list(s.state_names)))
+    return out
 
 
 __all__ = ["TOLERANCE", "FmuTestResult", "fmu_test", "format_fmu_test"]
