@@ -21,6 +21,8 @@ from synth.spec.records import MAX_MAGNITUDE
 METHODS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
 # CasADi's SUNDIALS integrators: the whole horizon in C, on the CasADi law (synth.simulate.casadi_integrator)
 CASADI_METHODS = ("CVODES", "IDAS")
+# SUNDIALS' CVODE in a compiled loop over the generated C (synth.simulate.cvode_c)
+COMPILED_METHODS = ("CVODE",)
 BACKENDS = ("c", "casadi")
 # Caps that turn a would-be hang into a refusal up front or a clean failure (issue 7).
 MAX_STEPS = 50_000         # accepted solver steps per case (the paper's 20 s take 1435)
@@ -46,8 +48,9 @@ def substeps(Ts: float) -> int:
 
 
 def check_method(method: str) -> None:
-    if method not in METHODS and method not in CASADI_METHODS:
-        raise SpecError(f"unknown method {method!r}; use one of {', '.join([*METHODS, *CASADI_METHODS])}",
+    if method not in METHODS and method not in CASADI_METHODS and method not in COMPILED_METHODS:
+        raise SpecError(f"unknown method {method!r}; use one of "
+                        f"{', '.join([*METHODS, *CASADI_METHODS, *COMPILED_METHODS])}",
                         field="method")
 
 

@@ -186,6 +186,7 @@ class NetworkRhs:
             for k in range(L.w(i).stop - L.w(i).start):
                 rows[L.w(i).start + k] = C[net.field_index("ctrl", "w_dot", i, k)]
         assemble = ca.Function("cl_assemble", [t, s, F, C], [ca.vertcat(*rows)])
+        self.assemble = assemble      # the compiled loop (synth.simulate.cvode_c) generates it as C
         if self._same:
             self._asm = Buffered(assemble, [None, None, f_flat, c_flat])
         else:

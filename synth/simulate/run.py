@@ -31,10 +31,11 @@ from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.attribution import name_step_funnel
 from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import build_closed_loop
+from synth.simulate.cvode_integrator import compiled_loop, integrate_cvode
 from synth.simulate.integrator import DENSE_LIMIT, integrate
 from synth.simulate.lags import lag_table, one_clock
 from synth.simulate.networked import integrate_networked
-from synth.simulate.options import CASADI_METHODS, SimulationOptions, check_backend, sample_count
+from synth.simulate.options import CASADI_METHODS, COMPILED_METHODS, SimulationOptions, check_backend, sample_count
 from synth.simulate.records import CaseResult, SimulationResult, Trajectory
 from synth.simulate.results import kept_cases, run_identity, write_results
 from synth.simulate.rhs import BackendRhs, CasadiRhs, make_rhs
@@ -146,9 +147,13 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         elif o.method in CASADI_METHODS:
             run = integrate_casadi(cl, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
                                    max_steps=o.max_steps)
-        else:
+        elif o.method in COMPILED_METHODS and (loop := compiled_loop(cl, law, be)) is not None:
+            run = integrate_cvode(loop, names, T, grid, rtol=o.rtol, atol=o.atol,
+                                  desc=cname, max_steps=o.max_steps, warn=o.on_warning)
+        else:       # a scipy method; a loop the compiled one cannot run (compiled_loop): Radau
             rhs = make_rhs(cl, law, be)
-            run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
+            method = "Radau" if o.method in COMPILED_METHODS else o.method
+            run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=method,
                             quiet=o.quiet, desc=cname, max_steps=o.max_steps, warn=o.on_warning)
         sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be, law_signals=run.law_signals)
         traj = Trajectory(t=run.t, on_grid=run.on_grid, signals=sig)

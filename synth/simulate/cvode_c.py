@@ -1,0 +1,197 @@
+"""The continuous-time closed loop in compiled code: SUNDIALS CVODE over the generated C.
+
+scipy's Radau steps in Python and calls the C and the Jacobian from Python: one step costs
+about 100 times the evaluations it needs. Here the whole horizon is one C function
+(templates/sim/cvode_loop.c.j2), compiled with
+
+* the generated package's own objects: the right-hand side calls ``<name>_network_eval``, the
+  law that ships, as :class:`~synth.simulate.rhs.NetworkRhs` does from Python;
+* CasADi's C code generation of the rest: the plants and the filters' chains assembled from the
+  C's outputs (``synth_cv_assemble``, the same Function NetworkRhs evaluates), the closed loop's
+  exact Jacobian (``synth_cv_jac``, what Radau is given) and the funnel coordinates
+  (``synth_cv_monitor``, what Radau checks at every step);
+* SUNDIALS' CVODE from Debian's ``libsundials-dev``: BDF, Newton, the dense linear solver.
+
+Every accepted step is recorded and checked as Radau's are (a non-finite state, a funnel left,
+the step limit), and the funnels' edges are also CVODE root functions, so a funnel left between
+two steps is located where it is left. A non-OK status of the C makes the right-hand side fail
+recoverably, so CVODE retries a shorter step (Radau sees a NaN). The output grid is filled from
+CVODE's interpolant. Failures come back as raw codes and are worded by the functions Radau's
+failures are worded by (synth.simulate.integrator), so the blame is the same code.
+
+The library is cached beside the packages (``<cache>/cvode-loops/<hash>``), keyed by its sources
+and the package objects it links.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+import time
+import warnings
+from collections.abc import Callable
+from importlib import resources
+from pathlib import Path
+
+import casadi as ca
+import jinja2
+import numpy as np
+
+from synth.atomic import remove_tree
+from synth.emit.build import compiler
+from synth.emit.cache import trusted_root
+from synth.errors import GenerationError
+from synth.simulate import integrator as radau
+from synth.simulate.closed_loop import ClosedLoop
+from synth.simulate.records import Failure, Run, SolverStats
+from synth.simulate.rhs import NetworkRhs
+from synth.simulate.sampled_c import _C_IDENT, _declaration, _package_objects, _private_folder, _prune
+
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic")
+WARNINGS = ("-Wall", "-Wextra", "-Werror", "-pedantic")
+LIBS = ("-lsundials_cvode", "-lsundials_sunlinsoldense", "-lsundials_sunmatrixdense", "-lsundials_nvecserial",
+        "-lsundials_generic", "-lm")
+CODES = {0: "done", 1: "funnel", 2: "root", 3: "step limit", 4: "non-finite state", 5: "solver", 6: "setup",
+         7: "full", 8: "jacobian"}
+_I64, _PD = ctypes.c_int64, ctypes.POINTER(ctypes.c_double)
+
+
+def unsupported(backend) -> str | None:
+    """Why the compiled loop cannot run this backend (None: it can): it needs the generated C's
+    network call in double precision, without a reference input computed in Python."""
+    if backend is None or getattr(backend, "network_call", None) is None:
+        return "it calls the generated C (backend 'c')"
+    if getattr(backend, "_ref", None) is not None:
+        return "the law takes the leader's reference as an input"
+    if getattr(backend, "folder", None) is None:
+        return "the package has no build folder"
+    mod = backend.mod
+    if ctypes.sizeof(mod.real) != 8:
+        return "the package is in single precision"
+    return None
+
+
+def _named(name: str, f: ca.Function) -> ca.Function:
+    ins = [ca.SX.sym(f"a{k}", f.sparsity_in(k)) for k in range(f.n_in())]
+    return ca.Function(name, ins, f.call(ins))
+
+
+def _ints(values) -> str:
+    return ", ".join(str(int(v)) for v in values) or "0"
+
+
+def render_sources(cl: ClosedLoop, rhs: NetworkRhs, module, name: str) -> dict[str, str]:
+    """The loop's C sources: ``synth_cv.c``/``.h`` (CasADi) and ``cvode_loop.c`` (the template)."""
+    funcs = [_named("synth_cv_assemble", rhs.assemble), _named("synth_cv_jac", cl.jac),
+             _named("synth_cv_monitor", cl.monitor)]
+    gen = ca.CodeGenerator("synth_cv.c", {"with_header": True})
+    for fn in funcs:
+        gen.add(fn)
+    fns_c = gen.dump()
+    fns_h = ("#ifndef casadi_real\n#define casadi_real double\n#endif\n"
+             "#ifndef casadi_int\n#define casadi_int long long int\n#endif\n"
+             + "".join(_declaration(fn) for fn in funcs))
+    if not _C_IDENT.fullmatch(name):
+        raise GenerationError(f"{name!r} is not a C identifier; the compiled loop cannot name it")
+    sp = cl.jac.sparsity_out(0)
+    st_src = np.where(np.isin(np.arange(rhs._st_src.size), rhs._pads), -1, rhs._st_src)
+    ctx = {"P": name, "M": name.upper(), "N": cl.layout.N, "size": cl.layout.size, "nnz": sp.nnz(),
+           "x_len": rhs._x_src.size, "st_len": st_src.size, "x_src": _ints(rhs._x_src),
+           "st_src": _ints(st_src), "colind": _ints(sp.colind()), "row": _ints(sp.row()),
+           "sz_iw": max(fn.sz_iw() for fn in funcs), "sz_w": max(fn.sz_w() for fn in funcs)}
+    text = resources.files("synth.templates").joinpath("sim", "cvode_loop.c.j2").read_text(encoding="utf-8")
+    env = jinja2.Environment(undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
+                             keep_trailing_newline=True, autoescape=False)
+    return {"synth_cv.c": fns_c, "synth_cv.h": fns_h, "cvode_loop.c": env.from_string(text).render(ctx)}
+
+
+def build_loop(sources: dict[str, str], package: Path) -> Path:
+    """Compile ``sources`` with the package's objects into a cached shared library; its path."""
+    objs = _package_objects(package)
+    h = hashlib.sha256()
+    for key in sorted(sources):
+        h.update(key.encode() + b"\0" + sources[key].encode() + b"\0")
+    for o in objs:
+        h.update(o.name.encode() + b"\0" + o.read_bytes() + b"\0")
+    h.update(str(package).encode())
+    root = _private_folder(trusted_root() / "cvode-loops")
+    folder = root / h.hexdigest()[:16]
+    lib = folder / "libcvode_loop.so"
+    if lib.is_file() and not lib.is_symlink():
+        os.utime(folder)
+        return lib
+    cc = compiler()
+    if cc is None:
+        raise GenerationError("no C compiler (cc, gcc or clang) for the compiled loop; install one, "
+                              "or use --integrator radau")
+    tmp = root / f".{folder.name}.{os.getpid()}.tmp"
+    if tmp.exists():
+        remove_tree(tmp)
+    tmp.mkdir(mode=0o700)
+    for key, text in sources.items():
+        (tmp / key).write_text(text, encoding="utf-8")
+    # CasADi's file is compiled on its own, without warnings (they are not synth's to fix).
+    steps = [[cc, "-std=c99", "-O2", "-fPIC", "-w", "-c", "synth_cv.c", "-o", "synth_cv.o"],
+             [cc, *CFLAGS, *WARNINGS, "-I", str(package), "-o", lib.name, "cvode_loop.c", "synth_cv.o",
+              *map(str, objs), *LIBS]]
+    for cmd in steps:
+        proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+        if proc.returncode != 0:
+            remove_tree(tmp)
+            raise GenerationError(f"the compiled loop does not build ({' '.join(cmd[:6])} ...; it needs "
+                                  "SUNDIALS' CVODE: apt-get install libsundials-dev):\n"
+                                  + proc.stderr.strip()[-4000:])
+    try:
+        os.rename(tmp, folder)
+    except OSError:                 # another process built it first
+        remove_tree(tmp)
+    _prune(root, keep=folder)
+    return lib
+
+
+_LIBS: dict[Path, ctypes.CDLL] = {}
+
+
+def _function(lib_path: Path):
+    lib = _LIBS.get(lib_path)
+    if lib is None:
+        lib = _LIBS[lib_path] = ctypes.CDLL(str(lib_path))
+    fn = lib.synth_cvode_run
+    fn.restype = ctypes.c_int32
+    fn.argtypes = [_PD, ctypes.c_double, _PD, _I64, ctypes.c_double, ctypes.c_double, _I64, _I64, _PD, _PD,
+                   ctypes.POINTER(ctypes.c_uint8), _I64, ctypes.POINTER(_I64), ctypes.POINTER(_I64), _PD, _PD,
+                   ctypes.c_char_p, _I64]
+    return fn
+
+
+class CvodeLoop:
+    """The compiled loop of one case, built (or found in the cache) once."""
+
+    def __init__(self, cl: ClosedLoop, rhs: NetworkRhs, backend) -> None:
+        self.cl, self.rhs = cl, rhs
+        sources = render_sources(cl, rhs, backend.mod, rhs.law.design.name)
+        self.library = build_loop(sources, Path(backend.folder))
+        self._fn = _function(self.library)
+
+    def run(self, t_end: float, grid: np.ndarray, rtol: float, atol: float, max_steps: int):
+        size = self.cl.layout.size
+        cap = len(grid) + max_steps + 2
+        ts, ys = np.empty(cap), np.empty((cap, size))
+        og = np.zeros(cap, dtype=np.uint8)
+        rows = _I64(0)
+        stats = np.zeros(8, dtype=np.int64)
+        info = np.zeros(4)
+        bad = np.zeros(size)
+        msg = ctypes.create_string_buffer(512)
+        g = np.ascontiguousarray(grid, dtype=float)
+        x0 = np.ascontiguousarray(self.cl.x0, dtype=float)
+        code = self._fn(x0.ctypes.data_as(_PD), float(t_end), g.ctypes.data_as(_PD), len(g), rtol, atol,
+                        int(max_steps), min(radau.PILOT_STEPS, int(max_steps)), ts.ctypes.data_as(_PD),
+                        ys.ctypes.data_as(_PD), og.ctypes.data_as(ctypes.POINTER(ctypes.c_uint8)), cap,
+                        ctypes.byref(rows), stats.ctypes.data_as(ctypes.POINTER(_I64)), info.ctypes.data_as(_PD),
+                        bad.ctypes.data_as(_PD), msg, len(msg))
+        r = int(rows.value)
+        return CODES.get(int(code), "setup"), ts[:r].copy(), ys[:r].copy(), og[:r].astype(bool), stats, info, \
+            bad, msg.value.decode("utf-8", "replace").strip()
