@@ -109,7 +109,8 @@ def _simulate(args: argparse.Namespace) -> int:
     from synth.simulate import simulate
     from synth.simulate.results import format_result
     tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol), ("max_steps", args.max_steps),
-                             ("horizon", args.horizon), ("network", args.network)) if v is not None}
+                             ("horizon", args.horizon), ("network", args.network),
+                             ("method", {"radau": "Radau", "cvode": "CVODE"}.get(args.integrator or ""))) if v is not None}
     spec = _load(args)
     out = args.out if args.out is not None else Path("results") / spec.name
     result = simulate(spec, case=args.case, order=args.order, out=out, quiet=args.quiet,

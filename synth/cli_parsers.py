@@ -138,6 +138,10 @@ def _add_simulate(sub) -> None:
     s.add_argument("--sample-period", type=float, default=None, metavar="Ts",
                    help="run the controllers through the generated step() at period Ts "
                         "(default: continuous-time controllers)")
+    s.add_argument("--integrator", choices=("radau", "cvode"), default=None,
+                   help="the continuous-time integrator: radau (scipy's, stepped from Python) or cvode "
+                        "(SUNDIALS' CVODE compiled with the generated C; docs/simulation-speed.md) "
+                        "(default: radau)")
     s.add_argument("--max-steps", type=int, default=None, metavar="N",
                    help="cap on the solver's steps per case (default 50000); past it the run stops")
     s.add_argument("--horizon", type=float, default=None, metavar="T",

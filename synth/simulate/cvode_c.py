@@ -100,7 +100,9 @@ def render_sources(cl: ClosedLoop, rhs: NetworkRhs, module, name: str) -> dict[s
     ctx = {"P": name, "M": name.upper(), "N": cl.layout.N, "size": cl.layout.size, "nnz": sp.nnz(),
            "x_len": rhs._x_src.size, "st_len": st_src.size, "x_src": _ints(rhs._x_src),
            "st_src": _ints(st_src), "colind": _ints(sp.colind()), "row": _ints(sp.row()),
-           "sz_iw": max(fn.sz_iw() for fn in funcs), "sz_w": max(fn.sz_w() for fn in funcs)}
+           "sz_iw": max(fn.sz_iw() for fn in funcs), "sz_w": max(fn.sz_w() for fn in funcs),
+           "has_chi_dot": "chi_dot" in (module.CONTROL_DTYPE.names or ()),
+           "has_u_command": "u_command" in (module.CONTROL_DTYPE.names or ())}
     text = resources.files("synth.templates").joinpath("sim", "cvode_loop.c.j2").read_text(encoding="utf-8")
     env = jinja2.Environment(undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
                              keep_trailing_newline=True, autoescape=False)
@@ -163,7 +165,10 @@ def _function(lib_path: Path):
     fn.argtypes = [_PD, ctypes.c_double, _PD, _I64, ctypes.c_double, ctypes.c_double, _I64, _I64, _PD, _PD,
                    ctypes.POINTER(ctypes.c_uint8), _I64, ctypes.POINTER(_I64), ctypes.POINTER(_I64), _PD, _PD,
                    ctypes.c_char_p, _I64]
-    return fn
+    rows = lib.synth_cv_rows
+    rows.restype = None
+    rows.argtypes = [_I64, _PD, _PD, _PD, ctypes.POINTER(ctypes.c_int32)]
+    return fn, rows
 
 
 class CvodeLoop:
@@ -173,7 +178,7 @@ class CvodeLoop:
         self.cl, self.rhs = cl, rhs
         sources = render_sources(cl, rhs, backend.mod, rhs.law.design.name)
         self.library = build_loop(sources, Path(backend.folder))
-        self._fn = _function(self.library)
+        self._fn, self._rows = _function(self.library)
 
     def run(self, t_end: float, grid: np.ndarray, rtol: float, atol: float, max_steps: int):
         size = self.cl.layout.size
@@ -195,3 +200,20 @@ class CvodeLoop:
         r = int(rows.value)
         return CODES.get(int(code), "setup"), ts[:r].copy(), ys[:r].copy(), og[:r].astype(bool), stats, info, \
             bad, msg.value.decode("utf-8", "replace").strip()
+
+    def law_signals(self, t: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
+        """The law's signals at the rows (t, y) through ``<name>_network_eval``, as
+        :func:`synth.simulate.signals.trajectory_signals` takes them from the C backend: (T, N)
+        each, NaN where an agent's law failed (zbar and zeta_filter keep their value; u and
+        u_command are the C's, 0 there)."""
+        T, N = len(t), self.cl.layout.N
+        tt = np.ascontiguousarray(t, dtype=float)
+        yy = np.ascontiguousarray(y, dtype=float)
+        out = np.zeros((T, 8, N))
+        st = np.zeros((T, N), dtype=np.int32)
+        self._rows(T, tt.ctypes.data_as(_PD), yy.ctypes.data_as(_PD), out.ctypes.data_as(_PD),
+                   st.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)))
+        bad = st != 0
+        keys = ("nu", "zbar", "zeta_filter", "u", "ubar", "chi_dot", "zeta_track", "u_command")
+        return {key: out[:, j, :] if key in ("zbar", "zeta_filter", "u", "u_command") else np.where(bad, np.nan, out[:, j, :])
+                for j, key in enumerate(keys)}

@@ -100,4 +100,4 @@ def integrate_cvode(loop: CvodeLoop, names, t_end: float, grid: np.ndarray, *, r
     failure = _failure(cl, rhs, names, code, t_end, max_steps, t_last, y_last, float(info[3]), bad, msg)
     stats = SolverStats(method=METHOD, nfev=int(st[1]), njev=int(st[2]), nlu=int(st[3]), steps=steps,
                         wall_time=time.perf_counter() - wall)
-    return Run(t=ts, y=ys, on_grid=og, stats=stats, failure=failure)
+    return Run(t=ts, y=ys, on_grid=og, stats=stats, failure=failure, law_signals=loop.law_signals(ts, ys))

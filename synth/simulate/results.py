@@ -102,8 +102,8 @@ def _write_case(case, agents, folder: Path) -> None:
     with open(folder / f"{case.case}.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
-        for row in np.column_stack(cols):
-            w.writerow([f"{v:.10g}" for v in row])
+        # numpy's writer, in csv's format (%.10g, commas, CRLF): a Python list per row cost 0.25 ms.
+        np.savetxt(fh, np.column_stack(cols), fmt="%.10g", delimiter=",", newline="\r\n")
 
 
 _CASE = r"[A-Za-z0-9_.-]+"

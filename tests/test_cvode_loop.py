@@ -1,0 +1,107 @@
+"""The compiled continuous-time loop (method CVODE, ``--integrator cvode``) against scipy's Radau.
+
+Short horizons: the same verdict, the same failure blame (kind, agent, signal) at the same time,
+and peaks and worst ratios within 1e-4 relative where they are defined (a funnel left makes
+peak |u| singular at the edge: whichever integrator gets nearer it sees a larger peak, so that
+case compares the ratios and the blame only; docs/simulation-speed.md has the full table).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import pytest
+
+from synth.law.backstepping import derive
+from synth.simulate import simulate
+from synth.simulate.closed_loop import build_closed_loop
+from synth.simulate.cvode_c import render_sources
+from synth.simulate.rhs import NetworkRhs
+from synth.simulate.run import make_backend
+from synth.spec.model import as_design
+
+RATIOS = ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta")
+TOL = 1e-4
+
+
+def _rel(a: float, b: float) -> float:
+    return 0.0 if a == b else abs(a - b) / max(abs(b), 1e-300)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    design = as_design("specs/paper.yaml")
+    return design, derive(design)
+
+
+def _pair(design, law, case: str, **kw):
+    radau = simulate(design, case=case, quiet=True, law=law, **kw).cases[0]
+    cvode = simulate(design, case=case, quiet=True, law=law, method="CVODE", **kw).cases[0]
+    return radau, cvode
+
+
+def _assert_summaries_agree(radau, cvode, peak_tol: float | None = TOL) -> None:
+    for a, b in zip(cvode.summary, radau.summary):
+        for key in RATIOS:
+            assert _rel(getattr(a, key), getattr(b, key)) < TOL, (a.agent, key, getattr(a, key), getattr(b, key))
+        if peak_tol is not None:
+            assert _rel(a.peak_u, b.peak_u) < peak_tol, (a.agent, a.peak_u, b.peak_u)
+
+
+def test_cvode_agrees_with_radau_on_the_paper(paper) -> None:
+    radau, cvode = _pair(*paper, "case1", horizon=0.2)
+    assert cvode.stats.method == "CVODE" and radau.stats.method == "Radau"
+    assert radau.failure is None and cvode.failure is None
+    _assert_summaries_agree(radau, cvode)
+
+
+def test_cvode_blames_the_same_agent_and_signal_as_radau() -> None:
+    design = as_design("specs/compare/low-complexity.yaml")     # agent4 leaves step 2's funnel at 0.3995 s
+    radau, cvode = _pair(design, derive(design), "case1", horizon=0.45)
+    fr, fc = radau.failure, cvode.failure
+    assert fr is not None and fc is not None
+    assert (fc.kind, fc.agent, fc.signal) == (fr.kind, fr.agent, fr.signal) == (
+        "funnel left", "agent4", "xi_2 = (x_2 - alpha_1)/rho_2")
+    assert _rel(fc.time, fr.time) < TOL
+    _assert_summaries_agree(radau, cvode, peak_tol=None)
+
+
+def test_cvode_agrees_with_radau_on_the_counterexample() -> None:
+    design = as_design("specs/counterexample_filter.yaml")
+    radau, cvode = _pair(design, derive(design), "case1", horizon=0.2)
+    assert (radau.failure is None) == (cvode.failure is None)
+    # peak |u| of agent5 (3.08e-3) differs by 1.04e-4 relative: not within 1e-4, one reason Radau
+    # stays the default (docs/simulation-speed.md); the ratios agree to 1e-4
+    _assert_summaries_agree(radau, cvode, peak_tol=1e-3)
+
+
+def test_cvode_stops_at_the_step_limit(paper) -> None:
+    design, law = paper
+    case = simulate(design, case="case1", quiet=True, law=law, method="CVODE", horizon=5.0,
+                    max_steps=20).cases[0]
+    f = case.failure
+    assert f is not None and f.kind == "step limit"
+    assert case.stats.steps == 20 and 0 < f.time < 5.0
+    assert f.message.startswith(f"stopped after 20 solver steps, at t = {f.time:.6g} s of 5 s")
+    assert "raise --max-steps or shorten the horizon" in f.message
+
+
+def test_cvode_without_the_generated_c_runs_radau(paper) -> None:
+    design, law = paper
+    case = simulate(design, case="case1", quiet=True, law=law, method="CVODE", horizon=0.05,
+                    backend="casadi").cases[0]
+    assert case.stats.method == "Radau"
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+def test_the_generated_loop_is_strict_c99(paper, tmp_path) -> None:
+    design, law = paper
+    be = make_backend("c", law)
+    cl = build_closed_loop(law, "case1")
+    sources = render_sources(cl, NetworkRhs(cl, law, be.network_call()), be.mod, design.name)
+    for name, text in sources.items():
+        (tmp_path / name).write_text(text)
+    proc = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-I", str(be.folder),
+                           "-c", "cvode_loop.c", "-o", "cvode_loop.o"], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
