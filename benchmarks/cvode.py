@@ -29,12 +29,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from synth.law.backstepping import derive  # noqa: E402
 from synth.simulate import simulate  # noqa: E402
 from synth.simulate.closed_loop import build_closed_loop  # noqa: E402
 from synth.simulate.cvode_integrator import compiled_loop, integrate_cvode  # noqa: E402
 from synth.simulate.run import make_backend  # noqa: E402
 from synth.spec.model import as_design  # noqa: E402
-from synth.law.backstepping import derive  # noqa: E402
 
 LAUNCH = [sys.executable, "-c", "import sys, synth_launcher; sys.exit(synth_launcher.main())"]
 RATIOS = ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta")
@@ -117,7 +117,8 @@ def main() -> None:
     horizon = 0.05 if args.smoke else args.horizon
     paper = str(ROOT / "specs" / "paper.yaml")
     load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
-    print(f"Compiled loop (CVODE) against its anchors; load average {load}, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    print(f"Compiled loop (CVODE) against its anchors; load average {load}, {when}")
     print()
     print("| case | steps | CVODE CPU us/step | floor us (rhs + jac + LU) | ratio |")
     print("|---|---|---|---|---|")

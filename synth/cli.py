@@ -37,6 +37,7 @@ import threading
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from synth import interrupt
 from synth.cli_parsers import Parser, add_commands, did_you_mean, unknown_options
@@ -105,12 +106,15 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
+INTEGRATORS = {"radau": "Radau", "cvode": "CVODE"}    # --integrator: the method it names
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from synth.simulate import simulate
     from synth.simulate.results import format_result
-    tol = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol), ("max_steps", args.max_steps),
-                             ("horizon", args.horizon), ("network", args.network),
-                             ("method", {"radau": "Radau", "cvode": "CVODE"}.get(args.integrator or ""))) if v is not None}
+    tol: dict[str, Any] = {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol), ("max_steps", args.max_steps),
+                                             ("horizon", args.horizon), ("network", args.network),
+                                             ("method", INTEGRATORS.get(args.integrator or ""))) if v is not None}
     spec = _load(args)
     out = args.out if args.out is not None else Path("results") / spec.name
     result = simulate(spec, case=args.case, order=args.order, out=out, quiet=args.quiet,

@@ -34,6 +34,7 @@ SMOKE = {
                  "| spec | precision | agent | CPU s |", ("frama-c", "make")),
     "sample_period.py": (["--case", "case2", "--horizon", "0.02", "--beta2", "1", "--rho", "",
                           "--max-simulations", "2"], "| variant | largest safe Ts [s] |", ()),
+    "cvode.py": (["--smoke"], "| paper case1 |", ("gcc",)),
     "tune.py": (["--trials", "2", "--workers", "1", "--horizon", "0.05", "--backend", "casadi"],
                 "| workers | wall [s] | trials/min |", ()),
 }

@@ -17,6 +17,7 @@ from synth.law.backstepping import derive
 from synth.simulate import simulate
 from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.cvode_c import render_sources
+from synth.simulate.integrator import StepLimitWarning
 from synth.simulate.rhs import NetworkRhs
 from synth.simulate.run import make_backend
 from synth.spec.model import as_design
@@ -78,8 +79,9 @@ def test_cvode_agrees_with_radau_on_the_counterexample() -> None:
 
 def test_cvode_stops_at_the_step_limit(paper) -> None:
     design, law = paper
-    case = simulate(design, case="case1", quiet=True, law=law, method="CVODE", horizon=5.0,
-                    max_steps=20).cases[0]
+    with pytest.warns(StepLimitWarning, match="beyond the step limit of 20"):
+        case = simulate(design, case="case1", quiet=True, law=law, method="CVODE", horizon=5.0,
+                        max_steps=20).cases[0]
     f = case.failure
     assert f is not None and f.kind == "step limit"
     assert case.stats.steps == 20 and 0 < f.time < 5.0

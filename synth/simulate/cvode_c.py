@@ -29,9 +29,6 @@ import ctypes
 import hashlib
 import os
 import subprocess
-import time
-import warnings
-from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 
@@ -45,7 +42,6 @@ from synth.emit.cache import trusted_root
 from synth.errors import GenerationError
 from synth.simulate import integrator as radau
 from synth.simulate.closed_loop import ClosedLoop
-from synth.simulate.records import Failure, Run, SolverStats
 from synth.simulate.rhs import NetworkRhs
 from synth.simulate.sampled_c import _C_IDENT, _declaration, _package_objects, _private_folder, _prune
 
@@ -215,5 +211,5 @@ class CvodeLoop:
                    st.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)))
         bad = st != 0
         keys = ("nu", "zbar", "zeta_filter", "u", "ubar", "chi_dot", "zeta_track", "u_command")
-        return {key: out[:, j, :] if key in ("zbar", "zeta_filter", "u", "u_command") else np.where(bad, np.nan, out[:, j, :])
-                for j, key in enumerate(keys)}
+        kept = ("zbar", "zeta_filter", "u", "u_command")
+        return {key: out[:, j, :] if key in kept else np.where(bad, np.nan, out[:, j, :]) for j, key in enumerate(keys)}
