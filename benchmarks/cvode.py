@@ -82,6 +82,17 @@ def command_cpu(integrator: str, horizon: float | None) -> float:
     return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+def command_table(horizon: float | None) -> None:
+    """The command's CPU under both integrators, 3 runs each after a warm-up, and their ratio."""
+    command_cpu("cvode", horizon)      # warm the caches (package, loop) outside the measurement
+    cv = min(command_cpu("cvode", horizon) for _ in range(3))
+    ra = min(command_cpu("radau", horizon) for _ in range(3))
+    print("| command (specs/paper.yaml --case all --quiet --no-figures) | CPU s | ratio to radau |")
+    print("|---|---|---|")
+    print(f"| --integrator radau | {ra:.2f} | 1.00 |")
+    print(f"| --integrator cvode | {cv:.2f} | {cv / ra:.2f} |")
+
+
 def _rel(a: float, b: float) -> float:
     return 0.0 if a == b else abs(a - b) / max(abs(b), 1e-300)
 
@@ -89,10 +100,8 @@ def _rel(a: float, b: float) -> float:
 def agreement(spec: str, horizon: float | None) -> list[str]:
     opts = {} if horizon is None else {"horizon": horizon}
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        r = simulate(spec, case="all", method="Radau", **opts)
-        c = simulate(spec, case="all", method="CVODE", **opts)
-    del tmp
+    r = simulate(spec, case="all", method="Radau", quiet=True, **opts)
+    c = simulate(spec, case="all", method="CVODE", quiet=True, **opts)
     for a, b in zip(c.cases, r.cases):
         fa, fb = a.failure, b.failure
         same = (fa is None) == (fb is None) and (fa is None or (fa.kind, fa.agent, fa.signal) ==
@@ -126,14 +135,10 @@ def main() -> None:
         steps, step, floor = per_step(paper, case, horizon if horizon is not None else 20.0)
         print(f"| paper {case} | {steps} | {step * 1e6:.1f} | {floor * 1e6:.1f} | {step / floor:.2f}x |")
     print()
-    if not args.smoke:
-        command_cpu("cvode", horizon)      # warm the caches (package, loop) outside the measurement
-    cv = min(command_cpu("cvode", horizon) for _ in range(1 if args.smoke else 3))
-    ra = min(command_cpu("radau", horizon) for _ in range(1 if args.smoke else 3))
-    print("| command (specs/paper.yaml --case all --quiet --no-figures) | CPU s | ratio to radau |")
-    print("|---|---|---|")
-    print(f"| --integrator radau | {ra:.2f} | 1.00 |")
-    print(f"| --integrator cvode | {cv:.2f} | {cv / ra:.2f} |")
+    if args.smoke:          # two more processes of imports (~5 s of CPU): not for the test suite
+        print("(the command's CPU is measured without --smoke)")
+    else:
+        command_table(horizon)
     if args.agreement is not None:
         print()
         print("| spec case | Radau | CVODE | same verdict | failure time rel | peak |u| rel | worst ratio rel "

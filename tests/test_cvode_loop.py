@@ -107,3 +107,23 @@ def test_the_generated_loop_is_strict_c99(paper, tmp_path) -> None:
     proc = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-I", str(be.folder),
                            "-c", "cvode_loop.c", "-o", "cvode_loop.o"], cwd=tmp_path, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_the_cli_runs_the_compiled_loop_when_asked(tmp_path, capsys) -> None:
+    from synth.cli import main
+    code = main(["simulate", "--plant", "specs/paper.yaml", "--case", "case1", "--horizon", "0.05", "--quiet",
+                 "--no-figures", "--out", str(tmp_path / "r"), "--integrator", "cvode"])
+    assert code == 0
+    assert "case1 (c): ok; CVODE: " in capsys.readouterr().out
+
+
+def test_cvode_stops_at_a_funnels_edge_where_radau_does() -> None:
+    # Without the shortest step (10 ulp, as Radau's collapse test) CVODE crept towards agent1's
+    # edge in ever shorter steps, to the step limit.
+    design = as_design("specs/compare/ppc-known-gain.yaml")
+    radau, cvode = _pair(design, derive(design), "case2", horizon=0.3, max_steps=2000)
+    fr, fc = radau.failure, cvode.failure
+    assert fr is not None and fc is not None
+    assert (fc.kind, fc.agent, fc.signal) == (fr.kind, fr.agent, fr.signal) == (
+        "funnel left", "agent1", "zeta_track = eps/beta_2")
+    assert _rel(fc.time, fr.time) < TOL
