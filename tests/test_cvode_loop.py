@@ -91,8 +91,10 @@ def test_cvode_stops_at_the_step_limit(paper) -> None:
 
 def test_cvode_without_the_generated_c_runs_radau(paper) -> None:
     design, law = paper
-    case = simulate(design, case="case1", quiet=True, law=law, method="CVODE", horizon=0.05,
-                    backend="casadi").cases[0]
+    with pytest.warns(UserWarning, match=r"case1: the compiled loop \(--integrator cvode\) cannot run this case "
+                      r"\(it calls the generated C \(backend 'c'\)\); Radau runs it"):
+        case = simulate(design, case="case1", quiet=True, law=law, method="CVODE", horizon=0.05,
+                        backend="casadi").cases[0]
     assert case.stats.method == "Radau"
 
 

@@ -31,6 +31,7 @@ from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.attribution import name_step_funnel
 from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import build_closed_loop
+from synth.simulate.cvode_c import unsupported
 from synth.simulate.cvode_integrator import compiled_loop, integrate_cvode
 from synth.simulate.integrator import DENSE_LIMIT, integrate
 from synth.simulate.lags import lag_table, one_clock
@@ -152,7 +153,11 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
                                   desc=cname, max_steps=o.max_steps, warn=o.on_warning)
         else:       # a scipy method; a loop the compiled one cannot run (compiled_loop): Radau
             rhs = make_rhs(cl, law, be)
-            method = "Radau" if o.method in COMPILED_METHODS else o.method
+            method = o.method
+            if o.method in COMPILED_METHODS:
+                method = "Radau"
+                _warn(o, f"{cname}: the compiled loop (--integrator cvode) cannot run this case "
+                         f"({unsupported(be) or 'no network call'}); Radau runs it")
             run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=method,
                             quiet=o.quiet, desc=cname, max_steps=o.max_steps, warn=o.on_warning)
         sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be, law_signals=run.law_signals)
