@@ -53,6 +53,15 @@ def _command(argv):
     return argv[0] if argv and argv[0] in _MODULES else "generate"
 
 
+def _modules(argv):
+    """The modules to import up front: a simulate without figures draws none, so it imports no
+    matplotlib (0.3 s of a short run)."""
+    command = _command(argv)
+    if command == "simulate" and "--no-figures" in argv:
+        return ("synth.simulate",)
+    return _MODULES[command]
+
+
 def main() -> int:
     try:
         signal.signal(signal.SIGINT, _interrupted)
@@ -61,8 +70,8 @@ def main() -> int:
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             from synth.cli import main as cli_main
-            if not any(a in ("-h", "--help") for a in sys.argv[1:]):
-                for name in _MODULES[_command(sys.argv[1:])]:
+            if not any(a in ("-h", "--help", "--version") for a in sys.argv[1:]):
+                for name in _modules(sys.argv[1:]):
                     importlib.import_module(name)
         finally:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})   # a pending Ctrl-C lands here

@@ -7,7 +7,7 @@ import difflib
 from pathlib import Path
 from typing import NoReturn
 
-from synth.spec.starter import RING_MIN_AGENTS, STARTER_MAX_ORDER, TOPOLOGIES
+from synth.starter_limits import RING_MIN_AGENTS, STARTER_MAX_ORDER, TOPOLOGIES
 
 
 class Parser(argparse.ArgumentParser):

@@ -6,7 +6,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from synth.analysis import bounds as _bounds
-from synth.analysis import report as _report
 from synth.analysis.bounds import Bounds, format_bounds
 from synth.law.backstepping import derive
 from synth.spec.model import Design, PlantSpec, as_design
@@ -52,6 +51,7 @@ def render_report(plant: str | Path | PlantSpec | Design, order: int | None = No
     str
         The Markdown text.
     """
+    from synth.analysis import report as _report  # SymPy: not for a simulation's bounds
     return _report.render_report(derive(as_design(plant, order)), samples=samples, seed=seed)
 
 
@@ -77,6 +77,7 @@ def write_report(plant: str | Path | PlantSpec | Design, path: str | Path, order
     Path
         The file written.
     """
+    from synth.analysis import report as _report
     _report.check_report_target(Path(path), force)          # before the derivation
     law = derive(as_design(plant, order))
     return _report.write_report(law, path, samples=samples, seed=seed, force=force)

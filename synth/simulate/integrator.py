@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from synth.progress import disabled
 from synth.simulate.closed_loop import ClosedLoop, state_label
-from synth.simulate.options import MAX_STEPS, METHODS, check_method
+from synth.simulate.options import MAX_STEPS, check_method
 from synth.simulate.records import Failure, Run, SolverStats
 from synth.simulate.rhs import Buffered, Jacobian, NonFinite
 from synth.status import DESCRIPTIONS, NONFINITE_OUTPUT, PERFORMANCE_VIOLATED
@@ -156,6 +156,7 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
         njev[0] += 1
         return jac(t, s)
 
+    import scipy.integrate  # here: a run on another integrator does not import it (0.7 s)
     wall = time.perf_counter()
     ts, ys, og = [0.0], [cl.x0.copy()], [True]
     try:
@@ -164,7 +165,7 @@ def integrate(cl: ClosedLoop, rhs: Callable, names, t_end: float, grid: np.ndarr
         if not np.all(np.isfinite(f0)):
             # scipy would only say "array must not contain infs or NaNs"; say where instead.
             raise NonFinite(0.0, cl.x0.copy(), "the right-hand side")
-        solver = METHODS[method](fun, 0.0, cl.x0.copy(), t_end, rtol=rtol, atol=atol, jac=jfun)
+        solver = getattr(scipy.integrate, method)(fun, 0.0, cl.x0.copy(), t_end, rtol=rtol, atol=atol, jac=jfun)
         _fast_solves(solver)
     except NonFinite as exc:
         stats = SolverStats(method=method, nfev=nfev[0], njev=njev[0], nlu=0, steps=0,

@@ -9,8 +9,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from scipy.integrate import BDF, LSODA, Radau
-
 from synth.compose import check, require
 from synth.errors import SpecError
 from synth.simulate.adapters.casadi_law import LawBackend
@@ -18,7 +16,9 @@ from synth.simulate.results import check_out
 from synth.spec.model import MIN_HORIZON, Design
 from synth.spec.records import MAX_MAGNITUDE
 
-METHODS = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA}
+# scipy's solvers by name (scipy.integrate's classes, imported by the integrator when a run uses one:
+# 0.7 s that a run on another integrator does not pay).
+METHODS = ("Radau", "BDF", "LSODA")
 # CasADi's SUNDIALS integrators: the whole horizon in C, on the CasADi law (synth.simulate.casadi_integrator)
 CASADI_METHODS = ("CVODES", "IDAS")
 BACKENDS = ("c", "casadi")
