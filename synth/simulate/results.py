@@ -17,7 +17,7 @@ import math
 import os
 import re
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict
 from pathlib import Path
 
@@ -248,7 +248,8 @@ def _merged(old: dict, new: dict, kept: list[str]) -> dict:
 
 
 def write_results(result, out: Path, *, figures: bool = True, extra: dict | None = None,
-                  extra_files: Callable[[Path], None] | None = None, design=None) -> list[Path]:
+                  extra_files: Callable[[Path], None] | None = None, design=None,
+                  drawn: Mapping[str, bytes] | None = None) -> list[Path]:
     """Write every case of ``result`` into ``out`` atomically; returns the files written.
 
     The cases of a previous run in ``out`` that this one does not redo are kept: their files
@@ -256,7 +257,9 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
     they come from another kind of run: :func:`kept_cases`).
     ``extra`` is merged into summary.json (``synth pil`` adds its ``pil`` block), and
     ``extra_files(folder)`` writes more files into the staging folder before the swap; the
-    figures mark ``design``'s actuator limits and true theta (None: neither)."""
+    figures mark ``design``'s actuator limits and true theta (None: neither). ``drawn``: the
+    figures already drawn (PNG bytes by file name, :mod:`synth.simulate.figure_pool`), written
+    in place of drawing them here."""
     out = Path(out)
     summary = {**summary_dict(result), **(extra or {})}
     with staged_write(out, is_own_results, lambda: check_out(out),
@@ -273,7 +276,7 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
             summary = _merged(old, summary, kept)
         for c in result.cases:
             _write_case(c, result.agents, tmp)
-            if figures:
+            if figures and drawn is None:
                 from synth.simulate.figure_marks import marks_of
                 from synth.simulate.figures import controller_figure, filter_figure, states_figure
                 paper = is_paper(result.design)
@@ -282,6 +285,9 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
                 controller_figure(c, result.agents, tmp / f"{c.case}_controller.png", paper, marks)
                 states_figure(c, result.agents, tmp / f"{c.case}_states.png", c.trajectory["x"].shape[2],
                               paper, marks)
+        pngs = drawn or {}
+        for name in sorted(pngs):
+            (tmp / name).write_bytes(pngs[name])
         if extra_files is not None:
             extra_files(tmp)
         with open(tmp / "summary.json", "w") as fh:

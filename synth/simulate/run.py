@@ -31,6 +31,8 @@ from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.attribution import name_step_funnel
 from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import build_closed_loop
+from synth.simulate.figure_marks import marks_of
+from synth.simulate.figure_pool import FigurePool
 from synth.simulate.integrator import DENSE_LIMIT, integrate
 from synth.simulate.lags import lag_table, one_clock
 from synth.simulate.networked import integrate_networked
@@ -43,6 +45,7 @@ from synth.simulate.saturation import saturation_note
 from synth.simulate.setup_warnings import delay_warnings
 from synth.simulate.signals import summarize, trajectory_signals, with_chattering, with_saturation
 from synth.spec.model import Design
+from synth.spec.paper import is_paper
 
 __all__ = ["DENSE_LIMIT", "BackendRhs", "CasadiRhs", "integrate", "make_backend", "simulate", "summarize",
            "trajectory_signals"]
@@ -86,7 +89,7 @@ def _warn(o: SimulationOptions, message: str) -> None:
         warnings.warn(message, UserWarning, stacklevel=3)
 
 
-# long: a numpy docstring, then one dispatch per case over the four integrators (networked, sampled, casadi, scipy)
+# long: a numpy docstring
 def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> SimulationResult:
     """Simulate the closed loop of the cases ``options.case`` of the spec's ``simulation:``.
 
@@ -108,6 +111,16 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
     SimulationResult
         ``result.exit_status`` is non-zero when a prescribed bound is broken or a run failed.
     """
+    if options.out is None or not options.figures:
+        return _simulate(design, law, options, None)
+    with FigurePool() as pool:      # closed (its workers ended) on any way out
+        return _simulate(design, law, options, pool)
+
+
+# long: one dispatch per case over the four integrators (networked, sampled, casadi, scipy)
+def _simulate(design: Design, law: DerivedLaw, options: SimulationOptions, pool: FigurePool | None
+              ) -> SimulationResult:
+    """:func:`simulate`, each case's figures handed to ``pool`` when its numbers are complete."""
     if law.design is not design:
         raise ValueError("simulate(): the law was derived from another design")
     o = options
@@ -123,6 +136,8 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
     # Refused before any work when out holds other cases of another kind of run (results.kept_cases).
     kept = () if o.out is None else tuple(kept_cases(o.out, run_identity(
         design.name, design.digest, design.n, o.sample_period), cases))
+    if pool is not None:
+        pool.warm()
     results = []
     for cname in cases:
         cl = build_closed_loop(law, cname)
@@ -158,9 +173,12 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         failure = saturation_note(name_step_funnel(design, run.failure, traj), run.t, sig, names, design.u_limits)
         results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=failure,
                                   trajectory=traj, summary=summary, network=network_stats))
+        if pool is not None:
+            pool.submit(results[-1], names, is_paper(design.name), marks_of(design))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),
                               sample_period=o.sample_period, out=o.out, spec_digest=design.digest,
                               order=design.n, kept=kept, u_limited=design.has_u_max)
     if o.out is not None:
-        write_results(result, o.out, figures=o.figures, design=design)
+        write_results(result, o.out, figures=o.figures, design=design,
+                      drawn=None if pool is None else pool.collect())
     return result

@@ -1,0 +1,111 @@
+"""A run's figures, drawn in worker processes while the next case integrates (issue 25).
+
+Drawing is most of a short run's cost (three PNGs a case, each 0.45 s or more); one after the
+other after the last case, they doubled a 1 s run. Here each case's figures are handed to a
+small process pool the moment its numbers are complete, so they are drawn beside the next
+case's integration, and only the last case's remain when the numbers are done. The workers
+return the PNG bytes; the caller writes them into the results' staging folder before its
+rename (:func:`synth.simulate.results.write_results`), so the output stays atomic and the
+bytes are those that an in-process drawing gives (the same figures code at the same dpi).
+
+A worker that fails is one line (which figure, the error), never a hang: each result is waited
+for under a generous deadline, and a worker that died is named as such. The workers ignore
+Ctrl-C; the run's own interrupt closes the pool and ends them.
+"""
+
+from __future__ import annotations
+
+import io
+import multiprocessing
+import os
+import signal
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
+from synth.errors import OutputError
+
+# A figure that takes longer than this is a worker that hangs (one takes 0.5 to 3 s on 2 loaded cores).
+DEADLINE = 300.0
+KINDS = ("filter", "controller", "states")
+
+
+def _worker_start() -> None:
+    """Ctrl-C is the parent's to handle (it closes the pool); matplotlib is imported now, while
+    the first case integrates, not when its figures are due."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)     # not the parent's handler (synth.interrupt)
+    from synth.simulate.figures import pyplot
+    pyplot()
+
+
+def draw_png(kind: str, case, names, paper: bool, marks, n: int) -> bytes:
+    """One figure of one case, as the PNG bytes that :mod:`synth.simulate.figures` writes."""
+    from synth.simulate import figures as f
+    fig = (f.draw_filter(case, names, paper, marks) if kind == "filter"
+           else f.draw_controller(case, names, paper, marks) if kind == "controller"
+           else f.draw_states(case, names, n, paper, marks))
+    plt = f.pyplot()
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, dpi=110, format="png")
+    finally:
+        plt.close(fig)
+    return buf.getvalue()
+
+
+def workers() -> int:
+    """One worker per figure of a case, no more than the machine's processors (the run itself is
+    one more process)."""
+    return max(1, min(len(KINDS), os.cpu_count() or 1))
+
+
+class FigurePool:
+    """The figures of a run's cases, drawn in ``workers()`` processes; :meth:`collect` gives the
+    PNG bytes by file name, :meth:`close` ends the workers (also on an error or interrupt)."""
+
+    def __init__(self) -> None:
+        # fork: a worker starts from this process' modules (NumPy, synth) in milliseconds, where a
+        # fresh interpreter would import them again; spawn where fork does not exist.
+        methods = multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+        self._pool = ProcessPoolExecutor(max_workers=workers(), mp_context=context, initializer=_worker_start)
+        self._due: dict[str, Future] = {}
+
+    def warm(self) -> None:
+        """Start the workers now (they import matplotlib while the first case integrates)."""
+        self._pool.submit(int)
+
+    def submit(self, case, names, paper: bool, marks) -> None:
+        """Start drawing the three figures of ``case`` (a CaseResult)."""
+        n = case.trajectory["x"].shape[2]
+        for kind in KINDS:
+            self._due[f"{case.case}_{kind}.png"] = self._pool.submit(draw_png, kind, case, names, paper, marks, n)
+
+    def collect(self, deadline: float = DEADLINE) -> dict[str, bytes]:
+        """Every figure submitted, by file name; the first failure raises one line."""
+        out: dict[str, bytes] = {}
+        for name, future in self._due.items():
+            try:
+                out[name] = future.result(timeout=deadline)
+            except BrokenProcessPool:
+                raise OutputError(f"the figure {name} could not be drawn: its worker process died; "
+                                        "run again, or with --no-figures") from None
+            except TimeoutError:
+                raise OutputError(f"the figure {name} was not drawn within {deadline:g} s; "
+                                        "run again, or with --no-figures") from None
+            except Exception as exc:     # the worker's own error, re-raised here
+                first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+                raise OutputError(f"the figure {name} could not be drawn: {type(exc).__name__}"
+                                        + (f": {first}" if first else "")) from None
+        return out
+
+    def close(self) -> None:
+        """End the workers: figures not yet started are dropped, a running one is waited for
+        (under a second) so that no process outlives the run."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> FigurePool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,74 @@
+"""The figures drawn in worker processes (synth.simulate.figure_pool): the same bytes as the
+figures drawn in the run's own process, in the staging folder before the rename, every worker
+ended with the run, and a failure in a worker one line (not a hang)."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from synth.errors import OutputError
+from synth.simulate import simulate
+from synth.simulate.figure_pool import FigurePool
+
+SPEC = Path(__file__).resolve().parents[1] / "specs" / "paper.yaml"
+
+
+@pytest.fixture(scope="module")
+def pooled(tmp_path_factory):
+    """One tiny run with figures through the pool: its result and folder."""
+    out = tmp_path_factory.mktemp("pooled") / "r"
+    return simulate(SPEC, case="case1", horizon=0.02, quiet=True, out=out), out
+
+
+def test_pooled_figures_are_the_bytes_drawn_in_process(pooled, tmp_path):
+    result, out = pooled
+    from synth.simulate.figure_marks import marks_of
+    from synth.simulate.figures import filter_figure
+    from synth.spec.model import load_spec
+    names = sorted(p.name for p in out.glob("*.png"))
+    assert names == ["case1_controller.png", "case1_filter.png", "case1_states.png"]
+    # One figure drawn here, as write_results(figures=True) draws it without a pool.
+    filter_figure(result.cases[0], result.agents, tmp_path / "f.png", True, marks_of(load_spec(SPEC).at_order(None)))
+    assert (out / "case1_filter.png").read_bytes() == (tmp_path / "f.png").read_bytes()
+    assert (out / "summary.json").is_file()
+
+
+def test_the_run_ends_its_figure_workers(pooled):
+    assert multiprocessing.active_children() == []
+
+
+def test_a_figure_that_fails_in_its_worker_is_one_line():
+    bad = SimpleNamespace(case="c", trajectory={"x": np.zeros((3, 1, 2))})     # no t, no signals
+    with FigurePool() as pool:
+        pool.submit(bad, ("a",), False, None)
+        with pytest.raises(OutputError) as err:
+            pool.collect(deadline=120)
+    message = str(err.value)
+    assert "\n" not in message
+    assert message.startswith("the figure c_filter.png could not be drawn: ")
+    assert multiprocessing.active_children() == []
+
+
+def test_a_figure_worker_that_dies_is_one_line():
+    with FigurePool() as pool:
+        pool._due["c_filter.png"] = pool._pool.submit(os._exit, 3)
+        with pytest.raises(OutputError, match=r"^the figure c_filter.png could not be drawn: its worker process "
+                                              r"died; run again, or with --no-figures$"):
+            pool.collect(deadline=120)
+
+
+def test_no_pool_without_figures_or_folder(monkeypatch, tmp_path):
+    import synth.simulate.run as run
+
+    def refuse():
+        raise AssertionError("a pool was started")
+    monkeypatch.setattr(run, "FigurePool", refuse)
+    simulate(SPEC, case="case1", horizon=0.02, quiet=True, out=tmp_path / "r", figures=False)
+    simulate(SPEC, case="case1", horizon=0.02, quiet=True, out=None)
+    assert not list((tmp_path / "r").glob("*.png"))
