@@ -34,6 +34,10 @@ SMOKE = {
                  "| spec | precision | agent | CPU s |", ("frama-c", "make")),
     "sample_period.py": (["--case", "case2", "--horizon", "0.02", "--beta2", "1", "--rho", "",
                           "--max-simulations", "2"], "| variant | largest safe Ts [s] |", ()),
+    "imports.py": (["--repeats", "1", "--horizon", "0.005"], "| command | wall s", ()),
+    "figures.py": (["--horizon", "0.01", "--case", "case1", "--repeats", "1"], "| with figures |", ()),
+    "compare_cost.py": (["--specs", "specs/compare/paper.yaml", "--horizon", "0.01", "--host-only", "--no-warm"],
+                        "| sum of the simulate runs (anchor) |", ()),
     "tune.py": (["--trials", "2", "--workers", "1", "--horizon", "0.05", "--backend", "casadi"],
                 "| workers | wall [s] | trials/min |", ()),
 }
@@ -42,7 +46,7 @@ SMOKE = {
 def test_every_benchmark_script_has_a_smoke_run() -> None:
     scripts = {p.name for p in BENCH.glob("*.py")}
     # sampled.py and orders.py have smoke runs of their own (test_sampled_bench.py, test_bench_orders_smoke.py)
-    own = {"sampled.py", "orders.py"}
+    own = {"sampled.py", "orders.py", "short_runs.py"}     # short_runs.py: the helpers of three scripts
     assert scripts <= set(SMOKE) | own, f"add a smoke row for {sorted(scripts - set(SMOKE) - own)}"
 
 
