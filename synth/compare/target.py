@@ -43,7 +43,11 @@ def text_bytes(law: DerivedLaw) -> tuple[int | None, str | None]:
     with tempfile.TemporaryDirectory(prefix="synth-compare-") as tmp:
         for name, text in pkg.files.items():
             (Path(tmp) / name).write_text(text, encoding="utf-8")
-        r = subprocess.run(["make", "-s", "-C", tmp, "cortex-m4"], capture_output=True, text=True)
+        # Only the first agent's object, the one measured: the package's cortex-m4 target with its
+        # object list narrowed to it (the same rule and flags; every other agent's compile was a
+        # third of a comparison's CPU for a figure nobody read).
+        r = subprocess.run(["make", "-s", "-C", tmp, f"ARM_OBJ=build/cortex-m4/{node}.o", "cortex-m4"],
+                           capture_output=True, text=True)
     m = re.search(rf"^\s*(\d+)\s+\d+\s+\d+\s+\d+\s+[0-9a-f]+\s+\S*\b{re.escape(node)}\.o\s*$", r.stdout, re.M)
     if r.returncode != 0 or m is None:
         return None, f"make cortex-m4 failed (exit {r.returncode})"
