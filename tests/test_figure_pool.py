@@ -51,7 +51,7 @@ def test_a_figure_that_fails_in_its_worker_is_one_line():
             pool.collect(deadline=120)
     message = str(err.value)
     assert "\n" not in message
-    assert message.startswith("the figure c_filter.png could not be drawn: ")
+    assert message.startswith("the figure c_controller.png could not be drawn: AttributeError: ")
     assert multiprocessing.active_children() == []
 
 

@@ -19,6 +19,7 @@ import io
 import multiprocessing
 import os
 import signal
+import sys
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
@@ -26,12 +27,22 @@ from synth.errors import OutputError
 
 # A figure that takes longer than this is a worker that hangs (one takes 0.5 to 3 s on 2 loaded cores).
 DEADLINE = 300.0
-KINDS = ("filter", "controller", "states")
+# The longest first (measured: controller 0.7 s, filter 0.5 s, states 0.45 s), so that the last
+# case's three end together when the workers are fewer than the figures.
+KINDS = ("controller", "filter", "states")
 
 
-def _worker_start() -> None:
-    """Ctrl-C is the parent's to handle (it closes the pool); matplotlib is imported now, while
-    the first case integrates, not when its figures are due."""
+def _worker_start(parent: int) -> None:
+    """Ctrl-C is the parent's to handle (it closes the pool); a worker whose run was killed ends
+    with it (Linux: the kernel sends it SIGKILL; synth.campaign.execute.die_with_parent does the
+    same for a campaign's workers); matplotlib is imported now, while the first case integrates,
+    not when its figures are due."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent:          # the run died before the request was made
+        os._exit(1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)     # not the parent's handler (synth.interrupt)
     from synth.simulate.figures import pyplot
@@ -65,10 +76,14 @@ class FigurePool:
 
     def __init__(self) -> None:
         # fork: a worker starts from this process' modules (NumPy, synth) in milliseconds, where a
-        # fresh interpreter would import them again; spawn where fork does not exist.
+        # fresh interpreter would import them again (a second of CPU each); spawn where fork does
+        # not exist. A campaign spawns its workers because they run CasADi and the generated
+        # library; a figure worker calls neither, and every worker is forked in warm(), before the
+        # run starts a thread of its own (its progress bars).
         methods = multiprocessing.get_all_start_methods()
         context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-        self._pool = ProcessPoolExecutor(max_workers=workers(), mp_context=context, initializer=_worker_start)
+        self._pool = ProcessPoolExecutor(max_workers=workers(), mp_context=context,
+                                         initializer=_worker_start, initargs=(os.getpid(),))
         self._due: dict[str, Future] = {}
 
     def warm(self) -> None:

@@ -249,7 +249,7 @@ def _merged(old: dict, new: dict, kept: list[str]) -> dict:
 
 def write_results(result, out: Path, *, figures: bool = True, extra: dict | None = None,
                   extra_files: Callable[[Path], None] | None = None, design=None,
-                  drawn: Mapping[str, bytes] | None = None) -> list[Path]:
+                  drawn: Callable[[], Mapping[str, bytes]] | None = None) -> list[Path]:
     """Write every case of ``result`` into ``out`` atomically; returns the files written.
 
     The cases of a previous run in ``out`` that this one does not redo are kept: their files
@@ -259,7 +259,8 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
     ``extra_files(folder)`` writes more files into the staging folder before the swap; the
     figures mark ``design``'s actuator limits and true theta (None: neither). ``drawn``: the
     figures already drawn (PNG bytes by file name, :mod:`synth.simulate.figure_pool`), written
-    in place of drawing them here."""
+    in place of drawing them here: ``drawn()`` is called once the cases' own files are written (the
+    figures still being drawn meanwhile)."""
     out = Path(out)
     summary = {**summary_dict(result), **(extra or {})}
     with staged_write(out, is_own_results, lambda: check_out(out),
@@ -285,7 +286,7 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
                 controller_figure(c, result.agents, tmp / f"{c.case}_controller.png", paper, marks)
                 states_figure(c, result.agents, tmp / f"{c.case}_states.png", c.trajectory["x"].shape[2],
                               paper, marks)
-        pngs = drawn or {}
+        pngs = drawn() if drawn is not None else {}
         for name in sorted(pngs):
             (tmp / name).write_bytes(pngs[name])
         if extra_files is not None:

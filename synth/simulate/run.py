@@ -180,5 +180,5 @@ def _simulate(design: Design, law: DerivedLaw, options: SimulationOptions, pool:
                               order=design.n, kept=kept, u_limited=design.has_u_max)
     if o.out is not None:
         write_results(result, o.out, figures=o.figures, design=design,
-                      drawn=None if pool is None else pool.collect())
+                      drawn=None if pool is None else pool.collect)
     return result
