@@ -18,6 +18,7 @@ The stages, each with a typed hand-off:
 
 from __future__ import annotations
 
+import collections
 import functools
 import json
 import os
@@ -104,6 +105,14 @@ def template_environment() -> jinja2.Environment:
     return _environment()
 
 
+# The packages rendered in this process, by law and precision (the plain package only): a run
+# renders one law's package up to four times (the simulation's cache check, the .text probe, PIL's
+# host library and its image in synth compare), each time the same bytes. The law is kept beside
+# its package so that its id is not reused while the entry lives.
+_RENDERED: collections.OrderedDict[tuple[int, str], tuple[DerivedLaw, RenderedPackage]] = collections.OrderedDict()
+RENDERED_KEEP = 8
+
+
 def render(law: DerivedLaw, precision: str = "double",
            sample_period: Mapping[str, Any] | None = None, node: str | None = None,
            proof: str | None = None) -> RenderedPackage:
@@ -128,6 +137,23 @@ def render(law: DerivedLaw, precision: str = "double",
     RenderedPackage
         The files by name, and the manifest.
     """
+    if sample_period is not None or node is not None or proof is not None:
+        return _render(law, precision, sample_period, node, proof)
+    key = (id(law), precision)
+    hit = _RENDERED.get(key)
+    if hit is not None and hit[0] is law:
+        _RENDERED.move_to_end(key)
+        return hit[1]
+    package = _render(law, precision, None, None, None)
+    _RENDERED[key] = (law, package)
+    while len(_RENDERED) > RENDERED_KEEP:
+        _RENDERED.popitem(last=False)
+    return package
+
+
+def _render(law: DerivedLaw, precision: str, sample_period: Mapping[str, Any] | None, node: str | None,
+            proof: str | None) -> RenderedPackage:
+    """:func:`render`, every time."""
     design = law.design
     prec = get_precision(precision)
     model = api_model(law, prec, design.proof.zeta if proof is not None else 1.0)

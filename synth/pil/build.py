@@ -8,6 +8,7 @@ the package's agent files only, the harness exists to run them under QEMU.
 
 from __future__ import annotations
 
+import functools
 import shutil
 import subprocess
 from dataclasses import dataclass
@@ -68,6 +69,9 @@ class PilImage:
     nw: int = 0              #: the law's own states per agent (they travel both ways), else 0
 
 
+# One environment per process, as synth.emit.package's (building one and compiling its templates
+# was 0.16 s of every PIL run, six of them in a synth compare).
+@functools.cache
 def _environment() -> jinja2.Environment:
     root = resources.files("synth.templates").joinpath("pil")
 
