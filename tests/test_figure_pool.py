@@ -72,3 +72,15 @@ def test_no_pool_without_figures_or_folder(monkeypatch, tmp_path):
     simulate(SPEC, case="case1", horizon=0.02, quiet=True, out=tmp_path / "r", figures=False)
     simulate(SPEC, case="case1", horizon=0.02, quiet=True, out=None)
     assert not list((tmp_path / "r").glob("*.png"))
+
+
+def _simulate_in_daemon(out: str) -> list[str]:
+    simulate(SPEC, case="case1", horizon=0.02, quiet=True, out=out)
+    return sorted(p.name for p in Path(out).glob("*.png"))
+
+
+def test_a_daemonic_process_draws_its_figures_itself(tmp_path):
+    """A multiprocessing.Pool worker may not start processes: its run draws in-process."""
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        names = pool.apply(_simulate_in_daemon, (str(tmp_path / "r"),))
+    assert names == ["case1_controller.png", "case1_filter.png", "case1_states.png"]

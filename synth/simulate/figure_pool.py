@@ -64,6 +64,12 @@ def draw_png(kind: str, case, names, paper: bool, marks, n: int) -> bytes:
     return buf.getvalue()
 
 
+def usable() -> bool:
+    """Whether this process may start the pool: a daemonic process (a multiprocessing.Pool's
+    worker running a simulation) may have no children, so it draws its figures itself."""
+    return not multiprocessing.current_process().daemon
+
+
 def workers() -> int:
     """One worker per figure of a case, no more than the machine's processors (the run itself is
     one more process)."""

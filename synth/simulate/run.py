@@ -25,7 +25,7 @@ import numpy as np
 from synth.analysis.bounds import guaranteed_bounds
 from synth.compose import network_words
 from synth.law.backstepping import DerivedLaw
-from synth.simulate import sampled_c
+from synth.simulate import figure_pool, sampled_c
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.attribution import name_step_funnel
@@ -111,7 +111,7 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
     SimulationResult
         ``result.exit_status`` is non-zero when a prescribed bound is broken or a run failed.
     """
-    if options.out is None or not options.figures:
+    if options.out is None or not options.figures or not figure_pool.usable():
         return _simulate(design, law, options, None)
     with FigurePool() as pool:      # closed (its workers ended) on any way out
         return _simulate(design, law, options, pool)
