@@ -17,7 +17,7 @@ import math
 import os
 import re
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict
 from pathlib import Path
 
@@ -263,7 +263,7 @@ def _merged(old: dict, new: dict, kept: list[str]) -> dict:
 
 def write_results(result, out: Path, *, figures: bool = True, extra: dict | None = None,
                   extra_files: Callable[[Path], None] | None = None, design=None, mcap: bool = False,
-                  command: str = "simulate") -> list[Path]:
+                  command: str = "simulate", drawn: Callable[[], Mapping[str, bytes]] | None = None) -> list[Path]:
     """Write every case of ``result`` into ``out`` atomically; returns the files written.
 
     The cases of a previous run in ``out`` that this one does not redo are kept: their files
@@ -273,7 +273,9 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
     ``extra_files(folder)`` writes more files into the staging folder before the swap; the
     figures mark ``design``'s actuator limits and true theta (None: neither). ``mcap`` writes
     each case's record as ``<case>.mcap`` too (:mod:`synth.mcap_log`; ``command`` names the
-    command in its metadata)."""
+    command in its metadata). ``drawn``: the figures already drawn (PNG bytes by file name,
+    :mod:`synth.simulate.figure_pool`), written in place of drawing them here: ``drawn()`` is
+    called once the cases' own files are written (the figures still being drawn meanwhile)."""
     out = Path(out)
     summary = {**summary_dict(result), **(extra or {})}
     with staged_write(out, is_own_results, lambda: check_out(out),
@@ -294,7 +296,7 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
                 _write_mcap(c, result.agents, tmp, {"command": command, "design": result.design,
                                                     "spec_digest": str(result.spec_digest),
                                                     "sample_period": repr(result.sample_period)})
-            if figures:
+            if figures and drawn is None:
                 from synth.simulate.figure_marks import marks_of
                 from synth.simulate.figures import controller_figure, filter_figure, states_figure
                 paper = is_paper(result.design)
@@ -303,6 +305,9 @@ def write_results(result, out: Path, *, figures: bool = True, extra: dict | None
                 controller_figure(c, result.agents, tmp / f"{c.case}_controller.png", paper, marks)
                 states_figure(c, result.agents, tmp / f"{c.case}_states.png", c.trajectory["x"].shape[2],
                               paper, marks)
+        pngs = drawn() if drawn is not None else {}
+        for name in sorted(pngs):
+            (tmp / name).write_bytes(pngs[name])
         if extra_files is not None:
             extra_files(tmp)
         with open(tmp / "summary.json", "w") as fh:
