@@ -96,8 +96,11 @@ def test_foreign_writers_are_dropped_and_counted_and_another_runs_partition_neve
             p.wait()
     assert [p.returncode for p in procs] == [-9] * 3      # they ran all along
     assert r.agree and not r.silent, deploy.format_deploy(r)
+    # lock-step agent 1 reads the plant's topic only (which relays agent 3's filter states); the
+    # plant reads agent 3's topic, and drops what the foreign writer put there
     a1 = dict(r.agents[0].dropped)
-    assert a1["paper_plant_agent1"] > 0 and a1["paper_agent3"] > 0, a1
+    assert a1["paper_plant_agent1"] > 0 and "paper_agent3" not in a1, a1
+    assert dict(r.plant_dropped)["paper_agent3"] > 0, r.plant_dropped
     text = deploy.format_deploy(r)
     assert "agent agent1 dropped" in text and "foreign writer on paper_plant_agent1" in text
     assert r.to_json()["dropped_foreign"] == r.dropped > 0

@@ -17,7 +17,8 @@ from synth.emit.build import compiler
 from synth.errors import GenerationError, SpecError
 
 NODE_KINDS = ("dds",)
-MSG_V = 16          # the message payload of templates/dds/node.h.j2: n + 1 values must fit
+MSG_V = 16          # the least message payload of templates/dds/node.h.j2 (the historic one)
+MSG_V_MAX = 64      # ... and the most: x_i and every in-neighbour's filter states must fit
 DEBIAN_PACKAGE = "cyclonedds-dev"
 
 
@@ -49,19 +50,29 @@ def out_degrees(model: ApiModel) -> dict[int, int]:
     return deg
 
 
+def message_length(model: ApiModel) -> int:
+    """The message payload: a node's reply (n filter states and u), and the plant's lock-step
+    message to agent i (x_i and each in-neighbour's n filter states); at least MSG_V."""
+    in_degree = max((len(a.neighbors) for a in model.agents), default=0)
+    return max(MSG_V, model.n + 1, model.n * (1 + in_degree))
+
+
 def node_files(model: ApiModel, render: Callable[[str, dict], str], ctx: dict) -> dict[str, str]:
     """The node programs' files by name; ``render(template, context)`` renders one template."""
-    if model.n + 1 > MSG_V:
-        raise SpecError(f"a DDS node carries n + 1 <= {MSG_V} values per message; order {model.n} is too high",
-                        field="--node")
-    if model.n + model.d_max + 1 + model.nw > 4 * MSG_V:
-        raise SpecError(f"a DDS node takes at most {4 * MSG_V} initial state values; this law's controller has "
+    msg_v = message_length(model)
+    if msg_v > MSG_V_MAX:
+        raise SpecError(f"a DDS node's message carries at most {MSG_V_MAX} values (n + 1, and x_i with every "
+                        f"in-neighbour's n filter states); this law needs {msg_v}: lower the order or the "
+                        f"in-degree", field="--node")
+    if model.n + model.d_max + 1 + model.nw > 4 * msg_v:
+        raise SpecError(f"a DDS node takes at most {4 * msg_v} initial state values; this law's controller has "
                         f"{model.n + model.d_max + 1 + model.nw}: lower the order", field="--node")
     # What the nodes cannot carry (leader: input, float) is the composition table's (synth.compose);
     # generate and deploy-test ask it before the derivation, this is for a caller of render().
     check("node-dds", (["leader-input"] if model.leader_input else []) + [model.precision.name])
     P = model.prefix
     deg = out_degrees(model)
+    ctx = {**ctx, "msg_v": msg_v}
     files = {f"{P}_node.h": render("dds/node.h.j2", ctx),
              f"{P}_node_common.c": render("dds/node_common.c.j2", ctx)}
     for a in model.agents:

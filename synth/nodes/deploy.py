@@ -261,7 +261,8 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
             (pkg / name).write_text(text, encoding="utf-8")
         make(pkg, "nodes", extra=("-j2",))
         prog = write_plant(pkg, P, design.source, case, names, n, cl, sample_period,
-                           reference=_reference(design), pinned=sum(bool(a.y0_input) for a in law.agents))
+                           reference=_reference(design), pinned=sum(bool(a.y0_input) for a in law.agents),
+                           neighbors=tuple(tuple(a.neighbors) for a in law.agents))
         cc = compiler()
         assert cc is not None
         build = subprocess.run([cc, "-O2", "-std=c99", "-o", str(pkg / "build" / f"{P}_plant"), prog.main.name,
