@@ -84,7 +84,8 @@ def _design(args: argparse.Namespace, command: str):
 def _generate(args: argparse.Namespace) -> int:
     from synth.emit import generate
     result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force,
-                      sample_period_result=args.sample_period_result, node=args.node, proof=args.proof)
+                      sample_period_result=args.sample_period_result, node=args.node, proof=args.proof,
+                      ros2=args.ros2 or args.ros2_namespace is not None, ros2_namespace=args.ros2_namespace)
     print(f"wrote {plural(len(result.files), 'file')} to {result.out_dir}")
     return 0
 
@@ -225,7 +226,8 @@ def _campaign(args: argparse.Namespace) -> int:
 def _deploy_test(args: argparse.Namespace) -> int:
     from synth.nodes.deploy import deploy_test, format_deploy
     r = deploy_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
-                    free_run=args.free_run, timeout=args.timeout)
+                    free_run=args.free_run, timeout=args.timeout,
+                    ros2=args.ros2 or args.ros2_namespace is not None, ros2_namespace=args.ros2_namespace)
     print(format_deploy(r))
     return 0 if (r.held if r.free_run else r.agree) and not r.silent else 1
 

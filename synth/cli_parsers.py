@@ -80,9 +80,19 @@ def _add_generate(sub) -> None:
     g.add_argument("--node", choices=("dds",), default=None,
                    help="also write a node program per agent over Eclipse Cyclone DDS, built by `make nodes` "
                         "(default: none)")
+    _add_ros2(g)
     g.add_argument("--proof", choices=("eva",), default=None,
                    help="also write a Frama-C Eva harness per agent over the spec's proof: box and `make prove`, "
                         "which proves step() free of run-time errors there (default: none; docs/reliability.md)")
+
+
+def _add_ros2(p) -> None:
+    p.add_argument("--ros2", action="store_true",
+                   help="the DDS nodes speak as ROS 2 nodes over rmw_cyclonedds: topics /<namespace>/<agent>/state "
+                        "and .../plant, type <name>_msgs/msg/Sample, whose package is written beside (with --node "
+                        "dds; docs/network.md)")
+    p.add_argument("--ros2-namespace", default=None, metavar="NS",
+                   help="the ROS 2 namespace of --ros2 (default: the plant's name)")
 
 
 def _add_deploy_test(sub) -> None:
@@ -94,6 +104,7 @@ def _add_deploy_test(sub) -> None:
     d.add_argument("--horizon", type=float, required=True, metavar="T", help="seconds of virtual time")
     d.add_argument("--out", type=Path, default=None, help="folder for summary.json and the processes' logs "
                                                           "(default: none written)")
+    _add_ros2(d)
     d.add_argument("--free-run", action="store_true",
                    help="run on the wall clock with best-effort delivery and report the measured delays")
     d.add_argument("--timeout", type=float, default=60.0, metavar="S",

@@ -59,6 +59,7 @@ _OTHER_FEATURES: dict[str, tuple[str, str]] = {
     "u_max": ("u_max", "u_max"),
     "double": ("precision double", "--precision"),
     "float": ("precision float", "--precision"),
+    "ros2": ("ROS 2 on the wire", "--ros2"),
 }
 
 
@@ -72,6 +73,7 @@ _CONTINUOUS_NET = ("a network carries the packets of sampled controllers and a c
                    "give --sample-period Ts to run it networked")
 _NO_NOISE = "the command takes no measurement noise (only a sampled run does: the Python API or a campaign)"
 _DOUBLE_ONLY = "the command has no --precision: it runs the double build"
+_NO_DDS = "the command runs no DDS nodes: it has no --ros2"
 
 # Every pair that is not applied as it stands; absent pairs are applied.
 _CELLS: dict[tuple[str, str], Cell] = {
@@ -144,11 +146,22 @@ _CELLS: dict[tuple[str, str], Cell] = {
                                           "C and have no reference input; give the leader as an expression of "
                                           "t, or simulate leader: input with synth.simulate"),
     ("api-control", "float"): Cell(NA, "synth.control wraps the double build"),
+    # --ros2: the DDS nodes' topics and type named as ROS 2's; only the commands with DDS nodes take it
+    ("generate", "ros2"): Cell(REFUSED, "--ros2 names the DDS nodes' topics and type: give --node dds too"),
+    ("node-dds", "ros2"): Cell(APPLIED, "topics rt/<namespace>/<agent>/state and .../plant, type "
+                               "<name>_msgs::msg::dds_::Sample_ (XCDR1), and the package <name>_msgs with its .msg"),
+    ("deploy-test", "ros2"): Cell(APPLIED, "the nodes and the plant process on the ROS 2 topics, in the default "
+                                  "partition (the run's token and sender filter keep runs apart)"),
+    **{(c, "ros2"): Cell(NA, _NO_DDS) for c in ("report", "eval", "bounds", "simulate", "simulate-sampled",
+                                                "sample-period", "pil", "compare", "tune", "campaign",
+                                                "campaign-sampled", "api-control")},
 }
 
 # Pairs of features that do not combine in any command that takes both.
 _CONFLICTS: dict[frozenset[str], str] = {
     frozenset({"noise", "network"}): "measurement noise is not modelled in a networked run; drop one of the two",
+    frozenset({"ros2", "leader-input"}): "the ROS 2 wire of the nodes has no reference topic: give the leader as an "
+                                         "expression of t, or drop --ros2",
 }
 
 
@@ -201,7 +214,7 @@ def trivial_network(net) -> bool:
 
 
 def design_features(design, *, network=None, sample_period: float | None = None, precision: str = "double",
-                    noise: bool = False) -> tuple[str, ...]:
+                    noise: bool = False, ros2: bool = False) -> tuple[str, ...]:
     """The features a run of ``design`` has: its law family, its leader mode, ``u_max``, the
     network (``network``, a parsed model that replaces the spec's, else the spec's own, when it
     is not the synchronous run itself), measurement noise and the precision."""
@@ -217,14 +230,17 @@ def design_features(design, *, network=None, sample_period: float | None = None,
         out.append("noise")
     if precision in ("double", "float"):        # another value is refused by the command's own check
         out.append(precision)
+    if ros2:
+        out.append("ros2")
     return tuple(out)
 
 
 def require(command: str, design, *, network=None, network_field: str | None = None,
-            sample_period: float | None = None, precision: str = "double", noise: bool = False) -> None:
+            sample_period: float | None = None, precision: str = "double", noise: bool = False,
+            ros2: bool = False) -> None:
     """:func:`check` the features of ``design`` (and of the command's options) for ``command``."""
     present = design_features(design, network=network, sample_period=sample_period, precision=precision,
-                              noise=noise)
+                              noise=noise, ros2=ros2)
     check(command, present, path=design.source,
           fields={"network": network_field} if network_field is not None else None)
 

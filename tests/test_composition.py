@@ -77,7 +77,7 @@ def _campaign_file(tmp_path: Path, *, sampled: bool, noise: bool = False) -> Pat
 
 def argv(command: str, path: Path, tmp_path: Path, feature: str) -> list[str]:
     """The command line of ``command`` on spec ``path`` with ``feature`` (precision, noise)."""
-    prec = ["--precision", feature] if feature in ("double", "float") else []
+    prec = ["--precision", feature] if feature in ("double", "float") else (["--ros2"] if feature == "ros2" else [])
     out = str(tmp_path / "out")
     if command == "generate":
         return ["--plant", str(path), "--out", out, *prec]
@@ -109,7 +109,7 @@ def argv(command: str, path: Path, tmp_path: Path, feature: str) -> list[str]:
         return ["campaign", "--plant", str(path), "--config", str(cfg), "--out", out, "--workers", "1", "--quiet"]
     if command == "deploy-test":
         return ["deploy-test", "--plant", str(path), "--case", "nominal", "--sample-period", "0.001",
-                "--horizon", "0.02"]
+                "--horizon", "0.02", *(["--ros2"] if feature == "ros2" else [])]
     raise AssertionError(command)
 
 
@@ -251,6 +251,8 @@ def test_an_na_pair_is_one_the_command_cannot_take_or_runs_unchanged(command, fe
         assert "--precision" not in _options(CLI[command]) if CLI[command] else True
     elif feature == "noise":
         assert not any("noise" in o for o in _options(CLI[command])) if CLI[command] else True
+    elif feature == "ros2":
+        assert "--ros2" not in _options(CLI[command]) if CLI[command] else True
     else:
         assert feature == "network", "only a network is a spec feature a command may leave alone"
         if command == "node-dds" and not shutil.which("make"):

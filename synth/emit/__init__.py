@@ -10,7 +10,7 @@ from pathlib import Path
 from synth.compose import require
 from synth.emit import package as _package
 from synth.emit.backends.c.config import check_precision
-from synth.emit.nodes import check_node_kind
+from synth.emit.nodes import check_node_kind, check_ros2_namespace
 from synth.emit.package import GenerationResult, RenderedPackage, render, write_package
 from synth.emit.period_record import load_sample_period_record
 from synth.emit.proof import check_proof_kind
@@ -24,7 +24,7 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
              out: str | Path | None = None, precision: str = "double", force: bool = False,
              *, compile_check: bool = True,
              sample_period_result: str | Path | None = None, node: str | None = None,
-             proof: str | None = None) -> GenerationResult:
+             proof: str | None = None, ros2: bool = False, ros2_namespace: str | None = None) -> GenerationResult:
     """``synth --order N --plant P [--out DIR] [--precision P] [--force]``.
 
     Loads and validates the spec, derives the law once, renders everything in memory,
@@ -53,6 +53,9 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     proof : {"eva"}, optional
         Also write a Frama-C Eva harness per agent over the spec's ``proof:`` box and a
         ``make prove`` target that counts the alarms (docs/reliability.md).
+    ros2 : bool
+        With ``node="dds"``: the nodes speak as ROS 2 nodes (docs/network.md), in namespace
+        ``ros2_namespace`` (default: the plant's name).
 
     Returns
     -------
@@ -70,9 +73,10 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     # The output folder is checked under its lock, after the derivation: a check before it,
     # outside the lock, would race with another run writing the same folder.
     design = as_design(plant, order)
-    require("node-dds" if node is not None else "generate", design, precision=precision)   # what composes
+    require("node-dds" if node is not None else "generate", design, precision=precision, ros2=ros2)   # what composes
+    namespace = check_ros2_namespace(ros2_namespace or design.name) if ros2 else None
     record = (load_sample_period_record(sample_period_result, design, precision)
               if sample_period_result is not None else None)
     law = derive(design)
     return _package.generate(law, out=out, precision=precision, force=force, compile_check=compile_check,
-                             sample_period=record, node=node, proof=proof)
+                             sample_period=record, node=node, proof=proof, ros2=namespace)

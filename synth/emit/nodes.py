@@ -8,8 +8,9 @@ computes is what the package computes.
 
 from __future__ import annotations
 
+import re
 import subprocess
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from synth.compose import check
 from synth.emit.backends.c.api import ApiModel
@@ -41,6 +42,59 @@ def require_dds() -> None:
                               f"package {DEBIAN_PACKAGE} (apt-get install {DEBIAN_PACKAGE})")
 
 
+# A ROS 2 name token (design.ros2.org "Topic and Service name mapping"): letters, digits and
+# underscores, not starting with a digit, no double underscore, no trailing underscore; as a C
+# identifier too, since it is pasted into the generated C's topic strings.
+_ROS2_TOKEN = re.compile(r"[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*")
+ROS2_TYPE = "Sample"                # the one message type: <pkg>/msg/Sample
+
+
+def check_ros2_namespace(namespace: str) -> str:
+    """The namespace of ``--ros2``, checked as a ROS 2 name token and a C identifier."""
+    if not (isinstance(namespace, str) and len(namespace) <= 64 and _ROS2_TOKEN.fullmatch(namespace)):
+        raise SpecError(f"the ROS 2 namespace {namespace!r} is not a ROS 2 name: use letters, digits and single "
+                        "underscores, starting with a letter (at most 64 characters, e.g. synth_paper)",
+                        field="--ros2-namespace")
+    return namespace
+
+
+def ros2_package(prefix: str) -> str:
+    """The ROS 2 interface package of plant ``prefix``: ``<prefix>_msgs``, lower case (a ROS 2
+    package name: lower-case letters, digits, single underscores)."""
+    pkg = f"{prefix.lower()}_msgs"
+    if not re.fullmatch(r"[a-z][a-z0-9]*(_[a-z0-9]+)*", pkg):
+        raise SpecError(f"the plant name {prefix!r} makes no ROS 2 package name ({pkg!r}): rename it with letters, "
+                        "digits and single underscores, starting with a letter", field="name")
+    return pkg
+
+
+def topic_names(prefix: str, names: Sequence[str], namespace: str | None) -> dict:
+    """The DDS topic names of the nodes and the plant process: ``<P>_<agent>``, ``<P>_plant_<agent>``
+    and ``<P>_leader``; with ``--ros2``, ``rt/<namespace>/<agent>/state``, ``.../plant`` and
+    ``rt/<namespace>/leader`` (the DDS names of ROS 2 topics /<namespace>/<agent>/state ...)."""
+    if namespace is None:
+        return {"out": {a: f"{prefix}_{a}" for a in names}, "plant": {a: f"{prefix}_plant_{a}" for a in names},
+                "leader": f"{prefix}_leader", "out_pattern": f"{prefix}_<agent>",
+                "plant_pattern": f"{prefix}_plant_<agent>"}
+    ns = f"rt/{namespace}"
+    return {"out": {a: f"{ns}/{a}/state" for a in names}, "plant": {a: f"{ns}/{a}/plant" for a in names},
+            "leader": f"{ns}/leader", "out_pattern": f"{ns}/<agent>/state", "plant_pattern": f"{ns}/<agent>/plant"}
+
+
+def ros2_context(prefix: str, names: Sequence[str], namespace: str | None) -> dict:
+    """What the node templates need of the wire: topic names, the type's name, the namespace."""
+    if namespace is None:
+        return {"topics": topic_names(prefix, names, None), "type_name": f"{prefix}::msg", "ros2": None,
+                "ros2_pkg": None}
+    pkg = ros2_package(prefix)
+    for a in names:
+        if not _ROS2_TOKEN.fullmatch(a):
+            raise SpecError(f"agent {a!r} makes no ROS 2 topic name: rename it with letters, digits and single "
+                            "underscores, starting with a letter, or drop --ros2", field="agents")
+    return {"topics": topic_names(prefix, names, check_ros2_namespace(namespace)),
+            "type_name": f"{pkg}::msg::dds_::{ROS2_TYPE}_", "ros2": namespace, "ros2_pkg": pkg}
+
+
 def out_degrees(model: ApiModel) -> dict[int, int]:
     """How many agents hear each agent (the readers of its topic, besides the plant)."""
     deg = {a.index: 0 for a in model.agents}
@@ -57,8 +111,11 @@ def message_length(model: ApiModel) -> int:
     return max(MSG_V, model.n + 1, model.n * (1 + in_degree))
 
 
-def node_files(model: ApiModel, render: Callable[[str, dict], str], ctx: dict) -> dict[str, str]:
-    """The node programs' files by name; ``render(template, context)`` renders one template."""
+def node_files(model: ApiModel, render: Callable[[str, dict], str], ctx: dict,
+               ros2: str | None = None) -> dict[str, str]:
+    """The node programs' files by name; ``render(template, context)`` renders one template.
+    ``ros2``: the namespace of ``--ros2`` (the nodes then speak as ROS 2 nodes, and the files
+    include the ROS 2 interface package ``<P>_msgs/`` with ``msg/Sample.msg``)."""
     msg_v = message_length(model)
     if msg_v > MSG_V_MAX:
         raise SpecError(f"a DDS node's message carries at most {MSG_V_MAX} values (n + 1, and x_i with every "
@@ -69,12 +126,17 @@ def node_files(model: ApiModel, render: Callable[[str, dict], str], ctx: dict) -
                         f"{model.n + model.d_max + 1 + model.nw}: lower the order", field="--node")
     # What the nodes cannot carry (leader: input, float) is the composition table's (synth.compose);
     # generate and deploy-test ask it before the derivation, this is for a caller of render().
-    check("node-dds", (["leader-input"] if model.leader_input else []) + [model.precision.name])
+    check("node-dds", (["leader-input"] if model.leader_input else []) + [model.precision.name]
+          + (["ros2"] if ros2 is not None else []))
     P = model.prefix
     deg = out_degrees(model)
-    ctx = {**ctx, "msg_v": msg_v}
+    ctx = {**ctx, "msg_v": msg_v, **ros2_context(P, [a.name for a in model.agents], ros2)}
     files = {f"{P}_node.h": render("dds/node.h.j2", ctx),
              f"{P}_node_common.c": render("dds/node_common.c.j2", ctx)}
     for a in model.agents:
         files[f"{a.ident}_node.c"] = render("dds/node.c.j2", {**ctx, "a": a, "out_degree": deg[a.index]})
+    if ros2 is not None:
+        pkg = ctx["ros2_pkg"]
+        for name in ("package.xml", "CMakeLists.txt", f"msg/{ROS2_TYPE}.msg"):
+            files[f"{pkg}/{name}"] = render(f"dds/ros2_{name.replace('/', '_')}.j2", ctx)
     return files

@@ -106,7 +106,7 @@ def template_environment() -> jinja2.Environment:
 
 def render(law: DerivedLaw, precision: str = "double",
            sample_period: Mapping[str, Any] | None = None, node: str | None = None,
-           proof: str | None = None) -> RenderedPackage:
+           proof: str | None = None, ros2: str | None = None) -> RenderedPackage:
     """Render the whole output folder of a derived law in memory (nothing is derived here).
 
     Parameters
@@ -120,6 +120,8 @@ def render(law: DerivedLaw, precision: str = "double",
         recorded in the manifest and the header's comment; None (the default) records nothing.
     node : {"dds"}, optional
         Add a node program per agent (:mod:`synth.nodes`) and a ``nodes`` target to the Makefile.
+    ros2 : str, optional
+        With ``node``: the ROS 2 namespace the nodes speak in (:func:`synth.emit.nodes.node_files`).
     proof : {"eva"}, optional
         Add an analysis harness per agent and a ``prove`` target (:mod:`synth.emit.proof`).
 
@@ -151,7 +153,7 @@ def render(law: DerivedLaw, precision: str = "double",
     for spec in (f for backend in registered() for f in backend.files(model)):
         files[spec.name] = render_one(spec.template, {**ctx, **spec.context})
     if node == "dds":
-        files.update(node_files(model, render_one, ctx))
+        files.update(node_files(model, render_one, ctx, ros2))
     if proof is not None:
         files.update(proof_files(model, render_one, ctx))
     manifest = _manifest(design, model, files)
@@ -206,6 +208,7 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
         os.chmod(tmp, 0o777 & ~_umask())
         # The manifest first: a staging folder left by a kill is then recognised as synth's.
         for name in sorted(package.files, key=lambda n: n != MANIFEST):
+            (tmp / name).parent.mkdir(parents=True, exist_ok=True)      # <P>_msgs/msg/ under --ros2
             with open(tmp / name, "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(package.files[name])
         if compile_check:
@@ -218,7 +221,7 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
 def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "double",
              force: bool = False, *, compile_check: bool = True,
              sample_period: Mapping[str, Any] | None = None, node: str | None = None,
-             proof: str | None = None) -> GenerationResult:
+             proof: str | None = None, ros2: str | None = None) -> GenerationResult:
     """Render ``law``, compile it in a temporary folder, and only then replace ``out``.
 
     The stage function behind ``synth --plant P``; :func:`synth.emit.generate` is the public
@@ -264,6 +267,6 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
     check_proof_kind(proof)
     if node is not None:
         require_dds()
-    package = render(law, precision, sample_period, node=node, proof=proof)
+    package = render(law, precision, sample_period, node=node, proof=proof, ros2=ros2)
     target = Path(out) if out is not None else Path("generated") / law.design.name
     return write_package(package, target, force=force, compile_check=compile_check)

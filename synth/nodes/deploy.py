@@ -32,7 +32,7 @@ from synth.analysis.bounds import guaranteed_bounds
 from synth.atomic import probe, staged_write
 from synth.compose import require
 from synth.emit.build import compiler, make
-from synth.emit.nodes import require_dds
+from synth.emit.nodes import check_ros2_namespace, require_dds
 from synth.emit.package import render
 from synth.errors import GenerationError, OutputError, SpecError, SynthError
 from synth.law.backstepping import derive, reference_function
@@ -207,7 +207,8 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 # long: the run in order: check, build in a temporary folder, start and reap the processes, compare with the host.
 def deploy_test(plant: str | Path | Design, case: str, sample_period: float, horizon: float, *,
                 order: int | None = None, out: str | Path | None = None, free_run: bool = False,
-                timeout: float = 60.0) -> DeployResult:
+                timeout: float = 60.0, ros2: bool = False, ros2_namespace: str | None = None,
+                listeners: int = 0) -> DeployResult:
     """Run the agents as processes over Cyclone DDS and compare them with the host.
 
     Parameters
@@ -228,6 +229,12 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
         Run on the wall clock with best-effort delivery instead of in lock-step.
     timeout : float
         Seconds any one wait of a process may take before it gives up (exit 3).
+    ros2 : bool
+        The nodes and the plant speak as ROS 2 nodes (topics /<namespace>/<agent>/state ...), in
+        namespace ``ros2_namespace`` (default: the plant's name).
+    listeners : int
+        Further readers of every node's topic (a ROS 2 subscriber, say) that each node waits for
+        before its first sample, so that they miss none.
 
     Returns
     -------
@@ -243,7 +250,10 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
     if out is not None:
         _check_out(Path(out))
     design = as_design(load_spec(plant) if isinstance(plant, (str, Path)) else plant, order)
-    require("deploy-test", design, sample_period=float(sample_period))     # what composes (synth.compose)
+    require("deploy-test", design, sample_period=float(sample_period), ros2=ros2)     # what composes
+    namespace = check_ros2_namespace(ros2_namespace or design.name) if ros2 else None
+    if not (isinstance(listeners, int) and 0 <= listeners <= 64):
+        raise SpecError(f"listeners must be 0 to 64, not {listeners!r}", field="listeners")
     law = derive(design)
     cl = build_closed_loop(law, case)
     if compiler() is None or shutil.which("make") is None:
@@ -257,12 +267,13 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
         pkg, logs = tmp / "pkg", tmp / "logs"
         pkg.mkdir()
         logs.mkdir()
-        for name, text in render(law, "double", node="dds").files.items():
+        for name, text in render(law, "double", node="dds", ros2=namespace).files.items():
+            (pkg / name).parent.mkdir(parents=True, exist_ok=True)
             (pkg / name).write_text(text, encoding="utf-8")
         make(pkg, "nodes", extra=("-j2",))
         prog = write_plant(pkg, P, design.source, case, names, n, cl, sample_period,
                            reference=_reference(design), pinned=sum(bool(a.y0_input) for a in law.agents),
-                           neighbors=tuple(tuple(a.neighbors) for a in law.agents))
+                           neighbors=tuple(tuple(a.neighbors) for a in law.agents), ros2=namespace)
         cc = compiler()
         assert cc is not None
         build = subprocess.run([cc, "-O2", "-std=c99", "-o", str(pkg / "build" / f"{P}_plant"), prog.main.name,
@@ -275,12 +286,13 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
                "SYNTH_DEPLOY_PARENT": str(os.getpid())}
         common = ["--domain", str(domain), "--run", token, "--samples", str(K), "--period", float(sample_period).hex(),
                   "--timeout", repr(float(timeout))] + (["--free-run"] if free_run else [])
+        listen = ["--listeners", str(listeners)] if listeners else []
         x0 = cl.x0
         cmds = [("plant", [str(pkg / "build" / f"{P}_plant"), *common, "--state",
                            _hex(np.concatenate([x0[L.x(i)] for i in range(L.N)]))])]
         for i, a in enumerate(design.agents):
             st = np.concatenate([x0[L.yhat(i)], x0[L.theta_hat(i)], [x0[L.chi(i)]] if has_chi else [], x0[L.w(i)]])
-            cmds.append((a.name, [str(pkg / "build" / f"{P}_{a.name}_node"), *common, "--state", _hex(st)]))
+            cmds.append((a.name, [str(pkg / "build" / f"{P}_{a.name}_node"), *common, *listen, "--state", _hex(st)]))
         budget = 30.0 + 3 * timeout + (K * sample_period * 2 if free_run else K * 0.05)
         _run_processes(cmds, env, logs, time.monotonic() + budget, dog)
         texts = {name: (logs / f"{name}.out").read_text(encoding="utf-8") for name, _ in cmds}

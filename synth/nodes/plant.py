@@ -12,6 +12,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from synth.emit.nodes import ros2_context
 from synth.emit.package import banner, template_environment
 from synth.simulate.closed_loop import ClosedLoop
 from synth.simulate.options import substeps
@@ -28,13 +29,15 @@ class PlantProgram:
 
 def write_plant(folder: Path, prefix: str, source: str, case: str, names: tuple[str, ...], n: int,
                 cl: ClosedLoop, Ts: float, *, reference: ca.Function | None = None,
-                pinned: int = 0, neighbors: tuple[tuple[int, ...], ...] = ()) -> PlantProgram:
+                pinned: int = 0, neighbors: tuple[tuple[int, ...], ...] = (),
+                ros2: str | None = None) -> PlantProgram:
     """Print the plant process of ``case`` at period ``Ts`` into ``folder``.
 
     ``reference`` (``leader: input``): the host's t -> (y0, ..., y0^(n)) Function, printed
     beside the plant step; the process publishes it on the leader's topic, read by the
     ``pinned`` nodes. ``neighbors``: each agent's in-neighbours in its y_nbr order, whose filter
-    states the plant's message to that agent relays (lock-step: one exchange a sample)."""
+    states the plant's message to that agent relays (lock-step: one exchange a sample). ``ros2``:
+    the namespace of ``--ros2`` (the ROS 2 topic names)."""
     G, reps, xi = plant_step_function(cl, Ts)
     fn = G.name()                       # "plant_substep", or CasADi's name for its fold
     gen = ca.CodeGenerator(f"{fn}.c", {"with_header": False, "casadi_real": "double",
@@ -52,7 +55,7 @@ def write_plant(folder: Path, prefix: str, source: str, case: str, names: tuple[
     ctx = {"banner": banner(source), "P": prefix, "M": prefix.upper(), "n": n, "names": names,
            "case": case, "fn": fn, "reps": reps, "substeps": substeps(Ts), "nx": len(xi),
            "ref_fn": ref_fn, "n_pinned": pinned,
-           "relays": [(i, nb) for i, nb in enumerate(neighbors) if nb],
+           "relays": [(i, nb) for i, nb in enumerate(neighbors) if nb], **ros2_context(prefix, names, ros2),
            **{f"sz_{k}": max(getattr(f, f"sz_{k}")() for f in funcs) for k in ("w", "iw", "arg", "res")}}
     main = folder / f"{prefix}_plant.c"
     main.write_text(template_environment().get_template("dds/plant.c.j2").render(ctx), encoding="utf-8")
