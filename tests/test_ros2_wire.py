@@ -105,3 +105,16 @@ def test_ros2_refusals_are_one_line_exit_2(args, words, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and words in err[0], err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_message_grows_to_carry_x_and_every_in_neighbours_filter_states():
+    """Lock-step relays the in-neighbours' filter states in the plant's message: n (1 + in-degree)
+    values (a 9-agent star whose hub hears 8 agents, order 2: 18), never fewer than 16."""
+    from types import SimpleNamespace
+
+    from synth.emit.nodes import MSG_V, message_length
+    star = SimpleNamespace(n=2, agents=[SimpleNamespace(neighbors=tuple(range(1, 9)))]
+                           + [SimpleNamespace(neighbors=(0,)) for _ in range(8)])
+    assert message_length(star) == 18
+    assert message_length(SimpleNamespace(n=2, agents=[SimpleNamespace(neighbors=(1,))])) == MSG_V == 16
+    assert message_length(SimpleNamespace(n=15, agents=[SimpleNamespace(neighbors=())])) == 16
