@@ -10,6 +10,10 @@ figure):
   the package's own ``<P>_node.h`` (the same message type and size, QoS, partition, sender
   filter and waits): a hub publishes one message to each of the N agents' topics and waits for
   every reply, N echo processes reply to each. Wall of K exchanges over K.
+* ddsperf (Cyclone's own tool, where installed, as issue 25 measured it): ``ddsperf ping`` with
+  N ``ddsperf pong`` processes, a ping upon receiving all pongs, of the same payload size; its
+  exchanges per second (the median of its 1 s reports) give the wall of one exchange. It is
+  leaner than the nodes' waits, so it is a floor rather than the anchor of the ratio.
 
 Both run with deploy-test's loopback configuration (unicast on lo, multicast off). Lock-step
 deploy-test is one exchange per sample (the plant's message relays the neighbours' filter
@@ -25,6 +29,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -164,6 +170,36 @@ def exchange(exe: Path, n_agents: int, samples: int, timeout: float = 120.0) -> 
     return wall / samples
 
 
+MSG_BYTES = 4 + 4 + 8 + 8 + 8 + 8     # the message's fixed fields; then 8 bytes per value of v
+
+
+def ddsperf_exchange(n_agents: int, payload: int, seconds: int) -> float | None:
+    """Seconds of wall per exchange of ``ddsperf ping`` with ``n_agents`` pongs (None: no ddsperf,
+    or ``seconds`` is 0)."""
+    exe = shutil.which("ddsperf")
+    if exe is None or seconds <= 0:
+        return None
+    domain, _token = _run_ids()
+    env = {**os.environ, "CYCLONEDDS_URI": DDS_CONFIG.format(maxp=n_agents + 10)}
+    pongs = [subprocess.Popen([exe, "-i", str(domain), "-D", str(seconds + 4), "pong", "waitset"], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(n_agents)]
+    try:
+        time.sleep(1.0)
+        ping = subprocess.run([exe, "-i", str(domain), "-D", str(seconds + 1), "ping", "size", str(payload),
+                               "waitset"], env=env, capture_output=True, text=True, timeout=seconds + 60)
+    finally:
+        for p in pongs:
+            p.kill()
+            p.wait()
+    # "[pid] 3.000  host:pid size 168 mean ... cnt 487": pongs of one peer in that second; the first
+    # second is discovery, and a second with fewer than all peers' reports is partial
+    per_time: dict[str, list[int]] = {}
+    for m in re.finditer(r"^\[\d+\] (\d+\.\d+) +\S+ size \d+ .* cnt (\d+)$", ping.stdout, re.M):
+        per_time.setdefault(m.group(1), []).append(int(m.group(2)))
+    counts = [min(c) for t, c in sorted(per_time.items(), key=lambda kv: float(kv[0]))[1:] if len(c) == n_agents]
+    return 1.0 / statistics.median(counts) if counts else None
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plant", default=str(ROOT / "specs" / "paper.yaml"))
@@ -171,9 +207,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sample-period", type=float, default=4e-5)
     ap.add_argument("--horizon", type=float, default=0.02)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--ddsperf-seconds", type=int, default=4, help="seconds of each ddsperf run (0: none)")
     a = ap.parse_args(argv)
     design = as_design(load_spec(a.plant), None)
     law = derive(design)
+    header = render(law, "double", node="dds").files[f"{design.name}_node.h"]
+    found = re.search(r"_MSG_V (\d+)", header)            # the payload the nodes are built with
+    msg_v = int(found.group(1)) if found else 16
     samples = int(a.horizon / a.sample_period + 1e-9)
     rows = []
     with tempfile.TemporaryDirectory(prefix="synth-bench-dds-") as tmp:
@@ -181,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
         for r in range(a.repeats):
             ex = exchange(exe, len(design.agents), samples)
             dep = deploy_test(design, a.case, a.sample_period, a.horizon, timeout=120.0).wall_per_sample
-            rows.append((r + 1, dep, ex, os.getloadavg()[0]))
+            perf = ddsperf_exchange(len(design.agents), MSG_BYTES + 8 * msg_v, a.ddsperf_seconds)
+            rows.append((r + 1, dep, ex, perf, os.getloadavg()[0]))
             time.sleep(0.1)
     med_dep = statistics.median(r[1] for r in rows)
     med_ex = statistics.median(r[2] for r in rows)
@@ -189,11 +230,16 @@ def main(argv: list[str] | None = None) -> int:
           f"{samples} samples of {a.sample_period:g} s; load average {os.getloadavg()[0]:.2f} on "
           f"{os.cpu_count()} cores")
     print()
-    print("| repeat | deploy-test [us/sample] | one exchange [us] | ratio | load |")
-    print("| --- | ---: | ---: | ---: | ---: |")
-    for r, dep, ex, load in rows:
-        print(f"| {r} | {dep * 1e6:.1f} | {ex * 1e6:.1f} | {dep / ex:.2f} | {load:.2f} |")
-    print(f"| median | {med_dep * 1e6:.1f} | {med_ex * 1e6:.1f} | {med_dep / med_ex:.2f} | |")
+    perfs = [r[3] for r in rows if r[3] is not None]
+
+    def us(v: float | None) -> str:
+        return f"{v * 1e6:.1f}" if v is not None else "-"
+    print("| repeat | deploy-test [us/sample] | one exchange [us] | ratio | ddsperf exchange [us] | load |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    for r, dep, ex, perf, load in rows:
+        print(f"| {r} | {dep * 1e6:.1f} | {ex * 1e6:.1f} | {dep / ex:.2f} | {us(perf)} | {load:.2f} |")
+    print(f"| median | {med_dep * 1e6:.1f} | {med_ex * 1e6:.1f} | {med_dep / med_ex:.2f} | "
+          f"{us(statistics.median(perfs) if perfs else None)} | |")
     print()
     print(f"target: ratio <= {TARGET} ({'met' if med_dep / med_ex <= TARGET else 'not met'})")
     return 0
