@@ -36,8 +36,8 @@ SMOKE = {
                           "--max-simulations", "2"], "| variant | largest safe Ts [s] |", ()),
     "tune.py": (["--trials", "2", "--workers", "1", "--horizon", "0.05", "--backend", "casadi"],
                 "| workers | wall [s] | trials/min |", ()),
-    "deploy_exchange.py": (["--horizon", "0.0004", "--repeats", "1", "--ddsperf-seconds", "0"], "| repeat | deploy-test [us/sample] |",
-                           ("make",)),
+    "deploy_exchange.py": (["--horizon", "0.0004", "--repeats", "1", "--ddsperf-seconds", "0"],
+                           "| repeat | deploy-test [us/sample] |", ("make",)),
 }
 
 
