@@ -36,7 +36,8 @@ SMOKE = {
                           "--max-simulations", "2"], "| variant | largest safe Ts [s] |", ()),
     "tune.py": (["--trials", "2", "--workers", "1", "--horizon", "0.05", "--backend", "casadi"],
                 "| workers | wall [s] | trials/min |", ()),
-    "deploy_exchange.py": (["--horizon", "0.0004", "--repeats", "1", "--ddsperf-seconds", "0"],
+    "deploy_exchange.py": (["--plant", str(ROOT / "tests" / "data" / "compose_small.yaml"), "--case", "nominal",
+                            "--sample-period", "1e-3", "--horizon", "0.01", "--repeats", "1", "--ddsperf-seconds", "0"],
                            "| repeat | deploy-test [us/sample] |", ("make",)),
 }
 
