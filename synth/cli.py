@@ -86,7 +86,8 @@ def _generate(args: argparse.Namespace) -> int:
     from synth.emit import generate
     result = generate(args.plant, order=args.order, out=args.out, precision=args.precision, force=args.force,
                       sample_period_result=args.sample_period_result, node=args.node, proof=args.proof,
-                      fmu=args.fmu, fmi=args.fmi, sample_period=args.sample_period)
+                      fmu=args.fmu, fmi=args.fmi, sample_period=args.sample_period,
+                      ros2=args.ros2 or args.ros2_namespace is not None, ros2_namespace=args.ros2_namespace)
     fmus = result.manifest.get("fmu", {}).get("files", [])
     print(f"wrote {plural(len(result.files), 'file')} to {result.out_dir}"
           + (f" and {plural(len(fmus), 'FMU')} (FMI {result.manifest['fmu']['fmi']}.0)" if fmus else ""))
@@ -233,7 +234,8 @@ def _campaign(args: argparse.Namespace) -> int:
 def _deploy_test(args: argparse.Namespace) -> int:
     from synth.nodes.deploy import deploy_test, format_deploy
     r = deploy_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
-                    free_run=args.free_run, timeout=args.timeout, mcap=args.mcap)
+                    free_run=args.free_run, timeout=args.timeout, mcap=args.mcap,
+                    ros2=args.ros2 or args.ros2_namespace is not None, ros2_namespace=args.ros2_namespace)
     print(format_deploy(r))
     return 0 if (r.held if r.free_run else r.agree) and not r.silent else 1
 

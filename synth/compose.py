@@ -62,6 +62,7 @@ _OTHER_FEATURES: dict[str, tuple[str, str]] = {
     "double": ("precision double", "--precision"),
     "float": ("precision float", "--precision"),
     "mcap": ("--mcap (the record as MCAP)", "--mcap"),
+    "ros2": ("ROS 2 on the wire", "--ros2"),
 }
 
 
@@ -77,6 +78,7 @@ _NO_NOISE = "the command takes no measurement noise (only a sampled run does: th
 _DOUBLE_ONLY = "the command has no --precision: it runs the double build"
 _NO_MCAP = "the command has no --mcap: it keeps no record of a run over time"
 _NO_MCAP_CELLS = {(c, "mcap"): Cell(NA, _NO_MCAP) for c in ("generate", "node-dds", "report", "eval", "bounds", "fmu")}
+_NO_DDS = "the command runs no DDS nodes: it has no --ros2"
 
 # Every pair that is not applied as it stands; absent pairs are applied.
 _CELLS: dict[tuple[str, str], Cell] = {
@@ -180,11 +182,24 @@ _CELLS: dict[tuple[str, str], Cell] = {
     ("pil", "mcap"): Cell(APPLIED, "<case>.mcap of the PIL run beside its <case>.npz"),
     ("deploy-test", "mcap"): Cell(APPLIED, "<case>.mcap of what the nodes and the plant process logged "
                                   "(needs --out)"),
+    # --ros2: the DDS nodes' topics and type named as ROS 2's; only the commands with DDS nodes take it
+    ("generate", "ros2"): Cell(REFUSED, "--ros2 names the DDS nodes' topics and type: give --node dds too"),
+    ("node-dds", "ros2"): Cell(APPLIED, "topics rt/<namespace>/<agent>/state and .../plant, type "
+                               "<name>_msgs::msg::dds_::Sample_ (XCDR1), and the package <name>_msgs with its .msg"),
+    ("deploy-test", "ros2"): Cell(APPLIED, "the nodes and the plant process on the ROS 2 topics, in the default "
+                                  "partition (the run's token and sender filter keep runs apart)"),
+    ("fmu", "ros2"): Cell(APPLIED, "with --node dds: the FMUs beside nodes on the ROS 2 topics (the FMUs "
+                          "wrap the same step(); --ros2 names only the nodes' wire)"),
+    **{(c, "ros2"): Cell(NA, _NO_DDS) for c in ("report", "eval", "bounds", "fmu-test", "simulate",
+                                                "simulate-sampled", "sample-period", "pil", "compare", "tune",
+                                                "campaign", "campaign-sampled", "api-control")},
 }
 
 # Pairs of features that do not combine in any command that takes both.
 _CONFLICTS: dict[frozenset[str], str] = {
     frozenset({"noise", "network"}): "measurement noise is not modelled in a networked run; drop one of the two",
+    frozenset({"ros2", "leader-input"}): "the ROS 2 wire of the nodes has no reference topic: give the leader as an "
+                                         "expression of t, or drop --ros2",
 }
 
 
@@ -237,7 +252,7 @@ def trivial_network(net) -> bool:
 
 
 def design_features(design, *, network=None, sample_period: float | None = None, precision: str = "double",
-                    noise: bool = False, mcap: bool = False) -> tuple[str, ...]:
+                    noise: bool = False, mcap: bool = False, ros2: bool = False) -> tuple[str, ...]:
     """The features a run of ``design`` has: its law family, its leader mode, ``u_max``, the
     network (``network``, a parsed model that replaces the spec's, else the spec's own, when it
     is not the synchronous run itself), measurement noise, the precision and ``--mcap``."""
@@ -255,15 +270,17 @@ def design_features(design, *, network=None, sample_period: float | None = None,
         out.append(precision)
     if mcap:
         out.append("mcap")
+    if ros2:
+        out.append("ros2")
     return tuple(out)
 
 
 def require(command: str, design, *, network=None, network_field: str | None = None,
             sample_period: float | None = None, precision: str = "double", noise: bool = False,
-            mcap: bool = False) -> None:
+            mcap: bool = False, ros2: bool = False) -> None:
     """:func:`check` the features of ``design`` (and of the command's options) for ``command``."""
     present = design_features(design, network=network, sample_period=sample_period, precision=precision,
-                              noise=noise, mcap=mcap)
+                              noise=noise, mcap=mcap, ros2=ros2)
     check(command, present, path=design.source,
           fields={"network": network_field} if network_field is not None else None)
 

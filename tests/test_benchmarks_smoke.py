@@ -42,6 +42,9 @@ SMOKE = {
     "tune.py": (["--trials", "2", "--workers", "1", "--horizon", "0.05", "--backend", "casadi"],
                 "| workers | wall [s] | trials/min |", ()),
     "mcap_record.py": (["--horizon", "0.01", "--sample-period", "0.001"], "| rows | channels | messages |", ()),
+    "deploy_exchange.py": (["--plant", str(ROOT / "tests" / "data" / "compose_small.yaml"), "--case", "nominal",
+                            "--sample-period", "1e-3", "--horizon", "0.01", "--repeats", "1", "--ddsperf-seconds", "0"],
+                           "| repeat | deploy-test [us/sample] |", ("make",)),
 }
 
 

@@ -11,7 +11,7 @@ from synth.compose import require
 from synth.emit import package as _package
 from synth.emit.backends.c.config import check_precision
 from synth.emit.fmu.package import check_fmu_options, fmu_settings
-from synth.emit.nodes import check_node_kind
+from synth.emit.nodes import check_node_kind, check_ros2_namespace
 from synth.emit.package import GenerationResult, RenderedPackage, render, write_package
 from synth.emit.period_record import load_sample_period_record
 from synth.emit.proof import check_proof_kind
@@ -27,7 +27,8 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
              *, compile_check: bool = True,
              sample_period_result: str | Path | None = None, node: str | None = None,
              proof: str | None = None, fmu: bool = False, fmi: int | None = None,
-             sample_period: float | None = None) -> GenerationResult:
+             sample_period: float | None = None, ros2: bool = False,
+             ros2_namespace: str | None = None) -> GenerationResult:
     """``synth --order N --plant P [--out DIR] [--precision P] [--force]``.
 
     Loads and validates the spec, derives the law once, renders everything in memory,
@@ -60,6 +61,9 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
         Also write a co-simulation FMU per agent, ``<P>_<agent>.fmu``, of FMI ``fmi`` (default 3) at
         the fixed step ``sample_period`` (default: ``sample_period_result``'s safe period; with
         neither, each FMU takes its sample period from the master: doStep(h) is one sample of h).
+    ros2 : bool
+        With ``node="dds"``: the nodes speak as ROS 2 nodes (docs/network.md), in namespace
+        ``ros2_namespace`` (default: the plant's name).
 
     Returns
     -------
@@ -78,10 +82,11 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
     # The output folder is checked under its lock, after the derivation: a check before it,
     # outside the lock, would race with another run writing the same folder.
     design = as_design(plant, order)
-    require("node-dds" if node is not None else "generate", design, precision=precision)   # what composes
+    require("node-dds" if node is not None else "generate", design, precision=precision, ros2=ros2)   # what composes
+    namespace = check_ros2_namespace(ros2_namespace or design.name) if ros2 else None
     record = (load_sample_period_record(sample_period_result, design, precision)
               if sample_period_result is not None else None)
     fmu_options = fmu_settings(design, precision, fmu, fmi, sample_period, record)
     law = derive(design)
     return _package.generate(law, out=out, precision=precision, force=force, compile_check=compile_check,
-                             sample_period=record, node=node, proof=proof, fmu=fmu_options)
+                             sample_period=record, node=node, proof=proof, fmu=fmu_options, ros2=namespace)

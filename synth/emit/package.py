@@ -118,7 +118,8 @@ RENDERED_KEEP = 8
 
 def render(law: DerivedLaw, precision: str = "double",
            sample_period: Mapping[str, Any] | None = None, node: str | None = None,
-           proof: str | None = None, fmu: Mapping[str, Any] | None = None) -> RenderedPackage:
+           proof: str | None = None, fmu: Mapping[str, Any] | None = None,
+           ros2: str | None = None) -> RenderedPackage:
     """Render the whole output folder of a derived law in memory (nothing is derived here).
 
     Parameters
@@ -132,6 +133,8 @@ def render(law: DerivedLaw, precision: str = "double",
         recorded in the manifest and the header's comment; None (the default) records nothing.
     node : {"dds"}, optional
         Add a node program per agent (:mod:`synth.nodes`) and a ``nodes`` target to the Makefile.
+    ros2 : str, optional
+        With ``node``: the ROS 2 namespace the nodes speak in (:func:`synth.emit.nodes.node_files`).
     proof : {"eva"}, optional
         Add an analysis harness per agent and a ``prove`` target (:mod:`synth.emit.proof`).
     fmu : mapping, optional
@@ -142,14 +145,14 @@ def render(law: DerivedLaw, precision: str = "double",
     RenderedPackage
         The files by name, and the manifest.
     """
-    if sample_period is not None or node is not None or proof is not None:
-        return _render(law, precision, sample_period, node, proof)
+    if sample_period is not None or node is not None or proof is not None or fmu is not None or ros2 is not None:
+        return _render(law, precision, sample_period, node, proof, fmu, ros2)
     key = (id(law), precision)
     hit = _RENDERED.get(key)
     if hit is not None and hit[0] is law:
         _RENDERED.move_to_end(key)
         return hit[1]
-    package = _render(law, precision, None, None, None)
+    package = _render(law, precision, None, None, None, None, None)
     _RENDERED[key] = (law, package)
     while len(_RENDERED) > RENDERED_KEEP:
         _RENDERED.popitem(last=False)
@@ -157,7 +160,7 @@ def render(law: DerivedLaw, precision: str = "double",
 
 
 def _render(law: DerivedLaw, precision: str, sample_period: Mapping[str, Any] | None, node: str | None,
-            proof: str | None) -> RenderedPackage:
+            proof: str | None, fmu: Mapping[str, Any] | None, ros2: str | None) -> RenderedPackage:
     """:func:`render`, every time."""
     design = law.design
     prec = get_precision(precision)
@@ -182,7 +185,7 @@ def _render(law: DerivedLaw, precision: str, sample_period: Mapping[str, Any] | 
     for spec in (f for backend in registered() for f in backend.files(model)):
         files[spec.name] = render_one(spec.template, {**ctx, **spec.context})
     if node == "dds":
-        files.update(node_files(model, render_one, ctx))
+        files.update(node_files(model, render_one, ctx, ros2))
     if proof is not None:
         files.update(proof_files(model, render_one, ctx))
     fmus = fmu_files(model, files, fmu, design, render_one, banner(design.source))
@@ -238,6 +241,7 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
         os.chmod(tmp, 0o777 & ~_umask())
         # The manifest first: a staging folder left by a kill is then recognised as synth's.
         for name in sorted(package.files, key=lambda n: n != MANIFEST):
+            (tmp / name).parent.mkdir(parents=True, exist_ok=True)      # <P>_msgs/msg/ under --ros2
             with open(tmp / name, "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(package.files[name])
         if compile_check:
@@ -252,7 +256,8 @@ def write_package(package: RenderedPackage, target: str | Path, *, force: bool =
 def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "double",
              force: bool = False, *, compile_check: bool = True,
              sample_period: Mapping[str, Any] | None = None, node: str | None = None,
-             proof: str | None = None, fmu: Mapping[str, Any] | None = None) -> GenerationResult:
+             proof: str | None = None, fmu: Mapping[str, Any] | None = None,
+             ros2: str | None = None) -> GenerationResult:
     """Render ``law``, compile it in a temporary folder, and only then replace ``out``.
 
     The stage function behind ``synth --plant P``; :func:`synth.emit.generate` is the public
@@ -300,6 +305,6 @@ def generate(law: DerivedLaw, out: str | Path | None = None, precision: str = "d
     check_proof_kind(proof)
     if node is not None:
         require_dds()
-    package = render(law, precision, sample_period, node=node, proof=proof, fmu=fmu)
+    package = render(law, precision, sample_period, node=node, proof=proof, fmu=fmu, ros2=ros2)
     target = Path(out) if out is not None else Path("generated") / law.design.name
     return write_package(package, target, force=force, compile_check=compile_check)
