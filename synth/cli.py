@@ -39,7 +39,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from synth import interrupt
+from synth import cli_runs, interrupt
 from synth.cli_parsers import Parser, add_commands, did_you_mean, unknown_options
 from synth.errors import OutputError, SynthError
 from synth.version import __version__
@@ -231,23 +231,6 @@ def _campaign(args: argparse.Namespace) -> int:
     return 0
 
 
-def _deploy_test(args: argparse.Namespace) -> int:
-    from synth.nodes.deploy import deploy_test, format_deploy
-    r = deploy_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
-                    free_run=args.free_run, timeout=args.timeout, mcap=args.mcap,
-                    ros2=args.ros2 or args.ros2_namespace is not None, ros2_namespace=args.ros2_namespace)
-    print(format_deploy(r))
-    return 0 if (r.held if r.free_run else r.agree) and not r.silent else 1
-
-
-def _fmu_test(args: argparse.Namespace) -> int:
-    from synth.fmu.run import fmu_test, format_fmu_test
-    r = fmu_test(args.plant, args.case, args.sample_period, args.horizon, order=args.order, out=args.out,
-                 fmi=args.fmi, mcap=args.mcap)
-    print(format_fmu_test(r))
-    return 0 if r.agree else 1
-
-
 def _compare(args: argparse.Namespace) -> int:
     from synth.compare import compare, stopped, table
     out = args.out if args.out is not None else Path("results") / "compare"
@@ -268,33 +251,11 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _tune(args: argparse.Namespace) -> int:
-    from synth.tune import load_tune_config, tune
-    from synth.tune.write import markdown
-    cfg = load_tune_config(args.config)
-    r = tune(args.plant, cfg, args.out, case=args.case, trials=args.trials, seed=args.seed, horizon=args.horizon,
-             order=args.order, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet)
-    # The search keeps the best so far on an interrupt, and says which signal it was (130 or 143).
-    how = "terminated (SIGTERM)" if interrupt.Interrupt.signum == signal.SIGTERM else "interrupted"
-    code = 128 + int(interrupt.Interrupt.signum)
-    if r.doc is None:
-        print(f"synth: {how} before the first trial finished; nothing written", file=sys.stderr)
-        return code
-    best = r.doc["best"]
-    print(markdown(r.doc).split("\n\n", 2)[1])
-    print(f"best: trial {best['number']}, " + ("holds" if best["feasible"] else f"does not hold: {best['failure']}"))
-    print(f"results in {args.out} (tuned.yaml, tune.json, tune.md, convergence.png)")
-    if r.interrupted:
-        print(f"synth: {how} after {plural(r.doc['trials_run'], 'trial')}; {args.out} holds the best so far",
-              file=sys.stderr)
-        return code
-    return r.exit_status
-
-
 HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
     "generate": _generate, "report": _report, "eval": _eval, "simulate": _simulate, "bounds": _bounds,
     "sample-period": _sample_period, "pil": _pil, "init": _init, "schema": _schema, "campaign": _campaign,
-    "deploy-test": _deploy_test, "compare": _compare, "tune": _tune, "fmu-test": _fmu_test,
+    "deploy-test": cli_runs.deploy_test, "compare": _compare, "tune": cli_runs.tune,
+    "fmu-test": cli_runs.fmu_test,
 }
 
 

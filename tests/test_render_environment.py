@@ -53,5 +53,5 @@ def test_a_law_is_rendered_once_per_precision_in_a_process(monkeypatch):
     assert emit.render(law, node="dds") is not emit.render(law, node="dds")
     other = synth.derive(PAPER)
     assert emit.render(other) is not first and emit.render(other).files == first.files
-    assert calls == [("float", None, None, None), ("double", None, "dds", None), ("double", None, "dds", None),
-                     ("double", None, None, None)]
+    assert calls == [("float", None, None, None, None, None), ("double", None, "dds", None, None, None),
+                     ("double", None, "dds", None, None, None), ("double", None, None, None, None, None)]
