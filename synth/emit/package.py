@@ -130,7 +130,7 @@ def render(law: DerivedLaw, precision: str = "double",
     """
     design = law.design
     prec = get_precision(precision)
-    model = api_model(law, prec, design.proof.zeta if proof is not None else 1.0)
+    model = api_model(law, prec, design.proof.zeta if proof is not None else 1.0, bound_operands=proof is not None)
     check_node_kind(node)
     check_proof_kind(proof)
     ctx = {**model.context(banner(design.source)), "sample_period": sample_period, "node": node,

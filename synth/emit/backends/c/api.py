@@ -168,9 +168,10 @@ def finite_sum(values: tuple[str, ...], indent: int = 10) -> str:
     return ("\n" + " " * indent + "+ ").join(f"({p})" if " + " in p else p for p in pairs)
 
 
-def api_model(law: DerivedLaw, prec: Precision, funnel_bound: float = 1.0) -> ApiModel:
+def api_model(law: DerivedLaw, prec: Precision, funnel_bound: float = 1.0, bound_operands: bool = False) -> ApiModel:
     """Print the kernels of ``law`` and lay out the API of every agent; the kernels' funnel guards
-    test |zeta| < ``funnel_bound`` (synth --proof eva: the spec's proof.zeta, else 1)."""
+    test |zeta| < ``funnel_bound`` (synth --proof eva: the spec's proof.zeta, else 1), and with
+    ``bound_operands`` (synth --proof eva) every factor against a bound (backends/c/guards.py)."""
     design = law.design
     prefix = design.name
     names = [a.name for a in design.agents]
@@ -182,7 +183,8 @@ def api_model(law: DerivedLaw, prec: Precision, funnel_bound: float = 1.0) -> Ap
         # of a split kernel are the agent's too: external, but under the agent's prefix.
         kernels = print_kernels([a.filter_kernel, a.control], prefix, prec,
                                 owners={f.name(): f"agent {a.name!r}" for f in (a.filter_kernel, a.control)},
-                                unit_prefix=f"{prefix}_{a.name}", funnel_bound=funnel_bound)
+                                unit_prefix=f"{prefix}_{a.name}", funnel_bound=funnel_bound,
+                                bound_operands=bound_operands)
         agents.append(AgentApi(
             index=a.index, number=a.index + 1, name=a.name, ident=f"{prefix}_{a.name}",
             macro=f"{prefix}_{a.name}".upper(), d=a.d, neighbors=tuple(a.neighbors),

@@ -24,6 +24,14 @@ exp argument, 1 for log); the kernel runs to its end and returns 1. Every output
 written, zeta with its own value, and the API layer's failure path decides the status from
 zeta as it did when the overflow reached the outputs.
 
+Under ``synth --proof eva`` (``bound_operands``) every register that a product or a quotient uses
+(both factors of ``a*b`` and of ``casadi_sq(a)``, the numerator of ``a/b``) is tested against
+:data:`OPERAND_MAX` first, once per value: a product of two such values is finite, and so are the
+sums the law builds of them, which the interval analysis then bounds (docs/reliability.md: without
+it, Eva's intervals lose the correlation between the factors of the law's higher derivatives and
+bound them past binary32's 3.4e38 where the true values stay many orders below). A failed test is
+an exp guard's: 0 in place of the value, the kernel runs to its end and returns 1.
+
 Only CasADi's straight-line text is guarded: every output written once as
 ``res[i][k]=<value>;``. A kernel in another form (a split kernel's pieces) is left as it is.
 """
@@ -40,9 +48,17 @@ from synth.emit.backends.c.config import Precision
 # log(FLT_MAX) = 88.72..
 EXP_MAX = {"double": "709.78", "float": "88.72"}
 
+# The operand bound of ``bound_operands``: its square is 1e-8 of the largest finite real (1e300 of
+# DBL_MAX's 1.8e308, 1e30 of FLT_MAX's 3.4e38), the headroom for the sums of products.
+OPERAND_MAX = {"double": 1e150, "float": 1e15}
+
 _OUT = re.compile(r"^\s*res\[(\d+)\]\[(\d+)\]=([^;]+);$")
 _CALL = re.compile(r"^(\s*)[A-Za-z_]\w*=(exp|log)\(([A-Za-z_]\w*)\);$")
 _REG = re.compile(r"[A-Za-z_]\w*")
+# A product, a quotient or a square as CasADi prints them: `a=(b*c);`, `a=(b/c);`, `a=P_casadi_sq(b);`.
+_NUM = r"(?:[A-Za-z_]\w*|[0-9][0-9.eE+-]*f?)"
+_BINARY = re.compile(rf"^(\s*)([A-Za-z_]\w*)=\(({_NUM})([*/])({_NUM})\);$")
+_SQUARE = re.compile(r"^(\s*)([A-Za-z_]\w*)=\w*casadi_sq\(([A-Za-z_]\w*)\);$")
 # The transform log((1 + xi)/(1 - xi)) as CasADi prints it: three lines, with `one` holding 1.
 _PLUS = re.compile(r"^\s*(\w+)=\((\w+)\+(\w+)\);$")
 _MINUS = re.compile(r"^\s*(\w+)=\((\w+)-(\w+)\);$")
@@ -72,9 +88,41 @@ def _transforms(lines: list[str]) -> list[tuple[int, str]]:
     return found
 
 
-def guard_kernel(text: str, f: ca.Function, prec: Precision, funnel_bound: float = 1.0) -> str:
+def _operand_guards(lines: list[str], prec: Precision, inserts: dict[int, list[str]]) -> bool:
+    """Insert the ``bound_operands`` test of every register a product or quotient uses, once per
+    value (a register is tested again only after it is reassigned); whether any was inserted."""
+    bound = f"{OPERAND_MAX[prec.name]:.0e}{prec.suffix}"
+    tested: set[str] = set()
+    count = 0
+    for p, line in enumerate(lines):
+        m, sq = _BINARY.match(line), _SQUARE.match(line)
+        if m:
+            indent, lhs = m.group(1), m.group(2)
+            used = [m.group(3), m.group(5)] if m.group(4) == "*" else [m.group(3)]
+        elif sq:
+            indent, lhs, used = sq.group(1), sq.group(2), [sq.group(3)]
+        else:
+            lhs, _, value = line.partition("=")
+            # a register holding a constant needs no test: mark it tested
+            (tested.add if re.fullmatch(rf"{_NUM};", value.strip()) and _REG.fullmatch(lhs.strip()) and
+             not _REG.fullmatch(value.strip()[:-1]) else tested.discard)(lhs.strip())
+            continue
+        for reg in dict.fromkeys(used):
+            if _REG.fullmatch(reg) and reg not in tested:
+                tested.add(reg)
+                count += 1
+                inserts.setdefault(p, []).extend([f"{indent}if (!(({reg} > -{bound}) && ({reg} < {bound}))) {{",
+                                                  f"{indent}  fail = 1;", f"{indent}  {reg} = {prec.literal(0.0)};",
+                                                  f"{indent}}}"])
+        tested.discard(lhs)
+    return count > 0
+
+
+def guard_kernel(text: str, f: ca.Function, prec: Precision, funnel_bound: float = 1.0,
+                 bound_operands: bool = False) -> str:
     """``text`` (one rewritten kernel) with the guards of the module docstring; the funnel guards
-    test |zeta| < ``funnel_bound`` (1: the funnel itself)."""
+    test |zeta| < ``funnel_bound`` (1: the funnel itself); ``bound_operands`` adds the operand
+    bounds of synth --proof eva."""
     bound = "1." if funnel_bound == 1.0 else repr(float(funnel_bound))
     lines = text.split("\n")
     outs = [(i, m) for i, line in enumerate(lines) if (m := _OUT.match(line))]
@@ -118,6 +166,8 @@ def guard_kernel(text: str, f: ca.Function, prec: Precision, funnel_bound: float
             inserts.setdefault(p, []).extend([f"{indent}if (!({test})) {{", f"{indent}  fail = 1;",
                                               f"{indent}  {arg} = {bound};", f"{indent}}}"])
             flagged = True
+    if bound_operands and _operand_guards(lines, prec, inserts):
+        flagged = True
     if flagged:
         end = max(k for k, line in enumerate(lines) if line.strip() == "return 0;")
         lines[end] = lines[end].replace("return 0;", "return fail;")

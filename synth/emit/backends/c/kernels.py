@@ -127,7 +127,8 @@ class PrintedKernels:
 def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision,
                   owners: dict[str, str] | None = None, split_above: int | None = None,
                   piece_ops: int | None = None, unit_prefix: str | None = None,
-                  unit_ops: int | None = None, funnel_bound: float = 1.0) -> PrintedKernels:
+                  unit_ops: int | None = None, funnel_bound: float = 1.0,
+                  bound_operands: bool = False) -> PrintedKernels:
     """Print ``functions`` (deduplicated by name) as static C99 in ``prefix``'s namespace.
 
     ``owners`` names who uses each kernel (e.g. "agent 'agent1'") for error messages; kernels
@@ -219,7 +220,7 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
                 n_ops[fname] = operations(g)
             text = rewrite_kernel(item, g, gather.get(fname))
             if parent[fname] == fname:          # a whole kernel: guarded (a split one's pieces are not)
-                text = guard_kernel(text, g, prec, funnel_bound)
+                text = guard_kernel(text, g, prec, funnel_bound, bound_operands)
             text = f"/* {fname}: {n_ops[fname]} operations */\n" + text
             if external:
                 pieces_text[fname] = text
