@@ -5,7 +5,7 @@ folder and runs Frama-C's Eva on every agent's harness (the Makefile's rule for 
 ``build/prove/<agent>_eva.alarms``), one agent at a time, and prints per agent the analysis' CPU
 time (user + system of the frama-c process and its children), its wall time and the number of
 alarms. The default rows are the paper and every law family of specs/compare/, then
-specs/bench_chain.yaml at n = 2..4 with the proof box of docs/reliability.md (zeta 0.99).
+specs/bench_chain.yaml at n = 2..4 over the default box of docs/reliability.md.
 
 Run:  .venv/bin/python benchmarks/prove.py [--specs S ...] [--orders 2 3 4] [--precisions double float]
       [--agents K]
@@ -28,8 +28,8 @@ sys.path.insert(0, str(ROOT))
 from synth.emit import generate  # noqa: E402
 
 COMPARE = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "specs" / "compare").glob("*.yaml"))
-# bench_chain's proof box: the proven funnel |zeta| < 0.99 that n = 4 in double needs.
-CHAIN_PROOF = "proof: {zeta: 0.99}\n"
+# bench_chain's proof box, appended to its spec (the default box: docs/reliability.md).
+CHAIN_PROOF = ""
 
 
 def _children_cpu() -> float:

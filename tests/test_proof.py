@@ -156,3 +156,43 @@ def test_stage_guard_refuses_a_state_outside_the_box(tmp_path):
                     str(out / "paper_agent1.c"), "-lm", "-o", str(exe)], check=True)
     lines = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
     assert lines == ["3", "1", "0", "0"], lines
+
+
+_FACTOR_C = r"""
+#include <stdio.h>
+#include "paper.h"
+int main(void)
+{
+    paper_state s = { { 0.2, 0.1 }, { BIG }, 0.5 };   /* theta_hat beyond the factors' bound */
+    paper_filter_out filter;
+    paper_control_out out;
+    const paper_real x[2] = { 0.25, 0.1 };
+    const paper_real y_nbr[2] = { 0.1, 0.0 };
+    paper_status st = paper_agent1_filter(0.0, s.yhat, y_nbr, &filter);
+    printf("%d ", (int)st);
+    st = paper_agent1_control(0.0, x, &s, &filter, &out);
+    printf("%d %g\n", (int)st, (double)out.u);
+    return 0;
+}
+"""
+# A factor guard of a proof package's kernel (synth/emit/backends/c/guards.py, bound_operands).
+_FACTOR_GUARD = r"  if \(!\(\((\w+) > -1e\+\d+f?\) && \(\1 < 1e\+\d+f?\)\)\) \{\n    fail = 1;\n    \1 = 0\.0f?;\n  \}\n"
+
+
+@pytest.mark.parametrize("strip", [False, True], ids=["guarded", "stripped"])
+def test_factor_guard_refuses_a_factor_beyond_its_bound(proof_package, tmp_path, strip):
+    """A finite theta_hat beyond the factors' bound (1e15 in float, 1e150 in double) makes the proof
+    package's control nonfinite_output (3) with u = 0; the same C without its factor guards
+    computes a finite u from it and says OK (0): the guard is what refuses it."""
+    c = (proof_package / "paper_agent1.c").read_text()
+    text, n = re.subn(_FACTOR_GUARD, "", c)
+    assert n > 0, "no factor guard in the proof package's C"
+    (tmp_path / "paper_agent1.c").write_text(text if strip else c)
+    (tmp_path / "t.c").write_text(_FACTOR_C)
+    big = "1e16f" if "float" in proof_package.name else "1e151"
+    exe = tmp_path / "t"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-DBIG={big}", "-I", str(proof_package),
+                    str(tmp_path / "t.c"), str(tmp_path / "paper_agent1.c"), "-lm", "-o", str(exe)], check=True)
+    filt, status, u = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+    assert filt == "0"
+    assert (status, float(u) == 0) == (("0", False) if strip else ("3", True)), (status, u)

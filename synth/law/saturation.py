@@ -58,8 +58,11 @@ def saturate(law: TrackingLaw, saturation: str, u_max: float, c_lambda: float = 
     s = law.sym
     n = s.x.numel()
     last = law.mu * law.e[0] if n == 1 else law.e[-1]
-    # The clamp as a factor: s = 1 inside the limit (no division there: v may be 0), u = s v.
-    scale = ca.if_else(ca.fabs(v) <= u_max, 1, u_max / ca.fabs(v))
+    # The clamp as a factor, u = s v: s = u_max / max(|v|, u_max), which is 1 inside the limit
+    # (u_max / u_max, exactly) and u_max / |v| outside, never a division by 0 (CasADi's if_else
+    # computes both branches: u_max / |v| at v = 0 was an infinity, discarded, that Frama-C Eva
+    # rightly flagged; docs/reliability.md).
+    scale = u_max / ca.fmax(ca.fabs(v), u_max)
     q = scale * ubar
     chi_dot = last * q if nussbaum else ca.SX(0)
     lam = ca.SX.sym("lambda", n)

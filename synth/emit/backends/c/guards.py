@@ -56,7 +56,7 @@ _OUT = re.compile(r"^\s*res\[(\d+)\]\[(\d+)\]=([^;]+);$")
 _CALL = re.compile(r"^(\s*)[A-Za-z_]\w*=(exp|log)\(([A-Za-z_]\w*)\);$")
 _REG = re.compile(r"[A-Za-z_]\w*")
 # A product, a quotient or a square as CasADi prints them: `a=(b*c);`, `a=(b/c);`, `a=P_casadi_sq(b);`.
-_NUM = r"(?:[A-Za-z_]\w*|[0-9][0-9.eE+-]*f?)"
+_NUM = r"(?:[A-Za-z_]\w*|-?[0-9][0-9.eE+-]*f?)"
 _BINARY = re.compile(rf"^(\s*)([A-Za-z_]\w*)=\(({_NUM})([*/])({_NUM})\);$")
 _SQUARE = re.compile(r"^(\s*)([A-Za-z_]\w*)=\w*casadi_sq\(([A-Za-z_]\w*)\);$")
 # The transform log((1 + xi)/(1 - xi)) as CasADi prints it: three lines, with `one` holding 1.
@@ -178,3 +178,17 @@ def guard_kernel(text: str, f: ca.Function, prec: Precision, funnel_bound: float
         out.extend(inserts.get(p, ()))
         out.append(line)
     return "\n".join(out)
+
+
+# CasADi's fmax helper, spelled with comparisons: C99's fmax (a NaN argument gives the other) for
+# every input, but a test that Frama-C Eva narrows by, where its contract of <math.h>'s fmax bounds
+# nothing (the saturation's u_max / max(|v|, u_max) was a possible division by 0 to it).
+FMAX_HELPER = """static casadi_real casadi_fmax(casadi_real x, casadi_real y) {
+  /* fmax by comparisons (synth/emit/backends/c/guards.py): the analysis narrows by them */
+  return (x > y) ? x : (isnan(y) ? x : y);
+}"""
+
+
+def guard_helper(name: str, item: str) -> str:
+    """CasADi's helper ``name`` (its text ``item``), with :data:`FMAX_HELPER` for ``casadi_fmax``."""
+    return FMAX_HELPER if name == "casadi_fmax" else item

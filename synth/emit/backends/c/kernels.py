@@ -62,7 +62,7 @@ from synth.emit.backends.c.casadi_text import (
     word,
 )
 from synth.emit.backends.c.config import Precision
-from synth.emit.backends.c.guards import guard_kernel
+from synth.emit.backends.c.guards import guard_helper, guard_kernel
 from synth.emit.backends.c.split import Piece, operations, split_function
 from synth.errors import GenerationError
 from synth.law.backstepping import CONTROL_OUTPUTS
@@ -231,7 +231,7 @@ def print_kernels(functions: Iterable[ca.Function], prefix: str, prec: Precision
         m = AUX_DEF.match(first)
         if m:
             rename[m.group(1)] = f"{prefix}_{m.group(1)}"
-            aux[m.group(1)] = item
+            aux[m.group(1)] = guard_helper(m.group(1), item)
             continue
         m = TABLE_DEF.match(first)
         if m:
