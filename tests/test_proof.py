@@ -95,11 +95,14 @@ def test_make_prove_paper_has_no_alarm(proof_package):
     assert r.stdout.split("\n")[:4] == [f"agent{k}: 0 alarms" for k in range(1, 5)], r.stdout
 
 
-# Each mutation removes one guard of agent 1's C: the funnel's (filter kernel) or the RK4 stage's
-# box check on chi; the same harness must then report alarms.
+# A factor guard of a proof package's kernel (synth/emit/backends/c/guards.py, bound_operands).
+_FACTOR_GUARD = r"  if \(!\(\((\w+) > -1e\+\d+f?\) && \(\1 < 1e\+\d+f?\)\)\) \{\n    fail = 1;\n    \1 = 0\.0f?;\n  \}\n"
+# Each mutation removes guards of agent 1's C, as (pattern, how many; 0: every one): the funnel's
+# (filter kernel), or the RK4 stage's box check on chi with the factor guards (either alone still
+# bounds the Nussbaum gain's product at a stage); the same harness must then report alarms.
 _MUTATIONS = {
-    "funnel": (r"  if \(!\(\((a\d+) > -1\.f?\) && \(\1 < 1\.f?\)\)\) \{\n(?:    [^\n]*\n)*?  \}\n", 1),
-    "stage-chi": (r"    if \(!\(\(s->chi >= [^\n]*\n[^\n]*\n    \}\n", 1),
+    "funnel": [(r"  if \(!\(\((a\d+) > -1\.f?\) && \(\1 < 1\.f?\)\)\) \{\n(?:    [^\n]*\n)*?  \}\n", 1)],
+    "stage-chi-and-factors": [(r"    if \(!\(\(s->chi >= [^\n]*\n[^\n]*\n    \}\n", 1), (_FACTOR_GUARD, 0)],
 }
 
 
@@ -110,9 +113,10 @@ def test_a_removed_guard_is_an_alarm(proof_package, tmp_path, mutation):
     copy = tmp_path / "pkg"
     shutil.copytree(proof_package, copy, ignore=shutil.ignore_patterns("build"))
     c = copy / "paper_agent1.c"
-    pattern, count = _MUTATIONS[mutation]
-    text, n = re.subn(pattern, "", c.read_text(), count=count)
-    assert n == count, f"the {mutation} guard is not in the C any more; update the mutation"
+    text = c.read_text()
+    for pattern, count in _MUTATIONS[mutation]:
+        text, n = re.subn(pattern, "", text, count=count)
+        assert n == count or (count == 0 and n > 0), f"the {mutation} guards are not in the C any more; update it"
     c.write_text(text)
     r = _prove(copy, "build/prove/paper_agent1_eva.alarms")
     assert r.returncode == 0, r.stdout + r.stderr
@@ -158,41 +162,38 @@ def test_stage_guard_refuses_a_state_outside_the_box(tmp_path):
     assert lines == ["3", "1", "0", "0"], lines
 
 
-_FACTOR_C = r"""
-#include <stdio.h>
-#include "paper.h"
-int main(void)
-{
-    paper_state s = { { 0.2, 0.1 }, { BIG }, 0.5 };   /* theta_hat beyond the factors' bound */
-    paper_filter_out filter;
-    paper_control_out out;
-    const paper_real x[2] = { 0.25, 0.1 };
-    const paper_real y_nbr[2] = { 0.1, 0.0 };
-    paper_status st = paper_agent1_filter(0.0, s.yhat, y_nbr, &filter);
-    printf("%d ", (int)st);
-    st = paper_agent1_control(0.0, x, &s, &filter, &out);
-    printf("%d %g\n", (int)st, (double)out.u);
-    return 0;
-}
-"""
-# A factor guard of a proof package's kernel (synth/emit/backends/c/guards.py, bound_operands).
-_FACTOR_GUARD = r"  if \(!\(\((\w+) > -1e\+\d+f?\) && \(\1 < 1e\+\d+f?\)\)\) \{\n    fail = 1;\n    \1 = 0\.0f?;\n  \}\n"
 
 
-@pytest.mark.parametrize("strip", [False, True], ids=["guarded", "stripped"])
-def test_factor_guard_refuses_a_factor_beyond_its_bound(proof_package, tmp_path, strip):
-    """A finite theta_hat beyond the factors' bound (1e15 in float, 1e150 in double) makes the proof
-    package's control nonfinite_output (3) with u = 0; the same C without its factor guards
-    computes a finite u from it and says OK (0): the guard is what refuses it."""
-    c = (proof_package / "paper_agent1.c").read_text()
-    text, n = re.subn(_FACTOR_GUARD, "", c)
-    assert n > 0, "no factor guard in the proof package's C"
-    (tmp_path / "paper_agent1.c").write_text(text if strip else c)
-    (tmp_path / "t.c").write_text(_FACTOR_C)
-    big = "1e16f" if "float" in proof_package.name else "1e151"
-    exe = tmp_path / "t"
-    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-DBIG={big}", "-I", str(proof_package),
-                    str(tmp_path / "t.c"), str(tmp_path / "paper_agent1.c"), "-lm", "-o", str(exe)], check=True)
-    filt, status, u = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
-    assert filt == "0"
-    assert (status, float(u) == 0) == (("0", False) if strip else ("3", True)), (status, u)
+def test_factor_guards_only_in_proof_packages(proof_package):
+    """Under --proof eva the kernels test their factors against the bound; the golden package
+    (no --proof) has none of those tests."""
+    assert re.search(_FACTOR_GUARD, (proof_package / "paper_agent1.c").read_text())
+    assert not re.search(_FACTOR_GUARD, (ROOT / "generated" / "paper" / "paper_agent1.c").read_text())
+
+
+@pytest.fixture(scope="module")
+def chain3_float(tmp_path_factory):
+    """bench_chain at n = 3 in float, the smallest case whose proof needs the factor guards."""
+    out = tmp_path_factory.mktemp("chain3") / "float"
+    generate(ROOT / "specs" / "bench_chain.yaml", order=3, out=out, precision="float", proof="eva")
+    return out
+
+
+@needs_frama_c
+@pytest.mark.slow
+@pytest.mark.parametrize("strip", [False, True], ids=["guarded", "without-factor-guards"])
+def test_factor_guards_make_bench_chain_n3_float_provable(chain3_float, tmp_path, strip):
+    """0 alarms with the factor guards; without them, the same C has alarms (17 measured: products
+    in the law's higher derivatives that Eva's intervals bound past 3.4e38)."""
+    copy = tmp_path / "pkg"
+    shutil.copytree(chain3_float, copy, ignore=shutil.ignore_patterns("build"))
+    if strip:
+        c = copy / "bench_chain_chain.c"
+        text, n = re.subn(_FACTOR_GUARD, "", c.read_text())
+        assert n > 0, "no factor guard in the C any more; update the mutation"
+        c.write_text(text)
+    r = _prove(copy, "build/prove/bench_chain_chain_eva.alarms")
+    assert r.returncode == 0, r.stdout + r.stderr
+    line = (copy / "build" / "prove" / "bench_chain_chain_eva.alarms").read_text().strip()
+    m = re.fullmatch(r"chain: (\d+) alarms", line)
+    assert m and (int(m.group(1)) > 0) == strip, line
