@@ -27,6 +27,11 @@ static paper_u100_real paper_u100_casadi_fabs(paper_u100_real x) {
 #endif
 }
 
+static paper_u100_real paper_u100_casadi_fmax(paper_u100_real x, paper_u100_real y) {
+  /* fmax by comparisons (synth/emit/backends/c/guards.py): the analysis narrows by them */
+  return (x > y) ? x : (isnan(y) ? x : y);
+}
+
 /* filter_k0: 19 operations */
 static int paper_u100_k_filter_k0(const paper_u100_real** arg, paper_u100_real** res, paper_u100_real* w) {
   int fail = 0;
@@ -80,48 +85,49 @@ static int paper_u100_k_filter_k0(const paper_u100_real** arg, paper_u100_real**
   return fail;
 }
 
-/* control_k1: 92 operations */
+/* control_k1: 87 operations */
 static int paper_u100_k_control_k1(const paper_u100_real** arg, paper_u100_real** res, paper_u100_real* w) {
   int fail = 0;
   (void)w;
   paper_u100_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   paper_u100_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
-  a00=arg[4][0];
-  a01=2.;
-  a02=(a00/a01);
-  a02=paper_u100_casadi_sq(a02);
-  if (!(a02 <= 709.78)) {
+  a00=100.;
+  a01=arg[4][0];
+  a02=2.;
+  a03=(a01/a02);
+  a03=paper_u100_casadi_sq(a03);
+  if (!(a03 <= 709.78)) {
     fail = 1;
-    a02 = 709.78;
+    a03 = 709.78;
   }
-  a02=exp(a02);
-  a03=3.1415926535897931e+00;
-  a03=(a03*a00);
-  a00=4.;
-  a03=(a03/a00);
-  a03=sin(a03);
-  a02=(a02*a03);
-  a03=-2.;
-  a04=arg[1][1];
-  a05=1.;
-  a06=arg[1][0];
-  a07=arg[2][0];
-  a08=arg[6][0];
-  a07=(a07+a08);
-  a07=(a06-a07);
-  a09=2.3700000000000001e+00;
-  a10=arg[0][0];
-  a10=(-a10);
-  if (!(a10 <= 709.78)) {
+  a03=exp(a03);
+  a04=3.1415926535897931e+00;
+  a04=(a04*a01);
+  a01=4.;
+  a04=(a04/a01);
+  a04=sin(a04);
+  a03=(a03*a04);
+  a04=-2.;
+  a05=arg[1][1];
+  a06=1.;
+  a07=arg[1][0];
+  a08=arg[2][0];
+  a09=arg[6][0];
+  a08=(a08+a09);
+  a08=(a07-a08);
+  a10=2.3700000000000001e+00;
+  a11=arg[0][0];
+  a11=(-a11);
+  if (!(a11 <= 709.78)) {
     fail = 1;
-    a10 = 709.78;
+    a11 = 709.78;
   }
-  a10=exp(a10);
-  a09=(a09*a10);
-  a10=2.9999999999999999e-02;
-  a10=(a09+a10);
-  a07=(a07/a10);
-  if (!((a07 > -1.) && (a07 < 1.))) {
+  a11=exp(a11);
+  a10=(a10*a11);
+  a11=2.9999999999999999e-02;
+  a11=(a10+a11);
+  a08=(a08/a11);
+  if (!((a08 > -1.) && (a08 < 1.))) {
     res[0][0]=0.;
     res[1][0]=0.;
     res[2][0]=0.;
@@ -129,110 +135,104 @@ static int paper_u100_k_control_k1(const paper_u100_real** arg, paper_u100_real*
     res[4][0]=0.;
     res[4][1]=0.;
     res[5][0]=0.;
-    res[6][0]=a07;
+    res[6][0]=a08;
     res[7][0]=0.;
     res[7][1]=0.;
     return 2;
   }
-  a11=(a05+a07);
-  a12=(a05-a07);
-  a11=(a11/a12);
-  if (!(a11 > 0.)) {
+  a12=(a06+a08);
+  a13=(a06-a08);
+  a12=(a12/a13);
+  if (!(a12 > 0.)) {
     fail = 1;
-    a11 = 1.;
+    a12 = 1.;
   }
-  a11=log(a11);
-  a12=(a03*a11);
-  a13=paper_u100_casadi_sq(a07);
-  a13=(a05-a13);
-  a13=(a10*a13);
-  a01=(a01/a13);
-  a13=(a12/a01);
+  a12=log(a12);
+  a13=(a04*a12);
+  a14=paper_u100_casadi_sq(a08);
+  a06=(a06-a14);
+  a06=(a11*a06);
+  a02=(a02/a06);
+  a06=(a13/a02);
   a14=arg[3][0];
-  a15=sin(a06);
+  a15=sin(a07);
   a16=(a14*a15);
-  a16=(a13-a16);
-  a17=(a07*a09);
+  a16=(a06-a16);
+  a17=(a08*a10);
   a16=(a16-a17);
-  a17=(a04-a16);
+  a17=(a05-a16);
   a18=arg[2][1];
-  a19=(a03*a08);
+  a19=(a04*a09);
   a20=arg[6][1];
   a19=(a19+a20);
   a18=(a18+a19);
   a17=(a17-a18);
-  a19=(a03*a17);
-  a21=(a01*a11);
+  a19=(a04*a17);
+  a21=(a02*a12);
   a19=(a19-a21);
-  a21=(a09/a10);
-  a21=(a03-a21);
-  a12=(a12*a07);
-  a21=(a21-a12);
-  a06=cos(a06);
-  a06=(a06*a14);
-  a06=(a21-a06);
-  a12=(a06*a15);
-  a12=(a04-a12);
-  a14=(a14*a12);
+  a21=(a10/a11);
+  a21=(a04-a21);
+  a13=(a13*a08);
+  a21=(a21-a13);
+  a07=cos(a07);
+  a07=(a07*a14);
+  a07=(a21-a07);
+  a13=(a07*a15);
+  a13=(a05-a13);
+  a14=(a14*a13);
   a19=(a19-a14);
-  a06=(a06*a04);
+  a07=(a07*a05);
   a18=(a21*a18);
-  a06=(a06-a18);
-  a18=(a07*a09);
-  a13=(a13/a10);
-  a21=(a07*a21);
-  a13=(a13-a21);
-  a13=(a13*a09);
-  a18=(a18-a13);
-  a06=(a06+a18);
-  a19=(a19+a06);
-  a06=1.0000000000000001e-01;
-  a01=(a01*a11);
-  a01=(a01*a15);
-  a12=(a12*a17);
-  a01=(a01+a12);
-  a12=(a06*a01);
-  a15=(a15*a12);
+  a07=(a07-a18);
+  a18=(a08*a10);
+  a06=(a06/a11);
+  a21=(a08*a21);
+  a06=(a06-a21);
+  a06=(a06*a10);
+  a18=(a18-a06);
+  a07=(a07+a18);
+  a19=(a19+a07);
+  a07=1.0000000000000001e-01;
+  a02=(a02*a12);
+  a02=(a02*a15);
+  a13=(a13*a17);
+  a02=(a02+a13);
+  a13=(a07*a02);
+  a15=(a15*a13);
   a19=(a19-a15);
   a15=arg[5][0];
-  a00=(a00*a08);
-  a12=-4.;
-  a12=(a12*a20);
-  a00=(a00+a12);
-  a15=(a15+a00);
+  a01=(a01*a09);
+  a13=-4.;
+  a13=(a13*a20);
+  a01=(a01+a13);
+  a15=(a15+a01);
   a19=(a19+a15);
-  a02=(a02*a19);
-  a15=paper_u100_casadi_fabs(a02);
-  a00=100.;
-  a15=(a15<=a00);
-  a05=(a15?a05:0);
-  a15=(!a15);
-  a12=paper_u100_casadi_fabs(a02);
-  a00=(a00/a12);
-  a15=(a15?a00:0);
-  a05=(a05+a15);
-  a02=(a05*a02);
-  a02=(-a02);
-  res[0][0]=a02;
-  a02=(-a19);
-  res[1][0]=a02;
-  a05=(a05*a19);
-  a02=(a17*a05);
-  a02=(-a02);
-  res[2][0]=a02;
-  a06=(a06*a01);
-  res[3][0]=a06;
-  res[4][0]=a11;
+  a03=(a03*a19);
+  a15=paper_u100_casadi_fabs(a03);
+  a15=paper_u100_casadi_fmax(a15,a00);
+  a00=(a00/a15);
+  a03=(a00*a03);
+  a03=(-a03);
+  res[0][0]=a03;
+  a03=(-a19);
+  res[1][0]=a03;
+  a00=(a00*a19);
+  a03=(a17*a00);
+  a03=(-a03);
+  res[2][0]=a03;
+  a07=(a07*a02);
+  res[3][0]=a07;
+  res[4][0]=a12;
   res[4][1]=a17;
   res[5][0]=a16;
-  res[6][0]=a07;
-  a08=(a03*a08);
-  a08=(a08+a20);
-  res[7][0]=a08;
-  a03=(a03*a20);
-  a05=(a05-a19);
-  a03=(a03+a05);
-  res[7][1]=a03;
+  res[6][0]=a08;
+  a09=(a04*a09);
+  a09=(a09+a20);
+  res[7][0]=a09;
+  a04=(a04*a20);
+  a00=(a00-a19);
+  a04=(a04+a00);
+  res[7][1]=a04;
   return fail;
 }
 
