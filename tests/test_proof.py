@@ -96,7 +96,8 @@ def test_make_prove_paper_has_no_alarm(proof_package):
 
 
 # A factor guard of a proof package's kernel (synth/emit/backends/c/guards.py, bound_operands).
-_FACTOR_GUARD = r"  if \(!\(\((\w+) > -1e\+\d+f?\) && \(\1 < 1e\+\d+f?\)\)\) \{\n    fail = 1;\n    \1 = 0\.0f?;\n  \}\n"
+_FACTOR_GUARD = (r"  if \(!\(\((\w+) > -1e\+\d+f?\) && \(\1 < 1e\+\d+f?\)\)\) \{\n"
+                 r"    fail = 1;\n    \1 = 0\.0f?;\n  \}\n")
 # Each mutation removes guards of agent 1's C, as (pattern, how many; 0: every one): the funnel's
 # (filter kernel), or the RK4 stage's box check on chi with the factor guards (either alone still
 # bounds the Nussbaum gain's product at a stage); the same harness must then report alarms.
