@@ -6,7 +6,9 @@ With a proof kind the package also holds ``<P>_<agent>_eva.c`` (templates/c/eva.
 on each harness, one line per agent with its number of alarms, exit 1 on any alarm
 (docs/reliability.md says what is proven and what is not). The agents' step() then checks
 the controller state of every RK4 stage against the box before evaluating the law there
-(templates/c/agent.c.j2), so that the analysis covers the stages too.
+(templates/c/agent.c.j2), so that the analysis covers the stages too, and the kernels test
+every factor of a product against a bound before it (synth/emit/backends/c/guards.py), so that
+the analysis sees every product finite.
 """
 
 from __future__ import annotations
