@@ -95,11 +95,15 @@ def test_make_prove_paper_has_no_alarm(proof_package):
     assert r.stdout.split("\n")[:4] == [f"agent{k}: 0 alarms" for k in range(1, 5)], r.stdout
 
 
-# Each mutation removes one guard of agent 1's C: the funnel's (filter kernel) or the RK4 stage's
-# box check on chi; the same harness must then report alarms.
+# A factor guard of a proof package's kernel (synth/emit/backends/c/guards.py, bound_operands).
+_FACTOR_GUARD = (r"  if \(!\(\((\w+) > -1e\+\d+f?\) && \(\1 < 1e\+\d+f?\)\)\) \{\n"
+                 r"    fail = 1;\n    \1 = 0\.0f?;\n  \}\n")
+# Each mutation removes guards of agent 1's C, as (pattern, how many; 0: every one): the funnel's
+# (filter kernel), or the RK4 stage's box check on chi with the factor guards (either alone still
+# bounds the Nussbaum gain's product at a stage); the same harness must then report alarms.
 _MUTATIONS = {
-    "funnel": (r"  if \(!\(\((a\d+) > -1\.f?\) && \(\1 < 1\.f?\)\)\) \{\n(?:    [^\n]*\n)*?  \}\n", 1),
-    "stage-chi": (r"    if \(!\(\(s->chi >= [^\n]*\n[^\n]*\n    \}\n", 1),
+    "funnel": [(r"  if \(!\(\((a\d+) > -1\.f?\) && \(\1 < 1\.f?\)\)\) \{\n(?:    [^\n]*\n)*?  \}\n", 1)],
+    "stage-chi-and-factors": [(r"    if \(!\(\(s->chi >= [^\n]*\n[^\n]*\n    \}\n", 1), (_FACTOR_GUARD, 0)],
 }
 
 
@@ -110,9 +114,10 @@ def test_a_removed_guard_is_an_alarm(proof_package, tmp_path, mutation):
     copy = tmp_path / "pkg"
     shutil.copytree(proof_package, copy, ignore=shutil.ignore_patterns("build"))
     c = copy / "paper_agent1.c"
-    pattern, count = _MUTATIONS[mutation]
-    text, n = re.subn(pattern, "", c.read_text(), count=count)
-    assert n == count, f"the {mutation} guard is not in the C any more; update the mutation"
+    text = c.read_text()
+    for pattern, count in _MUTATIONS[mutation]:
+        text, n = re.subn(pattern, "", text, count=count)
+        assert n == count or (count == 0 and n > 0), f"the {mutation} guards are not in the C any more; update it"
     c.write_text(text)
     r = _prove(copy, "build/prove/paper_agent1_eva.alarms")
     assert r.returncode == 0, r.stdout + r.stderr
@@ -156,3 +161,40 @@ def test_stage_guard_refuses_a_state_outside_the_box(tmp_path):
                     str(out / "paper_agent1.c"), "-lm", "-o", str(exe)], check=True)
     lines = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
     assert lines == ["3", "1", "0", "0"], lines
+
+
+
+
+def test_factor_guards_only_in_proof_packages(proof_package):
+    """Under --proof eva the kernels test their factors against the bound; the golden package
+    (no --proof) has none of those tests."""
+    assert re.search(_FACTOR_GUARD, (proof_package / "paper_agent1.c").read_text())
+    assert not re.search(_FACTOR_GUARD, (ROOT / "generated" / "paper" / "paper_agent1.c").read_text())
+
+
+@pytest.fixture(scope="module")
+def chain3_float(tmp_path_factory):
+    """bench_chain at n = 3 in float, the smallest case whose proof needs the factor guards."""
+    out = tmp_path_factory.mktemp("chain3") / "float"
+    generate(ROOT / "specs" / "bench_chain.yaml", order=3, out=out, precision="float", proof="eva")
+    return out
+
+
+@needs_frama_c
+@pytest.mark.slow
+@pytest.mark.parametrize("strip", [False, True], ids=["guarded", "without-factor-guards"])
+def test_factor_guards_make_bench_chain_n3_float_provable(chain3_float, tmp_path, strip):
+    """0 alarms with the factor guards; without them, the same C has alarms (17 measured: products
+    in the law's higher derivatives that Eva's intervals bound past 3.4e38)."""
+    copy = tmp_path / "pkg"
+    shutil.copytree(chain3_float, copy, ignore=shutil.ignore_patterns("build"))
+    if strip:
+        c = copy / "bench_chain_chain.c"
+        text, n = re.subn(_FACTOR_GUARD, "", c.read_text())
+        assert n > 0, "no factor guard in the C any more; update the mutation"
+        c.write_text(text)
+    r = _prove(copy, "build/prove/bench_chain_chain_eva.alarms")
+    assert r.returncode == 0, r.stdout + r.stderr
+    line = (copy / "build" / "prove" / "bench_chain_chain_eva.alarms").read_text().strip()
+    m = re.fullmatch(r"chain: (\d+) alarms", line)
+    assert m and (int(m.group(1)) > 0) == strip, line
