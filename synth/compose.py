@@ -196,7 +196,7 @@ def check(command: str, present: Iterable[str], *, path: str | None = None,
 
 def trivial_network(net) -> bool:
     """No delay, no loss, no send period, no own clock: the synchronous run whatever Ts is."""
-    return (all(e.delay.zero and e.loss.zero and e.period is None for e in net.edges)
+    return (all(e.delay.zero and e.loss.zero and e.period is None and e.trigger is None for e in net.edges)
             and all(c.sample_period is None and c.offset == 0.0 for c in net.clocks))
 
 
@@ -268,6 +268,9 @@ def network_words(net, Ts: float | None, names: tuple[str, ...]) -> str:
         parts.append(f"own clocks: {', '.join(own[:4])}{' ...' if len(own) > 4 else ''}")
     if any(e.reorder for e in net.edges):
         parts.append("reordering")
+    rules = sorted({e.trigger.words() for e in net.edges if e.trigger is not None})
+    if rules:
+        parts.append(", ".join(rules[:2]) + (" ..." if len(rules) > 2 else ""))
     parts.append(f"seed {net.seed}")
     return ", ".join(parts)
 

@@ -45,6 +45,9 @@ class Channel:
         self.sent = self.lost = self.late = self.stale = 0
         self.max_age = 0.0
         self.pattern: list[bool] = []             # per packet sent: lost?
+        self.trigger = None                       # an EdgeTrigger (synth.network.trigger): send on events
+        self.slots = 0                            # triggered: the periods at which it was asked
+        self.times: list[float] = []              # triggered: the sender's clock at each packet
 
     def _lost(self) -> bool:
         loss = self.edge.loss
@@ -79,6 +82,32 @@ class Channel:
             arrival = max(arrival, self.last_arrival)
             self.last_arrival = arrival
         heapq.heappush(self.queue, (arrival, seq, t, np.array(value, dtype=float)))
+
+    def offer(self, t: float, seq: int, value: np.ndarray, local_t: float, dt: float, zbar: float) -> None:
+        """The sender's sample ``seq`` at true time t (its own clock: local_t, period dt): periodic,
+        :meth:`send`; triggered, at each due period the edge's trigger decides (on the sender's
+        clock and its last step's zbar) and a packet carries the value it sent."""
+        if self.trigger is None:
+            self.send(t, seq, value)
+            return
+        if seq % self.every:
+            return
+        self.slots += 1
+        if self.trigger(local_t, dt, value, zbar):
+            self.times.append(local_t)
+            self.send(t, seq, self.trigger.y_sent)
+
+    def trigger_stats(self) -> dict:
+        """A triggered edge's packets against the periodic ones and its inter-event times (the
+        initial states, which the receiver holds from the start, count as sent at 0); {} when
+        the edge is periodic, so that a periodic run's summary is as before."""
+        if self.trigger is None:
+            return {}
+        gaps = np.diff([0.0, *self.times])
+        return {"trigger": self.trigger.trigger.words(), "periodic": self.slots,
+                "fraction": self.sent / self.slots if self.slots else 0.0,
+                "min_interval": float(gaps.min()) if gaps.size else None,
+                "mean_interval": float(gaps.mean()) if gaps.size else None}
 
     def deliver(self, t: float) -> None:
         """Every packet that has arrived by time t; a stale one never overwrites a newer one."""

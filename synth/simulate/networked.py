@@ -28,6 +28,7 @@ from tqdm import tqdm
 from synth.errors import SpecError
 from synth.network.channel import Channel, generators
 from synth.network.model import NetworkModel
+from synth.network.trigger import EdgeTrigger
 from synth.progress import disabled
 from synth.simulate.closed_loop import ClosedLoop, state_label
 from synth.simulate.options import SUBSTEP, sample_count
@@ -134,6 +135,9 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
             leader_in[e.receiver] = ch
         else:
             ch = Channel(e, every, rng, s[L.yhat(e.sender)])
+            if e.trigger is not None:       # the sender's own C decides, from the initial states held
+                ch.trigger = EdgeTrigger(be.mod.library(), f"{law.design.name}_{names[e.sender]}_trigger",
+                                         be.mod.real, L.n, e.trigger, s[L.yhat(e.sender)])
             out_edges[e.sender].append(ch)
         in_edges[e.receiver].append(ch)
     # each agent's in-edges in y_nbr order (the graph's neighbour order)
@@ -149,6 +153,7 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
     sl_w = [L.w(i) for i in range(N)]       # the family's own states (empty for most)
     y0_input = [bool(law.agents[i].y0_input) for i in range(N)]
     u = np.zeros(N)
+    zbar_last = np.zeros(N)                 # each agent's zbar of its last step: the trigger's disagreement
     k_of = [0] * N
     heap = [(offsets[i], i) for i in range(N)]
     heapq.heapify(heap)
@@ -195,7 +200,7 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
             #    reference on the base clock
             for i in due:
                 for ch in out_edges[i]:
-                    ch.send(t, k_of[i], s[sl_y[i]])
+                    ch.offer(t, k_of[i], s[sl_y[i]], k_of[i] * periods[i], periods[i], zbar_last[i])
             while leaders and leader_k * Ts <= t + tol:
                 y0 = be.reference(leader_k * Ts)
                 for ch in leaders:
@@ -221,6 +226,7 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
                     failure = _failure(names[i], int(st), t, zf, zt)
                     break
                 new[i] = (ui, yh, th, chi, res[7] if w.size else w, res[-1])
+                zbar_last[i] = be.last_zbar(i)
                 new_zf[i] = zf
             if failure is not None:
                 break
@@ -261,5 +267,5 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
                     for r, f, z, m, c, st in zip(rows, at_last, zf_max, u_peak, cmd_peak, sat_time))
     run = Run(t=t_arr, y=np.array(ys), on_grid=np.ones(len(t_arr), dtype=bool), stats=stats, failure=failure,
               summary=summary)
-    edges = [asdict(ch.stats(names)) for i in range(N) for ch in in_edges[i]]
+    edges = [{**asdict(ch.stats(names)), **ch.trigger_stats()} for i in range(N) for ch in in_edges[i]]
     return run, {"seed": network.seed, "edges": edges}

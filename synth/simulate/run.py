@@ -67,7 +67,9 @@ def _networked(design, law, cl, be, names, T: float, Ts: float, grid, net, o: Si
     """A sampled run with a network: on one clock, the compiled loop with the network's lag
     table; with own periods or offsets (or the Python loop asked for), the event loop."""
     be_c = be if be is not None else make_backend("c", law)
-    if one_clock(net, Ts) and o.sampled_loop == "compiled" and sampled_c.supports(be_c, None):
+    # a trigger decides at each sample on the sender's C: the event loop (the lag table is fixed in advance)
+    if (one_clock(net, Ts) and not net.triggered and o.sampled_loop == "compiled"
+            and sampled_c.supports(be_c, None)):
         K = sample_count(Ts, T)
         lags, stats = lag_table(net, Ts, K, [tuple(a.neighbors) for a in law.agents],
                                 [bool(a.y0_input) for a in law.agents], names)
@@ -76,6 +78,12 @@ def _networked(design, law, cl, be, names, T: float, Ts: float, grid, net, o: Si
         return run, stats
     return integrate_networked(law, cl, be_c, names, T, Ts, grid, net, quiet=o.quiet, desc=cname,
                                summarize_rows=summarize_rows)
+
+
+def funnels_held(summary, failure) -> dict[str, bool]:
+    """Per agent: the run went through its horizon and the agent's prescribed funnels (|zbar|/rho
+    and |eps|/beta_2) stayed below 1 (a triggered run's summary reports it beside the packets)."""
+    return {r.agent: bool(failure is None and r.zbar_over_rho < 1 and r.eps_over_beta2 < 1) for r in summary}
 
 
 def _warn(o: SimulationOptions, message: str) -> None:
@@ -156,6 +164,8 @@ def simulate(design: Design, law: DerivedLaw, options: SimulationOptions) -> Sim
         summary = run.summary if run.summary is not None else summarize(names, sig, run.t)
         summary = with_saturation(with_chattering(summary, run.t, sig["u"]), run.t)
         failure = saturation_note(name_step_funnel(design, run.failure, traj), run.t, sig, names, design.u_limits)
+        if network_stats is not None and net is not None and net.triggered:
+            network_stats["held"] = funnels_held(summary, failure)
         results.append(CaseResult(case=cname, backend=be_name, stats=run.stats, failure=failure,
                                   trajectory=traj, summary=summary, network=network_stats))
     result = SimulationResult(design=design.name, agents=names, bounds=bounds, cases=tuple(results),

@@ -31,13 +31,14 @@ from typing import Any
 
 from synth.errors import SpecError
 from synth.spec.checks import Ctx
+from synth.spec.trigger import Trigger, parse_trigger
 from synth.spec.yamlio import LineDict
 
-KEYS = frozenset({"seed", "period", "delay", "loss", "reorder", "agents", "edges"})
-EDGE_KEYS = frozenset({"period", "delay", "loss", "reorder"})
+KEYS = frozenset({"seed", "period", "delay", "loss", "reorder", "trigger", "agents", "edges"})
+EDGE_KEYS = frozenset({"period", "delay", "loss", "reorder", "trigger"})
 DELAY_KEYS = frozenset({"fixed", "random", "distribution"})
 LOSS_KEYS = frozenset({"model", "p", "p_gb", "p_bg", "loss_good", "loss_bad"})
-CLOCK_KEYS = frozenset({"sample_period", "offset"})
+CLOCK_KEYS = frozenset({"sample_period", "offset", "trigger"})     # an agent's clock, and its out-edges' trigger
 DISTRIBUTIONS = ("uniform", "exponential")
 LEADER = "leader"
 MAX_DELAY = 1e3                 # s: a bound that keeps the packet queues finite
@@ -82,6 +83,7 @@ class EdgeModel:
     delay: Delay
     loss: Loss
     reorder: bool
+    trigger: Trigger | None = None  # None: a packet at every period (synth.spec.trigger)
 
     @property
     def label(self) -> str:
@@ -111,9 +113,15 @@ class NetworkModel:
         own = Ts if e.sender is None else self.sample_period(e.sender, Ts)
         return max(1, int(round(e.period / own)))
 
+    @property
+    def triggered(self) -> bool:
+        """Some edge sends on events (``trigger``), not at every period."""
+        return any(e.trigger is not None for e in self.edges)
+
     def is_ideal(self, Ts: float) -> bool:
         """No delay, no loss, every packet every sample, one clock: the synchronous run."""
-        return (all(e.delay.zero and e.loss.zero and self.send_every(e, Ts) == 1 for e in self.edges)
+        return (all(e.delay.zero and e.loss.zero and self.send_every(e, Ts) == 1 and e.trigger is None
+                    for e in self.edges)
                 and all((c.sample_period is None or c.sample_period == Ts) and c.offset == 0.0 for c in self.clocks))
 
     def check_periods(self, Ts: float, names: tuple[str, ...], path: str, field: str,
@@ -225,6 +233,8 @@ def _edge_params(ctx: Ctx, m: LineDict, field: str, base: EdgeModel) -> EdgeMode
         if not isinstance(m["reorder"], bool):
             raise ctx.error(f"{field}.reorder", "expected true or false", m.lines.get("reorder"))
         out = replace(out, reorder=m["reorder"])
+    if "trigger" in m:
+        out = replace(out, trigger=parse_trigger(ctx, m["trigger"], f"{field}.trigger", m.lines.get("trigger")))
     return out
 
 
@@ -271,7 +281,24 @@ def parse_network(raw: Any, *, path: str, field: str, line: int | None, names: t
     if leader_input:
         for i, p in enumerate(pinned):
             if p:
-                edges[(None, i)] = replace(default, sender=None, receiver=i)
+                edges[(None, i)] = replace(default, sender=None, receiver=i, trigger=None)
+    clocks = [Clock(None, 0.0) for _ in names]
+    if "agents" in m:
+        am = ctx.mapping(m["agents"], f"{field}.agents", m.lines.get("agents"))
+        for key, val in am.items():
+            f = f"{field}.agents.{key}"
+            if key not in index:
+                raise ctx.error(f, f"{key!r} is not an agent name", am.lines.get(key))
+            cm = ctx.mapping(val, f, am.lines.get(key))
+            ctx.keys(cm, f, frozenset(), CLOCK_KEYS)
+            sp = (float(ctx.number(cm["sample_period"], f"{f}.sample_period", cm.lines.get("sample_period"),
+                                   positive=True)) if "sample_period" in cm else None)
+            off = _seconds(ctx, cm.get("offset", 0.0), f"{f}.offset", cm.lines.get("offset"))
+            clocks[index[key]] = Clock(sp, off)
+            if "trigger" in cm:     # every out-edge of the agent, unless an edge says otherwise
+                trig = parse_trigger(ctx, cm["trigger"], f"{f}.trigger", cm.lines.get("trigger"))
+                for k in [k for k in edges if k[0] == index[key]]:
+                    edges[k] = replace(edges[k], trigger=trig)
     if "edges" in m:
         em = ctx.mapping(m["edges"], f"{field}.edges", m.lines.get("edges"))
         given: dict[tuple[int | None, int], str] = {}
@@ -302,20 +329,10 @@ def parse_network(raw: Any, *, path: str, field: str, line: int | None, names: t
             given[k] = str(key)
             em_one = ctx.mapping(val, f, ln)
             ctx.keys(em_one, f, frozenset(), EDGE_KEYS)
+            if a == LEADER and "trigger" in em_one:
+                raise ctx.error(f"{f}.trigger", "the leader's reference goes out at every period; a trigger acts "
+                                "on an agent's filter states only: drop it here", em_one.lines.get("trigger"))
             edges[k] = _edge_params(ctx, em_one, f, edges[k])
-    clocks = [Clock(None, 0.0) for _ in names]
-    if "agents" in m:
-        am = ctx.mapping(m["agents"], f"{field}.agents", m.lines.get("agents"))
-        for key, val in am.items():
-            f = f"{field}.agents.{key}"
-            if key not in index:
-                raise ctx.error(f, f"{key!r} is not an agent name", am.lines.get(key))
-            cm = ctx.mapping(val, f, am.lines.get(key))
-            ctx.keys(cm, f, frozenset(), CLOCK_KEYS)
-            sp = (float(ctx.number(cm["sample_period"], f"{f}.sample_period", cm.lines.get("sample_period"),
-                                   positive=True)) if "sample_period" in cm else None)
-            off = _seconds(ctx, cm.get("offset", 0.0), f"{f}.offset", cm.lines.get("offset"))
-            clocks[index[key]] = Clock(sp, off)
     ordered = sorted(edges.values(), key=lambda e: (e.sender is None, -1 if e.sender is None else e.sender,
                                                     e.receiver))
     return NetworkModel(seed=seed, edges=tuple(ordered), clocks=tuple(clocks))

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from synth.spec.network import CLOCK_KEYS, DELAY_KEYS, DISTRIBUTIONS, EDGE_KEYS, KEYS, LOSS_KEYS, MAX_DELAY
+from synth.spec.trigger import RULES, TRIGGER_KEYS
 
 _SECONDS = {"type": "number", "minimum": 0, "maximum": MAX_DELAY}
 _PROB = {"type": "number", "minimum": 0, "maximum": 1}
@@ -38,17 +39,32 @@ def network_schema() -> dict[str, Any]:
     }, LOSS_KEYS, "a loss model")],
             "description": "drop probability per packet, 0 <= p < 1 (independent), or a loss model mapping "
                            "(default 0)"}
+    nonneg = {"type": "number", "minimum": 0}
+    trigger = _object({
+        "rule": {"enum": list(RULES), "description": "fixed: e > threshold; relative: e > sigma |zbar| + floor; "
+                 "dynamic: Girard's internal variable eta"},
+        "threshold": {**nonneg, "description": "fixed: the largest error held"},
+        "sigma": {**nonneg, "description": "relative, dynamic: error allowed per unit of |zbar|"},
+        "floor": {**nonneg, "description": "relative, dynamic: error always allowed (0 needs a dwell)"},
+        "beta": {"type": "number", "exclusiveMinimum": 0, "description": "dynamic: eta' = -beta eta + ... (default 1)"},
+        "theta": {"type": "number", "exclusiveMinimum": 0, "description": "dynamic: send when eta + theta g < 0 "
+                  "(default 1)"},
+        "eta0": {**nonneg, "description": "dynamic: eta(0) (default 0)"},
+        "dwell": {**_SECONDS, "description": "s: no packet within this time of the last one (default 0)"},
+    }, TRIGGER_KEYS, "send only when the held value has drifted (event-triggered); default: every period")
     edge_props = {
         "period": {"type": "number", "exclusiveMinimum": 0,
                    "description": "s between packets: a whole multiple of the sender's sample period"},
         "delay": delay, "loss": loss,
         "reorder": {"type": "boolean", "description": "packets may overtake each other (default false)"},
+        "trigger": trigger,
     }
     edge = _object(edge_props, EDGE_KEYS, "what one edge delivers")
     clock = _object({
         "sample_period": {"type": "number", "exclusiveMinimum": 0, "description": "this agent's period, s"},
         "offset": {**_SECONDS, "description": "this agent samples at offset + k sample_period (s)"},
-    }, CLOCK_KEYS, "an agent's clock")
+        "trigger": trigger,
+    }, CLOCK_KEYS, "an agent's clock, and the trigger of its out-edges")
     return _object({
         **edge_props,
         "seed": {"type": "integer", "minimum": 0, "description": "seed of every random draw (default 0)"},

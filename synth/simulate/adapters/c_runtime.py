@@ -197,6 +197,10 @@ class CBackend:
             res = res + (self._sst[i]["w"].copy(),)
         return res + (float(self._sout[i]["u_command"]) if self._has_u_command else float(o[0]),)
 
+    def last_zbar(self, i: int) -> float:
+        """zbar_i of agent i's last :meth:`step_agent` (its control result's copy of the filter's)."""
+        return float(self._sout[i]["zbar"])
+
     # -- the whole network in one call
     def network(self, t: float, x: np.ndarray, yhat: np.ndarray, theta_hat: np.ndarray, chi: np.ndarray,
                 w: np.ndarray | None = None):
