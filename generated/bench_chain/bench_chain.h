@@ -119,6 +119,32 @@ typedef struct {
     bench_chain_real zeta_track;                   /* (x_{i,1} - yhat_i) / beta_2(t) */
 } bench_chain_control_out;
 
+/* The event trigger of one out-edge (simulation.network.trigger): when to send the filter
+ * states yhat_i..yhat_i^(n-1) to a neighbour. With e = max_m |y[m] - y_sent[m]|:
+ *   rule 1 fixed     send when e > threshold;
+ *   rule 2 relative  send when e > sigma |zbar_i| + floor;
+ *   rule 3 dynamic   (Girard, TAC 2015) send when eta + theta g < 0, g = sigma |zbar_i| + floor - e;
+ *                    then eta <- max(0, eta + dt (-beta eta + g')), g' with e = 0 if it sent;
+ *   rule 0           send at every call (periodic); any other value too.
+ * Never within dwell seconds of the last packet (t - t_sent + dt/2 < dwell). */
+typedef struct {
+    int rule;
+    bench_chain_real threshold;
+    bench_chain_real sigma;
+    bench_chain_real floor;
+    bench_chain_real beta;
+    bench_chain_real theta;
+    bench_chain_real dwell;
+} bench_chain_trigger_params;
+
+/* The trigger's state, the caller's: start y_sent at the initial yhat the neighbours hold,
+ * t_sent at 0 and eta at eta(0) >= 0. */
+typedef struct {
+    bench_chain_real y_sent[BENCH_CHAIN_N];   /* the last value sent: what the neighbours hold */
+    bench_chain_real t_sent;             /* when it was sent, s */
+    bench_chain_real eta;                /* rule 3: the internal variable */
+} bench_chain_trigger_state;
+
 /* Name of a status code ("ok", "performance_violated", ...). Never returns a null pointer. */
 const char *bench_chain_status_name(bench_chain_status status);
 
@@ -161,6 +187,18 @@ bench_chain_status bench_chain_chain_control(bench_chain_real t, const bench_cha
  */
 bench_chain_status bench_chain_chain_step(bench_chain_real t, bench_chain_real dt, const bench_chain_real x[BENCH_CHAIN_N],
         const bench_chain_real *y_nbr, bench_chain_state *state, bench_chain_control_out *out);
+
+/*
+ * The event trigger of one of agent chain's out-edges, at its sample at t (period dt).
+ *   params  the rule; y the filter states it would send (BENCH_CHAIN_N entries, its state->yhat);
+ *   zbar    zbar_i of its last step (out->zbar), the local disagreement;
+ *   state   the edge's trigger state (in/out: y_sent, t_sent and eta advance);
+ *   send    out: 1 when state->y_sent (now y) is to be sent, 0 otherwise.
+ * Returns BENCH_CHAIN_NONFINITE_INPUT (an input is NaN or infinite) or BENCH_CHAIN_NONFINITE_OUTPUT
+ * (eta overflowed) with *send = 0 and the state unchanged, BENCH_CHAIN_OK otherwise.
+ */
+bench_chain_status bench_chain_chain_trigger(const bench_chain_trigger_params *params, bench_chain_real t, bench_chain_real dt,
+        const bench_chain_real y[BENCH_CHAIN_N], bench_chain_real zbar, bench_chain_trigger_state *state, int *send);
 
 /*
  * Filter and control of every agent at one instant (for simulation).

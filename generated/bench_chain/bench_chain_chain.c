@@ -661,8 +661,73 @@ bench_chain_status bench_chain_chain_control(bench_chain_real t, const bench_cha
     return BENCH_CHAIN_OK;
 }
 
+/* The event trigger of one out-edge (see bench_chain.h): e is the largest |y - y_sent| entry, the
+ * level what the rule allows, g = level - e. It decides on locals and commits only when every
+ * result is finite, so a failing call leaves the state as it was. */
+static bench_chain_status bench_chain_trigger(const bench_chain_trigger_params *p, bench_chain_real t, bench_chain_real dt,
+        const bench_chain_real *y, bench_chain_real zbar, bench_chain_trigger_state *s, int *send)
+{
+    bench_chain_real e = 0.0;
+    bench_chain_real level;
+    bench_chain_real g;
+    bench_chain_real eta = s->eta;
+    int fire;
+    int32_t m;
+    *send = 0;
+    if (((t - t) + (dt - dt) + (zbar - zbar) + (s->t_sent - s->t_sent) + (s->eta - s->eta)
+         + bench_chain_nonfinite_sum(y, BENCH_CHAIN_N) + bench_chain_nonfinite_sum(s->y_sent, BENCH_CHAIN_N)
+         + (p->threshold - p->threshold) + (p->sigma - p->sigma) + (p->floor - p->floor)
+         + (p->beta - p->beta) + (p->theta - p->theta) + (p->dwell - p->dwell)) != 0.0) {
+        return BENCH_CHAIN_NONFINITE_INPUT;
+    }
+    for (m = 0; m < BENCH_CHAIN_N; ++m) {
+        bench_chain_real a = fabs(y[m] - s->y_sent[m]);
+        if (a > e) {
+            e = a;
+        }
+    }
+    level = (p->rule == 1) ? p->threshold : p->sigma * fabs(zbar) + p->floor;
+    g = level - e;
+    if (p->rule < 1 || p->rule > 3) {
+        fire = 1;                       /* periodic (0), or a rule this code does not know */
+    } else if ((t - s->t_sent) + 0.5 * dt < p->dwell) {
+        fire = 0;                       /* within the dwell of the last packet */
+    } else if (p->rule == 3) {
+        fire = (eta + p->theta * g < 0.0) ? 1 : 0;
+    } else {
+        fire = (g < 0.0) ? 1 : 0;
+    }
+    if (fire != 0) {
+        g = level;                      /* the error once sent is 0 */
+    }
+    if (p->rule == 3) {
+        eta = eta + dt * (-p->beta * eta + g);
+        if (!(eta > 0.0)) {
+            eta = 0.0;
+        }
+        if (!isfinite(eta)) {
+            return BENCH_CHAIN_NONFINITE_OUTPUT;
+        }
+    }
+    if (fire != 0) {
+        for (m = 0; m < BENCH_CHAIN_N; ++m) {
+            s->y_sent[m] = y[m];
+        }
+        s->t_sent = t;
+    }
+    s->eta = eta;
+    *send = fire;
+    return BENCH_CHAIN_OK;
+}
+
 bench_chain_status bench_chain_chain_step(bench_chain_real t, bench_chain_real dt, const bench_chain_real x[BENCH_CHAIN_N],
         const bench_chain_real *y_nbr, bench_chain_state *state, bench_chain_control_out *out)
 {
     return bench_chain_step(BENCH_CHAIN_CHAIN_D, BENCH_CHAIN_CHAIN_Y_NBR_LEN, t, dt, x, y_nbr, state, out);
+}
+
+bench_chain_status bench_chain_chain_trigger(const bench_chain_trigger_params *params, bench_chain_real t, bench_chain_real dt,
+        const bench_chain_real y[BENCH_CHAIN_N], bench_chain_real zbar, bench_chain_trigger_state *state, int *send)
+{
+    return bench_chain_trigger(params, t, dt, y, zbar, state, send);
 }

@@ -123,6 +123,32 @@ typedef struct {
     counterexample_filter_real zeta_track;                   /* (x_{i,1} - yhat_i) / beta_2(t) */
 } counterexample_filter_control_out;
 
+/* The event trigger of one out-edge (simulation.network.trigger): when to send the filter
+ * states yhat_i..yhat_i^(n-1) to a neighbour. With e = max_m |y[m] - y_sent[m]|:
+ *   rule 1 fixed     send when e > threshold;
+ *   rule 2 relative  send when e > sigma |zbar_i| + floor;
+ *   rule 3 dynamic   (Girard, TAC 2015) send when eta + theta g < 0, g = sigma |zbar_i| + floor - e;
+ *                    then eta <- max(0, eta + dt (-beta eta + g')), g' with e = 0 if it sent;
+ *   rule 0           send at every call (periodic); any other value too.
+ * Never within dwell seconds of the last packet (t - t_sent + dt/2 < dwell). */
+typedef struct {
+    int rule;
+    counterexample_filter_real threshold;
+    counterexample_filter_real sigma;
+    counterexample_filter_real floor;
+    counterexample_filter_real beta;
+    counterexample_filter_real theta;
+    counterexample_filter_real dwell;
+} counterexample_filter_trigger_params;
+
+/* The trigger's state, the caller's: start y_sent at the initial yhat the neighbours hold,
+ * t_sent at 0 and eta at eta(0) >= 0. */
+typedef struct {
+    counterexample_filter_real y_sent[COUNTEREXAMPLE_FILTER_N];   /* the last value sent: what the neighbours hold */
+    counterexample_filter_real t_sent;             /* when it was sent, s */
+    counterexample_filter_real eta;                /* rule 3: the internal variable */
+} counterexample_filter_trigger_state;
+
 /* Name of a status code ("ok", "performance_violated", ...). Never returns a null pointer. */
 const char *counterexample_filter_status_name(counterexample_filter_status status);
 
@@ -166,6 +192,18 @@ counterexample_filter_status counterexample_filter_agent1_control(counterexample
 counterexample_filter_status counterexample_filter_agent1_step(counterexample_filter_real t, counterexample_filter_real dt, const counterexample_filter_real x[COUNTEREXAMPLE_FILTER_N],
         const counterexample_filter_real *y_nbr, counterexample_filter_state *state, counterexample_filter_control_out *out);
 
+/*
+ * The event trigger of one of agent agent1's out-edges, at its sample at t (period dt).
+ *   params  the rule; y the filter states it would send (COUNTEREXAMPLE_FILTER_N entries, its state->yhat);
+ *   zbar    zbar_i of its last step (out->zbar), the local disagreement;
+ *   state   the edge's trigger state (in/out: y_sent, t_sent and eta advance);
+ *   send    out: 1 when state->y_sent (now y) is to be sent, 0 otherwise.
+ * Returns COUNTEREXAMPLE_FILTER_NONFINITE_INPUT (an input is NaN or infinite) or COUNTEREXAMPLE_FILTER_NONFINITE_OUTPUT
+ * (eta overflowed) with *send = 0 and the state unchanged, COUNTEREXAMPLE_FILTER_OK otherwise.
+ */
+counterexample_filter_status counterexample_filter_agent1_trigger(const counterexample_filter_trigger_params *params, counterexample_filter_real t, counterexample_filter_real dt,
+        const counterexample_filter_real y[COUNTEREXAMPLE_FILTER_N], counterexample_filter_real zbar, counterexample_filter_trigger_state *state, int *send);
+
 /* ---- agent 2: agent2 (d = 1; hears agent1, agent4) ---- */
 #define COUNTEREXAMPLE_FILTER_AGENT2_INDEX 1
 #define COUNTEREXAMPLE_FILTER_AGENT2_D 1
@@ -205,6 +243,18 @@ counterexample_filter_status counterexample_filter_agent2_control(counterexample
  */
 counterexample_filter_status counterexample_filter_agent2_step(counterexample_filter_real t, counterexample_filter_real dt, const counterexample_filter_real x[COUNTEREXAMPLE_FILTER_N],
         const counterexample_filter_real *y_nbr, counterexample_filter_state *state, counterexample_filter_control_out *out);
+
+/*
+ * The event trigger of one of agent agent2's out-edges, at its sample at t (period dt).
+ *   params  the rule; y the filter states it would send (COUNTEREXAMPLE_FILTER_N entries, its state->yhat);
+ *   zbar    zbar_i of its last step (out->zbar), the local disagreement;
+ *   state   the edge's trigger state (in/out: y_sent, t_sent and eta advance);
+ *   send    out: 1 when state->y_sent (now y) is to be sent, 0 otherwise.
+ * Returns COUNTEREXAMPLE_FILTER_NONFINITE_INPUT (an input is NaN or infinite) or COUNTEREXAMPLE_FILTER_NONFINITE_OUTPUT
+ * (eta overflowed) with *send = 0 and the state unchanged, COUNTEREXAMPLE_FILTER_OK otherwise.
+ */
+counterexample_filter_status counterexample_filter_agent2_trigger(const counterexample_filter_trigger_params *params, counterexample_filter_real t, counterexample_filter_real dt,
+        const counterexample_filter_real y[COUNTEREXAMPLE_FILTER_N], counterexample_filter_real zbar, counterexample_filter_trigger_state *state, int *send);
 
 /* ---- agent 3: agent3 (d = 1; hears agent2) ---- */
 #define COUNTEREXAMPLE_FILTER_AGENT3_INDEX 2
@@ -246,6 +296,18 @@ counterexample_filter_status counterexample_filter_agent3_control(counterexample
 counterexample_filter_status counterexample_filter_agent3_step(counterexample_filter_real t, counterexample_filter_real dt, const counterexample_filter_real x[COUNTEREXAMPLE_FILTER_N],
         const counterexample_filter_real *y_nbr, counterexample_filter_state *state, counterexample_filter_control_out *out);
 
+/*
+ * The event trigger of one of agent agent3's out-edges, at its sample at t (period dt).
+ *   params  the rule; y the filter states it would send (COUNTEREXAMPLE_FILTER_N entries, its state->yhat);
+ *   zbar    zbar_i of its last step (out->zbar), the local disagreement;
+ *   state   the edge's trigger state (in/out: y_sent, t_sent and eta advance);
+ *   send    out: 1 when state->y_sent (now y) is to be sent, 0 otherwise.
+ * Returns COUNTEREXAMPLE_FILTER_NONFINITE_INPUT (an input is NaN or infinite) or COUNTEREXAMPLE_FILTER_NONFINITE_OUTPUT
+ * (eta overflowed) with *send = 0 and the state unchanged, COUNTEREXAMPLE_FILTER_OK otherwise.
+ */
+counterexample_filter_status counterexample_filter_agent3_trigger(const counterexample_filter_trigger_params *params, counterexample_filter_real t, counterexample_filter_real dt,
+        const counterexample_filter_real y[COUNTEREXAMPLE_FILTER_N], counterexample_filter_real zbar, counterexample_filter_trigger_state *state, int *send);
+
 /* ---- agent 4: agent4 (d = 1; hears agent3, agent5) ---- */
 #define COUNTEREXAMPLE_FILTER_AGENT4_INDEX 3
 #define COUNTEREXAMPLE_FILTER_AGENT4_D 1
@@ -286,6 +348,18 @@ counterexample_filter_status counterexample_filter_agent4_control(counterexample
 counterexample_filter_status counterexample_filter_agent4_step(counterexample_filter_real t, counterexample_filter_real dt, const counterexample_filter_real x[COUNTEREXAMPLE_FILTER_N],
         const counterexample_filter_real *y_nbr, counterexample_filter_state *state, counterexample_filter_control_out *out);
 
+/*
+ * The event trigger of one of agent agent4's out-edges, at its sample at t (period dt).
+ *   params  the rule; y the filter states it would send (COUNTEREXAMPLE_FILTER_N entries, its state->yhat);
+ *   zbar    zbar_i of its last step (out->zbar), the local disagreement;
+ *   state   the edge's trigger state (in/out: y_sent, t_sent and eta advance);
+ *   send    out: 1 when state->y_sent (now y) is to be sent, 0 otherwise.
+ * Returns COUNTEREXAMPLE_FILTER_NONFINITE_INPUT (an input is NaN or infinite) or COUNTEREXAMPLE_FILTER_NONFINITE_OUTPUT
+ * (eta overflowed) with *send = 0 and the state unchanged, COUNTEREXAMPLE_FILTER_OK otherwise.
+ */
+counterexample_filter_status counterexample_filter_agent4_trigger(const counterexample_filter_trigger_params *params, counterexample_filter_real t, counterexample_filter_real dt,
+        const counterexample_filter_real y[COUNTEREXAMPLE_FILTER_N], counterexample_filter_real zbar, counterexample_filter_trigger_state *state, int *send);
+
 /* ---- agent 5: agent5 (d = 1; hears no agent; pinned to the leader, b = 0.7) ---- */
 #define COUNTEREXAMPLE_FILTER_AGENT5_INDEX 4
 #define COUNTEREXAMPLE_FILTER_AGENT5_D 1
@@ -325,6 +399,18 @@ counterexample_filter_status counterexample_filter_agent5_control(counterexample
  */
 counterexample_filter_status counterexample_filter_agent5_step(counterexample_filter_real t, counterexample_filter_real dt, const counterexample_filter_real x[COUNTEREXAMPLE_FILTER_N],
         const counterexample_filter_real *y_nbr, counterexample_filter_state *state, counterexample_filter_control_out *out);
+
+/*
+ * The event trigger of one of agent agent5's out-edges, at its sample at t (period dt).
+ *   params  the rule; y the filter states it would send (COUNTEREXAMPLE_FILTER_N entries, its state->yhat);
+ *   zbar    zbar_i of its last step (out->zbar), the local disagreement;
+ *   state   the edge's trigger state (in/out: y_sent, t_sent and eta advance);
+ *   send    out: 1 when state->y_sent (now y) is to be sent, 0 otherwise.
+ * Returns COUNTEREXAMPLE_FILTER_NONFINITE_INPUT (an input is NaN or infinite) or COUNTEREXAMPLE_FILTER_NONFINITE_OUTPUT
+ * (eta overflowed) with *send = 0 and the state unchanged, COUNTEREXAMPLE_FILTER_OK otherwise.
+ */
+counterexample_filter_status counterexample_filter_agent5_trigger(const counterexample_filter_trigger_params *params, counterexample_filter_real t, counterexample_filter_real dt,
+        const counterexample_filter_real y[COUNTEREXAMPLE_FILTER_N], counterexample_filter_real zbar, counterexample_filter_trigger_state *state, int *send);
 
 /*
  * Filter and control of every agent at one instant (for simulation).

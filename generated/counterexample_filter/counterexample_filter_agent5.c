@@ -486,8 +486,73 @@ counterexample_filter_status counterexample_filter_agent5_control(counterexample
     return COUNTEREXAMPLE_FILTER_OK;
 }
 
+/* The event trigger of one out-edge (see counterexample_filter.h): e is the largest |y - y_sent| entry, the
+ * level what the rule allows, g = level - e. It decides on locals and commits only when every
+ * result is finite, so a failing call leaves the state as it was. */
+static counterexample_filter_status counterexample_filter_trigger(const counterexample_filter_trigger_params *p, counterexample_filter_real t, counterexample_filter_real dt,
+        const counterexample_filter_real *y, counterexample_filter_real zbar, counterexample_filter_trigger_state *s, int *send)
+{
+    counterexample_filter_real e = 0.0;
+    counterexample_filter_real level;
+    counterexample_filter_real g;
+    counterexample_filter_real eta = s->eta;
+    int fire;
+    int32_t m;
+    *send = 0;
+    if (((t - t) + (dt - dt) + (zbar - zbar) + (s->t_sent - s->t_sent) + (s->eta - s->eta)
+         + counterexample_filter_nonfinite_sum(y, COUNTEREXAMPLE_FILTER_N) + counterexample_filter_nonfinite_sum(s->y_sent, COUNTEREXAMPLE_FILTER_N)
+         + (p->threshold - p->threshold) + (p->sigma - p->sigma) + (p->floor - p->floor)
+         + (p->beta - p->beta) + (p->theta - p->theta) + (p->dwell - p->dwell)) != 0.0) {
+        return COUNTEREXAMPLE_FILTER_NONFINITE_INPUT;
+    }
+    for (m = 0; m < COUNTEREXAMPLE_FILTER_N; ++m) {
+        counterexample_filter_real a = fabs(y[m] - s->y_sent[m]);
+        if (a > e) {
+            e = a;
+        }
+    }
+    level = (p->rule == 1) ? p->threshold : p->sigma * fabs(zbar) + p->floor;
+    g = level - e;
+    if (p->rule < 1 || p->rule > 3) {
+        fire = 1;                       /* periodic (0), or a rule this code does not know */
+    } else if ((t - s->t_sent) + 0.5 * dt < p->dwell) {
+        fire = 0;                       /* within the dwell of the last packet */
+    } else if (p->rule == 3) {
+        fire = (eta + p->theta * g < 0.0) ? 1 : 0;
+    } else {
+        fire = (g < 0.0) ? 1 : 0;
+    }
+    if (fire != 0) {
+        g = level;                      /* the error once sent is 0 */
+    }
+    if (p->rule == 3) {
+        eta = eta + dt * (-p->beta * eta + g);
+        if (!(eta > 0.0)) {
+            eta = 0.0;
+        }
+        if (!isfinite(eta)) {
+            return COUNTEREXAMPLE_FILTER_NONFINITE_OUTPUT;
+        }
+    }
+    if (fire != 0) {
+        for (m = 0; m < COUNTEREXAMPLE_FILTER_N; ++m) {
+            s->y_sent[m] = y[m];
+        }
+        s->t_sent = t;
+    }
+    s->eta = eta;
+    *send = fire;
+    return COUNTEREXAMPLE_FILTER_OK;
+}
+
 counterexample_filter_status counterexample_filter_agent5_step(counterexample_filter_real t, counterexample_filter_real dt, const counterexample_filter_real x[COUNTEREXAMPLE_FILTER_N],
         const counterexample_filter_real *y_nbr, counterexample_filter_state *state, counterexample_filter_control_out *out)
 {
     return counterexample_filter_step(COUNTEREXAMPLE_FILTER_AGENT5_D, COUNTEREXAMPLE_FILTER_AGENT5_Y_NBR_LEN, t, dt, x, y_nbr, state, out);
+}
+
+counterexample_filter_status counterexample_filter_agent5_trigger(const counterexample_filter_trigger_params *params, counterexample_filter_real t, counterexample_filter_real dt,
+        const counterexample_filter_real y[COUNTEREXAMPLE_FILTER_N], counterexample_filter_real zbar, counterexample_filter_trigger_state *state, int *send)
+{
+    return counterexample_filter_trigger(params, t, dt, y, zbar, state, send);
 }

@@ -122,6 +122,32 @@ typedef struct {
     paper_real zeta_track;                   /* (x_{i,1} - yhat_i) / beta_2(t) */
 } paper_control_out;
 
+/* The event trigger of one out-edge (simulation.network.trigger): when to send the filter
+ * states yhat_i..yhat_i^(n-1) to a neighbour. With e = max_m |y[m] - y_sent[m]|:
+ *   rule 1 fixed     send when e > threshold;
+ *   rule 2 relative  send when e > sigma |zbar_i| + floor;
+ *   rule 3 dynamic   (Girard, TAC 2015) send when eta + theta g < 0, g = sigma |zbar_i| + floor - e;
+ *                    then eta <- max(0, eta + dt (-beta eta + g')), g' with e = 0 if it sent;
+ *   rule 0           send at every call (periodic); any other value too.
+ * Never within dwell seconds of the last packet (t - t_sent + dt/2 < dwell). */
+typedef struct {
+    int rule;
+    paper_real threshold;
+    paper_real sigma;
+    paper_real floor;
+    paper_real beta;
+    paper_real theta;
+    paper_real dwell;
+} paper_trigger_params;
+
+/* The trigger's state, the caller's: start y_sent at the initial yhat the neighbours hold,
+ * t_sent at 0 and eta at eta(0) >= 0. */
+typedef struct {
+    paper_real y_sent[PAPER_N];   /* the last value sent: what the neighbours hold */
+    paper_real t_sent;             /* when it was sent, s */
+    paper_real eta;                /* rule 3: the internal variable */
+} paper_trigger_state;
+
 /* Name of a status code ("ok", "performance_violated", ...). Never returns a null pointer. */
 const char *paper_status_name(paper_status status);
 
@@ -165,6 +191,18 @@ paper_status paper_agent1_control(paper_real t, const paper_real x[PAPER_N], con
 paper_status paper_agent1_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out);
 
+/*
+ * The event trigger of one of agent agent1's out-edges, at its sample at t (period dt).
+ *   params  the rule; y the filter states it would send (PAPER_N entries, its state->yhat);
+ *   zbar    zbar_i of its last step (out->zbar), the local disagreement;
+ *   state   the edge's trigger state (in/out: y_sent, t_sent and eta advance);
+ *   send    out: 1 when state->y_sent (now y) is to be sent, 0 otherwise.
+ * Returns PAPER_NONFINITE_INPUT (an input is NaN or infinite) or PAPER_NONFINITE_OUTPUT
+ * (eta overflowed) with *send = 0 and the state unchanged, PAPER_OK otherwise.
+ */
+paper_status paper_agent1_trigger(const paper_trigger_params *params, paper_real t, paper_real dt,
+        const paper_real y[PAPER_N], paper_real zbar, paper_trigger_state *state, int *send);
+
 /* ---- agent 2: agent2 (d = 1; hears agent3) ---- */
 #define PAPER_AGENT2_INDEX 1
 #define PAPER_AGENT2_D 1
@@ -204,6 +242,18 @@ paper_status paper_agent2_control(paper_real t, const paper_real x[PAPER_N], con
  */
 paper_status paper_agent2_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out);
+
+/*
+ * The event trigger of one of agent agent2's out-edges, at its sample at t (period dt).
+ *   params  the rule; y the filter states it would send (PAPER_N entries, its state->yhat);
+ *   zbar    zbar_i of its last step (out->zbar), the local disagreement;
+ *   state   the edge's trigger state (in/out: y_sent, t_sent and eta advance);
+ *   send    out: 1 when state->y_sent (now y) is to be sent, 0 otherwise.
+ * Returns PAPER_NONFINITE_INPUT (an input is NaN or infinite) or PAPER_NONFINITE_OUTPUT
+ * (eta overflowed) with *send = 0 and the state unchanged, PAPER_OK otherwise.
+ */
+paper_status paper_agent2_trigger(const paper_trigger_params *params, paper_real t, paper_real dt,
+        const paper_real y[PAPER_N], paper_real zbar, paper_trigger_state *state, int *send);
 
 /* ---- agent 3: agent3 (d = 1; hears no agent; pinned to the leader, b = 1.0) ---- */
 #define PAPER_AGENT3_INDEX 2
@@ -245,6 +295,18 @@ paper_status paper_agent3_control(paper_real t, const paper_real x[PAPER_N], con
 paper_status paper_agent3_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out);
 
+/*
+ * The event trigger of one of agent agent3's out-edges, at its sample at t (period dt).
+ *   params  the rule; y the filter states it would send (PAPER_N entries, its state->yhat);
+ *   zbar    zbar_i of its last step (out->zbar), the local disagreement;
+ *   state   the edge's trigger state (in/out: y_sent, t_sent and eta advance);
+ *   send    out: 1 when state->y_sent (now y) is to be sent, 0 otherwise.
+ * Returns PAPER_NONFINITE_INPUT (an input is NaN or infinite) or PAPER_NONFINITE_OUTPUT
+ * (eta overflowed) with *send = 0 and the state unchanged, PAPER_OK otherwise.
+ */
+paper_status paper_agent3_trigger(const paper_trigger_params *params, paper_real t, paper_real dt,
+        const paper_real y[PAPER_N], paper_real zbar, paper_trigger_state *state, int *send);
+
 /* ---- agent 4: agent4 (d = 1; hears agent2) ---- */
 #define PAPER_AGENT4_INDEX 3
 #define PAPER_AGENT4_D 1
@@ -284,6 +346,18 @@ paper_status paper_agent4_control(paper_real t, const paper_real x[PAPER_N], con
  */
 paper_status paper_agent4_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out);
+
+/*
+ * The event trigger of one of agent agent4's out-edges, at its sample at t (period dt).
+ *   params  the rule; y the filter states it would send (PAPER_N entries, its state->yhat);
+ *   zbar    zbar_i of its last step (out->zbar), the local disagreement;
+ *   state   the edge's trigger state (in/out: y_sent, t_sent and eta advance);
+ *   send    out: 1 when state->y_sent (now y) is to be sent, 0 otherwise.
+ * Returns PAPER_NONFINITE_INPUT (an input is NaN or infinite) or PAPER_NONFINITE_OUTPUT
+ * (eta overflowed) with *send = 0 and the state unchanged, PAPER_OK otherwise.
+ */
+paper_status paper_agent4_trigger(const paper_trigger_params *params, paper_real t, paper_real dt,
+        const paper_real y[PAPER_N], paper_real zbar, paper_trigger_state *state, int *send);
 
 /*
  * Filter and control of every agent at one instant (for simulation).

@@ -486,8 +486,73 @@ paper_status paper_agent2_control(paper_real t, const paper_real x[PAPER_N], con
     return PAPER_OK;
 }
 
+/* The event trigger of one out-edge (see paper.h): e is the largest |y - y_sent| entry, the
+ * level what the rule allows, g = level - e. It decides on locals and commits only when every
+ * result is finite, so a failing call leaves the state as it was. */
+static paper_status paper_trigger(const paper_trigger_params *p, paper_real t, paper_real dt,
+        const paper_real *y, paper_real zbar, paper_trigger_state *s, int *send)
+{
+    paper_real e = 0.0;
+    paper_real level;
+    paper_real g;
+    paper_real eta = s->eta;
+    int fire;
+    int32_t m;
+    *send = 0;
+    if (((t - t) + (dt - dt) + (zbar - zbar) + (s->t_sent - s->t_sent) + (s->eta - s->eta)
+         + paper_nonfinite_sum(y, PAPER_N) + paper_nonfinite_sum(s->y_sent, PAPER_N)
+         + (p->threshold - p->threshold) + (p->sigma - p->sigma) + (p->floor - p->floor)
+         + (p->beta - p->beta) + (p->theta - p->theta) + (p->dwell - p->dwell)) != 0.0) {
+        return PAPER_NONFINITE_INPUT;
+    }
+    for (m = 0; m < PAPER_N; ++m) {
+        paper_real a = fabs(y[m] - s->y_sent[m]);
+        if (a > e) {
+            e = a;
+        }
+    }
+    level = (p->rule == 1) ? p->threshold : p->sigma * fabs(zbar) + p->floor;
+    g = level - e;
+    if (p->rule < 1 || p->rule > 3) {
+        fire = 1;                       /* periodic (0), or a rule this code does not know */
+    } else if ((t - s->t_sent) + 0.5 * dt < p->dwell) {
+        fire = 0;                       /* within the dwell of the last packet */
+    } else if (p->rule == 3) {
+        fire = (eta + p->theta * g < 0.0) ? 1 : 0;
+    } else {
+        fire = (g < 0.0) ? 1 : 0;
+    }
+    if (fire != 0) {
+        g = level;                      /* the error once sent is 0 */
+    }
+    if (p->rule == 3) {
+        eta = eta + dt * (-p->beta * eta + g);
+        if (!(eta > 0.0)) {
+            eta = 0.0;
+        }
+        if (!isfinite(eta)) {
+            return PAPER_NONFINITE_OUTPUT;
+        }
+    }
+    if (fire != 0) {
+        for (m = 0; m < PAPER_N; ++m) {
+            s->y_sent[m] = y[m];
+        }
+        s->t_sent = t;
+    }
+    s->eta = eta;
+    *send = fire;
+    return PAPER_OK;
+}
+
 paper_status paper_agent2_step(paper_real t, paper_real dt, const paper_real x[PAPER_N],
         const paper_real *y_nbr, paper_state *state, paper_control_out *out)
 {
     return paper_step(PAPER_AGENT2_D, PAPER_AGENT2_Y_NBR_LEN, t, dt, x, y_nbr, state, out);
+}
+
+paper_status paper_agent2_trigger(const paper_trigger_params *params, paper_real t, paper_real dt,
+        const paper_real y[PAPER_N], paper_real zbar, paper_trigger_state *state, int *send)
+{
+    return paper_trigger(params, t, dt, y, zbar, state, send);
 }

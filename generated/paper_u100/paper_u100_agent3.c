@@ -554,8 +554,73 @@ paper_u100_status paper_u100_agent3_control(paper_u100_real t, const paper_u100_
     return PAPER_U100_OK;
 }
 
+/* The event trigger of one out-edge (see paper_u100.h): e is the largest |y - y_sent| entry, the
+ * level what the rule allows, g = level - e. It decides on locals and commits only when every
+ * result is finite, so a failing call leaves the state as it was. */
+static paper_u100_status paper_u100_trigger(const paper_u100_trigger_params *p, paper_u100_real t, paper_u100_real dt,
+        const paper_u100_real *y, paper_u100_real zbar, paper_u100_trigger_state *s, int *send)
+{
+    paper_u100_real e = 0.0;
+    paper_u100_real level;
+    paper_u100_real g;
+    paper_u100_real eta = s->eta;
+    int fire;
+    int32_t m;
+    *send = 0;
+    if (((t - t) + (dt - dt) + (zbar - zbar) + (s->t_sent - s->t_sent) + (s->eta - s->eta)
+         + paper_u100_nonfinite_sum(y, PAPER_U100_N) + paper_u100_nonfinite_sum(s->y_sent, PAPER_U100_N)
+         + (p->threshold - p->threshold) + (p->sigma - p->sigma) + (p->floor - p->floor)
+         + (p->beta - p->beta) + (p->theta - p->theta) + (p->dwell - p->dwell)) != 0.0) {
+        return PAPER_U100_NONFINITE_INPUT;
+    }
+    for (m = 0; m < PAPER_U100_N; ++m) {
+        paper_u100_real a = fabs(y[m] - s->y_sent[m]);
+        if (a > e) {
+            e = a;
+        }
+    }
+    level = (p->rule == 1) ? p->threshold : p->sigma * fabs(zbar) + p->floor;
+    g = level - e;
+    if (p->rule < 1 || p->rule > 3) {
+        fire = 1;                       /* periodic (0), or a rule this code does not know */
+    } else if ((t - s->t_sent) + 0.5 * dt < p->dwell) {
+        fire = 0;                       /* within the dwell of the last packet */
+    } else if (p->rule == 3) {
+        fire = (eta + p->theta * g < 0.0) ? 1 : 0;
+    } else {
+        fire = (g < 0.0) ? 1 : 0;
+    }
+    if (fire != 0) {
+        g = level;                      /* the error once sent is 0 */
+    }
+    if (p->rule == 3) {
+        eta = eta + dt * (-p->beta * eta + g);
+        if (!(eta > 0.0)) {
+            eta = 0.0;
+        }
+        if (!isfinite(eta)) {
+            return PAPER_U100_NONFINITE_OUTPUT;
+        }
+    }
+    if (fire != 0) {
+        for (m = 0; m < PAPER_U100_N; ++m) {
+            s->y_sent[m] = y[m];
+        }
+        s->t_sent = t;
+    }
+    s->eta = eta;
+    *send = fire;
+    return PAPER_U100_OK;
+}
+
 paper_u100_status paper_u100_agent3_step(paper_u100_real t, paper_u100_real dt, const paper_u100_real x[PAPER_U100_N],
         const paper_u100_real *y_nbr, paper_u100_state *state, paper_u100_control_out *out)
 {
     return paper_u100_step(PAPER_U100_AGENT3_D, PAPER_U100_AGENT3_Y_NBR_LEN, t, dt, x, y_nbr, state, out);
+}
+
+paper_u100_status paper_u100_agent3_trigger(const paper_u100_trigger_params *params, paper_u100_real t, paper_u100_real dt,
+        const paper_u100_real y[PAPER_U100_N], paper_u100_real zbar, paper_u100_trigger_state *state, int *send)
+{
+    return paper_u100_trigger(params, t, dt, y, zbar, state, send);
 }

@@ -206,8 +206,8 @@ _GLOBAL_SYMBOLS = ("real", "status", "state", "filter_out", "control_out", "stat
                    "control_withdrawn", "nonfinite_sum", "or_zero", "failure_status", "guard_status", "bounded",
                    "filter_inputs_finite", "control_inputs_finite", "step_inputs_finite", "filter_fail", "reference_at",
                    "filter_finish", "control_fail", "derivative", "advance", "stage_status", "step_fail",
-                   "step")
-_AGENT_SYMBOLS = ("filter", "control", "step")
+                   "step", "trigger", "trigger_params", "trigger_state")
+_AGENT_SYMBOLS = ("filter", "control", "step", "trigger")
 
 
 def _check_names(model: ApiModel) -> None:
