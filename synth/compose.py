@@ -106,7 +106,7 @@ _CELLS: dict[tuple[str, str], Cell] = {
     ("sample-period", "network"): Cell(APPLIED, "every simulation of the search runs networked"),
     ("sample-period", "noise"): Cell(NA, _NO_NOISE),
     ("pil", "network"): Cell(REFUSED, "the target's harness steps every agent at once with its neighbours' "
-                             "current filter states, so delays and losses are not emulated; drop "
+                             "current filter states, so delays, losses and event triggers are not emulated; drop "
                              "simulation.network, or run it on the host with synth simulate --sample-period"),
     ("pil", "noise"): Cell(NA, _NO_NOISE),
     ("compare", "network"): Cell(REFUSED, "synth compare runs continuous-time loops, which have no packets; "
@@ -129,7 +129,8 @@ _CELLS: dict[tuple[str, str], Cell] = {
     ("campaign-sampled", "noise"): Cell(APPLIED, "draws.noise; not with a network"),
     ("campaign-sampled", "float"): Cell(NA, "a campaign runs the double build"),
     ("deploy-test", "network"): Cell(REFUSED, "deploy-test runs the nodes in lock-step over loopback DDS and "
-                                     "emulates no delay or loss, so it would agree with a run the spec does "
+                                     "emulates no delay or loss and sends every sample (no event trigger yet), "
+                                     "so it would agree with a run the spec does "
                                      "not describe; drop simulation.network, or run it with synth simulate "
                                      "--sample-period"),
     ("deploy-test", "noise"): Cell(NA, _NO_NOISE),

@@ -86,7 +86,8 @@ def test_the_schema_knows_the_trigger(tmp_path):
     from synth.spec.schema import spec_schema
     as_json = lambda p: json.loads(json.dumps(yaml.safe_load(p.read_text())))    # phi's keys 1, 2 -> "1", "2"
     good = _spec_with(tmp_path, "  network: {trigger: {rule: dynamic, sigma: 0.1, floor: 1.0e-4, beta: 2, "
-                                "dwell: 1.0e-3},\n            agents: {agent3: {trigger: {rule: fixed, threshold: 1}}}}\n")
+                                "dwell: 1.0e-3},\n"
+                                "            agents: {agent3: {trigger: {rule: fixed, threshold: 1}}}}\n")
     jsonschema.validate(as_json(good), spec_schema())
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(as_json(_spec_with(tmp_path, "  network: {trigger: {rule: never}}\n")), spec_schema())

@@ -14,7 +14,7 @@ from synth.spec.trigger import Trigger
 from synth.status import DESCRIPTIONS, OK
 
 
-@functools.lru_cache(maxsize=None)     # one class per layout: a library function's argtypes name it
+@functools.cache     # one class per layout: a library function's argtypes name it
 def structs(real, n: int) -> tuple[type[ctypes.Structure], type[ctypes.Structure]]:
     """``<P>_trigger_params`` and ``<P>_trigger_state`` of the header, for a real type and order n."""
     class Params(ctypes.Structure):

@@ -297,8 +297,8 @@ def parse_network(raw: Any, *, path: str, field: str, line: int | None, names: t
             clocks[index[key]] = Clock(sp, off)
             if "trigger" in cm:     # every out-edge of the agent, unless an edge says otherwise
                 trig = parse_trigger(ctx, cm["trigger"], f"{f}.trigger", cm.lines.get("trigger"))
-                for k in [k for k in edges if k[0] == index[key]]:
-                    edges[k] = replace(edges[k], trigger=trig)
+                for ek in [ek for ek in edges if ek[0] == index[key]]:
+                    edges[ek] = replace(edges[ek], trigger=trig)
     if "edges" in m:
         em = ctx.mapping(m["edges"], f"{field}.edges", m.lines.get("edges"))
         given: dict[tuple[int | None, int], str] = {}
