@@ -32,7 +32,7 @@ simulation:
     agent3: {theta: [0.5], x0: [0, -0.5],   yhat0: [0.4, 0.5]}
     agent4: {theta: [0.6], x0: [-0.8, -0.6], yhat0: [0.2, 0.3]}
   network:
-    trigger: {rule: relative, sigma: SIGMA, floor: FLOOR}
+    trigger: {rule: relative, sigma: 0.02, floor: 1.0e-4}
   cases:
     case1:
       agent1: -0.5 - 0.1*sin(x1*x2)

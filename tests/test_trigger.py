@@ -178,10 +178,12 @@ def test_the_c_trigger_refuses_a_nonfinite_input(backend):
 
 
 def test_the_triggered_paper_sends_fewer_packets_and_holds(tmp_path):
-    net = tmp_path / "net.yaml"
-    net.write_text("network: {trigger: {rule: relative, sigma: 0.05, floor: 1.0e-4}}\n")
-    r = simulate(PAPER, case="case2", sample_period=TS, horizon=0.2, out=tmp_path / "o", quiet=True,
-                 figures=False, network=net)
+    """specs/paper_triggered.yaml (its relative trigger) on 0.2 s of case 2; docs/network.md
+    gives the whole 20 s."""
+    spec = ROOT / "specs" / "paper_triggered.yaml"
+    assert as_design(load_spec(spec), None).simulation.network.edges[0].trigger.rule == "relative"
+    r = simulate(spec, case="case2", sample_period=TS, horizon=0.2, out=tmp_path / "o", quiet=True,
+                 figures=False)
     assert r.ok
     n = json.loads((tmp_path / "o" / "summary.json").read_text())["cases"]["case2"]["network"]
     assert n["held"] == {f"agent{i}": True for i in range(1, 5)}
