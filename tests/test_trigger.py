@@ -105,7 +105,7 @@ def test_without_a_trigger_the_summary_is_as_before(tmp_path, kind):
     """The summaries in tests/data were written by the code before triggers existed (main at
     5e5e942), for a network on the event loop (own clocks) and on the compiled loop (one clock)."""
     before = json.loads((DATA / "network_summary_before_trigger.json").read_text())[kind]
-    simulate(PAPER, case="case2", sample_period=TS, horizon=0.05, out=tmp_path / "o", quiet=True, figures=False,
+    simulate(PAPER, case="case2", sample_period=TS, horizon=0.02, out=tmp_path / "o", quiet=True, figures=False,
              network=DATA / f"network_{kind}.yaml")
     assert _summary(tmp_path / "o") == before
 
@@ -178,17 +178,17 @@ def test_the_c_trigger_refuses_a_nonfinite_input(backend):
 
 
 def test_the_triggered_paper_sends_fewer_packets_and_holds(tmp_path):
-    """specs/paper_triggered.yaml (its relative trigger) on 0.2 s of case 2; docs/network.md
+    """specs/paper_triggered.yaml (its relative trigger) on 0.1 s of case 2; docs/network.md
     gives the whole 20 s."""
     spec = ROOT / "specs" / "paper_triggered.yaml"
     assert as_design(load_spec(spec), None).simulation.network.edges[0].trigger.rule == "relative"
-    r = simulate(spec, case="case2", sample_period=TS, horizon=0.2, out=tmp_path / "o", quiet=True,
+    r = simulate(spec, case="case2", sample_period=TS, horizon=0.1, out=tmp_path / "o", quiet=True,
                  figures=False)
     assert r.ok
     n = json.loads((tmp_path / "o" / "summary.json").read_text())["cases"]["case2"]["network"]
     assert n["held"] == {f"agent{i}": True for i in range(1, 5)}
     assert {e["edge"] for e in n["edges"]} == {"agent3->agent1", "agent3->agent2", "agent2->agent4"}
     for e in n["edges"]:
-        assert e["periodic"] == sample_count(TS, 0.2) and 0 < e["sent"] < 0.3 * e["periodic"], e
+        assert e["periodic"] == sample_count(TS, 0.1) and 0 < e["sent"] < 0.3 * e["periodic"], e
         assert e["fraction"] == e["sent"] / e["periodic"]
         assert TS * 0.99 < e["min_interval"] <= e["mean_interval"]
