@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from synth.network.model import EdgeModel, NetworkModel
+from synth.network.trigger import EdgeTrigger
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,7 @@ class Channel:
         self.sent = self.lost = self.late = self.stale = 0
         self.max_age = 0.0
         self.pattern: list[bool] = []             # per packet sent: lost?
-        self.trigger = None                       # an EdgeTrigger (synth.network.trigger): send on events
+        self.trigger: EdgeTrigger | None = None   # send on events (synth.network.trigger)
         self.slots = 0                            # triggered: the periods at which it was asked
         self.times: list[float] = []              # triggered: the sender's clock at each packet
 
