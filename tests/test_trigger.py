@@ -18,6 +18,7 @@ from synth.network.trigger import EdgeTrigger
 from synth.simulate import simulate
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.options import sample_count
+from synth.simulate.results import format_result
 from synth.spec.model import as_design, load_spec
 from synth.spec.trigger import Trigger
 
@@ -192,3 +193,4 @@ def test_the_triggered_paper_sends_fewer_packets_and_holds(tmp_path):
         assert e["periodic"] == sample_count(TS, 0.1) and 0 < e["sent"] < 0.3 * e["periodic"], e
         assert e["fraction"] == e["sent"] / e["periodic"]
         assert TS * 0.99 < e["min_interval"] <= e["mean_interval"]
+    assert "packets sent of the periodic: agent3->agent1 " in format_result(r)

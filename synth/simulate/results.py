@@ -311,6 +311,9 @@ def format_result(result) -> str:
                      f"{plural(st.steps, 'step')}, nfev {st.nfev}, njev {st.njev}, nlu {st.nlu}, {st.wall_time:.2f} s")
         if getattr(c, "network", None) is not None:
             lines.append(f"  networked: {c.network.get('model', 'see summary.json')}")
+            sent = [f"{e['edge']} {100 * e['fraction']:.3g} %" for e in c.network.get("edges", ()) if "fraction" in e]
+            if sent:        # a triggered run: its packets against the periodic ones, per edge
+                lines.append(f"  packets sent of the periodic: {', '.join(sent)}")
         lines.append(f"  {'agent':10} {'|zbar|/rho':>10} {'|delta|/b1':>10} {'|eps|/b2':>10} {'|e|/beta':>10} "
                      f"{'peak |u|':>10} {'peak chi':>9} {'final |e|':>10} {'TV(u)/s':>9} {'u sgn/s':>8}"
                      + (f" {'peak |cmd|':>10} {'u sat %':>7}" if limited else "") + "  warning")
