@@ -141,7 +141,8 @@ def _nm(obj, *flags) -> list[tuple[str, str]]:
 @pytest.mark.parametrize("opt", ["-O0", "-O2"])
 def test_nm_only_libm_and_the_documented_api(package, tmp_path, opt):
     """Each agent's object needs nothing but libm (a node links it alone) and exports that
-    agent's three entry points; the network file needs the agents' entry points only."""
+    agent's entry points (filter, control, step and the event trigger); the network file needs
+    the agents' entry points only."""
     p = package.prefix
     objects, undefined, exported = [], set(), set()
     for src in package.sources:
@@ -152,7 +153,7 @@ def test_nm_only_libm_and_the_documented_api(package, tmp_path, opt):
         needs = {name for kind, name in _nm(obj, "-u")}
         agent = next((a for a in package.law.agents if src == package.agent_source(a.name)), None)
         if agent is not None:
-            assert mine == {f"{p}_{agent.name}_{e}" for e in ("filter", "control", "step")}, (src, mine)
+            assert mine == {f"{p}_{agent.name}_{e}" for e in ("filter", "control", "step", "trigger")}, (src, mine)
             assert needs <= LIBM, f"{src.name} needs more than libm: {sorted(needs - LIBM)}"
         exported |= mine
         undefined |= needs
@@ -160,7 +161,7 @@ def test_nm_only_libm_and_the_documented_api(package, tmp_path, opt):
     assert undefined <= LIBM, f"undefined symbols beyond libm: {sorted(undefined - LIBM)}"
     assert not undefined & {"malloc", "calloc", "realloc", "free", "printf", "puts", "abort"}
     api = {f"{p}_status_name", f"{p}_network_eval"} | {
-        f"{p}_{a.name}_{entry}" for a in package.law.agents for entry in ("filter", "control", "step")}
+        f"{p}_{a.name}_{entry}" for a in package.law.agents for entry in ("filter", "control", "step", "trigger")}
     assert exported == api, f"exported symbols differ from the API: {sorted(exported ^ api)}"
     # Reentrancy: no writable static data. Symbols in .data or .bss (or common) would be;
     # .rodata and .data.rel.ro (const tables of function pointers in PIE code) are read-only.

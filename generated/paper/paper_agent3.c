@@ -511,22 +511,32 @@ static paper_status paper_trigger(const paper_trigger_params *p, paper_real t, p
             e = a;
         }
     }
-    level = (p->rule == 1) ? p->threshold : p->sigma * fabs(zbar) + p->floor;
+    if (p->rule == 1) {
+        level = p->threshold;
+    } else {
+        level = (p->sigma * fabs(zbar)) + p->floor;
+    }
     g = level - e;
-    if (p->rule < 1 || p->rule > 3) {
+    if ((p->rule < 1) || (p->rule > 3)) {
         fire = 1;                       /* periodic (0), or a rule this code does not know */
-    } else if ((t - s->t_sent) + 0.5 * dt < p->dwell) {
+    } else if (((t - s->t_sent) + (0.5 * dt)) < p->dwell) {
         fire = 0;                       /* within the dwell of the last packet */
     } else if (p->rule == 3) {
-        fire = (eta + p->theta * g < 0.0) ? 1 : 0;
+        fire = 0;
+        if ((eta + (p->theta * g)) < 0.0) {
+            fire = 1;
+        }
     } else {
-        fire = (g < 0.0) ? 1 : 0;
+        fire = 0;
+        if (g < 0.0) {
+            fire = 1;
+        }
     }
     if (fire != 0) {
         g = level;                      /* the error once sent is 0 */
     }
     if (p->rule == 3) {
-        eta = eta + dt * (-p->beta * eta + g);
+        eta = eta + (dt * (g - (p->beta * eta)));
         if (!(eta > 0.0)) {
             eta = 0.0;
         }
