@@ -194,3 +194,34 @@ def test_the_triggered_paper_sends_fewer_packets_and_holds(tmp_path):
         assert e["fraction"] == e["sent"] / e["periodic"]
         assert TS * 0.99 < e["min_interval"] <= e["mean_interval"]
     assert "packets sent of the periodic: agent3->agent1 " in format_result(r)
+
+
+def test_a_triggered_edge_is_asked_at_its_periods_and_the_receiver_holds_what_was_sent():
+    """Channel.offer with a stand-in trigger: asked only at the edge's periods (every 2nd
+    sample), a packet carries the value sent (not the sender's current state)."""
+    from synth.network.channel import Channel
+    from synth.network.model import Delay, EdgeModel, Loss
+
+    class Every3rd:
+        trigger = Trigger("fixed", threshold=1.0)
+        y_sent = np.array([7.0, 8.0])
+
+        def __init__(self):
+            self.asked = []
+
+        def __call__(self, t, dt, y, zbar):
+            self.asked.append(t)
+            return len(self.asked) % 3 == 0
+
+    edge = EdgeModel(0, 1, 2 * TS, Delay(), Loss(), False, Trigger("fixed", threshold=1.0))
+    ch = Channel(edge, 2, np.random.default_rng(0), np.zeros(2))
+    ch.trigger = stand_in = Every3rd()          # type: ignore[assignment]
+    for k in range(12):
+        ch.offer(k * TS, k, np.array([k, -k], dtype=float), k * TS, TS, 0.0)
+        ch.deliver(k * TS)
+    assert stand_in.asked == [k * TS for k in range(0, 12, 2)]
+    assert ch.sent == 2 and ch.slots == 6 and ch.times == [4 * TS, 10 * TS]
+    assert list(ch.read(11 * TS)) == [7.0, 8.0]
+    stats = ch.trigger_stats()
+    assert stats["fraction"] == 2 / 6 and stats["min_interval"] == 4 * TS
+    assert stats["mean_interval"] == pytest.approx(5 * TS)
