@@ -225,3 +225,13 @@ def test_a_triggered_edge_is_asked_at_its_periods_and_the_receiver_holds_what_wa
     stats = ch.trigger_stats()
     assert stats["fraction"] == 2 / 6 and stats["min_interval"] == 4 * TS
     assert stats["mean_interval"] == pytest.approx(5 * TS)
+
+
+def test_the_leaders_reference_takes_no_trigger():
+    from synth.errors import SpecError
+    design = as_design(load_spec(DATA / "paper_input.yaml"), None)
+    m = load_network({"trigger": {"rule": "fixed", "threshold": 1e-3}}, design)
+    assert [e.trigger for e in m.edges if e.sender is None] == [None]       # the default skips it
+    with pytest.raises(SpecError, match="leader's reference goes out at every period") as exc:
+        load_network({"edges": {"leader->agent3": {"trigger": {"rule": "fixed", "threshold": 1e-3}}}}, design)
+    assert exc.value.field == "network.edges.leader->agent3.trigger"
