@@ -113,7 +113,7 @@ _CELLS: dict[tuple[str, str], Cell] = {
     ("sample-period", "network"): Cell(APPLIED, "every simulation of the search runs networked"),
     ("sample-period", "noise"): Cell(NA, _NO_NOISE),
     ("pil", "network"): Cell(REFUSED, "the target's harness steps every agent at once with its neighbours' "
-                             "current filter states, so delays and losses are not emulated; drop "
+                             "current filter states, so delays, losses and event triggers are not emulated; drop "
                              "simulation.network, or run it on the host with synth simulate --sample-period"),
     ("pil", "noise"): Cell(NA, _NO_NOISE),
     ("compare", "network"): Cell(REFUSED, "synth compare runs continuous-time loops, which have no packets; "
@@ -136,7 +136,8 @@ _CELLS: dict[tuple[str, str], Cell] = {
     ("campaign-sampled", "noise"): Cell(APPLIED, "draws.noise; not with a network"),
     ("campaign-sampled", "float"): Cell(NA, "a campaign runs the double build"),
     ("deploy-test", "network"): Cell(REFUSED, "deploy-test runs the nodes in lock-step over loopback DDS and "
-                                     "emulates no delay or loss, so it would agree with a run the spec does "
+                                     "emulates no delay or loss and sends every sample (no event trigger yet), "
+                                     "so it would agree with a run the spec does "
                                      "not describe; drop simulation.network, or run it with synth simulate "
                                      "--sample-period"),
     ("deploy-test", "noise"): Cell(NA, _NO_NOISE),
@@ -247,7 +248,7 @@ def check(command: str, present: Iterable[str], *, path: str | None = None,
 
 def trivial_network(net) -> bool:
     """No delay, no loss, no send period, no own clock: the synchronous run whatever Ts is."""
-    return (all(e.delay.zero and e.loss.zero and e.period is None for e in net.edges)
+    return (all(e.delay.zero and e.loss.zero and e.period is None and e.trigger is None for e in net.edges)
             and all(c.sample_period is None and c.offset == 0.0 for c in net.clocks))
 
 
@@ -324,6 +325,9 @@ def network_words(net, Ts: float | None, names: tuple[str, ...]) -> str:
         parts.append(f"own clocks: {', '.join(own[:4])}{' ...' if len(own) > 4 else ''}")
     if any(e.reorder for e in net.edges):
         parts.append("reordering")
+    rules = sorted({e.trigger.words() for e in net.edges if e.trigger is not None})
+    if rules:
+        parts.append(", ".join(rules[:2]) + (" ..." if len(rules) > 2 else ""))
     parts.append(f"seed {net.seed}")
     return ", ".join(parts)
 
