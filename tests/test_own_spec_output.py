@@ -26,6 +26,11 @@ def titles(monkeypatch):
         return save(fig, path, *args, **kwargs)
 
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", record)
+    # The titles are seen in this process only: the figures are drawn here, not in the run's
+    # figure workers (synth.simulate.figure_pool; tests/test_figure_pool.py holds that their
+    # bytes are these).
+    from synth.simulate import figure_pool
+    monkeypatch.setattr(figure_pool, "usable", lambda: False)
     return seen
 
 

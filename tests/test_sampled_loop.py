@@ -137,8 +137,8 @@ def test_noise_runs_the_python_loop(paper):
 
 def test_the_loop_cache_must_be_private(tmp_path):
     from synth.errors import OutputError
-    from synth.simulate.sampled_c import _private_folder
-    ok = _private_folder(tmp_path / "mine")
+    from synth.simulate.sampled_c import private_folder
+    ok = private_folder(tmp_path / "mine")
     assert ok.is_dir() and (ok.stat().st_mode & 0o777) == 0o700
     open_dir = tmp_path / "open"
     open_dir.mkdir()
@@ -147,7 +147,7 @@ def test_the_loop_cache_must_be_private(tmp_path):
     link.symlink_to(ok)
     for bad in (open_dir, link):
         with pytest.raises(OutputError):
-            _private_folder(bad)
+            private_folder(bad)
 
 
 def test_only_c_identifiers_reach_the_loop_s_c(paper):

@@ -61,7 +61,7 @@ def generate(plant: str | Path | PlantSpec | Design, order: int | None = None,
         Also write a co-simulation FMU per agent, ``<P>_<agent>.fmu``, of FMI ``fmi`` (default 3) at
         the fixed step ``sample_period`` (default: ``sample_period_result``'s safe period; with
         neither, each FMU takes its sample period from the master: doStep(h) is one sample of h).
-    ros2 : bool
+    ros2, ros2_namespace : bool and str, optional
         With ``node="dds"``: the nodes speak as ROS 2 nodes (docs/network.md), in namespace
         ``ros2_namespace`` (default: the plant's name).
 

@@ -43,7 +43,7 @@ from synth.errors import GenerationError
 from synth.simulate import integrator as radau
 from synth.simulate.closed_loop import ClosedLoop
 from synth.simulate.rhs import NetworkRhs
-from synth.simulate.sampled_c import _C_IDENT, _declaration, _package_objects, _private_folder, _prune
+from synth.simulate.sampled_c import C_IDENT, declaration, package_objects, private_folder, prune
 
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic")
 WARNINGS = ("-Wall", "-Wextra", "-Werror", "-pedantic")
@@ -88,8 +88,8 @@ def render_sources(cl: ClosedLoop, rhs: NetworkRhs, module, name: str) -> dict[s
     fns_c = gen.dump()
     fns_h = ("#ifndef casadi_real\n#define casadi_real double\n#endif\n"
              "#ifndef casadi_int\n#define casadi_int long long int\n#endif\n"
-             + "".join(_declaration(fn) for fn in funcs))
-    if not _C_IDENT.fullmatch(name):
+             + "".join(declaration(fn) for fn in funcs))
+    if not C_IDENT.fullmatch(name):
         raise GenerationError(f"{name!r} is not a C identifier; the compiled loop cannot name it")
     sp = cl.jac.sparsity_out(0)
     st_src = np.where(np.isin(np.arange(rhs._st_src.size), rhs._pads), -1, rhs._st_src)
@@ -107,14 +107,14 @@ def render_sources(cl: ClosedLoop, rhs: NetworkRhs, module, name: str) -> dict[s
 
 def build_loop(sources: dict[str, str], package: Path) -> Path:
     """Compile ``sources`` with the package's objects into a cached shared library; its path."""
-    objs = _package_objects(package)
+    objs = package_objects(package)
     h = hashlib.sha256()
     for key in sorted(sources):
         h.update(key.encode() + b"\0" + sources[key].encode() + b"\0")
     for o in objs:
         h.update(o.name.encode() + b"\0" + o.read_bytes() + b"\0")
     h.update(str(package).encode())
-    root = _private_folder(trusted_root() / "cvode-loops")
+    root = private_folder(trusted_root() / "cvode-loops")
     folder = root / h.hexdigest()[:16]
     lib = folder / "libcvode_loop.so"
     if lib.is_file() and not lib.is_symlink():
@@ -145,7 +145,7 @@ def build_loop(sources: dict[str, str], package: Path) -> Path:
         os.rename(tmp, folder)
     except OSError:                 # another process built it first
         remove_tree(tmp)
-    _prune(root, keep=folder)
+    prune(root, keep=folder)
     return lib
 
 

@@ -53,7 +53,7 @@ KEEP = 32                  # compiled loops kept in the cache
 BLOCK_WORK = 60_000        # plant substeps + samples per block: about 0.1 s, so progress and Ctrl-C are prompt
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic")
 _I64, _PD = ctypes.c_int64, ctypes.POINTER(ctypes.c_double)
-_C_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+C_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
 def plant_functions(law: DerivedLaw, cl: ClosedLoop) -> list[ca.Function]:
@@ -96,7 +96,7 @@ def render_sources(law: DerivedLaw, cl: ClosedLoop, module) -> dict[str, str]:
     plant_c = gen.dump()        # self-contained; the loop includes the declarations below
     plant_h = ("#ifndef casadi_real\n#define casadi_real double\n#endif\n"
                "#ifndef casadi_int\n#define casadi_int long long int\n#endif\n"
-               + "".join(_declaration(fn) for fn in funcs))
+               + "".join(declaration(fn) for fn in funcs))
     L = cl.layout
     # the network's edges (synth.simulate.lags): every agent's in-edges in y_nbr order, then the
     # leader edges of the pinned agents under `leader: input`
@@ -109,7 +109,7 @@ def render_sources(law: DerivedLaw, cl: ClosedLoop, module) -> dict[str, str]:
     P = law.design.name
     # Only C identifiers reach the C (the design and agent names are; a case name need not be).
     for ident in (P, *(a["c_name"] for a in agents)):
-        if not _C_IDENT.fullmatch(ident):
+        if not C_IDENT.fullmatch(ident):
             raise GenerationError(f"{ident!r} is not a C identifier; the compiled loop cannot name it")
     ctx = {"P": P, "M": P.upper(), "n": L.n, "N": L.N, "size": L.size, "agents": agents,
            "leader_input": bool(law.design.leader_input),
@@ -123,7 +123,7 @@ def render_sources(law: DerivedLaw, cl: ClosedLoop, module) -> dict[str, str]:
     return {"synth_plant.c": plant_c, "synth_plant.h": plant_h, "sampled_loop.c": loop_c}
 
 
-def _declaration(fn: ca.Function) -> str:
+def declaration(fn: ca.Function) -> str:
     return (f"int {fn.name()}(const casadi_real** arg, casadi_real** res, casadi_int* iw, "
             f"casadi_real* w, int mem);\n")
 
@@ -135,14 +135,14 @@ class LoopBuild:
     library: Path
 
 
-def _package_objects(package: Path) -> list[Path]:
+def package_objects(package: Path) -> list[Path]:
     objs = sorted((package / "build" / "pic").glob("*.o"))
     if not objs:
         raise GenerationError(f"{package} has no built objects (build/pic/*.o); rebuild it with `make shared`")
     return objs
 
 
-def _private_folder(path: Path) -> Path:
+def private_folder(path: Path) -> Path:
     """``path`` created 0700, and refused unless it is a real folder of this user that no one else
     can write (code is loaded from it, as from the package cache)."""
     try:
@@ -159,14 +159,14 @@ def _private_folder(path: Path) -> Path:
 
 def build_loop(sources: dict[str, str], package: Path) -> LoopBuild:
     """Compile ``sources`` with the package's objects into a cached shared library."""
-    objs = _package_objects(package)
+    objs = package_objects(package)
     h = hashlib.sha256()
     for name in sorted(sources):
         h.update(name.encode() + b"\0" + sources[name].encode() + b"\0")
     for o in objs:
         h.update(o.name.encode() + b"\0" + o.read_bytes() + b"\0")
     h.update(str(package).encode())
-    root = _private_folder(trusted_root() / "sampled-loops")
+    root = private_folder(trusted_root() / "sampled-loops")
     folder = root / h.hexdigest()[:16]
     lib = folder / "libsampled.so"
     if lib.is_file() and not lib.is_symlink():
@@ -194,11 +194,11 @@ def build_loop(sources: dict[str, str], package: Path) -> LoopBuild:
         os.rename(tmp, folder)
     except OSError:                 # another process built it first
         remove_tree(tmp)
-    _prune(root, keep=folder)
+    prune(root, keep=folder)
     return LoopBuild(folder, lib)
 
 
-def _prune(root: Path, keep: Path) -> None:
+def prune(root: Path, keep: Path) -> None:
     entries = sorted((e for e in root.iterdir() if e.is_dir() and not e.is_symlink() and not e.name.startswith(".")
                       and e != keep), key=lambda e: e.stat().st_mtime, reverse=True)
     for e in entries[KEEP - 1:]:
