@@ -30,12 +30,15 @@ The format (campaigns/paper_robustness.yaml and campaigns/paper_ts_sweep.yaml ar
         law: [paper, nussbaum]               # tracking-law families (lists only), with their defaults
                                              # (the spec's own law: mapping for the family it names)
         network.delay: [0, 1.0e-4, 1.0e-3]   # also network.loss and network.period (s)
+        network.trigger.sigma: [0.02, 0.05]  # also .dwell (s), .floor, .threshold: every triggered edge
 
 Sweepable: ``c`` (every c_{i,k}), ``gamma``, ``filter_c`` (every agent), ``rho.pinf``,
 ``beta2.pinf``, ``lambda``, ``u_max``, ``nussbaum``, ``law`` (family names of synth.families; a
 family that needs ``gain:`` needs it on every agent of the spec), and ``sample_period``, ``network.delay``,
-``network.loss`` and ``network.period`` (these four need no new derivation and build; the
-network ones set every edge of the spec's ``simulation.network``, see synth.network.model).
+``network.loss``, ``network.period`` and ``network.trigger.sigma``, ``.dwell``, ``.floor`` and
+``.threshold`` (these need no new derivation and build; the network ones set every edge of the
+spec's ``simulation.network``, see synth.network.model, the trigger ones every edge the spec
+triggers, see synth.campaign.trigger_sweep).
 """
 
 from __future__ import annotations

@@ -91,7 +91,10 @@ def parse_draws(c: Check, raw: Any, line: int | None, horizon: float) -> Draws:
 
 
 def network_value(c: Check, key: str, v: Any, fld: str, ln: int | None) -> float:
-    """A network parameter: delay and period in seconds (period > 0), loss a probability below 1."""
+    """A network parameter: delay and period in seconds (period > 0), loss a probability below 1, a
+    trigger's number (sigma, dwell in s, floor, threshold) at least 0."""
+    if key.startswith("network.trigger."):
+        return c.number(v, fld, ln, low=0, high=1e3)
     if key in ("delay", "network.delay"):
         return c.number(v, fld, ln, low=0, high=1e3)
     if key in ("loss", "network.loss"):

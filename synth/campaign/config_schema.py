@@ -9,7 +9,11 @@ from __future__ import annotations
 DESIGN_PARAMETERS = ("c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum", "law")
 # Swept as lists of strings only (a Nussbaum function of chi; a tracking-law family's name).
 TEXT_PARAMETERS = ("nussbaum", "law")
-NETWORK_PARAMETERS = ("network.delay", "network.loss", "network.period")
+# The trigger's numbers, written over every triggered edge of the spec's network (synth.spec.trigger);
+# like the other network parameters they travel in the draw and need no new build.
+TRIGGER_PARAMETERS = ("network.trigger.sigma", "network.trigger.dwell", "network.trigger.floor",
+                      "network.trigger.threshold")
+NETWORK_PARAMETERS = ("network.delay", "network.loss", "network.period") + TRIGGER_PARAMETERS
 SWEEP_PARAMETERS = DESIGN_PARAMETERS + ("sample_period",) + NETWORK_PARAMETERS
 MAX_SAMPLES = 1_000_000
 

@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from synth.campaign.config import DESIGN_PARAMETERS, CampaignConfig, Range
+from synth.campaign.trigger_sweep import apply_trigger, replay_trigger, trigger_values
 from synth.network.model import parse_network, with_overrides
 from synth.spec import expr as ex
 from synth.spec import probe
@@ -176,7 +177,10 @@ def draw_sample(design: Design, cfg: CampaignConfig, point: int, j: int, sample_
             rng_b = getattr(d.network, key, None) if d.network is not None else None
             if rng_b is not None:
                 net[key] = float(rng.uniform(*rng_b)) if rng_b[1] > rng_b[0] else float(rng_b[0])
-        net.update({key.split(".", 1)[1]: float(value) for key, value in (network or {}).items()})
+        net.update({key.split(".", 1)[1]: float(value) for key, value in (network or {}).items()
+                    if not key.startswith("network.trigger.")})
+        if trigger_values(network):             # absent otherwise: other network studies' rows are unchanged
+            net["trigger"] = trigger_values(network)
         net["seed"] = int(ss.generate_state(3, dtype=np.uint32)[2])
     return Draw(point=point, index=j, seed=int(ss.generate_state(2, dtype=np.uint32)[1]), case=case.name,
                 theta=tuple(thetas), x0=tuple(x0), yhat0=tuple(yhat0), g=tuple(gs),
@@ -241,8 +245,8 @@ def sample_network(design: Design, draw: Draw):
                              in_neighbors=tuple(tuple(j for j, _w in a.neighbors) for a in design.agents),
                              pinned=tuple(a.b > 0 for a in design.agents), leader_input=design.leader_input)
     net = draw.network
-    return replace(with_overrides(base, delay=net["delay"], loss=net["loss"], period=net["period"]),
-                   seed=int(net["seed"]))
+    model = with_overrides(base, delay=net["delay"], loss=net["loss"], period=net["period"])
+    return replace(apply_trigger(model, net.get("trigger") or {}), seed=int(net["seed"]))
 
 
 def point_network(design: Design, period: float | None):
@@ -281,7 +285,8 @@ def replay_spec(design_data: dict, design: Design, draw: Draw, horizon: float) -
 
 def replay_network(old: Any, net: dict[str, Any] | None) -> dict[str, Any]:
     """The ``network:`` entry of a replayed sample's spec: the spec's own mapping with the
-    sample's delay, loss, period and seed written over every edge (``{}``: none)."""
+    sample's delay, loss, period and seed written over every edge, and its swept trigger numbers
+    over every trigger (``{}``: none)."""
     if net is None:
         return {"network": old} if old is not None else {}
     m = copy.deepcopy(old) if isinstance(old, dict) else {}
@@ -292,6 +297,8 @@ def replay_network(old: Any, net: dict[str, Any] | None) -> dict[str, Any]:
             for e in (edges or {}).values():
                 if isinstance(e, dict):
                     e.pop(key, None)
+    if net.get("trigger"):
+        replay_trigger(m, net["trigger"])
     m["seed"] = int(net["seed"])
     return {"network": m}
 

@@ -10,6 +10,7 @@ from typing import Any
 
 from synth.campaign.config import CampaignConfig
 from synth.campaign.draws import design_key, point_network
+from synth.campaign.trigger_sweep import check_trigger_point
 from synth.compose import check, design_features
 from synth.errors import SpecError
 from synth.spec.model import Design
@@ -23,6 +24,8 @@ def check_up_front(cfg: CampaignConfig, spec: dict, design: Design, points: list
     _check_noise_network(cfg, design)       # before the table: its message names both fields
     _compose(cfg, design, points)
     _check_clocks(cfg, design, points)      # before any derivation: no gain changes a clock
+    for point in points:                    # the trigger's numbers, as the spec's validation would
+        check_trigger_point(design, point, cfg.path)
 
 
 def check_budget(cfg: CampaignConfig, samples: int, points: list[dict[str, Any]], max_simulations: int,

@@ -26,6 +26,8 @@ from synth.campaign.design_figures import (  # noqa: E402
     worst_per_design_figure,
 )
 from synth.campaign.draws import plain, replay_network  # noqa: E402
+from synth.campaign.packet_report import MARKDOWN, packets_figure, packets_markdown, triggered  # noqa: E402
+from synth.campaign.packet_report import per_point as packets_of  # noqa: E402
 from synth.campaign.files import check_folder, subfolder, write_file, write_text  # noqa: E402
 from synth.campaign.store import RATIOS, SampleRow, Store  # noqa: E402
 from synth.campaign.stored import MAX_BLOB, trajectory  # noqa: E402
@@ -182,13 +184,15 @@ def _summary(out: Path, data: Stored) -> dict[str, Any]:
     ran = n - len(errors)
     lo, hi = wilson(held, ran)
     per = []
+    packets = triggered(rows)       # the packet entries only for a triggered study (others as before)
     for p, (params, _spec, _err) in designs.items():
         rs = [r for r in rows if r.point == p]
         h = sum(r.held for r in rs)
         e = sum(r.failure_kind == ERROR for r in rs)
         wl, wh = wilson(h, len(rs) - e)
         per.append({"point": p, "parameters": params, "samples": len(rs), "held": h, "failed": len(rs) - e - h,
-                    "errors": e, "hold_rate": h / (len(rs) - e) if len(rs) > e else None, "wilson95": [wl, wh]})
+                    "errors": e, "hold_rate": h / (len(rs) - e) if len(rs) > e else None, "wilson95": [wl, wh],
+                    **(packets_of(rows, p) if packets else {})})
     worst = {}
     for k, r in _worst_rows(rows).items():
         # The agent of this signal's worst ratio, not of the sample's worst signal.
@@ -266,6 +270,10 @@ def write_report(out: str | Path) -> dict[str, Any]:
     fig.tight_layout()
     _save(fig, out, "worst_ratios.png")
     _hold_map(out, data.designs, rows)
+    if triggered(rows):
+        packets_figure(summary["per_design"], lambda fig, name: _save(fig, out, name), plt)
+        write_text(out, MARKDOWN, packets_markdown(summary["per_design"], float(data.meta["horizon"]),
+                                                   data.meta["spec"]))
     if wanted(data.designs):
         per_design_figure(summary["per_design"], rows, lambda fig, name: _save(fig, out, name), plt)
     if each:
@@ -283,7 +291,9 @@ def write_report(out: str | Path) -> dict[str, Any]:
 _AXIS_LABELS = {"sample_period": "sample period Ts [s]", "rho.pinf": "rho.pinf (steady width of rho)",
                 "beta2.pinf": "beta2.pinf (steady width of beta_2)", "lambda": "lambda [1/s]",
                 "network.delay": "network delay [s]", "network.loss": "network loss probability",
-                "network.period": "network send period [s]", "u_max": "u_max (actuator limit)",
+                "network.period": "network send period [s]", "network.trigger.sigma": "trigger sigma",
+                "network.trigger.dwell": "trigger dwell [s]", "network.trigger.floor": "trigger floor",
+                "network.trigger.threshold": "trigger threshold", "u_max": "u_max (actuator limit)",
                 "c": "c (backstepping gains)", "gamma": "gamma (adaptation gain)", "filter_c": "filter_c (filter gain)"}
 
 

@@ -29,9 +29,10 @@ from synth.campaign.stored import RATIOS, SampleRow
 from synth.errors import OutputError, SpecError
 
 DB_NAME = "campaign.sqlite"
-# 3: the actuator columns peak_u_command and u_saturated_fraction; 2: the agent of each signal's
-# worst ratio (1 kept one per sample)
-FORMAT = "synth campaign store 3"
+# 4: the packet columns packet_fraction and min_interval (event-triggered sending); 3: the actuator
+# columns peak_u_command and u_saturated_fraction; 2: the agent of each signal's worst ratio (1
+# kept one per sample)
+FORMAT = "synth campaign store 4"
 AGENTS = tuple(f"{k}_agent" for k in RATIOS)
 
 _TABLES: dict[str, tuple[tuple[str, str], ...]] = {
@@ -42,10 +43,12 @@ _TABLES: dict[str, tuple[tuple[str, str], ...]] = {
                 ("failure_time", "REAL"), ("failure_signal", "TEXT"), ("message", "TEXT"),
                 *((k, "REAL") for k in RATIOS), ("worst_agent", "TEXT"), *((a, "TEXT") for a in AGENTS),
                 ("peak_u", "REAL"), ("peak_u_command", "REAL"), ("u_saturated_fraction", "REAL"),
-                ("peak_chi", "REAL"), ("wall_time", "REAL"), ("trajectory", "BLOB")),
+                ("peak_chi", "REAL"), ("wall_time", "REAL"), ("trajectory", "BLOB"),
+                ("packet_fraction", "REAL"), ("min_interval", "REAL")),
 }
 _COLUMNS = [c for c, _ in _TABLES["samples"]]
-_ROW_COLUMNS = ", ".join(c for c in _COLUMNS if c != "trajectory")
+_READ = [c for c in _COLUMNS if c != "trajectory"]      # a row's columns as read (the blob on its own)
+_ROW_COLUMNS = ", ".join(_READ)
 
 _SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -57,7 +60,7 @@ CREATE TABLE samples (
     zbar_over_rho REAL, delta_over_beta1 REAL, eps_over_beta2 REAL, e_over_beta REAL,
     worst_agent TEXT, zbar_over_rho_agent TEXT, delta_over_beta1_agent TEXT, eps_over_beta2_agent TEXT,
     e_over_beta_agent TEXT, peak_u REAL, peak_u_command REAL, u_saturated_fraction REAL, peak_chi REAL,
-    wall_time REAL NOT NULL, trajectory BLOB,
+    wall_time REAL NOT NULL, trajectory BLOB, packet_fraction REAL, min_interval REAL,
     PRIMARY KEY (point, j));
 """
 
@@ -147,9 +150,12 @@ class Store:
                 names = {c for c, _ in got}
                 old = t == "samples" and "worst_agent" in names and AGENTS[0] not in names
                 v2 = t == "samples" and AGENTS[0] in names and "peak_u_command" not in names
+                v3 = t == "samples" and "peak_u_command" in names and "packet_fraction" not in names
                 raise self._bad("it was written by an older synth (one agent per sample, not per signal)" if old
                                 else "it was written by an older synth (without the actuator columns "
                                 "peak_u_command and u_saturated_fraction)" if v2
+                                else "it was written by an older synth (format 3, without the packet columns "
+                                "packet_fraction and min_interval)" if v3
                                 else f"its table {t} has other columns", t)
         fmt = self.db.execute("SELECT value FROM meta WHERE key = 'format'").fetchone()
         if fmt is None or fmt[0] != FORMAT:
@@ -186,7 +192,7 @@ class Store:
                   row.failure_kind, row.failure_agent, row.failure_time, row.failure_signal, row.message,
                   *(row.ratios[k] for k in RATIOS), row.worst_agent, *(row.agent_of(k) for k in RATIOS),
                   row.peak_u, row.peak_u_command, row.u_saturated_fraction, row.peak_chi, row.wall_time,
-                  row.trajectory)
+                  row.trajectory, row.packet_fraction, row.min_interval)
         cur = self.db.execute(f"INSERT OR IGNORE INTO samples ({', '.join(_COLUMNS)}) "
                               f"VALUES ({', '.join('?' * len(_COLUMNS))})", values)
         return cur.rowcount == 1
@@ -201,7 +207,7 @@ class Store:
         try:
             cur = self.db.execute(f"SELECT rowid, {_ROW_COLUMNS} FROM samples ORDER BY point, j")
             for r in cur:
-                yield stored.row(dict(zip(["rowid", *_COLUMNS], r)), self._bad)
+                yield stored.row(dict(zip(["rowid", *_READ], r, strict=True)), self._bad)
         except sqlite3.Error as exc:
             raise self._bad(f"it cannot be read ({exc})") from None
 

@@ -31,8 +31,10 @@ RATIOS = ("zbar_over_rho", "delta_over_beta1", "eps_over_beta2", "e_over_beta")
 META_KEYS = ("format", "config", "spec_sha256", "spec", "samples", "horizon", "points", "backend")
 PARAM_KEYS = {"case", "theta", "x0", "yhat0", "g", "sample_period", "noise_sigma", "noise_seed"}
 SWEPT = {"c", "gamma", "filter_c", "rho.pinf", "beta2.pinf", "lambda", "u_max", "nussbaum", "law", "sample_period",
-         "network.delay", "network.loss", "network.period"}
+         "network.delay", "network.loss", "network.period", "network.trigger.sigma", "network.trigger.dwell",
+         "network.trigger.floor", "network.trigger.threshold"}
 NETWORK_KEYS = {"delay", "loss", "period", "seed"}
+TRIGGER_KEYS = {"sigma", "dwell", "floor", "threshold"}       # a sample's swept trigger numbers
 
 
 @dataclass(frozen=True)
@@ -63,6 +65,11 @@ class SampleRow:
     # of the run u sat at the limit (synth.simulate.records.AgentSummary); NaN for an error row
     peak_u_command: float = float("nan")
     u_saturated_fraction: float = float("nan")
+    # over the triggered edges (synth.network.channel.Channel.trigger_stats): the packets sent
+    # over the periodic ones (total sent / total periodic) and the smallest inter-event time (s);
+    # NaN when the run triggers no edge (or it is an error row)
+    packet_fraction: float = float("nan")
+    min_interval: float = float("nan")
 
     def agent_of(self, k: str) -> str | None:
         """The agent whose ratio ``k`` is this sample's worst."""
@@ -74,7 +81,7 @@ class SampleRow:
                 self.failure_kind, self.failure_agent, self.failure_time, self.failure_signal,
                 tuple(self.ratios[k] for k in RATIOS), self.worst_agent,
                 tuple(self.agent_of(k) for k in RATIOS), self.peak_u, self.peak_chi, self.peak_u_command,
-                self.u_saturated_fraction)
+                self.u_saturated_fraction, self.packet_fraction, self.min_interval)
 
 
 def _json(text: Any, bad: Bad, fld: str) -> Any:
@@ -137,7 +144,10 @@ def parameters(p: Any, bad: Bad, fld: str) -> dict[str, Any]:
     for k, v in p.items():
         if k not in SWEPT:
             raise bad(f"{fld} names {k!r}, which is not a sweep parameter", fld)
-        if k in ("network.delay", "network.loss"):
+        if k.startswith("network.trigger."):
+            if not (_finite(v) and v >= 0):
+                raise bad(f"{fld}.{k} is {v!r}, not a number >= 0", fld)
+        elif k in ("network.delay", "network.loss"):
             if not (_finite(v) and 0 <= v and (k == "network.delay" or v < 1)):
                 raise bad(f"{fld}.{k} is {v!r}, not a number in range", fld)
         elif k == "law":
@@ -203,9 +213,14 @@ def sample_params(p: Any, bad: Bad, fld: str) -> dict[str, Any]:
         raise bad(f"{fld} does not hold exactly the keys {', '.join(sorted(PARAM_KEYS))} (and network)", fld)
     if "network" in p:
         net = p["network"]
-        if not isinstance(net, dict) or set(net) != NETWORK_KEYS:
-            raise bad(f"{fld}.network does not hold exactly the keys {', '.join(sorted(NETWORK_KEYS))}",
-                      f"{fld}.network")
+        if not isinstance(net, dict) or set(net) - {"trigger"} != NETWORK_KEYS:
+            raise bad(f"{fld}.network does not hold exactly the keys {', '.join(sorted(NETWORK_KEYS))} "
+                      "(and trigger)", f"{fld}.network")
+        trig = net.get("trigger", {})
+        if not (isinstance(trig, dict) and set(trig) <= TRIGGER_KEYS and all(_finite(v) and v >= 0
+                                                                            for v in trig.values())):
+            raise bad(f"{fld}.network.trigger is not a mapping of {', '.join(sorted(TRIGGER_KEYS))} to numbers "
+                      ">= 0", f"{fld}.network.trigger")
         for k in ("delay", "loss", "period"):
             v = net[k]
             if v is not None and not (_finite(v) and v >= 0 and (k != "loss" or v < 1) and (k != "period" or v > 0)):
@@ -251,6 +266,8 @@ def row(r: dict[str, Any], bad: Bad) -> SampleRow:
         peak_u_command=_real(r["peak_u_command"], bad, f"{fld}.peak_u_command", inf=True),
         u_saturated_fraction=_fraction(r["u_saturated_fraction"], bad, f"{fld}.u_saturated_fraction"),
         peak_chi=_real(r["peak_chi"], bad, f"{fld}.peak_chi", inf=True),
+        packet_fraction=_fraction(r["packet_fraction"], bad, f"{fld}.packet_fraction"),
+        min_interval=_real(r["min_interval"], bad, f"{fld}.min_interval"),
         wall_time=_real(r["wall_time"], bad, f"{fld}.wall_time", empty=False))
 
 

@@ -155,7 +155,17 @@ def run_sample(payload: DesignPayload, draw: Draw, horizon: float, keep_trajecto
         peak_u_command=max(a.peak_u_command for a in case.summary),
         u_saturated_fraction=max(a.u_saturated_fraction for a in case.summary),
         peak_chi=max(a.peak_chi for a in case.summary), wall_time=time.perf_counter() - wall,
-        trajectory=_trajectory(case) if keep_trajectory else None)
+        trajectory=_trajectory(case) if keep_trajectory else None, **packets(case.network))
+
+
+def packets(network: dict | None) -> dict[str, float]:
+    """Over the run's triggered edges (those with ``periodic`` in the summary's network block):
+    total sent / total periodic and the smallest inter-event time; NaN when none is triggered."""
+    edges = [e for e in (network or {}).get("edges", ()) if "periodic" in e]
+    periodic = sum(e["periodic"] for e in edges)
+    gaps = [e["min_interval"] for e in edges if e["min_interval"] is not None]
+    return {"packet_fraction": sum(e["sent"] for e in edges) / periodic if periodic else float("nan"),
+            "min_interval": min(gaps) if gaps else float("nan")}
 
 
 def empty_task(payload: DesignPayload, draw: Draw, horizon: float, keep_trajectory: bool = True) -> SampleRow:
