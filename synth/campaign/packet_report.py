@@ -41,10 +41,6 @@ def _grid(per: list[dict[str, Any]]) -> tuple[str, str] | None:
     return names[0], names[1]
 
 
-def _label(params: dict[str, Any]) -> str:
-    return ", ".join(f"{k.removeprefix('network.trigger.')} {v:g}" for k, v in params.items()) or "(the spec)"
-
-
 def _pct(v: float | None, digits: str = ".3g") -> str:
     return "-" if v is None else f"{100 * v:{digits}} %"
 
@@ -69,26 +65,34 @@ def packets_figure(per: list[dict[str, Any]], save: Callable[[Any, str], None], 
             ax.text(j, i, f"saved {_pct(None if math.isnan(saved[i, j]) else saved[i, j])}\nheld {rate}",
                     ha="center", va="center", fontsize=7,
                     color="tab:red" if d["hold_rate"] is not None and d["hold_rate"] < 1 else "k")
-        im = ax.imshow(saved, origin="lower", cmap="viridis", vmin=0, vmax=1, aspect="auto", alpha=0.8)
+        # the colours span the cells' own range (at a short horizon every cell saves over 90 %)
+        low = float(np.nanmin(saved)) if np.isfinite(saved).any() else 0.0
+        im = ax.imshow(saved, origin="lower", cmap="viridis", vmin=min(low, 0.999), vmax=1, aspect="auto",
+                       alpha=0.8)
         ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
         ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
         ax.set_xlabel(grid[0])
         ax.set_ylabel(grid[1])
         fig.colorbar(im, ax=ax, label="packets saved (1 - sent / periodic)")
         ax.set_title("(a) packets saved per design point (red: a sample broke)", loc="left", fontsize=9)
+    xs_all = []
     for d in per:
         if d["packet_fraction"] is None or d["hold_rate"] is None:
             continue
         x, y = 1 - d["packet_fraction"], d["hold_rate"]
+        xs_all.append(x)
         ax_s.plot(x, y, "o", color="tab:blue" if y >= 1 else "tab:red", ms=6)
-        ax_s.annotate(_label(d["parameters"]), (x, y), textcoords="offset points", xytext=(4, 4), fontsize=6)
-    ax_s.set_xlim(0, 1.02)
+        # the point's number (packets.md names its parameters): full labels of close points overlap
+        ax_s.annotate(str(d["point"]), (x, y), textcoords="offset points", xytext=(3, 3 + 6 * (d["point"] % 3)),
+                      fontsize=7)
+    left = min(xs_all, default=0.0)
+    ax_s.set_xlim(max(0.0, left - 0.1 * (1 - left) - 0.005), 1.0 + 0.1 * (1 - left) + 0.005)
     ax_s.set_ylim(-0.05, 1.1)
     ax_s.set_xlabel("packets saved (1 - mean sent / periodic)")
     ax_s.set_ylabel("hold rate (samples that kept every funnel)")
     ax_s.grid(True, alpha=0.3)
-    ax_s.set_title(f"({'b' if grid else 'a'}) packets saved against held, per design point", loc="left",
-                   fontsize=9)
+    ax_s.set_title(f"({'b' if grid else 'a'}) saved against held, per point (numbers: packets.md)",
+                   loc="left", fontsize=9)
     fig.suptitle("Event-triggered sending: packets saved against held", fontsize=10)
     fig.tight_layout()
     save(fig, FIGURE)

@@ -26,9 +26,9 @@ from synth.campaign.design_figures import (  # noqa: E402
     worst_per_design_figure,
 )
 from synth.campaign.draws import plain, replay_network  # noqa: E402
+from synth.campaign.files import check_folder, subfolder, write_file, write_text  # noqa: E402
 from synth.campaign.packet_report import MARKDOWN, packets_figure, packets_markdown, triggered  # noqa: E402
 from synth.campaign.packet_report import per_point as packets_of  # noqa: E402
-from synth.campaign.files import check_folder, subfolder, write_file, write_text  # noqa: E402
 from synth.campaign.store import RATIOS, SampleRow, Store  # noqa: E402
 from synth.campaign.stored import MAX_BLOB, trajectory  # noqa: E402
 from synth.errors import SpecError  # noqa: E402

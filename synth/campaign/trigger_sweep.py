@@ -16,9 +16,9 @@ from typing import Any
 
 from synth.campaign.config_schema import TRIGGER_PARAMETERS
 from synth.errors import SpecError
-from synth.spec.network import NetworkModel
-from synth.spec.trigger import RULE_KEYS
 from synth.spec.model import Design
+from synth.spec.network import NetworkModel
+from synth.spec.trigger import RULE_KEYS, Trigger
 
 PREFIX = "network.trigger."
 
@@ -32,12 +32,17 @@ def _takes(rule: str, key: str) -> bool:
     return key == "dwell" or key in RULE_KEYS[rule]
 
 
+def _with(t: Trigger, values: dict[str, float]) -> Trigger:
+    kw: dict[str, Any] = dict(values)       # numbers only: never the rule
+    return replace(t, **kw)
+
+
 def apply_trigger(model: NetworkModel, values: dict[str, float]) -> NetworkModel:
     """Every triggered edge of ``model`` with ``values`` written over its trigger (checked up front
     by :func:`check_trigger_point`, so every key is one its rule takes)."""
     if not values:
         return model
-    edges = tuple(replace(e, trigger=replace(e.trigger, **values)) if e.trigger is not None else e
+    edges = tuple(replace(e, trigger=_with(e.trigger, values)) if e.trigger is not None else e
                   for e in model.edges)
     return replace(model, edges=edges)
 
@@ -65,7 +70,7 @@ def check_trigger_point(design: Design, point: dict[str, Any], path: str) -> Non
                 raise SpecError(f"sweeps {PREFIX}{k}, but edge {edge} uses rule {t.rule}, which takes "
                                 f"{', '.join(sorted(RULE_KEYS[t.rule]))} and dwell; sweep those",
                                 path=path, field=f"sweep.parameters.{PREFIX}{k}")
-        new = replace(t, **values)
+        new = _with(t, values)
         level, name = (new.threshold, "threshold") if t.rule == "fixed" else (new.floor, "floor")
         if level == 0.0 and new.dwell == 0.0:
             shown = ", ".join(f"{PREFIX}{k} = {v:g}" for k, v in values.items())
