@@ -271,9 +271,7 @@ def write_report(out: str | Path) -> dict[str, Any]:
     _save(fig, out, "worst_ratios.png")
     _hold_map(out, data.designs, rows)
     if triggered(rows):
-        packets_figure(summary["per_design"], lambda fig, name: _save(fig, out, name), plt)
-        write_text(out, MARKDOWN, packets_markdown(summary["per_design"], float(data.meta["horizon"]),
-                                                   data.meta["spec"]))
+        _packets(out, summary, data)
     if wanted(data.designs):
         per_design_figure(summary["per_design"], rows, lambda fig, name: _save(fig, out, name), plt)
     if each:
@@ -285,6 +283,12 @@ def write_report(out: str | Path) -> dict[str, Any]:
         _worst_figure(out, tr, w, pick, u_limits_of_data(data.specs[pick.point]) if pick is not None else (),
                       design_label(data.designs[pick.point][0]) if pick is not None else "")
     return summary
+
+
+def _packets(out: Path, summary: dict[str, Any], data: Stored) -> None:
+    """A triggered study's packets_map.png and packets.md (synth.campaign.packet_report)."""
+    packets_figure(summary["per_design"], lambda fig, name: _save(fig, out, name), plt)
+    write_text(out, MARKDOWN, packets_markdown(summary["per_design"], float(data.meta["horizon"]), data.meta["spec"]))
 
 
 # The swept parameters as the axes of the hold-rate map call them (units where they have one).
