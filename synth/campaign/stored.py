@@ -81,7 +81,9 @@ class SampleRow:
                 self.failure_kind, self.failure_agent, self.failure_time, self.failure_signal,
                 tuple(self.ratios[k] for k in RATIOS), self.worst_agent,
                 tuple(self.agent_of(k) for k in RATIOS), self.peak_u, self.peak_chi, self.peak_u_command,
-                self.u_saturated_fraction, self.packet_fraction, self.min_interval)
+                self.u_saturated_fraction,
+                # NaN (no triggered edge) as None: NaN != NaN would make two equal rows differ
+                *(None if math.isnan(v) else v for v in (self.packet_fraction, self.min_interval)))
 
 
 def _json(text: Any, bad: Bad, fld: str) -> Any:
