@@ -32,7 +32,7 @@ demo: $(STAMP)
 JOBS ?= 2
 # pytest exits 5 when it collected no test (or deselected every one): that is a failure here.
 define pytest
-	$(PY) -m pytest -q -n $(JOBS) --dist loadfile $(1); rc=$$?; \
+	$(PY) -m pytest -q -n $(JOBS) --dist loadfile --durations=30 $(1); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "no tests were collected"; exit 1; fi; exit $$rc
 endef
 

@@ -131,7 +131,7 @@ def test_one_translation_unit_per_agent_with_its_own_static_kernels():
         assert len(re.findall(r"^static int paper_k_filter_k\d+\(", c, re.M)) == 1
         assert len(re.findall(r"^static int paper_k_control_k\d+\(", c, re.M)) == 1
         exported = re.findall(r"^(?:paper_status |int |const char \*)(\w+)\(", c, re.M)
-        assert sorted(exported) == sorted(f"paper_{a}_{f}" for f in ("filter", "control", "step"))
+        assert sorted(exported) == sorted(f"paper_{a}_{f}" for f in ("filter", "control", "step", "trigger"))
         assert re.findall(r"#include <([^>]+)>", c) == ["math.h", "stddef.h", "stdint.h"]
         assert "malloc" not in c and "casadi_" not in c.replace("paper_casadi_", "")
         assert not re.search(r"\bint\s+(k|len|d|y_nbr_len|status)\b", c), "an integer that is not int32_t"

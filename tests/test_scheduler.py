@@ -138,9 +138,11 @@ def short_timeouts(monkeypatch):
         from synth.campaign import scheduler
     except ImportError:       # before the fix there was no deadline to shorten
         return
+    # The fake peers answer from a thread of this process at once: 2 s is generous for what must
+    # succeed (the probe's read of a real handshake), and what must fail waits that long.
     monkeypatch.setattr(scheduler, "PROBE_TIMEOUT", 2.0)
-    monkeypatch.setattr(scheduler, "CONNECT_TIMEOUT", 5.0)
-    monkeypatch.setattr(scheduler, "CLOSE_GRACE", 5.0)
+    monkeypatch.setattr(scheduler, "CONNECT_TIMEOUT", 2.0)
+    monkeypatch.setattr(scheduler, "CLOSE_GRACE", 2.0)
 
 
 def _within_deadline(fn: Callable[[], object]) -> dict:
