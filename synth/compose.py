@@ -16,7 +16,7 @@ and each precision). :func:`design_features` reads them off a design and a comma
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from synth import families
 from synth.errors import SpecError
@@ -63,6 +63,7 @@ _OTHER_FEATURES: dict[str, tuple[str, str]] = {
     "float": ("precision float", "--precision"),
     "mcap": ("--mcap (the record as MCAP)", "--mcap"),
     "ros2": ("ROS 2 on the wire", "--ros2"),
+    "trigger": ("an event trigger", "simulation.network.trigger"),
 }
 
 
@@ -113,7 +114,7 @@ _CELLS: dict[tuple[str, str], Cell] = {
     ("sample-period", "network"): Cell(APPLIED, "every simulation of the search runs networked"),
     ("sample-period", "noise"): Cell(NA, _NO_NOISE),
     ("pil", "network"): Cell(REFUSED, "the target's harness steps every agent at once with its neighbours' "
-                             "current filter states, so delays, losses and event triggers are not emulated; drop "
+                             "current filter states, so delays and losses are not emulated; drop "
                              "simulation.network, or run it on the host with synth simulate --sample-period"),
     ("pil", "noise"): Cell(NA, _NO_NOISE),
     ("compare", "network"): Cell(REFUSED, "synth compare runs continuous-time loops, which have no packets; "
@@ -136,10 +137,10 @@ _CELLS: dict[tuple[str, str], Cell] = {
     ("campaign-sampled", "noise"): Cell(APPLIED, "draws.noise; not with a network"),
     ("campaign-sampled", "float"): Cell(NA, "a campaign runs the double build"),
     ("deploy-test", "network"): Cell(REFUSED, "deploy-test runs the nodes in lock-step over loopback DDS and "
-                                     "emulates no delay or loss and sends every sample (no event trigger yet), "
-                                     "so it would agree with a run the spec does "
-                                     "not describe; drop simulation.network, or run it with synth simulate "
-                                     "--sample-period"),
+                                     "emulates no delay, loss, send period or own clock (an event trigger "
+                                     "alone it runs), so it would agree with a run the spec does "
+                                     "not describe; drop them from simulation.network, or run it with synth "
+                                     "simulate --sample-period"),
     ("deploy-test", "noise"): Cell(NA, _NO_NOISE),
     ("deploy-test", "leader-input"): Cell(APPLIED, "the plant process publishes simulation.reference on "
                                           "<name>_leader, the host's own bits"),
@@ -196,9 +197,26 @@ _CELLS: dict[tuple[str, str], Cell] = {
                                                 "campaign", "campaign-sampled", "api-control")},
 }
 
+# An event trigger (a network whose only departure from the synchronous run is when it sends) is
+# what a network is to every command, except where it is run as such: the networked loop, the DDS
+# nodes in lock-step (each node's <P>_<agent>_trigger; the plant relays the values sent).
+_CELLS.update({(c, "trigger"): _CELLS.get((c, "network"), Cell(APPLIED)) for c in COMMANDS})
+_CELLS.update({
+    ("simulate-sampled", "trigger"): Cell(APPLIED, "the networked loop: each edge's trigger is the sender's "
+                                      "generated <name>_<agent>_trigger(); the summary counts the packets"),
+    ("deploy-test", "trigger"): Cell(APPLIED, "lock-step: each node runs its <name>_<agent>_trigger() and flags "
+                                 "its reply, the plant relays the values last sent; compared with the host's "
+                                 "networked run, packets per edge too (not with --free-run)"),
+    ("pil", "trigger"): Cell(REFUSED, "the target's harness steps every agent at each sample with its "
+                         "neighbours' current filter states and runs no <name>_<agent>_trigger(), so the "
+                         "packets a trigger saves are not emulated; run it with synth deploy-test (the DDS "
+                         "nodes) or synth simulate --sample-period"),
+})
+
 # Pairs of features that do not combine in any command that takes both.
 _CONFLICTS: dict[frozenset[str], str] = {
     frozenset({"noise", "network"}): "measurement noise is not modelled in a networked run; drop one of the two",
+    frozenset({"noise", "trigger"}): "measurement noise is not modelled in a networked run; drop one of the two",
     frozenset({"ros2", "leader-input"}): "the ROS 2 wire of the nodes has no reference topic: give the leader as an "
                                          "expression of t, or drop --ros2",
 }
@@ -262,6 +280,9 @@ def design_features(design, *, network=None, sample_period: float | None = None,
         out.append("u_max")
     net = network if network is not None else (design.simulation.network if design.simulation is not None
                                                else None)
+    if net is not None and net.triggered:       # the trigger is a feature of its own; the rest is "network"
+        out.append("trigger")
+        net = replace(net, edges=tuple(replace(e, trigger=None) for e in net.edges))
     if net is not None and not (net.is_ideal(float(sample_period)) if sample_period is not None
                                 else trivial_network(net)):
         out.append("network")

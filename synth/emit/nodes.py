@@ -105,10 +105,11 @@ def out_degrees(model: ApiModel) -> dict[int, int]:
 
 
 def message_length(model: ApiModel) -> int:
-    """The message payload: a node's reply (n filter states and u), and the plant's lock-step
+    """The message payload: a node's reply (n filter states, u and a send flag per out-edge), and the plant's lock-step
     message to agent i (x_i and each in-neighbour's n filter states); at least MSG_V."""
     in_degree = max((len(a.neighbors) for a in model.agents), default=0)
-    return max(MSG_V, model.n + 1, model.n * (1 + in_degree))
+    out_degree = max(out_degrees(model).values(), default=0)     # a reply's send flags, one per out-edge
+    return max(MSG_V, model.n + 1 + out_degree, model.n * (1 + in_degree))
 
 
 def node_files(model: ApiModel, render: Callable[[str, dict], str], ctx: dict,
@@ -134,7 +135,9 @@ def node_files(model: ApiModel, render: Callable[[str, dict], str], ctx: dict,
     files = {f"{P}_node.h": render("dds/node.h.j2", ctx),
              f"{P}_node_common.c": render("dds/node_common.c.j2", ctx)}
     for a in model.agents:
-        files[f"{a.ident}_node.c"] = render("dds/node.c.j2", {**ctx, "a": a, "out_degree": deg[a.index]})
+        outs = [(b.index, b.name) for b in model.agents if a.index in b.neighbors]     # its out-edges
+        files[f"{a.ident}_node.c"] = render("dds/node.c.j2", {**ctx, "a": a, "out_degree": deg[a.index],
+                                                              "outs": outs})
     if ros2 is not None:
         pkg = ctx["ros2_pkg"]
         for name in ("package.xml", "CMakeLists.txt", f"msg/{ROS2_TYPE}.msg"):

@@ -39,13 +39,14 @@ from synth.law.backstepping import derive, reference_function
 from synth.mcap_log import write_mcap
 from synth.nodes.deploy_record import deploy_signals
 from synth.nodes.deploy_result import TRANSPORT, AgentAgreement, DeployResult, format_deploy
+from synth.nodes.deploy_trigger import host_run, packets, trigger_args, triggered_network
 from synth.nodes.plant import write_plant
 from synth.safe_read import read_json
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.closed_loop import build_closed_loop
 from synth.simulate.options import check_horizon, check_mcap, check_sample_period, check_sampling
 from synth.simulate.sampled import THIN_ABOVE, integrate_sampled
-from synth.simulate.signals import trajectory_signals
+from synth.simulate.signals import summarize, trajectory_signals
 from synth.spec.model import Design, as_design, load_spec
 from synth.status import OK
 from synth.watchdog import Watchdog, run_folder
@@ -190,7 +191,7 @@ def _parse_node(text: str, n: int, d: int):
     rows, delays, wall = [], [], None
     for line in text.splitlines():
         f = line.split()
-        if not f or f[0] == "dropped":
+        if not f or f[0] in ("dropped", "sent"):
             continue
         if f[0] == "delay":
             delays.append((f[1], int(f[2]), float.fromhex(f[3]), float.fromhex(f[4])))
@@ -261,6 +262,11 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
     require("deploy-test", design, sample_period=float(sample_period), mcap=mcap,
             ros2=ros2)     # what composes (synth.compose)
     namespace = check_ros2_namespace(ros2_namespace or design.name) if ros2 else None
+    net = triggered_network(design)     # a trigger alone: the nodes decide, the plant relays what was sent
+    if net is not None and free_run:
+        raise SpecError("deploy-test --free-run does not combine with simulation.network.trigger: the free-running "
+                        "nodes read their neighbours' own topics and hold no sent value; run it in lock-step "
+                        "(drop --free-run)", path=design.source, field="--free-run")
     if not (isinstance(listeners, int) and 0 <= listeners <= 64):
         raise SpecError(f"listeners must be 0 to 64, not {listeners!r}", field="listeners")
     law = derive(design)
@@ -300,18 +306,27 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
         states0 = []
         cmds = [("plant", [str(pkg / "build" / f"{P}_plant"), *common, "--state",
                            _hex(np.concatenate([x0[L.x(i)] for i in range(L.N)]))])]
+        trig = trigger_args(net, law) if net is not None else [[] for _ in names]
         for i, a in enumerate(design.agents):
             st = np.concatenate([x0[L.yhat(i)], x0[L.theta_hat(i)], [x0[L.chi(i)]] if has_chi else [], x0[L.w(i)]])
             states0.append(st)
-            cmds.append((a.name, [str(pkg / "build" / f"{P}_{a.name}_node"), *common, *listen, "--state", _hex(st)]))
+            cmds.append((a.name, [str(pkg / "build" / f"{P}_{a.name}_node"), *common, *listen, *trig[i], "--state",
+                                   _hex(st)]))
         budget = 30.0 + 3 * timeout + (K * sample_period * 2 if free_run else K * 0.05)
         _run_processes(cmds, env, logs, time.monotonic() + budget, dog)
         texts = {name: (logs / f"{name}.out").read_text(encoding="utf-8") for name, _ in cmds}
         # The host's sampled run of the same case, through the same package's C.
         be = CBackend(law)
         grid = np.linspace(0.0, K * sample_period, K + 1)
-        run = integrate_sampled(design, law, cl, be, names, K * sample_period, sample_period, grid)
-        sig = trajectory_signals(design, law, cl, guaranteed_bounds(design), run.t, run.y, be)
+        bounds = guaranteed_bounds(design)
+        if net is None:
+            run = integrate_sampled(design, law, cl, be, names, K * sample_period, sample_period, grid)
+        else:       # the networked loop, whose u is the one applied (it read the values held)
+            run, u_tab, cmd_tab, host_edges = host_run(law, cl, be, names, K, sample_period, grid, net, lambda t, y: (
+                summarize(names, trajectory_signals(design, law, cl, bounds, t, y, be), t)))
+        sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be)
+        if net is not None:
+            sig = {**sig, "u": u_tab, "u_command": cmd_tab}
         plant_rows = [[float.fromhex(v) for v in line.split()[1:]] for line in texts["plant"].splitlines()
                       if line.strip() and line.split()[0].isdigit()]
         agents = []
@@ -348,7 +363,8 @@ def deploy_test(plant: str | Path | Design, case: str, sample_period: float, hor
                               samples=K, processes=len(cmds), free_run=free_run,
                               wall_per_sample=(max(walls) / K) if walls else math.nan, agents=tuple(agents),
                               host_failure=run.failure.message if run.failure is not None else None,
-                              plant_dropped=_dropped(texts["plant"]))
+                              plant_dropped=_dropped(texts["plant"]),
+                              packets=packets(names, law, texts, host_edges) if net is not None else ())
         if out is not None:
             signals = None
             if mcap:

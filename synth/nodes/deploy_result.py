@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from synth.nodes.deploy_trigger import EdgePackets
 from synth.status import NAMES
 
 TRANSPORT = "cyclonedds, loopback"   # summary.json's mark of a deploy-test folder
@@ -45,6 +46,7 @@ class DeployResult:
     agents: tuple[AgentAgreement, ...]
     host_failure: str | None
     plant_dropped: tuple[tuple[str, int], ...] = ()     # the plant's inputs, as AgentAgreement.dropped
+    packets: tuple[EdgePackets, ...] = ()               # an event trigger: per edge, the nodes' packets and the host's
 
     @property
     def silent(self) -> tuple[str, ...]:
@@ -58,9 +60,10 @@ class DeployResult:
 
     @property
     def agree(self) -> bool:
-        """Lock-step agreement: every node ran every sample, u to 1e-12 relative."""
+        """Lock-step agreement: every node ran every sample, u to 1e-12 relative, and (an event
+        trigger) every edge sent the host's packets."""
         return (not self.free_run and all(a.samples == self.samples and a.max_rel_du <= 1e-12
-                                          for a in self.agents))
+                                          for a in self.agents) and all(p.agree for p in self.packets))
 
     @property
     def held(self) -> bool:
@@ -76,6 +79,9 @@ class DeployResult:
                 "wall_per_sample": self.wall_per_sample, "agree": self.agree, "held": self.held,
                 "host_failure": self.host_failure, "dropped_foreign": self.dropped,
                 "plant_dropped": dict(self.plant_dropped),
+                **({"packets": {p.edge: {"sent": p.sent, "host_sent": p.host_sent, "asked": p.asked,
+                                         "host_asked": p.host_asked} for p in self.packets}}
+                   if self.packets else {}),
                 "agents": {a.name: {"samples": a.samples, "status": a.status, "dropped": dict(a.dropped),
                                     "max_du": a.max_du, "max_rel_du": a.max_rel_du,
                                     "max_dstate": a.max_dstate, "max_dx": a.max_dx, "peak_u": a.peak_u,
@@ -100,6 +106,9 @@ def format_deploy(r: DeployResult) -> str:
         for topic, rec, mean, mx in a.delays:
             lines.append(f"    {topic:<24} received {rec}, age of the value used: mean {mean * 1e6:.1f} us, "
                          f"max {mx * 1e6:.1f} us")
+    for p in r.packets:
+        lines.append(f"  {p.edge:<16} sent {p.sent} of {p.asked} samples (host {p.host_sent} of {p.host_asked})"
+                     + ("" if p.agree else "  DIFFERS"))
     if not r.free_run:
         lines.append("agrees with the host's sampled run" if r.agree
                      else "DIFFERS from the host's sampled run")

@@ -52,10 +52,15 @@ def write_plant(folder: Path, prefix: str, source: str, case: str, names: tuple[
     text = gen.dump()
     fpath = folder / f"{fn}.c"
     fpath.write_text(text, encoding="utf-8")
+    # the edges j -> i by receiver, in y_nbr order: (sender, the flag's index among the sender's out-edges)
+    outs = [[i for i, nb in enumerate(neighbors) if j in nb] for j in range(len(names))]
+    edges = [(j, outs[j].index(i)) for i, nb in enumerate(neighbors) for j in nb]
+    first = [sum(len(nb) for nb in neighbors[:i]) for i in range(len(neighbors))]
+    relays = [(i, [first[i] + q for q in range(len(nb))]) for i, nb in enumerate(neighbors) if nb]
     ctx = {"banner": banner(source), "P": prefix, "M": prefix.upper(), "n": n, "names": names,
            "case": case, "fn": fn, "reps": reps, "substeps": substeps(Ts), "nx": len(xi),
            "ref_fn": ref_fn, "n_pinned": pinned,
-           "relays": [(i, nb) for i, nb in enumerate(neighbors) if nb], **ros2_context(prefix, names, ros2),
+           "relays": relays, "edges": edges, **ros2_context(prefix, names, ros2),
            **{f"sz_{k}": max(getattr(f, f"sz_{k}")() for f in funcs) for k in ("w", "iw", "arg", "res")}}
     main = folder / f"{prefix}_plant.c"
     main.write_text(template_environment().get_template("dds/plant.c.j2").render(ctx), encoding="utf-8")
