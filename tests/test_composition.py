@@ -26,6 +26,7 @@ from synth.errors import SynthError
 SMALL = Path(__file__).resolve().parent / "data" / "compose_small.yaml"
 U_MAX = 5.0
 NETWORK = "  network: {seed: 3, delay: 0.002, loss: 0.5}\n"
+TRIGGER = "  network: {trigger: {rule: fixed, threshold: 1.0e-3}}\n"     # an event trigger, nothing else
 POINT = {"t": 0.3, "x": [0.4, 0.1], "yhat": [0.2, 0.9], "neighbors": {"1": [0.1, 0.9]},
          "theta_hat": [0.1], "chi": 0.2}
 # the heavy rows: a derivation and a build or a process per cell
@@ -39,7 +40,7 @@ CLI = {"generate": "generate", "node-dds": "generate", "report": "report", "eval
 
 
 def spec(tmp_path: Path, *, law: str | None = None, leader_input: bool = False, u_max: float | None = None,
-         network: bool = False, name: str = "spec") -> Path:
+         network: bool = False, trigger: bool = False, name: str = "spec") -> Path:
     text = SMALL.read_text()
     if law is not None:
         text = text.replace("order: 2\n", f"order: 2\nlaw: {law}\n", 1)
@@ -50,6 +51,8 @@ def spec(tmp_path: Path, *, law: str | None = None, leader_input: bool = False, 
         text = text.replace("  horizon: 0.5\n", "  horizon: 0.5\n  reference: sin(t)\n", 1)
     if network:
         text = text.replace("  horizon: 0.5\n", "  horizon: 0.5\n" + NETWORK, 1)
+    if trigger:
+        text = text.replace("  horizon: 0.5\n", "  horizon: 0.5\n" + TRIGGER, 1)
     p = tmp_path / f"{name}.yaml"
     p.write_text(text)
     return p
@@ -65,6 +68,8 @@ def spec_for(tmp_path: Path, feature: str, **kw) -> Path:
         kw["u_max"] = U_MAX
     elif feature == "network":
         kw["network"] = True
+    elif feature == "trigger":
+        kw["trigger"] = True
     return spec(tmp_path, **kw)
 
 
@@ -248,7 +253,7 @@ def _na_cells() -> list:
     for command, row in compose.matrix():
         for f, c in row:
             if c.kind == compose.NA:
-                slow = command in SLOW_ROWS and f == "network"
+                slow = command in SLOW_ROWS and f in ("network", "trigger")
                 out.append(pytest.param(command, f, id=f"{command}-{f}", marks=[pytest.mark.slow] if slow else []))
     return out
 
@@ -271,7 +276,7 @@ def test_an_na_pair_is_one_the_command_cannot_take_or_runs_unchanged(command, fe
     elif feature == "ros2":
         assert "--ros2" not in _options(CLI[command]) if CLI[command] else True
     else:
-        assert feature == "network", "only a network is a spec feature a command may leave alone"
+        assert feature in ("network", "trigger"), "only a network is a spec feature a command may leave alone"
         if command == "node-dds" and not shutil.which("make"):
             pytest.skip("make is missing")
         rc, out, err = run(command, spec_for(tmp_path, feature), tmp_path, feature, capsys)
@@ -306,6 +311,9 @@ def test_an_applied_pair_runs_with_the_feature(command, feature, tmp_path, capsy
         if feature == "network":
             assert "networked: delay 0.002 s, loss 50 %, seed 3" in out
             assert "network" in case
+        if feature == "trigger":                # the trigger decided: fewer packets than periods on an edge
+            edges = case["network"]["edges"]
+            assert any(e.get("periodic") and e["sent"] < e["periodic"] for e in edges), edges
     if feature == "mcap":                   # the record, beside the NPZ (tests/test_mcap.py reads it)
         assert (tmp_path / "out" / "nominal.mcap").stat().st_size > 0
 

@@ -201,3 +201,49 @@ def test_an_out_folder_with_a_foreign_summary_is_refused_before_any_work(tmp_pat
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "did not write" in err[0], err
     assert (out / "summary.json").read_text() == summary
+
+
+TRIGGERED = ROOT / "specs" / "paper_triggered.yaml"
+
+
+def _deploy_triggered():
+    from synth.nodes.deploy import deploy_test
+    return deploy_test(TRIGGERED, "case2", 3.978e-5, 0.01, timeout=120.0)
+
+
+@needs_dds
+def test_deploy_test_of_a_triggered_spec_agrees_with_the_host_and_sends_its_packets():
+    # Each node decides with its own <P>_<agent>_trigger() and the plant relays the values last
+    # sent: the host's networked run of the same trigger, u to 1e-12 and the same packets per edge.
+    r = _deploy_triggered()
+    assert r.agree and r.host_failure is None, r
+    assert all(a.samples == r.samples == 251 and a.max_du <= 1e-12 and a.max_dstate <= 1e-12 for a in r.agents), r
+    assert {p.edge for p in r.packets} == {"agent3->agent1", "agent3->agent2", "agent2->agent4"}
+    for p in r.packets:
+        assert p.sent == p.host_sent and p.asked == p.host_asked == 251 and 0 < p.sent < p.asked, p
+    assert _wait_for(lambda: not _deploy_processes(), 60.0)
+
+
+@needs_dds
+@pytest.mark.slow
+def test_nodes_that_ignore_the_trigger_are_told_apart(monkeypatch):
+    # The nodes without --trigger send at every sample, so the plant relays their current states:
+    # the packets and u then differ from the host's triggered run, and deploy-test says so.
+    import synth.nodes.deploy as deploy
+    monkeypatch.setattr(deploy, "trigger_args", lambda net, law: [[] for _ in law.agents])
+    r = _deploy_triggered()
+    assert not r.agree
+    assert all(p.sent == p.asked == 251 and p.host_sent < 251 and not p.agree for p in r.packets), r.packets
+    assert max(a.max_du for a in r.agents) > 1e-6, r.agents
+
+
+def test_a_triggered_free_run_and_a_delayed_trigger_are_refused_in_one_line(tmp_path):
+    r = _run(["deploy-test", "--plant", str(TRIGGERED), "--case", "case2", "--sample-period", "4e-5",
+              "--horizon", "0.01", "--free-run"])
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "--free-run" in r.stderr and "simulation.network.trigger" in r.stderr, r.stderr
+    spec = tmp_path / "delayed.yaml"
+    spec.write_text(TRIGGERED.read_text().replace("    trigger: {", "    delay: 1.0e-4\n    trigger: {", 1))
+    r = _run(["deploy-test", "--plant", str(spec), "--case", "case2", "--sample-period", "4e-5", "--horizon", "0.01"])
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "does not combine with a network" in r.stderr and "delay" in r.stderr, r.stderr
