@@ -118,3 +118,6 @@ def test_the_message_grows_to_carry_x_and_every_in_neighbours_filter_states():
     assert message_length(star) == 18
     assert message_length(SimpleNamespace(n=2, agents=[SimpleNamespace(neighbors=(1,))])) == MSG_V == 16
     assert message_length(SimpleNamespace(n=15, agents=[SimpleNamespace(neighbors=())])) == 16
+    # a reply carries a send flag per out-edge (the event trigger): a hub heard by 15 agents, n + 1 + 15
+    fan = SimpleNamespace(n=2, agents=[SimpleNamespace(neighbors=())] + [SimpleNamespace(neighbors=(0,))] * 15)
+    assert message_length(fan) == 18

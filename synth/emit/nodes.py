@@ -108,7 +108,8 @@ def message_length(model: ApiModel) -> int:
     """The message payload: a node's reply (n filter states, u and a send flag per out-edge), and the plant's lock-step
     message to agent i (x_i and each in-neighbour's n filter states); at least MSG_V."""
     in_degree = max((len(a.neighbors) for a in model.agents), default=0)
-    out_degree = max(out_degrees(model).values(), default=0)     # a reply's send flags, one per out-edge
+    heard = [j for a in model.agents for j in a.neighbors]
+    out_degree = max((heard.count(j) for j in set(heard)), default=0)     # a reply's send flags, one per out-edge
     return max(MSG_V, model.n + 1 + out_degree, model.n * (1 + in_degree))
 
 
