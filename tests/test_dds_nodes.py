@@ -19,6 +19,7 @@ import pytest
 
 from synth.emit.build import compiler
 from synth.emit.nodes import require_dds
+from synth.nodes.deploy import deploy_test, format_deploy
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"
@@ -207,7 +208,6 @@ TRIGGERED = ROOT / "specs" / "paper_triggered.yaml"
 
 
 def _deploy_triggered():
-    from synth.nodes.deploy import deploy_test
     return deploy_test(TRIGGERED, "case2", 3.978e-5, 0.01, timeout=120.0)
 
 
@@ -217,7 +217,10 @@ def test_deploy_test_of_a_triggered_spec_agrees_with_the_host_and_sends_its_pack
     # sent: the host's networked run of the same trigger, u to 1e-12 and the same packets per edge.
     r = _deploy_triggered()
     assert r.agree and r.host_failure is None, r
-    assert all(a.samples == r.samples == 251 and a.max_du <= 1e-12 and a.max_dstate <= 1e-12 for a in r.agents), r
+    # bit for bit: the host's loop advances the plants by the plant process's own step of one period
+    assert all(a.samples == r.samples == 251 and a.max_du == 0.0 and a.max_dstate == 0.0 and a.max_dx == 0.0
+               for a in r.agents), r
+    assert "agrees with the host's networked run (the same packets on every edge)" in format_deploy(r)
     assert {p.edge for p in r.packets} == {"agent3->agent1", "agent3->agent2", "agent2->agent4"}
     for p in r.packets:
         assert p.sent == p.host_sent and p.asked == p.host_asked == 251 and 0 < p.sent < p.asked, p

@@ -110,8 +110,9 @@ def format_deploy(r: DeployResult) -> str:
         lines.append(f"  {p.edge:<16} sent {p.sent} of {p.asked} samples (host {p.host_sent} of {p.host_asked})"
                      + ("" if p.agree else "  DIFFERS"))
     if not r.free_run:
-        lines.append("agrees with the host's sampled run" if r.agree
-                     else "DIFFERS from the host's sampled run")
+        run = "networked run (the same packets on every edge)" if r.packets else "sampled run"
+        lines.append(f"agrees with the host's {run}" if r.agree
+                     else f"DIFFERS from the host's {run.split(' (')[0]}")
     else:
         lines.append(_free_run_verdict(r))
     if r.host_failure:

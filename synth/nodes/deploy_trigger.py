@@ -7,7 +7,10 @@ states of sample k go out (on those states, at t = k Ts, with the zbar of its la
 host's networked loop asks the same C (synth.network.channel.Channel.offer); the plant process
 relays to each agent the states its in-neighbours last SENT. The host's run is that networked
 loop, whose applied u is recorded here (its u cannot be recomputed from the states: the law read
-the values held, not the current ones).
+the values held, not the current ones), with the plants advanced over each period by the very
+step the plant process runs (the sampled loop's, :func:`plant_step_function`): the loop's own
+substep takes dt = t_k - t_(k-1), which differs from Ts in the last bit and, amplified by the
+law over a few thousand samples, by 1e-10 in u.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numpy as np
 from synth.network.model import NetworkModel
 from synth.simulate.networked import integrate_networked
 from synth.simulate.records import Run
+from synth.simulate.sampled import plant_step_function
 
 
 @dataclass(frozen=True)
@@ -85,7 +89,17 @@ def host_run(law, cl, be, names: tuple[str, ...], K: int, Ts: float, grid: np.nd
     """The host's networked run of K samples: the run, the applied u and the law's command per
     sample (K x N, NaN past a failure), and per edge label (sent, asked)."""
     rec = _Recording(be, len(names))
-    run, stats = integrate_networked(law, cl, rec, names, K * Ts, Ts, grid, net, summarize_rows=summarize_rows)
+    G, reps, xi = plant_step_function(cl, Ts)
+
+    def one_period(x: np.ndarray, t0: float, u: np.ndarray, dt: float) -> np.ndarray:
+        # one clock and no delay: every interval between the loop's instants is one period
+        z = np.concatenate([x, [t0], u])
+        for _ in range(reps):
+            z = np.asarray(G(z)).ravel()
+        return z[:len(xi)]
+
+    run, stats = integrate_networked(law, cl, rec, names, K * Ts, Ts, grid, net, summarize_rows=summarize_rows,
+                                     plant_step=one_period)
 
     def table(rows: list[list[float]]) -> np.ndarray:
         a = np.full((K, len(rows)), np.nan)

@@ -105,12 +105,14 @@ def _refuse_events(network: NetworkModel, names: tuple[str, ...], per_agent: lis
 # long: the event loop with its bookkeeping (clocks, channels, recording); one agent's sample is its body.
 def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: float, Ts: float,
                         grid: np.ndarray, network: NetworkModel, *, quiet: bool = True, desc: str = "",
-                        summarize_rows: Callable) -> tuple[Run, dict]:
+                        summarize_rows: Callable, plant_step: Callable | None = None) -> tuple[Run, dict]:
     """Run the networked sampled loop; returns the run record and the network's statistics
     (``{"seed": ..., "edges": [EdgeStats as dicts]}``) for summary.json.
 
     ``be`` is the C backend (:class:`synth.simulate.adapters.c_runtime.CBackend`): each agent
-    runs the package's ``step()``."""
+    runs the package's ``step()``. ``plant_step(x, t0, u, dt) -> x``: the plants over one
+    interval between instants (default: RK4 in substeps of at most 1e-4 s, dt / m each);
+    deploy-test passes the sampled loop's step of one period, which its plant process runs."""
     L = cl.layout
     N = L.N
     # The run ends where the synchronous loop ends: after its whole samples within the horizon.
@@ -122,6 +124,8 @@ def integrate_networked(law, cl: ClosedLoop, be, names: tuple[str, ...], t_end: 
     if events > MAX_EVENTS:
         _refuse_events(network, names, per_agent, periods, t_end)
     plant, xi = _plant_substep(law, cl)
+    if plant_step is not None:
+        plant = plant_step
     s = cl.x0.copy()
     rngs = generators(network)
     out_edges: list[list[Channel]] = [[] for _ in range(N)]
