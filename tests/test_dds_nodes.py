@@ -250,3 +250,17 @@ def test_a_triggered_free_run_and_a_delayed_trigger_are_refused_in_one_line(tmp_
     r = _run(["deploy-test", "--plant", str(spec), "--case", "case2", "--sample-period", "4e-5", "--horizon", "0.01"])
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "does not combine with a network" in r.stderr and "delay" in r.stderr, r.stderr
+
+
+@needs_dds
+def test_a_dynamic_trigger_with_a_dwell_and_leader_input_runs_on_the_nodes_bit_for_bit(tmp_path):
+    # Girard's eta and the dwell live in each node's trigger state; the pinned agent reads the
+    # plant process's reference topic: the host's networked run, to the bit and packet for packet.
+    text = (ROOT / "tests" / "data" / "compose_small.yaml").read_text().replace("leader: sin(t)\n", "leader: input\n")
+    spec = tmp_path / "dyn.yaml"
+    spec.write_text(text.replace("  horizon: 0.5\n", "  horizon: 0.5\n  reference: sin(t)\n  network: {trigger: "
+                                 "{rule: dynamic, sigma: 0.05, floor: 1.0e-4, beta: 5, eta0: 0.001, dwell: 0.002}}\n"))
+    r = deploy_test(spec, "nominal", 1e-3, 0.3, timeout=120.0)
+    assert r.agree and all(a.max_du == 0.0 and a.max_dx == 0.0 for a in r.agents), r
+    (p,) = r.packets
+    assert p.edge == "agent1->agent2" and p.sent == p.host_sent and 0 < p.sent < p.asked == 300, p
