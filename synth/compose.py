@@ -304,7 +304,7 @@ def require(command: str, design, *, network=None, network_field: str | None = N
     present = design_features(design, network=network, sample_period=sample_period, precision=precision,
                               noise=noise, mcap=mcap, ros2=ros2)
     check(command, present, path=design.source,
-          fields={"network": network_field} if network_field is not None else None)
+          fields={"network": network_field, "trigger": network_field} if network_field is not None else None)
 
 
 def network_summary(design) -> str | None:

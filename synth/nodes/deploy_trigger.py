@@ -93,6 +93,7 @@ def host_run(law, cl, be, names: tuple[str, ...], K: int, Ts: float, grid: np.nd
 
     def one_period(x: np.ndarray, t0: float, u: np.ndarray, dt: float) -> np.ndarray:
         # one clock and no delay: every interval between the loop's instants is one period
+        assert abs(dt - Ts) <= 1e-9 * Ts, (dt, Ts)      # what synth.compose lets through
         z = np.concatenate([x, [t0], u])
         for _ in range(reps):
             z = np.asarray(G(z)).ravel()
