@@ -240,16 +240,16 @@ def test_nodes_that_ignore_the_trigger_are_told_apart(monkeypatch):
     assert max(a.max_du for a in r.agents) > 1e-6, r.agents
 
 
-def test_a_triggered_free_run_and_a_delayed_trigger_are_refused_in_one_line(tmp_path):
-    r = _run(["deploy-test", "--plant", str(TRIGGERED), "--case", "case2", "--sample-period", "4e-5",
-              "--horizon", "0.01", "--free-run"])
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    assert "--free-run" in r.stderr and "simulation.network.trigger" in r.stderr, r.stderr
+def test_a_triggered_free_run_and_a_delayed_trigger_are_refused_in_one_line(tmp_path, capsys):
+    from synth import cli
     spec = tmp_path / "delayed.yaml"
     spec.write_text(TRIGGERED.read_text().replace("    trigger: {", "    delay: 1.0e-4\n    trigger: {", 1))
-    r = _run(["deploy-test", "--plant", str(spec), "--case", "case2", "--sample-period", "4e-5", "--horizon", "0.01"])
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    assert "does not combine with a network" in r.stderr and "delay" in r.stderr, r.stderr
+    for path, extra, words in ((TRIGGERED, ["--free-run"], ("--free-run", "simulation.network.trigger")),
+                               (spec, [], ("does not combine with a network", "delay"))):
+        code = cli.main(["deploy-test", "--plant", str(path), "--case", "case2", "--sample-period", "4e-5",
+                         "--horizon", "0.01", *extra])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and all(w in err[0] for w in words), err
 
 
 @needs_dds
