@@ -19,6 +19,7 @@ import pytest
 
 from synth.emit.build import compiler
 from synth.emit.nodes import require_dds
+from synth.nodes.deploy import deploy_test, format_deploy
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "specs" / "paper.yaml"
@@ -201,3 +202,65 @@ def test_an_out_folder_with_a_foreign_summary_is_refused_before_any_work(tmp_pat
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "did not write" in err[0], err
     assert (out / "summary.json").read_text() == summary
+
+
+TRIGGERED = ROOT / "specs" / "paper_triggered.yaml"
+
+
+def _deploy_triggered():
+    return deploy_test(TRIGGERED, "case2", 3.978e-5, 0.01, timeout=120.0)
+
+
+@needs_dds
+def test_deploy_test_of_a_triggered_spec_agrees_with_the_host_and_sends_its_packets():
+    # Each node decides with its own <P>_<agent>_trigger() and the plant relays the values last
+    # sent: the host's networked run of the same trigger, u to 1e-12 and the same packets per edge.
+    r = _deploy_triggered()
+    assert r.agree and r.host_failure is None, r
+    # bit for bit: the host's loop advances the plants by the plant process's own step of one period
+    assert all(a.samples == r.samples == 251 and a.max_du == 0.0 and a.max_dstate == 0.0 and a.max_dx == 0.0
+               for a in r.agents), r
+    assert "agrees with the host's networked run (the same packets on every edge)" in format_deploy(r)
+    assert {p.edge for p in r.packets} == {"agent3->agent1", "agent3->agent2", "agent2->agent4"}
+    for p in r.packets:
+        assert p.sent == p.host_sent and p.asked == p.host_asked == 251 and 0 < p.sent < p.asked, p
+    assert _wait_for(lambda: not _deploy_processes(), 60.0)
+
+
+@needs_dds
+@pytest.mark.slow
+def test_nodes_that_ignore_the_trigger_are_told_apart(monkeypatch):
+    # The nodes without --trigger send at every sample, so the plant relays their current states:
+    # the packets and u then differ from the host's triggered run, and deploy-test says so.
+    import synth.nodes.deploy as deploy
+    monkeypatch.setattr(deploy, "trigger_args", lambda net, law: [[] for _ in law.agents])
+    r = _deploy_triggered()
+    assert not r.agree
+    assert all(p.sent == p.asked == 251 and p.host_sent < 251 and not p.agree for p in r.packets), r.packets
+    assert max(a.max_du for a in r.agents) > 1e-6, r.agents
+
+
+def test_a_triggered_free_run_and_a_delayed_trigger_are_refused_in_one_line(tmp_path, capsys):
+    from synth import cli
+    spec = tmp_path / "delayed.yaml"
+    spec.write_text(TRIGGERED.read_text().replace("    trigger: {", "    delay: 1.0e-4\n    trigger: {", 1))
+    for path, extra, words in ((TRIGGERED, ["--free-run"], ("--free-run", "simulation.network.trigger")),
+                               (spec, [], ("does not combine with a network", "delay"))):
+        code = cli.main(["deploy-test", "--plant", str(path), "--case", "case2", "--sample-period", "4e-5",
+                         "--horizon", "0.01", *extra])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and all(w in err[0] for w in words), err
+
+
+@needs_dds
+def test_a_dynamic_trigger_with_a_dwell_and_leader_input_runs_on_the_nodes_bit_for_bit(tmp_path):
+    # Girard's eta and the dwell live in each node's trigger state; the pinned agent reads the
+    # plant process's reference topic: the host's networked run, to the bit and packet for packet.
+    text = (ROOT / "tests" / "data" / "compose_small.yaml").read_text().replace("leader: sin(t)\n", "leader: input\n")
+    spec = tmp_path / "dyn.yaml"
+    spec.write_text(text.replace("  horizon: 0.5\n", "  horizon: 0.5\n  reference: sin(t)\n  network: {trigger: "
+                                 "{rule: dynamic, sigma: 0.05, floor: 1.0e-4, beta: 5, eta0: 0.001, dwell: 0.002}}\n"))
+    r = deploy_test(spec, "nominal", 1e-3, 0.3, timeout=120.0)
+    assert r.agree and all(a.max_du == 0.0 and a.max_dx == 0.0 for a in r.agents), r
+    (p,) = r.packets
+    assert p.edge == "agent1->agent2" and p.sent == p.host_sent and 0 < p.sent < p.asked == 300, p
