@@ -207,10 +207,9 @@ _CELLS.update({
     ("deploy-test", "trigger"): Cell(APPLIED, "lock-step: each node runs its <name>_<agent>_trigger() and flags "
                                  "its reply, the plant relays the values last sent; compared with the host's "
                                  "networked run, packets per edge too (not with --free-run)"),
-    ("pil", "trigger"): Cell(REFUSED, "the target's harness steps every agent at each sample with its "
-                         "neighbours' current filter states and runs no <name>_<agent>_trigger(), so the "
-                         "packets a trigger saves are not emulated; run it with synth deploy-test (the DDS "
-                         "nodes) or synth simulate --sample-period"),
+    ("pil", "trigger"): Cell(APPLIED, "on the target: the harness runs each sender's <name>_<agent>_trigger() "
+                         "per out-edge and steps each agent with the values last sent; compared with the "
+                         "host's networked run, packets per edge too (with --agents all)"),
 })
 
 # Pairs of features that do not combine in any command that takes both.

@@ -50,19 +50,27 @@ def out_edges(law) -> list[list[int]]:
     return [[i for i, a in enumerate(law.agents) if j in a.neighbors] for j in range(len(law.agents))]
 
 
-def trigger_args(net: NetworkModel, law) -> list[list[str]]:
-    """Per agent, its node's ``--trigger`` option (8 values per out-edge, hex floats; an edge
-    without a trigger sends at every sample, rule 0), [] for an agent with no out-edge."""
+def edge_values(net: NetworkModel, law) -> list[list[list[float]]]:
+    """Per agent, per out-edge (in :func:`out_edges` order), the 8 values of its trigger: rule,
+    threshold, sigma, floor, beta, theta, dwell, eta0 (an edge without a trigger sends at every
+    sample, rule 0). The DDS nodes take them as ``--trigger``, the PIL harness as constants."""
     by_edge = {(e.sender, e.receiver): e.trigger for e in net.edges if e.sender is not None}
     out = []
     for j, receivers in enumerate(out_edges(law)):
-        vals: list[float] = []
+        vals: list[list[float]] = []
         for i in receivers:
             t = by_edge.get((j, i))
-            vals += ([0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0] if t is None else
-                     [float(t.code), t.threshold, t.sigma, t.floor, t.beta, t.theta, t.dwell, t.eta0])
-        out.append(["--trigger", ",".join(float(v).hex() for v in vals)] if vals else [])
+            vals.append([0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0] if t is None else
+                        [float(t.code), t.threshold, t.sigma, t.floor, t.beta, t.theta, t.dwell, t.eta0])
+        out.append(vals)
     return out
+
+
+def trigger_args(net: NetworkModel, law) -> list[list[str]]:
+    """Per agent, its node's ``--trigger`` option (8 values per out-edge, hex floats), [] for
+    an agent with no out-edge."""
+    return [["--trigger", ",".join(float(v).hex() for e in edges for v in e)] if edges else []
+            for edges in edge_values(net, law)]
 
 
 class _Recording:

@@ -67,6 +67,7 @@ class PilImage:
     precision: str
     y0_len: int = 0          #: n + 1 with ``leader: input`` (y0 travels in every request), else 0
     nw: int = 0              #: the law's own states per agent (they travel both ways), else 0
+    n_edges: int = 0         #: triggered: the graph's edges, whose (sent, asked) end every reply
 
 
 # One environment per process, as synth.emit.package's (building one and compiling its templates
@@ -91,8 +92,24 @@ def _y0_len(law: DerivedLaw) -> int:
     return law.n + 1 if law.design.leader_input else 0
 
 
+def trigger_edges(law: DerivedLaw, trigger: list[list[list[float]]] | None) -> list[dict]:
+    """The harness's triggered edges j -> i in :func:`synth.nodes.deploy_trigger.out_edges`
+    order, each with its 8 values (synth.nodes.deploy_trigger.edge_values) as C99 hex literals
+    (exact in the C as in the host's ctypes call); [] without a trigger."""
+    if trigger is None:
+        return []
+    from synth.nodes.deploy_trigger import out_edges
+    edges = []
+    for j, receivers in enumerate(out_edges(law)):
+        for i, vals in zip(receivers, trigger[j]):
+            edges.append(dict(index=len(edges), sender=j, receiver=i, rule=int(vals[0]),
+                              vals=[float(v).hex() for v in vals[1:7]], eta0=float(vals[7]).hex(),
+                              label=f"{law.agents[j].name}->{law.agents[i].name}"))
+    return edges
+
+
 def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = None,
-                   hang_at: int | None = None) -> dict[str, str]:
+                   hang_at: int | None = None, trigger: list[list[list[float]]] | None = None) -> dict[str, str]:
     """The harness files, by name, for ``law`` at ``precision``.
 
     Parameters
@@ -103,6 +120,11 @@ def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = No
         ``"float"`` or ``"double"``.
     fault_at, hang_at : int, optional
         Test hooks: a bus fault, or an endless loop, at that sample.
+    trigger : list, optional
+        Per agent, per out-edge, the 8 values of its event trigger
+        (:func:`synth.nodes.deploy_trigger.edge_values`): the harness then runs each sender's
+        ``<P>_<agent>_trigger()`` per out-edge before the agents step and gives each agent the
+        values its in-neighbours last sent.
 
     Returns
     -------
@@ -115,11 +137,15 @@ def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = No
     hexdigits = 8 if precision == "float" else 16
     y0_len = _y0_len(law)
     nw = law.agents[0].nw
+    edges = trigger_edges(law, trigger)
+    edge_of = {(e["sender"], e["receiver"]): e["index"] for e in edges}
     ctx = dict(name=name, n=n, n_agents=N, d_max=d_max, hexdigits=hexdigits, y0_len=y0_len, nw=nw,
                uint="uint32_t" if precision == "float" else "uint64_t",
-               line_max=(3 + y0_len + N * (2 * n + d_max + 6 + nw)) * (hexdigits + 2) + 64,
+               line_max=(3 + y0_len + N * (2 * n + d_max + 6 + nw)) * (hexdigits + 2) + 24 * len(edges) + 64,
                agents=[dict(c_name=f"{name}_{a.name}", index=i, neighbors=list(a.neighbors),
+                            nbr_edges=[edge_of.get((j, i)) for j in a.neighbors],
                             y0_input=bool(a.y0_input)) for i, a in enumerate(law.agents)],
+               edges=edges,
                fault_at=fault_at, hang_at=hang_at,
                has_chi=families.of(law.design.law, law.design.law_saturation).has_chi)
     env = _environment()
@@ -129,7 +155,7 @@ def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = No
 
 
 def build_image(law: DerivedLaw, precision: str, folder: Path, *, fault_at: int | None = None,
-                hang_at: int | None = None) -> PilImage:
+                hang_at: int | None = None, trigger: list[list[list[float]]] | None = None) -> PilImage:
     """Render the harness into ``folder`` and cross-compile it with the generated package.
 
     Parameters
@@ -142,6 +168,8 @@ def build_image(law: DerivedLaw, precision: str, folder: Path, *, fault_at: int 
         An existing, empty build folder.
     fault_at, hang_at : int, optional
         Test hooks, see :func:`render_harness`.
+    trigger : list, optional
+        The event triggers, see :func:`render_harness`.
 
     Returns
     -------
@@ -153,7 +181,8 @@ def build_image(law: DerivedLaw, precision: str, folder: Path, *, fault_at: int 
     for f in pkg.iterdir():
         if f.suffix in (".c", ".h") and not f.name.endswith("_sim.c"):
             shutil.copyfile(f, folder / f.name)
-    for fname, text in render_harness(law, precision, fault_at=fault_at, hang_at=hang_at).items():
+    for fname, text in render_harness(law, precision, fault_at=fault_at, hang_at=hang_at,
+                                             trigger=trigger).items():
         (folder / fname).write_text(text, encoding="utf-8")
     sources = sorted(p.name for p in folder.glob("*.c"))
     elf = folder / "pil.elf"
@@ -163,4 +192,5 @@ def build_image(law: DerivedLaw, precision: str, folder: Path, *, fault_at: int 
         first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:300])
         raise GenerationError(f"cross-compiling the PIL image failed: {first}")
     return PilImage(elf=elf, n=law.n, n_agents=len(law.agents), d_max=max(a.d for a in law.agents),
-                    precision=precision, y0_len=_y0_len(law), nw=law.agents[0].nw)
+                    precision=precision, y0_len=_y0_len(law), nw=law.agents[0].nw,
+                    n_edges=len(trigger_edges(law, trigger)))

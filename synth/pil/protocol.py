@@ -6,7 +6,8 @@ the target computed: the comparison with the host build measures the arithmetic,
 transport. With ``leader: input`` each request also carries the reference (y0, y0', ...,
 y0^(n)) at t, right after dt, for the pinned agents; with an expression leader the line is
 as before. A law with its own states (``w``, e.g. command-filtered) sends them after chi and gets
-them back, advanced, at the end of each agent's reply.
+them back, advanced, at the end of each agent's reply. With an event trigger the reply ends with
+each edge's packets sent and samples asked since the case began (two decimals per edge).
 """
 
 from __future__ import annotations
@@ -48,20 +49,25 @@ class SampleReply:
     zeta_filter: np.ndarray
     zeta_track: np.ndarray
     w: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))     # N x nw, advanced
+    packets: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=int))  # per edge: sent, asked
 
 
-def decode_reply(precision: str, line: str, n: int, n_agents: int, d_max: int, nw: int = 0) -> SampleReply:
-    """Parse one ``R ...`` line (``nw``: the law's own states per agent); ValueError on a malformed one."""
+def decode_reply(precision: str, line: str, n: int, n_agents: int, d_max: int, nw: int = 0,
+                 n_edges: int = 0) -> SampleReply:
+    """Parse one ``R ...`` line (``nw``: the law's own states per agent; ``n_edges``: an event
+    trigger's edges, whose packets sent and samples asked since the case began end the line);
+    ValueError on a malformed one."""
     real, uint, _ = _dtypes(precision)
     f = line.split()
     per = 2 + 1 + n + d_max + 3 + nw
-    if not f or f[0] != "R" or len(f) != 1 + n_agents * per:
+    if not f or f[0] != "R" or len(f) != 1 + n_agents * per + 2 * n_edges:
         raise ValueError(f"malformed reply: {line[:80]!r}")
-    a = np.array(f[1:], dtype=object).reshape(n_agents, per)
+    packets = np.array([int(v) for v in f[1 + n_agents * per:]], dtype=int).reshape(n_edges, 2)
+    a = np.array(f[1:1 + n_agents * per], dtype=object).reshape(n_agents, per)
     st = a[:, 0].astype(int)
     ticks = a[:, 1].astype(int)
     vals = np.array([[int(v, 16) for v in row] for row in a[:, 2:]], dtype=uint).view(real).astype(float)
     return SampleReply(status=st, ticks=ticks, u=vals[:, 0], yhat=vals[:, 1:1 + n],
                        theta_hat=vals[:, 1 + n:1 + n + d_max], chi=vals[:, 1 + n + d_max],
                        zeta_filter=vals[:, 2 + n + d_max], zeta_track=vals[:, 3 + n + d_max],
-                       w=vals[:, 4 + n + d_max:])
+                       w=vals[:, 4 + n + d_max:], packets=packets)

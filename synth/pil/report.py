@@ -41,6 +41,10 @@ def format_pil(result: PilResult) -> str:
             lines.append(f"  {nm:<12} {cell(v['u']['abs'], '>10.3g')} {cell(v['u']['rel'], '>10.3g')} "
                          f"{cell(ds, '>10.3g')} {cell(f.get('zeta_filter', float('nan')), '>7.3f')} "
                          f"{cell(f.get('zeta_track', float('nan')), '>7.3f')} {cs}")
+        for e in c.get("packets", ()):       # an event trigger, decided on the target
+            lines.append(f"  {e['edge']:<18} packets {e['sent']} of {e['asked']} on the target, "
+                         f"{e['host_sent']} of {e['host_asked']} on the host"
+                         f"{'' if e['agree'] else '  DIFFER'}")
         if c["failure"]:
             lines.append(f"  stopped: {c['failure']}")
     return "\n".join(lines)

@@ -178,7 +178,7 @@ class PilTarget:
         line = self._readline(self.timeout, what)
         try:
             r = decode_reply(self.image.precision, line, self.image.n, self.image.n_agents, self.image.d_max,
-                             self.image.nw)
+                             self.image.nw, self.image.n_edges)
         except ValueError as exc:
             raise PilTargetError(f"the PIL target's reply at {what} is malformed: {exc}") from None
         bad = [int(s) for s in r.status if s != OK]
@@ -265,10 +265,15 @@ class PilBackend(_LoggedBackend):
         super().__init__(host)
         self.target = target
         self.on_target = on_target          # bool per agent; None: every agent on the target
+        self.packets: list[np.ndarray] = []     # an event trigger: per case, its last reply's (sent, asked) per edge
 
     def step_network(self, t, dt, x, yhat, theta_hat, chi, w=None):
         # leader: input: the y0 the host build is fed at t (simulation.reference), same bits
         r = self.target.step(t, dt, x, yhat, theta_hat, chi, self.host.reference(t), w)
+        if r.packets.size:
+            if t == 0.0 or not self.packets:        # a case begins (the log splits there too)
+                self.packets.append(r.packets)
+            self.packets[-1] = r.packets
         out = [r.status, r.u, r.yhat, r.theta_hat, r.chi, r.zeta_filter, r.zeta_track]
         if w is not None:                   # a law's own states, advanced on the target
             out.append(r.w)

@@ -18,7 +18,9 @@ from synth.errors import SpecError
 from synth.law.backstepping import DerivedLaw
 from synth.pil.build import ARM_CC, QEMU, build_image, require_tool
 from synth.pil.run import INSTRUCTIONS_PER_TICK, HostBackend, PilBackend, PilTarget
+from synth.nodes.deploy_trigger import edge_values, triggered_network
 from synth.pil.scratch import build_folder
+from synth.pil.trigger import edge_packets, host_reference, untriggered
 from synth.simulate import run as _run
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.options import SimulationOptions, check_mcap
@@ -80,11 +82,12 @@ class PilOptions:
         if self.mcap:
             check_mcap(self.out)
 
-    def sim_options(self, backend, out: Path | None = None) -> SimulationOptions:
-        """The :class:`SimulationOptions` of one of the two runs."""
+    def sim_options(self, backend, out: Path | None = None, network=None) -> SimulationOptions:
+        """The :class:`SimulationOptions` of one of the two runs (``network``: one that replaces
+        the spec's, the synchronous one when the target holds an event trigger's values)."""
         return SimulationOptions(case=self.case, out=out, quiet=self.quiet, backend=backend or "c",
                                  sample_period=self.sample_period, horizon=self.horizon,
-                                 figures=out is not None)
+                                 figures=out is not None, network=network)
 
     def agent_mask(self, design: Design) -> np.ndarray:
         """Which agents run on the target."""
@@ -205,6 +208,11 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
         require_tool(tool)
     o.sim_options(None).check_design(design, command="pil", precision=o.precision, mcap=o.mcap)
     mask = o.agent_mask(design)
+    net = triggered_network(design)     # a trigger alone (synth.compose): the target decides and holds
+    if net is not None and not mask.all():
+        raise SpecError("synth pil --agents does not combine with simulation.network.trigger: the target holds "
+                        "every edge's values last sent, so every agent runs there; use --agents all",
+                        path=design.source, field="--agents")
     names = [a.name for a in design.agents]
     on_target = [nm for nm, m in zip(names, mask) if m]
     if o.out is not None:             # before the build: the other cases in out must be of this set-up
@@ -214,19 +222,27 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
                    o.sim_options(None).cases_of(design))
     host_c = CBackend(law, precision=o.precision)
     with build_folder() as (tmp, dog):            # removes what killed runs left, too
-        image = build_image(law, o.precision, tmp, fault_at=o.fault_at, hang_at=o.hang_at)
+        image = build_image(law, o.precision, tmp, fault_at=o.fault_at, hang_at=o.hang_at,
+                            trigger=edge_values(net, law) if net is not None else None)
         wall = time.perf_counter()
         with PilTarget(image, timeout=o.timeout, started=dog.started) as target:
             pil_be = PilBackend(host_c, target, mask)
-            pil_res = _run.simulate(design, law, o.sim_options(pil_be))
+            pil_res = _run.simulate(design, law, o.sim_options(pil_be, network=untriggered(net) if net else None))
         pil_wall = time.perf_counter() - wall
-    host_be = HostBackend(host_c)
     wall = time.perf_counter()
-    host_res = _run.simulate(design, law, o.sim_options(host_be))
+    p_cases = pil_be.log.cases()
+    if net is None:
+        host_be = HostBackend(host_c)
+        host_res = _run.simulate(design, law, o.sim_options(host_be))
+        h_cases, host_walls, host_edges = host_be.log.cases(), [hc.stats.wall_time for hc in host_res.cases], None
+    else:       # the host's networked run (what synth simulate gives), and the reference deploy-test compares with
+        host_res = _run.simulate(design, law, o.sim_options(host_c))
+        refs = [host_reference(design, law, host_c, c.case, o.sample_period, o.sim_options(None).horizon_of(design),
+                               net) for c in pil_res.cases]
+        h_cases, host_edges, host_walls = [r[0] for r in refs], [r[1] for r in refs], [r[2] for r in refs]
     host_wall = time.perf_counter() - wall
-    p_cases, h_cases = pil_be.log.cases(), host_be.log.cases()
     cases = {}
-    for c, hc, p, h in zip(pil_res.cases, host_res.cases, p_cases, h_cases):
+    for k, (c, hw, p, h) in enumerate(zip(pil_res.cases, host_walls, p_cases, h_cases)):
         simulated = float(p["t"][-1] + o.sample_period) if len(p["t"]) else 0.0
         cases[c.case] = {
             "agreement": _agreement(names, mask, law, p, h),
@@ -237,8 +253,11 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
             "failure": c.failure.message if c.failure is not None else None,
             "simulated_s": simulated,
             # This case's own sample loop (the block's wall_s adds the build, the boot and the figures).
-            "wall_s": {"pil": c.stats.wall_time, "host": hc.stats.wall_time},
+            "wall_s": {"pil": c.stats.wall_time, "host": hw},
         }
+        if host_edges is not None:      # per edge: the target's packets against the host's networked run's
+            cases[c.case]["packets"] = edge_packets(law, pil_be.packets[k] if k < len(pil_be.packets) else None,
+                                                    host_edges[k])
     block = {"pil": {
         "target": TARGET, "precision": o.precision, "sample_period": o.sample_period,
         "agents_on_target": on_target,
