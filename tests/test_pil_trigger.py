@@ -5,8 +5,9 @@ agents step, holds the filter states last sent and steps every agent with them; 
 reference is the networked run deploy-test compares with (synth.nodes.deploy_trigger). Measured
 on specs/paper_triggered.yaml, case2, Ts = 3.978e-5 s, 0.01 s (251 samples), double: every
 edge sends 1 packet of 251 on the target and on the host, and |du| <= 8.9e-16 (3.1e-16 of the
-peak: one ulp; libm is newlib's on the target, glibc's on the host: the periodic specs/paper.yaml gives 1.3e-15 in the same run;
-tests/test_pil.py). The bound below, 1e-12 of the peak |u| (deploy-test's), catches a target
+peak: one ulp; libm is newlib's on the target, glibc's on the host, and the periodic
+specs/paper.yaml gives 1.3e-15 in the same run). The bound below, 1e-12 of the peak |u|
+(deploy-test's), catches a target
 that steps with the neighbours' current values: that run differs by 0.018 in u (5.9e-3 of the
 peak) and reports no packets.
 """

@@ -99,7 +99,7 @@ def trigger_edges(law: DerivedLaw, trigger: list[list[list[float]]] | None) -> l
     if trigger is None:
         return []
     from synth.nodes.deploy_trigger import out_edges
-    edges = []
+    edges: list[dict] = []
     for j, receivers in enumerate(out_edges(law)):
         for i, vals in zip(receivers, trigger[j]):
             edges.append(dict(index=len(edges), sender=j, receiver=i, rule=int(vals[0]),

@@ -16,9 +16,9 @@ import numpy as np
 
 from synth.errors import SpecError
 from synth.law.backstepping import DerivedLaw
+from synth.nodes.deploy_trigger import edge_values, triggered_network
 from synth.pil.build import ARM_CC, QEMU, build_image, require_tool
 from synth.pil.run import INSTRUCTIONS_PER_TICK, HostBackend, PilBackend, PilTarget
-from synth.nodes.deploy_trigger import edge_values, triggered_network
 from synth.pil.scratch import build_folder
 from synth.pil.trigger import edge_packets, host_reference, untriggered
 from synth.simulate import run as _run
@@ -241,7 +241,7 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
                                net) for c in pil_res.cases]
         h_cases, host_edges, host_walls = [r[0] for r in refs], [r[1] for r in refs], [r[2] for r in refs]
     host_wall = time.perf_counter() - wall
-    cases = {}
+    cases: dict[str, dict] = {}
     for k, (c, hw, p, h) in enumerate(zip(pil_res.cases, host_walls, p_cases, h_cases)):
         simulated = float(p["t"][-1] + o.sample_period) if len(p["t"]) else 0.0
         cases[c.case] = {
