@@ -80,3 +80,16 @@ def test_trigger_with_agents_on_the_host_is_refused_in_one_line() -> None:
     from synth.errors import SpecError
     with pytest.raises(SpecError, match=r"--agents does not combine with simulation.network.trigger"):
         _run(agents="agent1")
+
+
+def test_float_on_the_target_counts_the_host_float_packets_into_summary_json(tmp_path: Path) -> None:
+    """float: newlib's sinf/expf differ from glibc's by an ulp (tests/test_pil.py), so u agrees
+    to test_pil's bound, not the bit; the trigger's decisions, on those values, are the host's
+    (measured over 0.1 s, 2513 samples: 11 packets per edge on both, |du| 2.4e-6 of the peak)."""
+    import json
+    r = pil(SPEC, TS, case="case2", precision="float", horizon=HORIZON, out=tmp_path / "out")
+    c = r.block["pil"]["cases"]["case2"]
+    assert c["agreement"]["max_rel_u"] <= 1e-5, c["agreement"]["max_rel_u"]
+    assert all(e["agree"] and e["sent"] == 1 for e in c["packets"]), c["packets"]
+    written = json.loads((tmp_path / "out" / "summary.json").read_text())["pil"]["cases"]["case2"]["packets"]
+    assert written == c["packets"]
