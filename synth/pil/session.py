@@ -3,7 +3,9 @@
 The PIL run and the host run are both :func:`synth.simulate.run.simulate` with the sampled
 loop: the first with :class:`synth.pil.run.PilBackend` (every selected agent's ``step()`` on
 the emulated Cortex-M4), the second with the host build of the same precision. Both log
-every sample, and the logs are compared sample by sample.
+every sample, and the logs are compared sample by sample. With an event trigger alone
+(synth.pil.trigger) the target decides and holds the values sent, and the host's reference is
+its networked run, packets per edge too.
 """
 
 from __future__ import annotations
