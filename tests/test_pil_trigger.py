@@ -93,3 +93,28 @@ def test_float_on_the_target_counts_the_host_float_packets_into_summary_json(tmp
     assert all(e["agree"] and e["sent"] == 1 for e in c["packets"]), c["packets"]
     written = json.loads((tmp_path / "out" / "summary.json").read_text())["pil"]["cases"]["case2"]["packets"]
     assert written == c["packets"]
+
+
+def test_a_dynamic_trigger_with_a_dwell_and_leader_input_on_the_target(tmp_path: Path) -> None:
+    """Girard's eta and the dwell live in the target's trigger state, the pinned agent takes the
+    reference of each request: 140 packets of 300 on agent1->agent2, as on the host (and as
+    deploy-test's nodes, tests/test_dds_nodes.py); |du| 7.1e-15 (1.2e-17 of the peak)."""
+    root = Path(__file__).resolve().parent
+    text = (root / "data" / "compose_small.yaml").read_text().replace("leader: sin(t)\n", "leader: input\n")
+    spec = tmp_path / "dyn.yaml"
+    spec.write_text(text.replace("  horizon: 0.5\n", "  horizon: 0.5\n  reference: sin(t)\n  network: {trigger: "
+                                 "{rule: dynamic, sigma: 0.05, floor: 1.0e-4, beta: 5, eta0: 0.001, dwell: 0.002}}\n"))
+    c = pil(spec, 1e-3, case="nominal", precision="double", horizon=0.3).block["pil"]["cases"]["nominal"]
+    assert c["agreement"]["max_rel_u"] <= U_REL_BOUND, c["agreement"]
+    (p,) = c["packets"]
+    assert p["edge"] == "agent1->agent2" and p["agree"] and p["sent"] == 140 and p["asked"] == 300, p
+
+
+def test_the_reply_ends_with_each_edges_packets_and_asked() -> None:
+    from synth.pil.protocol import decode_reply
+    agent = "0 7 " + " ".join(["3f800000"] * (1 + 2 + 1 + 3))       # n = 2, d_max = 1: u yhat th chi zf zt
+    r = decode_reply("float", f"R {agent} {agent} 3 10 10 10", 2, 2, 1, n_edges=2)
+    assert r.packets.tolist() == [[3, 10], [10, 10]] and r.u.tolist() == [1.0, 1.0]
+    with pytest.raises(ValueError, match="malformed"):
+        decode_reply("float", f"R {agent} {agent} 3 10", 2, 2, 1, n_edges=2)
+    assert decode_reply("float", f"R {agent} {agent}", 2, 2, 1).packets.shape == (0, 2)
