@@ -28,8 +28,10 @@ demo: $(STAMP)
 # The tests run in JOBS processes (pytest-xdist), each test file whole in one of them
 # (--dist loadfile: a file's module fixtures are made once, and a file's tests that watch the
 # machine's processes see no other test of their file run beside them). JOBS=0 runs them all in
-# this process. The figures: docs/test-durations.md.
-JOBS ?= 2
+# this process. Three on two cores: many tests wait (timeouts, QEMU, DDS, child processes), and a
+# third process fills those waits (measured: 514 s against 594 s of pytest for the same tree, at
+# load 3; docs/test-durations.md).
+JOBS ?= 3
 # pytest exits 5 when it collected no test (or deselected every one): that is a failure here.
 define pytest
 	$(PY) -m pytest -q -n $(JOBS) --dist loadfile --durations=30 $(1); rc=$$?; \
