@@ -46,6 +46,7 @@ from synth.simulate.sampled import integrate_sampled
 from synth.simulate.saturation import saturation_note
 from synth.simulate.setup_warnings import delay_warnings
 from synth.simulate.signals import summarize, trajectory_signals, with_chattering, with_saturation
+from synth.simulate.trigger_loop import compiled_trigger, integrate_triggered
 from synth.spec.model import Design
 from synth.spec.paper import is_paper
 
@@ -72,9 +73,13 @@ def _networked(design, law, cl, be, names, T: float, Ts: float, grid, net, o: Si
     """A sampled run with a network: on one clock, the compiled loop with the network's lag
     table; with own periods or offsets (or the Python loop asked for), the event loop."""
     be_c = be if be is not None else make_backend("c", law)
-    # a trigger decides at each sample on the sender's C: the event loop (the lag table is fixed in advance)
-    if (one_clock(net, Ts) and not net.triggered and o.sampled_loop == "compiled"
-            and sampled_c.supports(be_c, None)):
+    compiled = o.sampled_loop == "compiled" and sampled_c.supports(be_c, None)
+    # a trigger alone: the compiled loop asks the senders' C at each sample (synth.simulate.trigger_loop)
+    if compiled and compiled_trigger(net, Ts):
+        return integrate_triggered(design, law, cl, be_c, names, T, Ts, grid, net, quiet=o.quiet, desc=cname,
+                                   progress=o.progress, summarize_rows=summarize_rows)
+    # a trigger with delay, loss etc. decides on the sender's C: the event loop (the lag table is fixed in advance)
+    if compiled and one_clock(net, Ts) and not net.triggered:
         K = sample_count(Ts, T)
         lags, stats = lag_table(net, Ts, K, [tuple(a.neighbors) for a in law.agents],
                                 [bool(a.y0_input) for a in law.agents], names)

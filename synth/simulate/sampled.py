@@ -218,14 +218,15 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                       grid: np.ndarray, *, quiet: bool = True, desc: str = "",
                       summarize_rows: Callable | None = None, noise: Callable | None = None,
                       loop: str = "compiled", progress: Callable[[float], None] | None = None,
-                      lags: np.ndarray | None = None):
+                      lags: np.ndarray | None = None, trig=None):
     """Run the sampled-data loop; returns the same record as :func:`synth.simulate.integrate`.
 
     ``loop="compiled"`` runs it in C (:mod:`synth.simulate.sampled_c`) when the backend is the
     generated C and there is no noise; ``"python"`` (and any other backend) runs the loop below,
     the reference the compiled loop is tested against. ``progress(t)`` gets the simulated time
     reached, block by block (compiled loop only). ``lags``: a network's lag table on one clock
-    (:func:`synth.simulate.lags.lag_table`; compiled loop only).
+    (:func:`synth.simulate.lags.lag_table`; compiled loop only). ``trig``: an event trigger's
+    tables (:class:`synth.simulate.trigger_loop.TriggerTables`; compiled loop only).
 
     When the stored record is thinned to the output grid, ``summarize_rows(t, y)`` (the
     per-agent summary of rows of states) is applied to every sample instead, and the
@@ -246,9 +247,10 @@ def integrate_sampled(design, law, cl: ClosedLoop, be, names, t_end: float, Ts: 
                     progress(t)
             return sampled_c.integrate_compiled(law, cl, be, names, K, Ts, grid, m=substeps(Ts),
                                                 thin_above=THIN_ABOVE, step_failure=_step_failure,
-                                                progress=advance, lags=lags)
-    if lags is not None:
-        raise ValueError("integrate_sampled(): a lag table needs the compiled loop (the generated C, no noise)")
+                                                progress=advance, lags=lags, trig=trig)
+    if lags is not None or trig is not None:
+        raise ValueError("integrate_sampled(): a lag table or a trigger needs the compiled loop (the generated C, "
+                         "no noise)")
     L = cl.layout
     F, xi = _plant_integrator(cl, Ts)
     nbr = [np.concatenate([np.arange(L.yhat(j).start, L.yhat(j).stop) for j in a.neighbors])

@@ -43,11 +43,12 @@ from synth.analysis.bounds import guaranteed_bounds
 from synth.atomic import remove_tree
 from synth.emit.build import compiler
 from synth.emit.cache import trusted_root
-from synth.errors import GenerationError, OutputError
+from synth.errors import GenerationError, OutputError, SimulationError
 from synth.law.backstepping import DerivedLaw, reference_function
 from synth.simulate.closed_loop import ClosedLoop, state_label
 from synth.simulate.records import AgentSummary, Failure, Run, SolverStats
 from synth.spec import expr as ex
+from synth.status import DESCRIPTIONS
 
 KEEP = 32                  # compiled loops kept in the cache
 BLOCK_WORK = 60_000        # plant substeps + samples per block: about 0.1 s, so progress and Ctrl-C are prompt
@@ -87,8 +88,10 @@ def plant_functions(law: DerivedLaw, cl: ClosedLoop) -> list[ca.Function]:
     return out
 
 
-def render_sources(law: DerivedLaw, cl: ClosedLoop, module) -> dict[str, str]:
-    """The loop's C sources: ``synth_plant.c``/``.h`` (CasADi) and ``sampled_loop.c`` (the template)."""
+def render_sources(law: DerivedLaw, cl: ClosedLoop, module, triggered: tuple[tuple[int, int], ...] = ()
+                   ) -> dict[str, str]:
+    """The loop's C sources: ``synth_plant.c``/``.h`` (CasADi) and ``sampled_loop.c`` (the template).
+    ``triggered``: the edges (sender, receiver) that send on events (synth.simulate.trigger_loop)."""
     funcs = plant_functions(law, cl)
     gen = ca.CodeGenerator("synth_plant.c", {"with_header": True})
     for fn in funcs:
@@ -104,14 +107,17 @@ def render_sources(law: DerivedLaw, cl: ClosedLoop, module) -> dict[str, str]:
     pinned = [i for i, w in enumerate(module.AGENTS) if w.y0_input]
     agents = [{"c_name": w.c_name, "d": a.d, "offset": L.offset[i],
                "neighbors": list(a.neighbors), "y0_input": bool(w.y0_input), "edge0": edge0[i],
-               "leader_edge": edge0[-1] + pinned.index(i) if i in pinned else None}
+               "leader_edge": edge0[-1] + pinned.index(i) if i in pinned else None,
+               "nbr_trig": [triggered.index((j, i)) if (j, i) in triggered else None for j in a.neighbors]}
               for i, (a, w) in enumerate(zip(law.agents, module.AGENTS))]
     P = law.design.name
     # Only C identifiers reach the C (the design and agent names are; a case name need not be).
     for ident in (P, *(a["c_name"] for a in agents)):
         if not _C_IDENT.fullmatch(ident):
             raise GenerationError(f"{ident!r} is not a C identifier; the compiled loop cannot name it")
-    ctx = {"P": P, "M": P.upper(), "n": L.n, "N": L.N, "size": L.size, "agents": agents,
+    trig = [{"index": e, "sender": j, "label": f"{agents[j]['c_name']} -> {agents[i]['c_name']}"}
+            for e, (j, i) in enumerate(triggered)]
+    ctx = {"P": P, "M": P.upper(), "n": L.n, "N": L.N, "size": L.size, "agents": agents, "trig": trig,
            "leader_input": bool(law.design.leader_input),
            "has_u_max": "u_command" in (module.CONTROL_DTYPE.names or ()),
            "sz_arg": max(fn.sz_arg() for fn in funcs), "sz_res": max(fn.sz_res() for fn in funcs),
@@ -214,9 +220,11 @@ _LIBS: dict[Path, ctypes.CDLL] = {}
 class CompiledLoop:
     """The compiled loop of one case: call :meth:`run` for every block of samples."""
 
-    def __init__(self, law: DerivedLaw, cl: ClosedLoop, backend) -> None:
+    def __init__(self, law: DerivedLaw, cl: ClosedLoop, backend, triggered: tuple[tuple[int, int], ...] = ()
+                 ) -> None:
         self.layout = cl.layout
-        sources = render_sources(law, cl, backend.mod)
+        self.triggered = triggered
+        sources = render_sources(law, cl, backend.mod, triggered)
         self.build = build_loop(sources, backend.folder)
         # One handle per library and process: loading it again would map another copy.
         lib = _LIBS.get(self.build.library)
@@ -226,6 +234,8 @@ class CompiledLoop:
         fn.restype = ctypes.c_int32
         fn.argtypes = [ctypes.c_double, _I64, _I64, _I64, _I64, _I64, _PD, _PD, _PD, _PD,
                        ctypes.POINTER(_I64), _PD, ctypes.POINTER(ctypes.c_int32), _PD, _I64]
+        if triggered:       # the edges' trigger parameters and states, zlast, counts, times, max_age
+            fn.argtypes += [ctypes.c_void_p, ctypes.c_void_p, _PD, ctypes.POINTER(_I64), _PD, _PD]
         self._fn = fn
         rows = lib.synth_network_rows
         rows.restype = None
@@ -236,9 +246,10 @@ class CompiledLoop:
                                dtype=float)
 
     def run(self, Ts: float, k0: int, k1: int, K: int, m: int, every: int, s: np.ndarray,
-            summary: np.ndarray, rec: np.ndarray, fail: np.ndarray, lags=None) -> tuple[int, int]:
+            summary: np.ndarray, rec: np.ndarray, fail: np.ndarray, lags=None, trig=None) -> tuple[int, int]:
         """Samples k0..k1-1; returns (code, rows stored in rec). ``s`` and ``summary`` are updated.
-        ``lags``: a network's (lag table (E x K int32), history buffer (depth x N n)), or None."""
+        ``lags``: a network's (lag table (E x K int32), history buffer (depth x N n)), or None.
+        ``trig``: the triggered edges' tables (:class:`synth.simulate.trigger_loop.TriggerTables`)."""
         n_rec = _I64(0)
 
         def p(a: np.ndarray):
@@ -247,8 +258,9 @@ class CompiledLoop:
         if lags is not None:
             lag_p = lags[0].ctypes.data_as(ctypes.POINTER(ctypes.c_int32))
             hist_p, depth = p(lags[1]), len(lags[1])
+        extra = trig.arguments() if self.triggered else ()
         code = self._fn(Ts, k0, k1, K, m, every, p(self.bounds), p(s), p(summary), p(rec),
-                        ctypes.byref(n_rec), p(fail), lag_p, hist_p, depth)
+                        ctypes.byref(n_rec), p(fail), lag_p, hist_p, depth, *extra)
         return int(code), int(n_rec.value)
 
     def law_signals(self, t: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
@@ -285,7 +297,7 @@ def supports(be, noise) -> bool:
 def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: float,
                        grid: np.ndarray, *, m: int, thin_above: int,
                        step_failure: Callable, progress: Callable[[float], None] | None = None,
-                       loop: CompiledLoop | None = None, lags: np.ndarray | None = None) -> Run:
+                       loop: CompiledLoop | None = None, lags: np.ndarray | None = None, trig=None) -> Run:
     """The sampled-data loop of :func:`synth.simulate.sampled.integrate_sampled`, compiled.
 
     ``K`` samples of period ``Ts``; ``m`` is the plants' substeps per sample; a failed step is
@@ -294,8 +306,9 @@ def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: f
     simulated time reached; ``loop`` is the compiled loop of this case when the caller has it
     (benchmarks/sampled.py times the run without the build). Returns the same record as the
     Python loop, with ``summary`` taken at every sample. ``lags`` (E x K, int32): a network's lag
-    table (:func:`synth.simulate.lags.lag_table`)."""
-    loop = loop if loop is not None else CompiledLoop(law, cl, be)
+    table (:func:`synth.simulate.lags.lag_table`). ``trig``: the event-triggered edges' tables
+    (:class:`synth.simulate.trigger_loop.TriggerTables`), updated in place."""
+    loop = loop if loop is not None else CompiledLoop(law, cl, be, () if trig is None else trig.edges)
     L = cl.layout
     every = max(1, int(round((grid[1] - grid[0]) / Ts))) if len(grid) > 1 and K > thin_above else 1
     s = cl.x0.astype(float).copy()
@@ -313,13 +326,16 @@ def integrate_compiled(law: DerivedLaw, cl: ClosedLoop, be, names, K: int, Ts: f
         net = (lags, np.zeros((depth, L.N * L.n)))
     for k0 in range(0, K, block):
         k1 = min(K, k0 + block)
-        code, nrec = loop.run(Ts, k0, k1, K, m, every, s, summary, rec, fail, net)
+        code, nrec = loop.run(Ts, k0, k1, K, m, every, s, summary, rec, fail, net, trig)
         if nrec:
             ts.append(rec[:nrec, 0].copy())
             ys.append(rec[:nrec, 1:].copy())
         if code != 0:
             k_end = int(fail[0])
             t = k_end * Ts
+            if code == 3:
+                raise SimulationError(f"the trigger reported {DESCRIPTIONS.get(int(fail[2]), int(fail[2]))} at "
+                                      f"t = {t:.6g} s")
             if code == 1:
                 N = L.N
                 failure = step_failure(names, [int(v) for v in fail[2:2 + N]], t, Ts, fail[2 + N:2 + 2 * N].copy(),
