@@ -202,8 +202,10 @@ _CELLS: dict[tuple[str, str], Cell] = {
 # nodes in lock-step (each node's <P>_<agent>_trigger; the plant relays the values sent).
 _CELLS.update({(c, "trigger"): _CELLS.get((c, "network"), Cell(APPLIED)) for c in COMMANDS})
 _CELLS.update({
-    ("simulate-sampled", "trigger"): Cell(APPLIED, "the networked loop: each edge's trigger is the sender's "
-                                      "generated <name>_<agent>_trigger(); the summary counts the packets"),
+    ("simulate-sampled", "trigger"): Cell(APPLIED, "each edge's trigger is the sender's generated "
+                                      "<name>_<agent>_trigger(), in the compiled loop for a trigger alone, in the "
+                                      "networked loop with delay, loss, send period or own clock; the summary "
+                                      "counts the packets"),
     ("deploy-test", "trigger"): Cell(APPLIED, "lock-step: each node runs its <name>_<agent>_trigger() and flags "
                                  "its reply, the plant relays the values last sent; compared with the host's "
                                  "networked run, packets per edge too (not with --free-run)"),
