@@ -51,10 +51,10 @@ def _exact_plant(law, cl, Ts: float):
     return step
 
 
-def _both(spec: Path, case: str, Ts: float, T: float, be=None):
+def _both(spec: Path, case: str, Ts: float, T: float, **backend_options):
     design = synth.load_spec(spec).at_order()
     law = synth.derive(design)
-    be = be if be is not None else CBackend(law)
+    be = CBackend(law, **backend_options)
     cl = build_closed_loop(law, case)
     net = design.simulation.network
     names = tuple(a.name for a in design.agents)
@@ -76,7 +76,7 @@ def _both(spec: Path, case: str, Ts: float, T: float, be=None):
     return (fast, fast_net, u_of(fast)), (ref, ref_net, u_of(ref))
 
 
-def _assert_same_bits(fast, ref) -> None:
+def _assert_same_bits(fast, ref, summary_rel: float = 1e-12) -> None:
     (run_f, net_f, u_f), (run_r, net_r, u_r) = fast, ref
     assert run_f.failure is None and run_r.failure is None
     np.testing.assert_array_equal(run_f.t, run_r.t)
@@ -85,7 +85,7 @@ def _assert_same_bits(fast, ref) -> None:
     assert net_f == net_r           # sent, periodic, fraction, min and mean interval, max_age: equal
     for a, b in zip(run_f.summary, run_r.summary):
         for key in ("zbar_over_rho", "eps_over_beta2", "peak_u", "peak_chi", "final_e"):
-            assert getattr(a, key) == pytest.approx(getattr(b, key), rel=1e-12, abs=1e-15), key
+            assert getattr(a, key) == pytest.approx(getattr(b, key), rel=summary_rel, abs=1e-15), key
 
 
 @pytest.fixture(scope="module")
@@ -109,6 +109,15 @@ def test_girards_rule_with_a_dwell_and_leader_input_bit_for_bit(tmp_path: Path) 
     assert e["agent1->agent2"]["min_interval"] >= 0.002 - 1e-12                                 # the dwell
     assert e["leader->agent1"] == {"edge": "leader->agent1", "sent": 300, "lost": 0, "late": 0, "stale": 0,
                                    "max_age": 0.0}
+
+
+def test_a_float_package_triggers_alike() -> None:
+    """The trigger's parameters and states in the package's float (its <P>_trigger_params). The
+    summary's |zbar|/rho differs in float's last bits: the event loop takes it as step's float
+    zeta_filter, the compiled loop divides step's float zbar by rho in double (as without a trigger)."""
+    fast, ref = _both(TRIGGERED, "case2", TS, 0.02, precision="float")
+    _assert_same_bits(fast, ref, summary_rel=1e-6)
+    assert all(0 < e["sent"] < e["periodic"] for e in fast[1]["edges"])
 
 
 def test_a_compiled_loop_that_ignored_the_trigger_would_differ(paper) -> None:
