@@ -4,13 +4,12 @@
 # value written over every triggered edge (the floor stays the spec's). Each sample draws theta
 # within 10 % and g within 10 %.
 #   synth campaign --plant specs/paper_triggered.yaml --config campaigns/paper_trigger.yaml
-# A triggered run takes the event loop (a Python loop over the C steps, about 7 s of wall time per
-# simulated second here), hence the short horizon: 2 s of the spec's 20 s, while the funnels are
-# still wide (docs/network.md, section 6, gives the 20 s runs). packets_map.png is the packets saved
-# against held per cell, packets.md its table.
+# A trigger alone runs in the compiled sampled loop (about 6 s of wall time for one sample's 20 s
+# here). packets_map.png is the packets saved against held per cell, packets.md its table
+# (docs/network.md, section 6, gives the figures).
 samples: 1
 seed: 28
-horizon: 2.0
+horizon: 20.0
 backend: c
 cases: [case2]
 draws:
