@@ -119,6 +119,19 @@ def test_the_cli_runs_the_compiled_loop_when_asked(tmp_path, capsys) -> None:
     assert "case1 (c): ok; CVODE: " in capsys.readouterr().out
 
 
+def test_cvode_without_sundials_is_one_line(tmp_path, capsys, monkeypatch) -> None:
+    """A machine without libsundials-dev: the link fails, and the user reads one line naming it."""
+    from synth.cli import main
+    from synth.simulate import cvode_c
+    monkeypatch.setenv("SYNTH_CACHE", str(tmp_path / "cache"))      # a cold cache: the loop is built
+    monkeypatch.setattr(cvode_c, "LIBS", (*cvode_c.LIBS, "-lsundials_not_installed"))
+    code = main(["simulate", "--plant", "specs/paper.yaml", "--case", "case1", "--horizon", "0.05", "--quiet",
+                 "--no-figures", "--out", str(tmp_path / "r"), "--integrator", "cvode"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err and "apt-get install libsundials-dev" in err, err
+    assert not (tmp_path / "r").exists()
+
+
 def test_cvode_stops_at_a_funnels_edge_where_radau_does() -> None:
     # Without the shortest step (10 ulp, as Radau's collapse test) CVODE crept towards agent1's
     # edge in ever shorter steps, to the step limit.

@@ -138,6 +138,9 @@ def build_loop(sources: dict[str, str], package: Path) -> Path:
         proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
         if proc.returncode != 0:
             remove_tree(tmp)
+            if "cvode/cvode.h" in proc.stderr or "-lsundials" in proc.stderr:      # not installed: one line
+                raise GenerationError("the compiled loop needs SUNDIALS' CVODE (Debian: apt-get install "
+                                      "libsundials-dev); or use --integrator radau")
             raise GenerationError(f"the compiled loop does not build ({' '.join(cmd[:6])} ...; it needs "
                                   "SUNDIALS' CVODE: apt-get install libsundials-dev):\n"
                                   + proc.stderr.strip()[-4000:])
