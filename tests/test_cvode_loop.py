@@ -132,6 +132,15 @@ def test_cvode_without_sundials_is_one_line(tmp_path, capsys, monkeypatch) -> No
     assert not (tmp_path / "r").exists()
 
 
+def test_cvode_with_a_sample_period_is_refused_not_ignored(tmp_path, capsys) -> None:
+    from synth.cli import main
+    code = main(["simulate", "--plant", "specs/paper.yaml", "--case", "case1", "--horizon", "0.05", "--quiet",
+                 "--no-figures", "--out", str(tmp_path / "r"), "--integrator", "cvode", "--sample-period", "4e-5"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err and "drop --integrator or --sample-period" in err, err
+    assert not (tmp_path / "r").exists()
+
+
 def test_cvode_stops_at_a_funnels_edge_where_radau_does() -> None:
     # Without the shortest step (10 ulp, as Radau's collapse test) CVODE crept towards agent1's
     # edge in ever shorter steps, to the step limit.

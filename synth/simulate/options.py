@@ -214,6 +214,11 @@ class SimulationOptions:
             raise SpecError(f"{self.method} integrates the CasADi closed loop in C: it needs backend='casadi' "
                             "and no sample period (the scipy methods, e.g. Radau, call the generated C)",
                             field="method")
+        if self.method in COMPILED_METHODS and self.sample_period is not None:
+            # The sampled loop steps the plants by its own fixed-step method: the choice would be ignored.
+            raise SpecError(f"{self.method} (--integrator cvode) integrates the continuous loop; a sampled run "
+                            "steps the plants with its own fixed-step method: drop --integrator or "
+                            "--sample-period", field="method")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise SpecError(f"max_steps must be a positive integer, not {self.max_steps!r}", field="--max-steps")
         # Before the spec is read (synth.compose's table again, with the spec, in check_design).
