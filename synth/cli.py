@@ -110,7 +110,7 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
-INTEGRATORS = {"radau": "Radau", "cvode": "CVODE"}    # --integrator: the method it names
+INTEGRATORS = {"auto": "auto", "radau": "Radau", "cvode": "CVODE"}    # --integrator: the method it names
 
 
 def _simulate(args: argparse.Namespace) -> int:

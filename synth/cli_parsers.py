@@ -168,19 +168,19 @@ def _add_simulate(sub) -> None:
     s.add_argument("--out", type=Path, default=None, help="results folder (default results/<plant name>)")
     # The defaults quoted here are simulate()'s; tests/test_cli_help.py keeps them in step.
     s.add_argument("--rtol", type=float, default=None,
-                   help="relative tolerance of the integrator (default: 1e-06)")
+                   help="relative tolerance of the integrator (default: 1e-08 for cvode, 1e-06 for radau)")
     s.add_argument("--atol", type=float, default=None,
-                   help="absolute tolerance of the integrator (default: 1e-08)")
+                   help="absolute tolerance of the integrator (default: 1e-10 for cvode, 1e-08 for radau)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--no-figures", action="store_true",
                    help="write the trajectories and summary.json but no figures (faster)")
     s.add_argument("--sample-period", type=float, default=None, metavar="Ts",
                    help="run the controllers through the generated step() at period Ts "
                         "(default: continuous-time controllers)")
-    s.add_argument("--integrator", choices=("radau", "cvode"), default=None,
-                   help="the continuous-time integrator: radau (scipy's, stepped from Python) or cvode "
-                        "(SUNDIALS' CVODE compiled with the generated C; docs/simulation-speed.md) "
-                        "(default: radau)")
+    s.add_argument("--integrator", choices=("auto", "cvode", "radau"), default="auto",
+                   help="the continuous-time integrator: cvode (SUNDIALS' CVODE compiled with the generated "
+                        "C; docs/simulation-speed.md), radau (scipy's, stepped from Python), or auto: cvode "
+                        "where it can run the case and SUNDIALS is installed, else radau (default: auto)")
     s.add_argument("--max-steps", type=int, default=None, metavar="N",
                    help="cap on the solver's steps per case (default 50000); past it the run stops")
     s.add_argument("--horizon", type=float, default=None, metavar="T",

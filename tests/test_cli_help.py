@@ -13,6 +13,7 @@ import pytest
 import synth
 from synth import cli
 from synth.simulate import simulate
+from synth.simulate.options import DEFAULT_TOLERANCES, SCIPY_TOLERANCES
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,17 +61,20 @@ def test_the_help_check_can_fail():
     assert help_problems(top) == ["simulate --rtol: no help", "simulate --case: the help does not say the default"]
 
 
-@pytest.mark.parametrize("option", ["rtol", "atol"])
-def test_tolerance_help_quotes_simulates_default(option):
-    """The CLI leaves the tolerances to simulate(); its help must quote simulate()'s defaults."""
-    default = inspect.signature(simulate).parameters[option].default
+@pytest.mark.parametrize("index, option", [(0, "rtol"), (1, "atol")])
+def test_tolerance_help_quotes_simulates_default(index, option):
+    """The CLI leaves the tolerances to simulate() (None: each integrator's own); its help must
+    quote the integrators' defaults."""
+    assert inspect.signature(simulate).parameters[option].default is None
+    cvode, radau = DEFAULT_TOLERANCES["CVODE"][index], SCIPY_TOLERANCES[index]
     sub = _subparsers(cli._parser())["simulate"]
     action = next(a for a in sub._actions if f"--{option}" in a.option_strings)
-    assert f"(default: {default})" in action.help
+    assert f"(default: {cvode} for cvode, {radau} for radau)" in action.help
 
 
 @pytest.mark.parametrize("command, option, default", [
-    ("simulate", "--case", "all"), ("generate", "--precision", "double"), ("eval", "--backend", "casadi")])
+    ("simulate", "--case", "all"), ("simulate", "--integrator", "auto"), ("generate", "--precision", "double"),
+    ("eval", "--backend", "casadi")])
 def test_choice_help_quotes_the_parsers_default(command, option, default):
     sub = _subparsers(cli._parser())[command]
     action = next(a for a in sub._actions if option in a.option_strings)

@@ -101,6 +101,21 @@ def trusted_root() -> Path:
     return root
 
 
+def private_folder(path: Path) -> Path:
+    """``path`` created 0700, and refused unless it is a real folder of this user that no one else
+    can write (code is loaded from it, as from the package cache)."""
+    try:
+        path.mkdir(mode=0o700, exist_ok=True)
+        st = os.lstat(path)
+    except OSError as exc:
+        raise OutputError(f"cannot create {path}: {exc.strerror}; set SYNTH_CACHE to a folder of your own") from None
+    mine = not hasattr(os, "geteuid") or st.st_uid == os.geteuid()
+    if not stat.S_ISDIR(st.st_mode) or not mine or st.st_mode & 0o022:
+        raise OutputError(f"{path} is not a private folder of yours (a link, another owner or writable by "
+                          "others); synth loads code from it: remove it, or set SYNTH_CACHE to a folder of your own")
+    return path
+
+
 def _entry_ok(folder: Path, package) -> bool:
     """True when every rendered file is in ``folder`` with exactly synth's bytes."""
     for name, text in package.files.items():

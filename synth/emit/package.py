@@ -47,7 +47,7 @@ from synth.emit.ownership import build_products as build_products
 from synth.emit.ownership import classify as classify
 from synth.emit.ownership import sha256_of as _sha256
 from synth.emit.proof import check_proof_kind, proof_context, proof_files
-from synth.errors import GenerationError
+from synth.errors import GenerationError, OutputError
 from synth.law.backstepping import DerivedLaw
 from synth.spec.model import Design
 from synth.version import __version__
@@ -100,7 +100,22 @@ def _environment() -> jinja2.Environment:
 
     return jinja2.Environment(loader=jinja2.FunctionLoader(load), undefined=jinja2.StrictUndefined,
                               trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
-                              autoescape=False)
+                              autoescape=False, bytecode_cache=_bytecode_cache())
+
+
+def _bytecode_cache() -> jinja2.BytecodeCache | None:
+    """Jinja2's compiled templates, kept in the private package cache: compiling the package's
+    templates cost 0.4 s of every process that renders (measured), loading them a few ms. Jinja2
+    keys an entry by the template's name and uses it only while the source's checksum matches,
+    so an edited template is compiled again. The folder holds code, so it obeys the package
+    cache's rule (0700, owned by the user, writable by no one else); where that cache cannot be
+    used, templates are compiled in memory as before."""
+    from synth.emit.cache import private_folder, trusted_root
+
+    try:
+        return jinja2.FileSystemBytecodeCache(str(private_folder(trusted_root() / "templates")))
+    except OutputError:
+        return None
 
 
 def template_environment() -> jinja2.Environment:

@@ -24,7 +24,7 @@ __all__ = ["CaseResult", "Failure", "SamplePeriodResult", "SimulationOptions", "
 
 
 def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: int | None = None,
-             out: str | Path | None = None, rtol: float = 1e-6, atol: float = 1e-8,
+             out: str | Path | None = None, rtol: float | None = None, atol: float | None = None,
              quiet: bool = False, backend: str | LawBackend = "c", sample_period: float | None = None,
              *, law: DerivedLaw | None = None, **options: Any) -> SimulationResult:
     """Simulate the closed loop of every case (or one) of the spec's ``simulation:`` section.
@@ -41,8 +41,9 @@ def simulate(plant: str | Path | PlantSpec | Design, case: str = "all", order: i
         The system order n, when the spec leaves it open.
     out : str or Path, optional
         Write the trajectories (NPZ, CSV), the figures and ``summary.json`` there, atomically.
-    rtol, atol : float
-        The implicit solver's tolerances.
+    rtol, atol : float, optional
+        The implicit solver's tolerances (default: 1e-8 and 1e-10 for CVODE, the default
+        integrator; 1e-6 and 1e-8 for Radau).
     quiet : bool
         No progress bar.
     backend : str or LawBackend

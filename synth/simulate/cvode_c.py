@@ -54,6 +54,11 @@ CODES = {0: "done", 1: "funnel", 2: "root", 3: "step limit", 4: "non-finite stat
 _I64, _PD = ctypes.c_int64, ctypes.POINTER(ctypes.c_double)
 
 
+class SundialsMissing(GenerationError):
+    """SUNDIALS' CVODE (headers or libraries) is not installed: the default integrator then
+    falls back to Radau (synth.simulate.continuous); ``--integrator cvode`` refuses."""
+
+
 def unsupported(backend) -> str | None:
     """Why the compiled loop cannot run this backend (None: it can): it needs the generated C's
     network call in double precision, without a reference input computed in Python."""
@@ -139,7 +144,7 @@ def build_loop(sources: dict[str, str], package: Path) -> Path:
         if proc.returncode != 0:
             remove_tree(tmp)
             if "cvode/cvode.h" in proc.stderr or "-lsundials" in proc.stderr:      # not installed: one line
-                raise GenerationError("the compiled loop needs SUNDIALS' CVODE (Debian: apt-get install "
+                raise SundialsMissing("the compiled loop needs SUNDIALS' CVODE (Debian: apt-get install "
                                       "libsundials-dev); or use --integrator radau")
             raise GenerationError(f"the compiled loop does not build ({' '.join(cmd[:6])} ...; it needs "
                                   "SUNDIALS' CVODE: apt-get install libsundials-dev):\n"

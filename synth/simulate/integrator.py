@@ -9,7 +9,6 @@ from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import get_lapack_funcs
 from tqdm import tqdm
 
 from synth.progress import disabled
@@ -60,6 +59,8 @@ def _fast_solves(solver) -> None:
     calls, so the numbers are the same to the last bit."""
     if not hasattr(solver, "solve_lu") or not isinstance(getattr(solver, "J", None), np.ndarray):
         return
+    from scipy.linalg import get_lapack_funcs  # here: a run by CVODE does not pay its import
+
     getrs = {np.dtype(np.float64): get_lapack_funcs("getrs", (np.zeros(1),)),
              np.dtype(np.complex128): get_lapack_funcs("getrs", (np.zeros(1, dtype=complex),))}
 

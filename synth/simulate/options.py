@@ -23,6 +23,14 @@ METHODS = ("Radau", "BDF", "LSODA")
 CASADI_METHODS = ("CVODES", "IDAS")
 # SUNDIALS' CVODE in a compiled loop over the generated C (synth.simulate.cvode_c)
 COMPILED_METHODS = ("CVODE",)
+# The default: CVODE's compiled loop where it can run the case and SUNDIALS is installed, else Radau.
+AUTO = "auto"
+# Tolerances when none is given, by the integrator that runs. CVODE's are tighter: its steps cost
+# a fiftieth of Radau's, and at rtol 1e-8 its peak |u| and worst ratios are nearer a converged run
+# (Radau at rtol 1e-9) than Radau's at 1e-6 on every held case of the example specs
+# (docs/simulation-speed.md), where CVODE at 1e-6 is farther (BDF of order at most 5).
+DEFAULT_TOLERANCES = {"CVODE": (1e-8, 1e-10)}
+SCIPY_TOLERANCES = (1e-6, 1e-8)
 BACKENDS = ("c", "casadi")
 # Caps that turn a would-be hang into a refusal up front or a clean failure (issue 7).
 MAX_STEPS = 50_000         # accepted solver steps per case (the paper's 20 s take 1435)
@@ -48,9 +56,9 @@ def substeps(Ts: float) -> int:
 
 
 def check_method(method: str) -> None:
-    if method not in METHODS and method not in CASADI_METHODS and method not in COMPILED_METHODS:
+    if method != AUTO and method not in METHODS and method not in CASADI_METHODS and method not in COMPILED_METHODS:
         raise SpecError(f"unknown method {method!r}; use one of "
-                        f"{', '.join([*METHODS, *CASADI_METHODS, *COMPILED_METHODS])}",
+                        f"{', '.join([AUTO, *METHODS, *CASADI_METHODS, *COMPILED_METHODS])}",
                         field="method")
 
 
@@ -139,18 +147,21 @@ class SimulationOptions:
         A case of the spec's ``simulation.cases``, or ``"all"``.
     out : Path, optional
         Where to write the results (NPZ, CSV, figures, summary.json); None: nowhere.
-    rtol, atol : float
-        The implicit solver's tolerances.
+    rtol, atol : float, optional
+        The implicit solver's tolerances; None (the default): 1e-8 and 1e-10 for CVODE, 1e-6
+        and 1e-8 for the others (:meth:`tolerances`).
     quiet : bool
         No progress bar.
     backend : str or LawBackend
         ``"c"`` (the generated C, the default), ``"casadi"`` or a backend object.
     sample_period : float, optional
         Run the controllers through the generated ``step()`` at this period, u held.
-    method : {"Radau", "BDF", "LSODA", "CVODES", "IDAS"}
-        The solver of the continuous-time loop: scipy's (every step checked, the law from the
-        backend), or CasADi's CVODES or IDAS (all in C, the CasADi law, checks on the output
-        grid; backend "casadi" only).
+    method : {"auto", "CVODE", "Radau", "BDF", "LSODA", "CVODES", "IDAS"}
+        The solver of the continuous-time loop. ``"auto"`` (the default): CVODE where it can run
+        the case, else Radau. ``"CVODE"``: SUNDIALS' CVODE in a compiled loop over the generated
+        C (every step checked, the law that ships). scipy's (every step checked, the law from
+        the backend, stepped from Python), or CasADi's CVODES or IDAS (all in C, the CasADi law,
+        checks on the output grid; backend "casadi" only).
     horizon : float, optional
         Overrides the spec's ``simulation.horizon``.
     dt_out : float, optional
@@ -183,12 +194,12 @@ class SimulationOptions:
     """
     case: str = "all"
     out: Path | None = None
-    rtol: float = 1e-6
-    atol: float = 1e-8
+    rtol: float | None = None
+    atol: float | None = None
     quiet: bool = False
     backend: str | LawBackend = "c"
     sample_period: float | None = None
-    method: str = "Radau"
+    method: str = AUTO
     horizon: float | None = None
     dt_out: float | None = None
     figures: bool = True
@@ -202,7 +213,7 @@ class SimulationOptions:
     mcap: bool = False
 
     def __post_init__(self) -> None:
-        check_tolerances(self.rtol, self.atol)
+        check_tolerances(*self.tolerances("Radau"))
         if self.sample_period is not None:
             check_sample_period(self.sample_period)
         check_method(self.method)
@@ -233,6 +244,11 @@ class SimulationOptions:
         if self.out is not None:
             object.__setattr__(self, "out", Path(self.out))
             check_out(self.out)
+
+    def tolerances(self, method: str) -> tuple[float, float]:
+        """(rtol, atol) for a run by ``method``: those given, else that integrator's defaults."""
+        rtol, atol = DEFAULT_TOLERANCES.get(method, SCIPY_TOLERANCES)
+        return (rtol if self.rtol is None else self.rtol), (atol if self.atol is None else self.atol)
 
     def horizon_of(self, design: Design) -> float:
         """The simulated time: ``horizon`` or the spec's ``simulation.horizon``."""

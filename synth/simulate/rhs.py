@@ -14,7 +14,6 @@ from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sps
 
 from synth.law.backstepping import DerivedLaw
 from synth.simulate.adapters.casadi_law import LawBackend
@@ -257,6 +256,8 @@ class Jacobian:
             # scipy would die in its LU ("array must not contain infs or NaNs").
             raise NonFinite(float(t), np.array(s, dtype=float), "the Jacobian")
         if self.sparse:
+            import scipy.sparse as sps  # here: a run by CVODE does not pay its import (0.15 s)
+
             return sps.csc_matrix((nz.copy(), self.indices, self.indptr), shape=self.shape)
         J = np.zeros(self.shape)
         J.flat[self._flat] = nz

@@ -29,19 +29,17 @@ from synth.simulate import figure_pool, sampled_c
 from synth.simulate.adapters.c_runtime import CBackend
 from synth.simulate.adapters.casadi_law import LawBackend
 from synth.simulate.attribution import name_step_funnel
-from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import build_closed_loop
-from synth.simulate.cvode_c import unsupported
-from synth.simulate.cvode_integrator import compiled_loop, integrate_cvode
+from synth.simulate.continuous import ContinuousRuns
 from synth.simulate.figure_marks import marks_of
 from synth.simulate.figure_pool import FigurePool
 from synth.simulate.integrator import DENSE_LIMIT, integrate
 from synth.simulate.lags import lag_table, one_clock
 from synth.simulate.networked import integrate_networked
-from synth.simulate.options import CASADI_METHODS, COMPILED_METHODS, SimulationOptions, check_backend, sample_count
+from synth.simulate.options import SimulationOptions, check_backend, sample_count
 from synth.simulate.records import CaseResult, SimulationResult, Trajectory
 from synth.simulate.results import kept_cases, run_identity, write_results
-from synth.simulate.rhs import BackendRhs, CasadiRhs, make_rhs
+from synth.simulate.rhs import BackendRhs, CasadiRhs
 from synth.simulate.sampled import integrate_sampled
 from synth.simulate.saturation import saturation_note
 from synth.simulate.setup_warnings import delay_warnings
@@ -154,6 +152,7 @@ def _simulate(design: Design, law: DerivedLaw, options: SimulationOptions, pool:
     if pool is not None:
         pool.warm()
     results = []
+    continuous = ContinuousRuns(o, lambda m: _warn(o, m))
     for cname in cases:
         cl = build_closed_loop(law, cname)
         Ts = o.sample_period
@@ -173,21 +172,8 @@ def _simulate(design: Design, law: DerivedLaw, options: SimulationOptions, pool:
                 noise=o.measurement_noise, loop=o.sampled_loop, progress=o.progress,
                 summarize_rows=lambda t, y: summarize(
                     names, trajectory_signals(design, law, cl, bounds, t, y, be), t))
-        elif o.method in CASADI_METHODS:
-            run = integrate_casadi(cl, names, T, grid, rtol=o.rtol, atol=o.atol, method=o.method,
-                                   max_steps=o.max_steps)
-        elif o.method in COMPILED_METHODS and (loop := compiled_loop(cl, law, be)) is not None:
-            run = integrate_cvode(loop, names, T, grid, rtol=o.rtol, atol=o.atol,
-                                  desc=cname, max_steps=o.max_steps, warn=o.on_warning)
-        else:       # a scipy method; a loop the compiled one cannot run (compiled_loop): Radau
-            rhs = make_rhs(cl, law, be)
-            method = o.method
-            if o.method in COMPILED_METHODS:
-                method = "Radau"
-                _warn(o, f"{cname}: the compiled loop (--integrator cvode) cannot run this case "
-                         f"({unsupported(be) or 'no network call'}); Radau runs it")
-            run = integrate(cl, rhs, names, T, grid, rtol=o.rtol, atol=o.atol, method=method,
-                            quiet=o.quiet, desc=cname, max_steps=o.max_steps, warn=o.on_warning)
+        else:
+            run = continuous.run(cl, law, be, names, T, grid, cname)
         sig = trajectory_signals(design, law, cl, bounds, run.t, run.y, be, law_signals=run.law_signals)
         traj = Trajectory(t=run.t, on_grid=run.on_grid, signals=sig)
         # A thinned sampled run brings its own summary, taken at every sample.

@@ -27,7 +27,6 @@ import ctypes
 import hashlib
 import os
 import re
-import stat
 import subprocess
 import time
 from collections.abc import Callable
@@ -42,8 +41,8 @@ import numpy as np
 from synth.analysis.bounds import guaranteed_bounds
 from synth.atomic import remove_tree
 from synth.emit.build import compiler
-from synth.emit.cache import trusted_root
-from synth.errors import GenerationError, OutputError, SimulationError
+from synth.emit.cache import private_folder, trusted_root
+from synth.errors import GenerationError, SimulationError
 from synth.law.backstepping import DerivedLaw, reference_function
 from synth.simulate.closed_loop import ClosedLoop, state_label
 from synth.simulate.records import AgentSummary, Failure, Run, SolverStats
@@ -146,21 +145,6 @@ def package_objects(package: Path) -> list[Path]:
     if not objs:
         raise GenerationError(f"{package} has no built objects (build/pic/*.o); rebuild it with `make shared`")
     return objs
-
-
-def private_folder(path: Path) -> Path:
-    """``path`` created 0700, and refused unless it is a real folder of this user that no one else
-    can write (code is loaded from it, as from the package cache)."""
-    try:
-        path.mkdir(mode=0o700, exist_ok=True)
-        st = os.lstat(path)
-    except OSError as exc:
-        raise OutputError(f"cannot create {path}: {exc.strerror}; set SYNTH_CACHE to a folder of your own") from None
-    mine = not hasattr(os, "geteuid") or st.st_uid == os.geteuid()
-    if not stat.S_ISDIR(st.st_mode) or not mine or st.st_mode & 0o022:
-        raise OutputError(f"{path} is not a private folder of yours (a link, another owner or writable by "
-                          "others); synth loads code from it: remove it, or set SYNTH_CACHE to a folder of your own")
-    return path
 
 
 def build_loop(sources: dict[str, str], package: Path) -> LoopBuild:

@@ -1,0 +1,68 @@
+"""The continuous-time loop of one case, by the integrator the options name.
+
+``method="auto"`` (the default) runs SUNDIALS' CVODE in the compiled loop
+(:mod:`synth.simulate.cvode_c`) wherever it can: the generated C in double precision, no
+reference input computed in Python, SUNDIALS installed. Elsewhere Radau runs the case, the
+reference integrator, stepped from Python over the same C. Both check every accepted step and
+word failures with the same functions (:mod:`synth.simulate.integrator`), so that a case fails
+with the same kind, agent and signal whichever ran it. Without SUNDIALS the default says so once
+per run and goes on with Radau: a fresh machine needs gcc and make only.
+
+Each integrator runs at its own default tolerances unless the options give them
+(:meth:`synth.simulate.options.SimulationOptions.tolerances`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from synth.simulate.casadi_integrator import integrate_casadi
+from synth.simulate.closed_loop import ClosedLoop
+from synth.simulate.cvode_c import SundialsMissing, unsupported
+from synth.simulate.cvode_integrator import compiled_loop, integrate_cvode
+from synth.simulate.integrator import integrate
+from synth.simulate.options import AUTO, CASADI_METHODS, COMPILED_METHODS, SimulationOptions
+from synth.simulate.records import Run
+from synth.simulate.rhs import make_rhs
+
+MISSING_NOTE = ("SUNDIALS' CVODE is not installed (Debian: apt-get install libsundials-dev), so Radau "
+                "integrates the continuous loop, at several times the CPU; --integrator radau says so "
+                "without this warning")
+
+
+class ContinuousRuns:
+    """The integrator of each case of one run; remembers that SUNDIALS is missing (one warning)."""
+
+    def __init__(self, options: SimulationOptions, warn: Callable[[str], None]) -> None:
+        self.o, self.warn = options, warn
+        self.sundials_missing = False
+
+    def run(self, cl: ClosedLoop, law, be, names, T: float, grid, cname: str) -> Run:
+        o = self.o
+        if o.method in CASADI_METHODS:
+            rtol, atol = o.tolerances(o.method)
+            return integrate_casadi(cl, names, T, grid, rtol=rtol, atol=atol, method=o.method,
+                                    max_steps=o.max_steps)
+        if (o.method == AUTO or o.method in COMPILED_METHODS) and not self.sundials_missing:
+            loop = self._loop(cl, law, be)
+            if loop is not None:
+                rtol, atol = o.tolerances(COMPILED_METHODS[0])
+                return integrate_cvode(loop, names, T, grid, rtol=rtol, atol=atol, desc=cname,
+                                       max_steps=o.max_steps, warn=o.on_warning)
+            if o.method in COMPILED_METHODS:
+                self.warn(f"{cname}: the compiled loop (--integrator cvode) cannot run this case "
+                          f"({unsupported(be) or 'no network call'}); Radau runs it")
+        method = "Radau" if o.method == AUTO or o.method in COMPILED_METHODS else o.method
+        rtol, atol = o.tolerances(method)
+        return integrate(cl, make_rhs(cl, law, be), names, T, grid, rtol=rtol, atol=atol, method=method,
+                         quiet=o.quiet, desc=cname, max_steps=o.max_steps, warn=o.on_warning)
+
+    def _loop(self, cl: ClosedLoop, law, be):
+        try:
+            return compiled_loop(cl, law, be)
+        except SundialsMissing:
+            if self.o.method != AUTO:       # asked for by name: the refusal names the package
+                raise
+            self.sundials_missing = True
+            self.warn(MISSING_NOTE)
+            return None
