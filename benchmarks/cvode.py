@@ -8,9 +8,11 @@
 * Command: the CPU of ``synth simulate --plant specs/paper.yaml --case all --quiet --no-figures``
   with ``--integrator cvode`` against ``--integrator radau`` (fresh processes, the package and
   the loop already in the cache: a first run also compiles them).
-* Agreement (``--agreement``): every case of each spec under both integrators at the spec's own
-  horizon (``--horizon`` shortens it): held/broken, the failure's kind, agent, signal and time,
-  and the largest relative difference of peak |u| and of the worst ratios over the agents.
+* Agreement (``--agreement``): every case of each spec under both integrators, each at its default
+  tolerances, at the spec's own horizon (``--horizon`` shortens it): held/broken, the failure's
+  kind, agent, signal and time, the largest relative difference of peak |u| and of the worst
+  ratios over the agents, and each integrator's distance from a converged run (Radau at rtol 1e-9,
+  atol 1e-11; ``--no-reference`` leaves it out).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from synth.law.backstepping import derive  # noqa: E402
 from synth.simulate import simulate  # noqa: E402
 from synth.simulate.closed_loop import build_closed_loop  # noqa: E402
 from synth.simulate.cvode_integrator import compiled_loop, integrate_cvode  # noqa: E402
+from synth.simulate.options import DEFAULT_TOLERANCES  # noqa: E402
 from synth.simulate.run import make_backend  # noqa: E402
 from synth.spec.model import as_design  # noqa: E402
 
@@ -50,11 +53,12 @@ def per_step(spec: str, case: str, horizon: float) -> tuple[int, float, float]:
     loop = compiled_loop(cl, law, be)
     assert loop is not None
     grid = np.linspace(0.0, horizon, 2001)
-    run = integrate_cvode(loop, [a.name for a in design.agents], horizon, grid, rtol=1e-6, atol=1e-8)
+    rtol, atol = DEFAULT_TOLERANCES["CVODE"]         # what the default integrator runs at
+    run = integrate_cvode(loop, [a.name for a in design.agents], horizon, grid, rtol=rtol, atol=atol)
     best = float("inf")
     for _ in range(3):          # the C loop alone (the run's law signals at its rows are apart)
         t0 = time.process_time()
-        loop.run(horizon, grid, 1e-6, 1e-8, 50_000)
+        loop.run(horizon, grid, rtol, atol, 50_000)
         best = min(best, (time.process_time() - t0) / max(run.stats.steps, 1))
     # the floor on the run's own states
     t, y = np.ascontiguousarray(run.t), np.ascontiguousarray(run.y)
@@ -73,7 +77,8 @@ def command_cpu(integrator: str, horizon: float | None) -> float:
     """CPU seconds (user + system) of one `synth simulate` process on the paper's two cases."""
     with tempfile.TemporaryDirectory(prefix="synth-cvode-") as tmp:
         cmd = [*LAUNCH, "simulate", "--plant", str(ROOT / "specs" / "paper.yaml"),
-               "--case", "all", "--quiet", "--no-figures", "--out", tmp, "--integrator", integrator]
+               "--case", "all", "--quiet", "--no-figures", "--out", tmp]
+        cmd += ["--integrator", integrator] if integrator else []
         if horizon is not None:
             cmd += ["--horizon", str(horizon)]
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -83,35 +88,57 @@ def command_cpu(integrator: str, horizon: float | None) -> float:
 
 
 def command_table(horizon: float | None) -> None:
-    """The command's CPU under both integrators, 3 runs each after a warm-up, and their ratio."""
-    command_cpu("cvode", horizon)      # warm the caches (package, loop) outside the measurement
-    cv = min(command_cpu("cvode", horizon) for _ in range(3))
-    ra = min(command_cpu("radau", horizon) for _ in range(3))
+    """The command's CPU by default and under each integrator, the least of 3 runs each after a
+    warm-up, and the ratio to Radau (the former default)."""
+    command_cpu("", horizon)      # warm the caches (package, loop, templates) outside the measurement
+    cpu = {name: min(command_cpu(name, horizon) for _ in range(3)) for name in ("", "cvode", "radau")}
     print("| command (specs/paper.yaml --case all --quiet --no-figures) | CPU s | ratio to radau |")
     print("|---|---|---|")
-    print(f"| --integrator radau | {ra:.2f} | 1.00 |")
-    print(f"| --integrator cvode | {cv:.2f} | {cv / ra:.2f} |")
+    for name, label in (("", "(default)"), ("cvode", "--integrator cvode"), ("radau", "--integrator radau")):
+        print(f"| {label} | {cpu[name]:.2f} | {cpu[name] / cpu['radau']:.2f} |")
 
 
 def _rel(a: float, b: float) -> float:
     return 0.0 if a == b else abs(a - b) / max(abs(b), 1e-300)
 
 
-def agreement(spec: str, horizon: float | None) -> list[str]:
+# The converged reference of the agreement table: Radau at tolerances a thousand times tighter.
+REFERENCE = {"method": "Radau", "rtol": 1e-9, "atol": 1e-11}
+
+
+def _verdict(f) -> str:
+    return "held" if f is None else f"{f.kind}: {f.agent}, {f.signal}, t = {f.time:.6g}"
+
+
+def _diffs(a, b) -> tuple[float, float]:
+    """The largest relative difference over the agents of peak |u|, and of the worst ratios."""
+    du = max(_rel(x.peak_u, y.peak_u) for x, y in zip(a.summary, b.summary))
+    dr = max(_rel(getattr(x, k), getattr(y, k)) for x, y in zip(a.summary, b.summary) for k in RATIOS)
+    return du, dr
+
+
+def agreement(spec: str, horizon: float | None, reference: bool = True) -> list[str]:
+    """One row per case: Radau and CVODE at their default tolerances (the default integrator's
+    and the former default's), their verdicts, and (with ``reference``) each one's distance
+    from a converged run (:data:`REFERENCE`)."""
     opts = {} if horizon is None else {"horizon": horizon}
     rows = []
     r = simulate(spec, case="all", method="Radau", quiet=True, **opts)
     c = simulate(spec, case="all", method="CVODE", quiet=True, **opts)
-    for a, b in zip(c.cases, r.cases):
+    ref = simulate(spec, case="all", quiet=True, **REFERENCE, **opts) if reference else None
+    for i, (a, b) in enumerate(zip(c.cases, r.cases)):
         fa, fb = a.failure, b.failure
         same = (fa is None) == (fb is None) and (fa is None or (fa.kind, fa.agent, fa.signal) ==
                                                  (fb.kind, fb.agent, fb.signal))
         dt = 0.0 if fa is None or fb is None else _rel(fa.time, fb.time)
-        du = max(_rel(x.peak_u, y.peak_u) for x, y in zip(a.summary, b.summary))
-        dr = max(_rel(getattr(x, k), getattr(y, k)) for x, y in zip(a.summary, b.summary) for k in RATIOS)
-        verdict = lambda f: "held" if f is None else f"{f.kind}: {f.agent}, {f.signal}, t = {f.time:.6g}"
-        rows.append(f"| {Path(spec).name} {a.case} | {verdict(fb)} | {verdict(fa)} | {'yes' if same else 'NO'} "
-                    f"| {dt:.1e} | {du:.1e} | {dr:.1e} | {b.stats.steps} / {a.stats.steps} "
+        du, dr = _diffs(a, b)
+        if ref is not None:
+            (ru, rr), (cu, cr) = _diffs(b, ref.cases[i]), _diffs(a, ref.cases[i])
+            to_ref = f"{ru:.1e} / {cu:.1e} | {rr:.1e} / {cr:.1e}"
+        else:
+            to_ref = "- | -"
+        rows.append(f"| {Path(spec).name} {a.case} | {_verdict(fb)} | {_verdict(fa)} | {'yes' if same else 'NO'} "
+                    f"| {dt:.1e} | {du:.1e} | {dr:.1e} | {to_ref} | {b.stats.steps} / {a.stats.steps} "
                     f"| {b.stats.wall_time:.2f} / {a.stats.wall_time:.3f} |")
     return rows
 
@@ -121,6 +148,8 @@ def main() -> None:
     ap.add_argument("--horizon", type=float, default=None, help="simulated seconds (default: the specs' own)")
     ap.add_argument("--agreement", nargs="*", default=None, metavar="SPEC",
                     help="specs whose every case is compared under both integrators")
+    ap.add_argument("--no-reference", action="store_true",
+                    help="leave out the converged reference run (Radau at rtol 1e-9) of the agreement table")
     ap.add_argument("--smoke", action="store_true", help="tiny sizes, for the test suite")
     args = ap.parse_args()
     horizon = 0.05 if args.smoke else args.horizon
@@ -142,10 +171,10 @@ def main() -> None:
     if args.agreement is not None:
         print()
         print("| spec case | Radau | CVODE | same verdict | failure time rel | peak |u| rel | worst ratio rel "
-              "| steps R / C | wall s R / C |")
-        print("|---|---|---|---|---|---|---|---|---|")
+              "| peak |u| to ref R / C | worst ratio to ref R / C | steps R / C | wall s R / C |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         for spec in args.agreement or [paper]:
-            for line in agreement(spec, horizon):
+            for line in agreement(spec, horizon, reference=not args.no_reference):
                 print(line, flush=True)
 
 

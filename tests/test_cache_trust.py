@@ -153,4 +153,5 @@ def test_the_cache_is_pruned_to_its_bound(cached, monkeypatch):
     removed = cache.prune(root, keep=folder)
     assert sorted(p.name for p in removed) == sorted(names[:3])[1:]
     left = {p.name for p in root.iterdir() if not p.name.startswith(".")}
+    left.discard("templates")           # Jinja2's compiled templates: not an entry, never pruned
     assert left == {folder.name, names[0], names[3], names[4], "notes"}

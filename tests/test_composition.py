@@ -375,8 +375,9 @@ def test_the_network_changes_the_sampled_run(sampled_runs):
 
 def test_leader_input_fed_the_leaders_expression_is_that_leader(tmp_path):
     from synth.simulate import simulate
-    a = simulate(spec(tmp_path), quiet=True, figures=False)
-    b = simulate(spec(tmp_path, leader_input=True, name="input"), quiet=True, figures=False)
+    # Radau for both: the compiled loop does not take a reference input (synth.simulate.cvode_c)
+    a = simulate(spec(tmp_path), quiet=True, figures=False, method="Radau")
+    b = simulate(spec(tmp_path, leader_input=True, name="input"), quiet=True, figures=False, method="Radau")
     ua, ub = (r.cases[0].trajectory.signals["u"] for r in (a, b))
     assert ua.shape == ub.shape and np.allclose(ua, ub, rtol=1e-6, atol=1e-9)
 

@@ -1,5 +1,6 @@
-"""The compiled continuous-time loop (method CVODE, ``--integrator cvode``) against scipy's Radau.
+"""The compiled continuous-time loop (method CVODE, the default where it can run) against scipy's Radau.
 
+Each at its own default tolerances (CVODE rtol 1e-8, Radau 1e-6).
 Short horizons: the same verdict, the same failure blame (kind, agent, signal) at the same time,
 and peaks and worst ratios within 1e-4 relative where they are defined (a funnel left makes
 peak |u| singular at the edge: whichever integrator gets nearer it sees a larger peak, so that
@@ -37,7 +38,7 @@ def paper():
 
 
 def _pair(design, law, case: str, **kw):
-    radau = simulate(design, case=case, quiet=True, law=law, **kw).cases[0]
+    radau = simulate(design, case=case, quiet=True, law=law, method="Radau", **kw).cases[0]
     cvode = simulate(design, case=case, quiet=True, law=law, method="CVODE", **kw).cases[0]
     return radau, cvode
 
@@ -72,8 +73,8 @@ def test_cvode_agrees_with_radau_on_the_counterexample() -> None:
     design = as_design("specs/counterexample_filter.yaml")
     radau, cvode = _pair(design, derive(design), "case1", horizon=0.2)
     assert (radau.failure is None) == (cvode.failure is None)
-    # peak |u| of agent5 (3.08e-3) differs by 1.04e-4 relative: not within 1e-4, one reason Radau
-    # stays the default (docs/simulation-speed.md); the ratios agree to 1e-4
+    # peak |u| of agent5 (3.08e-3) is not converged to 1e-4 at Radau's default tolerances
+    # (docs/simulation-speed.md); the ratios agree to 1e-4
     _assert_summaries_agree(radau, cvode, peak_tol=1e-3)
 
 
@@ -151,3 +152,36 @@ def test_cvode_stops_at_a_funnels_edge_where_radau_does() -> None:
     assert (fc.kind, fc.agent, fc.signal) == (fr.kind, fr.agent, fr.signal) == (
         "funnel left", "agent1", "zeta_track = eps/beta_2")
     assert _rel(fc.time, fr.time) < TOL
+
+
+def test_the_default_is_cvode_at_its_own_tolerances(paper) -> None:
+    design, law = paper
+    case = simulate(design, case="case1", quiet=True, law=law, horizon=0.05).cases[0]
+    tight = simulate(design, case="case1", quiet=True, law=law, horizon=0.05, method="CVODE",
+                     rtol=1e-8, atol=1e-10).cases[0]
+    loose = simulate(design, case="case1", quiet=True, law=law, horizon=0.05, method="CVODE",
+                     rtol=1e-6, atol=1e-8).cases[0]
+    assert case.stats.method == "CVODE"
+    assert case.stats.steps == tight.stats.steps != loose.stats.steps
+
+
+def test_the_default_runs_radau_where_the_compiled_loop_cannot(paper, recwarn) -> None:
+    design, law = paper
+    case = simulate(design, case="case1", quiet=True, law=law, horizon=0.05, backend="casadi").cases[0]
+    assert case.stats.method == "Radau"
+    assert not [w for w in recwarn if "compiled loop" in str(w.message)]     # auto: nothing was asked
+
+
+def test_the_default_without_sundials_warns_once_and_runs_radau(tmp_path, capsys, monkeypatch) -> None:
+    """A fresh machine without libsundials-dev still simulates: one warning naming the package."""
+    from synth.cli import main
+    from synth.simulate import cvode_c
+    monkeypatch.setenv("SYNTH_CACHE", str(tmp_path / "cache"))      # a cold cache: the loop is built
+    monkeypatch.setattr(cvode_c, "LIBS", (*cvode_c.LIBS, "-lsundials_not_installed"))
+    code = main(["simulate", "--plant", "specs/paper.yaml", "--case", "all", "--horizon", "0.05", "--quiet",
+                 "--no-figures", "--out", str(tmp_path / "r")])
+    captured = capsys.readouterr()
+    assert code == 0
+    assert captured.out.count("; Radau: ") == 2
+    warnings = [ln for ln in captured.err.splitlines() if "warning" in ln]
+    assert len(warnings) == 1 and "apt-get install libsundials-dev" in warnings[0], captured.err

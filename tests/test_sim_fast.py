@@ -98,8 +98,8 @@ def test_the_fast_rhs_equals_the_wrapper_path_bit_for_bit(law, backend) -> None:
 
 
 def test_the_new_path_gives_the_reference_summary_to_4_digits(design, law, backend) -> None:
-    new = simulate(design, case="all", quiet=True, law=law, horizon=1.0, backend=backend)
-    ref = simulate(design, case="all", quiet=True, law=law, horizon=1.0, backend=ReferenceC(backend))
+    new = simulate(design, case="all", quiet=True, law=law, horizon=1.0, backend=backend, method="Radau")
+    ref = simulate(design, case="all", quiet=True, law=law, horizon=1.0, backend=ReferenceC(backend), method="Radau")
     assert _round4(_numbers(new)) == _round4(_numbers(ref))
     # and in fact the same steps: the same floating-point operations in the same order
     assert [c.stats.steps for c in new.cases] == [c.stats.steps for c in ref.cases]

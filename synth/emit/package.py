@@ -22,6 +22,7 @@ import collections
 import functools
 import json
 import os
+import pickle
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -46,6 +47,7 @@ from synth.emit.ownership import MANIFEST, check_target, is_own_package
 from synth.emit.ownership import build_products as build_products
 from synth.emit.ownership import classify as classify
 from synth.emit.ownership import sha256_of as _sha256
+from synth.emit.private import private_folder, trusted_root
 from synth.emit.proof import check_proof_kind, proof_context, proof_files
 from synth.errors import GenerationError, OutputError
 from synth.law.backstepping import DerivedLaw
@@ -100,22 +102,41 @@ def _environment() -> jinja2.Environment:
 
     return jinja2.Environment(loader=jinja2.FunctionLoader(load), undefined=jinja2.StrictUndefined,
                               trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
-                              autoescape=False, bytecode_cache=_bytecode_cache())
+                              autoescape=False, bytecode_cache=_PrivateBytecodeCache())
 
 
-def _bytecode_cache() -> jinja2.BytecodeCache | None:
-    """Jinja2's compiled templates, kept in the private package cache: compiling the package's
-    templates cost 0.4 s of every process that renders (measured), loading them a few ms. Jinja2
-    keys an entry by the template's name and uses it only while the source's checksum matches,
-    so an edited template is compiled again. The folder holds code, so it obeys the package
-    cache's rule (0700, owned by the user, writable by no one else); where that cache cannot be
-    used, templates are compiled in memory as before."""
-    from synth.emit.cache import private_folder, trusted_root
+class _PrivateBytecodeCache(jinja2.FileSystemBytecodeCache):
+    """Jinja2's compiled templates, kept in the private cache: compiling the package's templates
+    cost 0.4 s of every process that renders (measured), loading them a few ms. Jinja2 keys an
+    entry by the template's name and uses it only while the source's checksum matches, so an
+    edited template is compiled again. The folder holds code, so it obeys the package cache's
+    rule (0700, owned by the user, writable by no one else), checked at every load and store
+    against the cache root of that moment ($SYNTH_CACHE may change within a process); where it
+    cannot be used, or a file cannot be read or written, templates are compiled in memory."""
 
-    try:
-        return jinja2.FileSystemBytecodeCache(str(private_folder(trusted_root() / "templates")))
-    except OutputError:
-        return None
+    def __init__(self) -> None:
+        super().__init__(directory=".")
+
+    def _folder(self) -> bool:
+        try:
+            self.directory = str(private_folder(trusted_root() / "templates"))
+        except OutputError:
+            return False
+        return True
+
+    def load_bytecode(self, bucket: jinja2.bccache.Bucket) -> None:
+        if self._folder():
+            try:
+                super().load_bytecode(bucket)
+            except (OSError, EOFError, ValueError, TypeError, pickle.UnpicklingError):  # damaged: compile
+                bucket.reset()
+
+    def dump_bytecode(self, bucket: jinja2.bccache.Bucket) -> None:
+        if self._folder():
+            try:
+                super().dump_bytecode(bucket)
+            except OSError:
+                pass
 
 
 def template_environment() -> jinja2.Environment:

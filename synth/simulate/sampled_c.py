@@ -41,7 +41,7 @@ import numpy as np
 from synth.analysis.bounds import guaranteed_bounds
 from synth.atomic import remove_tree
 from synth.emit.build import compiler
-from synth.emit.cache import private_folder, trusted_root
+from synth.emit.private import private_folder, trusted_root
 from synth.errors import GenerationError, SimulationError
 from synth.law.backstepping import DerivedLaw, reference_function
 from synth.simulate.closed_loop import ClosedLoop, state_label
