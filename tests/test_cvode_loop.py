@@ -9,6 +9,7 @@ case compares the ratios and the blame only; docs/simulation-speed.md has the fu
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 
@@ -185,3 +186,22 @@ def test_the_default_without_sundials_warns_once_and_runs_radau(tmp_path, capsys
     assert captured.out.count("; Radau: ") == 2
     warnings = [ln for ln in captured.err.splitlines() if "warning" in ln]
     assert len(warnings) == 1 and "apt-get install libsundials-dev" in warnings[0], captured.err
+
+
+def test_the_default_lets_radau_decide_a_collapsed_step(paper, monkeypatch) -> None:
+    """A step size collapse depends on the integrator: under the default, Radau runs the case again."""
+    from synth.simulate import continuous
+    from synth.simulate.records import Failure
+    design, law = paper
+    real = continuous.integrate_cvode
+
+    def collapsing(*args, **kw):
+        run = real(*args, **kw)
+        return dataclasses.replace(run, failure=Failure("step size collapse", "agent1", 0.01, "zbar",
+                                                        "the solver's step size collapsed (planted)"))
+
+    monkeypatch.setattr(continuous, "integrate_cvode", collapsing)
+    auto = simulate(design, case="case1", quiet=True, law=law, horizon=0.05).cases[0]
+    assert auto.stats.method == "Radau" and auto.failure is None
+    asked = simulate(design, case="case1", quiet=True, law=law, horizon=0.05, method="CVODE").cases[0]
+    assert asked.stats.method == "CVODE" and asked.failure is not None and "planted" in asked.failure.message

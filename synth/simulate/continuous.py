@@ -5,7 +5,8 @@
 reference input computed in Python, SUNDIALS installed. Elsewhere Radau runs the case, the
 reference integrator, stepped from Python over the same C. Both check every accepted step and
 word failures with the same functions (:mod:`synth.simulate.integrator`), so that a case fails
-with the same kind, agent and signal whichever ran it. Without SUNDIALS the default says so once
+with the same kind, agent and signal whichever ran it; where CVODE's step size collapses, the
+default runs the case again under Radau, whose verdict stands. Without SUNDIALS the default says so once
 per run and goes on with Radau: a fresh machine needs gcc and make only.
 
 Each integrator runs at its own default tolerances unless the options give them
@@ -25,6 +26,7 @@ from synth.simulate.options import AUTO, CASADI_METHODS, COMPILED_METHODS, Simul
 from synth.simulate.records import Run
 from synth.simulate.rhs import make_rhs
 
+COLLAPSE = "step size collapse"
 MISSING_NOTE = ("SUNDIALS' CVODE is not installed (Debian: apt-get install libsundials-dev), so Radau "
                 "integrates the continuous loop, at several times the CPU; --integrator radau says so "
                 "without this warning")
@@ -47,8 +49,13 @@ class ContinuousRuns:
             loop = self._loop(cl, law, be)
             if loop is not None:
                 rtol, atol = o.tolerances(COMPILED_METHODS[0])
-                return integrate_cvode(loop, names, T, grid, rtol=rtol, atol=atol, desc=cname,
-                                       max_steps=o.max_steps, warn=o.on_warning)
+                run = integrate_cvode(loop, names, T, grid, rtol=rtol, atol=atol, desc=cname,
+                                      max_steps=o.max_steps, warn=o.on_warning)
+                # A collapsed step is the one verdict that depends on the integrator (CVODE at rtol
+                # 1e-9 collapsed near the paper's Nussbaum spike where Radau held): the default lets
+                # Radau decide it. The other failures are a state's, a funnel's or the law's.
+                if o.method != AUTO or run.failure is None or run.failure.kind != COLLAPSE:
+                    return run
             if o.method in COMPILED_METHODS:
                 self.warn(f"{cname}: the compiled loop (--integrator cvode) cannot run this case "
                           f"({unsupported(be) or 'no network call'}); Radau runs it")
