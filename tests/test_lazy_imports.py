@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("casadi", "numpy", "sympy", "matplotlib", "scipy.integrate")
+HEAVY = ("casadi", "numpy", "sympy", "matplotlib", "scipy.integrate", "scipy.linalg", "scipy.sparse")
 
 _PROBE = """
 import json, sys
@@ -56,6 +56,9 @@ def test_simulate_without_figures_imports_no_matplotlib_and_no_sympy(tmp_path):
     assert (tmp_path / "r" / "summary.json").is_file()
     assert "matplotlib" not in loaded and "sympy" not in loaded
     assert "casadi" in loaded          # the probe sees what the run imported
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    if summary["cases"]["case1"]["solver"]["method"] == "CVODE":      # the default, with SUNDIALS
+        assert not [m for m in loaded if m.startswith("scipy")]        # Radau's imports, not paid
 
 
 def test_the_package_names_still_resolve_on_first_use():
