@@ -56,8 +56,10 @@ def _firmware(law, case: str, *, on_target: bool, ts: float | None) -> tuple[dic
         row["text_bytes"] = row["pil_instructions"] = None
         notes["text_bytes"] = notes["pil_instructions"] = "not measured (--host-only)"
         return row, notes
-    for key, (v, why) in (("text_bytes", target.text_bytes(law)),
-                          ("pil_instructions", target.pil_instructions(law, case, ts))):
+    # The PIL probe first: its image compiles agent 1's object in the same compiler call as the
+    # harness, and the .text probe then reads that object from the cache (synth.pil.objects).
+    pil = target.pil_instructions(law, case, ts)
+    for key, (v, why) in (("text_bytes", target.text_bytes(law)), ("pil_instructions", pil)):
         row[key] = v
         if why is not None:
             notes[key] = why

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from synth.errors import SynthError
 from synth.law.backstepping import DerivedLaw, operations
-from synth.pil.build import ARM_CC, QEMU
+from synth.pil.build import ARM_CC, ARM_SIZE, QEMU
 
 # The PIL probe: a short stretch of the loop at a fixed period, enough samples for a median.
 PIL_PERIOD = 1e-3
@@ -30,27 +30,24 @@ def ops(law: DerivedLaw) -> int:
 
 
 def text_bytes(law: DerivedLaw) -> tuple[int | None, str | None]:
-    """The Cortex-M4F ``.text`` bytes of the first agent's object, single precision, from the
-    generated package's own ``make cortex-m4`` (arm-none-eabi-size); (None, reason) without the
-    cross compiler or when the build fails."""
-    from synth.emit.package import render
-    if shutil.which(ARM_CC) is None:
-        return None, f"{ARM_CC} not found"
-    if shutil.which("make") is None:
-        return None, "make not found"
-    pkg = render(law, "float")
-    node = f"{law.design.name}_{law.agents[0].name}"
+    """The Cortex-M4F ``.text`` bytes (arm-none-eabi-size's text column) of the first agent's
+    object, single precision, compiled with the flags of the package's ``make cortex-m4`` (less
+    -fstack-usage, which changes no code): the object the PIL image links, so after
+    :func:`pil_instructions` it comes from the object cache (synth.pil.objects) with no compile.
+    (None, reason) without the cross compiler or when the compile fails."""
+    from synth.pil.build import agent_object
+    for tool in (ARM_CC, ARM_SIZE):
+        if shutil.which(tool) is None:
+            return None, f"{tool} not found"
     with tempfile.TemporaryDirectory(prefix="synth-compare-") as tmp:
-        for name, text in pkg.files.items():
-            (Path(tmp) / name).write_text(text, encoding="utf-8")
-        # Only the first agent's object, the one measured: the package's cortex-m4 target with its
-        # object list narrowed to it (the same rule and flags; every other agent's compile was a
-        # third of a comparison's CPU for a figure nobody read).
-        r = subprocess.run(["make", "-s", "-C", tmp, f"ARM_OBJ=build/cortex-m4/{node}.o", "cortex-m4"],
-                           capture_output=True, text=True)
-    m = re.search(rf"^\s*(\d+)\s+\d+\s+\d+\s+\d+\s+[0-9a-f]+\s+\S*\b{re.escape(node)}\.o\s*$", r.stdout, re.M)
+        try:
+            obj = agent_object(law, "float", Path(tmp))
+        except SynthError as exc:
+            return None, f"cross-compiling failed: {exc}"
+        r = subprocess.run([ARM_SIZE, obj.name], cwd=tmp, capture_output=True, text=True)
+    m = re.search(rf"^\s*(\d+)\s+\d+\s+\d+\s+\d+\s+[0-9a-f]+\s+{re.escape(obj.name)}\s*$", r.stdout, re.M)
     if r.returncode != 0 or m is None:
-        return None, f"make cortex-m4 failed (exit {r.returncode})"
+        return None, f"{ARM_SIZE} failed (exit {r.returncode})"
     return int(m.group(1)), None
 
 

@@ -9,8 +9,10 @@ the package's agent files only, the harness exists to run them under QEMU.
 from __future__ import annotations
 
 import functools
+import re
 import shutil
 import subprocess
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -21,6 +23,7 @@ from synth import families
 from synth.emit.cache import cached_folder
 from synth.errors import GenerationError, SynthError
 from synth.law.backstepping import DerivedLaw
+from synth.pil.objects import compile_objects
 
 #: As the generated Makefile's ``cortex-m4`` target (the code that ships), plus the harness's
 #: own needs: no C library start-up (the harness has its own), semihosting through bkpt.
@@ -28,6 +31,7 @@ ARM_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wdouble-p
              "-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os")
 LINK_FLAGS = ("-nostartfiles", "--specs=nosys.specs")
 ARM_CC = "arm-none-eabi-gcc"
+ARM_SIZE = "arm-none-eabi-size"
 QEMU = "qemu-system-arm"
 #: Debian packages that provide the tools (named in the message when one is missing).
 DEBIAN = {ARM_CC: "gcc-arm-none-eabi (and libnewlib-arm-none-eabi)", QEMU: "qemu-system-arm"}
@@ -109,7 +113,8 @@ def trigger_edges(law: DerivedLaw, trigger: list[list[list[float]]] | None) -> l
 
 
 def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = None,
-                   hang_at: int | None = None, trigger: list[list[list[float]]] | None = None) -> dict[str, str]:
+                   hang_at: int | None = None, trigger: list[list[list[float]]] | None = None,
+                   on_target: Sequence[bool] | None = None) -> dict[str, str]:
     """The harness files, by name, for ``law`` at ``precision``.
 
     Parameters
@@ -125,6 +130,10 @@ def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = No
         (:func:`synth.nodes.deploy_trigger.edge_values`): the harness then runs each sender's
         ``<P>_<agent>_trigger()`` per out-edge before the agents step and gives each agent the
         values its in-neighbours last sent.
+    on_target : sequence of bool, optional
+        Per agent, whether its ``step()`` runs on the target (default: every agent). An agent
+        left on the host is not called nor linked: its part of the reply is a placeholder (status
+        OK, no ticks, u = 0, its states as sent) that the host replaces with its own build's step.
 
     Returns
     -------
@@ -144,7 +153,8 @@ def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = No
                line_max=(3 + y0_len + N * (2 * n + d_max + 6 + nw)) * (hexdigits + 2) + 24 * len(edges) + 64,
                agents=[dict(c_name=f"{name}_{a.name}", index=i, neighbors=list(a.neighbors),
                             nbr_edges=[edge_of.get((j, i)) for j in a.neighbors],
-                            y0_input=bool(a.y0_input)) for i, a in enumerate(law.agents)],
+                            y0_input=bool(a.y0_input), on_target=on_target is None or bool(on_target[i]))
+                       for i, a in enumerate(law.agents)],
                edges=edges,
                fault_at=fault_at, hang_at=hang_at,
                has_chi=families.of(law.design.law, law.design.law_saturation).has_chi)
@@ -154,8 +164,35 @@ def render_harness(law: DerivedLaw, precision: str, *, fault_at: int | None = No
         ("pil_semihost.h", "pil_semihost.h.j2"), ("pil.ld", "link.ld.j2"))}
 
 
+def _agent_file(name: str, agent: str) -> re.Pattern:
+    """An agent's C files in the package: ``<plant>_<agent>.c`` and its units ``<plant>_<agent>_k<N>.c``."""
+    return re.compile(rf"{re.escape(name)}_{re.escape(agent)}(?:_k[0-9]+)?\.c")
+
+
+def package_sources(law: DerivedLaw, precision: str, folder: Path) -> list[str]:
+    """Copy the generated package's C sources and header (not the host simulator's ``_sim.c``)
+    into ``folder``, from the cache (the same bytes ``synth`` writes); their names, sorted."""
+    pkg = cached_folder(law, precision, build=False)
+    names = []
+    for f in sorted(pkg.iterdir()):
+        if f.suffix in (".c", ".h") and not f.name.endswith("_sim.c"):
+            shutil.copyfile(f, folder / f.name)
+            names.append(f.name)
+    return names
+
+
+def agent_object(law: DerivedLaw, precision: str, folder: Path, agent: int = 0) -> Path:
+    """The Cortex-M4 object of agent ``agent``'s own file (no units), compiled with
+    :data:`ARM_FLAGS` in ``folder`` (or taken from the object cache, synth.pil.objects): the
+    object a PIL image of the same precision links."""
+    package_sources(law, precision, folder)
+    source = f"{law.design.name}_{law.agents[agent].name}.c"
+    return compile_objects(require_tool(ARM_CC), ARM_FLAGS, folder, [source])[source]
+
+
 def build_image(law: DerivedLaw, precision: str, folder: Path, *, fault_at: int | None = None,
-                hang_at: int | None = None, trigger: list[list[list[float]]] | None = None) -> PilImage:
+                hang_at: int | None = None, trigger: list[list[list[float]]] | None = None,
+                on_target: Sequence[bool] | None = None) -> PilImage:
     """Render the harness into ``folder`` and cross-compile it with the generated package.
 
     Parameters
@@ -170,6 +207,9 @@ def build_image(law: DerivedLaw, precision: str, folder: Path, *, fault_at: int 
         Test hooks, see :func:`render_harness`.
     trigger : list, optional
         The event triggers, see :func:`render_harness`.
+    on_target : sequence of bool, optional
+        The agents whose ``step()`` runs on the target, see :func:`render_harness`; the files
+        of the others are not compiled.
 
     Returns
     -------
@@ -177,20 +217,27 @@ def build_image(law: DerivedLaw, precision: str, folder: Path, *, fault_at: int 
         The ELF for ``qemu-system-arm -kernel``.
     """
     cc = require_tool(ARM_CC)
-    pkg = cached_folder(law, precision)
-    for f in pkg.iterdir():
-        if f.suffix in (".c", ".h") and not f.name.endswith("_sim.c"):
-            shutil.copyfile(f, folder / f.name)
+    names = package_sources(law, precision, folder)
     for fname, text in render_harness(law, precision, fault_at=fault_at, hang_at=hang_at,
-                                             trigger=trigger).items():
+                                      trigger=trigger, on_target=on_target).items():
         (folder / fname).write_text(text, encoding="utf-8")
-    sources = sorted(p.name for p in folder.glob("*.c"))
+        names.append(fname)
+    name = law.design.name
+    host = [_agent_file(name, a.name) for a, m in zip(law.agents, on_target or [True] * len(law.agents)) if not m]
+    here = [_agent_file(name, a.name) for a, m in zip(law.agents, on_target or [True] * len(law.agents)) if m]
+    # An agent left on the host is neither called nor linked (its step is the host build's).
+    sources = sorted(s for s in names if s.endswith(".c") and (not any(p.fullmatch(s) for p in host)
+                                                             or any(p.fullmatch(s) for p in here)))
+    try:
+        objects = compile_objects(cc, ARM_FLAGS, folder, sources)
+    except GenerationError as exc:
+        raise GenerationError(f"the PIL image: {exc}") from None
     elf = folder / "pil.elf"
-    cmd = [cc, *ARM_FLAGS, *LINK_FLAGS, "-T", "pil.ld", *sources, "-o", elf.name, "-lm"]
+    cmd = [cc, *ARM_FLAGS, *LINK_FLAGS, "-T", "pil.ld", *(objects[s].name for s in sources), "-o", elf.name, "-lm"]
     r = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
     if r.returncode != 0:
         first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:300])
-        raise GenerationError(f"cross-compiling the PIL image failed: {first}")
+        raise GenerationError(f"linking the PIL image failed: {first}")
     return PilImage(elf=elf, n=law.n, n_agents=len(law.agents), d_max=max(a.d for a in law.agents),
                     precision=precision, y0_len=_y0_len(law), nw=law.agents[0].nw,
                     n_edges=len(trigger_edges(law, trigger)))

@@ -278,8 +278,8 @@ class PilBackend(_LoggedBackend):
         if w is not None:                   # a law's own states, advanced on the target
             out.append(r.w)
         if self.on_target is not None and not self.on_target.all():
-            # The agents left on the host take the host build's step; the target still runs
-            # them (the harness steps every agent) but its answer for them is not used.
+            # The agents left on the host take the host build's step; the image does not link
+            # them (its reply holds a placeholder for each, synth.pil.build.render_harness).
             h = self.host.step_network(t, dt, x, yhat, theta_hat, chi, w)
             m = ~self.on_target
             for k in range(len(out)):

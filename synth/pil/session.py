@@ -225,7 +225,7 @@ def run_pil(design: Design, law: DerivedLaw, options: PilOptions) -> PilResult:
     host_c = CBackend(law, precision=o.precision)
     with build_folder() as (tmp, dog):            # removes what killed runs left, too
         image = build_image(law, o.precision, tmp, fault_at=o.fault_at, hang_at=o.hang_at,
-                            trigger=edge_values(net, law) if net is not None else None)
+                            trigger=edge_values(net, law) if net is not None else None, on_target=list(mask))
         wall = time.perf_counter()
         with PilTarget(image, timeout=o.timeout, started=dog.started) as target:
             pil_be = PilBackend(host_c, target, mask)

@@ -1,0 +1,176 @@
+"""Cortex-M4 objects, content-addressed in synth's private cache (as ccache does).
+
+Cross-compiling a law's files was most of what a PIL run or a ``synth compare`` firmware probe
+cost (about 0.13 s of CPU per agent file at -Os), for objects that are the same file every time:
+gcc's output is a function of its input. So each object is kept under the sha256 of everything
+that input is:
+
+* the compiler: ``arm-none-eabi-gcc --version`` and the driver's resolved path, size and mtime
+  (a reinstalled or upgraded toolchain is a new key);
+* the flags, in order;
+* the source's name (the object's symbol table names it) and bytes, and the name and bytes of
+  every header it includes with ``#include "..."`` from its folder, followed transitively (the
+  system headers come with the compiler).
+
+The trust rules are the package cache's (synth/emit/cache.py): the objects sit in
+``<cache root>/cortex-m4``, made 0700, which must be a folder owned by the user and writable by no
+one else, or synth refuses it. An object is used only when its sha256 is the one recorded when it
+was compiled; a missing, stale or tampered one is compiled again (and rewritten). The bytes
+verified are the bytes copied into the build folder, so what is linked is what was checked.
+Linking is not cached: it is about 15 ms, and the image then depends on nothing the key leaves out
+(newlib, libgcc). At most :data:`KEEP` objects are kept; the least recently used go first.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import re
+import subprocess
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+from synth.emit.cache import _refuse, _untrusted, trusted_root
+from synth.errors import GenerationError
+
+KEEP = 256
+FOLDER = "cortex-m4"
+_KEY = re.compile(r"[0-9a-f]{64}\.o")
+_INCLUDE = re.compile(rb'^[ \t]*#[ \t]*include[ \t]*"([^"\n]+)"', re.M)
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+
+
+@functools.cache
+def compiler_identity(cc: str) -> str:
+    """What names the compiler in a key: its ``--version`` and its driver's path, size and mtime."""
+    real = os.path.realpath(cc)
+    st = os.stat(real)
+    r = subprocess.run([cc, "--version"], capture_output=True, text=True)
+    return f"{r.stdout.strip()}\n{real} {st.st_size} {st.st_mtime_ns}"
+
+
+def _local_headers(folder: Path, source: str) -> list[str]:
+    """The headers ``source`` includes from ``folder`` with ``#include "..."``, transitively, sorted."""
+    seen: set[str] = set()
+    todo = [source]
+    while todo:
+        try:
+            text = (folder / todo.pop()).read_bytes()
+        except OSError:
+            continue                    # not in the folder: the compiler finds it (or fails) itself
+        for m in _INCLUDE.finditer(text):
+            name = m.group(1).decode("utf-8", "replace")
+            if name not in seen and "/" not in name and (folder / name).is_file():
+                seen.add(name)
+                todo.append(name)
+    return sorted(seen)
+
+
+def object_key(cc: str, flags: Sequence[str], folder: Path, source: str) -> str:
+    """The sha256 (hex) that names the object of ``folder/source`` compiled by ``cc`` with ``flags``."""
+    h = hashlib.sha256()
+    h.update(compiler_identity(cc).encode() + b"\0")
+    h.update("\0".join(flags).encode() + b"\0\0")
+    for name in [source, *_local_headers(folder, source)]:
+        h.update(name.encode() + b"\0" + (folder / name).read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def object_folder() -> Path:
+    """``<cache root>/cortex-m4``, created 0700 if missing, checked as the cache root is."""
+    root = trusted_root()
+    folder = root / FOLDER
+    try:
+        os.mkdir(folder, 0o700)
+        os.chmod(folder, 0o700)         # the umask may have taken bits off; never adds any
+    except FileExistsError:
+        pass
+    except OSError as exc:
+        raise GenerationError(f"cannot create the object cache {folder}: {exc.strerror}") from None
+    why = _untrusted(folder, os.lstat(folder))
+    if why:
+        raise _refuse(folder, why)
+    return folder
+
+
+def _read(path: Path) -> bytes | None:
+    try:
+        fd = os.open(path, os.O_RDONLY | _NOFOLLOW)
+    except OSError:
+        return None
+    with os.fdopen(fd, "rb") as fh:
+        return fh.read()
+
+
+def _cached(store: Path, key: str) -> bytes | None:
+    """The object stored under ``key`` if its bytes are the ones recorded, else None."""
+    data, record = _read(store / f"{key}.o"), _read(store / f"{key}.sha256")
+    if data is None or record is None or record.decode("ascii", "replace").strip() != hashlib.sha256(data).hexdigest():
+        return None
+    os.utime(store / f"{key}.o", follow_symlinks=False)     # least recently used goes first
+    return data
+
+
+def _write(path: Path, data: bytes) -> None:
+    """``data`` into ``path`` atomically (a private temporary file in the same folder, renamed)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _store(store: Path, key: str, data: bytes) -> None:
+    # The object first, then its record: a reader between the two finds a mismatch and recompiles.
+    _write(store / f"{key}.o", data)
+    _write(store / f"{key}.sha256", (hashlib.sha256(data).hexdigest() + "\n").encode("ascii"))
+
+
+def prune(store: Path, keep: int = KEEP) -> list[Path]:
+    """Remove all but the ``keep`` most recently used objects (and their records); returns them."""
+    entries = []
+    for e in os.scandir(store):
+        if _KEY.fullmatch(e.name) and e.is_file(follow_symlinks=False):
+            entries.append((e.stat(follow_symlinks=False).st_mtime_ns, Path(e.path)))
+    entries.sort(reverse=True)
+    removed = []
+    for _, p in entries[keep:]:
+        p.unlink(missing_ok=True)
+        p.with_suffix(".sha256").unlink(missing_ok=True)
+        removed.append(p)
+    return removed
+
+
+def compile_objects(cc: str, flags: Sequence[str], folder: Path, sources: Sequence[str]) -> dict[str, Path]:
+    """The objects of ``sources`` (file names in ``folder``) as ``folder/<stem>.o``: the cached
+    ones verified and copied in, the others compiled by one ``cc -c`` call and then stored.
+
+    Raises
+    ------
+    GenerationError
+        The compiler failed (its first error line).
+    """
+    store = object_folder()
+    keys = {s: object_key(cc, flags, folder, s) for s in sources}
+    out = {s: folder / f"{Path(s).stem}.o" for s in sources}
+    missing = []
+    for s in sources:
+        data = _cached(store, keys[s])
+        if data is None:
+            missing.append(s)
+        else:
+            out[s].write_bytes(data)
+    if missing:
+        r = subprocess.run([cc, *flags, "-c", *missing], cwd=folder, capture_output=True, text=True)
+        if r.returncode != 0:
+            first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:300])
+            raise GenerationError(f"cross-compiling {', '.join(missing)} failed: {first}")
+        for s in missing:
+            _store(store, keys[s], out[s].read_bytes())
+        prune(store)
+    return out
