@@ -27,6 +27,7 @@ import functools
 import hashlib
 import os
 import re
+import shutil
 import subprocess
 import tempfile
 from collections.abc import Sequence
@@ -45,7 +46,7 @@ _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 @functools.cache
 def compiler_identity(cc: str) -> str:
     """What names the compiler in a key: its ``--version`` and its driver's path, size and mtime."""
-    real = os.path.realpath(cc)
+    real = os.path.realpath(shutil.which(cc) or cc)
     st = os.stat(real)
     r = subprocess.run([cc, "--version"], capture_output=True, text=True)
     return f"{r.stdout.strip()}\n{real} {st.st_size} {st.st_mtime_ns}"
