@@ -17,7 +17,8 @@ for the paper's network (see benchmarks/simulate.py).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import collections
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -127,8 +128,33 @@ def _plant_rows(law: DerivedLaw, i: int, x: ca.SX, t: ca.SX, u: ca.SX, theta, g:
     return rows
 
 
+# The loops built in this process, by law and case name: synth compare builds each law's loop three
+# times (its continuous run, then the PIL probe's target and host runs), 35 ms of CasADi each. The
+# law is kept beside its loop so that its id is not reused while the entry lives; every hit gets
+# its own copy of x0 (the Functions are immutable, the start vector is handed to integrators).
+_BUILT: collections.OrderedDict[tuple[int, str], tuple[DerivedLaw, ClosedLoop]] = collections.OrderedDict()
+BUILT_KEEP = 8
+
+
 def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
-    """Assemble the closed loop of ``law`` under simulation case ``case``."""
+    """Assemble the closed loop of ``law`` under simulation case ``case`` (a case named by a
+    string: the same loop, with its own x0, for the same law object again)."""
+    if not isinstance(case, str):
+        return _build(law, case)
+    key = (id(law), case)
+    hit = _BUILT.get(key)
+    if hit is not None and hit[0] is law:
+        _BUILT.move_to_end(key)
+        return replace(hit[1], x0=hit[1].x0.copy())
+    cl = _build(law, case)
+    _BUILT[key] = (law, cl)
+    while len(_BUILT) > BUILT_KEEP:
+        _BUILT.popitem(last=False)
+    return replace(cl, x0=cl.x0.copy())
+
+
+def _build(law: DerivedLaw, case: Case | str) -> ClosedLoop:
+    """:func:`build_closed_loop`, every time."""
     design = law.design
     sim = design.simulation
     if sim is None:
