@@ -139,3 +139,13 @@ def test_compares_text_is_the_packages_make_cortex_m4_figure(law, cache, tmp_pat
                        capture_output=True, text=True, check=True)
     m = re.search(rf"^\s*(\d+)\s+.*\b{node}\.o\s*$", r.stdout, re.M)
     assert m is not None and int(m.group(1)) == text
+
+
+def test_an_image_without_the_pinned_agent_of_a_leader_input_spec_builds(cache, tmp_path):
+    # paper_input pins agent3 (it takes y0): an image of agent1 alone reads y0 past, unused, and
+    # compiles clean under -Werror (a y0 array set but not read failed it).
+    from synth.law.backstepping import derive
+    from synth.spec.model import as_design
+    law = derive(as_design(ROOT / "tests" / "data" / "paper_input.yaml", 2))
+    assert [a.y0_input for a in law.agents] == [False, False, True, False]
+    _image(law, tmp_path / "a", on_target=[True, False, False, False])

@@ -222,12 +222,11 @@ def build_image(law: DerivedLaw, precision: str, folder: Path, *, fault_at: int 
                                       trigger=trigger, on_target=on_target).items():
         (folder / fname).write_text(text, encoding="utf-8")
         names.append(fname)
-    name = law.design.name
-    host = [_agent_file(name, a.name) for a, m in zip(law.agents, on_target or [True] * len(law.agents)) if not m]
-    here = [_agent_file(name, a.name) for a, m in zip(law.agents, on_target or [True] * len(law.agents)) if m]
+    mask = [True] * len(law.agents) if on_target is None else [bool(m) for m in on_target]
+    files = [(_agent_file(law.design.name, a.name), m) for a, m in zip(law.agents, mask)]
     # An agent left on the host is neither called nor linked (its step is the host build's).
-    sources = sorted(s for s in names if s.endswith(".c") and (not any(p.fullmatch(s) for p in host)
-                                                             or any(p.fullmatch(s) for p in here)))
+    owners = {s: [on for pat, on in files if pat.fullmatch(s)] for s in names if s.endswith(".c")}
+    sources = sorted(s for s, on in owners.items() if not on or any(on))
     try:
         objects = compile_objects(cc, ARM_FLAGS, folder, sources)
     except GenerationError as exc:
