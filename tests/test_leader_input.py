@@ -143,7 +143,8 @@ def test_wrapper_feeds_y0(laws):
 def test_simulate_same_trajectory(laws, backend):
     from synth.simulate import simulate
     expr, inp = laws
-    kw = dict(case="case1", quiet=True, backend=backend, horizon=3.0)
+    # Radau for both: the compiled loop does not take a reference input (synth.simulate.cvode_c)
+    kw = dict(case="case1", quiet=True, backend=backend, horizon=3.0, method="Radau")
     r_e = simulate(expr.design, law=expr, **kw)
     r_i = simulate(inp.design, law=inp, **kw)
     assert r_e.exit_status == r_i.exit_status == 0

@@ -106,8 +106,9 @@ def test_outputs_written(study, design):
 
 
 @pytest.mark.slow
-def test_c_and_casadi_trajectories_agree(study, reference):
-    r, _, _ = study
+def test_c_and_casadi_trajectories_agree(design, law, reference):
+    # The same integrator on both (the CasADi law runs Radau): the laws are compared, not integrators.
+    r = simulate(design, quiet=True, law=law, method="Radau")
     for c, ref in zip(r.cases, reference.cases):
         a, b = c.trajectory, ref.trajectory
         assert a.on_grid.sum() == b.on_grid.sum() == 2001
@@ -119,7 +120,7 @@ def test_c_and_casadi_trajectories_agree(study, reference):
 
 @pytest.mark.slow
 def test_case1_takes_few_steps(design, law):
-    r = simulate(design, case="case1", quiet=True, law=law)
+    r = simulate(design, case="case1", quiet=True, law=law, method="Radau")
     assert r.ok
     # The proof's filter (M O) makes case 1 stiffer than the printed one did: at the default
     # tolerances Radau takes 1455 steps (printed form: 725), as many as case 2 takes (1439).
