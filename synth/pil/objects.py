@@ -33,7 +33,7 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from synth.emit.cache import _refuse, _untrusted, trusted_root
+from synth.emit.private import refusal, trusted_root, untrusted_reason
 from synth.errors import GenerationError
 
 KEEP = 256
@@ -90,9 +90,9 @@ def object_folder() -> Path:
         pass
     except OSError as exc:
         raise GenerationError(f"cannot create the object cache {folder}: {exc.strerror}") from None
-    why = _untrusted(folder, os.lstat(folder))
+    why = untrusted_reason(folder, os.lstat(folder))
     if why:
-        raise _refuse(folder, why)
+        raise refusal(folder, why)
     return folder
 
 
