@@ -76,7 +76,14 @@ def load_design(payload: DesignPayload) -> tuple[Design, DerivedLaw, Any]:
 
 
 def one_thread() -> threadpool_limits:
-    """A context in which every loaded BLAS and OpenMP library runs one thread (then as before)."""
+    """A context in which every BLAS and OpenMP library runs one thread (then as before).
+
+    threadpoolctl limits the libraries loaded when the context opens. scipy's own OpenBLAS comes
+    with scipy.linalg, which Radau imports when it first runs (synth.simulate.integrator): loaded
+    inside the context it ran unlimited, and a trial's result differed in its last bits between a
+    process that had loaded it before and one that had not. So it is loaded first."""
+    import scipy.linalg  # noqa: F401
+
     return threadpool_limits(limits=1)
 
 
