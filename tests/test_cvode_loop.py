@@ -205,3 +205,10 @@ def test_the_default_lets_radau_decide_a_collapsed_step(paper, monkeypatch) -> N
     assert auto.stats.method == "Radau" and auto.failure is None
     asked = simulate(design, case="case1", quiet=True, law=law, horizon=0.05, method="CVODE").cases[0]
     assert asked.stats.method == "CVODE" and asked.failure is not None and "planted" in asked.failure.message
+
+
+def test_a_large_casadi_file_is_compiled_unoptimised() -> None:
+    """gcc -O2 on order 6's 1.3 MB of straight-line C took 31 s for a 0.4 s run; -O0 2.2 s."""
+    from synth.simulate.cvode_c import OPTIMIZE_BELOW, casadi_optimization
+    assert casadi_optimization("x" * (OPTIMIZE_BELOW - 1)) == "-O2"
+    assert casadi_optimization("x" * OPTIMIZE_BELOW) == "-O0"

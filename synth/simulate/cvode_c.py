@@ -110,6 +110,19 @@ def render_sources(cl: ClosedLoop, rhs: NetworkRhs, module, name: str) -> dict[s
     return {"synth_cv.c": fns_c, "synth_cv.h": fns_h, "cvode_loop.c": env.from_string(text).render(ctx)}
 
 
+# CasADi's file holds the plants and the closed loop's Jacobian as straight-line code. gcc's
+# register allocation grows faster than the code: at order 6 (1.3 MB of C) -O2 took 31 s and -O1
+# 30 s, -O0 2.2 s (measured), where the run itself took 0.4 s either way; 0.25 MB took 3.2 s at -O2.
+# Above this size the file is
+# compiled unoptimised; below it (the paper's file is 0.1 MB, under 1 s at -O2) optimised.
+OPTIMIZE_BELOW = 200_000
+
+
+def casadi_optimization(text: str) -> str:
+    """gcc's optimisation flag for CasADi's generated file of the loop (see OPTIMIZE_BELOW)."""
+    return "-O2" if len(text) < OPTIMIZE_BELOW else "-O0"
+
+
 def build_loop(sources: dict[str, str], package: Path) -> Path:
     """Compile ``sources`` with the package's objects into a cached shared library; its path."""
     objs = package_objects(package)
@@ -136,7 +149,8 @@ def build_loop(sources: dict[str, str], package: Path) -> Path:
     for key, text in sources.items():
         (tmp / key).write_text(text, encoding="utf-8")
     # CasADi's file is compiled on its own, without warnings (they are not synth's to fix).
-    steps = [[cc, "-std=c99", "-O2", "-fPIC", "-w", "-c", "synth_cv.c", "-o", "synth_cv.o"],
+    steps = [[cc, "-std=c99", casadi_optimization(sources["synth_cv.c"]), "-fPIC", "-w", "-c", "synth_cv.c",
+              "-o", "synth_cv.o"],
              [cc, *CFLAGS, *WARNINGS, "-I", str(package), "-o", lib.name, "cvode_loop.c", "synth_cv.o",
               *map(str, objs), *LIBS]]
     for cmd in steps:
