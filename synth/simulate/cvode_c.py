@@ -113,8 +113,7 @@ def render_sources(cl: ClosedLoop, rhs: NetworkRhs, module, name: str) -> dict[s
 # CasADi's file holds the plants and the closed loop's Jacobian as straight-line code. gcc's
 # register allocation grows faster than the code: at order 6 (1.3 MB of C) -O2 took 31 s and -O1
 # 30 s, -O0 2.2 s (measured), where the run itself took 0.4 s either way; 0.25 MB took 3.2 s at -O2.
-# Above this size the file is
-# compiled unoptimised; below it (the paper's file is 0.1 MB, under 1 s at -O2) optimised.
+# Above this size the file is compiled unoptimised; below it (the paper's file is 0.03 MB) optimised.
 OPTIMIZE_BELOW = 200_000
 
 
