@@ -28,7 +28,7 @@ def test_u_axis_of_the_paper_case1_span() -> None:
     ticks, labels, minors = _ticks(-1.1e10, 7e6, 1.0, most=4)
     assert 0.0 in ticks and len(ticks) <= 2 * 4 + 1
     assert minors == 0
-    assert "$10^{10}$" in labels[-1] and labels[0].startswith("-")
+    assert labels[-1] == "10\u00b9\u2070" and labels[0].startswith("-")        # 10 to the 10th
     assert all(np.isclose(abs(v), 10.0 ** round(np.log10(abs(v)))) for v in ticks if v)
 
 

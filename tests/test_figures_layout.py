@@ -135,7 +135,7 @@ def test_inset_titles_are_round_numbers():
     # (they read 0.498402 s and 0.0498402 s).
     fig = F.draw_controller(_case(stop=0.9968), ["a", "b"])
     titles = {ins.get_title() for ax in fig.axes for ins in ax.child_axes}
-    assert titles == {"t $\\geq$ 0.5 s", "t $\\leq$ 0.05 s"}, titles
+    assert titles == {"t \u2265 0.5 s", "t \u2264 0.05 s"}, titles          # t >= 0.5 s, t <= 0.05 s
     F._plt().close(fig)
     assert [F.nice(v) for v in (9.935, 10.0, 0.0498402, 0.3, 0.41, 6.5)] == [10, 10, 0.05, 0.2, 0.5, 5]
 

@@ -61,8 +61,18 @@ def decade_ticks(ax, lin, Y, most=3):
     ticks = [-(10.0 ** k) for k in ks[::-1]] + [0.0] + [10.0 ** k for k in ks]
     ax.yaxis.set_major_locator(FixedLocator(ticks))
     ax.yaxis.set_minor_locator(NullLocator())
-    ax.yaxis.set_major_formatter(FuncFormatter(
-        lambda v, _: "0" if v == 0 else f"{'-' if v < 0 else ''}$10^{{{round(np.log10(abs(v)))}}}$"))
+    ax.yaxis.set_major_formatter(FuncFormatter(decade_label))
+
+
+SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def decade_label(v: float, _pos=None) -> str:
+    """``-10⁴`` for -1e4: plain text with superscript digits, not mathtext ($10^{4}$), which
+    matplotlib parses again in every figure and draws at twice a plain label's cost."""
+    if v == 0:
+        return "0"
+    return f"{'-' if v < 0 else ''}10{str(round(np.log10(abs(v)))).translate(SUPERSCRIPT)}"
 
 
 def chi_scale(ax, chi) -> float | None:
@@ -93,3 +103,25 @@ def spread_scale(ax, Y) -> str:
     ax.set_yscale("symlog", linthresh=med)
     decade_ticks(ax, med, Y, most=3)
     return " (symlog)"
+
+
+def few_ticks(ax, x: int | None, y: int | None) -> None:
+    """At most about ``x`` and ``y`` intervals between labelled ticks, only inside the axes' final
+    limits, no minor ticks. Every tick is a label, a grid line and two marks that matplotlib
+    builds, measures and draws on its own, and a locator's ticks past the limits are built too
+    (ticks were half of a figure's drawing). A symlog axis keeps its decades (decade_ticks)."""
+    from matplotlib.ticker import FixedLocator, MaxNLocator, NullLocator
+    for axis, bins, (lo, hi) in ((ax.xaxis, x, ax.get_xlim()), (ax.yaxis, y, ax.get_ylim())):
+        if bins is None:             # the axis' own ticks (none: an inset's time axis)
+            continue
+        if axis.get_scale() == "linear":
+            lo, hi = min(lo, hi), max(lo, hi)
+            ticks = MaxNLocator(nbins=bins, steps=[1, 2, 2.5, 5, 10], min_n_ticks=min(bins, 4)).tick_values(lo, hi)
+            eps = 1e-9 * (hi - lo)
+            axis.set_major_locator(FixedLocator([v for v in ticks if lo - eps <= v <= hi + eps]))
+        axis.set_minor_locator(NullLocator())
+    for axis in (ax.xaxis, ax.yaxis):
+        if not axis.label.get_text():
+            # An axis without a label: placed by hand, matplotlib skips placing it, for which it
+            # builds and measures the axis' every tick label a second time on each draw.
+            axis.set_label_coords(0.5, 0.5)

@@ -15,7 +15,6 @@ Ctrl-C; the run's own interrupt closes the pool and ends them.
 
 from __future__ import annotations
 
-import io
 import multiprocessing
 import os
 import signal
@@ -45,8 +44,8 @@ def _worker_start(parent: int) -> None:
         os._exit(1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)     # not the parent's handler (synth.interrupt)
-    from synth.simulate.figures import pyplot
-    pyplot()
+    from synth.simulate.figures import new_figure
+    new_figure((1, 1))
 
 
 def draw_png(kind: str, case, names, paper: bool, marks, n: int) -> bytes:
@@ -55,13 +54,7 @@ def draw_png(kind: str, case, names, paper: bool, marks, n: int) -> bytes:
     fig = (f.draw_filter(case, names, paper, marks) if kind == "filter"
            else f.draw_controller(case, names, paper, marks) if kind == "controller"
            else f.draw_states(case, names, n, paper, marks))
-    plt = f.pyplot()
-    buf = io.BytesIO()
-    try:
-        fig.savefig(buf, dpi=110, format="png")
-    finally:
-        plt.close(fig)
-    return buf.getvalue()
+    return f.png_bytes(fig)
 
 
 def usable() -> bool:

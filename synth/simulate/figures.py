@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from synth.simulate.figure_axes import branch, chi_scale, decade_ticks, make_room, spread_scale, thin
+from synth.simulate.figure_axes import branch, chi_scale, decade_ticks, few_ticks, make_room, spread_scale, thin
 from synth.simulate.figure_marks import (
     FigureMarks,
     draw_u_max,
@@ -52,13 +52,29 @@ COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:b
 # An inset, in axes fraction: in the strip below the data (the top 58 %, see _make_room), its
 # bottom 0.11 up so that its own tick labels stay inside the main axes, above their ticks.
 INSET = (0.55, 0.11, 0.42, 0.24)
+DPI = 110
 
 
 def _plt():
+    """pyplot on the Agg backend (for the figures of other modules; this module's own figures
+    do without it, see :func:`new_figure`)."""
     import matplotlib
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
     return plt
+
+
+def new_figure(figsize):
+    """A figure on its own Agg canvas, without pyplot (synth.simulate.figure_canvas)."""
+    from synth.simulate.figure_canvas import new_figure as make
+    return make(figsize)
+
+
+def png_bytes(fig) -> bytes:
+    """The PNG of ``fig``: what :func:`_save` writes and a figure worker returns (one place, so
+    that the bytes are the same)."""
+    from synth.simulate.figure_canvas import png_bytes as encode
+    return encode(fig, DPI)
 
 
 def _line(ax, t, y, *args, **kw):
@@ -95,6 +111,9 @@ def _inset(ax, title: str):
     ins = ax.inset_axes(list(INSET))
     ins.tick_params(labelsize=7)
     ins.set_title(title, fontsize=7, pad=2, y=1.0)
+    # No time ticks: the title gives the span (from the start, or to the end); matplotlib builds
+    # and measures every tick on its own, and an inset's were a third of a figure's ticks.
+    ins.set_xticks([])
     return ins
 
 
@@ -117,7 +136,7 @@ def _bounded(ax, t, Y, bound, names, label, blabel, zoom_from):
     # Inset: the tail, where the bound has converged to its floor.
     tail = t >= zoom_from
     if tail.sum() > 10:
-        ins = _inset(ax, f"t $\\geq$ {zoom_from:g} s")
+        ins = _inset(ax, f"t \u2265 {zoom_from:g} s")
         for i in range(Y.shape[1]):
             _line(ins, t[tail], Y[tail, i], lw=0.9, color=COLORS[i % len(COLORS)])
         _line(ins, t[tail], bound[tail], "k--", lw=0.9)
@@ -137,7 +156,7 @@ def _early(ax, t, Y, until, symlog=None, extra=()):
         make_room(ax, lo - pad, (hi + pad) * (1.5 if symlog and hi > 0 else 1.0) if hi > lo else hi + 1)
     if head.sum() < 5:
         return
-    ins = _inset(ax, f"t $\\leq$ {until:g} s")
+    ins = _inset(ax, f"t \u2264 {until:g} s")
     for i in range(Y.shape[1]):
         _line(ins, t[head], Y[head, i], lw=0.9, color=COLORS[i % len(COLORS)])
     if symlog:
@@ -157,14 +176,32 @@ def _finish(fig, axes, t, title: str, names, failure=None) -> None:
         ax.grid(True, alpha=0.3)
         _time_axis(ax, t, failure)
         ax.set_title(f"({letter})", loc="left", fontsize=10, y=1.0)
-    for ax in axes[-1]:
-        ax.set_xlabel("t [s]")
+    _time_labels(axes)
+    _ticks(axes.flat)
     handles, labels = axes.flat[0].get_legend_handles_labels()
     if len(names) <= len(COLORS):
         fig.legend(handles[:len(names)], labels[:len(names)], loc="upper center",
                    ncol=min(len(names), 6), frameon=False, bbox_to_anchor=(0.5, 0.955))
     fig.suptitle(title, fontsize=12, y=0.995)
     _fixed_layout(fig)
+
+
+def _ticks(axes) -> None:
+    """Few ticks, once every limit is final (figure_axes.few_ticks): five intervals a panel (at
+    least four ticks inside it), two on an inset's value axis."""
+    for ax in axes:
+        few_ticks(ax, 5, 5)
+        for ins in ax.child_axes:
+            few_ticks(ins, None, 2)
+
+
+def _time_labels(axes) -> None:
+    """The time axis' labels on the bottom row only: every panel has the same time span, and the
+    labels of the rows above were a fifth of a figure's texts."""
+    for ax in axes[:-1].flat:
+        ax.tick_params(labelbottom=False)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
 
 
 def _fixed_layout(fig, top: float = 0.95, bottom: float = 0.5) -> None:
@@ -187,20 +224,16 @@ def _fail_marks(axes_keys, case, t, names) -> None:
 
 
 def _save(fig, path: Path) -> None:
-    plt = _plt()
-    try:
-        fig.savefig(path, dpi=110)
-    finally:
-        plt.close(fig)
+    path.write_bytes(png_bytes(fig))
 
 
 def draw_filter(case, names, paper: bool = False, marks: FigureMarks | None = None):
     """Paper Fig. 3: the distributed filter (the figure, not yet saved)."""
-    plt = _plt()
     tr = case.trajectory
     t = tr.t
     zoom = nice(0.5 * t[-1])
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
+    fig = new_figure((11, 7.5))
+    axes = fig.subplots(2, 2)
     ax = axes[0, 0]
     _agents(ax, t, tr["yhat"], names)
     _line(ax, t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
@@ -224,12 +257,12 @@ def filter_figure(case, names, path: Path, paper: bool = False, marks: FigureMar
 
 def draw_controller(case, names, paper: bool = False, marks: FigureMarks | None = None):
     """Paper Figs. 4/5: the tracking controllers (the figure, not yet saved)."""
-    plt = _plt()
     tr = case.trajectory
     t = tr.t
     zoom = nice(0.5 * t[-1])
     early = nice(0.05 * t[-1])
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
+    fig = new_figure((11, 7.5))
+    axes = fig.subplots(2, 2)
     _bounded(axes[0, 0], t, tr["eps"], tr["beta2"], names, "$\\varepsilon_i = y_i - \\hat y_i$",
              "$\\beta_{i2}$", zoom)
     _bounded(axes[0, 1], t, tr["e"], tr["beta"], names, "$e_i = y_i - y_0$", "$\\beta_i$", zoom)
@@ -295,13 +328,13 @@ def draw_states(case, names, n: int, paper: bool = False, marks: FigureMarks | N
     """The plant states x_{i,1..n} (x_1 against y0), the parameter estimates theta_hat_i and,
     when the grid has a slot left, the tracking error e_i = x_{i,1} - y0. A state panel where
     one agent's peak dwarfs the others' is drawn on a symlog axis."""
-    plt = _plt()
     tr = case.trajectory
     t = tr.t
     panels = n + 1
     cols = 2 if panels > 1 else 1
     rows = (panels + 1) // 2
-    fig, axes = plt.subplots(rows, cols, figsize=(11, 3.6 * rows + 0.8), squeeze=False)
+    fig = new_figure((11, 3.6 * rows + 0.8))
+    axes = fig.subplots(rows, cols, squeeze=False)
     x = tr["x"]
     for k in range(n):
         ax = axes.flat[k]
@@ -324,7 +357,8 @@ def draw_states(case, names, n: int, paper: bool = False, marks: FigureMarks | N
         mark_failure(ax, case.failure, t)
         _time_axis(ax, t, case.failure)
         ax.set_title(f"({letter})", loc="left", fontsize=10, y=1.0)
-        ax.set_xlabel("t [s]")
+    _time_labels(axes)
+    _ticks(axes.flat)
     handles, labels = axes.flat[0].get_legend_handles_labels()
     if len(names) <= len(COLORS):
         fig.legend(handles[:len(names)], labels[:len(names)], loc="upper center",

@@ -1,0 +1,44 @@
+"""The Agg canvas that a run's figures are drawn on, and their PNG bytes.
+
+Imported when the first figure is made (matplotlib is not imported by a run without figures).
+No pyplot: its import and its figure manager were a third of a figure worker's start, and a
+figure here is drawn once, saved and dropped.
+
+matplotlib's Agg renderer keeps its mathtext layouts per renderer, and every figure has its own
+renderer: each figure parsed every label again (about 5 ms each, 16 in the controller figure).
+Here the canvases of one process share one parser, so that a case's figures reuse the layouts
+of the case before (the same labels); its cache is keyed by the text, the font and the dpi.
+"""
+
+from __future__ import annotations
+
+import io
+
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.mathtext import MathTextParser
+
+_MATHTEXT = MathTextParser("path")       # what RendererAgg makes for itself
+
+
+class Canvas(FigureCanvasAgg):
+    """FigureCanvasAgg whose renderers share one mathtext parser (see the module's note)."""
+
+    def get_renderer(self):
+        renderer = super().get_renderer()
+        renderer.mathtext_parser = _MATHTEXT
+        return renderer
+
+
+def new_figure(figsize) -> Figure:
+    """A figure of ``figsize`` inches on its own :class:`Canvas`."""
+    fig = Figure(figsize=figsize)
+    Canvas(fig)
+    return fig
+
+
+def png_bytes(fig: Figure, dpi: float) -> bytes:
+    """The PNG of ``fig`` at ``dpi``."""
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format="png", pil_kwargs={"compress_level": 1})
+    return buf.getvalue()
