@@ -42,3 +42,11 @@ def png_bytes(fig: Figure, dpi: float) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, dpi=dpi, format="png", pil_kwargs={"compress_level": 1})
     return buf.getvalue()
+
+
+def warm() -> None:
+    """What every process pays on its first figure, paid now (a figure worker, while the first
+    case integrates): the mathtext grammar, and the fonts of plain and of math text."""
+    fig = new_figure((1, 1))
+    fig.text(0.5, 0.5, "t [s] $\\hat y_i$")
+    fig.canvas.draw()

@@ -15,6 +15,7 @@ Ctrl-C; the run's own interrupt closes the pool and ends them.
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 import signal
@@ -44,8 +45,9 @@ def _worker_start(parent: int) -> None:
         os._exit(1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)     # not the parent's handler (synth.interrupt)
-    from synth.simulate.figures import new_figure
-    new_figure((1, 1))
+    from synth.simulate.figure_canvas import warm
+    warm()
+    gc.freeze()
 
 
 def draw_png(kind: str, case, names, paper: bool, marks, n: int) -> bytes:
@@ -87,7 +89,11 @@ class FigurePool:
 
     def warm(self) -> None:
         """Start the workers now (they import matplotlib while the first case integrates)."""
-        self._pool.submit(int)
+        gc.freeze()
+        try:
+            self._pool.submit(int)
+        finally:
+            gc.unfreeze()
 
     def submit(self, case, names, paper: bool, marks) -> None:
         """Start drawing the three figures of ``case`` (a CaseResult)."""

@@ -88,6 +88,13 @@ def _agents(ax, t, Y, names, lw=1.3):
               label=None if many else nm)
 
 
+def _y0(ax, t, y0) -> None:
+    """The leader's output, a wide faint black line, keyed in the panel; the agents are keyed
+    once above the panels (a key of all of them here too was a figure's largest text layout)."""
+    (h,) = _line(ax, t, y0, "k", lw=2.2, alpha=0.35, label="$y_0$")
+    ax.legend(handles=[h], loc="best", fontsize=8)
+
+
 def _mark_off_axis(ax, t, bound, top, blabel, below: bool = False):
     """Where the bound leaves the axis (above ``top``, or below ``-top``): a mark there (and, at
     the top, its value at t = 0)."""
@@ -236,9 +243,8 @@ def draw_filter(case, names, paper: bool = False, marks: FigureMarks | None = No
     axes = fig.subplots(2, 2)
     ax = axes[0, 0]
     _agents(ax, t, tr["yhat"], names)
-    _line(ax, t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
+    _y0(ax, t, tr["y0"])
     ax.set_ylabel("$\\hat y_i$ and $y_0$")
-    ax.legend(loc="best", fontsize=8, ncol=2)
     _bounded(axes[0, 1], t, tr["zbar"], tr["rho"], names, "$\\bar z_i$", "$\\rho$", zoom)
     _bounded(axes[1, 0], t, tr["delta"], tr["beta1"], names, "$\\delta_i = \\hat y_i - y_0$",
              "$\\beta_{i1}$", zoom)
@@ -340,8 +346,7 @@ def draw_states(case, names, n: int, paper: bool = False, marks: FigureMarks | N
         ax = axes.flat[k]
         _agents(ax, t, x[:, :, k], names)
         if k == 0:
-            _line(ax, t, tr["y0"], "k", lw=2.2, alpha=0.35, label="$y_0$")
-            ax.legend(loc="best", fontsize=8, ncol=2)
+            _y0(ax, t, tr["y0"])
         ax.set_ylabel(f"$x_{{i,{k + 1}}}$" + spread_scale(ax, x[:, :, k]))
     _estimates(axes.flat[n], t, tr["thhat"], names, marks)
     used = panels
