@@ -9,11 +9,16 @@ are drawn in worker processes while the next case integrates (synth.simulate.fig
 their CPU time is spent but most of their wall time is hidden when a core is free: on a shared,
 loaded machine the wall ratio rises toward the CPU ratio. Target (issue 25): wall ratio <= 1.3
 for specs/paper.yaml --horizon 1.
+
+A second table gives each figure's CPU time as one figure worker spends it: one process that
+holds a run's numbers starts as a worker does (matplotlib's import and its warm-up,
+synth.simulate.figure_pool.prepare), then draws every case's figures in the pool's order.
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -21,6 +26,40 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from short_runs import ROOT, SYNTH, load_line, run_timed  # noqa: E402
+
+# One figure worker's work, timed in a fresh process (the run's numbers first, untimed).
+_PER_FIGURE = """
+import sys, time
+from synth.simulate import figure_pool, simulate
+from synth.simulate.figure_marks import marks_of
+from synth.spec.model import load_spec
+from synth.spec.paper import is_paper
+spec, case, horizon = sys.argv[1], sys.argv[2], float(sys.argv[3])
+result = simulate(spec, case=case, horizon=horizon, quiet=True, out=None)
+design = load_spec(spec).at_order(None)
+marks, paper = marks_of(design), is_paper(design.name)
+t0 = time.process_time()
+figure_pool.prepare()
+print(f"| matplotlib's import and warm-up | {time.process_time() - t0:.3f} |")
+total = time.process_time() - t0
+for c in result.cases:
+    for kind in figure_pool.KINDS:
+        t = time.process_time()
+        figure_pool.draw_png(kind, c, result.agents, paper, marks, c.trajectory["x"].shape[2])
+        dt = time.process_time() - t
+        total += dt
+        print(f"| {c.case}_{kind}.png | {dt:.3f} |")
+print(f"| all, import included | {total:.3f} |")
+"""
+
+
+def per_figure(spec: str, case: str, horizon: float) -> str:
+    """The rows of the per-figure table (figure, CPU s), from one fresh process."""
+    done = subprocess.run([sys.executable, "-c", _PER_FIGURE, spec, case, repr(horizon)], cwd=ROOT,
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"the per-figure probe failed: {done.stderr.strip()[-500:]}")
+    return done.stdout.strip()
 
 
 def main() -> None:
@@ -49,6 +88,8 @@ def main() -> None:
         print(f"| {label} | {w:.2f} | {c:.2f} | {w / w0:.2f}x | {c / c0:.2f}x |")
     pngs = sorted(p.name for p in (out / "r00").glob("*.png"))
     print(f"\nfigures per run: {len(pngs)} ({', '.join(pngs)})")
+    print("\n| one figure worker's work, in order | CPU s |\n|---|---|")
+    print(per_figure(a.spec, a.case, a.horizon))
 
 
 if __name__ == "__main__":

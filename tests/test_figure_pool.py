@@ -84,3 +84,12 @@ def test_a_daemonic_process_draws_its_figures_itself(tmp_path):
     with multiprocessing.get_context("fork").Pool(1) as pool:
         names = pool.apply(_simulate_in_daemon, (str(tmp_path / "r"),))
     assert names == ["case1_controller.png", "case1_filter.png", "case1_states.png"]
+
+
+@pytest.mark.parametrize(("cores", "expected"), [(1, 1), (2, 1), (3, 2), (8, 3), (None, 1)])
+def test_the_pool_leaves_the_run_a_core(monkeypatch, cores, expected):
+    # Each worker pays matplotlib's import and its first figures' layouts on its own: on two
+    # cores a second worker cost CPU and, with the run on the other core, won no wall time.
+    from synth.simulate import figure_pool
+    monkeypatch.setattr(figure_pool.os, "cpu_count", lambda: cores)
+    assert figure_pool.workers() == expected

@@ -265,3 +265,12 @@ def test_a_run_that_failed_at_t0_still_draws_every_figure():
         fig.canvas.draw()
         assert "stopped at t = 0 s" in fig._suptitle.get_text()
         F._plt().close(fig)
+
+
+def test_a_figure_is_the_same_bytes_when_drawn_again_after_others():
+    # The canvases of a process share one mathtext parser and its cache (figure_canvas): a figure
+    # drawn after others, with their labels cached, is byte for byte the one drawn first.
+    first = F.png_bytes(F.draw_filter(_case(), ["a", "b"]))
+    F.png_bytes(F.draw_controller(_case(chi_peak=1e6), ["a", "b"]))
+    assert F.png_bytes(F.draw_filter(_case(), ["a", "b"])) == first
+    assert first[:8] == b"\x89PNG\r\n\x1a\n"

@@ -1,7 +1,8 @@
 """A run's figures, drawn in worker processes while the next case integrates (issue 25).
 
-Drawing is most of a short run's cost (three PNGs a case, each 0.45 s or more); one after the
-other after the last case, they doubled a 1 s run. Here each case's figures are handed to a
+Drawing is most of a short run's cost (three PNGs a case, each 0.25 to 0.4 s of CPU on a loaded
+machine, and matplotlib's import, 0.4 s a process); one after the other after the last case,
+they doubled a 1 s run. Here each case's figures are handed to a
 small process pool the moment its numbers are complete, so they are drawn beside the next
 case's integration, and only the last case's remain when the numbers are done. The workers
 return the PNG bytes; the caller writes them into the results' staging folder before its
@@ -27,7 +28,7 @@ from synth.errors import OutputError
 
 # A figure that takes longer than this is a worker that hangs (one takes 0.5 to 3 s on 2 loaded cores).
 DEADLINE = 300.0
-# The longest first (measured: controller 0.7 s, filter 0.5 s, states 0.45 s), so that the last
+# The longest first (measured: controller 0.35 s, filter 0.3 s, states 0.25 s), so that the last
 # case's three end together when the workers are fewer than the figures.
 KINDS = ("controller", "filter", "states")
 
@@ -45,6 +46,13 @@ def _worker_start(parent: int) -> None:
         os._exit(1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)     # not the parent's handler (synth.interrupt)
+    prepare()
+
+
+def prepare() -> None:
+    """What a worker does before its first figure: import matplotlib and load the fonts and the
+    mathtext grammar (synth.simulate.figure_canvas.warm), then freeze what it holds out of the
+    garbage collector, whose every collection would walk it again while the figures are drawn."""
     from synth.simulate.figure_canvas import warm
     warm()
     gc.freeze()
@@ -66,9 +74,11 @@ def usable() -> bool:
 
 
 def workers() -> int:
-    """One worker per figure of a case, no more than the machine's processors (the run itself is
-    one more process)."""
-    return max(1, min(len(KINDS), os.cpu_count() or 1))
+    """One worker per figure of a case, no more than the machine's processors less the one that
+    the run itself takes; at least one. Each worker pays matplotlib's import and its first
+    figures' fonts and label layouts on its own (0.4 s of CPU and more): on two cores, a second
+    worker cost 0.8 s of CPU and, with no core free for it, no wall time was won."""
+    return max(1, min(len(KINDS), (os.cpu_count() or 1) - 1))
 
 
 class FigurePool:

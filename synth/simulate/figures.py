@@ -17,6 +17,14 @@ every peak (the trajectories and summary.json keep every sample). Titles are pla
 fixed height (``y=1.0``): matplotlib otherwise measures every axis' tick labels on each draw
 to lift a title clear of them, and none of these axes has labels on top.
 
+What remained was matplotlib's work per tick and per text (each tick is a label, a grid line
+and two marks built, measured and drawn on its own; about 130 ticks and 110 texts a figure):
+so each panel has a few ticks, all inside its final limits (figure_axes.few_ticks), the time
+axis is labelled on the bottom row only (every panel spans the same time), an inset has no
+time ticks (its title gives its span), decades and the insets' titles are plain text rather
+than mathtext, and a panel's own key names y0 alone (the agents are keyed above the panels).
+Figures are drawn without pyplot (synth.simulate.figure_canvas).
+
 The bounds start far above the signals (beta_i1(0) is about 12 for the paper), so each
 bounded panel is scaled to its signals, with both branches of the bound drawn dashed wherever
 they lie inside the axes (the upper one marked where it leaves the top, with its value at
