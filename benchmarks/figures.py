@@ -29,7 +29,7 @@ from short_runs import ROOT, SYNTH, load_line, run_timed  # noqa: E402
 
 # One figure worker's work, timed in a fresh process (the run's numbers first, untimed).
 _PER_FIGURE = """
-import sys, time
+import gc, sys, time
 from synth.simulate import figure_pool, simulate
 from synth.simulate.figure_marks import marks_of
 from synth.spec.model import load_spec
@@ -38,6 +38,7 @@ spec, case, horizon = sys.argv[1], sys.argv[2], float(sys.argv[3])
 result = simulate(spec, case=case, horizon=horizon, quiet=True, out=None)
 design = load_spec(spec).at_order(None)
 marks, paper = marks_of(design), is_paper(design.name)
+gc.freeze()             # what the run does before it forks its workers
 t0 = time.process_time()
 figure_pool.prepare()
 print(f"| matplotlib's import and warm-up | {time.process_time() - t0:.3f} |")
