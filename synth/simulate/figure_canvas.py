@@ -37,10 +37,16 @@ def new_figure(figsize) -> Figure:
     return fig
 
 
+def save_png(fig: Figure, target, dpi: float) -> None:
+    """``fig`` as a PNG at ``dpi`` into ``target`` (a path or a binary file). zlib's level 1: the
+    default level 6 took 0.02 to 0.05 s more a figure, for files 8 % smaller (138 KB, not 150)."""
+    fig.savefig(target, dpi=dpi, format="png", pil_kwargs={"compress_level": 1})
+
+
 def png_bytes(fig: Figure, dpi: float) -> bytes:
-    """The PNG of ``fig`` at ``dpi``."""
+    """The PNG of ``fig`` at ``dpi`` (the bytes that :func:`save_png` writes)."""
     buf = io.BytesIO()
-    fig.savefig(buf, dpi=dpi, format="png", pil_kwargs={"compress_level": 1})
+    save_png(fig, buf, dpi)
     return buf.getvalue()
 
 

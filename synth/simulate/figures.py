@@ -239,7 +239,8 @@ def _fail_marks(axes_keys, case, t, names) -> None:
 
 
 def _save(fig, path: Path) -> None:
-    path.write_bytes(png_bytes(fig))
+    from synth.simulate.figure_canvas import save_png
+    save_png(fig, path, DPI)
 
 
 def draw_filter(case, names, paper: bool = False, marks: FigureMarks | None = None):
