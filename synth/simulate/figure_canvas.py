@@ -1,8 +1,8 @@
 """The Agg canvas that a run's figures are drawn on, and their PNG bytes.
 
 Imported when the first figure is made (matplotlib is not imported by a run without figures).
-No pyplot: its import and its figure manager were a third of a figure worker's start, and a
-figure here is drawn once, saved and dropped.
+No pyplot: a figure here is drawn once, saved and dropped, and needs no figure manager (pyplot's
+import is 0.01 to 0.04 s more of a worker's start).
 
 matplotlib's Agg renderer keeps its mathtext layouts per renderer, and every figure has its own
 renderer: each figure parsed every label again (about 5 ms each, 16 in the controller figure).
