@@ -93,3 +93,13 @@ def test_the_pool_leaves_the_run_a_core(monkeypatch, cores, expected):
     from synth.simulate import figure_pool
     monkeypatch.setattr(figure_pool.os, "cpu_count", lambda: cores)
     assert figure_pool.workers() == expected
+
+
+def test_the_workers_start_with_the_runs_objects_frozen_and_the_run_does_not():
+    # A worker's garbage collections would walk the whole heap it inherits (CasADi, SciPy, the
+    # law) while it draws; the run's own collections stay as they were.
+    import gc
+    with FigurePool() as pool:
+        pool.warm()
+        assert gc.get_freeze_count() == 0
+        assert pool._pool.submit(gc.get_freeze_count).result(timeout=120) > 10_000

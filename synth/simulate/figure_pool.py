@@ -96,9 +96,18 @@ class FigurePool:
         self._pool = ProcessPoolExecutor(max_workers=workers(), mp_context=context,
                                          initializer=_worker_start, initargs=(os.getpid(),))
         self._due: dict[str, Future] = {}
+        self._started = False
 
     def warm(self) -> None:
-        """Start the workers now (they import matplotlib while the first case integrates)."""
+        """Start the workers now (they import matplotlib while the first case integrates).
+
+        The workers are forked here (the first submit forks them all), with every object of the
+        run frozen out of the garbage collector: a worker's collections would otherwise walk the
+        whole inherited heap (CasADi, SciPy, the law) again and again while it draws, 0.1 to
+        0.2 s of its CPU. The run's own collections are as before once the fork is done."""
+        if self._started:
+            return
+        self._started = True
         gc.freeze()
         try:
             self._pool.submit(int)
@@ -107,6 +116,7 @@ class FigurePool:
 
     def submit(self, case, names, paper: bool, marks) -> None:
         """Start drawing the three figures of ``case`` (a CaseResult)."""
+        self.warm()
         n = case.trajectory["x"].shape[2]
         for kind in KINDS:
             self._due[f"{case.case}_{kind}.png"] = self._pool.submit(draw_png, kind, case, names, paper, marks, n)
