@@ -135,7 +135,7 @@ def test_inset_titles_are_round_numbers():
     # (they read 0.498402 s and 0.0498402 s).
     fig = F.draw_controller(_case(stop=0.9968), ["a", "b"])
     titles = {ins.get_title() for ax in fig.axes for ins in ax.child_axes}
-    assert titles == {"t $\\geq$ 0.5 s", "t $\\leq$ 0.05 s"}, titles
+    assert titles == {"t \u2265 0.5 s", "t \u2264 0.05 s"}, titles          # t >= 0.5 s, t <= 0.05 s
     F._plt().close(fig)
     assert [F.nice(v) for v in (9.935, 10.0, 0.0498402, 0.3, 0.41, 6.5)] == [10, 10, 0.05, 0.2, 0.5, 5]
 
@@ -265,3 +265,12 @@ def test_a_run_that_failed_at_t0_still_draws_every_figure():
         fig.canvas.draw()
         assert "stopped at t = 0 s" in fig._suptitle.get_text()
         F._plt().close(fig)
+
+
+def test_a_figure_is_the_same_bytes_when_drawn_again_after_others():
+    # The canvases of a process share one mathtext parser and its cache (figure_canvas): a figure
+    # drawn after others, with their labels cached, is byte for byte the one drawn first.
+    first = F.png_bytes(F.draw_filter(_case(), ["a", "b"]))
+    F.png_bytes(F.draw_controller(_case(chi_peak=1e6), ["a", "b"]))
+    assert F.png_bytes(F.draw_filter(_case(), ["a", "b"])) == first
+    assert first[:8] == b"\x89PNG\r\n\x1a\n"
