@@ -4,8 +4,10 @@ ended with the run, and a failure in a worker one line (not a hang)."""
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import os
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -39,6 +41,30 @@ def test_pooled_figures_are_the_bytes_drawn_in_process(pooled, tmp_path):
     assert (out / "summary.json").is_file()
 
 
+def test_figures_no_worker_started_are_drawn_by_the_run_with_the_same_bytes(pooled, monkeypatch):
+    """The run draws what the workers have not started, beside them; each figure's bytes are those
+    of a drawing in this process, wherever it was drawn (this process drew figures before the
+    pool forked: the workers must not share its font objects, which failed with FreeType's
+    "invalid outline")."""
+    from synth.simulate import figure_pool
+    from synth.simulate.figure_marks import marks_of
+    from synth.spec.model import load_spec
+    result, _ = pooled
+    here = []
+    real = figure_pool._here
+    monkeypatch.setattr(figure_pool, "_here", lambda name, args: here.append(name) or real(name, args))
+    marks = marks_of(load_spec(SPEC).at_order(None))
+    case = result.cases[0]
+    figure_pool.draw_png("states", case, result.agents, True, marks, case.trajectory["x"].shape[2])
+    with FigurePool() as pool:
+        for name in ("one", "two", "three"):
+            pool.submit(dataclasses.replace(case, case=name), result.agents, True, marks)
+        pngs = pool.collect(deadline=120)
+        args = {name: a for name, (_, a) in pool._due.items()}
+    assert here and len(here) < len(pngs), here           # some drawn here, some by the workers
+    assert {name: figure_pool.draw_png(*args[name]) == png for name, png in pngs.items()} == dict.fromkeys(pngs, True)
+
+
 def test_the_run_ends_its_figure_workers(pooled):
     assert multiprocessing.active_children() == []
 
@@ -51,13 +77,14 @@ def test_a_figure_that_fails_in_its_worker_is_one_line():
             pool.collect(deadline=120)
     message = str(err.value)
     assert "\n" not in message
-    assert message.startswith("the figure c_controller.png could not be drawn: AttributeError: ")
+    # a worker's figure or one the run drew itself (synth.simulate.figure_pool.FigurePool.collect)
+    assert re.match(r"the figure c_(controller|filter|states)\.png could not be drawn: AttributeError: ", message)
     assert multiprocessing.active_children() == []
 
 
 def test_a_figure_worker_that_dies_is_one_line():
     with FigurePool() as pool:
-        pool._due["c_filter.png"] = pool._pool.submit(os._exit, 3)
+        pool._due["c_filter.png"] = (pool._pool.submit(os._exit, 3), ())
         with pytest.raises(OutputError, match=r"^the figure c_filter.png could not be drawn: its worker process "
                                               r"died; run again, or with --no-figures$"):
             pool.collect(deadline=120)

@@ -13,6 +13,7 @@ of the case before (the same labels); its cache is keyed by the text, the font a
 from __future__ import annotations
 
 import io
+import os
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -21,12 +22,25 @@ from matplotlib.mathtext import MathTextParser
 _MATHTEXT = MathTextParser("path")       # what RendererAgg makes for itself
 
 
+def _fresh_parser() -> None:
+    """A forked process starts with a parser of its own. The parser's cache holds the parent's
+    font objects, whose files the two processes would read through one shared file offset
+    (matplotlib clears its own font cache in a forked child for the same reason): a figure
+    drawn in the parent beside a worker failed with FreeType's "invalid outline"."""
+    global _MATHTEXT
+    _MATHTEXT = MathTextParser("path")
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_fresh_parser)
+
+
 class Canvas(FigureCanvasAgg):
     """FigureCanvasAgg whose renderers share one mathtext parser (see the module's note)."""
 
     def get_renderer(self):
         renderer = super().get_renderer()
-        renderer.mathtext_parser = _MATHTEXT
+        renderer.mathtext_parser = _MATHTEXT       # looked up now: a forked child has its own
         return renderer
 
 

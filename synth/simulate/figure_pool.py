@@ -81,6 +81,21 @@ def workers() -> int:
     return max(1, min(len(KINDS), (os.cpu_count() or 1) - 1))
 
 
+def _failed(name: str, exc: BaseException) -> OutputError:
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return OutputError(f"the figure {name} could not be drawn: {type(exc).__name__}" + (f": {first}" if first else ""))
+
+
+def _here(name: str, args: tuple) -> bytes:
+    """One figure drawn in the run's own process (its worker had not started it)."""
+    try:
+        return draw_png(*args)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as exc:
+        raise _failed(name, exc) from None
+
+
 class FigurePool:
     """The figures of a run's cases, drawn in ``workers()`` processes; :meth:`collect` gives the
     PNG bytes by file name, :meth:`close` ends the workers (also on an error or interrupt)."""
@@ -95,7 +110,7 @@ class FigurePool:
         context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
         self._pool = ProcessPoolExecutor(max_workers=workers(), mp_context=context,
                                          initializer=_worker_start, initargs=(os.getpid(),))
-        self._due: dict[str, Future] = {}
+        self._due: dict[str, tuple[Future, tuple]] = {}
         self._started = False
 
     def warm(self) -> None:
@@ -119,12 +134,23 @@ class FigurePool:
         self.warm()
         n = case.trajectory["x"].shape[2]
         for kind in KINDS:
-            self._due[f"{case.case}_{kind}.png"] = self._pool.submit(draw_png, kind, case, names, paper, marks, n)
+            args = (kind, case, names, paper, marks, n)
+            self._due[f"{case.case}_{kind}.png"] = (self._pool.submit(draw_png, *args), args)
 
     def collect(self, deadline: float = DEADLINE) -> dict[str, bytes]:
-        """Every figure submitted, by file name; the first failure raises one line."""
+        """Every figure submitted, by file name; the first failure raises one line.
+
+        The figures no worker has started yet are drawn here, the last first: the run has
+        nothing left to do but wait, and its core would idle while the workers drew them one
+        after the other (same code, same bytes: a figure does not depend on where it is drawn)."""
         out: dict[str, bytes] = {}
-        for name, future in self._due.items():
+        for name in reversed(list(self._due)):
+            future, args = self._due[name]
+            if future.cancel():
+                out[name] = _here(name, args)
+        for name, (future, _) in self._due.items():
+            if name in out:
+                continue
             try:
                 out[name] = future.result(timeout=deadline)
             except BrokenProcessPool:
@@ -134,10 +160,8 @@ class FigurePool:
                 raise OutputError(f"the figure {name} was not drawn within {deadline:g} s; "
                                         "run again, or with --no-figures") from None
             except Exception as exc:     # the worker's own error, re-raised here
-                first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-                raise OutputError(f"the figure {name} could not be drawn: {type(exc).__name__}"
-                                        + (f": {first}" if first else "")) from None
-        return out
+                raise _failed(name, exc) from None
+        return {name: out[name] for name in self._due}
 
     def close(self) -> None:
         """End the workers: figures not yet started are dropped, a running one is waited for
