@@ -149,3 +149,29 @@ def test_an_image_without_the_pinned_agent_of_a_leader_input_spec_builds(cache, 
     law = derive(as_design(ROOT / "tests" / "data" / "paper_input.yaml", 2))
     assert [a.y0_input for a in law.agents] == [False, False, True, False]
     _image(law, tmp_path / "a", on_target=[True, False, False, False])
+
+
+def test_a_system_header_replaced_alone_is_a_new_compiler_identity(tmp_path):
+    """newlib's headers come in a package of their own: upgraded alone, the objects are stale."""
+    inc = tmp_path / "inc"
+    (inc / "sys").mkdir(parents=True)
+    (inc / "sys" / "types.h").write_text("/* 1 */\n")
+    cc = tmp_path / "fake-gcc"
+    cc.write_text("#!/bin/sh\nif [ \"$1\" = --version ]; then echo 'fake-gcc 1.0'; exit 0; fi\n"
+                  f"printf '#include <...> search starts here:\\n {inc}\\nEnd of search list.\\n' >&2\n")
+    cc.chmod(0o755)
+    new = inc / "sys" / "types.h.new"
+    new.write_text("/* 2 */\n")
+    st = os.stat(inc / "sys")
+    # A second back: the rename below then moves the folder's mtime on, whatever the clock's grain.
+    os.utime(inc / "sys", ns=(st.st_atime_ns, st.st_mtime_ns - 10**9))
+    objects.compiler_identity.cache_clear()
+    try:
+        before = objects.compiler_identity(str(cc))
+        os.replace(new, inc / "sys" / "types.h")                              # as a package manager does
+        objects.compiler_identity.cache_clear()
+        after = objects.compiler_identity(str(cc))
+    finally:
+        objects.compiler_identity.cache_clear()
+    assert "fake-gcc 1.0" in before and str(inc / "sys") in before
+    assert after != before

@@ -5,12 +5,12 @@ cost (about 0.13 s of CPU per agent file at -Os), for objects that are the same 
 gcc's output is a function of its input. So each object is kept under the sha256 of everything
 that input is:
 
-* the compiler: ``arm-none-eabi-gcc --version`` and the driver's resolved path, size and mtime
-  (a reinstalled or upgraded toolchain is a new key);
+* the compiler: ``arm-none-eabi-gcc --version``, the driver's resolved path, size and mtime, and
+  the mtimes of its system header folders (a reinstalled or upgraded toolchain, or newlib, is a
+  new key);
 * the flags, in order;
 * the source's name (the object's symbol table names it) and bytes, and the name and bytes of
-  every header it includes with ``#include "..."`` from its folder, followed transitively (the
-  system headers come with the compiler).
+  every header it includes with ``#include "..."`` from its folder, followed transitively.
 
 The trust rules are the package cache's (synth/emit/cache.py): the objects sit in
 ``<cache root>/cortex-m4``, made 0700, which must be a folder owned by the user and writable by no
@@ -45,11 +45,36 @@ _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 
 @functools.cache
 def compiler_identity(cc: str) -> str:
-    """What names the compiler in a key: its ``--version`` and its driver's path, size and mtime."""
+    """What names the compiler in a key: its ``--version``, its driver's path, size and mtime, and
+    the mtime of every folder of its system headers (:func:`_system_headers`)."""
     real = os.path.realpath(shutil.which(cc) or cc)
     st = os.stat(real)
     r = subprocess.run([cc, "--version"], capture_output=True, text=True)
-    return f"{r.stdout.strip()}\n{real} {st.st_size} {st.st_mtime_ns}"
+    return f"{r.stdout.strip()}\n{real} {st.st_size} {st.st_mtime_ns}\n{_system_headers(cc)}"
+
+
+def _system_headers(cc: str) -> str:
+    """The folders of ``cc``'s ``#include <...>`` search, each with its mtime, recursively.
+
+    newlib's headers are a package of their own (Debian's libnewlib-arm-none-eabi): upgraded
+    alone, they change what an object is without touching the compiler's driver. A package
+    manager replaces a file by renaming a new one over it, which changes its folder's mtime, so
+    the folders' mtimes name the headers' state (168 folders, 10 ms, once per process)."""
+    r = subprocess.run([cc, "-xc", "-E", "-v", os.devnull], capture_output=True, text=True)
+    lines = r.stderr.splitlines()
+    try:
+        first = lines.index("#include <...> search starts here:") + 1
+        dirs = lines[first:lines.index("End of search list.", first)]
+    except ValueError:
+        return "no search list"
+    out = []
+    for top in (os.path.realpath(d.strip()) for d in dirs):
+        for root, _, _ in os.walk(top):
+            try:
+                out.append(f"{root} {os.stat(root).st_mtime_ns}")
+            except OSError:
+                continue
+    return "\n".join(out)
 
 
 def _local_headers(folder: Path, source: str) -> list[str]:
