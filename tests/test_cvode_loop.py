@@ -212,3 +212,36 @@ def test_a_large_casadi_file_is_compiled_unoptimised() -> None:
     from synth.simulate.cvode_c import OPTIMIZE_BELOW, casadi_optimization
     assert casadi_optimization("x" * (OPTIMIZE_BELOW - 1)) == "-O2"
     assert casadi_optimization("x" * OPTIMIZE_BELOW) == "-O0"
+
+
+def test_a_loop_that_does_not_build_leaves_the_default_to_radau(paper, monkeypatch) -> None:
+    """Any build failure (a SUNDIALS of another API, a broken compiler): the default warns once and
+    runs Radau; asked for by name, the failure is the answer."""
+    from synth.errors import GenerationError
+    from synth.simulate import continuous
+    design, law = paper
+
+    def broken(*args, **kw):
+        raise GenerationError("the compiled loop does not build (gcc ...):\nerror: planted")
+
+    monkeypatch.setattr(continuous, "compiled_loop", broken)
+    with pytest.warns(UserWarning, match=r"the compiled loop does not build here \(the compiled loop does not build "
+                                         r"\(gcc \.\.\.\):\), so Radau integrates"):
+        result = simulate(design, case="all", quiet=True, law=law, horizon=0.02)
+    assert [c.stats.method for c in result.cases] == ["Radau", "Radau"]
+    with pytest.raises(GenerationError, match="planted"):
+        simulate(design, case="case1", quiet=True, law=law, horizon=0.02, method="CVODE")
+
+
+def test_a_sundials_without_libsundials_generic_links_its_core(paper, tmp_path, monkeypatch) -> None:
+    """SUNDIALS 7 renamed libsundials_generic to libsundials_core: a link that misses the first
+    is made again with the second (here a missing name stands for the old one, the real one for
+    the new)."""
+    from synth.simulate import cvode_c
+    design, law = paper
+    monkeypatch.setenv("SYNTH_CACHE", str(tmp_path / "cache"))
+    real = cvode_c.LIBS
+    monkeypatch.setattr(cvode_c, "LIBS", tuple(x + "_gone" if x == "-lsundials_generic" else x for x in real))
+    monkeypatch.setattr(cvode_c, "CORE_LIBS", real)
+    case = simulate(design, case="case1", quiet=True, law=law, horizon=0.02, method="CVODE").cases[0]
+    assert case.stats.method == "CVODE" and case.failure is None

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import collections
 import functools
+import hashlib
 import json
 import os
 import pickle
@@ -100,9 +101,10 @@ def _environment() -> jinja2.Environment:
         except (FileNotFoundError, NotADirectoryError):
             return None
 
-    return jinja2.Environment(loader=jinja2.FunctionLoader(load), undefined=jinja2.StrictUndefined,
-                              trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
-                              autoescape=False, bytecode_cache=_PrivateBytecodeCache())
+    options = {"undefined": jinja2.StrictUndefined, "trim_blocks": True, "lstrip_blocks": True,
+               "keep_trailing_newline": True, "autoescape": False}
+    return jinja2.Environment(loader=jinja2.FunctionLoader(load), **options,
+                              bytecode_cache=_PrivateBytecodeCache(repr(sorted(options.items()))))
 
 
 class _PrivateBytecodeCache(jinja2.FileSystemBytecodeCache):
@@ -112,15 +114,22 @@ class _PrivateBytecodeCache(jinja2.FileSystemBytecodeCache):
     edited template is compiled again. The folder holds code, so it obeys the package cache's
     rule (0700, owned by the user, writable by no one else), checked at every load and store
     against the cache root of that moment ($SYNTH_CACHE may change within a process); where it
-    cannot be used, or a file cannot be read or written, templates are compiled in memory."""
+    cannot be used, or a file cannot be read or written, templates are compiled in memory.
 
-    def __init__(self) -> None:
+    Compiled code also depends on what the checksum does not see: the environment's options and
+    Jinja2's and synth's versions (two checkouts, or an upgrade, share one cache). They name the
+    folder, ``templates/<their sha256>``."""
+
+    def __init__(self, options: str) -> None:
         super().__init__(directory=".")
+        key = "\0".join([jinja2.__version__, __version__, options])
+        self._name = hashlib.sha256(key.encode()).hexdigest()[:16]
 
     def _folder(self) -> bool:
         try:
-            self.directory = str(private_folder(trusted_root() / "templates"))
-        except OutputError:
+            templates = private_folder(trusted_root() / "templates")
+            self.directory = str(private_folder(templates / self._name))
+        except (OutputError, OSError, RuntimeError):       # RuntimeError: Path.home() without a home
             return False
         return True
 

@@ -7,7 +7,8 @@ reference integrator, stepped from Python over the same C. Both check every acce
 word failures with the same functions (:mod:`synth.simulate.integrator`), so that a case fails
 with the same kind, agent and signal whichever ran it; where CVODE's step size collapses, the
 default runs the case again under Radau, whose verdict stands. Without SUNDIALS the default says so once
-per run and goes on with Radau: a fresh machine needs gcc and make only.
+per run and goes on with Radau (so does a loop that does not build or load, with its reason): a
+fresh machine needs gcc and make only.
 
 Each integrator runs at its own default tolerances unless the options give them
 (:meth:`synth.simulate.options.SimulationOptions.tolerances`).
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from synth.errors import GenerationError
 from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import ClosedLoop
 from synth.simulate.cvode_c import SundialsMissing, unsupported
@@ -37,7 +39,7 @@ class ContinuousRuns:
 
     def __init__(self, options: SimulationOptions, warn: Callable[[str], None]) -> None:
         self.o, self.warn = options, warn
-        self.sundials_missing = False
+        self.no_loop = False
 
     def run(self, cl: ClosedLoop, law, be, names, T: float, grid, cname: str) -> Run:
         o = self.o
@@ -45,7 +47,7 @@ class ContinuousRuns:
             rtol, atol = o.tolerances(o.method)
             return integrate_casadi(cl, names, T, grid, rtol=rtol, atol=atol, method=o.method,
                                     max_steps=o.max_steps)
-        if (o.method == AUTO or o.method in COMPILED_METHODS) and not self.sundials_missing:
+        if (o.method == AUTO or o.method in COMPILED_METHODS) and not self.no_loop:
             loop = self._loop(cl, law, be)
             if loop is not None:
                 rtol, atol = o.tolerances(COMPILED_METHODS[0])
@@ -56,6 +58,8 @@ class ContinuousRuns:
                 # Radau decide it. The other failures are a state's, a funnel's or the law's.
                 if o.method != AUTO or run.failure is None or run.failure.kind != COLLAPSE:
                     return run
+                self.warn(f"{cname}: CVODE's step size collapsed at t = {run.failure.time:.6g} s; "
+                          "Radau runs the case again and its verdict stands")
             if o.method in COMPILED_METHODS:
                 self.warn(f"{cname}: the compiled loop (--integrator cvode) cannot run this case "
                           f"({unsupported(be) or 'no network call'}); Radau runs it")
@@ -67,9 +71,13 @@ class ContinuousRuns:
     def _loop(self, cl: ClosedLoop, law, be):
         try:
             return compiled_loop(cl, law, be)
-        except SundialsMissing:
+        except GenerationError as exc:
             if self.o.method != AUTO:       # asked for by name: the refusal names the package
                 raise
-            self.sundials_missing = True
-            self.warn(MISSING_NOTE)
+            # The default never fails for want of the compiled loop: Radau runs, and says why once.
+            self.no_loop = True
+            first = (str(exc).splitlines() or [type(exc).__name__])[0]
+            self.warn(MISSING_NOTE if isinstance(exc, SundialsMissing) else
+                      f"the compiled loop does not build here ({first}), so Radau integrates the continuous "
+                      "loop; --integrator radau says so without this warning")
             return None

@@ -26,6 +26,7 @@ and the package objects it links.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import subprocess
@@ -49,6 +50,10 @@ CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic")
 WARNINGS = ("-Wall", "-Wextra", "-Werror", "-pedantic")
 LIBS = ("-lsundials_cvode", "-lsundials_sunlinsoldense", "-lsundials_sunmatrixdense", "-lsundials_nvecserial",
         "-lsundials_generic", "-lm")
+# SUNDIALS 7 renamed libsundials_generic to libsundials_core (the template's #if covers its API).
+CORE_LIBS = tuple("-lsundials_core" if x == "-lsundials_generic" else x for x in LIBS)
+# Where a system's SUNDIALS headers are: their version is part of a loop's cache key.
+_CONFIG_DIRS = ("/usr/include", "/usr/local/include")
 CODES = {0: "done", 1: "funnel", 2: "root", 3: "step limit", 4: "non-finite state", 5: "solver", 6: "setup",
          7: "full", 8: "jacobian"}
 _I64, _PD = ctypes.c_int64, ctypes.POINTER(ctypes.c_double)
@@ -122,10 +127,32 @@ def casadi_optimization(text: str) -> str:
     return "-O2" if len(text) < OPTIMIZE_BELOW else "-O0"
 
 
+@functools.cache
+def _toolchain(cc: str) -> bytes:
+    """What a loop's library depends on besides its sources: the compiler's version, the flags
+    and libraries, and SUNDIALS' version (its sundials_config.h). An upgraded compiler or SUNDIALS
+    (a new soname) is a new cache entry, never a library that no longer loads."""
+    version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
+    dirs = [*(d for v in ("CPATH", "C_INCLUDE_PATH") for d in os.environ.get(v, "").split(os.pathsep) if d),
+            *_CONFIG_DIRS]
+    config = b""
+    for d in dirs:
+        try:
+            config = (Path(d) / "sundials" / "sundials_config.h").read_bytes()
+            break
+        except OSError:
+            continue
+    return "\0".join([version, *CFLAGS, *WARNINGS, *LIBS]).encode() + b"\0" + config
+
+
 def build_loop(sources: dict[str, str], package: Path) -> Path:
     """Compile ``sources`` with the package's objects into a cached shared library; its path."""
+    cc = compiler()
+    if cc is None:
+        raise GenerationError("no C compiler (cc, gcc or clang) for the compiled loop; install one, "
+                              "or use --integrator radau")
     objs = package_objects(package)
-    h = hashlib.sha256()
+    h = hashlib.sha256(_toolchain(cc))
     for key in sorted(sources):
         h.update(key.encode() + b"\0" + sources[key].encode() + b"\0")
     for o in objs:
@@ -135,12 +162,12 @@ def build_loop(sources: dict[str, str], package: Path) -> Path:
     folder = root / h.hexdigest()[:16]
     lib = folder / "libcvode_loop.so"
     if lib.is_file() and not lib.is_symlink():
-        os.utime(folder)
-        return lib
-    cc = compiler()
-    if cc is None:
-        raise GenerationError("no C compiler (cc, gcc or clang) for the compiled loop; install one, "
-                              "or use --integrator radau")
+        try:
+            os.utime(folder)
+        except FileNotFoundError:       # pruned by another process since: built again below
+            pass
+        else:
+            return lib
     tmp = root / f".{folder.name}.{os.getpid()}.tmp"
     if tmp.exists():
         remove_tree(tmp)
@@ -148,12 +175,14 @@ def build_loop(sources: dict[str, str], package: Path) -> Path:
     for key, text in sources.items():
         (tmp / key).write_text(text, encoding="utf-8")
     # CasADi's file is compiled on its own, without warnings (they are not synth's to fix).
-    steps = [[cc, "-std=c99", casadi_optimization(sources["synth_cv.c"]), "-fPIC", "-w", "-c", "synth_cv.c",
-              "-o", "synth_cv.o"],
-             [cc, *CFLAGS, *WARNINGS, "-I", str(package), "-o", lib.name, "cvode_loop.c", "synth_cv.o",
-              *map(str, objs), *LIBS]]
-    for cmd in steps:
+    compile_casadi = [cc, "-std=c99", casadi_optimization(sources["synth_cv.c"]), "-fPIC", "-w", "-c",
+                      "synth_cv.c", "-o", "synth_cv.o"]
+    link = [cc, *CFLAGS, *WARNINGS, "-I", str(package), "-o", lib.name, "cvode_loop.c", "synth_cv.o",
+            *map(str, objs)]
+    for cmd in (compile_casadi, link + list(LIBS)):
         proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+        if proc.returncode != 0 and cmd[-1] == LIBS[-1] and "sundials_generic" in proc.stderr:
+            proc = subprocess.run(link + list(CORE_LIBS), cwd=tmp, capture_output=True, text=True)
         if proc.returncode != 0:
             remove_tree(tmp)
             if "cvode/cvode.h" in proc.stderr or "-lsundials" in proc.stderr:      # not installed: one line
@@ -195,7 +224,16 @@ class CvodeLoop:
         self.cl, self.rhs = cl, rhs
         sources = render_sources(cl, rhs, backend.mod, rhs.law.design.name)
         self.library = build_loop(sources, Path(backend.folder))
-        self._fn, self._rows = _function(self.library)
+        try:
+            self._fn, self._rows = _function(self.library)
+        except OSError as exc:      # a library that does not load (a library it links is gone): built again
+            remove_tree(self.library.parent)
+            self.library = build_loop(sources, Path(backend.folder))
+            try:
+                self._fn, self._rows = _function(self.library)
+            except OSError:
+                raise GenerationError(f"the compiled loop does not load ({exc}); reinstall libsundials-dev, "
+                                      "or use --integrator radau") from None
 
     def run(self, t_end: float, grid: np.ndarray, rtol: float, atol: float, max_steps: int):
         size = self.cl.layout.size

@@ -1,10 +1,11 @@
 """The closed-loop integrator: N plants, N filters and N controllers over the horizon.
 
 The loop is stiff (the Nussbaum gain N(chi) = exp(chi^2) sin(pi chi/2) and the PPC
-transform ln((1+zeta)/(1-zeta)) both steepen sharply), so it is integrated with an implicit
-scipy method (Radau by default; BDF and LSODA also work) given the closed loop's exact,
-sparse Jacobian from :mod:`synth.closed_loop`. The solver is stepped by hand (the same
-``OdeSolver`` classes that ``solve_ivp`` drives) so that every accepted step can be checked:
+transform ln((1+zeta)/(1-zeta)) both steepen sharply), so it is integrated implicitly with the
+closed loop's exact Jacobian from :mod:`synth.closed_loop`: by default SUNDIALS' CVODE in a
+compiled loop (:mod:`synth.simulate.continuous` chooses), else a scipy method (Radau; BDF and
+LSODA also work). scipy's solver is stepped by hand (the same ``OdeSolver`` classes that
+``solve_ivp`` drives) so that every accepted step can be checked, as the compiled loop checks its own:
 a non-finite state, a funnel left (|zeta| >= 1, where the law is undefined) or a collapsed
 step stops the run with the agent, the time and the signal, keeping the trajectory so far.
 
