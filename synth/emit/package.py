@@ -101,10 +101,15 @@ def _environment() -> jinja2.Environment:
         except (FileNotFoundError, NotADirectoryError):
             return None
 
-    options = {"undefined": jinja2.StrictUndefined, "trim_blocks": True, "lstrip_blocks": True,
-               "keep_trailing_newline": True, "autoescape": False}
-    return jinja2.Environment(loader=jinja2.FunctionLoader(load), **options,
-                              bytecode_cache=_PrivateBytecodeCache(repr(sorted(options.items()))))
+    env = jinja2.Environment(loader=jinja2.FunctionLoader(load), undefined=jinja2.StrictUndefined,
+                             trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
+                             autoescape=False)
+    # What the compiled code depends on besides a template's source (see _PrivateBytecodeCache).
+    options = repr([env.undefined, env.trim_blocks, env.lstrip_blocks, env.keep_trailing_newline,
+                    env.autoescape, env.newline_sequence, env.optimized, sorted(env.extensions),
+                    env.block_start_string, env.variable_start_string, env.comment_start_string])
+    env.bytecode_cache = _PrivateBytecodeCache(options)
+    return env
 
 
 class _PrivateBytecodeCache(jinja2.FileSystemBytecodeCache):
