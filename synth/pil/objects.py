@@ -135,7 +135,10 @@ def _cached(store: Path, key: str) -> bytes | None:
     data, record = _read(store / f"{key}.o"), _read(store / f"{key}.sha256")
     if data is None or record is None or record.decode("ascii", "replace").strip() != hashlib.sha256(data).hexdigest():
         return None
-    os.utime(store / f"{key}.o", follow_symlinks=False)     # least recently used goes first
+    try:
+        os.utime(store / f"{key}.o", follow_symlinks=False)     # least recently used goes first
+    except FileNotFoundError:       # pruned by another process since it was read: the bytes are good
+        pass
     return data
 
 

@@ -58,8 +58,8 @@ class ContinuousRuns:
                 # Radau decide it. The other failures are a state's, a funnel's or the law's.
                 if o.method != AUTO or run.failure is None or run.failure.kind != COLLAPSE:
                     return run
-                self.warn(f"{cname}: CVODE's step size collapsed at t = {run.failure.time:.6g} s; "
-                          "Radau runs the case again and its verdict stands")
+                # No warning: the case's line names the integrator that decided it (Radau), and a
+                # compare or a campaign would print one for every such case.
             if o.method in COMPILED_METHODS:
                 self.warn(f"{cname}: the compiled loop (--integrator cvode) cannot run this case "
                           f"({unsupported(be) or 'no network call'}); Radau runs it")
