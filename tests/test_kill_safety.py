@@ -119,8 +119,13 @@ def _settle(proc: subprocess.Popen, base: Path) -> tuple[int, str, list[int], li
 
 
 def _stored(db: Path) -> int:
+    # Read-only, never created: a plain connect made an empty campaign.sqlite when it ran between the
+    # campaign's creating its folder and its looking for a store there, and the campaign then refused
+    # the folder as "already holds a campaign" (seen once in CI, after the campaign's start got faster).
+    if not db.exists():
+        return 0
     try:
-        with sqlite3.connect(db) as con:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
             return int(con.execute("SELECT COUNT(*) FROM samples").fetchone()[0])
     except sqlite3.Error:
         return 0
