@@ -78,8 +78,8 @@ def private_folder(path: Path) -> Path:
         st = os.lstat(path)
     except OSError as exc:
         raise OutputError(f"cannot create {path}: {exc.strerror}; set SYNTH_CACHE to a folder of your own") from None
-    mine = not hasattr(os, "geteuid") or st.st_uid == os.geteuid()
-    if not stat.S_ISDIR(st.st_mode) or not mine or st.st_mode & 0o022:
-        raise OutputError(f"{path} is not a private folder of yours (a link, another owner or writable by "
-                          "others); synth loads code from it: remove it, or set SYNTH_CACHE to a folder of your own")
+    why = untrusted_reason(path, st)        # lstat: a link "is not a folder"
+    if why:
+        raise OutputError(f"{path} {why}; synth loads code from it: remove it, or set SYNTH_CACHE to a "
+                          "folder of your own")
     return path

@@ -33,7 +33,7 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from synth.emit.private import refusal, trusted_root, untrusted_reason
+from synth.emit.private import private_folder, trusted_root
 from synth.errors import GenerationError
 
 KEEP = 256
@@ -106,19 +106,7 @@ def object_key(cc: str, flags: Sequence[str], folder: Path, source: str) -> str:
 
 def object_folder() -> Path:
     """``<cache root>/cortex-m4``, created 0700 if missing, checked as the cache root is."""
-    root = trusted_root()
-    folder = root / FOLDER
-    try:
-        os.mkdir(folder, 0o700)
-        os.chmod(folder, 0o700)         # the umask may have taken bits off; never adds any
-    except FileExistsError:
-        pass
-    except OSError as exc:
-        raise GenerationError(f"cannot create the object cache {folder}: {exc.strerror}") from None
-    why = untrusted_reason(folder, os.lstat(folder))
-    if why:
-        raise refusal(folder, why)
-    return folder
+    return private_folder(trusted_root() / FOLDER)
 
 
 def _read(path: Path) -> bytes | None:
