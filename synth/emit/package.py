@@ -18,7 +18,6 @@ The stages, each with a typed hand-off:
 
 from __future__ import annotations
 
-import collections
 import functools
 import hashlib
 import json
@@ -52,6 +51,7 @@ from synth.emit.private import private_folder, trusted_root
 from synth.emit.proof import check_proof_kind, proof_context, proof_files
 from synth.errors import GenerationError, OutputError
 from synth.law.backstepping import DerivedLaw
+from synth.law.per_law import PerLaw
 from synth.spec.model import Design
 from synth.version import __version__
 
@@ -162,8 +162,7 @@ def template_environment() -> jinja2.Environment:
 # renders one law's package up to four times (the simulation's cache check, the .text probe, PIL's
 # host library and its image in synth compare), each time the same bytes. The law is kept beside
 # its package so that its id is not reused while the entry lives.
-_RENDERED: collections.OrderedDict[tuple[int, str], tuple[DerivedLaw, RenderedPackage]] = collections.OrderedDict()
-RENDERED_KEEP = 8
+_RENDERED: PerLaw[RenderedPackage] = PerLaw(keep=8)
 
 
 def render(law: DerivedLaw, precision: str = "double",
@@ -197,16 +196,7 @@ def render(law: DerivedLaw, precision: str = "double",
     """
     if sample_period is not None or node is not None or proof is not None or fmu is not None or ros2 is not None:
         return _render(law, precision, sample_period, node, proof, fmu, ros2)
-    key = (id(law), precision)
-    hit = _RENDERED.get(key)
-    if hit is not None and hit[0] is law:
-        _RENDERED.move_to_end(key)
-        return hit[1]
-    package = _render(law, precision, None, None, None, None, None)
-    _RENDERED[key] = (law, package)
-    while len(_RENDERED) > RENDERED_KEEP:
-        _RENDERED.popitem(last=False)
-    return package
+    return _RENDERED.get(law, precision, lambda: _render(law, precision, None, None, None, None, None))
 
 
 def _render(law: DerivedLaw, precision: str, sample_period: Mapping[str, Any] | None, node: str | None,

@@ -17,7 +17,6 @@ for the paper's network (see benchmarks/simulate.py).
 
 from __future__ import annotations
 
-import collections
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -25,6 +24,7 @@ import numpy as np
 
 from synth.errors import SpecError
 from synth.law.backstepping import DerivedLaw
+from synth.law.per_law import PerLaw
 from synth.spec import expr as ex
 from synth.spec.model import Case
 from synth.status import saturate
@@ -132,8 +132,7 @@ def _plant_rows(law: DerivedLaw, i: int, x: ca.SX, t: ca.SX, u: ca.SX, theta, g:
 # times (its continuous run, then the PIL probe's target and host runs), 35 ms of CasADi each. The
 # law is kept beside its loop so that its id is not reused while the entry lives; every hit gets
 # its own copy of x0 (the Functions are immutable, the start vector is handed to integrators).
-_BUILT: collections.OrderedDict[tuple[int, str], tuple[DerivedLaw, ClosedLoop]] = collections.OrderedDict()
-BUILT_KEEP = 8
+_BUILT: PerLaw[ClosedLoop] = PerLaw(keep=8)
 
 
 def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
@@ -141,15 +140,7 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
     string: the same loop, with its own x0, for the same law object again)."""
     if not isinstance(case, str):
         return _build(law, case)
-    key = (id(law), case)
-    hit = _BUILT.get(key)
-    if hit is not None and hit[0] is law:
-        _BUILT.move_to_end(key)
-        return replace(hit[1], x0=hit[1].x0.copy())
-    cl = _build(law, case)
-    _BUILT[key] = (law, cl)
-    while len(_BUILT) > BUILT_KEEP:
-        _BUILT.popitem(last=False)
+    cl = _BUILT.get(law, case, lambda: _build(law, case))
     return replace(cl, x0=cl.x0.copy())
 
 
