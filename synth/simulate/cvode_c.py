@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
 import os
 import subprocess
 from importlib import resources
@@ -39,17 +38,17 @@ import numpy as np
 
 from synth.atomic import remove_tree
 from synth.emit.build import compiler
-from synth.emit.cache import trusted_root
 from synth.errors import GenerationError
 from synth.simulate import integrator as radau
 from synth.simulate.closed_loop import ClosedLoop
 from synth.simulate.rhs import NetworkRhs
-from synth.simulate.sampled_c import C_IDENT, declaration, package_objects, private_folder, prune
+from synth.simulate.sampled_c import C_IDENT, cached_library, declaration, loop_key, package_objects
 
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic")
 WARNINGS = ("-Wall", "-Wextra", "-Werror", "-pedantic")
 LIBS = ("-lsundials_cvode", "-lsundials_sunlinsoldense", "-lsundials_sunmatrixdense", "-lsundials_nvecserial",
         "-lsundials_generic", "-lm")
+LIBRARY = "libcvode_loop.so"
 # SUNDIALS 7 renamed libsundials_generic to libsundials_core (the template's #if covers its API).
 CORE_LIBS = tuple("-lsundials_core" if x == "-lsundials_generic" else x for x in LIBS)
 # Where a system's SUNDIALS headers are: their version is part of a loop's cache key.
@@ -152,51 +151,28 @@ def build_loop(sources: dict[str, str], package: Path) -> Path:
         raise GenerationError("no C compiler (cc, gcc or clang) for the compiled loop; install one, "
                               "or use --integrator radau")
     objs = package_objects(package)
-    h = hashlib.sha256(_toolchain(cc))
-    for key in sorted(sources):
-        h.update(key.encode() + b"\0" + sources[key].encode() + b"\0")
-    for o in objs:
-        h.update(o.name.encode() + b"\0" + o.read_bytes() + b"\0")
-    h.update(str(package).encode())
-    root = private_folder(trusted_root() / "cvode-loops")
-    folder = root / h.hexdigest()[:16]
-    lib = folder / "libcvode_loop.so"
-    if lib.is_file() and not lib.is_symlink():
-        try:
-            os.utime(folder)
-        except FileNotFoundError:       # pruned by another process since: built again below
-            pass
-        else:
-            return lib
-    tmp = root / f".{folder.name}.{os.getpid()}.tmp"
-    if tmp.exists():
-        remove_tree(tmp)
-    tmp.mkdir(mode=0o700)
-    for key, text in sources.items():
-        (tmp / key).write_text(text, encoding="utf-8")
-    # CasADi's file is compiled on its own, without warnings (they are not synth's to fix).
-    compile_casadi = [cc, "-std=c99", casadi_optimization(sources["synth_cv.c"]), "-fPIC", "-w", "-c",
-                      "synth_cv.c", "-o", "synth_cv.o"]
-    link = [cc, *CFLAGS, *WARNINGS, "-I", str(package), "-o", lib.name, "cvode_loop.c", "synth_cv.o",
-            *map(str, objs)]
-    for cmd in (compile_casadi, link + list(LIBS)):
-        proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
-        if proc.returncode != 0 and cmd[-1] == LIBS[-1] and "sundials_generic" in proc.stderr:
-            proc = subprocess.run(link + list(CORE_LIBS), cwd=tmp, capture_output=True, text=True)
-        if proc.returncode != 0:
-            remove_tree(tmp)
-            if "cvode/cvode.h" in proc.stderr or "-lsundials" in proc.stderr:      # not installed: one line
-                raise SundialsMissing("the compiled loop needs SUNDIALS' CVODE (Debian: apt-get install "
-                                      "libsundials-dev); or use --integrator radau")
-            raise GenerationError(f"the compiled loop does not build ({' '.join(cmd[:6])} ...; it needs "
-                                  "SUNDIALS' CVODE: apt-get install libsundials-dev):\n"
-                                  + proc.stderr.strip()[-4000:])
-    try:
-        os.rename(tmp, folder)
-    except OSError:                 # another process built it first
-        remove_tree(tmp)
-    prune(root, keep=folder)
-    return lib
+
+    def build(tmp: Path) -> None:
+        for key, text in sources.items():
+            (tmp / key).write_text(text, encoding="utf-8")
+        # CasADi's file is compiled on its own, without warnings (they are not synth's to fix).
+        compile_casadi = [cc, "-std=c99", casadi_optimization(sources["synth_cv.c"]), "-fPIC", "-w", "-c",
+                          "synth_cv.c", "-o", "synth_cv.o"]
+        link = [cc, *CFLAGS, *WARNINGS, "-I", str(package), "-o", LIBRARY, "cvode_loop.c", "synth_cv.o",
+                *map(str, objs)]
+        for cmd in (compile_casadi, link + list(LIBS)):
+            proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+            if proc.returncode != 0 and cmd[-1] == LIBS[-1] and "sundials_generic" in proc.stderr:
+                proc = subprocess.run(link + list(CORE_LIBS), cwd=tmp, capture_output=True, text=True)
+            if proc.returncode != 0:
+                if "cvode/cvode.h" in proc.stderr or "-lsundials" in proc.stderr:      # not installed: one line
+                    raise SundialsMissing("the compiled loop needs SUNDIALS' CVODE (Debian: apt-get install "
+                                          "libsundials-dev); or use --integrator radau")
+                raise GenerationError(f"the compiled loop does not build ({' '.join(cmd[:6])} ...; it needs "
+                                      "SUNDIALS' CVODE: apt-get install libsundials-dev):\n"
+                                      + proc.stderr.strip()[-4000:])
+
+    return cached_library("cvode-loops", loop_key(sources, package, objs, _toolchain(cc)), LIBRARY, build)
 
 
 _LIBS: dict[Path, ctypes.CDLL] = {}

@@ -147,45 +147,69 @@ def package_objects(package: Path) -> list[Path]:
     return objs
 
 
-def build_loop(sources: dict[str, str], package: Path) -> LoopBuild:
-    """Compile ``sources`` with the package's objects into a cached shared library."""
-    objs = package_objects(package)
-    h = hashlib.sha256()
+def loop_key(sources: dict[str, str], package: Path, objs: list[Path], prefix: bytes = b"") -> bytes:
+    """What names a compiled loop in the cache: ``prefix`` (the toolchain, where it matters), the
+    sources, the package's objects it links, and the package's folder."""
+    parts = [prefix]
     for name in sorted(sources):
-        h.update(name.encode() + b"\0" + sources[name].encode() + b"\0")
+        parts.append(name.encode() + b"\0" + sources[name].encode() + b"\0")
     for o in objs:
-        h.update(o.name.encode() + b"\0" + o.read_bytes() + b"\0")
-    h.update(str(package).encode())
-    root = private_folder(trusted_root() / "sampled-loops")
-    folder = root / h.hexdigest()[:16]
-    lib = folder / "libsampled.so"
+        parts.append(o.name.encode() + b"\0" + o.read_bytes() + b"\0")
+    parts.append(str(package).encode())
+    return b"".join(parts)
+
+
+def cached_library(kind: str, key: bytes, lib_name: str, build: Callable[[Path], None]) -> Path:
+    """The library ``lib_name`` in ``<cache>/<kind>/<sha256(key)>``: used when it is there, else
+    made by ``build(tmp)`` in a private temporary folder that is then renamed into place (two
+    processes may build it at once: the first rename wins, the other's folder is removed)."""
+    root = private_folder(trusted_root() / kind)
+    folder = root / hashlib.sha256(key).hexdigest()[:16]
+    lib = folder / lib_name
     if lib.is_file() and not lib.is_symlink():
-        os.utime(folder)
-        return LoopBuild(folder, lib)
-    cc = compiler()
-    if cc is None:
-        raise GenerationError("no C compiler (cc, gcc or clang) for the compiled sampled loop; install one, "
-                              "or use the Python loop")
+        try:
+            os.utime(folder)
+            return lib
+        except FileNotFoundError:       # pruned by another process since: built again below
+            pass
     tmp = root / f".{folder.name}.{os.getpid()}.tmp"
     if tmp.exists():
         remove_tree(tmp)
     tmp.mkdir(mode=0o700)
-    for name in ("synth_plant.h", "synth_plant.c", "sampled_loop.c"):
-        (tmp / name).write_text(sources[name], encoding="utf-8")
-    # CasADi's file is its own (warnings are not synth's to fix); the loop is strict C99.
-    cmd = [cc, *CFLAGS, "-Wall", "-Wextra", "-pedantic", "-I", str(package), "-o", "libsampled.so",
-           "sampled_loop.c", "synth_plant.c", *map(str, objs), "-lm"]
-    proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
-    if proc.returncode != 0:
+    try:
+        build(tmp)
+    except BaseException:
         remove_tree(tmp)
-        raise GenerationError(f"the compiled sampled loop does not build ({' '.join(cmd[:6])} ...):\n"
-                              + proc.stderr.strip()[-4000:])
+        raise
     try:
         os.rename(tmp, folder)
     except OSError:                 # another process built it first
         remove_tree(tmp)
     prune(root, keep=folder)
-    return LoopBuild(folder, lib)
+    return lib
+
+
+def build_loop(sources: dict[str, str], package: Path) -> LoopBuild:
+    """Compile ``sources`` with the package's objects into a cached shared library."""
+    objs = package_objects(package)
+
+    def build(tmp: Path) -> None:
+        cc = compiler()
+        if cc is None:
+            raise GenerationError("no C compiler (cc, gcc or clang) for the compiled sampled loop; install one, "
+                                  "or use the Python loop")
+        for name in ("synth_plant.h", "synth_plant.c", "sampled_loop.c"):
+            (tmp / name).write_text(sources[name], encoding="utf-8")
+        # CasADi's file is its own (warnings are not synth's to fix); the loop is strict C99.
+        cmd = [cc, *CFLAGS, "-Wall", "-Wextra", "-pedantic", "-I", str(package), "-o", "libsampled.so",
+               "sampled_loop.c", "synth_plant.c", *map(str, objs), "-lm"]
+        proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise GenerationError(f"the compiled sampled loop does not build ({' '.join(cmd[:6])} ...):\n"
+                                  + proc.stderr.strip()[-4000:])
+
+    lib = cached_library("sampled-loops", loop_key(sources, package, objs), "libsampled.so", build)
+    return LoopBuild(lib.parent, lib)
 
 
 def prune(root: Path, keep: Path) -> None:
