@@ -207,6 +207,29 @@ def test_the_default_lets_radau_decide_a_collapsed_step(paper, monkeypatch) -> N
     assert asked.stats.method == "CVODE" and asked.failure is not None and "planted" in asked.failure.message
 
 
+def test_the_default_lets_radau_decide_the_step_limit(paper) -> None:
+    """CVODE takes 3 to 7 times Radau's steps (case 1 over 1 s: 3015 against 813), so a step limit
+    set for Radau stopped CVODE where Radau finishes: a campaign sample was 'undecided' under the
+    default and held under Radau. The default lets Radau decide, and drops CVODE's projection."""
+    design, law = paper
+    cvode = simulate(design, case="case1", quiet=True, law=law, horizon=1.0, max_steps=1000,
+                     method="CVODE").cases[0]
+    assert cvode.failure is not None and cvode.failure.kind == "step limit" and cvode.stats.steps == 1000
+    auto = simulate(design, case="case1", quiet=True, law=law, horizon=1.0, max_steps=1000).cases[0]
+    assert auto.stats.method == "Radau" and auto.failure is None and auto.stats.steps < 1000
+    # At 400 steps neither finishes: CVODE projects the limit (2.8e3 steps a second, past 4x the
+    # limit) where Radau does not (about 800): the default says Radau's verdict, and no projection.
+    asked: list[str] = []
+    cvode = simulate(design, case="case1", quiet=True, law=law, horizon=1.0, max_steps=400, method="CVODE",
+                     on_warning=asked.append).cases[0]
+    assert cvode.failure is not None and len(asked) == 1 and "beyond the step limit of 400" in asked[0]
+    said: list[str] = []
+    auto = simulate(design, case="case1", quiet=True, law=law, horizon=1.0, max_steps=400,
+                    on_warning=said.append).cases[0]
+    assert auto.stats.method == "Radau" and auto.failure is not None and auto.failure.kind == "step limit"
+    assert auto.stats.steps == 400 and said == []
+
+
 def test_a_large_casadi_file_is_compiled_unoptimised() -> None:
     """gcc -O2 on order 6's 1.3 MB of straight-line C took 31 s for a 0.4 s run; -O0 2.2 s."""
     from synth.simulate.cvode_c import OPTIMIZE_BELOW, casadi_optimization

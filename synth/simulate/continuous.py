@@ -6,7 +6,9 @@ reference input computed in Python, SUNDIALS installed. Elsewhere Radau runs the
 reference integrator, stepped from Python over the same C. Both check every accepted step and
 word failures with the same functions (:mod:`synth.simulate.integrator`), so that a case fails
 with the same kind, agent and signal whichever ran it; where CVODE's step size collapses, the
-default runs the case again under Radau, whose verdict stands. Without SUNDIALS the default says so once
+default runs the case again under Radau, whose verdict stands, and so it does where CVODE
+reaches the step limit (its steps are shorter: at rtol 1e-8 it takes 3 to 7 times Radau's, so a
+``max_steps`` set for Radau stopped campaign samples that Radau finishes). Without SUNDIALS the default says so once
 per run and goes on with Radau (so does a loop that does not build or load, with its reason): a
 fresh machine needs gcc and make only.
 
@@ -29,9 +31,16 @@ from synth.simulate.records import Run
 from synth.simulate.rhs import make_rhs
 
 COLLAPSE = "step size collapse"
+STEP_LIMIT = "step limit"
+# The verdicts that depend on the integrator, not on the closed loop: under the default, Radau's stand.
+RADAU_DECIDES = (COLLAPSE, STEP_LIMIT)
 MISSING_NOTE = ("SUNDIALS' CVODE is not installed (Debian: apt-get install libsundials-dev), so Radau "
                 "integrates the continuous loop, at several times the CPU; --integrator radau says so "
                 "without this warning")
+
+
+def _unsaid(_note: str) -> None:
+    """Where a warning is dropped on purpose (see ContinuousRuns.run)."""
 
 
 class ContinuousRuns:
@@ -51,12 +60,15 @@ class ContinuousRuns:
             loop = self._loop(cl, law, be)
             if loop is not None:
                 rtol, atol = o.tolerances(COMPILED_METHODS[0])
+                # Under the default, CVODE's projection of the step limit is not said: that limit is
+                # Radau's to reach (below), and Radau says its own.
                 run = integrate_cvode(loop, names, T, grid, rtol=rtol, atol=atol, desc=cname,
-                                      max_steps=o.max_steps, warn=o.on_warning)
-                # A collapsed step is the one verdict that depends on the integrator (CVODE at rtol
-                # 1e-9 collapsed near the paper's Nussbaum spike where Radau held): the default lets
-                # Radau decide it. The other failures are a state's, a funnel's or the law's.
-                if o.method != AUTO or run.failure is None or run.failure.kind != COLLAPSE:
+                                      max_steps=o.max_steps,
+                                      warn=o.on_warning if o.method != AUTO else _unsaid)
+                # A collapsed step and the step limit are the verdicts that depend on the integrator
+                # (CVODE at rtol 1e-9 collapsed near the paper's Nussbaum spike where Radau held): the
+                # default lets Radau decide them. The other failures are a state's, a funnel's or the law's.
+                if o.method != AUTO or run.failure is None or run.failure.kind not in RADAU_DECIDES:
                     return run
                 # No warning: the case's line names the integrator that decided it (Radau), and a
                 # compare or a campaign would print one for every such case.
