@@ -50,7 +50,7 @@ def per_step(spec: str, case: str, horizon: float) -> tuple[int, float, float]:
     law = derive(design)
     be = make_backend("c", law)
     cl = build_closed_loop(law, case)
-    loop = compiled_loop(cl, law, be)
+    loop = compiled_loop(cl, law, be, case)
     assert loop is not None
     grid = np.linspace(0.0, horizon, 2001)
     rtol, atol = DEFAULT_TOLERANCES["CVODE"]         # what the default integrator runs at
@@ -64,11 +64,11 @@ def per_step(spec: str, case: str, horizon: float) -> tuple[int, float, float]:
     t, y = np.ascontiguousarray(run.t), np.ascontiguousarray(run.y)
     fn = ctypes.CDLL(str(loop.library)).synth_cv_floor
     fn.restype = ctypes.c_int32
-    fn.argtypes = [ctypes.c_int64, _PD, _PD]
+    fn.argtypes = [ctypes.c_int64, _PD, _PD, _PD]
     floor = float("inf")
     for _ in range(3):
         t0 = time.process_time()
-        fn(len(t), t.ctypes.data_as(_PD), y.ctypes.data_as(_PD))
+        fn(len(t), loop.params.ctypes.data_as(_PD), t.ctypes.data_as(_PD), y.ctypes.data_as(_PD))
         floor = min(floor, (time.process_time() - t0) / len(t))
     return run.stats.steps, best, floor
 

@@ -17,7 +17,7 @@ import pytest
 
 from synth.law.backstepping import derive
 from synth.simulate import simulate
-from synth.simulate.closed_loop import build_closed_loop
+from synth.simulate.closed_loop import build_closed_loop, lifted_closed_loop
 from synth.simulate.cvode_c import render_sources
 from synth.simulate.integrator import StepLimitWarning
 from synth.simulate.rhs import NetworkRhs
@@ -105,7 +105,8 @@ def test_the_generated_loop_is_strict_c99(paper, tmp_path) -> None:
     design, law = paper
     be = make_backend("c", law)
     cl = build_closed_loop(law, "case1")
-    sources = render_sources(cl, NetworkRhs(cl, law, be.network_call()), be.mod, design.name)
+    sources = render_sources(lifted_closed_loop(law, "case1"), NetworkRhs(cl, law, be.network_call()), be.mod,
+                             design.name)
     for name, text in sources.items():
         (tmp_path / name).write_text(text)
     proc = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-I", str(be.folder),

@@ -109,13 +109,49 @@ class ClosedLoop:
     monitor: ca.Function
     signals: ca.Function
     x0: np.ndarray
+    # A lifted loop (:func:`lifted_closed_loop`): the plants' true numbers, which rhs, jac and
+    # plant then take as their last input p. None: the numbers are constants of the Functions.
+    params: np.ndarray | None = None
 
 
-def _plant_rows(law: DerivedLaw, i: int, x: ca.SX, t: ca.SX, u: ca.SX, theta, g: ex.Expr) -> list:
+class _Numbers:
+    """The true numbers of a lifted loop's plants, each a symbol of its own (p_j) and its value."""
+
+    PREFIX = "\0p"         # no spec name starts with NUL: a lifted number's name cannot be a variable's
+
+    def __init__(self) -> None:
+        self.symbols: list[ca.SX] = []
+        self.values: list[float] = []
+
+    def lift(self, theta, g: ex.Expr) -> tuple[ca.SX, ex.Expr, dict[str, ca.SX]]:
+        """theta as symbols, g with its numbers as names, and those names' symbols."""
+        # A zero stays a constant, as in the spec's own loop (see synth.spec.ir.lift_numbers).
+        th = [self._symbol(float(v)) if v != 0 else ca.SX(0) for v in theta]
+        first = len(self.values)
+        values: list[float] = []
+        tree = ex.lift_numbers(g, f"{self.PREFIX}{first}_", values)
+        env = {f"{self.PREFIX}{first}_{j}": self._symbol(v) for j, v in enumerate(values)}
+        return ca.vertcat(*th) if th else ca.SX(0, 1), tree, env
+
+    def _symbol(self, value: float) -> ca.SX:
+        sym = ca.SX.sym(f"p{len(self.values)}")
+        self.symbols.append(sym)
+        self.values.append(value)
+        return sym
+
+    def vector(self) -> ca.SX:
+        return ca.vertcat(*self.symbols) if self.symbols else ca.SX(0, 1)
+
+
+def _plant_rows(law: DerivedLaw, i: int, x: ca.SX, t: ca.SX, u: ca.SX, theta, g: ex.Expr,
+                lifted: dict[str, ca.SX] | None = None) -> list:
+    """Agent i's plant rows under input u: theta numbers (a list) or symbols (an SX, with g's
+    lifted numbers' symbols in ``lifted``)."""
     a = law.design.agents[i]
     n = law.n
     env = {f"x{k + 1}": x[k] for k in range(n)}
-    th = ca.DM(list(theta))
+    env.update(lifted or {})
+    th = theta if isinstance(theta, ca.SX) else ca.DM(list(theta))
     rows = []
     for k in range(n):
         phi = ca.vertcat(*[ex.to_casadi(p, env) for p in a.phi[k]])
@@ -144,8 +180,18 @@ def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:
     return replace(cl, x0=cl.x0.copy())
 
 
-def _build(law: DerivedLaw, case: Case | str) -> ClosedLoop:
-    """:func:`build_closed_loop`, every time."""
+def lifted_closed_loop(law: DerivedLaw, case: str) -> ClosedLoop:
+    """The closed loop of ``law`` under case ``case`` with the plants' true numbers (each agent's
+    theta, then the numbers of its g) lifted out of the Functions into ``params``: rhs, jac and
+    plant take them as their last input. What differs from one campaign sample to another is
+    then an input, not the code, so the compiled loop (synth.simulate.cvode_c) generated from
+    these Functions is one for every sample of a design (it was built again for each)."""
+    cl = _BUILT.get(law, (case, "lifted"), lambda: _build(law, case, lifted=True))
+    return replace(cl, x0=cl.x0.copy())
+
+
+def _build(law: DerivedLaw, case: Case | str, lifted: bool = False) -> ClosedLoop:
+    """:func:`build_closed_loop` (``lifted``: :func:`lifted_closed_loop`), every time."""
     design = law.design
     sim = design.simulation
     if sim is None:
@@ -163,6 +209,7 @@ def _build(law: DerivedLaw, case: Case | str) -> ClosedLoop:
     s = ca.SX.sym("s", L.size)
     uin = ca.SX.sym("u", L.N)
     rows, plant_rows = [None] * L.size, [ca.SX(0)] * L.size
+    numbers = _Numbers() if lifted else None
     sig: dict[str, list] = {k: [] for k in ("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt", "u_command", "ok")}
     for i, a in enumerate(law.agents):
         x, yh, th, chi = s[L.x(i)], s[L.yhat(i)], s[L.theta_hat(i)], s[L.chi(i)]
@@ -178,9 +225,11 @@ def _build(law: DerivedLaw, case: Case | str) -> ClosedLoop:
         for v in (nu, zbar, u_command, ubar, chi_dot, th_dot, _e, _alpha, *((outs[7],) if a.nw else ())):
             for k in range(v.numel()):
                 ok = ok * (ca.fabs(v[k]) < ca.inf)
-        theta, g = sim.agents[i].theta, case.g[i]
-        xr = _plant_rows(law, i, x, t, u, theta, g)
-        pr = _plant_rows(law, i, x, t, uin[i], theta, g)
+        theta, g, env_p = sim.agents[i].theta, case.g[i], None
+        if numbers is not None:
+            theta, g, env_p = numbers.lift(theta, g)
+        xr = _plant_rows(law, i, x, t, u, theta, g, env_p)
+        pr = _plant_rows(law, i, x, t, uin[i], theta, g, env_p)
         o = L.offset[i]
         for k in range(n):
             rows[o + k] = xr[k]
@@ -194,16 +243,24 @@ def _build(law: DerivedLaw, case: Case | str) -> ClosedLoop:
         for key, val in zip(("nu", "zbar", "zf", "u", "ubar", "chi_dot", "zt", "u_command", "ok"),
                             (nu, zbar, zf, u, ubar, chi_dot, zt, u_command, ok)):
             sig[key].append(val)
-    f = ca.vertcat(*rows)
-    rhs = ca.Function("cl_rhs", [t, s], [f], ["t", "s"], ["sdot"])
-    jac = ca.Function("cl_jac", [t, s], [ca.jacobian(f, s)], ["t", "s"], ["J"])
-    plant = ca.Function("cl_plant", [t, s, uin], [ca.vertcat(*plant_rows)], ["t", "s", "u"], ["sdot"])
+    return _functions(L, t, s, uin, ca.vertcat(*rows), ca.vertcat(*plant_rows), sig, numbers,
+                      _initial_state(law, L, sim))
+
+
+def _functions(L: Layout, t: ca.SX, s: ca.SX, uin: ca.SX, f: ca.SX, plant_f: ca.SX, sig: dict[str, list],
+               numbers: _Numbers | None, x0: np.ndarray) -> ClosedLoop:
+    """The loop's Functions of its expressions (a lifted loop's rhs, jac and plant take p last)."""
+    p = [numbers.vector()] if numbers is not None else []
+    pn = ["p"] if numbers is not None else []
+    rhs = ca.Function("cl_rhs", [t, s, *p], [f], ["t", "s", *pn], ["sdot"])
+    jac = ca.Function("cl_jac", [t, s, *p], [ca.jacobian(f, s)], ["t", "s", *pn], ["J"])
+    plant = ca.Function("cl_plant", [t, s, uin, *p], [plant_f], ["t", "s", "u", *pn], ["sdot"])
     monitor = ca.Function("cl_monitor", [t, s], [ca.vertcat(*sig["zf"]), ca.vertcat(*sig["zt"])],
                           ["t", "s"], ["zeta_filter", "zeta_track"])
     signals = ca.Function("cl_signals", [t, s], [ca.vertcat(*sig[k]) for k in sig], ["t", "s"],
                           list(sig))
-    return ClosedLoop(layout=L, rhs=rhs, jac=jac, plant=plant, monitor=monitor, signals=signals,
-                      x0=_initial_state(law, L, sim))
+    return ClosedLoop(layout=L, rhs=rhs, jac=jac, plant=plant, monitor=monitor, signals=signals, x0=x0,
+                      params=np.array(numbers.values, dtype=float) if numbers is not None else None)
 
 
 def _initial_state(law: DerivedLaw, L: Layout, sim) -> np.ndarray:

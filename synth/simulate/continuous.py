@@ -57,7 +57,7 @@ class ContinuousRuns:
             return integrate_casadi(cl, names, T, grid, rtol=rtol, atol=atol, method=o.method,
                                     max_steps=o.max_steps)
         if (o.method == AUTO or o.method in COMPILED_METHODS) and not self.no_loop:
-            loop = self._loop(cl, law, be)
+            loop = self._loop(cl, law, be, cname)
             if loop is not None:
                 rtol, atol = o.tolerances(COMPILED_METHODS[0])
                 # Under the default, CVODE's projection of the step limit is not said: that limit is
@@ -80,9 +80,9 @@ class ContinuousRuns:
         return integrate(cl, make_rhs(cl, law, be), names, T, grid, rtol=rtol, atol=atol, method=method,
                          quiet=o.quiet, desc=cname, max_steps=o.max_steps, warn=o.on_warning)
 
-    def _loop(self, cl: ClosedLoop, law, be):
+    def _loop(self, cl: ClosedLoop, law, be, case: str):
         try:
-            return compiled_loop(cl, law, be)
+            return compiled_loop(cl, law, be, case)
         except GenerationError as exc:
             if self.o.method != AUTO:       # asked for by name: the refusal names the package
                 raise

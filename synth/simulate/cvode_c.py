@@ -20,7 +20,8 @@ CVODE's interpolant. Failures come back as raw codes and are worded by the funct
 failures are worded by (synth.simulate.integrator), so the blame is the same code.
 
 The library is cached beside the packages (``<cache>/cvode-loops/<hash>``), keyed by its sources
-and the package objects it links.
+and the package objects it links. The plants' true numbers are not in its sources: they are an
+input of every run (the lifted closed loop's ``params``), so a campaign's samples share it.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ from synth.emit.build import compiler
 from synth.errors import GenerationError
 from synth.simulate import integrator as radau
 from synth.simulate.closed_loop import ClosedLoop
-from synth.simulate.rhs import NetworkRhs
+from synth.simulate.rhs import NetworkRhs, assembly
 from synth.simulate.sampled_c import C_IDENT, cached_library, declaration, loop_key, package_objects
 
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic")
@@ -87,10 +88,16 @@ def _ints(values) -> str:
     return ", ".join(str(int(v)) for v in values) or "0"
 
 
-def render_sources(cl: ClosedLoop, rhs: NetworkRhs, module, name: str) -> dict[str, str]:
-    """The loop's C sources: ``synth_cv.c``/``.h`` (CasADi) and ``cvode_loop.c`` (the template)."""
-    funcs = [_named("synth_cv_assemble", rhs.assemble), _named("synth_cv_jac", cl.jac),
-             _named("synth_cv_monitor", cl.monitor)]
+def render_sources(lifted: ClosedLoop, rhs: NetworkRhs, module, name: str) -> dict[str, str]:
+    """The loop's C sources: ``synth_cv.c``/``.h`` (CasADi) and ``cvode_loop.c`` (the template).
+
+    ``lifted`` is the case's lifted closed loop (:func:`synth.simulate.closed_loop.lifted_closed_loop`):
+    the plants' numbers are an input of the library (``synth_cvode_run``'s p), not its code, so
+    every sample of a campaign that draws them runs one library."""
+    if lifted.params is None:
+        raise ValueError("the compiled loop is generated from a lifted closed loop (lifted_closed_loop)")
+    funcs = [_named("synth_cv_assemble", assembly(lifted, rhs.net)), _named("synth_cv_jac", lifted.jac),
+             _named("synth_cv_monitor", lifted.monitor)]
     gen = ca.CodeGenerator("synth_cv.c", {"with_header": True})
     for fn in funcs:
         gen.add(fn)
@@ -100,9 +107,10 @@ def render_sources(cl: ClosedLoop, rhs: NetworkRhs, module, name: str) -> dict[s
              + "".join(declaration(fn) for fn in funcs))
     if not C_IDENT.fullmatch(name):
         raise GenerationError(f"{name!r} is not a C identifier; the compiled loop cannot name it")
-    sp = cl.jac.sparsity_out(0)
+    sp = lifted.jac.sparsity_out(0)
     st_src = np.where(np.isin(np.arange(rhs._st_src.size), rhs._pads), -1, rhs._st_src)
-    ctx = {"P": name, "M": name.upper(), "N": cl.layout.N, "size": cl.layout.size, "nnz": sp.nnz(),
+    ctx = {"P": name, "M": name.upper(), "N": lifted.layout.N, "size": lifted.layout.size, "nnz": sp.nnz(),
+           "np": lifted.params.size,
            "x_len": rhs._x_src.size, "st_len": st_src.size, "x_src": _ints(rhs._x_src),
            "st_src": _ints(st_src), "colind": _ints(sp.colind()), "row": _ints(sp.row()),
            "sz_iw": max(fn.sz_iw() for fn in funcs), "sz_w": max(fn.sz_w() for fn in funcs),
@@ -184,7 +192,7 @@ def _function(lib_path: Path):
         lib = _LIBS[lib_path] = ctypes.CDLL(str(lib_path))
     fn = lib.synth_cvode_run
     fn.restype = ctypes.c_int32
-    fn.argtypes = [_PD, ctypes.c_double, _PD, _I64, ctypes.c_double, ctypes.c_double, _I64, _I64, _PD, _PD,
+    fn.argtypes = [_PD, _PD, ctypes.c_double, _PD, _I64, ctypes.c_double, ctypes.c_double, _I64, _I64, _PD, _PD,
                    ctypes.POINTER(ctypes.c_uint8), _I64, ctypes.POINTER(_I64), ctypes.POINTER(_I64), _PD, _PD,
                    ctypes.c_char_p, _I64]
     rows = lib.synth_cv_rows
@@ -196,9 +204,12 @@ def _function(lib_path: Path):
 class CvodeLoop:
     """The compiled loop of one case, built (or found in the cache) once."""
 
-    def __init__(self, cl: ClosedLoop, rhs: NetworkRhs, backend) -> None:
+    def __init__(self, cl: ClosedLoop, rhs: NetworkRhs, backend, lifted: ClosedLoop) -> None:
         self.cl, self.rhs = cl, rhs
-        sources = render_sources(cl, rhs, backend.mod, rhs.law.design.name)
+        assert lifted.params is not None
+        # The plants' numbers, handed to every run (at least one entry: a pointer to read none from).
+        self.params = np.ascontiguousarray(lifted.params if lifted.params.size else np.zeros(1), dtype=float)
+        sources = render_sources(lifted, rhs, backend.mod, rhs.law.design.name)
         self.library = build_loop(sources, Path(backend.folder))
         try:
             self._fn, self._rows = _function(self.library)
@@ -223,7 +234,8 @@ class CvodeLoop:
         msg = ctypes.create_string_buffer(512)
         g = np.ascontiguousarray(grid, dtype=float)
         x0 = np.ascontiguousarray(self.cl.x0, dtype=float)
-        code = self._fn(x0.ctypes.data_as(_PD), float(t_end), g.ctypes.data_as(_PD), len(g), rtol, atol,
+        code = self._fn(x0.ctypes.data_as(_PD), self.params.ctypes.data_as(_PD), float(t_end),
+                        g.ctypes.data_as(_PD), len(g), rtol, atol,
                         int(max_steps), min(radau.PILOT_STEPS, int(max_steps)), ts.ctypes.data_as(_PD),
                         ys.ctypes.data_as(_PD), og.ctypes.data_as(ctypes.POINTER(ctypes.c_uint8)), cap,
                         ctypes.byref(rows), stats.ctypes.data_as(ctypes.POINTER(_I64)), info.ctypes.data_as(_PD),

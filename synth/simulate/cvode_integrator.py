@@ -11,7 +11,7 @@ from collections.abc import Callable
 import numpy as np
 
 from synth.simulate import integrator as radau
-from synth.simulate.closed_loop import ClosedLoop
+from synth.simulate.closed_loop import ClosedLoop, lifted_closed_loop
 from synth.simulate.cvode_c import CvodeLoop, unsupported
 from synth.simulate.records import Failure, Run, SolverStats
 from synth.simulate.rhs import NetworkRhs, make_rhs
@@ -19,14 +19,15 @@ from synth.simulate.rhs import NetworkRhs, make_rhs
 METHOD = "CVODE"
 
 
-def compiled_loop(cl: ClosedLoop, law, backend) -> CvodeLoop | None:
-    """The compiled loop of this case, or None where it cannot run it (:func:`unsupported`)."""
+def compiled_loop(cl: ClosedLoop, law, backend, case: str) -> CvodeLoop | None:
+    """The compiled loop of case ``case`` (``cl`` its closed loop), or None where it cannot run
+    it (:func:`unsupported`)."""
     if unsupported(backend) is not None:
         return None
     rhs = make_rhs(cl, law, backend)
     if not isinstance(rhs, NetworkRhs):
         return None
-    return CvodeLoop(cl, rhs, backend)
+    return CvodeLoop(cl, rhs, backend, lifted_closed_loop(law, case))
 
 
 def _pilot(desc: str, steps: int, t_pilot: float, t_end: float, max_steps: int,

@@ -129,6 +129,34 @@ class BackendRhs:
         return out
 
 
+def assembly(cl: ClosedLoop, net) -> ca.Function:
+    """The whole derivative from the state and the C's raw output structs: ``(t, s, filter
+    structs, control structs) -> s'`` (the plants under the C's u, the filters' chains and nu,
+    theta_hat' and chi'); for a lifted loop (``cl.params``) the plants' numbers p are its last input."""
+    L = cl.layout
+    f_flat, c_flat = net.flat("filt"), net.flat("ctrl")
+    has_chi = "chi" in (net.state.dtype.names or ())
+    t = ca.SX.sym("t")
+    s = ca.SX.sym("s", L.size)
+    F = ca.SX.sym("F", f_flat.size)
+    C = ca.SX.sym("C", c_flat.size)
+    P = [ca.SX.sym("p", cl.params.size)] if cl.params is not None else []
+    u = ca.vertcat(*[C[net.field_index("ctrl", "u", i)] for i in range(L.N)])
+    plant = cl.plant(t, s, u, *P)
+    rows = [plant[k] for k in range(L.size)]
+    for i in range(L.N):
+        yh = L.yhat(i)
+        for k in range(L.n - 1):
+            rows[yh.start + k] = s[yh.start + k + 1]
+        rows[yh.stop - 1] = F[net.field_index("filt", "nu", i)]
+        for k in range(L.d[i]):
+            rows[L.theta_hat(i).start + k] = C[net.field_index("ctrl", "theta_hat_dot", i, k)]
+        rows[L.chi(i)] = C[net.field_index("ctrl", "chi_dot", i)] if has_chi else ca.SX(0)
+        for k in range(L.w(i).stop - L.w(i).start):
+            rows[L.w(i).start + k] = C[net.field_index("ctrl", "w_dot", i, k)]
+    return ca.Function("cl_assemble", [t, s, F, C, *P], [ca.vertcat(*rows)])
+
+
 class NetworkRhs:
     """The law from the generated C in one ``<name>_network_eval`` call, the plants from CasADi,
     with nothing converted or allocated per call but the returned derivative.
@@ -167,24 +195,9 @@ class NetworkRhs:
         # Scatter: one CasADi Function from (t, s, filter structs, control structs) to s'.
         f_flat, c_flat = net.flat("filt"), net.flat("ctrl")
         self._f_flat, self._c_flat = f_flat, c_flat
-        t = ca.SX.sym("t")
-        s = ca.SX.sym("s", L.size)
-        F = ca.SX.sym("F", f_flat.size)
-        C = ca.SX.sym("C", c_flat.size)
-        u = ca.vertcat(*[C[net.field_index("ctrl", "u", i)] for i in range(L.N)])
-        plant = cl.plant(t, s, u)
-        rows = [plant[k] for k in range(L.size)]
-        for i in range(L.N):
-            yh = L.yhat(i)
-            for k in range(L.n - 1):
-                rows[yh.start + k] = s[yh.start + k + 1]
-            rows[yh.stop - 1] = F[net.field_index("filt", "nu", i)]
-            for k in range(L.d[i]):
-                rows[L.theta_hat(i).start + k] = C[net.field_index("ctrl", "theta_hat_dot", i, k)]
-            rows[L.chi(i)] = C[net.field_index("ctrl", "chi_dot", i)] if has_chi else ca.SX(0)
-            for k in range(L.w(i).stop - L.w(i).start):
-                rows[L.w(i).start + k] = C[net.field_index("ctrl", "w_dot", i, k)]
-        assemble = ca.Function("cl_assemble", [t, s, F, C], [ca.vertcat(*rows)])
+        if cl.params is not None:
+            raise ValueError("NetworkRhs evaluates a closed loop with its numbers in it, not a lifted one")
+        assemble = assembly(cl, net)
         self.assemble = assemble      # the compiled loop (synth.simulate.cvode_c) generates it as C
         if self._same:
             self._asm = Buffered(assemble, [None, None, f_flat, c_flat])

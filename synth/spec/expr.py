@@ -30,6 +30,7 @@ from synth.spec.ir import (
     ParsedExpr,
     Sym,
     free_symbols,
+    lift_numbers,
     substitute_k,
 )
 
@@ -45,7 +46,7 @@ MAX_NUMBER = 1e12       # magnitude of a literal
 __all__ = [
     "CONSTANTS", "FUNCTIONS", "MAX_DEPTH", "MAX_EXPONENT", "MAX_LENGTH", "MAX_NODES", "MAX_NUMBER", "MAX_PAREN_DEPTH",
     "BinOp", "Call", "Const", "Expr", "Indexed", "Neg", "Num", "ParsedExpr", "Sym", "free_symbols",
-    "nonfinite_constant", "parse", "substitute_k", "to_casadi", "to_sympy",
+    "lift_numbers", "nonfinite_constant", "parse", "substitute_k", "to_casadi", "to_sympy",
 ]
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}

@@ -101,3 +101,26 @@ def substitute_k(e: Expr, k: int) -> Expr:
     if isinstance(e, BinOp):
         return BinOp(e.op, substitute_k(e.left, k), substitute_k(e.right, k))
     return e
+
+
+def lift_numbers(e: Expr, prefix: str, values: list[float]) -> Expr:
+    """``e`` with each number replaced by the name ``<prefix><j>``, its value appended to ``values``
+    (j its index there), so that expressions that differ in their numbers only become one tree
+    (a negated number is one number). A zero stays a number: it is structure (its products
+    vanish, also where the other factor overflows), and a drawn number is not exactly 0.
+    Exponents stay numbers: an integer power is a different operation (CasADi's constpow)."""
+    number = e.arg if isinstance(e, Neg) and isinstance(e.arg, Num) else e
+    if isinstance(number, Num):
+        if number.value == 0:       # kept: 0 * u is 0 where u overflows (p * u would be NaN)
+            return e
+        # A negated number is one number: a drawn gain of either sign is then one tree.
+        values.append(-float(number.value) if number is not e else float(number.value))
+        return Sym(f"{prefix}{len(values) - 1}")
+    if isinstance(e, Neg):
+        return Neg(lift_numbers(e.arg, prefix, values))
+    if isinstance(e, Call):
+        return Call(e.func, lift_numbers(e.arg, prefix, values))
+    if isinstance(e, BinOp):
+        left = lift_numbers(e.left, prefix, values)         # left first: the numbers in reading order
+        return BinOp(e.op, left, e.right if e.op == "**" else lift_numbers(e.right, prefix, values))
+    return e
