@@ -442,6 +442,28 @@ def test_a_worker_refuses_a_design_it_renders_differently():
         load_design(payload)
 
 
+def test_a_worker_refuses_a_design_point_it_would_integrate_otherwise(tmp_path, monkeypatch):
+    """A Dask worker without SUNDIALS ran the default's Radau where the client's machine runs CVODE:
+    the same seed gave other rows there. It refuses, as for another manifest."""
+    from synth.campaign import task
+    from synth.campaign.run import plan
+    from synth.errors import GenerationError
+    from synth.simulate.continuous import default_integrator
+    continuous = load_config(_cfg(tmp_path, "samples: 1\nseed: 1\nhorizon: 0.05\nbackend: c\n", "cont.yaml"))
+    (payload,) = plan(PAPER, continuous).payloads
+    assert payload.integrator == default_integrator() and payload.integrator in ("CVODE", "Radau")
+    sampled = load_config(_cfg(tmp_path, "samples: 1\nseed: 1\nhorizon: 0.05\nbackend: c\n"
+                                         "draws: {sample_period: 0.002}\n", "sampled.yaml"))
+    assert plan(PAPER, sampled).payloads[0].integrator == ""      # RK4 steps a sampled run: nothing to agree on
+    other = "Radau" if payload.integrator == "CVODE" else "CVODE"
+    monkeypatch.setattr(task, "_LOADED", {})
+    monkeypatch.setattr(task, "default_integrator", lambda: other)
+    with pytest.raises(GenerationError, match=f"with {other}, the client with {payload.integrator}.*libsundials-dev"):
+        task.load_design(payload)
+    monkeypatch.setattr(task, "default_integrator", lambda: payload.integrator)
+    assert task.load_design(payload)[0].name == "paper"
+
+
 def test_workers_must_be_positive(tmp_path):
     cfg = load_config(_cfg(tmp_path, FAST))
     with pytest.raises(SpecError, match="--workers"):

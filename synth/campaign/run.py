@@ -46,6 +46,7 @@ from synth.emit.cache import KEEP, cached_folder
 from synth.errors import OutputError, SpecError
 from synth.law.backstepping import derive
 from synth.progress import disabled
+from synth.simulate.continuous import default_integrator
 from synth.spec.model import Design, load_spec
 from synth.spec.yamlio import load_yaml
 
@@ -175,10 +176,13 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
                 cached_folder(law)          # build here once; local workers find it in the cache
             built[key] = (design, digest, dump_spec(ddata))
         design, digest, text = built[key]
+        period = point.get("sample_period", cfg.draws.sample_period)
         payloads.append(DesignPayload(point=p, spec_text=text, spec_name=name, order=design.n,
-                                      backend=cfg.backend, manifest_sha256=digest, max_steps=cfg.max_steps))
+                                      backend=cfg.backend, manifest_sha256=digest, max_steps=cfg.max_steps,
+                                      integrator=default_integrator() if cfg.backend == "c" and period is None
+                                      else ""))
         designs.append(design)
-        periods.append(point.get("sample_period", cfg.draws.sample_period))
+        periods.append(period)
     return Plan(payloads=tuple(payloads), points=tuple(points),
                 draws=LazyDraws(tuple(designs), cfg, tuple(periods), n_samples, tuple(points)),
                 spec_sha256=hashlib.sha256(raw).hexdigest())

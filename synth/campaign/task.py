@@ -32,6 +32,7 @@ from synth.emit.package import MANIFEST, render
 from synth.errors import GenerationError, SynthError
 from synth.law.backstepping import DerivedLaw, derive
 from synth.simulate.adapters.c_runtime import CBackend
+from synth.simulate.continuous import default_integrator
 from synth.simulate.options import SimulationOptions
 from synth.simulate.run import simulate
 from synth.spec.model import Design, loads_spec
@@ -49,6 +50,10 @@ class DesignPayload:
     backend: str
     manifest_sha256: str
     max_steps: int = 50_000
+    # The continuous-time integrator the client's default runs ("CVODE" or "Radau": whether SUNDIALS
+    # is installed there); "" where none is (a sampled design point, the casadi backend). A worker
+    # whose default would run another refuses, as for another manifest: its rows would differ.
+    integrator: str = ""
 
 
 def manifest_digest(law: DerivedLaw) -> str:
@@ -70,6 +75,12 @@ def load_design(payload: DesignPayload) -> tuple[Design, DerivedLaw, Any]:
             raise GenerationError(f"design point {payload.point}: this worker renders a package with manifest "
                                   f"sha256 {got[:16]}, not the client's {payload.manifest_sha256[:16]}; "
                                   "install the same synth, CasADi and templates on every worker")
+        here = default_integrator() if payload.integrator else ""
+        if here != payload.integrator:
+            raise GenerationError(f"design point {payload.point}: this worker integrates the continuous loop "
+                                  f"with {here}, the client with {payload.integrator} (SUNDIALS' CVODE is "
+                                  f"{'missing' if here == 'Radau' else 'installed'} here); install "
+                                  "libsundials-dev on every machine of the campaign, or on none")
         backend = CBackend(law) if payload.backend == "c" else "casadi"
         _LOADED[key] = (design, law, backend)
     return _LOADED[key]

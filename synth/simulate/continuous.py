@@ -23,7 +23,7 @@ from collections.abc import Callable
 from synth.errors import GenerationError
 from synth.simulate.casadi_integrator import integrate_casadi
 from synth.simulate.closed_loop import ClosedLoop
-from synth.simulate.cvode_c import SundialsMissing, unsupported
+from synth.simulate.cvode_c import SundialsMissing, sundials_installed, unsupported
 from synth.simulate.cvode_integrator import compiled_loop, integrate_cvode
 from synth.simulate.integrator import integrate
 from synth.simulate.options import AUTO, CASADI_METHODS, COMPILED_METHODS, SimulationOptions
@@ -41,6 +41,13 @@ MISSING_NOTE = ("SUNDIALS' CVODE is not installed (Debian: apt-get install libsu
 
 def _unsaid(_note: str) -> None:
     """Where a warning is dropped on purpose (see ContinuousRuns.run)."""
+
+
+def default_integrator() -> str:
+    """What the default runs a continuous-time case of the generated C with on this machine:
+    "CVODE" where SUNDIALS is installed, else "Radau" (a campaign's workers must agree with its
+    client: synth.campaign.task.load_design)."""
+    return "CVODE" if sundials_installed() else "Radau"
 
 
 class ContinuousRuns:

@@ -30,6 +30,7 @@ import ctypes
 import functools
 import os
 import subprocess
+import tempfile
 from importlib import resources
 from pathlib import Path
 
@@ -150,6 +151,23 @@ def _toolchain(cc: str) -> bytes:
         except OSError:
             continue
     return "\0".join([version, *CFLAGS, *WARNINGS, *LIBS]).encode() + b"\0" + config
+
+
+@functools.cache
+def sundials_installed() -> bool:
+    """Whether SUNDIALS' CVODE is here as the compiled loop uses it: a program that includes its
+    header builds and links its libraries (what .ci/run probes before it installs them)."""
+    cc = compiler()
+    if cc is None:
+        return False
+    probe = "#include <cvode/cvode.h>\nint main(void) { return 0; }\n"
+    for libs in (LIBS, CORE_LIBS):
+        with tempfile.TemporaryDirectory(prefix="synth-sundials-") as tmp:
+            done = subprocess.run([cc, "-x", "c", "-", "-o", str(Path(tmp) / "probe"), *libs], input=probe,
+                                  capture_output=True, text=True)
+        if done.returncode == 0:
+            return True
+    return False
 
 
 def build_loop(sources: dict[str, str], package: Path) -> Path:
