@@ -125,6 +125,12 @@ class Plan:
     spec_sha256: str
 
 
+def _integrator(cfg: CampaignConfig, period: float | None) -> str:
+    """What a design point's workers must integrate its continuous loop with ("" where there is
+    none to agree on: a sampled point, the casadi backend); see DesignPayload.integrator."""
+    return default_integrator() if cfg.backend == "c" and period is None else ""
+
+
 def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order: int | None = None) -> Plan:
     """Validate every design point and prepare every sample's draw, before anything runs.
 
@@ -179,8 +185,7 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
         period = point.get("sample_period", cfg.draws.sample_period)
         payloads.append(DesignPayload(point=p, spec_text=text, spec_name=name, order=design.n,
                                       backend=cfg.backend, manifest_sha256=digest, max_steps=cfg.max_steps,
-                                      integrator=default_integrator() if cfg.backend == "c" and period is None
-                                      else ""))
+                                      integrator=_integrator(cfg, period)))
         designs.append(design)
         periods.append(period)
     return Plan(payloads=tuple(payloads), points=tuple(points),
