@@ -462,6 +462,10 @@ def test_a_worker_refuses_a_design_point_it_would_integrate_otherwise(tmp_path, 
         task.load_design(payload)
     monkeypatch.setattr(task, "default_integrator", lambda: payload.integrator)
     assert task.load_design(payload)[0].name == "paper"
+    # Checked on every call, not only when the design is first loaded (a worker outlives a campaign).
+    monkeypatch.setattr(task, "default_integrator", lambda: other)
+    with pytest.raises(GenerationError, match="libsundials-dev"):
+        task.load_design(payload)
 
 
 def test_workers_must_be_positive(tmp_path):

@@ -36,8 +36,8 @@ def test_lift_numbers_names_every_number_but_exponents() -> None:
     assert "Num(value=2.0)" in repr(lifted) and "0.6" not in repr(lifted)
     # A zero stays a number (0 * u is 0 where u overflows).
     zero: list[float] = []
-    assert ex.lift_numbers(ex.parse("0*x1 + 2", allowed=lambda s: s == "x1").tree, "q", zero) is not None
-    assert zero == [2.0]
+    kept = ex.lift_numbers(ex.BinOp("+", ex.BinOp("*", ex.Num(0.0), ex.Sym("x1")), ex.Num(2.0)), "q", zero)
+    assert zero == [2.0] and kept == ex.BinOp("+", ex.BinOp("*", ex.Num(0.0), ex.Sym("x1")), ex.Sym("q0"))
     # The same tree for other numbers of either sign.
     other = ex.parse("0.9*(1 + 0.2*sin(x1**2)) - 5", allowed=lambda s: s == "x1").tree
     got: list[float] = []
@@ -46,15 +46,20 @@ def test_lift_numbers_names_every_number_but_exponents() -> None:
 
 def test_the_lifted_loop_is_the_loop_at_its_numbers(paper) -> None:
     """rhs, Jacobian and plant of the lifted loop at its params are those of the loop with the
-    numbers in it, at random states (the same operations on the same doubles)."""
+    numbers in it, at random states: on the spec's own numbers the very doubles (the same
+    operations); on drawn ones CasADi folds some constants of the plain loop, so its Jacobian
+    may differ in the last bit."""
     design, law = paper
     rng = np.random.default_rng(7)
     for case in ("case1", "case2"):
         cl, lifted = build_closed_loop(law, case), lifted_closed_loop(law, case)
         p = lifted.params
         assert p is not None and cl.params is None
-        theta = [v for a in design.simulation.agents for v in a.theta if v != 0]
-        assert set(theta) <= set(p.tolist())
+        # Agent 1's theta first, then the numbers of its g (case 1: -0.5 - 0.1*sin(x1*x2)).
+        first = design.simulation.agents[0].theta
+        assert p[:len(first)].tolist() == [float(v) for v in first if v != 0]
+        if case == "case1":
+            assert p[len(first):len(first) + 2].tolist() == [-0.5, 0.1]
         assert np.array_equal(cl.x0, lifted.x0)
         for _ in range(5):
             t = float(rng.uniform(0, 0.1))
@@ -64,6 +69,22 @@ def test_the_lifted_loop_is_the_loop_at_its_numbers(paper) -> None:
             assert np.isfinite(f).all() and np.array_equal(f, np.asarray(lifted.rhs(t, s, p)))
             assert np.array_equal(np.asarray(cl.plant(t, s, u)), np.asarray(lifted.plant(t, s, u, p)))
             assert np.array_equal(np.asarray(ca_dense(cl.jac(t, s))), np.asarray(ca_dense(lifted.jac(t, s, p))))
+
+
+def test_the_lifted_loop_of_a_drawn_sample_is_its_plain_loop(paper) -> None:
+    design, law = paper
+    cfg = load_config("campaigns/paper_robustness.yaml")
+    rng = np.random.default_rng(3)
+    for j in range(4):
+        draw = draw_sample(design, cfg, 0, j, None)
+        sample_law = dataclasses.replace(law, design=sample_design(design, draw))
+        cl, lifted = build_closed_loop(sample_law, draw.case), lifted_closed_loop(sample_law, draw.case)
+        assert lifted.params[0] == draw.theta[0][0]
+        s = cl.x0 + 1e-3 * rng.standard_normal(cl.x0.size)
+        f = np.asarray(cl.rhs(0.01, s))
+        assert np.isfinite(f).all() and np.array_equal(f, np.asarray(lifted.rhs(0.01, s, lifted.params)))
+        np.testing.assert_allclose(ca_dense(lifted.jac(0.01, s, lifted.params)), ca_dense(cl.jac(0.01, s)),
+                                   rtol=1e-14, atol=1e-300)
 
 
 def ca_dense(m) -> np.ndarray:

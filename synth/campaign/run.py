@@ -125,10 +125,13 @@ class Plan:
     spec_sha256: str
 
 
-def _integrator(cfg: CampaignConfig, period: float | None) -> str:
-    """What a design point's workers must integrate its continuous loop with ("" where there is
-    none to agree on: a sampled point, the casadi backend); see DesignPayload.integrator."""
-    return default_integrator() if cfg.backend == "c" and period is None else ""
+def _integrator(cfg: CampaignConfig, period: float | None, design: Design) -> str:
+    """What a design point's workers must integrate its continuous loop with ("" where the default
+    runs Radau on every machine, or no integrator: a sampled point, the casadi backend, a law
+    that takes the leader's reference as an input); see DesignPayload.integrator."""
+    if cfg.backend != "c" or period is not None or design.leader_input:
+        return ""
+    return default_integrator()
 
 
 def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order: int | None = None) -> Plan:
@@ -185,7 +188,7 @@ def plan(spec_path: Path, cfg: CampaignConfig, samples: int | None = None, order
         period = point.get("sample_period", cfg.draws.sample_period)
         payloads.append(DesignPayload(point=p, spec_text=text, spec_name=name, order=design.n,
                                       backend=cfg.backend, manifest_sha256=digest, max_steps=cfg.max_steps,
-                                      integrator=_integrator(cfg, period)))
+                                      integrator=_integrator(cfg, period, design)))
         designs.append(design)
         periods.append(period)
     return Plan(payloads=tuple(payloads), points=tuple(points),

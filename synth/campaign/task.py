@@ -75,14 +75,16 @@ def load_design(payload: DesignPayload) -> tuple[Design, DerivedLaw, Any]:
             raise GenerationError(f"design point {payload.point}: this worker renders a package with manifest "
                                   f"sha256 {got[:16]}, not the client's {payload.manifest_sha256[:16]}; "
                                   "install the same synth, CasADi and templates on every worker")
-        here = default_integrator() if payload.integrator else ""
-        if here != payload.integrator:
-            raise GenerationError(f"design point {payload.point}: this worker integrates the continuous loop "
-                                  f"with {here}, the client with {payload.integrator} (SUNDIALS' CVODE is "
-                                  f"{'missing' if here == 'Radau' else 'installed'} here); install "
-                                  "libsundials-dev on every machine of the campaign, or on none")
         backend = CBackend(law) if payload.backend == "c" else "casadi"
         _LOADED[key] = (design, law, backend)
+    # On every call: a worker process outlives a campaign, and a sampled point of the same design
+    # (nothing to agree on) may have loaded it first.
+    here = default_integrator() if payload.integrator else ""
+    if here != payload.integrator:
+        raise GenerationError(f"design point {payload.point}: this worker integrates the continuous loop "
+                              f"with {here}, the client with {payload.integrator} (SUNDIALS' CVODE is "
+                              f"{'missing' if here == 'Radau' else 'installed'} here); install "
+                              "libsundials-dev on every machine of the campaign, or on none")
     return _LOADED[key]
 
 

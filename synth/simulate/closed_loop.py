@@ -168,7 +168,7 @@ def _plant_rows(law: DerivedLaw, i: int, x: ca.SX, t: ca.SX, u: ca.SX, theta, g:
 # times (its continuous run, then the PIL probe's target and host runs), 35 ms of CasADi each. The
 # law is kept beside its loop so that its id is not reused while the entry lives; every hit gets
 # its own copy of x0 (the Functions are immutable, the start vector is handed to integrators).
-_BUILT: PerLaw[ClosedLoop] = PerLaw(keep=8)
+_BUILT: PerLaw[ClosedLoop] = PerLaw(keep=16)      # a case's plain and lifted loops
 
 
 def build_closed_loop(law: DerivedLaw, case: Case | str) -> ClosedLoop:

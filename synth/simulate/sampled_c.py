@@ -28,6 +28,7 @@ import hashlib
 import os
 import re
 import subprocess
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -172,10 +173,9 @@ def cached_library(kind: str, key: bytes, lib_name: str, build: Callable[[Path],
             return lib
         except FileNotFoundError:       # pruned by another process since: built again below
             pass
-    tmp = root / f".{folder.name}.{os.getpid()}.tmp"
-    if tmp.exists():
-        remove_tree(tmp)
-    tmp.mkdir(mode=0o700)
+    # A folder of its own (mkdtemp: 0700, a unique name): two threads of one process, or two
+    # processes, may build the same library at once (a campaign's samples share one).
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.{os.getpid()}.", suffix=".tmp", dir=root))
     try:
         build(tmp)
     except BaseException:
