@@ -166,3 +166,31 @@ def test_only_c_identifiers_reach_the_loop_s_c(paper):
         AGENTS = [Agent(w, "x */ int evil; /*" if i == 0 else w.c_name) for i, w in enumerate(be.mod.AGENTS)]
     with pytest.raises(GenerationError, match="not a C identifier"):
         sampled_c.render_sources(law, build_closed_loop(law, "case2"), Module)
+
+
+def test_a_cached_build_cleans_what_a_killed_build_left(tmp_path, monkeypatch) -> None:
+    """Each build has its own temporary folder (two threads may build one library); one that a
+    killed process left behind is removed by a later build once it is an hour old, not before."""
+    import os
+    import time
+
+    from synth.simulate.sampled_c import STALE_BUILD, cached_library
+    monkeypatch.setenv("SYNTH_CACHE", str(tmp_path / "cache"))
+    built: list[Path] = []
+
+    def build(tmp: Path) -> None:
+        built.append(tmp)
+        (tmp / "lib.so").write_bytes(b"x")
+
+    first = cached_library("loops", b"a", "lib.so", build)
+    root = first.parent.parent
+    old, fresh = root / ".dead.1.old.tmp", root / ".dead.2.new.tmp"
+    old.mkdir()
+    fresh.mkdir()
+    past = time.time() - STALE_BUILD - 60
+    os.utime(old, (past, past))
+    assert cached_library("loops", b"a", "lib.so", build) == first and len(built) == 1     # a hit: no build
+    second = cached_library("loops", b"b", "lib.so", build)
+    assert second.read_bytes() == b"x" and len(built) == 2 and built[0] != built[1]
+    assert not old.exists() and fresh.exists()
+    assert not any(p.exists() for p in built)          # each temporary folder was renamed into place

@@ -224,10 +224,10 @@ class CvodeLoop:
 
     def __init__(self, cl: ClosedLoop, rhs: NetworkRhs, backend, lifted: ClosedLoop) -> None:
         self.cl, self.rhs = cl, rhs
+        sources = render_sources(lifted, rhs, backend.mod, rhs.law.design.name)     # refuses a loop not lifted
         assert lifted.params is not None
         # The plants' numbers, handed to every run (at least one entry: a pointer to read none from).
         self.params = np.ascontiguousarray(lifted.params if lifted.params.size else np.zeros(1), dtype=float)
-        sources = render_sources(lifted, rhs, backend.mod, rhs.law.design.name)
         self.library = build_loop(sources, Path(backend.folder))
         try:
             self._fn, self._rows = _function(self.library)

@@ -51,6 +51,7 @@ from synth.spec import expr as ex
 from synth.status import DESCRIPTIONS
 
 KEEP = 32                  # compiled loops kept in the cache
+STALE_BUILD = 3600.0       # s: a temporary build folder this old was left by a killed process
 BLOCK_WORK = 60_000        # plant substeps + samples per block: about 0.1 s, so progress and Ctrl-C are prompt
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic")
 _I64, _PD = ctypes.c_int64, ctypes.POINTER(ctypes.c_double)
@@ -213,9 +214,14 @@ def build_loop(sources: dict[str, str], package: Path) -> LoopBuild:
 
 
 def prune(root: Path, keep: Path) -> None:
+    """Keep the KEEP most recently used libraries of ``root`` (``keep`` among them), and remove the
+    temporary build folders that a killed process left (each build has its own, named by mkdtemp)."""
     entries = sorted((e for e in root.iterdir() if e.is_dir() and not e.is_symlink() and not e.name.startswith(".")
                       and e != keep), key=lambda e: e.stat().st_mtime, reverse=True)
-    for e in entries[KEEP - 1:]:
+    now = time.time()
+    left = [e for e in root.iterdir() if e.name.startswith(".") and e.name.endswith(".tmp") and e.is_dir()
+            and not e.is_symlink() and now - e.stat().st_mtime > STALE_BUILD]
+    for e in entries[KEEP - 1:] + left:
         try:
             remove_tree(e)
         except FileNotFoundError:       # another synth process pruned it at the same moment
