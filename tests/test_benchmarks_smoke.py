@@ -24,6 +24,7 @@ SMOKE = {
     "simulate.py": (["--smoke"], "Integrators: specs/paper.yaml", ()),
     "campaign.py": (["--samples", "2", "--horizon", "0.02", "--empty-tasks", "4", "--ceiling-seconds", "0.05"],
                     "samples/s", ()),
+    "campaign_samples.py": (["--samples", "2", "--horizon", "0.02"], "| samples | total CPU s |", ("gcc",)),
     "codegen.py": (["--quick", "--min-order", "2", "--max-order", "2"], "| n |", ("gcc",)),
     "derivations.py": (["--orders", "2", "--horizon", "0.01"], "| n | derivations per", ()),
     "derive.py": (["--max-order", "2", "--naive-max", "2", "--family-max", "2"], "| n | synth s |", ()),

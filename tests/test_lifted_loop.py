@@ -1,6 +1,7 @@
 """The compiled loop takes the plants' true numbers as an input (synth.simulate.closed_loop's
 lifted_closed_loop), so that the samples of a campaign that draws theta and g run one library:
-each sample compiled its own before (0.55 s of gcc a sample against a 0.04 s run)."""
+each sample compiled its own before (a median sample cost 0.6 s of CPU with its build, 0.06 s
+without: benchmarks/campaign_samples.py)."""
 
 from __future__ import annotations
 
